@@ -1,0 +1,166 @@
+"""Backward (quasi-static) vehicle model, paper eqs. 2.1-2.5, and the required torque per gear.
+
+Each time step k covers [t_k, t_k + dt] of a regularly sampled cycle: the speed of the step is the
+mean of its end speeds, the acceleration their difference over dt. With this choice the traction
+work of a step, F v_mean dt, contains exactly the change of kinetic energy m (v1^2 - v0^2) / 2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .cycles import DriveCycle
+from .errors import InputError
+from .units import KMH_PER_MPS, RPM_PER_RAD_PER_S
+from .vehicle import Vehicle
+
+
+def road_load_force_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving):
+    """Rolling, wind and slope resistance [N] (the F_rr + F_wd + F_sl of eq. 2.1)."""
+    v = np.asarray(speed_mps, float)
+    alpha = np.arctan(np.asarray(grade_m_per_m, float))
+    m, g = vehicle.mass_kg, vehicle.gravity_mps2
+    if vehicle.road_load_n is not None:
+        f0, f1, f2 = vehicle.road_load_n  # coast-down coefficients replace rolling + wind drag
+        f_road = np.where(moving, f0 + f1 * v + f2 * v * v, 0.0)
+    else:
+        f_rr = np.where(moving, m * g * vehicle.rolling_resistance * np.cos(alpha), 0.0)
+        f_wd = 0.5 * vehicle.air_density_kg_per_m3 * vehicle.drag_coefficient * vehicle.frontal_area_m2 * v * v
+        f_road = f_rr + f_wd
+    f_sl = m * g * np.sin(alpha)
+    return f_road + f_sl
+
+
+@dataclass(frozen=True)
+class RequiredTorques:
+    """Required engine-side torque and speed in every gear over a cycle (the paper's Fig. 2-1).
+
+    Arrays of shape (n_steps,) or (n_steps, n_gears). ``torque_nm[k, g]`` is eq. 2.4 at the
+    gearbox input in gear g+1; ``speed_radps`` eq. 2.5.
+    """
+
+    time_s: np.ndarray
+    step_s: float
+    speed_mps: np.ndarray
+    acceleration_mps2: np.ndarray
+    grade_m_per_m: np.ndarray
+    force_n: np.ndarray
+    wheel_torque_nm: np.ndarray
+    wheel_speed_radps: np.ndarray
+    torque_nm: np.ndarray
+    speed_radps: np.ndarray
+    standstill: np.ndarray
+    distance_m: float
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.time_s)
+
+    @property
+    def n_gears(self) -> int:
+        return self.torque_nm.shape[1]
+
+
+def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None = None) -> RequiredTorques:
+    """Eqs. 2.1-2.5 on every step of the cycle, in every gear."""
+    if step_s is not None and not (cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12):
+        cycle = cycle.resample(step_s)
+    dt = cycle.step_s
+    v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
+    v = 0.5 * (v0 + v1)
+    a = (v1 - v0) / dt
+    grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
+    moving = (v0 > 0) | (v1 > 0)
+    r = vehicle.wheel_radius_m
+    # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl
+    force = road_load_force_n(vehicle, v, grade, moving) + vehicle.mass_kg * a
+    # eq. 2.2: tau_wh = F_dr r_wh + 4 J_wh alpha_wh. The paper calls r_wh a diameter; the lever arm
+    # of the tyre force is the (rolling) radius, which is what is used here.
+    alpha_wh = a / r
+    tau_wh = force * r + 4.0 * vehicle.wheel_inertia_kg_m2 * alpha_wh
+    omega_wh = v / r
+    i_n = vehicle.gear_ratios[None, :]
+    eta = vehicle.driveline_efficiency[None, :]
+    # eq. 2.3: tau_in = tau_out / (i_n eta) while power flows to the wheels; when it flows back
+    # (braking, tau_wh < 0) the losses reduce the torque that reaches the engine: tau_out eta / i_n
+    tau_wh_ = tau_wh[:, None]
+    tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta), tau_wh_ * eta / i_n)
+    # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
+    # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
+    tau_en = tau_in + vehicle.engine_side_inertia_kg_m2 * i_n * alpha_wh[:, None]
+    # eq. 2.5
+    omega_en = omega_wh[:, None] * i_n
+    tau_en = np.where(moving[:, None], tau_en, 0.0)
+    return RequiredTorques(time_s=cycle.time_s[:-1], step_s=dt, speed_mps=v, acceleration_mps2=a,
+                           grade_m_per_m=grade, force_n=force, wheel_torque_nm=tau_wh, wheel_speed_radps=omega_wh,
+                           torque_nm=tau_en, speed_radps=omega_en, standstill=~moving,
+                           distance_m=float(np.sum(v * dt)))
+
+
+@dataclass(frozen=True)
+class Driveability:
+    """Which gear can drive which step (eq. 4.2), for a hybrid or a conventional car."""
+
+    engine_ok: np.ndarray     # engine can run coupled at this speed (<= max speed)
+    motor_ok: np.ndarray      # motor can spin at this speed
+    driveable: np.ndarray     # some mode of the vehicle can deliver the torque in this gear
+    max_torque_nm: np.ndarray  # largest torque available at the gearbox input in that gear
+
+    def undriveable_steps(self) -> np.ndarray:
+        return np.nonzero(~self.driveable.any(axis=1))[0]
+
+
+def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
+    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque.
+
+    Below idle speed the engine runs at idle with a slipping clutch1 and gives its idle-speed
+    torque (the paper neglects clutch slip; launching from standstill needs it).
+    """
+    w = req.speed_radps
+    eng = vehicle.engine
+    engine_ok = w <= eng.max_speed_radps
+    w_ce = np.maximum(w, eng.idle_speed_radps)
+    t_max = np.where(engine_ok, eng.max_torque_nm(w_ce), 0.0)
+    motor_ok = np.zeros_like(engine_ok)
+    if vehicle.is_hybrid:
+        w_m = w * vehicle.motor_ratio
+        motor_ok = w_m <= vehicle.motor.max_speed_radps
+        t_max = t_max + np.where(motor_ok, vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w_m, vehicle.motor.max_speed_radps)), 0.0)
+    traction = req.torque_nm > 0
+    can_spin = engine_ok | motor_ok
+    driveable = np.where(traction, (req.torque_nm <= t_max) & can_spin, can_spin)
+    driveable |= req.standstill[:, None]
+    return Driveability(engine_ok, motor_ok, driveable, t_max)
+
+
+def check_driveable(vehicle: Vehicle, req: RequiredTorques, cycle_name: str) -> Driveability:
+    """Raise :class:`InputError` naming the first step that no gear can drive."""
+    d = driveability(vehicle, req)
+    bad = d.undriveable_steps()
+    if bad.size:
+        k = int(bad[0])
+        g = int(np.argmax(d.max_torque_nm[k] - req.torque_nm[k]))
+        raise InputError(cycle_name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
+                         f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {req.grade_m_per_m[k] * 100:.1f} %)",
+                         f"no gear can drive it: best is gear {g + 1} needing {req.torque_nm[k, g]:.1f} N m at "
+                         f"{req.speed_radps[k, g] * RPM_PER_RAD_PER_S:.0f} rpm where {d.max_torque_nm[k, g]:.1f} N m "
+                         f"are available ({bad.size} such steps in all)")
+    return d
+
+
+def torque_summary(vehicle: Vehicle, req: RequiredTorques):
+    """Per gear: share of moving time driveable, peak required torque, peak speed (a DataFrame)."""
+    import pandas as pd
+
+    d = driveability(vehicle, req)
+    moving = ~req.standstill
+    rows = []
+    for g in range(req.n_gears):
+        tq = req.torque_nm[moving, g]
+        rows.append({"gear": g + 1, "overall_ratio": vehicle.gear_ratios[g],
+                     "driveable_share_of_moving_time": float(np.mean(d.driveable[moving, g])),
+                     "peak_required_torque_nm": float(tq.max()), "min_required_torque_nm": float(tq.min()),
+                     "peak_speed_rpm": float(req.speed_radps[moving, g].max() * RPM_PER_RAD_PER_S)})
+    return pd.DataFrame(rows)

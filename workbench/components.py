@@ -1,0 +1,346 @@
+"""Component models: combustion engine (CO2 map), electric motor (current map), battery.
+
+Sign conventions, stated once for the whole package:
+
+* torques and speeds are those of the machine's own shaft; positive torque drives the vehicle;
+* motor current ``motor_current_a`` (eq. 2.6) is the DC current the motor/inverter *draws* at the
+  measuring voltage ``u_meas_v``: positive when motoring, negative when generating;
+* battery current ``battery_current_a`` follows the paper (eq. 2.7): positive *charges* the
+  battery; the battery terminal power ``battery_power_w = U_term * I`` is therefore positive when
+  charging (this is the ``P_em`` of eq. 2.10).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .tables import read_grid, read_table
+from .units import AS_PER_AH, RAD_PER_S_PER_RPM
+
+
+def _check_curve(path, name, x, y):
+    bad = np.nonzero(np.diff(x) <= 0)[0]
+    if bad.size:
+        raise InputError(path, f"column '{name}'", f"not strictly increasing at {x[bad[0]]} -> {x[bad[0] + 1]}")
+
+
+# =============================================================================================
+# Combustion engine
+# =============================================================================================
+@dataclass(frozen=True)
+class Engine:
+    """CO2 mass flow over speed x torque, with full-load curve, idle speed and drag torque.
+
+    ``co2_g_per_s[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
+    Negative engine torque (dragged engine) burns no fuel (fuel cut-off).
+    """
+
+    name: str
+    speed_radps: np.ndarray
+    torque_nm: np.ndarray
+    co2_g_per_s: np.ndarray
+    full_load_speed_radps: np.ndarray
+    full_load_torque_nm: np.ndarray
+    drag_torque_nm: np.ndarray  # >= 0, torque absorbed when dragged unfuelled, on the full-load speeds
+    idle_speed_radps: float
+    max_speed_radps: float
+    inertia_kg_m2: float
+    source: str = ""
+
+    @classmethod
+    def from_files(cls, map_path: Path, full_load_path: Path) -> "Engine":
+        g = read_grid(map_path, "speed_rpm", "torque_nm")
+        if np.any(g.values < 0):
+            i, j = np.argwhere(g.values < 0)[0]
+            raise InputError(map_path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
+                             f"negative CO2 flow {g.values[i, j]:g} g/s")
+        f, c = read_table(full_load_path, ["speed_rpm", "max_torque_nm"], ["drag_torque_nm"])
+        _check_curve(full_load_path, "speed_rpm", c["speed_rpm"], None)
+        spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
+        drag = c.get("drag_torque_nm", np.zeros_like(spd))
+        if np.any(drag < 0):
+            raise InputError(full_load_path, "column 'drag_torque_nm'", "drag torque must be given as a positive number")
+        if c["max_torque_nm"].max() > g.column_values.max() + 1e-9:
+            raise InputError(map_path, "torque axis",
+                             f"map ends at {g.column_values.max():g} N m below the full-load torque "
+                             f"{c['max_torque_nm'].max():g} N m of {full_load_path.name}")
+        idle = f.meta_float("idle_speed_rpm") * RAD_PER_S_PER_RPM
+        if idle < g.row_values.min() * RAD_PER_S_PER_RPM - 1e-9:
+            raise InputError(map_path, "speed axis", f"map starts above the idle speed {idle / RAD_PER_S_PER_RPM:g} rpm")
+        return cls(name=g.metadata.get("component", map_path.stem), speed_radps=g.row_values * RAD_PER_S_PER_RPM,
+                   torque_nm=g.column_values, co2_g_per_s=g.values, full_load_speed_radps=spd,
+                   full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
+                   max_speed_radps=min(spd.max(), g.row_values.max() * RAD_PER_S_PER_RPM),
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""))
+
+    def max_torque_nm(self, speed_radps):
+        return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
+
+    def drag_nm(self, speed_radps):
+        return np.interp(speed_radps, self.full_load_speed_radps, self.drag_torque_nm)
+
+    def co2_rate_g_per_s(self, speed_radps, torque_nm):
+        """CO2 flow of the fuelled engine; 0 for negative torque (fuel cut-off). Vectorised."""
+        s = np.asarray(speed_radps, float)
+        t = np.asarray(torque_nm, float)
+        return np.where(t < 0, 0.0, bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, np.maximum(t, 0)))
+
+    @property
+    def idle_co2_g_per_s(self) -> float:
+        return float(self.co2_rate_g_per_s(self.idle_speed_radps, 0.0))
+
+
+def bilinear(x, y, z, xq, yq):
+    """Bilinear interpolation on a rectilinear grid, clamped at the edges (callers check ranges)."""
+    xq = np.clip(np.asarray(xq, float), x[0], x[-1])
+    yq = np.clip(np.asarray(yq, float), y[0], y[-1])
+    i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, len(x) - 2)
+    j = np.clip(np.searchsorted(y, yq, side="right") - 1, 0, len(y) - 2)
+    a = (xq - x[i]) / (x[i + 1] - x[i])
+    b = (yq - y[j]) / (y[j + 1] - y[j])
+    return ((1 - a) * (1 - b) * z[i, j] + a * (1 - b) * z[i + 1, j]
+            + (1 - a) * b * z[i, j + 1] + a * b * z[i + 1, j + 1])
+
+
+# =============================================================================================
+# Electric motor
+# =============================================================================================
+@dataclass(frozen=True)
+class Motor:
+    """Current map I(torque, speed) measured at constant voltage ``u_meas_v`` (paper eq. 2.6).
+
+    ``current_a[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
+    At every speed the current rises strictly with torque, so torque from current at a given speed
+    is exact and unique (:meth:`torque_from_current_nm`).
+    """
+
+    name: str
+    speed_radps: np.ndarray
+    torque_nm: np.ndarray
+    current_a: np.ndarray
+    u_meas_v: float
+    limit_speed_radps: np.ndarray
+    max_torque_nm_curve: np.ndarray  # motoring limit (>= 0)
+    min_torque_nm_curve: np.ndarray  # generating limit (<= 0)
+    inertia_kg_m2: float
+    source: str = ""
+
+    @classmethod
+    def from_files(cls, map_path: Path, limits_path: Path) -> "Motor":
+        """Load a current map (``current_a``) or an efficiency map (``efficiency``), see maps/README."""
+        g = read_grid(map_path, "speed_rpm", "torque_nm")
+        kind = g.metadata.get("values", "")
+        f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
+        _check_curve(limits_path, "speed_rpm", c["speed_rpm"], None)
+        u_meas = float(g.metadata.get("u_meas_v", "nan"))
+        if not np.isfinite(u_meas) or u_meas <= 0:
+            raise InputError(map_path, "header", "needs a positive '# u_meas_v: <volts>' line (eq. 2.6)")
+        speed = g.row_values * RAD_PER_S_PER_RPM
+        if kind.startswith("current_a"):
+            current = g.values
+        elif kind.startswith("efficiency"):
+            current = current_map_from_efficiency(map_path, speed, g.column_values, g.values, u_meas)
+        else:
+            raise InputError(map_path, "header", "needs '# values: current_a' or '# values: efficiency'")
+        if np.any(c["max_torque_nm"] < 0) or np.any(c["min_torque_nm"] > 0):
+            raise InputError(limits_path, "torque limits", "max_torque_nm must be >= 0 and min_torque_nm <= 0")
+        if c["max_torque_nm"].max() > g.column_values.max() + 1e-9 or c["min_torque_nm"].min() < g.column_values.min() - 1e-9:
+            raise InputError(map_path, "torque axis", f"does not cover the torque limits of {limits_path.name}")
+        lim_spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
+        if lim_spd.max() > speed.max() + 1e-9:
+            raise InputError(map_path, "speed axis", f"ends below the last speed of {limits_path.name}")
+        motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=g.column_values,
+                   current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
+                   max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""))
+        check_monotone_current(map_path, motor)
+        return motor
+
+    @property
+    def max_speed_radps(self) -> float:
+        return float(self.limit_speed_radps[-1])
+
+    def max_torque_nm(self, speed_radps):
+        return np.interp(speed_radps, self.limit_speed_radps, self.max_torque_nm_curve)
+
+    def min_torque_nm(self, speed_radps):
+        return np.interp(speed_radps, self.limit_speed_radps, self.min_torque_nm_curve)
+
+    def current_row_a(self, speed_radps):
+        """The current over the torque axis at the given speeds, shape (..., n_torque)."""
+        s = np.clip(np.asarray(speed_radps, float), self.speed_radps[0], self.speed_radps[-1])
+        i = np.clip(np.searchsorted(self.speed_radps, s, side="right") - 1, 0, len(self.speed_radps) - 2)
+        a = ((s - self.speed_radps[i]) / (self.speed_radps[i + 1] - self.speed_radps[i]))[..., None]
+        return (1 - a) * self.current_a[i] + a * self.current_a[i + 1]
+
+    def current_a_at(self, speed_radps, torque_nm):
+        """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised."""
+        return bilinear(self.speed_radps, self.torque_nm, self.current_a, speed_radps, torque_nm)
+
+    def electric_power_w(self, speed_radps, torque_nm):
+        """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring."""
+        return self.current_a_at(speed_radps, torque_nm) * self.u_meas_v
+
+    def inversion_points(self, speed_radps):
+        """Torque and current points of the piecewise-linear map row at one speed, restricted to
+        the torque limits there; the current rises strictly along them (checked on load)."""
+        lo, hi = float(self.min_torque_nm(speed_radps)), float(self.max_torque_nm(speed_radps))
+        inner = self.torque_nm[(self.torque_nm > lo) & (self.torque_nm < hi)]
+        t = np.concatenate([[lo], inner, [hi]])
+        return t, self.current_a_at(np.full_like(t, speed_radps), t)
+
+    def torque_from_current_nm(self, speed_radps, current_a):
+        """Inverse of the current map at a given speed, within the torque limits. Vectorised.
+
+        Exact on the bilinear map: at a fixed speed the map is piecewise linear in torque and
+        strictly rising, so the inverse is piecewise linear too. NaN where the current lies outside
+        what the motor can draw or give back at that speed.
+        """
+        s = np.atleast_1d(np.asarray(speed_radps, float))
+        cur = np.atleast_1d(np.asarray(current_a, float))
+        s, cur = np.broadcast_arrays(s, cur)
+        out = np.empty(s.shape)
+        for idx, (speed, c) in enumerate(zip(s.ravel(), cur.ravel())):
+            t, i = self.inversion_points(speed)
+            out.flat[idx] = np.interp(c, i, t) if i[0] <= c <= i[-1] else np.nan
+        return out
+
+
+def check_monotone_current(path, motor: "Motor"):
+    """The current must rise strictly with torque between the torque limits at every speed.
+
+    Checked on every map speed and half-way between, on the map's torque points inside the limits
+    plus the limits themselves (the map is piecewise linear in torque at a fixed speed).
+    """
+    s = np.unique(np.concatenate([motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
+    s = s[s <= motor.max_speed_radps]
+    for speed in s:
+        lo, hi = float(motor.min_torque_nm(speed)), float(motor.max_torque_nm(speed))
+        t = np.unique(np.concatenate([[lo, hi], motor.torque_nm[(motor.torque_nm > lo) & (motor.torque_nm < hi)]]))
+        cur = motor.current_a_at(np.full_like(t, speed), t)
+        bad = np.nonzero(np.diff(cur) <= 0)[0]
+        if bad.size:
+            j = bad[0]
+            raise InputError(path, f"speed {speed / RAD_PER_S_PER_RPM:g} rpm, torque {t[j]:g} -> {t[j + 1]:g} N m",
+                             f"current falls from {cur[j]:.4g} to {cur[j + 1]:.4g} A while torque rises, so torque "
+                             "cannot be found from current (within the torque limits)")
+
+
+def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas_v):
+    """Current map from an efficiency map, at the measuring voltage (eq. 2.6).
+
+    Mechanical power P = tau * omega. Motoring (P > 0): P_el = P / eta; generating: P_el = P * eta.
+    The losses L = P_el - P are what an efficiency map cannot give at standstill (omega = 0: P = 0
+    and eta = 0, the paper's argument for current maps) and at zero torque. There we take the
+    losses of the nearest measured column or row: at omega = 0 the losses of the first positive
+    speed at the same torque (copper losses, which dominate at standstill, depend on torque, not
+    on speed), at tau = 0 the smaller of the losses of the two neighbouring torques (iron and
+    friction losses remain), and none at tau = 0, omega = 0.
+    """
+    eff = np.asarray(efficiency, float)
+    if np.any(eff <= 0) or np.any(eff > 1):
+        i, j = np.argwhere((eff <= 0) | (eff > 1))[0]
+        raise InputError(path, f"speed {speed_radps[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque_nm[j]:g} N m",
+                         f"efficiency {eff[i, j]:g} is not in (0, 1]")
+    T, W = np.meshgrid(torque_nm, speed_radps)
+    p_mech = T * W
+    loss = np.where(p_mech > 0, p_mech * (1 / eff - 1), -p_mech * (1 - eff))
+    zero_s = np.nonzero(np.isclose(speed_radps, 0.0))[0]
+    for i in zero_s:
+        if i + 1 >= len(speed_radps):
+            raise InputError(path, "speed axis", "needs a positive speed after 0 to set the standstill losses")
+        loss[i, :] = loss[i + 1, :]
+    zero_t = np.nonzero(np.isclose(torque_nm, 0.0))[0]
+    for j in zero_t:
+        neighbours = [k for k in (j - 1, j + 1) if 0 <= k < len(torque_nm)]
+        loss[:, j] = np.min(loss[:, neighbours], axis=1)
+        loss[zero_s, j] = 0.0  # no torque, no speed: the motor draws nothing
+    return (p_mech + loss) / u_meas_v
+
+
+# =============================================================================================
+# Battery
+# =============================================================================================
+@dataclass(frozen=True)
+class Battery:
+    """Internal voltage U_i(SoC) and internal resistance R_i(SoC) of the pack (eq. 2.7).
+
+    SoC integrates the current (eq. 2.8). The paper writes ``SoC = C_bat * integral(I dt) + SoC_0``
+    and calls ``C_bat`` an equivalent capacity; dimensionally it is the inverse of the charge
+    capacity, ``C_bat = 1 / capacity_as``. A coulombic efficiency applies to charging current.
+    """
+
+    name: str
+    soc: np.ndarray
+    u_internal_v: np.ndarray
+    r_discharge_ohm: np.ndarray
+    r_charge_ohm: np.ndarray
+    capacity_as: float
+    coulombic_efficiency: float = 1.0
+    max_discharge_current_a: float = np.inf
+    max_charge_current_a: float = np.inf
+    max_discharge_power_w: float = np.inf
+    max_charge_power_w: float = np.inf
+    source: str = ""
+
+    @classmethod
+    def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, **limits) -> "Battery":
+        f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"], ["r_charge_ohm"])
+        _check_curve(path, "soc", c["soc"], None)
+        if c["soc"][0] < 0 or c["soc"][-1] > 1:
+            raise InputError(path, "column 'soc'", "SoC must lie in [0, 1]")
+        for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
+            if col in c and np.any(c[col] <= 0):
+                raise InputError(path, f"column '{col}'", "must be positive")
+        r_chg = c.get("r_charge_ohm", c["r_discharge_ohm"])
+        ns, npar = modules_in_series, strings_in_parallel
+        return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
+                   r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
+                   capacity_as=f.meta_float("capacity_ah") * AS_PER_AH * npar,
+                   coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0), source=f.metadata.get("source", ""),
+                   **limits)
+
+    def u_internal(self, soc):
+        return np.interp(soc, self.soc, self.u_internal_v)
+
+    def resistance(self, soc, charging):
+        return np.where(charging, np.interp(soc, self.soc, self.r_charge_ohm), np.interp(soc, self.soc, self.r_discharge_ohm))
+
+    def current_from_power_a(self, soc, power_w):
+        """Eq. 2.10: battery current for terminal power ``power_w`` (positive charges).
+
+        From I = P / U_term (2.9) with U_term = U_i + I R_i (2.7): R_i I^2 + U_i I - P = 0, whose
+        physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i). R_i is the charge or the
+        discharge resistance according to the sign of P. NaN where the discharge power exceeds the
+        maximum U_i^2 / (4 R_i) that the pack can deliver.
+        """
+        p = np.asarray(power_w, float)
+        u = self.u_internal(soc)
+        r = self.resistance(soc, p >= 0)
+        disc = u * u + 4.0 * p * r
+        with np.errstate(invalid="ignore"):
+            return np.where(disc >= 0, (-u + np.sqrt(np.maximum(disc, 0))) / (2 * r), np.nan)
+
+    def power_from_current_w(self, soc, current_a):
+        """Terminal power for a battery current: P = U_term * I = (U_i + R_i I) I (eqs. 2.7, 2.9)."""
+        i = np.asarray(current_a, float)
+        return (self.u_internal(soc) + self.resistance(soc, i >= 0) * i) * i
+
+    def soc_rate_per_s(self, current_a):
+        """dSoC/dt = I / capacity (eq. 2.8), charging current times the coulombic efficiency."""
+        i = np.asarray(current_a, float)
+        return np.where(i > 0, self.coulombic_efficiency * i, i) / self.capacity_as
+
+    def current_for_soc_step_a(self, delta_soc, step_s):
+        """Eq. 4.1 (solved for I): the current that changes SoC by ``delta_soc`` in ``step_s``."""
+        d = np.asarray(delta_soc, float)
+        i = d * self.capacity_as / step_s
+        return np.where(d > 0, i / self.coulombic_efficiency, i)
+
+    def integrate_soc(self, soc0, current_a, step_s):
+        """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
+        return soc0 + np.concatenate([[0.0], np.cumsum(self.soc_rate_per_s(current_a) * step_s)])

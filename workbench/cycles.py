@@ -1,0 +1,195 @@
+"""Drive cycles: time, speed, grade and (optionally) a prescribed gear.
+
+A cycle file is a table CSV (see :mod:`workbench.tables`) with the columns ``time_s``,
+``speed_mps`` and optionally ``grade_m_per_m`` (rise over run, tan of the slope angle),
+``elevation_m`` and ``gear`` (prescribed gear, 0 = neutral). Metadata lines name the source.
+Phases are given as ``# phase_<name>: <start_s>-<end_s>``.
+
+The trace is read as piecewise linear between samples, so resampling onto a grid that contains
+every original sample time keeps trace and distance exactly.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+from .paths import CYCLES_DIR
+from .tables import read_table
+from .units import KMH_PER_MPS
+
+
+def _available() -> dict[str, Path]:
+    return {p.stem.lower(): p for p in sorted(CYCLES_DIR.glob("*.csv"))}
+
+
+@dataclass(frozen=True)
+class DriveCycle:
+    """A speed trace over time.
+
+    Attributes
+    ----------
+    time_s, speed_mps, grade_m_per_m : (n,) arrays
+    name : str
+    gear : (n,) int array or None. Prescribed gear holding from this sample to the next.
+    elevation_m : (n,) array or None
+    phases : dict name -> (start_s, end_s)
+    source : str
+    """
+
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    grade_m_per_m: np.ndarray
+    name: str = "cycle"
+    gear: np.ndarray | None = None
+    elevation_m: np.ndarray | None = None
+    phases: dict = field(default_factory=dict)
+    source: str = ""
+
+    def __post_init__(self):
+        validate_trace(self.name, self.time_s, self.speed_mps, self.grade_m_per_m)
+
+    # ----- loading ---------------------------------------------------------------------------
+    @classmethod
+    def names(cls) -> list[str]:
+        return [p.stem for p in _available().values()]
+
+    @classmethod
+    def load(cls, name_or_path: str | Path) -> "DriveCycle":
+        """Load a shipped cycle by name (case-insensitive, ``"NEDC"``) or a cycle file by path."""
+        path = Path(name_or_path)
+        if not path.suffix:
+            found = _available().get(str(name_or_path).lower())
+            if found is None:
+                raise InputError(name_or_path, "cycle name",
+                                 f"no such cycle; shipped cycles are {cls.names()}")
+            path = found
+        f, cols = read_table(path, ["time_s", "speed_mps"], ["grade_m_per_m", "elevation_m", "gear"])
+        n = len(cols["time_s"])
+        phases = {}
+        for key, value in f.metadata.items():
+            if key.startswith("phase_"):
+                try:
+                    a, b = (float(x) for x in value.split("-"))
+                except ValueError:
+                    raise InputError(path, f"metadata '{key}'", f"'{value}' is not '<start_s>-<end_s>'") from None
+                phases[key[len("phase_"):]] = (a, b)
+        gear = cols.get("gear")
+        if gear is not None:
+            if np.any(gear != np.round(gear)) or np.any(gear < 0):
+                bad = int(np.nonzero((gear != np.round(gear)) | (gear < 0))[0][0])
+                raise InputError(path, f"line {f.first_data_line + bad}, column 'gear'",
+                                 f"gear {gear[bad]} is not a whole number >= 0")
+            gear = gear.astype(np.int64)
+        try:
+            return cls(cols["time_s"], cols["speed_mps"], cols.get("grade_m_per_m", np.zeros(n)),
+                       name=f.metadata.get("cycle", path.stem), gear=gear,
+                       elevation_m=cols.get("elevation_m"), phases=phases,
+                       source=f.metadata.get("source", ""))
+        except InputError as e:
+            raise InputError(path, e.place, e.reason) from None
+
+    # ----- derived values --------------------------------------------------------------------
+    @property
+    def duration_s(self) -> float:
+        return float(self.time_s[-1] - self.time_s[0])
+
+    @property
+    def distance_m(self) -> float:
+        """Distance of the piecewise-linear trace (trapezoidal integration is exact for it)."""
+        return float(np.sum(np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])))
+
+    @property
+    def cumulative_distance_m(self) -> np.ndarray:
+        d = np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])
+        return np.concatenate([[0.0], np.cumsum(d)])
+
+    @property
+    def acceleration_mps2(self) -> np.ndarray:
+        """Acceleration of each interval between samples, shape (n-1,)."""
+        return np.diff(self.speed_mps) / np.diff(self.time_s)
+
+    @property
+    def max_speed_kmh(self) -> float:
+        return float(np.max(self.speed_mps) * KMH_PER_MPS)
+
+    @property
+    def is_regular(self) -> bool:
+        dt = np.diff(self.time_s)
+        return bool(np.allclose(dt, dt[0], rtol=0, atol=1e-9))
+
+    @property
+    def step_s(self) -> float:
+        if not self.is_regular:
+            raise ValueError(f"cycle '{self.name}' is not regularly sampled; resample it first")
+        return float(self.time_s[1] - self.time_s[0])
+
+    def phase_distance_m(self, phase: str) -> float:
+        a, b = self.phases[phase]
+        part = self.slice(a, b)
+        return part.distance_m
+
+    # ----- transformations -------------------------------------------------------------------
+    def resample(self, step_s: float) -> "DriveCycle":
+        """The same trace on a regular grid of ``step_s`` from the first sample time.
+
+        Speed, grade and elevation are interpolated linearly; the prescribed gear is held from
+        the last sample at or before each new time. The end time is kept when it is a multiple of
+        the step; otherwise the grid ends at the last multiple before it.
+        """
+        if step_s <= 0:
+            raise InputError(self.name, "resample", f"step {step_s} s is not positive")
+        t0, t1 = self.time_s[0], self.time_s[-1]
+        n = int(np.floor((t1 - t0) / step_s + 1e-9)) + 1
+        t = t0 + step_s * np.arange(n)
+        gear = None
+        if self.gear is not None:
+            idx = np.searchsorted(self.time_s, t + 1e-9, side="right") - 1
+            gear = self.gear[np.clip(idx, 0, len(self.gear) - 1)]
+        elev = None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m)
+        return DriveCycle(t, np.interp(t, self.time_s, self.speed_mps),
+                          np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
+                          elevation_m=elev, phases=dict(self.phases), source=self.source)
+
+    def slice(self, start_s: float, end_s: float) -> "DriveCycle":
+        """The part between two times (inclusive), time kept as in the full cycle."""
+        m = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
+        sel = lambda a: None if a is None else a[m]  # noqa: E731
+        return DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
+                          name=f"{self.name}[{start_s:g}-{end_s:g}]", gear=sel(self.gear),
+                          elevation_m=sel(self.elevation_m), source=self.source)
+
+    def to_dataframe(self):
+        import pandas as pd
+
+        data = {"time_s": self.time_s, "speed_mps": self.speed_mps, "grade_m_per_m": self.grade_m_per_m,
+                "distance_m": self.cumulative_distance_m}
+        if self.gear is not None:
+            data["gear"] = self.gear
+        if self.elevation_m is not None:
+            data["elevation_m"] = self.elevation_m
+        return pd.DataFrame(data)
+
+
+def validate_trace(name: str, time_s, speed_mps, grade) -> None:
+    for label, a in (("time_s", time_s), ("speed_mps", speed_mps), ("grade_m_per_m", grade)):
+        a = np.asarray(a)
+        if a.ndim != 1 or len(a) != len(time_s):
+            raise InputError(name, label, "must be a 1-D array as long as time_s")
+        bad = np.nonzero(~np.isfinite(a))[0]
+        if bad.size:
+            raise InputError(name, f"{label}[{bad[0]}]", "is NaN or infinite")
+    if len(time_s) < 2:
+        raise InputError(name, "time_s", "a cycle needs at least two samples")
+    bad = np.nonzero(np.diff(time_s) <= 0)[0]
+    if bad.size:
+        i = bad[0]
+        raise InputError(name, f"sample {i + 1} (t = {time_s[i + 1]:g} s)",
+                         f"time does not increase (previous sample t = {time_s[i]:g} s)")
+    bad = np.nonzero(np.asarray(speed_mps) < 0)[0]
+    if bad.size:
+        i = bad[0]
+        raise InputError(name, f"sample {i} (t = {time_s[i]:g} s)", f"negative speed {speed_mps[i]:g} m/s")

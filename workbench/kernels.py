@@ -1,0 +1,331 @@
+"""Numba kernels of the dynamic programs. Plain arrays and scalars in, preallocated arrays out.
+
+No validation happens here: :mod:`workbench.dp` prepares and checks every input.
+Modes (int8) written into the decision tables:
+1 standstill, machines off; 2 standstill charging; 3 electric (engine off); 4 engine on;
+5 braking (engine off, recuperation and/or friction brakes). +8 marks a transition that used the
+level-rounding rule (see :mod:`workbench.dp`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+INF = np.inf
+MODE_OFF, MODE_CHARGE, MODE_ELECTRIC, MODE_ENGINE, MODE_BRAKE = 1, 2, 3, 4, 5
+ROUNDED = 8
+
+
+@njit(cache=True, inline="always")
+def _interp_row(x, y, n, xq):
+    """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside."""
+    if xq < x[0] or xq > x[n - 1]:
+        return np.nan
+    for j in range(n - 1):
+        if xq <= x[j + 1] and x[j + 1] > x[j]:
+            return y[j] + (xq - x[j]) * (y[j + 1] - y[j]) / (x[j + 1] - x[j])
+    return y[n - 1]
+
+
+@njit(cache=True, inline="always")
+def _battery_current(u, r_chg, r_dis, p):
+    """Eq. 2.10 for terminal power p (positive charges); NaN beyond the maximum discharge power."""
+    r = r_chg if p >= 0.0 else r_dis
+    disc = u * u + 4.0 * p * r
+    if disc < 0.0:
+        return np.nan
+    return (-u + np.sqrt(disc)) / (2.0 * r)
+
+
+@njit(cache=True, inline="always")
+def _level_current(k, di_dis, di_chg):
+    return k * di_chg if k > 0 else k * di_dis
+
+
+@njit(cache=True, inline="always")
+def _level_of_current(i, di_dis, di_chg):
+    """Real-valued level step whose current is i (eq. 4.1 solved for the SoC change)."""
+    return i / di_chg if i > 0 else i / di_dis
+
+
+@njit(cache=True)
+def _try(cost, gear, tem, mode, t, b, kk, c, g, te, m):
+    if c < cost[t, b, kk]:
+        cost[t, b, kk] = c
+        gear[t, b, kk] = g
+        tem[t, b, kk] = te
+        mode[t, b, kk] = m
+
+
+@njit(cache=True)
+def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen, t_mot, tce_max,
+                      co2_rows, eng_tq, standstill, u_blk, rchg_blk, rdis_blk, di_dis, di_chg, k_lo, k_hi,
+                      u_meas, p_aux, p_chg_max, p_dis_max, motor_ratio, rec_share, dt,
+                      cost, gear, tem, mode):
+    """Stage cost of every (step, voltage block, level step) for the exact-level method (ch. 4).
+
+    Arrays: t_req, motor_ok, engine_ok, t_gen, t_mot, tce_max (n, G+1); tq_pts, cur_pts (n, G+1, P)
+    with n_pts (n, G+1) valid points; co2_rows (n, G+1, E) over eng_tq (E,); standstill (n,);
+    u_blk, rchg_blk, rdis_blk (B,). Column G is the standstill charging pseudo-gear.
+    Outputs cost, gear, tem, mode (n, B, K) with K = k_hi - k_lo + 1, cost prefilled with inf.
+    Returns the number of (gear, level step) evaluations.
+    """
+    n, g1 = t_req.shape
+    n_gears = g1 - 1
+    n_blk = u_blk.shape[0]
+    n_eval = 0
+    ne = eng_tq.shape[0]
+    for t in range(n):
+        for b in range(n_blk):
+            u = u_blk[b]
+            rc = rchg_blk[b]
+            rd = rdis_blk[b]
+            if standstill[t]:
+                # machines off: the battery only feeds the auxiliaries
+                i_off = _battery_current(u, rc, rd, -p_aux)
+                x = _level_of_current(i_off, di_dis, di_chg)
+                k = int(np.round(x))
+                if k_lo <= k <= k_hi:
+                    m = MODE_OFF if abs(x - k) < 1e-9 else MODE_OFF + ROUNDED
+                    _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, -1, 0.0, m)
+                g_first, g_last = n_gears, n_gears + 1
+            else:
+                g_first, g_last = 0, n_gears
+            for g in range(g_first, g_last):
+                if not motor_ok[t, g]:
+                    continue
+                np_ = n_pts[t, g]
+                tq = tq_pts[t, g]
+                cu = cur_pts[t, g]
+                treq = t_req[t, g]
+                ratio = motor_ratio
+                if g == n_gears:  # standstill charging at the charging speed, clutch2 open
+                    lo = max(t_gen[t, g], -tce_max[t, g] / ratio)
+                    hi = 0.0
+                    engine_on = True
+                    m_base = MODE_CHARGE
+                elif treq > 0.0:
+                    # electric driving: the motor alone, clutch1 open. The exact current of the
+                    # required torque is rounded to the next level on the discharge side; the
+                    # excess torque is taken by the friction brakes (rule 'rounded to level').
+                    te_need = treq / ratio
+                    if te_need <= t_mot[t, g]:
+                        i_m = _interp_row(tq, cu, np_, te_need)
+                        i_b = _battery_current(u, rc, rd, -i_m * u_meas - p_aux)
+                        if not np.isnan(i_b):
+                            x = _level_of_current(i_b, di_dis, di_chg)
+                            k = int(np.floor(x + 1e-9))
+                            if k_lo <= k <= k_hi:
+                                ik = _level_current(k, di_dis, di_chg)
+                                pb = (u + (rc if ik >= 0 else rd) * ik) * ik
+                                if -p_dis_max <= pb <= p_chg_max:
+                                    te = _interp_row(cu, tq, np_, (-pb - p_aux) / u_meas)
+                                    if not np.isnan(te):
+                                        n_eval += 1
+                                        m = MODE_ELECTRIC if abs(x - k) < 1e-9 else MODE_ELECTRIC + ROUNDED
+                                        _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, g, te, m)
+                    if not engine_ok[t, g]:
+                        continue
+                    lo = max(t_gen[t, g], (treq - tce_max[t, g]) / ratio)
+                    hi = min(t_mot[t, g], treq / ratio)
+                    engine_on = True
+                    m_base = MODE_ENGINE
+                else:
+                    lo = max(t_gen[t, g], rec_share * treq / ratio)
+                    hi = 0.0
+                    engine_on = False
+                    m_base = MODE_BRAKE
+                if lo > hi:
+                    continue
+                # battery currents at the window's ends: the lower torque charges more
+                i_hi = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, hi) * u_meas - p_aux)
+                i_lo = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, lo) * u_meas - p_aux)
+                if np.isnan(i_lo):
+                    continue
+                x_hi = _level_of_current(i_hi, di_dis, di_chg) if not np.isnan(i_hi) else k_lo - 1.0
+                x_lo = _level_of_current(i_lo, di_dis, di_chg)
+                ka = max(int(np.ceil(x_hi - 1e-9)), k_lo)
+                kb = min(int(np.floor(x_lo + 1e-9)), k_hi)
+                rounded = False
+                if ka > kb and m_base == MODE_BRAKE and not np.isnan(i_hi):
+                    # braking window narrower than one level: the next level on the discharge
+                    # side, the motor's excess torque taken by the friction brakes
+                    ka = int(np.floor(x_hi + 1e-9))
+                    kb = ka
+                    rounded = True
+                    if ka < k_lo:
+                        continue
+                for k in range(ka, kb + 1):
+                    ik = _level_current(k, di_dis, di_chg)
+                    pb = (u + (rc if ik >= 0 else rd) * ik) * ik
+                    if pb > p_chg_max or pb < -p_dis_max:
+                        continue
+                    te = _interp_row(cu, tq, np_, (-pb - p_aux) / u_meas)
+                    if np.isnan(te):
+                        continue
+                    n_eval += 1
+                    if engine_on:
+                        tce = treq - ratio * te
+                        if tce < 0.0:
+                            tce = 0.0  # round-off at the window's end
+                        if tce > tce_max[t, g] + 1e-9:
+                            continue
+                        c = _interp_row(eng_tq, co2_rows[t, g], ne, min(tce, eng_tq[ne - 1])) * dt
+                        _try(cost, gear, tem, mode, t, b, k - k_lo, c, g, te, m_base)
+                    else:
+                        _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, g, te,
+                             m_base + ROUNDED if rounded else m_base)
+    return n_eval
+
+
+@njit(cache=True)
+def exact_backward(cost, block_of_level, k_lo, v_final, policy):
+    """Backward recursion over SoC levels: V_t(i) = min_k c_t(b(i), k) + V_{t+1}(i + k).
+
+    cost (n, B, K); block_of_level (X,); v_final (X,); writes policy (n, X) int16 (level step k,
+    or -32768 where no transition is feasible). Returns V_0 (X,) and the number of finite
+    transitions evaluated.
+    """
+    n, _, kn = cost.shape
+    x = v_final.shape[0]
+    v_next = v_final.copy()
+    v = np.empty(x)
+    evaluated = 0
+    for t in range(n - 1, -1, -1):
+        for i in range(x):
+            b = block_of_level[i]
+            best = INF
+            best_k = -32768
+            for kk in range(kn):
+                c = cost[t, b, kk]
+                if c == INF:
+                    continue
+                j = i + k_lo + kk
+                if j < 0 or j >= x:
+                    continue
+                evaluated += 1
+                total = c + v_next[j]
+                if total < best:
+                    best = total
+                    best_k = k_lo + kk
+            v[i] = best
+            policy[t, i] = best_k
+        v_next[:] = v
+    return v_next, evaluated
+
+
+@njit(cache=True)
+def reachable_levels(cost, block_of_level, k_lo, start, reach):
+    """Forward reachability from level ``start``: reach (n+1, X) bool."""
+    n, _, kn = cost.shape
+    x = reach.shape[1]
+    reach[0, start] = True
+    for t in range(n):
+        for i in range(x):
+            if not reach[t, i]:
+                continue
+            b = block_of_level[i]
+            for kk in range(kn):
+                if cost[t, b, kk] < INF:
+                    j = i + k_lo + kk
+                    if 0 <= j < x:
+                        reach[t + 1, j] = True
+
+
+@njit(cache=True)
+def _grid_value(v_next, s0, ds, s_next):
+    """Linear interpolation of V at s_next; inf outside the grid or in a cell with an inf node."""
+    x = v_next.shape[0]
+    f = (s_next - s0) / ds
+    if f < -1e-9 or f > x - 1 + 1e-9:
+        return INF
+    j = int(np.floor(f))
+    if j > x - 2:
+        j = x - 2
+    if j < 0:
+        j = 0
+    a = min(max(f - j, 0.0), 1.0)
+    v0 = v_next[j]
+    v1 = v_next[j + 1]
+    if a < 1e-9:
+        return v0
+    if a > 1.0 - 1e-9:
+        return v1
+    if v0 == INF or v1 == INF:
+        return INF
+    return v0 + a * (v1 - v0)
+
+
+@njit(cache=True)
+def _grid_best(t, soc, ctrl_cost, ctrl_pbatt, ctrl_valid, u, rc, rd, capacity_as, coulombic, dt,
+               i_chg_max, i_dis_max, v_next, s0, ds):
+    nc = ctrl_cost.shape[1]
+    best = INF
+    best_c = -1
+    n_eval = 0
+    for c in range(nc):
+        if not ctrl_valid[t, c]:
+            continue
+        ib = _battery_current(u, rc, rd, ctrl_pbatt[t, c])
+        if np.isnan(ib) or ib > i_chg_max or ib < -i_dis_max:
+            continue
+        rate = ib * coulombic if ib > 0 else ib
+        n_eval += 1
+        vv = _grid_value(v_next, s0, ds, soc + rate * dt / capacity_as)
+        if vv == INF:
+            continue
+        total = ctrl_cost[t, c] + vv
+        if total < best:
+            best = total
+            best_c = c
+    return best, best_c, n_eval
+
+
+@njit(cache=True)
+def grid_backward(ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, u_soc, rchg_soc, rdis_soc, capacity_as,
+                  coulombic, dt, i_chg_max, i_dis_max, values):
+    """DPM-style backward recursion with the control on a grid and linear interpolation of V.
+
+    ctrl_cost, ctrl_pbatt (n, C): CO2 [g] and battery terminal power [W] of every control of a
+    step (state independent: the 'split model'); ctrl_valid (n, C). Per state the battery current
+    follows eq. 2.10 with U_i(SoC), R_i(SoC), the next SoC eq. 2.8. ``values`` (n+1, X) holds
+    V_n (the terminal cost) on entry and every V_t on return. Returns the evaluation count.
+    """
+    n = ctrl_cost.shape[0]
+    x = soc_grid.shape[0]
+    s0 = soc_grid[0]
+    ds = soc_grid[1] - soc_grid[0]
+    evaluated = 0
+    for t in range(n - 1, -1, -1):
+        for i in range(x):
+            best, best_c, ne = _grid_best(t, soc_grid[i], ctrl_cost, ctrl_pbatt, ctrl_valid, u_soc[i], rchg_soc[i],
+                                          rdis_soc[i], capacity_as, coulombic, dt, i_chg_max, i_dis_max,
+                                          values[t + 1], s0, ds)
+            evaluated += ne
+            values[t, i] = best
+    return evaluated
+
+
+@njit(cache=True)
+def grid_forward(soc_start, ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, curve_soc, curve_u, curve_rc, curve_rd,
+                 capacity_as, coulombic, dt, i_chg_max, i_dis_max, values, choice, soc_path):
+    """Forward pass at the actual (off-grid) SoC: the best control against the stored V_{t+1}."""
+    n = ctrl_cost.shape[0]
+    s0 = soc_grid[0]
+    ds = soc_grid[1] - soc_grid[0]
+    soc = soc_start
+    soc_path[0] = soc
+    for t in range(n):
+        u = np.interp(soc, curve_soc, curve_u)
+        rc = np.interp(soc, curve_soc, curve_rc)
+        rd = np.interp(soc, curve_soc, curve_rd)
+        best, best_c, ne = _grid_best(t, soc, ctrl_cost, ctrl_pbatt, ctrl_valid, u, rc, rd, capacity_as, coulombic,
+                                      dt, i_chg_max, i_dis_max, values[t + 1], s0, ds)
+        choice[t] = best_c
+        if best_c < 0:
+            return t
+        ib = _battery_current(u, rc, rd, ctrl_pbatt[t, best_c])
+        soc += (ib * coulombic if ib > 0 else ib) * dt / capacity_as
+        soc_path[t + 1] = soc
+    return n

@@ -1,0 +1,164 @@
+"""Reading and writing the project's CSV files.
+
+Every data file in ``cycles/`` and ``maps/`` is a CSV with a block of comment lines on top. Comment
+lines of the form ``# key: value`` are metadata (source, licence, units, scalar parameters); other
+comment lines are prose. The first non-comment line is the header.
+
+Two layouts exist:
+
+* a *table*: a header of column names (each with its unit, ``speed_mps``) and one row per sample;
+* a *grid*: the header is ``<row axis>\\<column axis>,c1,c2,...`` and every row starts with its row
+  coordinate, e.g. ``speed_rpm\\torque_nm,0,10,20`` followed by ``1000,0.1,0.2,0.3``.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import InputError
+
+
+@dataclass
+class CsvFile:
+    path: Path
+    metadata: dict[str, str]
+    header: list[str]
+    rows: list[list[str]]
+    first_data_line: int  # 1-based line number of the first data row
+    comments: list[str] = field(default_factory=list)
+
+    def meta_float(self, key: str, default: float | None = None) -> float:
+        if key not in self.metadata:
+            if default is not None:
+                return default
+            raise InputError(self.path, "header", f"missing metadata line '# {key}: <value>'")
+        try:
+            return float(self.metadata[key])
+        except ValueError:
+            raise InputError(self.path, f"metadata '{key}'", f"'{self.metadata[key]}' is not a number") from None
+
+
+def read_csv(path: str | Path) -> CsvFile:
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(path, "file", "does not exist")
+    text = path.read_text(encoding="utf-8-sig")
+    metadata: dict[str, str] = {}
+    comments: list[str] = []
+    lines = text.splitlines()
+    header: list[str] | None = None
+    rows: list[list[str]] = []
+    first_data_line = 0
+    for number, line in enumerate(lines, start=1):
+        stripped = line.strip()
+        if not stripped:
+            continue
+        if stripped.startswith("#"):
+            body = stripped[1:].strip()
+            comments.append(body)
+            if ":" in body:
+                key, _, value = body.partition(":")
+                key = key.strip()
+                if key and " " not in key and key not in metadata:
+                    metadata[key] = value.strip()
+            continue
+        cells = next(csv.reader(io.StringIO(stripped)))
+        if header is None:
+            header = [c.strip() for c in cells]
+            continue
+        if not first_data_line:
+            first_data_line = number
+        rows.append([c.strip() for c in cells])
+    if header is None:
+        raise InputError(path, "header", "no header line found")
+    if not rows:
+        raise InputError(path, "data", "no data rows")
+    return CsvFile(path, metadata, header, rows, first_data_line, comments)
+
+
+def _to_float(path: Path, line: int, column: str, text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise InputError(path, f"line {line}, column '{column}'", f"'{text}' is not a number") from None
+    if not np.isfinite(value):
+        raise InputError(path, f"line {line}, column '{column}'", f"value is {text} (NaN or infinite)")
+    return value
+
+
+def table_columns(f: CsvFile, required: list[str], optional: list[str] = ()) -> dict[str, np.ndarray]:
+    """Numeric columns of a table file, checked for presence, NaN and row length."""
+    missing = [c for c in required if c not in f.header]
+    if missing:
+        raise InputError(f.path, "header", f"missing column(s) {missing}; found {f.header}")
+    wanted = [c for c in list(required) + list(optional) if c in f.header]
+    out = {c: np.empty(len(f.rows)) for c in wanted}
+    index = {c: f.header.index(c) for c in wanted}
+    for r, row in enumerate(f.rows):
+        line = f.first_data_line + r
+        if len(row) != len(f.header):
+            raise InputError(f.path, f"line {line}", f"{len(row)} values for {len(f.header)} columns")
+        for c in wanted:
+            out[c][r] = _to_float(f.path, line, c, row[index[c]])
+    return out
+
+
+def read_table(path: str | Path, required: list[str], optional: list[str] = ()) -> tuple[CsvFile, dict[str, np.ndarray]]:
+    f = read_csv(path)
+    return f, table_columns(f, required, optional)
+
+
+@dataclass
+class Grid:
+    path: Path
+    metadata: dict[str, str]
+    row_name: str
+    column_name: str
+    row_values: np.ndarray
+    column_values: np.ndarray
+    values: np.ndarray  # shape (len(row_values), len(column_values))
+
+
+def read_grid(path: str | Path, row_name: str, column_name: str) -> Grid:
+    """A grid file whose header starts with ``row_name\\column_name``; axes strictly increasing."""
+    f = read_csv(path)
+    corner = f.header[0]
+    expected = f"{row_name}\\{column_name}"
+    if corner != expected:
+        raise InputError(f.path, "header, first cell", f"expected '{expected}', found '{corner}'")
+    columns = np.array([_to_float(f.path, f.first_data_line - 1, "header", c) for c in f.header[1:]])
+    rows = np.empty(len(f.rows))
+    values = np.empty((len(f.rows), len(columns)))
+    for r, row in enumerate(f.rows):
+        line = f.first_data_line + r
+        if len(row) != len(columns) + 1:
+            raise InputError(f.path, f"line {line}", f"{len(row) - 1} values for {len(columns)} columns")
+        rows[r] = _to_float(f.path, line, row_name, row[0])
+        for c, cell in enumerate(row[1:]):
+            values[r, c] = _to_float(f.path, line, f"{column_name}={f.header[c + 1]}", cell)
+    for name, axis in ((column_name, columns), (row_name, rows)):
+        bad = np.nonzero(np.diff(axis) <= 0)[0]
+        if bad.size:
+            i = bad[0]
+            raise InputError(f.path, f"axis '{name}'", f"not strictly increasing at {axis[i]} -> {axis[i + 1]}")
+    return Grid(f.path, f.metadata, row_name, column_name, rows, columns, values)
+
+
+def write_csv(path: str | Path, metadata: dict[str, object], prose: list[str], header: list[str],
+              rows: np.ndarray | list, fmt: str = "%.6g") -> None:
+    """Write a table or grid file with the metadata block on top."""
+    path = Path(path)
+    out = io.StringIO()
+    for key, value in metadata.items():
+        out.write(f"# {key}: {value}\n")
+    for line in prose:
+        out.write(f"# {line}\n" if line else "#\n")
+    out.write(",".join(header) + "\n")
+    for row in rows:
+        out.write(",".join(fmt % v if isinstance(v, (float, np.floating)) else str(v) for v in row) + "\n")
+    path.write_text(out.getvalue(), encoding="utf-8")

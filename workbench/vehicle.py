@@ -1,0 +1,180 @@
+"""Vehicle description: one TOML file that names its component files (see maps/README.md)."""
+
+from __future__ import annotations
+
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .components import Battery, Engine, Motor
+from .errors import InputError
+from .paths import MAPS_DIR, ROOT
+from .units import RAD_PER_S_PER_RPM
+
+DEFAULT_VEHICLE = "hybrid_wagon_cng"
+CONVENTIONAL_VEHICLE = "conventional_wagon_gasoline"
+
+
+@dataclass(frozen=True)
+class Vehicle:
+    """A parallel hybrid (engine - clutch1 - motor - clutch2 - gearbox) or a conventional car.
+
+    Road load is either physical (``rolling_resistance``, ``drag_coefficient``,
+    ``frontal_area_m2``) or coast-down coefficients F = f0 + f1 v + f2 v^2 (``road_load_n``).
+    """
+
+    name: str
+    mass_kg: float
+    wheel_radius_m: float
+    wheel_inertia_kg_m2: float  # of one wheel; eq. 2.2 counts four
+    gear_ratios: np.ndarray  # overall ratio i_n of each gear (gearbox x final drive)
+    driveline_efficiency: np.ndarray  # per gear, eq. 2.3
+    engine: Engine
+    motor: Motor | None = None
+    battery: Battery | None = None
+    motor_ratio: float = 1.0  # motor speed / gearbox-input shaft speed
+    rolling_resistance: float = 0.0
+    drag_coefficient: float = 0.0
+    frontal_area_m2: float = 0.0
+    road_load_n: tuple | None = None  # (f0 [N], f1 [N s/m], f2 [N s^2/m^2])
+    extra_inertia_kg_m2: float = 0.0  # clutches etc., on the engine shaft
+    recuperation_share: float = 1.0 / 3.0
+    standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
+    auxiliary_power_w: float = 0.0
+    air_density_kg_per_m3: float = 1.2
+    gravity_mps2: float = 9.81
+    path: Path | None = None
+    sources: dict = field(default_factory=dict)
+
+    @property
+    def is_hybrid(self) -> bool:
+        return self.motor is not None and self.battery is not None
+
+    @property
+    def n_gears(self) -> int:
+        return len(self.gear_ratios)
+
+    @property
+    def engine_side_inertia_kg_m2(self) -> float:
+        """J_en of eq. 2.4: 'engines + clutches', on the gearbox input shaft."""
+        j = self.engine.inertia_kg_m2 + self.extra_inertia_kg_m2
+        if self.motor is not None:
+            j += self.motor.inertia_kg_m2 * self.motor_ratio ** 2
+        return j
+
+    @classmethod
+    def load(cls, name_or_path: str | Path = DEFAULT_VEHICLE) -> "Vehicle":
+        path = Path(name_or_path)
+        if not path.suffix:
+            path = MAPS_DIR / f"{name_or_path}.toml"
+            if not path.exists():
+                names = sorted(p.stem for p in MAPS_DIR.glob("*.toml"))
+                raise InputError(name_or_path, "vehicle name", f"no such vehicle; shipped vehicles are {names}")
+        if not path.is_file():
+            raise InputError(path, "file", "does not exist")
+        try:
+            data = tomllib.loads(path.read_text(encoding="utf-8"))
+        except tomllib.TOMLDecodeError as e:
+            raise InputError(path, "TOML", str(e)) from None
+        return vehicle_from_dict(data, path)
+
+
+def _get(data: dict, path: Path, section: str, key: str, default=None, kind=float):
+    table = data.get(section, {})
+    if key not in table:
+        if default is not None:
+            return default
+        raise InputError(path, f"[{section}] {key}", "missing")
+    value = table[key]
+    try:
+        if kind is float:
+            v = float(value)
+            if not np.isfinite(v):
+                raise ValueError
+            return v
+        return kind(value)
+    except (TypeError, ValueError):
+        raise InputError(path, f"[{section}] {key}", f"{value!r} is not a valid {kind.__name__}") from None
+
+
+def _component_file(path: Path, section: str, key: str, data: dict) -> Path:
+    name = data.get(section, {}).get(key)
+    if name is None:
+        raise InputError(path, f"[{section}] {key}", "missing: name the component file")
+    for base in (path.parent, ROOT):
+        candidate = (base / name).resolve()
+        if candidate.is_file():
+            return candidate
+    raise InputError(path, f"[{section}] {key}", f"names '{name}', which does not exist (looked beside the vehicle file and in {ROOT})")
+
+
+def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
+    body = data.get("body", {})
+    positive = lambda section, key, default=None: _positive(data, path, section, key, default)  # noqa: E731
+    ratios = np.asarray(data.get("driveline", {}).get("gear_ratios", []), float)
+    final = positive("driveline", "final_drive_ratio", 1.0)
+    if ratios.size == 0 or np.any(ratios <= 0):
+        raise InputError(path, "[driveline] gear_ratios", "needs a list of positive gearbox ratios")
+    eff = data.get("driveline", {}).get("efficiency", None)
+    if eff is None:
+        raise InputError(path, "[driveline] efficiency", "missing (a number or one per gear)")
+    eff = np.broadcast_to(np.asarray(eff, float), ratios.shape).copy() if np.ndim(eff) == 0 or len(eff) == len(ratios) else None
+    if eff is None or np.any((eff <= 0) | (eff > 1)):
+        raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
+    engine = Engine.from_files(_component_file(path, "engine", "map", data), _component_file(path, "engine", "full_load", data))
+    motor = battery = None
+    if "motor" in data:
+        motor = Motor.from_files(_component_file(path, "motor", "map", data), _component_file(path, "motor", "limits", data))
+    if "battery" in data:
+        b = data["battery"]
+        limits = {}
+        for key in ("max_discharge_current_a", "max_charge_current_a", "max_discharge_power_w", "max_charge_power_w"):
+            if key in b:
+                limits[key] = positive("battery", key)
+        battery = Battery.from_file(_component_file(path, "battery", "file", data),
+                                    modules_in_series=int(b.get("modules_in_series", 1)),
+                                    strings_in_parallel=int(b.get("strings_in_parallel", 1)), **limits)
+        if "coulombic_efficiency" in b:
+            ce = _get(data, path, "battery", "coulombic_efficiency")
+            if not 0 < ce <= 1:
+                raise InputError(path, "[battery] coulombic_efficiency", f"{ce} is not in (0, 1]")
+            battery = _replace(battery, coulombic_efficiency=ce)
+    if (motor is None) != (battery is None):
+        raise InputError(path, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
+    road_load = None
+    if "road_load_f0_n" in body:
+        road_load = tuple(_get(data, path, "body", k, 0.0) for k in ("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2"))
+    else:
+        for key in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
+            positive("body", key)
+    hybrid = data.get("hybrid", {})
+    share = _get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0)
+    if not 0 <= share <= 1:
+        raise InputError(path, "[hybrid] recuperation_share", f"{share} is not in [0, 1]")
+    return Vehicle(
+        name=str(data.get("name", path.stem)), mass_kg=positive("body", "mass_kg"),
+        wheel_radius_m=positive("wheels", "radius_m"), wheel_inertia_kg_m2=_get(data, path, "wheels", "inertia_kg_m2"),
+        gear_ratios=ratios * final, driveline_efficiency=eff, engine=engine, motor=motor, battery=battery,
+        motor_ratio=_get(data, path, "motor", "ratio", 1.0) if motor else 1.0,
+        rolling_resistance=float(body.get("rolling_resistance", 0.0)), drag_coefficient=float(body.get("drag_coefficient", 0.0)),
+        frontal_area_m2=float(body.get("frontal_area_m2", 0.0)), road_load_n=road_load,
+        extra_inertia_kg_m2=_get(data, path, "driveline", "clutch_inertia_kg_m2", 0.0),
+        recuperation_share=share,
+        standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
+        auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
+        path=path, sources=dict(data.get("sources", {})),
+    ) if not hybrid or isinstance(hybrid, dict) else None
+
+
+def _positive(data, path, section, key, default=None):
+    v = _get(data, path, section, key, default)
+    if v <= 0:
+        raise InputError(path, f"[{section}] {key}", f"{v} must be positive")
+    return v
+
+
+def _replace(obj, **changes):
+    from dataclasses import replace
+    return replace(obj, **changes)
