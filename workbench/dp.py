@@ -360,6 +360,15 @@ def optimize(vehicle: Vehicle | str = None, cycle: DriveCycle | str = "NEDC", se
     return result
 
 
+PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks
+
+
+def _chunks(n: int, size: int = 2000):
+    """(start, end) step ranges from the end of the cycle backwards."""
+    ends = list(range(n, 0, -size))
+    return [(max(e - size, 0), e) for e in ends]
+
+
 def _terminal_values(settings: Settings, soc_grid: np.ndarray, i0: int) -> tuple[np.ndarray, float | None]:
     v = np.full(len(soc_grid), np.inf)
     if settings.final_soc == "free":
@@ -422,7 +431,12 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
     say(f"stage costs: {n_eval:,} gear x level-step evaluations in {t1 - t0:.2f} s")
     v_final, target = _terminal_values(settings, soc_grid, i0)
     policy = np.empty((n, len(soc_grid)), np.int16)
-    v0, evaluated = kernels.exact_backward(cost, block_of_level, k_lo, v_final, policy)
+    v0 = v_final.copy()
+    evaluated = 0
+    for t_start, t_end in _chunks(n):
+        evaluated += kernels.exact_backward(cost, block_of_level, k_lo, v0, policy, t_start, t_end)
+        if n > PROGRESS_STEPS:
+            say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
     say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
     if not np.isfinite(v0[i0]):
         _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target)
@@ -538,11 +552,15 @@ def _solve_grid(vehicle, req, tab, settings, cycle_name, say):
     values = np.empty((n + 1, len(soc_grid)))
     values[n], target = _terminal_values(settings, soc_grid, i0)
     t0 = time.perf_counter()
-    evaluated = kernels.grid_backward(co2, p_batt, valid, soc_grid, bat.u_internal(soc_grid),
-                                      np.interp(soc_grid, bat.soc, bat.r_charge_ohm),
-                                      np.interp(soc_grid, bat.soc, bat.r_discharge_ohm), bat.capacity_as,
-                                      bat.coulombic_efficiency, dt, bat.max_charge_current_a,
-                                      bat.max_discharge_current_a, values)
+    evaluated = 0
+    for t_start, t_end in _chunks(n):
+        evaluated += kernels.grid_backward(co2, p_batt, valid, soc_grid, bat.u_internal(soc_grid),
+                                           np.interp(soc_grid, bat.soc, bat.r_charge_ohm),
+                                           np.interp(soc_grid, bat.soc, bat.r_discharge_ohm), bat.capacity_as,
+                                           bat.coulombic_efficiency, dt, bat.max_charge_current_a,
+                                           bat.max_discharge_current_a, values, t_start, t_end)
+        if n > PROGRESS_STEPS:
+            say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
     say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
     if not np.isfinite(values[0, i0]):
         t_bad = int(np.argmax(~np.isfinite(values[:, i0])))
@@ -662,11 +680,15 @@ def replay(vehicle: Vehicle, cycle: DriveCycle, result: OptimizationResult) -> d
     return {"soc": soc, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt), "distance_m": req.distance_m}
 
 
+LAUNCH_SLIP_SPEED_RPM = 1500.0
+
+
 def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: str = "best") -> dict:
     """CO2 of a car without hybrid parts, gears prescribed by the cycle or best per step.
 
     The engine idles at standstill and below idle speed (clutch slipping when driving), cuts fuel
-    when the required torque is not positive above idle speed. ``gears="prescribed"`` uses the
+    when the required torque is not positive above idle speed. A launch that the engine cannot pull
+    at idle speed slips the clutch at 1500 rpm instead. ``gears="prescribed"`` uses the
     cycle's gear column (0 = neutral: idling); a step the prescribed gear cannot drive is an error.
     """
     req = required_torques(vehicle, cycle, step_s)
@@ -679,6 +701,12 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     tq = req.torque_nm
     idle = eng.idle_co2_g_per_s
     fuel_cut = (tq <= 0) & (w >= eng.idle_speed_radps)
+    # a launch the idling engine cannot pull (steep real routes): the clutch slips with the engine
+    # at LAUNCH_SLIP_SPEED_RPM, where the full-load torque is higher
+    w_launch = LAUNCH_SLIP_SPEED_RPM / RPM_PER_RAD_PER_S
+    launch = (tq > t_max) & (w < w_launch) & (eng.max_torque_nm(w_launch) >= tq)
+    w_ce = np.where(launch, w_launch, w_ce)
+    t_max = np.where(launch, eng.max_torque_nm(w_launch), t_max)
     rate = np.where(fuel_cut, 0.0, eng.co2_rate_g_per_s(np.minimum(w_ce, eng.max_speed_radps), np.maximum(tq, 0.0)))
     feasible = ok & (tq <= t_max)
     rate = np.where(feasible, rate, np.inf)
@@ -702,7 +730,11 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
         chosen = np.where(st, idle, rate[np.arange(n), best])
         if not np.all(np.isfinite(chosen)):
             k = int(np.nonzero(~np.isfinite(chosen))[0][0])
-            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)", "no gear of the conventional car can drive it")
+            g = int(np.argmax(t_max[k] - tq[k]))
+            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
+                             f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {100 * req.grade_m_per_m[k]:.1f} %)",
+                             f"no gear of the conventional car can drive it: gear {g + 1} needs {tq[k, g]:.1f} N m, "
+                             f"the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * RPM_PER_RAD_PER_S:.0f} rpm")
         gear = np.where(st, 0, best + 1)
     co2 = float(np.sum(chosen) * step_s)
     return {"co2_g": co2, "co2_g_per_km": co2 / (req.distance_m * KM_PER_M), "gear": gear, "co2_g_per_s": chosen,
@@ -713,8 +745,16 @@ def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | Non
     from .vehicle import CONVENTIONAL_VEHICLE
 
     conv = vehicle if isinstance(vehicle, Vehicle) else Vehicle.load(vehicle or CONVENTIONAL_VEHICLE)
-    best = conventional_co2(conv, cycle, step_s, "best")
-    pres = conventional_co2(conv, cycle, step_s, "prescribed")
-    return {"vehicle": conv.name,
-            "conventional_prescribed_gears_co2_g_per_km": None if pres is None else pres["co2_g_per_km"],
-            "conventional_best_gear_co2_g_per_km": best["co2_g_per_km"]}
+    out = {"vehicle": conv.name, "conventional_prescribed_gears_co2_g_per_km": None,
+           "conventional_best_gear_co2_g_per_km": None, "notes": []}
+    for key, gears in (("conventional_best_gear_co2_g_per_km", "best"), ("conventional_prescribed_gears_co2_g_per_km", "prescribed")):
+        try:
+            r = conventional_co2(conv, cycle, step_s, gears)
+        except InputError as e:  # the hybrid's result stands; the reference says why it is missing
+            out["notes"].append(f"{gears} gears: {e}")
+            continue
+        if r is None:
+            out["notes"].append(f"{gears} gears: the cycle prescribes no gears")
+        else:
+            out[key] = r["co2_g_per_km"]
+    return out

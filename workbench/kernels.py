@@ -180,19 +180,19 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
 
 
 @njit(cache=True)
-def exact_backward(cost, block_of_level, k_lo, v_final, policy):
+def exact_backward(cost, block_of_level, k_lo, v_next, policy, t_start, t_end):
     """Backward recursion over SoC levels: V_t(i) = min_k c_t(b(i), k) + V_{t+1}(i + k).
 
-    cost (n, B, K); block_of_level (X,); v_final (X,); writes policy (n, X) int16 (level step k,
-    or -32768 where no transition is feasible). Returns V_0 (X,) and the number of finite
-    transitions evaluated.
+    Runs the steps t_end-1 down to t_start (so that long routes can report progress in chunks).
+    cost (n, B, K); block_of_level (X,); v_next (X,) holds V_{t_end} on entry and V_{t_start} on
+    return; writes policy[t] (int16 level step, -32768 where no transition is feasible).
+    Returns the number of finite transitions evaluated.
     """
-    n, _, kn = cost.shape
-    x = v_final.shape[0]
-    v_next = v_final.copy()
+    kn = cost.shape[2]
+    x = v_next.shape[0]
     v = np.empty(x)
     evaluated = 0
-    for t in range(n - 1, -1, -1):
+    for t in range(t_end - 1, t_start - 1, -1):
         for i in range(x):
             b = block_of_level[i]
             best = INF
@@ -212,7 +212,7 @@ def exact_backward(cost, block_of_level, k_lo, v_final, policy):
             v[i] = best
             policy[t, i] = best_k
         v_next[:] = v
-    return v_next, evaluated
+    return evaluated
 
 
 @njit(cache=True)
@@ -284,20 +284,19 @@ def _grid_best(t, soc, ctrl_cost, ctrl_pbatt, ctrl_valid, u, rc, rd, capacity_as
 
 @njit(cache=True)
 def grid_backward(ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, u_soc, rchg_soc, rdis_soc, capacity_as,
-                  coulombic, dt, i_chg_max, i_dis_max, values):
+                  coulombic, dt, i_chg_max, i_dis_max, values, t_start, t_end):
     """DPM-style backward recursion with the control on a grid and linear interpolation of V.
 
     ctrl_cost, ctrl_pbatt (n, C): CO2 [g] and battery terminal power [W] of every control of a
     step (state independent: the 'split model'); ctrl_valid (n, C). Per state the battery current
     follows eq. 2.10 with U_i(SoC), R_i(SoC), the next SoC eq. 2.8. ``values`` (n+1, X) holds
-    V_n (the terminal cost) on entry and every V_t on return. Returns the evaluation count.
+    V_{t_end} on entry and V_t for t_start <= t < t_end on return. Returns the evaluation count.
     """
-    n = ctrl_cost.shape[0]
     x = soc_grid.shape[0]
     s0 = soc_grid[0]
     ds = soc_grid[1] - soc_grid[0]
     evaluated = 0
-    for t in range(n - 1, -1, -1):
+    for t in range(t_end - 1, t_start - 1, -1):
         for i in range(x):
             best, best_c, ne = _grid_best(t, soc_grid[i], ctrl_cost, ctrl_pbatt, ctrl_valid, u_soc[i], rchg_soc[i],
                                           rdis_soc[i], capacity_as, coulombic, dt, i_chg_max, i_dis_max,

@@ -1,0 +1,28 @@
+# Everything runs in a local virtual environment made from pyproject.toml.
+PYTHON ?= python3
+VENV   := .venv
+BIN    := $(VENV)/bin
+STAMP  := $(VENV)/.installed
+
+.PHONY: run test bench lab clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --quiet --upgrade pip
+	$(BIN)/python -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+run: $(STAMP)        ## the main job: optimal operation of the default vehicle on the NEDC
+	$(BIN)/workbench optimize
+
+test: $(STAMP)       ## the test suite
+	$(BIN)/python -m pytest -q
+
+bench: $(STAMP)      ## speed figures of the DP (prints, does not assert)
+	$(BIN)/python benchmarks/bench_dp.py
+
+lab: $(STAMP)        ## JupyterLab on the project's environment
+	$(BIN)/jupyter lab notebooks
+
+clean:
+	rm -rf $(VENV) .pytest_cache workbench/__pycache__

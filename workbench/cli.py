@@ -1,0 +1,132 @@
+"""Command line: ``workbench optimize``, ``workbench torques``, ``workbench cycles``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from .errors import InfeasibleError, WorkbenchError
+
+
+def _final_soc(text: str):
+    if text in ("sustain", "free"):
+        return text
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"'{text}' is not 'sustain', 'free' or a SoC such as 0.58") from None
+
+
+def _common(p):
+    from .vehicle import DEFAULT_VEHICLE
+
+    p.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
+    p.add_argument("--cycle", default="NEDC", help="cycle name in cycles/ or path to a .csv (default %(default)s)")
+    p.add_argument("--step", type=float, default=0.5, help="time step [s] (default %(default)s)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="workbench", description="Globally optimal operation of a parallel hybrid by dynamic programming.")
+    sub = p.add_subparsers(dest="command", required=True)
+    o = sub.add_parser("optimize", help="minimum-CO2 operation over a cycle, with the conventional references")
+    _common(o)
+    o.add_argument("--soc-min", type=float, default=0.55)
+    o.add_argument("--soc-max", type=float, default=0.65)
+    o.add_argument("--soc-initial", type=float, default=None, help="default: the window's centre")
+    o.add_argument("--levels", type=int, default=1000, help="SoC intervals in the window (default %(default)s)")
+    o.add_argument("--method", choices=["exact", "grid"], default="exact")
+    o.add_argument("--recuperation", type=float, default=None, help="share of the decelerating torque the motor may take")
+    o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
+    o.add_argument("--voltage-blocks", type=int, default=10, help="exact method: SoC blocks for U_i, R_i")
+    o.add_argument("--torque-points", type=int, default=21, help="grid method: motor-torque points per gear")
+    o.add_argument("--csv", help="write the time series to this CSV file")
+    o.add_argument("--json", help="write the result (summary, reference, settings, time series) to this JSON file")
+    o.add_argument("--quiet", action="store_true", help="no progress lines")
+    t = sub.add_parser("torques", help="required engine torque per gear over a cycle (eqs. 2.1-2.5)")
+    _common(t)
+    sub.add_parser("cycles", help="list the shipped cycles with duration and distance")
+    return p
+
+
+def cmd_optimize(a) -> int:
+    from .dp import Settings, optimize
+
+    settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
+                        soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
+                        voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation)
+    say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    r = optimize(a.vehicle, a.cycle, settings, progress=say)
+    s = r.summary()
+    ref = r.reference
+    print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
+          f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}])")
+    rows = [("CO2", f"{s['co2_g_per_km']:.2f} g/km"), ("CO2 total", f"{s['co2_g']:.1f} g"),
+            ("distance", f"{s['distance_km']:.3f} km"), ("SoC initial -> final", f"{s['soc_initial']:.4f} -> {s['soc_final']:.4f}"),
+            ("SoC range used", f"{s['soc_min_reached']:.4f} - {s['soc_max_reached']:.4f}"),
+            ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
+            ("runtime", f"{s['runtime_s']:.2f} s")]
+    if r.settings.method == "exact":
+        c = s["counts"]
+        rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))
+    for label, value in rows:
+        print(f"  {label:<30} {value}")
+    print("  operating modes (share of time):")
+    for name, share in s["modes"].items():
+        if share["time_share"] > 0:
+            print(f"    {name:<28} {100 * share['time_share']:5.1f} %")
+    print(f"\nConventional reference: {ref['vehicle']}")
+    best = ref["conventional_best_gear_co2_g_per_km"]
+    pres = ref["conventional_prescribed_gears_co2_g_per_km"]
+    if pres is not None:
+        print(f"  {'prescribed gears':<30} {pres:.2f} g/km   hybrid saves {100 * (1 - s['co2_g_per_km'] / pres):.1f} %")
+    if best is not None:
+        print(f"  {'best gear per step':<30} {best:.2f} g/km   hybrid saves {100 * (1 - s['co2_g_per_km'] / best):.1f} %")
+    for note in ref.get("notes", []):
+        print(f"  note: {note}")
+    if a.csv:
+        r.to_dataframe().to_csv(a.csv, index=False)
+        print(f"time series written to {a.csv}")
+    if a.json:
+        r.to_json(a.json)
+        print(f"result written to {a.json}")
+    return 0
+
+
+def cmd_torques(a) -> int:
+    from .backward import required_torques, torque_summary
+    from .cycles import DriveCycle
+    from .vehicle import Vehicle
+
+    v = Vehicle.load(a.vehicle)
+    c = DriveCycle.load(a.cycle)
+    req = required_torques(v, c, a.step)
+    print(f"Required engine-side torque per gear: {v.name} on {c.name} ({req.n_steps} steps of {req.step_s:g} s, "
+          f"{req.distance_m / 1000:.3f} km)")
+    print(torque_summary(v, req).to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    return 0
+
+
+def cmd_cycles(a) -> int:
+    from .cycles import DriveCycle
+
+    for name in DriveCycle.names():
+        c = DriveCycle.load(name)
+        print(f"{name:<22} {c.duration_s:7.0f} s {c.distance_m / 1000:8.3f} km  max {c.max_speed_kmh:6.1f} km/h"
+              f"{'  gears' if c.gear is not None else ''}{'  grade' if (c.grade_m_per_m != 0).any() else ''}")
+    return 0
+
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
+    try:
+        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles}[a.command](a)
+    except InfeasibleError as e:
+        print(f"workbench: infeasible: {e}", file=sys.stderr)
+        return 3
+    except WorkbenchError as e:
+        print(f"workbench: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
