@@ -167,8 +167,23 @@ class Motor:
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.limit_speed_radps, self.max_torque_nm_curve)
 
-    def min_torque_nm(self, speed_radps):
+    def published_min_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.limit_speed_radps, self.min_torque_nm_curve)
+
+    def min_torque_nm(self, speed_radps):
+        """Generating limit used by the models: the published one or, at low speed, the torque of
+        least current. Near standstill the losses exceed the mechanical power, so a stronger
+        generating torque would draw *more* current; the friction brakes do that better, and the
+        current map stays invertible (torque from current unique) down to this limit."""
+        s = np.asarray(speed_radps, float)
+        lo = self.published_min_torque_nm(s)
+        rows = self.current_row_a(s)  # (..., n_torque)
+        i_lo = self.current_a_at(s, lo)
+        inside = (self.torque_nm > lo[..., None]) & (self.torque_nm <= 0.0)
+        masked = np.where(inside, rows, np.inf)
+        j = np.argmin(masked, axis=-1)
+        i_min = np.take_along_axis(masked, j[..., None], axis=-1)[..., 0]
+        return np.where(i_min < i_lo, self.torque_nm[j], lo)
 
     def current_row_a(self, speed_radps):
         """The current over the torque axis at the given speeds, shape (..., n_torque)."""
@@ -213,10 +228,12 @@ class Motor:
 def check_monotone_current(path, motor: "Motor"):
     """The current must rise strictly with torque between the torque limits at every speed.
 
-    Checked on every map speed and half-way between, on the map's torque points inside the limits
-    plus the limits themselves (the map is piecewise linear in torque at a fixed speed).
+    Checked on every map speed, half-way between and on a finer even grid, on the map's torque
+    points inside the limits plus the limits themselves (the map is piecewise linear in torque at
+    a fixed speed).
     """
-    s = np.unique(np.concatenate([motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
+    s = np.unique(np.concatenate([np.linspace(motor.speed_radps[0], motor.speed_radps[-1], 4 * len(motor.speed_radps) + 1),
+                                  motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
     s = s[s <= motor.max_speed_radps]
     for speed in s:
         lo, hi = float(motor.min_torque_nm(speed)), float(motor.max_torque_nm(speed))

@@ -103,7 +103,7 @@ def _component_file(path: Path, section: str, key: str, data: dict) -> Path:
     name = data.get(section, {}).get(key)
     if name is None:
         raise InputError(path, f"[{section}] {key}", "missing: name the component file")
-    for base in (path.parent, ROOT):
+    for base in (path.parent, MAPS_DIR, ROOT):
         candidate = (base / name).resolve()
         if candidate.is_file():
             return candidate

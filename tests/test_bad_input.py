@@ -1,0 +1,103 @@
+"""Bad input raises an error that names the file, the place and the reason."""
+
+import re
+
+import pytest
+
+from conftest import constant_cycle
+from workbench import DriveCycle, InputError, Vehicle, optimize
+from workbench.components import Engine, Motor
+from workbench.paths import MAPS_DIR
+
+
+def _copy(tmp_path, name, edit):
+    text = (MAPS_DIR / name).read_text()
+    p = tmp_path / name
+    p.write_text(edit(text))
+    return p
+
+
+def test_an_engine_map_with_nan_names_file_line_and_column(tmp_path):
+    p = _copy(tmp_path, "engine_cng_1600_co2.csv", lambda t: re.sub(r"\n1500,[^,]+,", "\n1500,nan,", t))
+    with pytest.raises(InputError, match=r"engine_cng_1600_co2.csv: line \d+, column 'torque_nm=0.0000'.*NaN"):
+        Engine.from_files(p, MAPS_DIR / "engine_cng_1600_full_load.csv")
+
+
+def test_a_map_with_a_non_monotone_axis_is_rejected(tmp_path):
+    p = _copy(tmp_path, "engine_cng_1600_co2.csv", lambda t: t.replace("\n1500,", "\n900,", 1))
+    with pytest.raises(InputError, match=r"axis 'speed_rpm'.*not strictly increasing at 1000.0 -> 900.0"):
+        Engine.from_files(p, MAPS_DIR / "engine_cng_1600_full_load.csv")
+
+
+def test_a_malformed_map_row_is_rejected(tmp_path):
+    p = _copy(tmp_path, "engine_cng_1600_co2.csv", lambda t: t.replace("\n2000,", "\n2000,1,", 1))
+    with pytest.raises(InputError, match=r"line \d+: 13 values for 12 columns"):
+        Engine.from_files(p, MAPS_DIR / "engine_cng_1600_full_load.csv")
+
+
+def test_a_current_map_whose_current_falls_with_torque_is_rejected(tmp_path):
+    def edit(text):
+        lines = text.splitlines()
+        i = next(k for k, line in enumerate(lines) if line.startswith("3000,"))
+        cells = lines[i].split(",")
+        cells[15] = str(float(cells[13]) - 1.0)  # 137.2 N m now draws less than 98 N m
+        lines[i] = ",".join(cells)
+        return "\n".join(lines) + "\n"
+    p = _copy(tmp_path, "motor_pm49_current.csv", edit)
+    with pytest.raises(InputError, match=r"motor_pm49_current.csv: speed \d+ rpm, torque [0-9.]+ -> [0-9.]+ N m: current falls"):
+        Motor.from_files(p, MAPS_DIR / "motor_pm49_limits.csv")
+
+
+def test_a_cycle_with_negative_speed_names_the_sample(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("# cycle: bad\ntime_s,speed_mps\n0,0\n1,2\n2,-0.5\n3,0\n")
+    with pytest.raises(InputError, match=r"bad.csv: sample 2 \(t = 2 s\): negative speed -0.5"):
+        DriveCycle.load(p)
+
+
+def test_a_cycle_whose_time_does_not_increase_names_the_sample(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("time_s,speed_mps\n0,0\n1,2\n1,3\n3,0\n")
+    with pytest.raises(InputError, match=r"sample 2 \(t = 1 s\): time does not increase"):
+        DriveCycle.load(p)
+
+
+def test_a_cycle_value_that_is_not_a_number_names_line_and_column(tmp_path):
+    p = tmp_path / "bad.csv"
+    p.write_text("time_s,speed_mps\n0,0\n1,fast\n")
+    with pytest.raises(InputError, match=r"line 3, column 'speed_mps': 'fast' is not a number"):
+        DriveCycle.load(p)
+
+
+def test_an_unknown_cycle_name_lists_the_shipped_ones():
+    with pytest.raises(InputError, match="no such cycle; shipped cycles are .*NEDC"):
+        DriveCycle.load("FTP-99")
+
+
+def test_a_vehicle_file_naming_a_missing_component_says_which(tmp_path):
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace("motor_pm49_current.csv", "motor_nope.csv")
+    p = tmp_path / "v.toml"
+    p.write_text(text)
+    with pytest.raises(InputError, match=r"v.toml: \[motor\] map: names 'motor_nope.csv', which does not exist"):
+        Vehicle.load(p)
+
+
+def test_a_vehicle_file_with_a_bad_value_says_which_key(tmp_path):
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace("mass_kg = 1633.0", "mass_kg = -5")
+    p = tmp_path / "v.toml"
+    p.write_text(text.replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
+    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5.0 must be positive"):
+        Vehicle.load(p)
+
+
+def test_a_cycle_step_no_gear_can_drive_is_reported_with_time_and_speed(hybrid):
+    c = constant_cycle([10.0, 20.0, 20.0])  # 20 m/s^2
+    with pytest.raises(InputError, match=r"step 0 \(t = 0 s, 54.0 km/h, 20.00 m/s\^2.*no gear can drive it"):
+        optimize(hybrid, c)
+
+
+def test_settings_out_of_range_are_rejected(hybrid, nedc):
+    with pytest.raises(InputError, match="SoC window"):
+        optimize(hybrid, nedc, soc_min=0.7, soc_max=0.6)
+    with pytest.raises(InputError, match="soc_initial"):
+        optimize(hybrid, nedc, soc_initial=0.9)
