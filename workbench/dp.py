@@ -28,12 +28,15 @@ Modelling assumptions (also recorded in every result's ``assumptions``):
   limit, the friction brakes the rest; the engine is off (no fuel).
 * Standstill: everything off, or charging with the engine at the standstill charging speed,
   the motor generating at most the smaller of both machines' maximum torques (clutch2 open).
-* Level-rounding rule (exact method): where the exact current of a mode lies between two levels
-  (electric driving always does: its torque is fixed; braking when its current window is
-  narrower than one level), the next level on the discharge side is used and the friction brakes
-  absorb the motor's excess torque. The motor torque recorded is the one the level's exact
+* The motor may also be left without current: braking on the friction brakes alone with clutch2
+  open (shown as friction braking in neutral), or the engine driving alone with the motor
+  turning unenergised (its drag neglected), as in a conventional car.
+* Level-rounding rule (exact method): the exact current of electric driving lies between two
+  levels (its torque is fixed), so the next level on the discharge side is used and the friction
+  brakes absorb the motor's excess torque. The motor torque recorded is the one the level's exact
   current gives, so the replay is exact; the result counts these steps and the energy the brakes
-  take for it. At standstill with auxiliaries the nearest level is used and the result counts it.
+  take for it. With machines off and auxiliaries drawing current, the nearest level is used and
+  the result counts it.
 * Battery SoC-dependence: the internal voltage and resistance of a transition are taken at the
   centre of the source level's voltage block (``voltage_blocks`` blocks over the window; as many
   blocks as levels is exact per level).
@@ -55,7 +58,8 @@ from .errors import InfeasibleError, InputError
 from .units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .vehicle import Vehicle
 
-MODE_NAMES = {0: "infeasible", 1: "standstill_off", 2: "standstill_charging", 3: "electric", 4: "engine", 5: "braking"}
+MODE_NAMES = {0: "infeasible", 1: "standstill_off", 2: "standstill_charging", 3: "electric", 4: "engine", 5: "braking",
+              6: "braking_machines_off", 7: "engine_alone"}
 RESULT_MODES = ["standstill_off", "standstill_charging", "electric", "engine_only", "load_point_shift", "boost",
                 "recuperation", "friction_braking"]
 
@@ -299,6 +303,7 @@ class DecisionTables:
     mode: np.ndarray
     cost_g: np.ndarray
     soc_grid: np.ndarray
+    gear_count: int = 0
 
     def continuation(self, step: int, soc: float) -> dict:
         """Levels, gears, motor torques and CO2 of the optimal path from (step, nearest level)."""
@@ -310,7 +315,8 @@ class DecisionTables:
                 raise InfeasibleError(f"no feasible continuation from step {t}, SoC {self.soc_grid[i]:.5f}", step=t)
             b = self.block_of_level[i]
             kk = k - self.k_lo
-            gears.append(int(self.gear[t, b, kk]) + 1)
+            g = int(self.gear[t, b, kk])
+            gears.append(g + 1 if 0 <= g < self.gear_count else 0)
             torques.append(float(self.motor_torque_nm[t, b, kk]))
             co2.append(float(self.cost_g[t, b, kk]))
             i += k
@@ -449,7 +455,7 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
     blk = block_of_level[levels[:-1]]
     kk = ks - k_lo
     rows = np.arange(n)
-    tables = DecisionTables(policy, k_lo, block_of_level, gear, tem, mode, cost, soc_grid)
+    tables = DecisionTables(policy, k_lo, block_of_level, gear, tem, mode, cost, soc_grid, req.n_gears)
     battery_current = np.where(ks > 0, ks * di_chg, ks * di_dis)
     return {"gear_index": gear[rows, blk, kk].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk],
             "mode": mode[rows, blk, kk].astype(np.int64), "co2_g": cost[rows, blk, kk], "soc": soc_grid[levels],
@@ -488,7 +494,7 @@ def _grid_controls(vehicle, req, tab, settings):
     nu = settings.torque_points
     dt = req.step_s
     r = vehicle.motor_ratio
-    C = G * (nu + 1)
+    C = G * (nu + 1) + 1  # the last column: machines off (standstill, or braking on friction brakes)
     te = np.zeros((n, C))
     gear = np.full((n, C), -1, np.int64)
     md = np.zeros((n, C), np.int64)
@@ -514,15 +520,16 @@ def _grid_controls(vehicle, req, tab, settings):
         gear[:, e] = g
         md[:, e] = kernels.MODE_ELECTRIC
         valid[:, e] = traction & tab.motor_ok[:, g] & (treq / r <= tab.t_mot[:, g]) & ~st
-    # standstill: column 0 off, columns 1..nu charging
+    # machines off: the last column; at standstill columns 0..nu-1 are the charging controls
+    braking = ~st & (tab.t_req[:, 0] <= 0)
+    md[:, -1] = np.where(st, kernels.MODE_OFF, kernels.MODE_BRAKE_OFF)
+    valid[:, -1] = st | braking
+    gear[:, -1] = -1
     lo_c = np.maximum(tab.t_gen[:, G], -tab.tce_max[:, G] / r)
     s_idx = np.nonzero(st)[0]
-    te[s_idx, 0] = 0.0
-    md[s_idx, 0] = kernels.MODE_OFF
-    valid[s_idx, 0] = True
-    gear[s_idx, 0] = -1
-    for c in range(1, min(nu + 1, C)):
-        te[s_idx, c] = lo_c[s_idx] * (c - 1) / max(nu - 1, 1)
+    valid[s_idx, :-1] = False
+    for c in range(nu):
+        te[s_idx, c] = lo_c[s_idx] * c / max(nu - 1, 1)
         gear[s_idx, c] = G
         md[s_idx, c] = kernels.MODE_CHARGE
         valid[s_idx, c] = tab.motor_ok[s_idx, G] & tab.engine_ok[s_idx, G]
@@ -530,7 +537,7 @@ def _grid_controls(vehicle, req, tab, settings):
     rows = np.arange(n)[:, None]
     w_m = np.minimum(tab.motor_speed_radps[rows, gi], vehicle.motor.max_speed_radps)
     i_m = vehicle.motor.current_a_at(w_m, te)
-    i_m = np.where(md == kernels.MODE_OFF, 0.0, i_m)
+    i_m = np.where((md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF), 0.0, i_m)
     p_batt = -i_m * vehicle.motor.u_meas_v - vehicle.auxiliary_power_w
     tce = np.where((md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE), tab.t_req[rows, gi] - r * te, 0.0)
     tce = np.maximum(tce, 0.0)
@@ -597,13 +604,20 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
     t_req = tab.t_req[rows, gcol]
     tem = out["motor_torque_nm"]
     r = vehicle.motor_ratio
-    engine_on = (md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE)
+    engine_on = (md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE) | (md == kernels.MODE_ENGINE_ALONE)
+    motor_off = (md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF) | (md == kernels.MODE_ENGINE_ALONE)
+    machines_off = (md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF)
     tce = np.where(engine_on, np.maximum(t_req - r * tem, 0.0), 0.0)
     w_ce = np.where(engine_on, tab.engine_speed_radps[rows, gcol], 0.0)
     w_gb = np.where(md == kernels.MODE_CHARGE, 0.0, tab.speed_radps[rows, gcol])
     w_gb = np.where(md == kernels.MODE_OFF, 0.0, w_gb)
     brake = np.where(md == kernels.MODE_CHARGE, 0.0, np.where(engine_on, 0.0, np.maximum(r * tem - t_req, 0.0)))
     brake = np.where(md == kernels.MODE_OFF, 0.0, brake)
+    # machines off while braking: clutch2 open, all of the decelerating torque on the brakes; the
+    # required torque and speed shown are those of the top gear (what the wheels see is the same)
+    w_gb = np.where(md == kernels.MODE_BRAKE_OFF, tab.speed_radps[rows, G - 1], w_gb)
+    t_req = np.where(md == kernels.MODE_BRAKE_OFF, tab.t_req[rows, G - 1], t_req)
+    brake = np.where(md == kernels.MODE_BRAKE_OFF, -t_req, brake)
     i_b = out["battery_current_a"]
     soc = out["soc"]
     p_b = vehicle.battery.power_from_current_w(soc[:-1], i_b) if settings.method == "exact" else \
@@ -620,13 +634,16 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
     mode[md == kernels.MODE_ELECTRIC] = RESULT_MODES.index("electric")
     eng = md == kernels.MODE_ENGINE
     mode[eng & (np.abs(i_b) < tol)] = RESULT_MODES.index("engine_only")
+    mode[md == kernels.MODE_ENGINE_ALONE] = RESULT_MODES.index("engine_only")
     mode[eng & (i_b >= tol)] = RESULT_MODES.index("load_point_shift")
     mode[eng & (i_b <= -tol)] = RESULT_MODES.index("boost")
     brk = md == kernels.MODE_BRAKE
     mode[brk & (tem < 0)] = RESULT_MODES.index("recuperation")
     mode[brk & (tem >= 0)] = RESULT_MODES.index("friction_braking")
-    w_m = np.where(md == kernels.MODE_OFF, 0.0, tab.motor_speed_radps[rows, gcol])
-    rounding_brake_j = float(np.sum(np.where(rounded & (md != kernels.MODE_OFF),
+    mode[md == kernels.MODE_BRAKE_OFF] = RESULT_MODES.index("friction_braking")
+    w_m = np.where(machines_off, 0.0, tab.motor_speed_radps[rows, gcol])
+    w_ce = np.where(md == kernels.MODE_ENGINE_ALONE, tab.engine_speed_radps[rows, gcol], w_ce)
+    rounding_brake_j = float(np.sum(np.where(rounded & ~machines_off,
                                              np.maximum(r * tem - np.maximum(t_req, 0.0), 0.0), 0.0) * w_gb) * dt)
     counts = dict(out["counts"])
     n_x = settings.soc_levels + 1
@@ -642,13 +659,14 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
     assumptions = [" ".join(a.split()) for a in assumptions]
     res = OptimizationResult(
         vehicle_name=vehicle.name, cycle_name=cycle.name, settings=settings, time_s=req.time_s, speed_mps=req.speed_mps,
-        gear=np.where((md == kernels.MODE_OFF) | (md == kernels.MODE_CHARGE), 0, gi + 1), mode=mode,
+        gear=np.where(machines_off | (md == kernels.MODE_CHARGE), 0, gi + 1), mode=mode,
         required_torque_nm=np.where(md == kernels.MODE_CHARGE, 0.0, t_req), motor_torque_nm=tem, engine_torque_nm=tce,
         engine_speed_radps=w_ce, engine_on=engine_on, battery_current_a=i_b, battery_power_w=p_b, soc=soc,
         co2_g_per_s=out["co2_g"] / dt, friction_brake_torque_nm=brake, distance_m=req.distance_m, runtime_s=runtime,
         counts=counts, assumptions=assumptions, decision_tables=out["tables"])
     res.speed_radps_gearbox = w_gb
     res.motor_speed_radps = w_m
+    res.motor_off = motor_off
     return res
 
 
@@ -669,8 +687,7 @@ def replay(vehicle: Vehicle, cycle: DriveCycle, result: OptimizationResult) -> d
     soc = np.empty(n + 1)
     soc[0] = result.soc[0]
     co2 = np.empty(n)
-    i_motor = np.where(result.mode == RESULT_MODES.index("standstill_off"), 0.0,
-                       mot.current_a_at(result.motor_speed_radps, result.motor_torque_nm))
+    i_motor = np.where(result.motor_off, 0.0, mot.current_a_at(result.motor_speed_radps, result.motor_torque_nm))
     p_batt = -i_motor * mot.u_meas_v - vehicle.auxiliary_power_w
     for t in range(n):
         i_b = bat.current_from_power_a(soc[t], p_batt[t])

@@ -3,8 +3,9 @@
 No validation happens here: :mod:`workbench.dp` prepares and checks every input.
 Modes (int8) written into the decision tables:
 1 standstill, machines off; 2 standstill charging; 3 electric (engine off); 4 engine on;
-5 braking (engine off, recuperation and/or friction brakes). +8 marks a transition that used the
-level-rounding rule (see :mod:`workbench.dp`).
+5 braking (engine off, recuperation and/or friction brakes); 6 braking with both machines off
+(clutch2 open, friction brakes only); 7 engine alone, the motor not energised. +8 marks a transition that used the level-rounding rule
+(see :mod:`workbench.dp`).
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from numba import njit
 
 INF = np.inf
-MODE_OFF, MODE_CHARGE, MODE_ELECTRIC, MODE_ENGINE, MODE_BRAKE = 1, 2, 3, 4, 5
+MODE_OFF, MODE_CHARGE, MODE_ELECTRIC, MODE_ENGINE, MODE_BRAKE, MODE_BRAKE_OFF, MODE_ENGINE_ALONE = 1, 2, 3, 4, 5, 6, 7
 ROUNDED = 8
 
 
@@ -81,17 +82,22 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
             u = u_blk[b]
             rc = rchg_blk[b]
             rd = rdis_blk[b]
+            # machines off (clutch2 open, motor not energised): the battery only feeds the
+            # auxiliaries; at standstill, and while braking on the friction brakes alone
+            i_off = _battery_current(u, rc, rd, -p_aux)
+            x_off = _level_of_current(i_off, di_dis, di_chg)
+            k_off = int(np.round(x_off))
+            off_rounded = abs(x_off - k_off) >= 1e-9
             if standstill[t]:
-                # machines off: the battery only feeds the auxiliaries
-                i_off = _battery_current(u, rc, rd, -p_aux)
-                x = _level_of_current(i_off, di_dis, di_chg)
-                k = int(np.round(x))
-                if k_lo <= k <= k_hi:
-                    m = MODE_OFF if abs(x - k) < 1e-9 else MODE_OFF + ROUNDED
-                    _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, -1, 0.0, m)
+                if k_lo <= k_off <= k_hi:
+                    _try(cost, gear, tem, mode, t, b, k_off - k_lo, 0.0, -1, 0.0,
+                         MODE_OFF + ROUNDED if off_rounded else MODE_OFF)
                 g_first, g_last = n_gears, n_gears + 1
             else:
                 g_first, g_last = 0, n_gears
+                if k_lo <= k_off <= k_hi and t_req[t, 0] <= 0.0:
+                    _try(cost, gear, tem, mode, t, b, k_off - k_lo, 0.0, -1, 0.0,
+                         MODE_BRAKE_OFF + ROUNDED if off_rounded else MODE_BRAKE_OFF)
             for g in range(g_first, g_last):
                 if not motor_ok[t, g]:
                     continue
@@ -127,6 +133,11 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                                         _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, g, te, m)
                     if not engine_ok[t, g]:
                         continue
+                    # the engine alone, the motor turning without current (as in a conventional car)
+                    if treq <= tce_max[t, g] and k_lo <= k_off <= k_hi:
+                        c = _interp_row(eng_tq, co2_rows[t, g], ne, treq) * dt
+                        _try(cost, gear, tem, mode, t, b, k_off - k_lo, c, g, 0.0,
+                             MODE_ENGINE_ALONE + ROUNDED if off_rounded else MODE_ENGINE_ALONE)
                     lo = max(t_gen[t, g], (treq - tce_max[t, g]) / ratio)
                     hi = min(t_mot[t, g], treq / ratio)
                     engine_on = True
@@ -147,15 +158,6 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                 x_lo = _level_of_current(i_lo, di_dis, di_chg)
                 ka = max(int(np.ceil(x_hi - 1e-9)), k_lo)
                 kb = min(int(np.floor(x_lo + 1e-9)), k_hi)
-                rounded = False
-                if ka > kb and m_base == MODE_BRAKE and not np.isnan(i_hi):
-                    # braking window narrower than one level: the next level on the discharge
-                    # side, the motor's excess torque taken by the friction brakes
-                    ka = int(np.floor(x_hi + 1e-9))
-                    kb = ka
-                    rounded = True
-                    if ka < k_lo:
-                        continue
                 for k in range(ka, kb + 1):
                     ik = _level_current(k, di_dis, di_chg)
                     pb = (u + (rc if ik >= 0 else rd) * ik) * ik
@@ -174,8 +176,7 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                         c = _interp_row(eng_tq, co2_rows[t, g], ne, min(tce, eng_tq[ne - 1])) * dt
                         _try(cost, gear, tem, mode, t, b, k - k_lo, c, g, te, m_base)
                     else:
-                        _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, g, te,
-                             m_base + ROUNDED if rounded else m_base)
+                        _try(cost, gear, tem, mode, t, b, k - k_lo, 0.0, g, te, m_base)
     return n_eval
 
 

@@ -1,0 +1,286 @@
+"""The dynamic programs: brute force, invariants, convergence, the paper's findings, infeasibility."""
+
+import dataclasses
+import itertools
+import json
+import math
+
+import numpy as np
+import pytest
+
+from conftest import constant_cycle
+from workbench import InfeasibleError, optimize, replay, required_torques
+from workbench.cli import main as cli_main
+from workbench.dp import RESULT_MODES, _grid_controls, step_tables, Settings
+
+
+# ------------------------------------------------------------------------------------------
+# Brute force on problems small enough to enumerate
+# ------------------------------------------------------------------------------------------
+TINY = dict(soc_min=0.599, soc_max=0.601, soc_levels=8, step_s=0.5)
+
+
+@pytest.fixture(scope="module")
+def two_gear_hybrid(hybrid):
+    return dataclasses.replace(hybrid, gear_ratios=hybrid.gear_ratios[2:4], driveline_efficiency=hybrid.driveline_efficiency[2:4])
+
+
+def reference_stage_cost(v, req, t, soc, k, s: Settings):
+    """Independent scalar implementation of the exact method's transition cost [g] (dp docstring)."""
+    bat, mot, eng = v.battery, v.motor, v.engine
+    dt = req.step_s
+    dq = s.delta_soc * bat.capacity_as
+    i_b = k * dq / dt
+    if abs(i_b) > bat.max_charge_current_a + 1e-9:
+        return math.inf
+    p_b = float(bat.power_from_current_w(soc, i_b))
+    i_m = (-p_b - v.auxiliary_power_w) / mot.u_meas_v
+    best = math.inf
+    if req.standstill[t]:
+        if k == 0:
+            best = 0.0
+        w = v.standstill_charging_speed_radps
+        te = float(mot.torque_from_current_nm(w, i_m)[0])
+        if np.isfinite(te) and max(float(mot.min_torque_nm(w)), -float(eng.max_torque_nm(w))) - 1e-9 <= te <= 1e-9:
+            best = min(best, float(eng.co2_rate_g_per_s(w, max(-te, 0.0))) * dt)
+        return best
+    for g in range(req.n_gears):
+        w, treq = req.speed_radps[t, g], req.torque_nm[t, g]
+        if w > mot.max_speed_radps:
+            continue
+        te = float(mot.torque_from_current_nm(w, i_m)[0])
+        x_of = lambda torque: float(bat.current_from_power_a(soc, -float(mot.current_a_at(w, torque)) * mot.u_meas_v)) * dt / dq  # noqa: E731
+        if treq > 0:
+            if treq <= float(mot.max_torque_nm(w)) and np.isfinite(x_of(treq)) and k == math.floor(x_of(treq) + 1e-9):
+                best = 0.0  # electric, rounded to the level on the discharge side
+            w_ce = max(w, eng.idle_speed_radps)
+            if k == 0 and w <= eng.max_speed_radps and treq <= float(eng.max_torque_nm(w_ce)):
+                best = min(best, float(eng.co2_rate_g_per_s(w_ce, treq)) * dt)  # engine alone, motor without current
+            if np.isfinite(te) and w <= eng.max_speed_radps and te <= treq + 1e-9 and treq - te <= float(eng.max_torque_nm(w_ce)) + 1e-9:
+                best = min(best, float(eng.co2_rate_g_per_s(w_ce, max(treq - te, 0.0))) * dt)
+        else:
+            lo = max(float(mot.min_torque_nm(w)), v.recuperation_share * treq)
+            if (np.isfinite(te) and lo - 1e-9 <= te <= 1e-9) or k == 0:
+                best = 0.0  # recuperating, or machines off on the friction brakes
+    return best
+
+
+def brute_force_exact(v, cycle, s: Settings):
+    req = required_torques(v, cycle, s.step_s)
+    grid = s.soc_min + s.delta_soc * np.arange(s.soc_levels + 1)
+    i0 = s.soc_levels // 2
+    ks = range(-s.soc_levels, s.soc_levels + 1)
+    table = {(t, i, k): reference_stage_cost(v, req, t, grid[i], k, s)
+             for t in range(req.n_steps) for i in range(len(grid)) for k in ks if 0 <= i + k < len(grid)}
+    best = math.inf
+    for seq in itertools.product(ks, repeat=req.n_steps):
+        if sum(seq) != 0:
+            continue
+        i, total = i0, 0.0
+        for t, k in enumerate(seq):
+            if not 0 <= i + k < len(grid):
+                total = math.inf
+                break
+            total += table[(t, i, k)]
+            i += k
+        best = min(best, total)
+    return best
+
+
+@pytest.mark.parametrize("speeds", [[10.0, 10.5, 11.0, 10.8, 10.0], [0.0, 0.0, 1.0, 2.0, 1.5]],
+                         ids=["moving-and-braking", "standstill-launch-braking"])
+def test_exact_method_equals_brute_force_on_a_tiny_problem(two_gear_hybrid, speeds):
+    cycle = constant_cycle(speeds)
+    s = Settings(**TINY, voltage_blocks=9)
+    r = optimize(two_gear_hybrid, cycle, s, with_reference=False)
+    bf = brute_force_exact(two_gear_hybrid, cycle, s)
+    assert np.isfinite(bf)
+    assert r.co2_g == pytest.approx(bf, rel=1e-9, abs=1e-12)
+
+
+def test_grid_method_equals_brute_force_over_its_control_grid(two_gear_hybrid):
+    v = two_gear_hybrid
+    cycle = constant_cycle([10.0, 10.5, 11.0, 10.8])
+    s = Settings(soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3, final_soc="free")
+    r = optimize(v, cycle, s, with_reference=False)
+    req = required_torques(v, cycle, s.step_s)
+    co2, p_batt, valid, *_ = _grid_controls(v, req, step_tables(v, req), s)
+    bat = v.battery
+    best = math.inf
+    for seq in itertools.product(range(co2.shape[1]), repeat=req.n_steps):
+        soc, total = 0.6, 0.0
+        for t, c in enumerate(seq):
+            i_b = float(bat.current_from_power_a(soc, p_batt[t, c])) if valid[t, c] else math.nan
+            if not np.isfinite(i_b) or abs(i_b) > 100:
+                total = math.inf
+                break
+            soc += i_b * s.step_s / bat.capacity_as
+            if not s.soc_min - 1e-12 <= soc <= s.soc_max + 1e-12:
+                total = math.inf
+                break
+            total += co2[t, c]
+        best = min(best, total)
+    assert np.isfinite(best)
+    assert r.co2_g >= best - 1e-9          # a feasible path cannot beat the optimum
+    assert r.co2_g == pytest.approx(best, rel=1e-3)
+
+
+# ------------------------------------------------------------------------------------------
+# Invariants on the default problem (NEDC, 0.5 s, 1000 levels)
+# ------------------------------------------------------------------------------------------
+def test_charge_is_sustained_and_soc_stays_in_the_window(nedc_result):
+    r = nedc_result
+    assert r.soc[-1] == pytest.approx(r.soc[0], abs=1e-12)
+    assert r.soc.min() >= 0.55 - 1e-12 and r.soc.max() <= 0.65 + 1e-12
+
+
+def test_forward_replay_reproduces_cost_and_soc(hybrid, nedc, nedc_result):
+    rp = replay(hybrid, nedc, nedc_result)
+    assert rp["co2_g"] == pytest.approx(nedc_result.co2_g, rel=1e-12)
+    # the DP takes U_i and R_i per voltage block of 0.01 SoC: the replay's exact U_i(SoC) differs
+    # by less than 0.05 % of the voltage, which moves the SoC by far less than one level (1e-4)
+    assert np.max(np.abs(rp["soc"] - nedc_result.soc)) < 1e-5
+
+
+def test_with_one_voltage_block_per_level_the_replay_is_exact(hybrid):
+    cycle = constant_cycle([0, 1, 2, 3, 4, 4, 4, 3, 2, 1, 0, 0])
+    r = optimize(hybrid, cycle, soc_levels=200, voltage_blocks=201, with_reference=False)
+    rp = replay(hybrid, cycle, r)
+    np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
+
+
+def test_dp_is_never_above_the_never_use_the_battery_sequence(nedc_result):
+    r = nedc_result
+    tab = r.decision_tables
+    i0 = 500
+    b = tab.block_of_level[i0]
+    engine_only = tab.cost_g[:, b, -tab.k_lo]  # level step 0 in every step: no battery current at all
+    assert np.all(np.isfinite(engine_only))
+    assert r.co2_g < engine_only.sum()
+    assert r.co2_g < 0.95 * engine_only.sum()  # measured: 930.5 g against 1065.0 g
+
+
+def test_free_end_is_never_more_expensive_than_charge_sustaining(hybrid, nedc, nedc_result):
+    free = optimize(hybrid, nedc, final_soc="free", with_reference=False)
+    assert free.co2_g <= nedc_result.co2_g
+    assert free.soc[-1] < nedc_result.soc[-1]
+
+
+def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_result):
+    r = nedc_result
+    tab = r.decision_tables
+    full = tab.continuation(0, r.soc[0])
+    np.testing.assert_allclose(full["soc"], r.soc, atol=1e-12)
+    assert full["co2_g"].sum() == pytest.approx(r.co2_g, rel=1e-12)
+    mid = tab.continuation(1200, r.soc[1200])
+    np.testing.assert_allclose(mid["soc"], r.soc[1200:], atol=1e-12)
+    # from another SoC the continuation is still charge-sustaining to the target
+    other = tab.continuation(1200, 0.58)
+    assert other["soc"][-1] == pytest.approx(r.soc[0], abs=1e-12)
+
+
+def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_result):
+    c = nedc_result.counts
+    x, n = 1001, 2360
+    assert c["decisions_eq_3_1"] == x * x * (n - 3) + 2 * x
+    assert c["log10_combinations_eq_3_2"] == pytest.approx((n - 2) * math.log10(x))
+    assert 0 < c["transitions_evaluated"] < c["decisions_eq_3_1"] / 20
+
+
+# ------------------------------------------------------------------------------------------
+# Grid convergence and the two methods
+# ------------------------------------------------------------------------------------------
+def test_refining_the_soc_grid_converges_and_the_two_methods_approach_each_other(hybrid, nedc):
+    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False).co2_g_per_km
+    exact = [optimize(hybrid, nedc, soc_levels=n, with_reference=False).co2_g_per_km for n in (500, 1000, 2000)]
+    assert exact[0] > exact[1] > exact[2] > grid - 0.5
+    gaps = [e - grid for e in exact]
+    assert gaps[0] > gaps[1] > gaps[2]
+    assert exact[1] - exact[2] < exact[0] - exact[1]  # the cost changes less and less
+    grid_fine = optimize(hybrid, nedc, method="grid", soc_levels=400, with_reference=False).co2_g_per_km
+    assert abs(grid_fine - grid) < 0.1
+
+
+# ------------------------------------------------------------------------------------------
+# The paper's qualitative findings on the NEDC
+# ------------------------------------------------------------------------------------------
+def test_recuperation_wherever_the_model_allows_it(nedc_result):
+    r = nedc_result
+    braking = (r.required_torque_nm < -5.0) & (r.gear > 0)
+    assert braking.sum() > 200
+    recup = r.mode == RESULT_MODES.index("recuperation")
+    assert np.mean(recup[braking]) > 0.99
+    # and the motor takes (close to) all it may: a third of the decelerating torque, or its limit
+    # the current is rounded down to whole levels (4.32 A, about 1.3 kW), so a little less
+    share = r.motor_torque_nm[braking] / r.required_torque_nm[braking]
+    assert np.all(share <= 1 / 3 + 1e-9)
+    assert np.median(share) > 0.28
+
+
+def test_load_point_shifting_at_constant_speed(hybrid, nedc, nedc_result):
+    r = nedc_result
+    req = required_torques(hybrid, nedc, 0.5)
+    const = (np.abs(req.acceleration_mps2) < 1e-9) & (req.speed_mps > 0) & r.engine_on
+    assert const.sum() > 100
+    lps = r.mode == RESULT_MODES.index("load_point_shift")
+    assert np.mean(lps[const]) > 0.5
+    assert np.all(r.motor_torque_nm[const & lps] < 0)
+
+
+def test_the_hybrid_optimum_is_clearly_below_the_conventional_car(nedc_result):
+    ref = nedc_result.reference
+    assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(150, abs=10)  # the paper: about 150
+    assert nedc_result.co2_g_per_km < 0.7 * ref["conventional_prescribed_gears_co2_g_per_km"]
+    assert nedc_result.co2_g_per_km < ref["conventional_best_gear_co2_g_per_km"]
+    assert ref["conventional_best_gear_co2_g_per_km"] < ref["conventional_prescribed_gears_co2_g_per_km"]
+    assert 70 < nedc_result.co2_g_per_km < 100  # the paper: 88.27 g/km for its car
+
+
+def test_the_battery_discharges_before_the_final_deceleration_and_recharges_in_it(nedc_result):
+    r = nedc_result
+    t = r.time_s
+    before = (t > 1100) & (t < 1130)
+    final_braking = t > 1150
+    assert r.soc[:-1][before].min() < r.soc[0] - 0.005
+    assert np.all(np.diff(r.soc[:-1][final_braking]) >= 0)
+
+
+# ------------------------------------------------------------------------------------------
+# Infeasible set-ups fail with a message that says where and why
+# ------------------------------------------------------------------------------------------
+def test_an_unreachable_final_soc_fails_naming_the_step(hybrid, nedc):
+    short = nedc.slice(0, 15)
+    with pytest.raises(InfeasibleError, match=r"final SoC 0.6500 cannot be reached: at step \d+ \(t = [0-9.]+ s\)"):
+        optimize(hybrid, short, soc_initial=0.55, final_soc=0.65, with_reference=False)
+
+
+def test_the_grid_method_reports_an_infeasible_final_soc(hybrid, nedc):
+    with pytest.raises(InfeasibleError, match=r"no feasible solution on the grid from SoC 0.5500"):
+        optimize(hybrid, nedc.slice(0, 15), soc_initial=0.55, final_soc=0.65, method="grid", soc_levels=50,
+                 with_reference=False)
+
+
+def test_cli_exits_non_zero_with_a_message_on_an_infeasible_problem(capsys):
+    code = cli_main(["optimize", "--soc-initial", "0.55", "--final-soc", "0.65", "--quiet", "--cycle", "UDDS",
+                     "--soc-min", "0.55", "--soc-max", "0.65", "--levels", "100", "--step", "1"])
+    # UDDS can reach it: a feasible call exits 0
+    assert code == 0
+    code = cli_main(["optimize", "--cycle", "does_not_exist", "--quiet"])
+    assert code == 2
+    assert "no such cycle" in capsys.readouterr().err
+
+
+def test_cli_writes_the_stable_json_interface(tmp_path, nedc):
+    path = tmp_path / "ece.csv"
+    nedc.slice(0, 195).to_dataframe()[["time_s", "speed_mps", "grade_m_per_m"]].to_csv(path, index=False)
+    out = tmp_path / "r.json"
+    csv = tmp_path / "r.csv"
+    assert cli_main(["optimize", "--cycle", str(path), "--levels", "200", "--json", str(out), "--csv", str(csv), "--quiet"]) == 0
+    data = json.loads(out.read_text())
+    for key in ("co2_g_per_km", "co2_g", "distance_km", "soc_initial", "soc_final", "runtime_s", "method", "soc_levels", "step_s"):
+        assert key in data["summary"]
+    assert data["summary"]["distance_km"] == pytest.approx(nedc.slice(0, 195).distance_m / 1000, rel=1e-9)
+    assert data["reference"]["conventional_prescribed_gears_co2_g_per_km"] is None  # this cycle has no gear column
+    assert data["reference"]["conventional_best_gear_co2_g_per_km"] > data["summary"]["co2_g_per_km"]
+    assert len(data["time_series"]["soc_end"]) == 390
+    assert csv.read_text().startswith("time_s,speed_kmh,gear,mode")
