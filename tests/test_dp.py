@@ -206,13 +206,22 @@ def test_refining_the_soc_grid_converges_and_the_two_methods_approach_each_other
 # ------------------------------------------------------------------------------------------
 def test_recuperation_wherever_the_model_allows_it(nedc_result):
     r = nedc_result
-    braking = (r.required_torque_nm < -5.0) & (r.gear > 0)
-    assert braking.sum() > 200
+    tab = r.decision_tables
+    levels = np.round((r.soc - 0.55) / 1e-4).astype(int)
+    k = np.diff(levels)
+    steps = np.arange(len(k))
+    ks = tab.k_lo + np.arange(tab.cost_g.shape[2])
+    feasible = np.isfinite(tab.cost_g[steps, tab.block_of_level[levels[:-1]]])
+    k_max = np.where(feasible, ks[None, :], -10**6).max(axis=1)
+    braking = (r.required_torque_nm < 0) & (r.gear > 0)
+    can_charge = braking & (k_max >= 1)
+    assert can_charge.sum() > 200
+    # wherever braking can charge the battery by at least one level, the optimum charges the most it can
+    np.testing.assert_array_equal(k[can_charge], k_max[can_charge])
     recup = r.mode == RESULT_MODES.index("recuperation")
-    assert np.mean(recup[braking]) > 0.99
-    # and the motor takes (close to) all it may: a third of the decelerating torque, or its limit
-    # the current is rounded down to whole levels (4.32 A, about 1.3 kW), so a little less
-    share = r.motor_torque_nm[braking] / r.required_torque_nm[braking]
+    assert np.all(recup[can_charge])
+    # the motor never takes more than a third of the decelerating torque (current rounded down to levels)
+    share = r.motor_torque_nm[recup] / r.required_torque_nm[recup]
     assert np.all(share <= 1 / 3 + 1e-9)
     assert np.median(share) > 0.28
 
@@ -284,3 +293,48 @@ def test_cli_writes_the_stable_json_interface(tmp_path, nedc):
     assert data["reference"]["conventional_best_gear_co2_g_per_km"] > data["summary"]["co2_g_per_km"]
     assert len(data["time_series"]["soc_end"]) == 390
     assert csv.read_text().startswith("time_s,speed_kmh,gear,mode")
+
+
+# ------------------------------------------------------------------------------------------
+# Vehicle options in the optimisation
+# ------------------------------------------------------------------------------------------
+ECE = dict(soc_levels=400, with_reference=False)
+
+
+def test_an_auxiliary_load_costs_co2_and_is_rounded_to_levels_at_standstill(hybrid, nedc):
+    ece = nedc.slice(0, 195)
+    base = optimize(hybrid, ece, **ECE)
+    aux = optimize(dataclasses.replace(hybrid, auxiliary_power_w=400.0), ece, **ECE)
+    assert aux.co2_g > base.co2_g
+    standstill = aux.mode == RESULT_MODES.index("standstill_off")
+    assert aux.counts["rounded_to_level_steps"] >= standstill.sum() > 0
+    assert base.counts["rounded_to_level_steps"] < aux.counts["rounded_to_level_steps"]
+
+
+def test_a_coulombic_efficiency_makes_charging_dearer(hybrid, nedc):
+    ece = nedc.slice(0, 195)
+    lossy = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, coulombic_efficiency=0.9))
+    base = optimize(hybrid, ece, **ECE)
+    r = optimize(lossy, ece, **ECE)
+    assert r.co2_g > base.co2_g
+    charging = r.battery_current_a > 0
+    assert charging.any()
+    # a charging step of k levels needs k / 0.9 times the current of one level per step
+    level_current = r.settings.delta_soc * lossy.battery.capacity_as / r.settings.step_s
+    k = r.battery_current_a[charging] * 0.9 / level_current
+    np.testing.assert_allclose(k, np.round(k), atol=1e-9)
+
+
+def test_a_battery_power_limit_is_respected(hybrid, nedc):
+    ece = nedc.slice(0, 195)
+    limited = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, max_discharge_power_w=5000.0, max_charge_power_w=5000.0))
+    r = optimize(limited, ece, **ECE)
+    assert np.all(np.abs(r.battery_power_w) <= 5000.0 + 1e-6)
+    assert r.co2_g >= optimize(hybrid, ece, **ECE).co2_g
+
+
+def test_a_lower_recuperation_share_recuperates_less_and_costs_more(hybrid, nedc):
+    full = optimize(hybrid, nedc, **ECE)
+    low = optimize(hybrid, nedc, recuperation_share=0.1, **ECE)
+    assert low.co2_g > full.co2_g
+    assert low.counts["friction_brake_energy_j"] > full.counts["friction_brake_energy_j"]

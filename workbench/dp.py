@@ -28,9 +28,8 @@ Modelling assumptions (also recorded in every result's ``assumptions``):
   limit, the friction brakes the rest; the engine is off (no fuel).
 * Standstill: everything off, or charging with the engine at the standstill charging speed,
   the motor generating at most the smaller of both machines' maximum torques (clutch2 open).
-* The motor may also be left without current: braking on the friction brakes alone with clutch2
-  open (shown as friction braking in neutral), or the engine driving alone with the motor
-  turning unenergised (its drag neglected), as in a conventional car.
+* The motor may also be left without current (its drag neglected): braking on the friction
+  brakes alone, or the engine driving alone as in a conventional car.
 * Level-rounding rule (exact method): the exact current of electric driving lies between two
   levels (its torque is fixed), so the next level on the discharge side is used and the friction
   brakes absorb the motor's excess torque. The motor torque recorded is the one the level's exact
@@ -467,9 +466,18 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
 
 def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target):
     n = cost.shape[0]
+    dead = np.nonzero(~np.isfinite(cost).any(axis=(1, 2)))[0]
+    if dead.size:
+        t = int(dead[0])
+        raise InfeasibleError(
+            f"{cycle_name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
+            f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): no gear and mode can take "
+            f"this step at any SoC level ({dead.size} such steps in all)", step=t, time_s=float(req.time_s[t]))
     reach = np.zeros((n + 1, len(soc_grid)), np.bool_)
     kernels.reachable_levels(cost, block_of_level, k_lo, i0, reach)
     feasible_from = policy != -32768
+    if target is None:
+        target = float("nan")
     for t in range(n):
         if not reach[t + 1].any():
             raise InfeasibleError(
@@ -494,7 +502,8 @@ def _grid_controls(vehicle, req, tab, settings):
     nu = settings.torque_points
     dt = req.step_s
     r = vehicle.motor_ratio
-    C = G * (nu + 1) + 1  # the last column: machines off (standstill, or braking on friction brakes)
+    # per gear: nu torque points, electric driving, the engine alone; the last column: machines off
+    C = G * (nu + 2) + 1
     te = np.zeros((n, C))
     gear = np.full((n, C), -1, np.int64)
     md = np.zeros((n, C), np.int64)
@@ -510,18 +519,23 @@ def _grid_controls(vehicle, req, tab, settings):
         lo = np.where(traction, lo_eng, lo_brk)
         hi = np.where(traction, hi_eng, 0.0)
         ok = tab.motor_ok[:, g] & (lo <= hi) & ~st & np.where(traction, tab.engine_ok[:, g], True)
-        cols = slice(g * (nu + 1), g * (nu + 1) + nu)
+        cols = slice(g * (nu + 2), g * (nu + 2) + nu)
         te[:, cols] = lo[:, None] + frac[None, :] * (hi - lo)[:, None]
         gear[:, cols] = g
         md[:, cols] = np.where(traction, kernels.MODE_ENGINE, kernels.MODE_BRAKE)[:, None]
         valid[:, cols] = ok[:, None]
-        e = g * (nu + 1) + nu  # electric driving
+        e = g * (nu + 2) + nu  # electric driving
         te[:, e] = treq / r
         gear[:, e] = g
         md[:, e] = kernels.MODE_ELECTRIC
         valid[:, e] = traction & tab.motor_ok[:, g] & (treq / r <= tab.t_mot[:, g]) & ~st
+        e += 1  # the engine alone, the motor without current
+        te[:, e] = 0.0
+        gear[:, e] = g
+        md[:, e] = kernels.MODE_ENGINE_ALONE
+        valid[:, e] = traction & tab.motor_ok[:, g] & tab.engine_ok[:, g] & (treq <= tab.tce_max[:, g]) & ~st
     # machines off: the last column; at standstill columns 0..nu-1 are the charging controls
-    braking = ~st & (tab.t_req[:, 0] <= 0)
+    braking = ~st & (tab.t_req[:, :G] <= 0).any(axis=1)
     md[:, -1] = np.where(st, kernels.MODE_OFF, kernels.MODE_BRAKE_OFF)
     valid[:, -1] = st | braking
     gear[:, -1] = -1
@@ -537,12 +551,13 @@ def _grid_controls(vehicle, req, tab, settings):
     rows = np.arange(n)[:, None]
     w_m = np.minimum(tab.motor_speed_radps[rows, gi], vehicle.motor.max_speed_radps)
     i_m = vehicle.motor.current_a_at(w_m, te)
-    i_m = np.where((md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF), 0.0, i_m)
+    i_m = np.where((md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF) | (md == kernels.MODE_ENGINE_ALONE), 0.0, i_m)
     p_batt = -i_m * vehicle.motor.u_meas_v - vehicle.auxiliary_power_w
-    tce = np.where((md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE), tab.t_req[rows, gi] - r * te, 0.0)
+    fuelled = (md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE) | (md == kernels.MODE_ENGINE_ALONE)
+    tce = np.where(fuelled, tab.t_req[rows, gi] - r * te, 0.0)
     tce = np.maximum(tce, 0.0)
     w_ce = tab.engine_speed_radps[rows, gi]
-    co2 = np.where((md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE),
+    co2 = np.where(fuelled,
                    vehicle.engine.co2_rate_g_per_s(np.minimum(w_ce, vehicle.engine.max_speed_radps), tce), 0.0) * dt
     bat = vehicle.battery
     valid &= (p_batt <= bat.max_charge_power_w) & (p_batt >= -bat.max_discharge_power_w)
@@ -600,24 +615,23 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
     gi = out["gear_index"]
     md = out["mode"] & 7
     rounded = (out["mode"] & kernels.ROUNDED) > 0
+    # braking on the friction brakes alone has no gear in the grid method: shown in the top gear
+    # (what the wheels see is the same)
+    gi = np.where((md == kernels.MODE_BRAKE_OFF) & (gi < 0), G - 1, gi)
     gcol = np.where(gi < 0, G, gi)
     t_req = tab.t_req[rows, gcol]
     tem = out["motor_torque_nm"]
     r = vehicle.motor_ratio
     engine_on = (md == kernels.MODE_ENGINE) | (md == kernels.MODE_CHARGE) | (md == kernels.MODE_ENGINE_ALONE)
     motor_off = (md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF) | (md == kernels.MODE_ENGINE_ALONE)
-    machines_off = (md == kernels.MODE_OFF) | (md == kernels.MODE_BRAKE_OFF)
+    machines_off = md == kernels.MODE_OFF
     tce = np.where(engine_on, np.maximum(t_req - r * tem, 0.0), 0.0)
     w_ce = np.where(engine_on, tab.engine_speed_radps[rows, gcol], 0.0)
     w_gb = np.where(md == kernels.MODE_CHARGE, 0.0, tab.speed_radps[rows, gcol])
     w_gb = np.where(md == kernels.MODE_OFF, 0.0, w_gb)
     brake = np.where(md == kernels.MODE_CHARGE, 0.0, np.where(engine_on, 0.0, np.maximum(r * tem - t_req, 0.0)))
     brake = np.where(md == kernels.MODE_OFF, 0.0, brake)
-    # machines off while braking: clutch2 open, all of the decelerating torque on the brakes; the
-    # required torque and speed shown are those of the top gear (what the wheels see is the same)
-    w_gb = np.where(md == kernels.MODE_BRAKE_OFF, tab.speed_radps[rows, G - 1], w_gb)
-    t_req = np.where(md == kernels.MODE_BRAKE_OFF, tab.t_req[rows, G - 1], t_req)
-    brake = np.where(md == kernels.MODE_BRAKE_OFF, -t_req, brake)
+    brake = np.where(md == kernels.MODE_BRAKE_OFF, np.maximum(-t_req, 0.0), brake)
     i_b = out["battery_current_a"]
     soc = out["soc"]
     p_b = vehicle.battery.power_from_current_w(soc[:-1], i_b) if settings.method == "exact" else \

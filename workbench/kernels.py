@@ -3,8 +3,8 @@
 No validation happens here: :mod:`workbench.dp` prepares and checks every input.
 Modes (int8) written into the decision tables:
 1 standstill, machines off; 2 standstill charging; 3 electric (engine off); 4 engine on;
-5 braking (engine off, recuperation and/or friction brakes); 6 braking with both machines off
-(clutch2 open, friction brakes only); 7 engine alone, the motor not energised. +8 marks a transition that used the level-rounding rule
+5 braking (engine off, recuperation and/or friction brakes); 6 braking on the friction brakes
+alone, the motor without current; 7 engine alone, the motor not energised. +8 marks a transition that used the level-rounding rule
 (see :mod:`workbench.dp`).
 """
 
@@ -95,9 +95,6 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                 g_first, g_last = n_gears, n_gears + 1
             else:
                 g_first, g_last = 0, n_gears
-                if k_lo <= k_off <= k_hi and t_req[t, 0] <= 0.0:
-                    _try(cost, gear, tem, mode, t, b, k_off - k_lo, 0.0, -1, 0.0,
-                         MODE_BRAKE_OFF + ROUNDED if off_rounded else MODE_BRAKE_OFF)
             for g in range(g_first, g_last):
                 if not motor_ok[t, g]:
                     continue
@@ -143,6 +140,10 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                     engine_on = True
                     m_base = MODE_ENGINE
                 else:
+                    # the friction brakes alone, the motor turning without current
+                    if k_lo <= k_off <= k_hi:
+                        _try(cost, gear, tem, mode, t, b, k_off - k_lo, 0.0, g, 0.0,
+                             MODE_BRAKE_OFF + ROUNDED if off_rounded else MODE_BRAKE_OFF)
                     lo = max(t_gen[t, g], rec_share * treq / ratio)
                     hi = 0.0
                     engine_on = False
