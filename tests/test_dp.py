@@ -259,7 +259,7 @@ def test_the_battery_discharges_before_the_final_deceleration_and_recharges_in_i
 # ------------------------------------------------------------------------------------------
 def test_an_unreachable_final_soc_fails_naming_the_step(hybrid, nedc):
     short = nedc.slice(0, 15)
-    with pytest.raises(InfeasibleError, match=r"final SoC 0.6500 cannot be reached: at step \d+ \(t = [0-9.]+ s\)"):
+    with pytest.raises(InfeasibleError, match=r"final SoC 0.6500 cannot be reached: at the end of the cycle \(step 30\) the reachable SoC is 0.5500-0.5[0-9]+"):
         optimize(hybrid, short, soc_initial=0.55, final_soc=0.65, with_reference=False)
 
 
@@ -338,3 +338,11 @@ def test_a_lower_recuperation_share_recuperates_less_and_costs_more(hybrid, nedc
     low = optimize(hybrid, nedc, recuperation_share=0.1, **ECE)
     assert low.co2_g > full.co2_g
     assert low.counts["friction_brake_energy_j"] > full.counts["friction_brake_energy_j"]
+
+
+def test_a_climb_longer_than_the_window_can_boost_fails_naming_the_step(hybrid):
+    # 120 km/h up a 12 % grade needs about 84 kW at the gearbox: more than the engine's 79 kW in any
+    # gear, so the motor must boost in every step until the window's lower bound is reached
+    climb = constant_cycle([33.33] * 1200, grade=0.12, name="climb")
+    with pytest.raises(InfeasibleError, match=r"climb: step \d+ \(t = [0-9.]+ s, 120.0 km/h\): no transition keeps the SoC inside the window"):
+        optimize(hybrid, climb, soc_levels=200, with_reference=False)

@@ -475,23 +475,19 @@ def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, setti
             f"this step at any SoC level ({dead.size} such steps in all)", step=t, time_s=float(req.time_s[t]))
     reach = np.zeros((n + 1, len(soc_grid)), np.bool_)
     kernels.reachable_levels(cost, block_of_level, k_lo, i0, reach)
-    feasible_from = policy != -32768
-    if target is None:
-        target = float("nan")
     for t in range(n):
         if not reach[t + 1].any():
             raise InfeasibleError(
                 f"{cycle_name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h): no "
                 f"transition keeps the SoC inside the window [{settings.soc_min}, {settings.soc_max}] from any SoC "
-                "reachable so far", step=t, time_s=float(req.time_s[t]))
-        ok = reach[t] & feasible_from[t]
-        if not ok.any():
-            r = np.nonzero(reach[t])[0]
-            raise InfeasibleError(
-                f"{cycle_name}: the final SoC {target:.4f} cannot be reached: at step {t} (t = {req.time_s[t]:g} s) "
-                f"the reachable SoC is {soc_grid[r[0]]:.4f}-{soc_grid[r[-1]]:.4f} and from none of it the rest of the "
-                f"cycle can end at the target inside the window [{settings.soc_min}, {settings.soc_max}]",
+                f"reachable so far ({soc_grid[reach[t]].min():.4f}-{soc_grid[reach[t]].max():.4f})",
                 step=t, time_s=float(req.time_s[t]))
+    if target is not None:
+        r = np.nonzero(reach[n])[0]
+        raise InfeasibleError(
+            f"{cycle_name}: the final SoC {target:.4f} cannot be reached: at the end of the cycle (step {n}) the "
+            f"reachable SoC is {soc_grid[r[0]]:.4f}-{soc_grid[r[-1]]:.4f} inside the window "
+            f"[{settings.soc_min}, {settings.soc_max}]", step=n, time_s=float(req.time_s[-1] + req.step_s))
     raise InfeasibleError(f"{cycle_name}: no feasible solution (final SoC rule {settings.final_soc})")
 
 
