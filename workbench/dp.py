@@ -764,8 +764,15 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
                              f"the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * RPM_PER_RAD_PER_S:.0f} rpm")
         gear = np.where(st, 0, best + 1)
     co2 = float(np.sum(chosen) * step_s)
+    gi = np.clip(gear - 1, 0, G - 1)
+    rows = np.arange(n)
+    driving = gear > 0
+    eng_speed = np.where(driving, w_ce[rows, gi], eng.idle_speed_radps)
+    eng_torque = np.where(driving, np.maximum(tq[rows, gi], 0.0), 0.0)
+    fuel_cut_chosen = driving & fuel_cut[rows, gi]
     return {"co2_g": co2, "co2_g_per_km": co2 / (req.distance_m * KM_PER_M), "gear": gear, "co2_g_per_s": chosen,
-            "distance_m": req.distance_m}
+            "distance_m": req.distance_m, "time_s": req.time_s, "engine_speed_radps": eng_speed,
+            "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen}
 
 
 def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None) -> dict:

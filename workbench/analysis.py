@@ -1,0 +1,197 @@
+"""Studies built on the models and the DP: the saving breakdown, a small Bellman example, the
+resolution of eq. 4.1, sweeps and grid convergence. Pure computation; plots are in plots.py."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+import math
+import time
+
+import numpy as np
+
+from .cycles import DriveCycle
+from .dp import Settings, conventional_co2, optimize
+from .units import KM_PER_M, RPM_PER_RAD_PER_S
+from .vehicle import CONVENTIONAL_VEHICLE, Vehicle
+
+
+# ------------------------------------------------------------------------------------------
+# Where the saving comes from
+# ------------------------------------------------------------------------------------------
+def saving_breakdown(result, vehicle: Vehicle, cycle: DriveCycle, conventional: Vehicle | str | None = None) -> list[dict]:
+    """Steps from the conventional car to the hybrid optimum, each with its g CO2/km.
+
+    1. the conventional gasoline car with the cycle's prescribed gears (if the cycle has them);
+    2. the same car in the best gear of each step (gear choice);
+    3. the same car burning natural gas in the hybrid's engine (fuel);
+    4. ... carrying the hybrid's mass and motor inertia (hybrid parts);
+    5. the hybrid without using its battery: engine off at standstill and while braking, the
+       engine alone when driving, best gear (start-stop and fuel cut);
+    6. the optimum: recuperation, load-point shifting, boost and electric driving (battery use).
+    """
+    conv = conventional if isinstance(conventional, Vehicle) else Vehicle.load(conventional or CONVENTIONAL_VEHICLE)
+    dt = result.settings.step_s
+    steps = []
+    pres = conventional_co2(conv, cycle, dt, "prescribed") if cycle.gear is not None else None
+    if pres is not None:
+        steps.append({"step": "conventional, prescribed gears", "co2_g_per_km": pres["co2_g_per_km"]})
+    best = conventional_co2(conv, cycle, dt, "best")
+    steps.append({"step": "gear choice", "co2_g_per_km": best["co2_g_per_km"]})
+    cng = dataclasses.replace(conv, engine=vehicle.engine)
+    steps.append({"step": "natural gas", "co2_g_per_km": conventional_co2(cng, cycle, dt, "best")["co2_g_per_km"]})
+    heavy = dataclasses.replace(cng, mass_kg=vehicle.mass_kg,
+                                extra_inertia_kg_m2=vehicle.engine_side_inertia_kg_m2 - vehicle.engine.inertia_kg_m2)
+    steps.append({"step": "hybrid mass", "co2_g_per_km": conventional_co2(heavy, cycle, dt, "best")["co2_g_per_km"]})
+    tab = result.decision_tables
+    if tab is not None:
+        level0 = int(np.argmin(np.abs(tab.soc_grid - result.soc[0])))
+        b = tab.block_of_level[level0]
+        never = tab.cost_g[:, b, -tab.k_lo]
+        if np.all(np.isfinite(never)):
+            steps.append({"step": "start-stop, fuel cut", "co2_g_per_km": float(never.sum()) / (result.distance_m * KM_PER_M)})
+    steps.append({"step": "battery use (optimum)", "co2_g_per_km": result.co2_g_per_km})
+    for prev, s in zip([None] + steps[:-1], steps):
+        s["change_g_per_km"] = 0.0 if prev is None else s["co2_g_per_km"] - prev["co2_g_per_km"]
+    return steps
+
+
+# ------------------------------------------------------------------------------------------
+# Bellman's principle on a small example (the paper's Fig. 3-1 and eqs. 3.1, 3.2)
+# ------------------------------------------------------------------------------------------
+@dataclasses.dataclass
+class BellmanExample:
+    costs: list            # costs[s] (states at s, states at s+1) of the transition s -> s+1
+    cost_to_arrive: list   # best cost from the start to each state of each step (forward DP)
+    best_predecessor: list
+    path: list             # the optimal state of every step
+    optimum: float
+    brute_force_optimum: float
+    decisions: int         # transitions compared by the DP
+    combinations: int      # paths compared by brute force
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.costs) + 1
+
+
+def decisions_eq_3_1(states: int, steps: int) -> int:
+    """Eq. 3.1: d = x^2 (n - 3) + 2 x, for one state in the first and the last step."""
+    return states * states * (steps - 3) + 2 * states
+
+
+def combinations_eq_3_2(states: int, steps: int) -> int:
+    """Eq. 3.2: c = x^(n - 2)."""
+    return states ** (steps - 2)
+
+
+def bellman_example(steps: int = 6, states: int = 4, seed: int = 3) -> BellmanExample:
+    """A random problem with one start and one end state, solved forward as the paper draws it."""
+    rng = np.random.default_rng(seed)
+    sizes = [1] + [states] * (steps - 2) + [1]
+    costs = [rng.integers(1, 10, (sizes[s], sizes[s + 1])).astype(float) for s in range(steps - 1)]
+    arrive = [np.zeros(1)]
+    pred = [np.zeros(1, int)]
+    decisions = 0
+    for c in costs:
+        total = arrive[-1][:, None] + c
+        decisions += total.size
+        pred.append(np.argmin(total, axis=0))
+        arrive.append(total.min(axis=0))
+    path = [0]
+    for s in range(steps - 1, 0, -1):
+        path.append(int(pred[s][path[-1]]))
+    path = path[::-1]
+    brute = math.inf
+    count = 0
+    for inner in itertools.product(range(states), repeat=steps - 2):
+        seq = (0,) + inner + (0,)
+        brute = min(brute, sum(costs[s][seq[s], seq[s + 1]] for s in range(steps - 1)))
+        count += 1
+    return BellmanExample(costs, arrive, pred, path, float(arrive[-1][0]), float(brute), decisions, count)
+
+
+# ------------------------------------------------------------------------------------------
+# Resolution of the SoC levels (eq. 4.1)
+# ------------------------------------------------------------------------------------------
+def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: float, speeds_rpm=None):
+    """Current, power and motor torque of one SoC level per step (eq. 4.1), over motor speed."""
+    import pandas as pd
+
+    bat, mot = vehicle.battery, vehicle.motor
+    current = soc_window / levels * bat.capacity_as / step_s                       # eq. 4.1
+    u_mean = float(np.mean(bat.u_internal(np.linspace(0.5 - soc_window / 2, 0.5 + soc_window / 2, 11) + 0.1)))
+    speeds_rpm = np.linspace(250, 6000, 24) if speeds_rpm is None else np.asarray(speeds_rpm, float)
+    w = speeds_rpm / RPM_PER_RAD_PER_S
+    dt = 1.0  # N m: slope of the current map at mid torque
+    t0 = 0.25 * mot.max_torque_nm(w)
+    di_dt = (mot.current_a_at(w, t0 + dt) - mot.current_a_at(w, t0)) / dt
+    torque = current * u_mean / mot.u_meas_v / di_dt
+    return pd.DataFrame({"motor_speed_rpm": speeds_rpm, "level_current_a": current,
+                         "level_power_w": current * u_mean, "level_torque_nm": torque,
+                         "levels": levels, "step_s": step_s})
+
+
+# ------------------------------------------------------------------------------------------
+# Sweeps
+# ------------------------------------------------------------------------------------------
+def scaled_battery(vehicle: Vehicle, factor: float) -> Vehicle:
+    """The same pack with ``factor`` times the strings in parallel: capacity x f, resistance / f,
+    current limits x f."""
+    b = vehicle.battery
+    b2 = dataclasses.replace(b, capacity_as=b.capacity_as * factor, r_charge_ohm=b.r_charge_ohm / factor,
+                             r_discharge_ohm=b.r_discharge_ohm / factor,
+                             max_charge_current_a=b.max_charge_current_a * factor,
+                             max_discharge_current_a=b.max_discharge_current_a * factor)
+    return dataclasses.replace(vehicle, battery=b2)
+
+
+def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | None = None, progress=None):
+    """Optimise once per value of ``parameter``: 'battery_factor', 'soc_window', 'recuperation_share'
+    or 'cycle'. Returns a DataFrame with the optimum, the references and the saving."""
+    import pandas as pd
+
+    settings = settings or Settings()
+    rows = []
+    for value in values:
+        v, c, s = vehicle, cycle, settings
+        if parameter == "battery_factor":
+            v = scaled_battery(vehicle, value)
+        elif parameter == "soc_window":
+            centre = settings.initial_soc
+            s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2,
+                                    soc_levels=max(int(round(settings.soc_levels * value / (settings.soc_max - settings.soc_min))), 10))
+        elif parameter == "recuperation_share":
+            s = dataclasses.replace(settings, recuperation_share=value)
+        elif parameter == "cycle":
+            c = value
+        else:
+            raise ValueError(f"unknown sweep parameter '{parameter}'")
+        t0 = time.perf_counter()
+        r = optimize(v, c, s)
+        ref = r.reference
+        base = ref["conventional_best_gear_co2_g_per_km"]
+        rows.append({parameter: value if parameter != "cycle" else str(value), "co2_g_per_km": r.co2_g_per_km,
+                     "conventional_best_gear_co2_g_per_km": base,
+                     "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],
+                     "saving_vs_best_gear": None if base is None else 1 - r.co2_g_per_km / base,
+                     "distance_km": r.distance_m * KM_PER_M, "runtime_s": time.perf_counter() - t0})
+        if progress:
+            progress(f"{parameter} = {value}: {r.co2_g_per_km:.2f} g/km")
+    return pd.DataFrame(rows)
+
+
+def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), grid_levels=(100, 200, 400),
+                     step_s: float = 0.5, progress=None):
+    """g CO2/km of both methods as the SoC grid is refined."""
+    import pandas as pd
+
+    rows = []
+    for method, values in (("exact", levels), ("grid", grid_levels)):
+        for n in values:
+            r = optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s, with_reference=False)
+            rows.append({"method": method, "soc_levels": n, "step_s": step_s, "co2_g_per_km": r.co2_g_per_km,
+                         "runtime_s": r.runtime_s})
+            if progress:
+                progress(f"{method} {n} levels: {r.co2_g_per_km:.3f} g/km in {r.runtime_s:.2f} s")
+    return pd.DataFrame(rows)

@@ -1,0 +1,359 @@
+"""Plotly figures. Every function takes models or results and returns a figure; nothing here
+computes physics. The core modules never import this one."""
+
+from __future__ import annotations
+
+import numpy as np
+import plotly.graph_objects as go
+from plotly.subplots import make_subplots
+
+from .dp import RESULT_MODES
+from .units import KMH_PER_MPS, RPM_PER_RAD_PER_S
+
+GEAR_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2"]
+MODE_COLOURS = {"standstill_off": "#bbbbbb", "standstill_charging": "#17becf", "electric": "#2ca02c",
+                "engine_only": "#7f7f7f", "load_point_shift": "#1f77b4", "boost": "#d62728",
+                "recuperation": "#9467bd", "friction_braking": "#8c564b"}
+LAYOUT = dict(template="plotly_white", hovermode="x unified", margin=dict(l=70, r=30, t=60, b=50))
+
+
+def setup_notebook():
+    """Figures render in JupyterLab and, with plotly.js embedded once, in offline HTML exports."""
+    import plotly.io as pio
+
+    pio.renderers.default = "plotly_mimetype+notebook"
+
+
+# ------------------------------------------------------------------------------------------
+# Cycle and required torques (notebook 01)
+# ------------------------------------------------------------------------------------------
+def cycle_figure(cycle):
+    has_z = cycle.elevation_m is not None
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.06,
+                        subplot_titles=("speed", "elevation" if has_z else "grade"))
+    fig.add_scatter(x=cycle.time_s, y=cycle.speed_mps * KMH_PER_MPS, name="speed", row=1, col=1,
+                    hovertemplate="%{y:.1f} km/h")
+    if has_z:
+        fig.add_scatter(x=cycle.time_s, y=cycle.elevation_m, name="elevation", row=2, col=1, hovertemplate="%{y:.0f} m")
+        fig.update_yaxes(title_text="elevation [m]", row=2, col=1)
+    else:
+        fig.add_scatter(x=cycle.time_s, y=cycle.grade_m_per_m * 100, name="grade", row=2, col=1, hovertemplate="%{y:.2f} %")
+        fig.update_yaxes(title_text="grade [%]", row=2, col=1)
+    fig.update_yaxes(title_text="speed [km/h]", row=1, col=1)
+    fig.update_xaxes(title_text="time [s]", row=2, col=1)
+    fig.update_layout(title=f"{cycle.name}: {cycle.distance_m / 1000:.2f} km in {cycle.duration_s:.0f} s", height=480, **LAYOUT)
+    return fig
+
+
+def driving_resistance_figure(vehicle, req):
+    """The forces of eq. 2.1 over time."""
+    from .backward import road_load_force_n
+
+    moving = ~req.standstill
+    f_acc = vehicle.mass_kg * req.acceleration_mps2
+    f_road_slope = road_load_force_n(vehicle, req.speed_mps, req.grade_m_per_m, moving)
+    f_slope = vehicle.mass_kg * vehicle.gravity_mps2 * np.sin(np.arctan(req.grade_m_per_m))
+    fig = go.Figure()
+    fig.add_scatter(x=req.time_s, y=f_road_slope - f_slope, name="rolling + wind drag", hovertemplate="%{y:.0f} N")
+    fig.add_scatter(x=req.time_s, y=f_acc, name="acceleration", hovertemplate="%{y:.0f} N")
+    if np.any(f_slope != 0):
+        fig.add_scatter(x=req.time_s, y=f_slope, name="slope", hovertemplate="%{y:.0f} N")
+    fig.add_scatter(x=req.time_s, y=req.force_n, name="driving resistance F_dr (eq. 2.1)", line=dict(color="black", width=1.5),
+                    hovertemplate="%{y:.0f} N")
+    fig.update_layout(title="Driving resistance (eq. 2.1)", xaxis_title="time [s]", yaxis_title="force [N]", height=400, **LAYOUT)
+    return fig
+
+
+def required_torque_figure(vehicle, req, drive):
+    """Required engine-side torque in every gear against vehicle speed (the paper's Fig. 2-1),
+    with the torque both machines can give; undriveable points are hollow."""
+    fig = go.Figure()
+    v = req.speed_mps * KMH_PER_MPS
+    for g in range(req.n_gears):
+        ok = drive.driveable[:, g] & ~req.standstill
+        bad = ~drive.driveable[:, g] & ~req.standstill
+        c = GEAR_COLOURS[g % len(GEAR_COLOURS)]
+        fig.add_scatter(x=v[ok], y=req.torque_nm[ok, g], mode="markers", name=f"gear {g + 1}", marker=dict(size=4, color=c),
+                        legendgroup=str(g), customdata=np.c_[req.time_s[ok], req.speed_radps[ok, g] * RPM_PER_RAD_PER_S],
+                        hovertemplate="t=%{customdata[0]:.1f} s<br>%{x:.1f} km/h<br>%{y:.1f} N m<br>%{customdata[1]:.0f} rpm")
+        if bad.any():
+            fig.add_scatter(x=v[bad], y=req.torque_nm[bad, g], mode="markers", name=f"gear {g + 1} not driveable",
+                            marker=dict(size=5, color=c, symbol="circle-open"), legendgroup=str(g), showlegend=False,
+                            hovertemplate="not driveable<br>%{x:.1f} km/h<br>%{y:.1f} N m")
+        vs = np.linspace(0.5, max(v.max(), 1), 200)
+        w = vs / KMH_PER_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[g]
+        from .backward import RequiredTorques  # noqa: F401  (type only)
+        t_max = np.where(w <= vehicle.engine.max_speed_radps, vehicle.engine.max_torque_nm(np.maximum(w, vehicle.engine.idle_speed_radps)), np.nan)
+        if vehicle.is_hybrid:
+            t_max = t_max + vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w * vehicle.motor_ratio, vehicle.motor.max_speed_radps))
+        fig.add_scatter(x=vs, y=t_max, mode="lines", line=dict(color=c, dash="dot"), legendgroup=str(g), showlegend=False,
+                        name=f"max torque gear {g + 1}", hovertemplate="max %{y:.0f} N m")
+    fig.update_layout(title="Required engine torque in every gear (Fig. 2-1); dotted: what the machines can give",
+                      xaxis_title="vehicle speed [km/h]", yaxis_title="required torque at the gearbox input [N m]",
+                      height=520, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def required_torque_timeseries_figure(req):
+    fig = go.Figure()
+    for g in range(req.n_gears):
+        fig.add_scatter(x=req.time_s, y=req.torque_nm[:, g], name=f"gear {g + 1}", line=dict(color=GEAR_COLOURS[g % 7], width=1),
+                        hovertemplate="%{y:.1f} N m")
+    fig.update_layout(title="Required engine torque over time, per gear (eq. 2.4)", xaxis_title="time [s]",
+                      yaxis_title="torque [N m]", height=400, **LAYOUT)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------
+# Component maps (notebook 02)
+# ------------------------------------------------------------------------------------------
+def motor_current_map_figure(motor, points=None):
+    """The current map (Fig. 2-2) as a contour over speed and torque, with the torque limits."""
+    w = motor.speed_radps
+    rpm = w * RPM_PER_RAD_PER_S
+    fig = go.Figure()
+    fig.add_contour(x=rpm, y=motor.torque_nm, z=motor.current_a.T, colorscale="RdBu_r", zmid=0,
+                    contours=dict(showlabels=True), colorbar=dict(title="current [A]"), name="current",
+                    hovertemplate="%{x:.0f} rpm<br>%{y:.1f} N m<br>%{z:.1f} A<extra></extra>")
+    s = np.linspace(0, motor.max_speed_radps, 200)
+    fig.add_scatter(x=s * RPM_PER_RAD_PER_S, y=motor.max_torque_nm(s), name="motoring limit", line=dict(color="black"))
+    fig.add_scatter(x=s * RPM_PER_RAD_PER_S, y=motor.min_torque_nm(s), name="generating limit (used)", line=dict(color="black", dash="dash"))
+    if points is not None:
+        fig.add_scatter(x=points[0] * RPM_PER_RAD_PER_S, y=points[1], mode="markers", name="operating points",
+                        marker=dict(size=4, color="gold", line=dict(width=0.5, color="black")))
+    fig.update_layout(title=f"Motor current map at U_meas = {motor.u_meas_v:.0f} V (Fig. 2-2, eq. 2.6)",
+                      xaxis_title="motor speed [rpm]", yaxis_title="torque [N m]", height=520, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def standstill_current_figure(motor):
+    """Why a current map: at standstill the efficiency is zero, the current is not."""
+    t = np.linspace(0, float(motor.max_torque_nm(0.0)), 60)
+    fig = make_subplots(specs=[[{"secondary_y": True}]])
+    for rpm, dash in ((0, "solid"), (500, "dash"), (1500, "dot")):
+        w = rpm / RPM_PER_RAD_PER_S
+        i = motor.current_a_at(np.full_like(t, w), t)
+        fig.add_scatter(x=t, y=i, name=f"current at {rpm} rpm", line=dict(dash=dash, color="#1f77b4"), secondary_y=False)
+        eff = np.where(i > 0, t * w / (i * motor.u_meas_v + 1e-12), 0)
+        fig.add_scatter(x=t, y=eff, name=f"efficiency at {rpm} rpm", line=dict(dash=dash, color="#d62728"), secondary_y=True)
+    fig.update_yaxes(title_text="current [A]", secondary_y=False)
+    fig.update_yaxes(title_text="efficiency [-]", range=[0, 1], secondary_y=True)
+    fig.update_layout(title="At standstill the efficiency is 0 but the current is not: torque follows from current only",
+                      xaxis_title="torque [N m]", height=420, **LAYOUT)
+    return fig
+
+
+def battery_figure(battery, soc_window=None):
+    """Internal voltage and resistance over SoC (Fig. 2-4) and eq. 2.10: current against power."""
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("internal voltage and resistance (Fig. 2-4)",
+                                                        "eq. 2.10: battery current for a terminal power"),
+                        specs=[[{"secondary_y": True}, {}]])
+    soc = np.linspace(battery.soc[0], battery.soc[-1], 101)
+    fig.add_scatter(x=soc, y=battery.u_internal(soc), name="U_i [V]", row=1, col=1, secondary_y=False)
+    fig.add_scatter(x=soc, y=battery.resistance(soc, False), name="R_i discharge [ohm]", row=1, col=1, secondary_y=True)
+    fig.add_scatter(x=soc, y=battery.resistance(soc, True), name="R_i charge [ohm]", row=1, col=1, secondary_y=True,
+                    line=dict(dash="dash"))
+    if soc_window is not None:
+        fig.add_vrect(x0=soc_window[0], x1=soc_window[1], fillcolor="green", opacity=0.1, line_width=0, row=1, col=1)
+    p = np.linspace(-25e3, 25e3, 201)
+    for s in (0.55, 0.6, 0.65):
+        fig.add_scatter(x=p / 1000, y=battery.current_from_power_a(s, p), name=f"I at SoC {s}", row=1, col=2,
+                        hovertemplate="%{x:.1f} kW: %{y:.1f} A")
+    fig.update_xaxes(title_text="SoC [-]", row=1, col=1)
+    fig.update_xaxes(title_text="terminal power [kW] (positive charges)", row=1, col=2)
+    fig.update_yaxes(title_text="voltage [V]", row=1, col=1, secondary_y=False)
+    fig.update_yaxes(title_text="resistance [ohm]", row=1, col=1, secondary_y=True)
+    fig.update_yaxes(title_text="current [A] (positive charges)", row=1, col=2)
+    fig.update_layout(title=battery.name, height=430, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def engine_map_figure(engine, points=None, title=None, specific=True):
+    """CO2 map (Fig. 2-5) as specific CO2 [g/kWh] contours, with the full-load curve and,
+    optionally, operating points: a dict name -> (speed_radps, torque_nm)."""
+    rpm = engine.speed_radps * RPM_PER_RAD_PER_S
+    T, W = np.meshgrid(engine.torque_nm, engine.speed_radps)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        z = np.where(T > 0, engine.co2_g_per_s / (T * W / 1000) * 3600, np.nan) if specific else engine.co2_g_per_s
+    fig = go.Figure()
+    fig.add_contour(x=rpm, y=engine.torque_nm, z=z.T, colorscale="Viridis_r", contours=dict(showlabels=True,
+                    start=np.nanmin(z) if specific else None, end=min(np.nanmax(z), 4 * np.nanmin(z)) if specific else None),
+                    colorbar=dict(title="g CO2/kWh" if specific else "g CO2/s"), name="CO2",
+                    hovertemplate="%{x:.0f} rpm<br>%{y:.1f} N m<br>%{z:.0f}<extra></extra>")
+    s = np.linspace(engine.full_load_speed_radps[0], engine.full_load_speed_radps[-1], 200)
+    fig.add_scatter(x=s * RPM_PER_RAD_PER_S, y=engine.max_torque_nm(s), name="full load", line=dict(color="black", width=2))
+    for k, (name, (w, t)) in enumerate((points or {}).items()):
+        fig.add_scatter(x=np.asarray(w) * RPM_PER_RAD_PER_S, y=t, mode="markers", name=name, opacity=0.6,
+                        marker=dict(size=5, color=["#e41a1c", "#ffffff", "#ff7f00"][k % 3], line=dict(width=0.5, color="black")))
+    fig.update_layout(title=title or f"{engine.name}: specific CO2 (Fig. 2-5)", xaxis_title="engine speed [rpm]",
+                      yaxis_title="torque [N m]", height=520, **{**LAYOUT, "hovermode": "closest"},
+                      yaxis_range=[0, engine.torque_nm.max() * 1.02])
+    return fig
+
+
+# ------------------------------------------------------------------------------------------
+# Dynamic programming (notebook 03)
+# ------------------------------------------------------------------------------------------
+def bellman_figure(example):
+    """The forward DP of Fig. 3-1 drawn step by step: a slider shows the best cost to every state."""
+    n = example.n_steps
+    ys = [np.arange(len(a)) - (len(a) - 1) / 2 for a in example.cost_to_arrive]
+    edges_x, edges_y = [], []
+    for s, c in enumerate(example.costs):
+        for i in range(c.shape[0]):
+            for j in range(c.shape[1]):
+                edges_x += [s, s + 1, None]
+                edges_y += [ys[s][i], ys[s + 1][j], None]
+    frames = []
+    for upto in range(n):
+        best_x, best_y = [], []
+        for s in range(1, upto + 1):
+            for j, i in enumerate(example.best_predecessor[s]):
+                best_x += [s - 1, s, None]
+                best_y += [ys[s - 1][i], ys[s][j], None]
+        node_x = [s for s in range(upto + 1) for _ in ys[s]]
+        node_y = [y for s in range(upto + 1) for y in ys[s]]
+        text = [f"{v:g}" for s in range(upto + 1) for v in example.cost_to_arrive[s]]
+        data = [go.Scatter(x=edges_x, y=edges_y, mode="lines", line=dict(color="#dddddd", width=1), name="transitions", hoverinfo="skip"),
+                go.Scatter(x=best_x, y=best_y, mode="lines", line=dict(color="#1f77b4", width=2), name="best way to each state"),
+                go.Scatter(x=node_x, y=node_y, mode="markers+text", text=text, textposition="top center",
+                           marker=dict(size=16, color="white", line=dict(color="black", width=1.5)), name="cost so far")]
+        if upto == n - 1:
+            px = list(range(n))
+            py = [ys[s][example.path[s]] for s in range(n)]
+            data.append(go.Scatter(x=px, y=py, mode="lines", line=dict(color="#d62728", width=4), name="optimal path"))
+        else:
+            data.append(go.Scatter(x=[None], y=[None], mode="lines", line=dict(color="#d62728", width=4), name="optimal path"))
+        frames.append(go.Frame(data=data, name=str(upto)))
+    fig = go.Figure(data=frames[-1].data, frames=frames)
+    fig.update_layout(
+        title=f"Bellman's principle step by step: optimum {example.optimum:g} (brute force {example.brute_force_optimum:g}); "
+              f"{example.decisions} decisions instead of {example.combinations} paths",
+        xaxis=dict(title="step", dtick=1, range=[-0.3, n - 0.7]), yaxis=dict(title="state", showticklabels=False),
+        height=460, template="plotly_white",
+        sliders=[dict(active=n - 1, steps=[dict(label=str(k), method="animate", args=[[str(k)], dict(mode="immediate", frame=dict(duration=0, redraw=True))])
+                                           for k in range(n)], currentvalue=dict(prefix="solved up to step "))])
+    for s in range(len(example.costs)):
+        c = example.costs[s]
+        for i in range(c.shape[0]):
+            for j in range(c.shape[1]):
+                if c.size <= 4 or (i == j):
+                    fig.add_annotation(x=s + 0.5, y=(ys[s][i] + ys[s + 1][j]) / 2, text=f"{c[i, j]:g}", showarrow=False,
+                                       font=dict(size=9, color="#888888"))
+    return fig
+
+
+def decision_count_figure(states=(10, 100, 1000), steps=np.arange(4, 41)):
+    from .analysis import decisions_eq_3_1
+
+    fig = go.Figure()
+    for x in states:
+        fig.add_scatter(x=steps, y=[decisions_eq_3_1(x, n) for n in steps], name=f"DP, eq. 3.1, {x} states")
+        fig.add_scatter(x=steps, y=[float(x) ** (n - 2) for n in steps], name=f"brute force, eq. 3.2, {x} states",
+                        line=dict(dash="dot"))
+    fig.update_layout(title="Decisions of the DP (eq. 3.1) against all combinations (eq. 3.2)", xaxis_title="steps n",
+                      yaxis=dict(title="count", type="log"), height=430, **LAYOUT)
+    return fig
+
+
+def resolution_figure(tables):
+    """Motor torque of one SoC level per step (eq. 4.1) over motor speed, for several grids."""
+    fig = go.Figure()
+    for df in tables:
+        lab = f"{int(df['levels'][0])} levels, {df['step_s'][0]:g} s: {df['level_current_a'][0]:.2f} A, {df['level_power_w'][0] / 1000:.2f} kW"
+        fig.add_scatter(x=df["motor_speed_rpm"], y=df["level_torque_nm"], name=lab, hovertemplate="%{y:.2f} N m")
+    fig.update_layout(title="Torque resolution: the motor torque of one SoC level per step (eq. 4.1)",
+                      xaxis_title="motor speed [rpm]", yaxis=dict(title="torque per level [N m]", type="log"), height=430, **LAYOUT)
+    return fig
+
+
+# ------------------------------------------------------------------------------------------
+# Results (notebooks 04, 05)
+# ------------------------------------------------------------------------------------------
+def result_figure(result, t_range=None):
+    """Speed, required and motor torque, gear, SoC and mode over time (Fig. 6-1), one time axis."""
+    r = result
+    t = r.time_s
+    fig = make_subplots(rows=5, cols=1, shared_xaxes=True, vertical_spacing=0.025, row_heights=[0.18, 0.28, 0.14, 0.25, 0.15],
+                        subplot_titles=("speed", "required torque in the chosen gear, motor and engine torque", "gear",
+                                        "state of charge", "operating mode"))
+    fig.add_scatter(x=t, y=r.speed_mps * KMH_PER_MPS, name="speed [km/h]", row=1, col=1, line=dict(color="black"),
+                    hovertemplate="%{y:.1f} km/h")
+    fig.add_scatter(x=t, y=r.required_torque_nm, name="required [N m]", row=2, col=1, line=dict(color="black", width=1),
+                    hovertemplate="%{y:.1f} N m")
+    fig.add_scatter(x=t, y=r.motor_torque_nm, name="motor [N m]", row=2, col=1, line=dict(color="#2ca02c", width=1.2),
+                    hovertemplate="%{y:.1f} N m")
+    fig.add_scatter(x=t, y=np.where(r.engine_on, r.engine_torque_nm, np.nan), name="engine [N m]", row=2, col=1,
+                    line=dict(color="#ff7f0e", width=1), hovertemplate="%{y:.1f} N m")
+    fig.add_scatter(x=t, y=r.gear, name="gear", row=3, col=1, line=dict(shape="hv", color="#1f77b4"), hovertemplate="%{y}")
+    fig.add_scatter(x=np.append(t, t[-1] + r.settings.step_s), y=r.soc, name="SoC", row=4, col=1, line=dict(color="#9467bd"),
+                    hovertemplate="%{y:.4f}")
+    for m, name in enumerate(RESULT_MODES):
+        sel = r.mode == m
+        if sel.any():
+            fig.add_scatter(x=t[sel], y=np.full(sel.sum(), m), mode="markers", marker=dict(symbol="line-ns-open", size=9,
+                            color=MODE_COLOURS[name]), name=name.replace("_", " "), row=5, col=1, hovertemplate=name)
+    fig.update_yaxes(title_text="km/h", row=1, col=1)
+    fig.update_yaxes(title_text="N m", row=2, col=1)
+    fig.update_yaxes(title_text="gear", dtick=1, row=3, col=1)
+    fig.update_yaxes(title_text="SoC", row=4, col=1)
+    fig.update_yaxes(tickvals=list(range(len(RESULT_MODES))), ticktext=[m.replace("_", " ") for m in RESULT_MODES], row=5, col=1)
+    fig.update_xaxes(title_text="time [s]", row=5, col=1)
+    if t_range is not None:
+        fig.update_xaxes(range=list(t_range))
+    fig.update_layout(title=f"Optimal operation: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f} g CO2/km (Fig. 6-1)",
+                      height=950, showlegend=True, **LAYOUT)
+    return fig
+
+
+def mode_share_figure(result):
+    shares = result.mode_shares()
+    names = [n for n in RESULT_MODES if shares[n]["time_share"] > 0]
+    fig = go.Figure()
+    fig.add_bar(x=[n.replace("_", " ") for n in names], y=[100 * shares[n]["time_share"] for n in names], name="time",
+                marker_color=[MODE_COLOURS[n] for n in names], hovertemplate="%{y:.1f} % of time")
+    fig.add_bar(x=[n.replace("_", " ") for n in names], y=[100 * shares[n]["energy_share"] for n in names], name="energy",
+                marker_color=[MODE_COLOURS[n] for n in names], marker_pattern_shape="/", hovertemplate="%{y:.1f} % of |energy|")
+    fig.update_layout(title="Operating modes: share of time and of the energy at the gearbox input", yaxis_title="%",
+                      barmode="group", height=400, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def saving_waterfall_figure(steps):
+    fig = go.Figure(go.Waterfall(
+        x=[s["step"] for s in steps], y=[steps[0]["co2_g_per_km"]] + [s["change_g_per_km"] for s in steps[1:]],
+        measure=["absolute"] + ["relative"] * (len(steps) - 1), text=[f"{s['co2_g_per_km']:.1f}" for s in steps],
+        textposition="outside", connector=dict(line=dict(color="#888888")),
+        decreasing=dict(marker_color="#2ca02c"), increasing=dict(marker_color="#d62728"),
+        hovertemplate="%{x}: %{y:+.1f} g/km<extra></extra>"))
+    fig.update_layout(title="Where the saving comes from", yaxis_title="g CO2/km", height=450, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def convergence_figure(df):
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", "runtime"))
+    for method, d in df.groupby("method"):
+        fig.add_scatter(x=d["soc_levels"], y=d["co2_g_per_km"], name=f"{method}", mode="lines+markers", row=1, col=1,
+                        hovertemplate="%{x} levels: %{y:.3f} g/km")
+        fig.add_scatter(x=d["soc_levels"], y=d["runtime_s"], name=f"{method} runtime", mode="lines+markers", row=1, col=2,
+                        hovertemplate="%{x} levels: %{y:.2f} s")
+    fig.update_xaxes(title_text="SoC levels", type="log")
+    fig.update_yaxes(title_text="g CO2/km", row=1, col=1)
+    fig.update_yaxes(title_text="s", type="log", row=1, col=2)
+    fig.update_layout(title="Grid convergence of both methods", height=420, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def sweep_figure(df, parameter, title, xaxis_title):
+    fig = make_subplots(specs=[[{"secondary_y": True}]])
+    x = df[parameter]
+    fig.add_scatter(x=x, y=df["co2_g_per_km"], name="hybrid optimum", mode="lines+markers", secondary_y=False,
+                    hovertemplate="%{y:.2f} g/km")
+    fig.add_scatter(x=x, y=df["conventional_best_gear_co2_g_per_km"], name="conventional, best gear", mode="lines+markers",
+                    line=dict(dash="dash"), secondary_y=False, hovertemplate="%{y:.2f} g/km")
+    fig.add_scatter(x=x, y=100 * df["saving_vs_best_gear"], name="saving [%]", mode="lines+markers", secondary_y=True,
+                    line=dict(color="#2ca02c"), hovertemplate="%{y:.1f} %")
+    fig.update_yaxes(title_text="g CO2/km", secondary_y=False)
+    fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True)
+    fig.update_layout(title=title, xaxis_title=xaxis_title, height=420, **LAYOUT)
+    return fig
