@@ -12,8 +12,9 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e '.[test]'
 	touch $(STAMP)
 
-run: $(STAMP)        ## the main job: optimal operation of the default vehicle on the NEDC
+run: $(STAMP)        ## the main job: the optimum of the default vehicle on the NEDC, and the default report
 	$(BIN)/workbench optimize
+	$(BIN)/workbench report
 
 test: $(STAMP)       ## the test suite
 	$(BIN)/python -m pytest -q

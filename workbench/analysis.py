@@ -12,6 +12,7 @@ import numpy as np
 
 from .cycles import DriveCycle
 from .dp import Settings, conventional_co2, optimize
+from .errors import WorkbenchError
 from .units import KM_PER_M, RPM_PER_RAD_PER_S
 from .vehicle import CONVENTIONAL_VEHICLE, Vehicle
 
@@ -155,8 +156,9 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
     rows = []
     for value in values:
         v, c, s = vehicle, cycle, settings
-        if parameter == "battery_factor":
+        if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
             v = scaled_battery(vehicle, value)
+            s = dataclasses.replace(settings, soc_levels=max(int(round(settings.soc_levels * value)), 10))
         elif parameter == "soc_window":
             centre = settings.initial_soc
             s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2,
@@ -168,14 +170,21 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
         else:
             raise ValueError(f"unknown sweep parameter '{parameter}'")
         t0 = time.perf_counter()
-        r = optimize(v, c, s)
+        label = value if parameter != "cycle" else str(value)
+        try:
+            r = optimize(v, c, s)
+        except WorkbenchError as e:  # an infeasible point of the sweep is a result too
+            rows.append({parameter: label, "co2_g_per_km": None, "error": str(e), "runtime_s": time.perf_counter() - t0})
+            if progress:
+                progress(f"{parameter} = {value}: {e}")
+            continue
         ref = r.reference
         base = ref["conventional_best_gear_co2_g_per_km"]
-        rows.append({parameter: value if parameter != "cycle" else str(value), "co2_g_per_km": r.co2_g_per_km,
+        rows.append({parameter: label, "co2_g_per_km": r.co2_g_per_km,
                      "conventional_best_gear_co2_g_per_km": base,
                      "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],
                      "saving_vs_best_gear": None if base is None else 1 - r.co2_g_per_km / base,
-                     "distance_km": r.distance_m * KM_PER_M, "runtime_s": time.perf_counter() - t0})
+                     "distance_km": r.distance_m * KM_PER_M, "error": None, "runtime_s": time.perf_counter() - t0})
         if progress:
             progress(f"{parameter} = {value}: {r.co2_g_per_km:.2f} g/km")
     return pd.DataFrame(rows)

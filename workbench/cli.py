@@ -45,6 +45,14 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("torques", help="required engine torque per gear over a cycle (eqs. 2.1-2.5)")
     _common(t)
     sub.add_parser("cycles", help="list the shipped cycles with duration and distance")
+    rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)")
+    rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                     help="a notebook parameter, e.g. --set CYCLE=WLTC_3b --set LEVELS=500 (YAML values)")
+    rep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
+                     help="expand into one run per value, e.g. --grid CYCLE=NEDC,UDDS (combinations of all --grid)")
+    rep.add_argument("--params", help="a YAML file: 'parameters: {...}' and optionally 'grid: {KEY: [values]}'")
+    rep.add_argument("--notebooks", default=None, help="comma-separated names or number prefixes (default: all)")
+    rep.add_argument("--out", default="reports", help="output folder (default %(default)s)")
     return p
 
 
@@ -116,10 +124,57 @@ def cmd_cycles(a) -> int:
     return 0
 
 
+def _yaml_value(text: str):
+    import yaml
+
+    return yaml.safe_load(text)
+
+
+def cmd_report(a) -> int:
+    import yaml
+
+    from .report import NOTEBOOKS, headline, run_report
+
+    base, grid = {}, {}
+    if a.params:
+        from pathlib import Path
+        data = yaml.safe_load(Path(a.params).read_text()) or {}
+        base.update(data.get("parameters", {}))
+        grid.update(data.get("grid", {}))
+    for item in a.set:
+        key, sep, value = item.partition("=")
+        if not sep:
+            raise SystemExit(f"workbench: --set needs KEY=VALUE, got '{item}'")
+        base[key.strip()] = _yaml_value(value)
+    for item in a.grid:
+        key, sep, values = item.partition("=")
+        if not sep:
+            raise SystemExit(f"workbench: --grid needs KEY=V1,V2, got '{item}'")
+        grid[key.strip()] = [_yaml_value(v) for v in values.split(",")]
+    notebooks = NOTEBOOKS
+    if a.notebooks:
+        wanted = [w.strip() for w in a.notebooks.split(",")]
+        notebooks = [nb for nb in NOTEBOOKS if any(nb == w or nb.startswith(w) for w in wanted)]
+        if not notebooks:
+            raise SystemExit(f"workbench: no notebook matches {wanted}; there are {NOTEBOOKS}")
+    statuses = run_report(base, grid, notebooks, a.out, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    from pathlib import Path
+    print(f"\nReport: {Path(a.out).resolve() / 'index.html'}")
+    for st in statuses:
+        h = headline(st["results"])
+        line = f"  {st['run']:<40}"
+        if h["co2_g_per_km"] is not None:
+            line += f" {h['co2_g_per_km']:.2f} g CO2/km"
+            if h["saving_vs_best_gear"] is not None:
+                line += f", {100 * h['saving_vs_best_gear']:.1f} % below the conventional car in its best gear"
+        print(line + ("" if st["ok"] else f"  FAILED: {st['error']}"))
+    return 0 if all(st["ok"] for st in statuses) else 4
+
+
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     try:
-        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles}[a.command](a)
+        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "report": cmd_report}[a.command](a)
     except InfeasibleError as e:
         print(f"workbench: infeasible: {e}", file=sys.stderr)
         return 3

@@ -444,7 +444,7 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
             say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
     say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
     if not np.isfinite(v0[i0]):
-        _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target)
+        _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle)
     levels = np.empty(n + 1, np.int64)
     levels[0] = i0
     ks = np.empty(n, np.int64)
@@ -464,7 +464,32 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
             "tables": tables, "u_blk": u_blk, "rc_blk": rc_blk, "rd_blk": rd_blk, "blk": blk}
 
 
-def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target):
+def _boost_reason(vehicle, req, t, settings) -> str:
+    """Why a traction step fails: the motor's share of the torque and the battery current it takes."""
+    eng, mot, bat = vehicle.engine, vehicle.motor, vehicle.battery
+    best = None
+    for g in range(req.n_gears):
+        w, treq = req.speed_radps[t, g], req.torque_nm[t, g]
+        if treq <= 0 or w > mot.max_speed_radps:
+            continue
+        ce = eng.max_torque_nm(max(w, eng.idle_speed_radps)) if w <= eng.max_speed_radps else 0.0
+        t_em = max(treq - ce, 0.0) / vehicle.motor_ratio
+        if t_em > mot.max_torque_nm(w):
+            continue
+        i_m = float(mot.current_a_at(w, t_em))
+        i_b = float(bat.current_from_power_a(settings.soc_max, -i_m * mot.u_meas_v - vehicle.auxiliary_power_w))
+        if best is None or (np.isfinite(i_b) and -i_b < best[3]):
+            best = (g, t_em, i_m, -i_b if np.isfinite(i_b) else np.inf)
+    if best is None:
+        return ""
+    g, t_em, i_m, i_b = best
+    limit = f"{bat.max_discharge_current_a:g} A" if np.isfinite(bat.max_discharge_current_a) else "no current limit"
+    taken = f"{i_b:.1f} A" if np.isfinite(i_b) else "more than the pack's maximum power"
+    return (f": at best gear {g + 1} needs {t_em:.1f} N m from the motor ({i_m:.1f} A at {mot.u_meas_v:g} V), which takes "
+            f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
+
+
+def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle=None):
     n = cost.shape[0]
     dead = np.nonzero(~np.isfinite(cost).any(axis=(1, 2)))[0]
     if dead.size:
@@ -472,7 +497,8 @@ def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, setti
         raise InfeasibleError(
             f"{cycle_name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
             f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): no gear and mode can take "
-            f"this step at any SoC level ({dead.size} such steps in all)", step=t, time_s=float(req.time_s[t]))
+            f"this step at any SoC level ({dead.size} such steps in all){_boost_reason(vehicle, req, t, settings)}",
+            step=t, time_s=float(req.time_s[t]))
     reach = np.zeros((n + 1, len(soc_grid)), np.bool_)
     kernels.reachable_levels(cost, block_of_level, k_lo, i0, reach)
     for t in range(n):

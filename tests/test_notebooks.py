@@ -1,0 +1,115 @@
+"""Every notebook runs headlessly with small parameters; the batch runner and the explorer work."""
+
+import json
+import re
+
+import nbformat
+import pytest
+
+from workbench.report import NOTEBOOK_DIR, NOTEBOOKS, execute, run_report
+
+SMALL = {
+    "01_required_torques": {"T_END": 300},
+    "02_component_maps": {},
+    "03_dynamic_programming": {"LEVELS": [500, 1000], "STEP_WIDTHS_S": [0.5]},
+    "04_optimal_operation": {"T_START": 780, "T_END": 1180, "LEVELS": 500},
+    "05_sensitivity": {"LEVELS": 200, "CONVERGENCE_LEVELS": [100, 200], "CONVERGENCE_GRID_LEVELS": [50],
+                       "BATTERY_FACTORS": [1.0, 2.0], "SOC_WINDOWS": [0.1], "RECUPERATION_SHARES": [0.0, 0.333],
+                       "CYCLES": ["NEDC", "US06"]},
+}
+
+
+@pytest.mark.parametrize("name", NOTEBOOKS)
+def test_committed_notebooks_have_no_outputs_and_a_parameters_cell(name):
+    nb = nbformat.read(str(NOTEBOOK_DIR / f"{name}.ipynb"), as_version=4)
+    code = [c for c in nb.cells if c.cell_type == "code"]
+    assert all(not c.get("outputs") and c.get("execution_count") is None for c in code)
+    tagged = [c for c in code if "parameters" in c.metadata.get("tags", [])]
+    assert len(tagged) == 1
+    assert "RESULTS_PATH = None" in tagged[0].source
+    assert any(c.cell_type == "markdown" and "$" in c.source for c in nb.cells) or name == "05_sensitivity"
+
+
+@pytest.fixture(scope="module")
+def executed(tmp_path_factory):
+    out = tmp_path_factory.mktemp("notebooks")
+    return {name: execute(name, SMALL[name], out) for name in NOTEBOOKS}, out
+
+
+def test_required_torques_notebook_records_the_nedc_part(executed):
+    r = executed[0]["01_required_torques"]
+    assert r["steps"] == 600 and r["undriveable_steps"] == 0
+    assert r["driveable_share"]["3"] == 1.0
+    assert r["peak_required_torque_nm"]["5"] > r["peak_required_torque_nm"]["1"]
+
+
+def test_component_maps_notebook_records_the_maps(executed):
+    r = executed[0]["02_component_maps"]
+    assert r["battery_u_internal_at_0_6_v"] == pytest.approx(40 * 7.7294)
+    assert r["standstill_current_at_max_torque_a"] > 20
+    assert 550 < r["engine_min_specific_co2_g_per_kwh"] < 650  # 56 g/MJ at 34 % efficiency: 593 g/kWh
+
+
+def test_dp_notebook_matches_brute_force_and_eq_3_1(executed):
+    r = executed[0]["03_dynamic_programming"]
+    assert r["optimum"] == r["brute_force_optimum"]
+    assert r["dp_decisions"] == r["eq_3_1"] == 56
+    assert r["level_current_a"]["1000 levels, 0.5 s"] == pytest.approx(4.32)
+
+
+def test_optimal_operation_notebook_beats_the_conventional_car_on_the_eudc(executed):
+    r = executed[0]["04_optimal_operation"]
+    assert r["soc_final"] == pytest.approx(r["soc_initial"])
+    assert r["co2_g_per_km"] < r["conventional_best_gear_co2_g_per_km"] < r["conventional_prescribed_gears_co2_g_per_km"]
+    steps = list(r["breakdown"].values())
+    assert steps[-1] == pytest.approx(r["co2_g_per_km"])
+
+
+def test_sensitivity_notebook_records_sweeps_and_the_undriveable_cycle(executed):
+    r = executed[0]["05_sensitivity"]
+    assert r["battery"]["co2_g_per_km"][1] <= r["battery"]["co2_g_per_km"][0]
+    assert r["recuperation"]["co2_g_per_km"][0] > r["recuperation"]["co2_g_per_km"][1]
+    assert r["cycles"]["co2_g_per_km"][1] is None and "battery allows 100 A" in r["cycles"]["error"][1]
+    assert set(r["convergence"]["method"]) == {"exact", "grid"}
+
+
+def test_executed_notebooks_render_to_offline_html_with_plotly_embedded(executed):
+    html = (executed[1] / "04_optimal_operation.html").read_text()
+    assert "plotly.js v" in html and "Plotly.newPlot" in html  # the library is inline
+    assert not re.search(r'<script[^>]+src="[^"]*plot\.ly', html)  # no network needed for the figures
+
+
+def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path):
+    statuses = run_report({"T_END": 100}, {"CYCLE": ["NEDC", "UDDS"]}, ["01_required_torques"], tmp_path, progress=lambda s: None)
+    assert [s["run"] for s in statuses] == ["CYCLE=NEDC", "CYCLE=UDDS"]
+    assert all(s["ok"] for s in statuses)
+    for run in ("CYCLE=NEDC", "CYCLE=UDDS"):
+        d = tmp_path / run
+        assert json.loads((d / "parameters.json").read_text())["CYCLE"] == run.split("=")[1]
+        assert (d / "01_required_torques.html").exists()
+        assert json.loads((d / "results.json").read_text())["01_required_torques"]["steps"] == 200
+    index = (tmp_path / "index.html").read_text()
+    assert "CYCLE=NEDC" in index and "CYCLE=UDDS" in index
+
+
+def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(tmp_path):
+    statuses = run_report({"T_END": 100}, {"CYCLE": ["no_such_cycle", "NEDC"]},
+                          ["01_required_torques", "02_component_maps"], tmp_path, progress=lambda s: None)
+    bad, good = statuses
+    assert not bad["ok"] and good["ok"]
+    assert "01_required_torques.ipynb failed in cell" in bad["error"] and "no such cycle" in bad["error"]
+    assert "02_component_maps" not in bad["notebooks"]
+    assert "no_such_cycle" in (tmp_path / "index.html").read_text()
+
+
+def test_the_explorer_reoptimises_when_a_control_changes():
+    from workbench.explorer import Explorer
+
+    e = Explorer(levels=200)
+    r1 = e.update()
+    assert "g CO2/km" in e.status.value
+    e.battery.value = 2.0  # observed: re-runs by itself
+    assert e.result is not r1
+    assert e.result.co2_g_per_km != r1.co2_g_per_km
+    e.window.value = (0.64, 0.65)
+    assert e.result.settings.soc_min == 0.64

@@ -1,0 +1,75 @@
+"""An ipywidgets explorer: controls for cycle, battery, SoC window, levels and recuperation;
+the optimiser re-runs and the figures update in place. For JupyterLab, not for papermill."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import ipywidgets as W
+
+from .analysis import scaled_battery
+from .cycles import DriveCycle
+from .dp import Settings, optimize
+from .vehicle import Vehicle
+
+
+class Explorer:
+    """``Explorer().widget`` shows it; ``update()`` re-runs with the controls' values."""
+
+    def __init__(self, vehicle: str | Vehicle = "hybrid_wagon_cng", cycle: str = "NEDC", levels: int = 1000,
+                 step_s: float = 0.5):
+        from . import plots
+
+        self._plots = plots
+        self.vehicle = vehicle if isinstance(vehicle, Vehicle) else Vehicle.load(vehicle)
+        self.step_s = step_s
+        style = dict(description_width="150px")
+        lay = W.Layout(width="420px")
+        self.cycle = W.Dropdown(options=DriveCycle.names(), value=cycle, description="cycle", style=style, layout=lay)
+        self.battery = W.FloatLogSlider(value=1.0, base=2, min=-2, max=3, step=0.5, description="battery capacity x",
+                                        style=style, layout=lay, continuous_update=False)
+        self.window = W.FloatRangeSlider(value=(0.55, 0.65), min=0.2, max=0.9, step=0.01, description="SoC window",
+                                         style=style, layout=lay, continuous_update=False)
+        self.levels = W.IntSlider(value=levels, min=100, max=3000, step=100, description="SoC levels", style=style,
+                                  layout=lay, continuous_update=False)
+        self.recuperation = W.FloatSlider(value=self.vehicle.recuperation_share, min=0.0, max=1.0, step=0.05,
+                                          description="recuperation share", style=style, layout=lay,
+                                          continuous_update=False)
+        self.status = W.HTML()
+        self.figure_out = W.Output()
+        self.result = None
+        for w in (self.cycle, self.battery, self.window, self.levels, self.recuperation):
+            w.observe(lambda change: self.update(), names="value")
+        controls = W.VBox([self.cycle, self.battery, self.window, self.levels, self.recuperation, self.status])
+        self.widget = W.VBox([controls, self.figure_out])
+
+    def settings(self) -> Settings:
+        lo, hi = self.window.value
+        return Settings(step_s=self.step_s, soc_min=lo, soc_max=hi, soc_levels=int(self.levels.value),
+                        recuperation_share=float(self.recuperation.value))
+
+    def update(self):
+        vehicle = scaled_battery(self.vehicle, float(self.battery.value))
+        self.status.value = "<i>optimising ...</i>"
+        try:
+            r = optimize(vehicle, self.cycle.value, self.settings())
+        except Exception as e:  # shown to the user, the explorer stays usable
+            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {e}</b>"
+            return None
+        self.result = r
+        ref = r.reference["conventional_best_gear_co2_g_per_km"]
+        saving = "" if ref is None else f", {100 * (1 - r.co2_g_per_km / ref):.1f} % below the conventional car ({ref:.1f} g/km)"
+        self.status.value = (f"<b>{r.co2_g_per_km:.2f} g CO2/km</b>{saving}; solved in {r.runtime_s:.2f} s "
+                             f"({r.counts['transitions_evaluated']:,} transitions)")
+        fig = self._plots.result_figure(r)
+        fig.update_layout(height=800)
+        with self.figure_out:
+            self.figure_out.clear_output(wait=True)
+            fig.show()
+        return r
+
+
+def explorer(**kwargs) -> W.Widget:
+    e = Explorer(**kwargs)
+    e.update()
+    return e.widget

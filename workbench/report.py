@@ -1,0 +1,188 @@
+"""Batch reports: the notebooks executed by papermill into ``reports/<run>/``.
+
+Each run gets the executed notebooks, a self-contained HTML rendering of each (plotly.js embedded,
+so the figures work offline), ``parameters.json``, ``results.json`` (what every notebook recorded
+in its last cell) and ``status.json``; ``reports/index.html`` lists the runs with their headline
+numbers. A grid of parameters expands into one run per combination. A failing notebook stops its
+own run, with a message naming the notebook and the cell; the other runs go on.
+"""
+
+from __future__ import annotations
+
+import html
+import itertools
+import json
+import re
+import time
+from pathlib import Path
+
+from .paths import ROOT
+
+NOTEBOOK_DIR = ROOT / "notebooks"
+NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity"]
+RESULTS_PARAMETER = "RESULTS_PATH"
+
+
+def record(results: dict, path: str | None = None):
+    """The last cell of every notebook: show the headline results and, in a batch run, save them."""
+    from IPython.display import JSON, display
+
+    text = json.dumps(_clean(results), indent=1, default=_default, allow_nan=False)
+    if path:
+        Path(path).write_text(text)
+    display(JSON(json.loads(text)))
+    return results
+
+
+def _clean(o):
+    """NaN (pandas' missing value) becomes null; containers are walked."""
+    import math
+
+    if isinstance(o, dict):
+        return {str(k): _clean(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_clean(v) for v in o]
+    if isinstance(o, float) and not math.isfinite(o):
+        return None
+    if hasattr(o, "item") and getattr(o, "ndim", 1) == 0:
+        return _clean(o.item())
+    return o
+
+
+def _default(o):
+    import numpy as np
+
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(type(o))
+
+
+def expand_grid(base: dict, grid: dict) -> list[dict]:
+    """One parameter dict per combination of the grid's values, on top of ``base``."""
+    if not grid:
+        return [dict(base)]
+    keys = list(grid)
+    return [{**base, **dict(zip(keys, combo))} for combo in itertools.product(*(grid[k] for k in keys))]
+
+
+def run_name(params: dict, varied: list[str]) -> str:
+    if not varied:
+        return "default"
+    parts = [f"{k}={params[k]}" for k in varied]
+    return re.sub(r"[^A-Za-z0-9=._-]+", "_", "__".join(parts))[:120]
+
+
+def notebook_parameters(path: Path) -> dict:
+    import papermill as pm
+
+    return {name: info for name, info in pm.inspect_notebook(str(path)).items()}
+
+
+class NotebookFailed(Exception):
+    pass
+
+
+def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "python3") -> dict:
+    """Run one notebook with the parameters it declares; returns what it recorded."""
+    import papermill as pm
+    from papermill.exceptions import PapermillExecutionError
+
+    src = NOTEBOOK_DIR / f"{notebook}.ipynb"
+    accepted = notebook_parameters(src)
+    results_path = run_dir / f"{notebook}.results.json"
+    own = {k: v for k, v in params.items() if k in accepted}
+    if RESULTS_PARAMETER in accepted:
+        own[RESULTS_PARAMETER] = str(results_path)
+    if "INTERACTIVE" in accepted:
+        own["INTERACTIVE"] = False  # the explorer never runs in a batch
+    out = run_dir / f"{notebook}.ipynb"
+    try:
+        pm.execute_notebook(str(src), str(out), parameters=own, kernel_name=kernel_name, progress_bar=False,
+                            cwd=str(NOTEBOOK_DIR), log_output=False)
+    except PapermillExecutionError as e:
+        first_line = str(e.evalue).splitlines()[0] if e.evalue else ""
+        raise NotebookFailed(f"{notebook}.ipynb failed in cell {e.cell_index} (execution count {e.exec_count}): "
+                             f"{e.ename}: {first_line}") from None
+    export_html(out, run_dir / f"{notebook}.html")
+    return json.loads(results_path.read_text()) if results_path.exists() else {}
+
+
+def export_html(ipynb: Path, html_path: Path):
+    import nbformat
+    from nbconvert import HTMLExporter
+
+    nb = nbformat.read(str(ipynb), as_version=4)
+    body, _ = HTMLExporter(template_name="lab").from_notebook_node(nb)
+    html_path.write_text(body, encoding="utf-8")
+
+
+def run_report(base: dict | None = None, grid: dict | None = None, notebooks: list[str] | None = None,
+               out_dir: str | Path = "reports", progress=print, kernel_name: str = "python3") -> list[dict]:
+    """Execute ``notebooks`` for every parameter combination; returns the runs' status."""
+    base = dict(base or {})
+    grid = dict(grid or {})
+    notebooks = notebooks or NOTEBOOKS
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    runs = expand_grid(base, grid)
+    statuses = []
+    for n, params in enumerate(runs, start=1):
+        name = run_name(params, list(grid) or sorted(base))
+        run_dir = out_dir / name
+        run_dir.mkdir(parents=True, exist_ok=True)
+        (run_dir / "parameters.json").write_text(json.dumps(params, indent=1))
+        status = {"run": name, "parameters": params, "notebooks": {}, "ok": True, "error": None}
+        results = {}
+        for nb in notebooks:
+            progress(f"[run {n}/{len(runs)} {name}] {nb} ...")
+            t0 = time.perf_counter()
+            try:
+                results[nb] = execute(nb, params, run_dir, kernel_name)
+                status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+            except NotebookFailed as e:
+                status.update(ok=False, error=str(e))
+                status["notebooks"][nb] = {"ok": False, "error": str(e)}
+                progress(f"[run {n}/{len(runs)} {name}] FAILED: {e}")
+                break
+        (run_dir / "results.json").write_text(json.dumps(results, indent=1))
+        (run_dir / "status.json").write_text(json.dumps(status, indent=1))
+        status["results"] = results
+        statuses.append(status)
+    write_index(out_dir)
+    return statuses
+
+
+def headline(results: dict) -> dict:
+    r4 = results.get("04_optimal_operation", {})
+    return {k: r4.get(k) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
+                                   "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
+
+
+def write_index(out_dir: Path):
+    """reports/index.html: every run found in the folder, with its headline numbers and links."""
+    rows = []
+    for status_file in sorted(Path(out_dir).glob("*/status.json")):
+        run_dir = status_file.parent
+        st = json.loads(status_file.read_text())
+        res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+        h = headline(res)
+        fmt = lambda v, f: "" if v is None else format(v, f)  # noqa: E731
+        links = " ".join(f'<a href="{html.escape(run_dir.name)}/{nb}.html">{nb[:2]}</a>'
+                         for nb in st["notebooks"] if (run_dir / f"{nb}.html").exists())
+        params = ", ".join(f"{k}={v}" for k, v in st["parameters"].items())
+        state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(st['error'] or 'failed')}</span>"
+        rows.append(f"<tr><td>{html.escape(run_dir.name)}</td><td>{html.escape(params)}</td>"
+                    f"<td>{fmt(h['co2_g_per_km'], '.2f')}</td><td>{fmt(h['conventional_prescribed_gears_co2_g_per_km'], '.2f')}</td>"
+                    f"<td>{fmt(h['conventional_best_gear_co2_g_per_km'], '.2f')}</td>"
+                    f"<td>{fmt(None if h['saving_vs_best_gear'] is None else 100 * h['saving_vs_best_gear'], '.1f')}</td>"
+                    f"<td>{links}</td><td>{state}</td></tr>")
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title>
+<style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
+th{{background:#f0f0f0}} .bad{{color:#b00}}</style></head><body>
+<h1>workbench reports</h1><p>Generated {time.strftime('%Y-%m-%d %H:%M')}. Headline numbers from 04_optimal_operation.</p>
+<table><tr><th>run</th><th>parameters</th><th>hybrid g CO2/km</th><th>conventional, prescribed gears</th>
+<th>conventional, best gear</th><th>saving [%]</th><th>notebooks</th><th>status</th></tr>
+{''.join(rows)}</table></body></html>"""
+    (Path(out_dir) / "index.html").write_text(page, encoding="utf-8")
