@@ -266,7 +266,7 @@ record({"dp_decisions": example.decisions, "eq_3_1": analysis.decisions_eq_3_1(S
 
 # =============================================================================================
 write("04_optimal_operation", [
-    md("""
+    md(r"""
 # 4 · The optimal operation on a cycle
 
 The DP of chapter 4: states are SoC levels; in every step each driveable gear is tried and every

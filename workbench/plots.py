@@ -22,6 +22,7 @@ def setup_notebook():
     import plotly.io as pio
 
     pio.renderers.default = "plotly_mimetype+notebook"
+    pio.renderers["notebook"].auto_play = False  # figures with frames open on their last frame
 
 
 # ------------------------------------------------------------------------------------------
@@ -122,7 +123,8 @@ def motor_current_map_figure(motor, points=None):
         fig.add_scatter(x=points[0] * RPM_PER_RAD_PER_S, y=points[1], mode="markers", name="operating points",
                         marker=dict(size=4, color="gold", line=dict(width=0.5, color="black")))
     fig.update_layout(title=f"Motor current map at U_meas = {motor.u_meas_v:.0f} V (Fig. 2-2, eq. 2.6)",
-                      xaxis_title="motor speed [rpm]", yaxis_title="torque [N m]", height=520, **{**LAYOUT, "hovermode": "closest"})
+                      xaxis_title="motor speed [rpm]", yaxis_title="torque [N m]", height=560, **{**LAYOUT, "hovermode": "closest"},
+                      legend=dict(orientation="h", y=-0.15))
     return fig
 
 
@@ -183,11 +185,12 @@ def engine_map_figure(engine, points=None, title=None, specific=True):
     s = np.linspace(engine.full_load_speed_radps[0], engine.full_load_speed_radps[-1], 200)
     fig.add_scatter(x=s * RPM_PER_RAD_PER_S, y=engine.max_torque_nm(s), name="full load", line=dict(color="black", width=2))
     for k, (name, (w, t)) in enumerate((points or {}).items()):
-        fig.add_scatter(x=np.asarray(w) * RPM_PER_RAD_PER_S, y=t, mode="markers", name=name, opacity=0.6,
-                        marker=dict(size=5, color=["#e41a1c", "#ffffff", "#ff7f00"][k % 3], line=dict(width=0.5, color="black")))
+        fig.add_scatter(x=np.asarray(w) * RPM_PER_RAD_PER_S, y=t, mode="markers", name=name, opacity=0.7,
+                        marker=dict(size=6, color=["#ffffff", "#e41a1c", "#ff7f00"][k % 3], symbol=["circle", "diamond", "square"][k % 3],
+                                    line=dict(width=0.8, color="black")))
     fig.update_layout(title=title or f"{engine.name}: specific CO2 (Fig. 2-5)", xaxis_title="engine speed [rpm]",
-                      yaxis_title="torque [N m]", height=520, **{**LAYOUT, "hovermode": "closest"},
-                      yaxis_range=[0, engine.torque_nm.max() * 1.02])
+                      yaxis_title="torque [N m]", height=560, **{**LAYOUT, "hovermode": "closest"},
+                      yaxis_range=[0, engine.torque_nm.max() * 1.02], legend=dict(orientation="h", y=-0.15))
     return fig
 
 
