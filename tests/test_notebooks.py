@@ -113,3 +113,8 @@ def test_the_explorer_reoptimises_when_a_control_changes():
     assert e.result.co2_g_per_km != r1.co2_g_per_km
     e.window.value = (0.64, 0.65)
     assert e.result.settings.soc_min == 0.64
+
+
+def test_a_parameter_no_notebook_declares_is_an_error(tmp_path):
+    with pytest.raises(ValueError, match=r"\['LEVELZ'\] are declared by none of the notebooks"):
+        run_report({"LEVELZ": 3}, {}, ["04_optimal_operation"], tmp_path, progress=lambda s: None)

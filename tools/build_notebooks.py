@@ -291,16 +291,17 @@ SOC_MAX = 0.65
 LEVELS = 1000
 METHOD = "exact"
 RECUPERATION = None        # None: the vehicle's share (a third)
+BATTERY_FACTOR = 1.0       # strings in parallel; the levels scale with it (one level keeps its current)
 T_START = None
 T_END = None
 INTERACTIVE = True         # the explorer at the end; papermill sets False
 RESULTS_PATH = None"""),
     code("""
-vehicle = wb.Vehicle.load(VEHICLE)
+vehicle = analysis.scaled_battery(wb.Vehicle.load(VEHICLE), BATTERY_FACTOR)
 cycle = wb.DriveCycle.load(CYCLE)
 if T_START is not None or T_END is not None:
     cycle = cycle.slice(T_START or 0.0, T_END or cycle.time_s[-1])
-result = wb.optimize(vehicle, cycle, step_s=STEP_S, soc_min=SOC_MIN, soc_max=SOC_MAX, soc_levels=LEVELS,
+result = wb.optimize(vehicle, cycle, step_s=STEP_S, soc_min=SOC_MIN, soc_max=SOC_MAX, soc_levels=round(LEVELS * BATTERY_FACTOR),
                      method=METHOD, recuperation_share=RECUPERATION)
 s = result.summary()
 {k: s[k] for k in ("co2_g_per_km", "co2_g", "distance_km", "soc_initial", "soc_final", "runtime_s", "gear_shifts", "engine_starts")}"""),

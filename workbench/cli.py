@@ -157,7 +157,11 @@ def cmd_report(a) -> int:
         notebooks = [nb for nb in NOTEBOOKS if any(nb == w or nb.startswith(w) for w in wanted)]
         if not notebooks:
             raise SystemExit(f"workbench: no notebook matches {wanted}; there are {NOTEBOOKS}")
-    statuses = run_report(base, grid, notebooks, a.out, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    try:
+        statuses = run_report(base, grid, notebooks, a.out, progress=lambda line: print(line, file=sys.stderr, flush=True))
+    except ValueError as e:
+        print(f"workbench: error: {e}", file=sys.stderr)
+        return 2
     from pathlib import Path
     print(f"\nReport: {Path(a.out).resolve() / 'index.html'}")
     for st in statuses:

@@ -126,6 +126,13 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     notebooks = notebooks or NOTEBOOKS
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    declared = set()
+    for nb in notebooks:
+        declared |= set(notebook_parameters(NOTEBOOK_DIR / f"{nb}.ipynb"))
+    unknown = sorted((set(base) | set(grid)) - declared)
+    if unknown:
+        raise ValueError(f"parameter(s) {unknown} are declared by none of the notebooks {notebooks}; "
+                         f"they declare {sorted(declared - {RESULTS_PARAMETER, 'INTERACTIVE'})}")
     runs = expand_grid(base, grid)
     statuses = []
     for n, params in enumerate(runs, start=1):
