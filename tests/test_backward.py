@@ -104,3 +104,31 @@ def test_required_torque_summary_of_the_conventional_car_on_the_nedc(conventiona
     # peak torque grows with the overall ratio, first gear overspeeds on the EUDC
     assert np.all(np.diff(s["peak_required_torque_nm"]) > 0)
     assert s["peak_speed_rpm"][0] > 6000 and s["driveable_share_of_moving_time"][2] > 0.95
+
+
+def _vehicle_with_efficiency_map(tmp_path, values):
+    grid = tmp_path / "gearbox_eff.csv"
+    rows = "\n".join(f"{s}," + ",".join(str(values(s, t)) for t in (0, 50, 100, 200)) for s in (0, 2000, 4000, 8000))
+    grid.write_text("# values: efficiency\nspeed_rpm\\torque_nm,0,50,100,200\n" + rows + "\n")
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace(
+        "efficiency = 0.92 ", f'efficiency_map = "{grid}"\n# ').replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
+        '"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6')
+    p = tmp_path / "v.toml"
+    p.write_text(text)
+    return Vehicle.load(p)
+
+
+def test_a_constant_gearbox_efficiency_map_equals_the_constant_efficiency(tmp_path, hybrid):
+    v = _vehicle_with_efficiency_map(tmp_path, lambda s, t: 0.92)
+    c = constant_cycle([0, 5, 10, 15, 15, 12, 8, 0])
+    np.testing.assert_allclose(required_torques(v, c).torque_nm, required_torques(hybrid, c).torque_nm, rtol=1e-12)
+
+
+def test_a_gearbox_efficiency_map_over_torque_is_solved_for_the_input_torque(tmp_path):
+    v = _vehicle_with_efficiency_map(tmp_path, lambda s, t: 0.80 + 0.001 * t)  # better at higher load
+    req = required_torques(v, constant_cycle([20.0] * 3))
+    tau_in = req.torque_nm[0]
+    eta = v.efficiency_map(req.speed_radps[0], tau_in)
+    # eq. 2.3 holds with the efficiency at the solved input torque
+    np.testing.assert_allclose(tau_in * v.gear_ratios * eta, req.wheel_torque_nm[0], rtol=1e-9)
+    assert np.all(np.diff(eta) > 0)  # higher gears carry more input torque, with better efficiency

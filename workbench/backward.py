@@ -87,6 +87,13 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     # (braking, tau_wh < 0) the losses reduce the torque that reaches the engine: tau_out eta / i_n
     tau_wh_ = tau_wh[:, None]
     tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta), tau_wh_ * eta / i_n)
+    if vehicle.efficiency_map is not None:
+        # efficiency over input speed and input torque: eq. 2.3 becomes implicit in tau_in; a few
+        # fixed-point steps converge (the efficiency changes slowly with torque)
+        omega_in = (v / r)[:, None] * i_n
+        for _ in range(8):
+            eta_map = vehicle.efficiency_map(omega_in, tau_in)
+            tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_map / i_n)
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
     tau_en = tau_in + vehicle.engine_side_inertia_kg_m2 * i_n * alpha_wh[:, None]

@@ -40,6 +40,7 @@ class Vehicle:
     frontal_area_m2: float = 0.0
     road_load_n: tuple | None = None  # (f0 [N], f1 [N s/m], f2 [N s^2/m^2])
     extra_inertia_kg_m2: float = 0.0  # clutches etc., on the engine shaft
+    efficiency_map: object = None  # GearboxEfficiencyMap or None: replaces driveline_efficiency
     recuperation_share: float = 1.0 / 3.0
     standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
     auxiliary_power_w: float = 0.0
@@ -81,6 +82,35 @@ class Vehicle:
         return vehicle_from_dict(data, path)
 
 
+@dataclass(frozen=True)
+class GearboxEfficiencyMap:
+    """Driveline efficiency over gearbox-input speed and the magnitude of the input torque, the
+    same for every gear (a grid file, ``# values: efficiency``). Bilinear, clamped at the edges."""
+
+    speed_radps: np.ndarray
+    torque_nm: np.ndarray
+    efficiency: np.ndarray
+    path: Path | None = None
+
+    @classmethod
+    def from_file(cls, path: Path) -> "GearboxEfficiencyMap":
+        from .tables import read_grid
+
+        g = read_grid(path, "speed_rpm", "torque_nm")
+        if np.any((g.values <= 0) | (g.values > 1)):
+            i, j = np.argwhere((g.values <= 0) | (g.values > 1))[0]
+            raise InputError(path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
+                             f"efficiency {g.values[i, j]:g} is not in (0, 1]")
+        if g.column_values[0] < 0:
+            raise InputError(path, "torque axis", "give the torque's magnitude (>= 0); the map serves both directions")
+        return cls(g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values, path)
+
+    def __call__(self, speed_radps, torque_nm):
+        from .components import bilinear
+
+        return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, np.abs(torque_nm))
+
+
 def _get(data: dict, path: Path, section: str, key: str, default=None, kind=float):
     table = data.get(section, {})
     if key not in table:
@@ -118,8 +148,12 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     if ratios.size == 0 or np.any(ratios <= 0):
         raise InputError(path, "[driveline] gear_ratios", "needs a list of positive gearbox ratios")
     eff = data.get("driveline", {}).get("efficiency", None)
+    eff_map = None
+    if "efficiency_map" in data.get("driveline", {}):
+        eff_map = GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", data))
+        eff = 1.0 if eff is None else eff
     if eff is None:
-        raise InputError(path, "[driveline] efficiency", "missing (a number or one per gear)")
+        raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, or efficiency_map)")
     eff = np.broadcast_to(np.asarray(eff, float), ratios.shape).copy() if np.ndim(eff) == 0 or len(eff) == len(ratios) else None
     if eff is None or np.any((eff <= 0) | (eff > 1)):
         raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
@@ -160,7 +194,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         motor_ratio=_get(data, path, "motor", "ratio", 1.0) if motor else 1.0,
         rolling_resistance=float(body.get("rolling_resistance", 0.0)), drag_coefficient=float(body.get("drag_coefficient", 0.0)),
         frontal_area_m2=float(body.get("frontal_area_m2", 0.0)), road_load_n=road_load,
-        extra_inertia_kg_m2=_get(data, path, "driveline", "clutch_inertia_kg_m2", 0.0),
+        extra_inertia_kg_m2=_get(data, path, "driveline", "clutch_inertia_kg_m2", 0.0), efficiency_map=eff_map,
         recuperation_share=share,
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
