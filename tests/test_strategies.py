@@ -1,0 +1,87 @@
+"""Causal strategies against the optimum: replay, limits, ECMS, SoC correction."""
+
+import numpy as np
+import pytest
+
+from conftest import constant_cycle
+from workbench import InfeasibleError
+from workbench.strategies import ECMS, Command, Recorded, RuleBased, Simulator, Strategy, compare, simulate
+
+
+@pytest.fixture(scope="module")
+def comparison(hybrid, nedc):
+    return compare(hybrid, nedc)
+
+
+def test_a_recorded_trajectory_that_is_the_dps_optimum_gives_the_dps_cost(hybrid, nedc, nedc_result, tmp_path):
+    path = tmp_path / "dp.csv"
+    nedc_result.to_dataframe()[["time_s", "gear", "motor_torque_nm", "engine_on"]].to_csv(path, index=False)
+    r = simulate(hybrid, nedc, Recorded.from_csv(path), with_reference=False)
+    assert r.co2_g == pytest.approx(nedc_result.co2_g, rel=1e-12)
+    np.testing.assert_allclose(r.soc, nedc_result.soc, atol=1e-5)  # exact U_i(SoC) against the DP's voltage blocks
+    np.testing.assert_array_equal(r.mode, nedc_result.mode)
+
+
+def test_a_recorded_trajectory_of_the_wrong_length_names_the_rows(hybrid, nedc, tmp_path):
+    path = tmp_path / "short.csv"
+    path.write_text("gear,motor_torque_nm\n0,0\n1,5\n")
+    with pytest.raises(Exception, match="2 rows for 2360 steps"):
+        simulate(hybrid, nedc, Recorded.from_csv(path))
+
+
+class Fixed(Strategy):
+    def __init__(self, gear, torque, on):
+        self.cmd = Command(gear, torque, on)
+        self.name = "fixed"
+
+    def control(self, view, sim):
+        return self.cmd
+
+
+def test_a_command_beyond_the_motor_limit_is_reported_with_step_and_limit(hybrid):
+    c = constant_cycle([10.0, 10.5, 11.0])
+    with pytest.raises(InfeasibleError, match=r"step 0 \(t = 0 s, 36.9 km/h\): motor torque 1000.0 N m outside its limits \[-?[0-9.]+, [0-9.]+\] N m"):
+        simulate(hybrid, c, Fixed(3, 1000.0, True), with_reference=False)
+
+
+def test_an_undriveable_gear_or_engine_torque_is_reported(hybrid):
+    fast = constant_cycle([33.0, 33.0, 33.0])
+    with pytest.raises(InfeasibleError, match=r"gear 1 turns the motor at \d+ rpm, above its 8500 rpm"):
+        simulate(hybrid, fast, Fixed(1, 0.0, True), with_reference=False)
+    with pytest.raises(InfeasibleError, match=r"engine off but the motor gives 0.0 of the [0-9.]+ N m required in gear 5"):
+        simulate(hybrid, fast, Fixed(5, 0.0, False), with_reference=False)
+
+
+def test_the_simulator_conserves_charge_and_energy_bookkeeping(hybrid, nedc):
+    r = simulate(hybrid, nedc, RuleBased(), with_reference=False)
+    dsoc = np.diff(r.soc)
+    np.testing.assert_allclose(dsoc, hybrid.battery.soc_rate_per_s(r.battery_current_a) * 0.5, atol=1e-15)
+    u_term = hybrid.battery.u_internal(r.soc[:-1]) + hybrid.battery.resistance(r.soc[:-1], r.battery_current_a >= 0) * r.battery_current_a
+    np.testing.assert_allclose(u_term * r.battery_current_a, r.battery_power_w, atol=1e-6)
+
+
+def test_tuned_ecms_is_charge_sustaining_and_within_two_percent_of_the_optimum(comparison):
+    table, results = comparison
+    row = table[table.strategy.str.startswith("ECMS")].iloc[0]
+    assert abs(row.soc_final - 0.6) <= 5e-4
+    assert 0 <= row.gap_to_optimum_percent < 2.0  # measured 1.44 % above the grid-method optimum
+
+
+def test_no_strategy_beats_the_dp_after_soc_correction(comparison):
+    table, _ = comparison
+    best_dp = table[table.strategy.str.startswith("DP")].soc_corrected_co2_g_per_km.min()
+    strategies = table[~table.strategy.str.startswith("DP")]
+    assert np.all(strategies.soc_corrected_co2_g_per_km >= best_dp * (1 - 0.002))
+    # the causal A-ECMS ends above its start (it cannot see the final deceleration coming) and
+    # the correction brings it back to the comparison
+    a = table[table.strategy == "A-ECMS"].iloc[0]
+    assert a.soc_final > 0.61 and a.soc_corrected_co2_g_per_km < a.co2_g_per_km
+    assert table.attrs["soc_correction_g_per_unit_soc"] > 0
+
+
+def test_the_rule_based_strategy_drives_the_cycle_within_the_window_and_far_from_the_optimum(comparison):
+    table, results = comparison
+    r = results["rule-based"]
+    assert r.soc.min() >= 0.55 and r.soc.max() <= 0.65
+    row = table[table.strategy == "rule-based"].iloc[0]
+    assert row.gap_to_optimum_percent > 10
