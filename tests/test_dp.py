@@ -346,3 +346,43 @@ def test_a_climb_longer_than_the_window_can_boost_fails_naming_the_step(hybrid):
     climb = constant_cycle([33.33] * 1200, grade=0.12, name="climb")
     with pytest.raises(InfeasibleError, match=r"climb: step \d+ \(t = [0-9.]+ s, 120.0 km/h\): no transition keeps the SoC inside the window"):
         optimize(hybrid, climb, soc_levels=200, with_reference=False)
+
+
+# ------------------------------------------------------------------------------------------
+# Driveability: the DP augmented by the previous gear and engine state
+# ------------------------------------------------------------------------------------------
+def test_the_augmented_dp_without_penalties_gives_the_plain_cost(hybrid, nedc, nedc_result):
+    r = optimize(hybrid, nedc, augmented=True, with_reference=False)
+    assert r.co2_g == pytest.approx(nedc_result.co2_g, rel=1e-12)
+    assert r.counts["state_slots"] == 12
+
+
+def test_penalties_trade_co2_for_fewer_shifts_and_starts(hybrid, nedc):
+    ece = nedc.slice(0, 390)
+    base = optimize(hybrid, ece, augmented=True, soc_levels=500, with_reference=False)
+    shifts = optimize(hybrid, ece, shift_penalty_g=0.5, soc_levels=500, with_reference=False)
+    starts = optimize(hybrid, ece, start_penalty_g=1.0, soc_levels=500, with_reference=False)
+    b, s, e = base.summary(), shifts.summary(), starts.summary()
+    assert s["gear_shifts"] < b["gear_shifts"] and shifts.co2_g >= base.co2_g - 1e-9
+    assert e["engine_starts"] < b["engine_starts"] and starts.co2_g >= base.co2_g - 1e-9
+    # the objective is CO2 plus the penalties, so the penalised optimum is the best trade-off
+    objective = shifts.counts["objective_with_penalties_g"]
+    assert objective == pytest.approx(shifts.co2_g + 0.5 * s["gear_shifts"], rel=1e-9)
+    assert objective <= base.co2_g + 0.5 * b["gear_shifts"] + 1e-9
+
+
+def test_no_shift_while_braking(hybrid, nedc):
+    ece = nedc.slice(0, 390)
+    r = optimize(hybrid, ece, no_shift_when_braking=True, soc_levels=500, with_reference=False)
+    req = required_torques(hybrid, ece, 0.5)
+    braking = req.wheel_torque_nm < 0
+    g = r.gear
+    shift = np.zeros_like(braking)
+    shift[1:] = (g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0)
+    assert not np.any(shift & braking)
+    free = optimize(hybrid, ece, soc_levels=500, with_reference=False)
+    gf = free.gear
+    shift_free = np.zeros_like(braking)
+    shift_free[1:] = (gf[1:] != gf[:-1]) & (gf[1:] > 0) & (gf[:-1] > 0)
+    assert np.any(shift_free & braking)  # without the constraint the optimum does shift while braking
+    assert r.co2_g >= free.co2_g - 1e-9

@@ -16,6 +16,8 @@ SMALL = {
     "05_sensitivity": {"LEVELS": 200, "CONVERGENCE_LEVELS": [100, 200], "CONVERGENCE_GRID_LEVELS": [50],
                        "BATTERY_FACTORS": [1.0, 2.0], "SOC_WINDOWS": [0.1], "RECUPERATION_SHARES": [0.0, 0.333],
                        "CYCLES": ["NEDC", "US06"]},
+    "06_strategies": {"T_END": 390, "LEVELS": 500, "PARETO_CYCLES": ["NEDC"], "PARETO_PENALTIES": [0.0, 1.0],
+                      "PARETO_LEVELS": 200},
 }
 
 
@@ -71,6 +73,15 @@ def test_sensitivity_notebook_records_sweeps_and_the_undriveable_cycle(executed)
     assert r["recuperation"]["co2_g_per_km"][0] > r["recuperation"]["co2_g_per_km"][1]
     assert r["cycles"]["co2_g_per_km"][1] is None and "battery allows 100 A" in r["cycles"]["error"][1]
     assert set(r["convergence"]["method"]) == {"exact", "grid"}
+
+
+def test_strategies_notebook_records_the_comparison_and_the_pareto_front(executed):
+    r = executed[0]["06_strategies"]
+    names = r["comparison"]["strategy"]
+    assert any(n.startswith("ECMS") for n in names) and "rule-based" in names and "A-ECMS" in names
+    front = r["pareto"]["NEDC, shift penalty"]
+    assert front["gear_shifts"][1] < front["gear_shifts"][0]
+    assert front["co2_g_per_km"][1] >= front["co2_g_per_km"][0] - 1e-9
 
 
 def test_executed_notebooks_render_to_offline_html_with_plotly_embedded(executed):

@@ -435,4 +435,75 @@ record({"convergence": conv.to_dict(orient="list"), "battery": battery.to_dict(o
         "soc_window": window.to_dict(orient="list"), "recuperation": recup.to_dict(orient="list"),
         "cycles": cycles.to_dict(orient="list")}, RESULTS_PATH)"""),
 ])
+# =============================================================================================
+write("06_strategies", [
+    md(r"""
+# 6 · Real-time strategies against the optimum, and the price of driveability
+
+The DP optimum is a benchmark: "the determined energy consumption ... can be used as a benchmark
+for an implemented real-time strategy of operation". Causal strategies see only the present
+step. They are simulated through the same models and limits as the DP and give the same result
+type. A strategy that ends at another SoC than it started is corrected by the CO2 equivalent of
+the difference,
+
+$$m_{CO2}^{corr} = m_{CO2} - \lambda\,(SoC_{end} - SoC_0), \qquad
+\lambda = rac{m^*_{CO2}(SoC_{end} = SoC_0 - \delta) - m^*_{CO2}(SoC_{end} = SoC_0 + \delta)}{2\delta}\cdot(-1)$$
+
+the DP optimum's marginal cost of charge on the same cycle ($\delta = 0.005$)."""),
+    code(IMPORTS + "\nimport pandas as pd\nfrom workbench import strategies"),
+    params("""
+VEHICLE = "hybrid_wagon_cng"
+CYCLE = "NEDC"
+STEP_S = 0.5
+LEVELS = 1000
+T_START = None
+T_END = None
+PARETO_CYCLES = ["NEDC", "WLTC_3b"]
+PARETO_PENALTIES = [0.0, 0.1, 0.3, 1.0, 3.0]
+PARETO_LEVELS = 500
+RESULTS_PATH = None"""),
+    code("""
+vehicle = wb.Vehicle.load(VEHICLE)
+cycle = wb.DriveCycle.load(CYCLE)
+if T_START is not None or T_END is not None:
+    cycle = cycle.slice(T_START or 0.0, T_END or cycle.time_s[-1])
+settings = wb.Settings(step_s=STEP_S, soc_levels=LEVELS)
+table, results = strategies.compare(vehicle, cycle, settings, progress=print)
+table"""),
+    md("""
+The strategies: **ECMS** with its equivalence factor tuned (bisection) until it ends where it
+started on this cycle — it needs the cycle in advance; **A-ECMS**, which moves the factor with a PI
+controller on the SoC error and needs no cycle knowledge; a **rule-based** strategy of the kind used
+in production (electric launch, load-point shift below the target SoC, assistance at high power,
+a speed-based shift schedule). Both DP methods are listed: the exact-level method at the paper's
+grid rounds electric driving to whole levels and is a few per cent above the grid method."""),
+    code("""
+plots.strategy_soc_figure(results)"""),
+    code("""
+points = {name: (r.engine_speed_radps[r.engine_on], r.engine_torque_nm[r.engine_on])
+          for name, r in results.items() if name.startswith("DP, grid") or name.startswith("rule") or name.startswith("A-ECMS")}
+plots.engine_map_figure(vehicle.engine, points, title="Engine operating points: the optimum and two strategies")"""),
+    code("""
+plots.result_figure(results["rule-based"])"""),
+    md(r"""
+## The price of driveability
+
+The plain optimum shifts gears and starts the engine whenever it saves a fraction of a gram. With
+the previous gear and the engine state as extra states, the DP can charge a penalty (in g CO2
+equivalent) per shift or per start: $V_t(i, p) = \min_s ig[P(p, s) + \min_k c_t(i, k, s) + V_{t+1}(i+k, s)ig]$.
+As the penalty grows, shifts and starts fall and CO2 rises: the Pareto front."""),
+    code("""
+fronts = {}
+for name in PARETO_CYCLES:
+    c = wb.DriveCycle.load(name)
+    s = wb.Settings(step_s=STEP_S, soc_levels=PARETO_LEVELS)
+    fronts[f"{name}, shift penalty"] = analysis.driveability_pareto(vehicle, c, PARETO_PENALTIES, "shift", s, progress=print)
+    fronts[f"{name}, start penalty"] = analysis.driveability_pareto(vehicle, c, PARETO_PENALTIES, "start", s, progress=print)
+plots.pareto_figure(fronts)"""),
+    code("""
+pd.concat(fronts, names=["front"]).reset_index(level=0)"""),
+    code("""
+record({"comparison": table.to_dict(orient="list"), "soc_correction_g_per_unit_soc": table.attrs["soc_correction_g_per_unit_soc"],
+        "pareto": {k: v.to_dict(orient="list") for k, v in fronts.items()}}, RESULTS_PATH)"""),
+])
 print("notebooks written to", OUT)

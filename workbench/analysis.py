@@ -204,3 +204,31 @@ def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), gri
             if progress:
                 progress(f"{method} {n} levels: {r.co2_g_per_km:.3f} g/km in {r.runtime_s:.2f} s")
     return pd.DataFrame(rows)
+
+
+def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 3.0), kind: str = "shift",
+                        settings: Settings | None = None, progress=None):
+    """CO2 against gear shifts and engine starts as a penalty grows (the price of driveability).
+
+    ``kind``: 'shift' (a cost per gear shift), 'start' (per engine start) or 'both'. Penalties in
+    g CO2-equivalent; the CO2 reported is the physical CO2, without the penalties."""
+    import pandas as pd
+
+    settings = settings or Settings()
+    rows = []
+    for p in penalties:
+        s = dataclasses.replace(settings, augmented=True,
+                                shift_penalty_g=p if kind in ("shift", "both") else 0.0,
+                                start_penalty_g=p if kind in ("start", "both") else 0.0)
+        r = optimize(vehicle, cycle, s, with_reference=False)
+        summary = r.summary()
+        minutes = (r.time_s[-1] + settings.step_s) / 60
+        rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
+                     "gear_shifts_per_min": summary["gear_shifts"] / minutes, "engine_starts": summary["engine_starts"],
+                     "runtime_s": r.runtime_s})
+        if progress:
+            progress(f"{kind} penalty {p:g} g: {r.co2_g_per_km:.2f} g/km, {summary['gear_shifts']} shifts, "
+                     f"{summary['engine_starts']} starts")
+    df = pd.DataFrame(rows)
+    df["co2_increase_percent"] = 100 * (df["co2_g_per_km"] / df["co2_g_per_km"].iloc[0] - 1)
+    return df

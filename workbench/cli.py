@@ -45,6 +45,17 @@ def build_parser() -> argparse.ArgumentParser:
     t = sub.add_parser("torques", help="required engine torque per gear over a cycle (eqs. 2.1-2.5)")
     _common(t)
     sub.add_parser("cycles", help="list the shipped cycles with duration and distance")
+    cmp_ = sub.add_parser("compare", help="the DP optimum against real-time strategies (SoC-corrected)")
+    from .vehicle import DEFAULT_VEHICLE
+    cmp_.add_argument("--vehicle", default=DEFAULT_VEHICLE)
+    cmp_.add_argument("--cycle", action="append", default=None, help="one or more (repeat the option); default NEDC")
+    cmp_.add_argument("--step", type=float, default=0.5)
+    cmp_.add_argument("--levels", type=int, default=1000)
+    cmp_.add_argument("--soc-min", type=float, default=0.55)
+    cmp_.add_argument("--soc-max", type=float, default=0.65)
+    cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, time_s])")
+    cmp_.add_argument("--csv", help="write the table to this CSV file")
+    cmp_.add_argument("--quiet", action="store_true")
     rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)")
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="a notebook parameter, e.g. --set CYCLE=WLTC_3b --set LEVELS=500 (YAML values)")
@@ -124,6 +135,35 @@ def cmd_cycles(a) -> int:
     return 0
 
 
+def cmd_compare(a) -> int:
+    import pandas as pd
+
+    from .dp import Settings
+    from .strategies import ECMS, Recorded, RuleBased, compare
+
+    settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
+    say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    tables = []
+    for cycle in a.cycle or ["NEDC"]:
+        strategies = None
+        if a.recorded:
+            from .strategies import tune_ecms  # noqa: F401  (the default set plus the recording)
+            strategies = [RuleBased(), ECMS(adaptive=True), Recorded.from_csv(a.recorded)]
+        table, _ = compare(a.vehicle, cycle, settings, strategies, progress=say)
+        table.insert(0, "cycle", cycle)
+        tables.append(table)
+        lam = table.attrs["soc_correction_g_per_unit_soc"]
+        print(f"\n{cycle}: SoC correction {lam:.1f} g CO2 per unit SoC ({table.attrs['soc_correction_method']})")
+        shown = table.rename(columns={"co2_g_per_km": "g/km", "soc_final": "final SoC", "soc_corrected_co2_g_per_km": "corrected g/km",
+                                      "gap_to_optimum_percent": "gap %", "gear_shifts_per_min": "shifts/min",
+                                      "engine_starts": "starts", "runtime_s": "runtime s"}).drop(columns="cycle")
+        print(shown.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
+    if a.csv:
+        pd.concat(tables).to_csv(a.csv, index=False)
+        print(f"table written to {a.csv}")
+    return 0
+
+
 def _yaml_value(text: str):
     import yaml
 
@@ -178,7 +218,8 @@ def cmd_report(a) -> int:
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     try:
-        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "report": cmd_report}[a.command](a)
+        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "report": cmd_report,
+                "compare": cmd_compare}[a.command](a)
     except InfeasibleError as e:
         print(f"workbench: infeasible: {e}", file=sys.stderr)
         return 3

@@ -77,6 +77,14 @@ class Settings:
     voltage_blocks: int = 10        # exact method: SoC blocks for U_i and R_i
     torque_points: int = 21         # grid method: motor-torque control points per gear
     recuperation_share: float | None = None  # None: the vehicle's
+    shift_penalty_g: float = 0.0    # driveability (exact method): CO2-equivalent cost of a gear shift
+    start_penalty_g: float = 0.0    # ... of an engine start
+    no_shift_when_braking: bool = False
+    augmented: bool = False         # force the DP augmented by previous gear and engine state
+
+    @property
+    def is_augmented(self) -> bool:
+        return self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
 
     def validate(self):
         where = "settings"
@@ -99,6 +107,10 @@ class Settings:
             raise InputError(where, "voltage_blocks/torque_points", "must be >= 1 and >= 2")
         if self.recuperation_share is not None and not 0 <= self.recuperation_share <= 1:
             raise InputError(where, "recuperation_share", f"{self.recuperation_share} is not in [0, 1]")
+        if self.shift_penalty_g < 0 or self.start_penalty_g < 0:
+            raise InputError(where, "shift_penalty_g/start_penalty_g", "penalties must not be negative")
+        if self.is_augmented and self.method != "exact":
+            raise InputError(where, "method", "driveability penalties and constraints need the exact method")
 
     @property
     def initial_soc(self) -> float:
@@ -422,10 +434,11 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
     block_of_level, u_blk, rc_blk, rd_blk = _battery_block_tables(bat, soc_grid, settings.voltage_blocks)
     k_lo, k_hi, di_dis, di_chg = _level_step_range(vehicle, tab, settings, dt)
     n, B, K = req.n_steps, len(u_blk), k_hi - k_lo + 1
-    cost = np.full((n, B, K), np.inf)
-    gear = np.full((n, B, K), -2, np.int8)
-    tem = np.zeros((n, B, K))
-    mode = np.zeros((n, B, K), np.int8)
+    S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
+    cost = np.full((n, B, K, S), np.inf)
+    gear = np.full((n, B, K, S), -2, np.int8)
+    tem = np.zeros((n, B, K, S))
+    mode = np.zeros((n, B, K, S), np.int8)
     t0 = time.perf_counter()
     n_eval = kernels.exact_stage_costs(
         tab.t_req, tab.motor_ok, tab.engine_ok, tab.tq_pts, tab.cur_pts, tab.n_pts, tab.t_gen, tab.t_mot, tab.tce_max,
@@ -435,6 +448,10 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
     t1 = time.perf_counter()
     say(f"stage costs: {n_eval:,} gear x level-step evaluations in {t1 - t0:.2f} s")
     v_final, target = _terminal_values(settings, soc_grid, i0)
+    if settings.is_augmented:
+        return _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, mode, block_of_level, k_lo, v_final,
+                                soc_grid, i0, target, di_dis, di_chg, u_blk, rc_blk, rd_blk, n_eval, t1)
+    cost, gear, tem, mode = cost[..., 0], gear[..., 0], tem[..., 0], mode[..., 0]
     policy = np.empty((n, len(soc_grid)), np.int16)
     v0 = v_final.copy()
     evaluated = 0
@@ -487,6 +504,48 @@ def _boost_reason(vehicle, req, t, settings) -> str:
     taken = f"{i_b:.1f} A" if np.isfinite(i_b) else "more than the pack's maximum power"
     return (f": at best gear {g + 1} needs {t_em:.1f} N m from the motor ({i_m:.1f} A at {mot.u_meas_v:g} V), which takes "
             f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
+
+
+def _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, mode, block_of_level, k_lo, v_final,
+                     soc_grid, i0, target, di_dis, di_chg, u_blk, rc_blk, rd_blk, n_eval, t1):
+    """The exact method with the previous gear and engine state in the state (driveability)."""
+    n, _, K, S = cost.shape
+    x = len(soc_grid)
+    best_slot = np.empty((n, x, S), np.int8)
+    best_k = np.empty((n, x, S), np.int16)
+    no_shift = (req.wheel_torque_nm < 0) if settings.no_shift_when_braking else np.zeros(n, bool)
+    v0, evaluated = kernels.augmented_backward(cost, block_of_level, k_lo, v_final, settings.shift_penalty_g,
+                                               settings.start_penalty_g, no_shift, best_slot, best_k)
+    say(f"augmented backward recursion ({S} gear/engine slots): {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+    start_slot = S - 2  # no gear, engine off
+    if not np.isfinite(v0[i0, start_slot]):
+        plain = cost.min(axis=3)
+        policy = np.full((n, x), -32768, np.int16)
+        _diagnose_exact(plain, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle)
+        raise InfeasibleError(f"{cycle_name}: no feasible solution under the driveability constraints "
+                              f"(no shift when braking: {settings.no_shift_when_braking})")
+    levels = np.empty(n + 1, np.int64)
+    slots = np.empty(n, np.int64)
+    ks = np.empty(n, np.int64)
+    levels[0] = i0
+    prev = start_slot
+    for t in range(n):
+        s_ = int(best_slot[t, levels[t], prev])
+        slots[t] = s_
+        ks[t] = best_k[t, levels[t], s_]
+        levels[t + 1] = levels[t] + ks[t]
+        prev = s_
+    blk = block_of_level[levels[:-1]]
+    kk = ks - k_lo
+    rows = np.arange(n)
+    battery_current = np.where(ks > 0, ks * di_chg, ks * di_dis)
+    return {"gear_index": gear[rows, blk, kk, slots].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk, slots],
+            "mode": mode[rows, blk, kk, slots].astype(np.int64), "co2_g": cost[rows, blk, kk, slots], "soc": soc_grid[levels],
+            "battery_current_a": battery_current, "cost_g": float(v0[i0, start_slot]),
+            "counts": {"gear_level_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
+                       "level_steps_per_time_step": K, "voltage_blocks": len(u_blk), "state_slots": S,
+                       "objective_with_penalties_g": float(v0[i0, start_slot])},
+            "tables": None, "u_blk": u_blk, "rc_blk": rc_blk, "rd_blk": rd_blk, "blk": blk}
 
 
 def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle=None):

@@ -52,11 +52,22 @@ def _level_of_current(i, di_dis, di_chg):
 
 @njit(cache=True)
 def _try(cost, gear, tem, mode, t, b, kk, c, g, te, m):
-    if c < cost[t, b, kk]:
-        cost[t, b, kk] = c
-        gear[t, b, kk] = g
-        tem[t, b, kk] = te
-        mode[t, b, kk] = m
+    """Keep the cheapest option per (step, block, level step) and slot. With one slot (the plain
+    DP) that is the cheapest over gears and modes; with (G+1) x 2 slots (the DP augmented by the
+    previous gear and engine state) the cheapest per gear (G: none) and engine on/off."""
+    n_slots = cost.shape[3]
+    slot = 0
+    if n_slots > 1:
+        n_gears = n_slots // 2 - 1
+        gslot = g if 0 <= g < n_gears else n_gears
+        base = m & 7
+        on = 1 if (base == MODE_ENGINE or base == MODE_CHARGE or base == MODE_ENGINE_ALONE) else 0
+        slot = 2 * gslot + on
+    if c < cost[t, b, kk, slot]:
+        cost[t, b, kk, slot] = c
+        gear[t, b, kk, slot] = g
+        tem[t, b, kk, slot] = te
+        mode[t, b, kk, slot] = m
 
 
 @njit(cache=True)
@@ -69,7 +80,8 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
     Arrays: t_req, motor_ok, engine_ok, t_gen, t_mot, tce_max (n, G+1); tq_pts, cur_pts (n, G+1, P)
     with n_pts (n, G+1) valid points; co2_rows (n, G+1, E) over eng_tq (E,); standstill (n,);
     u_blk, rchg_blk, rdis_blk (B,). Column G is the standstill charging pseudo-gear.
-    Outputs cost, gear, tem, mode (n, B, K) with K = k_hi - k_lo + 1, cost prefilled with inf.
+    Outputs cost, gear, tem, mode (n, B, K, S) with K = k_hi - k_lo + 1 and S slots (see _try),
+    cost prefilled with inf.
     Returns the number of (gear, level step) evaluations.
     """
     n, g1 = t_req.shape
@@ -330,3 +342,69 @@ def grid_forward(soc_start, ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, curve_s
         soc += (ib * coulombic if ib > 0 else ib) * dt / capacity_as
         soc_path[t + 1] = soc
     return n
+
+
+@njit(cache=True)
+def augmented_backward(cost, block_of_level, k_lo, v_final, shift_penalty, start_penalty, no_shift, best_slot, best_k):
+    """Backward recursion on (SoC level, previous slot): slot = 2 * gear + engine_on, gear G = none.
+
+    V_t(i, p) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s) ) ], with
+    P = shift_penalty when both p and s are real gears and differ (forbidden where no_shift[t]),
+    plus start_penalty when s runs the engine and p did not. The inner minimum does not depend on
+    p, which keeps the work at K S + S^2 per state. cost (n, B, K, S); v_final (X,);
+    writes best_slot (n, X, S) int8 (for each p) and best_k (n, X, S) int16 (for each s).
+    Returns V_0 (X, S) and the transitions evaluated.
+    """
+    n, _, kn, ns = cost.shape
+    x = v_final.shape[0]
+    ng = ns // 2 - 1
+    v_next = np.empty((x, ns))
+    for i in range(x):
+        for s in range(ns):
+            v_next[i, s] = v_final[i]
+    v = np.empty((x, ns))
+    inner = np.empty(ns)
+    evaluated = 0
+    for t in range(n - 1, -1, -1):
+        for i in range(x):
+            b = block_of_level[i]
+            for s in range(ns):
+                best = INF
+                bk = -32768
+                for kk in range(kn):
+                    c = cost[t, b, kk, s]
+                    if c == INF:
+                        continue
+                    j = i + k_lo + kk
+                    if j < 0 or j >= x:
+                        continue
+                    evaluated += 1
+                    total = c + v_next[j, s]
+                    if total < best:
+                        best = total
+                        bk = k_lo + kk
+                inner[s] = best
+                best_k[t, i, s] = bk
+            for p in range(ns):
+                gp = p // 2
+                ep = p % 2
+                best = INF
+                bs = -1
+                for s in range(ns):
+                    val = inner[s]
+                    if val == INF:
+                        continue
+                    g = s // 2
+                    if gp < ng and g < ng and g != gp:
+                        if no_shift[t]:
+                            continue
+                        val += shift_penalty
+                    if s % 2 == 1 and ep == 0:
+                        val += start_penalty
+                    if val < best:
+                        best = val
+                        bs = s
+                v[i, p] = best
+                best_slot[t, i, p] = bs
+        v_next[:, :] = v
+    return v_next, evaluated

@@ -360,3 +360,34 @@ def sweep_figure(df, parameter, title, xaxis_title):
     fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True)
     fig.update_layout(title=title, xaxis_title=xaxis_title, height=420, **LAYOUT)
     return fig
+
+
+def pareto_figure(frames: dict):
+    """CO2 against gear shifts and engine starts as the driveability penalty grows; frames:
+    label -> DataFrame from analysis.driveability_pareto."""
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("gear shifts", "engine starts"), shared_yaxes=True)
+    for k, (label, df) in enumerate(frames.items()):
+        c = GEAR_COLOURS[k % len(GEAR_COLOURS)]
+        text = [f"{p:g} g" for p in df["penalty_g"]]
+        fig.add_scatter(x=df["gear_shifts"], y=df["co2_g_per_km"], mode="lines+markers+text", text=text, textposition="top right",
+                        name=label, line=dict(color=c), row=1, col=1, legendgroup=label,
+                        hovertemplate="%{x} shifts: %{y:.2f} g/km<extra>" + label + "</extra>")
+        fig.add_scatter(x=df["engine_starts"], y=df["co2_g_per_km"], mode="lines+markers", name=label, line=dict(color=c),
+                        row=1, col=2, legendgroup=label, showlegend=False,
+                        hovertemplate="%{x} starts: %{y:.2f} g/km<extra>" + label + "</extra>")
+    fig.update_xaxes(title_text="gear shifts over the cycle", row=1, col=1)
+    fig.update_xaxes(title_text="engine starts over the cycle", row=1, col=2)
+    fig.update_yaxes(title_text="g CO2/km", row=1, col=1)
+    fig.update_layout(title="The price of driveability: CO2 against shifts and starts as the penalty grows (labels: penalty)",
+                      height=450, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def strategy_soc_figure(results: dict):
+    """SoC of several results (name -> OptimizationResult) over one time axis."""
+    fig = go.Figure()
+    for k, (name, r) in enumerate(results.items()):
+        t = np.append(r.time_s, r.time_s[-1] + r.settings.step_s)
+        fig.add_scatter(x=t, y=r.soc, name=name, line=dict(width=2.5 if name.startswith("DP") else 1.3), hovertemplate="%{y:.4f}")
+    fig.update_layout(title="SoC of the strategies over the optimum's", xaxis_title="time [s]", yaxis_title="SoC [-]", height=420, **LAYOUT)
+    return fig

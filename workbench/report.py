@@ -19,7 +19,8 @@ from pathlib import Path
 from .paths import ROOT
 
 NOTEBOOK_DIR = ROOT / "notebooks"
-NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity"]
+NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
+             "06_strategies"]
 RESULTS_PARAMETER = "RESULTS_PATH"
 
 
