@@ -447,7 +447,7 @@ type. A strategy that ends at another SoC than it started is corrected by the CO
 the difference,
 
 $$m_{CO2}^{corr} = m_{CO2} - \lambda\,(SoC_{end} - SoC_0), \qquad
-\lambda = rac{m^*_{CO2}(SoC_{end} = SoC_0 - \delta) - m^*_{CO2}(SoC_{end} = SoC_0 + \delta)}{2\delta}\cdot(-1)$$
+\lambda = \frac{m^*_{CO2}(SoC_{end} = SoC_0 + \delta) - m^*_{CO2}(SoC_{end} = SoC_0 - \delta)}{2\delta}$$
 
 the DP optimum's marginal cost of charge on the same cycle ($\delta = 0.005$)."""),
     code(IMPORTS + "\nimport pandas as pd\nfrom workbench import strategies"),
