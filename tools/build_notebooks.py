@@ -490,7 +490,7 @@ plots.result_figure(results["rule-based"])"""),
 
 The plain optimum shifts gears and starts the engine whenever it saves a fraction of a gram. With
 the previous gear and the engine state as extra states, the DP can charge a penalty (in g CO2
-equivalent) per shift or per start: $V_t(i, p) = \min_s ig[P(p, s) + \min_k c_t(i, k, s) + V_{t+1}(i+k, s)ig]$.
+equivalent) per shift or per start: $V_t(i, p) = \min_s \big[P(p, s) + \min_k c_t(i, k, s) + V_{t+1}(i+k, s)\big]$.
 As the penalty grows, shifts and starts fall and CO2 rises: the Pareto front."""),
     code("""
 fronts = {}
