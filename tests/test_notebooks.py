@@ -29,6 +29,8 @@ def test_committed_notebooks_have_no_outputs_and_a_parameters_cell(name):
     tagged = [c for c in code if "parameters" in c.metadata.get("tags", [])]
     assert len(tagged) == 1
     assert "RESULTS_PATH = None" in tagged[0].source
+    # no stray control characters (a LaTeX '\\tau' written as a tab, say)
+    assert not any(ord(ch) < 32 and ch != "\n" for c in nb.cells for ch in c.source)
     assert any(c.cell_type == "markdown" and "$" in c.source for c in nb.cells) or name == "05_sensitivity"
 
 
