@@ -55,9 +55,7 @@ T_END = None
 RESULTS_PATH = None"""),
     code("""
 vehicle = wb.Vehicle.load(VEHICLE)
-cycle = wb.DriveCycle.load(CYCLE)
-if T_START is not None or T_END is not None:
-    cycle = cycle.slice(T_START or 0.0, T_END or cycle.time_s[-1])
+cycle = wb.DriveCycle.load(CYCLE).part(T_START, T_END)
 plots.cycle_figure(cycle)"""),
     md(r"""
 ## Driving resistance (eq. 2.1)
@@ -298,9 +296,7 @@ INTERACTIVE = True         # the explorer at the end; papermill sets False
 RESULTS_PATH = None"""),
     code("""
 vehicle = analysis.scaled_battery(wb.Vehicle.load(VEHICLE), BATTERY_FACTOR)
-cycle = wb.DriveCycle.load(CYCLE)
-if T_START is not None or T_END is not None:
-    cycle = cycle.slice(T_START or 0.0, T_END or cycle.time_s[-1])
+cycle = wb.DriveCycle.load(CYCLE).part(T_START, T_END)
 result = wb.optimize(vehicle, cycle, step_s=STEP_S, soc_min=SOC_MIN, soc_max=SOC_MAX, soc_levels=round(LEVELS * BATTERY_FACTOR),
                      method=METHOD, recuperation_share=RECUPERATION)
 s = result.summary()
@@ -464,9 +460,7 @@ PARETO_LEVELS = 500
 RESULTS_PATH = None"""),
     code("""
 vehicle = wb.Vehicle.load(VEHICLE)
-cycle = wb.DriveCycle.load(CYCLE)
-if T_START is not None or T_END is not None:
-    cycle = cycle.slice(T_START or 0.0, T_END or cycle.time_s[-1])
+cycle = wb.DriveCycle.load(CYCLE).part(T_START, T_END)
 settings = wb.Settings(step_s=STEP_S, soc_levels=LEVELS)
 table, results = strategies.compare(vehicle, cycle, settings, progress=print)
 table"""),

@@ -154,6 +154,12 @@ class DriveCycle:
                           np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
                           elevation_m=elev, phases=dict(self.phases), source=self.source)
 
+    def part(self, start_s: float | None = None, end_s: float | None = None) -> "DriveCycle":
+        """The cycle between two times, either of which may be None (the start, the end)."""
+        if start_s is None and end_s is None:
+            return self
+        return self.slice(self.time_s[0] if start_s is None else start_s, self.time_s[-1] if end_s is None else end_s)
+
     def slice(self, start_s: float, end_s: float) -> "DriveCycle":
         """The part between two times (inclusive), time kept as in the full cycle."""
         m = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
