@@ -128,6 +128,13 @@ def test_the_explorer_reoptimises_when_a_control_changes():
     assert e.result.settings.soc_min == 0.64
 
 
+def test_the_batch_runner_accepts_a_relative_output_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    (status,) = run_report({"T_END": 50}, {}, ["01_required_torques"], "reports", progress=lambda s: None)
+    assert status["ok"], status["error"]
+    assert (tmp_path / "reports" / "default" / "01_required_torques.results.json").exists()
+
+
 def test_a_parameter_no_notebook_declares_is_an_error(tmp_path):
     with pytest.raises(ValueError, match=r"\['LEVELZ'\] are declared by none of the notebooks"):
         run_report({"LEVELZ": 3}, {}, ["04_optimal_operation"], tmp_path, progress=lambda s: None)

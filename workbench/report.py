@@ -91,6 +91,7 @@ def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "pyth
     from papermill.exceptions import PapermillExecutionError
 
     src = NOTEBOOK_DIR / f"{notebook}.ipynb"
+    run_dir = Path(run_dir).resolve()
     accepted = notebook_parameters(src)
     results_path = run_dir / f"{notebook}.results.json"
     own = {k: v for k, v in params.items() if k in accepted}
@@ -125,7 +126,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     base = dict(base or {})
     grid = dict(grid or {})
     notebooks = notebooks or NOTEBOOKS
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()  # the notebooks run in notebooks/: every path they get is absolute
     out_dir.mkdir(parents=True, exist_ok=True)
     declared = set()
     for nb in notebooks:
