@@ -132,7 +132,7 @@ def test_the_batch_runner_accepts_a_relative_output_folder(tmp_path, monkeypatch
     monkeypatch.chdir(tmp_path)
     (status,) = run_report({"T_END": 50}, {}, ["01_required_torques"], "reports", progress=lambda s: None)
     assert status["ok"], status["error"]
-    assert (tmp_path / "reports" / "default" / "01_required_torques.results.json").exists()
+    assert (tmp_path / "reports" / status["run"] / "01_required_torques.results.json").exists()
 
 
 def test_a_parameter_no_notebook_declares_is_an_error(tmp_path):
