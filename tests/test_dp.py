@@ -386,3 +386,19 @@ def test_no_shift_while_braking(hybrid, nedc):
     shift_free[1:] = (gf[1:] != gf[:-1]) & (gf[1:] > 0) & (gf[:-1] > 0)
     assert np.any(shift_free & braking)  # without the constraint the optimum does shift while braking
     assert r.co2_g >= free.co2_g - 1e-9
+
+
+def test_a_minimum_time_between_shifts_is_kept(hybrid, nedc):
+    ece = nedc.slice(0, 390)
+    free = optimize(hybrid, ece, augmented=True, soc_levels=300, with_reference=False)
+    r = optimize(hybrid, ece, min_shift_interval_s=3.0, soc_levels=300, with_reference=False)
+    assert r.counts["shift_timer_states"] == 7
+
+    def shift_steps(res):
+        g = res.gear
+        return np.nonzero((g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0))[0] + 1
+
+    gaps = np.diff(shift_steps(r))
+    assert gaps.size > 0 and gaps.min() >= 6           # 3 s at 0.5 s steps
+    assert np.diff(shift_steps(free)).min() < 6         # the unconstrained optimum shifts faster
+    assert r.co2_g >= free.co2_g - 1e-9

@@ -39,6 +39,10 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
     o.add_argument("--voltage-blocks", type=int, default=10, help="exact method: SoC blocks for U_i, R_i")
     o.add_argument("--torque-points", type=int, default=21, help="grid method: motor-torque points per gear")
+    o.add_argument("--shift-penalty", type=float, default=0.0, help="g CO2-equivalent per gear shift (driveability)")
+    o.add_argument("--start-penalty", type=float, default=0.0, help="g CO2-equivalent per engine start")
+    o.add_argument("--min-shift-interval", type=float, default=0.0, help="at least this many seconds between shifts")
+    o.add_argument("--no-shift-braking", action="store_true", help="no gear shift while braking")
     o.add_argument("--csv", help="write the time series to this CSV file")
     o.add_argument("--json", help="write the result (summary, reference, settings, time series) to this JSON file")
     o.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -72,7 +76,9 @@ def cmd_optimize(a) -> int:
 
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
                         soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
-                        voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation)
+                        voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
+                        shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
+                        min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking)
     say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     r = optimize(a.vehicle, a.cycle, settings, progress=say)
     s = r.summary()

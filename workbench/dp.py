@@ -80,11 +80,13 @@ class Settings:
     shift_penalty_g: float = 0.0    # driveability (exact method): CO2-equivalent cost of a gear shift
     start_penalty_g: float = 0.0    # ... of an engine start
     no_shift_when_braking: bool = False
+    min_shift_interval_s: float = 0.0  # at least this long between two gear shifts
     augmented: bool = False         # force the DP augmented by previous gear and engine state
 
     @property
     def is_augmented(self) -> bool:
-        return self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
+        return (self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
+                or self.min_shift_interval_s > 0)
 
     def validate(self):
         where = "settings"
@@ -107,6 +109,8 @@ class Settings:
             raise InputError(where, "voltage_blocks/torque_points", "must be >= 1 and >= 2")
         if self.recuperation_share is not None and not 0 <= self.recuperation_share <= 1:
             raise InputError(where, "recuperation_share", f"{self.recuperation_share} is not in [0, 1]")
+        if self.min_shift_interval_s < 0:
+            raise InputError(where, "min_shift_interval_s", f"{self.min_shift_interval_s} must not be negative")
         if self.shift_penalty_g < 0 or self.start_penalty_g < 0:
             raise InputError(where, "shift_penalty_g/start_penalty_g", "penalties must not be negative")
         if self.is_augmented and self.method != "exact":
@@ -511,28 +515,39 @@ def _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, m
     """The exact method with the previous gear and engine state in the state (driveability)."""
     n, _, K, S = cost.shape
     x = len(soc_grid)
-    best_slot = np.empty((n, x, S), np.int8)
-    best_k = np.empty((n, x, S), np.int16)
+    min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))
+    T = min_gap + 1
+    table_bytes = n * x * S * T * 3
+    if table_bytes > 2 * 2**30:
+        raise InputError("settings", "min_shift_interval_s / soc_levels",
+                         f"the augmented decision tables would take {table_bytes / 2**30:.1f} GiB; use fewer levels or a shorter interval")
+    best_slot = np.empty((n, x, S, T), np.int8)
+    best_k = np.empty((n, x, S, T), np.int16)
     no_shift = (req.wheel_torque_nm < 0) if settings.no_shift_when_braking else np.zeros(n, bool)
     v0, evaluated = kernels.augmented_backward(cost, block_of_level, k_lo, v_final, settings.shift_penalty_g,
-                                               settings.start_penalty_g, no_shift, best_slot, best_k)
-    say(f"augmented backward recursion ({S} gear/engine slots): {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+                                               settings.start_penalty_g, no_shift, min_gap, best_slot, best_k)
+    say(f"augmented backward recursion ({S} gear/engine slots x {T} shift timers): {evaluated:,} transitions "
+        f"in {time.perf_counter() - t1:.2f} s")
     start_slot = S - 2  # no gear, engine off
-    if not np.isfinite(v0[i0, start_slot]):
+    if not np.isfinite(v0[i0, start_slot, min_gap]):
         plain = cost.min(axis=3)
         policy = np.full((n, x), -32768, np.int16)
         _diagnose_exact(plain, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle)
         raise InfeasibleError(f"{cycle_name}: no feasible solution under the driveability constraints "
-                              f"(no shift when braking: {settings.no_shift_when_braking})")
+                              f"(no shift when braking: {settings.no_shift_when_braking}, "
+                              f"minimum time between shifts {settings.min_shift_interval_s:g} s)")
     levels = np.empty(n + 1, np.int64)
     slots = np.empty(n, np.int64)
     ks = np.empty(n, np.int64)
     levels[0] = i0
-    prev = start_slot
+    prev, tau = start_slot, min_gap
+    G = S // 2 - 1
     for t in range(n):
-        s_ = int(best_slot[t, levels[t], prev])
+        s_ = int(best_slot[t, levels[t], prev, tau])
+        shift = prev // 2 < G and s_ // 2 < G and s_ // 2 != prev // 2
+        tau = 0 if shift else min(tau + 1, min_gap)
         slots[t] = s_
-        ks[t] = best_k[t, levels[t], s_]
+        ks[t] = best_k[t, levels[t], s_, tau]
         levels[t + 1] = levels[t] + ks[t]
         prev = s_
     blk = block_of_level[levels[:-1]]
@@ -541,10 +556,10 @@ def _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, m
     battery_current = np.where(ks > 0, ks * di_chg, ks * di_dis)
     return {"gear_index": gear[rows, blk, kk, slots].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk, slots],
             "mode": mode[rows, blk, kk, slots].astype(np.int64), "co2_g": cost[rows, blk, kk, slots], "soc": soc_grid[levels],
-            "battery_current_a": battery_current, "cost_g": float(v0[i0, start_slot]),
+            "battery_current_a": battery_current, "cost_g": float(v0[i0, start_slot, min_gap]),
             "counts": {"gear_level_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
                        "level_steps_per_time_step": K, "voltage_blocks": len(u_blk), "state_slots": S,
-                       "objective_with_penalties_g": float(v0[i0, start_slot])},
+                       "shift_timer_states": T, "objective_with_penalties_g": float(v0[i0, start_slot, min_gap])},
             "tables": None, "u_blk": u_blk, "rc_blk": rc_blk, "rd_blk": rd_blk, "blk": blk}
 
 

@@ -345,66 +345,72 @@ def grid_forward(soc_start, ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, curve_s
 
 
 @njit(cache=True)
-def augmented_backward(cost, block_of_level, k_lo, v_final, shift_penalty, start_penalty, no_shift, best_slot, best_k):
-    """Backward recursion on (SoC level, previous slot): slot = 2 * gear + engine_on, gear G = none.
+def augmented_backward(cost, block_of_level, k_lo, v_final, shift_penalty, start_penalty, no_shift, min_gap,
+                       best_slot, best_k):
+    """Backward recursion on (SoC level, previous slot, steps since the last shift).
 
-    V_t(i, p) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s) ) ], with
-    P = shift_penalty when both p and s are real gears and differ (forbidden where no_shift[t]),
-    plus start_penalty when s runs the engine and p did not. The inner minimum does not depend on
-    p, which keeps the work at K S + S^2 per state. cost (n, B, K, S); v_final (X,);
-    writes best_slot (n, X, S) int8 (for each p) and best_k (n, X, S) int16 (for each s).
-    Returns V_0 (X, S) and the transitions evaluated.
+    slot = 2 * gear + engine_on (gear G: none). With tau the steps since the last shift (capped at
+    min_gap): V_t(i, p, tau) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s, tau') ) ],
+    where a shift (p and s real gears that differ) costs shift_penalty, is forbidden where no_shift[t]
+    or while tau < min_gap, and sets tau' = 0; otherwise tau' = min(tau + 1, min_gap). An engine start
+    (s runs the engine, p did not) costs start_penalty. The inner minimum does not depend on p, which
+    keeps the work at K S T + S^2 T per state (T = min_gap + 1). cost (n, B, K, S); v_final (X,);
+    writes best_slot (n, X, S, T) int8 (for each p, tau) and best_k (n, X, S, T) int16 (for each s, tau').
+    Returns V_0 (X, S, T) and the transitions evaluated.
     """
     n, _, kn, ns = cost.shape
     x = v_final.shape[0]
     ng = ns // 2 - 1
-    v_next = np.empty((x, ns))
+    nt = min_gap + 1
+    v_next = np.empty((x, ns, nt))
     for i in range(x):
-        for s in range(ns):
-            v_next[i, s] = v_final[i]
-    v = np.empty((x, ns))
-    inner = np.empty(ns)
+        v_next[i, :, :] = v_final[i]
+    v = np.empty((x, ns, nt))
+    inner = np.empty((ns, nt))
     evaluated = 0
     for t in range(n - 1, -1, -1):
         for i in range(x):
             b = block_of_level[i]
             for s in range(ns):
-                best = INF
-                bk = -32768
-                for kk in range(kn):
-                    c = cost[t, b, kk, s]
-                    if c == INF:
-                        continue
-                    j = i + k_lo + kk
-                    if j < 0 or j >= x:
-                        continue
-                    evaluated += 1
-                    total = c + v_next[j, s]
-                    if total < best:
-                        best = total
-                        bk = k_lo + kk
-                inner[s] = best
-                best_k[t, i, s] = bk
+                for tau2 in range(nt):
+                    best = INF
+                    bk = -32768
+                    for kk in range(kn):
+                        c = cost[t, b, kk, s]
+                        if c == INF:
+                            continue
+                        j = i + k_lo + kk
+                        if j < 0 or j >= x:
+                            continue
+                        evaluated += 1
+                        total = c + v_next[j, s, tau2]
+                        if total < best:
+                            best = total
+                            bk = k_lo + kk
+                    inner[s, tau2] = best
+                    best_k[t, i, s, tau2] = bk
             for p in range(ns):
                 gp = p // 2
                 ep = p % 2
-                best = INF
-                bs = -1
-                for s in range(ns):
-                    val = inner[s]
-                    if val == INF:
-                        continue
-                    g = s // 2
-                    if gp < ng and g < ng and g != gp:
-                        if no_shift[t]:
+                for tau in range(nt):
+                    best = INF
+                    bs = -1
+                    for s in range(ns):
+                        g = s // 2
+                        if gp < ng and g < ng and g != gp:
+                            if no_shift[t] or tau < min_gap:
+                                continue
+                            val = inner[s, 0] + shift_penalty
+                        else:
+                            val = inner[s, min(tau + 1, min_gap)]
+                        if val == INF:
                             continue
-                        val += shift_penalty
-                    if s % 2 == 1 and ep == 0:
-                        val += start_penalty
-                    if val < best:
-                        best = val
-                        bs = s
-                v[i, p] = best
-                best_slot[t, i, p] = bs
-        v_next[:, :] = v
+                        if s % 2 == 1 and ep == 0:
+                            val += start_penalty
+                        if val < best:
+                            best = val
+                            bs = s
+                    v[i, p, tau] = best
+                    best_slot[t, i, p, tau] = bs
+        v_next[:, :, :] = v
     return v_next, evaluated
