@@ -402,3 +402,14 @@ def test_a_minimum_time_between_shifts_is_kept(hybrid, nedc):
     assert gaps.size > 0 and gaps.min() >= 6           # 3 s at 0.5 s steps
     assert np.diff(shift_steps(free)).min() < 6         # the unconstrained optimum shifts faster
     assert r.co2_g >= free.co2_g - 1e-9
+
+
+def test_a_motor_ratio_turns_the_motor_faster_and_the_replay_still_matches(hybrid, nedc):
+    ece = nedc.slice(0, 195)
+    geared = dataclasses.replace(hybrid, motor_ratio=1.5)
+    r = optimize(geared, ece, soc_levels=400, voltage_blocks=401, with_reference=False)
+    driving = (r.gear > 0) & ~r.motor_off
+    np.testing.assert_allclose(r.motor_speed_radps[driving], 1.5 * r.speed_radps_gearbox[driving])
+    rp = replay(geared, ece, r)
+    assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
+    np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
