@@ -57,8 +57,6 @@ from .errors import InfeasibleError, InputError
 from .units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .vehicle import Vehicle
 
-MODE_NAMES = {0: "infeasible", 1: "standstill_off", 2: "standstill_charging", 3: "electric", 4: "engine", 5: "braking",
-              6: "braking_machines_off", 7: "engine_alone"}
 RESULT_MODES = ["standstill_off", "standstill_charging", "electric", "engine_only", "load_point_shift", "boost",
                 "recuperation", "friction_braking"]
 
@@ -224,6 +222,9 @@ class OptimizationResult:
     assumptions: list
     reference: dict = field(default_factory=dict)
     decision_tables: object = None  # DecisionTables (exact method) for continuations
+    speed_radps_gearbox: np.ndarray = None  # gearbox-input speed of the chosen gear (0 in neutral)
+    motor_speed_radps: np.ndarray = None
+    motor_off: np.ndarray = None     # the motor without current (standstill off, friction braking, engine alone)
 
     @property
     def co2_g(self) -> float:
@@ -247,8 +248,6 @@ class OptimizationResult:
             out[name] = {"time_share": float(np.mean(sel)), "energy_share": float(energy[sel].sum() / total_e)}
         return out
 
-    speed_radps_gearbox: np.ndarray = None
-
     def summary(self) -> dict:
         s = self.settings
         return {
@@ -270,6 +269,7 @@ class OptimizationResult:
             "mode": [RESULT_MODES[m] for m in self.mode], "required_torque_nm": self.required_torque_nm,
             "motor_torque_nm": self.motor_torque_nm, "engine_torque_nm": self.engine_torque_nm,
             "engine_speed_rpm": self.engine_speed_radps * RPM_PER_RAD_PER_S, "engine_on": self.engine_on,
+            "motor_speed_rpm": self.motor_speed_radps * RPM_PER_RAD_PER_S, "motor_off": self.motor_off,
             "friction_brake_torque_nm": self.friction_brake_torque_nm,
             "battery_current_a": self.battery_current_a, "battery_power_w": self.battery_power_w,
             "soc_start": self.soc[:-1], "soc_end": self.soc[1:], "co2_g_per_s": self.co2_g_per_s,
@@ -773,10 +773,8 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
         required_torque_nm=np.where(md == kernels.MODE_CHARGE, 0.0, t_req), motor_torque_nm=tem, engine_torque_nm=tce,
         engine_speed_radps=w_ce, engine_on=engine_on, battery_current_a=i_b, battery_power_w=p_b, soc=soc,
         co2_g_per_s=out["co2_g"] / dt, friction_brake_torque_nm=brake, distance_m=req.distance_m, runtime_s=runtime,
-        counts=counts, assumptions=assumptions, decision_tables=out["tables"])
-    res.speed_radps_gearbox = w_gb
-    res.motor_speed_radps = w_m
-    res.motor_off = motor_off
+        counts=counts, assumptions=assumptions, decision_tables=out["tables"], speed_radps_gearbox=w_gb,
+        motor_speed_radps=w_m, motor_off=motor_off)
     return res
 
 

@@ -198,10 +198,8 @@ class Simulator:
             battery_power_w=col("p_b"), soc=soc, co2_g_per_s=col("co2"), friction_brake_torque_nm=col("brake"),
             distance_m=self.req.distance_m, runtime_s=time.perf_counter() - started,
             counts={"steps": n, "friction_brake_energy_j": float(np.sum(col("brake") * col("w_gb")) * self.req.step_s)},
-            assumptions=[f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"])
-        res.speed_radps_gearbox = col("w_gb")
-        res.motor_speed_radps = col("w_m")
-        res.motor_off = col("motor_off", bool)
+            assumptions=[f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"],
+            speed_radps_gearbox=col("w_gb"), motor_speed_radps=col("w_m"), motor_off=col("motor_off", bool))
         if with_reference:
             res.reference = reference_co2(self.cycle, s.step_s)
         return res

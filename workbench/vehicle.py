@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -174,7 +175,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
             ce = _get(data, path, "battery", "coulombic_efficiency")
             if not 0 < ce <= 1:
                 raise InputError(path, "[battery] coulombic_efficiency", f"{ce} is not in (0, 1]")
-            battery = _replace(battery, coulombic_efficiency=ce)
+            battery = dataclasses.replace(battery, coulombic_efficiency=ce)
     if (motor is None) != (battery is None):
         raise InputError(path, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
     road_load = None
@@ -183,7 +184,6 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     else:
         for key in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
             positive("body", key)
-    hybrid = data.get("hybrid", {})
     share = _get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0)
     if not 0 <= share <= 1:
         raise InputError(path, "[hybrid] recuperation_share", f"{share} is not in [0, 1]")
@@ -199,7 +199,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
         path=path, sources=dict(data.get("sources", {})),
-    ) if not hybrid or isinstance(hybrid, dict) else None
+    )
 
 
 def _positive(data, path, section, key, default=None):
@@ -208,7 +208,3 @@ def _positive(data, path, section, key, default=None):
         raise InputError(path, f"[{section}] {key}", f"{v} must be positive")
     return v
 
-
-def _replace(obj, **changes):
-    from dataclasses import replace
-    return replace(obj, **changes)
