@@ -145,17 +145,14 @@ def cmd_compare(a) -> int:
     import pandas as pd
 
     from .dp import Settings
-    from .strategies import ECMS, Recorded, RuleBased, compare
+    from .strategies import Recorded, compare
 
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
     say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
     tables = []
     for cycle in a.cycle or ["NEDC"]:
-        strategies = None
-        if a.recorded:
-            from .strategies import tune_ecms  # noqa: F401  (the default set plus the recording)
-            strategies = [RuleBased(), ECMS(adaptive=True), Recorded.from_csv(a.recorded)]
-        table, _ = compare(a.vehicle, cycle, settings, strategies, progress=say)
+        extra = [Recorded.from_csv(a.recorded)] if a.recorded else []
+        table, _ = compare(a.vehicle, cycle, settings, progress=say, extra=extra)
         table.insert(0, "cycle", cycle)
         tables.append(table)
         lam = table.attrs["soc_correction_g_per_unit_soc"]

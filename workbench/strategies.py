@@ -463,8 +463,11 @@ def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delt
     return (hi - lo) / (2 * delta)
 
 
-def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, progress=None):
-    """The DP and the strategies on one cycle: a DataFrame with SoC-corrected figures."""
+def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, progress=None, extra=()):
+    """The DP and the strategies on one cycle: a DataFrame with SoC-corrected figures.
+
+    ``strategies=None`` runs the shipped set (ECMS tuned on this cycle, the rule-based strategy,
+    A-ECMS); ``extra`` strategies (a recorded trajectory, your own) are added to it."""
     import pandas as pd
 
     vehicle = Vehicle.load(vehicle) if not isinstance(vehicle, Vehicle) else vehicle
@@ -483,7 +486,7 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
         results[f"ECMS (tuned s = {s_star:.3f})"] = ecms
         say(f"ECMS tuned: s = {s_star:.3f}")
         strategies = [RuleBased(), ECMS(adaptive=True)]
-    for st in strategies:
+    for st in list(strategies) + list(extra):
         t0 = time.perf_counter()
         results[st.name] = simulate(vehicle, cycle, st, settings, with_reference=False)
         say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
