@@ -138,3 +138,15 @@ def test_the_batch_runner_accepts_a_relative_output_folder(tmp_path, monkeypatch
 def test_a_parameter_no_notebook_declares_is_an_error(tmp_path):
     with pytest.raises(ValueError, match=r"\['LEVELZ'\] are declared by none of the notebooks"):
         run_report({"LEVELZ": 3}, {}, ["04_optimal_operation"], tmp_path, progress=lambda s: None)
+
+
+def test_the_report_command_reads_a_yaml_study_and_prints_where_the_report_is(tmp_path, capsys):
+    from workbench.cli import main
+
+    study = tmp_path / "study.yaml"
+    study.write_text("parameters:\n  T_END: 60\ngrid:\n  CYCLE: [NEDC, HWFET]\n")
+    out = tmp_path / "reports"
+    assert main(["report", "--params", str(study), "--notebooks", "01", "--out", str(out)]) == 0
+    assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["CYCLE=HWFET", "CYCLE=NEDC"]
+    assert str(out / "index.html") in capsys.readouterr().out
+    assert main(["report", "--set", "NOPE=1", "--notebooks", "01", "--out", str(out)]) == 2
