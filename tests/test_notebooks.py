@@ -89,6 +89,7 @@ def test_strategies_notebook_records_the_comparison_and_the_pareto_front(execute
 def test_executed_notebooks_render_to_offline_html_with_plotly_embedded(executed):
     html = (executed[1] / "04_optimal_operation.html").read_text()
     assert "plotly.js v" in html and "Plotly.newPlot" in html  # the library is inline
+    assert html.count("<math") > 3 and "$$" not in html       # equations as MathML, no MathJax needed
     assert not re.search(r'<script[^>]+src="[^"]*plot\.ly', html)  # no network needed for the figures
 
 
@@ -150,3 +151,11 @@ def test_the_report_command_reads_a_yaml_study_and_prints_where_the_report_is(tm
     assert sorted(p.name for p in out.iterdir() if p.is_dir()) == ["CYCLE=HWFET", "CYCLE=NEDC"]
     assert str(out / "index.html") in capsys.readouterr().out
     assert main(["report", "--set", "NOPE=1", "--notebooks", "01", "--out", str(out)]) == 2
+
+
+def test_markdown_math_becomes_mathml_and_code_spans_stay():
+    from workbench.report import markdown_math_to_mathml
+
+    out = markdown_math_to_mathml("power $P = U I$ and `$HOME`\n\n$$I = \\frac{-U + \\sqrt{U^2}}{2R}$$")
+    assert out.count("<math") == 2 and 'display="block"' in out and "<mfrac>" in out and "<msqrt>" in out
+    assert "`$HOME`" in out

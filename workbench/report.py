@@ -111,11 +111,34 @@ def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "pyth
     return json.loads(results_path.read_text()) if results_path.exists() else {}
 
 
+_MATH = re.compile(r"(`[^`]*`)|\$\$(.+?)\$\$|\$([^$\n]+?)\$", re.S)
+
+
+def markdown_math_to_mathml(source: str) -> str:
+    """$$...$$ and $...$ in a markdown cell become MathML, which browsers typeset without
+    MathJax or a network; code spans are left alone."""
+    from latex2mathml.converter import convert
+
+    def repl(m):
+        if m.group(1):
+            return m.group(1)
+        if m.group(2) is not None:
+            return "\n\n" + convert(m.group(2).strip(), display="block") + "\n\n"
+        return convert(m.group(3).strip())
+
+    return _MATH.sub(repl, source)
+
+
 def export_html(ipynb: Path, html_path: Path):
+    """A self-contained HTML page: plotly.js is inline in the outputs (setup_notebook), the
+    equations are MathML."""
     import nbformat
     from nbconvert import HTMLExporter
 
     nb = nbformat.read(str(ipynb), as_version=4)
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            cell.source = markdown_math_to_mathml(cell.source)
     body, _ = HTMLExporter(template_name="lab").from_notebook_node(nb)
     html_path.write_text(body, encoding="utf-8")
 
