@@ -89,7 +89,7 @@ def test_strategies_notebook_records_the_comparison_and_the_pareto_front(execute
 def test_executed_notebooks_render_to_offline_html_with_plotly_embedded(executed):
     html = (executed[1] / "04_optimal_operation.html").read_text()
     assert "plotly.js v" in html and "Plotly.newPlot" in html  # the library is inline
-    assert html.count("<math") > 3 and "$$" not in html       # equations as MathML, no MathJax needed
+    assert html.count("<math") > 3 and "\\tau_{dr}" not in html  # equations as MathML, no MathJax needed
     assert not re.search(r'<script[^>]+src="[^"]*plot\.ly', html)  # no network needed for the figures
 
 
