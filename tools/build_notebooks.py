@@ -475,8 +475,8 @@ grid rounds electric driving to whole levels and is a few per cent above the gri
 plots.strategy_soc_figure(results)"""),
     code("""
 points = {name: (r.engine_speed_radps[r.engine_on], r.engine_torque_nm[r.engine_on])
-          for name, r in results.items() if name.startswith("DP, grid") or name.startswith("rule") or name.startswith("A-ECMS")}
-plots.engine_map_figure(vehicle.engine, points, title="Engine operating points: the optimum and two strategies")"""),
+          for name, r in results.items() if not name.startswith("DP, exact")}
+plots.engine_map_figure(vehicle.engine, points, title="Engine operating points: the optimum and each strategy")"""),
     code("""
 plots.result_figure(results["rule-based"])"""),
     md(r"""

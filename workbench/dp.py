@@ -257,6 +257,8 @@ class OptimizationResult:
             "soc_max_reached": float(self.soc.max()), "runtime_s": self.runtime_s, "soc_levels": s.soc_levels,
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
             "gear_shifts": int(np.sum((np.diff(self.gear) != 0) & (self.gear[1:] > 0) & (self.gear[:-1] > 0))),
+            "gear_shifts_per_min": float(np.sum((np.diff(self.gear) != 0) & (self.gear[1:] > 0) & (self.gear[:-1] > 0))
+                                         / ((len(self.time_s) * s.step_s) / 60.0)),
             "engine_starts": int(np.sum(self.engine_on[1:] & ~self.engine_on[:-1])),
             "modes": self.mode_shares(), "counts": self.counts,
         }

@@ -186,7 +186,8 @@ def engine_map_figure(engine, points=None, title=None, specific=True):
     fig.add_scatter(x=s * RPM_PER_RAD_PER_S, y=engine.max_torque_nm(s), name="full load", line=dict(color="black", width=2))
     for k, (name, (w, t)) in enumerate((points or {}).items()):
         fig.add_scatter(x=np.asarray(w) * RPM_PER_RAD_PER_S, y=t, mode="markers", name=name, opacity=0.7,
-                        marker=dict(size=6, color=["#ffffff", "#e41a1c", "#ff7f00"][k % 3], symbol=["circle", "diamond", "square"][k % 3],
+                        marker=dict(size=6, color=["#ffffff", "#e41a1c", "#ff7f00", "#377eb8", "#984ea3", "#a65628"][k % 6],
+                                    symbol=["circle", "diamond", "square", "triangle-up", "cross", "x"][k % 6],
                                     line=dict(width=0.8, color="black")))
     fig.update_layout(title=title or f"{engine.name}: specific CO2 (Fig. 2-5)", xaxis_title="engine speed [rpm]",
                       yaxis_title="torque [N m]", height=560, **{**LAYOUT, "hovermode": "closest"},
