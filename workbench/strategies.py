@@ -237,11 +237,10 @@ def candidates(sim: Simulator, t: int, points: int = 25):
                 if tab.engine_ok[t, g]:
                     lo = max(tab.t_gen[t, g], (treq - tab.tce_max[t, g]) / r)
                     hi = min(tab.t_mot[t, g], treq / r)
-                    if lo <= hi:
-                        x = np.append(np.linspace(lo, hi, points), 0.0 if lo <= 0 <= hi or True else [])
-                        x = x[(x >= lo - TOL_NM) & (x <= hi + TOL_NM) | (x == 0.0)]
-                        x = x[(treq - r * x) <= tab.tce_max[t, g] + TOL_NM]
-                        gears.append(np.full(len(x), g + 1)); tes.append(x); ons.append(np.ones(len(x), bool))
+                    # the torque window of eq. 4.2, plus 0: the engine alone, the motor unenergised
+                    x = np.append(np.linspace(lo, hi, points) if lo <= hi else [], 0.0)
+                    x = x[(treq - r * x) <= tab.tce_max[t, g] + TOL_NM]
+                    gears.append(np.full(len(x), g + 1)); tes.append(x); ons.append(np.ones(len(x), bool))
                 if treq / r <= tab.t_mot[t, g]:
                     gears.append(np.array([g + 1])); tes.append(np.array([treq / r])); ons.append(np.array([False]))
             else:
