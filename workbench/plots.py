@@ -4,6 +4,7 @@ computes physics. The core modules never import this one."""
 from __future__ import annotations
 
 import numpy as np
+import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
@@ -351,14 +352,25 @@ def convergence_figure(df):
 def sweep_figure(df, parameter, title, xaxis_title):
     fig = make_subplots(specs=[[{"secondary_y": True}]])
     x = df[parameter]
-    fig.add_scatter(x=x, y=df["co2_g_per_km"], name="hybrid optimum", mode="lines+markers", secondary_y=False,
+    saving = 100 * df["saving_vs_best_gear"].astype(float) if "saving_vs_best_gear" in df else None
+    if not pd.api.types.is_numeric_dtype(x):  # categories (cycles): bars, the saving as markers
+        fig.add_bar(x=x, y=df["co2_g_per_km"], name="hybrid optimum", secondary_y=False, hovertemplate="%{y:.2f} g/km")
+        fig.add_bar(x=x, y=df.get("conventional_best_gear_co2_g_per_km"), name="conventional, best gear", secondary_y=False,
                     hovertemplate="%{y:.2f} g/km")
-    fig.add_scatter(x=x, y=df["conventional_best_gear_co2_g_per_km"], name="conventional, best gear", mode="lines+markers",
-                    line=dict(dash="dash"), secondary_y=False, hovertemplate="%{y:.2f} g/km")
-    fig.add_scatter(x=x, y=100 * df["saving_vs_best_gear"], name="saving [%]", mode="lines+markers", secondary_y=True,
-                    line=dict(color="#2ca02c"), hovertemplate="%{y:.1f} %")
+        if saving is not None:
+            fig.add_scatter(x=x, y=saving, name="saving [%]", mode="markers", marker=dict(size=11, color="#2ca02c", symbol="diamond"),
+                            secondary_y=True, hovertemplate="%{y:.1f} %")
+        fig.update_layout(barmode="group")
+    else:
+        fig.add_scatter(x=x, y=df["co2_g_per_km"], name="hybrid optimum", mode="lines+markers", secondary_y=False,
+                        hovertemplate="%{y:.2f} g/km")
+        fig.add_scatter(x=x, y=df["conventional_best_gear_co2_g_per_km"], name="conventional, best gear", mode="lines+markers",
+                        line=dict(dash="dash"), secondary_y=False, hovertemplate="%{y:.2f} g/km")
+        fig.add_scatter(x=x, y=saving, name="saving [%]", mode="lines+markers", secondary_y=True,
+                        line=dict(color="#2ca02c"), hovertemplate="%{y:.1f} %")
+    fig.update_yaxes(rangemode="tozero", secondary_y=False)
     fig.update_yaxes(title_text="g CO2/km", secondary_y=False)
-    fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True)
+    fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True, tickformat=".1f", showgrid=False)
     fig.update_layout(title=title, xaxis_title=xaxis_title, height=420, **LAYOUT)
     return fig
 
