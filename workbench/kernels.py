@@ -182,6 +182,8 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
                     n_eval += 1
                     if engine_on:
                         tce = treq - ratio * te
+                        if tce < -1e-9:
+                            continue  # beyond the window: the engine would have to absorb torque
                         if tce < 0.0:
                             tce = 0.0  # round-off at the window's end
                         if tce > tce_max[t, g] + 1e-9:
