@@ -413,3 +413,17 @@ def test_a_motor_ratio_turns_the_motor_faster_and_the_replay_still_matches(hybri
     rp = replay(geared, ece, r)
     assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
+
+
+def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhill(hybrid):
+    from workbench import DriveCycle
+
+    vail = DriveCycle.load("NREL2VAIL").resample(0.5)
+    r = optimize(hybrid, vail)
+    assert r.soc[-1] == pytest.approx(r.soc[0], abs=1e-12)
+    assert r.distance_m == pytest.approx(139_720, rel=1e-3)
+    ref = r.reference["conventional_best_gear_co2_g_per_km"]
+    assert 0.6 * ref < r.co2_g_per_km < 0.9 * ref          # measured: 118.0 against 154.3 g/km
+    downhill = vail.grade_m_per_m[:-1] < -0.03
+    recup = r.mode == RESULT_MODES.index("recuperation")
+    assert np.mean(recup[downhill]) > 0.5                 # measured: 66 %; the rest mostly on the brakes (window full)
