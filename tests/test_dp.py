@@ -269,11 +269,13 @@ def test_the_grid_method_reports_an_infeasible_final_soc(hybrid, nedc):
                  with_reference=False)
 
 
-def test_cli_exits_non_zero_with_a_message_on_an_infeasible_problem(capsys):
-    code = cli_main(["optimize", "--soc-initial", "0.55", "--final-soc", "0.65", "--quiet", "--cycle", "UDDS",
-                     "--soc-min", "0.55", "--soc-max", "0.65", "--levels", "100", "--step", "1"])
-    # UDDS can reach it: a feasible call exits 0
-    assert code == 0
+def test_cli_exits_non_zero_with_a_message_on_an_infeasible_problem(tmp_path, nedc, capsys):
+    short = tmp_path / "first_15_s.csv"
+    nedc.slice(0, 15).to_dataframe()[["time_s", "speed_mps", "grade_m_per_m"]].to_csv(short, index=False)
+    code = cli_main(["optimize", "--cycle", str(short), "--soc-initial", "0.55", "--final-soc", "0.65", "--quiet"])
+    assert code == 3
+    err = capsys.readouterr().err
+    assert "workbench: infeasible:" in err and "final SoC 0.6500 cannot be reached" in err
     code = cli_main(["optimize", "--cycle", "does_not_exist", "--quiet"])
     assert code == 2
     assert "no such cycle" in capsys.readouterr().err

@@ -85,3 +85,11 @@ def test_the_rule_based_strategy_drives_the_cycle_within_the_window_and_far_from
     assert r.soc.min() >= 0.55 and r.soc.max() <= 0.65
     row = table[table.strategy == "rule-based"].iloc[0]
     assert row.gap_to_optimum_percent > 10
+
+
+def test_ecms_refuses_an_engine_map_without_its_fuels_co2_per_energy(hybrid, nedc):
+    import dataclasses
+
+    bare = dataclasses.replace(hybrid, engine=dataclasses.replace(hybrid.engine, co2_g_per_mj=None))
+    with pytest.raises(Exception, match="ECMS needs the fuel's CO2 per energy"):
+        simulate(bare, nedc.slice(0, 30), ECMS(), with_reference=False)

@@ -115,19 +115,23 @@ def bellman_example(steps: int = 6, states: int = 4, seed: int = 3) -> BellmanEx
 # ------------------------------------------------------------------------------------------
 # Resolution of the SoC levels (eq. 4.1)
 # ------------------------------------------------------------------------------------------
-def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: float, speeds_rpm=None):
-    """Current, power and motor torque of one SoC level per step (eq. 4.1), over motor speed."""
+def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: float, speeds_rpm=None,
+                     soc_centre: float = 0.6):
+    """Current, power and motor torque of one SoC level per step (eq. 4.1), over motor speed.
+
+    The power is at the mean internal voltage of the window around ``soc_centre``; the torque
+    from the current map's slope at a quarter of the motoring limit."""
     import pandas as pd
 
     bat, mot = vehicle.battery, vehicle.motor
     current = soc_window / levels * bat.capacity_as / step_s                       # eq. 4.1
-    u_mean = float(np.mean(bat.u_internal(np.linspace(0.5 - soc_window / 2, 0.5 + soc_window / 2, 11) + 0.1)))
+    u_mean = float(np.mean(bat.u_internal(np.linspace(soc_centre - soc_window / 2, soc_centre + soc_window / 2, 11))))
     speeds_rpm = np.linspace(250, 6000, 24) if speeds_rpm is None else np.asarray(speeds_rpm, float)
     w = speeds_rpm / RPM_PER_RAD_PER_S
-    dt = 1.0  # N m: slope of the current map at mid torque
+    d_torque_nm = 1.0
     t0 = 0.25 * mot.max_torque_nm(w)
-    di_dt = (mot.current_a_at(w, t0 + dt) - mot.current_a_at(w, t0)) / dt
-    torque = current * u_mean / mot.u_meas_v / di_dt
+    di_per_nm = (mot.current_a_at(w, t0 + d_torque_nm) - mot.current_a_at(w, t0)) / d_torque_nm
+    torque = current * u_mean / mot.u_meas_v / di_per_nm
     return pd.DataFrame({"motor_speed_rpm": speeds_rpm, "level_current_a": current,
                          "level_power_w": current * u_mean, "level_torque_nm": torque,
                          "levels": levels, "step_s": step_s})
@@ -222,9 +226,8 @@ def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 
                                 start_penalty_g=p if kind in ("start", "both") else 0.0)
         r = optimize(vehicle, cycle, s, with_reference=False)
         summary = r.summary()
-        minutes = (r.time_s[-1] + settings.step_s) / 60
         rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
-                     "gear_shifts_per_min": summary["gear_shifts"] / minutes, "engine_starts": summary["engine_starts"],
+                     "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
                      "runtime_s": r.runtime_s})
         if progress:
             progress(f"{kind} penalty {p:g} g: {r.co2_g_per_km:.2f} g/km, {summary['gear_shifts']} shifts, "

@@ -50,6 +50,7 @@ class Engine:
     max_speed_radps: float
     inertia_kg_m2: float
     source: str = ""
+    co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
 
     @classmethod
     def from_files(cls, map_path: Path, full_load_path: Path) -> "Engine":
@@ -75,7 +76,8 @@ class Engine:
                    torque_nm=g.column_values, co2_g_per_s=g.values, full_load_speed_radps=spd,
                    full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
                    max_speed_radps=min(spd.max(), g.row_values.max() * RAD_PER_S_PER_RPM),
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""))
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""),
+                   co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj"))
 
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
@@ -92,6 +94,15 @@ class Engine:
     @property
     def idle_co2_g_per_s(self) -> float:
         return float(self.co2_rate_g_per_s(self.idle_speed_radps, 0.0))
+
+
+def _optional_float(path, metadata, key):
+    if key not in metadata:
+        return None
+    try:
+        return float(metadata[key])
+    except ValueError:
+        raise InputError(path, f"metadata '{key}'", f"'{metadata[key]}' is not a number") from None
 
 
 def bilinear(x, y, z, xq, yq):

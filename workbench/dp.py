@@ -248,17 +248,22 @@ class OptimizationResult:
             out[name] = {"time_share": float(np.mean(sel)), "energy_share": float(energy[sel].sum() / total_e)}
         return out
 
+    @property
+    def gear_shifts(self) -> int:
+        """Changes between two real gears in consecutive steps (through neutral is no shift)."""
+        g = self.gear
+        return int(np.sum((g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0)))
+
     def summary(self) -> dict:
         s = self.settings
+        minutes = len(self.time_s) * s.step_s / 60.0
         return {
             "vehicle": self.vehicle_name, "cycle": self.cycle_name, "method": s.method,
             "co2_g_per_km": self.co2_g_per_km, "co2_g": self.co2_g, "distance_km": self.distance_m * KM_PER_M,
             "soc_initial": float(self.soc[0]), "soc_final": float(self.soc[-1]), "soc_min_reached": float(self.soc.min()),
             "soc_max_reached": float(self.soc.max()), "runtime_s": self.runtime_s, "soc_levels": s.soc_levels,
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
-            "gear_shifts": int(np.sum((np.diff(self.gear) != 0) & (self.gear[1:] > 0) & (self.gear[:-1] > 0))),
-            "gear_shifts_per_min": float(np.sum((np.diff(self.gear) != 0) & (self.gear[1:] > 0) & (self.gear[:-1] > 0))
-                                         / ((len(self.time_s) * s.step_s) / 60.0)),
+            "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
             "engine_starts": int(np.sum(self.engine_on[1:] & ~self.engine_on[:-1])),
             "modes": self.mode_shares(), "counts": self.counts,
         }
@@ -732,12 +737,12 @@ def _build_result(vehicle, cycle, req, tab, settings, out, runtime):
     brake = np.where(md == kernels.MODE_BRAKE_OFF, np.maximum(-t_req, 0.0), brake)
     i_b = out["battery_current_a"]
     soc = out["soc"]
-    p_b = vehicle.battery.power_from_current_w(soc[:-1], i_b) if settings.method == "exact" else \
-        (vehicle.battery.u_internal(soc[:-1]) + vehicle.battery.resistance(soc[:-1], i_b >= 0) * i_b) * i_b
     if settings.method == "exact":  # the battery model inside the DP uses the block's U_i, R_i
         blk = out["blk"]
         r_b = np.where(i_b >= 0, out["rc_blk"][blk], out["rd_blk"][blk])
         p_b = (out["u_blk"][blk] + r_b * i_b) * i_b
+    else:
+        p_b = vehicle.battery.power_from_current_w(soc[:-1], i_b)
     # result modes
     mode = np.empty(n, np.int64)
     tol = 1e-6

@@ -84,7 +84,6 @@ def required_torque_figure(vehicle, req, drive):
                             hovertemplate="not driveable<br>%{x:.1f} km/h<br>%{y:.1f} N m")
         vs = np.linspace(0.5, max(v.max(), 1), 200)
         w = vs / KMH_PER_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[g]
-        from .backward import RequiredTorques  # noqa: F401  (type only)
         t_max = np.where(w <= vehicle.engine.max_speed_radps, vehicle.engine.max_torque_nm(np.maximum(w, vehicle.engine.idle_speed_radps)), np.nan)
         if vehicle.is_hybrid:
             t_max = t_max + vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w * vehicle.motor_ratio, vehicle.motor.max_speed_radps))

@@ -284,7 +284,10 @@ class ECMS(Strategy):
 
     def reset(self, sim):
         e = sim.vehicle.engine
-        self.c_f_g_per_j = _co2_per_joule(e)
+        if e.co2_g_per_mj is None:
+            raise InputError(e.name, "engine map header",
+                             "ECMS needs the fuel's CO2 per energy: add '# co2_g_per_mj: <value>' to the CO2 map")
+        self.c_f_g_per_j = e.co2_g_per_mj / 1e6
         self.integral = 0.0
 
     def control(self, view, sim):
@@ -310,18 +313,6 @@ class ECMS(Strategy):
         else:
             k = int(np.argmin(j))
         return Command(int(gear[k]), float(te[k]), bool(on[k]))
-
-
-def _co2_per_joule(engine) -> float:
-    """g CO2 per J of fuel energy, from the engine map's metadata (g CO2 / MJ)."""
-    from .tables import read_csv
-    from .paths import MAPS_DIR
-
-    for p in MAPS_DIR.glob("*_co2.csv"):
-        f = read_csv(p)
-        if f.metadata.get("component") == engine.name:
-            return float(f.metadata.get("co2_g_per_mj", 56.0)) / 1e6
-    return 56.0 / 1e6
 
 
 def tune_ecms(vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None, s_range=(1.0, 6.0),
@@ -492,13 +483,13 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
     rows = []
     km = dp.distance_m * KM_PER_M
     best = min(dp.co2_g_per_km, grid.co2_g_per_km + lam * (grid.soc[0] - grid.soc[-1]) / km)
-    minutes = dp.time_s[-1] / 60 + settings.step_s / 60
     for name, r in results.items():
         d_soc = r.soc[-1] - r.soc[0]
         corrected = (r.co2_g - lam * d_soc) / km
+        summary = r.summary()
         rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
                      "soc_corrected_co2_g_per_km": corrected, "gap_to_optimum_percent": 100 * (corrected / best - 1),
-                     "gear_shifts_per_min": r.summary()["gear_shifts"] / minutes, "engine_starts": r.summary()["engine_starts"],
+                     "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
                      "runtime_s": r.runtime_s})
     table = pd.DataFrame(rows)
     table.attrs["soc_correction_g_per_unit_soc"] = lam
