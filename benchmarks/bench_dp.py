@@ -32,7 +32,9 @@ from workbench import optimize
 t_import = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); first = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); second = time.perf_counter() - t0
-print(json.dumps({{"import_s": t_import, "first_s": first, "second_s": second,
+from workbench import kernels
+misses = sum(sum(f.stats.cache_misses.values()) for f in vars(kernels).values() if hasattr(f, "stats"))
+print(json.dumps({{"import_s": t_import, "first_s": first, "second_s": second, "cache_misses": misses,
                   "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
 """
 
@@ -80,7 +82,8 @@ def main():
     print("compile and cache (fresh processes, NEDC, paper grid)")
     print(f"  first call, empty numba cache    {cold['first_s']:7.2f} s   (second call in that process {cold['second_s']:.2f} s)")
     print(f"  compile time (first - second)    {cold['first_s'] - cold['second_s']:7.2f} s")
-    print(f"  first call, second process       {again['first_s']:7.2f} s   -> {'no recompilation' if again['first_s'] < 2 * again['second_s'] + 0.2 else 'RECOMPILED'}")
+    print(f"  first call, second process       {again['first_s']:7.2f} s   -> {again['cache_misses']} kernels compiled "
+          f"(numba cache misses; the first process had {cold['cache_misses']})")
     print(f"  peak memory (max RSS, process)   {cold['max_rss_mb']:7.0f} MB  (Python + numpy + numba + LLVM + the DP)")
 
     vehicle, nedc = Vehicle.load(), DriveCycle.load("NEDC")
@@ -109,12 +112,15 @@ def main():
     t0 = time.perf_counter()
     v_np, pol_np = numpy_backward(tab.cost_g, tab.block_of_level, tab.k_lo, v_final)
     t_np = time.perf_counter() - t0
-    pol = np.empty_like(tab.policy)
-    v_nb = v_final.copy()
+    n, x = tab.policy.shape
+    best_slot = np.empty((n, x, 1, 1), np.int8)
+    best_k = np.empty((n, x, 1, 1), np.int16)
+    v_nb = v_final[:, None, None].copy()
     t0 = time.perf_counter()
-    kernels.exact_backward(tab.cost_g, tab.block_of_level, tab.k_lo, v_nb, pol, 0, tab.cost_g.shape[0])
+    kernels.backward(tab.cost_g[..., None], tab.block_of_level, tab.k_lo, v_nb, 0.0, 0.0, np.zeros(n, bool), 0,
+                     best_slot, best_k, 0, n)
     t_nb = time.perf_counter() - t0
-    same = np.isclose(v_np[500], v_nb[500], rtol=1e-12) and np.array_equal(pol_np[:, 500], pol[:, 500])
+    same = np.isclose(v_np[500], v_nb[500, 0, 0], rtol=1e-12) and np.array_equal(pol_np[:, 500], best_k[:, 500, 0, 0])
     print("\nbackward recursion alone, same stage costs")
     print(f"  numba kernel                     {t_nb:7.3f} s")
     print(f"  vectorised numpy                 {t_np:7.3f} s   ratio {t_np / t_nb:5.1f} x   (same V_0 and policy: {same})")

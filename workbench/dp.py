@@ -459,36 +459,61 @@ def _solve_exact(vehicle, req, tab, settings, cycle_name, say):
     t1 = time.perf_counter()
     say(f"stage costs: {n_eval:,} gear x level-step evaluations in {t1 - t0:.2f} s")
     v_final, target = _terminal_values(settings, soc_grid, i0)
-    if settings.is_augmented:
-        return _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, mode, block_of_level, k_lo, v_final,
-                                soc_grid, i0, target, di_dis, di_chg, u_blk, rc_blk, rd_blk, n_eval, t1)
-    cost, gear, tem, mode = cost[..., 0], gear[..., 0], tem[..., 0], mode[..., 0]
-    policy = np.empty((n, len(soc_grid)), np.int16)
-    v0 = v_final.copy()
+    # one backward recursion for both: the plain DP has one slot (S = 1) and no shift timer; the
+    # augmented DP carries the previous gear and engine state (and the steps since a shift)
+    S = cost.shape[3]
+    min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))
+    T = min_gap + 1
+    x = len(soc_grid)
+    table_bytes = n * x * S * T * 3
+    if table_bytes > 2 * 2**30:
+        raise InputError("settings", "min_shift_interval_s / soc_levels",
+                         f"the augmented decision tables would take {table_bytes / 2**30:.1f} GiB; use fewer levels or a shorter interval")
+    best_slot = np.empty((n, x, S, T), np.int8)
+    best_k = np.empty((n, x, S, T), np.int16)
+    no_shift = (req.wheel_torque_nm < 0) if settings.no_shift_when_braking else np.zeros(n, bool)
+    v0 = np.repeat(v_final[:, None, None], S, axis=1).repeat(T, axis=2)
     evaluated = 0
     for t_start, t_end in _chunks(n):
-        evaluated += kernels.exact_backward(cost, block_of_level, k_lo, v0, policy, t_start, t_end)
+        evaluated += kernels.backward(cost, block_of_level, k_lo, v0, settings.shift_penalty_g, settings.start_penalty_g,
+                                      no_shift, min_gap, best_slot, best_k, t_start, t_end)
         if n > PROGRESS_STEPS:
             say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
-    say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
-    if not np.isfinite(v0[i0]):
-        _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle)
+    extra = f" ({S} gear/engine slots x {T} shift timers)" if settings.is_augmented else ""
+    say(f"backward recursion{extra}: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+    start_slot = S - 2 if S > 1 else 0  # no gear, engine off
+    if not np.isfinite(v0[i0, start_slot, min_gap]):
+        _diagnose_exact(cost.min(axis=3), block_of_level, k_lo, i0, soc_grid, req, settings, cycle_name, target, vehicle)
     levels = np.empty(n + 1, np.int64)
-    levels[0] = i0
+    slots = np.empty(n, np.int64)
     ks = np.empty(n, np.int64)
+    levels[0] = i0
+    prev, tau = start_slot, min_gap
+    G = S // 2 - 1  # -1 for the plain DP: no shifts to track
     for t in range(n):
-        ks[t] = policy[t, levels[t]]
+        s_ = int(best_slot[t, levels[t], prev, tau])
+        shift = prev // 2 < G and s_ // 2 < G and s_ // 2 != prev // 2
+        tau = 0 if shift else min(tau + 1, min_gap)
+        slots[t] = s_
+        ks[t] = best_k[t, levels[t], s_, tau]
         levels[t + 1] = levels[t] + ks[t]
+        prev = s_
     blk = block_of_level[levels[:-1]]
     kk = ks - k_lo
     rows = np.arange(n)
-    tables = DecisionTables(policy, k_lo, block_of_level, gear, tem, mode, cost, soc_grid, req.n_gears)
+    tables = None
+    if S == 1:  # the continuation from any state needs no more than the level-step table
+        tables = DecisionTables(best_k[:, :, 0, 0], k_lo, block_of_level, gear[..., 0], tem[..., 0], mode[..., 0],
+                                cost[..., 0], soc_grid, req.n_gears)
     battery_current = np.where(ks > 0, ks * di_chg, ks * di_dis)
-    return {"gear_index": gear[rows, blk, kk].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk],
-            "mode": mode[rows, blk, kk].astype(np.int64), "co2_g": cost[rows, blk, kk], "soc": soc_grid[levels],
-            "battery_current_a": battery_current, "cost_g": float(v0[i0]),
-            "counts": {"gear_level_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
-                       "level_steps_per_time_step": K, "voltage_blocks": B},
+    counts = {"gear_level_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
+              "level_steps_per_time_step": K, "voltage_blocks": B}
+    if settings.is_augmented:
+        counts.update({"state_slots": S, "shift_timer_states": T,
+                       "objective_with_penalties_g": float(v0[i0, start_slot, min_gap])})
+    return {"gear_index": gear[rows, blk, kk, slots].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk, slots],
+            "mode": mode[rows, blk, kk, slots].astype(np.int64), "co2_g": cost[rows, blk, kk, slots], "soc": soc_grid[levels],
+            "battery_current_a": battery_current, "cost_g": float(v0[i0, start_slot, min_gap]), "counts": counts,
             "tables": tables, "u_blk": u_blk, "rc_blk": rc_blk, "rd_blk": rd_blk, "blk": blk}
 
 
@@ -517,60 +542,7 @@ def _boost_reason(vehicle, req, t, settings) -> str:
             f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
 
 
-def _solve_augmented(vehicle, req, settings, cycle_name, say, cost, gear, tem, mode, block_of_level, k_lo, v_final,
-                     soc_grid, i0, target, di_dis, di_chg, u_blk, rc_blk, rd_blk, n_eval, t1):
-    """The exact method with the previous gear and engine state in the state (driveability)."""
-    n, _, K, S = cost.shape
-    x = len(soc_grid)
-    min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))
-    T = min_gap + 1
-    table_bytes = n * x * S * T * 3
-    if table_bytes > 2 * 2**30:
-        raise InputError("settings", "min_shift_interval_s / soc_levels",
-                         f"the augmented decision tables would take {table_bytes / 2**30:.1f} GiB; use fewer levels or a shorter interval")
-    best_slot = np.empty((n, x, S, T), np.int8)
-    best_k = np.empty((n, x, S, T), np.int16)
-    no_shift = (req.wheel_torque_nm < 0) if settings.no_shift_when_braking else np.zeros(n, bool)
-    v0, evaluated = kernels.augmented_backward(cost, block_of_level, k_lo, v_final, settings.shift_penalty_g,
-                                               settings.start_penalty_g, no_shift, min_gap, best_slot, best_k)
-    say(f"augmented backward recursion ({S} gear/engine slots x {T} shift timers): {evaluated:,} transitions "
-        f"in {time.perf_counter() - t1:.2f} s")
-    start_slot = S - 2  # no gear, engine off
-    if not np.isfinite(v0[i0, start_slot, min_gap]):
-        plain = cost.min(axis=3)
-        policy = np.full((n, x), -32768, np.int16)
-        _diagnose_exact(plain, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle)
-        raise InfeasibleError(f"{cycle_name}: no feasible solution under the driveability constraints "
-                              f"(no shift when braking: {settings.no_shift_when_braking}, "
-                              f"minimum time between shifts {settings.min_shift_interval_s:g} s)")
-    levels = np.empty(n + 1, np.int64)
-    slots = np.empty(n, np.int64)
-    ks = np.empty(n, np.int64)
-    levels[0] = i0
-    prev, tau = start_slot, min_gap
-    G = S // 2 - 1
-    for t in range(n):
-        s_ = int(best_slot[t, levels[t], prev, tau])
-        shift = prev // 2 < G and s_ // 2 < G and s_ // 2 != prev // 2
-        tau = 0 if shift else min(tau + 1, min_gap)
-        slots[t] = s_
-        ks[t] = best_k[t, levels[t], s_, tau]
-        levels[t + 1] = levels[t] + ks[t]
-        prev = s_
-    blk = block_of_level[levels[:-1]]
-    kk = ks - k_lo
-    rows = np.arange(n)
-    battery_current = np.where(ks > 0, ks * di_chg, ks * di_dis)
-    return {"gear_index": gear[rows, blk, kk, slots].astype(np.int64), "motor_torque_nm": tem[rows, blk, kk, slots],
-            "mode": mode[rows, blk, kk, slots].astype(np.int64), "co2_g": cost[rows, blk, kk, slots], "soc": soc_grid[levels],
-            "battery_current_a": battery_current, "cost_g": float(v0[i0, start_slot, min_gap]),
-            "counts": {"gear_level_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
-                       "level_steps_per_time_step": K, "voltage_blocks": len(u_blk), "state_slots": S,
-                       "shift_timer_states": T, "objective_with_penalties_g": float(v0[i0, start_slot, min_gap])},
-            "tables": None, "u_blk": u_blk, "rc_blk": rc_blk, "rd_blk": rd_blk, "blk": blk}
-
-
-def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, settings, cycle_name, target, vehicle=None):
+def _diagnose_exact(cost, block_of_level, k_lo, i0, soc_grid, req, settings, cycle_name, target, vehicle=None):
     n = cost.shape[0]
     dead = np.nonzero(~np.isfinite(cost).any(axis=(1, 2)))[0]
     if dead.size:
@@ -589,6 +561,11 @@ def _diagnose_exact(cost, block_of_level, k_lo, i0, policy, soc_grid, req, setti
                 f"transition keeps the SoC inside the window [{settings.soc_min}, {settings.soc_max}] from any SoC "
                 f"reachable so far ({soc_grid[reach[t]].min():.4f}-{soc_grid[reach[t]].max():.4f})",
                 step=t, time_s=float(req.time_s[t]))
+    target_level = None if target is None else int(np.argmin(np.abs(soc_grid - target)))
+    if settings.is_augmented and (target is None or reach[n, target_level]):
+        raise InfeasibleError(f"{cycle_name}: the problem is feasible without the driveability constraints, but no path "
+                              f"keeps them (no shift when braking: {settings.no_shift_when_braking}, minimum time "
+                              f"between shifts {settings.min_shift_interval_s:g} s)")
     if target is not None:
         r = np.nonzero(reach[n])[0]
         raise InfeasibleError(

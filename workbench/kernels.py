@@ -196,42 +196,6 @@ def exact_stage_costs(t_req, motor_ok, engine_ok, tq_pts, cur_pts, n_pts, t_gen,
 
 
 @njit(cache=True)
-def exact_backward(cost, block_of_level, k_lo, v_next, policy, t_start, t_end):
-    """Backward recursion over SoC levels: V_t(i) = min_k c_t(b(i), k) + V_{t+1}(i + k).
-
-    Runs the steps t_end-1 down to t_start (so that long routes can report progress in chunks).
-    cost (n, B, K); block_of_level (X,); v_next (X,) holds V_{t_end} on entry and V_{t_start} on
-    return; writes policy[t] (int16 level step, -32768 where no transition is feasible).
-    Returns the number of finite transitions evaluated.
-    """
-    kn = cost.shape[2]
-    x = v_next.shape[0]
-    v = np.empty(x)
-    evaluated = 0
-    for t in range(t_end - 1, t_start - 1, -1):
-        for i in range(x):
-            b = block_of_level[i]
-            best = INF
-            best_k = -32768
-            for kk in range(kn):
-                c = cost[t, b, kk]
-                if c == INF:
-                    continue
-                j = i + k_lo + kk
-                if j < 0 or j >= x:
-                    continue
-                evaluated += 1
-                total = c + v_next[j]
-                if total < best:
-                    best = total
-                    best_k = k_lo + kk
-            v[i] = best
-            policy[t, i] = best_k
-        v_next[:] = v
-    return evaluated
-
-
-@njit(cache=True)
 def reachable_levels(cost, block_of_level, k_lo, start, reach):
     """Forward reachability from level ``start``: reach (n+1, X) bool."""
     n, _, kn = cost.shape
@@ -347,30 +311,32 @@ def grid_forward(soc_start, ctrl_cost, ctrl_pbatt, ctrl_valid, soc_grid, curve_s
 
 
 @njit(cache=True)
-def augmented_backward(cost, block_of_level, k_lo, v_final, shift_penalty, start_penalty, no_shift, min_gap,
-                       best_slot, best_k):
-    """Backward recursion on (SoC level, previous slot, steps since the last shift).
+def backward(cost, block_of_level, k_lo, v_next, shift_penalty, start_penalty, no_shift, min_gap,
+             best_slot, best_k, t_start, t_end):
+    """Backward recursion of the exact method on (SoC level, previous slot, steps since the last shift).
+
+    With one slot (S = 1) and min_gap = 0 this is the plain DP of the paper,
+    V_t(i) = min_k c_t(b(i), k) + V_{t+1}(i + k); the slots and the timer add driveability.
 
     slot = 2 * gear + engine_on (gear G: none). With tau the steps since the last shift (capped at
     min_gap): V_t(i, p, tau) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s, tau') ) ],
     where a shift (p and s real gears that differ) costs shift_penalty, is forbidden where no_shift[t]
     or while tau < min_gap, and sets tau' = 0; otherwise tau' = min(tau + 1, min_gap). An engine start
     (s runs the engine, p did not) costs start_penalty. The inner minimum does not depend on p, which
-    keeps the work at K S T + S^2 T per state (T = min_gap + 1). cost (n, B, K, S); v_final (X,);
-    writes best_slot (n, X, S, T) int8 (for each p, tau) and best_k (n, X, S, T) int16 (for each s, tau').
-    Returns V_0 (X, S, T) and the transitions evaluated.
+    keeps the work at K S T + S^2 T per state (T = min_gap + 1). Runs the steps t_end-1 down to
+    t_start (long routes report progress in chunks). cost (n, B, K, S); v_next (X, S, T) holds
+    V_{t_end} on entry and V_{t_start} on return; writes best_slot (n, X, S, T) int8 (for each p,
+    tau; -1 where nothing is feasible) and best_k (n, X, S, T) int16 (for each s, tau'; -32768).
+    Returns the number of transitions evaluated.
     """
-    n, _, kn, ns = cost.shape
-    x = v_final.shape[0]
+    _, _, kn, ns = cost.shape
+    x = v_next.shape[0]
     ng = ns // 2 - 1
     nt = min_gap + 1
-    v_next = np.empty((x, ns, nt))
-    for i in range(x):
-        v_next[i, :, :] = v_final[i]
     v = np.empty((x, ns, nt))
     inner = np.empty((ns, nt))
     evaluated = 0
-    for t in range(n - 1, -1, -1):
+    for t in range(t_end - 1, t_start - 1, -1):
         for i in range(x):
             b = block_of_level[i]
             for s in range(ns):
@@ -415,4 +381,4 @@ def augmented_backward(cost, block_of_level, k_lo, v_final, shift_penalty, start
                     v[i, p, tau] = best
                     best_slot[t, i, p, tau] = bs
         v_next[:, :, :] = v
-    return v_next, evaluated
+    return evaluated
