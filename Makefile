@@ -9,7 +9,7 @@ STAMP  := $(VENV)/.installed
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e '.[test]'
+	$(BIN)/python -m pip install --quiet -e '.[all,test]'
 	touch $(STAMP)
 
 run: $(STAMP)        ## the main job: the optimum of the default vehicle on the NEDC, and the default report
@@ -26,4 +26,4 @@ lab: $(STAMP)        ## JupyterLab on the project's environment
 	$(BIN)/jupyter lab notebooks
 
 clean:
-	rm -rf $(VENV) .pytest_cache workbench/__pycache__
+	rm -rf $(VENV) .pytest_cache build *.egg-info

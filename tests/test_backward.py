@@ -7,7 +7,7 @@ import pytest
 
 from conftest import constant_cycle
 from workbench import Vehicle, driveability, required_torques, torque_summary
-from workbench.paths import MAPS_DIR
+from workbench.shipped import MAPS_DIR
 
 
 def test_constant_speed_road_load_power_equals_the_analytic_value(hybrid):

@@ -6,8 +6,8 @@ import pytest
 
 from conftest import constant_cycle
 from workbench import DriveCycle, InputError, Vehicle, optimize
-from workbench.components import Engine, Motor
-from workbench.paths import MAPS_DIR
+from workbench.models.components import Engine, Motor
+from workbench.shipped import MAPS_DIR
 
 
 def _copy(tmp_path, name, edit):

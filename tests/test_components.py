@@ -5,8 +5,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from workbench.components import Motor
-from workbench.paths import MAPS_DIR
+from workbench.models.components import Motor
+from workbench.shipped import MAPS_DIR
 from workbench.units import RAD_PER_S_PER_RPM
 
 

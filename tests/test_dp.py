@@ -11,7 +11,9 @@ import pytest
 from conftest import constant_cycle
 from workbench import InfeasibleError, optimize, replay, required_torques
 from workbench.cli import main as cli_main
-from workbench.dp import RESULT_MODES, _grid_controls, step_tables, Settings
+from workbench import Operation, Settings
+from workbench.solvers.grid import grid_controls
+from workbench.solvers.optimize import prepare
 
 
 # ------------------------------------------------------------------------------------------
@@ -104,7 +106,8 @@ def test_grid_method_equals_brute_force_over_its_control_grid(two_gear_hybrid):
     s = Settings(soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3, final_soc="free")
     r = optimize(v, cycle, s, with_reference=False)
     req = required_torques(v, cycle, s.step_s)
-    co2, p_batt, valid, *_ = _grid_controls(v, req, step_tables(v, req), s)
+    controls, *_ = grid_controls(prepare(v, cycle, s))
+    co2, p_batt, valid = controls
     bat = v.battery
     best = math.inf
     for seq in itertools.product(range(co2.shape[1]), repeat=req.n_steps):
@@ -218,7 +221,7 @@ def test_recuperation_wherever_the_model_allows_it(nedc_result):
     assert can_charge.sum() > 200
     # wherever braking can charge the battery by at least one level, the optimum charges the most it can
     np.testing.assert_array_equal(k[can_charge], k_max[can_charge])
-    recup = r.mode == RESULT_MODES.index("recuperation")
+    recup = r.operation == Operation.RECUPERATION
     assert np.all(recup[can_charge])
     # the motor never takes more than a third of the decelerating torque (current rounded down to levels)
     share = r.motor_torque_nm[recup] / r.required_torque_nm[recup]
@@ -231,7 +234,7 @@ def test_load_point_shifting_at_constant_speed(hybrid, nedc, nedc_result):
     req = required_torques(hybrid, nedc, 0.5)
     const = (np.abs(req.acceleration_mps2) < 1e-9) & (req.speed_mps > 0) & r.engine_on
     assert const.sum() > 100
-    lps = r.mode == RESULT_MODES.index("load_point_shift")
+    lps = r.operation == Operation.LOAD_POINT_SHIFT
     assert np.mean(lps[const]) > 0.5
     assert np.all(r.motor_torque_nm[const & lps] < 0)
 
@@ -308,7 +311,7 @@ def test_an_auxiliary_load_costs_co2_and_is_rounded_to_levels_at_standstill(hybr
     base = optimize(hybrid, ece, **ECE)
     aux = optimize(dataclasses.replace(hybrid, auxiliary_power_w=400.0), ece, **ECE)
     assert aux.co2_g > base.co2_g
-    standstill = aux.mode == RESULT_MODES.index("standstill_off")
+    standstill = aux.operation == Operation.STANDSTILL_OFF
     assert aux.counts["rounded_to_level_steps"] >= standstill.sum() > 0
     assert base.counts["rounded_to_level_steps"] < aux.counts["rounded_to_level_steps"]
 
@@ -411,7 +414,7 @@ def test_a_motor_ratio_turns_the_motor_faster_and_the_replay_still_matches(hybri
     geared = dataclasses.replace(hybrid, motor_ratio=1.5)
     r = optimize(geared, ece, soc_levels=400, voltage_blocks=401, with_reference=False)
     driving = (r.gear > 0) & ~r.motor_off
-    np.testing.assert_allclose(r.motor_speed_radps[driving], 1.5 * r.speed_radps_gearbox[driving])
+    np.testing.assert_allclose(r.motor_speed_radps[driving], 1.5 * r.gearbox_speed_radps[driving])
     rp = replay(geared, ece, r)
     assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
@@ -427,5 +430,5 @@ def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhi
     ref = r.reference["conventional_best_gear_co2_g_per_km"]
     assert 0.6 * ref < r.co2_g_per_km < 0.9 * ref          # measured: 118.0 against 154.3 g/km
     downhill = vail.grade_m_per_m[:-1] < -0.03
-    recup = r.mode == RESULT_MODES.index("recuperation")
+    recup = r.operation == Operation.RECUPERATION
     assert np.mean(recup[downhill]) > 0.5                 # measured: 66 %; the rest mostly on the brakes (window full)

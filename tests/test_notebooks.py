@@ -117,7 +117,7 @@ def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(t
 
 
 def test_the_explorer_reoptimises_when_a_control_changes():
-    from workbench.explorer import Explorer
+    from workbench.viz.explorer import Explorer
 
     e = Explorer(levels=200)
     r1 = e.update()
@@ -154,7 +154,7 @@ def test_the_report_command_reads_a_yaml_study_and_prints_where_the_report_is(tm
 
 
 def test_markdown_math_becomes_mathml_and_code_spans_stay():
-    from workbench.report import markdown_math_to_mathml
+    from workbench.report.runner import markdown_math_to_mathml
 
     out = markdown_math_to_mathml("power $P = U I$ and `$HOME`\n\n$$I = \\frac{-U + \\sqrt{U^2}}{2R}$$")
     assert out.count("<math") == 2 and 'display="block"' in out and "<mfrac>" in out and "<msqrt>" in out

@@ -5,7 +5,7 @@ import pytest
 
 from conftest import constant_cycle
 from workbench import InfeasibleError
-from workbench.strategies import ECMS, Command, Recorded, RuleBased, Simulator, Strategy, compare, simulate
+from workbench.control import ECMS, Command, Recorded, RuleBased, Simulator, Strategy, compare, simulate
 
 
 @pytest.fixture(scope="module")
@@ -19,6 +19,7 @@ def test_a_recorded_trajectory_that_is_the_dps_optimum_gives_the_dps_cost(hybrid
     r = simulate(hybrid, nedc, Recorded.from_csv(path), with_reference=False)
     assert r.co2_g == pytest.approx(nedc_result.co2_g, rel=1e-12)
     np.testing.assert_allclose(r.soc, nedc_result.soc, atol=1e-5)  # exact U_i(SoC) against the DP's voltage blocks
+    np.testing.assert_array_equal(r.operation, nedc_result.operation)
     np.testing.assert_array_equal(r.mode, nedc_result.mode)
 
 

@@ -9,7 +9,8 @@ from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 OUT = Path(__file__).resolve().parent.parent / "notebooks"
 
 IMPORTS = """import workbench as wb
-from workbench import analysis, plots
+from workbench.studies import analysis
+from workbench.viz import plots
 from workbench.report import record
 plots.setup_notebook()"""
 
@@ -149,11 +150,7 @@ losses exceed the mechanical power), so the generating limit used is where the c
 the dashed line. Between the limits the current rises strictly with torque at every speed, so the
 DP can find the torque for an exact current (chapter 4)."""),
     code("""
-speed = np.linspace(0, motor.max_speed_radps, 7)
-torque = 0.5 * motor.max_torque_nm(speed)
-current = motor.current_a_at(speed, torque)
-roundtrip = motor.torque_from_current_nm(speed, current)
-np.c_[speed * 60 / (2 * np.pi), torque, current, roundtrip].round(3)"""),
+analysis.motor_roundtrip_table(motor).round(3)"""),
     md(r"""
 ## The battery (eqs. 2.7-2.10, Fig. 2-4)
 
@@ -173,10 +170,7 @@ resistance according to its sign. Discharge beyond $U_i^2 / (4R_i)$ is impossibl
     code("""
 plots.battery_figure(battery, (SOC_MIN, SOC_MAX))"""),
     code("""
-power = np.array([-20e3, -5e3, 0.0, 5e3, 15e3])
-i = battery.current_from_power_a(0.6, power)
-u_term = battery.u_internal(0.6) + battery.resistance(0.6, i >= 0) * i
-np.c_[power, i, u_term, u_term * i].round(3)   # the last column reproduces the first"""),
+analysis.battery_power_table(battery, 0.6).round(3)   # the last column reproduces the first"""),
     md("""
 ## The engine CO2 map (Fig. 2-5)
 
@@ -186,12 +180,10 @@ per MJ of fuel instead of 73.4 g/MJ for gasoline. The contour shows specific CO2
     code("""
 plots.engine_map_figure(engine)"""),
     code("""
-w, t = np.meshgrid(engine.speed_radps, engine.torque_nm[1:], indexing="ij")
-specific = engine.co2_g_per_s[:, 1:] / (w * t / 1000) * 3600
 record({"motor": motor.name, "u_meas_v": motor.u_meas_v, "motor_max_torque_nm": float(motor.max_torque_nm_curve.max()),
         "standstill_current_at_max_torque_a": float(motor.current_a_at(0.0, motor.max_torque_nm(0.0))),
         "battery_u_internal_at_0_6_v": float(battery.u_internal(0.6)), "battery_capacity_ah": battery.capacity_as / 3600,
-        "engine_min_specific_co2_g_per_kwh": float(specific.min()), "engine_idle_co2_g_per_s": engine.idle_co2_g_per_s},
+        "engine_min_specific_co2_g_per_kwh": float(np.nanmin(engine.specific_co2_map_g_per_kwh())), "engine_idle_co2_g_per_s": engine.idle_co2_g_per_s},
        RESULTS_PATH)"""),
 ])
 
@@ -295,10 +287,11 @@ T_END = None
 INTERACTIVE = True         # the explorer at the end; papermill sets False
 RESULTS_PATH = None"""),
     code("""
-vehicle = analysis.scaled_battery(wb.Vehicle.load(VEHICLE), BATTERY_FACTOR)
+settings = wb.Settings(step_s=STEP_S, soc_min=SOC_MIN, soc_max=SOC_MAX, soc_levels=LEVELS, method=METHOD,
+                       recuperation_share=RECUPERATION)
+vehicle, settings = analysis.battery_variant(wb.Vehicle.load(VEHICLE), settings, BATTERY_FACTOR)
 cycle = wb.DriveCycle.load(CYCLE).part(T_START, T_END)
-result = wb.optimize(vehicle, cycle, step_s=STEP_S, soc_min=SOC_MIN, soc_max=SOC_MAX, soc_levels=round(LEVELS * BATTERY_FACTOR),
-                     method=METHOD, recuperation_share=RECUPERATION)
+result = wb.optimize(vehicle, cycle, settings)
 s = result.summary()
 {k: s[k] for k in ("co2_g_per_km", "co2_g", "distance_km", "soc_initial", "soc_final", "runtime_s", "gear_shifts", "engine_starts")}"""),
     md("""
@@ -319,14 +312,8 @@ The conventional car (same engine efficiency, gasoline) in its best gear runs at
 specific CO2 is high; the hybrid moves the engine's points up to better efficiency, or switches it
 off."""),
     code("""
-conv = wb.Vehicle.load("conventional_wagon_gasoline")
-ref = wb.conventional_co2(conv, cycle, STEP_S, "best")
-on = result.engine_on
-driving = ref["gear"] > 0
-plots.engine_map_figure(vehicle.engine, {
-    "conventional car, best gear": (ref["engine_speed_radps"][driving & ~ref["fuel_cut"]], ref["engine_torque_nm"][driving & ~ref["fuel_cut"]]),
-    "hybrid optimum": (result.engine_speed_radps[on], result.engine_torque_nm[on])},
-    title="Engine operating points on the CO2 map")"""),
+ref = wb.conventional_co2(wb.Vehicle.load("conventional_wagon_gasoline"), cycle, STEP_S, "best")
+plots.engine_map_figure(vehicle.engine, analysis.engine_points(result, ref), title="Engine operating points on the CO2 map")"""),
     md("""
 ## Against the conventional car, and where the saving comes from
 
@@ -347,7 +334,7 @@ Change the cycle, the battery size, the SoC window, the levels or the recuperati
 optimiser re-runs and the figure updates (not run by papermill)."""),
     code("""
 if INTERACTIVE:
-    from workbench.explorer import explorer
+    from workbench.viz.explorer import explorer
     display(explorer(cycle=CYCLE if CYCLE in wb.DriveCycle.names() else "NEDC"))"""),
     code("""
 ref_all = result.reference
@@ -446,7 +433,7 @@ $$m_{CO2}^{corr} = m_{CO2} - \lambda\,(SoC_{end} - SoC_0), \qquad
 \lambda = \frac{m^*_{CO2}(SoC_{end} = SoC_0 + \delta) - m^*_{CO2}(SoC_{end} = SoC_0 - \delta)}{2\delta}$$
 
 the DP optimum's marginal cost of charge on the same cycle ($\delta = 0.005$)."""),
-    code(IMPORTS + "\nimport pandas as pd\nfrom workbench import strategies"),
+    code(IMPORTS + "\nimport pandas as pd\nfrom workbench import control"),
     params("""
 VEHICLE = "hybrid_wagon_cng"
 CYCLE = "NEDC"
@@ -462,7 +449,7 @@ RESULTS_PATH = None"""),
 vehicle = wb.Vehicle.load(VEHICLE)
 cycle = wb.DriveCycle.load(CYCLE).part(T_START, T_END)
 settings = wb.Settings(step_s=STEP_S, soc_levels=LEVELS)
-table, results = strategies.compare(vehicle, cycle, settings, progress=print)
+table, results = control.compare(vehicle, cycle, settings, progress=print)
 table"""),
     md("""
 The strategies: **ECMS** with its equivalence factor tuned (bisection) until it ends where it
@@ -474,8 +461,7 @@ grid rounds electric driving to whole levels and is a few per cent above the gri
     code("""
 plots.strategy_soc_figure(results)"""),
     code("""
-points = {name: (r.engine_speed_radps[r.engine_on], r.engine_torque_nm[r.engine_on])
-          for name, r in results.items() if not name.startswith("DP, exact")}
+points = {name: r.engine_points() for name, r in results.items() if not name.startswith("DP, exact")}
 plots.engine_map_figure(vehicle.engine, points, title="Engine operating points: the optimum and each strategy")"""),
     code("""
 plots.result_figure(results["rule-based"])"""),
@@ -487,12 +473,8 @@ the previous gear and the engine state as extra states, the DP can charge a pena
 equivalent) per shift or per start: $V_t(i, p) = \min_s \big[P(p, s) + \min_k c_t(i, k, s) + V_{t+1}(i+k, s)\big]$.
 As the penalty grows, shifts and starts fall and CO2 rises: the Pareto front."""),
     code("""
-fronts = {}
-for name in PARETO_CYCLES:
-    c = wb.DriveCycle.load(name)
-    s = wb.Settings(step_s=STEP_S, soc_levels=PARETO_LEVELS)
-    fronts[f"{name}, shift penalty"] = analysis.driveability_pareto(vehicle, c, PARETO_PENALTIES, "shift", s, progress=print)
-    fronts[f"{name}, start penalty"] = analysis.driveability_pareto(vehicle, c, PARETO_PENALTIES, "start", s, progress=print)
+fronts = analysis.driveability_fronts(vehicle, PARETO_CYCLES, PARETO_PENALTIES,
+                                      wb.Settings(step_s=STEP_S, soc_levels=PARETO_LEVELS), progress=print)
 plots.pareto_figure(fronts)"""),
     code("""
 pd.concat(fronts, names=["front"]).reset_index(level=0)"""),

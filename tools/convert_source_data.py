@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from workbench.components import current_map_from_efficiency
-from workbench.tables import write_csv
+from workbench.models.components import current_map_from_efficiency
+from workbench.models.tables import write_csv
 from workbench.units import (AS_PER_AH, M_PER_FOOT, M_PER_MILE, MPS_PER_KMH, MPS_PER_MPH,
                              RAD_PER_S_PER_RPM)
 
@@ -273,9 +273,9 @@ def motor(shared: Path):
     write_csv(MAPS / "motor_pm49_current.csv", {**meta, "values": "current_a"},
               ["DC current drawn by motor and controller (positive motoring, negative generating) at the",
                "measuring voltage u_meas_v (paper eq. 2.6: P_em = I x U_meas). Derived from the efficiency map",
-               "motor_pm49_efficiency.csv by workbench.components.current_map_from_efficiency: P_el = P/eta when",
+               "motor_pm49_efficiency.csv by workbench.models.components.current_map_from_efficiency: P_el = P/eta when",
                "motoring, P * eta when generating; at 0 rpm (eta = 0, P = 0) the losses of 500 rpm at the same",
-               "torque, at 0 N m the mean losses of the neighbouring torques; I = P_el / U_meas."],
+               "torque, at 0 N m the smaller losses of the two neighbouring torques; I = P_el / U_meas."],
               header, [[f"{s:g}"] + [float(x) for x in row] for s, row in zip(speed_rpm, current)], fmt="%.7g")
     write_csv(MAPS / "motor_pm49_limits.csv", {"component": "motor_pm49", "source": "../shared/data/advisor/MC_PM49.m mc_max_trq, mc_max_gen_trq, mc_inertia",
                                                "inertia_kg_m2": 0.0507},

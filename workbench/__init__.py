@@ -3,18 +3,20 @@
 Quick start::
 
     from workbench import optimize
-    result = optimize()                  # default vehicle on the NEDC, the paper's grid
+    result = optimize()                  # default vehicle on the NEDC
     result.co2_g_per_km, result.reference
+
+Layers (each imports only from the ones before it; checked by the test suite):
+``models`` (physics) <- ``solvers`` (the DP) <- ``control`` (causal strategies) <- ``studies``
+<- ``viz`` and ``report`` (figures, notebooks). The core needs numpy, numba and pandas only.
 """
 
-from .backward import driveability, required_torques, torque_summary
-from .components import Battery, Engine, Motor
-from .cycles import DriveCycle
-from .dp import OptimizationResult, Settings, conventional_co2, optimize, reference_co2, replay
 from .errors import InfeasibleError, InputError, WorkbenchError
-from .vehicle import Vehicle
+from .models import (Battery, DriveCycle, Engine, Mode, Motor, Operation, Vehicle, conventional_co2, driveability,
+                     reference_co2, required_torques, torque_summary)
+from .solvers import METHODS, OptimizationResult, Settings, optimize, replay
 
-__all__ = ["Battery", "DriveCycle", "Engine", "InfeasibleError", "InputError", "Motor", "OptimizationResult",
-           "Settings", "Vehicle", "WorkbenchError", "conventional_co2", "driveability", "optimize", "reference_co2",
-           "replay", "required_torques", "torque_summary"]
-__version__ = "0.1.0"
+__all__ = ["Battery", "DriveCycle", "Engine", "InfeasibleError", "InputError", "METHODS", "Mode", "Motor",
+           "Operation", "OptimizationResult", "Settings", "Vehicle", "WorkbenchError", "conventional_co2", "driveability",
+           "optimize", "reference_co2", "replay", "required_torques", "torque_summary"]
+__version__ = "0.2.0"

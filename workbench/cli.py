@@ -18,7 +18,7 @@ def _final_soc(text: str):
 
 
 def _common(p):
-    from .vehicle import DEFAULT_VEHICLE
+    from .models.vehicle import DEFAULT_VEHICLE
 
     p.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
     p.add_argument("--cycle", default="NEDC", help="cycle name in cycles/ or path to a .csv (default %(default)s)")
@@ -34,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--soc-max", type=float, default=0.65)
     o.add_argument("--soc-initial", type=float, default=None, help="default: the window's centre")
     o.add_argument("--levels", type=int, default=1000, help="SoC intervals in the window (default %(default)s)")
-    o.add_argument("--method", choices=["exact", "grid"], default="exact")
+    from .solvers.registry import METHODS
+    o.add_argument("--method", choices=sorted(METHODS), default="exact", help="solver (default %(default)s)")
     o.add_argument("--recuperation", type=float, default=None, help="share of the decelerating torque the motor may take")
     o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
     o.add_argument("--voltage-blocks", type=int, default=10, help="exact method: SoC blocks for U_i, R_i")
@@ -50,7 +51,7 @@ def build_parser() -> argparse.ArgumentParser:
     _common(t)
     sub.add_parser("cycles", help="list the shipped cycles with duration and distance")
     cmp_ = sub.add_parser("compare", help="the DP optimum against real-time strategies (SoC-corrected)")
-    from .vehicle import DEFAULT_VEHICLE
+    from .models.vehicle import DEFAULT_VEHICLE
     cmp_.add_argument("--vehicle", default=DEFAULT_VEHICLE)
     cmp_.add_argument("--cycle", action="append", default=None, help="one or more (repeat the option); default NEDC")
     cmp_.add_argument("--step", type=float, default=0.5)
@@ -72,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def cmd_optimize(a) -> int:
-    from .dp import Settings, optimize
+    from .solvers import Settings, optimize
 
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
                         soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
@@ -90,8 +91,8 @@ def cmd_optimize(a) -> int:
             ("SoC range used", f"{s['soc_min_reached']:.4f} - {s['soc_max_reached']:.4f}"),
             ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
             ("runtime", f"{s['runtime_s']:.2f} s")]
-    if r.settings.method == "exact":
-        c = s["counts"]
+    c = s["counts"]
+    if "rounded_to_level_steps" in c:
         rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))
     for label, value in rows:
         print(f"  {label:<30} {value}")
@@ -118,9 +119,7 @@ def cmd_optimize(a) -> int:
 
 
 def cmd_torques(a) -> int:
-    from .backward import required_torques, torque_summary
-    from .cycles import DriveCycle
-    from .vehicle import Vehicle
+    from .models import DriveCycle, Vehicle, required_torques, torque_summary
 
     v = Vehicle.load(a.vehicle)
     c = DriveCycle.load(a.cycle)
@@ -132,7 +131,7 @@ def cmd_torques(a) -> int:
 
 
 def cmd_cycles(a) -> int:
-    from .cycles import DriveCycle
+    from .models import DriveCycle
 
     for name in DriveCycle.names():
         c = DriveCycle.load(name)
@@ -144,8 +143,8 @@ def cmd_cycles(a) -> int:
 def cmd_compare(a) -> int:
     import pandas as pd
 
-    from .dp import Settings
-    from .strategies import Recorded, compare
+    from .control import Recorded, compare
+    from .solvers import Settings
 
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
     say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))

@@ -16,10 +16,10 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
-from .paths import CYCLES_DIR
+from ..errors import InputError
+from ..shipped import CYCLES_DIR
+from ..units import KMH_PER_MPS
 from .tables import read_table
-from .units import KMH_PER_MPS
 
 
 def _available() -> dict[str, Path]:

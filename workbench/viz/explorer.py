@@ -3,14 +3,12 @@ the optimiser re-runs and the figures update in place. For JupyterLab, not for p
 
 from __future__ import annotations
 
-import dataclasses
-
 import ipywidgets as W
 
-from .analysis import scaled_battery
-from .cycles import DriveCycle
-from .dp import Settings, optimize
-from .vehicle import Vehicle
+from ..models.cycle import DriveCycle
+from ..models.vehicle import Vehicle
+from ..solvers.optimize import optimize
+from ..solvers.settings import Settings
 
 
 class Explorer:
@@ -49,7 +47,7 @@ class Explorer:
                         recuperation_share=float(self.recuperation.value))
 
     def update(self):
-        vehicle = scaled_battery(self.vehicle, float(self.battery.value))
+        vehicle = self.vehicle.with_battery_strings(float(self.battery.value))
         self.status.value = "<i>optimising ...</i>"
         try:
             r = optimize(vehicle, self.cycle.value, self.settings())

@@ -1,5 +1,6 @@
 """Studies built on the models and the DP: the saving breakdown, a small Bellman example, the
-resolution of eq. 4.1, sweeps and grid convergence. Pure computation; plots are in plots.py."""
+resolution of eq. 4.1, sweeps, grid convergence and driveability fronts. Pure computation; the
+figures are in :mod:`workbench.viz.plots`."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ import time
 
 import numpy as np
 
-from .cycles import DriveCycle
-from .dp import Settings, conventional_co2, optimize
-from .errors import WorkbenchError
-from .units import KM_PER_M, RPM_PER_RAD_PER_S
-from .vehicle import CONVENTIONAL_VEHICLE, Vehicle
+from ..errors import WorkbenchError
+from ..models.conventional import conventional_co2
+from ..models.cycle import DriveCycle
+from ..models.vehicle import CONVENTIONAL_VEHICLE, Vehicle
+from ..solvers.optimize import load_cycle, optimize
+from ..solvers.settings import Settings
+from ..units import KM_PER_M, RPM_PER_RAD_PER_S
 
 
 # ------------------------------------------------------------------------------------------
@@ -44,17 +47,57 @@ def saving_breakdown(result, vehicle: Vehicle, cycle: DriveCycle, conventional: 
     heavy = dataclasses.replace(cng, mass_kg=vehicle.mass_kg,
                                 extra_inertia_kg_m2=vehicle.engine_side_inertia_kg_m2 - vehicle.engine.inertia_kg_m2)
     steps.append({"step": "hybrid mass", "co2_g_per_km": conventional_co2(heavy, cycle, dt, "best")["co2_g_per_km"]})
-    tab = result.decision_tables
-    if tab is not None:
-        level0 = int(np.argmin(np.abs(tab.soc_grid - result.soc[0])))
-        b = tab.block_of_level[level0]
-        never = tab.cost_g[:, b, -tab.k_lo]
-        if np.all(np.isfinite(never)):
-            steps.append({"step": "start-stop, fuel cut", "co2_g_per_km": float(never.sum()) / (result.distance_m * KM_PER_M)})
+    never = battery_unused_co2_g(result)
+    if never is not None:
+        steps.append({"step": "start-stop, fuel cut", "co2_g_per_km": never / (result.distance_m * KM_PER_M)})
     steps.append({"step": "battery use (optimum)", "co2_g_per_km": result.co2_g_per_km})
     for prev, s in zip([None] + steps[:-1], steps):
         s["change_g_per_km"] = 0.0 if prev is None else s["co2_g_per_km"] - prev["co2_g_per_km"]
     return steps
+
+
+def battery_unused_co2_g(result) -> float | None:
+    """CO2 of the hybrid that never uses its battery (level step 0 in every step: start-stop,
+    fuel cut, best gear), from the exact method's decision tables; None without them."""
+    tab = result.decision_tables
+    if tab is None:
+        return None
+    level0 = int(np.argmin(np.abs(tab.soc_grid - result.soc[0])))
+    never = tab.cost_g[:, tab.block_of_level[level0], -tab.k_lo]
+    return float(never.sum()) if np.all(np.isfinite(never)) else None
+
+
+def engine_points(result, conventional_reference: dict | None = None) -> dict:
+    """Engine operating points to show on the map: name -> (speed_radps, torque_nm)."""
+    points = {}
+    if conventional_reference is not None:
+        burning = conventional_reference["engine_burning"]
+        points["conventional car, best gear"] = (conventional_reference["engine_speed_radps"][burning],
+                                                 conventional_reference["engine_torque_nm"][burning])
+    points["hybrid optimum"] = result.engine_points()
+    return points
+
+
+def motor_roundtrip_table(motor, speeds: int = 7):
+    """Torque -> current -> torque on the map at half the motoring limit: a check of the inverse
+    (eq. 2.6) in a table with the speed in rpm."""
+    import pandas as pd
+
+    speed = np.linspace(0, motor.max_speed_radps, speeds)
+    torque = 0.5 * motor.max_torque_nm(speed)
+    current = motor.current_a_at(speed, torque)
+    return pd.DataFrame({"speed_rpm": speed * RPM_PER_RAD_PER_S, "torque_nm": torque, "current_a": current,
+                         "torque_from_current_nm": motor.torque_from_current_nm(speed, current)})
+
+
+def battery_power_table(battery, soc: float = 0.6, powers_w=(-20e3, -5e3, 0.0, 5e3, 15e3)):
+    """Eq. 2.10 at one SoC: current, terminal voltage and U_term I (which gives the power back)."""
+    import pandas as pd
+
+    p = np.asarray(powers_w, float)
+    i = battery.current_from_power_a(soc, p)
+    u_term = battery.u_internal(soc) + battery.resistance(soc, i >= 0) * i
+    return pd.DataFrame({"terminal_power_w": p, "current_a": i, "terminal_voltage_v": u_term, "u_term_times_i_w": u_term * i})
 
 
 # ------------------------------------------------------------------------------------------
@@ -140,15 +183,11 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
 # ------------------------------------------------------------------------------------------
 # Sweeps
 # ------------------------------------------------------------------------------------------
-def scaled_battery(vehicle: Vehicle, factor: float) -> Vehicle:
-    """The same pack with ``factor`` times the strings in parallel: capacity x f, resistance / f,
-    current limits x f."""
-    b = vehicle.battery
-    b2 = dataclasses.replace(b, capacity_as=b.capacity_as * factor, r_charge_ohm=b.r_charge_ohm / factor,
-                             r_discharge_ohm=b.r_discharge_ohm / factor,
-                             max_charge_current_a=b.max_charge_current_a * factor,
-                             max_discharge_current_a=b.max_discharge_current_a * factor)
-    return dataclasses.replace(vehicle, battery=b2)
+def battery_variant(vehicle: Vehicle, settings: Settings, factor: float) -> tuple[Vehicle, Settings]:
+    """The vehicle with ``factor`` times the battery strings in parallel, and the settings with
+    the levels scaled by the same factor, so that one level keeps its current (eq. 4.1)."""
+    return (vehicle.with_battery_strings(factor),
+            dataclasses.replace(settings, soc_levels=max(int(round(settings.soc_levels * factor)), 10)))
 
 
 def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | None = None, progress=None):
@@ -161,8 +200,7 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
     for value in values:
         v, c, s = vehicle, cycle, settings
         if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
-            v = scaled_battery(vehicle, value)
-            s = dataclasses.replace(settings, soc_levels=max(int(round(settings.soc_levels * value)), 10))
+            v, s = battery_variant(vehicle, settings, value)
         elif parameter == "soc_window":
             centre = settings.initial_soc
             s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2,
@@ -235,3 +273,14 @@ def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 
     df = pd.DataFrame(rows)
     df["co2_increase_percent"] = 100 * (df["co2_g_per_km"] / df["co2_g_per_km"].iloc[0] - 1)
     return df
+
+
+def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings | None = None, progress=None) -> dict:
+    """The shift-penalty and the start-penalty fronts of every cycle: label -> DataFrame."""
+    fronts = {}
+    for name in cycles:
+        cycle = load_cycle(name)
+        label = name if isinstance(name, str) else cycle.name
+        for kind in ("shift", "start"):
+            fronts[f"{label}, {kind} penalty"] = driveability_pareto(vehicle, cycle, penalties, kind, settings, progress)
+    return fronts

@@ -16,9 +16,7 @@ import re
 import time
 from pathlib import Path
 
-from .paths import ROOT
-
-NOTEBOOK_DIR = ROOT / "notebooks"
+from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
              "06_strategies"]
 RESULTS_PARAMETER = "RESULTS_PATH"

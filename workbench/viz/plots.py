@@ -8,8 +8,10 @@ import pandas as pd
 import plotly.graph_objects as go
 from plotly.subplots import make_subplots
 
-from .dp import RESULT_MODES
-from .units import KMH_PER_MPS, RPM_PER_RAD_PER_S
+from ..models.longitudinal import max_gearbox_torque_nm, resistance_forces_n
+from ..models.powertrain import OPERATION_NAMES
+from ..studies.analysis import combinations_eq_3_2, decisions_eq_3_1
+from ..units import KMH_PER_MPS, RPM_PER_RAD_PER_S
 
 GEAR_COLOURS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2"]
 MODE_COLOURS = {"standstill_off": "#bbbbbb", "standstill_charging": "#17becf", "electric": "#2ca02c",
@@ -49,15 +51,11 @@ def cycle_figure(cycle):
 
 def driving_resistance_figure(vehicle, req):
     """The forces of eq. 2.1 over time."""
-    from .backward import road_load_force_n
-
-    moving = ~req.standstill
-    f_acc = vehicle.mass_kg * req.acceleration_mps2
-    f_road_slope = road_load_force_n(vehicle, req.speed_mps, req.grade_m_per_m, moving)
-    f_slope = vehicle.mass_kg * vehicle.gravity_mps2 * np.sin(np.arctan(req.grade_m_per_m))
+    f = resistance_forces_n(vehicle, req.speed_mps, req.grade_m_per_m, ~req.standstill, req.acceleration_mps2)
+    f_slope = f["slope"]
     fig = go.Figure()
-    fig.add_scatter(x=req.time_s, y=f_road_slope - f_slope, name="rolling + wind drag", hovertemplate="%{y:.0f} N")
-    fig.add_scatter(x=req.time_s, y=f_acc, name="acceleration", hovertemplate="%{y:.0f} N")
+    fig.add_scatter(x=req.time_s, y=f["road"], name="rolling + wind drag", hovertemplate="%{y:.0f} N")
+    fig.add_scatter(x=req.time_s, y=f["acceleration"], name="acceleration", hovertemplate="%{y:.0f} N")
     if np.any(f_slope != 0):
         fig.add_scatter(x=req.time_s, y=f_slope, name="slope", hovertemplate="%{y:.0f} N")
     fig.add_scatter(x=req.time_s, y=req.force_n, name="driving resistance F_dr (eq. 2.1)", line=dict(color="black", width=1.5),
@@ -83,10 +81,8 @@ def required_torque_figure(vehicle, req, drive):
                             marker=dict(size=5, color=c, symbol="circle-open"), legendgroup=str(g), showlegend=False,
                             hovertemplate="not driveable<br>%{x:.1f} km/h<br>%{y:.1f} N m")
         vs = np.linspace(0.5, max(v.max(), 1), 200)
-        w = vs / KMH_PER_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[g]
-        t_max = np.where(w <= vehicle.engine.max_speed_radps, vehicle.engine.max_torque_nm(np.maximum(w, vehicle.engine.idle_speed_radps)), np.nan)
-        if vehicle.is_hybrid:
-            t_max = t_max + vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w * vehicle.motor_ratio, vehicle.motor.max_speed_radps))
+        t_max, engine_ok, motor_ok = max_gearbox_torque_nm(vehicle, vs / KMH_PER_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[g])
+        t_max = np.where(engine_ok | motor_ok, t_max, np.nan)
         fig.add_scatter(x=vs, y=t_max, mode="lines", line=dict(color=c, dash="dot"), legendgroup=str(g), showlegend=False,
                         name=f"max torque gear {g + 1}", hovertemplate="max %{y:.0f} N m")
     fig.update_layout(title="Required engine torque in every gear (Fig. 2-1); dotted: what the machines can give",
@@ -136,7 +132,7 @@ def standstill_current_figure(motor):
         w = rpm / RPM_PER_RAD_PER_S
         i = motor.current_a_at(np.full_like(t, w), t)
         fig.add_scatter(x=t, y=i, name=f"current at {rpm} rpm", line=dict(dash=dash, color="#1f77b4"), secondary_y=False)
-        eff = np.where(i > 0, t * w / (i * motor.u_meas_v + 1e-12), 0)
+        eff = motor.efficiency(np.full_like(t, w), t)
         fig.add_scatter(x=t, y=eff, name=f"efficiency at {rpm} rpm", line=dict(dash=dash, color="#d62728"), secondary_y=True)
     fig.update_yaxes(title_text="current [A]", secondary_y=False)
     fig.update_yaxes(title_text="efficiency [-]", range=[0, 1], secondary_y=True)
@@ -174,9 +170,7 @@ def engine_map_figure(engine, points=None, title=None, specific=True):
     """CO2 map (Fig. 2-5) as specific CO2 [g/kWh] contours, with the full-load curve and,
     optionally, operating points: a dict name -> (speed_radps, torque_nm)."""
     rpm = engine.speed_radps * RPM_PER_RAD_PER_S
-    T, W = np.meshgrid(engine.torque_nm, engine.speed_radps)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        z = np.where(T > 0, engine.co2_g_per_s / (T * W / 1000) * 3600, np.nan) if specific else engine.co2_g_per_s
+    z = engine.specific_co2_map_g_per_kwh() if specific else engine.co2_g_per_s
     fig = go.Figure()
     fig.add_contour(x=rpm, y=engine.torque_nm, z=z.T, colorscale="Viridis_r", contours=dict(showlabels=True,
                     start=np.nanmin(z) if specific else None, end=min(np.nanmax(z), 4 * np.nanmin(z)) if specific else None),
@@ -248,12 +242,10 @@ def bellman_figure(example):
 
 
 def decision_count_figure(states=(10, 100, 1000), steps=np.arange(4, 41)):
-    from .analysis import decisions_eq_3_1
-
     fig = go.Figure()
     for x in states:
         fig.add_scatter(x=steps, y=[decisions_eq_3_1(x, n) for n in steps], name=f"DP, eq. 3.1, {x} states")
-        fig.add_scatter(x=steps, y=[float(x) ** (n - 2) for n in steps], name=f"brute force, eq. 3.2, {x} states",
+        fig.add_scatter(x=steps, y=[float(combinations_eq_3_2(x, n)) for n in steps], name=f"brute force, eq. 3.2, {x} states",
                         line=dict(dash="dot"))
     fig.update_layout(title="Decisions of the DP (eq. 3.1) against all combinations (eq. 3.2)", xaxis_title="steps n",
                       yaxis=dict(title="count", type="log"), height=430, **LAYOUT)
@@ -292,8 +284,8 @@ def result_figure(result, t_range=None):
     fig.add_scatter(x=t, y=r.gear, name="gear", row=3, col=1, line=dict(shape="hv", color="#1f77b4"), hovertemplate="%{y}")
     fig.add_scatter(x=np.append(t, t[-1] + r.settings.step_s), y=r.soc, name="SoC", row=4, col=1, line=dict(color="#9467bd"),
                     hovertemplate="%{y:.4f}")
-    for m, name in enumerate(RESULT_MODES):
-        sel = r.mode == m
+    for m, name in enumerate(OPERATION_NAMES):
+        sel = r.operation == m
         if sel.any():
             fig.add_scatter(x=t[sel], y=np.full(sel.sum(), m), mode="markers", marker=dict(symbol="line-ns-open", size=9,
                             color=MODE_COLOURS[name]), name=name.replace("_", " "), row=5, col=1, hovertemplate=name)
@@ -301,7 +293,7 @@ def result_figure(result, t_range=None):
     fig.update_yaxes(title_text="N m", row=2, col=1)
     fig.update_yaxes(title_text="gear", dtick=1, row=3, col=1)
     fig.update_yaxes(title_text="SoC", row=4, col=1)
-    fig.update_yaxes(tickvals=list(range(len(RESULT_MODES))), ticktext=[m.replace("_", " ") for m in RESULT_MODES], row=5, col=1)
+    fig.update_yaxes(tickvals=list(range(len(OPERATION_NAMES))), ticktext=[m.replace("_", " ") for m in OPERATION_NAMES], row=5, col=1)
     fig.update_xaxes(title_text="time [s]", row=5, col=1)
     if t_range is not None:
         fig.update_xaxes(range=list(t_range))
@@ -312,7 +304,7 @@ def result_figure(result, t_range=None):
 
 def mode_share_figure(result):
     shares = result.mode_shares()
-    names = [n for n in RESULT_MODES if shares[n]["time_share"] > 0]
+    names = [n for n in OPERATION_NAMES if shares[n]["time_share"] > 0]
     fig = go.Figure()
     fig.add_bar(x=[n.replace("_", " ") for n in names], y=[100 * shares[n]["time_share"] for n in names], name="time",
                 marker_color=[MODE_COLOURS[n] for n in names], hovertemplate="%{y:.1f} % of time")

@@ -9,10 +9,10 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+from ..shipped import MAPS_DIR
+from ..units import AIR_DENSITY_KG_PER_M3, GRAVITY_MPS2, RAD_PER_S_PER_RPM
 from .components import Battery, Engine, Motor
-from .errors import InputError
-from .paths import MAPS_DIR, ROOT
-from .units import RAD_PER_S_PER_RPM
 
 DEFAULT_VEHICLE = "hybrid_wagon_cng"
 CONVENTIONAL_VEHICLE = "conventional_wagon_gasoline"
@@ -45,8 +45,8 @@ class Vehicle:
     recuperation_share: float = 1.0 / 3.0
     standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
     auxiliary_power_w: float = 0.0
-    air_density_kg_per_m3: float = 1.2
-    gravity_mps2: float = 9.81
+    air_density_kg_per_m3: float = AIR_DENSITY_KG_PER_M3
+    gravity_mps2: float = GRAVITY_MPS2
     path: Path | None = None
     sources: dict = field(default_factory=dict)
 
@@ -66,14 +66,22 @@ class Vehicle:
             j += self.motor.inertia_kg_m2 * self.motor_ratio ** 2
         return j
 
+    def with_battery_strings(self, factor: float) -> "Vehicle":
+        """The same vehicle with ``factor`` times the battery strings in parallel (see Battery.scaled)."""
+        return dataclasses.replace(self, battery=self.battery.scaled(factor))
+
+    @staticmethod
+    def names() -> list[str]:
+        """The shipped vehicles."""
+        return sorted(p.stem for p in MAPS_DIR.glob("*.toml"))
+
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_VEHICLE) -> "Vehicle":
         path = Path(name_or_path)
         if not path.suffix:
             path = MAPS_DIR / f"{name_or_path}.toml"
             if not path.exists():
-                names = sorted(p.stem for p in MAPS_DIR.glob("*.toml"))
-                raise InputError(name_or_path, "vehicle name", f"no such vehicle; shipped vehicles are {names}")
+                raise InputError(name_or_path, "vehicle name", f"no such vehicle; shipped vehicles are {cls.names()}")
         if not path.is_file():
             raise InputError(path, "file", "does not exist")
         try:
@@ -134,11 +142,12 @@ def _component_file(path: Path, section: str, key: str, data: dict) -> Path:
     name = data.get(section, {}).get(key)
     if name is None:
         raise InputError(path, f"[{section}] {key}", "missing: name the component file")
-    for base in (path.parent, MAPS_DIR, ROOT):
+    for base in (path.parent, MAPS_DIR):
         candidate = (base / name).resolve()
         if candidate.is_file():
             return candidate
-    raise InputError(path, f"[{section}] {key}", f"names '{name}', which does not exist (looked beside the vehicle file and in {ROOT})")
+    raise InputError(path, f"[{section}] {key}",
+                     f"names '{name}', which does not exist (looked beside the vehicle file and in {MAPS_DIR})")
 
 
 def vehicle_from_dict(data: dict, path: Path) -> Vehicle:

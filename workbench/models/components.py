@@ -12,17 +12,17 @@ Sign conventions, stated once for the whole package:
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from .errors import InputError
+from ..errors import InputError
+from ..units import AS_PER_AH, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
-from .units import AS_PER_AH, RAD_PER_S_PER_RPM
 
 
-def _check_curve(path, name, x, y):
+def _check_increasing(path, name, x):
     bad = np.nonzero(np.diff(x) <= 0)[0]
     if bad.size:
         raise InputError(path, f"column '{name}'", f"not strictly increasing at {x[bad[0]]} -> {x[bad[0] + 1]}")
@@ -60,7 +60,7 @@ class Engine:
             raise InputError(map_path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
                              f"negative CO2 flow {g.values[i, j]:g} g/s")
         f, c = read_table(full_load_path, ["speed_rpm", "max_torque_nm"], ["drag_torque_nm"])
-        _check_curve(full_load_path, "speed_rpm", c["speed_rpm"], None)
+        _check_increasing(full_load_path, "speed_rpm", c["speed_rpm"])
         spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
         drag = c.get("drag_torque_nm", np.zeros_like(spd))
         if np.any(drag < 0):
@@ -82,9 +82,6 @@ class Engine:
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
 
-    def drag_nm(self, speed_radps):
-        return np.interp(speed_radps, self.full_load_speed_radps, self.drag_torque_nm)
-
     def co2_rate_g_per_s(self, speed_radps, torque_nm):
         """CO2 flow of the fuelled engine; 0 for negative torque (fuel cut-off). Vectorised."""
         s = np.asarray(speed_radps, float)
@@ -94,6 +91,19 @@ class Engine:
     @property
     def idle_co2_g_per_s(self) -> float:
         return float(self.co2_rate_g_per_s(self.idle_speed_radps, 0.0))
+
+    def specific_co2_g_per_kwh(self, speed_radps, torque_nm):
+        """CO2 per unit of mechanical work [g/kWh]; NaN where the engine gives no power."""
+        w = np.asarray(speed_radps, float)
+        t = np.asarray(torque_nm, float)
+        power_kw = w * t / W_PER_KW
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(power_kw > 0, self.co2_rate_g_per_s(w, t) * S_PER_H / power_kw, np.nan)
+
+    def specific_co2_map_g_per_kwh(self):
+        """Specific CO2 on the map's own grid, shape (speeds, torques); NaN at zero torque."""
+        w, t = np.meshgrid(self.speed_radps, self.torque_nm, indexing="ij")
+        return self.specific_co2_g_per_kwh(w, t)
 
 
 def _optional_float(path, metadata, key):
@@ -146,7 +156,7 @@ class Motor:
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
-        _check_curve(limits_path, "speed_rpm", c["speed_rpm"], None)
+        _check_increasing(limits_path, "speed_rpm", c["speed_rpm"])
         u_meas = float(g.metadata.get("u_meas_v", "nan"))
         if not np.isfinite(u_meas) or u_meas <= 0:
             raise InputError(map_path, "header", "needs a positive '# u_meas_v: <volts>' line (eq. 2.6)")
@@ -206,6 +216,14 @@ class Motor:
     def current_a_at(self, speed_radps, torque_nm):
         """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised."""
         return bilinear(self.speed_radps, self.torque_nm, self.current_a, speed_radps, torque_nm)
+
+    def efficiency(self, speed_radps, torque_nm):
+        """Mechanical over electrical power when motoring (0 where no mechanical power is given)."""
+        w = np.asarray(speed_radps, float)
+        t = np.asarray(torque_nm, float)
+        p_el = self.electric_power_w(w, t)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(p_el > 0, np.maximum(w * t, 0.0) / p_el, 0.0)
 
     def electric_power_w(self, speed_radps, torque_nm):
         """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring."""
@@ -318,7 +336,7 @@ class Battery:
     @classmethod
     def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, **limits) -> "Battery":
         f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"], ["r_charge_ohm"])
-        _check_curve(path, "soc", c["soc"], None)
+        _check_increasing(path, "soc", c["soc"])
         if c["soc"][0] < 0 or c["soc"][-1] > 1:
             raise InputError(path, "column 'soc'", "SoC must lie in [0, 1]")
         for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
@@ -368,6 +386,17 @@ class Battery:
         d = np.asarray(delta_soc, float)
         i = d * self.capacity_as / step_s
         return np.where(d > 0, i / self.coulombic_efficiency, i)
+
+    def scaled(self, strings_factor: float) -> "Battery":
+        """The same pack with ``strings_factor`` times the strings in parallel: capacity and current
+        limits times the factor, resistance divided by it, power limits times it."""
+        f = float(strings_factor)
+        if not f > 0:
+            raise InputError(self.name, "strings factor", f"{strings_factor} must be positive")
+        return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f,
+                       r_discharge_ohm=self.r_discharge_ohm / f, max_charge_current_a=self.max_charge_current_a * f,
+                       max_discharge_current_a=self.max_discharge_current_a * f,
+                       max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f)
 
     def integrate_soc(self, soc0, current_a, step_s):
         """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""

@@ -11,14 +11,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .cycles import DriveCycle
-from .errors import InputError
-from .units import KMH_PER_MPS, RPM_PER_RAD_PER_S
+from ..errors import InputError
+from ..units import KMH_PER_MPS, RPM_PER_RAD_PER_S
+from .cycle import DriveCycle
 from .vehicle import Vehicle
 
 
-def road_load_force_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving):
-    """Rolling, wind and slope resistance [N] (the F_rr + F_wd + F_sl of eq. 2.1)."""
+def resistance_forces_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving, acceleration_mps2=0.0) -> dict:
+    """The forces of eq. 2.1 [N]: ``road`` (rolling + wind drag, or the coast-down fit),
+    ``slope`` and ``acceleration``; ``total`` is F_dr."""
     v = np.asarray(speed_mps, float)
     alpha = np.arctan(np.asarray(grade_m_per_m, float))
     m, g = vehicle.mass_kg, vehicle.gravity_mps2
@@ -30,7 +31,14 @@ def road_load_force_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving):
         f_wd = 0.5 * vehicle.air_density_kg_per_m3 * vehicle.drag_coefficient * vehicle.frontal_area_m2 * v * v
         f_road = f_rr + f_wd
     f_sl = m * g * np.sin(alpha)
-    return f_road + f_sl
+    f_a = m * np.asarray(acceleration_mps2, float)
+    return {"road": f_road, "slope": f_sl, "acceleration": f_a, "total": f_road + f_sl + f_a}
+
+
+def road_load_force_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving):
+    """Rolling, wind and slope resistance [N] (the F_rr + F_wd + F_sl of eq. 2.1)."""
+    f = resistance_forces_n(vehicle, speed_mps, grade_m_per_m, moving)
+    return f["road"] + f["slope"]
 
 
 @dataclass(frozen=True)
@@ -119,22 +127,28 @@ class Driveability:
         return np.nonzero(~self.driveable.any(axis=1))[0]
 
 
-def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
-    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque.
+def max_gearbox_torque_nm(vehicle: Vehicle, gearbox_speed_radps):
+    """The largest torque both machines together give at the gearbox input (eq. 4.2), and whether
+    the engine and the motor can turn at that speed: (torque, engine_ok, motor_ok).
 
     Below idle speed the engine runs at idle with a slipping clutch1 and gives its idle-speed
     torque (the paper neglects clutch slip; launching from standstill needs it).
     """
-    w = req.speed_radps
+    w = np.asarray(gearbox_speed_radps, float)
     eng = vehicle.engine
     engine_ok = w <= eng.max_speed_radps
-    w_ce = np.maximum(w, eng.idle_speed_radps)
-    t_max = np.where(engine_ok, eng.max_torque_nm(w_ce), 0.0)
+    t_max = np.where(engine_ok, eng.max_torque_nm(np.maximum(w, eng.idle_speed_radps)), 0.0)
     motor_ok = np.zeros_like(engine_ok)
     if vehicle.is_hybrid:
         w_m = w * vehicle.motor_ratio
         motor_ok = w_m <= vehicle.motor.max_speed_radps
         t_max = t_max + np.where(motor_ok, vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w_m, vehicle.motor.max_speed_radps)), 0.0)
+    return t_max, engine_ok, motor_ok
+
+
+def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
+    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque."""
+    t_max, engine_ok, motor_ok = max_gearbox_torque_nm(vehicle, req.speed_radps)
     traction = req.torque_nm > 0
     can_spin = engine_ok | motor_ok
     driveable = np.where(traction, (req.torque_nm <= t_max) & can_spin, can_spin)

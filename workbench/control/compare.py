@@ -1,0 +1,67 @@
+"""The DP optimum against causal strategies, with SoC correction."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+from ..solvers.optimize import load_cycle, load_vehicle, optimize
+from ..solvers.settings import Settings
+from ..units import KM_PER_M
+from .simulator import simulate
+from .strategies import ECMS, RuleBased, tune_ecms
+
+
+def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delta: float = 0.005) -> float:
+    """g CO2 per unit of SoC on this cycle: the DP optimum's marginal cost of the final SoC,
+    (CO2(final = s0 - d) - CO2(final = s0 + d)) / (2 d)."""
+    s = settings or Settings()
+    s0 = s.initial_soc
+    lo = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 - delta), with_reference=False).co2_g
+    hi = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 + delta), with_reference=False).co2_g
+    return (hi - lo) / (2 * delta)
+
+
+def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, progress=None, extra=()):
+    """The DP and the strategies on one cycle: a DataFrame with SoC-corrected figures.
+
+    ``strategies=None`` runs the shipped set (ECMS tuned on this cycle, the rule-based strategy,
+    A-ECMS); ``extra`` strategies (a recorded trajectory, your own) are added to it."""
+    import pandas as pd
+
+    vehicle = load_vehicle(vehicle)
+    cycle = load_cycle(cycle)
+    settings = settings or Settings()
+    say = progress or (lambda line: None)
+    dp = optimize(vehicle, cycle, settings)
+    grid = optimize(vehicle, cycle, dataclasses.replace(settings, method="grid", soc_levels=200), with_reference=False)
+    lam = soc_correction_factor(vehicle, cycle, settings)
+    say(f"DP optimum {dp.co2_g_per_km:.2f} g/km (exact levels), {grid.co2_g_per_km:.2f} g/km (grid method); "
+        f"SoC correction {lam:.1f} g per unit SoC")
+    results = {f"DP, exact levels ({settings.soc_levels})": dp, "DP, grid method (200 levels, 21 torques)": grid}
+    if strategies is None:
+        s_star, ecms = tune_ecms(vehicle, cycle, settings)
+        ecms.method = f"ECMS (s = {s_star:.3f}, tuned)"
+        results[f"ECMS (tuned s = {s_star:.3f})"] = ecms
+        say(f"ECMS tuned: s = {s_star:.3f}")
+        strategies = [RuleBased(), ECMS(adaptive=True)]
+    for st in list(strategies) + list(extra):
+        t0 = time.perf_counter()
+        results[st.name] = simulate(vehicle, cycle, st, settings, with_reference=False)
+        say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
+    rows = []
+    km = dp.distance_m * KM_PER_M
+    best = min(dp.co2_g_per_km, grid.co2_g_per_km + lam * (grid.soc[0] - grid.soc[-1]) / km)
+    for name, r in results.items():
+        d_soc = r.soc[-1] - r.soc[0]
+        corrected = (r.co2_g - lam * d_soc) / km
+        summary = r.summary()
+        rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
+                     "soc_corrected_co2_g_per_km": corrected, "gap_to_optimum_percent": 100 * (corrected / best - 1),
+                     "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
+                     "runtime_s": r.runtime_s})
+    table = pd.DataFrame(rows)
+    table.attrs["soc_correction_g_per_unit_soc"] = lam
+    table.attrs["soc_correction_method"] = ("CO2 equivalent of the final SoC difference at the DP optimum's marginal cost of "
+                                            "charge on this cycle: central difference of the optimum over final SoC +-0.005")
+    return table, results

@@ -1,0 +1,202 @@
+"""Shipped strategies: ECMS with a tuned factor, adaptive ECMS, a rule-based strategy, and
+recorded trajectories. They decide from the power train's windows and are judged by the
+simulator (:mod:`workbench.control.simulator`) like any other strategy."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..models.cycle import DriveCycle
+from ..models.powertrain import Mode, battery_within_limits
+from ..models.vehicle import Vehicle
+from ..solvers.settings import Settings
+from ..units import J_PER_MJ, KMH_PER_MPS, RPM_PER_RAD_PER_S
+from .simulator import TOL_NM, Command, Simulator, Strategy
+
+
+def candidates(sim: Simulator, t: int, points: int = 25):
+    """Every decision the power train allows in step t, the motor torque sampled at ``points``
+    points per window: arrays of column, mode, motor torque, CO2 rate [g/s] and battery terminal
+    power [W]."""
+    win = sim.windows
+    cols, modes, te = win.candidates(t, points)
+    return cols, modes, te, win.co2_rate_g_per_s(t, cols, modes, te), win.battery_power_w(t, cols, modes, te)
+
+
+def command(sim: Simulator, column: int, mode: int, motor_torque_nm: float) -> Command:
+    G = sim.req.n_gears
+    return Command(int(column) + 1 if column < G else 0, float(motor_torque_nm), bool(mode in (Mode.HYBRID, Mode.ENGINE_ALONE,
+                   Mode.STANDSTILL_CHARGING)), Mode(int(mode)))
+
+
+class ECMS(Strategy):
+    """Equivalent consumption minimisation: in every step the command with the least
+    CO2 + s p(SoC) c_f E_batt, where E_batt = -U_i I dt is the chemical energy taken from the
+    battery, c_f the engine fuel's CO2 per joule and s the equivalence factor. The usual penalty
+    p(SoC) = 1 - ((SoC - SoC_target) / (window / 2))^3 makes charge dearer near the top of the
+    window and cheaper near the bottom, so the SoC does not ride on its limits.
+
+    ``adaptive=True`` needs no cycle knowledge: a PI controller on the SoC error moves the
+    factor, s = s0 + kp e + ki integral(e dt), e = SoC_target - SoC (A-ECMS)."""
+
+    def __init__(self, s: float = 2.5, adaptive: bool = False, kp: float = 50.0, ki: float = 0.2, points: int = 25,
+                 name: str | None = None, penalty_exponent: int = 3):
+        self.s0, self.adaptive, self.kp, self.ki, self.points = s, adaptive, kp, ki, points
+        self.exponent = penalty_exponent
+        self.name = name or ("A-ECMS" if adaptive else f"ECMS (s = {s:.3f})")
+
+    def reset(self, sim):
+        e = sim.vehicle.engine
+        if e.co2_g_per_mj is None:
+            raise InputError(e.name, "engine map header",
+                             "ECMS needs the fuel's CO2 per energy: add '# co2_g_per_mj: <value>' to the CO2 map")
+        self.c_f_g_per_j = e.co2_g_per_mj / J_PER_MJ
+        self.integral = 0.0
+
+    def control(self, view, sim):
+        cols, modes, te, co2, p_b = candidates(sim, view.step, self.points)
+        bat = sim.vehicle.battery
+        i_b = bat.current_from_power_a(view.soc, p_b)
+        dt = view.step_s
+        ok = battery_within_limits(bat, i_b, p_b)
+        soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * dt
+        ok &= (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+        error = view.soc_target - view.soc
+        s = self.s0
+        if self.adaptive:
+            self.integral += error * dt
+            s += self.kp * error + self.ki * self.integral
+        half = 0.5 * (view.soc_max - view.soc_min)
+        s *= 1.0 - ((view.soc - view.soc_target) / half) ** self.exponent
+        e_batt = -bat.u_internal(view.soc) * np.nan_to_num(i_b) * dt
+        j = co2 * dt + s * self.c_f_g_per_j * e_batt
+        j = np.where(ok, j, np.inf)
+        if not np.isfinite(j).any():
+            k = int(np.argmin(np.where(np.isfinite(i_b), np.abs(soc_next - view.soc_target), np.inf)))
+        else:
+            k = int(np.argmin(j))
+        return command(sim, cols[k], modes[k], te[k])
+
+
+def tune_ecms(vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None, s_range=(1.0, 6.0),
+              tolerance_soc: float = 5e-4, iterations: int = 24, points: int = 25):
+    """The equivalence factor that makes ECMS charge-sustaining on this cycle (bisection on the
+    final SoC; a larger s makes battery energy dearer, so the final SoC rises with s)."""
+    sim = Simulator(vehicle, cycle, settings)
+    target = sim.settings.initial_soc
+    lo, hi = s_range
+    best = None
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        r = sim.run(ECMS(mid, points=points), with_reference=False, enforce_window=False)
+        err = r.soc[-1] - target
+        if best is None or abs(err) < abs(best[1]):
+            best = (mid, err, r)
+        if abs(err) <= tolerance_soc:
+            break
+        if err < 0:
+            lo = mid
+        else:
+            hi = mid
+    return best[0], best[2]
+
+
+class RuleBased(Strategy):
+    """A production-style rule set. Gear: the highest driveable gear keeping the engine above
+    ``upshift_rpm`` (a speed-based shift schedule). Standstill: everything off. Braking: the most
+    recuperation allowed. Traction: electric below ``ev_speed_kmh`` and ``ev_power_w`` while SoC is
+    above ``soc_low``; otherwise the engine, shifting its load up by ``charge_power_w`` when SoC is
+    below the target and assisting above ``assist_power_w`` when SoC is above it."""
+
+    name = "rule-based"
+
+    def __init__(self, ev_speed_kmh=30.0, ev_power_w=8000.0, soc_low=0.565, upshift_rpm=1700.0,
+                 charge_power_w=3000.0, assist_power_w=30000.0):
+        self.ev_speed_kmh, self.ev_power_w, self.soc_low = ev_speed_kmh, ev_power_w, soc_low
+        self.upshift_rpm, self.charge_power_w, self.assist_power_w = upshift_rpm, charge_power_w, assist_power_w
+
+    def control(self, view, sim):
+        if view.standstill:
+            return Command(0, 0.0, False)
+        win, t = sim.windows, view.step
+        G = len(view.required_torque_nm)
+        ok = win.motor_turns[t, :G] & view.driveable
+        w = view.speed_radps
+        cand = [g for g in range(G) if ok[g] and w[g] * RPM_PER_RAD_PER_S >= self.upshift_rpm]
+        g = max(cand) if cand else int(np.nonzero(ok)[0][0])
+        if win.allowed[t, g, Mode.RECUPERATION]:
+            return Command(g + 1, float(win.motor_lo_nm[t, g, Mode.RECUPERATION]), False)  # the most recuperation allowed
+        if win.allowed[t, g, Mode.FRICTION_BRAKING]:
+            return Command(g + 1, 0.0, False)
+        treq = view.required_torque_nm[g]
+        p_req = treq * w[g]
+        if (view.speed_mps * KMH_PER_MPS < self.ev_speed_kmh and p_req < self.ev_power_w and view.soc > self.soc_low
+                and win.allowed[t, g, Mode.ELECTRIC]):
+            return Command(g + 1, float(win.motor_lo_nm[t, g, Mode.ELECTRIC]), False)
+        # engine on: shift down until the engine can carry its share (the hybrid window of eq. 4.2 exists)
+        while g > 0 and not win.allowed[t, g, Mode.HYBRID]:
+            g -= 1
+        if not win.allowed[t, g, Mode.HYBRID]:
+            g = int(np.nonzero(win.allowed[t, :G, Mode.HYBRID])[0][-1])
+        lo, hi = win.motor_lo_nm[t, g, Mode.HYBRID], win.motor_hi_nm[t, g, Mode.HYBRID]
+        wm = max(win.motor_speed_radps[t, g], 1.0)
+        te = 0.0
+        if view.soc < view.soc_target:
+            te = -self.charge_power_w / wm
+        elif p_req > self.assist_power_w and view.soc > self.soc_low:
+            te = (p_req - self.assist_power_w) / wm
+        te = float(min(max(te, lo), hi))  # the window also keeps the engine within its full load
+        return Command(g + 1, te, True)
+
+
+class Recorded(Strategy):
+    """A recorded control trajectory: gear, motor torque and (optionally) engine on per step."""
+
+    def __init__(self, gear, motor_torque_nm, engine_on=None, name="recorded"):
+        self.gear = np.asarray(gear, int)
+        self.te = np.asarray(motor_torque_nm, float)
+        self.on = None if engine_on is None else np.asarray(engine_on, bool)
+        self.name = name
+
+    @classmethod
+    def from_csv(cls, path) -> "Recorded":
+        """Columns ``gear``, ``motor_torque_nm`` and optionally ``engine_on`` (0/1 or true/false),
+        one row per step of the simulation's time grid (``time_s`` is checked if present)."""
+        import pandas as pd
+
+        df = pd.read_csv(path)
+        for c in ("gear", "motor_torque_nm"):
+            if c not in df.columns:
+                raise InputError(path, "header", f"missing column '{c}'; found {list(df.columns)}")
+        bad = df[["gear", "motor_torque_nm"]].isna().any(axis=1)
+        if bad.any():
+            raise InputError(path, f"line {int(np.nonzero(bad.to_numpy())[0][0]) + 2}", "empty or NaN value")
+        on = None
+        if "engine_on" in df.columns:
+            on = df["engine_on"].map(lambda x: str(x).strip().lower() in ("1", "true", "yes")).to_numpy()
+        r = cls(df["gear"].to_numpy(), df["motor_torque_nm"].to_numpy(), on, name=f"recorded ({path})")
+        r.time_s = df["time_s"].to_numpy() if "time_s" in df.columns else None
+        return r
+
+    def reset(self, sim):
+        n = sim.req.n_steps
+        if len(self.gear) != n:
+            raise InputError(self.name, "rows", f"{len(self.gear)} rows for {n} steps of {sim.req.step_s:g} s")
+        ts = getattr(self, "time_s", None)
+        if ts is not None and not np.allclose(ts, sim.req.time_s, atol=1e-6):
+            k = int(np.argmax(~np.isclose(ts, sim.req.time_s, atol=1e-6)))
+            raise InputError(self.name, f"row {k}", f"time {ts[k]:g} s, the simulation's step is at {sim.req.time_s[k]:g} s")
+
+    def control(self, view, sim):
+        t = view.step
+        te = float(self.te[t])
+        if self.on is not None:
+            on = bool(self.on[t])
+        else:  # the engine runs where the motor does not give all the required torque
+            g = self.gear[t]
+            treq = 0.0 if g == 0 else view.required_torque_nm[g - 1]
+            on = (treq - sim.vehicle.motor_ratio * te) > TOL_NM if not view.standstill else te < 0
+        return Command(int(self.gear[t]), te, on)
+
+

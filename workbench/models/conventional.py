@@ -1,0 +1,99 @@
+"""The conventional car: the same vehicle model without motor and battery, the engine idling at
+standstill and cutting fuel when no torque is needed; gears prescribed by the cycle or the best
+per step. It is the reference the hybrid's saving is measured against."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from ..errors import InputError
+from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
+from .cycle import DriveCycle
+from .longitudinal import required_torques
+from .vehicle import CONVENTIONAL_VEHICLE, Vehicle
+
+LAUNCH_SLIP_SPEED_RPM = 1500.0
+
+
+def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: str = "best") -> dict:
+    """CO2 of a car without hybrid parts, gears prescribed by the cycle or best per step.
+
+    The engine idles at standstill and below idle speed (clutch slipping when driving), cuts fuel
+    when the required torque is not positive above idle speed. A launch that the engine cannot pull
+    at idle speed slips the clutch at 1500 rpm instead. ``gears="prescribed"`` uses the
+    cycle's gear column (0 = neutral: idling); a step the prescribed gear cannot drive is an error.
+    """
+    req = required_torques(vehicle, cycle, step_s)
+    eng = vehicle.engine
+    n, G = req.torque_nm.shape
+    w = req.speed_radps
+    w_ce = np.maximum(w, eng.idle_speed_radps)
+    ok = w <= eng.max_speed_radps
+    t_max = eng.max_torque_nm(w_ce)
+    tq = req.torque_nm
+    idle = eng.idle_co2_g_per_s
+    fuel_cut = (tq <= 0) & (w >= eng.idle_speed_radps)
+    # a launch the idling engine cannot pull (steep real routes): the clutch slips with the engine
+    # at LAUNCH_SLIP_SPEED_RPM, where the full-load torque is higher
+    w_launch = LAUNCH_SLIP_SPEED_RPM / RPM_PER_RAD_PER_S
+    launch = (tq > t_max) & (w < w_launch) & (eng.max_torque_nm(w_launch) >= tq)
+    w_ce = np.where(launch, w_launch, w_ce)
+    t_max = np.where(launch, eng.max_torque_nm(w_launch), t_max)
+    rate = np.where(fuel_cut, 0.0, eng.co2_rate_g_per_s(np.minimum(w_ce, eng.max_speed_radps), np.maximum(tq, 0.0)))
+    feasible = ok & (tq <= t_max)
+    rate = np.where(feasible, rate, np.inf)
+    st = req.standstill
+    if gears == "prescribed":
+        if cycle.gear is None:
+            return None
+        c = cycle if cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12 else cycle.resample(step_s)
+        g = c.gear[:-1]
+        chosen = np.where(g > 0, rate[np.arange(n), np.clip(g - 1, 0, G - 1)], idle)
+        chosen = np.where(st, idle, chosen)
+        bad = np.nonzero(~np.isfinite(chosen))[0]
+        if bad.size:
+            k = bad[0]
+            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
+                             f"the prescribed gear {g[k]} cannot drive {tq[k, g[k] - 1]:.1f} N m at "
+                             f"{w[k, g[k] - 1] * RPM_PER_RAD_PER_S:.0f} rpm")
+        gear = np.where(st, 0, g)
+    else:
+        best = np.argmin(rate, axis=1)
+        chosen = np.where(st, idle, rate[np.arange(n), best])
+        if not np.all(np.isfinite(chosen)):
+            k = int(np.nonzero(~np.isfinite(chosen))[0][0])
+            g = int(np.argmax(t_max[k] - tq[k]))
+            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
+                             f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {100 * req.grade_m_per_m[k]:.1f} %)",
+                             f"no gear of the conventional car can drive it: gear {g + 1} needs {tq[k, g]:.1f} N m, "
+                             f"the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * RPM_PER_RAD_PER_S:.0f} rpm")
+        gear = np.where(st, 0, best + 1)
+    co2 = float(np.sum(chosen) * step_s)
+    gi = np.clip(gear - 1, 0, G - 1)
+    rows = np.arange(n)
+    driving = gear > 0
+    eng_speed = np.where(driving, w_ce[rows, gi], eng.idle_speed_radps)
+    eng_torque = np.where(driving, np.maximum(tq[rows, gi], 0.0), 0.0)
+    fuel_cut_chosen = driving & fuel_cut[rows, gi]
+    return {"co2_g": co2, "co2_g_per_km": co2 / (req.distance_m * KM_PER_M), "gear": gear, "co2_g_per_s": chosen,
+            "distance_m": req.distance_m, "time_s": req.time_s, "engine_speed_radps": eng_speed,
+            "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen, "engine_burning": driving & ~fuel_cut_chosen}
+
+
+def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None) -> dict:
+    """g CO2/km of the conventional car with prescribed gears (if the cycle has them) and in the
+    best gear per step; a reference that cannot be computed is None with the reason in ``notes``."""
+    conv = vehicle if isinstance(vehicle, Vehicle) else Vehicle.load(vehicle or CONVENTIONAL_VEHICLE)
+    out = {"vehicle": conv.name, "conventional_prescribed_gears_co2_g_per_km": None,
+           "conventional_best_gear_co2_g_per_km": None, "notes": []}
+    for key, gears in (("conventional_best_gear_co2_g_per_km", "best"), ("conventional_prescribed_gears_co2_g_per_km", "prescribed")):
+        try:
+            r = conventional_co2(conv, cycle, step_s, gears)
+        except InputError as e:  # the hybrid's result stands; the reference says why it is missing
+            out["notes"].append(f"{gears} gears: {e}")
+            continue
+        if r is None:
+            out["notes"].append(f"{gears} gears: the cycle prescribes no gears")
+        else:
+            out[key] = r["co2_g_per_km"]
+    return out

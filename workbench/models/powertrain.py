@@ -1,0 +1,390 @@
+"""The parallel hybrid's power train, written once (paper chs. 1, 2 and 4).
+
+engine - clutch1 - motor - clutch2 - gearbox. For every step of a cycle, every *column* (the gears
+1..G, and column G for neutral: clutch2 open at standstill) and every :class:`Mode`, this module
+says whether the mode is allowed and the window of motor torque it allows. The exact and grid
+solvers, the causal simulator, every strategy and the result builder take the windows from here;
+none of them re-derives a rule. The numba kernels receive the same windows as arrays.
+
+The rules (also in every result's ``assumptions``, :data:`ASSUMPTIONS`):
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import NamedTuple
+
+import numpy as np
+
+from ..units import RPM_PER_RAD_PER_S
+from .longitudinal import RequiredTorques
+from .vehicle import Vehicle
+
+
+class Mode(IntEnum):
+    """What the clutches and the machines do in a step. The order is the order in which solvers
+    try the modes of a column (it decides ties)."""
+
+    STANDSTILL_OFF = 0       # standstill, clutch2 open, both machines off
+    STANDSTILL_CHARGING = 1  # standstill, clutch2 open, the engine at the charging speed drives the generating motor
+    ELECTRIC = 2             # clutch1 open, engine off, the motor alone drives
+    ENGINE_ALONE = 3         # the engine drives, the motor turns without current
+    HYBRID = 4               # the engine drives, the motor energised: load-point shift or boost (eq. 4.2)
+    FRICTION_BRAKING = 5     # braking on the friction brakes alone, the motor turns without current
+    RECUPERATION = 6         # braking, engine off, the motor generates up to its share, the brakes the rest
+
+
+N_MODES = len(Mode)
+#: the engine burns fuel and its clutch1 is closed
+ENGINE_FUELLED = np.array([False, True, False, True, True, False, False])
+#: the motor draws or gives current (an unenergised motor draws nothing; its drag is neglected)
+MOTOR_ENERGISED = np.array([False, True, True, False, True, False, True])
+#: the mode belongs to standstill steps (column G, clutch2 open)
+STANDSTILL_MODES = np.array([True, True, False, False, False, False, False])
+
+
+class Operation(IntEnum):
+    """What a result shows per step: the mode, with the hybrid mode split by the battery current."""
+
+    STANDSTILL_OFF = 0
+    STANDSTILL_CHARGING = 1
+    ELECTRIC = 2
+    ENGINE_ONLY = 3
+    LOAD_POINT_SHIFT = 4
+    BOOST = 5
+    RECUPERATION = 6
+    FRICTION_BRAKING = 7
+
+    @property
+    def label(self) -> str:
+        return self.name.lower()
+
+
+OPERATION_NAMES = [op.label for op in Operation]
+CURRENT_TOLERANCE_A = 1e-6  # below this battery current a hybrid step counts as 'engine only'
+
+ASSUMPTIONS = (
+    "Required torque includes the engine-side inertia always (the paper: the engine is assumed to revolve); "
+    "standstill steps need no torque.",
+    "Traction (required torque > 0): engine on with the motor between its generating limit and the smaller of its "
+    "motoring limit and the required torque (eq. 4.2), engine torque between 0 and its full-load torque; or electric "
+    "driving with clutch1 open, the engine off, the motor alone, giving at least the required torque (any excess is "
+    "taken by the friction brakes).",
+    "Below idle speed a running engine turns at idle speed, clutch1 slipping.",
+    "Braking (required torque <= 0): any gear whose speed the motor can turn; the motor takes at most "
+    "recuperation_share of the decelerating torque and never more than its generating limit, the friction brakes the "
+    "rest; the engine is off (no fuel).",
+    "Standstill: everything off, or charging with the engine at the standstill charging speed, the motor generating at "
+    "most the smaller of both machines' maximum torques (clutch2 open).",
+    "The motor may also be left without current (its drag neglected): braking on the friction brakes alone, or the "
+    "engine driving alone as in a conventional car.",
+    "Battery: current (eq. 2.10) and power within the pack's limits; the auxiliary load is drawn from the battery "
+    "in every step; a coulombic efficiency applies to charging current.",
+)
+if __doc__:  # None under python -OO
+    __doc__ += "".join(f"\n* {a}" for a in ASSUMPTIONS) + "\n"
+
+
+# =============================================================================================
+# The windows of every step, column and mode
+# =============================================================================================
+class KernelWindows(NamedTuple):
+    """The windows as the numba kernels take them (one group, so no two arrays can be swapped)."""
+
+    allowed: np.ndarray              # (n, C, M) bool
+    motor_lo_nm: np.ndarray          # (n, C, M) lower end of the motor-torque window
+    motor_hi_nm: np.ndarray          # (n, C, M) upper end
+    required_nm: np.ndarray          # (n, C, M) torque the machines deliver at the gearbox input
+    engine_max_nm: np.ndarray        # (n, C) full-load torque of the coupled engine (0 where it cannot run)
+    standstill: np.ndarray           # (n,) bool
+
+
+class MotorRows(NamedTuple):
+    """The current map at each step's motor speed: piecewise linear in torque between the limits."""
+
+    torque_nm: np.ndarray            # (n, C, P) increasing torque points
+    current_a: np.ndarray            # (n, C, P) current at those points (strictly increasing)
+    count: np.ndarray                # (n, C) valid points
+
+
+class EngineRows(NamedTuple):
+    """The CO2 map at each step's engine speed, over the map's torque axis."""
+
+    torque_nm: np.ndarray            # (E,)
+    co2_g_per_s: np.ndarray          # (n, C, E)
+
+
+@dataclass(frozen=True)
+class PowertrainWindows:
+    """Speeds, limits and mode windows of every step t and column c (gears 0..G-1, neutral G).
+
+    Shapes (n, C) or (n, C, M) with C = G + 1 and M = len(Mode). Column G is the standstill
+    column: its speed is the standstill charging speed.
+    """
+
+    vehicle: Vehicle
+    step_s: float
+    n_gears: int
+    standstill: np.ndarray             # (n,)
+    gearbox_speed_radps: np.ndarray    # (n, C)
+    motor_speed_radps: np.ndarray      # (n, C)
+    engine_speed_radps: np.ndarray     # (n, C): at least idle speed (clutch1 slips below)
+    motor_turns: np.ndarray            # (n, C): the motor may turn at this speed
+    engine_turns: np.ndarray           # (n, C): the engine may run coupled at this speed
+    engine_max_torque_nm: np.ndarray   # (n, C)
+    motor_min_torque_nm: np.ndarray    # (n, C): generating limit (<= 0)
+    motor_max_torque_nm: np.ndarray    # (n, C): motoring limit (>= 0)
+    required_torque_nm: np.ndarray     # (n, C, M)
+    allowed: np.ndarray                # (n, C, M)
+    motor_lo_nm: np.ndarray            # (n, C, M)
+    motor_hi_nm: np.ndarray            # (n, C, M)
+    motor_rows: MotorRows
+    engine_rows: EngineRows
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.standstill)
+
+    @property
+    def neutral(self) -> int:
+        """The column of clutch2 open (standstill)."""
+        return self.n_gears
+
+    def kernel_windows(self) -> KernelWindows:
+        return KernelWindows(self.allowed, self.motor_lo_nm, self.motor_hi_nm, self.required_torque_nm,
+                             self.engine_max_torque_nm, self.standstill)
+
+    # ---- the physics of a decision ----------------------------------------------------------
+    def motor_current_a(self, step, column, mode, motor_torque_nm):
+        """Motor current at U_meas (eq. 2.6); 0 where the mode leaves the motor without current."""
+        step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
+        motor = self.vehicle.motor
+        w = np.minimum(self.motor_speed_radps[step, column], motor.max_speed_radps)
+        return np.where(MOTOR_ENERGISED[mode], motor.current_a_at(w, te), 0.0)
+
+    def battery_power_w(self, step, column, mode, motor_torque_nm):
+        """Battery terminal power, positive charging: the motor's electrical power and the auxiliaries."""
+        i_m = self.motor_current_a(step, column, mode, motor_torque_nm)
+        return -i_m * self.vehicle.motor.u_meas_v - self.vehicle.auxiliary_power_w
+
+    def engine_torque_nm(self, step, column, mode, motor_torque_nm):
+        """The fuelled engine's torque: what the machines must give minus the motor's share."""
+        step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
+        t_req = self.required_torque_nm[step, column, mode]
+        return np.where(ENGINE_FUELLED[mode], np.maximum(t_req - self.vehicle.motor_ratio * te, 0.0), 0.0)
+
+    def co2_rate_g_per_s(self, step, column, mode, motor_torque_nm):
+        """CO2 flow of the engine from its map; 0 where it is off."""
+        step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
+        eng = self.vehicle.engine
+        tce = self.engine_torque_nm(step, column, mode, te)
+        w = np.minimum(self.engine_speed_radps[step, column], eng.max_speed_radps)
+        return np.where(ENGINE_FUELLED[mode], eng.co2_rate_g_per_s(w, tce), 0.0)
+
+    def operating_points(self, step, column, mode, motor_torque_nm, battery_current_a) -> dict:
+        """Everything a result shows of a sequence of decisions (arrays of one length)."""
+        step, column, mode, te, i_b = (np.asarray(a) for a in (step, column, mode, motor_torque_nm, battery_current_a))
+        r = self.vehicle.motor_ratio
+        fuelled = ENGINE_FUELLED[mode]
+        energised = MOTOR_ENERGISED[mode]
+        t_req = self.required_torque_nm[step, column, mode]
+        at_standstill = STANDSTILL_MODES[mode]
+        moving_unfuelled = ~fuelled & ~at_standstill
+        brake = np.where(moving_unfuelled, np.maximum(r * np.where(energised, te, 0.0) - t_req, 0.0), 0.0)
+        gearbox_speed = np.where(at_standstill, 0.0, self.gearbox_speed_radps[step, column])
+        motor_speed = np.where(mode == Mode.STANDSTILL_OFF, 0.0, self.motor_speed_radps[step, column])
+        return {
+            "gear": np.where(column < self.n_gears, column + 1, 0),
+            "operation": classify(mode, te, i_b),
+            "required_torque_nm": np.where(at_standstill, 0.0, t_req),
+            "engine_torque_nm": self.engine_torque_nm(step, column, mode, te),
+            "engine_speed_radps": np.where(fuelled, self.engine_speed_radps[step, column], 0.0),
+            "engine_on": fuelled,
+            "motor_off": ~energised,
+            "friction_brake_torque_nm": brake,
+            "gearbox_speed_radps": gearbox_speed,
+            "motor_speed_radps": motor_speed,
+        }
+
+    def explain(self, step: int, column: int, mode: Mode, motor_torque_nm: float, tolerance_nm: float = 1e-6) -> str | None:
+        """Why a decision breaks a rule of the power train (None if it does not)."""
+        t, c, m, te = int(step), int(column), Mode(mode), float(motor_torque_nm)
+        gear = f"gear {c + 1}" if c < self.n_gears else "neutral"
+        r = self.vehicle.motor_ratio
+        if bool(self.standstill[t]) != bool(STANDSTILL_MODES[m]):
+            return (f"{m.name.lower()} is not possible {'at standstill' if self.standstill[t] else 'while moving'}"
+                    f"{' (neutral, gear 0, expected)' if self.standstill[t] else ''}")
+        if not self.motor_turns[t, c]:
+            return (f"{gear} turns the motor at {self.motor_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm, above its "
+                    f"{self.vehicle.motor.max_speed_radps * RPM_PER_RAD_PER_S:.0f} rpm")
+        if ENGINE_FUELLED[m] and not self.engine_turns[t, c]:
+            return (f"{gear} turns the engine at {self.gearbox_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm, above its "
+                    f"{self.vehicle.engine.max_speed_radps * RPM_PER_RAD_PER_S:.0f} rpm")
+        t_req = float(self.required_torque_nm[t, c, m])
+        if MOTOR_ENERGISED[m]:
+            lo_m, hi_m = float(self.motor_min_torque_nm[t, c]), float(self.motor_max_torque_nm[t, c])
+            if not lo_m - tolerance_nm <= te <= hi_m + tolerance_nm:
+                return (f"motor torque {te:.1f} N m outside its limits [{lo_m:.1f}, {hi_m:.1f}] N m at "
+                        f"{self.motor_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm in {gear}")
+        if m in (Mode.ELECTRIC, Mode.HYBRID, Mode.ENGINE_ALONE) and t_req <= 0:
+            return f"{m.name.lower()} while braking ({t_req:.1f} N m required in {gear})"
+        if m in (Mode.RECUPERATION, Mode.FRICTION_BRAKING) and t_req > 0:
+            return f"{m.name.lower()} while {t_req:.1f} N m of traction are required in {gear}"
+        if ENGINE_FUELLED[m]:
+            tce = t_req - r * (te if MOTOR_ENERGISED[m] else 0.0)
+            t_max = float(self.engine_max_torque_nm[t, c])
+            if tce < -tolerance_nm or tce > t_max + tolerance_nm:
+                return (f"engine torque {tce:.1f} N m outside [0, {t_max:.1f}] N m at "
+                        f"{self.engine_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm in {gear}")
+        if m == Mode.ELECTRIC and r * te < t_req - tolerance_nm:
+            return f"engine off but the motor gives {r * te:.1f} of the {t_req:.1f} N m required in {gear}"
+        if m == Mode.RECUPERATION and te < float(self.motor_lo_nm[t, c, m]) - tolerance_nm:
+            return (f"recuperation {te:.1f} N m beyond the limit {float(self.motor_lo_nm[t, c, m]):.1f} N m "
+                    f"({self.vehicle.recuperation_share:.3g} of the braking torque or the generating limit)")
+        if not self.allowed[t, c, m]:
+            return f"{m.name.lower()} is not possible in {gear}"
+        lo, hi = float(self.motor_lo_nm[t, c, m]), float(self.motor_hi_nm[t, c, m])
+        if MOTOR_ENERGISED[m] and not lo - tolerance_nm <= te <= hi + tolerance_nm:
+            return f"motor torque {te:.1f} N m outside the window [{lo:.1f}, {hi:.1f}] N m of {m.name.lower()} in {gear}"
+        return None
+
+    def candidates(self, step: int, points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Every allowed decision of a step with the motor torque sampled at ``points`` points per
+        window (one point where the torque is fixed): arrays of column, mode and motor torque."""
+        cols, modes, torques = [], [], []
+        for c in range(self.n_gears + 1):
+            for m in np.nonzero(self.allowed[step, c])[0]:
+                lo, hi = self.motor_lo_nm[step, c, m], self.motor_hi_nm[step, c, m]
+                x = [0.0] if not MOTOR_ENERGISED[m] else ([lo] if m == Mode.ELECTRIC or hi <= lo else np.linspace(lo, hi, points))
+                cols.extend([c] * len(x))
+                modes.extend([m] * len(x))
+                torques.extend(x)
+        return np.array(cols, np.int64), np.array(modes, np.int64), np.array(torques, float)
+
+
+def classify(mode, motor_torque_nm, battery_current_a):
+    """The :class:`Operation` of each decision: the hybrid mode split by the battery current
+    (charging: load-point shift, discharging: boost, none: engine only), braking by whether the
+    motor generates."""
+    mode = np.asarray(mode)
+    te = np.asarray(motor_torque_nm, float)
+    i_b = np.asarray(battery_current_a, float)
+    out = np.select(
+        [mode == Mode.STANDSTILL_OFF, mode == Mode.STANDSTILL_CHARGING, mode == Mode.ELECTRIC, mode == Mode.ENGINE_ALONE,
+         (mode == Mode.HYBRID) & (i_b >= CURRENT_TOLERANCE_A), (mode == Mode.HYBRID) & (i_b <= -CURRENT_TOLERANCE_A),
+         mode == Mode.HYBRID, (mode == Mode.RECUPERATION) & (te < 0)],
+        [Operation.STANDSTILL_OFF, Operation.STANDSTILL_CHARGING, Operation.ELECTRIC, Operation.ENGINE_ONLY,
+         Operation.LOAD_POINT_SHIFT, Operation.BOOST, Operation.ENGINE_ONLY, Operation.RECUPERATION],
+        Operation.FRICTION_BRAKING)
+    return out.astype(np.int64)
+
+
+def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
+    """The rules of the power train on every step, column and mode (see the module docstring)."""
+    motor, engine = vehicle.motor, vehicle.engine
+    n, G = req.torque_nm.shape
+    r = vehicle.motor_ratio
+    w = np.concatenate([req.speed_radps, np.full((n, 1), vehicle.standstill_charging_speed_radps)], axis=1)
+    t_gearbox = np.concatenate([req.torque_nm, np.zeros((n, 1))], axis=1)
+    w_m = w * r
+    w_ce = np.maximum(w, engine.idle_speed_radps)             # below idle, clutch1 slips
+    engine_turns = w <= engine.max_speed_radps
+    motor_turns = w_m <= motor.max_speed_radps
+    w_m_c = np.minimum(w_m, motor.max_speed_radps)
+    t_gen = motor.min_torque_nm(w_m_c)
+    t_mot = motor.max_torque_nm(w_m_c)
+    tce_max = np.where(engine_turns, engine.max_torque_nm(w_ce), 0.0)
+
+    t_req = np.repeat(t_gearbox[:, :, None], N_MODES, axis=2)
+    allowed = np.zeros((n, G + 1, N_MODES), bool)
+    lo = np.zeros((n, G + 1, N_MODES))
+    hi = np.zeros((n, G + 1, N_MODES))
+    st = req.standstill[:, None]
+    gears = np.zeros(G + 1, bool)
+    gears[:G] = True
+    moving = ~st & gears[None, :]
+    traction = moving & (t_gearbox > 0)
+    braking = moving & (t_gearbox <= 0)
+
+    def rule(mode, ok, lower, upper):
+        allowed[..., mode] = ok
+        lo[..., mode] = np.where(ok, lower, 0.0)
+        hi[..., mode] = np.where(ok, upper, 0.0)
+
+    zero = np.zeros_like(t_gearbox)
+    neutral = st & ~gears[None, :]
+    rule(Mode.STANDSTILL_OFF, neutral, zero, zero)
+    # standstill charging: the motor generates at most the smaller of both machines' torques
+    charge_lo = np.maximum(t_gen, -tce_max / r)
+    rule(Mode.STANDSTILL_CHARGING, neutral & motor_turns & engine_turns, charge_lo, zero)
+    # electric driving: at least the required torque from the motor alone (the brakes take any excess)
+    need = t_gearbox / r
+    rule(Mode.ELECTRIC, traction & motor_turns & (need <= t_mot), need, t_mot)
+    rule(Mode.ENGINE_ALONE, traction & motor_turns & engine_turns & (t_gearbox <= tce_max), zero, zero)
+    # eq. 4.2: t_dr - t_max,ce <= t_em <= min(t_max,em, t_dr), and the generating limit
+    hybrid_lo = np.maximum(t_gen, (t_gearbox - tce_max) / r)
+    hybrid_hi = np.minimum(t_mot, need)
+    rule(Mode.HYBRID, traction & motor_turns & engine_turns & (hybrid_lo <= hybrid_hi), hybrid_lo, hybrid_hi)
+    rule(Mode.FRICTION_BRAKING, braking & motor_turns, zero, zero)
+    # the motor takes at most recuperation_share of the decelerating torque (ch. 4)
+    recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_gearbox / r)
+    rule(Mode.RECUPERATION, braking & motor_turns & (recup_lo <= 0.0), recup_lo, zero)
+
+    return PowertrainWindows(
+        vehicle=vehicle, step_s=req.step_s, n_gears=G, standstill=req.standstill, gearbox_speed_radps=w,
+        motor_speed_radps=w_m, engine_speed_radps=w_ce, motor_turns=motor_turns, engine_turns=engine_turns,
+        engine_max_torque_nm=tce_max, motor_min_torque_nm=t_gen, motor_max_torque_nm=t_mot, required_torque_nm=t_req,
+        allowed=allowed, motor_lo_nm=lo, motor_hi_nm=hi, motor_rows=_motor_rows(motor, w_m_c, t_gen, t_mot),
+        engine_rows=EngineRows(engine.torque_nm.copy(), _engine_rows(engine, np.minimum(w_ce, engine.max_speed_radps))))
+
+
+def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:
+    """The current map's row at each motor speed, restricted to the torque limits."""
+    grid = motor.torque_nm
+    P = len(grid) + 2
+    tq = np.empty(w_m.shape + (P,))
+    tq[..., 0] = t_gen
+    tq[..., 1:-1] = np.clip(grid, t_gen[..., None], t_mot[..., None])
+    tq[..., -1] = t_mot
+    tq = np.sort(tq, axis=-1)
+    rows = motor.current_row_a(w_m)
+    j = np.clip(np.searchsorted(grid, tq, side="right") - 1, 0, len(grid) - 2)
+    a = (tq - grid[j]) / (grid[j + 1] - grid[j])
+    r0 = np.take_along_axis(rows, j, axis=-1)
+    r1 = np.take_along_axis(rows, j + 1, axis=-1)
+    return MotorRows(tq, r0 + a * (r1 - r0), np.full(w_m.shape, P, np.int64))
+
+
+def _engine_rows(engine, w_ce):
+    s = engine.speed_radps
+    i = np.clip(np.searchsorted(s, w_ce, side="right") - 1, 0, len(s) - 2)
+    a = ((w_ce - s[i]) / (s[i + 1] - s[i]))[..., None]
+    return (1 - a) * engine.co2_g_per_s[i] + a * engine.co2_g_per_s[i + 1]
+
+
+# =============================================================================================
+# The battery side of a decision (eqs. 2.7-2.10, 2.8): one step forward
+# =============================================================================================
+def battery_within_limits(battery, current_a, power_w):
+    """The pack's current and power limits (vectorised): True where a step respects them."""
+    i = np.asarray(current_a, float)
+    p = np.asarray(power_w, float)
+    return (np.isfinite(i) & (i <= battery.max_charge_current_a + 1e-9) & (-i <= battery.max_discharge_current_a + 1e-9)
+            & (p <= battery.max_charge_power_w + 1e-6) & (-p <= battery.max_discharge_power_w + 1e-6))
+
+
+def battery_step(battery, soc: float, power_w: float, step_s: float) -> tuple[float, float, str | None]:
+    """Battery current for a terminal power at this SoC (eq. 2.10), the SoC after the step
+    (eq. 2.8), and the reason if the pack cannot take it (beyond its maximum power, its current or
+    power limits), else None."""
+    i_b = float(battery.current_from_power_a(soc, power_w))
+    if not np.isfinite(i_b):
+        return i_b, soc, f"the battery cannot deliver {-power_w / 1000:.1f} kW at SoC {soc:.4f}"
+    soc_next = soc + float(battery.soc_rate_per_s(i_b)) * step_s
+    if battery_within_limits(battery, i_b, power_w):
+        return i_b, soc_next, None
+    if i_b > battery.max_charge_current_a + 1e-9 or -i_b > battery.max_discharge_current_a + 1e-9:
+        return i_b, soc_next, (f"battery current {i_b:.1f} A beyond the limits [-{battery.max_discharge_current_a:g}, "
+                               f"{battery.max_charge_current_a:g}] A")
+    return i_b, soc_next, f"battery power {power_w / 1000:.1f} kW beyond its limits"

@@ -1,0 +1,82 @@
+"""What every solver takes and gives: the :class:`Problem` (vehicle, cycle, settings, the
+required torques and the power-train windows, prepared once) and the :class:`Trajectory` of
+decisions it found. The result builder (:mod:`workbench.solvers.result`) turns a trajectory into
+an :class:`~workbench.solvers.result.OptimizationResult` for any solver."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..models.cycle import DriveCycle
+from ..models.longitudinal import RequiredTorques
+from ..models.powertrain import PowertrainWindows
+from ..models.vehicle import Vehicle
+from .settings import Settings
+
+
+@dataclass(frozen=True)
+class Problem:
+    vehicle: Vehicle
+    cycle: DriveCycle
+    settings: Settings
+    required: RequiredTorques
+    windows: PowertrainWindows
+
+    @property
+    def soc_grid(self) -> np.ndarray:
+        s = self.settings
+        return s.soc_min + s.delta_soc * np.arange(s.soc_levels + 1)
+
+    @property
+    def initial_level(self) -> int:
+        s = self.settings
+        return int(round((s.initial_soc - s.soc_min) / s.delta_soc))
+
+
+@dataclass
+class Trajectory:
+    """The decisions of every step (shape (n,), SoC (n+1,)) and what they cost."""
+
+    column: np.ndarray            # gear index, or the neutral column G at standstill
+    mode: np.ndarray              # workbench.models.powertrain.Mode
+    motor_torque_nm: np.ndarray
+    battery_current_a: np.ndarray
+    battery_power_w: np.ndarray
+    soc: np.ndarray
+    co2_g: np.ndarray             # per step
+    objective_g: float            # what the solver minimised (CO2, plus penalties where there are any)
+    counts: dict = field(default_factory=dict)
+    rounded: np.ndarray | None = None   # the step used a solver's rounding rule
+    decision_tables: object = None
+
+
+class Solver:
+    """A method of solving the problem. Subclasses set ``name``, their ``assumptions`` and
+    implement :meth:`solve`."""
+
+    name = "solver"
+    label = "solver"
+    supports_driveability = False
+    assumptions: tuple = ()
+
+    def solve(self, problem: Problem, say) -> Trajectory:
+        raise NotImplementedError
+
+
+def final_target(problem: Problem) -> float | None:
+    """The SoC the end of the cycle must reach (None: free end). 'sustain' means the initial level."""
+    s = problem.settings
+    if s.final_soc == "free":
+        return None
+    return float(problem.soc_grid[problem.initial_level]) if s.final_soc == "sustain" else float(s.final_soc)
+
+
+PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks
+
+
+def chunks(n: int, size: int = 2000):
+    """(start, end) step ranges from the end of the cycle backwards."""
+    ends = list(range(n, 0, -size))
+    return [(max(e - size, 0), e) for e in ends]

@@ -1,0 +1,197 @@
+"""The paper's method (ch. 4): the state is the SoC level, a decision a column, a mode and a level step.
+
+The battery current of a step of k levels is exact, I = k dSoC / (C_bat dt) (eq. 4.1, with
+C_bat = 1/capacity, see Battery); its terminal power follows from eqs. 2.7 and 2.9, the motor's
+electrical power is what the battery gives minus the auxiliaries, the motor torque comes from the
+current map inverted at the step's speed (eq. 2.6), the engine gives the rest; its CO2 comes from
+the map. The recursion runs backward (cost-to-go), so the stored decision table gives the optimal
+continuation from every step and level. The windows of every mode come from
+:mod:`workbench.models.powertrain`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..errors import InfeasibleError, InputError
+from . import kernels
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .diagnostics import diagnose_exact
+
+
+@dataclass
+class DecisionTables:
+    """Compact decision tables of the exact method: the optimal continuation from any state.
+
+    ``policy[t, i]`` is the optimal level step from level i at step t (int16; NO_STEP where no
+    feasible continuation exists); ``column``, ``motor_torque_nm`` and ``mode`` per (step,
+    voltage block, level step) give the rest of the decision.
+    """
+
+    policy: np.ndarray
+    k_lo: int
+    block_of_level: np.ndarray
+    column: np.ndarray
+    motor_torque_nm: np.ndarray
+    mode: np.ndarray
+    cost_g: np.ndarray
+    soc_grid: np.ndarray
+    gear_count: int = 0
+
+    def continuation(self, step: int, soc: float) -> dict:
+        """Levels, gears, motor torques and CO2 of the optimal path from (step, nearest level)."""
+        i = int(np.argmin(np.abs(self.soc_grid - soc)))
+        levels, gears, torques, co2 = [i], [], [], []
+        for t in range(step, self.policy.shape[0]):
+            k = int(self.policy[t, i])
+            if k == kernels.NO_STEP:
+                raise InfeasibleError(f"no feasible continuation from step {t}, SoC {self.soc_grid[i]:.5f}", step=t)
+            b = self.block_of_level[i]
+            kk = k - self.k_lo
+            c = int(self.column[t, b, kk])
+            gears.append(c + 1 if 0 <= c < self.gear_count else 0)
+            torques.append(float(self.motor_torque_nm[t, b, kk]))
+            co2.append(float(self.cost_g[t, b, kk]))
+            i += k
+            levels.append(i)
+        return {"level": np.array(levels), "soc": self.soc_grid[np.array(levels)], "gear": np.array(gears),
+                "motor_torque_nm": np.array(torques), "co2_g": np.array(co2)}
+
+
+def battery_blocks(battery, soc_grid, blocks):
+    """The levels' voltage blocks: U_i and R_i at each block's centre (kernels.BatteryBlocks)."""
+    x = len(soc_grid)
+    blocks = min(blocks, x)
+    block_of_level = np.minimum((np.arange(x) * blocks) // x, blocks - 1).astype(np.int64)
+    centres = np.array([soc_grid[block_of_level == b].mean() for b in range(blocks)])
+    return block_of_level, kernels.BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
+                                                 np.interp(centres, battery.soc, battery.r_discharge_ohm))
+
+
+def level_steps(problem: Problem) -> kernels.LevelSteps:
+    """The level steps a time step can make: bounded by the battery's current limits and by twice
+    the largest current the motor can draw or give (eq. 4.1)."""
+    vehicle, settings, dt = problem.vehicle, problem.settings, problem.required.step_s
+    bat, motor = vehicle.battery, vehicle.motor
+    dq = settings.delta_soc * bat.capacity_as
+    di_dis = dq / dt
+    di_chg = dq / (dt * bat.coulombic_efficiency)
+    u_min = bat.u_internal_v.min()
+    currents = problem.windows.motor_rows.current_a
+    i_motor_max = np.nanmax(currents) * motor.u_meas_v / u_min + vehicle.auxiliary_power_w / u_min
+    i_motor_min = np.nanmin(currents) * motor.u_meas_v / u_min
+    i_dis = min(bat.max_discharge_current_a, 2.0 * i_motor_max)
+    i_chg = min(bat.max_charge_current_a, 2.0 * max(-i_motor_min, 1.0))
+    k_lo = -int(math.floor(i_dis / di_dis + 1e-9))
+    k_hi = int(math.floor(i_chg / di_chg + 1e-9))
+    if k_hi - k_lo > 30000:
+        raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels give {k_hi - k_lo} level steps per time step; use fewer")
+    return kernels.LevelSteps(k_lo, k_hi, di_dis, di_chg)
+
+
+def electrics(vehicle) -> kernels.Electrics:
+    bat = vehicle.battery
+    return kernels.Electrics(vehicle.motor.u_meas_v, vehicle.auxiliary_power_w, bat.max_charge_power_w,
+                             bat.max_discharge_power_w, vehicle.motor_ratio)
+
+
+class ExactSolver(Solver):
+    name = "exact"
+    label = "exact levels (the paper's method)"
+    supports_driveability = True
+    assumptions = (
+        "Level-rounding rule (exact method): the exact current of electric driving lies between two levels (its torque "
+        "is fixed), so the next level on the discharge side is used and the friction brakes absorb the motor's excess "
+        "torque. The motor torque recorded is the one the level's exact current gives, so the replay is exact; the "
+        "result counts these steps and the energy the brakes take for it. With machines off and auxiliaries drawing "
+        "current, the nearest level is used and the result counts it.",
+        "Battery SoC-dependence: the internal voltage and resistance of a transition are taken at the centre of the "
+        "source level's voltage block (voltage_blocks blocks over the window; as many blocks as levels is exact per "
+        "level).",
+    )
+
+    def solve(self, problem: Problem, say) -> Trajectory:
+        settings, req, win = problem.settings, problem.required, problem.windows
+        n = req.n_steps
+        soc_grid = problem.soc_grid
+        i0 = problem.initial_level
+        block_of_level, blocks = battery_blocks(problem.vehicle.battery, soc_grid, settings.voltage_blocks)
+        levels = level_steps(problem)
+        B, K = len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
+        S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
+        stage = kernels.StageTables(np.full((n, B, K, S), np.inf), np.full((n, B, K, S), kernels.NO_COLUMN, np.int16),
+                                    np.zeros((n, B, K, S)), np.zeros((n, B, K, S), np.int8), np.zeros((n, B, K, S), bool))
+        t0 = time.perf_counter()
+        n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, levels,
+                                           electrics(problem.vehicle), req.step_s, stage)
+        t1 = time.perf_counter()
+        say(f"stage costs: {n_eval:,} column x mode x level-step evaluations in {t1 - t0:.2f} s")
+        target = final_target(problem)
+        v_final = np.full(len(soc_grid), np.inf)
+        if target is None:
+            v_final[:] = 0.0
+        else:
+            v_final[int(np.argmin(np.abs(soc_grid - target)))] = 0.0
+        # one backward recursion for both: the plain DP has one slot (S = 1) and no shift timer; the
+        # augmented DP carries the previous gear and engine state (and the steps since a shift)
+        min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))
+        T = min_gap + 1
+        x = len(soc_grid)
+        table_bytes = n * x * S * T * 4
+        if table_bytes > 2 * 2**30:
+            raise InputError("settings", "min_shift_interval_s / soc_levels",
+                             f"the augmented decision tables would take {table_bytes / 2**30:.1f} GiB; use fewer levels or a shorter interval")
+        best_slot = np.empty((n, x, S, T), np.int16)
+        best_k = np.empty((n, x, S, T), np.int16)
+        no_shift = (req.wheel_torque_nm < 0) if settings.no_shift_when_braking else np.zeros(n, bool)
+        drive = kernels.Driveability(float(settings.shift_penalty_g), float(settings.start_penalty_g), no_shift, min_gap)
+        v0 = np.repeat(v_final[:, None, None], S, axis=1).repeat(T, axis=2)
+        evaluated = 0
+        for t_start, t_end in chunks(n):
+            evaluated += kernels.backward(stage.cost_g, block_of_level, levels.k_lo, v0, drive, best_slot, best_k, t_start, t_end)
+            if n > PROGRESS_STEPS:
+                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
+        extra = f" ({S} gear/engine slots x {T} shift timers)" if settings.is_augmented else ""
+        say(f"backward recursion{extra}: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+        start_slot = S - 2 if S > 1 else 0  # no gear, engine off
+        if not np.isfinite(v0[i0, start_slot, min_gap]):
+            diagnose_exact(problem, stage.cost_g.min(axis=3), block_of_level, levels.k_lo, target)
+        lv = np.empty(n + 1, np.int64)
+        slots = np.empty(n, np.int64)
+        ks = np.empty(n, np.int64)
+        lv[0] = i0
+        prev, tau = start_slot, min_gap
+        G = S // 2 - 1  # -1 for the plain DP: no shifts to track
+        for t in range(n):
+            s_ = int(best_slot[t, lv[t], prev, tau])
+            shift = prev // 2 < G and s_ // 2 < G and s_ // 2 != prev // 2
+            tau = 0 if shift else min(tau + 1, min_gap)
+            slots[t] = s_
+            ks[t] = best_k[t, lv[t], s_, tau]
+            lv[t + 1] = lv[t] + ks[t]
+            prev = s_
+        blk = block_of_level[lv[:-1]]
+        kk = ks - levels.k_lo
+        rows = np.arange(n)
+        tables = None
+        if S == 1:  # the continuation from any state needs no more than the level-step table
+            tables = DecisionTables(best_k[:, :, 0, 0], levels.k_lo, block_of_level, stage.column[..., 0],
+                                    stage.motor_torque_nm[..., 0], stage.mode[..., 0], stage.cost_g[..., 0], soc_grid,
+                                    req.n_gears)
+        current = np.where(ks > 0, ks * levels.charge_current_a, ks * levels.discharge_current_a)
+        r_blk = np.where(current >= 0, blocks.r_charge_ohm[blk], blocks.r_discharge_ohm[blk])
+        power = (blocks.u_internal_v[blk] + r_blk * current) * current  # the DP's battery model: the block's U_i, R_i
+        counts = {"stage_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
+                  "level_steps_per_time_step": K, "voltage_blocks": B}
+        if settings.is_augmented:
+            counts.update({"state_slots": S, "shift_timer_states": T,
+                           "objective_with_penalties_g": float(v0[i0, start_slot, min_gap])})
+        pick = (rows, blk, kk, slots)
+        return Trajectory(column=stage.column[pick].astype(np.int64), mode=stage.mode[pick].astype(np.int64),
+                          motor_torque_nm=stage.motor_torque_nm[pick], battery_current_a=current, battery_power_w=power,
+                          soc=soc_grid[lv], co2_g=stage.cost_g[pick], objective_g=float(v0[i0, start_slot, min_gap]),
+                          counts=counts, rounded=stage.rounded[pick], decision_tables=tables)

@@ -1,0 +1,123 @@
+"""The grid method that DPM and DynaProg users know.
+
+The motor torque on a control grid within each mode's window (``torque_points`` points; one
+point where the torque is fixed), the next SoC off the state grid, the cost-to-go interpolated
+linearly between grid points; the forward pass re-optimises at the actual SoC. The windows of
+every mode come from :mod:`workbench.models.powertrain`.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InfeasibleError
+from ..models.powertrain import MOTOR_ENERGISED, Mode
+from . import kernels
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+
+FIXED_SLOTS = 2  # per column: at most two modes with a fixed motor torque are allowed at once
+
+
+def grid_controls(problem: Problem):
+    """The controls of every step: per column a block of ``torque_points`` points for the one
+    continuous window allowed there and two slots for fixed-torque modes.
+
+    Returns (kernels.GridControls, column (n, C), mode (n, C), motor torque (n, C))."""
+    win, settings, dt = problem.windows, problem.settings, problem.required.step_s
+    n = win.n_steps
+    nu = settings.torque_points
+    block = nu + FIXED_SLOTS
+    C = (win.n_gears + 1) * block
+    te = np.zeros((n, C))
+    column = np.zeros((n, C), np.int64)
+    mode = np.zeros((n, C), np.int64)
+    valid = np.zeros((n, C), bool)
+    frac = np.linspace(0.0, 1.0, nu)
+    for c in range(win.n_gears + 1):
+        base = c * block
+        column[:, base:base + block] = c
+        fixed_used = np.zeros(n, np.int64)
+        for m in Mode:
+            ok = win.allowed[:, c, m]
+            if not ok.any():
+                continue
+            lo, hi = win.motor_lo_nm[:, c, m], win.motor_hi_nm[:, c, m]
+            if MOTOR_ENERGISED[m] and m != Mode.ELECTRIC:  # a continuous window
+                cols = slice(base, base + nu)
+                assert not valid[ok, cols].any(), "two continuous windows in one column"
+                te[ok, cols] = lo[ok, None] + frac[None, :] * (hi - lo)[ok, None]
+                mode[ok, cols] = m
+                valid[ok, cols] = True
+            else:  # one point: electric driving at the required torque, or the motor without current
+                rows = np.nonzero(ok)[0]
+                slot = base + nu + fixed_used[rows]
+                assert np.all(fixed_used[rows] < FIXED_SLOTS), "more than two fixed-torque modes in one column"
+                te[rows, slot] = lo[rows] if m == Mode.ELECTRIC else 0.0
+                mode[rows, slot] = m
+                valid[rows, slot] = True
+                fixed_used[rows] += 1
+    steps = np.broadcast_to(np.arange(n)[:, None], (n, C))
+    p_batt = np.where(valid, win.battery_power_w(steps, column, mode, te), 0.0)
+    co2 = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, te), 0.0) * dt
+    bat = problem.vehicle.battery
+    valid &= (p_batt <= bat.max_charge_power_w) & (p_batt >= -bat.max_discharge_power_w)
+    return kernels.GridControls(co2, p_batt, valid), column, mode, te
+
+
+def battery_limits(battery) -> kernels.BatteryLimits:
+    return kernels.BatteryLimits(battery.capacity_as, battery.coulombic_efficiency, battery.max_charge_current_a,
+                                 battery.max_discharge_current_a)
+
+
+class GridSolver(Solver):
+    name = "grid"
+    label = "grid (DPM-style, interpolated cost-to-go)"
+    assumptions = (
+        "Grid method: the motor torque takes torque_points values across each mode's window; the cost-to-go is "
+        "interpolated linearly in SoC, and a grid cell touching an infeasible node counts as infeasible; the forward "
+        "pass re-optimises at the actual SoC with U_i(SoC) and R_i(SoC).",
+    )
+
+    def solve(self, problem: Problem, say) -> Trajectory:
+        bat = problem.vehicle.battery
+        req, settings = problem.required, problem.settings
+        dt = req.step_s
+        soc_grid = problem.soc_grid
+        i0 = problem.initial_level
+        controls, column, mode, te = grid_controls(problem)
+        limits = battery_limits(bat)
+        n, C = controls.cost_g.shape
+        values = np.empty((n + 1, len(soc_grid)))
+        target = final_target(problem)
+        values[n] = 0.0 if target is None else np.where(soc_grid >= target - 1e-12, 0.0, np.inf)  # at or above the target
+        t0 = time.perf_counter()
+        evaluated = 0
+        u_soc = bat.u_internal(soc_grid)
+        rc_soc = np.interp(soc_grid, bat.soc, bat.r_charge_ohm)
+        rd_soc = np.interp(soc_grid, bat.soc, bat.r_discharge_ohm)
+        for t_start, t_end in chunks(n):
+            evaluated += kernels.grid_backward(controls, soc_grid, u_soc, rc_soc, rd_soc, limits, dt, values, t_start, t_end)
+            if n > PROGRESS_STEPS:
+                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
+        say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
+        if not np.isfinite(values[0, i0]):
+            t_bad = int(np.argmax(~np.isfinite(values[:, i0])))
+            raise InfeasibleError(f"{problem.cycle.name}: no feasible solution on the grid from SoC {soc_grid[i0]:.4f} "
+                                  f"(final SoC rule {settings.final_soc}); the cost-to-go first becomes infinite at step "
+                                  f"{t_bad}", step=t_bad)
+        choice = np.empty(n, np.int64)
+        soc_path = np.empty(n + 1)
+        done = kernels.grid_forward(soc_grid[i0], controls, soc_grid, bat.soc, bat.u_internal_v, bat.r_charge_ohm,
+                                    bat.r_discharge_ohm, limits, dt, values, choice, soc_path)
+        if done < n:
+            raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
+                                  f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)
+        rows = np.arange(n)
+        p = controls.battery_power_w[rows, choice]
+        co2 = controls.cost_g[rows, choice]
+        return Trajectory(column=column[rows, choice], mode=mode[rows, choice], motor_torque_nm=te[rows, choice],
+                          battery_current_a=bat.current_from_power_a(soc_path[:-1], p), battery_power_w=p, soc=soc_path,
+                          co2_g=co2, objective_g=float(co2.sum()),
+                          counts={"state_control_evaluations": int(evaluated), "controls_per_step": C})

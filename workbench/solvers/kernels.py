@@ -1,0 +1,400 @@
+"""Numba kernels of the dynamic programs. Plain arrays and scalars in, preallocated arrays out.
+
+No validation happens here: the solver modules prepare and check every input. Inputs come in
+named groups (NamedTuples) so that two arrays or two numbers of the same type cannot be swapped
+unseen; the windows of every step, column and mode come from :mod:`workbench.models.powertrain`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
+from .jit import CACHE
+
+INF = np.inf
+ELECTRIC = int(Mode.ELECTRIC)
+NO_COLUMN = -1          # an empty entry of a stage table
+NO_STEP = -32768        # an infeasible entry of a policy table
+
+
+class BatteryBlocks(NamedTuple):
+    """Internal voltage and resistances per SoC block (exact method), shape (B,)."""
+
+    u_internal_v: np.ndarray
+    r_charge_ohm: np.ndarray
+    r_discharge_ohm: np.ndarray
+
+
+class LevelSteps(NamedTuple):
+    """The level steps k_lo..k_hi of one time step and the battery current of one level (eq. 4.1)."""
+
+    k_lo: int
+    k_hi: int
+    discharge_current_a: float   # current of one level down
+    charge_current_a: float      # current of one level up (more, by the coulombic efficiency)
+
+
+class Electrics(NamedTuple):
+    u_meas_v: float
+    auxiliary_power_w: float
+    max_charge_power_w: float
+    max_discharge_power_w: float
+    motor_ratio: float
+
+
+class StageTables(NamedTuple):
+    """Outputs of the exact stage costs, each (n, B, K, S): the cheapest decision per step, SoC
+    block, level step and slot."""
+
+    cost_g: np.ndarray        # inf where nothing is feasible
+    column: np.ndarray        # int16
+    motor_torque_nm: np.ndarray
+    mode: np.ndarray          # int8, a workbench.models.powertrain.Mode
+    rounded: np.ndarray       # bool: the transition used the level-rounding rule
+
+
+class Driveability(NamedTuple):
+    shift_penalty_g: float
+    start_penalty_g: float
+    no_shift: np.ndarray      # (n,) bool: no shift in this step
+    min_gap: int              # steps between two shifts (0: no constraint)
+
+
+class GridControls(NamedTuple):
+    """The controls of every step for the grid method, each (n, C)."""
+
+    cost_g: np.ndarray
+    battery_power_w: np.ndarray
+    valid: np.ndarray
+
+
+class BatteryLimits(NamedTuple):
+    capacity_as: float
+    coulombic_efficiency: float
+    max_charge_current_a: float
+    max_discharge_current_a: float
+
+
+@njit(cache=CACHE, inline="always")
+def _interp_row(x, y, n, xq):
+    """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside."""
+    if xq < x[0] or xq > x[n - 1]:
+        return np.nan
+    for j in range(n - 1):
+        if xq <= x[j + 1] and x[j + 1] > x[j]:
+            return y[j] + (xq - x[j]) * (y[j + 1] - y[j]) / (x[j + 1] - x[j])
+    return y[n - 1]
+
+
+@njit(cache=CACHE, inline="always")
+def _battery_current(u, r_chg, r_dis, p):
+    """Eq. 2.10 for terminal power p (positive charges); NaN beyond the maximum discharge power."""
+    r = r_chg if p >= 0.0 else r_dis
+    disc = u * u + 4.0 * p * r
+    if disc < 0.0:
+        return np.nan
+    return (-u + np.sqrt(disc)) / (2.0 * r)
+
+
+@njit(cache=CACHE, inline="always")
+def _level_current(k, levels):
+    return k * levels.charge_current_a if k > 0 else k * levels.discharge_current_a
+
+
+@njit(cache=CACHE, inline="always")
+def _level_of_current(i, levels):
+    """Real-valued level step whose current is i (eq. 4.1 solved for the SoC change)."""
+    return i / levels.charge_current_a if i > 0 else i / levels.discharge_current_a
+
+
+@njit(cache=CACHE)
+def _keep(out, t, b, kk, cost, column, te, mode, rounded):
+    """Keep the cheapest decision per (step, block, level step) and slot. With one slot (the plain
+    DP) that is the cheapest over columns and modes; with (G+1) x 2 slots (the DP augmented by the
+    previous gear and engine state) the cheapest per gear (G: none) and engine on/off."""
+    slot = 0
+    if out.cost_g.shape[3] > 1:
+        slot = 2 * column + (1 if ENGINE_FUELLED[mode] else 0)
+    if cost < out.cost_g[t, b, kk, slot]:
+        out.cost_g[t, b, kk, slot] = cost
+        out.column[t, b, kk, slot] = column
+        out.motor_torque_nm[t, b, kk, slot] = te
+        out.mode[t, b, kk, slot] = mode
+        out.rounded[t, b, kk, slot] = rounded
+
+
+@njit(cache=CACHE)
+def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
+    """Stage cost of every (step, voltage block, level step) for the exact-level method (ch. 4).
+
+    ``win`` (KernelWindows): the allowed modes and motor-torque windows of every step, column and
+    mode; ``motor`` (MotorRows) the current map along each step's speed, ``engine`` (EngineRows)
+    the CO2 map along each step's engine speed. A level step k has the exact battery current of
+    eq. 4.1; its terminal power (eqs. 2.7, 2.9) less the auxiliaries is the motor's electrical
+    power, the motor torque follows from the current map inverted (eq. 2.6), the engine gives the
+    rest, within the window. A mode that leaves the motor without current draws only the
+    auxiliaries (its level is the nearest, ``rounded`` where that is not exact). Electric driving
+    takes the level of least discharge within its window (the rounding rule: the friction brakes
+    take the motor's excess torque). Writes ``out`` (StageTables, cost prefilled with inf).
+    Returns the number of (column, mode, level step) evaluations.
+    """
+    n, n_cols, n_modes = win.allowed.shape
+    n_blk = blocks.u_internal_v.shape[0]
+    ne = engine.torque_nm.shape[0]
+    k_lo, k_hi = levels.k_lo, levels.k_hi
+    r = elec.motor_ratio
+    n_eval = 0
+    for t in range(n):
+        for b in range(n_blk):
+            u = blocks.u_internal_v[b]
+            rc = blocks.r_charge_ohm[b]
+            rd = blocks.r_discharge_ohm[b]
+            # the motor without current: the battery feeds the auxiliaries only
+            x_off = _level_of_current(_battery_current(u, rc, rd, -elec.auxiliary_power_w), levels)
+            k_off = int(np.round(x_off))
+            off_rounded = abs(x_off - k_off) >= 1e-9
+            for c in range(n_cols):
+                np_ = motor.count[t, c]
+                tq = motor.torque_nm[t, c]
+                cu = motor.current_a[t, c]
+                co2_row = engine.co2_g_per_s[t, c]
+                for m in range(n_modes):
+                    if not win.allowed[t, c, m]:
+                        continue
+                    treq = win.required_nm[t, c, m]
+                    fuelled = ENGINE_FUELLED[m]
+                    if not MOTOR_ENERGISED[m]:
+                        if k_lo <= k_off <= k_hi:
+                            cost = _interp_row(engine.torque_nm, co2_row, ne, treq) * dt if fuelled else 0.0
+                            n_eval += 1
+                            _keep(out, t, b, k_off - k_lo, cost, c, 0.0, m, off_rounded)
+                        continue
+                    lo = win.motor_lo_nm[t, c, m]
+                    hi = win.motor_hi_nm[t, c, m]
+                    # battery currents at the window's ends: the lower torque charges more
+                    i_hi = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, hi) * elec.u_meas_v - elec.auxiliary_power_w)
+                    i_lo = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, lo) * elec.u_meas_v - elec.auxiliary_power_w)
+                    if np.isnan(i_lo):
+                        continue
+                    x_hi = _level_of_current(i_hi, levels) if not np.isnan(i_hi) else k_lo - 1.0
+                    x_lo = _level_of_current(i_lo, levels)
+                    ka = max(int(np.ceil(x_hi - 1e-9)), k_lo)
+                    kb = min(int(np.floor(x_lo + 1e-9)), k_hi)
+                    if m == ELECTRIC:
+                        ka = max(ka, kb)  # more discharge than the least would only feed the friction brakes
+                    for k in range(ka, kb + 1):
+                        ik = _level_current(k, levels)
+                        pb = (u + (rc if ik >= 0 else rd) * ik) * ik
+                        if pb > elec.max_charge_power_w or pb < -elec.max_discharge_power_w:
+                            continue
+                        te = _interp_row(cu, tq, np_, (-pb - elec.auxiliary_power_w) / elec.u_meas_v)
+                        if np.isnan(te):
+                            continue
+                        n_eval += 1
+                        rounded = m == ELECTRIC and abs(x_lo - k) >= 1e-9
+                        if fuelled:
+                            tce = treq - r * te
+                            if tce < -1e-9:
+                                continue  # beyond the window: the engine would have to absorb torque
+                            if tce < 0.0:
+                                tce = 0.0  # round-off at the window's end
+                            if tce > win.engine_max_nm[t, c] + 1e-9:
+                                continue
+                            cost = _interp_row(engine.torque_nm, co2_row, ne, min(tce, engine.torque_nm[ne - 1])) * dt
+                            _keep(out, t, b, k - k_lo, cost, c, te, m, rounded)
+                        else:
+                            _keep(out, t, b, k - k_lo, 0.0, c, te, m, rounded)
+    return n_eval
+
+
+@njit(cache=CACHE)
+def reachable_levels(cost, block_of_level, k_lo, start, reach):
+    """Forward reachability from level ``start``: reach (n+1, X) bool; cost (n, B, K)."""
+    n, _, kn = cost.shape
+    x = reach.shape[1]
+    reach[0, start] = True
+    for t in range(n):
+        for i in range(x):
+            if not reach[t, i]:
+                continue
+            b = block_of_level[i]
+            for kk in range(kn):
+                if cost[t, b, kk] < INF:
+                    j = i + k_lo + kk
+                    if 0 <= j < x:
+                        reach[t + 1, j] = True
+
+
+@njit(cache=CACHE)
+def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_start, t_end):
+    """Backward recursion of the exact method on (SoC level, previous slot, steps since the last shift).
+
+    With one slot (S = 1) and min_gap = 0 this is the plain DP of the paper,
+    V_t(i) = min_k c_t(b(i), k) + V_{t+1}(i + k); the slots and the timer add driveability.
+
+    slot = 2 * gear + engine_on (gear G: none). With tau the steps since the last shift (capped at
+    min_gap): V_t(i, p, tau) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s, tau') ) ],
+    where a shift (p and s real gears that differ) costs shift_penalty_g, is forbidden where
+    no_shift[t] or while tau < min_gap, and sets tau' = 0; otherwise tau' = min(tau + 1, min_gap).
+    An engine start (s runs the engine, p did not) costs start_penalty_g. The inner minimum does
+    not depend on p, which keeps the work at K S T + S^2 T per state (T = min_gap + 1). Runs the
+    steps t_end-1 down to t_start (long routes report progress in chunks). cost (n, B, K, S);
+    v_next (X, S, T) holds V_{t_end} on entry and V_{t_start} on return; writes best_slot
+    (n, X, S, T) int16 (for each p, tau; -1 where nothing is feasible) and best_k (n, X, S, T)
+    int16 (for each s, tau'; NO_STEP). Returns the number of transitions evaluated.
+    """
+    _, _, kn, ns = cost.shape
+    x = v_next.shape[0]
+    ng = ns // 2 - 1
+    min_gap = drive.min_gap
+    nt = min_gap + 1
+    v = np.empty((x, ns, nt))
+    inner = np.empty((ns, nt))
+    evaluated = 0
+    for t in range(t_end - 1, t_start - 1, -1):
+        for i in range(x):
+            b = block_of_level[i]
+            for s in range(ns):
+                for tau2 in range(nt):
+                    best = INF
+                    bk = NO_STEP
+                    for kk in range(kn):
+                        c = cost[t, b, kk, s]
+                        if c == INF:
+                            continue
+                        j = i + k_lo + kk
+                        if j < 0 or j >= x:
+                            continue
+                        evaluated += 1
+                        total = c + v_next[j, s, tau2]
+                        if total < best:
+                            best = total
+                            bk = k_lo + kk
+                    inner[s, tau2] = best
+                    best_k[t, i, s, tau2] = bk
+            for p in range(ns):
+                gp = p // 2
+                ep = p % 2
+                for tau in range(nt):
+                    best = INF
+                    bs = -1
+                    for s in range(ns):
+                        g = s // 2
+                        if gp < ng and g < ng and g != gp:
+                            if drive.no_shift[t] or tau < min_gap:
+                                continue
+                            val = inner[s, 0] + drive.shift_penalty_g
+                        else:
+                            val = inner[s, min(tau + 1, min_gap)]
+                        if val == INF:
+                            continue
+                        if s % 2 == 1 and ep == 0:
+                            val += drive.start_penalty_g
+                        if val < best:
+                            best = val
+                            bs = s
+                    v[i, p, tau] = best
+                    best_slot[t, i, p, tau] = bs
+        v_next[:, :, :] = v
+    return evaluated
+
+
+# =============================================================================================
+# The grid method (DPM / DynaProg style)
+# =============================================================================================
+@njit(cache=CACHE)
+def _grid_value(v_next, s0, ds, s_next):
+    """Linear interpolation of V at s_next; inf outside the grid or in a cell with an inf node."""
+    x = v_next.shape[0]
+    f = (s_next - s0) / ds
+    if f < -1e-9 or f > x - 1 + 1e-9:
+        return INF
+    j = int(np.floor(f))
+    if j > x - 2:
+        j = x - 2
+    if j < 0:
+        j = 0
+    a = min(max(f - j, 0.0), 1.0)
+    v0 = v_next[j]
+    v1 = v_next[j + 1]
+    if a < 1e-9:
+        return v0
+    if a > 1.0 - 1e-9:
+        return v1
+    if v0 == INF or v1 == INF:
+        return INF
+    return v0 + a * (v1 - v0)
+
+
+@njit(cache=CACHE)
+def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds):
+    nc = controls.cost_g.shape[1]
+    best = INF
+    best_c = -1
+    n_eval = 0
+    for c in range(nc):
+        if not controls.valid[t, c]:
+            continue
+        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
+        if np.isnan(ib) or ib > limits.max_charge_current_a or ib < -limits.max_discharge_current_a:
+            continue
+        rate = ib * limits.coulombic_efficiency if ib > 0 else ib
+        n_eval += 1
+        vv = _grid_value(v_next, s0, ds, soc + rate * dt / limits.capacity_as)
+        if vv == INF:
+            continue
+        total = controls.cost_g[t, c] + vv
+        if total < best:
+            best = total
+            best_c = c
+    return best, best_c, n_eval
+
+
+@njit(cache=CACHE)
+def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, limits, dt, values, t_start, t_end):
+    """DPM-style backward recursion with the control on a grid and linear interpolation of V.
+
+    ``controls`` (GridControls): CO2 [g], battery terminal power [W] and validity of every
+    control of a step, state independent (the 'split model'). Per state the battery current
+    follows eq. 2.10 with U_i(SoC), R_i(SoC) on the grid, the next SoC eq. 2.8. ``values``
+    (n+1, X) holds V_{t_end} on entry and V_t for t_start <= t < t_end on return. Returns the
+    evaluation count.
+    """
+    x = soc_grid.shape[0]
+    s0 = soc_grid[0]
+    ds = soc_grid[1] - soc_grid[0]
+    evaluated = 0
+    for t in range(t_end - 1, t_start - 1, -1):
+        for i in range(x):
+            best, best_c, ne = _grid_best(t, soc_grid[i], controls, u_soc[i], rchg_soc[i], rdis_soc[i], limits, dt,
+                                          values[t + 1], s0, ds)
+            evaluated += ne
+            values[t, i] = best
+    return evaluated
+
+
+@njit(cache=CACHE)
+def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, curve_rd, limits, dt, values, choice,
+                 soc_path):
+    """Forward pass at the actual (off-grid) SoC: the best control against the stored V_{t+1}."""
+    n = controls.cost_g.shape[0]
+    s0 = soc_grid[0]
+    ds = soc_grid[1] - soc_grid[0]
+    soc = soc_start
+    soc_path[0] = soc
+    for t in range(n):
+        u = np.interp(soc, curve_soc, curve_u)
+        rc = np.interp(soc, curve_soc, curve_rc)
+        rd = np.interp(soc, curve_soc, curve_rd)
+        best, best_c, ne = _grid_best(t, soc, controls, u, rc, rd, limits, dt, values[t + 1], s0, ds)
+        choice[t] = best_c
+        if best_c < 0:
+            return t
+        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, best_c])
+        soc += (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        soc_path[t + 1] = soc
+    return n

@@ -1,0 +1,170 @@
+"""The result of an optimisation or a simulated strategy, for every method: one type, built in one place."""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+
+from ..models.powertrain import ASSUMPTIONS, OPERATION_NAMES, Mode, Operation
+from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
+from .base import Problem, Trajectory
+from .settings import Settings
+
+
+@dataclass
+class OptimizationResult:
+    """Trajectories (per step, shape (n,) unless stated), summary and settings."""
+
+    vehicle_name: str
+    cycle_name: str
+    method: str                 # the solver or the strategy that made it
+    settings: Settings
+    time_s: np.ndarray
+    speed_mps: np.ndarray
+    gear: np.ndarray            # 0 in neutral (standstill)
+    mode: np.ndarray            # workbench.models.powertrain.Mode: what the clutches and machines do
+    operation: np.ndarray       # workbench.models.powertrain.Operation: what the result shows
+    required_torque_nm: np.ndarray
+    motor_torque_nm: np.ndarray
+    engine_torque_nm: np.ndarray
+    engine_speed_radps: np.ndarray
+    engine_on: np.ndarray
+    battery_current_a: np.ndarray
+    battery_power_w: np.ndarray
+    soc: np.ndarray             # (n+1,)
+    co2_g_per_s: np.ndarray
+    friction_brake_torque_nm: np.ndarray
+    gearbox_speed_radps: np.ndarray  # gearbox-input speed of the chosen gear (0 in neutral)
+    motor_speed_radps: np.ndarray
+    motor_off: np.ndarray       # the motor without current (standstill off, friction braking, engine alone)
+    distance_m: float
+    runtime_s: float
+    counts: dict
+    assumptions: list
+    reference: dict = field(default_factory=dict)
+    decision_tables: object = None  # exact method: DecisionTables for continuations
+
+    @property
+    def co2_g(self) -> float:
+        return float(np.sum(self.co2_g_per_s) * self.settings.step_s)
+
+    @property
+    def co2_g_per_km(self) -> float:
+        return self.co2_g / (self.distance_m * KM_PER_M)
+
+    @property
+    def cumulative_co2_g(self) -> np.ndarray:
+        return np.cumsum(self.co2_g_per_s) * self.settings.step_s
+
+    def mode_shares(self) -> dict:
+        dt = self.settings.step_s
+        energy = np.abs(self.required_torque_nm * np.where(self.gear > 0, self.gearbox_speed_radps, 0.0)) * dt
+        total_e = energy.sum() or 1.0
+        out = {}
+        for op in Operation:
+            sel = self.operation == op
+            out[op.label] = {"time_share": float(np.mean(sel)), "energy_share": float(energy[sel].sum() / total_e)}
+        return out
+
+    @property
+    def gear_shifts(self) -> int:
+        """Changes between two real gears in consecutive steps (through neutral is no shift)."""
+        g = self.gear
+        return int(np.sum((g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0)))
+
+    @property
+    def engine_starts(self) -> int:
+        return int(np.sum(self.engine_on[1:] & ~self.engine_on[:-1]))
+
+    def engine_points(self) -> tuple[np.ndarray, np.ndarray]:
+        """Speed and torque of the running engine in every step it runs."""
+        on = self.engine_on
+        return self.engine_speed_radps[on], self.engine_torque_nm[on]
+
+    def summary(self) -> dict:
+        s = self.settings
+        minutes = len(self.time_s) * s.step_s / 60.0
+        return {
+            "vehicle": self.vehicle_name, "cycle": self.cycle_name, "method": self.method,
+            "co2_g_per_km": self.co2_g_per_km, "co2_g": self.co2_g, "distance_km": self.distance_m * KM_PER_M,
+            "soc_initial": float(self.soc[0]), "soc_final": float(self.soc[-1]), "soc_min_reached": float(self.soc.min()),
+            "soc_max_reached": float(self.soc.max()), "runtime_s": self.runtime_s, "soc_levels": s.soc_levels,
+            "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
+            "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
+            "engine_starts": self.engine_starts, "modes": self.mode_shares(), "counts": self.counts,
+        }
+
+    def to_dataframe(self):
+        import pandas as pd
+
+        return pd.DataFrame({
+            "time_s": self.time_s, "speed_kmh": self.speed_mps * KMH_PER_MPS, "gear": self.gear,
+            "mode": [OPERATION_NAMES[m] for m in self.operation], "control_mode": [Mode(m).name.lower() for m in self.mode],
+            "required_torque_nm": self.required_torque_nm,
+            "motor_torque_nm": self.motor_torque_nm, "engine_torque_nm": self.engine_torque_nm,
+            "engine_speed_rpm": self.engine_speed_radps * RPM_PER_RAD_PER_S, "engine_on": self.engine_on,
+            "motor_speed_rpm": self.motor_speed_radps * RPM_PER_RAD_PER_S, "motor_off": self.motor_off,
+            "friction_brake_torque_nm": self.friction_brake_torque_nm,
+            "battery_current_a": self.battery_current_a, "battery_power_w": self.battery_power_w,
+            "soc_start": self.soc[:-1], "soc_end": self.soc[1:], "co2_g_per_s": self.co2_g_per_s,
+            "cumulative_co2_g": self.cumulative_co2_g,
+        })
+
+    def to_json_dict(self) -> dict:
+        return {"summary": self.summary(), "reference": self.reference, "settings": asdict(self.settings),
+                "assumptions": self.assumptions, "time_series": self.to_dataframe().to_dict(orient="list")}
+
+    def to_json(self, path=None, indent=1) -> str:
+        text = json.dumps(self.to_json_dict(), indent=indent, default=_json_default, allow_nan=False)
+        if path is not None:
+            from pathlib import Path
+            Path(path).write_text(text)
+        return text
+
+
+def _json_default(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.bool_,)):
+        return bool(o)
+    raise TypeError(type(o))
+
+
+def build_result(problem: Problem, trajectory: Trajectory, method: str, assumptions, runtime_s: float) -> OptimizationResult:
+    """The result of any solver's or strategy's decisions, through the power train's rules."""
+    req, win, settings = problem.required, problem.windows, problem.settings
+    n = req.n_steps
+    rows = np.arange(n)
+    tr = trajectory
+    op = win.operating_points(rows, tr.column, tr.mode, tr.motor_torque_nm, tr.battery_current_a)
+    dt = req.step_s
+    counts = dict(tr.counts)
+    n_x = settings.soc_levels + 1
+    counts.update({
+        "steps": n, "states": n_x,
+        "decisions_eq_3_1": int(n_x ** 2 * (n - 3) + 2 * n_x) if n > 3 else None,
+        "log10_combinations_eq_3_2": float((n - 2) * math.log10(n_x)) if n > 2 else None,
+        "friction_brake_energy_j": float(np.sum(op["friction_brake_torque_nm"] * op["gearbox_speed_radps"]) * dt),
+    })
+    if tr.rounded is not None:
+        rounded = tr.rounded & (tr.mode != Mode.STANDSTILL_OFF)
+        braked = np.maximum(win.vehicle.motor_ratio * tr.motor_torque_nm - np.maximum(op["required_torque_nm"], 0.0), 0.0)
+        counts["rounded_to_level_steps"] = int(np.sum(tr.rounded))
+        counts["rounded_to_level_friction_energy_j"] = float(np.sum(np.where(rounded, braked, 0.0) * op["gearbox_speed_radps"]) * dt)
+    return OptimizationResult(
+        vehicle_name=problem.vehicle.name, cycle_name=problem.cycle.name, method=method, settings=settings,
+        time_s=req.time_s, speed_mps=req.speed_mps, gear=op["gear"], mode=np.asarray(tr.mode, np.int64),
+        operation=op["operation"], required_torque_nm=op["required_torque_nm"], motor_torque_nm=tr.motor_torque_nm,
+        engine_torque_nm=op["engine_torque_nm"], engine_speed_radps=op["engine_speed_radps"], engine_on=op["engine_on"],
+        battery_current_a=tr.battery_current_a, battery_power_w=tr.battery_power_w, soc=tr.soc,
+        co2_g_per_s=tr.co2_g / dt, friction_brake_torque_nm=op["friction_brake_torque_nm"],
+        gearbox_speed_radps=op["gearbox_speed_radps"], motor_speed_radps=op["motor_speed_radps"], motor_off=op["motor_off"],
+        distance_m=req.distance_m, runtime_s=runtime_s, counts=counts, assumptions=list(ASSUMPTIONS) + list(assumptions),
+        decision_tables=tr.decision_tables)

@@ -1,0 +1,72 @@
+"""The settings of an optimisation: everything that defines the problem besides vehicle and cycle."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from ..errors import InputError
+
+MAX_GEARS = 1000  # the stage tables store columns as int16 and slots as 2 * column + 1
+
+
+@dataclass(frozen=True)
+class Settings:
+    step_s: float = 0.5
+    soc_min: float = 0.55
+    soc_max: float = 0.65
+    soc_levels: int = 1000          # intervals of the window; the grid has soc_levels + 1 points
+    soc_initial: float | None = None  # None: the window's centre
+    final_soc: str | float = "sustain"  # "sustain" | "free" | a target SoC
+    method: str = "exact"           # a name in workbench.solvers.registry.METHODS
+    voltage_blocks: int = 10        # exact method: SoC blocks for U_i and R_i
+    torque_points: int = 21         # grid method: motor-torque control points per gear
+    recuperation_share: float | None = None  # None: the vehicle's
+    shift_penalty_g: float = 0.0    # driveability (exact method): CO2-equivalent cost of a gear shift
+    start_penalty_g: float = 0.0    # ... of an engine start
+    no_shift_when_braking: bool = False
+    min_shift_interval_s: float = 0.0  # at least this long between two gear shifts
+    augmented: bool = False         # force the DP augmented by previous gear and engine state
+
+    @property
+    def is_augmented(self) -> bool:
+        return (self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
+                or self.min_shift_interval_s > 0)
+
+    def validate(self):
+        from .registry import METHODS, solver
+
+        where = "settings"
+        if self.step_s <= 0:
+            raise InputError(where, "step_s", f"{self.step_s} must be positive")
+        if not 0 <= self.soc_min < self.soc_max <= 1:
+            raise InputError(where, "SoC window", f"[{self.soc_min}, {self.soc_max}] must satisfy 0 <= min < max <= 1")
+        if self.soc_levels < 2:
+            raise InputError(where, "soc_levels", f"{self.soc_levels} must be at least 2")
+        if self.method not in METHODS:
+            raise InputError(where, "method", f"'{self.method}' is not one of {sorted(METHODS)}")
+        s0 = self.initial_soc
+        if not self.soc_min <= s0 <= self.soc_max:
+            raise InputError(where, "soc_initial", f"{s0} lies outside the window [{self.soc_min}, {self.soc_max}]")
+        if not (self.final_soc in ("sustain", "free") or isinstance(self.final_soc, (int, float))):
+            raise InputError(where, "final_soc", f"{self.final_soc!r} is not 'sustain', 'free' or a number")
+        if isinstance(self.final_soc, (int, float)) and not self.soc_min <= self.final_soc <= self.soc_max:
+            raise InputError(where, "final_soc", f"target {self.final_soc} lies outside the window [{self.soc_min}, {self.soc_max}]")
+        if self.voltage_blocks < 1 or self.torque_points < 2:
+            raise InputError(where, "voltage_blocks/torque_points", "must be >= 1 and >= 2")
+        if self.recuperation_share is not None and not 0 <= self.recuperation_share <= 1:
+            raise InputError(where, "recuperation_share", f"{self.recuperation_share} is not in [0, 1]")
+        if self.min_shift_interval_s < 0:
+            raise InputError(where, "min_shift_interval_s", f"{self.min_shift_interval_s} must not be negative")
+        if self.shift_penalty_g < 0 or self.start_penalty_g < 0:
+            raise InputError(where, "shift_penalty_g/start_penalty_g", "penalties must not be negative")
+        if self.is_augmented and not solver(self.method).supports_driveability:
+            raise InputError(where, "method", f"driveability penalties and constraints need a method that supports them "
+                                              f"({sorted(m for m in METHODS if solver(m).supports_driveability)})")
+
+    @property
+    def initial_soc(self) -> float:
+        return 0.5 * (self.soc_min + self.soc_max) if self.soc_initial is None else float(self.soc_initial)
+
+    @property
+    def delta_soc(self) -> float:
+        return (self.soc_max - self.soc_min) / self.soc_levels

@@ -1,0 +1,9 @@
+"""Studies on top of the solvers and strategies: the saving breakdown, sweeps, convergence,
+driveability fronts and the small examples of the notebooks."""
+
+from . import analysis
+from .analysis import (battery_variant, bellman_example, driveability_fronts, driveability_pareto, grid_convergence,
+                       level_resolution, saving_breakdown, sweep)
+
+__all__ = ["analysis", "battery_variant", "bellman_example", "driveability_fronts", "driveability_pareto",
+           "grid_convergence", "level_resolution", "saving_breakdown", "sweep"]
