@@ -4,7 +4,7 @@ VENV   := .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test bench lab clean
+.PHONY: run test bench lab notebooks clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -21,6 +21,9 @@ test: $(STAMP)       ## the test suite
 
 bench: $(STAMP)      ## speed figures of the DP (prints, does not assert)
 	$(BIN)/python benchmarks/bench_dp.py
+
+notebooks:           ## strip outputs from the notebooks (they are the source; run before committing)
+	$(PYTHON) tools/clean_notebooks.py
 
 lab: $(STAMP)        ## JupyterLab on the project's environment
 	$(BIN)/jupyter lab notebooks

@@ -32,7 +32,7 @@ from workbench import optimize
 t_import = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); first = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); second = time.perf_counter() - t0
-from workbench import kernels
+from workbench.solvers import kernels
 misses = sum(sum(f.stats.cache_misses.values()) for f in vars(kernels).values() if hasattr(f, "stats"))
 print(json.dumps({{"import_s": t_import, "first_s": first, "second_s": second, "cache_misses": misses,
                   "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}}))
@@ -74,7 +74,8 @@ def main():
     import numpy as np
 
     sys.path.insert(0, str(ROOT))
-    from workbench import DriveCycle, Vehicle, kernels, optimize
+    from workbench import DriveCycle, Vehicle, optimize
+    from workbench.solvers import kernels
 
     with tempfile.TemporaryDirectory() as cache:
         cold = child(cache)
@@ -95,30 +96,30 @@ def main():
         times.append(time.perf_counter() - t0)
     c = r.counts
     tab = r.decision_tables
-    arrays_mb = sum(x.nbytes for x in (tab.policy, tab.gear, tab.motor_torque_nm, tab.mode, tab.cost_g)) / 2**20
+    arrays_mb = sum(x.nbytes for x in (tab.policy, tab.column, tab.motor_torque_nm, tab.mode, tab.cost_g)) / 2**20
     warm = float(np.median(times))
     print("\nwarm, paper grid: NEDC, 0.5 s, 1001 SoC levels over 0.55-0.65, 5 gears")
     print(f"  wall time (median of {len(times)})        {warm:7.3f} s   (min {min(times):.3f} s; target <= 1 s, aim 0.3 s)")
     print(f"  transitions evaluated            {c['transitions_evaluated']:>13,}  (eq. 3.1 would need {c['decisions_eq_3_1']:,})")
-    print(f"  gear x level-step evaluations    {c['gear_level_evaluations']:>13,}")
+    print(f"  column x mode x level-step evals {c['stage_evaluations']:>13,}")
     print(f"  transitions per second           {c['transitions_evaluated'] / warm:>13,.0f}  (whole solve)")
     print(f"  CO2                              {r.co2_g_per_km:9.3f} g/km")
     print(f"  decision tables kept             {arrays_mb:7.1f} MB")
 
     # the same recursion in numpy
-    from workbench.dp import _terminal_values, Settings
     grid = tab.soc_grid
-    v_final, _ = _terminal_values(Settings(), grid, 500)
+    v_final = np.full(len(grid), np.inf)
+    v_final[500] = 0.0
     t0 = time.perf_counter()
     v_np, pol_np = numpy_backward(tab.cost_g, tab.block_of_level, tab.k_lo, v_final)
     t_np = time.perf_counter() - t0
     n, x = tab.policy.shape
-    best_slot = np.empty((n, x, 1, 1), np.int8)
+    best_slot = np.empty((n, x, 1, 1), np.int16)
     best_k = np.empty((n, x, 1, 1), np.int16)
     v_nb = v_final[:, None, None].copy()
     t0 = time.perf_counter()
-    kernels.backward(tab.cost_g[..., None], tab.block_of_level, tab.k_lo, v_nb, 0.0, 0.0, np.zeros(n, bool), 0,
-                     best_slot, best_k, 0, n)
+    kernels.backward(tab.cost_g[..., None], tab.block_of_level, tab.k_lo, v_nb,
+                     kernels.Driveability(0.0, 0.0, np.zeros(n, bool), 0), best_slot, best_k, 0, n)
     t_nb = time.perf_counter() - t0
     same = np.isclose(v_np[500], v_nb[500, 0, 0], rtol=1e-12) and np.array_equal(pol_np[:, 500], best_k[:, 500, 0, 0])
     print("\nbackward recursion alone, same stage costs")

@@ -432,3 +432,15 @@ def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhi
     downhill = vail.grade_m_per_m[:-1] < -0.03
     recup = r.operation == Operation.RECUPERATION
     assert np.mean(recup[downhill]) > 0.5                 # measured: 66 %; the rest mostly on the brakes (window full)
+
+
+# ------------------------------------------------------------------------------------------
+# The figures in the README, pinned
+# ------------------------------------------------------------------------------------------
+def test_the_readme_figures_are_reproduced(hybrid, nedc, nedc_result):
+    assert nedc_result.co2_g_per_km == pytest.approx(84.37771240348356, rel=1e-6)
+    ref = nedc_result.reference
+    assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(147.82055502952244, rel=1e-6)
+    assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.8413050412035, rel=1e-6)
+    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False)
+    assert grid.co2_g_per_km == pytest.approx(80.15233620040931, rel=1e-6)

@@ -159,3 +159,13 @@ def test_markdown_math_becomes_mathml_and_code_spans_stay():
     out = markdown_math_to_mathml("power $P = U I$ and `$HOME`\n\n$$I = \\frac{-U + \\sqrt{U^2}}{2R}$$")
     assert out.count("<math") == 2 and 'display="block"' in out and "<mfrac>" in out and "<msqrt>" in out
     assert "`$HOME`" in out
+
+
+def test_the_committed_notebooks_are_clean_sources():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    tool = Path(__file__).resolve().parent.parent / "tools" / "clean_notebooks.py"
+    out = subprocess.run([sys.executable, str(tool), "--check"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr

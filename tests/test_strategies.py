@@ -94,3 +94,14 @@ def test_ecms_refuses_an_engine_map_without_its_fuels_co2_per_energy(hybrid, ned
     bare = dataclasses.replace(hybrid, engine=dataclasses.replace(hybrid.engine, co2_g_per_mj=None))
     with pytest.raises(Exception, match="ECMS needs the fuel's CO2 per energy"):
         simulate(bare, nedc.slice(0, 30), ECMS(), with_reference=False)
+
+
+def test_the_readme_strategy_table_is_reproduced(comparison):
+    table, _ = comparison
+    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1107.5227183418974, rel=1e-6)
+    pinned = {"ECMS": (81.2917475840142, 81.30351387729803), "rule-based": (104.75464767679208, 102.10782106980803),
+              "A-ECMS": (84.83249647463184, 81.37088031828482)}
+    for prefix, (raw, corrected) in pinned.items():
+        row = table[table.strategy.str.startswith(prefix)].iloc[0]
+        assert row.co2_g_per_km == pytest.approx(raw, rel=1e-6), prefix
+        assert row.soc_corrected_co2_g_per_km == pytest.approx(corrected, rel=1e-6), prefix

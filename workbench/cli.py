@@ -172,7 +172,17 @@ def _yaml_value(text: str):
     return yaml.safe_load(text)
 
 
+REPORT_MODULES = ("papermill", "nbconvert", "nbformat", "yaml", "latex2mathml", "plotly", "ipykernel")
+
+
 def cmd_report(a) -> int:
+    import importlib.util
+
+    missing = [m for m in REPORT_MODULES if importlib.util.find_spec(m) is None]
+    if missing:
+        print(f"workbench: error: 'workbench report' needs the report extra ({', '.join(missing)} missing): "
+              "pip install 'hev-workbench[report]'", file=sys.stderr)
+        return 2
     import yaml
 
     from .report import NOTEBOOKS, headline, run_report

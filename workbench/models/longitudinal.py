@@ -81,14 +81,14 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     a = (v1 - v0) / dt
     grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
     moving = (v0 > 0) | (v1 > 0)
-    r = vehicle.wheel_radius_m
+    r_wh = vehicle.wheel_radius_m
     # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl
     force = road_load_force_n(vehicle, v, grade, moving) + vehicle.mass_kg * a
     # eq. 2.2: tau_wh = F_dr r_wh + 4 J_wh alpha_wh. The paper calls r_wh a diameter; the lever arm
     # of the tyre force is the (rolling) radius, which is what is used here.
-    alpha_wh = a / r
-    tau_wh = force * r + 4.0 * vehicle.wheel_inertia_kg_m2 * alpha_wh
-    omega_wh = v / r
+    alpha_wh = a / r_wh
+    tau_wh = force * r_wh + 4.0 * vehicle.wheel_inertia_kg_m2 * alpha_wh
+    omega_wh = v / r_wh
     i_n = vehicle.gear_ratios[None, :]
     eta = vehicle.driveline_efficiency[None, :]
     # eq. 2.3: tau_in = tau_out / (i_n eta) while power flows to the wheels; when it flows back
@@ -98,7 +98,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     if vehicle.efficiency_map is not None:
         # efficiency over input speed and input torque: eq. 2.3 becomes implicit in tau_in; a few
         # fixed-point steps converge (the efficiency changes slowly with torque)
-        omega_in = (v / r)[:, None] * i_n
+        omega_in = (v / r_wh)[:, None] * i_n
         for _ in range(8):
             eta_map = vehicle.efficiency_map(omega_in, tau_in)
             tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_map / i_n)

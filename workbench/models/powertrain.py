@@ -185,13 +185,13 @@ class PowertrainWindows:
     def operating_points(self, step, column, mode, motor_torque_nm, battery_current_a) -> dict:
         """Everything a result shows of a sequence of decisions (arrays of one length)."""
         step, column, mode, te, i_b = (np.asarray(a) for a in (step, column, mode, motor_torque_nm, battery_current_a))
-        r = self.vehicle.motor_ratio
+        ratio = self.vehicle.motor_ratio
         fuelled = ENGINE_FUELLED[mode]
         energised = MOTOR_ENERGISED[mode]
         t_req = self.required_torque_nm[step, column, mode]
         at_standstill = STANDSTILL_MODES[mode]
         moving_unfuelled = ~fuelled & ~at_standstill
-        brake = np.where(moving_unfuelled, np.maximum(r * np.where(energised, te, 0.0) - t_req, 0.0), 0.0)
+        brake = np.where(moving_unfuelled, np.maximum(ratio * np.where(energised, te, 0.0) - t_req, 0.0), 0.0)
         gearbox_speed = np.where(at_standstill, 0.0, self.gearbox_speed_radps[step, column])
         motor_speed = np.where(mode == Mode.STANDSTILL_OFF, 0.0, self.motor_speed_radps[step, column])
         return {
@@ -211,7 +211,7 @@ class PowertrainWindows:
         """Why a decision breaks a rule of the power train (None if it does not)."""
         t, c, m, te = int(step), int(column), Mode(mode), float(motor_torque_nm)
         gear = f"gear {c + 1}" if c < self.n_gears else "neutral"
-        r = self.vehicle.motor_ratio
+        ratio = self.vehicle.motor_ratio
         if bool(self.standstill[t]) != bool(STANDSTILL_MODES[m]):
             return (f"{m.name.lower()} is not possible {'at standstill' if self.standstill[t] else 'while moving'}"
                     f"{' (neutral, gear 0, expected)' if self.standstill[t] else ''}")
@@ -232,13 +232,13 @@ class PowertrainWindows:
         if m in (Mode.RECUPERATION, Mode.FRICTION_BRAKING) and t_req > 0:
             return f"{m.name.lower()} while {t_req:.1f} N m of traction are required in {gear}"
         if ENGINE_FUELLED[m]:
-            tce = t_req - r * (te if MOTOR_ENERGISED[m] else 0.0)
+            tce = t_req - ratio * (te if MOTOR_ENERGISED[m] else 0.0)
             t_max = float(self.engine_max_torque_nm[t, c])
             if tce < -tolerance_nm or tce > t_max + tolerance_nm:
                 return (f"engine torque {tce:.1f} N m outside [0, {t_max:.1f}] N m at "
                         f"{self.engine_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm in {gear}")
-        if m == Mode.ELECTRIC and r * te < t_req - tolerance_nm:
-            return f"engine off but the motor gives {r * te:.1f} of the {t_req:.1f} N m required in {gear}"
+        if m == Mode.ELECTRIC and ratio * te < t_req - tolerance_nm:
+            return f"engine off but the motor gives {ratio * te:.1f} of the {t_req:.1f} N m required in {gear}"
         if m == Mode.RECUPERATION and te < float(self.motor_lo_nm[t, c, m]) - tolerance_nm:
             return (f"recuperation {te:.1f} N m beyond the limit {float(self.motor_lo_nm[t, c, m]):.1f} N m "
                     f"({self.vehicle.recuperation_share:.3g} of the braking torque or the generating limit)")
@@ -284,10 +284,10 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     """The rules of the power train on every step, column and mode (see the module docstring)."""
     motor, engine = vehicle.motor, vehicle.engine
     n, G = req.torque_nm.shape
-    r = vehicle.motor_ratio
+    ratio = vehicle.motor_ratio
     w = np.concatenate([req.speed_radps, np.full((n, 1), vehicle.standstill_charging_speed_radps)], axis=1)
     t_gearbox = np.concatenate([req.torque_nm, np.zeros((n, 1))], axis=1)
-    w_m = w * r
+    w_m = w * ratio
     w_ce = np.maximum(w, engine.idle_speed_radps)             # below idle, clutch1 slips
     engine_turns = w <= engine.max_speed_radps
     motor_turns = w_m <= motor.max_speed_radps
@@ -316,19 +316,19 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     neutral = st & ~gears[None, :]
     rule(Mode.STANDSTILL_OFF, neutral, zero, zero)
     # standstill charging: the motor generates at most the smaller of both machines' torques
-    charge_lo = np.maximum(t_gen, -tce_max / r)
+    charge_lo = np.maximum(t_gen, -tce_max / ratio)
     rule(Mode.STANDSTILL_CHARGING, neutral & motor_turns & engine_turns, charge_lo, zero)
     # electric driving: at least the required torque from the motor alone (the brakes take any excess)
-    need = t_gearbox / r
+    need = t_gearbox / ratio
     rule(Mode.ELECTRIC, traction & motor_turns & (need <= t_mot), need, t_mot)
     rule(Mode.ENGINE_ALONE, traction & motor_turns & engine_turns & (t_gearbox <= tce_max), zero, zero)
     # eq. 4.2: t_dr - t_max,ce <= t_em <= min(t_max,em, t_dr), and the generating limit
-    hybrid_lo = np.maximum(t_gen, (t_gearbox - tce_max) / r)
+    hybrid_lo = np.maximum(t_gen, (t_gearbox - tce_max) / ratio)
     hybrid_hi = np.minimum(t_mot, need)
     rule(Mode.HYBRID, traction & motor_turns & engine_turns & (hybrid_lo <= hybrid_hi), hybrid_lo, hybrid_hi)
     rule(Mode.FRICTION_BRAKING, braking & motor_turns, zero, zero)
     # the motor takes at most recuperation_share of the decelerating torque (ch. 4)
-    recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_gearbox / r)
+    recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_gearbox / ratio)
     rule(Mode.RECUPERATION, braking & motor_turns & (recup_lo <= 0.0), recup_lo, zero)
 
     return PowertrainWindows(

@@ -146,7 +146,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
     n_blk = blocks.u_internal_v.shape[0]
     ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
-    r = elec.motor_ratio
+    ratio = elec.motor_ratio
     n_eval = 0
     for t in range(n):
         for b in range(n_blk):
@@ -197,7 +197,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
                         n_eval += 1
                         rounded = m == ELECTRIC and abs(x_lo - k) >= 1e-9
                         if fuelled:
-                            tce = treq - r * te
+                            tce = treq - ratio * te
                             if tce < -1e-9:
                                 continue  # beyond the window: the engine would have to absorb torque
                             if tce < 0.0:
