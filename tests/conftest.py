@@ -21,8 +21,19 @@ def nedc():
 
 @pytest.fixture(scope="session")
 def nedc_result(hybrid, nedc):
+    """The default: the mixed method at the default resolution, with its error estimate."""
     from workbench import optimize
     return optimize(hybrid, nedc)
+
+
+PAPER = dict(method="exact", soc_levels=1000, error_estimate=False)  # the paper's method at the paper's grid
+
+
+@pytest.fixture(scope="session")
+def nedc_paper(hybrid, nedc):
+    """The paper's exact-level method at the paper's grid (1000 levels over SoC 0.55-0.65, 0.5 s)."""
+    from workbench import optimize
+    return optimize(hybrid, nedc, **PAPER)
 
 
 def constant_cycle(speeds_mps, step_s=0.5, grade=0.0, name="test"):

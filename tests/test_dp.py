@@ -1,4 +1,5 @@
-"""The dynamic programs: brute force, invariants, convergence, the paper's findings, infeasibility."""
+"""The dynamic programs, mostly the paper's exact-level method: brute force, invariants, the paper's findings,
+infeasibility, driveability. The default method's trust is tested in test_trust.py."""
 
 import dataclasses
 import itertools
@@ -8,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import constant_cycle
+from conftest import PAPER, constant_cycle
 from workbench import InfeasibleError, optimize, replay, required_torques
 from workbench.cli import main as cli_main
 from workbench import Operation, Settings
@@ -19,7 +20,7 @@ from workbench.solvers.optimize import prepare
 # ------------------------------------------------------------------------------------------
 # Brute force on problems small enough to enumerate
 # ------------------------------------------------------------------------------------------
-TINY = dict(soc_min=0.599, soc_max=0.601, soc_levels=8, step_s=0.5)
+TINY = dict(soc_min=0.599, soc_max=0.601, soc_levels=8, step_s=0.5, method="exact", error_estimate=False)
 
 
 @pytest.fixture(scope="module")
@@ -103,7 +104,8 @@ def test_exact_method_equals_brute_force_on_a_tiny_problem(two_gear_hybrid, spee
 def test_grid_method_equals_brute_force_over_its_control_grid(two_gear_hybrid):
     v = two_gear_hybrid
     cycle = constant_cycle([10.0, 10.5, 11.0, 10.8])
-    s = Settings(soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3, final_soc="free")
+    s = Settings(soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3, final_soc="free",
+                 error_estimate=False)
     r = optimize(v, cycle, s, with_reference=False)
     req = required_torques(v, cycle, s.step_s)
     controls, *_ = grid_controls(prepare(v, cycle, s))
@@ -131,13 +133,14 @@ def test_grid_method_equals_brute_force_over_its_control_grid(two_gear_hybrid):
 # ------------------------------------------------------------------------------------------
 # Invariants on the default problem (NEDC, 0.5 s, 1000 levels)
 # ------------------------------------------------------------------------------------------
-def test_charge_is_sustained_and_soc_stays_in_the_window(nedc_result):
-    r = nedc_result
+def test_charge_is_sustained_and_soc_stays_in_the_window(nedc_paper):
+    r = nedc_paper
     assert r.soc[-1] == pytest.approx(r.soc[0], abs=1e-12)
     assert r.soc.min() >= 0.55 - 1e-12 and r.soc.max() <= 0.65 + 1e-12
 
 
-def test_forward_replay_reproduces_cost_and_soc(hybrid, nedc, nedc_result):
+def test_forward_replay_reproduces_cost_and_soc(hybrid, nedc, nedc_paper):
+    nedc_result = nedc_paper
     rp = replay(hybrid, nedc, nedc_result)
     assert rp["co2_g"] == pytest.approx(nedc_result.co2_g, rel=1e-12)
     # the DP takes U_i and R_i per voltage block of 0.01 SoC: the replay's exact U_i(SoC) differs
@@ -147,13 +150,13 @@ def test_forward_replay_reproduces_cost_and_soc(hybrid, nedc, nedc_result):
 
 def test_with_one_voltage_block_per_level_the_replay_is_exact(hybrid):
     cycle = constant_cycle([0, 1, 2, 3, 4, 4, 4, 3, 2, 1, 0, 0])
-    r = optimize(hybrid, cycle, soc_levels=200, voltage_blocks=201, with_reference=False)
+    r = optimize(hybrid, cycle, method="exact", soc_levels=200, voltage_blocks=201, with_reference=False)
     rp = replay(hybrid, cycle, r)
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
 
 
-def test_dp_is_never_above_the_never_use_the_battery_sequence(nedc_result):
-    r = nedc_result
+def test_dp_is_never_above_the_never_use_the_battery_sequence(nedc_paper):
+    r = nedc_paper
     tab = r.decision_tables
     i0 = 500
     b = tab.block_of_level[i0]
@@ -163,14 +166,15 @@ def test_dp_is_never_above_the_never_use_the_battery_sequence(nedc_result):
     assert r.co2_g < 0.95 * engine_only.sum()  # measured: 930.5 g against 1065.0 g
 
 
-def test_free_end_is_never_more_expensive_than_charge_sustaining(hybrid, nedc, nedc_result):
-    free = optimize(hybrid, nedc, final_soc="free", with_reference=False)
+def test_free_end_is_never_more_expensive_than_charge_sustaining(hybrid, nedc, nedc_paper):
+    nedc_result = nedc_paper
+    free = optimize(hybrid, nedc, final_soc="free", with_reference=False, **PAPER)
     assert free.co2_g <= nedc_result.co2_g
     assert free.soc[-1] < nedc_result.soc[-1]
 
 
-def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_result):
-    r = nedc_result
+def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_paper):
+    r = nedc_paper
     tab = r.decision_tables
     full = tab.continuation(0, r.soc[0])
     np.testing.assert_allclose(full["soc"], r.soc, atol=1e-12)
@@ -182,8 +186,8 @@ def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_result):
     assert other["soc"][-1] == pytest.approx(r.soc[0], abs=1e-12)
 
 
-def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_result):
-    c = nedc_result.counts
+def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_paper):
+    c = nedc_paper.counts
     x, n = 1001, 2360
     assert c["decisions_eq_3_1"] == x * x * (n - 3) + 2 * x
     assert c["log10_combinations_eq_3_2"] == pytest.approx((n - 2) * math.log10(x))
@@ -194,21 +198,22 @@ def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_result):
 # Grid convergence and the two methods
 # ------------------------------------------------------------------------------------------
 def test_refining_the_soc_grid_converges_and_the_two_methods_approach_each_other(hybrid, nedc):
-    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False).co2_g_per_km
-    exact = [optimize(hybrid, nedc, soc_levels=n, with_reference=False).co2_g_per_km for n in (500, 1000, 2000)]
+    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False).co2_g_per_km
+    exact = [optimize(hybrid, nedc, method="exact", soc_levels=n, with_reference=False, error_estimate=False).co2_g_per_km
+             for n in (500, 1000, 2000)]
     assert exact[0] > exact[1] > exact[2] > grid - 0.5
     gaps = [e - grid for e in exact]
     assert gaps[0] > gaps[1] > gaps[2]
     assert exact[1] - exact[2] < exact[0] - exact[1]  # the cost changes less and less
-    grid_fine = optimize(hybrid, nedc, method="grid", soc_levels=400, with_reference=False).co2_g_per_km
+    grid_fine = optimize(hybrid, nedc, method="grid", soc_levels=400, with_reference=False, error_estimate=False).co2_g_per_km
     assert abs(grid_fine - grid) < 0.1
 
 
 # ------------------------------------------------------------------------------------------
 # The paper's qualitative findings on the NEDC
 # ------------------------------------------------------------------------------------------
-def test_recuperation_wherever_the_model_allows_it(nedc_result):
-    r = nedc_result
+def test_recuperation_wherever_the_model_allows_it(nedc_paper):
+    r = nedc_paper
     tab = r.decision_tables
     levels = np.round((r.soc - 0.55) / 1e-4).astype(int)
     k = np.diff(levels)
@@ -263,7 +268,7 @@ def test_the_battery_discharges_before_the_final_deceleration_and_recharges_in_i
 def test_an_unreachable_final_soc_fails_naming_the_step(hybrid, nedc):
     short = nedc.slice(0, 15)
     with pytest.raises(InfeasibleError, match=r"final SoC 0.6500 cannot be reached: at the end of the cycle \(step 30\) the reachable SoC is 0.5500-0.5[0-9]+"):
-        optimize(hybrid, short, soc_initial=0.55, final_soc=0.65, with_reference=False)
+        optimize(hybrid, short, soc_initial=0.55, final_soc=0.65, with_reference=False, **PAPER)
 
 
 def test_the_grid_method_reports_an_infeasible_final_soc(hybrid, nedc):
@@ -303,24 +308,33 @@ def test_cli_writes_the_stable_json_interface(tmp_path, nedc):
 # ------------------------------------------------------------------------------------------
 # Vehicle options in the optimisation
 # ------------------------------------------------------------------------------------------
-ECE = dict(soc_levels=400, with_reference=False)
+ECE = dict(soc_levels=400, with_reference=False, error_estimate=False)
+ECE_PAPER = dict(ECE, method="exact")
 
 
-def test_an_auxiliary_load_costs_co2_and_is_rounded_to_levels_at_standstill(hybrid, nedc):
+def test_an_auxiliary_load_costs_co2_and_the_exact_method_refuses_what_its_levels_cannot_hold(hybrid, nedc):
+    from workbench.errors import ReplayError
+
     ece = nedc.slice(0, 195)
+    aux_vehicle = dataclasses.replace(hybrid, auxiliary_power_w=400.0)
     base = optimize(hybrid, ece, **ECE)
-    aux = optimize(dataclasses.replace(hybrid, auxiliary_power_w=400.0), ece, **ECE)
-    assert aux.co2_g > base.co2_g
-    standstill = aux.operation == Operation.STANDSTILL_OFF
-    assert aux.counts["rounded_to_level_steps"] >= standstill.sum() > 0
-    assert base.counts["rounded_to_level_steps"] < aux.counts["rounded_to_level_steps"]
+    aux = optimize(aux_vehicle, ece, **ECE)
+    # the auxiliaries' energy costs at least what the engine at its best efficiency needs for it
+    energy_j = 400.0 * (ece.time_s[-1] - ece.time_s[0])
+    best_g_per_j = float(np.nanmin(hybrid.engine.specific_co2_map_g_per_kwh())) / 3.6e6
+    assert aux.co2_g - base.co2_g > 0.9 * energy_j * best_g_per_j / 1.2  # the battery round trip may help a little
+    assert aux.counts["soc_final_replayed"] == pytest.approx(aux.soc[-1], abs=1e-9)
+    # the paper's method must round the auxiliaries' current to a level at standstill: its result
+    # would not replay, so it is refused with the reason
+    with pytest.raises(ReplayError, match=r"does not replay.*rounded \d+ fixed currents to a level.*use method 'mixed'"):
+        optimize(aux_vehicle, ece, **ECE_PAPER)
 
 
 def test_a_coulombic_efficiency_makes_charging_dearer(hybrid, nedc):
     ece = nedc.slice(0, 195)
     lossy = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, coulombic_efficiency=0.9))
-    base = optimize(hybrid, ece, **ECE)
-    r = optimize(lossy, ece, **ECE)
+    base = optimize(hybrid, ece, **ECE_PAPER)
+    r = optimize(lossy, ece, **ECE_PAPER)
     assert r.co2_g > base.co2_g
     charging = r.battery_current_a > 0
     assert charging.any()
@@ -356,9 +370,9 @@ def test_a_climb_longer_than_the_window_can_boost_fails_naming_the_step(hybrid):
 # ------------------------------------------------------------------------------------------
 # Driveability: the DP augmented by the previous gear and engine state
 # ------------------------------------------------------------------------------------------
-def test_the_augmented_dp_without_penalties_gives_the_plain_cost(hybrid, nedc, nedc_result):
-    r = optimize(hybrid, nedc, augmented=True, with_reference=False)
-    assert r.co2_g == pytest.approx(nedc_result.co2_g, rel=1e-12)
+def test_the_augmented_dp_without_penalties_gives_the_plain_cost(hybrid, nedc, nedc_paper):
+    r = optimize(hybrid, nedc, augmented=True, with_reference=False, **PAPER)
+    assert r.co2_g == pytest.approx(nedc_paper.co2_g, rel=1e-12)
     assert r.counts["state_slots"] == 12
 
 
@@ -412,7 +426,7 @@ def test_a_minimum_time_between_shifts_is_kept(hybrid, nedc):
 def test_a_motor_ratio_turns_the_motor_faster_and_the_replay_still_matches(hybrid, nedc):
     ece = nedc.slice(0, 195)
     geared = dataclasses.replace(hybrid, motor_ratio=1.5)
-    r = optimize(geared, ece, soc_levels=400, voltage_blocks=401, with_reference=False)
+    r = optimize(geared, ece, method="exact", soc_levels=400, voltage_blocks=401, with_reference=False)
     driving = (r.gear > 0) & ~r.motor_off
     np.testing.assert_allclose(r.motor_speed_radps[driving], 1.5 * r.gearbox_speed_radps[driving])
     rp = replay(geared, ece, r)
@@ -424,8 +438,8 @@ def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhi
     from workbench import DriveCycle
 
     vail = DriveCycle.load("NREL2VAIL").resample(0.5)
-    r = optimize(hybrid, vail)
-    assert r.soc[-1] == pytest.approx(r.soc[0], abs=1e-12)
+    r = optimize(hybrid, vail, error_estimate=False)
+    assert r.soc[0] - 1e-12 <= r.soc[-1] <= r.soc[0] + r.settings.delta_soc  # charge-sustaining, at or above the start
     assert r.distance_m == pytest.approx(139_720, rel=1e-3)
     ref = r.reference["conventional_best_gear_co2_g_per_km"]
     assert 0.6 * ref < r.co2_g_per_km < 0.9 * ref          # measured: 118.0 against 154.3 g/km
@@ -437,10 +451,10 @@ def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhi
 # ------------------------------------------------------------------------------------------
 # The figures in the README, pinned
 # ------------------------------------------------------------------------------------------
-def test_the_readme_figures_are_reproduced(hybrid, nedc, nedc_result):
-    assert nedc_result.co2_g_per_km == pytest.approx(84.37771240348356, rel=1e-6)
-    ref = nedc_result.reference
+def test_the_paper_grid_figures_are_reproduced(hybrid, nedc, nedc_paper):
+    assert nedc_paper.co2_g_per_km == pytest.approx(84.77837144936522, rel=1e-6)
+    ref = nedc_paper.reference
     assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(147.82055502952244, rel=1e-6)
     assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.8413050412035, rel=1e-6)
-    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False)
-    assert grid.co2_g_per_km == pytest.approx(80.15233620040931, rel=1e-6)
+    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False)
+    assert grid.co2_g_per_km == pytest.approx(80.38219310209327, rel=1e-6)

@@ -27,3 +27,8 @@ class InfeasibleError(WorkbenchError):
         self.step = step
         self.time_s = time_s
         super().__init__(message)
+
+
+class ReplayError(WorkbenchError):
+    """A result whose decisions, run forward through the continuous model, do not give its own
+    SoC and CO2 (beyond the stated tolerance): it is not returned."""

@@ -16,7 +16,6 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from ..models.cycle import DriveCycle
-from ..models.longitudinal import driveability
 from ..models.powertrain import Mode, battery_step
 from ..models.vehicle import Vehicle
 from ..solvers.base import Trajectory
@@ -77,7 +76,7 @@ class Simulator:
         self.vehicle, self.cycle, self.settings = self.problem.vehicle, self.problem.cycle, self.problem.settings
         self.req = self.problem.required
         self.windows = self.problem.windows
-        self.drive = driveability(self.vehicle, self.req)
+        self.driveable = self.windows.allowed[:, :-1].any(axis=2)  # (n, G): some mode can drive the step in this gear
 
     def where(self, t: int) -> str:
         return f"step {t} (t = {self.req.time_s[t]:g} s, {self.req.speed_mps[t] * KMH_PER_MPS:.1f} km/h)"
@@ -129,7 +128,7 @@ class Simulator:
         return StepView(step=t, time_s=float(req.time_s[t]), step_s=req.step_s, speed_mps=float(req.speed_mps[t]),
                         acceleration_mps2=float(req.acceleration_mps2[t]), grade_m_per_m=float(req.grade_m_per_m[t]),
                         standstill=bool(req.standstill[t]), required_torque_nm=req.torque_nm[t], speed_radps=req.speed_radps[t],
-                        driveable=self.drive.driveable[t], soc=soc, previous_gear=previous_gear, soc_min=s.soc_min,
+                        driveable=self.driveable[t], soc=soc, previous_gear=previous_gear, soc_min=s.soc_min,
                         soc_max=s.soc_max, soc_target=s.initial_soc)
 
     def run(self, strategy: Strategy, with_reference: bool = True, enforce_window: bool = True) -> OptimizationResult:

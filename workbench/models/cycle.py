@@ -19,7 +19,7 @@ import numpy as np
 from ..errors import InputError
 from ..shipped import CYCLES_DIR
 from ..units import KMH_PER_MPS
-from .tables import read_table
+from .tables import cached_load, read_table
 
 
 def _available() -> dict[str, Path]:
@@ -67,6 +67,10 @@ class DriveCycle:
                 raise InputError(name_or_path, "cycle name",
                                  f"no such cycle; shipped cycles are {cls.names()}")
             path = found
+        return cached_load(cls._from_file, path)
+
+    @classmethod
+    def _from_file(cls, path: Path) -> "DriveCycle":
         f, cols = read_table(path, ["time_s", "speed_mps"], ["grade_m_per_m", "elevation_m", "gear"])
         n = len(cols["time_s"])
         phases = {}

@@ -46,7 +46,9 @@ class RequiredTorques:
     """Required engine-side torque and speed in every gear over a cycle (the paper's Fig. 2-1).
 
     Arrays of shape (n_steps,) or (n_steps, n_gears). ``torque_nm[k, g]`` is eq. 2.4 at the
-    gearbox input in gear g+1; ``speed_radps`` eq. 2.5.
+    gearbox input in gear g+1 with the engine coupled (its inertia accelerated);
+    ``decoupled_torque_nm`` the same with clutch1 open (the engine at rest, only the motor and the
+    clutch accelerated); ``speed_radps`` eq. 2.5.
     """
 
     time_s: np.ndarray
@@ -61,6 +63,7 @@ class RequiredTorques:
     speed_radps: np.ndarray
     standstill: np.ndarray
     distance_m: float
+    decoupled_torque_nm: np.ndarray | None = None  # the same with clutch1 open: without the engine's inertia
 
     @property
     def n_steps(self) -> int:
@@ -104,14 +107,19 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
             tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_map / i_n)
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
-    tau_en = tau_in + vehicle.engine_side_inertia_kg_m2 * i_n * alpha_wh[:, None]
+    # The paper adds the engine's inertia always ("assuming it is always revolving"); here it counts
+    # only while clutch1 is closed: with the engine decoupled (electric driving, braking) its inertia
+    # is neither accelerated nor does it give back energy (the paper's rule credited the engine-side
+    # kinetic energy at every deceleration, 227 kJ over the NEDC that the model never paid for).
+    alpha_in = i_n * alpha_wh[:, None]
+    tau_en = np.where(moving[:, None], tau_in + vehicle.engine_side_inertia_kg_m2 * alpha_in, 0.0)
+    tau_dec = np.where(moving[:, None], tau_in + vehicle.decoupled_inertia_kg_m2 * alpha_in, 0.0)
     # eq. 2.5
     omega_en = omega_wh[:, None] * i_n
-    tau_en = np.where(moving[:, None], tau_en, 0.0)
     return RequiredTorques(time_s=cycle.time_s[:-1], step_s=dt, speed_mps=v, acceleration_mps2=a,
                            grade_m_per_m=grade, force_n=force, wheel_torque_nm=tau_wh, wheel_speed_radps=omega_wh,
                            torque_nm=tau_en, speed_radps=omega_en, standstill=~moving,
-                           distance_m=float(np.sum(v * dt)))
+                           distance_m=float(np.sum(v * dt)), decoupled_torque_nm=tau_dec)
 
 
 @dataclass(frozen=True)
@@ -156,10 +164,11 @@ def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
     return Driveability(engine_ok, motor_ok, driveable, t_max)
 
 
-def check_driveable(vehicle: Vehicle, req: RequiredTorques, cycle_name: str) -> Driveability:
-    """Raise :class:`InputError` naming the first step that no gear can drive."""
+def check_driveable(vehicle: Vehicle, req: RequiredTorques, cycle_name: str, bad=None) -> Driveability:
+    """Raise :class:`InputError` naming the first step that no gear can drive (``bad``: the
+    undriveable steps if the caller knows them better, from the power train's windows)."""
     d = driveability(vehicle, req)
-    bad = d.undriveable_steps()
+    bad = d.undriveable_steps() if bad is None else np.asarray(bad)
     if bad.size:
         k = int(bad[0])
         g = int(np.argmax(d.max_torque_nm[k] - req.torque_nm[k]))

@@ -65,8 +65,10 @@ OPERATION_NAMES = [op.label for op in Operation]
 CURRENT_TOLERANCE_A = 1e-6  # below this battery current a hybrid step counts as 'engine only'
 
 ASSUMPTIONS = (
-    "Required torque includes the engine-side inertia always (the paper: the engine is assumed to revolve); "
-    "standstill steps need no torque.",
+    "Required torque: the engine's inertia counts only while clutch1 is closed (the engine runs: hybrid and "
+    "engine-alone modes); with the engine decoupled (electric driving, braking) only the motor's and the clutches' "
+    "inertia are accelerated (the paper adds the engine's always); a coupled engine never turns above its maximum "
+    "speed; standstill steps need no torque.",
     "Traction (required torque > 0): engine on with the motor between its generating limit and the smaller of its "
     "motoring limit and the required torque (eq. 4.2), engine torque between 0 and its full-load torque; or electric "
     "driving with clutch1 open, the engine off, the motor alone, giving at least the required torque (any excess is "
@@ -286,7 +288,10 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     n, G = req.torque_nm.shape
     ratio = vehicle.motor_ratio
     w = np.concatenate([req.speed_radps, np.full((n, 1), vehicle.standstill_charging_speed_radps)], axis=1)
-    t_gearbox = np.concatenate([req.torque_nm, np.zeros((n, 1))], axis=1)
+    zero_column = np.zeros((n, 1))
+    t_coupled = np.concatenate([req.torque_nm, zero_column], axis=1)          # clutch1 closed (eq. 2.4)
+    decoupled = req.decoupled_torque_nm if req.decoupled_torque_nm is not None else req.torque_nm
+    t_decoupled = np.concatenate([decoupled, zero_column], axis=1)            # clutch1 open
     w_m = w * ratio
     w_ce = np.maximum(w, engine.idle_speed_radps)             # below idle, clutch1 slips
     engine_turns = w <= engine.max_speed_radps
@@ -296,7 +301,7 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     t_mot = motor.max_torque_nm(w_m_c)
     tce_max = np.where(engine_turns, engine.max_torque_nm(w_ce), 0.0)
 
-    t_req = np.repeat(t_gearbox[:, :, None], N_MODES, axis=2)
+    t_req = np.where(ENGINE_FUELLED[None, None, :], t_coupled[:, :, None], t_decoupled[:, :, None])
     allowed = np.zeros((n, G + 1, N_MODES), bool)
     lo = np.zeros((n, G + 1, N_MODES))
     hi = np.zeros((n, G + 1, N_MODES))
@@ -304,31 +309,32 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     gears = np.zeros(G + 1, bool)
     gears[:G] = True
     moving = ~st & gears[None, :]
-    traction = moving & (t_gearbox > 0)
-    braking = moving & (t_gearbox <= 0)
+    traction = moving & (t_decoupled > 0)        # the engine decoupled: electric driving
+    braking = moving & (t_decoupled <= 0)
+    engine_traction = moving & (t_coupled > 0)   # the engine coupled: it drives
 
     def rule(mode, ok, lower, upper):
         allowed[..., mode] = ok
         lo[..., mode] = np.where(ok, lower, 0.0)
         hi[..., mode] = np.where(ok, upper, 0.0)
 
-    zero = np.zeros_like(t_gearbox)
+    zero = np.zeros_like(t_coupled)
     neutral = st & ~gears[None, :]
     rule(Mode.STANDSTILL_OFF, neutral, zero, zero)
     # standstill charging: the motor generates at most the smaller of both machines' torques
     charge_lo = np.maximum(t_gen, -tce_max / ratio)
     rule(Mode.STANDSTILL_CHARGING, neutral & motor_turns & engine_turns, charge_lo, zero)
     # electric driving: at least the required torque from the motor alone (the brakes take any excess)
-    need = t_gearbox / ratio
+    need = t_decoupled / ratio
     rule(Mode.ELECTRIC, traction & motor_turns & (need <= t_mot), need, t_mot)
-    rule(Mode.ENGINE_ALONE, traction & motor_turns & engine_turns & (t_gearbox <= tce_max), zero, zero)
+    rule(Mode.ENGINE_ALONE, engine_traction & motor_turns & engine_turns & (t_coupled <= tce_max), zero, zero)
     # eq. 4.2: t_dr - t_max,ce <= t_em <= min(t_max,em, t_dr), and the generating limit
-    hybrid_lo = np.maximum(t_gen, (t_gearbox - tce_max) / ratio)
-    hybrid_hi = np.minimum(t_mot, need)
-    rule(Mode.HYBRID, traction & motor_turns & engine_turns & (hybrid_lo <= hybrid_hi), hybrid_lo, hybrid_hi)
+    hybrid_lo = np.maximum(t_gen, (t_coupled - tce_max) / ratio)
+    hybrid_hi = np.minimum(t_mot, t_coupled / ratio)
+    rule(Mode.HYBRID, engine_traction & motor_turns & engine_turns & (hybrid_lo <= hybrid_hi), hybrid_lo, hybrid_hi)
     rule(Mode.FRICTION_BRAKING, braking & motor_turns, zero, zero)
     # the motor takes at most recuperation_share of the decelerating torque (ch. 4)
-    recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_gearbox / ratio)
+    recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_decoupled / ratio)
     rule(Mode.RECUPERATION, braking & motor_turns & (recup_lo <= 0.0), recup_lo, zero)
 
     return PowertrainWindows(

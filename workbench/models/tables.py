@@ -162,3 +162,26 @@ def write_csv(path: str | Path, metadata: dict[str, object], prose: list[str], h
     for row in rows:
         out.write(",".join(fmt % v if isinstance(v, (float, np.floating)) else str(v) for v in row) + "\n")
     path.write_text(out.getvalue(), encoding="utf-8")
+
+
+_LOADED: dict = {}
+
+
+def cached_load(loader, *paths, **options):
+    """``loader(*paths, **options)``, computed once per content of the files: the key holds each
+    file's resolved path, size and modification time, so an edited file is read again. The object
+    returned is shared between callers: derive variants with ``dataclasses.replace``."""
+    stamps = []
+    for p in paths:
+        p = Path(p)
+        try:
+            st = p.stat()
+        except OSError:
+            return loader(*paths, **options)  # let the loader say what is wrong with the file
+        stamps.append((str(p.resolve()), st.st_size, st.st_mtime_ns))
+    key = (loader.__qualname__, tuple(stamps), tuple(sorted(options.items())))
+    if key not in _LOADED:
+        if len(_LOADED) > 256:
+            _LOADED.clear()
+        _LOADED[key] = loader(*paths, **options)
+    return _LOADED[key]

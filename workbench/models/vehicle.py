@@ -13,6 +13,7 @@ from ..errors import InputError
 from ..shipped import MAPS_DIR
 from ..units import AIR_DENSITY_KG_PER_M3, GRAVITY_MPS2, RAD_PER_S_PER_RPM
 from .components import Battery, Engine, Motor
+from .tables import cached_load
 
 DEFAULT_VEHICLE = "hybrid_wagon_cng"
 CONVENTIONAL_VEHICLE = "conventional_wagon_gasoline"
@@ -60,8 +61,14 @@ class Vehicle:
 
     @property
     def engine_side_inertia_kg_m2(self) -> float:
-        """J_en of eq. 2.4: 'engines + clutches', on the gearbox input shaft."""
-        j = self.engine.inertia_kg_m2 + self.extra_inertia_kg_m2
+        """J_en of eq. 2.4: 'engines + clutches', on the gearbox input shaft, clutch1 closed."""
+        return self.engine.inertia_kg_m2 + self.decoupled_inertia_kg_m2
+
+    @property
+    def decoupled_inertia_kg_m2(self) -> float:
+        """What stays on the gearbox input shaft with clutch1 open: the clutches and the motor
+        (its inertia times the square of its ratio)."""
+        j = self.extra_inertia_kg_m2
         if self.motor is not None:
             j += self.motor.inertia_kg_m2 * self.motor_ratio ** 2
         return j
@@ -167,17 +174,19 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     eff = np.broadcast_to(np.asarray(eff, float), ratios.shape).copy() if np.ndim(eff) == 0 or len(eff) == len(ratios) else None
     if eff is None or np.any((eff <= 0) | (eff > 1)):
         raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
-    engine = Engine.from_files(_component_file(path, "engine", "map", data), _component_file(path, "engine", "full_load", data))
+    engine = cached_load(Engine.from_files, _component_file(path, "engine", "map", data),
+                         _component_file(path, "engine", "full_load", data))
     motor = battery = None
     if "motor" in data:
-        motor = Motor.from_files(_component_file(path, "motor", "map", data), _component_file(path, "motor", "limits", data))
+        motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
+                            _component_file(path, "motor", "limits", data))
     if "battery" in data:
         b = data["battery"]
         limits = {}
         for key in ("max_discharge_current_a", "max_charge_current_a", "max_discharge_power_w", "max_charge_power_w"):
             if key in b:
                 limits[key] = positive("battery", key)
-        battery = Battery.from_file(_component_file(path, "battery", "file", data),
+        battery = cached_load(Battery.from_file, _component_file(path, "battery", "file", data),
                                     modules_in_series=int(b.get("modules_in_series", 1)),
                                     strings_in_parallel=int(b.get("strings_in_parallel", 1)), **limits)
         if "coulombic_efficiency" in b:

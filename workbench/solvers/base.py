@@ -23,6 +23,7 @@ class Problem:
     settings: Settings
     required: RequiredTorques
     windows: PowertrainWindows
+    shared: dict = field(default_factory=dict, compare=False, repr=False)  # tables that do not depend on the resolution
 
     @property
     def soc_grid(self) -> np.ndarray:
@@ -54,12 +55,26 @@ class Trajectory:
 
 class Solver:
     """A method of solving the problem. Subclasses set ``name``, their ``assumptions`` and
-    implement :meth:`solve`."""
+    implement :meth:`solve`; they may change the default resolution and what 'coarser' means."""
 
     name = "solver"
     label = "solver"
     supports_driveability = False
     assumptions: tuple = ()
+
+    @classmethod
+    def default_levels(cls, settings: Settings, vehicle) -> int:
+        """The SoC levels when the user fixes none: the default level current (see resolution)."""
+        from .resolution import default_level_current_a, levels_for_current
+
+        return levels_for_current(settings, vehicle.battery, default_level_current_a(vehicle))
+
+    @classmethod
+    def coarser(cls, settings: Settings) -> Settings:
+        """The same problem at half the resolution (for the error estimate)."""
+        from dataclasses import replace
+
+        return replace(settings, soc_levels=max(settings.soc_levels // 2, 2))
 
     def solve(self, problem: Problem, say) -> Trajectory:
         raise NotImplementedError

@@ -88,6 +88,11 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     i_chg = min(bat.max_charge_current_a, 2.0 * max(-i_motor_min, 1.0))
     k_lo = -int(math.floor(i_dis / di_dis + 1e-9))
     k_hi = int(math.floor(i_chg / di_chg + 1e-9))
+    if k_lo == 0 or k_hi == 0:
+        raise InputError("settings", "soc_levels", f"one SoC level per step is a current of {di_dis:.1f} A (eq. 4.1: "
+                         f"{settings.soc_levels} levels over [{settings.soc_min}, {settings.soc_max}] of "
+                         f"{bat.capacity_as / 3600:.1f} Ah in {dt:g} s), more than the {min(i_dis, i_chg):.1f} A the motor and "
+                         "the battery can exchange: the battery could not be used. Use more levels or a smaller level_current_a")
     if k_hi - k_lo > 30000:
         raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels give {k_hi - k_lo} level steps per time step; use fewer")
     return kernels.LevelSteps(k_lo, k_hi, di_dis, di_chg)
@@ -127,7 +132,7 @@ class ExactSolver(Solver):
                                     np.zeros((n, B, K, S)), np.zeros((n, B, K, S), np.int8), np.zeros((n, B, K, S), bool))
         t0 = time.perf_counter()
         n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, levels,
-                                           electrics(problem.vehicle), req.step_s, stage)
+                                           electrics(problem.vehicle), req.step_s, True, stage)
         t1 = time.perf_counter()
         say(f"stage costs: {n_eval:,} column x mode x level-step evaluations in {t1 - t0:.2f} s")
         target = final_target(problem)
@@ -169,7 +174,7 @@ class ExactSolver(Solver):
         for t in range(n):
             s_ = int(best_slot[t, lv[t], prev, tau])
             shift = prev // 2 < G and s_ // 2 < G and s_ // 2 != prev // 2
-            tau = 0 if shift else min(tau + 1, min_gap)
+            tau = min(1, min_gap) if shift else min(tau + 1, min_gap)
             slots[t] = s_
             ks[t] = best_k[t, lv[t], s_, tau]
             lv[t + 1] = lv[t] + ks[t]

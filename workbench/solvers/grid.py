@@ -80,6 +80,18 @@ class GridSolver(Solver):
         "pass re-optimises at the actual SoC with U_i(SoC) and R_i(SoC).",
     )
 
+    @classmethod
+    def default_levels(cls, settings, vehicle) -> int:
+        from .resolution import GRID_LEVELS_PER_UNIT_SOC
+
+        return max(int(round(GRID_LEVELS_PER_UNIT_SOC * (settings.soc_max - settings.soc_min))), 10)
+
+    @classmethod
+    def coarser(cls, settings):
+        from dataclasses import replace
+
+        return replace(settings, soc_levels=max(settings.soc_levels // 2, 2), torque_points=max(settings.torque_points // 2 + 1, 2))
+
     def solve(self, problem: Problem, say) -> Trajectory:
         bat = problem.vehicle.battery
         req, settings = problem.required, problem.settings

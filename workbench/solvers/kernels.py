@@ -7,10 +7,11 @@ unseen; the windows of every step, column and mode come from :mod:`workbench.mod
 
 from __future__ import annotations
 
+import os
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
 from .jit import CACHE
@@ -19,6 +20,7 @@ INF = np.inf
 ELECTRIC = int(Mode.ELECTRIC)
 NO_COLUMN = -1          # an empty entry of a stage table
 NO_STEP = -32768        # an infeasible entry of a policy table
+PARALLEL_PARTS = max(1, min(os.cpu_count() or 1, 8))  # the states of a step are split into this many ranges
 
 
 class BatteryBlocks(NamedTuple):
@@ -127,28 +129,69 @@ def _keep(out, t, b, kk, cost, column, te, mode, rounded):
         out.rounded[t, b, kk, slot] = rounded
 
 
-@njit(cache=CACHE)
-def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
-    """Stage cost of every (step, voltage block, level step) for the exact-level method (ch. 4).
+@njit(cache=CACHE, inline="always")
+def _window_currents(t, c, m, u, rc, rd, win, motor, elec):
+    """Battery currents at the two ends of a mode's motor-torque window: (at the upper torque, at
+    the lower torque); the lower torque charges more. NaN where the pack cannot deliver."""
+    np_ = motor.count[t, c]
+    tq = motor.torque_nm[t, c]
+    cu = motor.current_a[t, c]
+    i_hi = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m]) * elec.u_meas_v
+                            - elec.auxiliary_power_w)
+    i_lo = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m]) * elec.u_meas_v
+                            - elec.auxiliary_power_w)
+    return i_hi, i_lo
+
+
+@njit(cache=CACHE, inline="always")
+def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
+    """CO2 [g] and motor torque of an energised mode whose battery current is exactly ik (eqs.
+    2.7, 2.9: the terminal power; 2.6 inverted: the motor torque; the engine gives the rest, within
+    its window). (inf, nan) where the decision breaks a limit."""
+    pb = (u + (rc if ik >= 0 else rd) * ik) * ik
+    if pb > elec.max_charge_power_w or pb < -elec.max_discharge_power_w:
+        return INF, np.nan
+    te = _interp_row(motor.current_a[t, c], motor.torque_nm[t, c], motor.count[t, c],
+                     (-pb - elec.auxiliary_power_w) / elec.u_meas_v)
+    if np.isnan(te):
+        return INF, np.nan
+    if not ENGINE_FUELLED[m]:
+        return 0.0, te
+    tce = win.required_nm[t, c, m] - elec.motor_ratio * te
+    if tce < -1e-9:
+        return INF, np.nan  # beyond the window: the engine would have to absorb torque
+    if tce < 0.0:
+        tce = 0.0  # round-off at the window's end
+    if tce > win.engine_max_nm[t, c] + 1e-9:
+        return INF, np.nan
+    ne = engine.torque_nm.shape[0]
+    return _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, min(tce, engine.torque_nm[ne - 1])) * dt, te
+
+
+@njit(cache=CACHE, parallel=True)
+def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_levels, out):
+    """Stage cost of every (step, voltage block, level step) for the level methods (ch. 4).
 
     ``win`` (KernelWindows): the allowed modes and motor-torque windows of every step, column and
     mode; ``motor`` (MotorRows) the current map along each step's speed, ``engine`` (EngineRows)
     the CO2 map along each step's engine speed. A level step k has the exact battery current of
     eq. 4.1; its terminal power (eqs. 2.7, 2.9) less the auxiliaries is the motor's electrical
     power, the motor torque follows from the current map inverted (eq. 2.6), the engine gives the
-    rest, within the window. A mode that leaves the motor without current draws only the
-    auxiliaries (its level is the nearest, ``rounded`` where that is not exact). Electric driving
-    takes the level of least discharge within its window (the rounding rule: the friction brakes
-    take the motor's excess torque). Writes ``out`` (StageTables, cost prefilled with inf).
-    Returns the number of (column, mode, level step) evaluations.
+    rest, within the window.
+
+    Modes whose battery current is fixed (the motor without current: the battery feeds only the
+    auxiliaries; electric driving at the required torque) go into the level table only if
+    ``fixed_on_levels`` (the paper's method): the motor without current takes the nearest level
+    (``rounded`` where that is not exact), electric driving the level of least discharge within
+    its window (the friction brakes take the motor's excess torque). Writes ``out`` (StageTables,
+    cost prefilled with inf). Returns the number of (column, mode, level step) evaluations.
     """
     n, n_cols, n_modes = win.allowed.shape
     n_blk = blocks.u_internal_v.shape[0]
     ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
-    ratio = elec.motor_ratio
     n_eval = 0
-    for t in range(n):
+    for t in prange(n):
         for b in range(n_blk):
             u = blocks.u_internal_v[b]
             rc = blocks.r_charge_ohm[b]
@@ -158,26 +201,21 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
             k_off = int(np.round(x_off))
             off_rounded = abs(x_off - k_off) >= 1e-9
             for c in range(n_cols):
-                np_ = motor.count[t, c]
-                tq = motor.torque_nm[t, c]
-                cu = motor.current_a[t, c]
-                co2_row = engine.co2_g_per_s[t, c]
                 for m in range(n_modes):
                     if not win.allowed[t, c, m]:
                         continue
-                    treq = win.required_nm[t, c, m]
-                    fuelled = ENGINE_FUELLED[m]
+                    fixed = (not MOTOR_ENERGISED[m]) or m == ELECTRIC
+                    if fixed and not fixed_on_levels:
+                        continue
                     if not MOTOR_ENERGISED[m]:
                         if k_lo <= k_off <= k_hi:
-                            cost = _interp_row(engine.torque_nm, co2_row, ne, treq) * dt if fuelled else 0.0
+                            cost = 0.0
+                            if ENGINE_FUELLED[m]:
+                                cost = _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, win.required_nm[t, c, m]) * dt
                             n_eval += 1
                             _keep(out, t, b, k_off - k_lo, cost, c, 0.0, m, off_rounded)
                         continue
-                    lo = win.motor_lo_nm[t, c, m]
-                    hi = win.motor_hi_nm[t, c, m]
-                    # battery currents at the window's ends: the lower torque charges more
-                    i_hi = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, hi) * elec.u_meas_v - elec.auxiliary_power_w)
-                    i_lo = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, lo) * elec.u_meas_v - elec.auxiliary_power_w)
+                    i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
                     if np.isnan(i_lo):
                         continue
                     x_hi = _level_of_current(i_hi, levels) if not np.isnan(i_hi) else k_lo - 1.0
@@ -187,27 +225,11 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, out):
                     if m == ELECTRIC:
                         ka = max(ka, kb)  # more discharge than the least would only feed the friction brakes
                     for k in range(ka, kb + 1):
-                        ik = _level_current(k, levels)
-                        pb = (u + (rc if ik >= 0 else rd) * ik) * ik
-                        if pb > elec.max_charge_power_w or pb < -elec.max_discharge_power_w:
-                            continue
-                        te = _interp_row(cu, tq, np_, (-pb - elec.auxiliary_power_w) / elec.u_meas_v)
+                        cost, te = _transition(t, c, m, u, rc, rd, _level_current(k, levels), win, motor, engine, elec, dt)
                         if np.isnan(te):
                             continue
                         n_eval += 1
-                        rounded = m == ELECTRIC and abs(x_lo - k) >= 1e-9
-                        if fuelled:
-                            tce = treq - ratio * te
-                            if tce < -1e-9:
-                                continue  # beyond the window: the engine would have to absorb torque
-                            if tce < 0.0:
-                                tce = 0.0  # round-off at the window's end
-                            if tce > win.engine_max_nm[t, c] + 1e-9:
-                                continue
-                            cost = _interp_row(engine.torque_nm, co2_row, ne, min(tce, engine.torque_nm[ne - 1])) * dt
-                            _keep(out, t, b, k - k_lo, cost, c, te, m, rounded)
-                        else:
-                            _keep(out, t, b, k - k_lo, 0.0, c, te, m, rounded)
+                        _keep(out, t, b, k - k_lo, cost, c, te, m, m == ELECTRIC and abs(x_lo - k) >= 1e-9)
     return n_eval
 
 
@@ -230,6 +252,69 @@ def reachable_levels(cost, block_of_level, k_lo, start, reach):
 
 
 @njit(cache=CACHE)
+def _backward_states(t, i_first, i_end, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k):
+    """States i_first..i_end-1 of :func:`backward`: V_t(i, p, tau) for every previous slot p and timer tau."""
+    evaluated = 0
+    for i in range(i_first, i_end):
+        evaluated += _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k)
+    return evaluated
+
+
+@njit(cache=CACHE, inline="always")
+def _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k):
+    """One state of :func:`backward`: V_t(i, p, tau) for every previous slot p and timer tau."""
+    _, _, kn, ns = cost.shape
+    x = v_next.shape[0]
+    ng = ns // 2 - 1
+    min_gap = drive.min_gap
+    nt = min_gap + 1
+    b = block_of_level[i]
+    evaluated = 0
+    for s in range(ns):
+        for tau2 in range(nt):
+            best = INF
+            bk = NO_STEP
+            for kk in range(kn):
+                c = cost[t, b, kk, s]
+                if c == INF:
+                    continue
+                j = i + k_lo + kk
+                if j < 0 or j >= x:
+                    continue
+                evaluated += 1
+                total = c + v_next[j, s, tau2]
+                if total < best:
+                    best = total
+                    bk = k_lo + kk
+            inner[s, tau2] = best
+            best_k[t, i, s, tau2] = bk
+    for p in range(ns):
+        gp = p // 2
+        ep = p % 2
+        for tau in range(nt):
+            best = INF
+            bs = -1
+            for s in range(ns):
+                g = s // 2
+                if gp < ng and g < ng and g != gp:
+                    if drive.no_shift[t] or tau < min_gap:
+                        continue
+                    val = inner[s, min(1, min_gap)] + drive.shift_penalty_g
+                else:
+                    val = inner[s, min(tau + 1, min_gap)]
+                if val == INF:
+                    continue
+                if s % 2 == 1 and ep == 0:
+                    val += drive.start_penalty_g
+                if val < best:
+                    best = val
+                    bs = s
+            v[i, p, tau] = best
+            best_slot[t, i, p, tau] = bs
+    return evaluated
+
+
+@njit(cache=CACHE, parallel=True)
 def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_start, t_end):
     """Backward recursion of the exact method on (SoC level, previous slot, steps since the last shift).
 
@@ -239,7 +324,8 @@ def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_sta
     slot = 2 * gear + engine_on (gear G: none). With tau the steps since the last shift (capped at
     min_gap): V_t(i, p, tau) = min_s [ P(p, s) + min_k ( c_t(b(i), k, s) + V_{t+1}(i + k, s, tau') ) ],
     where a shift (p and s real gears that differ) costs shift_penalty_g, is forbidden where
-    no_shift[t] or while tau < min_gap, and sets tau' = 0; otherwise tau' = min(tau + 1, min_gap).
+    no_shift[t] or while tau < min_gap, and sets tau' = min(1, min_gap) (the step of the shift is the
+    new gear's first); otherwise tau' = min(tau + 1, min_gap). A gear so holds at least min_gap steps.
     An engine start (s runs the engine, p did not) costs start_penalty_g. The inner minimum does
     not depend on p, which keeps the work at K S T + S^2 T per state (T = min_gap + 1). Runs the
     steps t_end-1 down to t_start (long routes report progress in chunks). cost (n, B, K, S);
@@ -247,58 +333,17 @@ def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_sta
     (n, X, S, T) int16 (for each p, tau; -1 where nothing is feasible) and best_k (n, X, S, T)
     int16 (for each s, tau'; NO_STEP). Returns the number of transitions evaluated.
     """
-    _, _, kn, ns = cost.shape
+    ns = cost.shape[3]
     x = v_next.shape[0]
-    ng = ns // 2 - 1
-    min_gap = drive.min_gap
-    nt = min_gap + 1
+    nt = drive.min_gap + 1
     v = np.empty((x, ns, nt))
-    inner = np.empty((ns, nt))
+    parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
+    inner = np.empty((parts, ns, nt))  # scratch per part: the parts of a step run in parallel
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        for i in range(x):
-            b = block_of_level[i]
-            for s in range(ns):
-                for tau2 in range(nt):
-                    best = INF
-                    bk = NO_STEP
-                    for kk in range(kn):
-                        c = cost[t, b, kk, s]
-                        if c == INF:
-                            continue
-                        j = i + k_lo + kk
-                        if j < 0 or j >= x:
-                            continue
-                        evaluated += 1
-                        total = c + v_next[j, s, tau2]
-                        if total < best:
-                            best = total
-                            bk = k_lo + kk
-                    inner[s, tau2] = best
-                    best_k[t, i, s, tau2] = bk
-            for p in range(ns):
-                gp = p // 2
-                ep = p % 2
-                for tau in range(nt):
-                    best = INF
-                    bs = -1
-                    for s in range(ns):
-                        g = s // 2
-                        if gp < ng and g < ng and g != gp:
-                            if drive.no_shift[t] or tau < min_gap:
-                                continue
-                            val = inner[s, 0] + drive.shift_penalty_g
-                        else:
-                            val = inner[s, min(tau + 1, min_gap)]
-                        if val == INF:
-                            continue
-                        if s % 2 == 1 and ep == 0:
-                            val += drive.start_penalty_g
-                        if val < best:
-                            best = val
-                            bs = s
-                    v[i, p, tau] = best
-                    best_slot[t, i, p, tau] = bs
+        for part in prange(parts):  # a few contiguous ranges of states, one per core
+            evaluated += _backward_states(t, part * x // parts, (part + 1) * x // parts, cost, block_of_level, k_lo,
+                                          v_next, drive, inner[part], v, best_slot, best_k)
         v_next[:, :, :] = v
     return evaluated
 
@@ -398,3 +443,245 @@ def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, cu
         soc += (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
         soc_path[t + 1] = soc
     return n
+
+
+# =============================================================================================
+# The mixed method: exact levels where the control is continuous, interpolation where it is fixed
+# =============================================================================================
+class FixedDecisions(NamedTuple):
+    """The decisions of a step whose battery power is fixed (electric driving at the required
+    torque, the motor without current, the ends of the windows), each (n, F) unless stated; the
+    valid ones of a step come first."""
+
+    count: np.ndarray          # (n,) valid decisions of the step
+    cost_g: np.ndarray
+    battery_power_w: np.ndarray
+    level_step: np.ndarray     # (n, B, F) the real-valued level step from each voltage block (NaN: beyond a limit)
+
+
+class BatteryCurve(NamedTuple):
+    """U_i(SoC), R_i(SoC) of the pack as tabulated (exact, for the forward pass)."""
+
+    soc: np.ndarray
+    u_internal_v: np.ndarray
+    r_charge_ohm: np.ndarray
+    r_discharge_ohm: np.ndarray
+
+
+class Choice(NamedTuple):
+    """Outputs of the mixed method's forward pass, each (n,) (soc (n+1,))."""
+
+    column: np.ndarray
+    mode: np.ndarray
+    motor_torque_nm: np.ndarray
+    battery_current_a: np.ndarray
+    battery_power_w: np.ndarray
+    cost_g: np.ndarray
+    soc: np.ndarray
+
+
+@njit(cache=CACHE, inline="always")
+def _interp_value(v, y):
+    """V at the real-valued level index y (linear); inf outside the grid or next to an inf node."""
+    x = v.shape[0]
+    if y < -1e-9 or y > x - 1 + 1e-9:
+        return INF
+    j = int(np.floor(y))
+    if j > x - 2:
+        j = x - 2
+    if j < 0:
+        j = 0
+    a = y - j
+    if a < 1e-9:
+        return v[j]
+    if a > 1.0 - 1e-9:
+        return v[j + 1]
+    if v[j] == INF or v[j + 1] == INF:
+        return INF
+    return v[j] + a * (v[j + 1] - v[j])
+
+
+@njit(cache=CACHE)
+def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now):
+    nf = fixed.count[t]
+    x = v_next.shape[0]
+    evaluated = 0
+    for i in range(i_first, i_end):
+        b = block_of_level[i]
+        best = INF
+        base = i * substeps + k_lo  # the landing of level step kk, in 1/substeps of a level
+        kk_first = max(k_span[t, b, 0], -base)
+        kk_end = min(k_span[t, b, 1], (x - 1) * substeps - base + 1)
+        for kk in range(kk_first, kk_end):
+            c = cost[t, b, kk]
+            if c == INF:
+                continue
+            evaluated += 1
+            y = base + kk
+            if y % substeps == 0:
+                total = c + v_next[y // substeps]
+            else:
+                total = c + _interp_value(v_next, y / substeps)
+            if total < best:
+                best = total
+        for f in range(nf):
+            dx = fixed.level_step[t, b, f]
+            if np.isnan(dx):
+                continue
+            evaluated += 1
+            total = fixed.cost_g[t, f] + _interp_value(v_next, i + dx)
+            if total < best:
+                best = total
+        v_now[i] = best
+    return evaluated
+
+
+@njit(cache=CACHE, parallel=True)
+def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, t_start, t_end):
+    """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
+    min_f c_t(f) + V_{t+1}(i + x_f(b(i))) ), the second term interpolated linearly in the level
+    index (x_f real: a fixed battery power moves the SoC by a fraction of levels). cost (n, B, K)
+    holds only the continuous modes, in level steps of 1/substeps of a level from k_lo (those
+    between levels land on an interpolated V as well); k_span (n, B, 2) the range of its finite
+    entries. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
+    t_start <= t < t_end on return. Returns the transitions evaluated."""
+    x = values.shape[1]
+    parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
+    evaluated = 0
+    for t in range(t_end - 1, t_start - 1, -1):
+        for part in prange(parts):
+            evaluated += _mixed_states(t, part * x // parts, (part + 1) * x // parts, cost, k_span, block_of_level, k_lo,
+                                       substeps, fixed, values[t + 1], values[t])
+    return evaluated
+
+
+@njit(cache=CACHE, inline="always")
+def _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta, i_hi, i_lo, win, motor, engine, elec, dt):
+    """A continuous decision from SoC s that lands on the real-valued level index y: its current
+    (eq. 2.8 solved for I), cost and motor torque; (total cost with V, te, current, cost)."""
+    ds = soc_min + y * delta_soc - s
+    ik = ds * q / dt if ds <= 0 else ds * q / (dt * eta)
+    ik = min(max(ik, i_hi), i_lo)
+    cost, te = _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt)
+    if np.isnan(te):
+        return INF, te, ik, cost
+    return cost + v_land, te, ik, cost
+
+
+@njit(cache=CACHE)
+def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, elec, fixed, fixed_column, fixed_mode,
+                  fixed_torque, curve, limits, dt, sublevels, out):
+    """Forward pass of the mixed method at the actual SoC with the tabulated U_i(SoC), R_i(SoC):
+    in every step the best of (a) every continuous decision that lands exactly on a level j, its
+    battery current (s_j - s) Q / dt solved back to a motor torque (eq. 2.6 inverted), against
+    V_{t+1}(j); (b) every fixed decision, its exact current (eq. 2.10), against V_{t+1} interpolated.
+    Writes ``out`` (Choice); returns the number of steps done (< n: no feasible decision)."""
+    n, n_cols, n_modes = win.allowed.shape
+    x = values.shape[1]
+    q = limits.capacity_as
+    eta = limits.coulombic_efficiency
+    s = soc_start
+    out.soc[0] = s
+    for t in range(n):
+        u = np.interp(s, curve.soc, curve.u_internal_v)
+        rc = np.interp(s, curve.soc, curve.r_charge_ohm)
+        rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
+        v_next = values[t + 1]
+        best = INF
+        b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
+        for f in range(fixed.count[t]):
+            ib = _battery_current(u, rc, rd, fixed.battery_power_w[t, f])
+            if np.isnan(ib) or ib > limits.max_charge_current_a + 1e-9 or -ib > limits.max_discharge_current_a + 1e-9:
+                continue
+            s_next = s + (ib * eta if ib > 0 else ib) * dt / q
+            total = fixed.cost_g[t, f] + _interp_value(v_next, (s_next - soc_min) / delta_soc)
+            if total < best:
+                best = total
+                b_col, b_mode, b_te, b_i, b_cost = fixed_column[t, f], fixed_mode[t, f], fixed_torque[t, f], ib, fixed.cost_g[t, f]
+        for c in range(n_cols):
+            for m in range(n_modes):
+                if not win.allowed[t, c, m] or not MOTOR_ENERGISED[m] or m == ELECTRIC:
+                    continue
+                i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
+                if np.isnan(i_lo):
+                    continue
+                if np.isnan(i_hi) or i_hi < -limits.max_discharge_current_a:
+                    i_hi = -limits.max_discharge_current_a
+                if i_lo > limits.max_charge_current_a:
+                    i_lo = limits.max_charge_current_a
+                if i_hi > i_lo:
+                    continue
+                s_lo = s + (i_hi * eta if i_hi > 0 else i_hi) * dt / q
+                s_hi = s + (i_lo * eta if i_lo > 0 else i_lo) * dt / q
+                # landing points: every level (exact V), then around the best of them every
+                # 1/sublevels of a level (V interpolated), the continuous optimum between levels
+                y_lo = (s_lo - soc_min) / delta_soc
+                y_hi = (s_hi - soc_min) / delta_soc
+                j_first = max(int(np.ceil(y_lo - 1e-9)), 0)
+                j_last = min(int(np.floor(y_hi + 1e-9)), x - 1)
+                best_here = INF
+                j_best = -1
+                for j in range(j_first, j_last + 1):
+                    if v_next[j] == INF:
+                        continue
+                    total, te, ik, cost = _landing(t, c, m, u, rc, rd, float(j), v_next[j], s, soc_min, delta_soc, q, eta,
+                                                   i_hi, i_lo, win, motor, engine, elec, dt)
+                    if total < best_here:
+                        best_here = total
+                        j_best = j
+                    if total < best:
+                        best = total
+                        b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+                if j_best < 0 or sublevels <= 1:
+                    continue
+                for q_sub in range(-sublevels + 1, sublevels):
+                    if q_sub == 0:
+                        continue
+                    y = j_best + q_sub / sublevels
+                    if y < y_lo or y > y_hi:
+                        continue
+                    v_land = _interp_value(v_next, y)
+                    if v_land == INF:
+                        continue
+                    total, te, ik, cost = _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta,
+                                                   i_hi, i_lo, win, motor, engine, elec, dt)
+                    if total < best:
+                        best = total
+                        b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+        if b_col < 0:
+            return t
+        out.column[t] = b_col
+        out.mode[t] = b_mode
+        out.motor_torque_nm[t] = b_te
+        out.battery_current_a[t] = b_i
+        out.battery_power_w[t] = (u + (rc if b_i >= 0 else rd) * b_i) * b_i
+        out.cost_g[t] = b_cost
+        s = s + (b_i * eta if b_i > 0 else b_i) * dt / q
+        out.soc[t + 1] = s
+    return n
+
+
+@njit(cache=CACHE)
+def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
+    """The SoC a sequence of battery terminal powers gives in the continuous model: eq. 2.10 at
+    the SoC reached so far (U_i(SoC), R_i(SoC) as tabulated), eq. 2.8 with the coulombic
+    efficiency on charge. Writes soc (n+1,) and current (n,); returns the first step that breaks
+    a current limit or the pack's maximum power (n if none)."""
+    n = battery_power_w.shape[0]
+    s = soc_start
+    soc[0] = s
+    first_bad = n
+    for t in range(n):
+        u = np.interp(s, curve.soc, curve.u_internal_v)
+        rc = np.interp(s, curve.soc, curve.r_charge_ohm)
+        rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
+        ib = _battery_current(u, rc, rd, battery_power_w[t])
+        if np.isnan(ib) or ib > limits.max_charge_current_a + 1e-9 or -ib > limits.max_discharge_current_a + 1e-9:
+            if first_bad == n:
+                first_bad = t
+            if np.isnan(ib):
+                ib = 0.0
+        current[t] = ib
+        s = s + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        soc[t + 1] = s
+    return first_bad

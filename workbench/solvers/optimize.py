@@ -1,4 +1,5 @@
-"""The entry point: a vehicle, a cycle and settings in, the optimal operation out (paper chs. 3-5)."""
+"""The entry point: a vehicle, a cycle and settings in, the optimal operation out (paper chs. 3-5),
+with its discretisation error estimate and checked by a forward replay of its decisions."""
 
 from __future__ import annotations
 
@@ -7,16 +8,22 @@ from dataclasses import replace
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InfeasibleError, InputError, ReplayError
 from ..models.conventional import reference_co2
 from ..models.cycle import DriveCycle
 from ..models.longitudinal import check_driveable, required_torques
-from ..models.powertrain import battery_step, windows
+from ..models.powertrain import windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
+from ..units import KM_PER_M
+from . import kernels, resolution
 from .base import Problem
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings
+
+SOC_REPLAY_TOLERANCE = 1e-5   # |SoC replayed - SoC of the result|: a tenth of a level at the paper's grid
+CO2_REPLAY_TOLERANCE = 1e-9   # relative
+MAX_LEVELS = 200_000
 
 
 def load_vehicle(vehicle: Vehicle | str | None) -> Vehicle:
@@ -29,60 +36,172 @@ def load_cycle(cycle: DriveCycle | str) -> DriveCycle:
 
 def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NEDC", settings: Settings | None = None,
             check: bool = True, **overrides) -> Problem:
-    """The problem every solver and the simulator work on: validated settings, the required
-    torques (eqs. 2.1-2.5) and the power train's windows (ch. 4)."""
+    """The problem every solver and the simulator work on: validated settings with the SoC
+    resolution fixed (see :mod:`.resolution`), the required torques (eqs. 2.1-2.5) and the power
+    train's windows (ch. 4)."""
     vehicle = load_vehicle(vehicle)
     cycle = load_cycle(cycle)
     settings = replace(settings or Settings(), **overrides)
     settings.validate()
+    settings = replace(settings, method=settings.chosen_method)
     if not vehicle.is_hybrid:
         raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery: use conventional_co2()")
     if settings.recuperation_share is not None:
         vehicle = replace(vehicle, recuperation_share=settings.recuperation_share)
+    settings = resolution.resolve(settings, vehicle, solver(settings.method))
+    if settings.soc_levels > MAX_LEVELS:
+        raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels are more than {MAX_LEVELS}; use a larger "
+                         "level_current_a, a coarser step or a narrower window")
     req = required_torques(vehicle, cycle, settings.step_s)
-    if check:
-        check_driveable(vehicle, req, cycle.name)
-    return Problem(vehicle, cycle, settings, req, windows(vehicle, req))
+    win = windows(vehicle, req)
+    if check:  # a step where no column allows any mode cannot be driven
+        check_driveable(vehicle, req, cycle.name, bad=np.nonzero(~win.allowed.any(axis=(1, 2)))[0])
+    return Problem(vehicle, cycle, settings, req, win)
+
+
+def _solve(problem: Problem, say, started: float) -> OptimizationResult:
+    method = solver(problem.settings.method)()
+    trajectory = method.solve(problem, say)
+    result = build_result(problem, trajectory, problem.settings.method, method.assumptions, time.perf_counter() - started)
+    result.counts["level_current_a"] = resolution.level_current_a(problem.settings, problem.vehicle.battery)
+    check_replay(problem, result)
+    return result
 
 
 def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NEDC", settings: Settings | None = None,
-             progress=None, with_reference: bool = True, **overrides) -> OptimizationResult:
+             progress=None, with_reference: bool = True, converge_g_per_km: float | None = None,
+             **overrides) -> OptimizationResult:
     """Minimum-CO2 operation of a parallel hybrid over a cycle.
 
     ``overrides`` are Settings fields (``optimize(cycle="WLTC_3b", soc_levels=500)``).
-    ``progress``: a callable taking a text line, for long runs.
+    ``progress``: a callable taking a text line, for long runs. ``converge_g_per_km``: refine the
+    SoC resolution (doubling the levels) until the error estimate is below this.
+
+    The result's ``error_estimate_g_per_km`` is the larger of the two changes of the optimum when
+    the resolution is halved twice (see :func:`estimate_error`); its SoC and CO2 are checked by a
+    forward replay of its decisions (``soc_final_replayed``), and a result that does not replay is
+    an error, never a result.
     """
     started = time.perf_counter()
     problem = prepare(vehicle, cycle, settings, **overrides)
-    method = solver(problem.settings.method)()
     say = progress or (lambda line: None)
     s = problem.settings
-    say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, "
-        f"{s.soc_levels + 1} SoC levels, method {s.method}")
-    trajectory = method.solve(problem, say)
-    result = build_result(problem, trajectory, s.method, method.assumptions, time.perf_counter() - started)
+    say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
+        f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
+    result = _solve(problem, say, started)
+    if s.error_estimate or converge_g_per_km is not None:
+        estimate_error(problem, result, say)
+        while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
+               and result.error_estimate_g_per_km > converge_g_per_km):
+            finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
+            if finer.soc_levels > MAX_LEVELS:
+                say(f"stopped refining at {problem.settings.soc_levels} levels (the limit is {MAX_LEVELS})")
+                break
+            previous = result
+            problem = replace(problem, settings=finer)
+            say(f"refining: {finer.soc_levels + 1} levels (estimate {previous.error_estimate_g_per_km:.4f} g/km > "
+                f"{converge_g_per_km:g})")
+            result = _solve(problem, say, started)
+            result.resolution_study = [_study_row(result), *previous.resolution_study[:1]]
+            _set_estimate(result)
+    result.runtime_s = time.perf_counter() - started
     if with_reference:
         result.reference = reference_co2(problem.cycle, s.step_s)
     return result
 
 
-def replay(vehicle: Vehicle, cycle: DriveCycle, result: OptimizationResult) -> dict:
-    """Run the result's decisions forward through the models.
+def _study_row(result) -> dict:
+    return {"soc_levels": result.settings.soc_levels, "level_current_a": result.counts["level_current_a"],
+            "co2_g_per_km": result.co2_g_per_km}
 
-    The motor current comes from the current map (eq. 2.6), the battery current from eq. 2.10
-    at the SoC reached so far (exact U_i(SoC), R_i(SoC)), SoC from eq. 2.8, CO2 from the engine
-    map. Returns the SoC trajectory and the CO2; they match the DP's to its battery resolution.
-    """
-    problem = prepare(vehicle, cycle, result.settings, check=False)
+
+def _set_estimate(result):
+    j = [row["co2_g_per_km"] for row in result.resolution_study]
+    result.error_estimate_g_per_km = max(abs(a - b) for a, b in zip(j, j[1:])) if len(j) >= 3 else None
+
+
+def estimate_error(problem: Problem, result: OptimizationResult, say=None):
+    """The discretisation error estimate of a result: the same method at half and at a quarter of
+    the resolution (``Solver.coarser``), and the larger of the two changes of g CO2/km,
+
+        e = max(|J(h) - J(2h)|, |J(2h) - J(4h)|).
+
+    The optimum is flat and not convex (different gear and mode sequences cost nearly the same),
+    so J changes unevenly with the resolution; the larger of two changes covers that (tested
+    against fine solves in tests/test_trust.py). The coarser solves share the problem and cost
+    about a third of the main one. Writes ``result.resolution_study`` and
+    ``result.error_estimate_g_per_km`` (None if a coarser resolution is infeasible)."""
+    cls = solver(problem.settings.method)
+    rows = [_study_row(result)]
+    settings = problem.settings
+    km = problem.required.distance_m * KM_PER_M
+    for _ in range(2):
+        settings = cls.coarser(settings)
+        try:
+            coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
+        except (InfeasibleError, InputError) as e:
+            result.resolution_study = rows
+            result.error_estimate_g_per_km = None
+            result.counts["error_estimate_note"] = f"{settings.soc_levels} levels: {e}"
+            return result
+        rows.append({"soc_levels": settings.soc_levels,
+                     "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
+                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km})
+    result.resolution_study = rows
+    _set_estimate(result)
+    if say:
+        say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in rows)
+            + f" g/km -> +- {result.error_estimate_g_per_km:.4f} g/km")
+    return result
+
+
+def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
+    """Run a result's decisions forward through the continuous model: battery power from the
+    power train (eq. 2.6 and the auxiliaries), current and SoC from eqs. 2.10 and 2.8 at the SoC
+    reached so far, CO2 from the engine map."""
     win = problem.windows
     n = problem.required.n_steps
     dt = problem.required.step_s
     column = np.where(result.gear > 0, result.gear - 1, win.neutral)
     rows = np.arange(n)
     power = win.battery_power_w(rows, column, result.mode, result.motor_torque_nm)
+    bat = problem.vehicle.battery
     soc = np.empty(n + 1)
-    soc[0] = result.soc[0]
-    for t in range(n):
-        _, soc[t + 1], _ = battery_step(problem.vehicle.battery, soc[t], power[t], dt)
+    current = np.empty(n)
+    first_bad = kernels.replay_soc(float(result.soc[0]), power, kernels.BatteryCurve(bat.soc, bat.u_internal_v,
+                                   bat.r_charge_ohm, bat.r_discharge_ohm), kernels.BatteryLimits(
+                                   bat.capacity_as, bat.coulombic_efficiency, bat.max_charge_current_a,
+                                   bat.max_discharge_current_a), dt, soc, current)
     co2 = win.co2_rate_g_per_s(rows, column, result.mode, result.motor_torque_nm)
-    return {"soc": soc, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt), "distance_m": problem.required.distance_m}
+    return {"soc": soc, "battery_current_a": current, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt),
+            "distance_m": problem.required.distance_m, "first_limit_broken": None if first_bad == n else int(first_bad)}
+
+
+def check_replay(problem: Problem, result: OptimizationResult):
+    """ReplayError unless the result's decisions replay to its own SoC and CO2; records
+    ``soc_final_replayed`` and the largest SoC deviation in the result's counts."""
+    rp = replay_decisions(problem, result)
+    dev = float(np.max(np.abs(rp["soc"] - result.soc)))
+    result.counts["soc_final_replayed"] = float(rp["soc"][-1])
+    result.counts["soc_replay_max_deviation"] = dev
+    co2_dev = abs(rp["co2_g"] - result.co2_g) / max(abs(result.co2_g), 1e-9)
+    where = f"{problem.cycle.name}, method {result.method}"
+    if rp["first_limit_broken"] is not None:
+        t = rp["first_limit_broken"]
+        raise ReplayError(f"{where}: replayed forward, step {t} (t = {problem.required.time_s[t]:g} s) breaks the battery's "
+                          f"current limits at SoC {rp['soc'][t]:.5f}")
+    if dev > SOC_REPLAY_TOLERANCE or co2_dev > CO2_REPLAY_TOLERANCE:
+        t = int(np.argmax(np.abs(rp["soc"] - result.soc) > SOC_REPLAY_TOLERANCE))
+        hint = ""
+        if result.counts.get("rounded_to_level_steps"):
+            hint = (f"; the exact-level method rounded {result.counts['rounded_to_level_steps']} fixed currents to a level "
+                    "(with auxiliaries drawing, its levels cannot hold the SoC): use method 'mixed'")
+        raise ReplayError(f"{where}: the result does not replay: its SoC {result.soc[-1]:.5f} at the end, replayed "
+                          f"{rp['soc'][-1]:.5f} (first apart by more than {SOC_REPLAY_TOLERANCE:g} at step {t}); CO2 "
+                          f"{result.co2_g:.2f} g, replayed {rp['co2_g']:.2f} g{hint}")
+    return rp
+
+
+def replay(vehicle: Vehicle, cycle: DriveCycle, result: OptimizationResult) -> dict:
+    """Run the result's decisions forward through the models (see :func:`replay_decisions`)."""
+    return replay_decisions(prepare(vehicle, cycle, result.settings, check=False), result)

@@ -8,6 +8,7 @@ from importlib import import_module
 METHODS = {
     "exact": "workbench.solvers.exact:ExactSolver",      # the paper's SoC-level method (ch. 4)
     "grid": "workbench.solvers.grid:GridSolver",         # DPM / DynaProg: control grid, interpolated cost-to-go
+    "mixed": "workbench.solvers.mixed:MixedSolver",      # exact levels where continuous, interpolated where fixed
 }
 
 

@@ -46,6 +46,8 @@ class OptimizationResult:
     assumptions: list
     reference: dict = field(default_factory=dict)
     decision_tables: object = None  # exact method: DecisionTables for continuations
+    error_estimate_g_per_km: float | None = None  # discretisation error estimate (workbench.solvers.optimize.estimate_error)
+    resolution_study: list = field(default_factory=list)  # [{soc_levels, level_current_a, co2_g_per_km}], finest first
 
     @property
     def co2_g(self) -> float:
@@ -95,6 +97,9 @@ class OptimizationResult:
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
             "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
             "engine_starts": self.engine_starts, "modes": self.mode_shares(), "counts": self.counts,
+            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km, "resolution_study": self.resolution_study,
+            "soc_final_replayed": self.counts.get("soc_final_replayed"),
+            "level_current_a": self.counts.get("level_current_a"),
         }
 
     def to_dataframe(self):

@@ -14,10 +14,11 @@ class Settings:
     step_s: float = 0.5
     soc_min: float = 0.55
     soc_max: float = 0.65
-    soc_levels: int = 1000          # intervals of the window; the grid has soc_levels + 1 points
+    soc_levels: int | None = None   # intervals of the window (soc_levels + 1 points); None: from level_current_a
+    level_current_a: float | None = None  # the battery current of one level per step (eq. 4.1); None: the method's default
     soc_initial: float | None = None  # None: the window's centre
     final_soc: str | float = "sustain"  # "sustain" | "free" | a target SoC
-    method: str = "exact"           # a name in workbench.solvers.registry.METHODS
+    method: str | None = None       # a name in workbench.solvers.registry.METHODS; None: 'mixed' ('exact' with driveability)
     voltage_blocks: int = 10        # exact method: SoC blocks for U_i and R_i
     torque_points: int = 21         # grid method: motor-torque control points per gear
     recuperation_share: float | None = None  # None: the vehicle's
@@ -26,6 +27,7 @@ class Settings:
     no_shift_when_braking: bool = False
     min_shift_interval_s: float = 0.0  # at least this long between two gear shifts
     augmented: bool = False         # force the DP augmented by previous gear and engine state
+    error_estimate: bool = True     # solve twice and four times coarser too: the discretisation error estimate
 
     @property
     def is_augmented(self) -> bool:
@@ -40,9 +42,11 @@ class Settings:
             raise InputError(where, "step_s", f"{self.step_s} must be positive")
         if not 0 <= self.soc_min < self.soc_max <= 1:
             raise InputError(where, "SoC window", f"[{self.soc_min}, {self.soc_max}] must satisfy 0 <= min < max <= 1")
-        if self.soc_levels < 2:
+        if self.soc_levels is not None and self.soc_levels < 2:
             raise InputError(where, "soc_levels", f"{self.soc_levels} must be at least 2")
-        if self.method not in METHODS:
+        if self.level_current_a is not None and not self.level_current_a > 0:
+            raise InputError(where, "level_current_a", f"{self.level_current_a} must be positive")
+        if self.method is not None and self.method not in METHODS:
             raise InputError(where, "method", f"'{self.method}' is not one of {sorted(METHODS)}")
         s0 = self.initial_soc
         if not self.soc_min <= s0 <= self.soc_max:
@@ -59,9 +63,17 @@ class Settings:
             raise InputError(where, "min_shift_interval_s", f"{self.min_shift_interval_s} must not be negative")
         if self.shift_penalty_g < 0 or self.start_penalty_g < 0:
             raise InputError(where, "shift_penalty_g/start_penalty_g", "penalties must not be negative")
-        if self.is_augmented and not solver(self.method).supports_driveability:
+        if self.is_augmented and not solver(self.chosen_method).supports_driveability:
             raise InputError(where, "method", f"driveability penalties and constraints need a method that supports them "
                                               f"({sorted(m for m in METHODS if solver(m).supports_driveability)})")
+
+    @property
+    def chosen_method(self) -> str:
+        """The method: the one given, or the default, 'mixed' ('exact' where driveability penalties
+        or constraints need the DP augmented by the previous gear and engine state)."""
+        if self.method is not None:
+            return self.method
+        return "exact" if self.is_augmented else "mixed"
 
     @property
     def initial_soc(self) -> float:
@@ -69,4 +81,6 @@ class Settings:
 
     @property
     def delta_soc(self) -> float:
+        if self.soc_levels is None:
+            raise ValueError("the settings' resolution is not resolved yet (workbench.solvers.prepare does that)")
         return (self.soc_max - self.soc_min) / self.soc_levels

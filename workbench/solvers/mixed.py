@@ -1,0 +1,175 @@
+"""The default method: exact SoC levels where the control is continuous, an interpolated
+cost-to-go where the motor torque is fixed.
+
+The paper's exact-level method (:mod:`.exact`) lands every transition on a level: a decision
+whose battery current is fixed (electric driving at the required torque, the motor without
+current and the auxiliaries drawing) must be rounded to a level, which wastes energy in the
+friction brakes and makes the answer depend on the grid by several per cent. Here:
+
+* continuous decisions (the hybrid mode's load-point shift or boost, recuperation, standstill
+  charging) take every level step k their window allows, with the exact current of eq. 4.1 and
+  the motor torque from the current map inverted (eq. 2.6), as in the paper;
+* fixed decisions keep their exact battery current (eq. 2.10); the SoC they reach lies between
+  levels, and the cost-to-go there is interpolated linearly (as DPM does for every decision);
+* the forward pass starts at the initial SoC and re-optimises at the actual SoC with the
+  tabulated U_i(SoC), R_i(SoC): continuous decisions are solved back to land exactly on a level,
+  fixed decisions move the SoC by their exact current. The trajectory is therefore a forward
+  simulation of the continuous model: its SoC and CO2 replay exactly.
+
+The end condition is one-sided: the final SoC at or above the target (a fraction of a level of
+extra charge may remain, which the result shows).
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..errors import InfeasibleError
+from ..models.powertrain import MOTOR_ENERGISED, Mode
+from . import kernels
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .diagnostics import diagnose_exact
+from .exact import battery_blocks, electrics, level_steps
+from .grid import battery_limits
+
+FIXED_PER_COLUMN = 4  # traction: electric, engine alone and the hybrid window's two ends
+
+
+def fixed_decision_table(problem: Problem):
+    """The decisions of every step whose battery power does not follow a level: the fixed-torque
+    modes (electric driving at the required torque, the motor without current) and both ends of
+    every continuous window (the most recuperation allowed, the engine at full load, ...), which
+    rarely fall on a level. Per decision (n, F), the valid ones of a step first: valid, column,
+    mode, motor torque, battery power [W], CO2 [g]. They do not depend on the SoC resolution and
+    are computed once per problem."""
+    if "fixed_decisions" in problem.shared:
+        return problem.shared["fixed_decisions"]
+    win, dt = problem.windows, problem.required.step_s
+    bat = problem.vehicle.battery
+    n, C = win.n_steps, win.n_gears + 1
+    F = FIXED_PER_COLUMN * C
+    valid = np.zeros((n, F), bool)
+    column = np.zeros((n, F), np.int64)
+    mode = np.zeros((n, F), np.int64)
+    torque = np.zeros((n, F))
+    for c in range(C):
+        used = np.zeros(n, np.int64)
+        for m in Mode:
+            continuous = MOTOR_ENERGISED[m] and m != Mode.ELECTRIC
+            ends = (win.motor_lo_nm[:, c, m], win.motor_hi_nm[:, c, m]) if continuous else (
+                win.motor_lo_nm[:, c, m] if m == Mode.ELECTRIC else np.zeros(n),)
+            for k, te in enumerate(ends):
+                ok = win.allowed[:, c, m] & ((k == 0) | (win.motor_hi_nm[:, c, m] > win.motor_lo_nm[:, c, m]))
+                rows = np.nonzero(ok)[0]
+                if rows.size == 0:
+                    continue
+                assert np.all(used[rows] < FIXED_PER_COLUMN), "more fixed decisions in one column than foreseen"
+                f = FIXED_PER_COLUMN * c + used[rows]
+                valid[rows, f] = True
+                column[rows, f] = c
+                mode[rows, f] = m
+                torque[rows, f] = te[rows]
+                used[rows] += 1
+    steps = np.broadcast_to(np.arange(n)[:, None], (n, F))
+    power = np.where(valid, win.battery_power_w(steps, column, mode, torque), 0.0)
+    cost = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, torque), 0.0) * dt
+    valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
+    order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
+    table = tuple(np.take_along_axis(a, order, axis=1) for a in (valid, column, mode, torque, power, cost))
+    problem.shared["fixed_decisions"] = table
+    return table
+
+
+def fixed_decisions(problem: Problem, blocks, levels):
+    """kernels.FixedDecisions at this resolution (the level step of each decision from each
+    voltage block: eq. 2.10 with the block's U_i, R_i, eq. 4.1 inverted), and per decision its
+    column, mode and motor torque (n, F)."""
+    valid, column, mode, torque, power, cost = fixed_decision_table(problem)
+    bat = problem.vehicle.battery
+    u = blocks.u_internal_v[None, :, None]
+    r = np.where(power[:, None, :] >= 0, blocks.r_charge_ohm[None, :, None], blocks.r_discharge_ohm[None, :, None])
+    p = power[:, None, :]
+    disc = u * u + 4.0 * p * r
+    with np.errstate(invalid="ignore"):
+        current = np.where(disc >= 0, (-u + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * r), np.nan)
+    within = (current <= bat.max_charge_current_a + 1e-9) & (-current <= bat.max_discharge_current_a + 1e-9)
+    step = np.where(current > 0, current / levels.charge_current_a, current / levels.discharge_current_a)
+    step = np.where(within & valid[:, None, :], step, np.nan)
+    return kernels.FixedDecisions(valid.sum(axis=1), cost, power, step), column, mode, torque
+
+
+def finite_span(cost):
+    """(n, B, 2): the first and one past the last level-step index with a finite cost."""
+    finite = np.isfinite(cost)
+    K = cost.shape[2]
+    first = np.where(finite.any(axis=2), np.argmax(finite, axis=2), 0)
+    last = np.where(finite.any(axis=2), K - np.argmax(finite[:, :, ::-1], axis=2), 0)
+    return np.stack([first, last], axis=2).astype(np.int64)
+
+
+class MixedSolver(Solver):
+    name = "mixed"
+    substeps = 1    # continuous decisions every 1/substeps of a level in the backward pass (V interpolated between)
+    sublevels = 16  # the forward pass also tries landings 1/16 of a level apart around the best level (V interpolated)
+    label = "mixed (exact levels for continuous decisions, interpolated for fixed ones)"
+    assumptions = (
+        "Mixed method: continuous decisions take exact level steps (eq. 4.1); decisions with a fixed battery power "
+        "(electric driving at the required torque, the motor without current) keep their exact current and the "
+        "cost-to-go is interpolated linearly between levels; in the backward pass U_i and R_i are those of the "
+        "source level's voltage block, the forward pass re-optimises at the actual SoC with the tabulated U_i(SoC), "
+        "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
+    )
+
+    def solve(self, problem: Problem, say) -> Trajectory:
+        settings, req, win = problem.settings, problem.required, problem.windows
+        bat = problem.vehicle.battery
+        n = req.n_steps
+        soc_grid = problem.soc_grid
+        x = len(soc_grid)
+        block_of_level, blocks = battery_blocks(bat, soc_grid, settings.voltage_blocks)
+        levels = level_steps(problem)
+        R = self.substeps  # continuous decisions every 1/R of a level in the backward pass
+        sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
+        B, K = len(blocks.u_internal_v), sub.k_hi - sub.k_lo + 1
+        stage = kernels.StageTables(np.full((n, B, K, 1), np.inf), np.full((n, B, K, 1), kernels.NO_COLUMN, np.int16),
+                                    np.zeros((n, B, K, 1)), np.zeros((n, B, K, 1), np.int8), np.zeros((n, B, K, 1), bool))
+        t0 = time.perf_counter()
+        n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, sub,
+                                           electrics(problem.vehicle), req.step_s, False, stage)
+        fixed, f_column, f_mode, f_torque = fixed_decisions(problem, blocks, levels)
+        t1 = time.perf_counter()
+        say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in {t1 - t0:.2f} s")
+        target = final_target(problem)
+        values = np.empty((n + 1, x))
+        values[n] = 0.0 if target is None else np.where(soc_grid >= target - 1e-12, 0.0, np.inf)
+        cost = stage.cost_g[..., 0]
+        span = finite_span(cost)
+        evaluated = 0
+        for t_start, t_end in chunks(n):
+            evaluated += kernels.mixed_backward(cost, span, block_of_level, sub.k_lo, R, fixed, values, t_start, t_end)
+            if n > PROGRESS_STEPS:
+                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
+        say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+        i0 = problem.initial_level
+        if not np.isfinite(values[0, i0]):
+            with_fixed = np.where(np.isfinite(cost), cost, np.inf)
+            diagnose_exact(problem, with_fixed, block_of_level, levels.k_lo, target)
+        out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                             np.empty(n + 1))
+        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
+        done = kernels.mixed_forward(float(soc_grid[i0]), float(soc_grid[0]), float(settings.delta_soc), values,
+                                     win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle),
+                                     fixed, f_column, f_mode, f_torque, curve, battery_limits(bat), req.step_s,
+                                     self.sublevels, out)
+        if done < n:
+            raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible decision at step {done} "
+                                  f"(t = {req.time_s[done]:g} s, SoC {out.soc[done]:.5f}) although the backward pass "
+                                  f"did; refine the SoC levels", step=done)
+        counts = {"stage_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
+                  "level_steps_per_time_step": K, "voltage_blocks": B, "fixed_decisions": int(fixed.count.sum()),
+                  "backward_value_g": float(values[0, i0])}
+        return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
+                          battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
+                          co2_g=out.cost_g, objective_g=float(out.cost_g.sum()), counts=counts)

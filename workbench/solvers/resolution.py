@@ -1,0 +1,61 @@
+"""The SoC resolution in physical terms.
+
+One SoC level per time step is a battery current (eq. 4.1): I = dSoC Q / dt. That current, not
+the number of levels, sets how finely the optimisation can split the torque between the machines
+(the paper, ch. 4: "a reasonable torque resolution ... even at lower rotational speeds"). So the
+default resolution is a level current, a fixed share of the largest current the motor draws or
+gives (:data:`LEVELS_PER_MOTOR_CURRENT` levels across it); the number of levels follows from the
+capacity, the window and the step. A bigger battery, a wider window or a finer step then keeps
+the same torque resolution and gets more levels, instead of a coarser answer. A user may fix
+``soc_levels`` or ``level_current_a`` instead.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+
+from ..errors import InputError
+
+LEVELS_PER_MOTOR_CURRENT = 24   # the default level current is 1/24 of the motor's largest battery current
+GRID_LEVELS_PER_UNIT_SOC = 2000  # the grid method's default: 200 grid points over a window of 0.1
+
+
+def motor_battery_current_a(vehicle) -> float:
+    """The largest battery current the motor draws or gives (at the pack's lowest internal
+    voltage), with the auxiliaries: the scale of the currents that matter."""
+    motor, bat = vehicle.motor, vehicle.battery
+    u_min = float(np.min(bat.u_internal_v))
+    w = np.linspace(0.0, motor.max_speed_radps, 200)
+    i_map = max(float(np.max(motor.current_a_at(w, motor.max_torque_nm(w)))),
+                float(np.max(-motor.current_a_at(w, motor.min_torque_nm(w)))))
+    return (i_map * motor.u_meas_v + max(vehicle.auxiliary_power_w, 0.0)) / u_min
+
+
+def default_level_current_a(vehicle) -> float:
+    return motor_battery_current_a(vehicle) / LEVELS_PER_MOTOR_CURRENT
+
+
+def levels_for_current(settings, battery, level_current_a: float) -> int:
+    """Levels over the window whose level step is ``level_current_a`` on discharge (eq. 4.1)."""
+    charge = (settings.soc_max - settings.soc_min) * battery.capacity_as
+    return max(2, int(math.ceil(charge / (settings.step_s * level_current_a) - 1e-9)))
+
+
+def level_current_a(settings, battery) -> float:
+    """The discharge current of one level per step at these settings (eq. 4.1)."""
+    return settings.delta_soc * battery.capacity_as / settings.step_s
+
+
+def resolve(settings, vehicle, solver_cls):
+    """Settings with ``soc_levels`` fixed: the user's, the one their ``level_current_a`` gives, or
+    the method's default."""
+    if settings.soc_levels is not None and settings.level_current_a is not None:
+        raise InputError("settings", "soc_levels / level_current_a", "give one of them, not both")
+    if settings.soc_levels is not None:
+        return settings
+    if settings.level_current_a is not None:
+        return replace(settings, soc_levels=levels_for_current(settings, vehicle.battery, settings.level_current_a))
+    return replace(settings, soc_levels=solver_cls.default_levels(settings, vehicle))
