@@ -272,7 +272,7 @@ def test_an_unreachable_final_soc_fails_naming_the_step(hybrid, nedc):
 
 
 def test_the_grid_method_reports_an_infeasible_final_soc(hybrid, nedc):
-    with pytest.raises(InfeasibleError, match=r"no feasible solution on the grid from SoC 0.5500"):
+    with pytest.raises(InfeasibleError, match=r"from the initial SoC 0.5500 the end condition \(SoC >= 0.6500\) cannot be met"):
         optimize(hybrid, nedc.slice(0, 15), soc_initial=0.55, final_soc=0.65, method="grid", soc_levels=50,
                  with_reference=False)
 
@@ -363,7 +363,7 @@ def test_a_climb_longer_than_the_window_can_boost_fails_naming_the_step(hybrid):
     # 120 km/h up a 12 % grade needs about 84 kW at the gearbox: more than the engine's 79 kW in any
     # gear, so the motor must boost in every step until the window's lower bound is reached
     climb = constant_cycle([33.33] * 1200, grade=0.12, name="climb")
-    with pytest.raises(InfeasibleError, match=r"climb: step \d+ \(t = [0-9.]+ s, 120.0 km/h\): no transition keeps the SoC inside the window"):
+    with pytest.raises(InfeasibleError, match=r"climb: step \d+ \(t = [0-9.]+ s, 120.0 km/h\): no (transition|decision) keeps the SoC inside the window"):
         optimize(hybrid, climb, soc_levels=200, with_reference=False)
 
 

@@ -15,10 +15,10 @@ def comparison(hybrid, nedc):
 
 def test_a_recorded_trajectory_that_is_the_dps_optimum_gives_the_dps_cost(hybrid, nedc, nedc_result, tmp_path):
     path = tmp_path / "dp.csv"
-    nedc_result.to_dataframe()[["time_s", "gear", "motor_torque_nm", "engine_on"]].to_csv(path, index=False)
+    nedc_result.to_dataframe()[["time_s", "gear", "motor_torque_nm", "engine_on", "control_mode"]].to_csv(path, index=False)
     r = simulate(hybrid, nedc, Recorded.from_csv(path), with_reference=False)
     assert r.co2_g == pytest.approx(nedc_result.co2_g, rel=1e-12)
-    np.testing.assert_allclose(r.soc, nedc_result.soc, atol=1e-5)  # exact U_i(SoC) against the DP's voltage blocks
+    np.testing.assert_allclose(r.soc, nedc_result.soc, atol=1e-12)  # the default method's SoC is a forward simulation
     np.testing.assert_array_equal(r.operation, nedc_result.operation)
     np.testing.assert_array_equal(r.mode, nedc_result.mode)
 
@@ -98,9 +98,10 @@ def test_ecms_refuses_an_engine_map_without_its_fuels_co2_per_energy(hybrid, ned
 
 def test_the_readme_strategy_table_is_reproduced(comparison):
     table, _ = comparison
-    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1107.5227183418974, rel=1e-6)
-    pinned = {"ECMS": (81.2917475840142, 81.30351387729803), "rule-based": (104.75464767679208, 102.10782106980803),
-              "A-ECMS": (84.83249647463184, 81.37088031828482)}
+    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1049.3837727110865, rel=1e-6)
+    pinned = {"DP, mixed": (80.2822587227302, 80.2822587227302), "DP, the paper's": (84.77837144936522, 84.77837144936522),
+              "DP, grid": (80.38219310209327, 80.3809481891351), "ECMS": (81.54587197771225, 81.54317286186942),
+              "rule-based": (104.5045215609216, 102.0479463961842), "A-ECMS": (85.03980961188822, 81.86605656828208)}
     for prefix, (raw, corrected) in pinned.items():
         row = table[table.strategy.str.startswith(prefix)].iloc[0]
         assert row.co2_g_per_km == pytest.approx(raw, rel=1e-6), prefix

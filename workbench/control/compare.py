@@ -15,11 +15,11 @@ from .strategies import ECMS, RuleBased, tune_ecms
 def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delta: float = 0.005) -> float:
     """g CO2 per unit of SoC on this cycle: the DP optimum's marginal cost of the final SoC,
     (CO2(final = s0 - d) - CO2(final = s0 + d)) / (2 d)."""
-    s = settings or Settings()
+    s = dataclasses.replace(settings or Settings(), error_estimate=False)
     s0 = s.initial_soc
-    lo = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 - delta), with_reference=False).co2_g
-    hi = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 + delta), with_reference=False).co2_g
-    return (hi - lo) / (2 * delta)
+    lo = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 - delta), with_reference=False)
+    hi = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 + delta), with_reference=False)
+    return (hi.co2_g - lo.co2_g) / (hi.soc[-1] - lo.soc[-1])  # the end SoC reached (at or above the target)
 
 
 def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, progress=None, extra=()):
@@ -34,11 +34,16 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
     settings = settings or Settings()
     say = progress or (lambda line: None)
     dp = optimize(vehicle, cycle, settings)
-    grid = optimize(vehicle, cycle, dataclasses.replace(settings, method="grid", soc_levels=200), with_reference=False)
+    paper = optimize(vehicle, cycle, dataclasses.replace(settings, method="exact", soc_levels=1000, error_estimate=False),
+                     with_reference=False)
+    grid = optimize(vehicle, cycle, dataclasses.replace(settings, method="grid", soc_levels=200, torque_points=21,
+                                                        error_estimate=False), with_reference=False)
     lam = soc_correction_factor(vehicle, cycle, settings)
-    say(f"DP optimum {dp.co2_g_per_km:.2f} g/km (exact levels), {grid.co2_g_per_km:.2f} g/km (grid method); "
-        f"SoC correction {lam:.1f} g per unit SoC")
-    results = {f"DP, exact levels ({settings.soc_levels})": dp, "DP, grid method (200 levels, 21 torques)": grid}
+    est = "" if dp.error_estimate_g_per_km is None else f" +- {dp.error_estimate_g_per_km:.2f}"
+    say(f"DP optimum {dp.co2_g_per_km:.2f}{est} g/km ({dp.method}, {dp.settings.soc_levels} levels); the paper's exact "
+        f"levels {paper.co2_g_per_km:.2f}, the grid method {grid.co2_g_per_km:.2f}; SoC correction {lam:.1f} g per unit SoC")
+    results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels)": dp, "DP, the paper's exact levels (1000)": paper,
+               "DP, grid method (200 levels, 21 torques)": grid}
     if strategies is None:
         s_star, ecms = tune_ecms(vehicle, cycle, settings)
         ecms.method = f"ECMS (s = {s_star:.3f}, tuned)"
@@ -51,12 +56,13 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
         say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
     rows = []
     km = dp.distance_m * KM_PER_M
-    best = min(dp.co2_g_per_km, grid.co2_g_per_km + lam * (grid.soc[0] - grid.soc[-1]) / km)
+    best = min((r.co2_g - lam * (r.soc[-1] - r.soc[0])) / km for r in (dp, paper, grid))
     for name, r in results.items():
         d_soc = r.soc[-1] - r.soc[0]
         corrected = (r.co2_g - lam * d_soc) / km
         summary = r.summary()
-        rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
+        rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
+                     "soc_final": float(r.soc[-1]),
                      "soc_corrected_co2_g_per_km": corrected, "gap_to_optimum_percent": 100 * (corrected / best - 1),
                      "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
                      "runtime_s": r.runtime_s})

@@ -153,16 +153,19 @@ class RuleBased(Strategy):
 class Recorded(Strategy):
     """A recorded control trajectory: gear, motor torque and (optionally) engine on per step."""
 
-    def __init__(self, gear, motor_torque_nm, engine_on=None, name="recorded"):
+    def __init__(self, gear, motor_torque_nm, engine_on=None, name="recorded", mode=None):
         self.gear = np.asarray(gear, int)
         self.te = np.asarray(motor_torque_nm, float)
         self.on = None if engine_on is None else np.asarray(engine_on, bool)
+        self.mode = None if mode is None else np.asarray(mode, int)
         self.name = name
 
     @classmethod
     def from_csv(cls, path) -> "Recorded":
-        """Columns ``gear``, ``motor_torque_nm`` and optionally ``engine_on`` (0/1 or true/false),
-        one row per step of the simulation's time grid (``time_s`` is checked if present)."""
+        """Columns ``gear``, ``motor_torque_nm`` and optionally ``engine_on`` (0/1 or true/false)
+        and ``control_mode`` (a mode name as in a result's CSV: ``hybrid``, ``recuperation``, ...;
+        without it a motor torque of 0 means the motor is not energised), one row per step of the
+        simulation's time grid (``time_s`` is checked if present)."""
         import pandas as pd
 
         df = pd.read_csv(path)
@@ -175,7 +178,14 @@ class Recorded(Strategy):
         on = None
         if "engine_on" in df.columns:
             on = df["engine_on"].map(lambda x: str(x).strip().lower() in ("1", "true", "yes")).to_numpy()
-        r = cls(df["gear"].to_numpy(), df["motor_torque_nm"].to_numpy(), on, name=f"recorded ({path})")
+        mode = None
+        if "control_mode" in df.columns:
+            names = {m.name.lower(): int(m) for m in Mode}
+            unknown = sorted(set(map(str, df["control_mode"])) - set(names))
+            if unknown:
+                raise InputError(path, "column 'control_mode'", f"unknown mode(s) {unknown}; the modes are {sorted(names)}")
+            mode = df["control_mode"].map(lambda x: names[str(x)]).to_numpy()
+        r = cls(df["gear"].to_numpy(), df["motor_torque_nm"].to_numpy(), on, name=f"recorded ({path})", mode=mode)
         r.time_s = df["time_s"].to_numpy() if "time_s" in df.columns else None
         return r
 
@@ -197,6 +207,6 @@ class Recorded(Strategy):
             g = self.gear[t]
             treq = 0.0 if g == 0 else view.required_torque_nm[g - 1]
             on = (treq - sim.vehicle.motor_ratio * te) > TOL_NM if not view.standstill else te < 0
-        return Command(int(self.gear[t]), te, on)
+        return Command(int(self.gear[t]), te, on, None if self.mode is None else Mode(int(self.mode[t])))
 
 

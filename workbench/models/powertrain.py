@@ -12,6 +12,7 @@ The rules (also in every result's ``assumptions``, :data:`ASSUMPTIONS`):
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 from enum import IntEnum
 from typing import NamedTuple
 
@@ -152,6 +153,47 @@ class PowertrainWindows:
     def neutral(self) -> int:
         """The column of clutch2 open (standstill)."""
         return self.n_gears
+
+    @cached_property
+    def extreme_decisions(self):
+        """The decisions of every step whose battery power does not follow from a choice of
+        current: the fixed-torque modes (electric driving at the required torque, the motor
+        without current) and both ends of every continuous window (the most recuperation allowed,
+        the engine at full load, ...). They include the most charging and the most discharging
+        decision of every step. Per decision (n, F), the valid ones of a step first: valid,
+        column, mode, motor torque, battery power [W], CO2 [g] (the battery's power limits
+        applied)."""
+        n, C = self.n_steps, self.n_gears + 1
+        per_column = 7  # every mode of a gear: the fixed ones once, the continuous ones with both ends
+        F = per_column * C
+        valid = np.zeros((n, F), bool)
+        column = np.zeros((n, F), np.int64)
+        mode = np.zeros((n, F), np.int64)
+        torque = np.zeros((n, F))
+        for c in range(C):
+            used = np.zeros(n, np.int64)
+            for m in Mode:
+                lo, hi = self.motor_lo_nm[:, c, m], self.motor_hi_nm[:, c, m]
+                continuous = MOTOR_ENERGISED[m] and m != Mode.ELECTRIC
+                ends = (lo, hi) if continuous else ((lo if m == Mode.ELECTRIC else np.zeros(n)),)
+                for k, te in enumerate(ends):
+                    rows = np.nonzero(self.allowed[:, c, m] & ((k == 0) | (hi > lo)))[0]
+                    if rows.size == 0:
+                        continue
+                    assert np.all(used[rows] < per_column), "more decisions in one column than foreseen"
+                    f = per_column * c + used[rows]
+                    valid[rows, f] = True
+                    column[rows, f] = c
+                    mode[rows, f] = m
+                    torque[rows, f] = te[rows]
+                    used[rows] += 1
+        steps = np.broadcast_to(np.arange(n)[:, None], (n, F))
+        power = np.where(valid, self.battery_power_w(steps, column, mode, torque), 0.0)
+        cost = np.where(valid, self.co2_rate_g_per_s(steps, column, mode, torque), 0.0) * self.step_s
+        bat = self.vehicle.battery
+        valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
+        order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
+        return tuple(np.take_along_axis(a, order, axis=1) for a in (valid, column, mode, torque, power, cost))
 
     def kernel_windows(self) -> KernelWindows:
         return KernelWindows(self.allowed, self.motor_lo_nm, self.motor_hi_nm, self.required_torque_nm,

@@ -41,6 +41,15 @@ def diagnose_exact(problem, cost, block_of_level, k_lo, target):
     soc_grid = problem.soc_grid
     n = cost.shape[0]
     dead = np.nonzero(~np.isfinite(cost).any(axis=(1, 2)))[0]
+    if dead.size and problem.windows.allowed[int(dead[0])].any() and not boost_reason(problem, int(dead[0])):
+        t = int(dead[0])
+        from .resolution import level_current_a
+
+        raise InfeasibleError(
+            f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h): the power train can "
+            f"take this step, but each of its decisions lies between two SoC levels (one level per step is "
+            f"{level_current_a(settings, problem.vehicle.battery):.1f} A); refine the levels or use method 'mixed'",
+            step=t, time_s=float(req.time_s[t]))
     if dead.size:
         t = int(dead[0])
         raise InfeasibleError(
@@ -69,3 +78,106 @@ def diagnose_exact(problem, cost, block_of_level, k_lo, target):
             f"reachable SoC is {soc_grid[r[0]]:.4f}-{soc_grid[r[-1]]:.4f} inside the window "
             f"[{settings.soc_min}, {settings.soc_max}]", step=n, time_s=float(req.time_s[-1] + req.step_s))
     raise InfeasibleError(f"{name}: no feasible solution (final SoC rule {settings.final_soc})")
+
+
+def raise_dead_step(problem, dead: np.ndarray):
+    """InfeasibleError for the first step that no decision can take at any SoC, if there is one."""
+    if not dead.size:
+        return
+    req, name = problem.required, problem.cycle.name
+    t = int(dead[0])
+    raise InfeasibleError(
+        f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
+        f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): no gear and mode can take "
+        f"this step at any SoC ({dead.size} such steps in all){boost_reason(problem, t)}",
+        step=t, time_s=float(req.time_s[t]))
+
+
+def raise_unreachable_window(problem, soc_start: float):
+    """InfeasibleError at the first step where, from every SoC reachable so far, no decision keeps
+    the SoC inside the window: the reachable SoC interval follows the most charging and the most
+    discharging decision of every step (the window ends, PowertrainWindows.extreme_decisions)."""
+    req, settings, name = problem.required, problem.settings, problem.cycle.name
+    bat = problem.vehicle.battery
+    valid, _, _, _, power, _ = problem.windows.extreme_decisions
+    lo = hi = soc_start
+    for t in range(req.n_steps):
+        p = power[t, valid[t]]
+        moves = []
+        for soc in (lo, hi):
+            i = bat.current_from_power_a(soc, p)
+            ok = np.isfinite(i) & (i <= bat.max_charge_current_a + 1e-9) & (-i <= bat.max_discharge_current_a + 1e-9)
+            moves.append(soc + bat.soc_rate_per_s(i[ok]) * req.step_s)
+        nxt = np.concatenate(moves)
+        inside = nxt[(nxt >= settings.soc_min - 1e-12) & (nxt <= settings.soc_max + 1e-12)]
+        if inside.size == 0:
+            raise InfeasibleError(
+                f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h): no decision keeps "
+                f"the SoC inside the window [{settings.soc_min}, {settings.soc_max}] from any SoC reachable so far "
+                f"({lo:.4f}-{hi:.4f})", step=t, time_s=float(req.time_s[t]))
+        lo, hi = float(np.clip(nxt.min(), settings.soc_min, settings.soc_max)), float(np.clip(nxt.max(), settings.soc_min, settings.soc_max))
+    return lo, hi
+
+
+def raise_unreachable_end(problem, feasible: np.ndarray, soc_start: float, target):
+    """InfeasibleError from the feasible states of every step (n+1, X) of a backward pass: the
+    last step at which no state of the window can still meet the end condition, or the initial
+    SoC outside the feasible ones."""
+    req, settings, name = problem.required, problem.settings, problem.cycle.name
+    grid = problem.soc_grid
+    end = f"SoC >= {target:.4f} at the end" if target is not None else "the end"
+    empty = np.nonzero(~feasible[:-1].any(axis=1))[0]
+    if empty.size:
+        t = int(empty[-1])
+        nxt = grid[feasible[t + 1]]
+        raise InfeasibleError(
+            f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h): from no SoC in the "
+            f"window [{settings.soc_min}, {settings.soc_max}] can {end} be reached: after this step the SoC would have "
+            f"to be in {nxt.min():.4f}-{nxt.max():.4f}, which the decisions of this step cannot reach within the battery's "
+            "limits", step=t, time_s=float(req.time_s[t]))
+    ok = grid[feasible[0]]
+    raise InfeasibleError(f"{name}: from the initial SoC {soc_start:.4f}, {end} cannot be reached: at the start only "
+                          f"SoC {ok.min():.4f}-{ok.max():.4f} can (charging or discharging as much as every step allows)",
+                          step=0)
+
+
+def dead_grid_steps(problem, controls) -> np.ndarray:
+    """Steps where no control of the grid method is within the battery's limits at any SoC of the window."""
+    bat, s = problem.vehicle.battery, problem.settings
+    p = controls.battery_power_w
+    ok = np.zeros(p.shape, bool)
+    for soc in (s.soc_min, s.soc_max):
+        i = bat.current_from_power_a(soc, p)
+        ok |= controls.valid & np.isfinite(i) & (i <= bat.max_charge_current_a) & (-i <= bat.max_discharge_current_a)
+    return np.nonzero(~ok.any(axis=1))[0]
+
+
+def diagnose_grid(problem, boundary, soc_start: float, target, controls=None):
+    """Raise the InfeasibleError that says where the grid method's problem fails: the first step
+    no control can take, else from its boundary line: the last step from which the end condition
+    cannot be met at any SoC, or the initial SoC below the lowest one that can still reach it."""
+    if controls is not None:
+        raise_dead_step(problem, dead_grid_steps(problem, controls))
+    req, settings, name = problem.required, problem.settings, problem.cycle.name
+    lo = boundary.soc_lo
+    bad = np.nonzero(~np.isfinite(lo[:-1]))[0]
+    if bad.size:
+        t = int(bad[-1])  # from here on the boundary is finite: at t nothing in the window reaches it
+        win = problem.windows
+        if not win.allowed[t].any() or not np.isfinite(lo[t + 1]):
+            reason = f"no gear and mode can take this step at any SoC{boost_reason(problem, t)}"
+        else:
+            reason = (f"even the most charging decision from the top of the window [{settings.soc_min}, {settings.soc_max}] "
+                      f"cannot reach SoC {lo[t + 1]:.4f}, the lowest from which the end condition "
+                      f"({'SoC >= %.4f' % target if target is not None else 'free'}) can still be met; or the battery's "
+                      f"limits forbid every decision of this step")
+        raise InfeasibleError(f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
+                              f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): {reason}",
+                              step=t, time_s=float(req.time_s[t]))
+    if soc_start < lo[0] - 1e-12:
+        t = int(np.argmax(lo[:-1] <= settings.soc_min + 1e-12)) if np.any(lo[:-1] <= settings.soc_min + 1e-12) else 0
+        raise InfeasibleError(f"{name}: from the initial SoC {soc_start:.4f} the end condition "
+                              f"({'SoC >= %.4f' % target if target is not None else 'free'}) cannot be met: charging as "
+                              f"much as every step allows needs at least SoC {lo[0]:.4f} at the start", step=0)
+    raise InfeasibleError(f"{name}: no feasible solution on the grid from SoC {soc_start:.4f} (final SoC rule "
+                          f"{settings.final_soc}); refine the SoC grid")

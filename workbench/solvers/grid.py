@@ -16,48 +16,48 @@ from ..errors import InfeasibleError
 from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
 from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
-FIXED_SLOTS = 2  # per column: at most two modes with a fixed motor torque are allowed at once
+GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
+NEUTRAL_MODES = (Mode.STANDSTILL_CHARGING, Mode.STANDSTILL_OFF)
+
+
+def _is_continuous(m) -> bool:
+    return bool(MOTOR_ENERGISED[m]) and m != Mode.ELECTRIC
 
 
 def grid_controls(problem: Problem):
-    """The controls of every step: per column a block of ``torque_points`` points for the one
-    continuous window allowed there and two slots for fixed-torque modes.
+    """The controls of every step: per column, ``torque_points`` points across each continuous
+    window and one point for each fixed-torque mode (continuous modes first, then the fixed ones:
+    the order decides ties).
 
     Returns (kernels.GridControls, column (n, C), mode (n, C), motor torque (n, C))."""
     win, settings, dt = problem.windows, problem.settings, problem.required.step_s
     n = win.n_steps
     nu = settings.torque_points
-    block = nu + FIXED_SLOTS
-    C = (win.n_gears + 1) * block
+    layout = []  # (column, mode, slots)
+    for c in range(win.n_gears + 1):
+        for m in (NEUTRAL_MODES if c == win.neutral else GEAR_MODES):
+            layout.append((c, m, nu if _is_continuous(m) else 1))
+    C = sum(k for _, _, k in layout)
     te = np.zeros((n, C))
     column = np.zeros((n, C), np.int64)
     mode = np.zeros((n, C), np.int64)
     valid = np.zeros((n, C), bool)
     frac = np.linspace(0.0, 1.0, nu)
-    for c in range(win.n_gears + 1):
-        base = c * block
-        column[:, base:base + block] = c
-        fixed_used = np.zeros(n, np.int64)
-        for m in Mode:
-            ok = win.allowed[:, c, m]
-            if not ok.any():
-                continue
-            lo, hi = win.motor_lo_nm[:, c, m], win.motor_hi_nm[:, c, m]
-            if MOTOR_ENERGISED[m] and m != Mode.ELECTRIC:  # a continuous window
-                cols = slice(base, base + nu)
-                assert not valid[ok, cols].any(), "two continuous windows in one column"
-                te[ok, cols] = lo[ok, None] + frac[None, :] * (hi - lo)[ok, None]
-                mode[ok, cols] = m
-                valid[ok, cols] = True
-            else:  # one point: electric driving at the required torque, or the motor without current
-                rows = np.nonzero(ok)[0]
-                slot = base + nu + fixed_used[rows]
-                assert np.all(fixed_used[rows] < FIXED_SLOTS), "more than two fixed-torque modes in one column"
-                te[rows, slot] = lo[rows] if m == Mode.ELECTRIC else 0.0
-                mode[rows, slot] = m
-                valid[rows, slot] = True
-                fixed_used[rows] += 1
+    base = 0
+    for c, m, k in layout:
+        cols = slice(base, base + k)
+        ok = win.allowed[:, c, m]
+        lo, hi = win.motor_lo_nm[:, c, m], win.motor_hi_nm[:, c, m]
+        column[:, cols] = c
+        mode[:, cols] = m
+        valid[:, cols] = ok[:, None]
+        if k > 1:
+            te[:, cols] = lo[:, None] + frac[None, :] * (hi - lo)[:, None]
+        else:  # electric driving at the required torque, or the motor without current
+            te[:, base] = lo if m == Mode.ELECTRIC else 0.0
+        base += k
     steps = np.broadcast_to(np.arange(n)[:, None], (n, C))
     p_batt = np.where(valid, win.battery_power_w(steps, column, mode, te), 0.0)
     co2 = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, te), 0.0) * dt
@@ -76,8 +76,10 @@ class GridSolver(Solver):
     label = "grid (DPM-style, interpolated cost-to-go)"
     assumptions = (
         "Grid method: the motor torque takes torque_points values across each mode's window; the cost-to-go is "
-        "interpolated linearly in SoC, and a grid cell touching an infeasible node counts as infeasible; the forward "
-        "pass re-optimises at the actual SoC with U_i(SoC) and R_i(SoC).",
+        "interpolated linearly in SoC; the lowest feasible SoC of every step (the boundary line: the most charging "
+        "control just reaches the next step's) bounds the infeasible region, and the cell it cuts is interpolated to "
+        "the boundary point (DPM's boundary-line method); the forward pass re-optimises at the actual SoC with "
+        "U_i(SoC) and R_i(SoC).",
     )
 
     @classmethod
@@ -103,26 +105,31 @@ class GridSolver(Solver):
         n, C = controls.cost_g.shape
         values = np.empty((n + 1, len(soc_grid)))
         target = final_target(problem)
-        values[n] = 0.0 if target is None else np.where(soc_grid >= target - 1e-12, 0.0, np.inf)  # at or above the target
+        end = soc_grid[0] if target is None else max(target, soc_grid[0])
+        values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan))
+        boundary.soc_lo[n] = end
+        boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
+        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
         t0 = time.perf_counter()
         evaluated = 0
         u_soc = bat.u_internal(soc_grid)
         rc_soc = np.interp(soc_grid, bat.soc, bat.r_charge_ohm)
         rd_soc = np.interp(soc_grid, bat.soc, bat.r_discharge_ohm)
         for t_start, t_end in chunks(n):
-            evaluated += kernels.grid_backward(controls, soc_grid, u_soc, rc_soc, rd_soc, limits, dt, values, t_start, t_end)
+            evaluated += kernels.grid_backward(controls, soc_grid, u_soc, rc_soc, rd_soc, curve, limits, dt, values, boundary,
+                                               t_start, t_end)
             if n > PROGRESS_STEPS:
                 say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
         if not np.isfinite(values[0, i0]):
-            t_bad = int(np.argmax(~np.isfinite(values[:, i0])))
-            raise InfeasibleError(f"{problem.cycle.name}: no feasible solution on the grid from SoC {soc_grid[i0]:.4f} "
-                                  f"(final SoC rule {settings.final_soc}); the cost-to-go first becomes infinite at step "
-                                  f"{t_bad}", step=t_bad)
+            raise_dead_step(problem, dead_grid_steps(problem, controls))
+            raise_unreachable_window(problem, float(soc_grid[i0]))
+            diagnose_grid(problem, boundary, float(soc_grid[i0]), target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
         done = kernels.grid_forward(soc_grid[i0], controls, soc_grid, bat.soc, bat.u_internal_v, bat.r_charge_ohm,
-                                    bat.r_discharge_ohm, limits, dt, values, choice, soc_path)
+                                    bat.r_discharge_ohm, limits, dt, values, boundary, choice, soc_path)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)

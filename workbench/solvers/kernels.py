@@ -351,10 +351,23 @@ def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_sta
 # =============================================================================================
 # The grid method (DPM / DynaProg style)
 # =============================================================================================
+class Boundary(NamedTuple):
+    """The lower boundary line of the feasible SoC (DPM's boundary-line method for one state):
+    soc_lo[t] is the lowest SoC from which the end condition can still be met, value_lo[t] the
+    cost-to-go there (NaN where the boundary is the window's lower edge, a grid node). (n+1,)."""
+
+    soc_lo: np.ndarray
+    value_lo: np.ndarray
+
+
 @njit(cache=CACHE)
-def _grid_value(v_next, s0, ds, s_next):
-    """Linear interpolation of V at s_next; inf outside the grid or in a cell with an inf node."""
+def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
+    """V at s_next: linear between grid nodes; inf below the boundary line b_soc; in the cell the
+    boundary cuts, linear between the boundary point (b_soc, b_value) and the feasible node above,
+    so that the infeasible region never grows by interpolation."""
     x = v_next.shape[0]
+    if s_next < b_soc - 1e-12:
+        return INF
     f = (s_next - s0) / ds
     if f < -1e-9 or f > x - 1 + 1e-9:
         return INF
@@ -366,17 +379,23 @@ def _grid_value(v_next, s0, ds, s_next):
     a = min(max(f - j, 0.0), 1.0)
     v0 = v_next[j]
     v1 = v_next[j + 1]
-    if a < 1e-9:
-        return v0
     if a > 1.0 - 1e-9:
         return v1
-    if v0 == INF or v1 == INF:
-        return INF
-    return v0 + a * (v1 - v0)
+    if a < 1e-9 and v0 < INF:
+        return v0
+    if v0 < INF and v1 < INF:
+        return v0 + a * (v1 - v0)
+    if v0 == INF and v1 < INF and not np.isnan(b_value):
+        s_node = s0 + (j + 1) * ds
+        if s_node - b_soc < 1e-12:
+            return v1
+        w = (s_next - b_soc) / (s_node - b_soc)
+        return b_value + w * (v1 - b_value)
+    return INF
 
 
 @njit(cache=CACHE)
-def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds):
+def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b_value):
     nc = controls.cost_g.shape[1]
     best = INF
     best_c = -1
@@ -389,7 +408,7 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds):
             continue
         rate = ib * limits.coulombic_efficiency if ib > 0 else ib
         n_eval += 1
-        vv = _grid_value(v_next, s0, ds, soc + rate * dt / limits.capacity_as)
+        vv = _grid_value(v_next, s0, ds, soc + rate * dt / limits.capacity_as, b_soc, b_value)
         if vv == INF:
             continue
         total = controls.cost_g[t, c] + vv
@@ -400,31 +419,83 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds):
 
 
 @njit(cache=CACHE)
-def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, limits, dt, values, t_start, t_end):
-    """DPM-style backward recursion with the control on a grid and linear interpolation of V.
+def _most_charge(t, soc, controls, curve, limits, dt):
+    """The largest SoC change any control of step t makes from soc, and the cheapest control
+    that makes it: (dsoc, control); (-inf, -1) if none is feasible."""
+    u = np.interp(soc, curve.soc, curve.u_internal_v)
+    rc = np.interp(soc, curve.soc, curve.r_charge_ohm)
+    rd = np.interp(soc, curve.soc, curve.r_discharge_ohm)
+    best = -INF
+    best_c = -1
+    for c in range(controls.cost_g.shape[1]):
+        if not controls.valid[t, c]:
+            continue
+        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
+        if np.isnan(ib) or ib > limits.max_charge_current_a or ib < -limits.max_discharge_current_a:
+            continue
+        d = (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
+            best = d
+            best_c = c
+    return best, best_c
+
+
+@njit(cache=CACHE)
+def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, dt, values, boundary, t_start, t_end):
+    """DPM-style backward recursion with the control on a grid and linear interpolation of V,
+    with the boundary line of the feasible region.
 
     ``controls`` (GridControls): CO2 [g], battery terminal power [W] and validity of every
     control of a step, state independent (the 'split model'). Per state the battery current
-    follows eq. 2.10 with U_i(SoC), R_i(SoC) on the grid, the next SoC eq. 2.8. ``values``
-    (n+1, X) holds V_{t_end} on entry and V_t for t_start <= t < t_end on return. Returns the
-    evaluation count.
+    follows eq. 2.10 with U_i(SoC), R_i(SoC) on the grid, the next SoC eq. 2.8. The boundary
+    (Boundary, filled from t_end down) is the lowest SoC from which the most charging control
+    still reaches the boundary of the next step: s_lo(t) + ds_max(s_lo(t)) = s_lo(t+1) (solved by
+    fixed-point iteration); nodes below it are infeasible, the cell it cuts is interpolated to
+    the boundary point. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
+    t_start <= t < t_end on return. Returns the evaluation count.
     """
     x = soc_grid.shape[0]
     s0 = soc_grid[0]
     ds = soc_grid[1] - soc_grid[0]
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
+        target = boundary.soc_lo[t + 1]
+        s_b = target
+        d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+        for _ in range(8):  # s_b = target - ds_max(s_b)
+            if c_max < 0:
+                break
+            s_b = target - d_max
+            d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+        if c_max < 0 or s_b > soc_grid[x - 1] + 1e-12:
+            boundary.soc_lo[t] = INF
+            boundary.value_lo[t] = np.nan
+        elif s_b <= s0 + 1e-12:
+            boundary.soc_lo[t] = s0
+            boundary.value_lo[t] = np.nan
+        else:
+            boundary.soc_lo[t] = s_b
+            u = np.interp(s_b, curve.soc, curve.u_internal_v)
+            rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
+            rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
+            ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
+            s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+            boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(values[t + 1], s0, ds, max(s_land, target),
+                                                                          boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
         for i in range(x):
+            if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
+                values[t, i] = INF
+                continue
             best, best_c, ne = _grid_best(t, soc_grid[i], controls, u_soc[i], rchg_soc[i], rdis_soc[i], limits, dt,
-                                          values[t + 1], s0, ds)
+                                          values[t + 1], s0, ds, boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
             evaluated += ne
             values[t, i] = best
     return evaluated
 
 
 @njit(cache=CACHE)
-def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, curve_rd, limits, dt, values, choice,
-                 soc_path):
+def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, curve_rd, limits, dt, values, boundary,
+                 choice, soc_path):
     """Forward pass at the actual (off-grid) SoC: the best control against the stored V_{t+1}."""
     n = controls.cost_g.shape[0]
     s0 = soc_grid[0]
@@ -435,7 +506,8 @@ def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, cu
         u = np.interp(soc, curve_soc, curve_u)
         rc = np.interp(soc, curve_soc, curve_rc)
         rd = np.interp(soc, curve_soc, curve_rd)
-        best, best_c, ne = _grid_best(t, soc, controls, u, rc, rd, limits, dt, values[t + 1], s0, ds)
+        best, best_c, ne = _grid_best(t, soc, controls, u, rc, rd, limits, dt, values[t + 1], s0, ds,
+                                      boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
         choice[t] = best_c
         if best_c < 0:
             return t

@@ -27,59 +27,16 @@ import time
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
 from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
-from .diagnostics import diagnose_exact
+from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
 
-FIXED_PER_COLUMN = 4  # traction: electric, engine alone and the hybrid window's two ends
-
-
 def fixed_decision_table(problem: Problem):
-    """The decisions of every step whose battery power does not follow a level: the fixed-torque
-    modes (electric driving at the required torque, the motor without current) and both ends of
-    every continuous window (the most recuperation allowed, the engine at full load, ...), which
-    rarely fall on a level. Per decision (n, F), the valid ones of a step first: valid, column,
-    mode, motor torque, battery power [W], CO2 [g]. They do not depend on the SoC resolution and
-    are computed once per problem."""
-    if "fixed_decisions" in problem.shared:
-        return problem.shared["fixed_decisions"]
-    win, dt = problem.windows, problem.required.step_s
-    bat = problem.vehicle.battery
-    n, C = win.n_steps, win.n_gears + 1
-    F = FIXED_PER_COLUMN * C
-    valid = np.zeros((n, F), bool)
-    column = np.zeros((n, F), np.int64)
-    mode = np.zeros((n, F), np.int64)
-    torque = np.zeros((n, F))
-    for c in range(C):
-        used = np.zeros(n, np.int64)
-        for m in Mode:
-            continuous = MOTOR_ENERGISED[m] and m != Mode.ELECTRIC
-            ends = (win.motor_lo_nm[:, c, m], win.motor_hi_nm[:, c, m]) if continuous else (
-                win.motor_lo_nm[:, c, m] if m == Mode.ELECTRIC else np.zeros(n),)
-            for k, te in enumerate(ends):
-                ok = win.allowed[:, c, m] & ((k == 0) | (win.motor_hi_nm[:, c, m] > win.motor_lo_nm[:, c, m]))
-                rows = np.nonzero(ok)[0]
-                if rows.size == 0:
-                    continue
-                assert np.all(used[rows] < FIXED_PER_COLUMN), "more fixed decisions in one column than foreseen"
-                f = FIXED_PER_COLUMN * c + used[rows]
-                valid[rows, f] = True
-                column[rows, f] = c
-                mode[rows, f] = m
-                torque[rows, f] = te[rows]
-                used[rows] += 1
-    steps = np.broadcast_to(np.arange(n)[:, None], (n, F))
-    power = np.where(valid, win.battery_power_w(steps, column, mode, torque), 0.0)
-    cost = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, torque), 0.0) * dt
-    valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
-    order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
-    table = tuple(np.take_along_axis(a, order, axis=1) for a in (valid, column, mode, torque, power, cost))
-    problem.shared["fixed_decisions"] = table
-    return table
+    """The window ends and fixed-torque decisions of every step (see
+    PowertrainWindows.extreme_decisions): valid, column, mode, torque, power, cost, each (n, F)."""
+    return problem.windows.extreme_decisions
 
 
 def fixed_decisions(problem: Problem, blocks, levels):
@@ -154,8 +111,10 @@ class MixedSolver(Solver):
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         i0 = problem.initial_level
         if not np.isfinite(values[0, i0]):
-            with_fixed = np.where(np.isfinite(cost), cost, np.inf)
-            diagnose_exact(problem, with_fixed, block_of_level, levels.k_lo, target)
+            has_fixed = np.isfinite(fixed.level_step).any(axis=(1, 2))
+            raise_dead_step(problem, np.nonzero(~np.isfinite(cost).any(axis=(1, 2)) & ~has_fixed)[0])
+            raise_unreachable_window(problem, float(soc_grid[i0]))
+            raise_unreachable_end(problem, np.isfinite(values), float(soc_grid[i0]), target)
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                              np.empty(n + 1))
         curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
