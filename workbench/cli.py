@@ -33,9 +33,17 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--soc-min", type=float, default=0.55)
     o.add_argument("--soc-max", type=float, default=0.65)
     o.add_argument("--soc-initial", type=float, default=None, help="default: the window's centre")
-    o.add_argument("--levels", type=int, default=1000, help="SoC intervals in the window (default %(default)s)")
+    o.add_argument("--levels", type=int, default=None,
+                   help="SoC intervals in the window (default: from the level current, see --level-current)")
+    o.add_argument("--level-current", type=float, default=None, metavar="A",
+                   help="battery current of one SoC level per step, eq. 4.1 (default: 1/24 of the motor's largest current)")
     from .solvers.registry import METHODS
-    o.add_argument("--method", choices=sorted(METHODS), default="exact", help="solver (default %(default)s)")
+    o.add_argument("--method", choices=sorted(METHODS), default=None,
+                   help="solver (default mixed; exact where driveability penalties need it)")
+    o.add_argument("--converge", type=float, default=None, metavar="TOL",
+                   help="refine the SoC resolution until the error estimate is below TOL g/km")
+    o.add_argument("--no-paper-grid", action="store_true",
+                   help="do not also solve the paper's exact method at its grid (1000 levels) for comparison")
     o.add_argument("--recuperation", type=float, default=None, help="share of the decelerating torque the motor may take")
     o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
     o.add_argument("--voltage-blocks", type=int, default=10, help="exact method: SoC blocks for U_i, R_i")
@@ -55,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--vehicle", default=DEFAULT_VEHICLE)
     cmp_.add_argument("--cycle", action="append", default=None, help="one or more (repeat the option); default NEDC")
     cmp_.add_argument("--step", type=float, default=0.5)
-    cmp_.add_argument("--levels", type=int, default=1000)
+    cmp_.add_argument("--levels", type=int, default=None, help="SoC levels of the DP (default: from the level current)")
     cmp_.add_argument("--soc-min", type=float, default=0.55)
     cmp_.add_argument("--soc-max", type=float, default=0.65)
     cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, time_s])")
@@ -76,21 +84,43 @@ def cmd_optimize(a) -> int:
     from .solvers import Settings, optimize
 
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
-                        soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
+                        level_current_a=a.level_current, soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking)
     say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
-    r = optimize(a.vehicle, a.cycle, settings, progress=say)
+    r = optimize(a.vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()
     ref = r.reference
+    paper = None
+    if not a.no_paper_grid and r.method != "exact" and not settings.is_augmented:
+        from dataclasses import replace
+
+        try:
+            paper = optimize(a.vehicle, a.cycle, replace(settings, method="exact", soc_levels=1000, level_current_a=None,
+                                                         error_estimate=False), with_reference=False)
+        except WorkbenchError as e:
+            paper = e
     print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
-          f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}])")
-    rows = [("CO2", f"{s['co2_g_per_km']:.2f} g/km"), ("CO2 total", f"{s['co2_g']:.1f} g"),
+          f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}], "
+          f"{s['level_current_a']:.2f} A per level)")
+    est = s["co2_g_per_km_error_estimate"]
+    co2 = f"{s['co2_g_per_km']:.2f} g/km" + ("" if est is None else f" +- {est:.2f} (discretisation error estimate)")
+    rows = [("CO2", co2)]
+    if isinstance(paper, WorkbenchError):
+        rows.append(("the paper's method, its grid", f"not solvable: {paper}"))
+    elif paper is not None:
+        rows.append(("the paper's method, its grid", f"{paper.co2_g_per_km:.2f} g/km (exact levels, 1000 levels: "
+                     f"{100 * (paper.co2_g_per_km / s['co2_g_per_km'] - 1):+.1f} %, electric driving rounded to levels)"))
+    rows += [("CO2 total", f"{s['co2_g']:.1f} g"),
             ("distance", f"{s['distance_km']:.3f} km"), ("SoC initial -> final", f"{s['soc_initial']:.4f} -> {s['soc_final']:.4f}"),
             ("SoC range used", f"{s['soc_min_reached']:.4f} - {s['soc_max_reached']:.4f}"),
+            ("SoC final, replayed", f"{s['soc_final_replayed']:.6f} (the decisions run forward through the model)"),
             ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
-            ("runtime", f"{s['runtime_s']:.2f} s")]
+            ("runtime", f"{s['runtime_s']:.2f} s (with the error estimate; the first call also compiles the kernels)")]
+    if s["resolution_study"]:
+        rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels {x['co2_g_per_km']:.3f}" for x in s["resolution_study"])
+                     + " g/km"))
     c = s["counts"]
     if "rounded_to_level_steps" in c:
         rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))

@@ -102,7 +102,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
             say(f"refining: {finer.soc_levels + 1} levels (estimate {previous.error_estimate_g_per_km:.4f} g/km > "
                 f"{converge_g_per_km:g})")
             result = _solve(problem, say, started)
-            result.resolution_study = [_study_row(result), *previous.resolution_study[:1]]
+            result.resolution_study = [_study_row(result), *previous.resolution_study[:2]]
             _set_estimate(result)
     result.runtime_s = time.perf_counter() - started
     if with_reference:
