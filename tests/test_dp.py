@@ -283,7 +283,7 @@ def test_cli_exits_non_zero_with_a_message_on_an_infeasible_problem(tmp_path, ne
     code = cli_main(["optimize", "--cycle", str(short), "--soc-initial", "0.55", "--final-soc", "0.65", "--quiet"])
     assert code == 3
     err = capsys.readouterr().err
-    assert "workbench: infeasible:" in err and "final SoC 0.6500 cannot be reached" in err
+    assert "workbench: infeasible:" in err and "SoC >= 0.6500 at the end cannot be reached" in err
     code = cli_main(["optimize", "--cycle", "does_not_exist", "--quiet"])
     assert code == 2
     assert "no such cycle" in capsys.readouterr().err

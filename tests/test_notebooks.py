@@ -12,8 +12,9 @@ SMALL = {
     "01_required_torques": {"T_END": 300},
     "02_component_maps": {},
     "03_dynamic_programming": {"LEVELS": [500, 1000], "STEP_WIDTHS_S": [0.5]},
-    "04_optimal_operation": {"T_START": 780, "T_END": 1180, "LEVELS": 500},
+    "04_optimal_operation": {"T_START": 780, "T_END": 1180},
     "05_sensitivity": {"LEVELS": 200, "CONVERGENCE_LEVELS": [100, 200], "CONVERGENCE_GRID_LEVELS": [50],
+                       "CONVERGENCE_MIXED_LEVELS": [135, 270],
                        "BATTERY_FACTORS": [1.0, 2.0], "SOC_WINDOWS": [0.1], "RECUPERATION_SHARES": [0.0, 0.333],
                        "CYCLES": ["NEDC", "US06"]},
     "06_strategies": {"T_END": 390, "LEVELS": 500, "PARETO_CYCLES": ["NEDC"], "PARETO_PENALTIES": [0.0, 1.0],
@@ -63,7 +64,9 @@ def test_dp_notebook_matches_brute_force_and_eq_3_1(executed):
 
 def test_optimal_operation_notebook_beats_the_conventional_car_on_the_eudc(executed):
     r = executed[0]["04_optimal_operation"]
-    assert r["soc_final"] == pytest.approx(r["soc_initial"])
+    assert r["soc_initial"] - 1e-12 <= r["soc_final"] <= r["soc_initial"] + 1e-3
+    assert r["method"] == "mixed" and r["co2_g_per_km_error_estimate"] is not None
+    assert r["paper_grid_co2_g_per_km"] > r["co2_g_per_km"]  # the paper's grid rounds electric driving to levels
     assert r["co2_g_per_km"] < r["conventional_best_gear_co2_g_per_km"] < r["conventional_prescribed_gears_co2_g_per_km"]
     steps = list(r["breakdown"].values())
     assert steps[-1] == pytest.approx(r["co2_g_per_km"])
@@ -74,7 +77,7 @@ def test_sensitivity_notebook_records_sweeps_and_the_undriveable_cycle(executed)
     assert r["battery"]["co2_g_per_km"][1] <= r["battery"]["co2_g_per_km"][0]
     assert r["recuperation"]["co2_g_per_km"][0] > r["recuperation"]["co2_g_per_km"][1]
     assert r["cycles"]["co2_g_per_km"][1] is None and "battery allows 100 A" in r["cycles"]["error"][1]
-    assert set(r["convergence"]["method"]) == {"exact", "grid"}
+    assert set(r["convergence"]["method"]) == {"exact", "grid", "mixed"}
 
 
 def test_strategies_notebook_records_the_comparison_and_the_pareto_front(executed):
@@ -119,7 +122,7 @@ def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(t
 def test_the_explorer_reoptimises_when_a_control_changes():
     from workbench.viz.explorer import Explorer
 
-    e = Explorer(levels=200)
+    e = Explorer(level_current_a=16.0)
     r1 = e.update()
     assert "g CO2/km" in e.status.value
     e.battery.value = 2.0  # observed: re-runs by itself

@@ -184,10 +184,12 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
 # Sweeps
 # ------------------------------------------------------------------------------------------
 def battery_variant(vehicle: Vehicle, settings: Settings, factor: float) -> tuple[Vehicle, Settings]:
-    """The vehicle with ``factor`` times the battery strings in parallel, and the settings with
-    the levels scaled by the same factor, so that one level keeps its current (eq. 4.1)."""
-    return (vehicle.with_battery_strings(factor),
-            dataclasses.replace(settings, soc_levels=max(int(round(settings.soc_levels * factor)), 10)))
+    """The vehicle with ``factor`` times the battery strings in parallel. One level keeps its
+    current (eq. 4.1): by default the resolution is a level current already; a fixed number of
+    levels is scaled with the capacity."""
+    if settings.soc_levels is not None:
+        settings = dataclasses.replace(settings, soc_levels=max(int(round(settings.soc_levels * factor)), 10))
+    return vehicle.with_battery_strings(factor), settings
 
 
 def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | None = None, progress=None):
@@ -201,10 +203,12 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
         v, c, s = vehicle, cycle, settings
         if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
             v, s = battery_variant(vehicle, settings, value)
-        elif parameter == "soc_window":
+        elif parameter == "soc_window":  # one level keeps its current (the default does that by itself)
             centre = settings.initial_soc
-            s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2,
-                                    soc_levels=max(int(round(settings.soc_levels * value / (settings.soc_max - settings.soc_min))), 10))
+            levels = settings.soc_levels
+            if levels is not None:
+                levels = max(int(round(levels * value / (settings.soc_max - settings.soc_min))), 10)
+            s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2, soc_levels=levels)
         elif parameter == "recuperation_share":
             s = dataclasses.replace(settings, recuperation_share=value)
         elif parameter == "cycle":
@@ -222,7 +226,8 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
             continue
         ref = r.reference
         base = ref["conventional_best_gear_co2_g_per_km"]
-        rows.append({parameter: label, "co2_g_per_km": r.co2_g_per_km,
+        rows.append({parameter: label, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
+                     "soc_levels": r.settings.soc_levels,
                      "conventional_best_gear_co2_g_per_km": base,
                      "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],
                      "saving_vs_best_gear": None if base is None else 1 - r.co2_g_per_km / base,
@@ -233,14 +238,16 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
 
 
 def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), grid_levels=(100, 200, 400),
-                     step_s: float = 0.5, progress=None):
-    """g CO2/km of both methods as the SoC grid is refined."""
+                     step_s: float = 0.5, progress=None, mixed_levels=(135, 270, 540, 1080)):
+    """g CO2/km of the three methods as the SoC grid is refined: the paper's exact levels, the
+    grid method and the default mixed method."""
     import pandas as pd
 
     rows = []
-    for method, values in (("exact", levels), ("grid", grid_levels)):
+    for method, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels)):
         for n in values:
-            r = optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s, with_reference=False)
+            r = optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s, with_reference=False,
+                         error_estimate=False)
             rows.append({"method": method, "soc_levels": n, "step_s": step_s, "co2_g_per_km": r.co2_g_per_km,
                          "runtime_s": r.runtime_s})
             if progress:
@@ -262,7 +269,7 @@ def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 
         s = dataclasses.replace(settings, augmented=True,
                                 shift_penalty_g=p if kind in ("shift", "both") else 0.0,
                                 start_penalty_g=p if kind in ("start", "both") else 0.0)
-        r = optimize(vehicle, cycle, s, with_reference=False)
+        r = optimize(vehicle, cycle, dataclasses.replace(s, error_estimate=False), with_reference=False)
         summary = r.summary()
         rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
                      "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],

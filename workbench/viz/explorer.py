@@ -8,13 +8,14 @@ import ipywidgets as W
 from ..models.cycle import DriveCycle
 from ..models.vehicle import Vehicle
 from ..solvers.optimize import optimize
+from ..solvers.resolution import default_level_current_a
 from ..solvers.settings import Settings
 
 
 class Explorer:
     """``Explorer().widget`` shows it; ``update()`` re-runs with the controls' values."""
 
-    def __init__(self, vehicle: str | Vehicle = "hybrid_wagon_cng", cycle: str = "NEDC", levels: int = 1000,
+    def __init__(self, vehicle: str | Vehicle = "hybrid_wagon_cng", cycle: str = "NEDC", level_current_a: float | None = None,
                  step_s: float = 0.5):
         from . import plots
 
@@ -28,8 +29,10 @@ class Explorer:
                                         style=style, layout=lay, continuous_update=False)
         self.window = W.FloatRangeSlider(value=(0.55, 0.65), min=0.2, max=0.9, step=0.01, description="SoC window",
                                          style=style, layout=lay, continuous_update=False)
-        self.levels = W.IntSlider(value=levels, min=100, max=3000, step=100, description="SoC levels", style=style,
-                                  layout=lay, continuous_update=False)
+        default = default_level_current_a(self.vehicle)
+        self.levels = W.FloatSlider(value=level_current_a or round(default, 1), min=1.0, max=32.0, step=0.5,
+                                    description="level current [A]", style=style, layout=lay, continuous_update=False,
+                                    tooltip="the battery current of one SoC level per step (eq. 4.1); the levels follow")
         self.recuperation = W.FloatSlider(value=self.vehicle.recuperation_share, min=0.0, max=1.0, step=0.05,
                                           description="recuperation share", style=style, layout=lay,
                                           continuous_update=False)
@@ -43,7 +46,7 @@ class Explorer:
 
     def settings(self) -> Settings:
         lo, hi = self.window.value
-        return Settings(step_s=self.step_s, soc_min=lo, soc_max=hi, soc_levels=int(self.levels.value),
+        return Settings(step_s=self.step_s, soc_min=lo, soc_max=hi, level_current_a=float(self.levels.value),
                         recuperation_share=float(self.recuperation.value))
 
     def update(self):
@@ -57,8 +60,9 @@ class Explorer:
         self.result = r
         ref = r.reference["conventional_best_gear_co2_g_per_km"]
         saving = "" if ref is None else f", {100 * (1 - r.co2_g_per_km / ref):.1f} % below the conventional car ({ref:.1f} g/km)"
-        self.status.value = (f"<b>{r.co2_g_per_km:.2f} g CO2/km</b>{saving}; solved in {r.runtime_s:.2f} s "
-                             f"({r.counts['transitions_evaluated']:,} transitions)")
+        est = "" if r.error_estimate_g_per_km is None else f" &plusmn; {r.error_estimate_g_per_km:.2f}"
+        self.status.value = (f"<b>{r.co2_g_per_km:.2f}{est} g CO2/km</b>{saving}; {r.settings.soc_levels} levels, solved in "
+                             f"{r.runtime_s:.2f} s ({r.counts['transitions_evaluated']:,} transitions)")
         fig = self._plots.result_figure(r)
         fig.update_layout(height=800)
         with self.figure_out:
