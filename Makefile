@@ -19,7 +19,8 @@ run: $(STAMP)        ## the main job: the optimum of the default vehicle on the 
 test: $(STAMP)       ## the test suite
 	$(BIN)/python -m pytest -q
 
-bench: $(STAMP)      ## speed figures of the DP (prints, does not assert)
+bench: $(STAMP)      ## accuracy per second and speed figures of the DP (prints, does not assert)
+	$(BIN)/python benchmarks/bench_accuracy.py
 	$(BIN)/python benchmarks/bench_dp.py
 
 notebooks:           ## strip outputs from the notebooks (they are the source; run before committing)

@@ -1,12 +1,13 @@
-"""Speed figures of the exact-level DP (issue: 'Speed'). Prints, asserts nothing.
+"""Speed figures of the DP: compilation, cache, warm runtimes. Prints, asserts nothing.
 
     python benchmarks/bench_dp.py [--quick]
 
 1. compile: a fresh process with an empty numba cache, first call against second call;
 2. cache: a second process on that cache must not recompile (its first call is as fast as warm);
-3. warm: the paper's grid on the NEDC (0.5 s, 1000 levels over SoC 0.55-0.65, all gears), the
-   median of several runs, transitions evaluated and per second, peak memory (max RSS);
-4. the 139.7 km NREL-to-Vail route at 0.5 s and 1000 levels;
+3. warm: the default on the NEDC (the mixed method, with its error estimate), then the paper's
+   grid (0.5 s, 1000 levels over SoC 0.55-0.65, all gears), the median of several runs,
+   transitions evaluated and per second, peak memory (max RSS);
+4. the 139.7 km NREL-to-Vail route at 0.5 s, the default;
 5. the same backward recursion written as straightforward vectorised numpy, in the same run.
 """
 
@@ -32,6 +33,7 @@ from workbench import optimize
 t_import = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); first = time.perf_counter() - t0
 t0 = time.perf_counter(); r = optimize(with_reference=False); second = time.perf_counter() - t0
+optimize(method="exact", soc_levels=1000, with_reference=False, error_estimate=False)
 from workbench.solvers import kernels
 misses = sum(sum(f.stats.cache_misses.values()) for f in vars(kernels).values() if hasattr(f, "stats"))
 print(json.dumps({{"import_s": t_import, "first_s": first, "second_s": second, "cache_misses": misses,
@@ -94,6 +96,18 @@ def main():
         t0 = time.perf_counter()
         r = optimize(vehicle, nedc, with_reference=False)
         times.append(time.perf_counter() - t0)
+    default = float(np.median(times))
+    print("\nwarm, the default: NEDC, 0.5 s, the mixed method at the default level current, with its error estimate")
+    print(f"  wall time (median of {len(times)})        {default:7.3f} s   (min {min(times):.3f} s; goal <= 0.3 s)")
+    print(f"  CO2                              {r.co2_g_per_km:9.3f} +- {r.error_estimate_g_per_km:.3f} g/km "
+          f"({r.settings.soc_levels} levels)")
+    paper = dict(method="exact", soc_levels=1000, with_reference=False, error_estimate=False)
+    optimize(vehicle, nedc, **paper)
+    times = []
+    for _ in range(3 if a.quick else a.repeat):
+        t0 = time.perf_counter()
+        r = optimize(vehicle, nedc, **paper)
+        times.append(time.perf_counter() - t0)
     c = r.counts
     tab = r.decision_tables
     arrays_mb = sum(x.nbytes for x in (tab.policy, tab.column, tab.motor_torque_nm, tab.mode, tab.cost_g)) / 2**20
@@ -131,10 +145,10 @@ def main():
         t0 = time.perf_counter()
         rv = optimize(vehicle, vail, with_reference=False)
         t_v = time.perf_counter() - t0
-        print("\nNREL to Vail, 139.7 km, 0.5 s, 1001 levels")
-        print(f"  wall time                        {t_v:7.2f} s   (target <= 10 s)")
+        print(f"\nNREL to Vail, 139.7 km, 0.5 s, the default ({rv.settings.soc_levels} levels, with the error estimate)")
+        print(f"  wall time                        {t_v:7.2f} s   (goal <= 5 s)")
         print(f"  transitions evaluated            {rv.counts['transitions_evaluated']:>13,}")
-        print(f"  CO2                              {rv.co2_g_per_km:9.3f} g/km")
+        print(f"  CO2                              {rv.co2_g_per_km:9.3f} +- {rv.error_estimate_g_per_km:.3f} g/km")
 
 
 if __name__ == "__main__":

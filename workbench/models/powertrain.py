@@ -193,7 +193,8 @@ class PowertrainWindows:
         bat = self.vehicle.battery
         valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
         order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
-        return tuple(np.take_along_axis(a, order, axis=1) for a in (valid, column, mode, torque, power, cost))
+        width = max(int(valid.sum(axis=1).max()), 1)       # and no more columns than a step needs
+        return tuple(np.take_along_axis(a, order, axis=1)[:, :width] for a in (valid, column, mode, torque, power, cost))
 
     def kernel_windows(self) -> KernelWindows:
         return KernelWindows(self.allowed, self.motor_lo_nm, self.motor_hi_nm, self.required_torque_nm,

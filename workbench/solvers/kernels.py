@@ -652,6 +652,11 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
     x = values.shape[1]
     q = limits.capacity_as
     eta = limits.coulombic_efficiency
+    w_total = np.empty(n_cols * n_modes)       # per continuous window of the step: its best landing on a level
+    w_col = np.empty(n_cols * n_modes, np.int64)
+    w_mode = np.empty(n_cols * n_modes, np.int64)
+    w_j = np.empty(n_cols * n_modes, np.int64)
+    w_range = np.empty((n_cols * n_modes, 4))  # current and level-index range of the window
     s = soc_start
     out.soc[0] = s
     for t in range(n):
@@ -670,6 +675,7 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
             if total < best:
                 best = total
                 b_col, b_mode, b_te, b_i, b_cost = fixed_column[t, f], fixed_mode[t, f], fixed_torque[t, f], ib, fixed.cost_g[t, f]
+        n_win = 0
         for c in range(n_cols):
             for m in range(n_modes):
                 if not win.allowed[t, c, m] or not MOTOR_ENERGISED[m] or m == ELECTRIC:
@@ -683,12 +689,9 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                     i_lo = limits.max_charge_current_a
                 if i_hi > i_lo:
                     continue
-                s_lo = s + (i_hi * eta if i_hi > 0 else i_hi) * dt / q
-                s_hi = s + (i_lo * eta if i_lo > 0 else i_lo) * dt / q
-                # landing points: every level (exact V), then around the best of them every
-                # 1/sublevels of a level (V interpolated), the continuous optimum between levels
-                y_lo = (s_lo - soc_min) / delta_soc
-                y_hi = (s_hi - soc_min) / delta_soc
+                # every level the window can land on (exact V)
+                y_lo = (s + (i_hi * eta if i_hi > 0 else i_hi) * dt / q - soc_min) / delta_soc
+                y_hi = (s + (i_lo * eta if i_lo > 0 else i_lo) * dt / q - soc_min) / delta_soc
                 j_first = max(int(np.ceil(y_lo - 1e-9)), 0)
                 j_last = min(int(np.floor(y_hi + 1e-9)), x - 1)
                 best_here = INF
@@ -704,22 +707,34 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                     if total < best:
                         best = total
                         b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
-                if j_best < 0 or sublevels <= 1:
+                if j_best >= 0:
+                    w_total[n_win], w_col[n_win], w_mode[n_win], w_j[n_win] = best_here, c, m, j_best
+                    w_range[n_win, 0], w_range[n_win, 1], w_range[n_win, 2], w_range[n_win, 3] = i_hi, i_lo, y_lo, y_hi
+                    n_win += 1
+        # between levels (V interpolated): every 1/sublevels of a level around the best level of
+        # the two best windows, the continuous optimum the levels alone cannot reach
+        for rank in range(min(2, n_win) if sublevels > 1 else 0):
+            k_win = 0
+            for w in range(1, n_win):
+                if w_total[w] < w_total[k_win]:
+                    k_win = w
+            c, m, j_best = w_col[k_win], w_mode[k_win], w_j[k_win]
+            i_hi, i_lo, y_lo, y_hi = w_range[k_win, 0], w_range[k_win, 1], w_range[k_win, 2], w_range[k_win, 3]
+            w_total[k_win] = INF
+            for q_sub in range(-sublevels + 1, sublevels):
+                if q_sub == 0:
                     continue
-                for q_sub in range(-sublevels + 1, sublevels):
-                    if q_sub == 0:
-                        continue
-                    y = j_best + q_sub / sublevels
-                    if y < y_lo or y > y_hi:
-                        continue
-                    v_land = _interp_value(v_next, y)
-                    if v_land == INF:
-                        continue
-                    total, te, ik, cost = _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta,
-                                                   i_hi, i_lo, win, motor, engine, elec, dt)
-                    if total < best:
-                        best = total
-                        b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+                y = j_best + q_sub / sublevels
+                if y < y_lo or y > y_hi:
+                    continue
+                v_land = _interp_value(v_next, y)
+                if v_land == INF:
+                    continue
+                total, te, ik, cost = _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta,
+                                               i_hi, i_lo, win, motor, engine, elec, dt)
+                if total < best:
+                    best = total
+                    b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
         if b_col < 0:
             return t
         out.column[t] = b_col
