@@ -103,6 +103,12 @@ def _battery_current(u, r_chg, r_dis, p):
 
 
 @njit(cache=CACHE, inline="always")
+def _current_ok(ib, limits):
+    """The pack's current limits (the same rule as workbench.models.powertrain.battery_within_limits)."""
+    return not np.isnan(ib) and ib <= limits.max_charge_current_a + 1e-9 and -ib <= limits.max_discharge_current_a + 1e-9
+
+
+@njit(cache=CACHE, inline="always")
 def _level_current(k, levels):
     return k * levels.charge_current_a if k > 0 else k * levels.discharge_current_a
 
@@ -404,7 +410,7 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b
         if not controls.valid[t, c]:
             continue
         ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if np.isnan(ib) or ib > limits.max_charge_current_a or ib < -limits.max_discharge_current_a:
+        if not _current_ok(ib, limits):
             continue
         rate = ib * limits.coulombic_efficiency if ib > 0 else ib
         n_eval += 1
@@ -431,7 +437,7 @@ def _most_charge(t, soc, controls, curve, limits, dt):
         if not controls.valid[t, c]:
             continue
         ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if np.isnan(ib) or ib > limits.max_charge_current_a or ib < -limits.max_discharge_current_a:
+        if not _current_ok(ib, limits):
             continue
         d = (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
         if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
@@ -668,7 +674,7 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
         b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
         for f in range(fixed.count[t]):
             ib = _battery_current(u, rc, rd, fixed.battery_power_w[t, f])
-            if np.isnan(ib) or ib > limits.max_charge_current_a + 1e-9 or -ib > limits.max_discharge_current_a + 1e-9:
+            if not _current_ok(ib, limits):
                 continue
             s_next = s + (ib * eta if ib > 0 else ib) * dt / q
             total = fixed.cost_g[t, f] + _interp_value(v_next, (s_next - soc_min) / delta_soc)
@@ -763,7 +769,7 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
         rc = np.interp(s, curve.soc, curve.r_charge_ohm)
         rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
         ib = _battery_current(u, rc, rd, battery_power_w[t])
-        if np.isnan(ib) or ib > limits.max_charge_current_a + 1e-9 or -ib > limits.max_discharge_current_a + 1e-9:
+        if not _current_ok(ib, limits):
             if first_bad == n:
                 first_bad = t
             if np.isnan(ib):
@@ -772,3 +778,19 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
         s = s + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
         soc[t + 1] = s
     return first_bad
+
+
+@njit(cache=CACHE, parallel=True)
+def fixed_level_steps(count, battery_power_w, blocks, levels, limits, out):
+    """The real-valued level step of every fixed decision from every voltage block: eq. 2.10 with
+    the block's U_i and R_i, eq. 4.1 inverted; NaN beyond the pack's limits. out (n, B, F)."""
+    n, n_blk, nf = out.shape
+    for t in prange(n):
+        for b in range(n_blk):
+            for f in range(nf):
+                if f >= count[t]:
+                    out[t, b, f] = np.nan
+                    continue
+                ib = _battery_current(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],
+                                      battery_power_w[t, f])
+                out[t, b, f] = _level_of_current(ib, levels) if _current_ok(ib, limits) else np.nan

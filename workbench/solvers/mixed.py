@@ -44,17 +44,10 @@ def fixed_decisions(problem: Problem, blocks, levels):
     voltage block: eq. 2.10 with the block's U_i, R_i, eq. 4.1 inverted), and per decision its
     column, mode and motor torque (n, F)."""
     valid, column, mode, torque, power, cost = fixed_decision_table(problem)
-    bat = problem.vehicle.battery
-    u = blocks.u_internal_v[None, :, None]
-    r = np.where(power[:, None, :] >= 0, blocks.r_charge_ohm[None, :, None], blocks.r_discharge_ohm[None, :, None])
-    p = power[:, None, :]
-    disc = u * u + 4.0 * p * r
-    with np.errstate(invalid="ignore"):
-        current = np.where(disc >= 0, (-u + np.sqrt(np.maximum(disc, 0.0))) / (2.0 * r), np.nan)
-    within = (current <= bat.max_charge_current_a + 1e-9) & (-current <= bat.max_discharge_current_a + 1e-9)
-    step = np.where(current > 0, current / levels.charge_current_a, current / levels.discharge_current_a)
-    step = np.where(within & valid[:, None, :], step, np.nan)
-    return kernels.FixedDecisions(valid.sum(axis=1), cost, power, step), column, mode, torque
+    count = valid.sum(axis=1)
+    step = np.empty((valid.shape[0], len(blocks.u_internal_v), valid.shape[1]))
+    kernels.fixed_level_steps(count, power, blocks, levels, battery_limits(problem.vehicle.battery), step)
+    return kernels.FixedDecisions(count, cost, power, step), column, mode, torque
 
 
 def finite_span(cost):
