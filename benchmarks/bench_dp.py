@@ -82,7 +82,7 @@ def main():
     with tempfile.TemporaryDirectory() as cache:
         cold = child(cache)
         again = child(cache)
-    print("compile and cache (fresh processes, NEDC, paper grid)")
+    print("compile and cache (fresh processes, NEDC, the default)")
     print(f"  first call, empty numba cache    {cold['first_s']:7.2f} s   (second call in that process {cold['second_s']:.2f} s)")
     print(f"  compile time (first - second)    {cold['first_s'] - cold['second_s']:7.2f} s")
     print(f"  first call, second process       {again['first_s']:7.2f} s   -> {again['cache_misses']} kernels compiled "
