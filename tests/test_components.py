@@ -1,7 +1,5 @@
 """Motor, battery and engine models against their defining equations."""
 
-from pathlib import Path
-
 import numpy as np
 import pytest
 

@@ -5,7 +5,7 @@ import pytest
 
 from conftest import constant_cycle
 from workbench import InfeasibleError
-from workbench.control import ECMS, Command, Recorded, RuleBased, Simulator, Strategy, compare, simulate
+from workbench.control import ECMS, Command, Recorded, RuleBased, Strategy, compare, simulate
 
 
 @pytest.fixture(scope="module")

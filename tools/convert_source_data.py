@@ -15,7 +15,7 @@ import numpy as np
 
 from workbench.models.components import current_map_from_efficiency
 from workbench.models.tables import write_csv
-from workbench.units import (AS_PER_AH, M_PER_FOOT, M_PER_MILE, MPS_PER_KMH, MPS_PER_MPH,
+from workbench.units import (M_PER_FOOT, M_PER_MILE, MPS_PER_KMH, MPS_PER_MPH,
                              RAD_PER_S_PER_RPM)
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -96,7 +96,7 @@ class GridSolver(Solver):
 
     def solve(self, problem: Problem, say) -> Trajectory:
         bat = problem.vehicle.battery
-        req, settings = problem.required, problem.settings
+        req = problem.required
         dt = req.step_s
         soc_grid = problem.soc_grid
         i0 = problem.initial_level

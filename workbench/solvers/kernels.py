@@ -74,6 +74,15 @@ class GridControls(NamedTuple):
     valid: np.ndarray
 
 
+class BatteryCurve(NamedTuple):
+    """U_i(SoC), R_i(SoC) of the pack as tabulated (exact, for the forward pass)."""
+
+    soc: np.ndarray
+    u_internal_v: np.ndarray
+    r_charge_ohm: np.ndarray
+    r_discharge_ohm: np.ndarray
+
+
 class BatteryLimits(NamedTuple):
     capacity_as: float
     coulombic_efficiency: float
@@ -535,15 +544,6 @@ class FixedDecisions(NamedTuple):
     cost_g: np.ndarray
     battery_power_w: np.ndarray
     level_step: np.ndarray     # (n, B, F) the real-valued level step from each voltage block (NaN: beyond a limit)
-
-
-class BatteryCurve(NamedTuple):
-    """U_i(SoC), R_i(SoC) of the pack as tabulated (exact, for the forward pass)."""
-
-    soc: np.ndarray
-    u_internal_v: np.ndarray
-    r_charge_ohm: np.ndarray
-    r_discharge_ohm: np.ndarray
 
 
 class Choice(NamedTuple):

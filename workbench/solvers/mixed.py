@@ -33,17 +33,11 @@ from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachab
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
 
-def fixed_decision_table(problem: Problem):
-    """The window ends and fixed-torque decisions of every step (see
-    PowertrainWindows.extreme_decisions): valid, column, mode, torque, power, cost, each (n, F)."""
-    return problem.windows.extreme_decisions
-
-
 def fixed_decisions(problem: Problem, blocks, levels):
     """kernels.FixedDecisions at this resolution (the level step of each decision from each
     voltage block: eq. 2.10 with the block's U_i, R_i, eq. 4.1 inverted), and per decision its
     column, mode and motor torque (n, F)."""
-    valid, column, mode, torque, power, cost = fixed_decision_table(problem)
+    valid, column, mode, torque, power, cost = problem.windows.extreme_decisions  # resolution independent
     count = valid.sum(axis=1)
     step = np.empty((valid.shape[0], len(blocks.u_internal_v), valid.shape[1]))
     kernels.fixed_level_steps(count, power, blocks, levels, battery_limits(problem.vehicle.battery), step)
