@@ -335,3 +335,22 @@ def test_a_minimum_time_between_shifts_is_kept_exactly(hybrid, nedc, interval_s,
     g = r.gear
     shifts = np.nonzero((g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0))[0] + 1
     assert np.diff(shifts).min() == steps  # the optimum chatters, so the bound is reached exactly
+
+
+def test_standstill_charging_never_asks_more_than_the_engines_full_load(odd_hybrid):
+    # with a geared motor the motor could generate more than the engine gives at the charging
+    # speed; the window stops at the engine's full load, and an optimum that must charge hard
+    # (the pack's limits wide open) stays inside it
+    odd_hybrid = dataclasses.replace(odd_hybrid, battery=dataclasses.replace(odd_hybrid.battery, max_charge_current_a=500.0))
+    standstill = constant_cycle([0.0] * 11)
+    win = prepare(odd_hybrid, standstill, error_estimate=False).windows
+    w = odd_hybrid.standstill_charging_speed_radps
+    full_load = float(odd_hybrid.engine.max_torque_nm(w))
+    generating = float(odd_hybrid.motor.min_torque_nm(w * odd_hybrid.motor_ratio))
+    assert generating * odd_hybrid.motor_ratio < -full_load  # the motor alone could take more
+    np.testing.assert_allclose(win.motor_lo_nm[:, -1, Mode.STANDSTILL_CHARGING], -full_load / odd_hybrid.motor_ratio)
+    r = optimize(odd_hybrid, standstill, final_soc=0.6155, **QUIET)  # 5 s: 0.0166 at most
+    charging = r.mode == Mode.STANDSTILL_CHARGING
+    assert charging.sum() == 10
+    assert np.all(r.engine_torque_nm[charging] <= full_load + 1e-9)
+    assert r.engine_torque_nm[charging].max() > 0.8 * full_load  # it does charge hard

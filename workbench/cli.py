@@ -262,6 +262,9 @@ def main(argv=None) -> int:
     try:
         return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "report": cmd_report,
                 "compare": cmd_compare}[a.command](a)
+    except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
+        sys.stderr.close()
+        return 0
     except InfeasibleError as e:
         print(f"workbench: infeasible: {e}", file=sys.stderr)
         return 3
