@@ -354,3 +354,8 @@ def test_standstill_charging_never_asks_more_than_the_engines_full_load(odd_hybr
     assert charging.sum() == 10
     assert np.all(r.engine_torque_nm[charging] <= full_load + 1e-9)
     assert r.engine_torque_nm[charging].max() > 0.8 * full_load  # it does charge hard
+
+
+def test_a_resolution_too_fine_for_the_memory_is_refused_before_allocating(hybrid, nedc):
+    with pytest.raises(InputError, match=r"would take [0-9.]+ GiB .* use a larger level_current_a, a coarser step"):
+        optimize(hybrid, nedc, step_s=0.02, **QUIET)

@@ -95,3 +95,17 @@ def chunks(n: int, size: int = 2000):
     """(start, end) step ranges from the end of the cycle backwards."""
     ends = list(range(n, 0, -size))
     return [(max(e - size, 0), e) for e in ends]
+
+
+TABLE_MEMORY_LIMIT_BYTES = 2 * 2**30  # the largest stage and cost-to-go tables a solver allocates
+
+
+def check_table_memory(problem: Problem, nbytes: float, what: str):
+    """InputError before a solver allocates more than TABLE_MEMORY_LIMIT_BYTES for its tables."""
+    if nbytes > TABLE_MEMORY_LIMIT_BYTES:
+        from ..errors import InputError
+
+        s = problem.settings
+        raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.1f} GiB ({problem.required.n_steps} "
+                         f"steps x {s.soc_levels + 1} SoC levels); use a larger level_current_a, a coarser step or a "
+                         f"narrower window (the limit is {TABLE_MEMORY_LIMIT_BYTES / 2**30:.0f} GiB)")

@@ -9,6 +9,13 @@ from ..units import KMH_PER_MPS
 from . import kernels
 
 
+def place(problem, t: int, detail: bool = True) -> str:
+    """'<cycle>: step t (t = .. s, .. km/h[, acceleration, grade])' for the messages."""
+    req = problem.required
+    extra = f", {req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %" if detail else ""
+    return f"{problem.cycle.name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h{extra})"
+
+
 def boost_reason(problem, t: int) -> str:
     """Why a traction step fails: the motor's share of the torque and the battery current it takes."""
     vehicle, req, settings = problem.vehicle, problem.required, problem.settings
@@ -46,17 +53,10 @@ def diagnose_exact(problem, cost, block_of_level, k_lo, target):
         from .resolution import level_current_a
 
         raise InfeasibleError(
-            f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h): the power train can "
-            f"take this step, but each of its decisions lies between two SoC levels (one level per step is "
-            f"{level_current_a(settings, problem.vehicle.battery):.1f} A); refine the levels or use method 'mixed'",
-            step=t, time_s=float(req.time_s[t]))
-    if dead.size:
-        t = int(dead[0])
-        raise InfeasibleError(
-            f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
-            f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): no gear and mode can take "
-            f"this step at any SoC level ({dead.size} such steps in all){boost_reason(problem, t)}",
-            step=t, time_s=float(req.time_s[t]))
+            f"{place(problem, t, False)}: the power train can take this step, but each of its decisions lies between two "
+            f"SoC levels (one level per step is {level_current_a(settings, problem.vehicle.battery):.1f} A); refine the "
+            "levels or use method 'mixed'", step=t, time_s=float(req.time_s[t]))
+    raise_dead_step(problem, dead)
     reach = np.zeros((n + 1, len(soc_grid)), np.bool_)
     kernels.reachable_levels(cost, block_of_level, k_lo, problem.initial_level, reach)
     for t in range(n):
@@ -84,13 +84,9 @@ def raise_dead_step(problem, dead: np.ndarray):
     """InfeasibleError for the first step that no decision can take at any SoC, if there is one."""
     if not dead.size:
         return
-    req, name = problem.required, problem.cycle.name
     t = int(dead[0])
-    raise InfeasibleError(
-        f"{name}: step {t} (t = {req.time_s[t]:g} s, {req.speed_mps[t] * KMH_PER_MPS:.1f} km/h, "
-        f"{req.acceleration_mps2[t]:.2f} m/s^2, grade {100 * req.grade_m_per_m[t]:.1f} %): no gear and mode can take "
-        f"this step at any SoC ({dead.size} such steps in all){boost_reason(problem, t)}",
-        step=t, time_s=float(req.time_s[t]))
+    raise InfeasibleError(f"{place(problem, t)}: no gear and mode can take this step at any SoC ({dead.size} such steps "
+                          f"in all){boost_reason(problem, t)}", step=t, time_s=float(problem.required.time_s[t]))
 
 
 def raise_unreachable_window(problem, soc_start: float):

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
 from .diagnostics import diagnose_exact
 
 
@@ -128,6 +128,7 @@ class ExactSolver(Solver):
         levels = level_steps(problem)
         B, K = len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
         S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
+        check_table_memory(problem, n * B * K * S * 20, "the stage tables")
         stage = kernels.StageTables(np.full((n, B, K, S), np.inf), np.full((n, B, K, S), kernels.NO_COLUMN, np.int16),
                                     np.zeros((n, B, K, S)), np.zeros((n, B, K, S), np.int8), np.zeros((n, B, K, S), bool))
         t0 = time.perf_counter()

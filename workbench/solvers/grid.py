@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
 GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
@@ -103,6 +103,7 @@ class GridSolver(Solver):
         controls, column, mode, te = grid_controls(problem)
         limits = battery_limits(bat)
         n, C = controls.cost_g.shape
+        check_table_memory(problem, (n + 1) * len(soc_grid) * 8, "the stored cost-to-go")
         values = np.empty((n + 1, len(soc_grid)))
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])

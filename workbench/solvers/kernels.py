@@ -377,36 +377,22 @@ class Boundary(NamedTuple):
 
 @njit(cache=CACHE)
 def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
-    """V at s_next: linear between grid nodes; inf below the boundary line b_soc; in the cell the
-    boundary cuts, linear between the boundary point (b_soc, b_value) and the feasible node above,
-    so that the infeasible region never grows by interpolation."""
-    x = v_next.shape[0]
+    """V at s_next: linear between grid nodes (:func:`_interp_value`); inf below the boundary line
+    b_soc; in the cell the boundary cuts, linear between the boundary point (b_soc, b_value) and
+    the feasible node above, so that the infeasible region never grows by interpolation."""
     if s_next < b_soc - 1e-12:
         return INF
     f = (s_next - s0) / ds
-    if f < -1e-9 or f > x - 1 + 1e-9:
+    v = _interp_value(v_next, f)
+    if v < INF or np.isnan(b_value) or f < -1e-9 or f > v_next.shape[0] - 1 + 1e-9:
+        return v
+    j = min(max(int(np.floor(f)), 0), v_next.shape[0] - 2)
+    if v_next[j] < INF or v_next[j + 1] == INF:
         return INF
-    j = int(np.floor(f))
-    if j > x - 2:
-        j = x - 2
-    if j < 0:
-        j = 0
-    a = min(max(f - j, 0.0), 1.0)
-    v0 = v_next[j]
-    v1 = v_next[j + 1]
-    if a > 1.0 - 1e-9:
-        return v1
-    if a < 1e-9 and v0 < INF:
-        return v0
-    if v0 < INF and v1 < INF:
-        return v0 + a * (v1 - v0)
-    if v0 == INF and v1 < INF and not np.isnan(b_value):
-        s_node = s0 + (j + 1) * ds
-        if s_node - b_soc < 1e-12:
-            return v1
-        w = (s_next - b_soc) / (s_node - b_soc)
-        return b_value + w * (v1 - b_value)
-    return INF
+    s_node = s0 + (j + 1) * ds
+    if s_node - b_soc < 1e-12:
+        return v_next[j + 1]
+    return b_value + (s_next - b_soc) / (s_node - b_soc) * (v_next[j + 1] - b_value)
 
 
 @njit(cache=CACHE)

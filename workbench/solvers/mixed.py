@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, chunks, final_target
+from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
@@ -77,6 +77,7 @@ class MixedSolver(Solver):
         R = self.substeps  # continuous decisions every 1/R of a level in the backward pass
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
         B, K = len(blocks.u_internal_v), sub.k_hi - sub.k_lo + 1
+        check_table_memory(problem, n * B * K * 20 + (n + 1) * x * 8, "the stage costs and the stored cost-to-go")
         stage = kernels.StageTables(np.full((n, B, K, 1), np.inf), np.full((n, B, K, 1), kernels.NO_COLUMN, np.int16),
                                     np.zeros((n, B, K, 1)), np.zeros((n, B, K, 1), np.int8), np.zeros((n, B, K, 1), bool))
         t0 = time.perf_counter()
