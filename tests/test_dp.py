@@ -48,21 +48,22 @@ def reference_stage_cost(v, req, t, soc, k, s: Settings):
             best = min(best, float(eng.co2_rate_g_per_s(w, max(-te, 0.0))) * dt)
         return best
     for g in range(req.n_gears):
-        w, treq = req.speed_radps[t, g], req.torque_nm[t, g]
+        # the engine's inertia counts where it runs (coupled); electric driving and braking see the decoupled torque
+        w, treq, dec = req.speed_radps[t, g], req.torque_nm[t, g], req.decoupled_torque_nm[t, g]
         if w > mot.max_speed_radps:
             continue
         te = float(mot.torque_from_current_nm(w, i_m)[0])
         x_of = lambda torque: float(bat.current_from_power_a(soc, -float(mot.current_a_at(w, torque)) * mot.u_meas_v)) * dt / dq  # noqa: E731
+        if dec > 0 and dec <= float(mot.max_torque_nm(w)) and np.isfinite(x_of(dec)) and k == math.floor(x_of(dec) + 1e-9):
+            best = 0.0  # electric, rounded to the level on the discharge side
         if treq > 0:
-            if treq <= float(mot.max_torque_nm(w)) and np.isfinite(x_of(treq)) and k == math.floor(x_of(treq) + 1e-9):
-                best = 0.0  # electric, rounded to the level on the discharge side
             w_ce = max(w, eng.idle_speed_radps)
             if k == 0 and w <= eng.max_speed_radps and treq <= float(eng.max_torque_nm(w_ce)):
                 best = min(best, float(eng.co2_rate_g_per_s(w_ce, treq)) * dt)  # engine alone, motor without current
             if np.isfinite(te) and w <= eng.max_speed_radps and te <= treq + 1e-9 and treq - te <= float(eng.max_torque_nm(w_ce)) + 1e-9:
                 best = min(best, float(eng.co2_rate_g_per_s(w_ce, max(treq - te, 0.0))) * dt)
-        else:
-            lo = max(float(mot.min_torque_nm(w)), v.recuperation_share * treq)
+        if dec <= 0:
+            lo = max(float(mot.min_torque_nm(w)), v.recuperation_share * dec)
             if (np.isfinite(te) and lo - 1e-9 <= te <= 1e-9) or k == 0:
                 best = 0.0  # recuperating, or machines off on the friction brakes
     return best
@@ -452,9 +453,9 @@ def test_the_mountain_route_is_driven_charge_sustaining_with_recuperation_downhi
 # The figures in the README, pinned
 # ------------------------------------------------------------------------------------------
 def test_the_paper_grid_figures_are_reproduced(hybrid, nedc, nedc_paper):
-    assert nedc_paper.co2_g_per_km == pytest.approx(84.77837144936522, rel=1e-6)
+    assert nedc_paper.co2_g_per_km == pytest.approx(84.69590476005474, rel=1e-6)
     ref = nedc_paper.reference
-    assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(147.82055502952244, rel=1e-6)
-    assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.8413050412035, rel=1e-6)
+    assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(147.64011529053502, rel=1e-6)
+    assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.5960772904709, rel=1e-6)
     grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False)
-    assert grid.co2_g_per_km == pytest.approx(80.38219310209327, rel=1e-6)
+    assert grid.co2_g_per_km == pytest.approx(80.34442408609335, rel=1e-6)

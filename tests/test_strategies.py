@@ -98,10 +98,10 @@ def test_ecms_refuses_an_engine_map_without_its_fuels_co2_per_energy(hybrid, ned
 
 def test_the_readme_strategy_table_is_reproduced(comparison):
     table, _ = comparison
-    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1049.3837727110865, rel=1e-6)
-    pinned = {"DP, mixed": (80.2822587227302, 80.2822587227302), "DP, the paper's": (84.77837144936522, 84.77837144936522),
-              "DP, grid": (80.38219310209327, 80.3809481891351), "ECMS": (81.54587197771225, 81.54317286186942),
-              "rule-based": (104.5045215609216, 102.0479463961842), "A-ECMS": (85.03980961188822, 81.86605656828208)}
+    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1049.6518977896237, rel=1e-6)
+    pinned = {"DP, mixed": (80.24545498766525, 80.24545498766525), "DP, the paper's": (84.69590476005474, 84.69590476005474),
+              "DP, grid": (80.34442408609335, 80.3435814681932), "ECMS": (81.50862805699182, 81.4879580754824),
+              "rule-based": (104.5045215609216, 102.04731872361474), "A-ECMS": (84.97563865031125, 81.8068289375909)}
     for prefix, (raw, corrected) in pinned.items():
         row = table[table.strategy.str.startswith(prefix)].iloc[0]
         assert row.co2_g_per_km == pytest.approx(raw, rel=1e-6), prefix

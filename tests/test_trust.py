@@ -29,23 +29,30 @@ def odd_hybrid(hybrid):
     return dataclasses.replace(hybrid, battery=bat, motor_ratio=1.3)
 
 
-def independent_stage_cost(v, req, t, soc, current, dt):
-    """Least CO2 [g] of a step whose battery current is exactly ``current`` (positive charges),
-    over every gear and mode, written from the paper's equations without the power-train module."""
+def independent_stage_cost(v, req, t, soc, k_step, dq, dt):
+    """Least CO2 [g] of a step of ``k_step`` SoC levels (charge dq [A s] per level) over every gear
+    and mode, written from the paper's equations and the exact method's documented rules, without
+    the power-train module: engine on within eq. 4.2, recuperation up to the share, standstill
+    charging up to the engine's full load, and the modes of fixed current (electric driving at
+    the level of least discharge at or beyond its need, the engine alone, the friction brakes, all
+    off) at their level. No auxiliaries here: the motor without current draws nothing."""
     bat, mot, eng = v.battery, v.motor, v.engine
+    eta = bat.coulombic_efficiency
+    current = k_step * dq / dt / (eta if k_step > 0 else 1.0)                   # eq. 4.1
     if current > bat.max_charge_current_a + 1e-9 or -current > bat.max_discharge_current_a + 1e-9:
         return math.inf
+    u = float(bat.u_internal(soc))
     r_i = float(np.interp(soc, bat.soc, bat.r_charge_ohm if current >= 0 else bat.r_discharge_ohm))
-    p_b = (float(bat.u_internal(soc)) + r_i * current) * current            # eqs. 2.7, 2.9
-    i_m = (-p_b - v.auxiliary_power_w) / mot.u_meas_v                       # eq. 2.6
+    p_b = (u + r_i * current) * current                                        # eqs. 2.7, 2.9
+    i_m = -p_b / mot.u_meas_v                                                  # eq. 2.6
     k = v.motor_ratio
-    best = math.inf
+    best = 0.0 if k_step == 0 and req.standstill[t] else math.inf             # standstill, all off
     if req.standstill[t]:
         w = v.standstill_charging_speed_radps
         te = float(mot.torque_from_current_nm(w * k, i_m)[0])
         # the motor generates at most what the engine can give at the charging speed
         if np.isfinite(te) and -float(eng.max_torque_nm(w)) / k - 1e-9 <= te <= 1e-9:
-            best = float(eng.co2_rate_g_per_s(w, max(-k * te, 0.0))) * dt
+            best = min(best, float(eng.co2_rate_g_per_s(w, max(-k * te, 0.0))) * dt)
         return best
     for g in range(req.n_gears):
         w = req.speed_radps[t, g]
@@ -53,22 +60,31 @@ def independent_stage_cost(v, req, t, soc, current, dt):
         if wm > mot.max_speed_radps:
             continue
         te = float(mot.torque_from_current_nm(wm, i_m)[0])
-        if not np.isfinite(te):
-            continue
         coupled, decoupled = req.torque_nm[t, g], req.decoupled_torque_nm[t, g]
         w_ce = max(w, eng.idle_speed_radps)
-        if coupled > 0 and w <= eng.max_speed_radps:                         # engine on, eq. 4.2
+        t_full = float(eng.max_torque_nm(w_ce))
+        if coupled > 0 and w <= eng.max_speed_radps:
             tce = coupled - k * te
-            if -1e-9 <= tce <= float(eng.max_torque_nm(w_ce)) + 1e-9 and te <= coupled / k + 1e-9:
-                best = min(best, float(eng.co2_rate_g_per_s(w_ce, max(tce, 0.0))) * dt)
-        if decoupled <= 0 and te <= 1e-9 and te >= v.recuperation_share * decoupled / k - 1e-9:
-            best = min(best, 0.0)                                          # recuperation, at most the share
+            if np.isfinite(te) and -1e-9 <= tce <= t_full + 1e-9 and te <= coupled / k + 1e-9:
+                best = min(best, float(eng.co2_rate_g_per_s(w_ce, max(tce, 0.0))) * dt)  # engine on, eq. 4.2
+            if k_step == 0 and coupled <= t_full:
+                best = min(best, float(eng.co2_rate_g_per_s(w_ce, coupled)) * dt)   # the engine alone
+        if decoupled > 0 and decoupled / k <= float(mot.max_torque_nm(wm)):
+            # electric driving: the first level at or beyond the need, on the discharge side
+            p_need = -float(mot.current_a_at(wm, decoupled / k)) * mot.u_meas_v
+            i_need = float(bat.current_from_power_a(soc, p_need))
+            if np.isfinite(i_need) and k_step == math.floor(i_need * dt / dq + 1e-9) and np.isfinite(te):
+                best = min(best, 0.0)
+        if decoupled <= 0:
+            if k_step == 0:
+                best = min(best, 0.0)                                           # the friction brakes alone
+            if np.isfinite(te) and v.recuperation_share * decoupled / k - 1e-9 <= te <= 1e-9:
+                best = min(best, 0.0)                                           # recuperation, at most the share
     return best
 
 
 def brute_force_exact_levels(v, cycle, levels, soc_min, soc_max, final="sustain"):
-    """The optimum over every sequence of level steps whose current is exactly a level (engine-on
-    and recuperation decisions: the exact method without its fixed-current modes)."""
+    """The optimum over every sequence of level steps (the exact method's state space)."""
     req = required_torques(v, cycle, 0.5)
     grid = soc_min + (soc_max - soc_min) / levels * np.arange(levels + 1)
     dq = (soc_max - soc_min) / levels * v.battery.capacity_as
@@ -87,27 +103,18 @@ def brute_force_exact_levels(v, cycle, levels, soc_min, soc_max, final="sustain"
                 break
             key = (t, i, kstep)
             if key not in cost:
-                current = kstep * dq / 0.5 / (v.battery.coulombic_efficiency if kstep > 0 else 1.0)  # eq. 4.1
-                cost[key] = independent_stage_cost(v, req, t, grid[i], current, 0.5)
+                cost[key] = independent_stage_cost(v, req, t, grid[i], kstep, dq, 0.5)
             total += cost[key]
             i = j
         best = min(best, total)
     return best
 
 
-def only_continuous_modes(vehicle, cycle, settings):
-    """The exact method with only the continuous modes (the brute force's scope)."""
-    problem = prepare(vehicle, cycle, settings)
-    win = problem.windows
-    allowed = win.allowed.copy()
-    for m in (Mode.STANDSTILL_OFF, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING):
-        allowed[..., m] = False
-    return dataclasses.replace(problem, windows=dataclasses.replace(win, allowed=allowed))
-
-
 @pytest.mark.parametrize("speeds, final", [([10.0, 11.0, 12.5, 12.0, 10.5], "sustain"), ([0.0, 0.0, 0.0, 1.5, 3.0], "sustain"),
-                                           ([30.0, 30.1, 30.0, 29.9, 30.0], "free")],
-                         ids=["accelerating-then-braking", "standstill-charging-then-launch", "top-gear-cruise"])
+                                           ([30.0, 30.1, 30.0, 29.9, 30.0], "free"), ([2.0, 2.6, 3.2, 3.8, 4.4], "sustain"),
+                                           ([9.0, 8.0, 7.0, 6.0, 5.0], "free")],
+                         ids=["accelerating-then-braking", "standstill-charging-then-launch", "top-gear-cruise",
+                              "electric-launch", "recuperating-deceleration"])
 def test_the_exact_method_equals_an_independent_brute_force_with_every_rule_active(odd_hybrid, speeds, final):
     from workbench.solvers.exact import ExactSolver
 
@@ -115,8 +122,7 @@ def test_the_exact_method_equals_an_independent_brute_force_with_every_rule_acti
     cycle = constant_cycle(speeds)
     settings = dict(soc_min=lo, soc_max=hi, soc_levels=levels, method="exact", voltage_blocks=levels + 1, final_soc=final,
                     error_estimate=False)
-    problem = only_continuous_modes(odd_hybrid, cycle, Settings(**settings))
-    trajectory = ExactSolver().solve(problem, lambda line: None)
+    trajectory = ExactSolver().solve(prepare(odd_hybrid, cycle, Settings(**settings)), lambda line: None)
     bf = brute_force_exact_levels(odd_hybrid, cycle, levels, lo, hi, final)
     assert np.isfinite(bf)
     assert trajectory.objective_g == pytest.approx(bf, rel=1e-9, abs=1e-12)
@@ -171,11 +177,12 @@ def independent_grid_controls(v, req, t, points):
     return out
 
 
-def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physics(odd_hybrid):
+@pytest.mark.parametrize("final", ["free", "sustain"])
+def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physics(odd_hybrid, final):
     v = odd_hybrid
     cycle = constant_cycle([10.0, 10.5, 11.0, 10.2])
     r = optimize(v, cycle, soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3,
-                 final_soc="free", **QUIET)
+                 final_soc=final, **QUIET)
     req = required_torques(v, cycle, 0.5)
     controls = [independent_grid_controls(v, req, t, 3) for t in range(req.n_steps)]
     bat = v.battery
@@ -192,6 +199,8 @@ def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physi
                 total = math.inf
                 break
             total += co2
+        if final == "sustain" and soc < 0.6 - 1e-12:  # the end at or above the start: the boundary line matters
+            total = math.inf
         best = min(best, total)
     assert np.isfinite(best)
     assert r.co2_g >= best - 1e-9          # a feasible path cannot beat the optimum over the same controls
@@ -244,8 +253,8 @@ def test_the_error_estimate_brackets_the_error_against_a_fine_solve(hybrid, cycl
 
 
 def test_the_default_is_within_a_tenth_of_a_percent_of_the_converged_nedc_optimum(nedc_result):
-    # converged: 80.2246 g/km at 17 280 levels (0.25 A per level), still falling about 0.005 per halving
-    converged = 80.2246
+    # converged: 80.1864 g/km at 17 280 levels (0.25 A per level), still falling about 0.004 per halving
+    converged = 80.1864
     assert 0 < nedc_result.co2_g_per_km / converged - 1 < 1e-3
     assert nedc_result.co2_g_per_km - converged <= nedc_result.error_estimate_g_per_km
 
@@ -312,6 +321,11 @@ def test_the_engines_inertia_counts_only_while_clutch1_is_closed(hybrid):
     req = required_torques(hybrid, cycle, 0.5)
     alpha_in = req.acceleration_mps2[:, None] / hybrid.wheel_radius_m * hybrid.gear_ratios[None, :]
     np.testing.assert_allclose(req.torque_nm - req.decoupled_torque_nm, hybrid.engine.inertia_kg_m2 * alpha_in, atol=1e-12)
+    # below idle speed clutch1 slips and the engine stays at idle: no inertia of the engine either
+    launch = required_torques(hybrid, constant_cycle([0.0, 2.0, 4.0]), 0.5)
+    assert launch.speed_radps[1, -1] < hybrid.engine.idle_speed_radps and launch.decoupled_torque_nm[1, -1] > 0
+    assert launch.torque_nm[1, -1] == launch.decoupled_torque_nm[1, -1]
+    assert launch.torque_nm[1, 0] > launch.decoupled_torque_nm[1, 0]  # first gear turns above idle
     win = prepare(hybrid, cycle).windows
     for m in Mode:
         expected = req.torque_nm if m in (Mode.HYBRID, Mode.ENGINE_ALONE) else req.decoupled_torque_nm
@@ -319,16 +333,15 @@ def test_the_engines_inertia_counts_only_while_clutch1_is_closed(hybrid):
             np.testing.assert_array_equal(win.required_torque_nm[:, :-1, m], expected)
 
 
-def test_a_decoupled_engine_gives_back_no_kinetic_energy_and_a_coupled_one_stays_below_its_speed_limit(hybrid, nedc_result):
+def test_a_running_engine_stays_below_its_speed_limit_and_braking_no_longer_prefers_first_gear(hybrid, nedc_result):
     r = nedc_result
     braking = (r.operation == 6) | (r.operation == 7)
-    assert not r.engine_on[braking].any()
     assert np.all(r.engine_speed_radps[r.engine_on] <= hybrid.engine.max_speed_radps + 1e-9)
     # braking no longer prefers first gear for the engine's inertia credit (the issue: 307 of 356 steps)
     assert np.mean(r.gear[braking & (r.gear > 0)] == 1) < 0.5
 
 
-@pytest.mark.parametrize("interval_s, steps", [(0.5, 1), (1.0, 2), (3.0, 6)])
+@pytest.mark.parametrize("interval_s, steps", [(1.0, 2), (1.5, 3), (3.0, 6)])
 def test_a_minimum_time_between_shifts_is_kept_exactly(hybrid, nedc, interval_s, steps):
     ece = nedc.slice(0, 195)
     r = optimize(hybrid, ece, min_shift_interval_s=interval_s, soc_levels=300, **QUIET)

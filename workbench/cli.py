@@ -46,7 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="do not also solve the paper's exact method at its grid (1000 levels) for comparison")
     o.add_argument("--recuperation", type=float, default=None, help="share of the decelerating torque the motor may take")
     o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
-    o.add_argument("--voltage-blocks", type=int, default=10, help="exact method: SoC blocks for U_i, R_i")
+    o.add_argument("--voltage-blocks", type=int, default=None, help="level methods: SoC blocks for U_i, R_i (default: one per 0.01 of SoC)")
     o.add_argument("--torque-points", type=int, default=21, help="grid method: motor-torque points per gear")
     o.add_argument("--shift-penalty", type=float, default=0.0, help="g CO2-equivalent per gear shift (driveability)")
     o.add_argument("--start-penalty", type=float, default=0.0, help="g CO2-equivalent per engine start")

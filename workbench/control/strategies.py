@@ -203,10 +203,12 @@ class Recorded(Strategy):
         te = float(self.te[t])
         if self.on is not None:
             on = bool(self.on[t])
-        else:  # the engine runs where the motor does not give all the required torque
-            g = self.gear[t]
-            treq = 0.0 if g == 0 else view.required_torque_nm[g - 1]
-            on = (treq - sim.vehicle.motor_ratio * te) > TOL_NM if not view.standstill else te < 0
+        elif view.standstill:  # charging at standstill needs the engine
+            on = te < 0
+        else:  # the engine runs where the motor alone (the engine decoupled) does not give the required torque
+            g = int(self.gear[t])
+            need = sim.windows.required_torque_nm[t, g - 1, Mode.ELECTRIC] if 1 <= g <= sim.req.n_gears else 0.0
+            on = (need - sim.vehicle.motor_ratio * te) > TOL_NM
         return Command(int(self.gear[t]), te, on, None if self.mode is None else Mode(int(self.mode[t])))
 
 

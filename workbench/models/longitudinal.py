@@ -111,8 +111,13 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     # only while clutch1 is closed: with the engine decoupled (electric driving, braking) its inertia
     # is neither accelerated nor does it give back energy (the paper's rule credited the engine-side
     # kinetic energy at every deceleration, 227 kJ over the NEDC that the model never paid for).
+    # Below idle speed clutch1 slips and the engine stays at idle: its inertia is not accelerated
+    # there either (it counts where the gearbox input turns at or above idle speed at both ends).
     alpha_in = i_n * alpha_wh[:, None]
-    tau_en = np.where(moving[:, None], tau_in + vehicle.engine_side_inertia_kg_m2 * alpha_in, 0.0)
+    w_ends = np.minimum(v0, v1)[:, None] / r_wh * i_n
+    engine_turning = w_ends >= vehicle.engine.idle_speed_radps
+    j_engine = np.where(engine_turning, vehicle.engine_side_inertia_kg_m2, vehicle.decoupled_inertia_kg_m2)
+    tau_en = np.where(moving[:, None], tau_in + j_engine * alpha_in, 0.0)
     tau_dec = np.where(moving[:, None], tau_in + vehicle.decoupled_inertia_kg_m2 * alpha_in, 0.0)
     # eq. 2.5
     omega_en = omega_wh[:, None] * i_n

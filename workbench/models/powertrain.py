@@ -260,7 +260,7 @@ class PowertrainWindows:
         if bool(self.standstill[t]) != bool(STANDSTILL_MODES[m]):
             return (f"{m.name.lower()} is not possible {'at standstill' if self.standstill[t] else 'while moving'}"
                     f"{' (neutral, gear 0, expected)' if self.standstill[t] else ''}")
-        if not self.motor_turns[t, c]:
+        if not self.motor_turns[t, c] and m != Mode.STANDSTILL_OFF:
             return (f"{gear} turns the motor at {self.motor_speed_radps[t, c] * RPM_PER_RAD_PER_S:.0f} rpm, above its "
                     f"{self.vehicle.motor.max_speed_radps * RPM_PER_RAD_PER_S:.0f} rpm")
         if ENGINE_FUELLED[m] and not self.engine_turns[t, c]:
@@ -293,6 +293,15 @@ class PowertrainWindows:
         if MOTOR_ENERGISED[m] and not lo - tolerance_nm <= te <= hi + tolerance_nm:
             return f"motor torque {te:.1f} N m outside the window [{lo:.1f}, {hi:.1f}] N m of {m.name.lower()} in {gear}"
         return None
+
+    def within_rules(self, step, column, mode, motor_torque_nm, tolerance_nm: float = 1e-6) -> np.ndarray:
+        """Vectorised: True where a decision is allowed and its motor torque lies in its mode's
+        window (an unenergised motor gives none). The rules' reasons: :meth:`explain`."""
+        step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
+        lo = self.motor_lo_nm[step, column, mode]
+        hi = self.motor_hi_nm[step, column, mode]
+        in_window = np.where(MOTOR_ENERGISED[mode], (te >= lo - tolerance_nm) & (te <= hi + tolerance_nm), te == 0.0)
+        return self.allowed[step, column, mode] & in_window
 
     def candidates(self, step: int, points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every allowed decision of a step with the motor torque sampled at ``points`` points per

@@ -32,8 +32,19 @@ class Problem:
 
     @property
     def initial_level(self) -> int:
+        """The level of the initial SoC (the exact method starts on it; it must be a level)."""
         s = self.settings
         return int(round((s.initial_soc - s.soc_min) / s.delta_soc))
+
+    def check_initial_on_a_level(self):
+        """InputError unless the initial SoC is a level (the exact method's transitions land on levels)."""
+        s = self.settings
+        if abs(self.soc_grid[self.initial_level] - s.initial_soc) > 1e-9:
+            from ..errors import InputError
+
+            raise InputError("settings", "soc_initial", f"{s.initial_soc} lies between the levels of the exact method "
+                             f"({s.soc_levels} levels over [{s.soc_min}, {s.soc_max}], one every {s.delta_soc:.6g}); choose "
+                             "soc_levels so that it falls on one, or use method 'mixed' or 'grid'")
 
 
 @dataclass
@@ -81,11 +92,11 @@ class Solver:
 
 
 def final_target(problem: Problem) -> float | None:
-    """The SoC the end of the cycle must reach (None: free end). 'sustain' means the initial level."""
+    """The SoC the end of the cycle must reach, at least (None: free end); 'sustain': the initial SoC."""
     s = problem.settings
     if s.final_soc == "free":
         return None
-    return float(problem.soc_grid[problem.initial_level]) if s.final_soc == "sustain" else float(s.final_soc)
+    return float(s.initial_soc) if s.final_soc == "sustain" else float(s.final_soc)
 
 
 PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks

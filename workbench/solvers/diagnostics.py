@@ -21,15 +21,17 @@ def boost_reason(problem, t: int) -> str:
     vehicle, req, settings = problem.vehicle, problem.required, problem.settings
     eng, mot, bat = vehicle.engine, vehicle.motor, vehicle.battery
     best = None
+    ratio = vehicle.motor_ratio
     for g in range(req.n_gears):
         w, treq = req.speed_radps[t, g], req.torque_nm[t, g]
-        if treq <= 0 or w > mot.max_speed_radps:
+        w_m = w * ratio
+        if treq <= 0 or w_m > mot.max_speed_radps:
             continue
         ce = eng.max_torque_nm(max(w, eng.idle_speed_radps)) if w <= eng.max_speed_radps else 0.0
-        t_em = max(treq - ce, 0.0) / vehicle.motor_ratio
-        if t_em > mot.max_torque_nm(w):
+        t_em = max(treq - ce, 0.0) / ratio
+        if t_em > mot.max_torque_nm(w_m):
             continue
-        i_m = float(mot.current_a_at(w, t_em))
+        i_m = float(mot.current_a_at(w_m, t_em))
         i_b = float(bat.current_from_power_a(settings.soc_max, -i_m * mot.u_meas_v - vehicle.auxiliary_power_w))
         if best is None or (np.isfinite(i_b) and -i_b < best[3]):
             best = (g, t_em, i_m, -i_b if np.isfinite(i_b) else np.inf)
@@ -66,7 +68,7 @@ def diagnose_exact(problem, cost, block_of_level, k_lo, target):
                 f"transition keeps the SoC inside the window [{settings.soc_min}, {settings.soc_max}] from any SoC "
                 f"reachable so far ({soc_grid[reach[t]].min():.4f}-{soc_grid[reach[t]].max():.4f})",
                 step=t, time_s=float(req.time_s[t]))
-    target_level = None if target is None else int(np.argmin(np.abs(soc_grid - target)))
+    target_level = None if target is None else int(np.argmax(soc_grid >= target - 1e-9))
     if settings.is_augmented and (target is None or reach[n, target_level]):
         raise InfeasibleError(f"{name}: the problem is feasible without the driveability constraints, but no path "
                               f"keeps them (no shift when braking: {settings.no_shift_when_braking}, minimum time "

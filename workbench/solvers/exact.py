@@ -123,8 +123,9 @@ class ExactSolver(Solver):
         settings, req, win = problem.settings, problem.required, problem.windows
         n = req.n_steps
         soc_grid = problem.soc_grid
+        problem.check_initial_on_a_level()
         i0 = problem.initial_level
-        block_of_level, blocks = battery_blocks(problem.vehicle.battery, soc_grid, settings.voltage_blocks)
+        block_of_level, blocks = battery_blocks(problem.vehicle.battery, soc_grid, settings.blocks)
         levels = level_steps(problem)
         B, K = len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
         S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
@@ -140,8 +141,8 @@ class ExactSolver(Solver):
         v_final = np.full(len(soc_grid), np.inf)
         if target is None:
             v_final[:] = 0.0
-        else:
-            v_final[int(np.argmin(np.abs(soc_grid - target)))] = 0.0
+        else:  # the final level: the first at or above the target ('sustain': the initial level)
+            v_final[int(np.argmax(soc_grid >= target - 1e-9))] = 0.0
         # one backward recursion for both: the plain DP has one slot (S = 1) and no shift timer; the
         # augmented DP carries the previous gear and engine state (and the steps since a shift)
         min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))

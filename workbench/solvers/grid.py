@@ -96,10 +96,9 @@ class GridSolver(Solver):
 
     def solve(self, problem: Problem, say) -> Trajectory:
         bat = problem.vehicle.battery
-        req = problem.required
+        req, settings = problem.required, problem.settings
         dt = req.step_s
         soc_grid = problem.soc_grid
-        i0 = problem.initial_level
         controls, column, mode, te = grid_controls(problem)
         limits = battery_limits(bat)
         n, C = controls.cost_g.shape
@@ -123,13 +122,15 @@ class GridSolver(Solver):
             if n > PROGRESS_STEPS:
                 say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
-        if not np.isfinite(values[0, i0]):
+        s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
+        if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
+                                               boundary.soc_lo[0], boundary.value_lo[0])):
             raise_dead_step(problem, dead_grid_steps(problem, controls))
-            raise_unreachable_window(problem, float(soc_grid[i0]))
-            diagnose_grid(problem, boundary, float(soc_grid[i0]), target)
+            raise_unreachable_window(problem, s_start)
+            diagnose_grid(problem, boundary, s_start, target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
-        done = kernels.grid_forward(soc_grid[i0], controls, soc_grid, bat.soc, bat.u_internal_v, bat.r_charge_ohm,
+        done = kernels.grid_forward(s_start, controls, soc_grid, bat.soc, bat.u_internal_v, bat.r_charge_ohm,
                                     bat.r_discharge_ohm, limits, dt, values, boundary, choice, soc_path)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "

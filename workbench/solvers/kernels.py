@@ -163,6 +163,8 @@ def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
     """CO2 [g] and motor torque of an energised mode whose battery current is exactly ik (eqs.
     2.7, 2.9: the terminal power; 2.6 inverted: the motor torque; the engine gives the rest, within
     its window). (inf, nan) where the decision breaks a limit."""
+    if ik < -u / (2.0 * rd):
+        return INF, np.nan  # beyond the pack's maximum power: eq. 2.10 has no such root
     pb = (u + (rc if ik >= 0 else rd) * ik) * ik
     if pb > elec.max_charge_power_w or pb < -elec.max_discharge_power_w:
         return INF, np.nan
@@ -442,6 +444,37 @@ def _most_charge(t, soc, controls, curve, limits, dt):
 
 
 @njit(cache=CACHE)
+def _boundary_step(t, controls, curve, limits, dt, v_next, boundary, s0, ds, s_top):
+    """The boundary line at step t (see grid_backward): the lowest SoC from which the most charging
+    decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C)) still reaches
+    the boundary of step t+1, s + ds_max(s) = soc_lo[t+1], and the cost-to-go there. inf where no
+    SoC of the window gets there; the window's lower edge (value NaN: a grid node) where all do."""
+    target = boundary.soc_lo[t + 1]
+    s_b = target
+    d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+    for _ in range(8):  # fixed point of s_b = target - ds_max(s_b)
+        if c_max < 0:
+            break
+        s_b = target - d_max
+        d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+    if c_max < 0 or s_b > s_top + 1e-12:
+        boundary.soc_lo[t] = INF
+        boundary.value_lo[t] = np.nan
+    elif s_b <= s0 + 1e-12:
+        boundary.soc_lo[t] = s0
+        boundary.value_lo[t] = np.nan
+    else:
+        boundary.soc_lo[t] = s_b
+        u = np.interp(s_b, curve.soc, curve.u_internal_v)
+        rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
+        rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
+        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
+        s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, s0, ds, max(s_land, target),
+                                                                      boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
+
+
+@njit(cache=CACHE)
 def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, dt, values, boundary, t_start, t_end):
     """DPM-style backward recursion with the control on a grid and linear interpolation of V,
     with the boundary line of the feasible region.
@@ -460,29 +493,7 @@ def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, 
     ds = soc_grid[1] - soc_grid[0]
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        target = boundary.soc_lo[t + 1]
-        s_b = target
-        d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
-        for _ in range(8):  # s_b = target - ds_max(s_b)
-            if c_max < 0:
-                break
-            s_b = target - d_max
-            d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
-        if c_max < 0 or s_b > soc_grid[x - 1] + 1e-12:
-            boundary.soc_lo[t] = INF
-            boundary.value_lo[t] = np.nan
-        elif s_b <= s0 + 1e-12:
-            boundary.soc_lo[t] = s0
-            boundary.value_lo[t] = np.nan
-        else:
-            boundary.soc_lo[t] = s_b
-            u = np.interp(s_b, curve.soc, curve.u_internal_v)
-            rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
-            rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
-            ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
-            s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
-            boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(values[t + 1], s0, ds, max(s_land, target),
-                                                                          boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
+        _boundary_step(t, controls, curve, limits, dt, values[t + 1], boundary, s0, ds, soc_grid[x - 1])
         for i in range(x):
             if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
                 values[t, i] = INF
@@ -566,11 +577,16 @@ def _interp_value(v, y):
 
 
 @njit(cache=CACHE)
-def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now):
+def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now, s0, ds,
+                  boundary):
     nf = fixed.count[t]
     x = v_next.shape[0]
+    b_soc, b_value = boundary.soc_lo[t + 1], boundary.value_lo[t + 1]
     evaluated = 0
     for i in range(i_first, i_end):
+        if s0 + i * ds < boundary.soc_lo[t] - 1e-12:  # below the boundary line: the end cannot be met
+            v_now[i] = INF
+            continue
         b = block_of_level[i]
         best = INF
         base = i * substeps + k_lo  # the landing of level step kk, in 1/substeps of a level
@@ -585,7 +601,7 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
             if y % substeps == 0:
                 total = c + v_next[y // substeps]
             else:
-                total = c + _interp_value(v_next, y / substeps)
+                total = c + _grid_value(v_next, s0, ds, s0 + y / substeps * ds, b_soc, b_value)
             if total < best:
                 best = total
         for f in range(nf):
@@ -593,7 +609,7 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
             if np.isnan(dx):
                 continue
             evaluated += 1
-            total = fixed.cost_g[t, f] + _interp_value(v_next, i + dx)
+            total = fixed.cost_g[t, f] + _grid_value(v_next, s0, ds, s0 + (i + dx) * ds, b_soc, b_value)
             if total < best:
                 best = total
         v_now[i] = best
@@ -601,21 +617,26 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
 
 
 @njit(cache=CACHE, parallel=True)
-def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, t_start, t_end):
+def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, extremes, curve, limits, dt, s0, ds,
+                   boundary, t_start, t_end):
     """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
     min_f c_t(f) + V_{t+1}(i + x_f(b(i))) ), the second term interpolated linearly in the level
     index (x_f real: a fixed battery power moves the SoC by a fraction of levels). cost (n, B, K)
     holds only the continuous modes, in level steps of 1/substeps of a level from k_lo (those
     between levels land on an interpolated V as well); k_span (n, B, 2) the range of its finite
-    entries. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
-    t_start <= t < t_end on return. Returns the transitions evaluated."""
+    entries. As in the grid method, the boundary line of the feasible SoC (Boundary, from the
+    most charging of the ``extremes``, GridControls of the window ends) bounds the infeasible
+    region, and the cell it cuts is interpolated to the boundary point. ``values`` (n+1, X) holds
+    V_{t_end} on entry and V_t for t_start <= t < t_end on return. Returns the transitions
+    evaluated."""
     x = values.shape[1]
     parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
+        _boundary_step(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds, s0 + (x - 1) * ds)
         for part in prange(parts):
             evaluated += _mixed_states(t, part * x // parts, (part + 1) * x // parts, cost, k_span, block_of_level, k_lo,
-                                       substeps, fixed, values[t + 1], values[t])
+                                       substeps, fixed, values[t + 1], values[t], s0, ds, boundary)
     return evaluated
 
 
@@ -634,7 +655,7 @@ def _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta, i_hi,
 
 @njit(cache=CACHE)
 def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, elec, fixed, fixed_column, fixed_mode,
-                  fixed_torque, curve, limits, dt, sublevels, out):
+                  fixed_torque, curve, limits, dt, sublevels, boundary, out):
     """Forward pass of the mixed method at the actual SoC with the tabulated U_i(SoC), R_i(SoC):
     in every step the best of (a) every continuous decision that lands exactly on a level j, its
     battery current (s_j - s) Q / dt solved back to a motor torque (eq. 2.6 inverted), against
@@ -663,7 +684,8 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
             if not _current_ok(ib, limits):
                 continue
             s_next = s + (ib * eta if ib > 0 else ib) * dt / q
-            total = fixed.cost_g[t, f] + _interp_value(v_next, (s_next - soc_min) / delta_soc)
+            total = fixed.cost_g[t, f] + _grid_value(v_next, soc_min, delta_soc, s_next, boundary.soc_lo[t + 1],
+                                                     boundary.value_lo[t + 1])
             if total < best:
                 best = total
                 b_col, b_mode, b_te, b_i, b_cost = fixed_column[t, f], fixed_mode[t, f], fixed_torque[t, f], ib, fixed.cost_g[t, f]
@@ -675,8 +697,8 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                 i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
                 if np.isnan(i_lo):
                     continue
-                if np.isnan(i_hi) or i_hi < -limits.max_discharge_current_a:
-                    i_hi = -limits.max_discharge_current_a
+                if np.isnan(i_hi) or i_hi < -limits.max_discharge_current_a:  # bounded by the pack's maximum power
+                    i_hi = max(-limits.max_discharge_current_a, -u / (2.0 * rd))
                 if i_lo > limits.max_charge_current_a:
                     i_lo = limits.max_charge_current_a
                 if i_hi > i_lo:
@@ -719,7 +741,8 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                 y = j_best + q_sub / sublevels
                 if y < y_lo or y > y_hi:
                     continue
-                v_land = _interp_value(v_next, y)
+                v_land = _grid_value(v_next, soc_min, delta_soc, soc_min + y * delta_soc, boundary.soc_lo[t + 1],
+                                     boundary.value_lo[t + 1])
                 if v_land == INF:
                     continue
                 total, te, ik, cost = _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta,

@@ -11,7 +11,7 @@ friction brakes and makes the answer depend on the grid by several per cent. Her
   the motor torque from the current map inverted (eq. 2.6), as in the paper;
 * fixed decisions keep their exact battery current (eq. 2.10); the SoC they reach lies between
   levels, and the cost-to-go there is interpolated linearly (as DPM does for every decision);
-* the forward pass starts at the initial SoC and re-optimises at the actual SoC with the
+* the forward pass starts at the initial SoC (a level or not) and re-optimises at the actual SoC with the
   tabulated U_i(SoC), R_i(SoC): continuous decisions are solved back to land exactly on a level,
   fixed decisions move the SoC by their exact current. The trajectory is therefore a forward
   simulation of the continuous model: its SoC and CO2 replay exactly.
@@ -72,7 +72,7 @@ class MixedSolver(Solver):
         n = req.n_steps
         soc_grid = problem.soc_grid
         x = len(soc_grid)
-        block_of_level, blocks = battery_blocks(bat, soc_grid, settings.voltage_blocks)
+        block_of_level, blocks = battery_blocks(bat, soc_grid, settings.blocks)
         levels = level_steps(problem)
         R = self.substeps  # continuous decisions every 1/R of a level in the backward pass
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
@@ -87,36 +87,47 @@ class MixedSolver(Solver):
         t1 = time.perf_counter()
         say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in {t1 - t0:.2f} s")
         target = final_target(problem)
+        end = soc_grid[0] if target is None else max(target, soc_grid[0])
         values = np.empty((n + 1, x))
-        values[n] = 0.0 if target is None else np.where(soc_grid >= target - 1e-12, 0.0, np.inf)
+        values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan))
+        boundary.soc_lo[n] = end
+        boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
+        valid, _, _, _, power, fixed_cost = problem.windows.extreme_decisions
+        extremes = kernels.GridControls(fixed_cost, power, valid)
+        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
+        limits = battery_limits(bat)
         cost = stage.cost_g[..., 0]
         span = finite_span(cost)
         evaluated = 0
         for t_start, t_end in chunks(n):
-            evaluated += kernels.mixed_backward(cost, span, block_of_level, sub.k_lo, R, fixed, values, t_start, t_end)
+            evaluated += kernels.mixed_backward(cost, span, block_of_level, sub.k_lo, R, fixed, values, extremes, curve, limits,
+                                                req.step_s, float(soc_grid[0]), float(settings.delta_soc), boundary,
+                                                t_start, t_end)
             if n > PROGRESS_STEPS:
                 say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
-        i0 = problem.initial_level
-        if not np.isfinite(values[0, i0]):
+        s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
+        if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
+                                               boundary.soc_lo[0], boundary.value_lo[0])):
             has_fixed = np.isfinite(fixed.level_step).any(axis=(1, 2))
             raise_dead_step(problem, np.nonzero(~np.isfinite(cost).any(axis=(1, 2)) & ~has_fixed)[0])
-            raise_unreachable_window(problem, float(soc_grid[i0]))
-            raise_unreachable_end(problem, np.isfinite(values), float(soc_grid[i0]), target)
+            raise_unreachable_window(problem, s_start)
+            raise_unreachable_end(problem, np.isfinite(values), s_start, target)
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                              np.empty(n + 1))
-        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
-        done = kernels.mixed_forward(float(soc_grid[i0]), float(soc_grid[0]), float(settings.delta_soc), values,
+        done = kernels.mixed_forward(s_start, float(soc_grid[0]), float(settings.delta_soc), values,
                                      win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle),
-                                     fixed, f_column, f_mode, f_torque, curve, battery_limits(bat), req.step_s,
-                                     self.sublevels, out)
+                                     fixed, f_column, f_mode, f_torque, curve, limits, req.step_s,
+                                     self.sublevels, boundary, out)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible decision at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {out.soc[done]:.5f}) although the backward pass "
                                   f"did; refine the SoC levels", step=done)
         counts = {"stage_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
                   "level_steps_per_time_step": K, "voltage_blocks": B, "fixed_decisions": int(fixed.count.sum()),
-                  "backward_value_g": float(values[0, i0])}
+                  "backward_value_g": float(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc),
+                                                                s_start, boundary.soc_lo[0], boundary.value_lo[0]))}
         return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
                           battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
                           co2_g=out.cost_g, objective_g=float(out.cost_g.sum()), counts=counts)

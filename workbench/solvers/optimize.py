@@ -16,7 +16,7 @@ from ..models.powertrain import windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
 from ..units import KM_PER_M
 from . import kernels, resolution
-from .base import Problem
+from .base import Problem, final_target
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings
@@ -178,27 +178,55 @@ def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
 
 
 def check_replay(problem: Problem, result: OptimizationResult):
-    """ReplayError unless the result's decisions replay to its own SoC and CO2; records
+    """ReplayError unless the result's decisions keep every rule of the power train, the battery's
+    limits, the SoC window and the end condition, and replay to its own SoC and CO2; records
     ``soc_final_replayed`` and the largest SoC deviation in the result's counts."""
+    win, req, s = problem.windows, problem.required, problem.settings
+    where = f"{problem.cycle.name}, method {result.method}"
+    rows = np.arange(req.n_steps)
+    column = np.where(result.gear > 0, result.gear - 1, win.neutral)
+    broken = np.nonzero(~win.within_rules(rows, column, result.mode, result.motor_torque_nm))[0]
+    if broken.size:
+        t = int(broken[0])
+        reason = win.explain(t, int(column[t]), int(result.mode[t]), float(result.motor_torque_nm[t])) or "a broken rule"
+        raise ReplayError(f"{where}: step {t} (t = {req.time_s[t]:g} s): {reason} ({broken.size} such steps)")
     rp = replay_decisions(problem, result)
     dev = float(np.max(np.abs(rp["soc"] - result.soc)))
     result.counts["soc_final_replayed"] = float(rp["soc"][-1])
     result.counts["soc_replay_max_deviation"] = dev
     co2_dev = abs(rp["co2_g"] - result.co2_g) / max(abs(result.co2_g), 1e-9)
-    where = f"{problem.cycle.name}, method {result.method}"
     if rp["first_limit_broken"] is not None:
         t = rp["first_limit_broken"]
-        raise ReplayError(f"{where}: replayed forward, step {t} (t = {problem.required.time_s[t]:g} s) breaks the battery's "
+        raise ReplayError(f"{where}: replayed forward, step {t} (t = {req.time_s[t]:g} s) breaks the battery's "
                           f"current limits at SoC {rp['soc'][t]:.5f}")
+    bat = problem.vehicle.battery
+    power = win.battery_power_w(rows, column, result.mode, result.motor_torque_nm)
+    over = np.nonzero((power > bat.max_charge_power_w + 1e-6) | (-power > bat.max_discharge_power_w + 1e-6))[0]
+    if over.size:
+        t = int(over[0])
+        raise ReplayError(f"{where}: step {t} (t = {req.time_s[t]:g} s): battery power {power[t] / 1000:.1f} kW beyond its limits")
     if dev > SOC_REPLAY_TOLERANCE or co2_dev > CO2_REPLAY_TOLERANCE:
         t = int(np.argmax(np.abs(rp["soc"] - result.soc) > SOC_REPLAY_TOLERANCE))
-        hint = ""
-        if result.counts.get("rounded_to_level_steps"):
+        if problem.vehicle.auxiliary_power_w > 0 and result.counts.get("rounded_to_level_steps"):
             hint = (f"; the exact-level method rounded {result.counts['rounded_to_level_steps']} fixed currents to a level "
                     "(with auxiliaries drawing, its levels cannot hold the SoC): use method 'mixed'")
+        elif result.method == "exact":
+            hint = ("; the exact-level method takes U_i and R_i at the centre of each voltage block: use more voltage_blocks "
+                    "(as many as levels is exact) or method 'mixed'")
+        else:
+            hint = ""
         raise ReplayError(f"{where}: the result does not replay: its SoC {result.soc[-1]:.5f} at the end, replayed "
                           f"{rp['soc'][-1]:.5f} (first apart by more than {SOC_REPLAY_TOLERANCE:g} at step {t}); CO2 "
                           f"{result.co2_g:.2f} g, replayed {rp['co2_g']:.2f} g{hint}")
+    soc = rp["soc"]
+    outside = np.nonzero((soc < s.soc_min - SOC_REPLAY_TOLERANCE) | (soc > s.soc_max + SOC_REPLAY_TOLERANCE))[0]
+    if outside.size:
+        t = int(outside[0])
+        raise ReplayError(f"{where}: replayed forward, the SoC leaves the window [{s.soc_min}, {s.soc_max}] after step "
+                          f"{t - 1}: {soc[t]:.5f}")
+    target = final_target(problem)
+    if target is not None and soc[-1] < target - max(SOC_REPLAY_TOLERANCE, 0.5 * s.delta_soc if result.method == "exact" else 0.0):
+        raise ReplayError(f"{where}: replayed forward, the final SoC {soc[-1]:.5f} misses the target {target:.5f}")
     return rp
 
 

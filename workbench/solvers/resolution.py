@@ -56,6 +56,7 @@ def resolve(settings, vehicle, solver_cls):
         raise InputError("settings", "soc_levels / level_current_a", "give one of them, not both")
     if settings.soc_levels is not None:
         return settings
-    if settings.level_current_a is not None:
-        return replace(settings, soc_levels=levels_for_current(settings, vehicle.battery, settings.level_current_a))
+    if settings.level_current_a is not None:  # the levels it gives replace it: the settings stay reusable
+        return replace(settings, soc_levels=levels_for_current(settings, vehicle.battery, settings.level_current_a),
+                       level_current_a=None)
     return replace(settings, soc_levels=solver_cls.default_levels(settings, vehicle))

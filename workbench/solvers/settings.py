@@ -19,7 +19,7 @@ class Settings:
     soc_initial: float | None = None  # None: the window's centre
     final_soc: str | float = "sustain"  # "sustain" | "free" | a target SoC
     method: str | None = None       # a name in workbench.solvers.registry.METHODS; None: 'mixed' ('exact' with driveability)
-    voltage_blocks: int = 10        # exact method: SoC blocks for U_i and R_i
+    voltage_blocks: int | None = None  # level methods: SoC blocks for U_i and R_i; None: one per 0.01 of SoC
     torque_points: int = 21         # grid method: motor-torque control points per gear
     recuperation_share: float | None = None  # None: the vehicle's
     shift_penalty_g: float = 0.0    # driveability (exact method): CO2-equivalent cost of a gear shift
@@ -55,7 +55,7 @@ class Settings:
             raise InputError(where, "final_soc", f"{self.final_soc!r} is not 'sustain', 'free' or a number")
         if isinstance(self.final_soc, (int, float)) and not self.soc_min <= self.final_soc <= self.soc_max:
             raise InputError(where, "final_soc", f"target {self.final_soc} lies outside the window [{self.soc_min}, {self.soc_max}]")
-        if self.voltage_blocks < 1 or self.torque_points < 2:
+        if (self.voltage_blocks is not None and self.voltage_blocks < 1) or self.torque_points < 2:
             raise InputError(where, "voltage_blocks/torque_points", "must be >= 1 and >= 2")
         if self.recuperation_share is not None and not 0 <= self.recuperation_share <= 1:
             raise InputError(where, "recuperation_share", f"{self.recuperation_share} is not in [0, 1]")
@@ -78,6 +78,11 @@ class Settings:
     @property
     def initial_soc(self) -> float:
         return 0.5 * (self.soc_min + self.soc_max) if self.soc_initial is None else float(self.soc_initial)
+
+    @property
+    def blocks(self) -> int:
+        """The voltage blocks of the level methods: as given, or one per 0.01 of the SoC window."""
+        return self.voltage_blocks or max(1, int(round((self.soc_max - self.soc_min) / 0.01)))
 
     @property
     def delta_soc(self) -> float:
