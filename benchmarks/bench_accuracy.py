@@ -20,7 +20,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-CONVERGED_NEDC_0_25_A = 80.2246  # the mixed method at 0.25 A per level (17 280 levels), 14 s; still falling ~0.005 per halving
+CONVERGED_NEDC_0_25_A = 80.1864  # the mixed method at 0.25 A per level (17 280 levels), 27 s; still falling ~0.004 per halving
 
 
 def run(vehicle, cycle, **settings):

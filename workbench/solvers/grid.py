@@ -107,7 +107,7 @@ class GridSolver(Solver):
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])
         values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
-        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan))
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
         curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)

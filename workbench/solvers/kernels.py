@@ -371,10 +371,12 @@ def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_sta
 class Boundary(NamedTuple):
     """The lower boundary line of the feasible SoC (DPM's boundary-line method for one state):
     soc_lo[t] is the lowest SoC from which the end condition can still be met, value_lo[t] the
-    cost-to-go there (NaN where the boundary is the window's lower edge, a grid node). (n+1,)."""
+    cost-to-go there (NaN where the boundary is the window's lower edge, a grid node), control[t]
+    the decision that keeps to it (-1: none). (n+1,)."""
 
     soc_lo: np.ndarray
     value_lo: np.ndarray
+    control: np.ndarray
 
 
 @njit(cache=CACHE)
@@ -444,34 +446,58 @@ def _most_charge(t, soc, controls, curve, limits, dt):
 
 
 @njit(cache=CACHE)
-def _boundary_step(t, controls, curve, limits, dt, v_next, boundary, s0, ds, s_top):
-    """The boundary line at step t (see grid_backward): the lowest SoC from which the most charging
-    decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C)) still reaches
-    the boundary of step t+1, s + ds_max(s) = soc_lo[t+1], and the cost-to-go there. inf where no
-    SoC of the window gets there; the window's lower edge (value NaN: a grid node) where all do."""
+def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
+    """The boundary line's SoC at step t (see grid_backward): the lowest SoC from which the most
+    charging decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C))
+    still reaches the boundary of step t+1, s + ds_max(s) = soc_lo[t+1], by fixed-point
+    iteration; inf where no SoC of the window gets there, the window's lower edge where all do.
+    Writes soc_lo[t] and the deciding control (-1: none needed or none possible)."""
     target = boundary.soc_lo[t + 1]
     s_b = target
     d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
-    for _ in range(8):  # fixed point of s_b = target - ds_max(s_b)
+    for _ in range(8):  # fixed point of s_b = target - ds_max(s_b); ds_max changes slowly with s
         if c_max < 0:
             break
-        s_b = target - d_max
+        s_new = target - d_max
+        if s_new <= s0 + 1e-12 or abs(s_new - s_b) < 1e-13:  # the window's edge, or converged
+            s_b = s_new
+            break
+        s_b = s_new
         d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
     if c_max < 0 or s_b > s_top + 1e-12:
         boundary.soc_lo[t] = INF
-        boundary.value_lo[t] = np.nan
+        boundary.control[t] = -1
     elif s_b <= s0 + 1e-12:
         boundary.soc_lo[t] = s0
-        boundary.value_lo[t] = np.nan
+        boundary.control[t] = -1
     else:
         boundary.soc_lo[t] = s_b
-        u = np.interp(s_b, curve.soc, curve.u_internal_v)
-        rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
-        rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
-        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
-        s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
-        boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, s0, ds, max(s_land, target),
-                                                                      boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
+        boundary.control[t] = c_max
+
+
+@njit(cache=CACHE)
+def boundary_line(controls, curve, limits, dt, boundary, s0, s_top):
+    """The boundary line's SoC for every step, from the end backwards (it needs no cost-to-go)."""
+    for t in range(controls.cost_g.shape[0] - 1, -1, -1):
+        _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top)
+
+
+@njit(cache=CACHE)
+def _boundary_value(t, controls, curve, limits, dt, v_next, boundary, s0, ds):
+    """The cost-to-go on the boundary line at step t: the deciding control's cost and V_{t+1} where
+    it lands (NaN where the boundary is the window's lower edge, a grid node)."""
+    c_max = boundary.control[t]
+    if c_max < 0:
+        boundary.value_lo[t] = np.nan
+        return
+    s_b = boundary.soc_lo[t]
+    u = np.interp(s_b, curve.soc, curve.u_internal_v)
+    rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
+    rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
+    ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
+    s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+    boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, s0, ds, max(s_land, boundary.soc_lo[t + 1]),
+                                                                  boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
 
 
 @njit(cache=CACHE)
@@ -493,7 +519,8 @@ def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, 
     ds = soc_grid[1] - soc_grid[0]
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_step(t, controls, curve, limits, dt, values[t + 1], boundary, s0, ds, soc_grid[x - 1])
+        _boundary_soc(t, controls, curve, limits, dt, boundary, s0, soc_grid[x - 1])
+        _boundary_value(t, controls, curve, limits, dt, values[t + 1], boundary, s0, ds)
         for i in range(x):
             if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
                 values[t, i] = INF
@@ -633,8 +660,9 @@ def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, 
     parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_step(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds, s0 + (x - 1) * ds)
-        for part in prange(parts):
+        for part in prange(parts):  # the boundary's SoC is known (boundary_line); part 0 adds its value
+            if part == 0:
+                _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)
             evaluated += _mixed_states(t, part * x // parts, (part + 1) * x // parts, cost, k_span, block_of_level, k_lo,
                                        substeps, fixed, values[t + 1], values[t], s0, ds, boundary)
     return evaluated

@@ -90,13 +90,14 @@ class MixedSolver(Solver):
         end = soc_grid[0] if target is None else max(target, soc_grid[0])
         values = np.empty((n + 1, x))
         values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
-        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan))
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
         valid, _, _, _, power, fixed_cost = problem.windows.extreme_decisions
         extremes = kernels.GridControls(fixed_cost, power, valid)
         curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
         limits = battery_limits(bat)
+        kernels.boundary_line(extremes, curve, limits, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
         cost = stage.cost_g[..., 0]
         span = finite_span(cost)
         evaluated = 0
