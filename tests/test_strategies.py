@@ -106,3 +106,24 @@ def test_the_readme_strategy_table_is_reproduced(comparison):
         row = table[table.strategy.str.startswith(prefix)].iloc[0]
         assert row.co2_g_per_km == pytest.approx(raw, rel=1e-6), prefix
         assert row.soc_corrected_co2_g_per_km == pytest.approx(corrected, rel=1e-6), prefix
+
+
+def test_the_rule_based_strategy_stays_inside_the_battery_limits_on_the_wltc(hybrid):
+    # the issue: step 3080 of WLTC_3b asked 121 A from a 100 A pack and stopped the comparison
+    r = simulate(hybrid, "WLTC_3b", RuleBased(), with_reference=False)
+    assert np.all(np.abs(r.battery_current_a) <= 100.0 + 1e-9)
+    assert r.soc.min() >= 0.55 - 1e-5 and r.soc.max() <= 0.65 + 1e-5
+
+
+def test_a_failing_strategy_fails_its_own_row_not_the_comparison(hybrid, nedc):
+    class Broken(Strategy):
+        name = "broken"
+
+        def control(self, view, sim):
+            return Command(9, 0.0, True)  # a gear the car does not have
+
+    table, results = compare(hybrid, nedc.slice(0, 120), strategies=[RuleBased(), Broken()])
+    row = table[table.strategy == "broken"].iloc[0]
+    assert np.isnan(row.co2_g_per_km) and "gear 9 commanded at standstill" in row.failure
+    assert table[table.strategy == "rule-based"].iloc[0].failure is None
+    assert "broken" not in results

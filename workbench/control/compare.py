@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 import time
 
+from ..errors import WorkbenchError
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
@@ -50,9 +51,15 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
         results[f"ECMS (tuned s = {s_star:.3f})"] = ecms
         say(f"ECMS tuned: s = {s_star:.3f}")
         strategies = [RuleBased(), ECMS(adaptive=True)]
+    failed = {}
     for st in list(strategies) + list(extra):
         t0 = time.perf_counter()
-        results[st.name] = simulate(vehicle, cycle, st, settings, with_reference=False)
+        try:
+            results[st.name] = simulate(vehicle, cycle, st, settings, with_reference=False)
+        except WorkbenchError as e:  # a strategy that breaks a limit fails its own row, not the table
+            failed[st.name] = str(e)
+            say(f"{st.name}: failed: {e}")
+            continue
         say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
     rows = []
     km = dp.distance_m * KM_PER_M
@@ -65,7 +72,12 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
                      "soc_final": float(r.soc[-1]),
                      "soc_corrected_co2_g_per_km": corrected, "gap_to_optimum_percent": 100 * (corrected / best - 1),
                      "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
-                     "runtime_s": r.runtime_s})
+                     "runtime_s": r.runtime_s, "failure": None})
+    for name, reason in failed.items():
+        rows.append({"strategy": name, "co2_g_per_km": float("nan"), "error_estimate_g_per_km": None,
+                     "soc_final": float("nan"), "soc_corrected_co2_g_per_km": float("nan"),
+                     "gap_to_optimum_percent": float("nan"), "gear_shifts_per_min": float("nan"),
+                     "engine_starts": float("nan"), "runtime_s": float("nan"), "failure": reason})
     table = pd.DataFrame(rows)
     table.attrs["soc_correction_g_per_unit_soc"] = lam
     table.attrs["soc_correction_method"] = ("CO2 equivalent of the final SoC difference at the DP optimum's marginal cost of "

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..errors import InputError
+from ..errors import InfeasibleError, InputError
 from ..models.cycle import DriveCycle
 from ..models.powertrain import Mode, battery_within_limits
 from ..models.vehicle import Vehicle
@@ -117,6 +117,10 @@ class RuleBased(Strategy):
         self.upshift_rpm, self.charge_power_w, self.assist_power_w = upshift_rpm, charge_power_w, assist_power_w
 
     def control(self, view, sim):
+        return within_limits(sim, view, self.intended(view, sim))
+
+    def intended(self, view, sim):
+        """The rules' command, before the battery's limits are looked at."""
         if view.standstill:
             return Command(0, 0.0, False)
         win, t = sim.windows, view.step
@@ -148,6 +152,38 @@ class RuleBased(Strategy):
             te = (p_req - self.assist_power_w) / wm
         te = float(min(max(te, lo), hi))  # the window also keeps the engine within its full load
         return Command(g + 1, te, True)
+
+
+def within_limits(sim: Simulator, view, cmd: Command, points: int = 25) -> Command:
+    """The command if the power train and the battery can take it at this SoC; otherwise the
+    decision of the step closest to it in battery power (then the least CO2) that they can take,
+    so that a causal strategy stays inside the limits by construction. The window's SoC bounds
+    count as limits too."""
+    t = view.step
+    bat = sim.vehicle.battery
+    try:
+        e = sim.evaluate(t, cmd, view.soc)
+        if view.soc_min <= e["soc_next"] <= view.soc_max or not view.soc_min <= view.soc <= view.soc_max:
+            return cmd
+        wanted_power = e["battery_power_w"]
+    except InfeasibleError:
+        try:
+            c, m = sim.decode(t, cmd)
+            wanted_power = float(sim.windows.battery_power_w(t, c, m, cmd.motor_torque_nm))
+        except InfeasibleError:
+            wanted_power = 0.0
+    cols, modes, te, co2, p_b = candidates(sim, t, points)
+    i_b = bat.current_from_power_a(view.soc, p_b)
+    soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
+    ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    if not ok.any():
+        ok = battery_within_limits(bat, i_b, p_b)  # the window cannot be kept: at least the pack's limits
+    if not ok.any():
+        return cmd  # nothing is possible: the simulator says why
+    score = np.where(ok, np.abs(p_b - wanted_power), np.inf)
+    best = np.flatnonzero(score <= score.min() + 1e-6)
+    k = int(best[np.argmin(co2[best])])
+    return command(sim, cols[k], modes[k], te[k])
 
 
 class Recorded(Strategy):
