@@ -1,6 +1,7 @@
 """Causal strategies against the optimum: replay, limits, ECMS, SoC correction."""
 
 import numpy as np
+import pandas as pd
 import pytest
 
 from conftest import constant_cycle
@@ -125,5 +126,5 @@ def test_a_failing_strategy_fails_its_own_row_not_the_comparison(hybrid, nedc):
     table, results = compare(hybrid, nedc.slice(0, 120), strategies=[RuleBased(), Broken()])
     row = table[table.strategy == "broken"].iloc[0]
     assert np.isnan(row.co2_g_per_km) and "gear 9 commanded at standstill" in row.failure
-    assert table[table.strategy == "rule-based"].iloc[0].failure is None
+    assert pd.isna(table[table.strategy == "rule-based"].iloc[0].failure)
     assert "broken" not in results
