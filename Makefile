@@ -26,8 +26,9 @@ bench: $(STAMP)      ## accuracy per second and speed figures of the DP (prints,
 notebooks:           ## strip outputs from the notebooks (they are the source; run before committing)
 	$(PYTHON) tools/clean_notebooks.py
 
-lab: $(STAMP)        ## JupyterLab on the project's environment
-	$(BIN)/jupyter lab notebooks
+LAB_ARGS ?=
+lab: $(STAMP)        ## JupyterLab on the project's environment (LAB_ARGS="--port 8890 --no-browser" for options)
+	$(BIN)/jupyter lab notebooks $(LAB_ARGS) $(if $(filter 0,$(shell id -u)),--allow-root,)
 
 clean:
 	rm -rf $(VENV) .pytest_cache build *.egg-info

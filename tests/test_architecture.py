@@ -216,3 +216,17 @@ def test_the_installed_wheel_runs_the_main_jobs_from_another_directory(wheel, tm
                          text=True, env=env, cwd=elsewhere, timeout=600)
     assert rep.returncode == 0, rep.stderr
     assert (elsewhere / "rep" / "index.html").exists() and (elsewhere / "rep" / "T_END=30" / "01_required_torques.html").exists()
+
+
+def test_the_only_reference_from_the_core_to_the_figures_is_result_plot_at_call_time():
+    users = [parts for path, parts in _modules() if LAYERS.get(parts[0], 0) <= LAYERS["studies"]
+             and "import_module(\"workbench.viz" in path.read_text()]
+    assert users == [("solvers", "result")]
+
+
+def test_results_vehicles_and_cycles_have_short_reprs(nedc_result, hybrid, nedc):
+    for obj in (nedc_result, hybrid, nedc):
+        assert len(repr(obj)) < 200
+    assert "g CO2/km" in repr(nedc_result) and "+-" in repr(nedc_result)
+    assert "<table>" in nedc_result._repr_html_() and "<table>" in hybrid._repr_html_()
+    assert len(nedc_result.plot().data) > 5

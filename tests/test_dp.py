@@ -178,13 +178,16 @@ def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_paper):
     r = nedc_paper
     tab = r.decision_tables
     full = tab.continuation(0, r.soc[0])
-    np.testing.assert_allclose(full["soc"], r.soc, atol=1e-12)
+    np.testing.assert_allclose(full["soc_end"], r.soc[1:], atol=1e-12)
+    np.testing.assert_allclose(full["soc_start"], r.soc[:-1], atol=1e-12)
     assert full["co2_g"].sum() == pytest.approx(r.co2_g, rel=1e-12)
+    np.testing.assert_array_equal(full["gear"], r.gear)
     mid = tab.continuation(1200, r.soc[1200])
-    np.testing.assert_allclose(mid["soc"], r.soc[1200:], atol=1e-12)
+    np.testing.assert_allclose(mid["soc_end"], r.soc[1201:], atol=1e-12)
+    assert mid["step"].iloc[0] == 1200
     # from another SoC the continuation is still charge-sustaining to the target
     other = tab.continuation(1200, 0.58)
-    assert other["soc"][-1] == pytest.approx(r.soc[0], abs=1e-12)
+    assert other["soc_end"].iloc[-1] == pytest.approx(r.soc[0], abs=1e-12)
 
 
 def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_paper):

@@ -25,13 +25,39 @@ def _common(p):
     p.add_argument("--step", type=float, default=0.5, help="time step [s] (default %(default)s)")
 
 
+def _notebook_parameters_help() -> str:
+    """The parameters every notebook declares (read from the notebooks' parameters cells)."""
+    import json
+
+    from .shipped import NOTEBOOK_DIR
+
+    lines = ["notebook parameters (--set KEY=VALUE, --grid KEY=V1,V2):"]
+    for path in sorted(NOTEBOOK_DIR.glob("*.ipynb")):
+        try:
+            cells = json.loads(path.read_text(encoding="utf-8"))["cells"]
+        except (OSError, ValueError, KeyError):
+            continue
+        for cell in cells:
+            if "parameters" in cell.get("metadata", {}).get("tags", []):
+                source = "".join(cell["source"]).splitlines()
+                names = [ln.split("=")[0].strip() for ln in source if "=" in ln and not ln.startswith((" ", "#"))]
+                names = [n for n in names if n not in ("RESULTS_PATH", "INTERACTIVE")]
+                lines.append(f"  {path.stem}: {', '.join(names)}")
+    return "\n".join(lines)
+
+
 def build_parser() -> argparse.ArgumentParser:
+    from . import __version__
+
     p = argparse.ArgumentParser(prog="workbench", description="Globally optimal operation of a parallel hybrid by dynamic programming.")
+    p.add_argument("--version", action="version", version=f"workbench {__version__} (distribution hev-workbench)")
     sub = p.add_subparsers(dest="command", required=True)
-    o = sub.add_parser("optimize", help="minimum-CO2 operation over a cycle, with the conventional references")
+    o = sub.add_parser("optimize", help="minimum-CO2 operation over a cycle, with the conventional references",
+                       description="The minimum-CO2 operation of the hybrid over a cycle (the default method: mixed), its "
+                       "discretisation error estimate, the paper's method at its grid beside it, and the conventional car.")
     _common(o)
-    o.add_argument("--soc-min", type=float, default=0.55)
-    o.add_argument("--soc-max", type=float, default=0.65)
+    o.add_argument("--soc-min", type=float, default=0.55, help="lower end of the SoC window (default %(default)s)")
+    o.add_argument("--soc-max", type=float, default=0.65, help="upper end of the SoC window (default %(default)s)")
     o.add_argument("--soc-initial", type=float, default=None, help="default: the window's centre")
     o.add_argument("--levels", type=int, default=None,
                    help="SoC intervals in the window (default: from the level current, see --level-current)")
@@ -55,21 +81,30 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--csv", help="write the time series to this CSV file")
     o.add_argument("--json", help="write the result (summary, reference, settings, time series) to this JSON file")
     o.add_argument("--quiet", action="store_true", help="no progress lines")
-    t = sub.add_parser("torques", help="required engine torque per gear over a cycle (eqs. 2.1-2.5)")
+    t = sub.add_parser("torques", help="required engine torque per gear over a cycle (eqs. 2.1-2.5)",
+                       description="Per gear: the share of moving time it can drive, the peak required torque and speed.")
     _common(t)
-    sub.add_parser("cycles", help="list the shipped cycles with duration and distance")
-    cmp_ = sub.add_parser("compare", help="the DP optimum against real-time strategies (SoC-corrected)")
+    sub.add_parser("cycles", help="list the shipped cycles with duration and distance",
+                   description="The shipped drive cycles: duration, distance, top speed, prescribed gears, grade.")
+    sub.add_parser("vehicles", help="list the shipped vehicles", description="The shipped vehicle files (maps/*.toml).")
+    cmp_ = sub.add_parser("compare", help="the DP optimum against real-time strategies (SoC-corrected)",
+                          description="The DP optimum (three methods) against tuned ECMS, adaptive ECMS and a rule-based "
+                          "strategy, every figure corrected for its final SoC at the optimum's marginal cost of charge.")
     from .models.vehicle import DEFAULT_VEHICLE
-    cmp_.add_argument("--vehicle", default=DEFAULT_VEHICLE)
+    cmp_.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
     cmp_.add_argument("--cycle", action="append", default=None, help="one or more (repeat the option); default NEDC")
-    cmp_.add_argument("--step", type=float, default=0.5)
+    cmp_.add_argument("--step", type=float, default=0.5, help="time step [s] (default %(default)s)")
     cmp_.add_argument("--levels", type=int, default=None, help="SoC levels of the DP (default: from the level current)")
-    cmp_.add_argument("--soc-min", type=float, default=0.55)
-    cmp_.add_argument("--soc-max", type=float, default=0.65)
-    cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, time_s])")
+    cmp_.add_argument("--soc-min", type=float, default=0.55, help="lower end of the SoC window (default %(default)s)")
+    cmp_.add_argument("--soc-max", type=float, default=0.65, help="upper end of the SoC window (default %(default)s)")
+    cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, "
+                      "control_mode, time_s])")
     cmp_.add_argument("--csv", help="write the table to this CSV file")
-    cmp_.add_argument("--quiet", action="store_true")
-    rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)")
+    cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
+    rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)",
+                         description="Execute the notebooks headlessly with papermill, one run per parameter combination, "
+                         "into <out>/<run>/ with HTML that works offline, and write <out>/index.html.",
+                         epilog=_notebook_parameters_help(), formatter_class=argparse.RawDescriptionHelpFormatter)
     rep.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                      help="a notebook parameter, e.g. --set CYCLE=WLTC_3b --set LEVELS=500 (YAML values)")
     rep.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2",
@@ -170,6 +205,16 @@ def cmd_cycles(a) -> int:
     return 0
 
 
+def cmd_vehicles(a) -> int:
+    from .models import Vehicle
+
+    for name in Vehicle.names():
+        v = Vehicle.load(name)
+        kind = "hybrid" if v.is_hybrid else "conventional"
+        print(f"{name:<32} {kind:<13} {v.mass_kg:6.0f} kg  {v.n_gears} gears  {v.name}")
+    return 0
+
+
 def cmd_compare(a) -> int:
     import pandas as pd
 
@@ -253,6 +298,9 @@ def cmd_report(a) -> int:
             line += f" {h['co2_g_per_km']:.2f} g CO2/km"
             if h["saving_vs_best_gear"] is not None:
                 line += f", {100 * h['saving_vs_best_gear']:.1f} % below the conventional car in its best gear"
+        else:
+            done = ", ".join(f"{nb} {info['seconds']:.0f} s" for nb, info in st["notebooks"].items() if info.get("ok"))
+            line += f" {done} (no headline: notebook 04 did not run)"
         print(line + ("" if st["ok"] else f"  FAILED: {st['error']}"))
     return 0 if all(st["ok"] for st in statuses) else 4
 
@@ -260,8 +308,8 @@ def cmd_report(a) -> int:
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     try:
-        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "report": cmd_report,
-                "compare": cmd_compare}[a.command](a)
+        return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "vehicles": cmd_vehicles,
+                "report": cmd_report, "compare": cmd_compare}[a.command](a)
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0

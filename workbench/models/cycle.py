@@ -26,7 +26,7 @@ def _available() -> dict[str, Path]:
     return {p.stem.lower(): p for p in sorted(CYCLES_DIR.glob("*.csv"))}
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class DriveCycle:
     """A speed trace over time.
 
@@ -42,7 +42,7 @@ class DriveCycle:
 
     time_s: np.ndarray
     speed_mps: np.ndarray
-    grade_m_per_m: np.ndarray
+    grade_m_per_m: np.ndarray | None = None  # None: flat
     name: str = "cycle"
     gear: np.ndarray | None = None
     elevation_m: np.ndarray | None = None
@@ -50,7 +50,13 @@ class DriveCycle:
     source: str = ""
 
     def __post_init__(self):
+        if self.grade_m_per_m is None:
+            object.__setattr__(self, "grade_m_per_m", np.zeros(len(np.atleast_1d(self.time_s))))
         validate_trace(self.name, self.time_s, self.speed_mps, self.grade_m_per_m)
+
+    def __repr__(self) -> str:
+        return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
+                f"{self.max_speed_kmh:.1f} km/h, {len(self.time_s)} samples)")
 
     # ----- loading ---------------------------------------------------------------------------
     @classmethod

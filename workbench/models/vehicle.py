@@ -19,7 +19,7 @@ DEFAULT_VEHICLE = "hybrid_wagon_cng"
 CONVENTIONAL_VEHICLE = "conventional_wagon_gasoline"
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, repr=False)
 class Vehicle:
     """A parallel hybrid (engine - clutch1 - motor - clutch2 - gearbox) or a conventional car.
 
@@ -50,6 +50,23 @@ class Vehicle:
     gravity_mps2: float = GRAVITY_MPS2
     path: Path | None = None
     sources: dict = field(default_factory=dict)
+
+    def __repr__(self) -> str:
+        kind = "hybrid" if self.is_hybrid else "conventional"
+        extra = ""
+        if self.is_hybrid:
+            extra = f", battery {self.battery.capacity_as / 3600:.1f} Ah at {float(np.mean(self.battery.u_internal_v)):.0f} V"
+        return f"Vehicle({self.name!r}, {kind}, {self.mass_kg:.0f} kg, {self.n_gears} gears{extra})"
+
+    def _repr_html_(self) -> str:
+        from html import escape
+
+        rows = [("name", self.name), ("mass", f"{self.mass_kg:.0f} kg"), ("gears (overall ratios)", ", ".join(f"{r:.2f}" for r in self.gear_ratios)),
+                ("engine", self.engine.name), ("motor", self.motor.name if self.motor else "none"),
+                ("battery", f"{self.battery.name}, {self.battery.capacity_as / 3600:.1f} Ah" if self.battery else "none"),
+                ("file", str(self.path) if self.path else "built in Python")]
+        body = "".join(f"<tr><th style='text-align:left'>{escape(k)}</th><td>{escape(v)}</td></tr>" for k, v in rows)
+        return f"<table>{body}</table>"
 
     @property
     def is_hybrid(self) -> bool:

@@ -171,6 +171,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
             try:
                 results[nb] = execute(nb, params, run_dir, kernel_name)
                 status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+                progress(f"[run {n}/{len(runs)} {name}] {nb} done in {time.perf_counter() - t0:.1f} s")
             except NotebookFailed as e:
                 status.update(ok=False, error=str(e))
                 status["notebooks"][nb] = {"ok": False, "error": str(e)}

@@ -43,7 +43,8 @@ class DecisionTables:
     gear_count: int = 0
 
     def continuation(self, step: int, soc: float) -> dict:
-        """Levels, gears, motor torques and CO2 of the optimal path from (step, nearest level)."""
+        """The optimal path from (step, the nearest level) to the end, without solving again: a
+        DataFrame with one row per step (step, soc_start, soc_end, level_end, gear, motor torque, CO2)."""
         i = int(np.argmin(np.abs(self.soc_grid - soc)))
         levels, gears, torques, co2 = [i], [], [], []
         for t in range(step, self.policy.shape[0]):
@@ -58,8 +59,12 @@ class DecisionTables:
             co2.append(float(self.cost_g[t, b, kk]))
             i += k
             levels.append(i)
-        return {"level": np.array(levels), "soc": self.soc_grid[np.array(levels)], "gear": np.array(gears),
-                "motor_torque_nm": np.array(torques), "co2_g": np.array(co2)}
+        import pandas as pd
+
+        lv = np.array(levels)
+        return pd.DataFrame({"step": np.arange(step, step + len(gears)), "soc_start": self.soc_grid[lv[:-1]],
+                             "soc_end": self.soc_grid[lv[1:]], "level_end": lv[1:], "gear": np.array(gears, np.int64),
+                             "motor_torque_nm": np.array(torques), "co2_g": np.array(co2)})
 
 
 def battery_blocks(battery, soc_grid, blocks):

@@ -14,9 +14,12 @@ from .base import Problem, Trajectory
 from .settings import Settings
 
 
-@dataclass
+@dataclass(repr=False)
 class OptimizationResult:
-    """Trajectories (per step, shape (n,) unless stated), summary and settings."""
+    """Trajectories (per step, shape (n,) unless stated), summary and settings.
+
+    ``summary()`` gives the figures, ``to_dataframe()`` the time series, ``plot()`` the figure of
+    the paper's Fig. 6-1 (needs the notebooks extra)."""
 
     vehicle_name: str
     cycle_name: str
@@ -48,6 +51,33 @@ class OptimizationResult:
     decision_tables: object = None  # exact method: DecisionTables for continuations
     error_estimate_g_per_km: float | None = None  # discretisation error estimate (workbench.solvers.optimize.estimate_error)
     resolution_study: list = field(default_factory=list)  # [{soc_levels, level_current_a, co2_g_per_km}], finest first
+
+    def _headline(self) -> str:
+        est = "" if self.error_estimate_g_per_km is None else f" +- {self.error_estimate_g_per_km:.2f}"
+        return f"{self.co2_g_per_km:.2f}{est} g CO2/km"
+
+    def __repr__(self) -> str:
+        return (f"OptimizationResult({self.cycle_name}, {self.method}, {self._headline()}, SoC {self.soc[0]:.4f} -> "
+                f"{self.soc[-1]:.4f}, {len(self.time_s)} steps of {self.settings.step_s:g} s, {self.runtime_s:.2f} s)")
+
+    def _repr_html_(self) -> str:
+        from html import escape
+
+        s = self.summary()
+        rows = [("vehicle", s["vehicle"]), ("cycle", s["cycle"]), ("method", s["method"]), ("CO2", self._headline()),
+                ("the resolution", f"{s['soc_levels']} SoC levels, {s['level_current_a'] or 0:.2f} A per level"),
+                ("SoC", f"{s['soc_initial']:.4f} -> {s['soc_final']:.4f} (replayed {s['soc_final_replayed'] or s['soc_final']:.4f})"),
+                ("distance", f"{s['distance_km']:.3f} km"), ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
+                ("runtime", f"{s['runtime_s']:.2f} s")]
+        body = "".join(f"<tr><th style='text-align:left'>{escape(k)}</th><td>{escape(str(v))}</td></tr>" for k, v in rows)
+        return f"<table>{body}</table>"
+
+    def plot(self, **kwargs):
+        """The result over time (speed, torques, gear, SoC, mode): workbench.viz.plots.result_figure.
+        The one reference from the core to the figures, resolved when called (needs plotly)."""
+        from importlib import import_module
+
+        return import_module("workbench.viz.plots").result_figure(self, **kwargs)
 
     @property
     def co2_g(self) -> float:
