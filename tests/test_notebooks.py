@@ -89,11 +89,13 @@ def test_strategies_notebook_records_the_comparison_and_the_pareto_front(execute
     assert front["co2_g_per_km"][1] >= front["co2_g_per_km"][0] - 1e-9
 
 
-def test_executed_notebooks_render_to_offline_html_with_plotly_embedded(executed):
+def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(executed):
     html = (executed[1] / "04_optimal_operation.html").read_text()
-    assert "plotly.js v" in html and "Plotly.newPlot" in html  # the library is inline
+    assert '<script src="../plotly.min.js"></script>' in html and "Plotly.newPlot" in html
+    assert "plotly.js v" in (executed[1].parent / "plotly.min.js").read_text()[:2000]  # one copy for the report
     assert html.count("<math") > 3 and "\\tau_{dr}" not in html  # equations as MathML, no MathJax needed
-    assert not re.search(r'<script[^>]+src="[^"]*plot\.ly', html)  # no network needed for the figures
+    assert not re.search(r'<script[^>]+src="https?://', html)  # nothing from a network: no CDN, no require.js
+    assert len(html) < 1_500_000  # was about 5 MB with plotly.js in every page
 
 
 def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path):

@@ -127,17 +127,57 @@ def markdown_math_to_mathml(source: str) -> str:
     return _MATH.sub(repl, source)
 
 
+TEMPLATES = Path(__file__).resolve().parent / "templates"
+PLOTLY_JS = "plotly.min.js"
+_INLINE_PLOTLY = re.compile(r"<script>/\*\*\s*\n\* plotly\.js v.*?</script>", re.S)
+_CDN_MATHJAX = re.compile(r'<script src="https://cdn[^"]*mathjax[^"]*"></script>')  # plotly adds one per figure
+
+
+def share_plotly(html_text: str, folder: Path, prefix: str = "../") -> str:
+    """The page with its inline copy of plotly.js replaced by one file shared by the report
+    (``<folder>/plotly.min.js``, written once): a page of a few hundred kB instead of 5 MB, still
+    offline. The MathJax that plotly's notebook renderer fetches for every figure is dropped (no
+    figure has LaTeX labels)."""
+    html_text = _CDN_MATHJAX.sub("", html_text)
+    if not _INLINE_PLOTLY.search(html_text):
+        return html_text
+    target = folder / PLOTLY_JS
+    if not target.exists():
+        from plotly.offline import get_plotlyjs
+
+        tmp = target.with_suffix(".tmp")
+        tmp.write_text(get_plotlyjs(), encoding="utf-8")
+        tmp.replace(target)
+    return _INLINE_PLOTLY.sub(f'<script src="{prefix}{PLOTLY_JS}"></script>', html_text, count=1)
+
+
+def _strip_plotly_from_outputs(nb, folder: Path):
+    for cell in nb.cells:
+        for out in cell.get("outputs", []):
+            data = out.get("data", {})
+            if "text/html" in data:
+                text = data["text/html"] if isinstance(data["text/html"], str) else "".join(data["text/html"])
+                data["text/html"] = share_plotly(text, folder)
+
+
 def export_html(ipynb: Path, html_path: Path):
-    """A self-contained HTML page: plotly.js is inline in the outputs (setup_notebook), the
-    equations are MathML."""
+    """An HTML page that needs no network: plotly.js from the report folder's shared copy, the
+    equations as MathML, no MathJax, no require.js; the executed notebook keeps only a reference
+    to the shared plotly.js as well."""
     import nbformat
     from nbconvert import HTMLExporter
 
+    folder = html_path.parent.parent
     nb = nbformat.read(str(ipynb), as_version=4)
+    _strip_plotly_from_outputs(nb, folder)
+    nbformat.write(nb, str(ipynb))
     for cell in nb.cells:
         if cell.cell_type == "markdown":
             cell.source = markdown_math_to_mathml(cell.source)
-    body, _ = HTMLExporter(template_name="lab").from_notebook_node(nb)
+        if "injected-parameters" in cell.metadata.get("tags", []):  # the results path is the runner's business
+            cell.source = "\n".join(ln for ln in cell.source.splitlines() if not ln.startswith(RESULTS_PARAMETER))
+    exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
+    body, _ = exporter.from_notebook_node(nb)
     html_path.write_text(body, encoding="utf-8")
 
 
