@@ -31,3 +31,13 @@ def test_version_and_the_shipped_vehicles(capsys):
     assert main(["vehicles"]) == 0
     out = capsys.readouterr().out
     assert "hybrid_wagon_cng" in out and "conventional_wagon_gasoline" in out and "hybrid" in out
+
+
+def test_optimize_prints_the_saving_decomposition_so_the_fuel_switch_is_not_taken_for_hybridisation(tmp_path, capsys):
+    from workbench import DriveCycle
+
+    path = tmp_path / "ece.csv"
+    DriveCycle.load("NEDC").slice(0, 195).to_dataframe()[["time_s", "speed_mps"]].to_csv(path, index=False)
+    assert main(["optimize", "--cycle", str(path), "--quiet", "--no-paper-grid"]) == 0
+    out = capsys.readouterr().out
+    assert "Where the saving comes from" in out and "natural gas" in out and "battery use (optimum)" in out

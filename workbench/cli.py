@@ -174,6 +174,18 @@ def cmd_optimize(a) -> int:
         print(f"  {'best gear per step':<30} {best:.2f} g/km   hybrid saves {100 * (1 - s['co2_g_per_km'] / best):.1f} %")
     for note in ref.get("notes", []):
         print(f"  note: {note}")
+    try:
+        from .studies.analysis import saving_breakdown
+
+        steps = saving_breakdown(r, a.vehicle if not isinstance(a.vehicle, str) else _load_vehicle(a.vehicle), _load_cycle(a.cycle))
+    except WorkbenchError as e:
+        steps = None
+        print(f"  (no saving decomposition: {e})")
+    if steps:
+        print("\nWhere the saving comes from (g CO2/km; the fuel switch is not hybridisation):")
+        for st in steps:
+            change = "" if st is steps[0] else f"{st['change_g_per_km']:+8.2f}"
+            print(f"  {st['step']:<32} {st['co2_g_per_km']:8.2f} {change}")
     if a.csv:
         r.to_dataframe().to_csv(a.csv, index=False)
         print(f"time series written to {a.csv}")
@@ -181,6 +193,18 @@ def cmd_optimize(a) -> int:
         r.to_json(a.json)
         print(f"result written to {a.json}")
     return 0
+
+
+def _load_vehicle(name):
+    from .models import Vehicle
+
+    return Vehicle.load(name)
+
+
+def _load_cycle(name):
+    from .models import DriveCycle
+
+    return DriveCycle.load(name)
 
 
 def cmd_torques(a) -> int:

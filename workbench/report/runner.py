@@ -23,14 +23,37 @@ RESULTS_PARAMETER = "RESULTS_PATH"
 
 
 def record(results: dict, path: str | None = None):
-    """The last cell of every notebook: show the headline results and, in a batch run, save them."""
-    from IPython.display import JSON, display
+    """The last cell of every notebook: save the results (JSON) in a batch run and show the
+    scalar ones as a short table, rounded; lists and tables stay in the JSON file."""
+    from IPython.display import HTML, display
 
-    text = json.dumps(_clean(results), indent=1, default=_default, allow_nan=False)
+    clean = _clean(results)
+    text = json.dumps(clean, indent=1, default=_default, allow_nan=False)
     if path:
-        Path(path).write_text(text)
-    display(JSON(json.loads(text)))
+        tmp = Path(path).with_suffix(".tmp")
+        tmp.write_text(text)
+        tmp.replace(path)  # never a half-written results file
+    display(HTML(summary_table(clean)))
     return results
+
+
+def _fmt(v) -> str:
+    if isinstance(v, bool) or v is None or isinstance(v, str):
+        return html.escape(str(v))
+    if isinstance(v, int):
+        return f"{v:,}"
+    if isinstance(v, float):
+        return f"{v:.4g}" if abs(v) < 1e5 else f"{v:,.0f}"
+    return ""
+
+
+def summary_table(results: dict) -> str:
+    """The scalar entries of a results dict as an HTML table (numbers to four significant digits)."""
+    rows = [(k, _fmt(v)) for k, v in results.items() if v is None or isinstance(v, (bool, int, float, str))]
+    more = [k for k, v in results.items() if isinstance(v, (dict, list))]
+    body = "".join(f"<tr><th style='text-align:left'>{html.escape(k)}</th><td>{v}</td></tr>" for k, v in rows)
+    note = f"<p>and in the results file: {html.escape(', '.join(more))}</p>" if more else ""
+    return f"<table>{body}</table>{note}"
 
 
 def _clean(o):

@@ -77,7 +77,7 @@ class Settings:
 
     @property
     def initial_soc(self) -> float:
-        return 0.5 * (self.soc_min + self.soc_max) if self.soc_initial is None else float(self.soc_initial)
+        return round(0.5 * (self.soc_min + self.soc_max), 12) if self.soc_initial is None else float(self.soc_initial)
 
     @property
     def blocks(self) -> int:

@@ -47,7 +47,7 @@ def saving_breakdown(result, vehicle: Vehicle, cycle: DriveCycle, conventional: 
     heavy = dataclasses.replace(cng, mass_kg=vehicle.mass_kg,
                                 extra_inertia_kg_m2=vehicle.engine_side_inertia_kg_m2 - vehicle.engine.inertia_kg_m2)
     steps.append({"step": "hybrid mass", "co2_g_per_km": conventional_co2(heavy, cycle, dt, "best")["co2_g_per_km"]})
-    never = battery_unused_co2_g(result)
+    never = battery_unused_co2_g(vehicle, cycle, result.settings)
     if never is not None:
         steps.append({"step": "start-stop, fuel cut", "co2_g_per_km": never / (result.distance_m * KM_PER_M)})
     steps.append({"step": "battery use (optimum)", "co2_g_per_km": result.co2_g_per_km})
@@ -56,15 +56,27 @@ def saving_breakdown(result, vehicle: Vehicle, cycle: DriveCycle, conventional: 
     return steps
 
 
-def battery_unused_co2_g(result) -> float | None:
-    """CO2 of the hybrid that never uses its battery (level step 0 in every step: start-stop,
-    fuel cut, best gear), from the exact method's decision tables; None without them."""
-    tab = result.decision_tables
-    if tab is None:
+def battery_unused_co2_g(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> float | None:
+    """CO2 [g] of the hybrid that never uses its battery: in every step the cheapest mode that
+    leaves the motor without current (the engine alone in its best gear, the friction brakes,
+    all off at standstill): start-stop and fuel cut only. None where some step needs the battery
+    (electric driving only, or auxiliaries to feed)."""
+    from ..models.powertrain import Mode
+    from ..solvers.optimize import prepare
+
+    problem = prepare(vehicle, cycle, dataclasses.replace(settings, error_estimate=False), check=False)
+    win = problem.windows
+    if vehicle.auxiliary_power_w > 0:
         return None
-    level0 = int(np.argmin(np.abs(tab.soc_grid - result.soc[0])))
-    never = tab.cost_g[:, tab.block_of_level[level0], -tab.k_lo]
-    return float(never.sum()) if np.all(np.isfinite(never)) else None
+    n = win.n_steps
+    steps = np.arange(n)[:, None]
+    cost = np.full((n, win.n_gears + 1, 3), np.inf)
+    for k, mode in enumerate((Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING, Mode.STANDSTILL_OFF)):
+        cols = np.broadcast_to(np.arange(win.n_gears + 1)[None, :], (n, win.n_gears + 1))
+        rate = win.co2_rate_g_per_s(steps, cols, mode, 0.0)
+        cost[:, :, k] = np.where(win.allowed[:, :, mode], rate * problem.required.step_s, np.inf)
+    per_step = cost.min(axis=(1, 2))
+    return float(per_step.sum()) if np.all(np.isfinite(per_step)) else None
 
 
 def engine_points(result, conventional_reference: dict | None = None) -> dict:

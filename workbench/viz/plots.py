@@ -162,7 +162,8 @@ def battery_figure(battery, soc_window=None):
     fig.update_yaxes(title_text="voltage [V]", row=1, col=1, secondary_y=False)
     fig.update_yaxes(title_text="resistance [ohm]", row=1, col=1, secondary_y=True)
     fig.update_yaxes(title_text="current [A] (positive charges)", row=1, col=2)
-    fig.update_layout(title=battery.name, height=430, **{**LAYOUT, "hovermode": "closest"})
+    fig.update_layout(title="The battery: internal voltage, resistance and the current for a power (Fig. 2-4, eq. 2.10)",
+                      height=430, **{**LAYOUT, "hovermode": "closest"})
     return fig
 
 
@@ -173,7 +174,8 @@ def engine_map_figure(engine, points=None, title=None, specific=True):
     z = engine.specific_co2_map_g_per_kwh() if specific else engine.co2_g_per_s
     fig = go.Figure()
     fig.add_contour(x=rpm, y=engine.torque_nm, z=z.T, colorscale="Viridis_r", contours=dict(showlabels=True,
-                    start=np.nanmin(z) if specific else None, end=min(np.nanmax(z), 4 * np.nanmin(z)) if specific else None),
+                    start=50 * np.floor(np.nanmin(z) / 50) if specific else None,
+                    end=min(np.nanmax(z), 4 * np.nanmin(z)) if specific else None, size=50 if specific else None),
                     colorbar=dict(title="g CO2/kWh" if specific else "g CO2/s"), name="CO2",
                     hovertemplate="%{x:.0f} rpm<br>%{y:.1f} N m<br>%{z:.0f}<extra></extra>")
     s = np.linspace(engine.full_load_speed_radps[0], engine.full_load_speed_radps[-1], 200)
@@ -248,7 +250,7 @@ def decision_count_figure(states=(10, 100, 1000), steps=np.arange(4, 41)):
         fig.add_scatter(x=steps, y=[float(combinations_eq_3_2(x, n)) for n in steps], name=f"brute force, eq. 3.2, {x} states",
                         line=dict(dash="dot"))
     fig.update_layout(title="Decisions of the DP (eq. 3.1) against all combinations (eq. 3.2)", xaxis_title="steps n",
-                      yaxis=dict(title="count", type="log"), height=430, **LAYOUT)
+                      yaxis=dict(title="count", type="log", exponentformat="power"), height=430, **LAYOUT)
     return fig
 
 
@@ -297,7 +299,11 @@ def result_figure(result, t_range=None):
     fig.update_xaxes(title_text="time [s]", row=5, col=1)
     if t_range is not None:
         fig.update_xaxes(range=list(t_range))
-    fig.update_layout(title=f"Optimal operation: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f} g CO2/km (Fig. 6-1)",
+    from ..solvers.registry import METHODS
+
+    what = f"Optimal operation ({r.method})" if r.method in METHODS else f"Operation by {r.method}"
+    est = "" if r.error_estimate_g_per_km is None else f" +- {r.error_estimate_g_per_km:.2f}"
+    fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f}{est} g CO2/km (Fig. 6-1)",
                       height=950, showlegend=True, **LAYOUT)
     return fig
 
@@ -373,7 +379,8 @@ def pareto_figure(frames: dict):
     for k, (label, df) in enumerate(frames.items()):
         c = GEAR_COLOURS[k % len(GEAR_COLOURS)]
         text = [f"{p:g} g" for p in df["penalty_g"]]
-        fig.add_scatter(x=df["gear_shifts"], y=df["co2_g_per_km"], mode="lines+markers+text", text=text, textposition="top right",
+        positions = ["top right", "bottom left"][k % 2]  # fronts side by side: their labels on either side
+        fig.add_scatter(x=df["gear_shifts"], y=df["co2_g_per_km"], mode="lines+markers+text", text=text, textposition=positions,
                         name=label, line=dict(color=c), row=1, col=1, legendgroup=label,
                         hovertemplate="%{x} shifts: %{y:.2f} g/km<extra>" + label + "</extra>")
         fig.add_scatter(x=df["engine_starts"], y=df["co2_g_per_km"], mode="lines+markers", name=label, line=dict(color=c),
