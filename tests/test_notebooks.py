@@ -29,7 +29,12 @@ def test_committed_notebooks_have_no_outputs_and_a_parameters_cell(name):
     assert all(not c.get("outputs") and c.get("execution_count") is None for c in code)
     tagged = [c for c in code if "parameters" in c.metadata.get("tags", [])]
     assert len(tagged) == 1
-    assert "RESULTS_PATH = None" in tagged[0].source
+    assert "RESULTS_PATH: Optional[str] = None" in tagged[0].source
+    # papermill --help-notebook shows a type and a help text for every parameter
+    import papermill as pm
+
+    params = pm.inspect_notebook(str(NOTEBOOK_DIR / f"{name}.ipynb"))
+    assert params and all(p["inferred_type_name"] not in ("None", "") and p["help"] for p in params.values()), params
     # no stray control characters (a LaTeX '\\tau' written as a tab, say)
     assert not any(ord(ch) < 32 and ch != "\n" for c in nb.cells for ch in c.source)
     assert any(c.cell_type == "markdown" and "$" in c.source for c in nb.cells) or name == "05_sensitivity"
@@ -98,7 +103,7 @@ def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(execut
     assert len(html) < 1_500_000  # was about 5 MB with plotly.js in every page
 
 
-def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path):
+def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path, capfd):
     statuses = run_report({"T_END": 100}, {"CYCLE": ["NEDC", "UDDS"]}, ["01_required_torques"], tmp_path, progress=lambda s: None)
     assert [s["run"] for s in statuses] == ["CYCLE=NEDC", "CYCLE=UDDS"]
     assert all(s["ok"] for s in statuses)
@@ -109,6 +114,8 @@ def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path):
         assert json.loads((d / "results.json").read_text())["01_required_torques"]["steps"] == 200
     index = (tmp_path / "index.html").read_text()
     assert "CYCLE=NEDC" in index and "CYCLE=UDDS" in index
+    # the kernels' log ("running over TCP without encryption", once per notebook) stays quiet
+    assert "without encryption" not in capfd.readouterr().err
 
 
 def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(tmp_path):
@@ -118,7 +125,12 @@ def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(t
     assert not bad["ok"] and good["ok"]
     assert "01_required_torques.ipynb failed in cell" in bad["error"] and "no such cycle" in bad["error"]
     assert "02_component_maps" not in bad["notebooks"]
-    assert "no_such_cycle" in (tmp_path / "index.html").read_text()
+    index = (tmp_path / "index.html").read_text()
+    assert "no_such_cycle" in index
+    # the failed notebook's page is written and linked, so one sees what did run and the traceback
+    page = (tmp_path / "CYCLE=no_such_cycle" / "01_required_torques.html").read_text()
+    assert "no such cycle" in page
+    assert 'CYCLE=no_such_cycle/01_required_torques.html" class="bad"' in index
 
 
 def test_the_explorer_reoptimises_when_a_control_changes():

@@ -40,7 +40,7 @@ def _notebook_parameters_help() -> str:
         for cell in cells:
             if "parameters" in cell.get("metadata", {}).get("tags", []):
                 source = "".join(cell["source"]).splitlines()
-                names = [ln.split("=")[0].strip() for ln in source if "=" in ln and not ln.startswith((" ", "#"))]
+                names = [ln.split("=")[0].split(":")[0].strip() for ln in source if "=" in ln and not ln.startswith((" ", "#"))]
                 names = [n for n in names if n not in ("RESULTS_PATH", "INTERACTIVE")]
                 lines.append(f"  {path.stem}: {', '.join(names)}")
     return "\n".join(lines)

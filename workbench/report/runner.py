@@ -122,10 +122,18 @@ def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "pyth
         own["INTERACTIVE"] = False  # the explorer never runs in a batch
     out = run_dir / f"{notebook}.ipynb"
     try:
+        # The kernel's own log (its "running over TCP without encryption" warning, printed once per
+        # notebook) is not the user's business: the kernel is local and dies with the run.
         pm.execute_notebook(str(src), str(out), parameters=own, kernel_name=kernel_name, progress_bar=False,
-                            cwd=str(NOTEBOOK_DIR), log_output=False)
+                            cwd=str(NOTEBOOK_DIR), log_output=False,
+                            extra_arguments=["--IPKernelApp.log_level=ERROR"])
     except PapermillExecutionError as e:
         first_line = str(e.evalue).splitlines()[0] if e.evalue else ""
+        if out.exists():  # the page of a failed notebook shows what did run and the traceback
+            try:
+                export_html(out, run_dir / f"{notebook}.html")
+            except Exception:  # noqa: BLE001 - the failure itself is what gets reported
+                pass
         raise NotebookFailed(f"{notebook}.ipynb failed in cell {e.cell_index} (execution count {e.exec_count}): "
                              f"{e.ename}: {first_line}") from None
     export_html(out, run_dir / f"{notebook}.html")
@@ -263,8 +271,10 @@ def write_index(out_dir: Path):
         res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
         h = headline(res)
         fmt = lambda v, f: "" if v is None else format(v, f)  # noqa: E731
-        links = " ".join(f'<a href="{html.escape(run_dir.name)}/{nb}.html">{nb[:2]}</a>'
-                         for nb in st["notebooks"] if (run_dir / f"{nb}.html").exists())
+        links = " ".join(f'<a href="{html.escape(run_dir.name)}/{nb}.html"'
+                         + ('' if info.get("ok", True) else ' class="bad" title="failed: the page shows where"')
+                         + f'>{nb[:2]}</a>'
+                         for nb, info in st["notebooks"].items() if (run_dir / f"{nb}.html").exists())
         params = ", ".join(f"{k}={v}" for k, v in st["parameters"].items())
         state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(st['error'] or 'failed')}</span>"
         rows.append(f"<tr><td>{html.escape(run_dir.name)}</td><td>{html.escape(params)}</td>"
