@@ -190,6 +190,24 @@ def test_the_stored_decision_tables_give_the_optimal_continuation(nedc_paper):
     assert other["soc_end"].iloc[-1] == pytest.approx(r.soc[0], abs=1e-12)
 
 
+def test_the_cost_to_go_is_the_optimum_at_the_start_and_the_continuation_cost_everywhere(nedc_paper):
+    r = nedc_paper
+    tab = r.decision_tables
+    v = tab.cost_to_go()
+    n, x = tab.policy.shape
+    assert v.shape == (n + 1, x)
+    i0 = int(np.argmin(np.abs(tab.soc_grid - r.soc[0])))
+    assert v[0, i0] == pytest.approx(r.co2_g, rel=1e-12)
+    # charge-sustaining: at the end only the initial level is allowed
+    assert v[n, i0] == 0.0 and np.isinf(np.delete(v[n], i0)).all()
+    for step, soc in ((1200, r.soc[1200]), (1200, 0.58), (2000, 0.62)):
+        i = int(np.argmin(np.abs(tab.soc_grid - soc)))
+        assert v[step, i] == pytest.approx(tab.continuation(step, soc)["co2_g"].sum(), rel=1e-12)
+    # one step before the end, a higher SoC is never dearer to finish from than a lower one (that
+    # must charge to the target, where the higher one may discharge to it)
+    assert np.all(np.diff(v[n - 1][np.isfinite(v[n - 1])]) <= 1e-9)
+
+
 def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_paper):
     c = nedc_paper.counts
     x, n = 1001, 2360

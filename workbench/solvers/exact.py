@@ -41,10 +41,31 @@ class DecisionTables:
     cost_g: np.ndarray
     soc_grid: np.ndarray
     gear_count: int = 0
+    final_value: np.ndarray | None = None  # V_n: 0 at the allowed end levels, inf elsewhere
 
-    def continuation(self, step: int, soc: float) -> dict:
+    def cost_to_go(self) -> np.ndarray:
+        """The cost-to-go V_t(i) [g CO2] of every step t (0..n) and level i: the CO2 of the optimal
+        continuation from level i at step t to the end (inf where none exists), rebuilt from the
+        decision table backwards, V_t(i) = c_t(i, k*) + V_{t+1}(i + k*). V_n is 0 where the end
+        is allowed; V_0 at the initial level is the optimum."""
+        n, x = self.policy.shape
+        value = np.full((n + 1, x), np.inf)
+        value[n] = 0.0 if self.final_value is None else self.final_value
+        levels = np.arange(x)
+        kk_all = self.policy.astype(np.int64)
+        for t in range(n - 1, -1, -1):
+            k = kk_all[t]
+            ok = k != kernels.NO_STEP
+            i, kk = levels[ok], k[ok]
+            cost = self.cost_g[t, self.block_of_level[i], kk - self.k_lo]
+            value[t, i] = cost + value[t + 1, i + kk]
+        return value
+
+    def continuation(self, step: int, soc: float):
         """The optimal path from (step, the nearest level) to the end, without solving again: a
         DataFrame with one row per step (step, soc_start, soc_end, level_end, gear, motor torque, CO2)."""
+        if not 0 <= step < self.policy.shape[0]:
+            raise ValueError(f"step {step} is outside the cycle's 0..{self.policy.shape[0] - 1}")
         i = int(np.argmin(np.abs(self.soc_grid - soc)))
         levels, gears, torques, co2 = [i], [], [], []
         for t in range(step, self.policy.shape[0]):
@@ -193,7 +214,7 @@ class ExactSolver(Solver):
         if S == 1:  # the continuation from any state needs no more than the level-step table
             tables = DecisionTables(best_k[:, :, 0, 0], levels.k_lo, block_of_level, stage.column[..., 0],
                                     stage.motor_torque_nm[..., 0], stage.mode[..., 0], stage.cost_g[..., 0], soc_grid,
-                                    req.n_gears)
+                                    req.n_gears, v_final)
         current = np.where(ks > 0, ks * levels.charge_current_a, ks * levels.discharge_current_a)
         r_blk = np.where(current >= 0, blocks.r_charge_ohm[blk], blocks.r_discharge_ohm[blk])
         power = (blocks.u_internal_v[blk] + r_blk * current) * current  # the DP's battery model: the block's U_i, R_i

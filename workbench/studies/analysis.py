@@ -117,14 +117,22 @@ def battery_power_table(battery, soc: float = 0.6, powers_w=(-20e3, -5e3, 0.0, 5
 # ------------------------------------------------------------------------------------------
 @dataclasses.dataclass
 class BellmanExample:
+    """A small DP problem solved by Bellman's principle, and by brute force to check it.
+
+    ``direction`` "backward" is how the solvers work: ``value[s][i]`` is the cost-to-go, the least
+    cost from state i of step s to the end, and ``best_choice[s][i]`` the best successor. "forward"
+    is how the paper draws Fig. 3-1: ``value`` is the cost so far, ``best_choice`` the best
+    predecessor. Both give the same optimum and path."""
+
     costs: list            # costs[s] (states at s, states at s+1) of the transition s -> s+1
-    cost_to_arrive: list   # best cost from the start to each state of each step (forward DP)
-    best_predecessor: list
+    value: list            # per step: the cost-to-go (backward) or the cost so far (forward) of each state
+    best_choice: list      # per step: the best successor (backward) or predecessor (forward) of each state
     path: list             # the optimal state of every step
     optimum: float
     brute_force_optimum: float
     decisions: int         # transitions compared by the DP
     combinations: int      # paths compared by brute force
+    direction: str = "backward"
 
     @property
     def n_steps(self) -> int:
@@ -141,30 +149,48 @@ def combinations_eq_3_2(states: int, steps: int) -> int:
     return states ** (steps - 2)
 
 
-def bellman_example(steps: int = 6, states: int = 4, seed: int = 3) -> BellmanExample:
-    """A random problem with one start and one end state, solved forward as the paper draws it."""
+def bellman_example(steps: int = 6, states: int = 4, seed: int = 3, direction: str = "backward") -> BellmanExample:
+    """A random problem with one start and one end state, solved backward (cost-to-go, as the
+    solvers do) or forward (cost so far, as the paper's Fig. 3-1 draws it)."""
+    if direction not in ("backward", "forward"):
+        raise ValueError(f"direction must be 'backward' or 'forward', not {direction!r}")
+    if steps < 3 or states < 1:
+        raise ValueError(f"the example needs at least 3 steps and 1 state, not {steps} steps and {states} states")
     rng = np.random.default_rng(seed)
     sizes = [1] + [states] * (steps - 2) + [1]
     costs = [rng.integers(1, 10, (sizes[s], sizes[s + 1])).astype(float) for s in range(steps - 1)]
-    arrive = [np.zeros(1)]
-    pred = [np.zeros(1, int)]
     decisions = 0
-    for c in costs:
-        total = arrive[-1][:, None] + c
-        decisions += total.size
-        pred.append(np.argmin(total, axis=0))
-        arrive.append(total.min(axis=0))
-    path = [0]
-    for s in range(steps - 1, 0, -1):
-        path.append(int(pred[s][path[-1]]))
-    path = path[::-1]
+    if direction == "backward":
+        value, choice = [None] * steps, [None] * steps
+        value[-1], choice[-1] = np.zeros(1), np.zeros(1, int)
+        for s in range(steps - 2, -1, -1):                 # Bellman: cost-to-go of s from that of s + 1
+            total = costs[s] + value[s + 1][None, :]
+            decisions += total.size
+            choice[s] = np.argmin(total, axis=1)
+            value[s] = total.min(axis=1)
+        path = [0]
+        for s in range(steps - 1):                         # read forward from the single start state
+            path.append(int(choice[s][path[-1]]))
+        optimum = float(value[0][0])
+    else:
+        value, choice = [np.zeros(1)], [np.zeros(1, int)]
+        for c in costs:                                    # cost so far of s + 1 from that of s
+            total = value[-1][:, None] + c
+            decisions += total.size
+            choice.append(np.argmin(total, axis=0))
+            value.append(total.min(axis=0))
+        path = [0]
+        for s in range(steps - 1, 0, -1):                  # read backward from the single end state
+            path.append(int(choice[s][path[-1]]))
+        path = path[::-1]
+        optimum = float(value[-1][0])
     brute = math.inf
     count = 0
     for inner in itertools.product(range(states), repeat=steps - 2):
         seq = (0,) + inner + (0,)
         brute = min(brute, sum(costs[s][seq[s], seq[s + 1]] for s in range(steps - 1)))
         count += 1
-    return BellmanExample(costs, arrive, pred, path, float(arrive[-1][0]), float(brute), decisions, count)
+    return BellmanExample(costs, value, choice, path, optimum, float(brute), decisions, count, direction)
 
 
 # ------------------------------------------------------------------------------------------

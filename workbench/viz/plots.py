@@ -195,44 +195,58 @@ def engine_map_figure(engine, points=None, title=None, specific=True):
 # Dynamic programming (notebook 03)
 # ------------------------------------------------------------------------------------------
 def bellman_figure(example):
-    """The forward DP of Fig. 3-1 drawn step by step: a slider shows the best cost to every state."""
+    """Fig. 3-1 drawn step by step. Backward (as the solvers work): a slider solves from the end
+    towards the start and writes each state's cost-to-go; forward (as the paper draws it): from
+    the start, with the cost so far. The red path is the optimum, read once all steps are solved."""
     n = example.n_steps
-    ys = [np.arange(len(a)) - (len(a) - 1) / 2 for a in example.cost_to_arrive]
+    backward = example.direction == "backward"
+    ys = [np.arange(len(a)) - (len(a) - 1) / 2 for a in example.value]
     edges_x, edges_y = [], []
     for s, c in enumerate(example.costs):
         for i in range(c.shape[0]):
             for j in range(c.shape[1]):
                 edges_x += [s, s + 1, None]
                 edges_y += [ys[s][i], ys[s + 1][j], None]
+    # the order in which the steps are solved, and for each the best edges it fixes
+    order = list(range(n - 1, -1, -1)) if backward else list(range(n))
     frames = []
-    for upto in range(n):
+    for k in range(n):
+        solved = order[:k + 1]
         best_x, best_y = [], []
-        for s in range(1, upto + 1):
-            for j, i in enumerate(example.best_predecessor[s]):
-                best_x += [s - 1, s, None]
-                best_y += [ys[s - 1][i], ys[s][j], None]
-        node_x = [s for s in range(upto + 1) for _ in ys[s]]
-        node_y = [y for s in range(upto + 1) for y in ys[s]]
-        text = [f"{v:g}" for s in range(upto + 1) for v in example.cost_to_arrive[s]]
+        for s in solved:
+            if backward and s < n - 1:
+                for i, j in enumerate(example.best_choice[s]):
+                    best_x += [s, s + 1, None]
+                    best_y += [ys[s][i], ys[s + 1][j], None]
+            elif not backward and s > 0:
+                for j, i in enumerate(example.best_choice[s]):
+                    best_x += [s - 1, s, None]
+                    best_y += [ys[s - 1][i], ys[s][j], None]
+        node_x = [s for s in solved for _ in ys[s]]
+        node_y = [y for s in solved for y in ys[s]]
+        text = [f"{v:g}" for s in solved for v in example.value[s]]
+        what = "cost-to-go" if backward else "cost so far"
         data = [go.Scatter(x=edges_x, y=edges_y, mode="lines", line=dict(color="#dddddd", width=1), name="transitions", hoverinfo="skip"),
-                go.Scatter(x=best_x, y=best_y, mode="lines", line=dict(color="#1f77b4", width=2), name="best way to each state"),
+                go.Scatter(x=best_x, y=best_y, mode="lines", line=dict(color="#1f77b4", width=2),
+                           name="best way on from each state" if backward else "best way to each state"),
                 go.Scatter(x=node_x, y=node_y, mode="markers+text", text=text, textposition="top center",
-                           marker=dict(size=16, color="white", line=dict(color="black", width=1.5)), name="cost so far")]
-        if upto == n - 1:
+                           marker=dict(size=16, color="white", line=dict(color="black", width=1.5)), name=what)]
+        if k == n - 1:
             px = list(range(n))
             py = [ys[s][example.path[s]] for s in range(n)]
             data.append(go.Scatter(x=px, y=py, mode="lines", line=dict(color="#d62728", width=4), name="optimal path"))
         else:
             data.append(go.Scatter(x=[None], y=[None], mode="lines", line=dict(color="#d62728", width=4), name="optimal path"))
-        frames.append(go.Frame(data=data, name=str(upto)))
+        frames.append(go.Frame(data=data, name=str(order[k])))
     fig = go.Figure(data=frames[-1].data, frames=frames)
+    prefix = "solved back to step " if backward else "solved up to step "
     fig.update_layout(
-        title=f"Bellman's principle step by step: optimum {example.optimum:g} (brute force {example.brute_force_optimum:g}); "
+        title=f"Bellman's principle, {example.direction}: optimum {example.optimum:g} (brute force {example.brute_force_optimum:g}); "
               f"{example.decisions} decisions instead of {example.combinations} paths",
         xaxis=dict(title="step", dtick=1, range=[-0.3, n - 0.7]), yaxis=dict(title="state", showticklabels=False),
         height=460, template="plotly_white",
-        sliders=[dict(active=n - 1, steps=[dict(label=str(k), method="animate", args=[[str(k)], dict(mode="immediate", frame=dict(duration=0, redraw=True))])
-                                           for k in range(n)], currentvalue=dict(prefix="solved up to step "))])
+        sliders=[dict(active=n - 1, steps=[dict(label=str(s), method="animate", args=[[str(s)], dict(mode="immediate", frame=dict(duration=0, redraw=True))])
+                                           for s in order], currentvalue=dict(prefix=prefix))])
     for s in range(len(example.costs)):
         c = example.costs[s]
         for i in range(c.shape[0]):
