@@ -208,6 +208,45 @@ def test_the_cost_to_go_is_the_optimum_at_the_start_and_the_continuation_cost_ev
     assert np.all(np.diff(v[n - 1][np.isfinite(v[n - 1])]) <= 1e-9)
 
 
+@pytest.mark.parametrize("steps,states,seed", [(3, 1, 0), (6, 4, 3), (7, 3, 11), (5, 5, 2)])
+def test_the_bellman_example_backward_and_forward_equal_brute_force(steps, states, seed):
+    from workbench.studies.analysis import bellman_example, combinations_eq_3_2, decisions_eq_3_1
+    back = bellman_example(steps, states, seed, direction="backward")
+    fwd = bellman_example(steps, states, seed, direction="forward")
+    assert back.optimum == fwd.optimum == back.brute_force_optimum
+    for ex in (back, fwd):
+        assert len(ex.path) == steps and ex.path[0] == ex.path[-1] == 0
+        assert sum(ex.costs[s][ex.path[s], ex.path[s + 1]] for s in range(steps - 1)) == ex.optimum
+        assert ex.decisions == decisions_eq_3_1(states, steps)
+        assert ex.combinations == combinations_eq_3_2(states, steps)
+    # the cost-to-go at the start and the cost so far at the end are both the optimum; in between,
+    # cost so far + cost-to-go is the optimum on the optimal path and never below it elsewhere
+    assert back.value[0][0] == fwd.value[-1][0] == back.optimum
+    for s in range(steps):
+        total = fwd.value[s] + back.value[s]
+        assert total[back.path[s]] == back.optimum and total.min() == back.optimum
+    with pytest.raises(ValueError, match="direction"):
+        bellman_example(direction="sideways")
+
+
+def test_the_cost_to_go_along_the_path_is_the_co2_still_to_come_and_its_slope_the_value_of_charge(hybrid, nedc_paper):
+    from workbench.studies import value_of_charge
+    r = nedc_paper
+    v = value_of_charge(r, hybrid.battery)
+    to_come = r.co2_g - np.concatenate([[0.0], np.cumsum(r.co2_g_per_s * r.settings.step_s)])
+    assert np.allclose(v["cost_to_go_g"], to_come, atol=1e-6 * r.co2_g)
+    assert np.all(np.diff(v["cost_to_go_g"]) <= 1e-9)          # CO2 is never negative
+    slope = v["value_g_per_percent_soc"].to_numpy()
+    assert np.nanmin(slope) > 0                                 # more charge never costs more
+    # the slope predicts the continuation from a level a few steps of SoC above the path
+    tab, step = r.decision_tables, 600
+    d_soc = 5 * (tab.soc_grid[1] - tab.soc_grid[0])
+    above = tab.continuation(step, r.soc[step] + d_soc)["co2_g"].sum()
+    assert v["cost_to_go_g"][step] - above == pytest.approx(slope[step] * 100 * d_soc, rel=0.05)
+    e = v["equivalence_g_per_kwh"].median()
+    assert 400 < e < 1000, e
+
+
 def test_decision_counts_are_reported_against_eqs_3_1_and_3_2(nedc_paper):
     c = nedc_paper.counts
     x, n = 1001, 2360

@@ -65,6 +65,13 @@ def test_dp_notebook_matches_brute_force_and_eq_3_1(executed):
     assert r["optimum"] == r["brute_force_optimum"]
     assert r["dp_decisions"] == r["eq_3_1"] == 56
     assert r["level_current_a"]["1000 levels, 0.5 s"] == pytest.approx(4.32)
+    # the toy solved forward (the paper's drawing) gives the backward (the solvers') optimum and path
+    assert r["forward_optimum"] == r["optimum"] and r["forward_path_equal"]
+    # the real cost-to-go: the optimum at the start; from more charge than the optimal path has,
+    # the rest of the cycle is cheaper; stored energy is worth a positive, plausible CO2
+    assert r["cost_to_go_start_g"] == pytest.approx(r["exact_co2_g"], rel=1e-12)
+    assert r["continuation_soc"] > r["soc_on_path_at_step"] and r["continuation_g"] < r["cost_to_go_on_path_at_step_g"]
+    assert 300 < r["equivalence_median_g_per_kwh"] < 1500
 
 
 def test_optimal_operation_notebook_beats_the_conventional_car_on_the_eudc(executed):

@@ -17,7 +17,7 @@ from ..models.cycle import DriveCycle
 from ..models.vehicle import CONVENTIONAL_VEHICLE, Vehicle
 from ..solvers.optimize import load_cycle, optimize
 from ..solvers.settings import Settings
-from ..units import KM_PER_M, RPM_PER_RAD_PER_S
+from ..units import J_PER_KWH, KM_PER_M, RPM_PER_RAD_PER_S
 
 
 # ------------------------------------------------------------------------------------------
@@ -216,6 +216,40 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
     return pd.DataFrame({"motor_speed_rpm": speeds_rpm, "level_current_a": current,
                          "level_power_w": current * u_mean, "level_torque_nm": torque,
                          "levels": levels, "step_s": step_s})
+
+
+def value_of_charge(result, battery):
+    """The cost-to-go along the optimal path of an exact-method result, and its slope over SoC.
+
+    ``cost_to_go_g`` is V_t at the optimal level: the CO2 still to come. The slope -dV/dSoC,
+    taken between the neighbouring levels, is what one unit of SoC is worth at that moment in
+    g CO2 (the DP's co-state); per kWh of the battery's internal energy it is the equivalence
+    factor that ECMS-type strategies guess and the DP computes. One-sided at the window's edges
+    and where a neighbour cannot reach the end; NaN where neither can (at the very end of a
+    charge-sustaining cycle)."""
+    import pandas as pd
+
+    tables = getattr(result, "decision_tables", None)
+    if tables is None:
+        raise ValueError(f"the result of method {result.method!r} has no decision tables: solve with method='exact'")
+    value = tables.cost_to_go()
+    grid = tables.soc_grid
+    d_soc = float(grid[1] - grid[0])
+    n, x = value.shape[0] - 1, value.shape[1]
+    level = np.rint((np.asarray(result.soc) - grid[0]) / d_soc).astype(np.int64)
+    t = np.arange(n + 1)
+    here = value[t, level]
+    lo = np.where(level > 0, value[t, np.maximum(level - 1, 0)], np.inf)
+    hi = np.where(level < x - 1, value[t, np.minimum(level + 1, x - 1)], np.inf)
+    with np.errstate(invalid="ignore"):                       # -dV/dSoC [g per unit SoC]: central, else one-sided
+        slope = np.where(np.isfinite(lo) & np.isfinite(hi), (lo - hi) / (2 * d_soc),
+                         np.where(np.isfinite(lo), (lo - here) / d_soc, np.where(np.isfinite(hi), (here - hi) / d_soc, np.nan)))
+    slope[~np.isfinite(slope)] = np.nan
+    energy_j_per_soc = battery.capacity_as * battery.u_internal(result.soc)
+    time_s = np.append(result.time_s, result.time_s[-1] + result.settings.step_s)
+    return pd.DataFrame({"time_s": time_s, "soc": result.soc, "cost_to_go_g": here,
+                         "value_g_per_percent_soc": slope / 100.0,
+                         "equivalence_g_per_kwh": slope / energy_j_per_soc * J_PER_KWH})
 
 
 # ------------------------------------------------------------------------------------------

@@ -279,6 +279,48 @@ def resolution_figure(tables):
     return fig
 
 
+def cost_to_go_figure(result, battery, step=None, soc=None, columns=160, rows=90):
+    """The exact method's cost-to-go V_t(SoC) over time and SoC, relative to the optimal path's
+    level (blue: cheaper, with more charge; red: dearer; blank: the end cannot be reached), with
+    the optimal SoC path, the optimal continuation from another (step, SoC) read from the decision
+    tables, and below it what one kWh of stored energy is worth along the optimal path."""
+    from ..studies.analysis import value_of_charge
+
+    tables = result.decision_tables
+    value = tables.cost_to_go()
+    along = value_of_charge(result, battery)
+    n = value.shape[0] - 1
+    t_all = along["time_s"].to_numpy()
+    ts = np.unique(np.linspace(0, n, min(columns, n + 1)).round().astype(int))
+    ls = np.unique(np.linspace(0, value.shape[1] - 1, min(rows, value.shape[1])).round().astype(int))
+    rel = value[np.ix_(ts, ls)] - along["cost_to_go_g"].to_numpy()[ts, None]
+    rel[~np.isfinite(rel)] = np.nan
+    lim = float(np.nanpercentile(np.abs(rel), 98)) or 1.0
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.06, row_heights=[0.72, 0.28],
+                        subplot_titles=("cost-to-go relative to the optimal path's SoC [g CO2]",
+                                        "value of stored energy along the optimal path"))
+    fig.add_heatmap(x=t_all[ts], y=tables.soc_grid[ls].round(5), z=rel.T.round(1), zmid=0, zmin=-lim, zmax=lim, colorscale="RdBu_r",
+                    colorbar=dict(title="g", len=0.7, y=0.64), hovertemplate="t %{x:.1f} s, SoC %{y:.4f}: %{z:+.1f} g<extra></extra>",
+                    row=1, col=1)
+    fig.add_scatter(x=t_all, y=np.round(result.soc, 5), name="optimal SoC", line=dict(color="black", width=2), row=1, col=1,
+                    hovertemplate="%{y:.4f}")
+    if step is not None:
+        cont = tables.continuation(step, soc)
+        x = np.append(t_all[step], t_all[cont["step"].to_numpy() + 1])
+        y = np.append(cont["soc_start"].iloc[0], cont["soc_end"].to_numpy())
+        fig.add_scatter(x=x, y=y.round(5), name=f"optimal from SoC {y[0]:.3f} at {t_all[step]:g} s: {cont['co2_g'].sum():.1f} g to go",
+                        line=dict(color="#2ca02c", width=2, dash="dash"), row=1, col=1, hovertemplate="%{y:.4f}")
+    fig.add_scatter(x=t_all, y=along["equivalence_g_per_kwh"].round(1), name="g CO2 per kWh stored (-dV/dE)", line=dict(color="#9467bd"),
+                    row=2, col=1, hovertemplate="%{y:.0f} g/kWh")
+    fig.update_yaxes(title_text="SoC", row=1, col=1)
+    fig.update_yaxes(title_text="g/kWh", row=2, col=1, range=[0, float(np.nanpercentile(along["equivalence_g_per_kwh"], 99)) * 1.15])
+    fig.update_xaxes(title_text="time [s]", row=2, col=1)
+    fig.update_layout(title=f"The cost-to-go of the exact method on {result.cycle_name}: {along['cost_to_go_g'].iloc[0]:.1f} g from the start "
+                            f"({result.co2_g_per_km:.2f} g/km)",
+                      height=640, legend=dict(orientation="h", y=-0.12), **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
 # ------------------------------------------------------------------------------------------
 # Results (notebooks 04, 05)
 # ------------------------------------------------------------------------------------------
