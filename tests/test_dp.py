@@ -451,6 +451,15 @@ def test_penalties_trade_co2_for_fewer_shifts_and_starts(hybrid, nedc):
     assert objective <= base.co2_g + 0.5 * b["gear_shifts"] + 1e-9
 
 
+def test_gear_chatter_counts_shifts_there_and_back_and_not_through_neutral():
+    from workbench.studies import gear_chatter
+    gear = [0, 1, 1, 2, 1, 1, 0, 2, 3, 3, 3, 3, 3, 3, 2]   # 1-2-1 quickly; 1-0-2 is no shift; 2-3, 3 s later 3-2
+    c = gear_chatter(gear, step_s=0.5, within_s=1.0)
+    assert c["gear_shifts"] == 4 and c["shifts_back_within"] == 1
+    assert gear_chatter(gear, step_s=0.5, within_s=3.0)["shifts_back_within"] == 2
+    assert gear_chatter([0, 0, 3, 3], 0.5)["gear_shifts"] == 0
+
+
 def test_no_shift_while_braking(hybrid, nedc):
     ece = nedc.slice(0, 390)
     r = optimize(hybrid, ece, no_shift_when_braking=True, soc_levels=500, with_reference=False)

@@ -82,6 +82,9 @@ def test_optimal_operation_notebook_beats_the_conventional_car_on_the_eudc(execu
     assert r["co2_g_per_km"] < r["conventional_best_gear_co2_g_per_km"] < r["conventional_prescribed_gears_co2_g_per_km"]
     steps = list(r["breakdown"].values())
     assert steps[-1] == pytest.approx(r["co2_g_per_km"])
+    # the chattering count reads the same shifts as the result, from result.to_dataframe()
+    assert r["chatter"]["gear_shifts"] == r["gear_shifts"] > 0
+    assert 0 <= r["chatter"]["shifts_back_within"] < r["gear_shifts"]
 
 
 def test_sensitivity_notebook_records_sweeps_and_the_undriveable_cycle(executed):

@@ -218,6 +218,21 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
                          "levels": levels, "step_s": step_s})
 
 
+def gear_chatter(gear, step_s: float, within_s: float = 2.0) -> dict:
+    """Shifts between two real gears, and how many of them go back to the gear just left within
+    ``within_s`` (a shift there and back: chattering). Neutral (0, standstill) ends a sequence."""
+    g = np.asarray(gear)
+    shifts = np.flatnonzero((g[1:] != g[:-1]) & (g[1:] > 0) & (g[:-1] > 0)) + 1   # first step in the new gear
+    window = max(1, int(round(within_s / step_s)))
+    back = 0
+    for k, i in enumerate(shifts[:-1]):
+        j = shifts[k + 1]
+        if j - i <= window and g[j] == g[i - 1] and np.all(g[i:j] > 0):
+            back += 1
+    return {"gear_shifts": int(shifts.size), "shifts_back_within": back, "within_s": within_s,
+            "share_back": back / shifts.size if shifts.size else 0.0}
+
+
 def value_of_charge(result, battery):
     """The cost-to-go along the optimal path of an exact-method result, and its slope over SoC.
 
