@@ -41,3 +41,31 @@ def test_optimize_prints_the_saving_decomposition_so_the_fuel_switch_is_not_take
     assert main(["optimize", "--cycle", str(path), "--quiet", "--no-paper-grid"]) == 0
     out = capsys.readouterr().out
     assert "Where the saving comes from" in out and "natural gas" in out and "battery use (optimum)" in out
+
+
+def test_progress_bars_are_drawn_only_in_a_terminal_or_when_asked(monkeypatch, capsys, hybrid):
+    """In a notebook, a report or a pipe stderr is no terminal: no bar. WORKBENCH_PROGRESS=1 draws
+    one (a sweep's bar counts its runs); =0 silences it even in a terminal."""
+    from workbench import progress
+    from workbench.studies import sweep
+
+    monkeypatch.delenv(progress.ENV, raising=False)
+    assert not progress.enabled()                      # pytest's captured stderr is no terminal
+    sweep(hybrid, "NEDC", "recuperation_share", [0.0, 0.333])
+    assert capsys.readouterr().err == ""
+    monkeypatch.setenv(progress.ENV, "1")
+    assert progress.enabled()
+    with progress.bar(2, "demo", unit="run", delay_s=0.0) as b:
+        b.update()
+        b.update()
+    assert "demo" in capsys.readouterr().err
+    import functools
+    monkeypatch.setattr("workbench.studies.analysis.bar", functools.partial(progress.bar, delay_s=0.0))  # however fast
+    df = sweep(hybrid, "NEDC", "recuperation_share", [0.0, 0.333])
+    err = capsys.readouterr().err
+    assert len(df) == 2 and "sweep of recuperation_share" in err and "2/2" in err
+    monkeypatch.setenv(progress.ENV, "0")
+    monkeypatch.setattr("sys.stderr.isatty", lambda: True, raising=False)
+    assert not progress.enabled()
+    progress.say("a line")
+    assert capsys.readouterr().err == "a line\n"

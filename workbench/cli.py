@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from .errors import InfeasibleError, WorkbenchError
+from .progress import say as say_line
 
 
 def _final_soc(text: str):
@@ -123,7 +124,7 @@ def cmd_optimize(a) -> int:
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking)
-    say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    say = None if a.quiet else say_line
     r = optimize(a.vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()
     ref = r.reference
@@ -246,7 +247,7 @@ def cmd_compare(a) -> int:
     from .solvers import Settings
 
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
-    say = None if a.quiet else (lambda line: print(line, file=sys.stderr, flush=True))
+    say = None if a.quiet else say_line
     tables = []
     for cycle in a.cycle or ["NEDC"]:
         extra = [Recorded.from_csv(a.recorded)] if a.recorded else []
@@ -309,7 +310,7 @@ def cmd_report(a) -> int:
         if not notebooks:
             raise SystemExit(f"workbench: no notebook matches {wanted}; there are {NOTEBOOKS}")
     try:
-        statuses = run_report(base, grid, notebooks, a.out, progress=lambda line: print(line, file=sys.stderr, flush=True))
+        statuses = run_report(base, grid, notebooks, a.out, progress=say_line)
     except ValueError as e:
         print(f"workbench: error: {e}", file=sys.stderr)
         return 2

@@ -6,6 +6,7 @@ import dataclasses
 import time
 
 from ..errors import WorkbenchError
+from ..progress import bar
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
@@ -28,17 +29,28 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
 
     ``strategies=None`` runs the shipped set (ECMS tuned on this cycle, the rule-based strategy,
     A-ECMS); ``extra`` strategies (a recorded trajectory, your own) are added to it."""
-    import pandas as pd
-
     vehicle = load_vehicle(vehicle)
     cycle = load_cycle(cycle)
     settings = settings or Settings()
     say = progress or (lambda line: None)
+    strategies, extra = (None if strategies is None else list(strategies)), list(extra)
+    runs = 3 + (3 if strategies is None else len(strategies)) + len(extra)  # the tuning of ECMS is one run
+    with bar(runs, f"{cycle.name}: the DP and the strategies", unit="run") as shown:
+        table, results = _compare(vehicle, cycle, settings, strategies, extra, say, shown)
+    return table, results
+
+
+def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
+    import pandas as pd
+
     dp = optimize(vehicle, cycle, settings)
+    shown.update()
     paper = optimize(vehicle, cycle, dataclasses.replace(settings, method="exact", soc_levels=1000, error_estimate=False),
                      with_reference=False)
+    shown.update()
     grid = optimize(vehicle, cycle, dataclasses.replace(settings, method="grid", soc_levels=200, torque_points=21,
                                                         error_estimate=False), with_reference=False)
+    shown.update()
     lam = soc_correction_factor(vehicle, cycle, settings)
     est = "" if dp.error_estimate_g_per_km is None else f" +- {dp.error_estimate_g_per_km:.2f}"
     say(f"DP optimum {dp.co2_g_per_km:.2f}{est} g/km ({dp.method}, {dp.settings.soc_levels} levels); the paper's exact "
@@ -50,6 +62,7 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
         ecms.method = f"ECMS (s = {s_star:.3f}, tuned)"
         results[f"ECMS (tuned s = {s_star:.3f})"] = ecms
         say(f"ECMS tuned: s = {s_star:.3f}")
+        shown.update()
         strategies = [RuleBased(), ECMS(adaptive=True)]
     failed = {}
     for st in list(strategies) + list(extra):
@@ -59,7 +72,9 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
         except WorkbenchError as e:  # a strategy that breaks a limit fails its own row, not the table
             failed[st.name] = str(e)
             say(f"{st.name}: failed: {e}")
+            shown.update()
             continue
+        shown.update()
         say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
     rows = []
     km = dp.distance_m * KM_PER_M

@@ -16,6 +16,7 @@ import re
 import time
 from pathlib import Path
 
+from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
              "06_strategies"]
@@ -213,7 +214,7 @@ def export_html(ipynb: Path, html_path: Path):
 
 
 def run_report(base: dict | None = None, grid: dict | None = None, notebooks: list[str] | None = None,
-               out_dir: str | Path = "reports", progress=print, kernel_name: str = "python3") -> list[dict]:
+               out_dir: str | Path = "reports", progress=say_line, kernel_name: str = "python3") -> list[dict]:
     """Execute ``notebooks`` for every parameter combination; returns the runs' status."""
     base = dict(base or {})
     grid = dict(grid or {})
@@ -229,29 +230,33 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
                          f"they declare {sorted(declared - {RESULTS_PARAMETER, 'INTERACTIVE'})}")
     runs = expand_grid(base, grid)
     statuses = []
-    for n, params in enumerate(runs, start=1):
-        name = run_name(params, list(grid) or sorted(base))
-        run_dir = out_dir / name
-        run_dir.mkdir(parents=True, exist_ok=True)
-        (run_dir / "parameters.json").write_text(json.dumps(params, indent=1))
-        status = {"run": name, "parameters": params, "notebooks": {}, "ok": True, "error": None}
-        results = {}
-        for nb in notebooks:
-            progress(f"[run {n}/{len(runs)} {name}] {nb} ...")
-            t0 = time.perf_counter()
-            try:
-                results[nb] = execute(nb, params, run_dir, kernel_name)
-                status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
-                progress(f"[run {n}/{len(runs)} {name}] {nb} done in {time.perf_counter() - t0:.1f} s")
-            except NotebookFailed as e:
-                status.update(ok=False, error=str(e))
-                status["notebooks"][nb] = {"ok": False, "error": str(e)}
-                progress(f"[run {n}/{len(runs)} {name}] FAILED: {e}")
-                break
-        (run_dir / "results.json").write_text(json.dumps(results, indent=1))
-        (run_dir / "status.json").write_text(json.dumps(status, indent=1))
-        status["results"] = results
-        statuses.append(status)
+    with bar(len(runs) * len(notebooks), f"report: {len(runs)} run(s) x {len(notebooks)} notebook(s)", unit="notebook",
+             delay_s=0.0) as shown:
+        for n, params in enumerate(runs, start=1):
+            name = run_name(params, list(grid) or sorted(base))
+            run_dir = out_dir / name
+            run_dir.mkdir(parents=True, exist_ok=True)
+            (run_dir / "parameters.json").write_text(json.dumps(params, indent=1))
+            status = {"run": name, "parameters": params, "notebooks": {}, "ok": True, "error": None}
+            results = {}
+            for nb in notebooks:
+                progress(f"[run {n}/{len(runs)} {name}] {nb} ...")
+                t0 = time.perf_counter()
+                try:
+                    results[nb] = execute(nb, params, run_dir, kernel_name)
+                    status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+                    progress(f"[run {n}/{len(runs)} {name}] {nb} done in {time.perf_counter() - t0:.1f} s")
+                    shown.update()
+                except NotebookFailed as e:
+                    status.update(ok=False, error=str(e))
+                    status["notebooks"][nb] = {"ok": False, "error": str(e)}
+                    progress(f"[run {n}/{len(runs)} {name}] FAILED: {e}")
+                    shown.update(len(notebooks) - notebooks.index(nb))  # the rest of this run is not run
+                    break
+            (run_dir / "results.json").write_text(json.dumps(results, indent=1))
+            (run_dir / "status.json").write_text(json.dumps(status, indent=1))
+            status["results"] = results
+            statuses.append(status)
     write_index(out_dir)
     return statuses
 

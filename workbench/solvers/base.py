@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .. import progress
 from ..models.cycle import DriveCycle
 from ..models.longitudinal import RequiredTorques
 from ..models.powertrain import PowertrainWindows
@@ -106,6 +107,21 @@ def chunks(n: int, size: int = 2000):
     """(start, end) step ranges from the end of the cycle backwards."""
     ends = list(range(n, 0, -size))
     return [(max(e - size, 0), e) for e in ends]
+
+
+def backward_chunks(problem: "Problem", say, what: str = "backward recursion"):
+    """The step ranges of a backward recursion, from the end of the cycle to its start, with a
+    progress bar (workbench.progress: in a terminal, for work longer than half a second) or, on
+    long routes without a bar, a progress line per range."""
+    n, time_s = problem.required.n_steps, problem.required.time_s
+    shown = progress.enabled()
+    desc = f"{problem.cycle.name}: {what}, {problem.settings.soc_levels + 1} levels"
+    with progress.bar(n, desc, unit="step") as bar:
+        for t_start, t_end in chunks(n, 500 if shown else 2000):
+            yield t_start, t_end
+            bar.update(t_end - t_start)
+            if n > PROGRESS_STEPS and not shown:
+                say(f"  {what} {100 * (n - t_start) / n:5.1f} % (t = {time_s[t_start]:g} s)")
 
 
 TABLE_MEMORY_LIMIT_BYTES = 2 * 2**30  # the largest stage and cost-to-go tables a solver allocates

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
 from .diagnostics import diagnose_exact
 
 
@@ -184,10 +184,8 @@ class ExactSolver(Solver):
         drive = kernels.Driveability(float(settings.shift_penalty_g), float(settings.start_penalty_g), no_shift, min_gap)
         v0 = np.repeat(v_final[:, None, None], S, axis=1).repeat(T, axis=2)
         evaluated = 0
-        for t_start, t_end in chunks(n):
+        for t_start, t_end in backward_chunks(problem, say):
             evaluated += kernels.backward(stage.cost_g, block_of_level, levels.k_lo, v0, drive, best_slot, best_k, t_start, t_end)
-            if n > PROGRESS_STEPS:
-                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         extra = f" ({S} gear/engine slots x {T} shift timers)" if settings.is_augmented else ""
         say(f"backward recursion{extra}: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         start_slot = S - 2 if S > 1 else 0  # no gear, engine off

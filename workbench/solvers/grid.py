@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
 GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
@@ -116,11 +116,9 @@ class GridSolver(Solver):
         u_soc = bat.u_internal(soc_grid)
         rc_soc = np.interp(soc_grid, bat.soc, bat.r_charge_ohm)
         rd_soc = np.interp(soc_grid, bat.soc, bat.r_discharge_ohm)
-        for t_start, t_end in chunks(n):
+        for t_start, t_end in backward_chunks(problem, say):
             evaluated += kernels.grid_backward(controls, soc_grid, u_soc, rc_soc, rd_soc, curve, limits, dt, values, boundary,
                                                t_start, t_end)
-            if n > PROGRESS_STEPS:
-                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,

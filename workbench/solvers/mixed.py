@@ -28,7 +28,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from . import kernels
-from .base import PROGRESS_STEPS, Problem, Solver, Trajectory, check_table_memory, chunks, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
@@ -101,12 +101,10 @@ class MixedSolver(Solver):
         cost = stage.cost_g[..., 0]
         span = finite_span(cost)
         evaluated = 0
-        for t_start, t_end in chunks(n):
+        for t_start, t_end in backward_chunks(problem, say):
             evaluated += kernels.mixed_backward(cost, span, block_of_level, sub.k_lo, R, fixed, values, extremes, curve, limits,
                                                 req.step_s, float(soc_grid[0]), float(settings.delta_soc), boundary,
                                                 t_start, t_end)
-            if n > PROGRESS_STEPS:
-                say(f"  backward recursion {100 * (n - t_start) / n:5.1f} % (t = {req.time_s[t_start]:g} s)")
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,

@@ -13,6 +13,7 @@ import numpy as np
 
 from ..errors import WorkbenchError
 from ..models.conventional import conventional_co2
+from ..progress import bar
 from ..models.cycle import DriveCycle
 from ..models.vehicle import CONVENTIONAL_VEHICLE, Vehicle
 from ..solvers.optimize import load_cycle, optimize
@@ -286,42 +287,50 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
 
     settings = settings or Settings()
     rows = []
-    for value in values:
-        v, c, s = vehicle, cycle, settings
-        if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
-            v, s = battery_variant(vehicle, settings, value)
-        elif parameter == "soc_window":  # one level keeps its current (the default does that by itself)
-            centre = settings.initial_soc
-            levels = settings.soc_levels
-            if levels is not None:
-                levels = max(int(round(levels * value / (settings.soc_max - settings.soc_min))), 10)
-            s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2, soc_levels=levels)
-        elif parameter == "recuperation_share":
-            s = dataclasses.replace(settings, recuperation_share=value)
-        elif parameter == "cycle":
-            c = value
-        else:
-            raise ValueError(f"unknown sweep parameter '{parameter}'")
-        t0 = time.perf_counter()
-        label = value if parameter != "cycle" else str(value)
-        try:
-            r = optimize(v, c, s)
-        except WorkbenchError as e:  # an infeasible point of the sweep is a result too
-            rows.append({parameter: label, "co2_g_per_km": None, "error": str(e), "runtime_s": time.perf_counter() - t0})
-            if progress:
-                progress(f"{parameter} = {value}: {e}")
-            continue
-        ref = r.reference
-        base = ref["conventional_best_gear_co2_g_per_km"]
-        rows.append({parameter: label, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
-                     "soc_levels": r.settings.soc_levels,
-                     "conventional_best_gear_co2_g_per_km": base,
-                     "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],
-                     "saving_vs_best_gear": None if base is None else 1 - r.co2_g_per_km / base,
-                     "distance_km": r.distance_m * KM_PER_M, "error": None, "runtime_s": time.perf_counter() - t0})
-        if progress:
-            progress(f"{parameter} = {value}: {r.co2_g_per_km:.2f} g/km")
+    values = list(values)
+    with bar(len(values), f"sweep of {parameter}", unit="run") as shown:
+        for value in values:
+            rows.append(_sweep_point(vehicle, cycle, parameter, value, settings, progress))
+            shown.update()
     return pd.DataFrame(rows)
+
+
+def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
+    """One point of :func:`sweep`: its row (with the error where the point is infeasible)."""
+    v, c, s = vehicle, cycle, settings
+    if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
+        v, s = battery_variant(vehicle, settings, value)
+    elif parameter == "soc_window":  # one level keeps its current (the default does that by itself)
+        centre = settings.initial_soc
+        levels = settings.soc_levels
+        if levels is not None:
+            levels = max(int(round(levels * value / (settings.soc_max - settings.soc_min))), 10)
+        s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2, soc_levels=levels)
+    elif parameter == "recuperation_share":
+        s = dataclasses.replace(settings, recuperation_share=value)
+    elif parameter == "cycle":
+        c = value
+    else:
+        raise ValueError(f"unknown sweep parameter '{parameter}'")
+    t0 = time.perf_counter()
+    label = value if parameter != "cycle" else str(value)
+    try:
+        r = optimize(v, c, s)
+    except WorkbenchError as e:  # an infeasible point of the sweep is a result too
+        if progress:
+            progress(f"{parameter} = {value}: {e}")
+        return {parameter: label, "co2_g_per_km": None, "error": str(e), "runtime_s": time.perf_counter() - t0}
+    ref = r.reference
+    base = ref["conventional_best_gear_co2_g_per_km"]
+    row = {parameter: label, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
+           "soc_levels": r.settings.soc_levels,
+           "conventional_best_gear_co2_g_per_km": base,
+           "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],
+           "saving_vs_best_gear": None if base is None else 1 - r.co2_g_per_km / base,
+           "distance_km": r.distance_m * KM_PER_M, "error": None, "runtime_s": time.perf_counter() - t0}
+    if progress:
+        progress(f"{parameter} = {value}: {r.co2_g_per_km:.2f} g/km")
+    return row
 
 
 def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), grid_levels=(100, 200, 400),
@@ -331,12 +340,15 @@ def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), gri
     import pandas as pd
 
     rows = []
-    for method, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels)):
-        for n in values:
+    runs = [(method, n) for method, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels))
+            for n in values]
+    with bar(len(runs), "grid convergence", unit="solve") as shown:
+        for method, n in runs:
             r = optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s, with_reference=False,
                          error_estimate=False)
             rows.append({"method": method, "soc_levels": n, "step_s": step_s, "co2_g_per_km": r.co2_g_per_km,
                          "runtime_s": r.runtime_s})
+            shown.update()
             if progress:
                 progress(f"{method} {n} levels: {r.co2_g_per_km:.3f} g/km in {r.runtime_s:.2f} s")
     return pd.DataFrame(rows)
@@ -352,18 +364,21 @@ def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 
 
     settings = settings or Settings()
     rows = []
-    for p in penalties:
-        s = dataclasses.replace(settings, augmented=True,
-                                shift_penalty_g=p if kind in ("shift", "both") else 0.0,
-                                start_penalty_g=p if kind in ("start", "both") else 0.0)
-        r = optimize(vehicle, cycle, dataclasses.replace(s, error_estimate=False), with_reference=False)
-        summary = r.summary()
-        rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
-                     "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
-                     "runtime_s": r.runtime_s})
-        if progress:
-            progress(f"{kind} penalty {p:g} g: {r.co2_g_per_km:.2f} g/km, {summary['gear_shifts']} shifts, "
-                     f"{summary['engine_starts']} starts")
+    penalties = list(penalties)
+    with bar(len(penalties), f"{load_cycle(cycle).name}: {kind} penalties", unit="solve") as shown:
+        for p in penalties:
+            s = dataclasses.replace(settings, augmented=True,
+                                    shift_penalty_g=p if kind in ("shift", "both") else 0.0,
+                                    start_penalty_g=p if kind in ("start", "both") else 0.0)
+            r = optimize(vehicle, cycle, dataclasses.replace(s, error_estimate=False), with_reference=False)
+            summary = r.summary()
+            rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
+                         "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
+                         "runtime_s": r.runtime_s})
+            shown.update()
+            if progress:
+                progress(f"{kind} penalty {p:g} g: {r.co2_g_per_km:.2f} g/km, {summary['gear_shifts']} shifts, "
+                         f"{summary['engine_starts']} starts")
     df = pd.DataFrame(rows)
     df["co2_increase_percent"] = 100 * (df["co2_g_per_km"] / df["co2_g_per_km"].iloc[0] - 1)
     return df
