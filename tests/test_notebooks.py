@@ -149,11 +149,25 @@ def test_the_explorer_reoptimises_when_a_control_changes():
     e = Explorer(level_current_a=16.0)
     r1 = e.update()
     assert "g CO2/km" in e.status.value
+    figure = e.figure
+    assert type(figure).__name__ == "FigureWidget" and e.figure_box.children == (figure,)
     e.battery.value = 2.0  # observed: re-runs by itself
     assert e.result is not r1
-    assert e.result.co2_g_per_km != r1.co2_g_per_km
+    # the levels follow the capacity (one level keeps its current), so a bigger battery never
+    # looks worse; the title names the battery on screen; the figure is updated in place
+    assert e.result.settings.soc_levels == 2 * r1.settings.soc_levels
+    assert e.result.co2_g_per_km <= r1.co2_g_per_km + r1.error_estimate_g_per_km
+    assert e.figure is figure and "12 Ah NiMH (battery x2)" in figure.layout.title.text
+    assert list(figure.data[0].y) == list(e.result.speed_mps * 3.6)
     e.window.value = (0.64, 0.65)
     assert e.result.settings.soc_min == 0.64
+    # a cycle the vehicle cannot drive: the error replaces the figure, none is left from before
+    e.battery.value = 1.0
+    e.window.value = (0.55, 0.65)
+    e.cycle.value = "US06"
+    assert e.result is None and e.figure_box.children == () and "InfeasibleError" in e.status.value
+    e.cycle.value = "UDDS"
+    assert e.figure_box.children == (figure,) and "UDDS" in figure.layout.title.text
 
 
 def test_the_batch_runner_accepts_a_relative_output_folder(tmp_path, monkeypatch):

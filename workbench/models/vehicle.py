@@ -11,7 +11,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..shipped import MAPS_DIR
-from ..units import AIR_DENSITY_KG_PER_M3, GRAVITY_MPS2, RAD_PER_S_PER_RPM
+from ..units import AIR_DENSITY_KG_PER_M3, AS_PER_AH, GRAVITY_MPS2, RAD_PER_S_PER_RPM
 from .components import Battery, Engine, Motor
 from .tables import cached_load
 
@@ -91,8 +91,16 @@ class Vehicle:
         return j
 
     def with_battery_strings(self, factor: float) -> "Vehicle":
-        """The same vehicle with ``factor`` times the battery strings in parallel (see Battery.scaled)."""
-        return dataclasses.replace(self, battery=self.battery.scaled(factor))
+        """The same vehicle with ``factor`` times the battery strings in parallel (see Battery.scaled).
+        Its name tells the new capacity: "..., 6 Ah NiMH" becomes "..., 12 Ah NiMH (battery x2)"."""
+        if self.battery is None:
+            raise InputError(self.name, "battery", "a vehicle without a battery cannot scale it")
+        battery = self.battery.scaled(factor)
+        if float(factor) == 1.0:
+            return dataclasses.replace(self, battery=battery)
+        old_ah, new_ah = f"{self.battery.capacity_as / AS_PER_AH:g} Ah", f"{battery.capacity_as / AS_PER_AH:.3g} Ah"
+        name = self.name.replace(old_ah, new_ah) if old_ah in self.name else f"{self.name}, {new_ah}"
+        return dataclasses.replace(self, battery=battery, name=f"{name} (battery x{float(factor):g})")
 
     @staticmethod
     def names() -> list[str]:

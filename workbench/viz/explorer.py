@@ -3,6 +3,8 @@ the optimiser re-runs and the figures update in place. For JupyterLab, not for p
 
 from __future__ import annotations
 
+from html import escape
+
 import ipywidgets as W
 
 from ..models.cycle import DriveCycle
@@ -37,12 +39,13 @@ class Explorer:
                                           description="recuperation share", style=style, layout=lay,
                                           continuous_update=False)
         self.status = W.HTML()
-        self.figure_out = W.Output()
+        self.figure = None        # a plotly FigureWidget, updated in place
+        self.figure_box = W.VBox()
         self.result = None
         for w in (self.cycle, self.battery, self.window, self.levels, self.recuperation):
             w.observe(lambda change: self.update(), names="value")
         controls = W.VBox([self.cycle, self.battery, self.window, self.levels, self.recuperation, self.status])
-        self.widget = W.VBox([controls, self.figure_out])
+        self.widget = W.VBox([controls, self.figure_box])
 
     def settings(self) -> Settings:
         lo, hi = self.window.value
@@ -50,25 +53,46 @@ class Explorer:
                         recuperation_share=float(self.recuperation.value))
 
     def update(self):
+        """Optimise with the controls' values and redraw the figure in place; an error (a cycle the
+        vehicle cannot drive, an infeasible window) is shown instead of the figure, which is hidden
+        so that no result is left on screen that the controls do not describe."""
         vehicle = self.vehicle.with_battery_strings(float(self.battery.value))
         self.status.value = "<i>optimising ...</i>"
         try:
             r = optimize(vehicle, self.cycle.value, self.settings())
         except Exception as e:  # shown to the user, the explorer stays usable
-            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {e}</b>"
+            self.result = None
+            self.figure_box.children = ()
+            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
             return None
         self.result = r
         ref = r.reference["conventional_best_gear_co2_g_per_km"]
         saving = "" if ref is None else f", {100 * (1 - r.co2_g_per_km / ref):.1f} % below the conventional car ({ref:.1f} g/km)"
         est = "" if r.error_estimate_g_per_km is None else f" &plusmn; {r.error_estimate_g_per_km:.2f}"
-        self.status.value = (f"<b>{r.co2_g_per_km:.2f}{est} g CO2/km</b>{saving}; {r.settings.soc_levels} levels, solved in "
-                             f"{r.runtime_s:.2f} s ({r.counts['transitions_evaluated']:,} transitions)")
-        fig = self._plots.result_figure(r)
-        fig.update_layout(height=800)
-        with self.figure_out:
-            self.figure_out.clear_output(wait=True)
-            fig.show()
+        self.status.value = (f"<b>{r.co2_g_per_km:.2f}{est} g CO2/km</b>{saving}; {r.settings.soc_levels} levels "
+                             f"({r.counts['level_current_a']:.2f} A per level), solved in {r.runtime_s:.2f} s "
+                             f"({r.counts['transitions_evaluated']:,} transitions)")
+        self._draw(self._plots.result_figure(r))
         return r
+
+    def _draw(self, new):
+        """The first figure becomes a FigureWidget; later ones update its traces and layout in
+        place (same traces: new data; a different set, say a mode that now occurs: new traces)."""
+        import plotly.graph_objects as go
+
+        new.update_layout(height=800)
+        if self.figure is None:
+            self.figure = go.FigureWidget(new)
+        else:
+            with self.figure.batch_update():
+                if [t.name for t in self.figure.data] == [t.name for t in new.data]:
+                    for old, trace in zip(self.figure.data, new.data):
+                        old.update(trace.to_plotly_json(), overwrite=True)
+                else:
+                    self.figure.data = ()
+                    self.figure.add_traces(list(new.data))
+                self.figure.layout.update(new.layout.to_plotly_json(), overwrite=True)
+        self.figure_box.children = (self.figure,)
 
 
 def explorer(**kwargs) -> W.Widget:
