@@ -111,6 +111,19 @@ def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(execut
     assert html.count("<math") > 3 and "\\tau_{dr}" not in html  # equations as MathML, no MathJax needed
     assert not re.search(r'<script[^>]+src="https?://', html)  # nothing from a network: no CDN, no require.js
     assert len(html) < 1_500_000  # was about 5 MB with plotly.js in every page
+    assert re.search(r'<link href="data:," rel="icon"/?>', html)  # no favicon request, which fails offline
+    assert re.search(r"<title>4 · The optimal operation on a cycle \(notebooks0\)</title>", html)
+
+
+def test_report_pages_show_short_tables_and_no_dumps(executed):
+    """The record cell shows a short table, not the dict under it; tables name their columns in
+    words with units (they wrap), not in snake_case (which runs off the page)."""
+    for name in NOTEBOOKS:
+        nb = nbformat.read(str(executed[1] / f"{name}.ipynb"), as_version=4)
+        last = [c for c in nb.cells if c.cell_type == "code"][-1]
+        assert [o.output_type for o in last.outputs] == ["display_data"], (name, last.outputs)
+    page = (executed[1] / "05_sensitivity.html").read_text()
+    assert "conventional best gear CO2 [g/km]" in page and ">conventional_best_gear_co2_g_per_km<" not in page
 
 
 def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path, capfd):

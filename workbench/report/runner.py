@@ -34,8 +34,7 @@ def record(results: dict, path: str | None = None):
         tmp = Path(path).with_suffix(".tmp")
         tmp.write_text(text)
         tmp.replace(path)  # never a half-written results file
-    display(HTML(summary_table(clean)))
-    return results
+    display(HTML(summary_table(clean)))   # returns nothing: no dump of the dict under the table
 
 
 def _fmt(v) -> str:
@@ -208,6 +207,10 @@ def export_html(ipynb: Path, html_path: Path):
             cell.source = markdown_math_to_mathml(cell.source)
         if "injected-parameters" in cell.metadata.get("tags", []):  # the results path is the runner's business
             cell.source = "\n".join(ln for ln in cell.source.splitlines() if not ln.startswith(RESULTS_PARAMETER))
+    headings = [ln[2:].strip() for c in nb.cells if c.cell_type == "markdown" for ln in c.source.splitlines()
+                if ln.startswith("# ")]
+    run = html_path.parent.name
+    nb.metadata["title"] = f"{headings[0] if headings else html_path.stem} ({run})"  # the tab's title, not "Notebook"
     exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
     body, _ = exporter.from_notebook_node(nb)
     html_path.write_text(body, encoding="utf-8")
@@ -287,7 +290,7 @@ def write_index(out_dir: Path):
                     f"<td>{fmt(h['conventional_best_gear_co2_g_per_km'], '.2f')}</td>"
                     f"<td>{fmt(None if h['saving_vs_best_gear'] is None else 100 * h['saving_vs_best_gear'], '.1f')}</td>"
                     f"<td>{links}</td><td>{state}</td></tr>")
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title>
+    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title><link rel="icon" href="data:,">
 <style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
 th{{background:#f0f0f0}} .bad{{color:#b00}}</style></head><body>
 <h1>workbench reports</h1><p>Generated {time.strftime('%Y-%m-%d %H:%M')}. Headline numbers from 04_optimal_operation.</p>

@@ -28,6 +28,46 @@ def setup_notebook():
     pio.renderers["notebook"].auto_play = False  # figures with frames open on their last frame
 
 
+# the unit suffixes of the workbench's names, as a reader writes them (longest first)
+_UNITS = (("_g_per_unit_soc", " [g per unit SoC]"), ("_g_per_km", " [g/km]"), ("_g_per_kwh", " [g/kWh]"),
+          ("_per_min", " [1/min]"), ("_percent", " [%]"), ("_kmh", " [km/h]"), ("_mps", " [m/s]"), ("_nm", " [N m]"),
+          ("_rpm", " [rpm]"), ("_kw", " [kW]"), ("_w", " [W]"), ("_a", " [A]"), ("_v", " [V]"), ("_km", " [km]"),
+          ("_kj", " [kJ]"), ("_g", " [g]"), ("_s", " [s]"))
+_WORDS = {"co2": "CO2", "soc": "SoC", "dp": "DP", "ecms": "ECMS"}
+
+
+def column_label(name: str) -> str:
+    """'conventional_best_gear_co2_g_per_km' -> 'conventional best gear CO2 [g/km]': words that
+    can wrap, the unit in brackets."""
+    name = str(name)
+    unit = ""
+    for suffix, text in _UNITS:
+        if name.endswith(suffix) and len(name) > len(suffix):
+            name, unit = name[: -len(suffix)], text
+            break
+    return " ".join(_WORDS.get(w, w) for w in name.split("_")) + unit
+
+
+def table(df, digits: int = 2, columns=None):
+    """A DataFrame as a reader wants it in a notebook or a report: readable column names with
+    units, floats rounded to ``digits`` (SoC to four), no index, long text wrapped, missing
+    values blank. ``columns`` picks and orders columns."""
+    df = df if columns is None else df[list(columns)]
+    formats = {}
+    for c in df.columns:
+        if pd.api.types.is_float_dtype(df[c]):
+            whole = df[c].dropna()
+            if len(whole) and (whole == whole.round()).all() and whole.abs().max() >= 10:   # counts with a gap
+                formats[c] = "{:,.0f}"
+            else:
+                formats[c] = "{:,.4f}" if "soc" in str(c) and "g_per" not in str(c) else f"{{:,.{digits}f}}"
+        elif pd.api.types.is_integer_dtype(df[c]):
+            formats[c] = "{:,d}"
+    return (df.style.format(formats, na_rep="").hide(axis="index").relabel_index([column_label(c) for c in df.columns], axis=1)
+            .set_table_styles([{"selector": "th", "props": "white-space: normal; max-width: 9em; vertical-align: bottom"},
+                               {"selector": "td", "props": "white-space: normal; max-width: 28em"}]))
+
+
 # ------------------------------------------------------------------------------------------
 # Cycle and required torques (notebook 01)
 # ------------------------------------------------------------------------------------------
