@@ -240,3 +240,20 @@ def test_every_notebook_runs_headless_under_plain_papermill_and_nbconvert(tmp_pa
                           str(NOTEBOOK_DIR / "01_required_torques.ipynb")], capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "01_required_torques.ipynb").exists()
+
+
+def test_the_report_headline_separates_hybridisation_from_the_fuel_switch(tmp_path):
+    from workbench.report.runner import headline, write_index
+
+    r4 = {"co2_g_per_km": 80.0, "conventional_best_gear_co2_g_per_km": 130.0, "saving_vs_best_gear": 1 - 80 / 130,
+          "breakdown": {"gear choice": 130.0, "natural gas": 100.0, "battery use (optimum)": 80.0}}
+    h = headline({"04_optimal_operation": r4})
+    assert h["saving_vs_same_engine"] == pytest.approx(0.2) and h["saving_vs_best_gear"] == pytest.approx(0.3846, abs=1e-4)
+    assert headline({"01_required_torques": {}})["saving_vs_same_engine"] is None
+    run = tmp_path / "r"
+    run.mkdir()
+    (run / "status.json").write_text(json.dumps({"run": "r", "parameters": {}, "notebooks": {}, "ok": True, "error": None}))
+    (run / "results.json").write_text(json.dumps({"04_optimal_operation": r4}))
+    write_index(tmp_path)
+    page = (tmp_path / "index.html").read_text()
+    assert "<td>38.5</td><td>20.0</td>" in page and "against its engine in the conventional car" in page

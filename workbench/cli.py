@@ -322,7 +322,9 @@ def cmd_report(a) -> int:
         if h["co2_g_per_km"] is not None:
             line += f" {h['co2_g_per_km']:.2f} g CO2/km"
             if h["saving_vs_best_gear"] is not None:
-                line += f", {100 * h['saving_vs_best_gear']:.1f} % below the conventional car in its best gear"
+                line += f", {100 * h['saving_vs_best_gear']:.1f} % below the conventional gasoline car in its best gear"
+            if h["saving_vs_same_engine"] is not None:
+                line += f" ({100 * h['saving_vs_same_engine']:.1f} % below the hybrid's engine in a conventional car)"
         else:
             done = ", ".join(f"{nb} {info['seconds']:.0f} s" for nb, info in st["notebooks"].items() if info.get("ok"))
             line += f" {done} (no headline: notebook 04 did not run)"

@@ -265,9 +265,17 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
 
 
 def headline(results: dict) -> dict:
+    """The headline numbers of a run, from notebook 04. ``saving_vs_same_engine`` compares the
+    hybrid with a conventional car that has the hybrid's engine and fuel (best gear): the saving
+    of hybridisation, without the fuel switch that ``saving_vs_best_gear`` (against the gasoline
+    car) contains."""
     r4 = results.get("04_optimal_operation", {})
-    return {k: r4.get(k) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
-                                   "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
+    out = {k: r4.get(k) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
+                                  "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
+    same_engine = (r4.get("breakdown") or {}).get("natural gas")
+    out["saving_vs_same_engine"] = (None if same_engine is None or out["co2_g_per_km"] is None
+                                    else 1 - out["co2_g_per_km"] / same_engine)
+    return out
 
 
 def write_index(out_dir: Path):
@@ -289,12 +297,16 @@ def write_index(out_dir: Path):
                     f"<td>{fmt(h['co2_g_per_km'], '.2f')}</td><td>{fmt(h['conventional_prescribed_gears_co2_g_per_km'], '.2f')}</td>"
                     f"<td>{fmt(h['conventional_best_gear_co2_g_per_km'], '.2f')}</td>"
                     f"<td>{fmt(None if h['saving_vs_best_gear'] is None else 100 * h['saving_vs_best_gear'], '.1f')}</td>"
+                    f"<td>{fmt(None if h['saving_vs_same_engine'] is None else 100 * h['saving_vs_same_engine'], '.1f')}</td>"
                     f"<td>{links}</td><td>{state}</td></tr>")
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title><link rel="icon" href="data:,">
 <style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
 th{{background:#f0f0f0}} .bad{{color:#b00}}</style></head><body>
-<h1>workbench reports</h1><p>Generated {time.strftime('%Y-%m-%d %H:%M')}. Headline numbers from 04_optimal_operation.</p>
+<h1>workbench reports</h1><p>Generated {time.strftime('%Y-%m-%d %H:%M')}. Headline numbers from 04_optimal_operation. The
+saving against the conventional gasoline car includes the switch to the hybrid's fuel; the next column is the saving of the
+hybrid against a conventional car with the hybrid's own engine (the decomposition is in notebook 04).</p>
 <table><tr><th>run</th><th>parameters</th><th>hybrid g CO2/km</th><th>conventional, prescribed gears</th>
-<th>conventional, best gear</th><th>saving [%]</th><th>notebooks</th><th>status</th></tr>
+<th>conventional, best gear</th><th>saving [%]</th><th>of it, by the hybrid: against its engine in the conventional car [%]</th>
+<th>notebooks</th><th>status</th></tr>
 {''.join(rows)}</table></body></html>"""
     (Path(out_dir) / "index.html").write_text(page, encoding="utf-8")
