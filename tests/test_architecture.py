@@ -18,7 +18,7 @@ from workbench.solvers.base import Solver
 PACKAGE = Path(workbench.__file__).resolve().parent
 ROOT = PACKAGE.parent
 # models <- solvers <- control <- studies <- viz / report <- cli
-LAYERS = {"errors": 0, "units": 0, "shipped": 0, "models": 1, "solvers": 2, "control": 3, "studies": 4, "viz": 5,
+LAYERS = {"errors": 0, "units": 0, "shipped": 0, "progress": 0, "models": 1, "solvers": 2, "control": 3, "studies": 4, "viz": 5,
           "report": 5, "cli": 6}
 SCREEN = {"plotly", "ipywidgets", "papermill", "IPython", "nbformat", "nbconvert", "yaml", "latex2mathml", "jupyterlab"}
 
@@ -191,7 +191,8 @@ def test_the_wheel_carries_the_shipped_maps_cycles_and_notebooks(wheel):
                 assert f"workbench/_shipped/{kind}/{f.name}" in names, f"{kind}/{f.name} is missing from the wheel"
     meta = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith("METADATA"))).decode()
     core = [line.split(":", 1)[1].strip() for line in meta.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line]
-    assert sorted(r.split(">")[0].split("=")[0] for r in core) == ["numba", "numpy", "pandas"]
+    # a light core: the numerics, and tqdm (pure Python, no dependencies) for the terminal's progress bars
+    assert sorted(r.split(">")[0].split("=")[0] for r in core) == ["numba", "numpy", "pandas", "tqdm"]
 
 
 def test_the_installed_wheel_runs_the_main_jobs_from_another_directory(wheel, tmp_path):
