@@ -257,3 +257,14 @@ def test_the_report_headline_separates_hybridisation_from_the_fuel_switch(tmp_pa
     write_index(tmp_path)
     page = (tmp_path / "index.html").read_text()
     assert "<td>38.5</td><td>20.0</td>" in page and "against its engine in the conventional car" in page
+
+
+def test_the_example_study_names_only_parameters_of_notebook_04():
+    import yaml
+    from workbench.report.runner import expand_grid, notebook_parameters
+
+    from pathlib import Path
+    study = yaml.safe_load((Path(__file__).resolve().parent.parent / "examples" / "study.yaml").read_text())
+    declared = set(notebook_parameters(NOTEBOOK_DIR / "04_optimal_operation.ipynb"))
+    assert set(study["parameters"]) | set(study["grid"]) <= declared
+    assert len(expand_grid(study["parameters"], study["grid"])) == 4

@@ -6,7 +6,7 @@ The report folder is served on localhost; each page is loaded with the network o
 A page fails if the browser logs a console error or an uncaught exception, if any request fails
 or goes to another host (the reports must work offline), if a plotly figure is not drawn, or if
 the page is wider than the window (a table that runs off the page). Screenshots of the top of
-every page go to ``--screenshots``. Exits 1 naming every failure.
+every page (JPEG) go to ``--screenshots``. Exits 1 naming every failure.
 
 Needs the Python package playwright (``pip install playwright``; no browser download: it drives
 the system's Chromium, ``/usr/bin/chromium`` or ``$CHROMIUM``). Not part of the test suite, which
@@ -97,7 +97,8 @@ def main(argv=None) -> int:
             page = context.new_page()
             problems, facts = check_page(page, f"http://{host}/{rel}", host)
             if a.screenshots:
-                page.screenshot(path=str(a.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".png")))
+                page.screenshot(path=str(a.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".jpg")),
+                                type="jpeg", quality=80)
             size_kb = (a.report / rel).stat().st_size / 1024
             state = "ok" if not problems else "FAILED"
             print(f"{state:6s} {rel}: {facts['figures']} figures drawn {facts['drawn']}, {size_kb:,.0f} kB, "
