@@ -13,6 +13,7 @@ from ..errors import InputError
 from ..shipped import MAPS_DIR
 from ..units import AIR_DENSITY_KG_PER_M3, AS_PER_AH, GRAVITY_MPS2, RAD_PER_S_PER_RPM
 from .components import Battery, Engine, Motor
+from .schema import validate_vehicle
 from .tables import cached_load
 
 DEFAULT_VEHICLE = "hybrid_wagon_cng"
@@ -183,6 +184,7 @@ def _component_file(path: Path, section: str, key: str, data: dict) -> Path:
 
 
 def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
+    validate_vehicle(data, path)  # every key known, typed, finite and in range (models/schema.py)
     body = data.get("body", {})
     positive = lambda section, key, default=None: _positive(data, path, section, key, default)  # noqa: E731
     ratios = np.asarray(data.get("driveline", {}).get("gear_ratios", []), float)

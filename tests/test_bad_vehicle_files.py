@@ -1,0 +1,117 @@
+"""A corpus of bad vehicle files, as a new user writes them: each gives exit 2 from the CLI with
+one line naming the file, the [section] key and the reason, and writes no result file. The
+cases come from issue 11 (typos dropped silently, NaN and booleans taken for numbers, counts
+truncated, impossible values accepted, tracebacks) and from the schema's own rules."""
+
+import re
+
+import pytest
+
+from workbench.cli import main as cli_main
+from workbench.shipped import MAPS_DIR
+
+SHIPPED = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text()
+
+
+def _absolute_component_paths(text: str) -> str:
+    """The component files are found beside the shipped vehicle: point to them absolutely."""
+    return re.sub(r'^(map|full_load|limits|file) = "([^"]+)"', lambda m: f'{m[1]} = "{MAPS_DIR / m[2]}"', text, flags=re.M)
+
+
+def _sub(old, new):
+    def edit(text):
+        assert old in text, old
+        return text.replace(old, new, 1)
+    return edit
+
+
+def _add(section, line):
+    return _sub(f"[{section}]\n", f"[{section}]\n{line}\n")
+
+
+# (case id, edit of the shipped file, the place the message must name, a regex of the reason)
+CASES = [
+    # typos: never dropped
+    ("typo in a key", _sub("modules_in_series = 40", "modules_in_serie = 40"), r"\[battery\] modules_in_serie",
+     r"unknown key; did you mean 'modules_in_series'"),
+    ("typo in a limit", _sub("max_discharge_current_a", "max_discharge_curent_a"), r"\[battery\] max_discharge_curent_a",
+     r"did you mean 'max_discharge_current_a'"),
+    ("typo in a section", _sub("[hybrid]", "[hybird]"), r"\[hybird\]", r"unknown section; did you mean 'hybrid'"),
+    ("typo in the mass", _sub("mass_kg = 1633.0", "mas_kg = 1633.0"), r"\[body\] mas_kg", r"did you mean 'mass_kg'"),
+    ("a key before any section", lambda t: "mass_kg = 1633.0\n" + t, r"mass_kg", r"unknown key.*belongs to no section"),
+    ("an unknown key without a near miss", _add("body", "colour = \"red\""), r"\[body\] colour", r"unknown key \(the keys of"),
+    # not numbers, not finite, not whole
+    ("NaN driveline efficiency", _sub("efficiency = 0.92", "efficiency = nan"), r"\[driveline\] efficiency", r"not a finite number"),
+    ("NaN wheel inertia", _sub("inertia_kg_m2 = 0.815", "inertia_kg_m2 = nan"), r"\[wheels\] inertia_kg_m2", r"not a finite number"),
+    ("infinite mass", _sub("mass_kg = 1633.0", "mass_kg = inf"), r"\[body\] mass_kg", r"not a finite number"),
+    ("a boolean mass", _sub("mass_kg = 1633.0", "mass_kg = true"), r"\[body\] mass_kg", r"True is not a number \[kg\]"),
+    ("a text mass", _sub("mass_kg = 1633.0", 'mass_kg = "1633"'), r"\[body\] mass_kg", r"'1633' is not a number"),
+    ("a fractional module count", _sub("modules_in_series = 40", "modules_in_series = 40.9"),
+     r"\[battery\] modules_in_series", r"40.9 is not a whole number"),
+    ("zero modules", _sub("modules_in_series = 40", "modules_in_series = 0"), r"\[battery\] modules_in_series", r"not in \[1, inf\)"),
+    ("negative strings", _add("battery", "strings_in_parallel = -2"), r"\[battery\] strings_in_parallel", r"not in \[1, inf\)"),
+    ("a text module count", _sub("modules_in_series = 40", 'modules_in_series = "forty"'),
+     r"\[battery\] modules_in_series", r"is not a number"),
+    ("a NaN gear ratio", _sub("gear_ratios = [3.25, 1.81,", "gear_ratios = [3.25, nan,"), r"\[driveline\] gear_ratios\[1\]",
+     r"not a finite number"),
+    ("an empty gearbox", _sub("gear_ratios = [3.25, 1.81, 1.21, 0.86, 0.64]", "gear_ratios = []"), r"\[driveline\] gear_ratios",
+     r"non-empty list"),
+    ("a gear ratio that is a text", _sub("gear_ratios = [3.25,", 'gear_ratios = ["3.25",'), r"\[driveline\] gear_ratios\[0\]",
+     r"not a number"),
+    # impossible values
+    ("negative wheel inertia", _sub("inertia_kg_m2 = 0.815", "inertia_kg_m2 = -0.8"), r"\[wheels\] inertia_kg_m2",
+     r"not in \[0, inf\) \[kg m\^2\]"),
+    ("negative clutch inertia", _sub("clutch_inertia_kg_m2 = 0.0", "clutch_inertia_kg_m2 = -1.0"),
+     r"\[driveline\] clutch_inertia_kg_m2", r"not in \[0, inf\)"),
+    ("zero wheel radius", _sub("radius_m = 0.282", "radius_m = 0.0"), r"\[wheels\] radius_m", r"not in \(0, inf\)"),
+    ("negative drag", _sub("drag_coefficient = 0.33", "drag_coefficient = -0.33"), r"\[body\] drag_coefficient", r"not in \[0, inf\)"),
+    ("negative auxiliary power (a free generator)", _sub("auxiliary_power_w = 0.0", "auxiliary_power_w = -500.0"),
+     r"\[battery\] auxiliary_power_w", r"not in \[0, inf\) \[W\]"),
+    ("negative standstill charging speed", _sub("standstill_charging_speed_rpm = 2500.0", "standstill_charging_speed_rpm = -2500.0"),
+     r"\[hybrid\] standstill_charging_speed_rpm", r"not in \(0, inf\)"),
+    ("an efficiency above one", _sub("efficiency = 0.92", "efficiency = 1.2"), r"\[driveline\] efficiency", r"not in \(0, 1\]"),
+    ("one efficiency too many", _sub("efficiency = 0.92", "efficiency = [0.9, 0.9, 0.9, 0.9, 0.9, 0.9]"),
+     r"\[driveline\] efficiency", r"6 values for 5 gears"),
+    ("a coulombic efficiency of 5", _add("battery", "coulombic_efficiency = 5.0"), r"\[battery\] coulombic_efficiency",
+     r"not in \(0, 1\]"),
+    ("a recuperation share above one", _sub("recuperation_share = 0.3333333333333333", "recuperation_share = 1.5"),
+     r"\[hybrid\] recuperation_share", r"not in \[0, 1\]"),
+    ("a negative motor ratio", _sub("ratio = 1.0 ", "ratio = -1.0 "), r"\[motor\] ratio", r"not in \(0, inf\)"),
+    ("a zero final drive", _sub("final_drive_ratio = 4.06", "final_drive_ratio = 0"), r"\[driveline\] final_drive_ratio",
+     r"not in \(0, inf\)"),
+    ("a zero current limit", _sub("max_charge_current_a = 100.0", "max_charge_current_a = 0.0"),
+     r"\[battery\] max_charge_current_a", r"not in \(0, inf\) \[A\]"),
+    ("a negative road load", lambda t: re.sub(r"drag_coefficient.*\nfrontal_area_m2.*\nrolling_resistance.*\n",
+                                              "road_load_f0_n = 100.0\nroad_load_f1_n_per_mps = -20.0\n", t, count=1),
+     r"\[body\] road_load_f1_n_per_mps", r"negative at 17.5 m/s"),
+    ("road load and physical coefficients both", _add("body", "road_load_f0_n = 100.0"), r"\[body\]", r"not both"),
+    # missing and malformed structure
+    ("no mass", _sub("mass_kg = 1633.0\n", ""), r"\[body\] mass_kg", r"missing"),
+    ("no wheels section", _sub("[wheels]\nradius_m = 0.282\n", "[tyres]\nradius_m = 0.282\n"), r"\[tyres\]", r"unknown section"),
+    ("a motor without a battery", lambda t: t[:t.index("[battery]")] + t[t.index("[hybrid]"):], r"\[motor\]/\[battery\]",
+     r"needs both"),
+    ("an empty file name", _sub('map = "', 'map = "" # '), r"\[engine\] map", r"is not a file name"),
+    ("a source that is a number", _add("sources", "mass_kg_2 = 3"), r"\[sources\] mass_kg_2", r"not a text"),
+    ("a section given as a value", lambda t: "hybrid = 3\n" + t.replace("[hybrid]\n", "[hybrid_x]\n"), r"hybrid",
+     r"unknown key; did you mean 'hybrid'"),
+]
+
+
+@pytest.mark.parametrize("edit,place,reason", [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_a_bad_vehicle_file_exits_2_naming_file_place_and_reason_and_writes_nothing(tmp_path, capsys, edit, place, reason):
+    vehicle = tmp_path / "my_car.toml"
+    vehicle.write_text(edit(_absolute_component_paths(SHIPPED)))
+    out = tmp_path / "result.json"
+    code = cli_main(["optimize", "--vehicle", str(vehicle), "--json", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2, err
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert re.search(r"my_car\.toml: " + place + ": .*" + reason, err), err
+    assert not out.exists()
+
+
+def test_the_corpus_starts_from_a_valid_file(tmp_path, capsys):
+    vehicle = tmp_path / "my_car.toml"
+    vehicle.write_text(_absolute_component_paths(SHIPPED))
+    assert cli_main(["optimize", "--vehicle", str(vehicle), "--quiet"]) == 0
+    assert "80.2" in capsys.readouterr().out

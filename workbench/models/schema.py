@@ -1,0 +1,203 @@
+"""The vehicle file's schema: every section and key a vehicle TOML may hold, its type, range and
+unit, checked before anything is built from it.
+
+An unknown section or key is an error with a "did you mean" suggestion (a typo must never be
+dropped silently: ``modules_in_serie`` would give a 7 V pack); a boolean is not a number
+(``mass_kg = true`` is not 1 kg); a count is a whole number (``modules_in_series = 40.9`` is not
+40); NaN and infinity are never values; every number is inside its physical range. The messages
+name the file, the ``[section] key`` and the reason (see maps/README.md for the format).
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+from ..errors import InputError
+
+
+@dataclass(frozen=True)
+class Key:
+    """One key: ``kind`` is 'number', 'count' (a whole number), 'numbers' (a number or a list of
+    them), 'list' (a non-empty list of numbers), 'text' or 'file' (a file name); numbers lie in
+    [lo, hi], or (lo, hi] with ``lo_open``."""
+
+    kind: str
+    lo: float | None = None
+    hi: float | None = None
+    lo_open: bool = False
+    required: bool = False
+    unit: str = ""
+
+    def range_text(self) -> str:
+        if self.lo is None and self.hi is None:
+            return "any finite number"
+        left = "(" if self.lo_open else "["
+        lo = "-inf" if self.lo is None else f"{self.lo:g}"
+        hi = "inf)" if self.hi is None else f"{self.hi:g}]"
+        return f"in {left}{lo}, {hi}"
+
+
+POSITIVE = dict(lo=0.0, lo_open=True)
+NON_NEGATIVE = dict(lo=0.0)
+SHARE = dict(lo=0.0, hi=1.0)
+EFFICIENCY = dict(lo=0.0, hi=1.0, lo_open=True)
+
+VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
+    "": {"name": Key("text")},
+    "body": {
+        "mass_kg": Key("number", required=True, unit="kg", **POSITIVE),
+        "drag_coefficient": Key("number", unit="-", **NON_NEGATIVE),
+        "frontal_area_m2": Key("number", unit="m^2", **NON_NEGATIVE),
+        "rolling_resistance": Key("number", unit="-", **NON_NEGATIVE),
+        "road_load_f0_n": Key("number", unit="N", **NON_NEGATIVE),
+        "road_load_f1_n_per_mps": Key("number", unit="N per m/s"),
+        "road_load_f2_n_per_mps2": Key("number", unit="N per (m/s)^2", **NON_NEGATIVE),
+    },
+    "wheels": {
+        "radius_m": Key("number", required=True, unit="m", **POSITIVE),
+        "inertia_kg_m2": Key("number", required=True, unit="kg m^2", **NON_NEGATIVE),
+    },
+    "driveline": {
+        "gear_ratios": Key("list", required=True, unit="-", **POSITIVE),
+        "final_drive_ratio": Key("number", unit="-", **POSITIVE),
+        "efficiency": Key("numbers", unit="-", **EFFICIENCY),
+        "efficiency_map": Key("file"),
+        "clutch_inertia_kg_m2": Key("number", unit="kg m^2", **NON_NEGATIVE),
+    },
+    "engine": {
+        "map": Key("file", required=True),
+        "full_load": Key("file", required=True),
+    },
+    "motor": {
+        "map": Key("file", required=True),
+        "limits": Key("file", required=True),
+        "ratio": Key("number", unit="-", **POSITIVE),
+    },
+    "battery": {
+        "file": Key("file", required=True),
+        "modules_in_series": Key("count", lo=1),
+        "strings_in_parallel": Key("count", lo=1),
+        "max_discharge_current_a": Key("number", unit="A", **POSITIVE),
+        "max_charge_current_a": Key("number", unit="A", **POSITIVE),
+        "max_discharge_power_w": Key("number", unit="W", **POSITIVE),
+        "max_charge_power_w": Key("number", unit="W", **POSITIVE),
+        "auxiliary_power_w": Key("number", unit="W", **NON_NEGATIVE),
+        "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
+    },
+    "hybrid": {
+        "recuperation_share": Key("number", unit="-", **SHARE),
+        "standstill_charging_speed_rpm": Key("number", unit="rpm", **POSITIVE),
+    },
+}
+FREE_SECTIONS = {"sources"}  # free text: where every number comes from
+
+# the fastest a road vehicle is asked to drive, for the check that a road-load polynomial stays >= 0
+ROAD_LOAD_CHECK_SPEED_MPS = 70.0
+
+
+def _suggest(word: str, choices) -> str:
+    close = difflib.get_close_matches(word, list(choices), n=1, cutoff=0.6)
+    return f"; did you mean '{close[0]}'?" if close else ""
+
+
+def _number(path: Path, place: str, value, key: Key) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InputError(path, place, f"{value!r} is not a number{f' [{key.unit}]' if key.unit else ''}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise InputError(path, place, f"{value!r} is not a finite number")
+    if key.kind == "count" and v != int(v):
+        raise InputError(path, place, f"{value!r} is not a whole number")
+    below = key.lo is not None and (v <= key.lo if key.lo_open else v < key.lo)
+    above = key.hi is not None and v > key.hi
+    if below or above:
+        raise InputError(path, place, f"{value!r} is not {key.range_text()}{f' [{key.unit}]' if key.unit else ''}")
+    return v
+
+
+def check_value(path: Path, section: str, name: str, value, key: Key):
+    place = f"[{section}] {name}" if section else name
+    if key.kind in ("number", "count"):
+        _number(path, place, value, key)
+    elif key.kind in ("numbers", "list"):
+        items = value if isinstance(value, list) else None
+        if items is None and key.kind == "numbers":
+            items = [value]
+        if not items:
+            raise InputError(path, place, "needs a non-empty list of numbers" if key.kind == "list" else "needs a number or a list")
+        for i, item in enumerate(items):
+            _number(path, place if len(items) == 1 and not isinstance(value, list) else f"{place}[{i}]", item, key)
+    elif key.kind in ("text", "file"):
+        if not isinstance(value, str) or not value.strip():
+            raise InputError(path, place, f"{value!r} is not {'a file name' if key.kind == 'file' else 'a text'}")
+
+
+def validate_vehicle(data: dict, path: Path) -> None:
+    """Check a parsed vehicle TOML against VEHICLE_SCHEMA; raises InputError at the first problem."""
+    sections = set(VEHICLE_SCHEMA) - {""} | FREE_SECTIONS
+    for name, value in data.items():
+        if isinstance(value, dict):
+            if name not in sections:
+                raise InputError(path, f"[{name}]", f"unknown section{_suggest(name, sections)} "
+                                 f"(the sections are {sorted(sections)})")
+        elif name not in VEHICLE_SCHEMA[""]:
+            hint = _suggest(name, VEHICLE_SCHEMA[""]) or _suggest(name, sections)
+            where = " (a key before the first [section] header belongs to no section)" if not hint else ""
+            raise InputError(path, name, f"unknown key{hint}{where}")
+    for section, keys in VEHICLE_SCHEMA.items():
+        table = data if section == "" else data.get(section)
+        if table is None:
+            continue
+        for name, value in table.items():
+            if section == "" and isinstance(value, dict):
+                continue
+            if name not in keys:
+                raise InputError(path, f"[{section}] {name}", f"unknown key{_suggest(name, keys)} "
+                                 f"(the keys of [{section}] are {sorted(keys)})")
+            check_value(path, section, name, value, keys[name])
+        for name, key in keys.items():
+            if key.required and name not in table:
+                raise InputError(path, f"[{section}] {name}", "missing")
+    for section in FREE_SECTIONS:
+        for name, value in data.get(section, {}).items():
+            if not isinstance(value, str):
+                raise InputError(path, f"[{section}] {name}", f"{value!r} is not a text (sources are prose)")
+    for section in ("body", "wheels", "driveline", "engine"):
+        if section not in data:
+            raise InputError(path, f"[{section}]", "missing section")
+    if ("motor" in data) != ("battery" in data):
+        raise InputError(path, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
+    _check_driveline(data["driveline"], path)
+    _check_road_load(data["body"], path)
+
+
+def _check_driveline(d: dict, path: Path):
+    if "efficiency" not in d and "efficiency_map" not in d:
+        raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, or efficiency_map)")
+    eff = d.get("efficiency")
+    if isinstance(eff, list) and len(eff) not in (1, len(d["gear_ratios"])):
+        raise InputError(path, "[driveline] efficiency",
+                         f"{len(eff)} values for {len(d['gear_ratios'])} gears: give one number or one per gear")
+
+
+def _check_road_load(body: dict, path: Path):
+    coast = [k for k in ("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2") if k in body]
+    physical = [k for k in ("rolling_resistance", "drag_coefficient", "frontal_area_m2") if k in body]
+    if coast and physical:
+        raise InputError(path, "[body]", f"give either a road-load polynomial ({coast}) or the physical coefficients "
+                         f"({physical}), not both")
+    if coast:
+        if "road_load_f0_n" not in body:
+            raise InputError(path, "[body] road_load_f0_n", "missing (the road-load polynomial starts with it)")
+        f0, f1, f2 = (float(body.get(k, 0.0)) for k in ("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2"))
+        for v in (0.0, ROAD_LOAD_CHECK_SPEED_MPS / 4, ROAD_LOAD_CHECK_SPEED_MPS / 2, ROAD_LOAD_CHECK_SPEED_MPS):
+            if f0 + f1 * v + f2 * v * v < 0:
+                raise InputError(path, "[body] road_load_f1_n_per_mps",
+                                 f"the road load {f0:g} + {f1:g} v + {f2:g} v^2 is negative at {v:g} m/s (a road that pushes)")
+    else:
+        for k in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
+            if k not in body:
+                raise InputError(path, f"[body] {k}", "missing (or give road_load_f0_n, _f1_n_per_mps, _f2_n_per_mps2)")
