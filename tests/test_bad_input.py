@@ -86,7 +86,7 @@ def test_a_vehicle_file_with_a_bad_value_says_which_key(tmp_path):
     text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace("mass_kg = 1633.0", "mass_kg = -5")
     p = tmp_path / "v.toml"
     p.write_text(text.replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
-    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5.0 must be positive"):
+    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5 is not in \(0, inf\) \[kg\]"):
         Vehicle.load(p)
 
 
@@ -101,3 +101,59 @@ def test_settings_out_of_range_are_rejected(hybrid, nedc):
         optimize(hybrid, nedc, soc_min=0.7, soc_max=0.6)
     with pytest.raises(InputError, match="soc_initial"):
         optimize(hybrid, nedc, soc_initial=0.9)
+
+
+# ------------------------------------------------------------------------------------------
+# Settings and options: checked before any computation, never a traceback or a silent NaN
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("overrides,message", [
+    (dict(soc_level=500), r"settings: soc_level: unknown setting; did you mean 'soc_levels'"),
+    (dict(step_s="0.5"), r"settings: step_s: '0.5' is not a number"),
+    (dict(step_s=float("inf")), r"settings: step_s: inf is not a finite number"),
+    (dict(soc_levels=float("nan")), r"settings: soc_levels: nan is not a whole number"),
+    (dict(soc_levels=500.5), r"settings: soc_levels: 500.5 is not a whole number"),
+    (dict(shift_penalty_g=float("nan")), r"settings: shift_penalty_g: nan is not a finite number"),  # NaN < 0 is False
+    (dict(min_shift_interval_s=float("nan")), r"settings: min_shift_interval_s: nan is not a finite number"),
+    (dict(final_soc=float("nan")), r"settings: final_soc: nan is not a finite number"),
+    (dict(error_estimate="yes"), r"settings: error_estimate: 'yes' is not True or False"),
+    (dict(recuperation_share=True), r"settings: recuperation_share: True is not a number"),
+    (dict(step_s=1e-4), r"settings: step_s: 0.0001 s makes 11,800,000 steps of NEDC"),
+])
+def test_bad_settings_are_refused_before_any_computation(hybrid, overrides, message):
+    with pytest.raises(InputError, match=message):
+        optimize(hybrid, "NEDC", **overrides)
+
+
+def test_a_cycle_that_is_none_is_an_input_error(hybrid):
+    with pytest.raises(InputError, match=r"None is neither a DriveCycle nor a cycle name or file"):
+        optimize(hybrid, None)
+
+
+@pytest.mark.parametrize("args,message", [
+    (["optimize", "--json", "{tmp}/missing/out.json"], r"--json: .*missing/out.json: the folder .* does not exist"),
+    (["optimize", "--csv", "{tmp}"], r"--csv: .*: is a folder; give a file name"),
+    (["optimize", "--step", "nan"], r"settings: step_s: nan is not a finite number"),
+    (["optimize", "--shift-penalty", "nan"], r"settings: shift_penalty_g: nan is not a finite number"),
+    (["compare", "--recorded", "{tmp}/none.csv"], r"none.csv: file: does not exist"),
+    (["compare", "--csv", "{tmp}"], r"--csv: .*: is a folder"),
+])
+def test_bad_options_exit_2_at_once_with_one_line(tmp_path, capsys, args, message):
+    import time
+
+    from workbench.cli import main
+
+    t0 = time.perf_counter()
+    code = main([a.format(tmp=tmp_path) for a in args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
+    assert time.perf_counter() - t0 < 5  # refused before the computation, not after it
+
+
+def test_a_recorded_trajectory_with_a_gear_beyond_the_gearbox_fails_its_own_row(tmp_path, hybrid, nedc):
+    from workbench.control import Recorded, simulate
+
+    p = tmp_path / "rec.csv"
+    n = 2360
+    p.write_text("gear,motor_torque_nm\n" + "".join(f"{9 if k == 7 else 0},0\n" for k in range(n)))
+    with pytest.raises(InputError, match=r"rec.csv\): row 7: gear 9 is not in 0..5"):
+        simulate(hybrid, nedc, Recorded.from_csv(p))

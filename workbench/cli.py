@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from .errors import InfeasibleError, WorkbenchError
+from .errors import InfeasibleError, InputError, WorkbenchError
 from .progress import say as say_line
 
 
@@ -119,6 +119,9 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_optimize(a) -> int:
     from .solvers import Settings, optimize
 
+    for option, path in (("--csv", a.csv), ("--json", a.json)):
+        if path:
+            check_output_path(path, option)
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
                         level_current_a=a.level_current, soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
@@ -188,10 +191,10 @@ def cmd_optimize(a) -> int:
             change = "" if st is steps[0] else f"{st['change_g_per_km']:+8.2f}"
             print(f"  {st['step']:<32} {st['co2_g_per_km']:8.2f} {change}")
     if a.csv:
-        r.to_dataframe().to_csv(a.csv, index=False)
+        write_atomically(a.csv, lambda tmp: r.to_dataframe().to_csv(tmp, index=False))
         print(f"time series written to {a.csv}")
     if a.json:
-        r.to_json(a.json)
+        write_atomically(a.json, lambda tmp: r.to_json(tmp))
         print(f"result written to {a.json}")
     return 0
 
@@ -246,11 +249,15 @@ def cmd_compare(a) -> int:
     from .control import Recorded, compare
     from .solvers import Settings
 
+    if a.csv:
+        check_output_path(a.csv, "--csv")
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
+    settings.validate()
+    recorded = Recorded.from_csv(a.recorded) if a.recorded else None  # read (and checked) before any solve
     say = None if a.quiet else say_line
     tables = []
     for cycle in a.cycle or ["NEDC"]:
-        extra = [Recorded.from_csv(a.recorded)] if a.recorded else []
+        extra = [recorded] if recorded else []
         table, _ = compare(a.vehicle, cycle, settings, progress=say, extra=extra)
         table.insert(0, "cycle", cycle)
         tables.append(table)
@@ -261,9 +268,40 @@ def cmd_compare(a) -> int:
                                       "engine_starts": "starts", "runtime_s": "runtime s"}).drop(columns="cycle")
         print(shown.to_string(index=False, float_format=lambda x: f"{x:.3f}"))
     if a.csv:
-        pd.concat(tables).to_csv(a.csv, index=False)
+        write_atomically(a.csv, lambda tmp: pd.concat(tables).to_csv(tmp, index=False))
         print(f"table written to {a.csv}")
     return 0
+
+
+def check_output_path(path: str, option: str) -> None:
+    """Before any computation: an output file goes into an existing, writable folder and is not
+    a folder itself (the error would otherwise come after the whole computation)."""
+    import os
+    from pathlib import Path
+
+    p = Path(path)
+    if p.is_dir():
+        raise InputError(option, path, "is a folder; give a file name")
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise InputError(option, path, f"the folder {folder} does not exist")
+    if not os.access(folder, os.W_OK) or (p.exists() and not os.access(p, os.W_OK)):
+        raise InputError(option, path, "is not writable")
+
+
+def write_atomically(path: str, write) -> None:
+    """``write(temporary_path)``, then the temporary file renamed onto ``path``: a full disk or an
+    interrupt leaves the previous file or none, never a truncated one."""
+    import os
+    from pathlib import Path
+
+    tmp = Path(path).with_name(f".{Path(path).name}.partial")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    finally:
+        if tmp.exists():
+            tmp.unlink()
 
 
 def _yaml_value(text: str):

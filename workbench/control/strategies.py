@@ -203,8 +203,14 @@ class Recorded(Strategy):
         without it a motor torque of 0 means the motor is not energised), one row per step of the
         simulation's time grid (``time_s`` is checked if present)."""
         import pandas as pd
+        from pathlib import Path
 
-        df = pd.read_csv(path)
+        if not Path(path).is_file():
+            raise InputError(path, "file", "does not exist")
+        try:
+            df = pd.read_csv(path)
+        except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as e:
+            raise InputError(path, "CSV", str(e).splitlines()[0] if str(e) else "unreadable") from None
         for c in ("gear", "motor_torque_nm"):
             if c not in df.columns:
                 raise InputError(path, "header", f"missing column '{c}'; found {list(df.columns)}")
@@ -229,6 +235,12 @@ class Recorded(Strategy):
         n = sim.req.n_steps
         if len(self.gear) != n:
             raise InputError(self.name, "rows", f"{len(self.gear)} rows for {n} steps of {sim.req.step_s:g} s")
+        bad = np.nonzero((self.gear < 0) | (self.gear > sim.req.n_gears))[0]
+        if bad.size:
+            raise InputError(self.name, f"row {int(bad[0])}", f"gear {int(self.gear[bad[0]])} is not in 0..{sim.req.n_gears} "
+                             f"(0: neutral at standstill)")
+        if not np.all(np.isfinite(self.te)):
+            raise InputError(self.name, f"row {int(np.nonzero(~np.isfinite(self.te))[0][0])}", "motor torque is not finite")
         ts = getattr(self, "time_s", None)
         if ts is not None and not np.allclose(ts, sim.req.time_s, atol=1e-6):
             k = int(np.argmax(~np.isclose(ts, sim.req.time_s, atol=1e-6)))

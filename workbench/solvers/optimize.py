@@ -3,6 +3,7 @@ with its discretisation error estimate and checked by a forward replay of its de
 
 from __future__ import annotations
 
+import os
 import time
 from dataclasses import replace
 
@@ -19,11 +20,12 @@ from . import kernels, resolution
 from .base import Problem, final_target
 from .registry import solver
 from .result import OptimizationResult, build_result
-from .settings import Settings
+from .settings import Settings, with_overrides
 
 SOC_REPLAY_TOLERANCE = 1e-5   # |SoC replayed - SoC of the result|: a tenth of a level at the paper's grid
 CO2_REPLAY_TOLERANCE = 1e-9   # relative
 MAX_LEVELS = 200_000
+MAX_STEPS = 2_000_000  # time steps of one problem (a 278 h route at 0.5 s; --step 1e-4 on the NEDC would be 11.8 million)
 
 
 def load_vehicle(vehicle: Vehicle | str | None) -> Vehicle:
@@ -31,7 +33,11 @@ def load_vehicle(vehicle: Vehicle | str | None) -> Vehicle:
 
 
 def load_cycle(cycle: DriveCycle | str) -> DriveCycle:
-    return cycle if isinstance(cycle, DriveCycle) else DriveCycle.load(cycle)
+    if isinstance(cycle, DriveCycle):
+        return cycle
+    if not isinstance(cycle, (str, os.PathLike)):
+        raise InputError("cycle", "cycle", f"{cycle!r} is neither a DriveCycle nor a cycle name or file")
+    return DriveCycle.load(cycle)
 
 
 def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NEDC", settings: Settings | None = None,
@@ -41,8 +47,14 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     train's windows (ch. 4)."""
     vehicle = load_vehicle(vehicle)
     cycle = load_cycle(cycle)
-    settings = replace(settings or Settings(), **overrides)
+    if settings is not None and not isinstance(settings, Settings):
+        raise InputError("settings", "settings", f"{type(settings).__name__} is not a workbench.Settings")
+    settings = with_overrides(settings, overrides)
     settings.validate()
+    steps = cycle.duration_s / settings.step_s
+    if steps > MAX_STEPS:
+        raise InputError("settings", "step_s", f"{settings.step_s:g} s makes {steps:,.0f} steps of {cycle.name} "
+                         f"({cycle.duration_s:g} s); at most {MAX_STEPS:,} (use a longer step or a part of the cycle)")
     settings = replace(settings, method=settings.chosen_method)
     if not vehicle.is_hybrid:
         raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery: use conventional_co2()")

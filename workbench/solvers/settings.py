@@ -2,11 +2,35 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import difflib
+import math
+import numbers
+from dataclasses import dataclass, fields, replace
 
 from ..errors import InputError
 
 MAX_GEARS = 1000  # the stage tables store columns as int16 and slots as 2 * column + 1
+
+# the kind of every field: checked before any other rule, so that a string, a NaN or a boolean
+# never reaches a comparison (or passes one silently: NaN > 0 is False, NaN < 0 too)
+_REALS = {"step_s", "soc_min", "soc_max", "shift_penalty_g", "start_penalty_g", "min_shift_interval_s"}
+_OPTIONAL_REALS = {"level_current_a", "soc_initial", "recuperation_share"}
+_OPTIONAL_COUNTS = {"soc_levels", "voltage_blocks"}
+_COUNTS = {"torque_points"}
+_FLAGS = {"no_shift_when_braking", "augmented", "error_estimate"}
+
+
+def _real(name, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError("settings", name, f"{value!r} is not a number")
+    if not math.isfinite(float(value)):
+        raise InputError("settings", name, f"{value!r} is not a finite number")
+
+
+def _count(name, value):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not math.isfinite(float(value)) \
+            or float(value) != int(value):
+        raise InputError("settings", name, f"{value!r} is not a whole number")
 
 
 @dataclass(frozen=True)
@@ -34,9 +58,30 @@ class Settings:
         return (self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
                 or self.min_shift_interval_s > 0)
 
+    def check_types(self):
+        """Every field of the right kind and finite: the first check of :meth:`validate`."""
+        for name in _REALS:
+            _real(name, getattr(self, name))
+        for name in _OPTIONAL_REALS:
+            if getattr(self, name) is not None:
+                _real(name, getattr(self, name))
+        for name in _COUNTS:
+            _count(name, getattr(self, name))
+        for name in _OPTIONAL_COUNTS:
+            if getattr(self, name) is not None:
+                _count(name, getattr(self, name))
+        for name in _FLAGS:
+            if not isinstance(getattr(self, name), bool):
+                raise InputError("settings", name, f"{getattr(self, name)!r} is not True or False")
+        if self.method is not None and not isinstance(self.method, str):
+            raise InputError("settings", "method", f"{self.method!r} is not a method name")
+        if not isinstance(self.final_soc, str):
+            _real("final_soc", self.final_soc)
+
     def validate(self):
         from .registry import METHODS, solver
 
+        self.check_types()
         where = "settings"
         if self.step_s <= 0:
             raise InputError(where, "step_s", f"{self.step_s} must be positive")
@@ -89,3 +134,15 @@ class Settings:
         if self.soc_levels is None:
             raise ValueError("the settings' resolution is not resolved yet (workbench.solvers.prepare does that)")
         return (self.soc_max - self.soc_min) / self.soc_levels
+
+
+def with_overrides(settings: "Settings | None", overrides: dict) -> Settings:
+    """``settings`` (or the defaults) with the keyword overrides of ``optimize(..., soc_levels=500)``;
+    a key that is no setting is an error with the nearest name, never a TypeError or ignored."""
+    names = [f.name for f in fields(Settings)]
+    for key in overrides:
+        if key not in names:
+            close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
+            hint = f"; did you mean '{close[0]}'?" if close else f"; the settings are {names}"
+            raise InputError("settings", key, f"unknown setting{hint}")
+    return replace(settings or Settings(), **overrides)
