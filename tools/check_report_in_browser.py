@@ -69,6 +69,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("report", type=Path, help="a report folder (with index.html)")
     ap.add_argument("--screenshots", type=Path, help="write a screenshot of every page here")
+    ap.add_argument("--figures", type=int, default=0, help="with --screenshots: also the first N figures of every page")
     a = ap.parse_args(argv)
     if not (a.report / "index.html").is_file():
         print(f"{a.report}: no index.html (run 'workbench report --out {a.report}' first)", file=sys.stderr)
@@ -97,8 +98,11 @@ def main(argv=None) -> int:
             page = context.new_page()
             problems, facts = check_page(page, f"http://{host}/{rel}", host)
             if a.screenshots:
-                page.screenshot(path=str(a.screenshots / (rel.replace("/", "__").removesuffix(".html") + ".jpg")),
-                                type="jpeg", quality=80)
+                stem = rel.replace("/", "__").removesuffix(".html")
+                page.screenshot(path=str(a.screenshots / f"{stem}.jpg"), type="jpeg", quality=80)
+                for k, figure in enumerate(page.query_selector_all(".plotly-graph-div")[: a.figures], start=1):
+                    figure.scroll_into_view_if_needed()
+                    figure.screenshot(path=str(a.screenshots / f"{stem}__figure{k}.jpg"), type="jpeg", quality=80)
             size_kb = (a.report / rel).stat().st_size / 1024
             state = "ok" if not problems else "FAILED"
             print(f"{state:6s} {rel}: {facts['figures']} figures drawn {facts['drawn']}, {size_kb:,.0f} kB, "

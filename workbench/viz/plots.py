@@ -63,7 +63,9 @@ def table(df, digits: int = 2, columns=None):
                 formats[c] = "{:,.4f}" if "soc" in str(c) and "g_per" not in str(c) else f"{{:,.{digits}f}}"
         elif pd.api.types.is_integer_dtype(df[c]):
             formats[c] = "{:,d}"
+    text = [c for c in df.columns if not pd.api.types.is_numeric_dtype(df[c]) and not pd.api.types.is_bool_dtype(df[c])]
     return (df.style.format(formats, na_rep="").hide(axis="index").relabel_index([column_label(c) for c in df.columns], axis=1)
+            .set_properties(subset=text, **{"text-align": "left"})
             .set_table_styles([{"selector": "th", "props": "white-space: normal; max-width: 9em; vertical-align: bottom"},
                                {"selector": "td", "props": "white-space: normal; max-width: 28em"}]))
 
