@@ -175,10 +175,14 @@ def wheel(tmp_path_factory):
         shutil.copy(ROOT / name, src / name)
     for name in ("workbench", "maps", "cycles", "notebooks"):
         shutil.copytree(ROOT / name, src / name, ignore=shutil.ignore_patterns("__pycache__", "*.nbi", "*.nbc"))
+    (src / "tools").mkdir()
+    shutil.copy(ROOT / "tools" / "build_backend.py", src / "tools")
     out = tmp_path_factory.mktemp("dist")
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", str(src),
                             "-w", str(out)], capture_output=True, text=True, timeout=600)
     assert build.returncode == 0, build.stderr
+    # the build leaves the source tree as it found it (tools/build_backend.py)
+    assert not (src / "build").exists() and not list(src.glob("*.egg-info"))
     (path,) = out.glob("*.whl")
     return path
 
@@ -189,6 +193,7 @@ def test_the_wheel_carries_the_shipped_maps_cycles_and_notebooks(wheel):
         for f in folder.iterdir():
             if f.is_file():
                 assert f"workbench/_shipped/{kind}/{f.name}" in names, f"{kind}/{f.name} is missing from the wheel"
+    assert "workbench/report/templates/offline/index.html.j2" in names  # the offline report template
     meta = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith("METADATA"))).decode()
     core = [line.split(":", 1)[1].strip() for line in meta.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line]
     # a light core: the numerics, and tqdm (pure Python, no dependencies) for the terminal's progress bars
