@@ -268,3 +268,18 @@ def test_the_example_study_names_only_parameters_of_notebook_04():
     declared = set(notebook_parameters(NOTEBOOK_DIR / "04_optimal_operation.ipynb"))
     assert set(study["parameters"]) | set(study["grid"]) <= declared
     assert len(expand_grid(study["parameters"], study["grid"])) == 4
+
+
+def test_a_table_names_columns_in_words_with_units_rounds_and_takes_any_index():
+    import numpy as np
+    import pandas as pd
+
+    from workbench.viz.plots import column_label, table
+
+    assert column_label("conventional_best_gear_co2_g_per_km") == "conventional best gear CO2 [g/km]"
+    assert column_label("gear_shifts_per_min") == "gear shifts [1/min]" and column_label("soc_final") == "SoC final"
+    df = pd.DataFrame({"cycle": ["NEDC", "US06"], "co2_g_per_km": [80.2454, np.nan], "soc_levels": [540.0, np.nan],
+                       "soc_final": [0.6, 0.59999]}, index=[0, 0])   # a concat's repeated index
+    page = table(df).to_html()
+    assert ">CO2 [g/km]<" in page and ">80.25<" in page and ">540<" in page and ">0.6000<" in page
+    assert "nan" not in page.lower().replace("nan-", "") and "text-align: left" in page

@@ -304,10 +304,46 @@ def write_atomically(path: str, write) -> None:
             tmp.unlink()
 
 
-def _yaml_value(text: str):
+def _safe_yaml(text: str, where: str):
+    """YAML without anchors and aliases (a few hundred bytes of aliases expand to gigabytes) and
+    without Python tags; an error names the place."""
     import yaml
 
-    return yaml.safe_load(text)
+    try:
+        if any(isinstance(t, (yaml.AliasToken, yaml.AnchorToken)) for t in yaml.scan(text)):
+            raise InputError(where, "YAML", "anchors and aliases (& and *) are not accepted; write the values out")
+        return yaml.safe_load(text)
+    except yaml.YAMLError as e:
+        first = str(e).splitlines()[0] if str(e) else "not valid YAML"
+        mark = getattr(e, "problem_mark", None)
+        place = f"line {mark.line + 1}" if mark is not None else "YAML"
+        raise InputError(where, place, first) from None
+
+
+def read_study(path: str) -> dict:
+    """A report study file: 'parameters: {...}' and optionally 'grid: {KEY: [values]}'."""
+    from pathlib import Path
+
+    p = Path(path)
+    if not p.is_file():
+        raise InputError(path, "file", "does not exist")
+    if p.stat().st_size > 1_000_000:
+        raise InputError(path, "file", f"{p.stat().st_size:,} bytes is too large for a study file")
+    data = _safe_yaml(p.read_text(encoding="utf-8", errors="replace"), path)
+    data = {} if data is None else data
+    if not isinstance(data, dict):
+        raise InputError(path, "top level", "needs 'parameters:' and optionally 'grid:'")
+    unknown = sorted(set(data) - {"parameters", "grid"})
+    if unknown:
+        raise InputError(path, f"key {unknown[0]!r}", "unknown; a study has 'parameters:' and 'grid:'")
+    for key in ("parameters", "grid"):
+        if data.get(key) is not None and not isinstance(data[key], dict):
+            raise InputError(path, key, f"needs KEY: value lines, not {type(data[key]).__name__}")
+    return data
+
+
+def _yaml_value(text: str, where: str = "value"):
+    return _safe_yaml(text, where)
 
 
 REPORT_MODULES = ("papermill", "nbconvert", "nbformat", "yaml", "latex2mathml", "plotly", "ipykernel")
@@ -321,32 +357,29 @@ def cmd_report(a) -> int:
         print(f"workbench: error: 'workbench report' needs the report extra ({', '.join(missing)} missing): "
               "pip install 'hev-workbench[report]'", file=sys.stderr)
         return 2
-    import yaml
-
     from .report import NOTEBOOKS, headline, run_report
 
     base, grid = {}, {}
     if a.params:
-        from pathlib import Path
-        data = yaml.safe_load(Path(a.params).read_text()) or {}
-        base.update(data.get("parameters", {}))
-        grid.update(data.get("grid", {}))
+        data = read_study(a.params)
+        base.update(data.get("parameters") or {})
+        grid.update(data.get("grid") or {})
     for item in a.set:
         key, sep, value = item.partition("=")
-        if not sep:
-            raise SystemExit(f"workbench: --set needs KEY=VALUE, got '{item}'")
-        base[key.strip()] = _yaml_value(value)
+        if not sep or not key.strip():
+            raise InputError("--set", item, "needs KEY=VALUE")
+        base[key.strip()] = _yaml_value(value, f"--set {item}")
     for item in a.grid:
         key, sep, values = item.partition("=")
-        if not sep:
-            raise SystemExit(f"workbench: --grid needs KEY=V1,V2, got '{item}'")
-        grid[key.strip()] = [_yaml_value(v) for v in values.split(",")]
+        if not sep or not key.strip():
+            raise InputError("--grid", item, "needs KEY=V1,V2")
+        grid[key.strip()] = [_yaml_value(v, f"--grid {item}") for v in values.split(",")]
     notebooks = NOTEBOOKS
     if a.notebooks:
         wanted = [w.strip() for w in a.notebooks.split(",")]
         notebooks = [nb for nb in NOTEBOOKS if any(nb == w or nb.startswith(w) for w in wanted)]
         if not notebooks:
-            raise SystemExit(f"workbench: no notebook matches {wanted}; there are {NOTEBOOKS}")
+            raise InputError("--notebooks", a.notebooks, f"matches no notebook; there are {NOTEBOOKS}")
     try:
         statuses = run_report(base, grid, notebooks, a.out, progress=say_line)
     except ValueError as e:
@@ -378,6 +411,10 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0
+    except KeyboardInterrupt:
+        print("workbench: interrupted (no result file was written; a report's index lists its finished runs)",
+              file=sys.stderr)
+        return 130
     except InfeasibleError as e:
         print(f"workbench: infeasible: {e}", file=sys.stderr)
         return 3

@@ -12,6 +12,8 @@ from __future__ import annotations
 import html
 import itertools
 import json
+import math
+import os
 import re
 import time
 from pathlib import Path
@@ -81,11 +83,21 @@ def _default(o):
     raise TypeError(type(o))
 
 
-def expand_grid(base: dict, grid: dict) -> list[dict]:
+MAX_RUNS = 1000  # runs of one report: a grid larger than this is a mistake or a job for a cluster
+
+
+def expand_grid(base: dict, grid: dict, max_runs: int = MAX_RUNS) -> list[dict]:
     """One parameter dict per combination of the grid's values, on top of ``base``."""
     if not grid:
         return [dict(base)]
+    for key, values in grid.items():
+        if not isinstance(values, (list, tuple)) or not values:
+            raise ValueError(f"grid: {key}: {values!r} is not a non-empty list of values (write {key}: [{values!r}] "
+                             f"for one value, or put it under 'parameters')")
     keys = list(grid)
+    count = math.prod(len(grid[k]) for k in keys)
+    if count > max_runs:
+        raise ValueError(f"grid: {count:,} combinations of {keys} are more than {max_runs:,} runs")
     return [{**base, **dict(zip(keys, combo))} for combo in itertools.product(*(grid[k] for k in keys))]
 
 
@@ -104,6 +116,28 @@ def notebook_parameters(path: Path) -> dict:
 
 class NotebookFailed(Exception):
     pass
+
+
+_KINDS = {"float": (float, int), "int": (int,), "str": (str,), "bool": (bool,), "list": (list, tuple), "dict": (dict,)}
+
+
+def check_parameter(notebook: str, name: str, value, declared: str):
+    """A parameter's value against the type its notebook declares (``STEP_S: float``,
+    ``LEVELS: Optional[int]``): a wrong kind is an error naming notebook, parameter and value,
+    before any notebook runs (YAML 1.1 reads 5e-1 as text, for instance)."""
+    optional = declared.startswith("Optional[") and declared.endswith("]")
+    kind = declared[len("Optional["):-1] if optional else declared
+    if kind not in _KINDS or (value is None and optional):
+        return
+    ok = isinstance(value, _KINDS[kind]) and not (kind in ("float", "int") and isinstance(value, bool))
+    if ok and kind == "float" and not math.isfinite(float(value)):
+        raise ValueError(f"parameter {name} of {notebook}: {value!r} is not a finite number")
+    if not ok:
+        hint = ""
+        if isinstance(value, str) and kind in ("float", "int"):
+            hint = " (YAML reads numbers like 5e-1 as text: write 0.5 or 5.0e-1)"
+        raise ValueError(f"parameter {name} of {notebook} is {'an optional ' if optional else 'a '}{kind}, "
+                         f"not {value!r} ({type(value).__name__}){hint}")
 
 
 def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "python3") -> dict:
@@ -213,55 +247,152 @@ def export_html(ipynb: Path, html_path: Path):
     nb.metadata["title"] = f"{headings[0] if headings else html_path.stem} ({run})"  # the tab's title, not "Notebook"
     exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
     body, _ = exporter.from_notebook_node(nb)
-    html_path.write_text(body, encoding="utf-8")
+    tmp = html_path.with_name(f".{html_path.name}.partial")
+    tmp.write_text(body, encoding="utf-8")
+    os.replace(tmp, html_path)  # a full disk leaves no truncated page
+
+
+def _write_json(path: Path, data) -> None:
+    """A JSON file written whole or not at all (a temporary file renamed onto it)."""
+    tmp = path.with_name(f".{path.name}.partial")
+    tmp.write_text(json.dumps(data, indent=1))
+    os.replace(tmp, path)
+
+
+LOCK_NAME = ".workbench-report.lock"
+
+
+class ReportLock:
+    """One report at a time in a folder: a lock file holding the writer's process id, taken over
+    only when that process no longer runs (a report that was killed)."""
+
+    def __init__(self, out_dir: Path):
+        self.path = out_dir / LOCK_NAME
+
+    def __enter__(self):
+        for _ in range(2):
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                try:
+                    pid = int(self.path.read_text().strip() or 0)
+                except (OSError, ValueError):
+                    pid = 0
+                if pid and _alive(pid):
+                    raise ValueError(f"{self.path.parent}: another report (process {pid}) is writing into this folder; "
+                                     f"wait for it or use another --out") from None
+                self.path.unlink(missing_ok=True)  # a report that died: its lock is stale
+                continue
+            with os.fdopen(fd, "w") as f:
+                f.write(str(os.getpid()))
+            return self
+        raise ValueError(f"{self.path}: cannot take the report lock")
+
+    def __exit__(self, *exc):
+        self.path.unlink(missing_ok=True)
+        return False
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it runs, as another user
+        return True
+    return True
+
+
+def _fresh_run_dir(out_dir: Path, name: str) -> Path:
+    """The run's folder: ``name``, or ``name-2``, ``name-3``, ... where an earlier report already
+    wrote one, so that nothing of an earlier run is overwritten or mixed with the new one."""
+    run_dir, k = out_dir / name, 1
+    while run_dir.exists():
+        k += 1
+        run_dir = out_dir / f"{name}-{k}"
+    run_dir.mkdir(parents=True)
+    return run_dir
 
 
 def run_report(base: dict | None = None, grid: dict | None = None, notebooks: list[str] | None = None,
                out_dir: str | Path = "reports", progress=say_line, kernel_name: str = "python3") -> list[dict]:
-    """Execute ``notebooks`` for every parameter combination; returns the runs' status."""
+    """Execute ``notebooks`` for every parameter combination; returns the runs' status.
+
+    Everything is checked before the first notebook runs (parameters declared and of the
+    declared type, the grid's size, distinct run names). Each run gets a folder of its own (a
+    name taken by an earlier report gets a suffix); its status is written before and after it,
+    every file atomically, and the index after every run and on an interrupt; a lock keeps a
+    second report out of the same folder."""
     base = dict(base or {})
     grid = dict(grid or {})
     notebooks = notebooks or NOTEBOOKS
     out_dir = Path(out_dir).resolve()  # the notebooks run in notebooks/: every path they get is absolute
-    out_dir.mkdir(parents=True, exist_ok=True)
-    declared = set()
-    for nb in notebooks:
-        declared |= set(notebook_parameters(NOTEBOOK_DIR / f"{nb}.ipynb"))
-    unknown = sorted((set(base) | set(grid)) - declared)
+    if out_dir.exists() and not out_dir.is_dir():
+        raise ValueError(f"{out_dir}: the report folder is a file")
+    declared = {nb: notebook_parameters(NOTEBOOK_DIR / f"{nb}.ipynb") for nb in notebooks}
+    names = set().union(*(set(d) for d in declared.values()))
+    unknown = sorted((set(base) | set(grid)) - names)
     if unknown:
         raise ValueError(f"parameter(s) {unknown} are declared by none of the notebooks {notebooks}; "
-                         f"they declare {sorted(declared - {RESULTS_PARAMETER, 'INTERACTIVE'})}")
+                         f"they declare {sorted(names - {RESULTS_PARAMETER, 'INTERACTIVE'})}")
     runs = expand_grid(base, grid)
+    for params in runs:
+        for nb, info in declared.items():
+            for key, value in params.items():
+                if key in info:
+                    check_parameter(nb, key, value, info[key].get("inferred_type_name", ""))
+    labels = [run_name(params, list(grid) or sorted(base)) for params in runs]
+    if len(set(labels)) < len(labels):
+        clash = next(x for x in labels if labels.count(x) > 1)
+        same = [p for p, x in zip(runs, labels) if x == clash]
+        raise ValueError(f"runs {same} would share the folder name '{clash}'; give values that differ in letters, "
+                         f"digits or . _ - =")
+    out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
-    with bar(len(runs) * len(notebooks), f"report: {len(runs)} run(s) x {len(notebooks)} notebook(s)", unit="notebook",
-             delay_s=0.0) as shown:
-        for n, params in enumerate(runs, start=1):
-            name = run_name(params, list(grid) or sorted(base))
-            run_dir = out_dir / name
-            run_dir.mkdir(parents=True, exist_ok=True)
-            (run_dir / "parameters.json").write_text(json.dumps(params, indent=1))
-            status = {"run": name, "parameters": params, "notebooks": {}, "ok": True, "error": None}
-            results = {}
-            for nb in notebooks:
-                progress(f"[run {n}/{len(runs)} {name}] {nb} ...")
-                t0 = time.perf_counter()
-                try:
-                    results[nb] = execute(nb, params, run_dir, kernel_name)
-                    status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
-                    progress(f"[run {n}/{len(runs)} {name}] {nb} done in {time.perf_counter() - t0:.1f} s")
-                    shown.update()
-                except NotebookFailed as e:
-                    status.update(ok=False, error=str(e))
-                    status["notebooks"][nb] = {"ok": False, "error": str(e)}
-                    progress(f"[run {n}/{len(runs)} {name}] FAILED: {e}")
-                    shown.update(len(notebooks) - notebooks.index(nb))  # the rest of this run is not run
-                    break
-            (run_dir / "results.json").write_text(json.dumps(results, indent=1))
-            (run_dir / "status.json").write_text(json.dumps(status, indent=1))
-            status["results"] = results
-            statuses.append(status)
-    write_index(out_dir)
+    with ReportLock(out_dir):
+        try:
+            with bar(len(runs) * len(notebooks), f"report: {len(runs)} run(s) x {len(notebooks)} notebook(s)",
+                     unit="notebook", delay_s=0.0) as shown:
+                for n, (params, name) in enumerate(zip(runs, labels), start=1):
+                    run_dir = _fresh_run_dir(out_dir, name)
+                    if run_dir.name != name:
+                        progress(f"[run {n}/{len(runs)} {name}] {out_dir / name} holds an earlier report: "
+                                 f"this run goes to {run_dir.name}/")
+                    statuses.append(_run(n, len(runs), run_dir, params, notebooks, kernel_name, progress, shown))
+                    write_index(out_dir)
+        finally:
+            write_index(out_dir)  # also after an interrupt: every finished run is listed
     return statuses
+
+
+def _run(n, total, run_dir, params, notebooks, kernel_name, progress, shown) -> dict:
+    name = run_dir.name
+    _write_json(run_dir / "parameters.json", params)
+    status = {"run": name, "parameters": params, "notebooks": {}, "ok": False, "error": "running (or interrupted)",
+              "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+    _write_json(run_dir / "status.json", status)
+    results = {}
+    error = None
+    for nb in notebooks:
+        progress(f"[run {n}/{total} {name}] {nb} ...")
+        t0 = time.perf_counter()
+        try:
+            results[nb] = execute(nb, params, run_dir, kernel_name)
+            status["notebooks"][nb] = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+            progress(f"[run {n}/{total} {name}] {nb} done in {time.perf_counter() - t0:.1f} s")
+            shown.update()
+        except NotebookFailed as e:
+            error = str(e)
+            status["notebooks"][nb] = {"ok": False, "error": error}
+            progress(f"[run {n}/{total} {name}] FAILED: {e}")
+            shown.update(len(notebooks) - notebooks.index(nb))  # the rest of this run is not run
+            break
+        finally:
+            _write_json(run_dir / "results.json", results)
+    status.update(ok=error is None, error=error, finished=time.strftime("%Y-%m-%d %H:%M:%S"))
+    _write_json(run_dir / "status.json", status)
+    status["results"] = results
+    return status
 
 
 def headline(results: dict) -> dict:
@@ -309,4 +440,6 @@ hybrid against a conventional car with the hybrid's own engine (the decompositio
 <th>conventional, best gear</th><th>saving [%]</th><th>of it, by the hybrid: against its engine in the conventional car [%]</th>
 <th>notebooks</th><th>status</th></tr>
 {''.join(rows)}</table></body></html>"""
-    (Path(out_dir) / "index.html").write_text(page, encoding="utf-8")
+    tmp = Path(out_dir) / ".index.html.partial"
+    tmp.write_text(page, encoding="utf-8")
+    os.replace(tmp, Path(out_dir) / "index.html")

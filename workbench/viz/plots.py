@@ -52,7 +52,7 @@ def table(df, digits: int = 2, columns=None):
     """A DataFrame as a reader wants it in a notebook or a report: readable column names with
     units, floats rounded to ``digits`` (SoC to four), no index, long text wrapped, missing
     values blank. ``columns`` picks and orders columns."""
-    df = df if columns is None else df[list(columns)]
+    df = (df if columns is None else df[list(columns)]).reset_index(drop=True)  # the index is hidden: make it unique
     formats = {}
     for c in df.columns:
         if pd.api.types.is_float_dtype(df[c]):

@@ -1,0 +1,125 @@
+"""Reports never lose or mix work: everything checked before the first notebook runs, one folder
+per run (an earlier report's folder is never reused), atomic files, the index written after every
+run and on an interrupt, one report at a time per folder; the CLI's bad options exit 2."""
+
+import json
+import os
+import subprocess
+import sys
+
+import pytest
+
+from workbench.cli import main as cli_main
+from workbench.report import runner
+from workbench.report.runner import ReportLock, check_parameter, expand_grid, run_report
+
+
+@pytest.fixture
+def fake_execute(monkeypatch):
+    """Notebooks that run in no time: each records its parameters and writes a page."""
+    calls = []
+
+    def execute(nb, params, run_dir, kernel_name="python3"):
+        calls.append((nb, dict(params), run_dir.name))
+        if params.get("CYCLE") == "BOOM":
+            raise KeyboardInterrupt
+        (run_dir / f"{nb}.html").write_text(f"<p>{nb} {params}</p>")
+        return {"co2_g_per_km": 80.0} if nb.startswith("04") else {}
+
+    monkeypatch.setattr(runner, "execute", execute)
+    return calls
+
+
+def test_a_scalar_grid_value_is_an_error_not_a_string_split_into_letters():
+    with pytest.raises(ValueError, match=r"grid: CYCLE: 'NEDC' is not a non-empty list"):
+        expand_grid({}, {"CYCLE": "NEDC"})
+    with pytest.raises(ValueError, match=r"grid: 8,000,000 combinations"):
+        expand_grid({}, {"A": list(range(200)), "B": list(range(200)), "C": list(range(200))})
+
+
+@pytest.mark.parametrize("value,declared,message", [
+    ("5e-1", "float", r"parameter STEP_S of nb is a float, not '5e-1' \(str\) \(YAML reads numbers like 5e-1 as text"),
+    (True, "float", r"is a float, not True \(bool\)"),
+    (2.5, "Optional[int]", r"is an optional int, not 2.5"),
+    ("NEDC", "list", r"is a list, not 'NEDC'"),
+    (float("nan"), "float", r"nan is not a finite number"),
+])
+def test_a_parameter_of_the_wrong_type_names_notebook_and_parameter(value, declared, message):
+    with pytest.raises(ValueError, match=message):
+        check_parameter("nb", "STEP_S", value, declared)
+
+
+def test_values_of_the_declared_type_pass():
+    for value, declared in ((1, "float"), (0.5, "float"), (None, "Optional[int]"), (500, "Optional[int]"), ("x", "str"),
+                            ([1, 2], "list"), (False, "bool")):
+        check_parameter("nb", "P", value, declared)
+
+
+def test_everything_is_checked_before_the_first_notebook_runs(tmp_path, fake_execute):
+    with pytest.raises(ValueError, match=r"parameter STEP_S of 04_optimal_operation is a float"):
+        run_report({"CYCLE": "NEDC"}, {"STEP_S": [0.5, "5e-1"]}, ["04_optimal_operation"], tmp_path / "r",
+                   progress=lambda s: None)
+    with pytest.raises(ValueError, match=r"would share the folder name 'VEHICLE=a_b.toml'"):
+        run_report({}, {"VEHICLE": ["a b.toml", "a_b.toml"]}, ["04_optimal_operation"], tmp_path / "r",
+                   progress=lambda s: None)
+    assert fake_execute == [] and not (tmp_path / "r").exists()
+
+
+def test_a_second_report_into_the_same_folder_never_touches_the_first(tmp_path, fake_execute):
+    out = tmp_path / "r"
+    run_report({"CYCLE": "NEDC"}, None, ["04_optimal_operation"], out, progress=lambda s: None)
+    first = (out / "CYCLE=NEDC" / "04_optimal_operation.html").read_text()
+    said = []
+    run_report({"CYCLE": "NEDC"}, None, ["04_optimal_operation"], out, progress=said.append)
+    assert (out / "CYCLE=NEDC" / "04_optimal_operation.html").read_text() == first
+    assert (out / "CYCLE=NEDC-2" / "status.json").exists() and any("goes to CYCLE=NEDC-2/" in s for s in said)
+    index = (out / "index.html").read_text()
+    assert "CYCLE=NEDC/04_optimal_operation.html" in index and "CYCLE=NEDC-2/04_optimal_operation.html" in index
+    assert not list(out.rglob(".*.partial")) and not (out / runner.LOCK_NAME).exists()
+
+
+def test_an_interrupted_report_leaves_an_index_of_its_finished_runs(tmp_path, fake_execute):
+    out = tmp_path / "r"
+    with pytest.raises(KeyboardInterrupt):
+        run_report({}, {"CYCLE": ["NEDC", "BOOM", "UDDS"]}, ["04_optimal_operation"], out, progress=lambda s: None)
+    index = (out / "index.html").read_text()
+    assert "CYCLE=NEDC/04_optimal_operation.html" in index
+    interrupted = json.loads((out / "CYCLE=BOOM" / "status.json").read_text())
+    assert interrupted["ok"] is False and "interrupted" in interrupted["error"]
+    assert not (out / "CYCLE=UDDS").exists() and not (out / runner.LOCK_NAME).exists()
+
+
+def test_one_report_at_a_time_in_a_folder_and_a_dead_writers_lock_is_taken_over(tmp_path):
+    (tmp_path / runner.LOCK_NAME).write_text(str(os.getpid()))  # a live process holds it
+    with pytest.raises(ValueError, match=r"another report \(process \d+\) is writing into this folder"):
+        with ReportLock(tmp_path):
+            pass
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    (tmp_path / runner.LOCK_NAME).write_text(dead.stdout.strip())
+    with ReportLock(tmp_path):
+        assert (tmp_path / runner.LOCK_NAME).read_text() == str(os.getpid())
+    assert not (tmp_path / runner.LOCK_NAME).exists()
+
+
+@pytest.mark.parametrize("args,message", [
+    (["report", "--set", "CYCLE"], r"--set: CYCLE: needs KEY=VALUE"),
+    (["report", "--grid", "CYCLE"], r"--grid: CYCLE: needs KEY=V1,V2"),
+    (["report", "--notebooks", "99"], r"--notebooks: 99: matches no notebook"),
+    (["report", "--params", "{tmp}/none.yaml"], r"none.yaml: file: does not exist"),
+    (["report", "--params", "{tmp}/alias.yaml"], r"alias.yaml: YAML: anchors and aliases"),
+    (["report", "--params", "{tmp}/tag.yaml"], r"tag.yaml: line 1: could not determine a constructor"),
+    (["report", "--params", "{tmp}/list.yaml"], r"list.yaml: top level: needs 'parameters:'"),
+    (["report", "--params", "{tmp}/typo.yaml"], r"typo.yaml: key 'grids': unknown"),
+    (["report", "--params", "{tmp}/scalar.yaml", "--out", "{tmp}/r"], r"grid: CYCLE: 'NEDC' is not a non-empty list"),
+    (["report", "--set", "STEP_S=5e-1", "--notebooks", "04", "--out", "{tmp}/r"], r"parameter STEP_S of 04_optimal_operation"),
+])
+def test_bad_report_options_exit_2_with_one_line(tmp_path, capsys, args, message):
+    (tmp_path / "alias.yaml").write_text("a: &x [1, 2]\nparameters: {CYCLE: *x}\n")
+    (tmp_path / "tag.yaml").write_text("parameters: !!python/object:os.system {}\n")
+    (tmp_path / "list.yaml").write_text("- 1\n- 2\n")
+    (tmp_path / "typo.yaml").write_text("grids: {CYCLE: [NEDC]}\n")
+    (tmp_path / "scalar.yaml").write_text("grid: {CYCLE: NEDC}\n")
+    code = cli_main([a.format(tmp=tmp_path) for a in args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and __import__("re").search(message, err), err
+    assert not (tmp_path / "r" / "index.html").exists()
