@@ -115,3 +115,45 @@ def test_the_corpus_starts_from_a_valid_file(tmp_path, capsys):
     vehicle.write_text(_absolute_component_paths(SHIPPED))
     assert cli_main(["optimize", "--vehicle", str(vehicle), "--quiet"]) == 0
     assert "80.2" in capsys.readouterr().out
+
+
+# ------------------------------------------------------------------------------------------
+# Bad component maps: the units and metadata lines are checked
+# ------------------------------------------------------------------------------------------
+MAP_CASES = [
+    ("a fuel map given as the CO2 map", "engine_cng_1600_co2.csv", "# values: co2_g_per_s", "# values: fuel_g_per_s",
+     r"metadata 'values': 'fuel_g_per_s': a fuel map: multiply the fuel flow"),
+    ("CO2 in kg/s", "engine_cng_1600_co2.csv", "# values: co2_g_per_s", "# values: co2_kg_per_s",
+     r"metadata 'values': 'co2_kg_per_s': the engine map gives the CO2 flow"),
+    ("no values line", "engine_cng_1600_co2.csv", "# values: co2_g_per_s\n", "", r"metadata 'values': missing"),
+    ("CO2 per MJ that is not one", "engine_cng_1600_co2.csv", "# co2_g_per_mj: 56.0", "# co2_g_per_mj: 5600",
+     r"metadata 'co2_g_per_mj': 5600 is not in \(0, 150\]"),
+    ("a NaN idle speed", "engine_cng_1600_full_load.csv", "# idle_speed_rpm: 800", "# idle_speed_rpm: nan",
+     r"metadata 'idle_speed_rpm': 'nan' is not a finite number"),
+    ("a negative engine inertia", "engine_cng_1600_full_load.csv", "# inertia_kg_m2: 0.1", "# inertia_kg_m2: -0.1",
+     r"metadata 'inertia_kg_m2': -0.1 is not in \[0, inf\) \[kg m\^2\]"),
+    ("the measuring voltage in kV", "motor_pm49_current.csv", "# u_meas_v: 288.0", "# u_meas_v: 0.288",
+     r"metadata 'u_meas_v': 0.288 V is not a DC-bus voltage .* \(volts, not kilovolts\)"),
+    ("a motor inertia that is text", "motor_pm49_limits.csv", "# inertia_kg_m2: 0.0507", "# inertia_kg_m2: heavy",
+     r"metadata 'inertia_kg_m2': 'heavy' is not a number"),
+    ("a zero capacity", "battery_nimh6_module.csv", "# capacity_ah: 6.0", "# capacity_ah: 0",
+     r"metadata 'capacity_ah': 0 is not in \(0, inf\) \[Ah\]"),
+    ("a coulombic efficiency of 5", "battery_nimh6_module.csv", "# capacity_ah: 6.0",
+     "# capacity_ah: 6.0\n# coulombic_efficiency: 5", r"metadata 'coulombic_efficiency': 5 is not in \(0, 1\]"),
+]
+
+
+@pytest.mark.parametrize("name,old,new,reason", [c[1:] for c in MAP_CASES], ids=[c[0] for c in MAP_CASES])
+def test_a_bad_component_map_exits_2_naming_the_map_and_the_metadata(tmp_path, capsys, name, old, new, reason):
+    text = (MAPS_DIR / name).read_text()
+    assert old in text, old
+    (tmp_path / name).write_text(text.replace(old, new, 1))
+    vehicle = tmp_path / "my_car.toml"
+    toml = _absolute_component_paths(SHIPPED).replace(f'"{MAPS_DIR / name}"', f'"{tmp_path / name}"')
+    vehicle.write_text(toml)
+    out = tmp_path / "result.json"
+    code = cli_main(["optimize", "--vehicle", str(vehicle), "--json", str(out)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert re.search(re.escape(name) + ": " + reason, err), err
+    assert not out.exists()

@@ -21,6 +21,8 @@ from ..errors import InputError
 from ..units import AS_PER_AH, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
 
+U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest traction inverters
+
 
 def _check_increasing(path, name, x):
     bad = np.nonzero(np.diff(x) <= 0)[0]
@@ -55,6 +57,12 @@ class Engine:
     @classmethod
     def from_files(cls, map_path: Path, full_load_path: Path) -> "Engine":
         g = read_grid(map_path, "speed_rpm", "torque_nm")
+        kind = g.metadata.get("values")
+        if kind != "co2_g_per_s":
+            hint = ("a fuel map: multiply the fuel flow by the fuel's CO2 per gram (about 3.17 for gasoline, 3.16 for "
+                    "diesel, 2.75 for methane), add '# co2_g_per_mj: <value>' and write '# values: co2_g_per_s'"
+                    if kind and "fuel" in kind else "the engine map gives the CO2 flow: '# values: co2_g_per_s'")
+            raise InputError(map_path, "metadata 'values'", f"{kind!r}: {hint}" if kind else f"missing: {hint}")
         if np.any(g.values < 0):
             i, j = np.argwhere(g.values < 0)[0]
             raise InputError(map_path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
@@ -69,15 +77,15 @@ class Engine:
             raise InputError(map_path, "torque axis",
                              f"map ends at {g.column_values.max():g} N m below the full-load torque "
                              f"{c['max_torque_nm'].max():g} N m of {full_load_path.name}")
-        idle = f.meta_float("idle_speed_rpm") * RAD_PER_S_PER_RPM
+        idle = f.meta_float("idle_speed_rpm", lo=0.0, lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
         if idle < g.row_values.min() * RAD_PER_S_PER_RPM - 1e-9:
             raise InputError(map_path, "speed axis", f"map starts above the idle speed {idle / RAD_PER_S_PER_RPM:g} rpm")
         return cls(name=g.metadata.get("component", map_path.stem), speed_radps=g.row_values * RAD_PER_S_PER_RPM,
                    torque_nm=g.column_values, co2_g_per_s=g.values, full_load_speed_radps=spd,
                    full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
                    max_speed_radps=min(spd.max(), g.row_values.max() * RAD_PER_S_PER_RPM),
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""),
-                   co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj"))
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, unit="kg m^2"), source=g.metadata.get("source", ""),
+                   co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=150.0))
 
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
@@ -106,7 +114,14 @@ class Engine:
         return self.specific_co2_g_per_kwh(w, t)
 
 
-def _optional_float(path, metadata, key):
+def _optional_float(path, metadata, key, lo=None, hi=None):
+    if key in metadata:
+        try:
+            v = float(metadata[key])
+        except ValueError:
+            v = None
+        if v is not None and (not np.isfinite(v) or (lo is not None and v <= lo) or (hi is not None and v > hi)):
+            raise InputError(path, f"metadata '{key}'", f"{metadata[key]} is not in ({lo:g}, {hi:g}]")
     if key not in metadata:
         return None
     try:
@@ -157,9 +172,15 @@ class Motor:
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
         _check_increasing(limits_path, "speed_rpm", c["speed_rpm"])
-        u_meas = float(g.metadata.get("u_meas_v", "nan"))
-        if not np.isfinite(u_meas) or u_meas <= 0:
-            raise InputError(map_path, "header", "needs a positive '# u_meas_v: <volts>' line (eq. 2.6)")
+        if "u_meas_v" not in g.metadata:
+            raise InputError(map_path, "header", "needs a '# u_meas_v: <volts>' line: the voltage the map was measured at (eq. 2.6)")
+        try:
+            u_meas = float(g.metadata["u_meas_v"])
+        except ValueError:
+            raise InputError(map_path, "metadata 'u_meas_v'", f"{g.metadata['u_meas_v']!r} is not a number") from None
+        if not (np.isfinite(u_meas) and U_MEAS_RANGE_V[0] <= u_meas <= U_MEAS_RANGE_V[1]):
+            raise InputError(map_path, "metadata 'u_meas_v'", f"{u_meas:g} V is not a DC-bus voltage in "
+                             f"[{U_MEAS_RANGE_V[0]:g}, {U_MEAS_RANGE_V[1]:g}] V (volts, not kilovolts)")
         speed = g.row_values * RAD_PER_S_PER_RPM
         if kind.startswith("current_a"):
             current = g.values
@@ -177,7 +198,7 @@ class Motor:
         motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=g.column_values,
                    current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2"), source=g.metadata.get("source", ""))
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, unit="kg m^2"), source=g.metadata.get("source", ""))
         check_monotone_current(map_path, motor)
         return motor
 
@@ -346,8 +367,9 @@ class Battery:
         ns, npar = modules_in_series, strings_in_parallel
         return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
                    r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
-                   capacity_as=f.meta_float("capacity_ah") * AS_PER_AH * npar,
-                   coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0), source=f.metadata.get("source", ""),
+                   capacity_as=f.meta_float("capacity_ah", lo=0.0, lo_open=True, unit="Ah") * AS_PER_AH * npar,
+                   coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
+                   source=f.metadata.get("source", ""),
                    **limits)
 
     def u_internal(self, soc):

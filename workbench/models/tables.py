@@ -13,6 +13,8 @@ Two layouts exist:
 
 from __future__ import annotations
 
+import math
+
 import csv
 import io
 from dataclasses import dataclass, field
@@ -32,15 +34,23 @@ class CsvFile:
     first_data_line: int  # 1-based line number of the first data row
     comments: list[str] = field(default_factory=list)
 
-    def meta_float(self, key: str, default: float | None = None) -> float:
+    def meta_float(self, key: str, default: float | None = None, lo: float | None = None, hi: float | None = None,
+                   lo_open: bool = False, unit: str = "") -> float:
+        """A number from a '# key: value' line: finite, and in [lo, hi] ((lo, hi] with ``lo_open``)."""
         if key not in self.metadata:
             if default is not None:
                 return default
             raise InputError(self.path, "header", f"missing metadata line '# {key}: <value>'")
         try:
-            return float(self.metadata[key])
+            v = float(self.metadata[key])
         except ValueError:
             raise InputError(self.path, f"metadata '{key}'", f"'{self.metadata[key]}' is not a number") from None
+        if not math.isfinite(v):
+            raise InputError(self.path, f"metadata '{key}'", f"'{self.metadata[key]}' is not a finite number")
+        if (lo is not None and (v <= lo if lo_open else v < lo)) or (hi is not None and v > hi):
+            span = f"{'(' if lo_open else '['}{'-inf' if lo is None else f'{lo:g}'}, {'inf)' if hi is None else f'{hi:g}]'}"
+            raise InputError(self.path, f"metadata '{key}'", f"{v:g} is not in {span}{f' [{unit}]' if unit else ''}")
+        return v
 
 
 def read_csv(path: str | Path) -> CsvFile:
