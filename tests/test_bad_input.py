@@ -157,3 +157,23 @@ def test_a_recorded_trajectory_with_a_gear_beyond_the_gearbox_fails_its_own_row(
     p.write_text("gear,motor_torque_nm\n" + "".join(f"{9 if k == 7 else 0},0\n" for k in range(n)))
     with pytest.raises(InputError, match=r"rec.csv\): row 7: gear 9 is not in 0..5"):
         simulate(hybrid, nedc, Recorded.from_csv(p))
+
+
+def test_a_cycle_file_without_a_suffix_is_read_as_a_file(tmp_path, hybrid):
+    from workbench.shipped import CYCLES_DIR
+
+    p = tmp_path / "mycycle"
+    p.write_text((CYCLES_DIR / "NEDC.csv").read_text())
+    assert DriveCycle.load(p).duration_s == DriveCycle.load("NEDC").duration_s
+
+
+def test_a_cycle_that_never_moves_is_refused_for_g_per_km_but_not_for_torques(tmp_path, capsys, hybrid):
+    from workbench import required_torques
+    from workbench.cli import main
+
+    p = tmp_path / "stand.csv"
+    p.write_text("time_s,speed_mps\n0,0\n1,0\n2,0\n")
+    assert required_torques(hybrid, DriveCycle.load(p), 0.5).n_steps == 4   # standstill is a valid trace
+    for args in (["optimize", "--cycle", str(p)], ["torques", "--cycle", str(p)]):
+        assert main(args) == 2
+        assert "the vehicle never moves: no distance, so no g CO2/km" in capsys.readouterr().err

@@ -214,8 +214,13 @@ def _load_cycle(name):
 def cmd_torques(a) -> int:
     from .models import DriveCycle, Vehicle, required_torques, torque_summary
 
+    import math
+
+    if a.step is not None and not (math.isfinite(a.step) and a.step > 0):
+        raise InputError("--step", str(a.step), "must be a positive number of seconds")
     v = Vehicle.load(a.vehicle)
     c = DriveCycle.load(a.cycle)
+    c.check_moves()
     req = required_torques(v, c, a.step)
     print(f"Required engine-side torque per gear: {v.name} on {c.name} ({req.n_steps} steps of {req.step_s:g} s, "
           f"{req.distance_m / 1000:.3f} km)")

@@ -63,11 +63,17 @@ class DriveCycle:
     def names(cls) -> list[str]:
         return [p.stem for p in _available().values()]
 
+    def check_moves(self) -> None:
+        """A cycle for g CO2/km must cover a distance (a standstill-only trace is a valid cycle for
+        the required torques, not for a figure per km)."""
+        if not np.any(self.speed_mps > 0):
+            raise InputError(self.name, "speed_mps", "the vehicle never moves: no distance, so no g CO2/km")
+
     @classmethod
     def load(cls, name_or_path: str | Path) -> "DriveCycle":
         """Load a shipped cycle by name (case-insensitive, ``"NEDC"``) or a cycle file by path."""
         path = Path(name_or_path)
-        if not path.suffix:
+        if not path.suffix and not path.is_file():  # a name; a file without a suffix is still a file
             found = _available().get(str(name_or_path).lower())
             if found is None:
                 raise InputError(name_or_path, "cycle name",
@@ -209,3 +215,4 @@ def validate_trace(name: str, time_s, speed_mps, grade) -> None:
     if bad.size:
         i = bad[0]
         raise InputError(name, f"sample {i} (t = {time_s[i]:g} s)", f"negative speed {speed_mps[i]:g} m/s")
+
