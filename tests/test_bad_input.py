@@ -177,3 +177,12 @@ def test_a_cycle_that_never_moves_is_refused_for_g_per_km_but_not_for_torques(tm
     for args in (["optimize", "--cycle", str(p)], ["torques", "--cycle", str(p)]):
         assert main(args) == 2
         assert "the vehicle never moves: no distance, so no g CO2/km" in capsys.readouterr().err
+
+
+def test_a_standstill_result_has_grams_and_says_why_it_has_no_g_per_km(hybrid):
+    from conftest import constant_cycle
+
+    r = optimize(hybrid, constant_cycle([0.0] * 5), error_estimate=False, with_reference=False)
+    assert r.co2_g >= 0 and r.summary()["co2_g_per_km"] is None and "no distance" in repr(r)
+    with pytest.raises(InputError, match="no distance, so no g CO2/km"):
+        r.co2_g_per_km

@@ -122,6 +122,10 @@ def cmd_optimize(a) -> int:
     for option, path in (("--csv", a.csv), ("--json", a.json)):
         if path:
             check_output_path(path, option)
+    from .models import DriveCycle
+
+    if isinstance(a.cycle, str):
+        DriveCycle.load(a.cycle).check_moves()  # g CO2/km needs a distance: refused before the computation
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
                         level_current_a=a.level_current, soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
@@ -260,6 +264,10 @@ def cmd_compare(a) -> int:
     settings.validate()
     recorded = Recorded.from_csv(a.recorded) if a.recorded else None  # read (and checked) before any solve
     say = None if a.quiet else say_line
+    from .models import DriveCycle
+
+    for cycle in a.cycle or ["NEDC"]:
+        DriveCycle.load(cycle).check_moves()  # every cycle read and checked before the first solve
     tables = []
     for cycle in a.cycle or ["NEDC"]:
         extra = [recorded] if recorded else []

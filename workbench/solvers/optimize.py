@@ -49,7 +49,6 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     cycle = load_cycle(cycle)
     if settings is not None and not isinstance(settings, Settings):
         raise InputError("settings", "settings", f"{type(settings).__name__} is not a workbench.Settings")
-    cycle.check_moves()
     settings = with_overrides(settings, overrides)
     settings.validate()
     steps = cycle.duration_s / settings.step_s

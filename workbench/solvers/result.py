@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..models.powertrain import ASSUMPTIONS, OPERATION_NAMES, Mode, Operation
+from ..errors import InputError
 from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .base import Problem, Trajectory
 from .settings import Settings
@@ -53,6 +54,8 @@ class OptimizationResult:
     resolution_study: list = field(default_factory=list)  # [{soc_levels, level_current_a, co2_g_per_km}], finest first
 
     def _headline(self) -> str:
+        if not self.distance_m > 0:
+            return f"{self.co2_g:.2f} g CO2 (no distance)"
         est = "" if self.error_estimate_g_per_km is None else f" +- {self.error_estimate_g_per_km:.2f}"
         return f"{self.co2_g_per_km:.2f}{est} g CO2/km"
 
@@ -85,6 +88,9 @@ class OptimizationResult:
 
     @property
     def co2_g_per_km(self) -> float:
+        if not self.distance_m > 0:  # a standstill-only trace: the grams are a result, a figure per km is not
+            raise InputError(self.cycle_name, "distance", "the vehicle never moves: no distance, so no g CO2/km "
+                             f"(the CO2 is {self.co2_g:.3f} g)")
         return self.co2_g / (self.distance_m * KM_PER_M)
 
     @property
@@ -121,7 +127,7 @@ class OptimizationResult:
         minutes = len(self.time_s) * s.step_s / 60.0
         return {
             "vehicle": self.vehicle_name, "cycle": self.cycle_name, "method": self.method,
-            "co2_g_per_km": self.co2_g_per_km, "co2_g": self.co2_g, "distance_km": self.distance_m * KM_PER_M,
+            "co2_g_per_km": self.co2_g_per_km if self.distance_m > 0 else None, "co2_g": self.co2_g, "distance_km": self.distance_m * KM_PER_M,
             "soc_initial": float(self.soc[0]), "soc_final": float(self.soc[-1]), "soc_min_reached": float(self.soc.min()),
             "soc_max_reached": float(self.soc.max()), "runtime_s": self.runtime_s, "soc_levels": s.soc_levels,
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
