@@ -186,3 +186,26 @@ def test_a_standstill_result_has_grams_and_says_why_it_has_no_g_per_km(hybrid):
     assert r.co2_g >= 0 and r.summary()["co2_g_per_km"] is None and "no distance" in repr(r)
     with pytest.raises(InputError, match="no distance, so no g CO2/km"):
         r.co2_g_per_km
+
+
+def test_an_unknown_column_is_named_with_the_nearest_known_one(tmp_path):
+    p = tmp_path / "c.csv"
+    p.write_text("time_s,speed_mps,grade\n0,0,0.1\n1,2,0.1\n2,0,0.1\n")   # the grade would be dropped silently
+    with pytest.raises(InputError, match=r"c.csv: column 'grade': unknown column; did you mean 'grade_m_per_m'"):
+        DriveCycle.load(p)
+    p.write_text("time_s,speed_kmh\n0,0\n1,2\n")
+    with pytest.raises(InputError, match=r"missing column\(s\) \['speed_mps'\]"):
+        DriveCycle.load(p)
+
+
+def test_a_prescribed_gear_beyond_the_gearbox_is_named_not_clamped(tmp_path, hybrid):
+    from workbench.models.conventional import conventional_co2, reference_co2
+
+    p = tmp_path / "g.csv"
+    p.write_text("time_s,speed_mps,gear\n0,0,0\n1,3,1\n2,6,9\n3,6,2\n4,0,0\n")
+    cycle = DriveCycle.load(p)
+    conv = Vehicle.load("conventional_wagon_gasoline")
+    with pytest.raises(InputError, match=r"step \d+ \(t = [0-9.]+ s\): the prescribed gear 9 does not exist: .* has 5 gears"):
+        conventional_co2(conv, cycle, 0.5, "prescribed")
+    ref = reference_co2(cycle, 0.5)   # the hybrid's result stands; the reference says why it is missing
+    assert ref["conventional_prescribed_gears_co2_g_per_km"] is None and "gear 9 does not exist" in ref["notes"][0]

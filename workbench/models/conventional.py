@@ -48,6 +48,11 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             return None
         c = cycle if cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12 else cycle.resample(step_s)
         g = c.gear[:-1]
+        beyond = np.nonzero(g > G)[0]
+        if beyond.size:  # was clamped to the top gear, or an IndexError
+            k = beyond[0]
+            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
+                             f"the prescribed gear {g[k]} does not exist: {vehicle.name} has {G} gears")
         chosen = np.where(g > 0, rate[np.arange(n), np.clip(g - 1, 0, G - 1)], idle)
         chosen = np.where(st, idle, chosen)
         bad = np.nonzero(~np.isfinite(chosen))[0]

@@ -13,6 +13,7 @@ Two layouts exist:
 
 from __future__ import annotations
 
+import difflib
 import math
 
 import csv
@@ -103,9 +104,17 @@ def _to_float(path: Path, line: int, column: str, text: str) -> float:
 
 def table_columns(f: CsvFile, required: list[str], optional: list[str] = ()) -> dict[str, np.ndarray]:
     """Numeric columns of a table file, checked for presence, NaN and row length."""
+    known = list(required) + list(optional)
     missing = [c for c in required if c not in f.header]
     if missing:
-        raise InputError(f.path, "header", f"missing column(s) {missing}; found {f.header}")
+        near = difflib.get_close_matches(missing[0], f.header, n=1, cutoff=0.5)
+        hint = f" ('{near[0]}' is not '{missing[0]}': the unit is part of the name)" if near else ""
+        raise InputError(f.path, "header", f"missing column(s) {missing}; found {f.header}{hint}")
+    unknown = [c for c in f.header if c not in known]
+    if unknown:  # a typo or a unit the file does not say must not be dropped silently
+        near = difflib.get_close_matches(unknown[0], known, n=1, cutoff=0.5)
+        hint = f"; did you mean '{near[0]}'?" if near else ""
+        raise InputError(f.path, f"column '{unknown[0]}'", f"unknown column{hint} (the columns are {known})")
     wanted = [c for c in list(required) + list(optional) if c in f.header]
     out = {c: np.empty(len(f.rows)) for c in wanted}
     index = {c: f.header.index(c) for c in wanted}
