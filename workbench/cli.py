@@ -6,6 +6,7 @@ import argparse
 import sys
 
 from .errors import InfeasibleError, InputError, WorkbenchError
+from .files import write_atomically
 from .progress import say as say_line
 
 
@@ -302,21 +303,6 @@ def check_output_path(path: str, option: str) -> None:
         raise InputError(option, path, "is not writable")
 
 
-def write_atomically(path: str, write) -> None:
-    """``write(temporary_path)``, then the temporary file renamed onto ``path``: a full disk or an
-    interrupt leaves the previous file or none, never a truncated one."""
-    import os
-    from pathlib import Path
-
-    tmp = Path(path).with_name(f".{Path(path).name}.partial")
-    try:
-        write(tmp)
-        os.replace(tmp, path)
-    finally:
-        if tmp.exists():
-            tmp.unlink()
-
-
 def _safe_yaml(text: str, where: str):
     """YAML without anchors and aliases (a few hundred bytes of aliases expand to gigabytes) and
     without Python tags; an error names the place."""
@@ -424,6 +410,10 @@ def main(argv=None) -> int:
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0
+    except OSError as e:  # a full disk, a read-only folder: the file is named, nothing half-written is left
+        where = f"{e.filename}: " if getattr(e, "filename", None) else ""
+        print(f"workbench: error: {where}{e.strerror or e}", file=sys.stderr)
+        return 2
     except KeyboardInterrupt:
         print("workbench: interrupted (no result file was written; a report's index lists its finished runs)",
               file=sys.stderr)

@@ -18,6 +18,7 @@ import re
 import time
 from pathlib import Path
 
+from ..files import write_text_atomically
 from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
@@ -33,9 +34,7 @@ def record(results: dict, path: str | None = None):
     clean = _clean(results)
     text = json.dumps(clean, indent=1, default=_default, allow_nan=False)
     if path:
-        tmp = Path(path).with_suffix(".tmp")
-        tmp.write_text(text)
-        tmp.replace(path)  # never a half-written results file
+        write_text_atomically(path, text)  # never a half-written results file
     display(HTML(summary_table(clean)))   # returns nothing: no dump of the dict under the table
 
 
@@ -210,9 +209,7 @@ def share_plotly(html_text: str, folder: Path, prefix: str = "../") -> str:
     if not target.exists():
         from plotly.offline import get_plotlyjs
 
-        tmp = target.with_suffix(".tmp")
-        tmp.write_text(get_plotlyjs(), encoding="utf-8")
-        tmp.replace(target)
+        write_text_atomically(target, get_plotlyjs())
     return _INLINE_PLOTLY.sub(f'<script src="{prefix}{PLOTLY_JS}"></script>', html_text, count=1)
 
 
@@ -247,16 +244,12 @@ def export_html(ipynb: Path, html_path: Path):
     nb.metadata["title"] = f"{headings[0] if headings else html_path.stem} ({run})"  # the tab's title, not "Notebook"
     exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
     body, _ = exporter.from_notebook_node(nb)
-    tmp = html_path.with_name(f".{html_path.name}.partial")
-    tmp.write_text(body, encoding="utf-8")
-    os.replace(tmp, html_path)  # a full disk leaves no truncated page
+    write_text_atomically(html_path, body)  # a full disk leaves no truncated page
 
 
 def _write_json(path: Path, data) -> None:
     """A JSON file written whole or not at all (a temporary file renamed onto it)."""
-    tmp = path.with_name(f".{path.name}.partial")
-    tmp.write_text(json.dumps(data, indent=1))
-    os.replace(tmp, path)
+    write_text_atomically(path, json.dumps(data, indent=1))
 
 
 LOCK_NAME = ".workbench-report.lock"
@@ -440,6 +433,4 @@ hybrid against a conventional car with the hybrid's own engine (the decompositio
 <th>conventional, best gear</th><th>saving [%]</th><th>of it, by the hybrid: against its engine in the conventional car [%]</th>
 <th>notebooks</th><th>status</th></tr>
 {''.join(rows)}</table></body></html>"""
-    tmp = Path(out_dir) / ".index.html.partial"
-    tmp.write_text(page, encoding="utf-8")
-    os.replace(tmp, Path(out_dir) / "index.html")
+    write_text_atomically(Path(out_dir) / "index.html", page)

@@ -10,6 +10,7 @@ import numpy as np
 
 from ..models.powertrain import ASSUMPTIONS, OPERATION_NAMES, Mode, Operation
 from ..errors import InputError
+from ..files import write_text_atomically
 from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .base import Problem, Trajectory
 from .settings import Settings
@@ -161,8 +162,7 @@ class OptimizationResult:
     def to_json(self, path=None, indent=1) -> str:
         text = json.dumps(self.to_json_dict(), indent=indent, default=_json_default, allow_nan=False)
         if path is not None:
-            from pathlib import Path
-            Path(path).write_text(text)
+            write_text_atomically(path, text)
         return text
 
 
