@@ -101,6 +101,7 @@ def final_target(problem: Problem) -> float | None:
 
 
 PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks
+CHUNK_STATE_STEPS = 2_000_000  # states x time steps of one backward range (about 0.1-0.5 s of work)
 
 
 def chunks(n: int, size: int = 2000):
@@ -115,13 +116,20 @@ def backward_chunks(problem: "Problem", say, what: str = "backward recursion"):
     long routes without a bar, a progress line per range."""
     n, time_s = problem.required.n_steps, problem.required.time_s
     shown = progress.enabled()
-    desc = f"{problem.cycle.name}: {what}, {problem.settings.soc_levels + 1} levels"
+    levels = problem.settings.soc_levels + 1
+    desc = f"{problem.cycle.name}: {what}, {levels} levels"
+    # Ctrl-C reaches Python between two ranges: keep each to a fraction of a second of work
+    # (about CHUNK_STATE_STEPS states x steps), and to 500 steps where a bar shows the progress
+    size = int(min(500 if shown else 2000, max(1, CHUNK_STATE_STEPS // levels)))
+    said = 0  # tenths of the recursion reported so far (one line per tenth, however small the ranges)
     with progress.bar(n, desc, unit="step") as bar:
-        for t_start, t_end in chunks(n, 500 if shown else 2000):
+        for t_start, t_end in chunks(n, size):
             yield t_start, t_end
             bar.update(t_end - t_start)
-            if n > PROGRESS_STEPS and not shown:
-                say(f"  {what} {100 * (n - t_start) / n:5.1f} % (t = {time_s[t_start]:g} s)")
+            done = (n - t_start) / n
+            if n > PROGRESS_STEPS and not shown and int(10 * done) > said:
+                said = int(10 * done)
+                say(f"  {what} {100 * done:5.1f} % (t = {time_s[t_start]:g} s)")
 
 
 TABLE_MEMORY_LIMIT_BYTES = 2 * 2**30  # the largest stage and cost-to-go tables a solver allocates
