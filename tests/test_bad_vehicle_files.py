@@ -157,3 +157,45 @@ def test_a_bad_component_map_exits_2_naming_the_map_and_the_metadata(tmp_path, c
     assert code == 2 and len(err.splitlines()) == 1, err
     assert re.search(re.escape(name) + ": " + reason, err), err
     assert not out.exists()
+
+
+def _one_row(text):
+    lines, out, kept = text.splitlines(), [], False
+    for line in lines:
+        if line.startswith("#") or line.startswith("speed_rpm"):
+            out.append(line)
+        elif not kept:
+            out.append(line)
+            kept = True
+    return "\n".join(out) + "\n"
+
+
+def test_a_single_row_engine_map_is_named_not_blamed_on_the_battery(tmp_path, capsys):
+    (tmp_path / "engine_cng_1600_co2.csv").write_text(_one_row((MAPS_DIR / "engine_cng_1600_co2.csv").read_text()))
+    vehicle = tmp_path / "my_car.toml"
+    vehicle.write_text(_absolute_component_paths(SHIPPED).replace(f'"{MAPS_DIR / "engine_cng_1600_co2.csv"}"',
+                                                                  f'"{tmp_path / "engine_cng_1600_co2.csv"}"'))
+    assert cli_main(["optimize", "--vehicle", str(vehicle)]) == 2
+    assert re.search(r"engine_cng_1600_co2.csv: grid: 1 speed_rpm value\(s\) x 12 torque_nm value\(s\): a map needs at least "
+                     r"two of each", capsys.readouterr().err)
+
+
+def test_an_engine_map_that_stops_below_the_full_load_speeds_is_named(tmp_path, capsys):
+    text = (MAPS_DIR / "engine_cng_1600_co2.csv").read_text().splitlines()
+    data = [k for k, line in enumerate(text) if line[:1].isdigit()]
+    (tmp_path / "engine_cng_1600_co2.csv").write_text("\n".join(text[: data[4] + 1]) + "\n")   # 500 ... 2500 rpm only
+    vehicle = tmp_path / "my_car.toml"
+    vehicle.write_text(_absolute_component_paths(SHIPPED).replace(f'"{MAPS_DIR / "engine_cng_1600_co2.csv"}"',
+                                                                  f'"{tmp_path / "engine_cng_1600_co2.csv"}"'))
+    assert cli_main(["optimize", "--vehicle", str(vehicle)]) == 2
+    assert re.search(r"speed axis: the map ends at \d+ rpm, below the top speed \d+ rpm of engine_cng_1600_full_load.csv",
+                     capsys.readouterr().err)
+
+
+@pytest.mark.parametrize("option,name", [("--vehicle", "car.toml"), ("--cycle", "cycle.csv")])
+def test_a_binary_file_is_named_not_a_unicode_traceback(tmp_path, capsys, option, name):
+    p = tmp_path / name
+    p.write_bytes(bytes(range(128, 256)) * 3)
+    assert cli_main(["optimize", option, str(p)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert re.search(re.escape(name) + r": byte \d+: is not UTF-8 text", err) and len(err.splitlines()) == 1, err

@@ -77,6 +77,9 @@ class Engine:
             raise InputError(map_path, "torque axis",
                              f"map ends at {g.column_values.max():g} N m below the full-load torque "
                              f"{c['max_torque_nm'].max():g} N m of {full_load_path.name}")
+        if g.row_values.max() < c["speed_rpm"].max() - 1e-9:
+            raise InputError(map_path, "speed axis", f"the map ends at {g.row_values.max():g} rpm, below the top speed "
+                             f"{c['speed_rpm'].max():g} rpm of {full_load_path.name}")
         idle = f.meta_float("idle_speed_rpm", lo=0.0, lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
         if idle < g.row_values.min() * RAD_PER_S_PER_RPM - 1e-9:
             raise InputError(map_path, "speed axis", f"map starts above the idle speed {idle / RAD_PER_S_PER_RPM:g} rpm")

@@ -58,7 +58,10 @@ def read_csv(path: str | Path) -> CsvFile:
     path = Path(path)
     if not path.is_file():
         raise InputError(path, "file", "does not exist")
-    text = path.read_text(encoding="utf-8-sig")
+    try:
+        text = path.read_text(encoding="utf-8-sig")
+    except UnicodeDecodeError as e:
+        raise InputError(path, f"byte {e.start}", "is not UTF-8 text: a CSV file is expected") from None
     metadata: dict[str, str] = {}
     comments: list[str] = []
     lines = text.splitlines()
@@ -165,6 +168,9 @@ def read_grid(path: str | Path, row_name: str, column_name: str) -> Grid:
         if bad.size:
             i = bad[0]
             raise InputError(f.path, f"axis '{name}'", f"not strictly increasing at {axis[i]} -> {axis[i + 1]}")
+    if len(rows) < 2 or len(columns) < 2:  # one row would be an engine that never turns past it
+        raise InputError(f.path, "grid", f"{len(rows)} {row_name} value(s) x {len(columns)} {column_name} value(s): "
+                         "a map needs at least two of each")
     return Grid(f.path, f.metadata, row_name, column_name, rows, columns, values)
 
 

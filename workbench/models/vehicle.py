@@ -121,6 +121,8 @@ class Vehicle:
             data = tomllib.loads(path.read_text(encoding="utf-8"))
         except tomllib.TOMLDecodeError as e:
             raise InputError(path, "TOML", str(e)) from None
+        except UnicodeDecodeError as e:
+            raise InputError(path, f"byte {e.start}", "is not UTF-8 text: a TOML vehicle file is expected") from None
         return vehicle_from_dict(data, path)
 
 
