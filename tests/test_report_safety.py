@@ -123,3 +123,43 @@ def test_bad_report_options_exit_2_with_one_line(tmp_path, capsys, args, message
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and __import__("re").search(message, err), err
     assert not (tmp_path / "r" / "index.html").exists()
+
+
+def _kernels() -> set:
+    found = set()
+    for pid in os.listdir("/proc"):
+        if pid.isdigit():
+            try:
+                cmd = open(f"/proc/{pid}/cmdline", "rb").read()
+            except OSError:
+                continue
+            if b"ipykernel" in cmd:
+                found.add(int(pid))
+    return found
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the kernels in /proc (Linux)")
+def test_sigterm_stops_a_report_and_its_kernel_and_leaves_the_index(tmp_path):
+    import signal
+    import time
+
+    before = _kernels()
+    out = tmp_path / "r"
+    p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "report", "--notebooks", "05", "--out", str(out)],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    t0 = time.time()
+    while time.time() - t0 < 120 and not (_kernels() - before):
+        time.sleep(0.2)
+    mine = _kernels() - before
+    assert mine, "the report started no kernel"
+    time.sleep(2)   # the kernel is computing
+    p.send_signal(signal.SIGTERM)
+    _, err = p.communicate(timeout=30)
+    assert p.returncode == 130 and "Traceback" not in err and err.strip().splitlines()[-1].startswith("workbench: interrupted")
+    for _ in range(40):
+        if not mine & _kernels():
+            break
+        time.sleep(0.25)
+    assert not mine & _kernels(), "the kernel outlived its report"
+    assert (out / "index.html").exists() and not (out / runner.LOCK_NAME).exists()
+    assert "interrupted" in json.loads((out / "default" / "status.json").read_text())["error"]

@@ -379,11 +379,19 @@ def cmd_report(a) -> int:
         notebooks = [nb for nb in NOTEBOOKS if any(nb == w or nb.startswith(w) for w in wanted)]
         if not notebooks:
             raise InputError("--notebooks", a.notebooks, f"matches no notebook; there are {NOTEBOOKS}")
+    import signal
+
+    def stop(signum, frame):  # SIGTERM (a batch system, kill): stop like Ctrl-C, so the kernel is shut down,
+        raise KeyboardInterrupt  # the lock released and the index written
+
+    previous = signal.signal(signal.SIGTERM, stop)
     try:
         statuses = run_report(base, grid, notebooks, a.out, progress=say_line)
     except ValueError as e:
         print(f"workbench: error: {e}", file=sys.stderr)
         return 2
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     from pathlib import Path
     print(f"\nReport: {Path(a.out).resolve() / 'index.html'}")
     for st in statuses:

@@ -156,10 +156,11 @@ def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "pyth
     out = run_dir / f"{notebook}.ipynb"
     try:
         # The kernel's own log (its "running over TCP without encryption" warning, printed once per
-        # notebook) is not the user's business: the kernel is local and dies with the run.
+        # notebook, and its traceback when a report is stopped mid-cell) is not the user's business:
+        # the kernel is local and dies with the run; a cell's own error comes back through nbclient.
         pm.execute_notebook(str(src), str(out), parameters=own, kernel_name=kernel_name, progress_bar=False,
                             cwd=str(NOTEBOOK_DIR), log_output=False,
-                            extra_arguments=["--IPKernelApp.log_level=ERROR"])
+                            extra_arguments=["--IPKernelApp.log_level=CRITICAL"])
     except PapermillExecutionError as e:
         first_line = str(e.evalue).splitlines()[0] if e.evalue else ""
         if out.exists():  # the page of a failed notebook shows what did run and the traceback
