@@ -369,6 +369,13 @@ def test_standstill_charging_never_asks_more_than_the_engines_full_load(odd_hybr
     assert r.engine_torque_nm[charging].max() > 0.8 * full_load  # it does charge hard
 
 
-def test_a_resolution_too_fine_for_the_memory_is_refused_before_allocating(hybrid, nedc):
+def test_a_resolution_too_fine_for_the_memory_is_refused_before_allocating(hybrid, nedc, monkeypatch):
     with pytest.raises(InputError, match=r"would take [0-9.]+ GiB .* use a larger level_current_a, a coarser step"):
         optimize(hybrid, nedc, step_s=0.02, **QUIET)
+    # the limit is the environment's where it is set: lower here, so that the default problem is refused
+    monkeypatch.setenv("WORKBENCH_MEMORY_LIMIT_GIB", "0.01")
+    with pytest.raises(InputError, match=r"the limit is 0.01 GiB; WORKBENCH_MEMORY_LIMIT_GIB lifts it"):
+        optimize(hybrid, nedc, **QUIET)
+    monkeypatch.setenv("WORKBENCH_MEMORY_LIMIT_GIB", "lots")
+    with pytest.raises(InputError, match=r"WORKBENCH_MEMORY_LIMIT_GIB: lots: is not a positive number of GiB"):
+        optimize(hybrid, nedc, **QUIET)

@@ -135,12 +135,34 @@ def backward_chunks(problem: "Problem", say, what: str = "backward recursion"):
 TABLE_MEMORY_LIMIT_BYTES = 2 * 2**30  # the largest stage and cost-to-go tables a solver allocates
 
 
+MEMORY_LIMIT_ENV = "WORKBENCH_MEMORY_LIMIT_GIB"
+
+
+def table_memory_limit_bytes() -> float:
+    """TABLE_MEMORY_LIMIT_BYTES, or the environment's WORKBENCH_MEMORY_LIMIT_GIB (a machine with more memory)."""
+    import os
+
+    text = os.environ.get(MEMORY_LIMIT_ENV, "").strip()
+    if not text:
+        return TABLE_MEMORY_LIMIT_BYTES
+    try:
+        gib = float(text)
+    except ValueError:
+        gib = float("nan")
+    if not gib > 0 or gib == float("inf"):
+        from ..errors import InputError
+
+        raise InputError(MEMORY_LIMIT_ENV, text, "is not a positive number of GiB")
+    return gib * 2**30
+
+
 def check_table_memory(problem: Problem, nbytes: float, what: str):
-    """InputError before a solver allocates more than TABLE_MEMORY_LIMIT_BYTES for its tables."""
-    if nbytes > TABLE_MEMORY_LIMIT_BYTES:
+    """InputError before a solver allocates more than the table memory limit for its tables."""
+    limit = table_memory_limit_bytes()
+    if nbytes > limit:
         from ..errors import InputError
 
         s = problem.settings
         raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.1f} GiB ({problem.required.n_steps} "
                          f"steps x {s.soc_levels + 1} SoC levels); use a larger level_current_a, a coarser step or a "
-                         f"narrower window (the limit is {TABLE_MEMORY_LIMIT_BYTES / 2**30:.0f} GiB)")
+                         f"narrower window (the limit is {limit / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it)")

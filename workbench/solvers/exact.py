@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, table_memory_limit_bytes
 from .diagnostics import diagnose_exact
 
 
@@ -175,7 +175,7 @@ class ExactSolver(Solver):
         T = min_gap + 1
         x = len(soc_grid)
         table_bytes = n * x * S * T * 4
-        if table_bytes > 2 * 2**30:
+        if table_bytes > table_memory_limit_bytes():
             raise InputError("settings", "min_shift_interval_s / soc_levels",
                              f"the augmented decision tables would take {table_bytes / 2**30:.1f} GiB; use fewer levels or a shorter interval")
         best_slot = np.empty((n, x, S, T), np.int16)
