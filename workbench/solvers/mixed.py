@@ -23,6 +23,7 @@ extra charge may remain, which the result shows).
 from __future__ import annotations
 
 import time
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -32,6 +33,34 @@ from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memo
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
+
+@dataclass
+class CostToGo:
+    """The result of the mixed method's backward pass: ``values[t]`` the cost-to-go [g] on the SoC
+    grid at the start of step t, and the boundary line below which the end cannot be reached."""
+
+    values: np.ndarray
+    boundary: object          # kernels.Boundary
+    soc0: float
+    delta_soc: float
+    cost: np.ndarray          # the stage costs of the continuous decisions (n, B, K)
+    fixed: object             # kernels.FixedDecisions
+    fixed_column: np.ndarray
+    fixed_mode: np.ndarray
+    fixed_torque: np.ndarray
+    curve: object
+    limits: object
+    target: float | None
+    evaluated: int
+    stage_evaluations: int
+
+    def at(self, t: int, soc) -> np.ndarray:
+        """V_t at any SoC (linear between levels, inf below the boundary line), for an array."""
+        b_soc, b_value = float(self.boundary.soc_lo[t]), float(self.boundary.value_lo[t])
+        row = self.values[t]
+        return np.array([kernels._grid_value(row, self.soc0, self.delta_soc, float(s), b_soc, b_value)
+                         for s in np.atleast_1d(soc)])
+
 
 def fixed_decisions(problem: Problem, blocks, levels):
     """kernels.FixedDecisions at this resolution (the level step of each decision from each
@@ -66,7 +95,12 @@ class MixedSolver(Solver):
         "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
     )
 
-    def solve(self, problem: Problem, say) -> Trajectory:
+    def backward(self, problem: Problem, say=None, terminal_value_g=None) -> "CostToGo":
+        """The backward pass alone: the cost-to-go V_t on the SoC grid of every step (and the
+        boundary line of the lowest SoC that can still reach the end). ``terminal_value_g`` (one
+        value per SoC level) replaces the end condition: a receding-horizon controller prices the
+        charge left at its horizon's end with it (workbench.control.predictive)."""
+        say = say or (lambda line: None)
         settings, req, win = problem.settings, problem.required, problem.windows
         bat = problem.vehicle.battery
         n = req.n_steps
@@ -86,13 +120,17 @@ class MixedSolver(Solver):
         fixed, f_column, f_mode, f_torque = fixed_decisions(problem, blocks, levels)
         t1 = time.perf_counter()
         say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in {t1 - t0:.2f} s")
-        target = final_target(problem)
-        end = soc_grid[0] if target is None else max(target, soc_grid[0])
         values = np.empty((n + 1, x))
-        values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
         boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
+        if terminal_value_g is None:
+            target = final_target(problem)
+            end = soc_grid[0] if target is None else max(target, soc_grid[0])
+            values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
+            boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
+        else:
+            target, end = None, soc_grid[0]
+            values[n] = np.asarray(terminal_value_g, float)
         boundary.soc_lo[n] = end
-        boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
         valid, _, _, _, power, fixed_cost = problem.windows.extreme_decisions
         extremes = kernels.GridControls(fixed_cost, power, valid)
         curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
@@ -106,6 +144,18 @@ class MixedSolver(Solver):
                                                 req.step_s, float(soc_grid[0]), float(settings.delta_soc), boundary,
                                                 t_start, t_end)
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
+        return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, f_column, f_mode,
+                        f_torque, curve, limits, target, evaluated, int(n_eval))
+
+    def solve(self, problem: Problem, say) -> Trajectory:
+        settings, req, win = problem.settings, problem.required, problem.windows
+        n = req.n_steps
+        soc_grid = problem.soc_grid
+        ahead = self.backward(problem, say)
+        values, boundary, cost, fixed = ahead.values, ahead.boundary, ahead.cost, ahead.fixed
+        f_column, f_mode, f_torque = ahead.fixed_column, ahead.fixed_mode, ahead.fixed_torque
+        curve, limits, target, evaluated, n_eval = ahead.curve, ahead.limits, ahead.target, ahead.evaluated, ahead.stage_evaluations
+        K, B = cost.shape[2], cost.shape[1]
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
                                                boundary.soc_lo[0], boundary.value_lo[0])):
