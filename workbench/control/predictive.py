@@ -1,0 +1,164 @@
+"""A causal controller with a preview of the road ahead: receding-horizon dynamic programming.
+
+At each re-planning instant the controller solves the DP (the default mixed method) over the
+``horizon_s`` ahead of it, on what it *predicts* of the road, with a terminal cost on the SoC at
+the horizon's end: the charge left there is priced at ``price_g_per_soc`` grams of CO2 per unit
+of SoC, V_H(SoC) = price (SoC_target - SoC). This gives the cost-to-go V_{t+1}(SoC) of every step
+of the plan. In every step it then applies, on the *true* step it is driving (which its sensors
+know), the decision with the least
+
+    CO2_t(decision) dt + V_{t+1}(SoC after the decision),
+
+among the decisions the power train allows there (the candidates ECMS uses, within the battery's
+limits and the SoC window). So it is causal: only the preview is knowledge of the future.
+
+* A horizon of 0 is ECMS with a constant price of charge (V is linear in SoC).
+* A horizon that reaches the cycle's end uses the cycle's own end condition (charge-sustaining)
+  instead of the price; with a perfect preview it is the global DP, applied step by step.
+* The price: by default the marginal cost of charge of the global DP on the same cycle (the
+  slope of the optimum over final SoC, the number the SoC correction of every comparison uses);
+  a number, or another cycle's DP (``price_from="WLTC_3b"``) for a controller that does not know
+  the cycle it drives.
+
+Previews (``preview=``): "perfect" (the cycle ahead as it will be driven: the upper bound of
+what preview is worth), "smoothed" (route data only: the speeds ahead averaged over
+``smoothing_s``, as a prediction from speed limits and traffic would be; the grade exact), and
+"noisy" (the speeds ahead with a seeded error that grows with the look-ahead time:
+``noise_mps`` at 10 s ahead, growing with the square root of the look-ahead; zero noise equals
+the perfect preview).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import numpy as np
+
+from ..errors import InputError
+from ..models.cycle import DriveCycle
+from ..models.powertrain import battery_within_limits
+from ..solvers.mixed import MixedSolver
+from ..solvers.optimize import load_cycle, prepare
+from .simulator import Strategy
+from .strategies import candidates, command
+
+PREVIEWS = ("perfect", "smoothed", "noisy")
+
+
+class Predictive(Strategy):
+    def __init__(self, horizon_s: float = 20.0, replan_every_s: float = 1.0, preview: str = "perfect",
+                 price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
+                 smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,
+                 name: str | None = None):
+        if preview not in PREVIEWS:
+            raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
+        for key, value in (("horizon_s", horizon_s), ("replan_every_s", replan_every_s), ("smoothing_s", smoothing_s),
+                           ("noise_mps", noise_mps)):
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+                raise InputError("Predictive", key, f"{value!r} is not a finite number >= 0")
+        if replan_every_s <= 0:
+            raise InputError("Predictive", "replan_every_s", f"{replan_every_s!r} must be positive")
+        self.horizon_s, self.replan_every_s, self.preview = float(horizon_s), float(replan_every_s), preview
+        self.price_given, self.price_from = price_g_per_soc, price_from
+        self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), points
+        self.name = name or f"predictive ({horizon_s:g} s, {preview})"
+        self.plans = 0
+        self.planning_s = 0.0
+
+    # --------------------------------------------------------------------------------------
+    def reset(self, sim):
+        self.sim = sim
+        req = sim.req
+        self.dt, self.n = req.step_s, req.n_steps
+        self.H = int(round(self.horizon_s / self.dt))
+        self.R = max(1, int(round(self.replan_every_s / self.dt)))
+        self.target = sim.settings.initial_soc
+        self.price = self._price(sim)
+        base = sim.cycle
+        if not (base.is_regular and abs(base.step_s - self.dt) < 1e-12):
+            base = base.resample(self.dt)
+        self.samples = base  # sample k is the start of step k
+        if self.preview == "smoothed":
+            w = max(1, int(round(self.smoothing_s / self.dt)))
+            kernel = np.ones(w) / w
+            v = np.convolve(np.pad(base.speed_mps, (w // 2, w - 1 - w // 2), mode="edge"), kernel, mode="valid")
+            self.predicted_speed = np.where(base.speed_mps > 0, np.maximum(v, 0.0), 0.0)  # stops stay stops
+        else:
+            self.predicted_speed = base.speed_mps
+        self.plan, self.plan_t, self.plan_end = None, -1, -1
+        self.plans, self.planning_s = 0, 0.0
+
+    def _price(self, sim) -> float:
+        if self.price_given is not None:
+            return float(self.price_given)
+        from .compare import soc_correction_factor
+
+        cycle = sim.cycle if self.price_from is None else load_cycle(self.price_from)
+        return float(soc_correction_factor(sim.vehicle, cycle, sim.settings))
+
+    def _predicted_part(self, start: int, end: int) -> DriveCycle:
+        """What the controller believes of samples start..end (steps start..end-1)."""
+        s = self.samples
+        v = self.predicted_speed[start:end + 1].copy()
+        if self.preview == "noisy" and self.noise_mps > 0:
+            rng = np.random.default_rng((self.seed, start))
+            ahead_s = (np.arange(len(v)) + 1) * self.dt
+            v = v + self.noise_mps * np.sqrt(ahead_s / 10.0) * rng.standard_normal(len(v))
+            v = np.where(s.speed_mps[start:end + 1] > 0, np.maximum(v, 0.0), 0.0)
+        return DriveCycle(s.time_s[start:end + 1] - s.time_s[start], v, s.grade_m_per_m[start:end + 1],
+                          name=f"{s.name} ahead of {s.time_s[start]:g} s")
+
+    def _replan(self, t: int):
+        start = t + 1
+        end = min(self.n, start + self.H)
+        self.plan, self.plan_t, self.plan_end = None, t, end
+        if end <= start:
+            return
+        t0 = time.perf_counter()
+        to_end = end == self.n
+        settings = dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.target if to_end else "free",
+                                       method="mixed", error_estimate=False)
+        problem = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False)
+        terminal = None if to_end else self.price * (self.target - problem.soc_grid)
+        import numba
+
+        threads = numba.get_num_threads()
+        if end - start < 1000:  # a short horizon: threads cost more than they give (and spin beside other work)
+            numba.set_num_threads(1)
+        try:
+            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal)
+        finally:
+            numba.set_num_threads(threads)
+        self.plans += 1
+        self.planning_s += time.perf_counter() - t0
+
+    def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
+        """V_{t+1} at the SoC each candidate reaches."""
+        if self.plan is not None and t + 1 < self.plan_end + 1:
+            return self.plan.at(t - self.plan_t, soc_next)
+        if t + 1 >= self.n:  # the last step: the cycle's end condition
+            return np.where(soc_next >= self.target - 1e-9, 0.0, np.inf)
+        return self.price * (self.target - soc_next)
+
+    # --------------------------------------------------------------------------------------
+    def control(self, view, sim):
+        t = view.step
+        whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
+        if self.H > 0 and t + 1 < self.n and not whole_known and (self.plan_t < 0 or t - self.plan_t >= self.R
+                                                                 or t + 1 > self.plan_end):
+            self._replan(t)
+        cols, modes, te, co2, p_b = candidates(sim, t, self.points)
+        bat = sim.vehicle.battery
+        i_b = bat.current_from_power_a(view.soc, p_b)
+        soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * self.dt
+        ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+        j = np.full(len(co2), np.inf)
+        if ok.any():
+            j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok])
+        if not np.isfinite(j).any():  # nothing reaches a finite cost-to-go: the closest to the target that is allowed
+            j = np.where(ok, np.abs(soc_next - self.target), np.inf)
+            if not np.isfinite(j).any():
+                j = np.where(np.isfinite(i_b), np.abs(soc_next - self.target), np.inf)
+        k = int(np.argmin(j))
+        return command(sim, cols[k], modes[k], te[k])
