@@ -102,7 +102,28 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, "
                       "control_mode, time_s])")
     cmp_.add_argument("--csv", help="write the table to this CSV file")
+    cmp_.add_argument("--strategy", action="append", choices=["predictive"], default=[],
+                      help="also a strategy that is not in the shipped set: 'predictive' (receding-horizon DP with a preview)")
+    cmp_.add_argument("--horizon", type=float, default=20.0, help="the predictive strategy's horizon [s] (default %(default)s)")
+    cmp_.add_argument("--preview", choices=["perfect", "smoothed", "noisy"], default="perfect",
+                      help="what the predictive strategy sees of the road ahead (default %(default)s)")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
+    pv = sub.add_parser("preview", help="what a preview of the road ahead is worth: the predictive controller over horizons",
+                        description="The receding-horizon DP controller (workbench.control.Predictive) at each horizon, "
+                        "against the DP optimum, tuned ECMS and A-ECMS, SoC-corrected: g/km, the share of the DP's saving "
+                        "captured and the computing time per decision. Prints the table, writes the figure.")
+    pv.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
+    pv.add_argument("--cycle", default="NEDC", help="a shipped cycle or a cycle file (default %(default)s)")
+    pv.add_argument("--horizons", default="0,5,10,20,60,120,300,whole",
+                    help="comma-separated horizons in s, 'whole' for the whole cycle (default %(default)s)")
+    pv.add_argument("--preview", choices=["perfect", "smoothed", "noisy"], default="perfect",
+                    help="what the controller sees ahead: the cycle itself, route data (speeds smoothed), or noisy speeds "
+                         "(default %(default)s)")
+    pv.add_argument("--replan", type=float, default=1.0, help="re-planning interval [s] (default %(default)s)")
+    pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
+    pv.add_argument("--csv", default=None, help="write the table to this CSV file")
+    pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
+    pv.add_argument("--quiet", action="store_true", help="no progress lines")
     rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)",
                          description="Execute the notebooks headlessly with papermill, one run per parameter combination, "
                          "into <out>/<run>/ with HTML that works offline, and write <out>/index.html.",
@@ -233,6 +254,59 @@ def cmd_torques(a) -> int:
     return 0
 
 
+def cmd_preview(a) -> int:
+    import math
+
+    from .studies import preview_study
+    from .studies.analysis import WHOLE_CYCLE
+
+    horizons = []
+    for text in a.horizons.split(","):
+        text = text.strip()
+        try:
+            h = WHOLE_CYCLE if text in ("whole", "inf") else float(text)
+        except ValueError:
+            raise InputError("--horizons", text, "is not a number of seconds or 'whole'") from None
+        if not (h >= 0 and (math.isfinite(h) or h == WHOLE_CYCLE)):
+            raise InputError("--horizons", text, "must be a number of seconds >= 0 or 'whole'")
+        horizons.append(h)
+    if not (math.isfinite(a.replan) and a.replan > 0):
+        raise InputError("--replan", str(a.replan), "must be a positive number of seconds")
+    from .models import DriveCycle
+
+    cycle = DriveCycle.load(a.cycle)
+    cycle.check_moves()
+    figure = a.figure or f"preview_{cycle.name}.html"
+    for option, path in (("--figure", figure), ("--csv", a.csv)):
+        if path:
+            check_output_path(path, option)
+    say = None if a.quiet else say_line
+    df = preview_study(a.vehicle, cycle, horizons, a.preview, replan_every_s=a.replan, with_ecms=not a.no_ecms, progress=say)
+    shown = df.copy()
+    shown["horizon"] = [("whole" if h == WHOLE_CYCLE else f"{h:g} s") if isinstance(h, float) and not math.isnan(h) else ""
+                        for h in shown["horizon_s"]]
+    shown["failure"] = shown["failure"].fillna("")
+    cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision", "failure"]
+    print(f"\nWhat preview is worth: {df.attrs['cycle']}, preview '{a.preview}', charge priced at "
+          f"{df.attrs['price_g_per_soc']:.0f} g CO2 per unit SoC (the DP's marginal cost); g/km SoC-corrected")
+    base = df.attrs["battery_unused_g_per_km"]
+    print("  saving captured: of the DP's saving over the hybrid that never uses its battery"
+          + (f" ({base:.2f} g/km)" if base is not None else " (not defined here: that car cannot drive this cycle)")
+          + "; preview gain: of the gap between no preview (0 s) and the DP")
+    print(shown[cols].rename(columns={"corrected_g_per_km": "g/km", "saving_captured_percent": "saving captured %",
+                                      "preview_gain_percent": "preview gain %", "ms_per_decision": "ms/decision"})
+          .to_string(index=False, float_format=lambda x: f"{x:.2f}", na_rep=""))
+    from .viz import plots
+
+    fig = plots.preview_figure(df)
+    write_atomically(figure, lambda tmp: fig.write_html(str(tmp), include_plotlyjs=True))
+    print(f"figure written to {figure}")
+    if a.csv:
+        write_atomically(a.csv, lambda tmp: df.to_csv(tmp, index=False))
+        print(f"table written to {a.csv}")
+    return 0
+
+
 def cmd_cycles(a) -> int:
     from .models import DriveCycle
 
@@ -272,6 +346,10 @@ def cmd_compare(a) -> int:
     tables = []
     for cycle in a.cycle or ["NEDC"]:
         extra = [recorded] if recorded else []
+        if "predictive" in a.strategy:
+            from .control import Predictive
+
+            extra.append(Predictive(horizon_s=a.horizon, preview=a.preview))
         table, _ = compare(a.vehicle, cycle, settings, progress=say, extra=extra)
         table.insert(0, "cycle", cycle)
         tables.append(table)
@@ -414,7 +492,7 @@ def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     try:
         return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "vehicles": cmd_vehicles,
-                "report": cmd_report, "compare": cmd_compare}[a.command](a)
+                "report": cmd_report, "compare": cmd_compare, "preview": cmd_preview}[a.command](a)
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0

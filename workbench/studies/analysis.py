@@ -393,3 +393,78 @@ def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings 
         for kind in ("shift", "start"):
             fronts[f"{label}, {kind} penalty"] = driveability_pareto(vehicle, cycle, penalties, kind, settings, progress)
     return fronts
+
+
+# ------------------------------------------------------------------------------------------
+# What preview is worth (the paper's forward-looking information, in a causal controller)
+# ------------------------------------------------------------------------------------------
+WHOLE_CYCLE = float("inf")
+
+
+def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300, WHOLE_CYCLE), preview: str = "perfect",
+                  settings: Settings | None = None, replan_every_s: float = 1.0, with_ecms: bool = True, progress=None,
+                  **predictive):
+    """The predictive controller at each horizon (``inf``: the whole cycle) against the DP
+    optimum, tuned ECMS and A-ECMS, every figure SoC-corrected at the DP's marginal cost of charge.
+
+    Columns: ``saving_captured_percent`` is the share of the DP's saving over the hybrid that
+    never uses its battery (start-stop and fuel cut only; None where that car cannot drive the
+    cycle), ``preview_gain_percent`` the share of the gap between the controller without preview
+    (horizon 0: a constant price of charge) and the DP; ``ms_per_decision`` the controller's
+    computing time per step (planning included)."""
+    import pandas as pd
+
+    from ..control import ECMS, Predictive, simulate, soc_correction_factor, tune_ecms
+
+    from ..solvers.optimize import load_vehicle
+
+    vehicle, cycle = load_vehicle(vehicle), load_cycle(cycle)
+    settings = settings or Settings()
+    dp = optimize(vehicle, cycle, settings)
+    km = dp.distance_m * KM_PER_M
+    lam = soc_correction_factor(vehicle, cycle, settings)
+    never = battery_unused_co2_g(vehicle, cycle, dp.settings)
+    base = None if never is None else never / km
+    corrected = lambda r: (r.co2_g - lam * (r.soc[-1] - r.soc[0])) / km  # noqa: E731
+    rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "co2_g_per_km": dp.co2_g_per_km,
+             "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
+             "plans": None, "runtime_s": dp.runtime_s, "failure": None}]
+    runs = [("predictive", h) for h in horizons] + ([("ECMS", None), ("A-ECMS", None)] if with_ecms else [])
+    with bar(len(runs), f"{cycle.name}: preview study", unit="run") as shown:
+        for kind, h in runs:
+            t0 = time.perf_counter()
+            try:
+                if kind == "predictive":
+                    st = Predictive(horizon_s=1e12 if h == WHOLE_CYCLE else h, replan_every_s=replan_every_s,
+                                    preview=preview, price_g_per_soc=lam, **predictive)
+                    r = simulate(vehicle, cycle, st, settings, with_reference=False)
+                    label = f"predictive, {'whole cycle' if h == WHOLE_CYCLE else f'{h:g} s'} ({preview})"
+                    plans = st.plans
+                elif kind == "ECMS":
+                    s_star, r = tune_ecms(vehicle, cycle, settings)
+                    label, plans = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None
+                else:
+                    r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
+                    label, plans = "A-ECMS", None
+            except WorkbenchError as e:  # a controller that breaks a limit fails its own row
+                rows.append({"strategy": kind, "horizon_s": h, "failure": str(e), "runtime_s": time.perf_counter() - t0})
+                shown.update()
+                continue
+            elapsed = time.perf_counter() - t0
+            rows.append({"strategy": label, "horizon_s": h, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
+                         "corrected_g_per_km": corrected(r),
+                         "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
+                         "plans": plans, "runtime_s": elapsed, "failure": None})
+            shown.update()
+            if progress:
+                progress(f"{label}: {corrected(r):.2f} g/km (SoC-corrected) in {elapsed:.1f} s")
+    df = pd.DataFrame(rows)
+    j_dp = corrected(dp)
+    j0 = df.loc[(df["strategy"].str.startswith("predictive")) & (df["horizon_s"] == 0), "corrected_g_per_km"]
+    j0 = float(j0.iloc[0]) if len(j0) and pd.notna(j0.iloc[0]) else None
+    df["saving_captured_percent"] = None if base is None else 100 * (base - df["corrected_g_per_km"]) / (base - j_dp)
+    df["preview_gain_percent"] = (None if j0 is None or abs(j0 - j_dp) < 1e-9
+                                  else 100 * (j0 - df["corrected_g_per_km"]) / (j0 - j_dp))
+    df.attrs.update(cycle=cycle.name, preview=preview, price_g_per_soc=lam, battery_unused_g_per_km=base,
+                    dp_error_estimate_g_per_km=dp.error_estimate_g_per_km)
+    return df

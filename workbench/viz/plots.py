@@ -500,3 +500,37 @@ def strategy_soc_figure(results: dict):
         fig.add_scatter(x=t, y=r.soc, name=name, line=dict(width=2.5 if name.startswith("DP") else 1.3), hovertemplate="%{y:.4f}")
     fig.update_layout(title="SoC of the strategies over the optimum's", xaxis_title="time [s]", yaxis_title="SoC [-]", height=420, **LAYOUT)
     return fig
+
+
+# ------------------------------------------------------------------------------------------
+# What preview is worth (notebook 07)
+# ------------------------------------------------------------------------------------------
+def preview_figure(df):
+    """The predictive controller's SoC-corrected g/km over its horizon, with the DP, tuned ECMS
+    and A-ECMS as lines, and its computing time per decision below (workbench.studies.preview_study)."""
+    import math
+
+    pred = df[df["strategy"].str.startswith("predictive") & df["corrected_g_per_km"].notna()]
+    labels = ["whole cycle" if math.isinf(h) else f"{h:g} s" for h in pred["horizon_s"]]
+    fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, row_heights=[0.7, 0.3],
+                        subplot_titles=("CO2, SoC-corrected [g/km]", "computing time per decision [ms]"))
+    captured = pred["saving_captured_percent"] if pred["saving_captured_percent"].notna().any() else pred["preview_gain_percent"]
+    what = "of the DP's saving" if pred["saving_captured_percent"].notna().any() else "of the preview gain"
+    fig.add_scatter(x=labels, y=pred["corrected_g_per_km"].round(3), mode="lines+markers+text", name="predictive (receding-horizon DP)",
+                    text=[f"{c:.0f} %" if c == c else "" for c in captured], textposition="top right",
+                    line=dict(color="#1f77b4", width=3), hovertemplate="%{x}: %{y:.2f} g/km", row=1, col=1)
+    styles = {"DP": ("#2ca02c", "solid"), "ECMS": ("#ff7f0e", "dash"), "A-ECMS": ("#d62728", "dot")}
+    for _, row in df[~df["strategy"].str.startswith("predictive") & df["corrected_g_per_km"].notna()].iterrows():
+        key = "A-ECMS" if row["strategy"].startswith("A-ECMS") else row["strategy"].split(" ")[0]
+        colour, dash = styles.get(key, ("#7f7f7f", "dash"))
+        fig.add_scatter(x=labels, y=[round(row["corrected_g_per_km"], 3)] * len(labels), mode="lines", name=row["strategy"],
+                        line=dict(color=colour, dash=dash), hovertemplate=f"{row['strategy']}: %{{y:.2f}} g/km", row=1, col=1)
+    fig.add_bar(x=labels, y=pred["ms_per_decision"].round(3), name="ms per decision", marker_color="#9467bd",
+                hovertemplate="%{x}: %{y:.2f} ms", row=2, col=1)
+    fig.update_yaxes(title_text="g/km", row=1, col=1)
+    fig.update_yaxes(title_text="ms", type="log", row=2, col=1)
+    fig.update_xaxes(title_text="horizon of the preview", type="category", row=2, col=1)
+    fig.update_layout(title=f"What preview is worth: {df.attrs.get('cycle', '')}, preview '{df.attrs.get('preview', '')}' "
+                            f"(labels: share {what} captured)", height=620, legend=dict(orientation="h", y=-0.18),
+                      **{**LAYOUT, "hovermode": "closest"})
+    return fig
