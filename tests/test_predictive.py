@@ -1,0 +1,105 @@
+"""The predictive (receding-horizon DP) controller: the whole cycle known recovers the DP, more
+preview never costs CO2, a noisy preview without noise is the perfect one, limits hold."""
+
+import numpy as np
+import pytest
+
+from workbench import InputError, optimize
+from workbench.control import Predictive, simulate, soc_correction_factor
+
+QUIET = dict(with_reference=False)
+
+
+@pytest.fixture(scope="module")
+def eudc(nedc):
+    return nedc.part(780, 1180)
+
+
+@pytest.fixture(scope="module")
+def eudc_dp(hybrid, eudc):
+    return optimize(hybrid, eudc)
+
+
+@pytest.fixture(scope="module")
+def eudc_price(hybrid, eudc):
+    return soc_correction_factor(hybrid, eudc)
+
+
+def _corrected(r, price):
+    return (r.co2_g - price * (r.soc[-1] - r.soc[0])) / (r.distance_m / 1000)
+
+
+def test_the_whole_cycle_with_a_perfect_preview_recovers_the_dp_within_its_error_estimate(hybrid, nedc, nedc_result):
+    price = soc_correction_factor(hybrid, nedc)
+    r = simulate(hybrid, nedc, Predictive(horizon_s=1e9, price_g_per_soc=price), **QUIET)
+    assert abs(_corrected(r, price) - nedc_result.co2_g_per_km) <= nedc_result.error_estimate_g_per_km
+    assert abs(r.soc[-1] - r.soc[0]) < 1e-3
+
+
+def test_more_preview_never_costs_co2_and_always_beats_no_preview(hybrid, eudc, eudc_dp, eudc_price):
+    j = [_corrected(simulate(hybrid, eudc, Predictive(horizon_s=h, price_g_per_soc=eudc_price), **QUIET), eudc_price)
+         for h in (0, 10, 60, 1e9)]
+    assert all(b <= a + 0.02 for a, b in zip(j, j[1:])), j      # 0.02 g/km: the candidates' torque sampling
+    assert j[1] < j[0] - 0.2 and j[-1] <= eudc_dp.co2_g_per_km + eudc_dp.error_estimate_g_per_km
+    # no preview is a constant price of charge: nothing below the DP, and no better than the DP with preview
+    assert j[0] > eudc_dp.co2_g_per_km
+
+
+def test_a_noisy_preview_without_noise_is_the_perfect_one_and_noise_costs(hybrid, eudc, eudc_price):
+    perfect = simulate(hybrid, eudc, Predictive(horizon_s=20, price_g_per_soc=eudc_price), **QUIET)
+    silent = simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=0.0, price_g_per_soc=eudc_price), **QUIET)
+    np.testing.assert_array_equal(perfect.gear, silent.gear)
+    np.testing.assert_allclose(perfect.soc, silent.soc, rtol=0, atol=0)
+    noisy = [simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=3.0, seed=s, price_g_per_soc=eudc_price),
+                      **QUIET) for s in (1, 2)]
+    assert np.mean([_corrected(r, eudc_price) for r in noisy]) >= _corrected(perfect, eudc_price) - 0.02
+
+
+@pytest.mark.parametrize("preview", ["perfect", "smoothed", "noisy"])
+def test_every_preview_keeps_the_battery_and_soc_limits(hybrid, eudc, eudc_price, preview):
+    r = simulate(hybrid, eudc, Predictive(horizon_s=20, preview=preview, noise_mps=3.0, price_g_per_soc=eudc_price), **QUIET)
+    bat = hybrid.battery
+    assert np.all(r.battery_current_a <= bat.max_discharge_current_a + 1e-9)
+    assert np.all(r.battery_current_a >= -bat.max_charge_current_a - 1e-9)
+    assert 0.55 - 1e-9 <= r.soc.min() and r.soc.max() <= 0.65 + 1e-9
+    assert r.summary()["soc_final_replayed"] is None or abs(r.summary()["soc_final_replayed"] - r.soc[-1]) < 1e-9
+
+
+def test_the_price_of_charge_comes_from_the_global_dp_or_another_cycle(hybrid, eudc):
+    st = Predictive(horizon_s=0)
+    simulate(hybrid, eudc, st, **QUIET)
+    assert st.price == pytest.approx(soc_correction_factor(hybrid, eudc), rel=1e-9)
+    other = Predictive(horizon_s=0, price_from="UDDS")
+    simulate(hybrid, eudc, other, **QUIET)
+    assert other.price != st.price and 300 < other.price < 3000   # g CO2 per unit SoC
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(preview="crystal ball"), r"preview: 'crystal ball' is not one of"),
+    (dict(horizon_s=-5), r"horizon_s: -5 is not a finite number >= 0"),
+    (dict(horizon_s=float("nan")), r"horizon_s: nan is not a finite number"),
+    (dict(replan_every_s=0), r"replan_every_s: 0 must be positive"),
+])
+def test_bad_predictive_settings_are_input_errors(kwargs, message):
+    with pytest.raises(InputError, match=message):
+        Predictive(**kwargs)
+
+
+def test_the_preview_cli_prints_the_table_and_writes_the_figure(tmp_path, capsys):
+    from workbench.cli import main
+
+    cycle = tmp_path / "short.csv"
+    t = np.arange(0, 121.0)
+    v = np.clip(np.minimum(t, 120 - t) * 0.5, 0, 14)
+    cycle.write_text("time_s,speed_mps\n" + "".join(f"{a:g},{b:g}\n" for a, b in zip(t, v)))
+    fig, table = tmp_path / "p.html", tmp_path / "p.csv"
+    assert main(["preview", "--cycle", str(cycle), "--horizons", "0,10,whole", "--no-ecms", "--figure", str(fig),
+                 "--csv", str(table), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "predictive, 10 s (perfect)" in out and "predictive, whole cycle (perfect)" in out and fig.exists()
+    import pandas as pd
+
+    df = pd.read_csv(table)
+    whole = df[df["strategy"] == "predictive, whole cycle (perfect)"]["corrected_g_per_km"].iloc[0]
+    assert whole == pytest.approx(df["corrected_g_per_km"].iloc[0], abs=0.2)   # the DP's row
+    assert main(["preview", "--horizons", "ten", "--quiet"]) == 2
