@@ -103,3 +103,21 @@ def test_the_preview_cli_prints_the_table_and_writes_the_figure(tmp_path, capsys
     whole = df[df["strategy"] == "predictive, whole cycle (perfect)"]["corrected_g_per_km"].iloc[0]
     assert whole == pytest.approx(df["corrected_g_per_km"].iloc[0], abs=0.2)   # the DP's row
     assert main(["preview", "--horizons", "ten", "--quiet"]) == 2
+
+
+def test_the_vectorised_cost_to_go_equals_the_kernels_everywhere(hybrid, eudc):
+    import dataclasses
+
+    from workbench import Settings
+    from workbench.solvers.mixed import MixedSolver
+    from workbench.solvers.optimize import prepare
+
+    problem = prepare(hybrid, eudc, dataclasses.replace(Settings(), error_estimate=False))
+    ahead = MixedSolver().backward(problem)           # charge-sustaining: a boundary line near the end
+    rng = np.random.default_rng(0)
+    soc = np.concatenate([rng.uniform(0.54, 0.66, 400), problem.soc_grid[::7], [0.55, 0.65, 0.6]])
+    for t in (0, 100, 700, len(ahead.values) - 2, len(ahead.values) - 1):
+        fast, slow = ahead.at(t, soc), ahead.at_reference(t, soc)
+        assert np.array_equal(np.isinf(fast), np.isinf(slow))
+        np.testing.assert_allclose(fast[np.isfinite(fast)], slow[np.isfinite(slow)], rtol=1e-12, atol=1e-9)
+    assert np.isinf(ahead.at(len(ahead.values) - 1, [0.55])).all() and np.isfinite(ahead.at(0, [0.6])).all()

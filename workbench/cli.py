@@ -119,7 +119,8 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--preview", choices=["perfect", "smoothed", "noisy"], default="perfect",
                     help="what the controller sees ahead: the cycle itself, route data (speeds smoothed), or noisy speeds "
                          "(default %(default)s)")
-    pv.add_argument("--replan", type=float, default=1.0, help="re-planning interval [s] (default %(default)s)")
+    pv.add_argument("--replan", type=float, default=None,
+                    help="re-planning interval [s] (default: a twentieth of the horizon, at least 1 s)")
     pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
@@ -270,7 +271,7 @@ def cmd_preview(a) -> int:
         if not (h >= 0 and (math.isfinite(h) or h == WHOLE_CYCLE)):
             raise InputError("--horizons", text, "must be a number of seconds >= 0 or 'whole'")
         horizons.append(h)
-    if not (math.isfinite(a.replan) and a.replan > 0):
+    if a.replan is not None and not (math.isfinite(a.replan) and a.replan > 0):
         raise InputError("--replan", str(a.replan), "must be a positive number of seconds")
     from .models import DriveCycle
 

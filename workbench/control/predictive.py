@@ -1,6 +1,7 @@
 """A causal controller with a preview of the road ahead: receding-horizon dynamic programming.
 
-At each re-planning instant the controller solves the DP (the default mixed method) over the
+At each re-planning instant (every ``replan_every_s``; by default a twentieth of the horizon, at
+least every second) the controller solves the DP (the default mixed method) over the
 ``horizon_s`` ahead of it, on what it *predicts* of the road, with a terminal cost on the SoC at
 the horizon's end: the charge left there is priced at ``price_g_per_soc`` grams of CO2 per unit
 of SoC, V_H(SoC) = price (SoC_target - SoC). This gives the cost-to-go V_{t+1}(SoC) of every step
@@ -47,12 +48,14 @@ PREVIEWS = ("perfect", "smoothed", "noisy")
 
 
 class Predictive(Strategy):
-    def __init__(self, horizon_s: float = 20.0, replan_every_s: float = 1.0, preview: str = "perfect",
+    def __init__(self, horizon_s: float = 20.0, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
                  smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,
                  name: str | None = None):
         if preview not in PREVIEWS:
             raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
+        if replan_every_s is None:  # a twentieth of the horizon, at least every second
+            replan_every_s = max(1.0, min(horizon_s, 1e6) / 20.0)
         for key, value in (("horizon_s", horizon_s), ("replan_every_s", replan_every_s), ("smoothing_s", smoothing_s),
                            ("noise_mps", noise_mps)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:

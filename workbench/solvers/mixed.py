@@ -55,7 +55,32 @@ class CostToGo:
     stage_evaluations: int
 
     def at(self, t: int, soc) -> np.ndarray:
-        """V_t at any SoC (linear between levels, inf below the boundary line), for an array."""
+        """V_t at any SoC, for an array: kernels._grid_value vectorised (linear between levels, inf
+        outside the grid and below the boundary line; in the cell the boundary cuts, linear from
+        the boundary point to the feasible node above)."""
+        b_soc, b_value = float(self.boundary.soc_lo[t]), float(self.boundary.value_lo[t])
+        row = self.values[t]
+        x = row.shape[0]
+        s = np.atleast_1d(np.asarray(soc, float))
+        y = (s - self.soc0) / self.delta_soc
+        j = np.clip(np.floor(y).astype(np.int64), 0, x - 2)
+        a = y - j
+        lo, hi = row[j], row[j + 1]
+        with np.errstate(invalid="ignore"):
+            v = np.where(a < 1e-9, lo, np.where(a > 1 - 1e-9, hi, lo + a * (hi - lo)))
+        v = np.where(np.isfinite(lo) | (a < 1e-9), v, np.where(a > 1 - 1e-9, hi, np.inf))
+        v = np.where(np.isfinite(hi) | (a > 1 - 1e-9), v, np.where(a < 1e-9, lo, np.inf))
+        v = np.where((y < -1e-9) | (y > x - 1 + 1e-9), np.inf, v)
+        if not np.isnan(b_value):  # the cell the boundary line cuts
+            node = self.soc0 + (j + 1) * self.delta_soc
+            cut = ~np.isfinite(v) & ~np.isfinite(lo) & np.isfinite(hi) & (y >= -1e-9) & (y <= x - 1 + 1e-9)
+            with np.errstate(invalid="ignore", divide="ignore"):
+                inside = np.where(node - b_soc < 1e-12, hi, b_value + (s - b_soc) / (node - b_soc) * (hi - b_value))
+            v = np.where(cut, inside, v)
+        return np.where(s < b_soc - 1e-12, np.inf, v)
+
+    def at_reference(self, t: int, soc) -> np.ndarray:
+        """The same, one kernel call per SoC (what :meth:`at` is tested against)."""
         b_soc, b_value = float(self.boundary.soc_lo[t]), float(self.boundary.value_lo[t])
         row = self.values[t]
         return np.array([kernels._grid_value(row, self.soc0, self.delta_soc, float(s), b_soc, b_value)

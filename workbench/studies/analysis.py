@@ -402,7 +402,7 @@ WHOLE_CYCLE = float("inf")
 
 
 def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300, WHOLE_CYCLE), preview: str = "perfect",
-                  settings: Settings | None = None, replan_every_s: float = 1.0, with_ecms: bool = True, progress=None,
+                  settings: Settings | None = None, replan_every_s: float | None = None, with_ecms: bool = True, progress=None,
                   **predictive):
     """The predictive controller at each horizon (``inf``: the whole cycle) against the DP
     optimum, tuned ECMS and A-ECMS, every figure SoC-corrected at the DP's marginal cost of charge.
