@@ -19,6 +19,7 @@ SMALL = {
                        "CYCLES": ["NEDC", "US06"]},
     "06_strategies": {"T_END": 390, "LEVELS": 500, "PARETO_CYCLES": ["NEDC"], "PARETO_PENALTIES": [0.0, 1.0],
                       "PARETO_LEVELS": 200},
+    "07_preview": {"T_START": 780, "T_END": 1180, "HORIZONS": [0, 10], "COMPARE_HORIZON_S": 10.0},
 }
 
 
@@ -102,6 +103,15 @@ def test_strategies_notebook_records_the_comparison_and_the_pareto_front(execute
     front = r["pareto"]["NEDC, shift penalty"]
     assert front["gear_shifts"][1] < front["gear_shifts"][0]
     assert front["co2_g_per_km"][1] >= front["co2_g_per_km"][0] - 1e-9
+
+
+def test_preview_notebook_records_the_horizons_against_the_dp(executed):
+    r = executed[0]["07_preview"]
+    g = r["predictive_g_per_km"]
+    assert r["horizons_s"] == [0, 10, "whole"] and g[1] < g[0]            # 10 s of preview beats none
+    assert abs(g[2] - r["dp_g_per_km"]) <= r["dp_error_estimate_g_per_km"]  # the whole cycle: the DP
+    assert set(r["previews"]) == {"perfect", "smoothed", "noisy"} and r["previews"]["perfect"] == pytest.approx(g[1], abs=1e-9)
+    assert any(k.startswith("ECMS") for k in r["ecms_g_per_km"]) and "A-ECMS" in r["ecms_g_per_km"]
 
 
 def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(executed):

@@ -79,7 +79,7 @@ def test_a_cycle_file_with_any_cells_loads_valid_or_raises_an_input_error(tmp_pa
     except InputError:
         return
     assert len(c.time_s) >= 2 and np.all(np.diff(c.time_s) > 0)
-    assert np.isfinite(c.speed_mps).all() and (c.speed_mps >= 0).all() and np.isfinite(c.grade).all()
+    assert np.isfinite(c.speed_mps).all() and (c.speed_mps >= 0).all() and np.isfinite(c.grade_m_per_m).all()
 
 
 @FAST

@@ -133,6 +133,8 @@ def check_value(path: Path, section: str, name: str, value, key: Key):
     elif key.kind in ("text", "file"):
         if not isinstance(value, str) or not value.strip():
             raise InputError(path, place, f"{value!r} is not {'a file name' if key.kind == 'file' else 'a text'}")
+        if key.kind == "file" and (any(ord(ch) < 32 for ch in value) or len(value) > 1000):
+            raise InputError(path, place, f"{value[:60]!r} is not a file name (control characters or too long)")
 
 
 def validate_vehicle(data: dict, path: Path) -> None:

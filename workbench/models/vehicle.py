@@ -178,8 +178,12 @@ def _component_file(path: Path, section: str, key: str, data: dict) -> Path:
     if name is None:
         raise InputError(path, f"[{section}] {key}", "missing: name the component file")
     for base in (path.parent, MAPS_DIR):
-        candidate = (base / name).resolve()
-        if candidate.is_file():
+        try:
+            candidate = (base / name).resolve()
+            found = candidate.is_file()
+        except (OSError, ValueError):  # a name the file system cannot take
+            found = False
+        if found:
             return candidate
     raise InputError(path, f"[{section}] {key}",
                      f"names '{name}', which does not exist (looked beside the vehicle file and in {MAPS_DIR})")
