@@ -86,7 +86,7 @@ def test_a_vehicle_file_with_a_bad_value_says_which_key(tmp_path):
     text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace("mass_kg = 1633.0", "mass_kg = -5")
     p = tmp_path / "v.toml"
     p.write_text(text.replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
-    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5 is not in \(0, inf\) \[kg\]"):
+    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5 is not in \(0, [^ ]+ \[kg\]"):
         Vehicle.load(p)
 
 
@@ -209,3 +209,54 @@ def test_a_prescribed_gear_beyond_the_gearbox_is_named_not_clamped(tmp_path, hyb
         conventional_co2(conv, cycle, 0.5, "prescribed")
     ref = reference_co2(cycle, 0.5)   # the hybrid's result stands; the reference says why it is missing
     assert ref["conventional_prescribed_gears_co2_g_per_km"] is None and "gear 9 does not exist" in ref["notes"][0]
+
+
+@pytest.mark.parametrize("args,message", [
+    (["optimize", "--json", ""], r"--json: '': is empty; give a file name"),
+    (["optimize", "--json", "{tmp}/fifo"], r"--json: .*fifo: is not a regular file"),
+    (["optimize", "--converge", "0"], r"converge_g_per_km: 0.0 is not a positive finite tolerance"),   # was a hang
+    (["optimize", "--converge", "nan"], r"converge_g_per_km: nan is not a positive finite tolerance"),  # was ignored
+    (["torques", "--step", "1e-7"], r"--step: 1e-07: makes 11,800,000,000 steps of NEDC"),            # was 88 GiB
+    (["optimize", "--vehicle", "{tmp}/noext"], None),                                                  # a file without a suffix
+])
+def test_more_bad_options_found_by_fuzzing_exit_2_with_one_line(tmp_path, capsys, args, message):
+    import os
+
+    from workbench.cli import main
+
+    os.mkfifo(tmp_path / "fifo")
+    (tmp_path / "noext").write_text((MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace('"engine_cng', f'"{MAPS_DIR}/engine_cng')
+                                    .replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
+    code = main([a.format(tmp=tmp_path) for a in args] + (["--quiet", "--no-paper-grid"] if args[0] == "optimize" else []))
+    err = capsys.readouterr().err.strip()
+    if message is None:
+        assert code == 0, err
+        return
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
+    assert (tmp_path / "fifo").exists() and not (tmp_path / "fifo").is_file()   # a pipe is never replaced by a file
+
+
+def test_a_recorded_trajectory_with_text_in_a_number_column_is_named(tmp_path):
+    from workbench.control import Recorded
+
+    p = tmp_path / "rec.csv"
+    p.write_text("gear,motor_torque_nm,engine_on\n1,0,1\nx,0,1\n")
+    with pytest.raises(InputError, match=r"rec.csv: line 3, column 'gear': 'x' is not a finite number"):
+        Recorded.from_csv(p)
+    p.write_text("gear,motor_torque_nm,engine_on\n1,0,maybe\n")
+    with pytest.raises(InputError, match=r"line 2, column 'engine_on': 'maybe' is not 0/1 or true/false"):
+        Recorded.from_csv(p)
+    p.write_text("gear,motor_torque_nm\n2.5,0\n")
+    with pytest.raises(InputError, match=r"line 2, column 'gear': 2.5 is not a whole gear"):
+        Recorded.from_csv(p)
+
+
+def test_overflowing_vehicle_values_are_out_of_range_not_a_traceback(tmp_path):
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
+        '"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6')
+    for old, new, message in (("ratio = 1.0 ", "ratio = 1e200 ", r"\[motor\] ratio: 1e\+200 is not in \(0, 100\]"),
+                              ("modules_in_series = 40", "modules_in_series = 1e308", r"modules_in_series: 1e\+308 is not in \[1, 10000\]")):
+        p = tmp_path / "v.toml"
+        p.write_text(text.replace(old, new, 1))
+        with pytest.raises(InputError, match=message):
+            Vehicle.load(p)

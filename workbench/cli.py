@@ -143,7 +143,7 @@ def cmd_optimize(a) -> int:
     from .solvers import Settings, optimize
 
     for option, path in (("--csv", a.csv), ("--json", a.json)):
-        if path:
+        if path is not None:
             check_output_path(path, option)
     from .models import DriveCycle
 
@@ -243,11 +243,15 @@ def cmd_torques(a) -> int:
 
     import math
 
+    from .solvers.optimize import MAX_STEPS
+
     if a.step is not None and not (math.isfinite(a.step) and a.step > 0):
         raise InputError("--step", str(a.step), "must be a positive number of seconds")
     v = Vehicle.load(a.vehicle)
     c = DriveCycle.load(a.cycle)
     c.check_moves()
+    if a.step is not None and c.duration_s / a.step > MAX_STEPS:
+        raise InputError("--step", f"{a.step:g}", f"makes {c.duration_s / a.step:,.0f} steps of {c.name}; at most {MAX_STEPS:,}")
     req = required_torques(v, c, a.step)
     print(f"Required engine-side torque per gear: {v.name} on {c.name} ({req.n_steps} steps of {req.step_s:g} s, "
           f"{req.distance_m / 1000:.3f} km)")
@@ -279,7 +283,7 @@ def cmd_preview(a) -> int:
     cycle.check_moves()
     figure = a.figure or f"preview_{cycle.name}.html"
     for option, path in (("--figure", figure), ("--csv", a.csv)):
-        if path:
+        if path is not None:
             check_output_path(path, option)
     say = None if a.quiet else say_line
     df = preview_study(a.vehicle, cycle, horizons, a.preview, replan_every_s=a.replan, with_ecms=not a.no_ecms, progress=say)
@@ -334,7 +338,7 @@ def cmd_compare(a) -> int:
     from .control import Recorded, compare
     from .solvers import Settings
 
-    if a.csv:
+    if a.csv is not None:
         check_output_path(a.csv, "--csv")
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
     settings.validate()
@@ -373,8 +377,12 @@ def check_output_path(path: str, option: str) -> None:
     from pathlib import Path
 
     p = Path(path)
-    if p.is_dir():
+    if not str(path).strip():
+        raise InputError(option, repr(path), "is empty; give a file name")
+    if p.is_dir() or str(path).endswith(("/", "\\")):
         raise InputError(option, path, "is a folder; give a file name")
+    if p.exists() and not p.is_file():
+        raise InputError(option, path, "is not a regular file (a device or a pipe is never replaced)")
     folder = p.parent if str(p.parent) else Path(".")
     if not folder.is_dir():
         raise InputError(option, path, f"the folder {folder} does not exist")

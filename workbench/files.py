@@ -11,10 +11,14 @@ def write_atomically(path: str | Path, write) -> None:
     a full disk or an interrupt leaves the previous file as it was, or none, never a truncated
     one; a failed write removes the temporary file."""
     path = Path(path)
+    if path.exists() and not path.is_file():  # a folder, a device (/dev/full), a pipe: never replaced by a file
+        raise OSError(21, "is not a regular file", str(path))
     tmp = path.with_name(f".{path.name}.partial")
     try:
         write(tmp)
         os.replace(tmp, path)
+    except OSError as e:  # name the file the user asked for, not the temporary one
+        raise OSError(e.errno, e.strerror or str(e), str(path)) from None
     finally:
         if tmp.exists():
             tmp.unlink()

@@ -214,12 +214,24 @@ class Recorded(Strategy):
         for c in ("gear", "motor_torque_nm"):
             if c not in df.columns:
                 raise InputError(path, "header", f"missing column '{c}'; found {list(df.columns)}")
-        bad = df[["gear", "motor_torque_nm"]].isna().any(axis=1)
-        if bad.any():
-            raise InputError(path, f"line {int(np.nonzero(bad.to_numpy())[0][0]) + 2}", "empty or NaN value")
+        for c in ("gear", "motor_torque_nm"):
+            numeric = pd.to_numeric(df[c], errors="coerce")
+            bad = numeric.isna() | ~np.isfinite(numeric.fillna(0.0))
+            if bad.any():
+                k = int(np.nonzero(bad.to_numpy())[0][0])
+                raise InputError(path, f"line {k + 2}, column '{c}'", f"{df[c].iloc[k]!r} is not a finite number")
+            if c == "gear" and (numeric != numeric.round()).any():
+                k = int(np.nonzero((numeric != numeric.round()).to_numpy())[0][0])
+                raise InputError(path, f"line {k + 2}, column 'gear'", f"{df[c].iloc[k]} is not a whole gear")
+            df[c] = numeric
         on = None
         if "engine_on" in df.columns:
-            on = df["engine_on"].map(lambda x: str(x).strip().lower() in ("1", "true", "yes")).to_numpy()
+            words = df["engine_on"].map(lambda x: str(x).strip().lower())
+            odd = ~words.isin(["1", "0", "true", "false", "yes", "no", "1.0", "0.0"])
+            if odd.any():
+                k = int(np.nonzero(odd.to_numpy())[0][0])
+                raise InputError(path, f"line {k + 2}, column 'engine_on'", f"{df['engine_on'].iloc[k]!r} is not 0/1 or true/false")
+            on = words.isin(["1", "true", "yes", "1.0"]).to_numpy()
         mode = None
         if "control_mode" in df.columns:
             names = {m.name.lower(): int(m) for m in Mode}

@@ -80,14 +80,14 @@ class Engine:
         if g.row_values.max() < c["speed_rpm"].max() - 1e-9:
             raise InputError(map_path, "speed axis", f"the map ends at {g.row_values.max():g} rpm, below the top speed "
                              f"{c['speed_rpm'].max():g} rpm of {full_load_path.name}")
-        idle = f.meta_float("idle_speed_rpm", lo=0.0, lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
+        idle = f.meta_float("idle_speed_rpm", lo=0.0, hi=float(c["speed_rpm"].max()), lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
         if idle < g.row_values.min() * RAD_PER_S_PER_RPM - 1e-9:
             raise InputError(map_path, "speed axis", f"map starts above the idle speed {idle / RAD_PER_S_PER_RPM:g} rpm")
         return cls(name=g.metadata.get("component", map_path.stem), speed_radps=g.row_values * RAD_PER_S_PER_RPM,
                    torque_nm=g.column_values, co2_g_per_s=g.values, full_load_speed_radps=spd,
                    full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
                    max_speed_radps=min(spd.max(), g.row_values.max() * RAD_PER_S_PER_RPM),
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, unit="kg m^2"), source=g.metadata.get("source", ""),
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
                    co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=150.0))
 
     def max_torque_nm(self, speed_radps):
@@ -201,7 +201,7 @@ class Motor:
         motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=g.column_values,
                    current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, unit="kg m^2"), source=g.metadata.get("source", ""))
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""))
         check_monotone_current(map_path, motor)
         return motor
 
@@ -370,7 +370,7 @@ class Battery:
         ns, npar = modules_in_series, strings_in_parallel
         return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
                    r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
-                   capacity_as=f.meta_float("capacity_ah", lo=0.0, lo_open=True, unit="Ah") * AS_PER_AH * npar,
+                   capacity_as=f.meta_float("capacity_ah", lo=0.0, hi=1e5, lo_open=True, unit="Ah") * AS_PER_AH * npar,
                    coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
                    source=f.metadata.get("source", ""),
                    **limits)

@@ -72,6 +72,8 @@ class DriveCycle:
     @classmethod
     def load(cls, name_or_path: str | Path) -> "DriveCycle":
         """Load a shipped cycle by name (case-insensitive, ``"NEDC"``) or a cycle file by path."""
+        if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
+            raise InputError(repr(name_or_path), "cycle", "is neither a cycle name nor a cycle file")
         path = Path(name_or_path)
         if not path.suffix and not path.is_file():  # a name; a file without a suffix is still a file
             found = _available().get(str(name_or_path).lower())

@@ -48,24 +48,24 @@ EFFICIENCY = dict(lo=0.0, hi=1.0, lo_open=True)
 VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "": {"name": Key("text")},
     "body": {
-        "mass_kg": Key("number", required=True, unit="kg", **POSITIVE),
-        "drag_coefficient": Key("number", unit="-", **NON_NEGATIVE),
-        "frontal_area_m2": Key("number", unit="m^2", **NON_NEGATIVE),
-        "rolling_resistance": Key("number", unit="-", **NON_NEGATIVE),
-        "road_load_f0_n": Key("number", unit="N", **NON_NEGATIVE),
-        "road_load_f1_n_per_mps": Key("number", unit="N per m/s"),
-        "road_load_f2_n_per_mps2": Key("number", unit="N per (m/s)^2", **NON_NEGATIVE),
+        "mass_kg": Key("number", required=True, unit="kg", hi=1e6, **POSITIVE),
+        "drag_coefficient": Key("number", unit="-", hi=10.0, **NON_NEGATIVE),
+        "frontal_area_m2": Key("number", unit="m^2", hi=100.0, **NON_NEGATIVE),
+        "rolling_resistance": Key("number", unit="-", hi=1.0, **NON_NEGATIVE),
+        "road_load_f0_n": Key("number", unit="N", hi=1e6, **NON_NEGATIVE),
+        "road_load_f1_n_per_mps": Key("number", unit="N per m/s", lo=-1e5, hi=1e5),
+        "road_load_f2_n_per_mps2": Key("number", unit="N per (m/s)^2", hi=1e4, **NON_NEGATIVE),
     },
     "wheels": {
-        "radius_m": Key("number", required=True, unit="m", **POSITIVE),
-        "inertia_kg_m2": Key("number", required=True, unit="kg m^2", **NON_NEGATIVE),
+        "radius_m": Key("number", required=True, unit="m", hi=10.0, **POSITIVE),
+        "inertia_kg_m2": Key("number", required=True, unit="kg m^2", hi=1e4, **NON_NEGATIVE),
     },
     "driveline": {
-        "gear_ratios": Key("list", required=True, unit="-", **POSITIVE),
-        "final_drive_ratio": Key("number", unit="-", **POSITIVE),
+        "gear_ratios": Key("list", required=True, unit="-", hi=100.0, **POSITIVE),
+        "final_drive_ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
         "efficiency": Key("numbers", unit="-", **EFFICIENCY),
         "efficiency_map": Key("file"),
-        "clutch_inertia_kg_m2": Key("number", unit="kg m^2", **NON_NEGATIVE),
+        "clutch_inertia_kg_m2": Key("number", unit="kg m^2", hi=1e3, **NON_NEGATIVE),
     },
     "engine": {
         "map": Key("file", required=True),
@@ -74,25 +74,27 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "motor": {
         "map": Key("file", required=True),
         "limits": Key("file", required=True),
-        "ratio": Key("number", unit="-", **POSITIVE),
+        "ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
     },
     "battery": {
         "file": Key("file", required=True),
-        "modules_in_series": Key("count", lo=1),
-        "strings_in_parallel": Key("count", lo=1),
-        "max_discharge_current_a": Key("number", unit="A", **POSITIVE),
-        "max_charge_current_a": Key("number", unit="A", **POSITIVE),
-        "max_discharge_power_w": Key("number", unit="W", **POSITIVE),
-        "max_charge_power_w": Key("number", unit="W", **POSITIVE),
-        "auxiliary_power_w": Key("number", unit="W", **NON_NEGATIVE),
+        "modules_in_series": Key("count", lo=1, hi=10_000),
+        "strings_in_parallel": Key("count", lo=1, hi=10_000),
+        "max_discharge_current_a": Key("number", unit="A", hi=1e6, **POSITIVE),
+        "max_charge_current_a": Key("number", unit="A", hi=1e6, **POSITIVE),
+        "max_discharge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
+        "max_charge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
+        "auxiliary_power_w": Key("number", unit="W", hi=1e7, **NON_NEGATIVE),
         "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
     },
     "hybrid": {
         "recuperation_share": Key("number", unit="-", **SHARE),
-        "standstill_charging_speed_rpm": Key("number", unit="rpm", **POSITIVE),
+        "standstill_charging_speed_rpm": Key("number", unit="rpm", hi=30_000.0, **POSITIVE),
     },
 }
 FREE_SECTIONS = {"sources"}  # free text: where every number comes from
+# The upper bounds are far beyond any road vehicle: they catch typos and overflow (a ratio of 1e200,
+# 1e308 modules), not unusual designs.
 
 # the fastest a road vehicle is asked to drive, for the check that a road-load polynomial stays >= 0
 ROAD_LOAD_CHECK_SPEED_MPS = 70.0

@@ -110,8 +110,10 @@ class Vehicle:
 
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_VEHICLE) -> "Vehicle":
+        if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
+            raise InputError(repr(name_or_path), "vehicle", "is neither a vehicle name nor a vehicle file")
         path = Path(name_or_path)
-        if not path.suffix:
+        if not path.suffix and not path.is_file():  # a name; a file without a suffix is still a file
             path = MAPS_DIR / f"{name_or_path}.toml"
             if not path.exists():
                 raise InputError(name_or_path, "vehicle name", f"no such vehicle; shipped vehicles are {cls.names()}")

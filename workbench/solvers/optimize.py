@@ -29,7 +29,9 @@ MAX_STEPS = 2_000_000  # time steps of one problem (a 278 h route at 0.5 s; --st
 
 
 def load_vehicle(vehicle: Vehicle | str | None) -> Vehicle:
-    return vehicle if isinstance(vehicle, Vehicle) else Vehicle.load(vehicle or DEFAULT_VEHICLE)
+    if isinstance(vehicle, Vehicle):
+        return vehicle
+    return Vehicle.load(DEFAULT_VEHICLE if vehicle is None else vehicle)  # '' is an error, not the default
 
 
 def load_cycle(cycle: DriveCycle | str) -> DriveCycle:
@@ -95,6 +97,11 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     an error, never a result.
     """
     started = time.perf_counter()
+    if converge_g_per_km is not None and (isinstance(converge_g_per_km, bool) or not isinstance(converge_g_per_km, (int, float))
+                                          or not (0 < converge_g_per_km < float("inf"))):
+        raise InputError("settings", "converge_g_per_km", f"{converge_g_per_km!r} is not a positive finite tolerance [g/km]")
+    if progress is not None and not callable(progress):
+        raise InputError("settings", "progress", f"{progress!r} is not a callable taking a line of text")
     problem = prepare(vehicle, cycle, settings, **overrides)
     say = progress or (lambda line: None)
     s = problem.settings
