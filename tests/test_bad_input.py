@@ -260,3 +260,29 @@ def test_overflowing_vehicle_values_are_out_of_range_not_a_traceback(tmp_path):
         p.write_text(text.replace(old, new, 1))
         with pytest.raises(InputError, match=message):
             Vehicle.load(p)
+
+
+def test_a_road_load_negative_only_between_the_check_speeds_is_found(tmp_path):
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
+        '"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6')
+    text = re.sub(r"drag_coefficient.*\nfrontal_area_m2.*\nrolling_resistance.*\n",
+                  "road_load_f0_n = 160.0\nroad_load_f1_n_per_mps = -13.0\nroad_load_f2_n_per_mps2 = 0.25\n", text, count=1)
+    p = tmp_path / "v.toml"
+    p.write_text(text)   # 160 - 13 v + 0.25 v^2 is -9 N at 26 m/s (a road that pushes), positive at 0, 17.5, 35, 70 m/s
+    with pytest.raises(InputError, match=r"negative at 26 m/s"):
+        Vehicle.load(p)
+
+
+@pytest.mark.parametrize("args,message", [
+    (["report", "--notebooks", "01,", "--set", "FOO=1", "--out", "{tmp}/r"], r"FOO.*declared by none of the notebooks \['01_required_torques'\]"),
+    (["report", "--notebooks", "01", "--set", "CYCLE=UDDS", "--grid", "CYCLE=NEDC", "--out", "{tmp}/r"],
+     r"--set/--grid: CYCLE: is given a value and a grid of values"),
+    (["optimize", "--csv", "{tmp}/same.out", "--json", "{tmp}/same.out", "--quiet"], r"--csv/--json: .*same.out: is given for both"),
+])
+def test_report_and_output_options_that_would_mix_or_override_are_refused(tmp_path, capsys, args, message):
+    from workbench.cli import main
+
+    code = main([a.format(tmp=tmp_path) for a in args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "same.out").exists() and not (tmp_path / "r").exists()

@@ -64,7 +64,7 @@ CASES = [
     ("negative clutch inertia", _sub("clutch_inertia_kg_m2 = 0.0", "clutch_inertia_kg_m2 = -1.0"),
      r"\[driveline\] clutch_inertia_kg_m2", r"not in \[0, [^ ]+"),
     ("zero wheel radius", _sub("radius_m = 0.282", "radius_m = 0.0"), r"\[wheels\] radius_m", r"not in \(0, [^ ]+"),
-    ("negative drag", _sub("drag_coefficient = 0.33", "drag_coefficient = -0.33"), r"\[body\] drag_coefficient", r"not in \[0, [^ ]+"),
+    ("negative drag", _sub("drag_coefficient = 0.33", "drag_coefficient = -0.33"), r"\[body\] drag_coefficient", r"not in \(0, [^ ]+"),
     ("negative auxiliary power (a free generator)", _sub("auxiliary_power_w = 0.0", "auxiliary_power_w = -500.0"),
      r"\[battery\] auxiliary_power_w", r"not in \[0, [^ ]+ \[W\]"),
     ("negative standstill charging speed", _sub("standstill_charging_speed_rpm = 2500.0", "standstill_charging_speed_rpm = -2500.0"),
@@ -83,7 +83,7 @@ CASES = [
      r"\[battery\] max_charge_current_a", r"not in \(0, [^ ]+ \[A\]"),
     ("a negative road load", lambda t: re.sub(r"drag_coefficient.*\nfrontal_area_m2.*\nrolling_resistance.*\n",
                                               "road_load_f0_n = 100.0\nroad_load_f1_n_per_mps = -20.0\n", t, count=1),
-     r"\[body\] road_load_f1_n_per_mps", r"negative at 17.5 m/s"),
+     r"\[body\] road_load_f1_n_per_mps", r"negative at 70 m/s"),
     ("road load and physical coefficients both", _add("body", "road_load_f0_n = 100.0"), r"\[body\]", r"not both"),
     # missing and malformed structure
     ("no mass", _sub("mass_kg = 1633.0\n", ""), r"\[body\] mass_kg", r"missing"),

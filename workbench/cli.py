@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 import sys
 
 from .errors import InfeasibleError, InputError, WorkbenchError
@@ -145,6 +146,8 @@ def cmd_optimize(a) -> int:
     for option, path in (("--csv", a.csv), ("--json", a.json)):
         if path is not None:
             check_output_path(path, option)
+    if a.csv is not None and a.json is not None and Path(a.csv).resolve() == Path(a.json).resolve():
+        raise InputError("--csv/--json", a.csv, "is given for both: one file would overwrite the other")
     from .models import DriveCycle
 
     if isinstance(a.cycle, str):
@@ -460,9 +463,12 @@ def cmd_report(a) -> int:
         if not sep or not key.strip():
             raise InputError("--grid", item, "needs KEY=V1,V2")
         grid[key.strip()] = [_yaml_value(v, f"--grid {item}") for v in values.split(",")]
+    both = sorted(set(base) & set(grid))
+    if both:
+        raise InputError("--set/--grid", both[0], "is given a value and a grid of values; give one of them")
     notebooks = NOTEBOOKS
     if a.notebooks:
-        wanted = [w.strip() for w in a.notebooks.split(",")]
+        wanted = [w.strip() for w in a.notebooks.split(",") if w.strip()]  # '01,' is notebook 01, not all of them
         notebooks = [nb for nb in NOTEBOOKS if any(nb == w or nb.startswith(w) for w in wanted)]
         if not notebooks:
             raise InputError("--notebooks", a.notebooks, f"matches no notebook; there are {NOTEBOOKS}")

@@ -23,6 +23,8 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     at idle speed slips the clutch at 1500 rpm instead. ``gears="prescribed"`` uses the
     cycle's gear column (0 = neutral: idling); a step the prescribed gear cannot drive is an error.
     """
+    if gears not in ("best", "prescribed"):
+        raise InputError("conventional_co2", "gears", f"{gears!r} is not 'best' or 'prescribed'")
     req = required_torques(vehicle, cycle, step_s)
     eng = vehicle.engine
     n, G = req.torque_nm.shape

@@ -49,9 +49,9 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "": {"name": Key("text")},
     "body": {
         "mass_kg": Key("number", required=True, unit="kg", hi=1e6, **POSITIVE),
-        "drag_coefficient": Key("number", unit="-", hi=10.0, **NON_NEGATIVE),
-        "frontal_area_m2": Key("number", unit="m^2", hi=100.0, **NON_NEGATIVE),
-        "rolling_resistance": Key("number", unit="-", hi=1.0, **NON_NEGATIVE),
+        "drag_coefficient": Key("number", unit="-", hi=10.0, **POSITIVE),
+        "frontal_area_m2": Key("number", unit="m^2", hi=100.0, **POSITIVE),
+        "rolling_resistance": Key("number", unit="-", hi=1.0, **POSITIVE),
         "road_load_f0_n": Key("number", unit="N", hi=1e6, **NON_NEGATIVE),
         "road_load_f1_n_per_mps": Key("number", unit="N per m/s", lo=-1e5, hi=1e5),
         "road_load_f2_n_per_mps2": Key("number", unit="N per (m/s)^2", hi=1e4, **NON_NEGATIVE),
@@ -197,7 +197,11 @@ def _check_road_load(body: dict, path: Path):
         if "road_load_f0_n" not in body:
             raise InputError(path, "[body] road_load_f0_n", "missing (the road-load polynomial starts with it)")
         f0, f1, f2 = (float(body.get(k, 0.0)) for k in ("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2"))
-        for v in (0.0, ROAD_LOAD_CHECK_SPEED_MPS / 4, ROAD_LOAD_CHECK_SPEED_MPS / 2, ROAD_LOAD_CHECK_SPEED_MPS):
+        # the polynomial's lowest point in [0, the check speed]: an end, or the vertex where f1 < 0 < f2
+        speeds = [0.0, ROAD_LOAD_CHECK_SPEED_MPS]
+        if f2 > 0 and 0 < -f1 / (2 * f2) < ROAD_LOAD_CHECK_SPEED_MPS:
+            speeds.append(-f1 / (2 * f2))
+        for v in sorted(speeds):
             if f0 + f1 * v + f2 * v * v < 0:
                 raise InputError(path, "[body] road_load_f1_n_per_mps",
                                  f"the road load {f0:g} + {f1:g} v + {f2:g} v^2 is negative at {v:g} m/s (a road that pushes)")

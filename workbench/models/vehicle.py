@@ -96,6 +96,10 @@ class Vehicle:
         Its name tells the new capacity: "..., 6 Ah NiMH" becomes "..., 12 Ah NiMH (battery x2)"."""
         if self.battery is None:
             raise InputError(self.name, "battery", "a vehicle without a battery cannot scale it")
+        import numbers
+
+        if isinstance(factor, bool) or not isinstance(factor, numbers.Real) or not 0 < float(factor) < float("inf"):
+            raise InputError(self.name, "battery strings factor", f"{factor!r} is not a positive finite number")
         battery = self.battery.scaled(factor)
         if float(factor) == 1.0:
             return dataclasses.replace(self, battery=battery)
@@ -206,6 +210,8 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         eff = 1.0 if eff is None else eff
     if eff is None:
         raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, or efficiency_map)")
+    if np.ndim(eff) == 1 and len(eff) == 1:  # [0.92]: one number for every gear
+        eff = eff[0]
     eff = np.broadcast_to(np.asarray(eff, float), ratios.shape).copy() if np.ndim(eff) == 0 or len(eff) == len(ratios) else None
     if eff is None or np.any((eff <= 0) | (eff > 1)):
         raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
