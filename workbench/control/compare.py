@@ -14,6 +14,12 @@ from .simulator import simulate
 from .strategies import ECMS, RuleBased, tune_ecms
 
 
+def soc_corrected_g_per_km(result, price_g_per_soc: float) -> float:
+    """g CO2/km with the final SoC difference charged (or credited) at ``price_g_per_soc``, so that
+    results that end at different SoC compare: (CO2 - price (SoC_end - SoC_start)) / distance."""
+    return (result.co2_g - price_g_per_soc * (result.soc[-1] - result.soc[0])) / (result.distance_m * KM_PER_M)
+
+
 def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delta: float = 0.005) -> float:
     """g CO2 per unit of SoC on this cycle: the DP optimum's marginal cost of the final SoC,
     (CO2(final = s0 - d) - CO2(final = s0 + d)) / (2 d)."""
@@ -77,11 +83,9 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
         shown.update()
         say(f"{st.name}: {results[st.name].co2_g_per_km:.2f} g/km in {time.perf_counter() - t0:.1f} s")
     rows = []
-    km = dp.distance_m * KM_PER_M
-    best = min((r.co2_g - lam * (r.soc[-1] - r.soc[0])) / km for r in (dp, paper, grid))
+    best = min(soc_corrected_g_per_km(r, lam) for r in (dp, paper, grid))
     for name, r in results.items():
-        d_soc = r.soc[-1] - r.soc[0]
-        corrected = (r.co2_g - lam * d_soc) / km
+        corrected = soc_corrected_g_per_km(r, lam)
         summary = r.summary()
         rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
                      "soc_final": float(r.soc[-1]),

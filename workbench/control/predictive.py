@@ -38,11 +38,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.cycle import DriveCycle
-from ..models.powertrain import battery_within_limits
 from ..solvers.mixed import MixedSolver
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
-from .strategies import candidates, command
+from .strategies import command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
 
@@ -151,11 +150,7 @@ class Predictive(Strategy):
         if self.H > 0 and t + 1 < self.n and not whole_known and (self.plan_t < 0 or t - self.plan_t >= self.R
                                                                  or t + 1 > self.plan_end):
             self._replan(t)
-        cols, modes, te, co2, p_b = candidates(sim, t, self.points)
-        bat = sim.vehicle.battery
-        i_b = bat.current_from_power_a(view.soc, p_b)
-        soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * self.dt
-        ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+        cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
         if ok.any():
             j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok])

@@ -24,6 +24,18 @@ def candidates(sim: Simulator, t: int, points: int = 25):
     return cols, modes, te, win.co2_rate_g_per_s(t, cols, modes, te), win.battery_power_w(t, cols, modes, te)
 
 
+def feasible_candidates(sim: Simulator, view, points: int = 25):
+    """:func:`candidates` of ``view.step`` with, for each, the battery current at the present SoC
+    (eq. 2.10), the SoC it leads to (eq. 2.8) and whether it keeps the battery's limits and the SoC
+    window: (cols, modes, te, co2 [g/s], battery current [A], soc_next, ok)."""
+    cols, modes, te, co2, p_b = candidates(sim, view.step, points)
+    bat = sim.vehicle.battery
+    i_b = bat.current_from_power_a(view.soc, p_b)
+    soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
+    ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    return cols, modes, te, co2, i_b, soc_next, ok
+
+
 def command(sim: Simulator, column: int, mode: int, motor_torque_nm: float) -> Command:
     G = sim.req.n_gears
     return Command(int(column) + 1 if column < G else 0, float(motor_torque_nm), bool(mode in (Mode.HYBRID, Mode.ENGINE_ALONE,
@@ -55,13 +67,9 @@ class ECMS(Strategy):
         self.integral = 0.0
 
     def control(self, view, sim):
-        cols, modes, te, co2, p_b = candidates(sim, view.step, self.points)
+        cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         bat = sim.vehicle.battery
-        i_b = bat.current_from_power_a(view.soc, p_b)
         dt = view.step_s
-        ok = battery_within_limits(bat, i_b, p_b)
-        soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * dt
-        ok &= (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
         error = view.soc_target - view.soc
         s = self.s0
         if self.adaptive:

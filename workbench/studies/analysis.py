@@ -414,7 +414,7 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     computing time per step (planning included)."""
     import pandas as pd
 
-    from ..control import ECMS, Predictive, simulate, soc_correction_factor, tune_ecms
+    from ..control import ECMS, Predictive, simulate, soc_corrected_g_per_km, soc_correction_factor, tune_ecms
 
     from ..solvers.optimize import load_vehicle
 
@@ -425,7 +425,7 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     lam = soc_correction_factor(vehicle, cycle, settings)
     never = battery_unused_co2_g(vehicle, cycle, dp.settings)
     base = None if never is None else never / km
-    corrected = lambda r: (r.co2_g - lam * (r.soc[-1] - r.soc[0])) / km  # noqa: E731
+    corrected = lambda r: soc_corrected_g_per_km(r, lam)  # noqa: E731
     rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "co2_g_per_km": dp.co2_g_per_km,
              "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
              "plans": None, "runtime_s": dp.runtime_s, "failure": None}]
