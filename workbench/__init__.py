@@ -16,7 +16,14 @@ from .models import (Battery, DriveCycle, Engine, Mode, Motor, Operation, Vehicl
                      reference_co2, required_torques, torque_summary)
 from .solvers import METHODS, OptimizationResult, Settings, optimize, replay
 
+
+def sweep(*args, **kwargs):
+    """A design study: see :func:`workbench.studies.design.sweep` (imported on first use)."""
+    from .studies.design import sweep as _sweep
+
+    return _sweep(*args, **kwargs)
+
 __all__ = ["Battery", "DriveCycle", "Engine", "InfeasibleError", "InputError", "METHODS", "Mode", "Motor",
            "Operation", "OptimizationResult", "Settings", "Vehicle", "WorkbenchError", "conventional_co2", "driveability",
-           "optimize", "reference_co2", "replay", "required_torques", "torque_summary"]
+           "optimize", "reference_co2", "replay", "required_torques", "sweep", "torque_summary"]
 __version__ = "0.2.0"

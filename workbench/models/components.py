@@ -90,6 +90,28 @@ class Engine:
                    inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
                    co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=150.0))
 
+    @property
+    def max_power_w(self) -> float:
+        """The full-load curve's highest power (on its own points, where the maximum of a
+        piecewise-linear torque times speed lies or is within a fraction of a per cent)."""
+        return float(np.max(self.full_load_speed_radps * self.full_load_torque_nm))
+
+    def scaled(self, displacement_scale: float) -> "Engine":
+        """The same engine design at ``displacement_scale`` times the displacement: at constant
+        mean effective pressure the torque scales with the displacement and, at constant
+        efficiency, so does the fuel (CO2) flow at the scaled torque:
+        ``co2'(w, k T) = k co2(w, T)``; full-load and drag torque and the inertia times k, speeds
+        and the specific CO2 map [g/kWh] unchanged. The rule ADVISOR uses (fc_trq_scale) and the
+        one that made the shipped 1.6 l maps from the 1.9 l engine (tools/convert_source_data.py)."""
+        k = float(displacement_scale)
+        if not (np.isfinite(k) and k > 0):
+            raise InputError(self.name, "displacement_scale", f"{displacement_scale!r} is not a positive finite number")
+        if k == 1.0:
+            return self
+        return replace(self, name=f"{self.name} (displacement x{k:g})", torque_nm=self.torque_nm * k,
+                       co2_g_per_s=self.co2_g_per_s * k, full_load_torque_nm=self.full_load_torque_nm * k,
+                       drag_torque_nm=self.drag_torque_nm * k, inertia_kg_m2=self.inertia_kg_m2 * k)
+
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
 
@@ -204,6 +226,25 @@ class Motor:
                    inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""))
         check_monotone_current(map_path, motor)
         return motor
+
+    @property
+    def max_power_w(self) -> float:
+        """The motoring limit's highest mechanical power, on the limit curve's points."""
+        return float(np.max(self.limit_speed_radps * self.max_torque_nm_curve))
+
+    def scaled(self, power_scale: float) -> "Motor":
+        """The same machine design at ``power_scale`` times the power, at the same speeds and DC
+        voltage (ADVISOR's mc_trq_scale): torque axis and limits times k, the current at the
+        scaled torque times k (``I'(w, k T) = k I(w, T)``, so the efficiency map over relative
+        torque is unchanged), inertia times k."""
+        k = float(power_scale)
+        if not (np.isfinite(k) and k > 0):
+            raise InputError(self.name, "power_scale", f"{power_scale!r} is not a positive finite number")
+        if k == 1.0:
+            return self
+        return replace(self, name=f"{self.name} (power x{k:g})", torque_nm=self.torque_nm * k, current_a=self.current_a * k,
+                       max_torque_nm_curve=self.max_torque_nm_curve * k, min_torque_nm_curve=self.min_torque_nm_curve * k,
+                       inertia_kg_m2=self.inertia_kg_m2 * k)
 
     @property
     def max_speed_radps(self) -> float:
@@ -374,6 +415,11 @@ class Battery:
                    coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
                    source=f.metadata.get("source", ""),
                    **limits)
+
+    @property
+    def energy_kwh(self) -> float:
+        """Nominal energy: the capacity times the internal voltage averaged over the SoC table."""
+        return float(self.capacity_as * np.mean(self.u_internal_v) / (S_PER_H * W_PER_KW))
 
     def u_internal(self, soc):
         return np.interp(soc, self.soc, self.u_internal_v)

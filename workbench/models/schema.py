@@ -70,11 +70,17 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "engine": {
         "map": Key("file", required=True),
         "full_load": Key("file", required=True),
+        "displacement_scale": Key("number", unit="-", lo=0.05, hi=20.0),
+        "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
+        "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },
     "motor": {
         "map": Key("file", required=True),
         "limits": Key("file", required=True),
         "ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
+        "power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
+        "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
+        "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },
     "battery": {
         "file": Key("file", required=True),
@@ -86,6 +92,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "max_charge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
         "auxiliary_power_w": Key("number", unit="W", hi=1e7, **NON_NEGATIVE),
         "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
+        "module_mass_kg": Key("number", unit="kg", hi=1e4, **NON_NEGATIVE),
+        "cost_eur_per_module": Key("number", unit="EUR", hi=1e6, **NON_NEGATIVE),
     },
     "hybrid": {
         "recuperation_share": Key("number", unit="-", **SHARE),

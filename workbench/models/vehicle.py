@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import tomllib
 from dataclasses import dataclass, field
@@ -51,6 +52,9 @@ class Vehicle:
     gravity_mps2: float = GRAVITY_MPS2
     path: Path | None = None
     sources: dict = field(default_factory=dict)
+    # the checked vehicle-file contents it was built from (None when built in Python): design
+    # variants change its keys (workbench.models.design)
+    source_data: dict | None = field(default=None, compare=False, repr=False)
 
     def __repr__(self) -> str:
         kind = "hybrid" if self.is_hybrid else "conventional"
@@ -217,19 +221,24 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
     engine = cached_load(Engine.from_files, _component_file(path, "engine", "map", data),
                          _component_file(path, "engine", "full_load", data))
+    engine = engine.scaled(data["engine"].get("displacement_scale", 1.0))  # the map's engine at another size
     motor = battery = None
     if "motor" in data:
         motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
                             _component_file(path, "motor", "limits", data))
+        motor = motor.scaled(data["motor"].get("power_scale", 1.0))
     if "battery" in data:
         b = data["battery"]
+        strings = int(b.get("strings_in_parallel", 1))
         limits = {}
         for key in ("max_discharge_current_a", "max_charge_current_a", "max_discharge_power_w", "max_charge_power_w"):
             if key in b:
-                limits[key] = positive("battery", key)
+                # current limits are those of one string (a pack of n strings takes n times the
+                # current); power limits are the whole pack's (or its inverter's)
+                limits[key] = positive("battery", key) * (strings if key.endswith("current_a") else 1)
         battery = cached_load(Battery.from_file, _component_file(path, "battery", "file", data),
                                     modules_in_series=int(b.get("modules_in_series", 1)),
-                                    strings_in_parallel=int(b.get("strings_in_parallel", 1)), **limits)
+                                    strings_in_parallel=strings, **limits)
         if "coulombic_efficiency" in b:
             ce = _get(data, path, "battery", "coulombic_efficiency")
             if not 0 < ce <= 1:
@@ -257,7 +266,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         recuperation_share=share,
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
-        path=path, sources=dict(data.get("sources", {})),
+        path=path, sources=dict(data.get("sources", {})), source_data=copy.deepcopy(data),
     )
 
 

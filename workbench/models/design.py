@@ -1,0 +1,198 @@
+"""Design variants: a vehicle file with some of its keys changed, the vehicle mass following the
+component sizes.
+
+A variant is named by dotted vehicle-file keys, ``{"motor.power_scale": 1.2,
+"battery.strings_in_parallel": 2}``: any key of the schema (maps/README.md) can be changed, and
+the change is checked like the file itself. Four keys size a component:
+
+=============================  =========================================  ==========================
+key                            what scales (workbench.models.components)  mass and cost per unit
+=============================  =========================================  ==========================
+``engine.displacement_scale``  torque and CO2 flow (Engine.scaled)        [engine] mass_kg_per_kw,
+                                                                          cost_eur_per_kw (of the
+                                                                          full-load power)
+``motor.power_scale``          torque and current (Motor.scaled)          [motor] mass_kg_per_kw,
+                                                                          cost_eur_per_kw
+``battery.modules_in_series``  voltage, resistance                        [battery] module_mass_kg,
+``battery.strings_in_parallel``  capacity, current limits, 1/resistance   cost_eur_per_module
+=============================  =========================================  ==========================
+
+``[body] mass_kg`` is the mass of the vehicle as its file describes it; a variant's mass is that
+plus the mass per unit times the change of the size (kW of full-load power, battery modules).
+Changing a size whose mass per unit the file does not give is an error (set it to 0 to keep the
+mass fixed on purpose): a bigger battery that weighs nothing is a result nobody should get by
+accident. Costs are optional; without them a variant has no cost.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import hashlib
+import json
+import numbers
+
+import numpy as np
+
+from ..errors import InputError
+from ..units import W_PER_KW
+from .schema import FREE_SECTIONS, VEHICLE_SCHEMA, _suggest
+from .vehicle import Vehicle, vehicle_from_dict
+
+# size key -> (section of its mass and cost rates, mass key, cost key)
+SIZE_KEYS = {
+    "engine.displacement_scale": ("engine", "mass_kg_per_kw", "cost_eur_per_kw"),
+    "motor.power_scale": ("motor", "mass_kg_per_kw", "cost_eur_per_kw"),
+    "battery.modules_in_series": ("battery", "module_mass_kg", "cost_eur_per_module"),
+    "battery.strings_in_parallel": ("battery", "module_mass_kg", "cost_eur_per_module"),
+}
+
+
+def split_key(vehicle_name: str, key: str) -> tuple[str, str]:
+    """``"motor.power_scale"`` -> ``("motor", "power_scale")``, checked against the schema."""
+    if not isinstance(key, str) or "." not in key:
+        raise InputError(vehicle_name, f"variant key {key!r}", "is not 'section.key' (for example 'motor.power_scale')")
+    section, name = key.split(".", 1)
+    sections = [s for s in VEHICLE_SCHEMA if s]
+    if section not in VEHICLE_SCHEMA or section == "" or section in FREE_SECTIONS:
+        raise InputError(vehicle_name, f"variant key {key!r}", f"unknown section '{section}'{_suggest(section, sections)} "
+                         f"(the sections are {sections})")
+    if name not in VEHICLE_SCHEMA[section]:
+        raise InputError(vehicle_name, f"variant key {key!r}", f"unknown key of [{section}]{_suggest(name, VEHICLE_SCHEMA[section])} "
+                         f"(the keys are {sorted(VEHICLE_SCHEMA[section])})")
+    return section, name
+
+
+def sizes(vehicle: Vehicle) -> dict:
+    """The component sizes of a vehicle and, where its file gives the rates, their mass and cost:
+    engine and motor full-load power [kW], battery modules and nominal energy [kWh]."""
+    data = vehicle.source_data or {}
+    out = {"mass_kg": vehicle.mass_kg, "engine_power_kw": vehicle.engine.max_power_w / W_PER_KW,
+           "motor_power_kw": None, "battery_modules": None, "battery_energy_kwh": None, "component_cost_eur": None}
+    costs = []
+    eng = data.get("engine", {})
+    costs.append(_rate(eng, "cost_eur_per_kw", out["engine_power_kw"]))
+    if vehicle.is_hybrid:
+        out["motor_power_kw"] = vehicle.motor.max_power_w / W_PER_KW
+        b = data.get("battery", {})
+        out["battery_modules"] = int(b.get("modules_in_series", 1)) * int(b.get("strings_in_parallel", 1)) if data else None
+        out["battery_energy_kwh"] = vehicle.battery.energy_kwh
+        costs.append(_rate(data.get("motor", {}), "cost_eur_per_kw", out["motor_power_kw"]))
+        costs.append(_rate(b, "cost_eur_per_module", out["battery_modules"]))
+    if costs and all(c is not None for c in costs):
+        out["component_cost_eur"] = float(sum(costs))
+    return out
+
+
+def _rate(table: dict, key: str, amount):
+    return None if key not in table or amount is None else float(table[key]) * float(amount)
+
+
+def _same_build(vehicle: Vehicle, rebuilt: Vehicle) -> bool:
+    """Whether rebuilding from the file contents gives this vehicle (it was not changed in Python)."""
+    return fingerprint(vehicle, with_name=False) == fingerprint(rebuilt, with_name=False)
+
+
+def variant(vehicle: Vehicle, changes: dict) -> Vehicle:
+    """The vehicle with the file keys in ``changes`` set, checked like a vehicle file, its mass
+    following the component sizes (see the module's documentation), named after the changes."""
+    if not isinstance(vehicle, Vehicle):
+        raise InputError("variant", "vehicle", f"{type(vehicle).__name__} is not a workbench.Vehicle")
+    if vehicle.source_data is None:
+        raise InputError(vehicle.name, "variant", "the vehicle was built in Python, not loaded from a vehicle file; "
+                         "design variants change the keys of a file")
+    if not isinstance(changes, dict):
+        raise InputError(vehicle.name, "variant", f"{changes!r} is not a dict of 'section.key': value")
+    if not changes:
+        return vehicle
+    where = vehicle.path or vehicle.name
+    base = copy.deepcopy(vehicle.source_data)
+    if not _same_build(vehicle, vehicle_from_dict(copy.deepcopy(base), vehicle.path)):
+        raise InputError(vehicle.name, "variant", "the vehicle was changed in Python after it was loaded (for example "
+                         "with_battery_strings); design variants start from the vehicle file as it is")
+    data = copy.deepcopy(base)
+    for key, value in changes.items():
+        section, name = split_key(vehicle.name, key)
+        if isinstance(value, np.generic):
+            value = value.item()
+        data.setdefault(section, {})[name] = value
+    mass_change = 0.0
+    for key, (section, mass_key, _) in SIZE_KEYS.items():
+        if key not in changes:
+            continue
+        if mass_key not in data.get(section, {}):
+            raise InputError(where, f"[{section}] {mass_key}",
+                             f"missing: varying {key} needs it for the vehicle mass to follow (0 keeps the mass fixed)")
+    old_engine_map_kw = vehicle.engine.max_power_w / W_PER_KW / float(base["engine"].get("displacement_scale", 1.0))
+    if "engine.displacement_scale" in changes:
+        new_scale = _positive_number(where, "engine.displacement_scale", data["engine"]["displacement_scale"])
+        mass_change += float(data["engine"]["mass_kg_per_kw"]) * old_engine_map_kw * (
+            new_scale - float(base["engine"].get("displacement_scale", 1.0)))
+    if "motor.power_scale" in changes:
+        if not vehicle.is_hybrid:
+            raise InputError(where, "motor.power_scale", "a conventional vehicle has no motor")
+        old_motor_map_kw = vehicle.motor.max_power_w / W_PER_KW / float(base["motor"].get("power_scale", 1.0))
+        new_scale = _positive_number(where, "motor.power_scale", data["motor"]["power_scale"])
+        mass_change += float(data["motor"]["mass_kg_per_kw"]) * old_motor_map_kw * (
+            new_scale - float(base["motor"].get("power_scale", 1.0)))
+    if "battery.modules_in_series" in changes or "battery.strings_in_parallel" in changes:
+        if not vehicle.is_hybrid:
+            raise InputError(where, "battery", "a conventional vehicle has no battery")
+        count = lambda d: _whole(where, d["battery"].get("modules_in_series", 1)) * _whole(where, d["battery"].get("strings_in_parallel", 1))  # noqa: E731
+        mass_change += float(data["battery"]["module_mass_kg"]) * (count(data) - count(base))
+    if "body.mass_kg" not in changes and mass_change:
+        data["body"]["mass_kg"] = float(data["body"]["mass_kg"]) + mass_change
+    label = ", ".join(f"{k}={_fmt(v)}" for k, v in changes.items())
+    data["name"] = f"{vehicle.name} [{label}]"
+    return vehicle_from_dict(data, vehicle.path or where)
+
+
+def _positive_number(where, key, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value) or value <= 0:
+        raise InputError(where, key, f"{value!r} is not a positive finite number")
+    return float(value)
+
+
+def _whole(where, value) -> int:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or value != int(value):
+        raise InputError(where, "battery", f"{value!r} is not a whole number of modules")
+    return int(value)
+
+
+def _fmt(v) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
+# ---------------------------------------------------------------------------------------------
+# Fingerprints: what a result depends on, for the content-addressed result store
+# ---------------------------------------------------------------------------------------------
+def _feed(h, obj, with_name: bool):
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        h.update(type(obj).__name__.encode())
+        for f in dataclasses.fields(obj):
+            if f.name in ("path", "sources", "source_data", "source") or (f.name == "name" and not with_name):
+                continue
+            h.update(f.name.encode())
+            _feed(h, getattr(obj, f.name), with_name)
+    elif isinstance(obj, np.ndarray):
+        a = np.ascontiguousarray(obj, dtype=float) if obj.dtype.kind in "biuf" else obj
+        h.update(f"{a.dtype}{a.shape}".encode())
+        h.update(a.tobytes() if a.dtype.kind != "O" else repr(a.tolist()).encode())
+    elif isinstance(obj, (list, tuple)):
+        h.update(f"seq{len(obj)}".encode())
+        for x in obj:
+            _feed(h, x, with_name)
+    elif isinstance(obj, dict):
+        h.update(json.dumps(obj, sort_keys=True, default=repr).encode())
+    elif isinstance(obj, float):
+        h.update(float(obj).hex().encode())
+    else:
+        h.update(repr(obj).encode())
+
+
+def fingerprint(obj, with_name: bool = True) -> str:
+    """A SHA-256 of everything a result can depend on in a vehicle, cycle or settings object (its
+    numbers and arrays, bit for bit), leaving out file paths and source notes."""
+    h = hashlib.sha256()
+    _feed(h, obj, with_name)
+    return h.hexdigest()

@@ -1,0 +1,239 @@
+"""Design studies: the saving potential over component sizes and cycles (every combination of
+the varied vehicle-file keys, on every cycle), run by :mod:`.execution` on Dask or in this
+process, each optimum stored as it finishes.
+
+    from workbench import sweep
+    table = sweep("hybrid_wagon_cng", ["NEDC", "WLTC_3b"],
+                  vary={"battery.strings_in_parallel": [1, 2, 3], "motor.power_scale": [0.6, 0.8, 1.0, 1.2]},
+                  out="study/")
+
+The table has one row per (variant, cycle): the varied values, the variant's sizes, mass and cost
+(workbench.models.design), the optimum in g CO2/km with its discretisation error estimate, the
+conventional references and the saving, the runtime, and the failure reason where a variant
+cannot drive the cycle (a failed task never stops the sweep). ``out`` gets ``results.csv``,
+``results.parquet``, ``study.json`` (what was asked) and ``tasks/`` (the result store).
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import os
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+from .. import __version__
+from ..errors import InfeasibleError, InputError, WorkbenchError
+from ..files import write_atomically, write_text_atomically
+from ..models.cycle import DriveCycle
+from ..models.design import fingerprint, sizes, split_key, variant
+from ..models.vehicle import Vehicle
+from ..solvers.optimize import load_cycle, load_vehicle
+from ..solvers.settings import Settings, with_overrides
+from ..units import KM_PER_M
+from .execution import ResultStore, check_scheduler, run_tasks
+
+STORE_FORMAT = 1  # part of every task key: a change of what a task stores makes new keys
+MAX_TASKS = 1_000_000
+STUDY_FILE = "study.json"
+
+
+def _values(key: str, values) -> list:
+    if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
+        raise InputError("vary", key, f"{values!r} is not a list of values")
+    values = list(values)
+    if not values:
+        raise InputError("vary", key, "has no values")
+    seen = []
+    for v in values:
+        if v in seen:
+            raise InputError("vary", key, f"value {v!r} is given twice")
+        seen.append(v)
+    return values
+
+
+def variants(vehicle: Vehicle, vary: dict) -> list[dict]:
+    """Every combination of the values in ``vary`` (the first key varies slowest)."""
+    if not isinstance(vary, dict):
+        raise InputError("vary", repr(vary), "is not a dict of 'section.key': [values]")
+    keys = list(vary)
+    for key in keys:
+        split_key(vehicle.name, key)
+    lists = [_values(k, vary[k]) for k in keys]
+    n = 1
+    for values in lists:
+        n *= len(values)
+    if n > MAX_TASKS:
+        raise InputError("vary", ", ".join(keys), f"makes {n:,} variants; at most {MAX_TASKS:,}")
+    return [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
+
+
+def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
+    """What a result depends on: the vehicle's and the cycle's numbers, the settings, the
+    workbench version and the store format (names and file paths do not count)."""
+    import hashlib
+
+    parts = [fingerprint(vehicle, with_name=False), fingerprint(cycle, with_name=False),
+             json.dumps(asdict(settings), sort_keys=True, default=repr), __version__, str(STORE_FORMAT)]
+    return hashlib.sha256("|".join(parts).encode()).hexdigest()
+
+
+def solve_task(payload) -> dict:
+    """One (variant, cycle) optimum, run on a worker; never raises for a variant that cannot be
+    solved: the row says why."""
+    from ..solvers import optimize
+
+    vehicle, cycle, settings = payload
+    t0 = time.perf_counter()
+    try:
+        r = optimize(vehicle, cycle, settings)
+    except InfeasibleError as e:
+        return {"status": "infeasible", "reason": str(e), "runtime_s": time.perf_counter() - t0}
+    except WorkbenchError as e:
+        return {"status": "error", "reason": str(e), "runtime_s": time.perf_counter() - t0}
+    except Exception as e:  # noqa: BLE001 - a failed task never stops the sweep; it is not stored
+        return {"status": "failed", "reason": f"{type(e).__name__}: {e}", "runtime_s": time.perf_counter() - t0}
+    ref = r.reference or {}
+    return {"status": "ok", "reason": None, "co2_g_per_km": r.co2_g_per_km, "co2_g": r.co2_g,
+            "error_estimate_g_per_km": r.error_estimate_g_per_km, "distance_km": r.distance_m * KM_PER_M,
+            "soc_final": float(r.soc[-1]), "soc_levels": r.settings.soc_levels, "method": r.settings.method,
+            "conventional_best_gear_co2_g_per_km": ref.get("conventional_best_gear_co2_g_per_km"),
+            "conventional_prescribed_gears_co2_g_per_km": ref.get("conventional_prescribed_gears_co2_g_per_km"),
+            "runtime_s": time.perf_counter() - t0, "worker_pid": os.getpid()}
+
+
+def _stored(record: dict) -> bool:
+    """Deterministic outcomes are stored (an optimum, an infeasible variant); an unexpected
+    failure (a worker that died, a bug) is tried again by the next run."""
+    return record.get("status") in ("ok", "infeasible", "error")
+
+
+def _study_description(vehicle, cycles, vary, settings) -> dict:
+    return {"vehicle": vehicle.name, "vehicle_fingerprint": fingerprint(vehicle, with_name=False),
+            "cycles": [c.name for c in cycles], "cycle_fingerprints": [fingerprint(c, with_name=False) for c in cycles],
+            "vary": {k: list(v) for k, v in vary.items()}, "settings": asdict(settings), "workbench": __version__}
+
+
+def _check_out(out: Path, description: dict) -> None:
+    """An output folder holds one study: the same study resumes, another one is refused (nothing
+    of it would be overwritten or mixed)."""
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out", "is a file, not a folder")
+    study = out / STUDY_FILE
+    if study.exists():
+        try:
+            old = json.loads(study.read_text(encoding="utf-8"))
+        except (OSError, ValueError):
+            raise InputError(study, "study", "is not a study file written by workbench sweep; use another folder") from None
+        same = {k: old.get(k) for k in description} == json.loads(json.dumps(description, default=repr))
+        if not same:
+            differs = [k for k in description if old.get(k) != json.loads(json.dumps(description[k], default=repr))]
+            raise InputError(out, "study", f"holds another study (it differs in {differs}); give another output "
+                             "folder, or the same options to resume it")
+    elif out.exists() and any(p.name != "tasks" for p in out.iterdir()):
+        raise InputError(out, "--out", "is a folder with other files in it; a study gets a new or empty folder")
+
+
+def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | None = None, settings: Settings | None = None,
+          scheduler=None, workers: int | None = None, out: str | Path | None = None, store: str | Path | None = None,
+          progress: bool = True, **overrides):
+    """The optimum of every variant of ``vehicle`` (every combination of ``vary``: 'section.key'
+    -> values) on every cycle, as a tidy pandas table; see the module's documentation.
+
+    ``scheduler``/``workers``: where the tasks run (workbench.studies.execution). ``out``: a
+    folder for the table and the result store (a second run with the same arguments reads every
+    stored optimum back and computes only what is missing). ``store``: another result store
+    folder (default ``<out>/tasks``; none without ``out``). ``overrides``: Settings fields."""
+    import pandas as pd
+
+    check_scheduler(scheduler)
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise InputError("sweep", "workers", f"{workers!r} is not a positive whole number")
+    base = load_vehicle(vehicle)
+    if isinstance(cycles, (str, DriveCycle, os.PathLike)):
+        cycles = [cycles]
+    cycles = [load_cycle(c) for c in cycles]
+    if not cycles:
+        raise InputError("sweep", "cycles", "no cycle given")
+    for c in cycles:
+        c.check_moves()
+    settings = with_overrides(settings, overrides)
+    settings.validate()
+    vary = dict(vary or {})
+    combos = variants(base, vary)
+    built = [variant(base, changes) for changes in combos]  # every variant checked before the first solve
+    base_sizes = sizes(base)
+    tasks, rows = [], []
+    for i, (changes, v) in enumerate(zip(combos, built)):
+        s = sizes(v)
+        for c in cycles:
+            key = task_key(v, c, settings)
+            tasks.append((key, (v, c, settings)))
+            added_cost = (None if s["component_cost_eur"] is None or base_sizes["component_cost_eur"] is None
+                          else s["component_cost_eur"] - base_sizes["component_cost_eur"])
+            rows.append({"variant": i, **changes, "cycle": c.name, "mass_kg": s["mass_kg"],
+                         "added_mass_kg": s["mass_kg"] - base_sizes["mass_kg"], "engine_power_kw": s["engine_power_kw"],
+                         "motor_power_kw": s["motor_power_kw"], "battery_energy_kwh": s["battery_energy_kwh"],
+                         "component_cost_eur": s["component_cost_eur"], "added_cost_eur": added_cost, "task": key})
+    description = _study_description(base, cycles, vary, settings)
+    out = None if out is None else Path(out)
+    if out is not None:
+        _check_out(out, description)
+        out.mkdir(parents=True, exist_ok=True)
+        write_text_atomically(out / STUDY_FILE, json.dumps(description, indent=1, default=repr))
+    store_dir = Path(store) if store is not None else (out / "tasks" if out is not None else None)
+    stats = {}
+    results = run_tasks(solve_task, tasks, ResultStore(store_dir) if store_dir else None, scheduler=scheduler,
+                        workers=workers, desc=f"sweep: {len(built)} variant(s) x {len(cycles)} cycle(s)",
+                        keep=_stored, progress=progress, stats=stats)
+    columns = ["status", "co2_g_per_km", "error_estimate_g_per_km", "conventional_best_gear_co2_g_per_km",
+               "conventional_prescribed_gears_co2_g_per_km", "co2_g", "distance_km", "soc_final", "soc_levels", "method",
+               "reason", "runtime_s", "from_store"]
+    for row in rows:
+        rec = results[row["task"]]
+        row.update({k: rec.get(k) for k in columns})
+        conv = row["conventional_best_gear_co2_g_per_km"]
+        row["saving_vs_best_gear"] = None if row["co2_g_per_km"] is None or not conv else 1 - row["co2_g_per_km"] / conv
+    table = pd.DataFrame(rows)
+    order = ["variant", *vary, "cycle", "status", "co2_g_per_km", "error_estimate_g_per_km", "saving_vs_best_gear",
+             "conventional_best_gear_co2_g_per_km", "conventional_prescribed_gears_co2_g_per_km", "mass_kg", "added_mass_kg",
+             "engine_power_kw", "motor_power_kw", "battery_energy_kwh", "component_cost_eur", "added_cost_eur", "co2_g",
+             "distance_km", "soc_final", "soc_levels", "method", "runtime_s", "from_store", "reason", "task"]
+    table = table[order]
+    table.attrs.update({"vehicle": base.name, "cycles": [c.name for c in cycles], "vary": list(vary),
+                        "settings": asdict(settings), **{f"run_{k}": v for k, v in stats.items()}})
+    if out is not None:
+        write_table(table, out)
+    return table
+
+
+def write_table(table, out: Path) -> None:
+    """``results.csv`` and ``results.parquet`` (if pyarrow is there), each written whole."""
+    write_atomically(out / "results.csv", lambda tmp: table.to_csv(tmp, index=False))
+    try:
+        import pyarrow  # noqa: F401
+    except ImportError:
+        return
+    plain = table.copy()
+    plain.attrs = {}
+    for col in plain.columns:  # mixed None/number or None/text columns as Parquet can store them
+        if plain[col].dtype == object:
+            plain[col] = plain[col].astype("string")
+    write_atomically(out / "results.parquet", lambda tmp: plain.to_parquet(tmp, index=False))
+
+
+def read_table(path: str | Path):
+    """A sweep's table from ``results.csv``/``results.parquet`` or the folder holding them."""
+    import pandas as pd
+
+    p = Path(path)
+    if p.is_dir():
+        p = p / "results.parquet" if (p / "results.parquet").exists() else p / "results.csv"
+    if not p.is_file():
+        raise InputError(p, "sweep table", "does not exist (write one with workbench sweep --out FOLDER)")
+    table = pd.read_parquet(p) if p.suffix == ".parquet" else pd.read_csv(p)
+    missing = {"variant", "cycle", "status", "co2_g_per_km"} - set(table.columns)
+    if missing:
+        raise InputError(p, "columns", f"{sorted(missing)} missing: not a table written by workbench sweep")
+    return table
