@@ -80,8 +80,16 @@ def test_the_core_never_imports_a_screen_or_notebook_library():
 
 
 def test_the_top_level_package_imports_only_models_and_solvers():
+    """At import time; the one entry of a higher layer, ``workbench.sweep`` (issue 13 asks for it
+    there), imports its layer when it is called, and ``import workbench`` loads no study."""
+    tree = ast.parse((PACKAGE / "__init__.py").read_text())
+    lazy = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
+    assert lazy == {"sweep"}, lazy
     names = _imports(PACKAGE / "__init__.py", ("__init__",))
-    assert all((_layer(n) or 0) <= LAYERS["solvers"] for n in names), names
+    allowed_lazy = {"workbench.studies.design", "workbench.studies.design.sweep"}
+    assert all((_layer(n) or 0) <= LAYERS["solvers"] or n in allowed_lazy for n in names), names
+    out = _run("import sys, workbench; print(sorted(m for m in sys.modules if m.startswith(('workbench.studies', 'dask'))))")
+    assert out.returncode == 0 and out.stdout.strip() == "[]", out.stdout + out.stderr
 
 
 def test_the_layer_checker_sees_a_violation(tmp_path):

@@ -47,7 +47,7 @@ def test_progress_bars_are_drawn_only_in_a_terminal_or_when_asked(monkeypatch, c
     """In a notebook, a report or a pipe stderr is no terminal: no bar. WORKBENCH_PROGRESS=1 draws
     one (a sweep's bar counts its runs); =0 silences it even in a terminal."""
     from workbench import progress
-    from workbench.studies import sweep
+    from workbench.studies import sensitivity as sweep
 
     monkeypatch.delenv(progress.ENV, raising=False)
     assert not progress.enabled()                      # pytest's captured stderr is no terminal
@@ -63,7 +63,7 @@ def test_progress_bars_are_drawn_only_in_a_terminal_or_when_asked(monkeypatch, c
     monkeypatch.setattr("workbench.studies.analysis.bar", functools.partial(progress.bar, delay_s=0.0))  # however fast
     df = sweep(hybrid, "NEDC", "recuperation_share", [0.0, 0.333])
     err = capsys.readouterr().err
-    assert len(df) == 2 and "sweep of recuperation_share" in err and "2/2" in err
+    assert len(df) == 2 and "sensitivity to recuperation_share" in err and "2/2" in err
     monkeypatch.setenv(progress.ENV, "0")
     monkeypatch.setattr("sys.stderr.isatty", lambda: True, raising=False)
     assert not progress.enabled()

@@ -126,6 +126,27 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
     pv.add_argument("--quiet", action="store_true", help="no progress lines")
+    sw = sub.add_parser("sweep", help="a design study: the optimum of every component-size variant on every cycle (Dask)",
+                        description="The optimum of every combination of --vary values on every --cycle, in parallel on "
+                        "Dask (a local cluster by default, or --scheduler tcp://HOST:PORT), each result stored as it "
+                        "finishes: the same command again resumes an interrupted study and recomputes nothing. Writes "
+                        "<out>/results.csv, results.parquet, study.json and tasks/.",
+                        epilog="example: workbench sweep --cycle NEDC --cycle WLTC_3b --vary battery.strings_in_parallel=1,2,3 "
+                        "--vary motor.power_scale=0.6,0.8,1,1.2 --out study")
+    sw.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
+    sw.add_argument("--cycle", action="append", default=None, help="one or more (repeat the option); default NEDC")
+    sw.add_argument("--vary", action="append", default=[], metavar="SECTION.KEY=V1,V2",
+                    help="a vehicle-file key and its values, e.g. motor.power_scale=0.6,0.8,1 (repeat: all combinations)")
+    sw.add_argument("--out", required=True, help="folder for the table and the stored results (new, empty, or this study's)")
+    sw.add_argument("--scheduler", default=None,
+                    help="'local' (a LocalCluster, one worker per core; the default), 'synchronous' (this process) or "
+                         "a Dask scheduler address tcp://HOST:PORT")
+    sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
+    sw.add_argument("--step", type=float, default=0.5, help="time step [s] (default %(default)s)")
+    sw.add_argument("--levels", type=int, default=None, help="SoC levels of the DP (default: from the level current)")
+    sw.add_argument("--soc-min", type=float, default=0.55, help="lower end of the SoC window (default %(default)s)")
+    sw.add_argument("--soc-max", type=float, default=0.65, help="upper end of the SoC window (default %(default)s)")
+    sw.add_argument("--quiet", action="store_true", help="no progress lines")
     rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)",
                          description="Execute the notebooks headlessly with papermill, one run per parameter combination, "
                          "into <out>/<run>/ with HTML that works offline, and write <out>/index.html.",
@@ -373,6 +394,43 @@ def cmd_compare(a) -> int:
     return 0
 
 
+def cmd_sweep(a) -> int:
+    from .solvers import Settings
+    from .studies.design import parse_vary, sweep
+
+    if not a.vary:
+        raise InputError("--vary", "(none)", "give at least one, e.g. --vary battery.strings_in_parallel=1,2,3")
+    vary = {}
+    for text in a.vary:
+        key, values = parse_vary(text)
+        if key in vary:
+            raise InputError("--vary", key, "is given twice; put all its values in one --vary")
+        vary[key] = values
+    settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
+    table = sweep(a.vehicle, a.cycle or ["NEDC"], vary, settings, scheduler=a.scheduler, workers=a.workers, out=a.out,
+                  progress=not a.quiet)
+    att = table.attrs
+    computed = (f"{att['run_computed']} computed on {att['run_workers']} worker(s) ({att['run_scheduler']})"
+                if att["run_computed"] else "none computed")
+    print(f"\nDesign study: {att['vehicle']}; {table['variant'].nunique()} variant(s) x {len(att['cycles'])} cycle(s) = "
+          f"{len(table)} optimum(s): {computed}, {att['run_from_store']} read from the store, {att['run_wall_s']:.1f} s")
+    ok = table[table["status"] == "ok"]
+    for cycle in att["cycles"]:
+        rows = ok[ok["cycle"] == cycle]
+        if rows.empty:
+            print(f"  {cycle}: no variant could be solved")
+            continue
+        best = rows.loc[rows["co2_g_per_km"].idxmin()]
+        values = ", ".join(f"{k}={best[k]:g}" if isinstance(best[k], (int, float)) else f"{k}={best[k]}" for k in att["vary"])
+        print(f"  {cycle}: lowest {best['co2_g_per_km']:.2f} +- {best['error_estimate_g_per_km']:.2f} g CO2/km with {values} "
+              f"({best['added_mass_kg']:+.0f} kg); range {rows['co2_g_per_km'].min():.2f}-{rows['co2_g_per_km'].max():.2f}")
+    bad = table[table["status"] != "ok"]
+    for _, row in bad.iterrows():
+        print(f"  variant {row['variant']} on {row['cycle']}: {row['status']}: {row['reason']}")
+    print(f"Table: {Path(a.out) / 'results.csv'} (and results.parquet)")
+    return 0 if bad.empty else 3
+
+
 def check_output_path(path: str, option: str) -> None:
     """Before any computation: an output file goes into an existing, writable folder and is not
     a folder itself (the error would otherwise come after the whole computation)."""
@@ -507,7 +565,7 @@ def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     try:
         return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "vehicles": cmd_vehicles,
-                "report": cmd_report, "compare": cmd_compare, "preview": cmd_preview}[a.command](a)
+                "report": cmd_report, "compare": cmd_compare, "preview": cmd_preview, "sweep": cmd_sweep}[a.command](a)
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0
@@ -516,8 +574,8 @@ def main(argv=None) -> int:
         print(f"workbench: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        print("workbench: interrupted (no result file was written; a report's index lists its finished runs)",
-              file=sys.stderr)
+        print("workbench: interrupted (no result file was written; a report's index lists its finished runs; a sweep "
+              "keeps its finished optimums in <out>/tasks/ and the same command resumes it)", file=sys.stderr)
         return 130
     except InfeasibleError as e:
         print(f"workbench: infeasible: {e}", file=sys.stderr)

@@ -36,7 +36,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..units import W_PER_KW
-from .schema import FREE_SECTIONS, VEHICLE_SCHEMA, _suggest
+from .schema import FREE_SECTIONS, VEHICLE_SCHEMA, _suggest, validate_vehicle
 from .vehicle import Vehicle, vehicle_from_dict
 
 # size key -> (section of its mass and cost rates, mass key, cost key)
@@ -116,6 +116,7 @@ def variant(vehicle: Vehicle, changes: dict) -> Vehicle:
         if isinstance(value, np.generic):
             value = value.item()
         data.setdefault(section, {})[name] = value
+    validate_vehicle(data, where)  # the changed values checked like the file's own (type, range, whole counts)
     mass_change = 0.0
     for key, (section, mass_key, _) in SIZE_KEYS.items():
         if key not in changes:

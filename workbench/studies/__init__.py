@@ -3,7 +3,7 @@ driveability fronts and the small examples of the notebooks."""
 
 from . import analysis
 from .analysis import (battery_variant, bellman_example, gear_chatter, driveability_fronts, driveability_pareto, grid_convergence,
-                       level_resolution, preview_study, saving_breakdown, sweep, value_of_charge)
+                       level_resolution, preview_study, saving_breakdown, sensitivity, value_of_charge)
 
 __all__ = ["analysis", "battery_variant", "bellman_example", "gear_chatter", "driveability_fronts", "driveability_pareto",
-           "grid_convergence", "level_resolution", "preview_study", "saving_breakdown", "sweep", "value_of_charge"]
+           "grid_convergence", "level_resolution", "preview_study", "saving_breakdown", "sensitivity", "value_of_charge"]

@@ -280,7 +280,7 @@ def battery_variant(vehicle: Vehicle, settings: Settings, factor: float) -> tupl
     return vehicle.with_battery_strings(factor), settings
 
 
-def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | None = None, progress=None):
+def sensitivity(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | None = None, progress=None):
     """Optimise once per value of ``parameter``: 'battery_factor', 'soc_window', 'recuperation_share'
     or 'cycle'. Returns a DataFrame with the optimum, the references and the saving."""
     import pandas as pd
@@ -288,7 +288,7 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
     settings = settings or Settings()
     rows = []
     values = list(values)
-    with bar(len(values), f"sweep of {parameter}", unit="run") as shown:
+    with bar(len(values), f"sensitivity to {parameter}", unit="run") as shown:
         for value in values:
             rows.append(_sweep_point(vehicle, cycle, parameter, value, settings, progress))
             shown.update()
@@ -296,7 +296,7 @@ def sweep(vehicle: Vehicle, cycle, parameter: str, values, settings: Settings | 
 
 
 def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
-    """One point of :func:`sweep`: its row (with the error where the point is infeasible)."""
+    """One point of :func:`sensitivity`: its row (with the error where the point is infeasible)."""
     v, c, s = vehicle, cycle, settings
     if parameter == "battery_factor":  # levels scaled with capacity: the level current stays
         v, s = battery_variant(vehicle, settings, value)

@@ -24,7 +24,7 @@ from dataclasses import asdict
 from pathlib import Path
 
 from .. import __version__
-from ..errors import InfeasibleError, InputError, WorkbenchError
+from ..errors import InputError, WorkbenchError
 from ..files import write_atomically, write_text_atomically
 from ..models.cycle import DriveCycle
 from ..models.design import fingerprint, sizes, split_key, variant
@@ -51,6 +51,37 @@ def _values(key: str, values) -> list:
             raise InputError("vary", key, f"value {v!r} is given twice")
         seen.append(v)
     return values
+
+
+def parse_vary(text: str) -> tuple[str, list]:
+    """``"motor.power_scale=0.6,0.8,1"`` -> ``("motor.power_scale", [0.6, 0.8, 1.0])``, each value
+    read as the key's kind (a count is a whole number, a file a name)."""
+    from ..models.schema import VEHICLE_SCHEMA
+
+    key, sep, values = str(text).partition("=")
+    key = key.strip()
+    if not sep or not values.strip():
+        raise InputError("--vary", repr(text), "is not KEY=V1,V2,... (for example motor.power_scale=0.6,0.8,1)")
+    section, name = split_key("--vary", key)
+    kind = VEHICLE_SCHEMA[section][name].kind
+    out = []
+    for item in values.split(","):
+        item = item.strip()
+        if not item:
+            raise InputError("--vary", repr(text), "has an empty value")
+        if kind in ("file", "text"):
+            out.append(item)
+            continue
+        try:
+            number = float(item)
+        except ValueError:
+            raise InputError("--vary", f"{key}={item}", f"{item!r} is not a number") from None
+        if kind == "count":
+            if number != int(number):
+                raise InputError("--vary", f"{key}={item}", f"{item!r} is not a whole number")
+            number = int(number)
+        out.append(number)
+    return key, out
 
 
 def variants(vehicle: Vehicle, vary: dict) -> list[dict]:
@@ -88,10 +119,8 @@ def solve_task(payload) -> dict:
     t0 = time.perf_counter()
     try:
         r = optimize(vehicle, cycle, settings)
-    except InfeasibleError as e:
+    except WorkbenchError as e:  # the variant was checked when built: this variant cannot drive this cycle
         return {"status": "infeasible", "reason": str(e), "runtime_s": time.perf_counter() - t0}
-    except WorkbenchError as e:
-        return {"status": "error", "reason": str(e), "runtime_s": time.perf_counter() - t0}
     except Exception as e:  # noqa: BLE001 - a failed task never stops the sweep; it is not stored
         return {"status": "failed", "reason": f"{type(e).__name__}: {e}", "runtime_s": time.perf_counter() - t0}
     ref = r.reference or {}
@@ -106,7 +135,7 @@ def solve_task(payload) -> dict:
 def _stored(record: dict) -> bool:
     """Deterministic outcomes are stored (an optimum, an infeasible variant); an unexpected
     failure (a worker that died, a bug) is tried again by the next run."""
-    return record.get("status") in ("ok", "infeasible", "error")
+    return record.get("status") in ("ok", "infeasible")
 
 
 def _study_description(vehicle, cycles, vary, settings) -> dict:
@@ -162,7 +191,13 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
     settings.validate()
     vary = dict(vary or {})
     combos = variants(base, vary)
-    built = [variant(base, changes) for changes in combos]  # every variant checked before the first solve
+    built = []
+    for changes in combos:  # every variant built and checked before the first solve
+        try:
+            built.append(variant(base, changes))
+        except InputError as e:
+            label = ", ".join(f"{k}={v!r}" for k, v in changes.items())
+            raise InputError(e.source, e.place, f"{e.reason} (in the variant {label})") from None
     base_sizes = sizes(base)
     tasks, rows = [], []
     for i, (changes, v) in enumerate(zip(combos, built)):

@@ -122,6 +122,14 @@ def _run_batch(fn, batch):
     return out
 
 
+def _has_bokeh() -> bool:
+    try:
+        import bokeh  # noqa: F401 - Dask's dashboard needs it
+    except ImportError:
+        return False
+    return True
+
+
 def open_client(scheduler, workers: int | None):
     """A dask.distributed Client (and the LocalCluster it owns, or None)."""
     from ..errors import InputError
@@ -133,11 +141,7 @@ def open_client(scheduler, workers: int | None):
                          "(or use scheduler='synchronous')") from None
     if scheduler in (None, "local"):
         n = workers or os.cpu_count() or 1
-        try:
-            import bokeh  # noqa: F401 - the dashboard needs it
-            dashboard = ":0"
-        except ImportError:
-            dashboard = None
+        dashboard = ":0" if _has_bokeh() else None  # any free port
         # one thread per worker process, and one numba thread: the parallelism is the workers'
         cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard,
                                silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
@@ -192,8 +196,8 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
 
                 info["scheduler"] = "local" if cluster is not None else str(scheduler)
                 try:
-                    info["dashboard"] = client.dashboard_link
-                except Exception:  # noqa: BLE001 - no dashboard (bokeh missing): no link
+                    info["dashboard"] = client.dashboard_link if (cluster is None or _has_bokeh()) else None
+                except Exception:  # noqa: BLE001 - no dashboard: no link
                     info["dashboard"] = None
                 if cluster is None:
                     client.wait_for_workers(1, timeout=60)

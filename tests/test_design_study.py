@@ -1,0 +1,278 @@
+"""Design studies (issue 13): component scaling, design variants with their mass, the sweep on
+Dask (local cluster and a scheduler at an address) equal to the serial one, the result store
+(resume, repeat), failures as rows, the output folder's safety."""
+
+import json
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from workbench import DriveCycle, InputError, Vehicle, optimize
+from workbench.models.design import fingerprint, sizes, variant
+from workbench.studies.design import parse_vary, read_table, sweep
+from workbench.studies.execution import batch_size
+from workbench.units import RAD_PER_S_PER_RPM
+
+dask = pytest.importorskip("dask.distributed")
+
+VARY = {"battery.strings_in_parallel": [1, 2, 3], "motor.power_scale": [0.6, 0.8, 1.0, 1.2]}
+EXACT_COLUMNS_EXCLUDED = ("runtime_s", "from_store")
+
+
+@pytest.fixture(scope="module")
+def short_cycles():
+    return [DriveCycle.load("NEDC").part(0, 300), DriveCycle.load("WLTC_3b").part(0, 300)]
+
+
+@pytest.fixture(scope="module")
+def serial(short_cycles):
+    return sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler="synchronous", progress=False)
+
+
+def same_results(a, b):
+    cols = [c for c in a.columns if c not in EXACT_COLUMNS_EXCLUDED]
+    pd.testing.assert_frame_equal(a[cols].reset_index(drop=True), b[cols].reset_index(drop=True), check_exact=True)
+
+
+# --- component scaling -------------------------------------------------------------------------
+def test_an_engine_of_k_times_the_displacement_has_k_times_torque_and_co2_flow_at_the_same_efficiency(hybrid):
+    e, k = hybrid.engine, 1.25
+    big = e.scaled(k)
+    w = np.linspace(1000, 5000, 9) * RAD_PER_S_PER_RPM
+    t = np.linspace(5, 120, 9)
+    assert np.allclose(big.co2_rate_g_per_s(w, k * t), k * e.co2_rate_g_per_s(w, t), rtol=1e-12)
+    assert np.allclose(big.specific_co2_g_per_kwh(w, k * t), e.specific_co2_g_per_kwh(w, t), rtol=1e-12)
+    assert big.max_power_w == pytest.approx(k * e.max_power_w, rel=1e-12)
+    assert np.allclose(big.max_torque_nm(w), k * e.max_torque_nm(w))
+    assert big.idle_speed_radps == e.idle_speed_radps and big.inertia_kg_m2 == pytest.approx(k * e.inertia_kg_m2)
+    assert e.scaled(1.0) is e
+
+
+def test_a_motor_of_k_times_the_power_draws_k_times_the_current_at_k_times_the_torque(hybrid):
+    m, k = hybrid.motor, 0.6
+    small = m.scaled(k)
+    w = np.linspace(500, 5000, 7) * RAD_PER_S_PER_RPM
+    t = np.linspace(-60, 150, 7)
+    assert np.allclose(small.current_a_at(w, k * t), k * m.current_a_at(w, t), rtol=1e-12)
+    assert np.allclose(small.efficiency(w, k * np.abs(t)), m.efficiency(w, np.abs(t)), rtol=1e-12)
+    assert small.max_power_w == pytest.approx(k * m.max_power_w)
+    assert np.allclose(small.min_torque_nm(w), k * m.min_torque_nm(w))
+    assert m.max_power_w == pytest.approx(49e3, rel=0.01)  # the MC_PM49 of the mass figure
+
+
+@pytest.mark.parametrize("bad", [0.0, -1.0, float("nan"), float("inf")])
+def test_a_scale_that_is_not_positive_and_finite_is_refused(hybrid, bad):
+    with pytest.raises(InputError, match="positive finite"):
+        hybrid.engine.scaled(bad)
+    with pytest.raises(InputError, match="positive finite"):
+        hybrid.motor.scaled(bad)
+
+
+# --- variants and their mass -----------------------------------------------------------------
+def test_the_vehicle_mass_follows_the_component_sizes(hybrid):
+    base = sizes(hybrid)
+    two = variant(hybrid, {"battery.strings_in_parallel": 2})
+    assert two.mass_kg == pytest.approx(hybrid.mass_kg + 40 * 0.998)
+    assert two.battery.capacity_as == pytest.approx(2 * hybrid.battery.capacity_as)
+    assert two.battery.max_discharge_current_a == pytest.approx(2 * hybrid.battery.max_discharge_current_a)  # per string
+    assert sizes(two)["battery_energy_kwh"] == pytest.approx(2 * base["battery_energy_kwh"])
+    m = variant(hybrid, {"motor.power_scale": 1.2})
+    assert m.mass_kg == pytest.approx(hybrid.mass_kg + 1.224 * 0.2 * hybrid.motor.max_power_w / 1e3)
+    e = variant(hybrid, {"engine.displacement_scale": 0.8})
+    assert e.mass_kg == pytest.approx(hybrid.mass_kg - 0.469 * 0.2 * hybrid.engine.max_power_w / 1e3)
+    series = variant(hybrid, {"battery.modules_in_series": 50})
+    assert series.mass_kg == pytest.approx(hybrid.mass_kg + 10 * 0.998)
+    assert np.allclose(series.battery.u_internal_v, 50 / 40 * hybrid.battery.u_internal_v)
+    assert sizes(m)["component_cost_eur"] - base["component_cost_eur"] == pytest.approx(20 * 0.2 * hybrid.motor.max_power_w / 1e3)
+
+
+def test_a_variant_of_unchanged_values_is_the_same_problem(hybrid):
+    same = variant(hybrid, {"motor.power_scale": 1.0, "battery.strings_in_parallel": 1})
+    assert fingerprint(same, with_name=False) == fingerprint(hybrid, with_name=False)
+    assert "motor.power_scale=1" in same.name
+
+
+def test_a_variant_that_is_a_key_of_the_file_changes_what_that_key_changes(hybrid):
+    v = variant(hybrid, {"driveline.final_drive_ratio": 3.5, "hybrid.recuperation_share": 0.5})
+    assert np.allclose(v.gear_ratios, hybrid.gear_ratios * 3.5 / 4.06)
+    assert v.recuperation_share == 0.5 and v.mass_kg == hybrid.mass_kg
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"battery.strings_in_paralel": 2}, "did you mean 'strings_in_parallel'"),
+    ({"batery.strings_in_parallel": 2}, "did you mean 'battery'"),
+    ({"strings_in_parallel": 2}, "is not 'section.key'"),
+    ({"battery.strings_in_parallel": 0}, r"not in \[1"),
+    ({"battery.strings_in_parallel": 1.5}, "whole number"),
+    ({"motor.power_scale": float("nan")}, "finite"),
+    ({"motor.power_scale": "big"}, "not a number"),
+])
+def test_a_bad_variant_key_or_value_is_named(hybrid, changes, match):
+    with pytest.raises(InputError, match=match):
+        variant(hybrid, changes)
+
+
+def test_a_size_without_its_mass_per_unit_is_refused_not_weightless(tmp_path):
+    text = (Path(Vehicle.load().path).read_text().replace("module_mass_kg = 0.998\n", ""))
+    path = tmp_path / "no_module_mass.toml"
+    path.write_text(text)
+    v = Vehicle.load(path)
+    with pytest.raises(InputError, match=r"\[battery\] module_mass_kg.*mass to follow"):
+        variant(v, {"battery.strings_in_parallel": 2})
+    assert variant(v, {"motor.power_scale": 0.8}).motor.max_power_w < v.motor.max_power_w  # the motor's rate is there
+
+
+def test_a_vehicle_changed_in_python_is_not_silently_reset_by_a_variant(hybrid):
+    with pytest.raises(InputError, match="changed in Python"):
+        variant(hybrid.with_battery_strings(2), {"motor.power_scale": 0.8})
+
+
+def test_parse_vary_reads_values_as_the_keys_kind():
+    assert parse_vary("motor.power_scale=0.6,0.8,1") == ("motor.power_scale", [0.6, 0.8, 1.0])
+    assert parse_vary("battery.strings_in_parallel=1,2") == ("battery.strings_in_parallel", [1, 2])
+    for bad, match in (("motor.power_scale", "KEY=V1"), ("motor.power_scale=1,,2", "empty"),
+                       ("battery.strings_in_parallel=1,2.5", "whole"), ("motor.powerscale=1", "did you mean")):
+        with pytest.raises(InputError, match=match):
+            parse_vary(bad)
+
+
+# --- the sweep -------------------------------------------------------------------------------
+def test_the_sweep_table_has_a_row_per_variant_and_cycle_with_its_error_bar_and_reference(serial, short_cycles, hybrid):
+    assert len(serial) == 12 * 2 and (serial["status"] == "ok").all()
+    assert list(serial.columns[:4]) == ["variant", "battery.strings_in_parallel", "motor.power_scale", "cycle"]
+    assert (serial["error_estimate_g_per_km"] > 0).all() and serial["conventional_best_gear_co2_g_per_km"].notna().all()
+    # a row is the optimum of that variant on that cycle, exactly
+    row = serial[(serial["battery.strings_in_parallel"] == 2) & (serial["motor.power_scale"] == 0.8)
+                 & (serial["cycle"] == short_cycles[1].name)].iloc[0]
+    direct = optimize(variant(hybrid, {"battery.strings_in_parallel": 2, "motor.power_scale": 0.8}), short_cycles[1], step_s=1.0)
+    assert row["co2_g_per_km"] == direct.co2_g_per_km
+    assert row["error_estimate_g_per_km"] == direct.error_estimate_g_per_km
+    assert row["saving_vs_best_gear"] == pytest.approx(1 - row["co2_g_per_km"] / row["conventional_best_gear_co2_g_per_km"])
+    base = serial[(serial["battery.strings_in_parallel"] == 1) & (serial["motor.power_scale"] == 1.0)]
+    assert (base["added_mass_kg"] == 0).all() and (base["added_cost_eur"] == 0).all()
+
+
+def test_two_local_workers_give_exactly_the_serial_results(serial, short_cycles):
+    parallel = sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler="local", workers=2, progress=False)
+    assert parallel.attrs["run_workers"] == 2 and parallel.attrs["run_scheduler"] == "local"
+    same_results(serial, parallel)
+
+
+def test_a_stored_study_resumes_and_a_repeated_one_computes_nothing(serial, short_cycles, tmp_path):
+    out = tmp_path / "study"
+    first = sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler="synchronous", out=out, progress=False)
+    assert first.attrs["run_computed"] == 24 and len(list((out / "tasks").glob("*.json"))) == 24
+    again = sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler="synchronous", out=out, progress=False)
+    assert again.attrs["run_computed"] == 0 and again["from_store"].all()
+    same_results(first, again)
+    for key in first["task"][::3]:  # as if interrupted: a third of the results missing
+        (out / "tasks" / f"{key}.json").unlink()
+    resumed = sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler="local", workers=2, out=out, progress=False)
+    assert resumed.attrs["run_computed"] == 8 and resumed.attrs["run_from_store"] == 16
+    same_results(serial, resumed)
+    table = read_table(out)  # Parquet
+    assert len(table) == 24 and np.array_equal(table["co2_g_per_km"].to_numpy(float), serial["co2_g_per_km"].to_numpy(float))
+    csv = read_table(out / "results.csv")
+    assert np.allclose(csv["co2_g_per_km"], serial["co2_g_per_km"], rtol=1e-15)
+
+
+def test_an_output_folder_holds_one_study(short_cycles, tmp_path):
+    out = tmp_path / "study"
+    sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, step_s=1.0, scheduler="synchronous", out=out, progress=False)
+    with pytest.raises(InputError, match="holds another study.*vary"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [0.8]}, step_s=1.0, scheduler="synchronous", out=out)
+    with pytest.raises(InputError, match="holds another study.*settings"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, step_s=0.5, scheduler="synchronous", out=out)
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("my notes")
+    with pytest.raises(InputError, match="other files in it"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, step_s=1.0, scheduler="synchronous", out=other)
+    assert (other / "notes.txt").read_text() == "my notes"
+
+
+def test_a_variant_that_cannot_drive_the_cycle_is_a_row_with_its_reason_and_the_sweep_goes_on(tmp_path):
+    us06 = DriveCycle.load("US06").part(0, 200)
+    t = sweep(cycles=[us06], vary={"engine.displacement_scale": [0.3, 1.0]}, step_s=1.0, scheduler="synchronous",
+              out=tmp_path / "s", progress=False)
+    assert list(t["status"]) == ["infeasible", "ok"]
+    assert "no gear can drive it" in t["reason"].iloc[0] and np.isnan(t["co2_g_per_km"].iloc[0])
+    assert t["co2_g_per_km"].iloc[1] > 0
+    assert len(list((tmp_path / "s" / "tasks").glob("*.json"))) == 2  # the infeasible outcome is stored too
+
+
+def test_batches_keep_every_worker_busy_and_are_small():
+    assert batch_size(24, 2) == 3 and batch_size(10, 8) == 1 and batch_size(100_000, 100) == 8
+
+
+def test_a_bad_scheduler_or_worker_count_is_named(short_cycles):
+    with pytest.raises(InputError, match="is not 'synchronous', 'local' or a Dask scheduler address"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, scheduler="loacl")
+    with pytest.raises(InputError, match="workers"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, workers=0)
+    with pytest.raises(InputError, match="given twice"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0, 1.0]})
+
+
+# --- a Dask cluster at an address (started here on 127.0.0.1), and an interrupted CLI sweep --------
+def _dask_command():
+    return [sys.executable, "-m", "distributed.cli.dask_scheduler"], [sys.executable, "-m", "distributed.cli.dask_worker"]
+
+
+def test_the_same_sweep_runs_on_a_dask_scheduler_at_an_address(serial, short_cycles, tmp_path):
+    sched_cmd, worker_cmd = _dask_command()
+    info = tmp_path / "scheduler.json"
+    env = dict(os.environ, NUMBA_NUM_THREADS="1")
+    sched = subprocess.Popen([*sched_cmd, "--host", "127.0.0.1", "--port", "0", "--no-dashboard", "--scheduler-file", str(info)],
+                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    worker = None
+    try:
+        for _ in range(300):
+            if info.exists() and info.stat().st_size:
+                break
+            time.sleep(0.1)
+        address = json.loads(info.read_text())["address"]
+        assert address.startswith("tcp://127.0.0.1:")
+        worker = subprocess.Popen([*worker_cmd, address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
+                                  stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+        remote = sweep(cycles=short_cycles, vary=VARY, step_s=1.0, scheduler=address, progress=False)
+        assert remote.attrs["run_scheduler"] == address and remote.attrs["run_workers"] >= 1
+        same_results(serial, remote)
+    finally:
+        for p in (worker, sched):
+            if p is not None:
+                p.terminate()
+                try:
+                    p.wait(timeout=20)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+
+
+def test_an_interrupted_cli_sweep_resumes_without_recomputing_finished_tasks(tmp_path):
+    out = tmp_path / "study"
+    args = [sys.executable, "-m", "workbench.cli", "sweep", "--cycle", "NEDC", "--vary", "motor.power_scale=0.5,0.6,0.7,0.8,0.9,1.0",
+            "--vary", "battery.strings_in_parallel=1,2", "--step", "1", "--scheduler", "synchronous", "--out", str(out)]
+    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    tasks = out / "tasks"
+    for _ in range(600):
+        if tasks.exists() and len(list(tasks.glob("*.json"))) >= 3:
+            break
+        time.sleep(0.05)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=60)
+    done = len(list(tasks.glob("*.json")))
+    assert p.returncode == 130 and "resumes" in err
+    assert 3 <= done < 12 and not list(tasks.glob(".*partial"))
+    r = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    m = re.search(r"(\d+) computed on .*?, (\d+) read from the store", r.stdout)
+    assert m and int(m.group(1)) == 12 - done and int(m.group(2)) == done, r.stdout
+    assert len(pd.read_csv(out / "results.csv")) == 12
