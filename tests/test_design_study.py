@@ -276,3 +276,47 @@ def test_an_interrupted_cli_sweep_resumes_without_recomputing_finished_tasks(tmp
     m = re.search(r"(\d+) computed on .*?, (\d+) read from the store", r.stdout)
     assert m and int(m.group(1)) == 12 - done and int(m.group(2)) == done, r.stdout
     assert len(pd.read_csv(out / "results.csv")) == 12
+
+
+def test_the_shipped_design_study_table_is_what_the_code_computes_now(hybrid):
+    """notebooks/data/design_study/results.csv is the output of the command in notebook 08; two of
+    its rows are computed again here (a change of the physics that moves them needs the table
+    made again: the command is in notebooks/README.md)."""
+    from workbench.shipped import NOTEBOOK_DIR
+
+    table = read_table(NOTEBOOK_DIR / "data" / "design_study" / "results.csv")
+    study = json.loads((NOTEBOOK_DIR / "data" / "design_study" / "study.json").read_text())
+    assert study["vehicle_fingerprint"] == fingerprint(hybrid, with_name=False)
+    for changes in ({"hybrid.recuperation_share": 1 / 3, "battery.strings_in_parallel": 1, "motor.power_scale": 1.0},
+                    {"hybrid.recuperation_share": 1.0, "battery.strings_in_parallel": 2, "motor.power_scale": 0.6}):
+        row = table[(np.isclose(table["hybrid.recuperation_share"], changes["hybrid.recuperation_share"]))
+                    & (table["battery.strings_in_parallel"] == changes["battery.strings_in_parallel"])
+                    & (table["motor.power_scale"] == changes["motor.power_scale"]) & (table["cycle"] == "NEDC")].iloc[0]
+        r = optimize(variant(hybrid, changes), "NEDC")
+        assert row["co2_g_per_km"] == pytest.approx(r.co2_g_per_km, rel=1e-12)
+        assert row["error_estimate_g_per_km"] == pytest.approx(r.error_estimate_g_per_km, rel=1e-9)
+    default = table[(table["added_mass_kg"] == 0) & np.isclose(table["hybrid.recuperation_share"], 1 / 3) & (table["cycle"] == "NEDC")]
+    assert default["co2_g_per_km"].iloc[0] == pytest.approx(80.245, abs=0.001)  # the default optimum
+
+
+def test_report_runs_as_dask_tasks_and_resumes(tmp_path):
+    from workbench.report import run_report
+
+    lines = []
+    statuses = run_report({"T_END": 60}, {"CYCLE": ["NEDC", "UDDS"]}, ["01_required_torques"], tmp_path,
+                          progress=lines.append, scheduler="local", workers=2)
+    assert [s["ok"] for s in statuses] == [True, True], statuses
+    for run in ("CYCLE=NEDC", "CYCLE=UDDS"):
+        assert (tmp_path / run / "01_required_torques.html").exists()
+        st = json.loads((tmp_path / run / "status.json").read_text())
+        assert st["ok"] and st["run"] == run and "01_required_torques" in st["notebooks"]
+    assert (tmp_path / "plotly.min.js").exists() and "CYCLE=UDDS" in (tmp_path / "index.html").read_text()
+    assert statuses[1]["results"]["01_required_torques"]  # the recorded numbers came back from the worker
+    lines.clear()
+    again = run_report({"T_END": 60}, {"CYCLE": ["NEDC", "UDDS"]}, ["01_required_torques"], tmp_path,
+                       progress=lines.append, scheduler="local", workers=2, resume=True)
+    assert [s["run"] for s in again] == ["CYCLE=NEDC", "CYCLE=UDDS"] and all("kept" in ln for ln in lines), lines
+    assert not (tmp_path / "CYCLE=NEDC-2").exists()
+    fresh = run_report({"T_END": 60}, {"CYCLE": ["NEDC"]}, ["01_required_torques"], tmp_path, progress=lines.append,
+                       scheduler="synchronous")
+    assert fresh[0]["run"] == "CYCLE=NEDC-2"  # without resume a run never overwrites an earlier one

@@ -20,6 +20,7 @@ SMALL = {
     "06_strategies": {"T_END": 390, "LEVELS": 500, "PARETO_CYCLES": ["NEDC"], "PARETO_PENALTIES": [0.0, 1.0],
                       "PARETO_LEVELS": 200},
     "07_preview": {"T_START": 780, "T_END": 1180, "HORIZONS": [0, 10], "COMPARE_HORIZON_S": 10.0},
+    "08_design_study": {},  # it reads the shipped sweep table: no solve
 }
 
 
@@ -112,6 +113,19 @@ def test_preview_notebook_records_the_horizons_against_the_dp(executed):
     assert abs(g[2] - r["dp_g_per_km"]) <= r["dp_error_estimate_g_per_km"]  # the whole cycle: the DP
     assert set(r["previews"]) == {"perfect", "smoothed", "noisy"} and r["previews"]["perfect"] == pytest.approx(g[1], abs=1e-9)
     assert any(k.startswith("ECMS") for k in r["ecms_g_per_km"]) and "A-ECMS" in r["ecms_g_per_km"]
+
+
+def test_design_study_notebook_reads_the_shipped_table_and_picks_the_best_design_within_the_budget(executed):
+    from workbench.studies.design import best_within, by_variant, read_table
+
+    r = executed[0]["08_design_study"]
+    assert r["variants"] == 48 and r["cycles"] == ["NEDC", "WLTC_3b"] and r["failed"] == 0
+    designs = by_variant(read_table(NOTEBOOK_DIR / "data" / "design_study" / "results.csv"))
+    best = best_within(designs, 1500.0)["best"]
+    assert r["best_co2_g_per_km_mean"] == pytest.approx(best["co2_g_per_km_mean"], rel=1e-12)
+    affordable = designs[designs["added_cost_eur"] <= 1500.0]
+    assert best["added_cost_eur"] <= 1500.0 and best["co2_g_per_km_mean"] == affordable["co2_g_per_km_mean"].min()
+    assert 1 <= r["pareto_designs"] < r["variants"]
 
 
 def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(executed):

@@ -158,6 +158,12 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--params", help="a YAML file: 'parameters: {...}' and optionally 'grid: {KEY: [values]}'")
     rep.add_argument("--notebooks", default=None, help="comma-separated names or number prefixes (default: all)")
     rep.add_argument("--out", default="reports", help="output folder (default %(default)s)")
+    rep.add_argument("--scheduler", default=None,
+                     help="run the runs as Dask tasks: 'local' (a LocalCluster), 'synchronous' or tcp://HOST:PORT "
+                          "(default: one after the other in this process)")
+    rep.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
+    rep.add_argument("--resume", action="store_true",
+                     help="keep the runs that finished successfully in --out with the same parameters; run the rest")
     return p
 
 
@@ -537,7 +543,14 @@ def cmd_report(a) -> int:
 
     previous = signal.signal(signal.SIGTERM, stop)
     try:
-        statuses = run_report(base, grid, notebooks, a.out, progress=say_line)
+        if a.scheduler is not None:
+            from .studies.execution import check_scheduler
+
+            check_scheduler(a.scheduler)
+        if a.workers is not None and a.workers < 1:
+            raise InputError("--workers", str(a.workers), "is not a positive whole number")
+        statuses = run_report(base, grid, notebooks, a.out, progress=say_line, scheduler=a.scheduler, workers=a.workers,
+                              resume=a.resume)
     except ValueError as e:
         print(f"workbench: error: {e}", file=sys.stderr)
         return 2

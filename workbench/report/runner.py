@@ -9,6 +9,7 @@ own run, with a message naming the notebook and the cell; the other runs go on.
 
 from __future__ import annotations
 
+import glob
 import html
 import itertools
 import json
@@ -18,11 +19,11 @@ import re
 import time
 from pathlib import Path
 
-from ..files import write_text_atomically
+from ..files import write_atomically, write_text_atomically
 from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
-             "06_strategies", "07_preview"]
+             "06_strategies", "07_preview", "08_design_study"]
 RESULTS_PARAMETER = "RESULTS_PATH"
 
 
@@ -309,14 +310,21 @@ def _fresh_run_dir(out_dir: Path, name: str) -> Path:
 
 
 def run_report(base: dict | None = None, grid: dict | None = None, notebooks: list[str] | None = None,
-               out_dir: str | Path = "reports", progress=say_line, kernel_name: str = "python3") -> list[dict]:
+               out_dir: str | Path = "reports", progress=say_line, kernel_name: str = "python3",
+               scheduler=None, workers: int | None = None, resume: bool = False) -> list[dict]:
     """Execute ``notebooks`` for every parameter combination; returns the runs' status.
 
     Everything is checked before the first notebook runs (parameters declared and of the
     declared type, the grid's size, distinct run names). Each run gets a folder of its own (a
     name taken by an earlier report gets a suffix); its status is written before and after it,
     every file atomically, and the index after every run and on an interrupt; a lock keeps a
-    second report out of the same folder."""
+    second report out of the same folder.
+
+    ``scheduler`` (see workbench.studies.execution: 'synchronous', 'local', tcp://HOST:PORT):
+    the runs are Dask tasks, each run's notebooks executed on a worker in a folder of its own and
+    its files written here as it finishes (so workers need no shared file system). ``resume``:
+    a run whose folder already holds a finished, successful run of the same parameters and
+    notebooks is kept and listed, not run again (an interrupted report goes on where it stopped)."""
     base = dict(base or {})
     grid = dict(grid or {})
     notebooks = notebooks or NOTEBOOKS
@@ -344,10 +352,26 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
     with ReportLock(out_dir):
+        kept = {}
+        if resume:
+            for n, (params, name) in enumerate(zip(runs, labels)):
+                done = _finished_run(out_dir, name, params, notebooks)
+                if done is not None:
+                    kept[n] = done
+                    progress(f"[run {n + 1}/{len(runs)} {name}] finished earlier in {done['run']}/: kept")
+        if scheduler is not None:
+            try:
+                return _run_on_dask(runs, labels, notebooks, out_dir, kernel_name, progress, scheduler, workers, kept)
+            finally:
+                write_index(out_dir)
         try:
             with bar(len(runs) * len(notebooks), f"report: {len(runs)} run(s) x {len(notebooks)} notebook(s)",
                      unit="notebook", delay_s=0.0) as shown:
                 for n, (params, name) in enumerate(zip(runs, labels), start=1):
+                    if n - 1 in kept:
+                        statuses.append(kept[n - 1])
+                        shown.update(len(notebooks))
+                        continue
                     run_dir = _fresh_run_dir(out_dir, name)
                     if run_dir.name != name:
                         progress(f"[run {n}/{len(runs)} {name}] {out_dir / name} holds an earlier report: "
@@ -357,6 +381,87 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
         finally:
             write_index(out_dir)  # also after an interrupt: every finished run is listed
     return statuses
+
+
+def _finished_run(out_dir: Path, name: str, params: dict, notebooks: list[str]) -> dict | None:
+    """The status of a successful earlier run of these parameters and notebooks (in ``name`` or
+    ``name-2``, ...), with its results; None if there is none."""
+    candidates = [out_dir / name] + sorted(out_dir.glob(f"{glob.escape(name)}-[0-9]*"))
+    for run_dir in candidates:
+        try:
+            st = json.loads((run_dir / "status.json").read_text())
+            results = json.loads((run_dir / "results.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if (st.get("ok") and _clean(st.get("parameters")) == _clean(params) and list(st.get("notebooks", {})) == list(notebooks)
+                and all((run_dir / f"{nb}.html").exists() for nb in notebooks)):
+            return dict(st, run=run_dir.name, results=results)
+    return None
+
+
+def _remote_run(payload) -> dict:
+    """On a Dask worker: one run's notebooks executed in a folder of the worker's own; returns its
+    status and every file it wrote (the run's and the report's shared plotly.min.js) as bytes."""
+    import tempfile
+
+    params, notebooks, name, kernel_name = payload
+    with tempfile.TemporaryDirectory(prefix="workbench-report-") as tmp:
+        out = Path(tmp)
+        run_dir = out / name
+        run_dir.mkdir()
+        lines = []
+        status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _NoBar())
+        files = {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+    return {"status": status, "files": files, "lines": lines}
+
+
+class _NoBar:
+    def update(self, n=1):
+        pass
+
+
+def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept) -> list[dict]:
+    from ..studies.execution import run_tasks
+
+    statuses = dict(kept)
+    tasks, folders = [], {}
+    for n, (params, name) in enumerate(zip(runs, labels)):
+        if n in kept:
+            continue
+        run_dir = _fresh_run_dir(out_dir, name)  # taken now: two runs never share a folder
+        folders[str(n)] = run_dir
+        status = {"run": run_dir.name, "parameters": params, "notebooks": {}, "ok": False,
+                  "error": "waiting for a Dask worker (or interrupted)", "started": time.strftime("%Y-%m-%d %H:%M:%S")}
+        _write_json(run_dir / "parameters.json", params)
+        _write_json(run_dir / "status.json", status)
+        tasks.append((str(n), (params, notebooks, run_dir.name, kernel_name)))
+
+    def arrived(key, record):
+        run_dir = folders[key]
+        if "files" not in record:  # the worker died: the run failed, the report goes on
+            st = {"run": run_dir.name, "parameters": runs[int(key)], "notebooks": {}, "ok": False,
+                  "error": record.get("reason", "failed on its worker"), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
+            _write_json(run_dir / "status.json", st)
+            return dict(st, results={})
+        for rel, data in record["files"].items():
+            first, _, rest = rel.partition("/")
+            target = run_dir / rest if rest else out_dir / first
+            if not rest and target.exists():  # the shared plotly.min.js is the same for every run
+                continue
+            target.parent.mkdir(parents=True, exist_ok=True)
+            write_atomically(target, lambda tmp, data=data: tmp.write_bytes(data))
+        st = dict(record["status"], run=run_dir.name)
+        _write_json(run_dir / "status.json", {k: v for k, v in st.items() if k != "results"})
+        ok = "done" if st["ok"] else f"FAILED: {st['error']}"
+        progress(f"[run {int(key) + 1}/{len(runs)} {run_dir.name}] {ok}")
+        write_index(out_dir)
+        return st
+
+    records = run_tasks(_remote_run, tasks, scheduler=scheduler, workers=workers,
+                        desc=f"report: {len(tasks)} run(s) x {len(notebooks)} notebook(s)", on_result=arrived)
+    for key, record in records.items():
+        statuses[int(key)] = record
+    return [statuses[n] for n in sorted(statuses)]
 
 
 def _run(n, total, run_dir, params, notebooks, kernel_name, progress, shown) -> dict:

@@ -272,3 +272,63 @@ def read_table(path: str | Path):
     if missing:
         raise InputError(p, "columns", f"{sorted(missing)} missing: not a table written by workbench sweep")
     return table
+
+
+# ---------------------------------------------------------------------------------------------
+# Reading a study: the design figures of notebook 08 take only the table
+# ---------------------------------------------------------------------------------------------
+def by_variant(table, cost: str = "added_cost_eur"):
+    """One row per variant: the varied values, sizes, mass and cost, and the CO2 on each cycle
+    (``co2_g_per_km[<cycle>]``, with its error estimate) and their mean over the cycles (each
+    cycle weighted alike), for the variants solved on every cycle; ``pareto`` marks the designs
+    that no other beats in both ``cost`` and mean CO2."""
+    ok = table[table["status"] == "ok"]
+    cycles = list(dict.fromkeys(table["cycle"]))
+    keys = [c for c in table.columns if "." in c]
+    first = ok.drop_duplicates("variant").set_index("variant")
+    out = first[keys + ["mass_kg", "added_mass_kg", "engine_power_kw", "motor_power_kw", "battery_energy_kwh",
+                        "component_cost_eur", "added_cost_eur"]].copy()
+    for c in cycles:
+        rows = ok[ok["cycle"] == c].set_index("variant")
+        out[f"co2_g_per_km[{c}]"] = rows["co2_g_per_km"]
+        out[f"error_g_per_km[{c}]"] = rows["error_estimate_g_per_km"]
+        out[f"saving[{c}]"] = rows["saving_vs_best_gear"]
+    co2 = out[[f"co2_g_per_km[{c}]" for c in cycles]]
+    out = out[co2.notna().all(axis=1)].copy()
+    out["co2_g_per_km_mean"] = out[[f"co2_g_per_km[{c}]" for c in cycles]].mean(axis=1)
+    # the error of the mean: the estimates are bounds of the same sign-unknown kind; their mean is taken
+    out["error_g_per_km_mean"] = out[[f"error_g_per_km[{c}]" for c in cycles]].mean(axis=1)
+    out["saving_mean"] = out[[f"saving[{c}]" for c in cycles]].mean(axis=1)
+    out = out.reset_index().sort_values("variant", kind="stable").reset_index(drop=True)
+    out["pareto"] = pareto_mask(out[cost].to_numpy(float), out["co2_g_per_km_mean"].to_numpy(float))
+    out.attrs.update(cycles=cycles, keys=keys, cost=cost)
+    return out
+
+
+def pareto_mask(cost, co2):
+    """True where no other design has a cost as low or lower and a CO2 as low or lower, one of
+    them strictly (the non-dominated designs)."""
+    import numpy as np
+
+    cost = np.asarray(cost, float)
+    co2 = np.asarray(co2, float)
+    keep = np.isfinite(cost) & np.isfinite(co2)
+    mask = np.zeros(len(cost), bool)
+    for i in np.nonzero(keep)[0]:
+        dominated = keep & (cost <= cost[i]) & (co2 <= co2[i]) & ((cost < cost[i]) | (co2 < co2[i]))
+        mask[i] = not dominated.any()
+    return mask
+
+
+def best_within(designs, budget: float, cost: str = "added_cost_eur") -> dict:
+    """The design of least mean CO2 whose ``cost`` is within ``budget``, and the designs that are
+    within the error estimates of it (their CO2 cannot be told apart at this resolution)."""
+    affordable = designs[designs[cost] <= budget]
+    if affordable.empty:
+        raise InputError("design study", cost, f"no design is within the budget {budget:g}; the cheapest is "
+                         f"{designs[cost].min():g}")
+    best = affordable.loc[affordable["co2_g_per_km_mean"].idxmin()]
+    margin = affordable["error_g_per_km_mean"] + best["error_g_per_km_mean"]
+    ties = affordable[(affordable["co2_g_per_km_mean"] - best["co2_g_per_km_mean"] <= margin)
+                      & (affordable["variant"] != best["variant"])]
+    return {"best": best, "indistinguishable": ties}

@@ -154,11 +154,14 @@ def open_client(scheduler, workers: int | None):
 
 
 def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None, workers: int | None = None,
-              desc: str = "tasks", keep=lambda record: True, progress=True, stats: dict | None = None) -> dict:
+              desc: str = "tasks", keep=lambda record: True, progress=True, stats: dict | None = None,
+              on_result=None) -> dict:
     """``{key: fn(payload)}`` for ``tasks`` = [(key, payload), ...]: the stored ones read back, the
     others computed (see the module's documentation for ``scheduler``) and stored as they arrive
     when ``keep(record)``. ``fn`` must be importable on the workers (a module-level function).
-    ``stats`` (a dict) receives how many were stored, computed, the workers and the wall time."""
+    ``stats`` (a dict) receives how many were stored, computed, the workers and the wall time;
+    ``on_result(key, record)`` is called in this process as each result arrives (and its return
+    value is kept instead of the record)."""
     check_scheduler(scheduler)
     t0 = time.perf_counter()
     results, pending = {}, []
@@ -173,6 +176,8 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
     say_ = say if progress else (lambda line: None)
 
     def arrived(key, record):
+        if on_result is not None:
+            record = on_result(key, record)
         record = dict(record, from_store=False)
         if store is not None and keep(record):
             store.put(key, {k: v for k, v in record.items() if k != "from_store"})

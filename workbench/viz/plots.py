@@ -534,3 +534,64 @@ def preview_figure(df):
                             f"(labels: share {what} captured)", height=620, legend=dict(orientation="h", y=-0.18),
                       **{**LAYOUT, "hovermode": "closest"})
     return fig
+
+
+# ------------------------------------------------------------------------------------------
+# Design studies (notebook 08): figures from the sweep table alone
+# ------------------------------------------------------------------------------------------
+def design_map_figure(table, value: str = "co2_g_per_km", fixed: dict | None = None):
+    """One heat map per cycle of ``value`` over battery energy (x) and motor power (y), for the
+    variants that match ``fixed`` ({key: value} of the other varied keys); the cell text gives
+    the value and its error estimate."""
+    rows = table[table["status"] == "ok"]
+    for key, v in (fixed or {}).items():
+        rows = rows[rows[key] == v]
+    cycles = list(dict.fromkeys(table["cycle"]))
+    fig = make_subplots(rows=1, cols=len(cycles), subplot_titles=cycles, horizontal_spacing=0.12)
+    for k, c in enumerate(cycles, start=1):
+        r = rows[rows["cycle"] == c]
+        grid = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values=value)
+        err = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values="error_estimate_g_per_km")
+        scale = 100.0 if value.startswith("saving") else 1.0
+        text = [[("" if z != z else f"{scale * z:.2f}" + ("" if scale != 1 else f"<br>±{e:.2f}")) for z, e in zip(zr, er)]
+                for zr, er in zip(grid.to_numpy(), err.reindex_like(grid).to_numpy())]
+        fig.add_heatmap(x=[f"{x:.2f}" for x in grid.columns], y=[f"{y:.0f}" for y in grid.index], z=scale * grid.to_numpy(),
+                        text=text, texttemplate="%{text}", colorscale="Viridis" if scale == 1 else "Viridis_r",
+                        reversescale=scale == 1, showscale=k == len(cycles), row=1, col=k,
+                        colorbar=dict(title="g/km" if scale == 1 else "%"),
+                        hovertemplate="battery %{x} kWh, motor %{y} kW: %{z:.2f}<extra>" + c + "</extra>")
+        fig.update_xaxes(title_text="battery energy [kWh]", type="category", row=1, col=k)
+        fig.update_yaxes(title_text="motor power [kW]", type="category", row=1, col=k)
+    what = "CO2 of the optimum [g/km] ± its error estimate" if value == "co2_g_per_km" else "saving against the conventional car [%]"
+    where = "" if not fixed else " (" + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()) + ")"
+    fig.update_layout(title=f"{what} over battery and motor size{where}", height=460, **{**LAYOUT, "hovermode": "closest"})
+    return fig
+
+
+def design_pareto_figure(designs, cost: str = "added_cost_eur", best=None, budget: float | None = None, colour_by: str | None = None):
+    """Mean CO2 over the cycles against ``cost`` for every design (workbench.studies.design.by_variant),
+    with error bars, the Pareto front as a line, and the best design within ``budget``."""
+    fig = go.Figure()
+    groups = [(None, designs)] if colour_by is None else list(designs.groupby(colour_by, sort=True))
+    keys = designs.attrs.get("keys", [])
+    for k, (label, d) in enumerate(groups):
+        text = ["<br>".join(f"{key} = {row[key]:g}" for key in keys) for _, row in d.iterrows()]
+        fig.add_scatter(x=d[cost], y=d["co2_g_per_km_mean"], mode="markers", text=text,
+                        name="designs" if label is None else f"{colour_by} = {label:g}",
+                        marker=dict(size=9, color=GEAR_COLOURS[k % len(GEAR_COLOURS)]),
+                        error_y=dict(type="data", array=d["error_g_per_km_mean"], visible=True, thickness=1),
+                        hovertemplate="%{text}<br>%{x:.0f}: %{y:.2f} g/km<extra></extra>")
+    front = designs[designs["pareto"]].sort_values(cost)
+    fig.add_scatter(x=front[cost], y=front["co2_g_per_km_mean"], mode="lines", name="Pareto front",
+                    line=dict(color="#333", dash="dot", shape="hv"), hoverinfo="skip")
+    if budget is not None:
+        fig.add_vline(x=budget, line=dict(color="#d62728", dash="dash"), annotation_text=f"budget {budget:g}")
+    if best is not None:
+        fig.add_scatter(x=[best[cost]], y=[best["co2_g_per_km_mean"]], mode="markers", name="best within the budget",
+                        marker=dict(size=18, symbol="star", color="#d62728", line=dict(color="white", width=1)),
+                        hovertemplate="best: %{y:.2f} g/km<extra></extra>")
+    cycles = " and ".join(designs.attrs.get("cycles", []))
+    label = {"added_cost_eur": "added component cost [EUR] (illustrative costs)", "added_mass_kg": "added mass [kg]"}.get(cost, cost)
+    fig.update_layout(title=f"CO2 against {label.split(' [')[0]}: mean of {cycles}", xaxis_title=label,
+                      yaxis_title="g CO2/km, mean over the cycles", height=480, **{**LAYOUT, "hovermode": "closest"})
+    return fig
