@@ -14,7 +14,7 @@ import time
 from workbench import DriveCycle, Vehicle
 from workbench.models.design import variant
 from workbench.studies.design import solve_task, task_key
-from workbench.studies.execution import open_client, run_tasks
+from workbench.studies.execution import WarmUp, batch_size, open_client, run_tasks
 from workbench.solvers import Settings
 
 
@@ -51,14 +51,27 @@ def main():
     print(f"  in this process:  {serial_s:6.1f} s   {a.variants / serial_s:5.2f} tasks/s")
     rates = {}
     for workers in (1, 2):
-        stats = {}
         t0 = time.perf_counter()
-        run_tasks(solve_task, tasks, scheduler="local", workers=workers, progress=False, stats=stats)
-        wall = time.perf_counter() - t0
-        # the wall time includes starting the cluster and warming each worker; the rate below does too
+        client, cluster = open_client("local", workers)
+        try:
+            client.wait_for_workers(workers)
+            client.register_plugin(WarmUp(), name=WarmUp.name)
+            start_s = time.perf_counter() - t0
+            t0 = time.perf_counter()
+            client.gather(client.map(solve_task, [p for _, p in tasks], pure=False))
+            wall = time.perf_counter() - t0
+        finally:
+            client.close()
+            cluster.close()
         rates[workers] = a.variants / wall
-        print(f"  {workers} local worker(s): {wall:6.1f} s   {rates[workers]:5.2f} tasks/s (cluster start and warm-up included)")
+        print(f"  {workers} local worker(s): {wall:6.1f} s   {rates[workers]:5.2f} tasks/s   "
+              f"(cluster start and numba warm-up before it: {start_s:.1f} s)")
     print(f"  speed-up 2 workers / 1 worker: {rates[2] / rates[1]:.2f}")
+    stats = {}
+    t0 = time.perf_counter()
+    run_tasks(solve_task, tasks, scheduler="local", workers=2, progress=False, stats=stats)
+    print(f"  the whole sweep through run_tasks (start, warm-up, batches of "
+          f"{batch_size(len(tasks), 2)}): {time.perf_counter() - t0:.1f} s")
 
     client, cluster = open_client("local", 2)
     try:

@@ -143,8 +143,12 @@ def open_client(scheduler, workers: int | None):
         n = workers or os.cpu_count() or 1
         dashboard = ":0" if _has_bokeh() else None  # any free port
         # one thread per worker process, and one numba thread: the parallelism is the workers'
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard,
-                               silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+        import dask
+
+        # Dask's sampling profiler interrupts a busy worker every 10 ms; the DP needs no profile
+        with dask.config.set({"distributed.worker.profile.enabled": False}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard,
+                                   silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
         return Client(cluster), cluster
     try:
         client = Client(scheduler, timeout="10s")
