@@ -320,3 +320,23 @@ def test_report_runs_as_dask_tasks_and_resumes(tmp_path):
     fresh = run_report({"T_END": 60}, {"CYCLE": ["NEDC"]}, ["01_required_torques"], tmp_path, progress=lines.append,
                        scheduler="synchronous")
     assert fresh[0]["run"] == "CYCLE=NEDC-2"  # without resume a run never overwrites an earlier one
+
+
+def test_without_dask_a_default_sweep_runs_in_this_process_and_says_so(short_cycles, monkeypatch, capsys):
+    from workbench.studies import execution
+
+    monkeypatch.setattr(execution, "_has_dask", lambda: False)
+    monkeypatch.setenv("WORKBENCH_PROGRESS", "0")
+    t = sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [0.6, 0.8, 1.0, 1.2]}, step_s=1.0)
+    assert t.attrs["run_scheduler"] == "synchronous" and (t["status"] == "ok").all()
+    assert "Dask is not installed" in capsys.readouterr().err
+
+
+def test_a_budget_on_a_cost_no_design_has_is_named(serial):
+    from workbench.studies.design import best_within, by_variant
+
+    designs = by_variant(serial)
+    designs["added_cost_eur"] = np.nan
+    with pytest.raises(InputError, match="no design has it"):
+        best_within(designs, 1000.0)
+    assert best_within(by_variant(serial), 1e9)["best"]["co2_g_per_km_mean"] == by_variant(serial)["co2_g_per_km_mean"].min()

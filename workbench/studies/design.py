@@ -323,6 +323,9 @@ def pareto_mask(cost, co2):
 def best_within(designs, budget: float, cost: str = "added_cost_eur") -> dict:
     """The design of least mean CO2 whose ``cost`` is within ``budget``, and the designs that are
     within the error estimates of it (their CO2 cannot be told apart at this resolution)."""
+    if cost not in designs or designs[cost].isna().all():
+        raise InputError("design study", cost, "no design has it: give the vehicle file's cost_eur_per_kw and "
+                         "cost_eur_per_module (or budget the added_mass_kg)")
     affordable = designs[designs[cost] <= budget]
     if affordable.empty:
         raise InputError("design study", cost, f"no design is within the budget {budget:g}; the cheapest is "

@@ -122,6 +122,14 @@ def _run_batch(fn, batch):
     return out
 
 
+def _has_dask() -> bool:
+    try:
+        import dask.distributed  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
 def _has_bokeh() -> bool:
     try:
         import bokeh  # noqa: F401 - Dask's dashboard needs it
@@ -188,6 +196,10 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
         results[key] = record
 
     local = scheduler == "synchronous" or (scheduler is None and (len(pending) < SMALL_SWEEP or (workers or 0) == 1))
+    if scheduler is None and not local and not _has_dask():
+        say_(f"{desc}: Dask is not installed, so the tasks run in this process "
+             "(pip install 'hev-workbench[studies]' for parallel workers)")
+        local = True
     with bar(len(pending), desc, unit="task", delay_s=0.0 if pending else 0.5) as shown:
         if not pending:
             pass
