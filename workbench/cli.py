@@ -81,6 +81,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--start-penalty", type=float, default=0.0, help="g CO2-equivalent per engine start")
     o.add_argument("--min-shift-interval", type=float, default=0.0, help="at least this many seconds between shifts")
     o.add_argument("--no-shift-braking", action="store_true", help="no gear shift while braking")
+    o.add_argument("--prescribed-gears", action="store_true",
+                   help="hold the cycle's gear column (its 'gear' values); the DP chooses only mode and motor torque")
+    o.add_argument("--kinematics", choices=["mean", "forward"], default="mean",
+                   help="stage kinematics: mean speed over the step (default) or the speed at its start with the "
+                        "forward-difference acceleration (as in DPM and DynaProg examples)")
     o.add_argument("--csv", help="write the time series to this CSV file")
     o.add_argument("--json", help="write the result (summary, reference, settings, time series) to this JSON file")
     o.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -183,7 +188,8 @@ def cmd_optimize(a) -> int:
                         level_current_a=a.level_current, soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
-                        min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking)
+                        min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
+                        prescribed_gears=a.prescribed_gears, kinematics=a.kinematics)
     say = None if a.quiet else say_line
     r = optimize(a.vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()
@@ -197,9 +203,11 @@ def cmd_optimize(a) -> int:
                                                          error_estimate=False), with_reference=False)
         except WorkbenchError as e:
             paper = e
+    extra = "".join([", the cycle's gears" if settings.prescribed_gears else "",
+                     ", forward-difference kinematics" if settings.kinematics == "forward" else ""])
     print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
           f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}], "
-          f"{s['level_current_a']:.2f} A per level)")
+          f"{s['level_current_a']:.2f} A per level{extra})")
     est = s["co2_g_per_km_error_estimate"]
     co2 = f"{s['co2_g_per_km']:.2f} g/km" + ("" if est is None else f" +- {est:.2f} (discretisation error estimate)")
     rows = [("CO2", co2)]
@@ -226,7 +234,7 @@ def cmd_optimize(a) -> int:
     for name, share in s["modes"].items():
         if share["time_share"] > 0:
             print(f"    {name:<28} {100 * share['time_share']:5.1f} %")
-    print(f"\nConventional reference: {ref['vehicle']}")
+    print(f"\nConventional reference: {ref['vehicle'] or 'none'}")
     best = ref["conventional_best_gear_co2_g_per_km"]
     pres = ref["conventional_prescribed_gears_co2_g_per_km"]
     if pres is not None:
@@ -235,13 +243,15 @@ def cmd_optimize(a) -> int:
         print(f"  {'best gear per step':<30} {best:.2f} g/km   hybrid saves {100 * (1 - s['co2_g_per_km'] / best):.1f} %")
     for note in ref.get("notes", []):
         print(f"  note: {note}")
-    try:
-        from .studies.analysis import saving_breakdown
+    steps = None
+    if ref["vehicle"] is not None:  # the decomposition runs from that conventional car to the hybrid
+        try:
+            from .studies.analysis import saving_breakdown
 
-        steps = saving_breakdown(r, a.vehicle if not isinstance(a.vehicle, str) else _load_vehicle(a.vehicle), _load_cycle(a.cycle))
-    except WorkbenchError as e:
-        steps = None
-        print(f"  (no saving decomposition: {e})")
+            vehicle = a.vehicle if not isinstance(a.vehicle, str) else _load_vehicle(a.vehicle)
+            steps = saving_breakdown(r, vehicle, _load_cycle(a.cycle), conventional=vehicle.reference)
+        except WorkbenchError as e:
+            print(f"  (no saving decomposition: {e})")
     if steps:
         print("\nWhere the saving comes from (g CO2/km; the fuel switch is not hybridisation):")
         for st in steps:

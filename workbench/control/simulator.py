@@ -158,9 +158,9 @@ class Simulator:
                            [f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"],
                            time.perf_counter() - started)
         if with_reference:
-            from ..models.conventional import reference_co2
+            from ..models.conventional import vehicle_reference
 
-            res.reference = reference_co2(self.cycle, s.step_s)
+            res.reference = vehicle_reference(self.vehicle, self.cycle, s.step_s, s.kinematics)
         return res
 
 

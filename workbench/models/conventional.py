@@ -15,7 +15,7 @@ from .vehicle import CONVENTIONAL_VEHICLE, Vehicle
 LAUNCH_SLIP_SPEED_RPM = 1500.0
 
 
-def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: str = "best") -> dict:
+def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: str = "best", kinematics: str = "mean") -> dict:
     """CO2 of a car without hybrid parts, gears prescribed by the cycle or best per step.
 
     The engine idles at standstill and below idle speed (clutch slipping when driving), cuts fuel
@@ -25,7 +25,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     """
     if gears not in ("best", "prescribed"):
         raise InputError("conventional_co2", "gears", f"{gears!r} is not 'best' or 'prescribed'")
-    req = required_torques(vehicle, cycle, step_s)
+    req = required_torques(vehicle, cycle, step_s, kinematics)
     eng = vehicle.engine
     n, G = req.torque_nm.shape
     w = req.speed_radps
@@ -87,7 +87,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen, "engine_burning": driving & ~fuel_cut_chosen}
 
 
-def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None) -> dict:
+def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None, kinematics: str = "mean") -> dict:
     """g CO2/km of the conventional car with prescribed gears (if the cycle has them) and in the
     best gear per step; a reference that cannot be computed is None with the reason in ``notes``."""
     conv = vehicle if isinstance(vehicle, Vehicle) else Vehicle.load(vehicle or CONVENTIONAL_VEHICLE)
@@ -95,7 +95,7 @@ def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | Non
            "conventional_best_gear_co2_g_per_km": None, "notes": []}
     for key, gears in (("conventional_best_gear_co2_g_per_km", "best"), ("conventional_prescribed_gears_co2_g_per_km", "prescribed")):
         try:
-            r = conventional_co2(conv, cycle, step_s, gears)
+            r = conventional_co2(conv, cycle, step_s, gears, kinematics)
         except InputError as e:  # the hybrid's result stands; the reference says why it is missing
             out["notes"].append(f"{gears} gears: {e}")
             continue
@@ -104,3 +104,13 @@ def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | Non
         else:
             out[key] = r["co2_g_per_km"]
     return out
+
+
+def vehicle_reference(vehicle: Vehicle, cycle: DriveCycle, step_s: float, kinematics: str = "mean") -> dict:
+    """:func:`reference_co2` of the conventional car the vehicle file names in ``[reference]``;
+    without one, no reference (and so no saving) with the reason in ``notes``."""
+    if vehicle.reference is None:
+        return {"vehicle": None, "conventional_prescribed_gears_co2_g_per_km": None,
+                "conventional_best_gear_co2_g_per_km": None,
+                "notes": [f"{vehicle.name}: the vehicle file names no [reference] car, so no saving is stated"]}
+    return reference_co2(cycle, step_s, vehicle.reference, kinematics)

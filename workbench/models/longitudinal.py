@@ -1,8 +1,16 @@
 """Backward (quasi-static) vehicle model, paper eqs. 2.1-2.5, and the required torque per gear.
 
-Each time step k covers [t_k, t_k + dt] of a regularly sampled cycle: the speed of the step is the
-mean of its end speeds, the acceleration their difference over dt. With this choice the traction
-work of a step, F v_mean dt, contains exactly the change of kinetic energy m (v1^2 - v0^2) / 2.
+Each time step k covers [t_k, t_k + dt] of a regularly sampled cycle. Two stage kinematics are in
+use (``Settings.kinematics``, :data:`KINEMATICS`):
+
+* ``"mean"`` (the default): the speed of the step is the mean of its end speeds, the
+  acceleration their difference over dt, the grade the mean of its ends. The traction work of a
+  step, F v_mean dt, then contains exactly the change of kinetic energy m (v1^2 - v0^2) / 2, and
+  the distance is the trapezoidal integral of the speed.
+* ``"forward"``: the speed and grade at the start of the step, the forward-difference
+  acceleration (v1 - v0) / dt, the distance the sum of v0 dt (the convention of the DPM and
+  DynaProg examples). Its kinetic energy balance is off by m (v1 - v0)^2 / 2 a step, and a launch
+  from standstill is a step at zero speed that accelerates.
 """
 
 from __future__ import annotations
@@ -74,15 +82,24 @@ class RequiredTorques:
         return self.torque_nm.shape[1]
 
 
-def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None = None) -> RequiredTorques:
-    """Eqs. 2.1-2.5 on every step of the cycle, in every gear."""
+KINEMATICS = ("mean", "forward")
+
+
+def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None = None, kinematics: str = "mean") -> RequiredTorques:
+    """Eqs. 2.1-2.5 on every step of the cycle, in every gear; ``kinematics``: see the module."""
+    if kinematics not in KINEMATICS:
+        raise InputError("required_torques", "kinematics", f"{kinematics!r} is not one of {list(KINEMATICS)}")
     if step_s is not None and not (cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12):
         cycle = cycle.resample(step_s)
     dt = cycle.step_s
     v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
-    v = 0.5 * (v0 + v1)
     a = (v1 - v0) / dt
-    grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
+    if kinematics == "mean":
+        v = 0.5 * (v0 + v1)
+        grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
+    else:
+        v = v0.copy()
+        grade = cycle.grade_m_per_m[:-1].copy()
     moving = (v0 > 0) | (v1 > 0)
     r_wh = vehicle.wheel_radius_m
     # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl

@@ -11,7 +11,7 @@ The rules (also in every result's ``assumptions``, :data:`ASSUMPTIONS`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from enum import IntEnum
 from typing import NamedTuple
@@ -375,7 +375,7 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     rule(Mode.STANDSTILL_OFF, neutral, zero, zero)
     # standstill charging: the motor generates at most the smaller of both machines' torques
     charge_lo = np.maximum(t_gen, -tce_max / ratio)
-    rule(Mode.STANDSTILL_CHARGING, neutral & motor_turns & engine_turns, charge_lo, zero)
+    rule(Mode.STANDSTILL_CHARGING, neutral & motor_turns & engine_turns & bool(vehicle.standstill_charging), charge_lo, zero)
     # electric driving: at least the required torque from the motor alone (the brakes take any excess)
     need = t_decoupled / ratio
     rule(Mode.ELECTRIC, traction & motor_turns & (need <= t_mot), need, t_mot)
@@ -395,6 +395,38 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
         engine_max_torque_nm=tce_max, motor_min_torque_nm=t_gen, motor_max_torque_nm=t_mot, required_torque_nm=t_req,
         allowed=allowed, motor_lo_nm=lo, motor_hi_nm=hi, motor_rows=_motor_rows(motor, w_m_c, t_gen, t_mot),
         engine_rows=EngineRows(engine.torque_nm.copy(), _engine_rows(engine, np.minimum(w_ce, engine.max_speed_radps))))
+
+
+def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, time_s) -> PowertrainWindows:
+    """The windows with every moving step held in its prescribed gear (a cycle's ``gear``
+    column, 1..G; 0 is neutral): the DP then chooses only the mode and the motor torque. A gear
+    that does not exist, neutral while moving, or a prescribed gear that cannot drive its step is
+    an error naming the step."""
+    from ..errors import InfeasibleError, InputError
+
+    g = np.asarray(gear)
+    n, G = len(win.standstill), win.n_gears
+    if g.shape != (n,):
+        raise InputError(cycle_name, "gear", f"{g.shape[0] if g.ndim else 0} prescribed gears for {n} steps")
+    moving = ~win.standstill
+    for bad, why in ((moving & (g > G), f"does not exist: the vehicle has {G} gears"),
+                     (moving & (g < 1), "is neutral (0) while the vehicle moves")):
+        if bad.any():
+            k = int(np.nonzero(bad)[0][0])
+            raise InputError(cycle_name, f"step {k} (t = {time_s[k]:g} s)", f"the prescribed gear {int(g[k])} {why}")
+    keep = np.zeros(win.allowed.shape[:2], bool)
+    keep[moving, np.clip(g[moving], 1, G) - 1] = True
+    keep[~moving, G] = True
+    allowed = win.allowed & keep[:, :, None]
+    dead = np.nonzero(moving & ~allowed.any(axis=(1, 2)))[0]
+    if dead.size:
+        k = int(dead[0])
+        raise InfeasibleError(f"{cycle_name}: step {k} (t = {time_s[k]:g} s): the prescribed gear {int(g[k])} cannot "
+                              f"drive it ({win.required_torque_nm[k, int(g[k]) - 1, Mode.HYBRID]:.1f} N m at "
+                              f"{win.gearbox_speed_radps[k, int(g[k]) - 1] * 60 / (2 * np.pi):.0f} rpm); "
+                              f"{dead.size} such steps in all", step=k, time_s=float(time_s[k]))
+    return replace(win, allowed=allowed, motor_lo_nm=np.where(allowed, win.motor_lo_nm, 0.0),
+                   motor_hi_nm=np.where(allowed, win.motor_hi_nm, 0.0))
 
 
 def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:

@@ -97,7 +97,13 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     },
     "hybrid": {
         "recuperation_share": Key("number", unit="-", **SHARE),
+        "standstill_charging": Key("bool"),
         "standstill_charging_speed_rpm": Key("number", unit="rpm", hi=30_000.0, **POSITIVE),
+    },
+    # the conventional counterpart the savings are measured against: a shipped vehicle's name or
+    # a vehicle file (beside this one); without it no saving is printed
+    "reference": {
+        "vehicle": Key("text", required=True),
     },
 }
 FREE_SECTIONS = {"sources"}  # free text: where every number comes from
@@ -140,6 +146,9 @@ def check_value(path: Path, section: str, name: str, value, key: Key):
             raise InputError(path, place, "needs a non-empty list of numbers" if key.kind == "list" else "needs a number or a list")
         for i, item in enumerate(items):
             _number(path, place if len(items) == 1 and not isinstance(value, list) else f"{place}[{i}]", item, key)
+    elif key.kind == "bool":
+        if not isinstance(value, bool):
+            raise InputError(path, place, f"{value!r} is not true or false")
     elif key.kind in ("text", "file"):
         if not isinstance(value, str) or not value.strip():
             raise InputError(path, place, f"{value!r} is not {'a file name' if key.kind == 'file' else 'a text'}")

@@ -47,11 +47,15 @@ class Vehicle:
     efficiency_map: object = None  # GearboxEfficiencyMap or None: replaces driveline_efficiency
     recuperation_share: float = 1.0 / 3.0
     standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
+    standstill_charging: bool = True  # the engine may charge the battery at standstill (paper, ch. 4)
     auxiliary_power_w: float = 0.0
     air_density_kg_per_m3: float = AIR_DENSITY_KG_PER_M3
     gravity_mps2: float = GRAVITY_MPS2
     path: Path | None = None
     sources: dict = field(default_factory=dict)
+    # the conventional counterpart the saving is measured against (a shipped name or a vehicle
+    # file), from the file's [reference]; None: no saving is stated
+    reference: str | None = None
     # the checked vehicle-file contents it was built from (None when built in Python): design
     # variants change its keys (workbench.models.design)
     source_data: dict | None = field(default=None, compare=False, repr=False)
@@ -110,6 +114,51 @@ class Vehicle:
         old_ah, new_ah = f"{self.battery.capacity_as / AS_PER_AH:g} Ah", f"{battery.capacity_as / AS_PER_AH:.3g} Ah"
         name = self.name.replace(old_ah, new_ah) if old_ah in self.name else f"{self.name}, {new_ah}"
         return dataclasses.replace(self, battery=battery, name=f"{name} (battery x{float(factor):g})")
+
+    def to_toml(self, path: str | Path | None = None, overwrite: bool = False) -> str:
+        """The vehicle file of this vehicle (as loaded, or as a design variant made it), as text;
+        written to ``path`` too if given (never over an existing file unless ``overwrite``).
+        Component files are named so that the new file finds them: by name where they are
+        shipped, else by their absolute path."""
+        import json
+
+        from .schema import FREE_SECTIONS, VEHICLE_SCHEMA
+
+        if self.source_data is None:
+            raise InputError(self.name, "to_toml", "the vehicle was built in Python, not from a vehicle file; "
+                             "load a file and change it with workbench.models.design.variant")
+        data = copy.deepcopy(self.source_data)
+        where = self.path or Path(".")
+        for section, keys in VEHICLE_SCHEMA.items():
+            for key, spec in keys.items():
+                if section and spec.kind == "file" and key in data.get(section, {}):
+                    found = _component_file(where, section, key, data)
+                    data[section][key] = found.name if found.parent == MAPS_DIR.resolve() else str(found)
+        if self.reference is not None:
+            data["reference"] = {"vehicle": self.reference}
+
+        def value(v):
+            if isinstance(v, bool):
+                return "true" if v else "false"
+            if isinstance(v, (int, float)):
+                return repr(v) if isinstance(v, int) else repr(float(v))
+            if isinstance(v, list):
+                return "[" + ", ".join(value(x) for x in v) + "]"
+            return json.dumps(str(v), ensure_ascii=False)
+
+        lines = [f"# {self.name}: written by workbench (Vehicle.to_toml)", f"name = {value(data.get('name', self.name))}"]
+        for section in [s for s in VEHICLE_SCHEMA if s] + sorted(FREE_SECTIONS):
+            if section in data:
+                lines += ["", f"[{section}]"] + [f"{k} = {value(v)}" for k, v in data[section].items()]
+        text = "\n".join(lines) + "\n"
+        if path is not None:
+            from ..files import write_text_atomically
+
+            target = Path(path)
+            if target.exists() and not overwrite:
+                raise InputError(target, "to_toml", "exists; give another file name (or overwrite=True)")
+            write_text_atomically(target, text)
+        return text
 
     @staticmethod
     def names() -> list[str]:
@@ -266,8 +315,28 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         recuperation_share=share,
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
+        standstill_charging=bool(data.get("hybrid", {}).get("standstill_charging", True)),
         path=path, sources=dict(data.get("sources", {})), source_data=copy.deepcopy(data),
+        reference=_reference(data, path),
     )
+
+
+def _reference(data: dict, path: Path) -> str | None:
+    """The [reference] vehicle as a shipped name or a resolved file path, checked to exist."""
+    name = data.get("reference", {}).get("vehicle")
+    if name is None:
+        return None
+    if not Path(name).suffix:
+        if not (MAPS_DIR / f"{name}.toml").exists():
+            raise InputError(path, "[reference] vehicle", f"'{name}' is no shipped vehicle (there are {Vehicle.names()}) "
+                             "and no .toml file")
+        return name
+    for base in (Path(path).parent, MAPS_DIR):
+        candidate = (base / name).resolve()
+        if candidate.is_file():
+            return str(candidate)
+    raise InputError(path, "[reference] vehicle", f"names '{name}', which does not exist (looked beside the vehicle file "
+                     f"and in {MAPS_DIR})")
 
 
 def _positive(data, path, section, key, default=None):

@@ -10,10 +10,10 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import InfeasibleError, InputError, ReplayError
-from ..models.conventional import reference_co2
+from ..models.conventional import vehicle_reference
 from ..models.cycle import DriveCycle
 from ..models.longitudinal import check_driveable, required_torques
-from ..models.powertrain import windows
+from ..models.powertrain import prescribe_gears, windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
 from ..units import KM_PER_M
 from . import kernels, resolution
@@ -66,8 +66,13 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     if settings.soc_levels > MAX_LEVELS:
         raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels are more than {MAX_LEVELS}; use a larger "
                          "level_current_a, a coarser step or a narrower window")
-    req = required_torques(vehicle, cycle, settings.step_s)
+    req = required_torques(vehicle, cycle, settings.step_s, settings.kinematics)
     win = windows(vehicle, req)
+    if settings.prescribed_gears:
+        if cycle.gear is None:
+            raise InputError(cycle.name, "gear", "the cycle prescribes no gears (no gear column): prescribed_gears needs them")
+        c = cycle if cycle.is_regular and abs(cycle.step_s - settings.step_s) < 1e-12 else cycle.resample(settings.step_s)
+        win = prescribe_gears(win, c.gear[:-1], cycle.name, req.time_s)
     if check:  # a step where no column allows any mode cannot be driven
         check_driveable(vehicle, req, cycle.name, bad=np.nonzero(~win.allowed.any(axis=(1, 2)))[0])
     return Problem(vehicle, cycle, settings, req, win)
@@ -125,7 +130,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
             _set_estimate(result)
     result.runtime_s = time.perf_counter() - started
     if with_reference:
-        result.reference = reference_co2(problem.cycle, s.step_s)
+        result.reference = vehicle_reference(problem.vehicle, problem.cycle, s.step_s, s.kinematics)
     return result
 
 

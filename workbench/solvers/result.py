@@ -137,6 +137,7 @@ class OptimizationResult:
             "co2_g_per_km_error_estimate": self.error_estimate_g_per_km, "resolution_study": self.resolution_study,
             "soc_final_replayed": self.counts.get("soc_final_replayed"),
             "level_current_a": self.counts.get("level_current_a"),
+            "kinematics": s.kinematics, "prescribed_gears": s.prescribed_gears,
         }
 
     def to_dataframe(self):

@@ -17,7 +17,7 @@ _REALS = {"step_s", "soc_min", "soc_max", "shift_penalty_g", "start_penalty_g", 
 _OPTIONAL_REALS = {"level_current_a", "soc_initial", "recuperation_share"}
 _OPTIONAL_COUNTS = {"soc_levels", "voltage_blocks"}
 _COUNTS = {"torque_points"}
-_FLAGS = {"no_shift_when_braking", "augmented", "error_estimate"}
+_FLAGS = {"no_shift_when_braking", "augmented", "error_estimate", "prescribed_gears"}
 
 
 def _real(name, value):
@@ -52,6 +52,8 @@ class Settings:
     min_shift_interval_s: float = 0.0  # at least this long between two gear shifts
     augmented: bool = False         # force the DP augmented by previous gear and engine state
     error_estimate: bool = True     # solve twice and four times coarser too: the discretisation error estimate
+    kinematics: str = "mean"        # stage kinematics (models.longitudinal.KINEMATICS): "mean" or "forward"
+    prescribed_gears: bool = False  # hold the cycle's gear column: the DP chooses only mode and motor torque
 
     @property
     def is_augmented(self) -> bool:
@@ -77,6 +79,10 @@ class Settings:
             raise InputError("settings", "method", f"{self.method!r} is not a method name")
         if not isinstance(self.final_soc, str):
             _real("final_soc", self.final_soc)
+        from ..models.longitudinal import KINEMATICS
+
+        if self.kinematics not in KINEMATICS:
+            raise InputError("settings", "kinematics", f"{self.kinematics!r} is not one of {list(KINEMATICS)}")
 
     def validate(self):
         from .registry import METHODS, solver

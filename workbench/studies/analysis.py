@@ -35,19 +35,20 @@ def saving_breakdown(result, vehicle: Vehicle, cycle: DriveCycle, conventional: 
        engine alone when driving, best gear (start-stop and fuel cut);
     6. the optimum: recuperation, load-point shifting, boost and electric driving (battery use).
     """
-    conv = conventional if isinstance(conventional, Vehicle) else Vehicle.load(conventional or CONVENTIONAL_VEHICLE)
+    conv = conventional if isinstance(conventional, Vehicle) else Vehicle.load(conventional or vehicle.reference or CONVENTIONAL_VEHICLE)
     dt = result.settings.step_s
+    kin = result.settings.kinematics
     steps = []
-    pres = conventional_co2(conv, cycle, dt, "prescribed") if cycle.gear is not None else None
+    pres = conventional_co2(conv, cycle, dt, "prescribed", kin) if cycle.gear is not None else None
     if pres is not None:
         steps.append({"step": "conventional, prescribed gears", "co2_g_per_km": pres["co2_g_per_km"]})
-    best = conventional_co2(conv, cycle, dt, "best")
+    best = conventional_co2(conv, cycle, dt, "best", kin)
     steps.append({"step": "gear choice", "co2_g_per_km": best["co2_g_per_km"]})
     cng = dataclasses.replace(conv, engine=vehicle.engine)
-    steps.append({"step": "natural gas", "co2_g_per_km": conventional_co2(cng, cycle, dt, "best")["co2_g_per_km"]})
+    steps.append({"step": "natural gas", "co2_g_per_km": conventional_co2(cng, cycle, dt, "best", kin)["co2_g_per_km"]})
     heavy = dataclasses.replace(cng, mass_kg=vehicle.mass_kg,
                                 extra_inertia_kg_m2=vehicle.engine_side_inertia_kg_m2 - vehicle.engine.inertia_kg_m2)
-    steps.append({"step": "hybrid mass", "co2_g_per_km": conventional_co2(heavy, cycle, dt, "best")["co2_g_per_km"]})
+    steps.append({"step": "hybrid mass", "co2_g_per_km": conventional_co2(heavy, cycle, dt, "best", kin)["co2_g_per_km"]})
     never = battery_unused_co2_g(vehicle, cycle, result.settings)
     if never is not None:
         steps.append({"step": "start-stop, fuel cut", "co2_g_per_km": never / (result.distance_m * KM_PER_M)})
