@@ -1,0 +1,139 @@
+"""Issue 10 (the part that is done): problems from other DP tools posed with vehicle-file keys and
+settings: a prescribed gear schedule for the hybrid, the stage kinematics, standstill charging
+switched off, the reference car named by the vehicle file, a vehicle saved from Python."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench import DriveCycle, InfeasibleError, InputError, Mode, Vehicle, optimize, required_torques
+from workbench.models.design import fingerprint, variant
+
+
+# --- prescribed gears -----------------------------------------------------------------------------
+def test_with_prescribed_gears_the_hybrid_drives_the_cycles_gear_in_every_moving_step(hybrid, nedc_result):
+    r = optimize(hybrid, "NEDC", prescribed_gears=True)
+    gear = DriveCycle.load("NEDC").resample(0.5).gear[:-1]
+    moving = r.gear > 0
+    assert moving.sum() == (r.speed_mps > 0).sum()
+    assert np.array_equal(r.gear[moving], gear[moving])
+    assert r.gear_shifts < nedc_result.gear_shifts / 3  # the schedule's shifts, not the optimum's chattering
+    # a constraint cannot lower the optimum (beyond the two error estimates)
+    assert r.co2_g_per_km >= nedc_result.co2_g_per_km - r.error_estimate_g_per_km - nedc_result.error_estimate_g_per_km
+    assert r.co2_g_per_km > nedc_result.co2_g_per_km + 1.0  # measured 82.02 against 80.25
+    assert r.summary()["prescribed_gears"] is True
+
+
+def _cycle_with_gears(speeds, gears, step_s=1.0):
+    t = step_s * np.arange(len(speeds))
+    return DriveCycle(t, np.asarray(speeds, float), gear=np.asarray(gears), name="geared")
+
+
+def test_a_prescribed_gear_that_cannot_drive_its_step_is_infeasible_and_named(hybrid):
+    speeds = [0, 3, 6, 9, 12, 15, 18, 21, 21, 21, 15, 8, 0]  # 3 m/s^2 up to 21 m/s
+    with pytest.raises(InfeasibleError, match=r"step \d+ .*the prescribed gear 5 cannot drive it"):
+        optimize(hybrid, _cycle_with_gears(speeds, [5] * len(speeds)), step_s=1.0, prescribed_gears=True, with_reference=False)
+    gentle = [0, 1.5, 3, 4.5, 6, 7.5, 9, 9, 9, 6, 3, 0]
+    r = optimize(hybrid, _cycle_with_gears(gentle, [1, 1, 1, 2, 2, 2, 3, 3, 3, 2, 1, 0]), step_s=1.0,
+                 prescribed_gears=True, with_reference=False)
+    assert list(r.gear) == [1, 1, 1, 2, 2, 2, 3, 3, 3, 2, 1]
+
+
+@pytest.mark.parametrize("gears, match", [([1, 1, 9, 2, 2, 0], "prescribed gear 9 does not exist"),
+                                          ([1, 1, 0, 2, 2, 0], "neutral")])
+def test_a_prescribed_gear_beyond_the_gearbox_or_neutral_while_moving_is_named(hybrid, gears, match):
+    with pytest.raises(InputError, match=match):
+        optimize(hybrid, _cycle_with_gears([0, 3, 6, 6, 3, 0], gears), step_s=1.0, prescribed_gears=True, with_reference=False)
+
+
+def test_prescribed_gears_on_a_cycle_without_gears_is_an_input_error(hybrid):
+    with pytest.raises(InputError, match="prescribes no gears"):
+        optimize(hybrid, "WLTC_3b", prescribed_gears=True)
+
+
+# --- stage kinematics ------------------------------------------------------------------------------
+def test_forward_kinematics_takes_the_speed_at_the_start_of_the_step(hybrid):
+    c = DriveCycle(np.arange(5.0), np.array([0.0, 2.0, 4.0, 4.0, 0.0]), name="ramp")
+    mean = required_torques(hybrid, c, 1.0)
+    fwd = required_torques(hybrid, c, 1.0, "forward")
+    assert np.allclose(mean.speed_mps, [1, 3, 4, 2]) and np.allclose(fwd.speed_mps, [0, 2, 4, 4])
+    assert np.allclose(mean.acceleration_mps2, fwd.acceleration_mps2)
+    assert fwd.distance_m == pytest.approx(10.0) and mean.distance_m == pytest.approx(10.0)
+    flat = DriveCycle(np.arange(5.0), np.full(5, 10.0), name="flat")  # constant speed: the same problem
+    assert np.allclose(required_torques(hybrid, flat, 1.0).torque_nm, required_torques(hybrid, flat, 1.0, "forward").torque_nm)
+
+
+def test_the_kinematics_changes_the_udds_result_and_the_result_says_which(hybrid):
+    mean = optimize(hybrid, "UDDS", step_s=1.0)
+    fwd = optimize(hybrid, "UDDS", step_s=1.0, kinematics="forward")
+    assert abs(fwd.co2_g_per_km / mean.co2_g_per_km - 1) > 0.01  # several times the error estimates
+    assert fwd.summary()["kinematics"] == "forward" and mean.summary()["kinematics"] == "mean"
+    with pytest.raises(InputError, match="kinematics"):
+        optimize(hybrid, "UDDS", kinematics="backward")
+
+
+# --- standstill charging, the reference car ---------------------------------------------------------------
+def test_standstill_charging_switched_off_never_charges_at_standstill(hybrid):
+    off = variant(hybrid, {"hybrid.standstill_charging": False})
+    assert not off.standstill_charging and hybrid.standstill_charging
+    # from a low start to a high target the optimum charges at standstill when it may
+    kw = dict(soc_initial=0.552, final_soc=0.648, step_s=1.0, with_reference=False)
+    on_r = optimize(hybrid, DriveCycle.load("NEDC").part(0, 200), **kw)
+    off_r = optimize(off, DriveCycle.load("NEDC").part(0, 200), **kw)
+    assert (on_r.mode == Mode.STANDSTILL_CHARGING).any()
+    assert not (off_r.mode == Mode.STANDSTILL_CHARGING).any()
+    # fewer choices cannot do better, beyond the discretisation error estimates of both
+    assert off_r.co2_g_per_km >= on_r.co2_g_per_km - on_r.error_estimate_g_per_km - off_r.error_estimate_g_per_km
+    with pytest.raises(InputError, match="standstill_charging.*true or false"):
+        variant(hybrid, {"hybrid.standstill_charging": "no"})
+
+
+def _without_reference(tmp_path) -> Path:
+    import re
+
+    text = Path(Vehicle.load().path).read_text()
+    path = tmp_path / "mine.toml"
+    path.write_text(re.sub(r"(?m)^\[reference\]\n(.+\n)*", "", text))
+    assert "[reference]" not in path.read_text()
+    return path
+
+
+def test_the_saving_is_measured_against_the_reference_the_file_names_and_none_without_it(tmp_path, nedc_result):
+    assert nedc_result.reference["vehicle"] == Vehicle.load("conventional_wagon_gasoline").name
+    mine = Vehicle.load(_without_reference(tmp_path))
+    assert mine.reference is None
+    r = optimize(mine, DriveCycle.load("NEDC").part(0, 200), step_s=1.0)
+    assert r.reference["vehicle"] is None and r.reference["conventional_best_gear_co2_g_per_km"] is None
+    assert "no [reference]" in r.reference["notes"][0]
+    out = subprocess.run([sys.executable, "-m", "workbench.cli", "optimize", "--vehicle", str(tmp_path / "mine.toml"),
+                          "--no-paper-grid", "--step", "1"], capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert "Conventional reference: none" in out.stdout and "saves" not in out.stdout
+
+
+def test_a_reference_that_does_not_exist_is_named(tmp_path):
+    path = _without_reference(tmp_path)
+    path.write_text(path.read_text() + '\n[reference]\nvehicle = "conventional_wagon_gasolin"\n')
+    with pytest.raises(InputError, match=r"\[reference\] vehicle.*no shipped vehicle"):
+        Vehicle.load(path)
+
+
+# --- saving a vehicle -----------------------------------------------------------------------------------
+def test_a_vehicle_and_a_variant_saved_with_to_toml_load_back_as_the_same_vehicle(hybrid, tmp_path):
+    path = tmp_path / "copy.toml"
+    hybrid.to_toml(path)
+    again = Vehicle.load(path)
+    assert fingerprint(again) == fingerprint(hybrid) and again.reference == hybrid.reference
+    v = variant(hybrid, {"motor.power_scale": 0.6, "battery.strings_in_parallel": 2})
+    v.to_toml(tmp_path / "variant.toml")
+    w = Vehicle.load(tmp_path / "variant.toml")
+    assert fingerprint(w) == fingerprint(v) and w.mass_kg == pytest.approx(v.mass_kg)
+    with pytest.raises(InputError, match="exists"):
+        hybrid.to_toml(path)
+    import dataclasses
+
+    with pytest.raises(InputError, match="built in Python"):
+        dataclasses.replace(hybrid, source_data=None).to_toml()
