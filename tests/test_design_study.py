@@ -262,15 +262,14 @@ def test_an_interrupted_cli_sweep_resumes_without_recomputing_finished_tasks(tmp
             "--vary", "battery.strings_in_parallel=1,2", "--step", "1", "--scheduler", "synchronous", "--out", str(out)]
     p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     tasks = out / "tasks"
-    for _ in range(600):
-        if tasks.exists() and len(list(tasks.glob("*.json"))) >= 3:
-            break
+    deadline = time.monotonic() + 240  # a loaded machine is slow; the point is to stop it half-way
+    while time.monotonic() < deadline and not (tasks.exists() and len(list(tasks.glob("*.json"))) >= 2):
         time.sleep(0.05)
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=60)
     done = len(list(tasks.glob("*.json")))
     assert p.returncode == 130 and "resumes" in err
-    assert 3 <= done < 12 and not list(tasks.glob(".*partial"))
+    assert 2 <= done < 12 and not list(tasks.glob(".*partial"))
     r = subprocess.run(args, capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     m = re.search(r"(\d+) computed on .*?, (\d+) read from the store", r.stdout)

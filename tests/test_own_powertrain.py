@@ -137,3 +137,29 @@ def test_a_vehicle_and_a_variant_saved_with_to_toml_load_back_as_the_same_vehicl
 
     with pytest.raises(InputError, match="built in Python"):
         dataclasses.replace(hybrid, source_data=None).to_toml()
+
+
+# --- a terminal SoC window ----------------------------------------------------------------------------
+@pytest.mark.parametrize("method, extra", [("mixed", {}), ("exact", {"soc_levels": 1000}), ("grid", {"soc_levels": 200})])
+def test_every_method_ends_inside_a_terminal_soc_window(hybrid, method, extra):
+    kw = dict(method=method, error_estimate=False, with_reference=False, **extra)
+    r = optimize(hybrid, "NEDC", final_soc=(0.599, 0.601), **kw)
+    assert 0.599 - 1e-5 <= r.soc[-1] <= 0.601 + 1e-5
+    high = optimize(hybrid, "NEDC", final_soc=(0.62, 0.64), **kw)
+    assert 0.62 - 1e-5 <= high.soc[-1] <= 0.64 + 1e-5 and high.co2_g > r.co2_g  # charging 2 % of SoC costs CO2
+    free = optimize(hybrid, "NEDC", final_soc="free", **kw)
+    whole = optimize(hybrid, "NEDC", final_soc=(0.55, 0.65), **kw)
+    assert whole.co2_g_per_km == pytest.approx(free.co2_g_per_km, rel=1e-12)  # the whole window is a free end
+
+
+def test_a_window_that_admits_a_lower_end_never_costs_more_than_sustaining(hybrid, nedc_result):
+    r = optimize(hybrid, "NEDC", final_soc=(0.599, 0.601))
+    assert r.co2_g_per_km <= nedc_result.co2_g_per_km + r.error_estimate_g_per_km
+    assert r.summary()["final_soc_rule"] == (0.599, 0.601)
+
+
+@pytest.mark.parametrize("window, match", [((0.6, 0.5), "lo < hi"), ((0.5, 0.6), "lo < hi"), ((0.6,), "two SoC values"),
+                                           ((0.6, float("nan")), "finite")])
+def test_a_bad_terminal_window_is_named(hybrid, window, match):
+    with pytest.raises(InputError, match=match):
+        optimize(hybrid, "NEDC", final_soc=window)

@@ -15,9 +15,13 @@ def _final_soc(text: str):
     if text in ("sustain", "free"):
         return text
     try:
+        if ":" in text:  # a window LO:HI
+            lo, hi = text.split(":")
+            return (float(lo), float(hi))
         return float(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"'{text}' is not 'sustain', 'free' or a SoC such as 0.58") from None
+        raise argparse.ArgumentTypeError(f"'{text}' is not 'sustain', 'free', a SoC such as 0.58 or a window such as "
+                                         "0.599:0.601") from None
 
 
 def _common(p):
@@ -74,7 +78,7 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--no-paper-grid", action="store_true",
                    help="do not also solve the paper's exact method at its grid (1000 levels) for comparison")
     o.add_argument("--recuperation", type=float, default=None, help="share of the decelerating torque the motor may take")
-    o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC")
+    o.add_argument("--final-soc", type=_final_soc, default="sustain", help="sustain | free | a target SoC (at least) | a window LO:HI such as 0.599:0.601")
     o.add_argument("--voltage-blocks", type=int, default=None, help="level methods: SoC blocks for U_i, R_i (default: one per 0.01 of SoC)")
     o.add_argument("--torque-points", type=int, default=21, help="grid method: motor-torque points per gear")
     o.add_argument("--shift-penalty", type=float, default=0.0, help="g CO2-equivalent per gear shift (driveability)")

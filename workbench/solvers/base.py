@@ -93,11 +93,29 @@ class Solver:
 
 
 def final_target(problem: Problem) -> float | None:
-    """The SoC the end of the cycle must reach, at least (None: free end); 'sustain': the initial SoC."""
+    """The SoC the end of the cycle must reach, at least (None: free end); 'sustain': the initial
+    SoC; a window (lo, hi): lo."""
     s = problem.settings
     if s.final_soc == "free":
         return None
+    if isinstance(s.final_soc, (tuple, list)):
+        return float(s.final_soc[0])
     return float(s.initial_soc) if s.final_soc == "sustain" else float(s.final_soc)
+
+
+def final_ceiling(problem: Problem) -> float:
+    """The SoC the end of the cycle must not exceed: the window's upper end, else the SoC window's."""
+    s = problem.settings
+    return float(s.final_soc[1]) if isinstance(s.final_soc, (tuple, list)) else float(s.soc_max)
+
+
+def final_values(problem: Problem, soc_grid) -> np.ndarray:
+    """The terminal condition V_n on a SoC grid, written once for the level solvers: 0 where the
+    end may lie (at or above the target, and at most the ceiling), infinity elsewhere."""
+    target = final_target(problem)
+    end = soc_grid[0] if target is None else max(target, soc_grid[0])
+    ok = (soc_grid >= end - 1e-12) & (soc_grid <= final_ceiling(problem) + 1e-12)
+    return np.where(ok, 0.0, np.inf)
 
 
 PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks

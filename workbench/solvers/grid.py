@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
 GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
@@ -106,7 +106,7 @@ class GridSolver(Solver):
         values = np.empty((n + 1, len(soc_grid)))
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])
-        values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
+        values[n] = final_values(problem, soc_grid)  # at or above the target (and within a final window)
         boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan

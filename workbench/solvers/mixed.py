@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
@@ -150,7 +150,7 @@ class MixedSolver(Solver):
         if terminal_value_g is None:
             target = final_target(problem)
             end = soc_grid[0] if target is None else max(target, soc_grid[0])
-            values[n] = np.where(soc_grid >= end - 1e-12, 0.0, np.inf)  # at or above the target
+            values[n] = final_values(problem, soc_grid)  # at or above the target (and within a final window)
             boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
         else:
             target, end = None, soc_grid[0]

@@ -17,7 +17,7 @@ from ..models.powertrain import prescribe_gears, windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
 from ..units import KM_PER_M
 from . import kernels, resolution
-from .base import Problem, final_target
+from .base import Problem, final_ceiling, final_target
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings, with_overrides
@@ -249,8 +249,12 @@ def check_replay(problem: Problem, result: OptimizationResult):
         raise ReplayError(f"{where}: replayed forward, the SoC leaves the window [{s.soc_min}, {s.soc_max}] after step "
                           f"{t - 1}: {soc[t]:.5f}")
     target = final_target(problem)
-    if target is not None and soc[-1] < target - max(SOC_REPLAY_TOLERANCE, 0.5 * s.delta_soc if result.method == "exact" else 0.0):
+    tol = max(SOC_REPLAY_TOLERANCE, 0.5 * s.delta_soc if result.method == "exact" else 0.0)
+    if target is not None and soc[-1] < target - tol:
         raise ReplayError(f"{where}: replayed forward, the final SoC {soc[-1]:.5f} misses the target {target:.5f}")
+    if isinstance(s.final_soc, (tuple, list)) and soc[-1] > final_ceiling(problem) + tol:
+        raise ReplayError(f"{where}: replayed forward, the final SoC {soc[-1]:.5f} lies above the final window "
+                          f"{list(s.final_soc)}")
     return rp
 
 

@@ -41,7 +41,7 @@ class Settings:
     soc_levels: int | None = None   # intervals of the window (soc_levels + 1 points); None: from level_current_a
     level_current_a: float | None = None  # the battery current of one level per step (eq. 4.1); None: the method's default
     soc_initial: float | None = None  # None: the window's centre
-    final_soc: str | float = "sustain"  # "sustain" | "free" | a target SoC
+    final_soc: str | float | tuple = "sustain"  # "sustain" | "free" | a target SoC (at least) | a window (lo, hi)
     method: str | None = None       # a name in workbench.solvers.registry.METHODS; None: 'mixed' ('exact' with driveability)
     voltage_blocks: int | None = None  # level methods: SoC blocks for U_i and R_i; None: one per 0.01 of SoC
     torque_points: int = 21         # grid method: motor-torque control points per gear
@@ -77,7 +77,12 @@ class Settings:
                 raise InputError("settings", name, f"{getattr(self, name)!r} is not True or False")
         if self.method is not None and not isinstance(self.method, str):
             raise InputError("settings", "method", f"{self.method!r} is not a method name")
-        if not isinstance(self.final_soc, str):
+        if isinstance(self.final_soc, (tuple, list)):
+            if len(self.final_soc) != 2:
+                raise InputError("settings", "final_soc", f"{self.final_soc!r}: a window is two SoC values (lo, hi)")
+            for x in self.final_soc:
+                _real("final_soc", x)
+        elif not isinstance(self.final_soc, str):
             _real("final_soc", self.final_soc)
         from ..models.longitudinal import KINEMATICS
 
@@ -102,8 +107,13 @@ class Settings:
         s0 = self.initial_soc
         if not self.soc_min <= s0 <= self.soc_max:
             raise InputError(where, "soc_initial", f"{s0} lies outside the window [{self.soc_min}, {self.soc_max}]")
-        if not (self.final_soc in ("sustain", "free") or isinstance(self.final_soc, (int, float))):
-            raise InputError(where, "final_soc", f"{self.final_soc!r} is not 'sustain', 'free' or a number")
+        if isinstance(self.final_soc, (tuple, list)):
+            lo, hi = (float(x) for x in self.final_soc)
+            if not self.soc_min <= lo < hi <= self.soc_max:
+                raise InputError(where, "final_soc", f"the window [{lo}, {hi}] must satisfy {self.soc_min} <= lo < hi <= "
+                                 f"{self.soc_max} (the SoC window)")
+        elif not (self.final_soc in ("sustain", "free") or isinstance(self.final_soc, (int, float))):
+            raise InputError(where, "final_soc", f"{self.final_soc!r} is not 'sustain', 'free', a number or a window (lo, hi)")
         if isinstance(self.final_soc, (int, float)) and not self.soc_min <= self.final_soc <= self.soc_max:
             raise InputError(where, "final_soc", f"target {self.final_soc} lies outside the window [{self.soc_min}, {self.soc_max}]")
         if (self.voltage_blocks is not None and self.voltage_blocks < 1) or self.torque_points < 2:
