@@ -163,3 +163,24 @@ def test_a_window_that_admits_a_lower_end_never_costs_more_than_sustaining(hybri
 def test_a_bad_terminal_window_is_named(hybrid, window, match):
     with pytest.raises(InputError, match=match):
         optimize(hybrid, "NEDC", final_soc=window)
+
+
+# --- the engine: a fuel map with its CO2 factor, a hard minimum speed ---------------------------------------
+def test_a_fuel_map_with_its_co2_factor_gives_the_co2_maps_optimum(hybrid, nedc_result):
+    fuel = variant(hybrid, {"engine.map": "engine_cng_1600_fuel.csv", "engine.co2_g_per_g_fuel": 48.0 * 56.0 / 1000})
+    burning = hybrid.engine.co2_g_per_s > 0
+    assert np.allclose(fuel.engine.co2_g_per_s[burning], hybrid.engine.co2_g_per_s[burning], rtol=1e-5)  # the files' rounding
+    r = optimize(fuel, "NEDC")
+    assert r.co2_g_per_km == pytest.approx(nedc_result.co2_g_per_km, rel=1e-6)
+    with pytest.raises(InputError, match=r"co2_g_per_g_fuel.*48.0 MJ/kg x 56.0 g/MJ = 2.688"):
+        variant(hybrid, {"engine.map": "engine_cng_1600_fuel.csv"})
+
+
+def test_an_engine_with_a_hard_minimum_speed_never_runs_coupled_below_it(hybrid, nedc_result):
+    v = variant(hybrid, {"engine.min_speed_rpm": 1500.0})
+    r = optimize(v, "NEDC")
+    coupled = r.engine_on & (r.gear > 0)
+    assert coupled.any() and (r.gearbox_speed_radps[coupled] * 60 / (2 * np.pi)).min() >= 1500.0 - 1e-6
+    base_coupled = nedc_result.engine_on & (nedc_result.gear > 0)
+    assert (nedc_result.gearbox_speed_radps[base_coupled] * 60 / (2 * np.pi)).min() < 1500.0  # the rule binds
+    assert r.co2_g_per_km >= nedc_result.co2_g_per_km - r.error_estimate_g_per_km - nedc_result.error_estimate_g_per_km

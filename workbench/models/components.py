@@ -55,9 +55,24 @@ class Engine:
     co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
 
     @classmethod
-    def from_files(cls, map_path: Path, full_load_path: Path) -> "Engine":
+    def from_files(cls, map_path: Path, full_load_path: Path, co2_g_per_g_fuel: float | None = None) -> "Engine":
+        """A CO2 map (``# values: co2_g_per_s``), or a fuel map (``# values: fuel_g_per_s``) with the
+        fuel's CO2 per gram ``co2_g_per_g_fuel`` (the vehicle file's ``[engine] co2_g_per_g_fuel``)."""
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values")
+        if kind == "fuel_g_per_s" and co2_g_per_g_fuel is not None:
+            g = replace(g, values=g.values * float(co2_g_per_g_fuel))  # the CO2 of burning the fuel completely
+            kind = "co2_g_per_s"
+        elif kind == "fuel_g_per_s":
+            meta = g.metadata
+            try:
+                derived = float(meta["fuel_lhv_mj_per_kg"]) * float(meta["co2_g_per_mj"]) / 1000.0
+                known = f" (this map's own metadata give {meta['fuel_lhv_mj_per_kg']} MJ/kg x {meta['co2_g_per_mj']} g/MJ = {derived:.4g})"
+            except (KeyError, ValueError):
+                known = ""
+            raise InputError(map_path, "metadata 'values'", f"'fuel_g_per_s': a fuel map needs the fuel's CO2 per gram: "
+                             f"give [engine] co2_g_per_g_fuel in the vehicle file (about 3.17 for gasoline, 3.16 for "
+                             f"diesel, 2.75 for methane){known}")
         if kind != "co2_g_per_s":
             hint = ("a fuel map: multiply the fuel flow by the fuel's CO2 per gram (about 3.17 for gasoline, 3.16 for "
                     "diesel, 2.75 for methane), add '# co2_g_per_mj: <value>' and write '# values: co2_g_per_s'"

@@ -347,6 +347,8 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     w_m = w * ratio
     w_ce = np.maximum(w, engine.idle_speed_radps)             # below idle, clutch1 slips
     engine_turns = w <= engine.max_speed_radps
+    if vehicle.engine_min_speed_radps is not None:            # ... unless the file gives a hard minimum speed
+        engine_turns &= w >= vehicle.engine_min_speed_radps
     motor_turns = w_m <= motor.max_speed_radps
     w_m_c = np.minimum(w_m, motor.max_speed_radps)
     t_gen = motor.min_torque_nm(w_m_c)

@@ -73,6 +73,11 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "displacement_scale": Key("number", unit="-", lo=0.05, hi=20.0),
         "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
         "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
+        # a fuel map (# values: fuel_g_per_s) with the fuel's CO2 per gram burnt
+        "co2_g_per_g_fuel": Key("number", unit="g CO2 per g fuel", hi=5.0, **POSITIVE),
+        # the lowest gearbox-input speed at which the engine may run coupled (a clutch that does
+        # not slip); default: below idle speed clutch1 slips with the engine at idle
+        "min_speed_rpm": Key("number", unit="rpm", hi=20_000.0, **POSITIVE),
     },
     "motor": {
         "map": Key("file", required=True),

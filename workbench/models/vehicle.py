@@ -48,6 +48,7 @@ class Vehicle:
     recuperation_share: float = 1.0 / 3.0
     standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
     standstill_charging: bool = True  # the engine may charge the battery at standstill (paper, ch. 4)
+    engine_min_speed_radps: float | None = None  # lowest coupled engine speed; None: clutch1 slips below idle
     auxiliary_power_w: float = 0.0
     air_density_kg_per_m3: float = AIR_DENSITY_KG_PER_M3
     gravity_mps2: float = GRAVITY_MPS2
@@ -268,8 +269,10 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     eff = np.broadcast_to(np.asarray(eff, float), ratios.shape).copy() if np.ndim(eff) == 0 or len(eff) == len(ratios) else None
     if eff is None or np.any((eff <= 0) | (eff > 1)):
         raise InputError(path, "[driveline] efficiency", "must be one number or one per gear, each in (0, 1]")
+    fuel_factor = data["engine"].get("co2_g_per_g_fuel")
     engine = cached_load(Engine.from_files, _component_file(path, "engine", "map", data),
-                         _component_file(path, "engine", "full_load", data))
+                         _component_file(path, "engine", "full_load", data),
+                         **({} if fuel_factor is None else {"co2_g_per_g_fuel": float(fuel_factor)}))
     engine = engine.scaled(data["engine"].get("displacement_scale", 1.0))  # the map's engine at another size
     motor = battery = None
     if "motor" in data:
@@ -316,6 +319,8 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
         standstill_charging=bool(data.get("hybrid", {}).get("standstill_charging", True)),
+        engine_min_speed_radps=(None if "min_speed_rpm" not in data["engine"]
+                                else float(data["engine"]["min_speed_rpm"]) * RAD_PER_S_PER_RPM),
         path=path, sources=dict(data.get("sources", {})), source_data=copy.deepcopy(data),
         reference=_reference(data, path),
     )
