@@ -122,7 +122,7 @@ def test_the_corpus_starts_from_a_valid_file(tmp_path, capsys):
 # ------------------------------------------------------------------------------------------
 MAP_CASES = [
     ("a fuel map given as the CO2 map", "engine_cng_1600_co2.csv", "# values: co2_g_per_s", "# values: fuel_g_per_s",
-     r"metadata 'values': 'fuel_g_per_s': a fuel map: multiply the fuel flow"),
+     r"metadata 'values': 'fuel_g_per_s': a fuel map needs the fuel's CO2 per gram: give \[engine\] co2_g_per_g_fuel"),
     ("CO2 in kg/s", "engine_cng_1600_co2.csv", "# values: co2_g_per_s", "# values: co2_kg_per_s",
      r"metadata 'values': 'co2_kg_per_s': the engine map gives the CO2 flow"),
     ("no values line", "engine_cng_1600_co2.csv", "# values: co2_g_per_s\n", "", r"metadata 'values': missing"),

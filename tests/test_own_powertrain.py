@@ -184,3 +184,72 @@ def test_an_engine_with_a_hard_minimum_speed_never_runs_coupled_below_it(hybrid,
     base_coupled = nedc_result.engine_on & (nedc_result.gear > 0)
     assert (nedc_result.gearbox_speed_radps[base_coupled] * 60 / (2 * np.pi)).min() < 1500.0  # the rule binds
     assert r.co2_g_per_km >= nedc_result.co2_g_per_km - r.error_estimate_g_per_km - nedc_result.error_estimate_g_per_km
+
+
+def test_an_inverter_divides_the_motoring_current_and_multiplies_the_generating_current_by_its_efficiency(hybrid, nedc_result):
+    v = variant(hybrid, {"motor.inverter_efficiency": 0.95})
+    i0, i1 = hybrid.motor.current_a, v.motor.current_a
+    assert np.allclose(i1[i0 > 0], i0[i0 > 0] / 0.95) and np.allclose(i1[i0 <= 0], i0[i0 <= 0] * 0.95)
+    r = optimize(v, "NEDC")
+    assert r.co2_g_per_km > nedc_result.co2_g_per_km + nedc_result.error_estimate_g_per_km + r.error_estimate_g_per_km
+    assert variant(hybrid, {"motor.inverter_efficiency": 1.0}).motor is hybrid.motor
+    with pytest.raises(InputError, match=r"inverter_efficiency.*not in \(0, 1\]"):
+        variant(hybrid, {"motor.inverter_efficiency": 1.2})
+
+
+# --- gearbox losses: one map per gear over speed and signed torque, and the braking rule ---------------------
+def _gear_map(path: Path, value_traction: float, value_braking: float | None = None) -> str:
+    torques = [0, 100, 400] if value_braking is None else [-400, -100, -1e-9, 0, 100, 400]
+    rows = ["# values: efficiency", "# rows: speed [rpm]", "# columns: torque [N m]",
+            "speed_rpm\\torque_nm," + ",".join(f"{t:g}" for t in torques)]
+    for speed in (0, 3000, 9000):
+        vals = [value_traction if value_braking is None or t >= 0 else value_braking for t in torques]
+        rows.append(f"{speed}," + ",".join(f"{x:g}" for x in vals))
+    path.write_text("\n".join(rows) + "\n")
+    return path.name
+
+
+def _with_driveline(tmp_path, lines: str) -> Vehicle:
+    import re
+
+    text = Path(Vehicle.load().path).read_text()
+    text = re.sub(r"(?m)^efficiency = 0\.92.*\n", lines, text)
+    path = tmp_path / "geared.toml"
+    path.write_text(text)
+    return Vehicle.load(path)
+
+
+def test_per_gear_maps_equal_to_constants_give_the_constants_result(tmp_path, hybrid, nedc_result):
+    names = [_gear_map(tmp_path / f"g{k}.csv", 0.92) for k in range(1, 6)]
+    v = _with_driveline(tmp_path, f"efficiency_maps = {names!r}\n".replace("'", '"'))
+    r = optimize(v, "NEDC")
+    assert r.co2_g_per_km == pytest.approx(nedc_result.co2_g_per_km, rel=1e-12)
+    per_gear = [0.90, 0.92, 0.94, 0.95, 0.96]
+    names = [_gear_map(tmp_path / f"h{k}.csv", e) for k, e in enumerate(per_gear, 1)]
+    maps = _with_driveline(tmp_path, f"efficiency_maps = {names!r}\n".replace("'", '"'))
+    listed = _with_driveline(tmp_path, f"efficiency = {per_gear}\n")
+    c = DriveCycle.load("NEDC")
+    assert np.allclose(required_torques(maps, c, 0.5).torque_nm, required_torques(listed, c, 0.5).torque_nm, rtol=1e-12)
+
+
+def test_a_signed_map_and_the_braking_rule_set_the_torque_when_power_flows_back(tmp_path, hybrid):
+    names = [_gear_map(tmp_path / f"s{k}.csv", 0.92, 0.80) for k in range(1, 6)]
+    signed = _with_driveline(tmp_path, f"efficiency_maps = {names!r}\n".replace("'", '"'))
+    lossless = _with_driveline(tmp_path, "efficiency = 0.92\nbraking_rule = \"lossless\"\n")
+    c = DriveCycle.load("NEDC")
+    base = required_torques(hybrid, c, 0.5)
+    i_n = hybrid.gear_ratios[None, :]
+    tau_wh = base.wheel_torque_nm[:, None]
+    braking = (tau_wh < 0) & ~base.standstill[:, None]
+    s = required_torques(signed, c, 0.5)
+    j = hybrid.decoupled_inertia_kg_m2 * i_n * (base.acceleration_mps2 / hybrid.wheel_radius_m)[:, None]
+    assert np.allclose(s.decoupled_torque_nm[np.broadcast_to(braking, s.torque_nm.shape)],
+                       (tau_wh * 0.80 / i_n + j)[np.broadcast_to(braking, j.shape)])
+    lo = required_torques(lossless, c, 0.5)
+    assert np.allclose(lo.decoupled_torque_nm[np.broadcast_to(braking, j.shape)], (tau_wh / i_n + j)[np.broadcast_to(braking, j.shape)])
+    traction = ~braking & ~base.standstill[:, None] & (tau_wh > 0)
+    assert np.allclose(lo.torque_nm[np.broadcast_to(traction, j.shape)], base.torque_nm[np.broadcast_to(traction, j.shape)])
+    with pytest.raises(InputError, match="braking_rule.*not one of"):
+        _with_driveline(tmp_path, "efficiency = 0.92\nbraking_rule = \"none\"\n")
+    with pytest.raises(InputError, match="2 maps for 5 gears"):
+        _with_driveline(tmp_path, f"efficiency_maps = {names[:2]!r}\n".replace("'", '"'))

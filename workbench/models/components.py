@@ -261,6 +261,19 @@ class Motor:
                        max_torque_nm_curve=self.max_torque_nm_curve * k, min_torque_nm_curve=self.min_torque_nm_curve * k,
                        inertia_kg_m2=self.inertia_kg_m2 * k)
 
+    def with_inverter(self, efficiency: float) -> "Motor":
+        """The machine behind an inverter of constant ``efficiency``, for a map measured on the
+        machine's own (AC) side: the DC current is I / eta when motoring and I * eta when
+        generating (eq. 2.6 at the same U_meas). The current still rises with torque, so torque
+        from current stays exact. 1 (the default): the map is already the DC side's."""
+        eta = float(efficiency)
+        if not (np.isfinite(eta) and 0 < eta <= 1):
+            raise InputError(self.name, "inverter_efficiency", f"{efficiency!r} is not in (0, 1]")
+        if eta == 1.0:
+            return self
+        return replace(self, name=f"{self.name} (inverter {eta:g})",
+                       current_a=np.where(self.current_a > 0, self.current_a / eta, self.current_a * eta))
+
     @property
     def max_speed_radps(self) -> float:
         return float(self.limit_speed_radps[-1])

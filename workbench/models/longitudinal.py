@@ -114,14 +114,16 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     # eq. 2.3: tau_in = tau_out / (i_n eta) while power flows to the wheels; when it flows back
     # (braking, tau_wh < 0) the losses reduce the torque that reaches the engine: tau_out eta / i_n
     tau_wh_ = tau_wh[:, None]
-    tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta), tau_wh_ * eta / i_n)
+    eta_back = eta if vehicle.braking_losses else 1.0  # [driveline] braking_rule
+    tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta), tau_wh_ * eta_back / i_n)
     if vehicle.efficiency_map is not None:
-        # efficiency over input speed and input torque: eq. 2.3 becomes implicit in tau_in; a few
-        # fixed-point steps converge (the efficiency changes slowly with torque)
+        # efficiency over input speed and input torque (one map, or one per gear): eq. 2.3 becomes
+        # implicit in tau_in; a few fixed-point steps converge (the efficiency changes slowly with torque)
         omega_in = (v / r_wh)[:, None] * i_n
         for _ in range(8):
             eta_map = vehicle.efficiency_map(omega_in, tau_in)
-            tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_map / i_n)
+            eta_back = eta_map if vehicle.braking_losses else 1.0
+            tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_back / i_n)
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
     # The paper adds the engine's inertia always ("assuming it is always revolving"); here it counts

@@ -26,6 +26,7 @@ class Key:
 
     kind: str
     lo: float | None = None
+    choices: tuple = ()
     hi: float | None = None
     lo_open: bool = False
     required: bool = False
@@ -65,6 +66,9 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "final_drive_ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
         "efficiency": Key("numbers", unit="-", **EFFICIENCY),
         "efficiency_map": Key("file"),
+        "efficiency_maps": Key("files"),  # one map per gear
+        # when power flows back from the wheels: 'losses' (tau_in = tau_out eta / i, the default) or 'lossless'
+        "braking_rule": Key("choice", choices=("losses", "lossless")),
         "clutch_inertia_kg_m2": Key("number", unit="kg m^2", hi=1e3, **NON_NEGATIVE),
     },
     "engine": {
@@ -84,6 +88,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "limits": Key("file", required=True),
         "ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
         "power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
+        # the map is of the machine alone (AC side): the DC current through an inverter of this efficiency
+        "inverter_efficiency": Key("number", unit="-", **EFFICIENCY),
         "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
         "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },
@@ -151,6 +157,14 @@ def check_value(path: Path, section: str, name: str, value, key: Key):
             raise InputError(path, place, "needs a non-empty list of numbers" if key.kind == "list" else "needs a number or a list")
         for i, item in enumerate(items):
             _number(path, place if len(items) == 1 and not isinstance(value, list) else f"{place}[{i}]", item, key)
+    elif key.kind == "files":
+        if not isinstance(value, list) or not value:
+            raise InputError(path, place, f"{value!r} is not a list of file names")
+        for i, item in enumerate(value):
+            check_value(path, section, f"{name}[{i}]", item, Key("file"))
+    elif key.kind == "choice":
+        if value not in key.choices:
+            raise InputError(path, place, f"{value!r} is not one of {list(key.choices)}{_suggest(str(value), key.choices)}")
     elif key.kind == "bool":
         if not isinstance(value, bool):
             raise InputError(path, place, f"{value!r} is not true or false")
@@ -201,8 +215,14 @@ def validate_vehicle(data: dict, path: Path) -> None:
 
 
 def _check_driveline(d: dict, path: Path):
-    if "efficiency" not in d and "efficiency_map" not in d:
-        raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, or efficiency_map)")
+    if "efficiency" not in d and "efficiency_map" not in d and "efficiency_maps" not in d:
+        raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, efficiency_map or efficiency_maps)")
+    if "efficiency_map" in d and "efficiency_maps" in d:
+        raise InputError(path, "[driveline] efficiency_maps", "give one map for all gears (efficiency_map) or one per gear "
+                         "(efficiency_maps), not both")
+    if "efficiency_maps" in d and len(d["efficiency_maps"]) != len(d["gear_ratios"]):
+        raise InputError(path, "[driveline] efficiency_maps", f"{len(d['efficiency_maps'])} maps for {len(d['gear_ratios'])} "
+                         "gears: give one per gear")
     eff = d.get("efficiency")
     if isinstance(eff, list) and len(eff) not in (1, len(d["gear_ratios"])):
         raise InputError(path, "[driveline] efficiency",

@@ -44,7 +44,8 @@ class Vehicle:
     frontal_area_m2: float = 0.0
     road_load_n: tuple | None = None  # (f0 [N], f1 [N s/m], f2 [N s^2/m^2])
     extra_inertia_kg_m2: float = 0.0  # clutches etc., on the engine shaft
-    efficiency_map: object = None  # GearboxEfficiencyMap or None: replaces driveline_efficiency
+    efficiency_map: object = None  # GearboxEfficiencyMap, PerGearEfficiencyMaps or None: replaces driveline_efficiency
+    braking_losses: bool = True  # [driveline] braking_rule: 'losses' (the efficiency applies when braking) or 'lossless'
     recuperation_share: float = 1.0 / 3.0
     standstill_charging_speed_radps: float = 2500 * RAD_PER_S_PER_RPM
     standstill_charging: bool = True  # the engine may charge the battery at standstill (paper, ch. 4)
@@ -132,9 +133,13 @@ class Vehicle:
         where = self.path or Path(".")
         for section, keys in VEHICLE_SCHEMA.items():
             for key, spec in keys.items():
-                if section and spec.kind == "file" and key in data.get(section, {}):
-                    found = _component_file(where, section, key, data)
-                    data[section][key] = found.name if found.parent == MAPS_DIR.resolve() else str(found)
+                if section and spec.kind in ("file", "files") and key in data.get(section, {}):
+                    names = data[section][key] if spec.kind == "files" else [data[section][key]]
+                    kept = []
+                    for name in names:
+                        found = _component_file(where, section, key, {section: {key: name}})
+                        kept.append(found.name if found.parent == MAPS_DIR.resolve() else str(found))
+                    data[section][key] = kept if spec.kind == "files" else kept[0]
         if self.reference is not None:
             data["reference"] = {"vehicle": self.reference}
 
@@ -188,31 +193,50 @@ class Vehicle:
 
 @dataclass(frozen=True)
 class GearboxEfficiencyMap:
-    """Driveline efficiency over gearbox-input speed and the magnitude of the input torque, the
-    same for every gear (a grid file, ``# values: efficiency``). Bilinear, clamped at the edges."""
+    """Driveline efficiency over gearbox-input speed and input torque (a grid file, ``# values:
+    efficiency``). A torque axis of magnitudes (all >= 0) serves both directions of the power
+    flow; an axis with negative torques is a signed map (negative: power flowing back from the
+    wheels, braking). Bilinear, clamped at the edges."""
 
     speed_radps: np.ndarray
     torque_nm: np.ndarray
     efficiency: np.ndarray
     path: Path | None = None
 
+    @property
+    def signed(self) -> bool:
+        return bool(self.torque_nm[0] < 0)
+
     @classmethod
     def from_file(cls, path: Path) -> "GearboxEfficiencyMap":
         from .tables import read_grid
 
         g = read_grid(path, "speed_rpm", "torque_nm")
+        if g.metadata.get("values") not in (None, "efficiency"):
+            raise InputError(path, "metadata 'values'", f"{g.metadata.get('values')!r}: a gearbox map gives '# values: efficiency'")
         if np.any((g.values <= 0) | (g.values > 1)):
             i, j = np.argwhere((g.values <= 0) | (g.values > 1))[0]
             raise InputError(path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
                              f"efficiency {g.values[i, j]:g} is not in (0, 1]")
-        if g.column_values[0] < 0:
-            raise InputError(path, "torque axis", "give the torque's magnitude (>= 0); the map serves both directions")
         return cls(g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values, path)
 
     def __call__(self, speed_radps, torque_nm):
         from .components import bilinear
 
-        return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, np.abs(torque_nm))
+        t = np.asarray(torque_nm, float)
+        return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, t if self.signed else np.abs(t))
+
+
+@dataclass(frozen=True)
+class PerGearEfficiencyMaps:
+    """One :class:`GearboxEfficiencyMap` per gear (``[driveline] efficiency_maps``): called with
+    (steps, gears) arrays, each gear's column is read from its own map."""
+
+    maps: tuple
+
+    def __call__(self, speed_radps, torque_nm):
+        w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
+        return np.stack([m(w[..., g], t[..., g]) for g, m in enumerate(self.maps)], axis=-1)
 
 
 def _get(data: dict, path: Path, section: str, key: str, default=None, kind=float):
@@ -262,6 +286,14 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     if "efficiency_map" in data.get("driveline", {}):
         eff_map = GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", data))
         eff = 1.0 if eff is None else eff
+    if "efficiency_maps" in data.get("driveline", {}):  # one per gear
+        names = data["driveline"]["efficiency_maps"]
+        maps = []
+        for k, name in enumerate(names):
+            one = {"driveline": {"efficiency_map": name}}
+            maps.append(GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", one)))
+        eff_map = PerGearEfficiencyMaps(tuple(maps))
+        eff = 1.0 if eff is None else eff
     if eff is None:
         raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, or efficiency_map)")
     if np.ndim(eff) == 1 and len(eff) == 1:  # [0.92]: one number for every gear
@@ -278,7 +310,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     if "motor" in data:
         motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
                             _component_file(path, "motor", "limits", data))
-        motor = motor.scaled(data["motor"].get("power_scale", 1.0))
+        motor = motor.scaled(data["motor"].get("power_scale", 1.0)).with_inverter(data["motor"].get("inverter_efficiency", 1.0))
     if "battery" in data:
         b = data["battery"]
         strings = int(b.get("strings_in_parallel", 1))
@@ -315,6 +347,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         rolling_resistance=float(body.get("rolling_resistance", 0.0)), drag_coefficient=float(body.get("drag_coefficient", 0.0)),
         frontal_area_m2=float(body.get("frontal_area_m2", 0.0)), road_load_n=road_load,
         extra_inertia_kg_m2=_get(data, path, "driveline", "clutch_inertia_kg_m2", 0.0), efficiency_map=eff_map,
+        braking_losses=data.get("driveline", {}).get("braking_rule", "losses") == "losses",
         recuperation_share=share,
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
