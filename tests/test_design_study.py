@@ -339,3 +339,44 @@ def test_a_budget_on_a_cost_no_design_has_is_named(serial):
     with pytest.raises(InputError, match="no design has it"):
         best_within(designs, 1000.0)
     assert best_within(by_variant(serial), 1e9)["best"]["co2_g_per_km_mean"] == by_variant(serial)["co2_g_per_km_mean"].min()
+
+
+def test_what_a_new_user_tried_gets_one_clear_error(short_cycles, serial):
+    """The helper's trial: counts of inf or nan, a cycle twice, a conventional car, 1000 local workers,
+    a heat map that would average two variants into one cell, a table where no design solved every cycle."""
+    for text in ("battery.strings_in_parallel=1e400", "battery.strings_in_parallel=inf", "battery.strings_in_parallel=nan"):
+        with pytest.raises(InputError, match="not a finite number"):
+            parse_vary(text)
+    with pytest.raises(InputError, match="given twice"):
+        sweep(cycles=[short_cycles[0], short_cycles[0]], vary={"motor.power_scale": [1.0]})
+    with pytest.raises(InputError, match="conventional car"):
+        sweep("conventional_wagon_gasoline", short_cycles[:1], vary={"hybrid.recuperation_share": [0.5]})
+    with pytest.raises(InputError, match="8 worker processes per core"):
+        sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [0.6, 0.8, 1.0, 1.2]}, scheduler="local", workers=1000)
+    from workbench.studies.design import by_variant
+    from workbench.viz import plots
+
+    plots.design_map_figure(serial)  # two axes, one variant a cell
+    table = serial.copy()
+    table["hybrid.recuperation_share"] = np.where(table["variant"] % 2 == 0, 1 / 3, 1.0)
+    table["motor_power_kw"] = table["motor_power_kw"].round(-3)  # two variants in one cell
+    with pytest.raises(ValueError, match="several variants share a cell"):
+        plots.design_map_figure(table)
+    failed = serial.assign(status="infeasible")
+    with pytest.raises(InputError, match="no variant was solved on every cycle"):
+        by_variant(failed)
+
+
+def test_report_resume_runs_an_interrupted_run_again_in_its_own_folder(tmp_path):
+    from workbench.report import run_report
+
+    run = tmp_path / "CYCLE=NEDC"
+    run.mkdir()
+    (run / "parameters.json").write_text(json.dumps({"T_END": 60, "CYCLE": "NEDC"}))
+    (run / "status.json").write_text(json.dumps({"run": "CYCLE=NEDC", "parameters": {"T_END": 60, "CYCLE": "NEDC"},
+                                                 "notebooks": {}, "ok": False, "error": "running (or interrupted)"}))
+    (run / "01_required_torques.ipynb").write_text("half")
+    statuses = run_report({"T_END": 60}, {"CYCLE": ["NEDC"]}, ["01_required_torques"], tmp_path, progress=lambda s: None,
+                          resume=True)
+    assert statuses[0]["ok"] and statuses[0]["run"] == "CYCLE=NEDC" and not (tmp_path / "CYCLE=NEDC-2").exists()
+    assert json.loads((run / "status.json").read_text())["ok"]

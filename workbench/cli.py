@@ -148,8 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a vehicle-file key and its values, e.g. motor.power_scale=0.6,0.8,1 (repeat: all combinations)")
     sw.add_argument("--out", required=True, help="folder for the table and the stored results (new, empty, or this study's)")
     sw.add_argument("--scheduler", default=None,
-                    help="'local' (a LocalCluster, one worker per core; the default), 'synchronous' (this process) or "
-                         "a Dask scheduler address tcp://HOST:PORT")
+                    help="'local' (a LocalCluster, one worker per core), 'synchronous' (this process) or a Dask "
+                         "scheduler address tcp://HOST:PORT (default: local, or this process for fewer than 4 tasks)")
     sw.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
     sw.add_argument("--step", type=float, default=0.5, help="time step [s] (default %(default)s)")
     sw.add_argument("--levels", type=int, default=None, help="SoC levels of the DP (default: from the level current)")
@@ -420,6 +420,13 @@ def cmd_sweep(a) -> int:
 
     if not a.vary:
         raise InputError("--vary", "(none)", "give at least one, e.g. --vary battery.strings_in_parallel=1,2,3")
+    if a.workers is not None and a.workers < 1:
+        raise InputError("--workers", str(a.workers), "is not a positive whole number")
+    if not a.out.strip():
+        raise InputError("--out", repr(a.out), "is empty; give a folder")
+    for parent in Path(a.out).resolve().parents:
+        if parent.exists() and not parent.is_dir():
+            raise InputError("--out", a.out, f"{parent} is a file, not a folder")
     vary = {}
     for text in a.vary:
         key, values = parse_vary(text)

@@ -298,6 +298,23 @@ def _alive(pid: int) -> bool:
     return True
 
 
+def _interrupted_run_dir(out_dir: Path, name: str, params: dict) -> Path | None:
+    """With --resume: the folder of an interrupted run of the same parameters (its status says
+    running or waiting), emptied for the run to start again; None if there is none."""
+    import shutil
+
+    for run_dir in [out_dir / name] + sorted(out_dir.glob(f"{glob.escape(name)}-[0-9]*")):
+        try:
+            st = json.loads((run_dir / "status.json").read_text())
+        except (OSError, ValueError):
+            continue
+        if not st.get("ok") and "finished" not in st and _clean(st.get("parameters")) == _clean(params):
+            for p in run_dir.iterdir():  # what an interrupted run of these parameters left: replaced by this run
+                shutil.rmtree(p) if p.is_dir() else p.unlink()
+            return run_dir
+    return None
+
+
 def _fresh_run_dir(out_dir: Path, name: str) -> Path:
     """The run's folder: ``name``, or ``name-2``, ``name-3``, ... where an earlier report already
     wrote one, so that nothing of an earlier run is overwritten or mixed with the new one."""
@@ -361,7 +378,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
                     progress(f"[run {n + 1}/{len(runs)} {name}] finished earlier in {done['run']}/: kept")
         if scheduler is not None:
             try:
-                return _run_on_dask(runs, labels, notebooks, out_dir, kernel_name, progress, scheduler, workers, kept)
+                return _run_on_dask(runs, labels, notebooks, out_dir, kernel_name, progress, scheduler, workers, kept, resume)
             finally:
                 write_index(out_dir)
         try:
@@ -372,8 +389,8 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
                         statuses.append(kept[n - 1])
                         shown.update(len(notebooks))
                         continue
-                    run_dir = _fresh_run_dir(out_dir, name)
-                    if run_dir.name != name:
+                    run_dir = (resume and _interrupted_run_dir(out_dir, name, params)) or _fresh_run_dir(out_dir, name)
+                    if run_dir.name != name and not resume:
                         progress(f"[run {n}/{len(runs)} {name}] {out_dir / name} holds an earlier report: "
                                  f"this run goes to {run_dir.name}/")
                     statuses.append(_run(n, len(runs), run_dir, params, notebooks, kernel_name, progress, shown))
@@ -420,7 +437,8 @@ class _NoBar:
         pass
 
 
-def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept) -> list[dict]:
+def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept,
+                 resume: bool = False) -> list[dict]:
     from ..studies.execution import run_tasks
 
     statuses = dict(kept)
@@ -428,7 +446,8 @@ def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, 
     for n, (params, name) in enumerate(zip(runs, labels)):
         if n in kept:
             continue
-        run_dir = _fresh_run_dir(out_dir, name)  # taken now: two runs never share a folder
+        # taken now: two runs never share a folder
+        run_dir = (resume and _interrupted_run_dir(out_dir, name, params)) or _fresh_run_dir(out_dir, name)
         folders[str(n)] = run_dir
         status = {"run": run_dir.name, "parameters": params, "notebooks": {}, "ok": False,
                   "error": "waiting for a Dask worker (or interrupted)", "started": time.strftime("%Y-%m-%d %H:%M:%S")}

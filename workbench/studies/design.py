@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import os
 import time
 from dataclasses import asdict
@@ -76,6 +77,8 @@ def parse_vary(text: str) -> tuple[str, list]:
             number = float(item)
         except ValueError:
             raise InputError("--vary", f"{key}={item}", f"{item!r} is not a number") from None
+        if not math.isfinite(number):
+            raise InputError("--vary", f"{key}={item}", f"{item!r} is not a finite number")
         if kind == "count":
             if number != int(number):
                 raise InputError("--vary", f"{key}={item}", f"{item!r} is not a whole number")
@@ -187,6 +190,12 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
         raise InputError("sweep", "cycles", "no cycle given")
     for c in cycles:
         c.check_moves()
+    names = [c.name for c in cycles]
+    if len(set(names)) < len(names):
+        raise InputError("sweep", "cycles", f"{next(n for n in names if names.count(n) > 1)!r} is given twice")
+    if not base.is_hybrid:
+        raise InputError(base.path or base.name, "vehicle", "is a conventional car (no [motor] and [battery]): a design "
+                         "study optimises the operation of a hybrid")
     settings = with_overrides(settings, overrides)
     settings.validate()
     vary = dict(vary or {})
@@ -295,6 +304,10 @@ def by_variant(table, cost: str = "added_cost_eur"):
         out[f"saving[{c}]"] = rows["saving_vs_best_gear"]
     co2 = out[[f"co2_g_per_km[{c}]" for c in cycles]]
     out = out[co2.notna().all(axis=1)].copy()
+    if out.empty:
+        bad = [c for c in cycles if ok[ok["cycle"] == c].empty]
+        raise InputError("design study", "table", "no variant was solved on every cycle"
+                         + (f" (none on {', '.join(bad)})" if bad else "") + ": the reasons are in the table's 'reason' column")
     out["co2_g_per_km_mean"] = out[[f"co2_g_per_km[{c}]" for c in cycles]].mean(axis=1)
     # the error of the mean: the estimates are bounds of the same sign-unknown kind; their mean is taken
     out["error_g_per_km_mean"] = out[[f"error_g_per_km[{c}]" for c in cycles]].mean(axis=1)

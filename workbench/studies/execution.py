@@ -108,6 +108,13 @@ class WarmUp(_WorkerPlugin):
     name = "workbench-warm-up"
 
     def setup(self, worker):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            # Ctrl-C in a terminal reaches the whole process group: the client stops the workers
+            # (closing the cluster); a worker that raised KeyboardInterrupt itself would print pages
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
         warm_up()
 
 
@@ -148,15 +155,29 @@ def open_client(scheduler, workers: int | None):
         raise InputError("scheduler", repr(scheduler or "local"), "needs Dask: pip install 'hev-workbench[studies]' "
                          "(or use scheduler='synchronous')") from None
     if scheduler in (None, "local"):
-        n = workers or os.cpu_count() or 1
+        cores = os.cpu_count() or 1
+        n = workers or cores
+        if n > 8 * cores:
+            raise InputError("--workers", str(n), f"is more than 8 worker processes per core ({cores} cores here); "
+                             "a local cluster gains nothing beyond one per core")
         dashboard = ":0" if _has_bokeh() else None  # any free port
         # one thread per worker process, and one numba thread: the parallelism is the workers'
         import dask
 
         # Dask's sampling profiler interrupts a busy worker every 10 ms; the DP needs no profile
-        with dask.config.set({"distributed.worker.profile.enabled": False}):
-            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard,
-                                   silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+        import multiprocessing.process
+
+        if getattr(multiprocessing.process.current_process(), "_inheriting", False):
+            raise InputError("scheduler", "local", "a script started a local Dask cluster while it was being imported by a "
+                             "worker process: put the sweep under 'if __name__ == \"__main__\":' (or use scheduler='synchronous')")
+        try:
+            with dask.config.set({"distributed.worker.profile.enabled": False}):
+                cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard,
+                                       silence_logs=logging.ERROR, env={"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"})
+        except RuntimeError as e:  # a worker process could not start: most often a script without the main guard
+            raise InputError("scheduler", "local", f"the local Dask cluster did not start ({str(e).splitlines()[0]}); in a "
+                             "script, put the sweep under 'if __name__ == \"__main__\":' (worker processes import the "
+                             "script again), or use scheduler='synchronous'") from None
         return Client(cluster), cluster
     try:
         client = Client(scheduler, timeout="10s")

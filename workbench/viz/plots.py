@@ -547,9 +547,20 @@ def design_map_figure(table, value: str = "co2_g_per_km", fixed: dict | None = N
     for key, v in (fixed or {}).items():
         rows = rows[rows[key] == v]
     cycles = list(dict.fromkeys(table["cycle"]))
-    fig = make_subplots(rows=1, cols=len(cycles), subplot_titles=cycles, horizontal_spacing=0.12)
+    # one variant a cell: a cell that holds several (another varied key not fixed, or two packs of
+    # the same energy) would show their mean, which no design has
+    shared = rows.groupby(["cycle", "motor_power_kw", "battery_energy_kwh"])["variant"].nunique()
+    if (shared > 1).any():
+        others = [k for k in table.columns if "." in k and k not in (fixed or {}) and table[k].nunique() > 1
+                  and k not in ("motor.power_scale", "battery.strings_in_parallel", "battery.modules_in_series")]
+        raise ValueError(f"several variants share a cell of battery energy and motor power; fix the other varied keys "
+                         f"with fixed={{...}} ({others or 'battery.modules_in_series and strings_in_parallel both vary'})")
+    titles = [c if not rows[rows["cycle"] == c].empty else f"{c}: no variant solved" for c in cycles]
+    fig = make_subplots(rows=1, cols=len(cycles), subplot_titles=titles, horizontal_spacing=0.12)
     for k, c in enumerate(cycles, start=1):
         r = rows[rows["cycle"] == c]
+        if r.empty:
+            continue
         grid = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values=value)
         err = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values="error_estimate_g_per_km")
         scale = 100.0 if value.startswith("saving") else 1.0
