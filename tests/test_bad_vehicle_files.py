@@ -94,6 +94,15 @@ CASES = [
     ("a source that is a number", _add("sources", "mass_kg_2 = 3"), r"\[sources\] mass_kg_2", r"not a text"),
     ("a section given as a value", lambda t: "hybrid = 3\n" + t.replace("[hybrid]\n", "[hybrid_x]\n"), r"hybrid",
      r"unknown key; did you mean 'hybrid'"),
+    # found in this session's review of what was still silent
+    ("an efficiency beside the map that replaces it", _add("driveline", 'efficiency_map = "x.csv"'),
+     r"\[driveline\] efficiency", r"is given beside efficiency_map, which replaces it"),
+    ("standstill charging below idle", _sub("standstill_charging_speed_rpm = 2500.0", "standstill_charging_speed_rpm = 500.0"),
+     r"\[hybrid\] standstill_charging_speed_rpm", r"500 rpm is below the engine's idle speed 800 rpm"),
+    ("a braking rule that is not one", _add("driveline", 'braking_rule = "none"'), r"\[driveline\] braking_rule",
+     r"'none' is not one of \['losses', 'lossless'\]"),
+    ("a reference car that does not exist", _sub('vehicle = "conventional_wagon_gasoline"', 'vehicle = "my_old_car"'),
+     r"\[reference\] vehicle", r"'my_old_car' is no shipped vehicle"),
 ]
 
 
@@ -140,6 +149,11 @@ MAP_CASES = [
      r"metadata 'capacity_ah': 0 is not in \(0, [^ ]+ \[Ah\]"),
     ("a coulombic efficiency of 5", "battery_nimh6_module.csv", "# capacity_ah: 6.0",
      "# capacity_ah: 6.0\n# coulombic_efficiency: 5", r"metadata 'coulombic_efficiency': 5 is not in \(0, 1\]"),
+    ("a metadata key given twice", "battery_nimh6_module.csv", "# capacity_ah: 6.0",
+     "# capacity_ah: 6.0\n# capacity_ah: 60", r"line \d+: metadata 'capacity_ah' is given twice, as '6.0' and '60'"),
+    ("a column given twice", "battery_nimh6_module.csv", "soc,u_internal_v,r_discharge_ohm,r_charge_ohm",
+     "soc,u_internal_v,r_discharge_ohm,r_discharge_ohm", r"line \d+ \(header\): column 'r_discharge_ohm' is given twice"),
+    ("a negative full-load torque", "engine_cng_1600_full_load.csv", "\n500,", "\n500,-", r"speed 500 rpm: full-load torque -"),
 ]
 
 
@@ -199,3 +213,26 @@ def test_a_binary_file_is_named_not_a_unicode_traceback(tmp_path, capsys, option
     assert cli_main(["optimize", option, str(p)]) == 2
     err = capsys.readouterr().err.strip()
     assert re.search(re.escape(name) + r": byte \d+: is not UTF-8 text", err) and len(err.splitlines()) == 1, err
+
+
+def test_a_battery_table_that_does_not_cover_the_soc_window_is_named_not_clamped(tmp_path, capsys):
+    text = (MAPS_DIR / "battery_nimh6_module.csv").read_text()
+    lines = [ln for ln in text.splitlines() if ln.startswith(("#", "soc")) or float(ln.split(",")[0]) >= 0.6]
+    (tmp_path / "battery_nimh6_module.csv").write_text("\n".join(lines) + "\n")
+    vehicle = tmp_path / "my_car.toml"
+    vehicle.write_text(_absolute_component_paths(SHIPPED).replace(f'"{MAPS_DIR / "battery_nimh6_module.csv"}"',
+                                                                  f'"{tmp_path / "battery_nimh6_module.csv"}"'))
+    code = cli_main(["optimize", "--vehicle", str(vehicle)])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert re.search(r"my_car.toml: \[battery\] file: the battery table .* covers SoC 0.6-1, not the SoC window 0.55-0.65", err), err
+
+
+def test_a_conventional_prescribed_schedule_in_neutral_while_moving_is_named():
+    import numpy as np
+
+    from workbench import DriveCycle, InputError, Vehicle, conventional_co2
+
+    c = DriveCycle(np.arange(6.0), np.array([0, 3, 6, 6, 3, 0.0]), gear=np.array([1, 1, 0, 2, 1, 0]), name="coast")
+    with pytest.raises(InputError, match=r"step 2 .*prescribed gear is 0 \(neutral\) while the vehicle moves"):
+        conventional_co2(Vehicle.load("conventional_wagon_gasoline"), c, 1.0, "prescribed")

@@ -85,6 +85,10 @@ class Engine:
         f, c = read_table(full_load_path, ["speed_rpm", "max_torque_nm"], ["drag_torque_nm"])
         _check_increasing(full_load_path, "speed_rpm", c["speed_rpm"])
         spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
+        if np.any(c["max_torque_nm"] < 0):
+            k = int(np.nonzero(c["max_torque_nm"] < 0)[0][0])
+            raise InputError(full_load_path, f"speed {c['speed_rpm'][k]:g} rpm",
+                             f"full-load torque {c['max_torque_nm'][k]:g} N m is negative (the drag torque has its own column)")
         drag = c.get("drag_torque_nm", np.zeros_like(spd))
         if np.any(drag < 0):
             raise InputError(full_load_path, "column 'drag_torque_nm'", "drag torque must be given as a positive number")

@@ -55,6 +55,11 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             k = beyond[0]
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
                              f"the prescribed gear {g[k]} does not exist: {vehicle.name} has {G} gears")
+        neutral_moving = np.nonzero((g < 1) & ~req.standstill)[0]
+        if neutral_moving.size:  # idling in neutral while the car moves would be a free ride
+            k = neutral_moving[0]
+            raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
+                             "the prescribed gear is 0 (neutral) while the vehicle moves")
         chosen = np.where(g > 0, rate[np.arange(n), np.clip(g - 1, 0, G - 1)], idle)
         chosen = np.where(st, idle, chosen)
         bad = np.nonzero(~np.isfinite(chosen))[0]

@@ -217,6 +217,9 @@ def validate_vehicle(data: dict, path: Path) -> None:
 def _check_driveline(d: dict, path: Path):
     if "efficiency" not in d and "efficiency_map" not in d and "efficiency_maps" not in d:
         raise InputError(path, "[driveline] efficiency", "missing (a number, one per gear, efficiency_map or efficiency_maps)")
+    if "efficiency" in d and ("efficiency_map" in d or "efficiency_maps" in d):
+        raise InputError(path, "[driveline] efficiency", f"is given beside {'efficiency_map' if 'efficiency_map' in d else 'efficiency_maps'}, "
+                         "which replaces it: give one of them")
     if "efficiency_map" in d and "efficiency_maps" in d:
         raise InputError(path, "[driveline] efficiency_maps", "give one map for all gears (efficiency_map) or one per gear "
                          "(efficiency_maps), not both")

@@ -78,12 +78,18 @@ def read_csv(path: str | Path) -> CsvFile:
             if ":" in body:
                 key, _, value = body.partition(":")
                 key = key.strip()
-                if key and " " not in key and key not in metadata:
-                    metadata[key] = value.strip()
+                if key and " " not in key:
+                    if key in metadata and metadata[key] != value.strip():
+                        raise InputError(path, f"line {number}", f"metadata '{key}' is given twice, as "
+                                         f"{metadata[key]!r} and {value.strip()!r}: which one is meant?")
+                    metadata.setdefault(key, value.strip())
             continue
         cells = next(csv.reader(io.StringIO(stripped)))
         if header is None:
             header = [c.strip() for c in cells]
+            twice = sorted({c for c in header if header.count(c) > 1 and c})
+            if twice:
+                raise InputError(path, f"line {number} (header)", f"column {twice[0]!r} is given twice")
             continue
         if not first_data_line:
             first_data_line = number

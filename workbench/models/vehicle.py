@@ -336,6 +336,10 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     else:
         for key in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
             positive("body", key)
+    charging_rpm = _get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0)
+    if motor is not None and charging_rpm * RAD_PER_S_PER_RPM < engine.idle_speed_radps - 1e-9:
+        raise InputError(path, "[hybrid] standstill_charging_speed_rpm", f"{charging_rpm:g} rpm is below the engine's idle "
+                         f"speed {engine.idle_speed_radps / RAD_PER_S_PER_RPM:g} rpm: the engine cannot charge there")
     share = _get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0)
     if not 0 <= share <= 1:
         raise InputError(path, "[hybrid] recuperation_share", f"{share} is not in [0, 1]")

@@ -60,6 +60,11 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     settings = replace(settings, method=settings.chosen_method)
     if not vehicle.is_hybrid:
         raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery: use conventional_co2()")
+    bat = vehicle.battery
+    if settings.soc_min < bat.soc[0] - 1e-12 or settings.soc_max > bat.soc[-1] + 1e-12:
+        raise InputError(vehicle.path or vehicle.name, "[battery] file",
+                         f"the battery table ({bat.name}) covers SoC {bat.soc[0]:g}-{bat.soc[-1]:g}, not the SoC window "
+                         f"{settings.soc_min:g}-{settings.soc_max:g}: its voltage and resistance would be held at the edge")
     if settings.recuperation_share is not None:
         vehicle = replace(vehicle, recuperation_share=settings.recuperation_share)
     settings = resolution.resolve(settings, vehicle, solver(settings.method))
