@@ -121,3 +121,24 @@ def test_the_vectorised_cost_to_go_equals_the_kernels_everywhere(hybrid, eudc):
         assert np.array_equal(np.isinf(fast), np.isinf(slow))
         np.testing.assert_allclose(fast[np.isfinite(fast)], slow[np.isfinite(slow)], rtol=1e-12, atol=1e-9)
     assert np.isinf(ahead.at(len(ahead.values) - 1, [0.55])).all() and np.isfinite(ahead.at(0, [0.6])).all()
+
+
+def test_compare_with_the_predictive_strategy_lists_it_beside_the_dp(tmp_path, capsys):
+    from workbench.cli import main
+
+    cycle = tmp_path / "short.csv"
+    t = np.arange(0, 121.0)
+    v = np.clip(np.minimum(t, 120 - t) * 0.5, 0, 14)
+    cycle.write_text("time_s,speed_mps\n" + "".join(f"{a:g},{b:g}\n" for a, b in zip(t, v)))
+    table = tmp_path / "c.csv"
+    assert main(["compare", "--cycle", str(cycle), "--strategy", "predictive", "--horizon", "10", "--step", "1",
+                 "--csv", str(table), "--quiet"]) == 0
+    import pandas as pd
+
+    df = pd.read_csv(table)
+    names = list(df["strategy"])
+    assert any(n.startswith("predictive") and "10 s" in n for n in names), names
+    dp = df[df["strategy"].str.startswith("DP, mixed")]["soc_corrected_co2_g_per_km"].iloc[0]
+    pred = df[df["strategy"].str.startswith("predictive")]["soc_corrected_co2_g_per_km"].iloc[0]
+    assert pred >= dp - 0.5  # a causal controller does not beat the optimum (beyond the error estimates)
+    assert main(["compare", "--strategy", "predictive", "--horizon", "-5", "--quiet"]) == 2
