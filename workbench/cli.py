@@ -372,7 +372,8 @@ def cmd_vehicles(a) -> int:
     for name in Vehicle.names():
         v = Vehicle.load(name)
         kind = "hybrid" if v.is_hybrid else "conventional"
-        print(f"{name:<32} {kind:<13} {v.mass_kg:6.0f} kg  {v.n_gears} gears  {v.name}")
+        ref = f"  (saving against {v.reference})" if v.reference else ""
+        print(f"{name:<32} {kind:<13} {v.mass_kg:6.0f} kg  {v.n_gears} gears  {v.name}{ref}")
     return 0
 
 
