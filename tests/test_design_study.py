@@ -380,3 +380,30 @@ def test_report_resume_runs_an_interrupted_run_again_in_its_own_folder(tmp_path)
                           resume=True)
     assert statuses[0]["ok"] and statuses[0]["run"] == "CYCLE=NEDC" and not (tmp_path / "CYCLE=NEDC-2").exists()
     assert json.loads((run / "status.json").read_text())["ok"]
+
+
+def test_the_task_key_follows_the_reference_car_and_a_machine_limit_is_not_stored(hybrid, short_cycles, tmp_path, monkeypatch):
+    from workbench.models.design import variant as make_variant
+    from workbench.shipped import MAPS_DIR
+    from workbench.solvers import Settings
+    from workbench.studies.design import task_key
+
+    conv = tmp_path / "old_car.toml"
+    conv.write_text((MAPS_DIR / "conventional_wagon_gasoline.toml").read_text().replace(
+        'map = "', f'map = "{MAPS_DIR}/').replace('full_load = "', f'full_load = "{MAPS_DIR}/'))
+    mine = make_variant(hybrid, {})
+    import dataclasses
+
+    mine = dataclasses.replace(mine, reference=str(conv))
+    before = task_key(mine, short_cycles[0], Settings())
+    text = conv.read_text()
+    conv.write_text(text.replace("mass_kg = 1508.0", "mass_kg = 1600.0"))
+    assert "mass_kg = 1600.0" in conv.read_text()
+    after = task_key(mine, short_cycles[0], Settings())
+    assert before != after  # an edited reference car never reuses stored savings
+    assert task_key(hybrid, short_cycles[0], Settings()) != task_key(hybrid, short_cycles[0], Settings(step_s=1.0))
+    monkeypatch.setenv("WORKBENCH_MEMORY_LIMIT_GIB", "0.000001")
+    t = sweep(cycles=short_cycles[:1], vary={"motor.power_scale": [1.0]}, step_s=1.0, scheduler="synchronous",
+              out=tmp_path / "s", progress=False)
+    assert t["status"].iloc[0] == "failed" and "GiB" in t["reason"].iloc[0]
+    assert not list((tmp_path / "s" / "tasks").glob("*.json"))  # a limit of this machine: tried again next time

@@ -253,3 +253,46 @@ def test_a_signed_map_and_the_braking_rule_set_the_torque_when_power_flows_back(
         _with_driveline(tmp_path, "efficiency = 0.92\nbraking_rule = \"none\"\n")
     with pytest.raises(InputError, match="2 maps for 5 gears"):
         _with_driveline(tmp_path, f"efficiency_maps = {names[:2]!r}\n".replace("'", '"'))
+
+
+# --- what the review of this session found -----------------------------------------------------------------
+def test_the_causal_strategies_follow_a_minimum_speed_and_prescribed_gears(hybrid):
+    from workbench.control import Predictive, RuleBased, simulate
+
+    slow = variant(hybrid, {"engine.min_speed_rpm": 1100.0})
+    part = DriveCycle.load("Artemis_urban").part(0, 300)
+    r = simulate(slow, part, RuleBased(), with_reference=False)  # was an IndexError at a launch
+    coupled = r.engine_on & (r.gear > 0)
+    assert (r.gearbox_speed_radps[coupled] * 60 / (2 * np.pi) >= 1100 - 1e-6).all()
+    nedc = DriveCycle.load("NEDC").part(0, 200)
+    from workbench import Settings
+
+    p = simulate(hybrid, nedc, Predictive(horizon_s=10), Settings(prescribed_gears=True), with_reference=False)
+    gear = nedc.resample(0.5).gear[:-1]
+    assert np.array_equal(p.gear[p.gear > 0], gear[p.gear > 0])
+
+
+def test_to_toml_refuses_a_vehicle_changed_in_python(hybrid):
+    import dataclasses
+
+    with pytest.raises(InputError, match="changed in Python"):
+        hybrid.with_battery_strings(2).to_toml()
+    with pytest.raises(InputError, match="changed in Python"):
+        dataclasses.replace(hybrid, mass_kg=2000.0).to_toml()
+
+
+def test_a_final_window_between_two_levels_is_named_in_every_method(hybrid):
+    for method, extra in (("mixed", {}), ("exact", {"soc_levels": 200}), ("grid", {"soc_levels": 100})):
+        with pytest.raises((InputError, InfeasibleError), match="final"):
+            optimize(hybrid, DriveCycle.load("NEDC").part(0, 100), method=method, final_soc=(0.60002, 0.60008),
+                     error_estimate=False, with_reference=False, **extra)
+
+
+@pytest.mark.parametrize("changes, match", [
+    ({"engine.min_speed_rpm": 3000.0}, "above the standstill charging speed"),
+    ({"engine.co2_g_per_g_fuel": 2.688}, "not a fuel map"),
+    ({"engine.map": "engine_cng_1600_fuel.csv", "engine.co2_g_per_g_fuel": 2.75}, "which fuel is it"),
+])
+def test_engine_keys_that_contradict_the_files_are_named(hybrid, changes, match):
+    with pytest.raises(InputError, match=match):
+        variant(hybrid, changes)

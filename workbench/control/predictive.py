@@ -108,8 +108,9 @@ class Predictive(Strategy):
             ahead_s = (np.arange(len(v)) + 1) * self.dt
             v = v + self.noise_mps * np.sqrt(ahead_s / 10.0) * rng.standard_normal(len(v))
             v = np.where(s.speed_mps[start:end + 1] > 0, np.maximum(v, 0.0), 0.0)
+        gear = None if s.gear is None else s.gear[start:end + 1]  # a prescribed schedule is known ahead too
         return DriveCycle(s.time_s[start:end + 1] - s.time_s[start], v, s.grade_m_per_m[start:end + 1],
-                          name=f"{s.name} ahead of {s.time_s[start]:g} s")
+                          name=f"{s.name} ahead of {s.time_s[start]:g} s", gear=gear)
 
     def _replan(self, t: int):
         start = t + 1

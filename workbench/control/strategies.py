@@ -150,7 +150,12 @@ class RuleBased(Strategy):
         while g > 0 and not win.allowed[t, g, Mode.HYBRID]:
             g -= 1
         if not win.allowed[t, g, Mode.HYBRID]:
-            g = int(np.nonzero(win.allowed[t, :G, Mode.HYBRID])[0][-1])
+            hybrid_gears = np.nonzero(win.allowed[t, :G, Mode.HYBRID])[0]
+            if hybrid_gears.size == 0:  # no gear lets the engine run (a hard minimum speed at a launch): electric
+                electric = np.nonzero(win.allowed[t, :G, Mode.ELECTRIC])[0]
+                ge = int(electric[-1]) if electric.size else g
+                return Command(ge + 1, float(win.motor_lo_nm[t, ge, Mode.ELECTRIC]), False)
+            g = int(hybrid_gears[-1])
         lo, hi = win.motor_lo_nm[t, g, Mode.HYBRID], win.motor_hi_nm[t, g, Mode.HYBRID]
         wm = max(win.motor_speed_radps[t, g], 1.0)
         te = 0.0

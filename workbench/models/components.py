@@ -60,7 +60,20 @@ class Engine:
         fuel's CO2 per gram ``co2_g_per_g_fuel`` (the vehicle file's ``[engine] co2_g_per_g_fuel``)."""
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values")
+        if co2_g_per_g_fuel is not None and kind != "fuel_g_per_s":
+            raise InputError(map_path, "metadata 'values'", f"{kind!r}: [engine] co2_g_per_g_fuel is given, but this is "
+                             "not a fuel map ('# values: fuel_g_per_s'); remove the factor or give the fuel map")
         if kind == "fuel_g_per_s" and co2_g_per_g_fuel is not None:
+            meta = g.metadata
+            if "fuel_lhv_mj_per_kg" in meta and "co2_g_per_mj" in meta:  # ECMS prices fuel by the map's g/MJ
+                try:
+                    own = float(meta["fuel_lhv_mj_per_kg"]) * float(meta["co2_g_per_mj"]) / 1000.0
+                except ValueError:
+                    own = None
+                if own is not None and abs(own / float(co2_g_per_g_fuel) - 1) > 0.01:
+                    raise InputError(map_path, "metadata 'co2_g_per_mj'", f"{meta['fuel_lhv_mj_per_kg']} MJ/kg x "
+                                     f"{meta['co2_g_per_mj']} g/MJ = {own:.4g} g CO2 per g fuel, but the vehicle file's "
+                                     f"co2_g_per_g_fuel is {co2_g_per_g_fuel:g}: which fuel is it?")
             g = replace(g, values=g.values * float(co2_g_per_g_fuel))  # the CO2 of burning the fuel completely
             kind = "co2_g_per_s"
         elif kind == "fuel_g_per_s":

@@ -129,6 +129,13 @@ class Vehicle:
         if self.source_data is None:
             raise InputError(self.name, "to_toml", "the vehicle was built in Python, not from a vehicle file; "
                              "load a file and change it with workbench.models.design.variant")
+        from .design import fingerprint
+
+        rebuilt = vehicle_from_dict(copy.deepcopy(self.source_data), self.path or Path("."))
+        if fingerprint(rebuilt, with_name=False) != fingerprint(self, with_name=False):
+            raise InputError(self.name, "to_toml", "the vehicle was changed in Python after it was loaded (for example "
+                             "with_battery_strings or dataclasses.replace), so its file would describe another vehicle; "
+                             "change it with workbench.models.design.variant instead")
         data = copy.deepcopy(self.source_data)
         where = self.path or Path(".")
         for section, keys in VEHICLE_SCHEMA.items():
@@ -340,6 +347,14 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     if motor is not None and charging_rpm * RAD_PER_S_PER_RPM < engine.idle_speed_radps - 1e-9:
         raise InputError(path, "[hybrid] standstill_charging_speed_rpm", f"{charging_rpm:g} rpm is below the engine's idle "
                          f"speed {engine.idle_speed_radps / RAD_PER_S_PER_RPM:g} rpm: the engine cannot charge there")
+    min_rpm = data["engine"].get("min_speed_rpm")
+    if min_rpm is not None and motor is None:
+        raise InputError(path, "[engine] min_speed_rpm", "applies to a hybrid (whose engine can stay decoupled); a "
+                         "conventional car slips its clutch below idle")
+    if min_rpm is not None and data.get("hybrid", {}).get("standstill_charging", True) and min_rpm > charging_rpm:
+        raise InputError(path, "[engine] min_speed_rpm", f"{min_rpm:g} rpm is above the standstill charging speed "
+                         f"{charging_rpm:g} rpm, which would switch standstill charging off: raise that speed or set "
+                         "[hybrid] standstill_charging = false")
     share = _get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0)
     if not 0 <= share <= 1:
         raise InputError(path, "[hybrid] recuperation_share", f"{share} is not in [0, 1]")

@@ -428,7 +428,7 @@ def _remote_run(payload) -> dict:
         run_dir.mkdir()
         lines = []
         status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _NoBar())
-        files = {str(p.relative_to(out)): p.read_bytes() for p in out.rglob("*") if p.is_file()}
+        files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     return {"status": status, "files": files, "lines": lines}
 
 

@@ -115,6 +115,11 @@ def final_values(problem: Problem, soc_grid) -> np.ndarray:
     target = final_target(problem)
     end = soc_grid[0] if target is None else max(target, soc_grid[0])
     ok = (soc_grid >= end - 1e-12) & (soc_grid <= final_ceiling(problem) + 1e-12)
+    if not ok.any():
+        from ..errors import InputError
+
+        raise InputError("settings", "final_soc", f"no SoC level lies in the final window {list(problem.settings.final_soc)} "
+                         f"(levels every {soc_grid[1] - soc_grid[0]:.2g}); use more levels or a wider window")
     return np.where(ok, 0.0, np.inf)
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from . import kernels
-from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_ceiling, final_target,
+from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values,
                    table_memory_limit_bytes)
 from .diagnostics import diagnose_exact
 
@@ -166,12 +166,8 @@ class ExactSolver(Solver):
         say(f"stage costs: {n_eval:,} column x mode x level-step evaluations in {t1 - t0:.2f} s")
         target = final_target(problem)
         v_final = np.full(len(soc_grid), np.inf)
-        if isinstance(settings.final_soc, (tuple, list)):  # a final window: every level inside it
-            inside = (soc_grid >= target - 1e-9) & (soc_grid <= final_ceiling(problem) + 1e-9)
-            if not inside.any():
-                raise InputError("settings", "final_soc", f"no SoC level lies in the final window {list(settings.final_soc)}; "
-                                 "use more levels or a wider window")
-            v_final[inside] = 0.0
+        if isinstance(settings.final_soc, (tuple, list)):  # a final window: every level inside it (the one rule)
+            v_final = final_values(problem, soc_grid)
         elif target is None:
             v_final[:] = 0.0
         else:  # the final level: the first at or above the target ('sustain': the initial level)

@@ -108,9 +108,47 @@ def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
     workbench version and the store format (names and file paths do not count)."""
     import hashlib
 
-    parts = [fingerprint(vehicle, with_name=False), fingerprint(cycle, with_name=False),
-             json.dumps(asdict(settings), sort_keys=True, default=repr), __version__, str(STORE_FORMAT)]
+    reference = "" if vehicle.reference is None else fingerprint(_reference_vehicle(vehicle.reference), with_name=False)
+    parts = [fingerprint(vehicle, with_name=False), fingerprint(cycle, with_name=False), reference,
+             json.dumps(asdict(settings), sort_keys=True, default=repr), __version__, code_fingerprint(), str(STORE_FORMAT)]
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
+
+
+_REFERENCES: dict = {}
+
+
+def _reference_vehicle(name: str) -> Vehicle:
+    """The reference car, loaded once per content of its file (an edited file is read again)."""
+    from ..shipped import MAPS_DIR
+
+    path = Path(name) if Path(name).suffix else MAPS_DIR / f"{name}.toml"
+    try:
+        st = path.stat()
+        stamp = (str(path), st.st_size, st.st_mtime_ns)
+    except OSError:
+        return Vehicle.load(name)  # let the loader say what is wrong
+    if stamp not in _REFERENCES:
+        _REFERENCES[stamp] = Vehicle.load(name)
+    return _REFERENCES[stamp]
+
+
+_CODE: list = []
+
+
+def code_fingerprint() -> str:
+    """A SHA-256 of the physics and solver source (workbench/models, workbench/solvers): a fix of
+    the physics makes new task keys even without a new version number."""
+    if not _CODE:
+        import hashlib
+
+        h = hashlib.sha256()
+        root = Path(__file__).resolve().parent.parent
+        for folder in ("models", "solvers"):
+            for path in sorted((root / folder).glob("*.py")):
+                h.update(path.name.encode())
+                h.update(path.read_bytes())
+        _CODE.append(h.hexdigest())
+    return _CODE[0]
 
 
 def solve_task(payload) -> dict:
@@ -122,8 +160,16 @@ def solve_task(payload) -> dict:
     t0 = time.perf_counter()
     try:
         r = optimize(vehicle, cycle, settings)
-    except WorkbenchError as e:  # the variant was checked when built: this variant cannot drive this cycle
-        return {"status": "infeasible", "reason": str(e), "runtime_s": time.perf_counter() - t0}
+    except WorkbenchError as e:
+        # the variant was checked when built: this variant cannot drive this cycle (stored), or a
+        # limit of this machine (memory) or a result that did not replay (tried again next time)
+        from ..errors import InfeasibleError, ReplayError
+
+        machine = isinstance(e, ReplayError) or (isinstance(e, InputError) and e.source == "settings")
+        status = "failed" if machine else "infeasible"
+        if isinstance(e, InfeasibleError):
+            status = "infeasible"
+        return {"status": status, "reason": str(e), "runtime_s": time.perf_counter() - t0}
     except Exception as e:  # noqa: BLE001 - a failed task never stops the sweep; it is not stored
         return {"status": "failed", "reason": f"{type(e).__name__}: {e}", "runtime_s": time.perf_counter() - t0}
     ref = r.reference or {}

@@ -197,12 +197,13 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
     value is kept instead of the record)."""
     check_scheduler(scheduler)
     t0 = time.perf_counter()
-    results, pending = {}, []
+    results, pending, queued = {}, [], set()
     for key, payload in tasks:
         record = store.get(key) if store is not None else None
         if record is not None:
             results[key] = dict(record, from_store=True)
-        elif key not in dict(pending):
+        elif key not in queued:
+            queued.add(key)
             pending.append((key, payload))
     info = {"tasks": len(tasks), "from_store": len(results), "computed": len(pending), "workers": 0,
             "scheduler": "synchronous", "dashboard": None}
