@@ -142,3 +142,15 @@ def test_compare_with_the_predictive_strategy_lists_it_beside_the_dp(tmp_path, c
     pred = df[df["strategy"].str.startswith("predictive")]["soc_corrected_co2_g_per_km"].iloc[0]
     assert pred >= dp - 0.5  # a causal controller does not beat the optimum (beyond the error estimates)
     assert main(["compare", "--strategy", "predictive", "--horizon", "-5", "--quiet"]) == 2
+
+
+def test_the_preview_study_on_two_dask_workers_gives_the_serial_rows(hybrid):
+    from workbench.models import DriveCycle
+    from workbench.studies import preview_study
+
+    part = DriveCycle.load("NEDC").part(780, 1000)
+    kw = dict(horizons=(0, 10), with_ecms=True)
+    serial = preview_study(hybrid, part, **kw)
+    parallel = preview_study(hybrid, part, scheduler="local", workers=2, **kw)
+    assert list(serial["strategy"]) == list(parallel["strategy"])
+    assert np.array_equal(serial["corrected_g_per_km"].to_numpy(float), parallel["corrected_g_per_km"].to_numpy(float))

@@ -134,6 +134,11 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
+    pv.add_argument("--scheduler", default="synchronous",
+                    help="run the controllers as Dask tasks: 'local' (one worker per core), tcp://HOST:PORT, or "
+                         "'synchronous' (one after the other here; the default, and the one whose ms per decision "
+                         "is that of one process alone)")
+    pv.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
     pv.add_argument("--quiet", action="store_true", help="no progress lines")
     sw = sub.add_parser("sweep", help="a design study: the optimum of every component-size variant on every cycle (Dask)",
                         description="The optimum of every combination of --vary values on every --cycle, in parallel on "
@@ -330,7 +335,10 @@ def cmd_preview(a) -> int:
         if path is not None:
             check_output_path(path, option)
     say = None if a.quiet else say_line
-    df = preview_study(a.vehicle, cycle, horizons, a.preview, replan_every_s=a.replan, with_ecms=not a.no_ecms, progress=say)
+    if a.workers is not None and a.workers < 1:
+        raise InputError("--workers", str(a.workers), "is not a positive whole number")
+    df = preview_study(a.vehicle, cycle, horizons, a.preview, replan_every_s=a.replan, with_ecms=not a.no_ecms, progress=say,
+                       scheduler=a.scheduler, workers=a.workers)
     shown = df.copy()
     shown["horizon"] = [("whole" if h == WHOLE_CYCLE else f"{h:g} s") if isinstance(h, float) and not math.isnan(h) else ""
                         for h in shown["horizon_s"]]

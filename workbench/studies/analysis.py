@@ -402,9 +402,37 @@ def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings 
 WHOLE_CYCLE = float("inf")
 
 
+def _preview_run(payload) -> dict:
+    """One row of :func:`preview_study`: a controller simulated over the cycle (on a worker, or here)."""
+    from ..control import ECMS, Predictive, simulate, soc_corrected_g_per_km, tune_ecms
+
+    kind, h, vehicle, cycle, settings, lam, preview, replan_every_s, predictive = payload
+    t0 = time.perf_counter()
+    try:
+        if kind == "predictive":
+            st = Predictive(horizon_s=1e12 if h == WHOLE_CYCLE else h, replan_every_s=replan_every_s,
+                            preview=preview, price_g_per_soc=lam, **predictive)
+            r = simulate(vehicle, cycle, st, settings, with_reference=False)
+            label = f"predictive, {'whole cycle' if h == WHOLE_CYCLE else f'{h:g} s'} ({preview})"
+            plans = st.plans
+        elif kind == "ECMS":
+            s_star, r = tune_ecms(vehicle, cycle, settings)
+            label, plans = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None
+        else:
+            r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
+            label, plans = "A-ECMS", None
+    except WorkbenchError as e:  # a controller that breaks a limit fails its own row
+        return {"strategy": kind, "horizon_s": h, "failure": str(e), "runtime_s": time.perf_counter() - t0}
+    elapsed = time.perf_counter() - t0
+    return {"strategy": label, "horizon_s": h, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
+            "corrected_g_per_km": soc_corrected_g_per_km(r, lam),
+            "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
+            "plans": plans, "runtime_s": elapsed, "failure": None}
+
+
 def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300, WHOLE_CYCLE), preview: str = "perfect",
                   settings: Settings | None = None, replan_every_s: float | None = None, with_ecms: bool = True, progress=None,
-                  **predictive):
+                  scheduler="synchronous", workers: int | None = None, **predictive):
     """The predictive controller at each horizon (``inf``: the whole cycle) against the DP
     optimum, tuned ECMS and A-ECMS, every figure SoC-corrected at the DP's marginal cost of charge.
 
@@ -412,10 +440,12 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     never uses its battery (start-stop and fuel cut only; None where that car cannot drive the
     cycle), ``preview_gain_percent`` the share of the gap between the controller without preview
     (horizon 0: a constant price of charge) and the DP; ``ms_per_decision`` the controller's
-    computing time per step (planning included)."""
+    computing time per step (planning included). ``scheduler``/``workers``: the runs as tasks of
+    workbench.studies.execution ('local' runs them on a Dask cluster, one per core; the default
+    runs them here, one after the other)."""
     import pandas as pd
 
-    from ..control import ECMS, Predictive, simulate, soc_corrected_g_per_km, soc_correction_factor, tune_ecms
+    from ..control import soc_corrected_g_per_km, soc_correction_factor
 
     from ..solvers.optimize import load_vehicle
 
@@ -431,34 +461,18 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
              "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
              "plans": None, "runtime_s": dp.runtime_s, "failure": None}]
     runs = [("predictive", h) for h in horizons] + ([("ECMS", None), ("A-ECMS", None)] if with_ecms else [])
-    with bar(len(runs), f"{cycle.name}: preview study", unit="run") as shown:
-        for kind, h in runs:
-            t0 = time.perf_counter()
-            try:
-                if kind == "predictive":
-                    st = Predictive(horizon_s=1e12 if h == WHOLE_CYCLE else h, replan_every_s=replan_every_s,
-                                    preview=preview, price_g_per_soc=lam, **predictive)
-                    r = simulate(vehicle, cycle, st, settings, with_reference=False)
-                    label = f"predictive, {'whole cycle' if h == WHOLE_CYCLE else f'{h:g} s'} ({preview})"
-                    plans = st.plans
-                elif kind == "ECMS":
-                    s_star, r = tune_ecms(vehicle, cycle, settings)
-                    label, plans = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None
-                else:
-                    r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
-                    label, plans = "A-ECMS", None
-            except WorkbenchError as e:  # a controller that breaks a limit fails its own row
-                rows.append({"strategy": kind, "horizon_s": h, "failure": str(e), "runtime_s": time.perf_counter() - t0})
-                shown.update()
-                continue
-            elapsed = time.perf_counter() - t0
-            rows.append({"strategy": label, "horizon_s": h, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
-                         "corrected_g_per_km": corrected(r),
-                         "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
-                         "plans": plans, "runtime_s": elapsed, "failure": None})
-            shown.update()
-            if progress:
-                progress(f"{label}: {corrected(r):.2f} g/km (SoC-corrected) in {elapsed:.1f} s")
+    from .execution import run_tasks
+
+    def said(key, record):
+        if progress and record.get("failure") is None and "corrected_g_per_km" in record:
+            progress(f"{record['strategy']}: {record['corrected_g_per_km']:.2f} g/km (SoC-corrected) in {record['runtime_s']:.1f} s")
+        return record
+
+    tasks = [(str(i), (kind, h, vehicle, cycle, settings, lam, preview, replan_every_s, predictive))
+             for i, (kind, h) in enumerate(runs)]
+    done = run_tasks(_preview_run, tasks, scheduler=scheduler, workers=workers, desc=f"{cycle.name}: preview study",
+                     progress=progress is not None, on_result=said)
+    rows += [{k: v for k, v in done[str(i)].items() if k != "from_store"} for i in range(len(runs))]
     df = pd.DataFrame(rows)
     j_dp = corrected(dp)
     j0 = df.loc[(df["strategy"].str.startswith("predictive")) & (df["horizon_s"] == 0), "corrected_g_per_km"]
