@@ -296,3 +296,19 @@ def test_a_final_window_between_two_levels_is_named_in_every_method(hybrid):
 def test_engine_keys_that_contradict_the_files_are_named(hybrid, changes, match):
     with pytest.raises(InputError, match=match):
         variant(hybrid, changes)
+
+
+# --- the worked example (maps/examples/README.md) ---------------------------------------------------------
+def test_the_worked_example_is_reproduced_by_an_independent_method():
+    from workbench.shipped import MAPS_DIR
+
+    v = Vehicle.load(MAPS_DIR / "examples" / "saturn_p2.toml")
+    assert v.engine.max_power_w == pytest.approx(95.1e3, rel=0.01)  # the Saturn's 1.9 l, from the 1.6 l map
+    kw = dict(cycle="UDDS", step_s=1.0, kinematics="forward", soc_min=0.4, soc_max=0.7, soc_initial=0.6,
+              final_soc=(0.595, 0.605))
+    mixed = optimize(v, **kw)
+    assert mixed.co2_g_per_km == pytest.approx(100.10, abs=0.01) and 0.595 - 1e-5 <= mixed.soc[-1] <= 0.605 + 1e-5
+    fine = optimize(v, method="grid", soc_levels=1200, torque_points=81, error_estimate=False, with_reference=False, **kw)
+    assert abs(fine.co2_g_per_km - mixed.co2_g_per_km) <= mixed.error_estimate_g_per_km  # measured 0.012 <= 0.105
+    dynaprog = optimize(v, method="grid", soc_levels=300, torque_points=21, error_estimate=False, with_reference=False, **kw)
+    assert fine.co2_g_per_km < dynaprog.co2_g_per_km < fine.co2_g_per_km * 1.005  # the coarse grid: +0.24 %
