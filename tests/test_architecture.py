@@ -198,9 +198,10 @@ def wheel(tmp_path_factory):
 def test_the_wheel_carries_the_shipped_maps_cycles_and_notebooks(wheel):
     names = set(zipfile.ZipFile(wheel).namelist())
     for kind, folder in (("maps", ROOT / "maps"), ("cycles", ROOT / "cycles"), ("notebooks", ROOT / "notebooks")):
-        for f in folder.iterdir():
-            if f.is_file():
-                assert f"workbench/_shipped/{kind}/{f.name}" in names, f"{kind}/{f.name} is missing from the wheel"
+        for f in folder.rglob("*"):  # subfolders too (maps/examples, notebooks/data/design_study)
+            if f.is_file() and not any(part.startswith(".") or part == "__pycache__" for part in f.relative_to(folder).parts):
+                rel = f.relative_to(folder).as_posix()
+                assert f"workbench/_shipped/{kind}/{rel}" in names, f"{kind}/{rel} is missing from the wheel"
     assert "workbench/report/templates/offline/index.html.j2" in names  # the offline report template
     meta = zipfile.ZipFile(wheel).read(next(n for n in names if n.endswith("METADATA"))).decode()
     core = [line.split(":", 1)[1].strip() for line in meta.splitlines() if line.startswith("Requires-Dist:") and "extra ==" not in line]
