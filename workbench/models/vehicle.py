@@ -129,10 +129,9 @@ class Vehicle:
         if self.source_data is None:
             raise InputError(self.name, "to_toml", "the vehicle was built in Python, not from a vehicle file; "
                              "load a file and change it with workbench.models.design.variant")
-        from .design import fingerprint
+        from .design import _same_build
 
-        rebuilt = vehicle_from_dict(copy.deepcopy(self.source_data), self.path or Path("."))
-        if fingerprint(rebuilt, with_name=False) != fingerprint(self, with_name=False):
+        if not _same_build(self, vehicle_from_dict(copy.deepcopy(self.source_data), self.path or Path("."))):
             raise InputError(self.name, "to_toml", "the vehicle was changed in Python after it was loaded (for example "
                              "with_battery_strings or dataclasses.replace), so its file would describe another vehicle; "
                              "change it with workbench.models.design.variant instead")
