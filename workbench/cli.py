@@ -617,6 +617,11 @@ def main(argv=None) -> int:
         print(f"workbench: error: {where}{e.strerror or e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
+        # the kernel of an interrupted report dies with it; its client's pending future would report
+        # "Kernel died" at exit through asyncio's logger: expected here, not the user's business
+        import logging
+
+        logging.getLogger("asyncio").setLevel(logging.CRITICAL)
         print("workbench: interrupted (no result file was written; a report's index lists its finished runs; a sweep "
               "keeps its finished optimums in <out>/tasks/ and the same command resumes it)", file=sys.stderr)
         return 130
