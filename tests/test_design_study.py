@@ -407,3 +407,9 @@ def test_the_task_key_follows_the_reference_car_and_a_machine_limit_is_not_store
               out=tmp_path / "s", progress=False)
     assert t["status"].iloc[0] == "failed" and "GiB" in t["reason"].iloc[0]
     assert not list((tmp_path / "s" / "tasks").glob("*.json"))  # a limit of this machine: tried again next time
+
+
+def test_a_motor_or_battery_key_on_a_conventional_car_names_the_car_not_a_missing_map(conventional):
+    for key in ("motor.power_scale", "battery.strings_in_parallel", "hybrid.recuperation_share"):
+        with pytest.raises(InputError, match=f"{key}: a conventional vehicle has no"):
+            variant(conventional, {key: 1})

@@ -113,6 +113,8 @@ def variant(vehicle: Vehicle, changes: dict) -> Vehicle:
     data = copy.deepcopy(base)
     for key, value in changes.items():
         section, name = split_key(vehicle.name, key)
+        if section in ("motor", "battery", "hybrid") and not vehicle.is_hybrid:  # before the schema says "[motor] map: missing"
+            raise InputError(where, key, f"a conventional vehicle has no [{section}]: it has no motor and battery to size")
         if isinstance(value, np.generic):
             value = value.item()
         data.setdefault(section, {})[name] = value
@@ -130,15 +132,11 @@ def variant(vehicle: Vehicle, changes: dict) -> Vehicle:
         mass_change += float(data["engine"]["mass_kg_per_kw"]) * old_engine_map_kw * (
             new_scale - float(base["engine"].get("displacement_scale", 1.0)))
     if "motor.power_scale" in changes:
-        if not vehicle.is_hybrid:
-            raise InputError(where, "motor.power_scale", "a conventional vehicle has no motor")
         old_motor_map_kw = vehicle.motor.max_power_w / W_PER_KW / float(base["motor"].get("power_scale", 1.0))
         new_scale = _positive_number(where, "motor.power_scale", data["motor"]["power_scale"])
         mass_change += float(data["motor"]["mass_kg_per_kw"]) * old_motor_map_kw * (
             new_scale - float(base["motor"].get("power_scale", 1.0)))
     if "battery.modules_in_series" in changes or "battery.strings_in_parallel" in changes:
-        if not vehicle.is_hybrid:
-            raise InputError(where, "battery", "a conventional vehicle has no battery")
         count = lambda d: _whole(where, d["battery"].get("modules_in_series", 1)) * _whole(where, d["battery"].get("strings_in_parallel", 1))  # noqa: E731
         mass_change += float(data["battery"]["module_mass_kg"]) * (count(data) - count(base))
     if "body.mass_kg" not in changes and mass_change:

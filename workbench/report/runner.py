@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..files import write_atomically, write_text_atomically
-from ..progress import bar, say as say_line
+from ..progress import _Quiet, bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
              "06_strategies", "07_preview", "08_design_study"]
@@ -427,14 +427,9 @@ def _remote_run(payload) -> dict:
         run_dir = out / name
         run_dir.mkdir()
         lines = []
-        status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _NoBar())
+        status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _Quiet())
         files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
     return {"status": status, "files": files, "lines": lines}
-
-
-class _NoBar:
-    def update(self, n=1):
-        pass
 
 
 def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept,
