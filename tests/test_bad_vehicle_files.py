@@ -202,7 +202,8 @@ def test_an_engine_map_that_stops_below_the_full_load_speeds_is_named(tmp_path, 
     vehicle.write_text(_absolute_component_paths(SHIPPED).replace(f'"{MAPS_DIR / "engine_cng_1600_co2.csv"}"',
                                                                   f'"{tmp_path / "engine_cng_1600_co2.csv"}"'))
     assert cli_main(["optimize", "--vehicle", str(vehicle)]) == 2
-    assert re.search(r"speed axis: the map ends at \d+ rpm, below the top speed \d+ rpm of engine_cng_1600_full_load.csv",
+    assert re.search(r"speed axis: covers 500 to 2500 rpm, but the power train needs 6000 rpm \(from the idle speed to the "
+                     r"last speed of engine_cng_1600_full_load.csv\): extend the map, or set \[engine\] map_extrapolation",
                      capsys.readouterr().err)
 
 

@@ -53,11 +53,22 @@ class Engine:
     inertia_kg_m2: float
     source: str = ""
     co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
+    extrapolated: tuple = ()  # the grid lines [engine] map_extrapolation added to the map's own
+    # [engine] fuel_cut_off: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut off only
+    # at or below minus the drag torque, the fuel flow falling linearly to 0 between 0 N m and there)
+    fuel_cut_off: str = "zero_torque"
 
     @classmethod
-    def from_files(cls, map_path: Path, full_load_path: Path, co2_g_per_g_fuel: float | None = None) -> "Engine":
+    def from_files(cls, map_path: Path, full_load_path: Path, co2_g_per_g_fuel: float | None = None,
+                   extrapolation: str = "error") -> "Engine":
         """A CO2 map (``# values: co2_g_per_s``), or a fuel map (``# values: fuel_g_per_s``) with the
-        fuel's CO2 per gram ``co2_g_per_g_fuel`` (the vehicle file's ``[engine] co2_g_per_g_fuel``)."""
+        fuel's CO2 per gram ``co2_g_per_g_fuel`` (the vehicle file's ``[engine] co2_g_per_g_fuel``).
+
+        The map must cover what the engine is asked for: speeds from idle to the full-load curve's
+        last speed, torques from 0 (the engine idling or running without load) to the full-load
+        torque. ``extrapolation`` (``[engine] map_extrapolation``) says what happens where it
+        does not: ``error`` (the default) refuses the map, ``clamp`` and ``linear`` extend it
+        (:func:`cover_grid`), for example down to 0 N m from a map whose first column is 10 N m."""
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values")
         if co2_g_per_g_fuel is not None and kind != "fuel_g_per_s":
@@ -91,10 +102,6 @@ class Engine:
                     "diesel, 2.75 for methane), add '# co2_g_per_mj: <value>' and write '# values: co2_g_per_s'"
                     if kind and "fuel" in kind else "the engine map gives the CO2 flow: '# values: co2_g_per_s'")
             raise InputError(map_path, "metadata 'values'", f"{kind!r}: {hint}" if kind else f"missing: {hint}")
-        if np.any(g.values < 0):
-            i, j = np.argwhere(g.values < 0)[0]
-            raise InputError(map_path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
-                             f"negative CO2 flow {g.values[i, j]:g} g/s")
         f, c = read_table(full_load_path, ["speed_rpm", "max_torque_nm"], ["drag_torque_nm"])
         _check_increasing(full_load_path, "speed_rpm", c["speed_rpm"])
         spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
@@ -105,20 +112,21 @@ class Engine:
         drag = c.get("drag_torque_nm", np.zeros_like(spd))
         if np.any(drag < 0):
             raise InputError(full_load_path, "column 'drag_torque_nm'", "drag torque must be given as a positive number")
-        if c["max_torque_nm"].max() > g.column_values.max() + 1e-9:
-            raise InputError(map_path, "torque axis",
-                             f"map ends at {g.column_values.max():g} N m below the full-load torque "
-                             f"{c['max_torque_nm'].max():g} N m of {full_load_path.name}")
-        if g.row_values.max() < c["speed_rpm"].max() - 1e-9:
-            raise InputError(map_path, "speed axis", f"the map ends at {g.row_values.max():g} rpm, below the top speed "
-                             f"{c['speed_rpm'].max():g} rpm of {full_load_path.name}")
         idle = f.meta_float("idle_speed_rpm", lo=0.0, hi=float(c["speed_rpm"].max()), lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
-        if idle < g.row_values.min() * RAD_PER_S_PER_RPM - 1e-9:
-            raise InputError(map_path, "speed axis", f"map starts above the idle speed {idle / RAD_PER_S_PER_RPM:g} rpm")
-        return cls(name=g.metadata.get("component", map_path.stem), speed_radps=g.row_values * RAD_PER_S_PER_RPM,
-                   torque_nm=g.column_values, co2_g_per_s=g.values, full_load_speed_radps=spd,
+        rows, cols, values, extended = cover_grid(
+            map_path, g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values,
+            (idle, float(spd.max()), f"from the idle speed to the last speed of {full_load_path.name}"),
+            (0.0, float(c["max_torque_nm"].max()), f"from 0 N m to the full-load torque of {full_load_path.name}"),
+            extrapolation, "[engine] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
+        if np.any(values < 0):
+            i, j = np.argwhere(values < 0)[0]
+            how = f" ({extrapolation} extrapolation beyond the map)" if extended else ""
+            raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
+                             f"negative CO2 flow {values[i, j]:g} g/s{how}")
+        return cls(name=g.metadata.get("component", map_path.stem), speed_radps=rows,
+                   torque_nm=cols, co2_g_per_s=values, full_load_speed_radps=spd,
                    full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
-                   max_speed_radps=min(spd.max(), g.row_values.max() * RAD_PER_S_PER_RPM),
+                   max_speed_radps=min(spd.max(), rows.max()), extrapolated=tuple(extended),
                    inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
                    co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=150.0))
 
@@ -147,11 +155,30 @@ class Engine:
     def max_torque_nm(self, speed_radps):
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
 
+    def drag_nm(self, speed_radps):
+        """The torque the unfuelled engine absorbs when dragged (>= 0), from the full-load file."""
+        return np.interp(speed_radps, self.full_load_speed_radps, self.drag_torque_nm)
+
+    def fuel_cut_below_nm(self, speed_radps):
+        """The engine torque at or below which the fuel is cut off: 0, or minus the drag torque
+        (``fuel_cut_off = 'drag_torque'``)."""
+        s = np.asarray(speed_radps, float)
+        return -self.drag_nm(s) if self.fuel_cut_off == "drag_torque" else np.zeros_like(s)
+
     def co2_rate_g_per_s(self, speed_radps, torque_nm):
-        """CO2 flow of the fuelled engine; 0 for negative torque (fuel cut-off). Vectorised."""
+        """CO2 flow of the engine at its shaft torque. Vectorised. At negative torque: 0 (fuel
+        cut-off), or with ``fuel_cut_off = 'drag_torque'`` the flow at 0 N m times (1 + T / T_drag)
+        down to -T_drag, 0 below: a Willans line, the fuel falling linearly with the torque until
+        the engine absorbs its own drag unfuelled (no map has points below 0 N m)."""
         s = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
-        return np.where(t < 0, 0.0, bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, np.maximum(t, 0)))
+        fuelled = bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, np.maximum(t, 0))
+        if self.fuel_cut_off != "drag_torque":
+            return np.where(t < 0, 0.0, fuelled)
+        drag = self.drag_nm(s)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)
+        return np.where(t < 0, fuelled * share, fuelled)
 
     @property
     def idle_co2_g_per_s(self) -> float:
@@ -187,16 +214,60 @@ def _optional_float(path, metadata, key, lo=None, hi=None):
         raise InputError(path, f"metadata '{key}'", f"'{metadata[key]}' is not a number") from None
 
 
-def bilinear(x, y, z, xq, yq):
-    """Bilinear interpolation on a rectilinear grid, clamped at the edges (callers check ranges)."""
-    xq = np.clip(np.asarray(xq, float), x[0], x[-1])
-    yq = np.clip(np.asarray(yq, float), y[0], y[-1])
+#: what a map gives beyond its edges (the ``map_extrapolation`` keys of a vehicle file): refuse a
+#: map that does not cover what the power train needs, hold the edge value, or extend the edge
+#: cells' bilinear surface (the last two points of each axis) linearly
+EXTRAPOLATION_RULES = ("error", "clamp", "linear")
+
+
+def bilinear(x, y, z, xq, yq, extrapolation: str = "clamp"):
+    """Bilinear interpolation on a rectilinear grid. Beyond the edges: the edge value
+    (``clamp``, callers check ranges) or the edge cell's surface continued (``linear``)."""
+    xq = np.asarray(xq, float)
+    yq = np.asarray(yq, float)
+    if extrapolation != "linear":
+        xq = np.clip(xq, x[0], x[-1])
+        yq = np.clip(yq, y[0], y[-1])
     i = np.clip(np.searchsorted(x, xq, side="right") - 1, 0, len(x) - 2)
     j = np.clip(np.searchsorted(y, yq, side="right") - 1, 0, len(y) - 2)
     a = (xq - x[i]) / (x[i + 1] - x[i])
     b = (yq - y[j]) / (y[j + 1] - y[j])
     return ((1 - a) * (1 - b) * z[i, j] + a * (1 - b) * z[i + 1, j]
             + (1 - a) * b * z[i, j + 1] + a * b * z[i + 1, j + 1])
+
+
+def cover_grid(path, rows, columns, values, need_rows, need_columns, rule: str, key: str,
+               row_label: tuple[str, float, str], column_label: tuple[str, float, str]):
+    """The map extended to cover the ranges the power train needs, by its extrapolation ``rule``.
+
+    ``need_rows`` and ``need_columns`` are (low, high, why) of each axis; the labels are (name,
+    factor from the internal unit to the file's, unit) for the messages. ``error``: a map short of
+    a needed range is refused, naming the axis, both ranges and ``key``, the vehicle-file key that
+    sets the rule. ``clamp`` or ``linear``: the missing ends become new grid lines whose values
+    are the edge's (clamp) or the edge cells continued (linear, see :func:`bilinear`). Returns
+    (rows, columns, values, extended: list of what was added, for the component's description).
+    """
+    if rule not in EXTRAPOLATION_RULES:
+        raise InputError(path, key, f"{rule!r} is not one of {list(EXTRAPOLATION_RULES)}")
+    added = []
+    axes = [np.asarray(rows, float), np.asarray(columns, float)]
+    for k, ((lo, hi, why), (name, factor, unit)) in enumerate(((need_rows, row_label), (need_columns, column_label))):
+        axis = axes[k]
+        ends = []
+        for end, beyond in ((lo, lo < axis[0] - 1e-9 * max(1.0, abs(axis[0]))), (hi, hi > axis[-1] + 1e-9 * max(1.0, abs(axis[-1])))):
+            if not beyond:
+                continue
+            have = f"{axis[0] * factor:g} to {axis[-1] * factor:g} {unit}"
+            if rule == "error":
+                raise InputError(path, f"{name} axis", f"covers {have}, but the power train needs {end * factor:g} {unit} "
+                                 f"({why}): extend the map, or set {key} = 'clamp' or 'linear'")
+            added.append(f"{name} {end * factor:g} {unit} ({rule})")
+            ends.append(end)
+        axes[k] = np.unique(np.concatenate([axis, ends]))
+    if not added:
+        return rows, columns, values, added
+    R, C = np.meshgrid(axes[0], axes[1], indexing="ij")
+    return axes[0], axes[1], bilinear(np.asarray(rows, float), np.asarray(columns, float), values, R, C, rule), added
 
 
 # =============================================================================================
@@ -221,10 +292,18 @@ class Motor:
     min_torque_nm_curve: np.ndarray  # generating limit (<= 0)
     inertia_kg_m2: float
     source: str = ""
+    extrapolated: tuple = ()  # the grid lines [motor] map_extrapolation added to the map's own
 
     @classmethod
-    def from_files(cls, map_path: Path, limits_path: Path) -> "Motor":
-        """Load a current map (``current_a``) or an efficiency map (``efficiency``), see maps/README."""
+    def from_files(cls, map_path: Path, limits_path: Path, extrapolation: str = "error",
+                   no_load_losses: str = "nearest") -> "Motor":
+        """Load a current map (``current_a``) or an efficiency map (``efficiency``), see maps/README.
+
+        The map must cover the speeds from 0 to the limit curve's last speed and the torques
+        between its generating and motoring limits; ``extrapolation`` (``[motor]
+        map_extrapolation``: error, clamp or linear) says what happens where it does not.
+        ``no_load_losses`` (``[motor] no_load_losses``) is the rule for the losses an efficiency
+        map cannot give (see :func:`current_map_from_efficiency`)."""
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
@@ -242,20 +321,25 @@ class Motor:
         if kind.startswith("current_a"):
             current = g.values
         elif kind.startswith("efficiency"):
-            current = current_map_from_efficiency(map_path, speed, g.column_values, g.values, u_meas)
+            current = current_map_from_efficiency(map_path, speed, g.column_values, g.values, u_meas, no_load_losses)
         else:
             raise InputError(map_path, "header", "needs '# values: current_a' or '# values: efficiency'")
+        if kind.startswith("current_a") and no_load_losses != "nearest":
+            raise InputError(map_path, "metadata 'values'", f"'current_a': [motor] no_load_losses = {no_load_losses!r} "
+                             "applies to an efficiency map (a current map gives its losses everywhere); remove the key")
         if np.any(c["max_torque_nm"] < 0) or np.any(c["min_torque_nm"] > 0):
             raise InputError(limits_path, "torque limits", "max_torque_nm must be >= 0 and min_torque_nm <= 0")
-        if c["max_torque_nm"].max() > g.column_values.max() + 1e-9 or c["min_torque_nm"].min() < g.column_values.min() - 1e-9:
-            raise InputError(map_path, "torque axis", f"does not cover the torque limits of {limits_path.name}")
         lim_spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
-        if lim_spd.max() > speed.max() + 1e-9:
-            raise InputError(map_path, "speed axis", f"ends below the last speed of {limits_path.name}")
-        motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=g.column_values,
+        speed, torque, current, extended = cover_grid(
+            map_path, speed, g.column_values, current,
+            (0.0, float(lim_spd.max()), f"from standstill to the last speed of {limits_path.name}"),
+            (float(c["min_torque_nm"].min()), float(c["max_torque_nm"].max()), f"the torque limits of {limits_path.name}"),
+            extrapolation, "[motor] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
+        motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=torque,
                    current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""))
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
+                   extrapolated=tuple(extended))
         check_monotone_current(map_path, motor)
         return motor
 
@@ -375,6 +459,8 @@ def check_monotone_current(path, motor: "Motor"):
                                   motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
     s = s[s <= motor.max_speed_radps]
     for speed in s:
+        if speed == 0.0 and not np.any(motor.current_row_a(0.0)):
+            continue  # no current at standstill whatever the torque: [motor] no_load_losses = 'zero' says so
         lo, hi = float(motor.min_torque_nm(speed)), float(motor.max_torque_nm(speed))
         t = np.unique(np.concatenate([[lo, hi], motor.torque_nm[(motor.torque_nm > lo) & (motor.torque_nm < hi)]]))
         cur = motor.current_a_at(np.full_like(t, speed), t)
@@ -386,17 +472,29 @@ def check_monotone_current(path, motor: "Motor"):
                              "cannot be found from current (within the torque limits)")
 
 
-def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas_v):
+#: the rules for the losses an efficiency map cannot give (``[motor] no_load_losses``)
+NO_LOAD_LOSS_RULES = ("nearest", "zero")
+
+
+def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas_v, no_load_losses: str = "nearest"):
     """Current map from an efficiency map, at the measuring voltage (eq. 2.6).
 
     Mechanical power P = tau * omega. Motoring (P > 0): P_el = P / eta; generating: P_el = P * eta.
     The losses L = P_el - P are what an efficiency map cannot give at standstill (omega = 0: P = 0
-    and eta = 0, the paper's argument for current maps) and at zero torque. There we take the
-    losses of the nearest measured column or row: at omega = 0 the losses of the first positive
-    speed at the same torque (copper losses, which dominate at standstill, depend on torque, not
-    on speed), at tau = 0 the smaller of the losses of the two neighbouring torques (iron and
-    friction losses remain), and none at tau = 0, omega = 0.
+    whatever eta, the paper's argument for current maps) and at zero torque. ``no_load_losses``
+    is the rule there:
+
+    * ``nearest`` (the default): the losses of the nearest measured column or row: at omega = 0
+      the losses of the first positive speed at the same torque (copper losses, which dominate at
+      standstill, depend on torque, not on speed), at tau = 0 the smaller of the losses of the two
+      neighbouring torques (iron and friction losses remain), and none at tau = 0, omega = 0;
+    * ``zero``: losses only where the data has them, P_el = P / eta or P * eta everywhere, so
+      none at tau = 0 or omega = 0 (the convention of DPM's and DynaProg's motor models). The motor
+      then draws no current at standstill whatever its torque: the mean-speed kinematics never
+      ask for it while moving, the forward-difference ones do in a step that starts from rest.
     """
+    if no_load_losses not in NO_LOAD_LOSS_RULES:
+        raise InputError(path, "[motor] no_load_losses", f"{no_load_losses!r} is not one of {list(NO_LOAD_LOSS_RULES)}")
     eff = np.asarray(efficiency, float)
     if np.any(eff <= 0) or np.any(eff > 1):
         i, j = np.argwhere((eff <= 0) | (eff > 1))[0]
@@ -405,6 +503,8 @@ def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas
     T, W = np.meshgrid(torque_nm, speed_radps)
     p_mech = T * W
     loss = np.where(p_mech > 0, p_mech * (1 / eff - 1), -p_mech * (1 - eff))
+    if no_load_losses == "zero":
+        return (p_mech + loss) / u_meas_v
     zero_s = np.nonzero(np.isclose(speed_radps, 0.0))[0]
     for i in zero_s:
         if i + 1 >= len(speed_radps):
@@ -444,7 +544,14 @@ class Battery:
     source: str = ""
 
     @classmethod
-    def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, **limits) -> "Battery":
+    def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, extrapolation: str = "error",
+                  **limits) -> "Battery":
+        """A module's table over SoC, times the modules in series and the strings in parallel.
+
+        ``extrapolation`` (``[battery] table_extrapolation``): ``error`` (the default) keeps the
+        table as it is, and a SoC window beyond it is refused when a problem is posed;
+        ``clamp`` or ``linear`` extend the table to SoC 0 and 1 by its end values or its end
+        segments continued."""
         f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"], ["r_charge_ohm"])
         _check_increasing(path, "soc", c["soc"])
         if c["soc"][0] < 0 or c["soc"][-1] > 1:
@@ -452,7 +559,30 @@ class Battery:
         for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
             if col in c and np.any(c[col] <= 0):
                 raise InputError(path, f"column '{col}'", "must be positive")
-        r_chg = c.get("r_charge_ohm", c["r_discharge_ohm"])
+        if "r_charge_ohm" not in c:
+            c["r_charge_ohm"] = c["r_discharge_ohm"]
+        if extrapolation not in EXTRAPOLATION_RULES:
+            raise InputError(path, "[battery] table_extrapolation", f"{extrapolation!r} is not one of {list(EXTRAPOLATION_RULES)}")
+        if extrapolation != "error" and len(c["soc"]) >= 2 and (c["soc"][0] > 0 or c["soc"][-1] < 1):
+            x = c["soc"]
+            ends = [e for e, beyond in ((0.0, x[0] > 0), (1.0, x[-1] < 1)) if beyond]
+            new = np.unique(np.concatenate([x, ends]))
+            for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
+                y = c[col]
+                if extrapolation == "clamp":
+                    c[col] = np.interp(new, x, y)
+                else:  # the end segments continued
+                    lo = y[0] + (new - x[0]) * (y[1] - y[0]) / (x[1] - x[0])
+                    hi = y[-1] + (new - x[-1]) * (y[-1] - y[-2]) / (x[-1] - x[-2])
+                    c[col] = np.where(new < x[0], lo, np.where(new > x[-1], hi, np.interp(new, x, y)))
+                if np.any(c[col] <= 0):
+                    k = int(np.argmax(c[col] <= 0))
+                    raise InputError(path, f"column '{col}'", f"{extrapolation} extrapolation to SoC {new[k]:g} gives "
+                                     f"{c[col][k]:.4g}, not positive: use 'clamp' or extend the table")
+            c["soc"] = new
+        elif extrapolation != "error" and len(c["soc"]) == 1:
+            raise InputError(path, "column 'soc'", "one row: a table needs two SoC points to extrapolate from")
+        r_chg = c["r_charge_ohm"]
         ns, npar = modules_in_series, strings_in_parallel
         return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
                    r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,

@@ -34,14 +34,18 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     t_max = eng.max_torque_nm(w_ce)
     tq = req.torque_nm
     idle = eng.idle_co2_g_per_s
-    fuel_cut = (tq <= 0) & (w >= eng.idle_speed_radps)
+    # the fuel is cut above idle speed where the engine is dragged: at or below 0 N m, or at or
+    # below minus its drag torque ([engine] fuel_cut_off = 'drag_torque'; in between it is fuelled)
+    fuel_cut = (tq <= eng.fuel_cut_below_nm(np.minimum(w_ce, eng.max_speed_radps))) & (w >= eng.idle_speed_radps)
     # a launch the idling engine cannot pull (steep real routes): the clutch slips with the engine
     # at LAUNCH_SLIP_SPEED_RPM, where the full-load torque is higher
     w_launch = LAUNCH_SLIP_SPEED_RPM / RPM_PER_RAD_PER_S
     launch = (tq > t_max) & (w < w_launch) & (eng.max_torque_nm(w_launch) >= tq)
     w_ce = np.where(launch, w_launch, w_ce)
     t_max = np.where(launch, eng.max_torque_nm(w_launch), t_max)
-    rate = np.where(fuel_cut, 0.0, eng.co2_rate_g_per_s(np.minimum(w_ce, eng.max_speed_radps), np.maximum(tq, 0.0)))
+    # below idle speed the slipping clutch passes no negative torque: the engine idles at 0 N m
+    t_engine = np.where(w >= eng.idle_speed_radps, tq, np.maximum(tq, 0.0))
+    rate = np.where(fuel_cut, 0.0, eng.co2_rate_g_per_s(np.minimum(w_ce, eng.max_speed_radps), t_engine))
     feasible = ok & (tq <= t_max)
     rate = np.where(feasible, rate, np.inf)
     st = req.standstill
@@ -85,7 +89,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     rows = np.arange(n)
     driving = gear > 0
     eng_speed = np.where(driving, w_ce[rows, gi], eng.idle_speed_radps)
-    eng_torque = np.where(driving, np.maximum(tq[rows, gi], 0.0), 0.0)
+    eng_torque = np.where(driving, np.maximum(t_engine[rows, gi], eng.fuel_cut_below_nm(eng_speed)), 0.0)
     fuel_cut_chosen = driving & fuel_cut[rows, gi]
     return {"co2_g": co2, "co2_g_per_km": co2 / (req.distance_m * KM_PER_M), "gear": gear, "co2_g_per_s": chosen,
             "distance_m": req.distance_m, "time_s": req.time_s, "engine_speed_radps": eng_speed,

@@ -124,6 +124,14 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
             eta_map = vehicle.efficiency_map(omega_in, tau_in)
             eta_back = eta_map if vehicle.braking_losses else 1.0
             tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_back / i_n)
+        # [driveline] map_extrapolation: checked on the points that matter, the moving steps in
+        # gears whose input speed a machine of the power train can turn
+        top = vehicle.engine.max_speed_radps
+        if vehicle.motor is not None:
+            top = max(top, vehicle.motor.max_speed_radps / vehicle.motor_ratio)
+        relevant = moving[:, None] & (omega_in <= top)
+        vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
+            f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"))
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
     # The paper adds the engine's inertia always ("assuming it is always revolving"); here it counts

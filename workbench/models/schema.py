@@ -45,6 +45,7 @@ POSITIVE = dict(lo=0.0, lo_open=True)
 NON_NEGATIVE = dict(lo=0.0)
 SHARE = dict(lo=0.0, hi=1.0)
 EFFICIENCY = dict(lo=0.0, hi=1.0, lo_open=True)
+EXTRAPOLATION = ("error", "clamp", "linear")  # = components.EXTRAPOLATION_RULES
 
 VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "": {"name": Key("text")},
@@ -70,6 +71,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         # when power flows back from the wheels: 'losses' (tau_in = tau_out eta / i, the default) or 'lossless'
         "braking_rule": Key("choice", choices=("losses", "lossless")),
         "clutch_inertia_kg_m2": Key("number", unit="kg m^2", hi=1e3, **NON_NEGATIVE),
+        # beyond the efficiency maps' edges: 'clamp' (the default), 'linear' or 'error'
+        "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
     },
     "engine": {
         "map": Key("file", required=True),
@@ -82,6 +85,11 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         # the lowest gearbox-input speed at which the engine may run coupled (a clutch that does
         # not slip); default: below idle speed clutch1 slips with the engine at idle
         "min_speed_rpm": Key("number", unit="rpm", hi=20_000.0, **POSITIVE),
+        # where the map does not cover idle to top speed, 0 N m to full load: 'error' (the default), 'clamp', 'linear'
+        "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
+        # the dragged engine's fuel cut-off: 'zero_torque' (the default, no fuel below 0 N m) or
+        # 'drag_torque' (fuel cut off only at or below the drag torque, fuel falling to 0 there)
+        "fuel_cut_off": Key("choice", choices=("zero_torque", "drag_torque")),
     },
     "motor": {
         "map": Key("file", required=True),
@@ -90,6 +98,10 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
         # the map is of the machine alone (AC side): the DC current through an inverter of this efficiency
         "inverter_efficiency": Key("number", unit="-", **EFFICIENCY),
+        # where the map does not cover 0 rpm to top speed and the torque limits: 'error' (the default), 'clamp', 'linear'
+        "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
+        # an efficiency map's losses at 0 N m and 0 rpm, which it cannot give: 'nearest' (the default) or 'zero'
+        "no_load_losses": Key("choice", choices=("nearest", "zero")),
         "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
         "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },
@@ -103,6 +115,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "max_charge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
         "auxiliary_power_w": Key("number", unit="W", hi=1e7, **NON_NEGATIVE),
         "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
+        # beyond the table's SoC range: 'error' (the default: the SoC window must lie inside), 'clamp', 'linear'
+        "table_extrapolation": Key("choice", choices=EXTRAPOLATION),
         "module_mass_kg": Key("number", unit="kg", hi=1e4, **NON_NEGATIVE),
         "cost_eur_per_module": Key("number", unit="EUR", hi=1e6, **NON_NEGATIVE),
     },

@@ -208,13 +208,14 @@ class GearboxEfficiencyMap:
     torque_nm: np.ndarray
     efficiency: np.ndarray
     path: Path | None = None
+    extrapolation: str = "clamp"  # [driveline] map_extrapolation: beyond the map's edges (error, clamp, linear)
 
     @property
     def signed(self) -> bool:
         return bool(self.torque_nm[0] < 0)
 
     @classmethod
-    def from_file(cls, path: Path) -> "GearboxEfficiencyMap":
+    def from_file(cls, path: Path, extrapolation: str = "clamp") -> "GearboxEfficiencyMap":
         from .tables import read_grid
 
         g = read_grid(path, "speed_rpm", "torque_nm")
@@ -224,13 +225,41 @@ class GearboxEfficiencyMap:
             i, j = np.argwhere((g.values <= 0) | (g.values > 1))[0]
             raise InputError(path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",
                              f"efficiency {g.values[i, j]:g} is not in (0, 1]")
-        return cls(g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values, path)
+        return cls(g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values, path, extrapolation)
 
     def __call__(self, speed_radps, torque_nm):
         from .components import bilinear
 
         t = np.asarray(torque_nm, float)
-        return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, t if self.signed else np.abs(t))
+        return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, t if self.signed else np.abs(t),
+                        self.extrapolation)
+
+    def check(self, speed_radps, torque_nm, relevant, where) -> None:
+        """Raise where a relevant point (a moving step in a gear the power train can turn) lies
+        beyond the map under the rule ``error``, or where ``linear`` extrapolation leaves (0, 1].
+        ``where(k)`` names point k (its step and gear)."""
+        w = np.asarray(speed_radps, float)
+        t = np.asarray(torque_nm, float)
+        t = t if self.signed else np.abs(t)
+        tol = 1e-9
+        if self.extrapolation == "error":
+            out = relevant & ((w < self.speed_radps[0] - tol) | (w > self.speed_radps[-1] * (1 + tol))
+                              | (t < self.torque_nm[0] - tol) | (t > self.torque_nm[-1] * (1 + tol) + tol))
+            if out.any():
+                k = np.argwhere(out)[0]
+                raise InputError(self.path, where(k), f"{w[tuple(k)] / RAD_PER_S_PER_RPM:.0f} rpm, {t[tuple(k)]:.1f} N m is "
+                                 f"beyond the map ({self.speed_radps[0] / RAD_PER_S_PER_RPM:g} to "
+                                 f"{self.speed_radps[-1] / RAD_PER_S_PER_RPM:g} rpm, {self.torque_nm[0]:g} to "
+                                 f"{self.torque_nm[-1]:g} N m); {int(out.sum())} such points: extend the map, or set "
+                                 "[driveline] map_extrapolation = 'clamp' or 'linear'")
+        elif self.extrapolation == "linear":
+            eta = self(w, np.asarray(torque_nm, float))
+            bad = relevant & ((eta <= 0) | (eta > 1))
+            if bad.any():
+                k = np.argwhere(bad)[0]
+                raise InputError(self.path, where(k), f"linear extrapolation gives the efficiency {eta[tuple(k)]:.4g} at "
+                                 f"{w[tuple(k)] / RAD_PER_S_PER_RPM:.0f} rpm, {t[tuple(k)]:.1f} N m (not in (0, 1]): "
+                                 "extend the map or use [driveline] map_extrapolation = 'clamp'")
 
 
 @dataclass(frozen=True)
@@ -243,6 +272,11 @@ class PerGearEfficiencyMaps:
     def __call__(self, speed_radps, torque_nm):
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         return np.stack([m(w[..., g], t[..., g]) for g, m in enumerate(self.maps)], axis=-1)
+
+    def check(self, speed_radps, torque_nm, relevant, where) -> None:
+        w, t, r = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float), relevant)
+        for g, m in enumerate(self.maps):
+            m.check(w[..., g], t[..., g], r[..., g], lambda k, g=g: where((*k, g)))
 
 
 def _get(data: dict, path: Path, section: str, key: str, default=None, kind=float):
@@ -289,15 +323,16 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         raise InputError(path, "[driveline] gear_ratios", "needs a list of positive gearbox ratios")
     eff = data.get("driveline", {}).get("efficiency", None)
     eff_map = None
+    gearbox_rule = data.get("driveline", {}).get("map_extrapolation", "clamp")
     if "efficiency_map" in data.get("driveline", {}):
-        eff_map = GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", data))
+        eff_map = GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", data), gearbox_rule)
         eff = 1.0 if eff is None else eff
     if "efficiency_maps" in data.get("driveline", {}):  # one per gear
         names = data["driveline"]["efficiency_maps"]
         maps = []
         for k, name in enumerate(names):
             one = {"driveline": {"efficiency_map": name}}
-            maps.append(GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", one)))
+            maps.append(GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", one), gearbox_rule))
         eff_map = PerGearEfficiencyMaps(tuple(maps))
         eff = 1.0 if eff is None else eff
     if eff is None:
@@ -310,12 +345,20 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
     fuel_factor = data["engine"].get("co2_g_per_g_fuel")
     engine = cached_load(Engine.from_files, _component_file(path, "engine", "map", data),
                          _component_file(path, "engine", "full_load", data),
-                         **({} if fuel_factor is None else {"co2_g_per_g_fuel": float(fuel_factor)}))
+                         **({} if fuel_factor is None else {"co2_g_per_g_fuel": float(fuel_factor)}),
+                         extrapolation=data["engine"].get("map_extrapolation", "error"))
     engine = engine.scaled(data["engine"].get("displacement_scale", 1.0))  # the map's engine at another size
+    if data["engine"].get("fuel_cut_off", "zero_torque") == "drag_torque":
+        if not np.any(engine.drag_torque_nm > 0):
+            raise InputError(path, "[engine] fuel_cut_off", f"'drag_torque', but {data['engine']['full_load']} gives no "
+                             "drag torque (a drag_torque_nm column with positive values)")
+        engine = dataclasses.replace(engine, fuel_cut_off="drag_torque")
     motor = battery = None
     if "motor" in data:
         motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
-                            _component_file(path, "motor", "limits", data))
+                            _component_file(path, "motor", "limits", data),
+                            extrapolation=data["motor"].get("map_extrapolation", "error"),
+                            no_load_losses=data["motor"].get("no_load_losses", "nearest"))
         motor = motor.scaled(data["motor"].get("power_scale", 1.0)).with_inverter(data["motor"].get("inverter_efficiency", 1.0))
     if "battery" in data:
         b = data["battery"]
@@ -328,7 +371,8 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                 limits[key] = positive("battery", key) * (strings if key.endswith("current_a") else 1)
         battery = cached_load(Battery.from_file, _component_file(path, "battery", "file", data),
                                     modules_in_series=int(b.get("modules_in_series", 1)),
-                                    strings_in_parallel=strings, **limits)
+                                    strings_in_parallel=strings,
+                                    extrapolation=b.get("table_extrapolation", "error"), **limits)
         if "coulombic_efficiency" in b:
             ce = _get(data, path, "battery", "coulombic_efficiency")
             if not 0 < ce <= 1:

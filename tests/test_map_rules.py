@@ -1,0 +1,253 @@
+"""Issue 10, the map rules: what a map gives beyond its edges (``map_extrapolation``,
+``table_extrapolation``), an efficiency-map motor's losses where the map has none
+(``no_load_losses``) and the dragged engine's fuel cut-off (``fuel_cut_off``)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench import DriveCycle, InputError, Vehicle, optimize, required_torques
+from workbench.models.components import Battery, bilinear, cover_grid
+from workbench.models.conventional import conventional_co2
+from workbench.models.design import variant
+from workbench.shipped import MAPS_DIR
+
+RPM = 2 * np.pi / 60
+
+
+def _grid_file(source: Path, target: Path, keep_columns) -> Path:
+    """The grid file ``source`` with the value columns ``keep_columns`` makes (a function of the
+    row's values, the header's torque axis included -> the values to write; ``header`` tells
+    which)."""
+    out = []
+    for line in source.read_text().splitlines():
+        if line.startswith("#") or not line.strip():
+            out.append(line)
+            continue
+        cells = line.split(",")
+        head, values = cells[0], cells[1:]
+        out.append(",".join([head] + keep_columns(values, not head[:1].isdigit())))
+    target.write_text("\n".join(out) + "\n")
+    return target
+
+
+def test_cover_grid_refuses_under_error_and_extends_by_the_edge_or_the_edge_cell_otherwise():
+    rows, cols = np.array([1.0, 2.0]), np.array([10.0, 20.0, 30.0])
+    z = np.array([[1.0, 2.0, 4.0], [3.0, 4.0, 6.0]])
+    need = ((0.0, 2.0, "r"), (0.0, 30.0, "c"))
+    with pytest.raises(InputError, match=r"torque axis: covers 10 to 30 N m, but the power train needs 0 N m \(c\): extend"):
+        cover_grid("m.csv", rows, np.array(cols), z, (1.0, 2.0, "r"), (0.0, 30.0, "c"), "error", "[x] k",
+                   ("speed", 1.0, "rpm"), ("torque", 1.0, "N m"))
+    r, c, v, added = cover_grid("m.csv", rows, cols, z, *need, "linear", "[x] k", ("speed", 1.0, "rpm"), ("torque", 1.0, "N m"))
+    assert list(r) == [0.0, 1.0, 2.0] and list(c) == [0.0, 10.0, 20.0, 30.0] and len(added) == 2
+    # the edge cell's plane continued: z = 2 r + (t - 10) / 10 - 1 near the corner (1, 10)
+    assert v[0, 0] == pytest.approx(bilinear(rows, cols, z, 0.0, 0.0, "linear")) == pytest.approx(-2.0)
+    assert v[1:, 1:] == pytest.approx(z)  # the map's own points untouched
+    _, _, v, _ = cover_grid("m.csv", rows, cols, z, *need, "clamp", "[x] k", ("speed", 1.0, "rpm"), ("torque", 1.0, "N m"))
+    assert v[0, 0] == z[0, 0] and v[0, 1:] == pytest.approx(z[0]) and v[1:, 0] == pytest.approx(z[:, 0])
+
+
+# --- the engine map below its first column ------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def engine_maps(tmp_path_factory):
+    """The shipped CO2 map with its 0 N m column made the linear continuation of the next two
+    (``full``), and the same map without that column (``cut``): ``linear`` extrapolation of the
+    cut map must give the full one back."""
+    d = tmp_path_factory.mktemp("engine")
+    src = MAPS_DIR / "engine_cng_1600_co2.csv"
+
+    axis = []
+
+    def continued(values, header):
+        if header:  # the torque axis stays
+            axis[:] = [float(x) for x in values]
+            return values
+        (t1, t2), (v1, v2) = axis[1:3], (float(values[1]), float(values[2]))
+        return [f"{v1 - (t1 - axis[0]) * (v2 - v1) / (t2 - t1):.12g}"] + values[1:]
+
+    full = _grid_file(src, d / "full.csv", continued)
+    cut = _grid_file(full, d / "cut.csv", lambda values, header: values[1:])
+    return full, cut
+
+
+def test_an_engine_map_that_starts_above_0_nm_is_refused_by_default_naming_the_rule(hybrid, engine_maps):
+    full, cut = engine_maps
+    with pytest.raises(InputError, match=r"cut.csv: torque axis: covers 13.1368 to .* N m, but the power train needs 0 N m "
+                                         r"\(from 0 N m to the full-load torque .*\): extend the map, or set \[engine\] "
+                                         r"map_extrapolation = 'clamp' or 'linear'"):
+        variant(hybrid, {"engine.map": str(cut)})
+    with pytest.raises(InputError, match=r"\[engine\] map_extrapolation: 'linaer' is not one of \['error', 'clamp', 'linear'\]; "
+                                         r"did you mean 'linear'"):
+        variant(hybrid, {"engine.map": str(cut), "engine.map_extrapolation": "linaer"})
+
+
+def test_linear_extrapolation_of_an_engine_map_gives_the_map_it_was_cut_from_and_its_optimum(hybrid, engine_maps):
+    full, cut = engine_maps
+    a = variant(hybrid, {"engine.map": str(full)})
+    b = variant(hybrid, {"engine.map": str(cut), "engine.map_extrapolation": "linear"})
+    assert np.array_equal(a.engine.torque_nm, b.engine.torque_nm)
+    assert np.allclose(a.engine.co2_g_per_s, b.engine.co2_g_per_s, rtol=1e-7)
+    assert b.engine.extrapolated == ("torque 0 N m (linear)",) and a.engine.extrapolated == ()
+    cycle = DriveCycle.load("NEDC").part(0, 200)
+    ra = optimize(a, cycle, error_estimate=False, with_reference=False)
+    rb = optimize(b, cycle, error_estimate=False, with_reference=False)
+    assert rb.co2_g == pytest.approx(ra.co2_g, rel=1e-6)
+    assert ra.engine_on.any()
+
+
+def test_clamp_holds_the_first_column_down_to_0_nm(hybrid, engine_maps):
+    _, cut = engine_maps
+    c = variant(hybrid, {"engine.map": str(cut), "engine.map_extrapolation": "clamp"}).engine
+    w = np.array([1000.0, 2000.0, 4000.0]) * RPM
+    assert np.allclose(c.co2_rate_g_per_s(w, 0.0), c.co2_rate_g_per_s(w, 13.1368))
+    assert np.allclose(c.co2_rate_g_per_s(w, 5.0), c.co2_rate_g_per_s(w, 13.1368))
+
+
+def test_a_linear_extrapolation_that_gives_negative_co2_is_refused(hybrid, tmp_path):
+    src = MAPS_DIR / "engine_cng_1600_co2.csv"
+
+    def steep(values, header):  # first kept column small, the next large: the line through them is < 0 at 0 N m
+        if header:
+            return values[1:]
+        return [f"{0.01:g}", f"{float(values[2]) * 3:.6g}"] + values[3:]
+
+    path = _grid_file(src, tmp_path / "steep.csv", steep)
+    with pytest.raises(InputError, match=r"steep.csv: speed \d+ rpm, torque 0 N m: negative CO2 flow .* \(linear extrapolation"):
+        variant(hybrid, {"engine.map": str(path), "engine.map_extrapolation": "linear"})
+
+
+# --- the motor map ----------------------------------------------------------------------------------------------------
+def test_a_motor_map_that_starts_above_standstill_follows_its_rule(hybrid, tmp_path):
+    text = (MAPS_DIR / "motor_pm49_current.csv").read_text().splitlines()
+    data = [k for k, line in enumerate(text) if line[:1].isdigit()]
+    path = tmp_path / "motor.csv"
+    path.write_text("\n".join(text[: data[0]] + text[data[1]:]) + "\n")  # without the 0 rpm row
+    with pytest.raises(InputError, match=r"motor.csv: speed axis: covers \d+ to 8500 rpm, but the power train needs 0 rpm"):
+        variant(hybrid, {"motor.map": str(path)})
+    clamp = variant(hybrid, {"motor.map": str(path), "motor.map_extrapolation": "clamp"}).motor
+    first = float(text[data[1]].split(",")[0]) * RPM
+    t = np.array([-40.0, 20.0, 150.0])
+    assert np.allclose(clamp.current_a_at(np.zeros(3), t), clamp.current_a_at(np.full(3, first), t))
+    assert clamp.extrapolated == ("speed 0 rpm (clamp)",)
+
+
+def test_zero_no_load_losses_draw_no_current_where_the_efficiency_map_has_no_losses(hybrid):
+    eff = MAPS_DIR / "motor_pm49_efficiency.csv"
+    nearest = variant(hybrid, {"motor.map": str(eff)}).motor
+    zero = variant(hybrid, {"motor.map": str(eff), "motor.no_load_losses": "zero"}).motor
+    j0 = int(np.nonzero(zero.torque_nm == 0)[0][0])
+    assert np.all(zero.current_a[:, j0] == 0) and np.all(zero.current_a[0] == 0)
+    assert np.all(nearest.current_a[1:, j0] > 0) and np.all(nearest.current_a[0, :j0] > 0)  # the rule's invented losses
+    inside = np.ones(zero.current_a.shape, bool)
+    inside[:, j0] = inside[0] = False
+    assert np.allclose(zero.current_a[inside], nearest.current_a[inside])  # the same where the map has them
+    # fewer losses cannot cost CO2 (within the two error estimates)
+    r_near, r_zero = optimize(variant(hybrid, {"motor.map": str(eff)}), "NEDC"), optimize(
+        variant(hybrid, {"motor.map": str(eff), "motor.no_load_losses": "zero"}), "NEDC")
+    assert r_zero.co2_g_per_km <= r_near.co2_g_per_km + r_near.error_estimate_g_per_km + r_zero.error_estimate_g_per_km
+    with pytest.raises(InputError, match=r"'current_a': \[motor\] no_load_losses = 'zero' applies to an efficiency map"):
+        variant(hybrid, {"motor.no_load_losses": "zero"})
+
+
+# --- the battery table ------------------------------------------------------------------------------------------------
+def test_a_battery_table_is_extended_to_soc_0_and_1_by_its_rule(tmp_path):
+    src = (MAPS_DIR / "battery_nimh6_module.csv").read_text().splitlines()
+    lines = [ln for ln in src if not ln[:2] in ("0,", "1,")]  # without SoC 0 and 1
+    path = tmp_path / "battery.csv"
+    path.write_text("\n".join(lines) + "\n")
+    kept = Battery.from_file(path)
+    assert kept.soc[0] == pytest.approx(0.1) and kept.soc[-1] == pytest.approx(0.9)
+    lin = Battery.from_file(path, extrapolation="linear")
+    assert lin.soc[0] == 0 and lin.soc[-1] == 1
+    assert lin.u_internal(0.0) == pytest.approx(7.4047 - (7.5106 - 7.4047))  # the first segment continued
+    assert lin.u_internal(1.0) == pytest.approx(7.9143 + (7.9143 - 7.8078))
+    clamp = Battery.from_file(path, extrapolation="clamp")
+    assert clamp.u_internal(0.0) == pytest.approx(7.4047) and clamp.resistance(1.0, True) == pytest.approx(0.0204)
+    with pytest.raises(InputError, match="table_extrapolation"):
+        Battery.from_file(path, extrapolation="nearest")
+
+
+def test_the_default_table_rule_refuses_a_soc_window_beyond_the_table(hybrid, tmp_path):
+    src = (MAPS_DIR / "battery_nimh6_module.csv").read_text().splitlines()
+    path = tmp_path / "battery.csv"
+    path.write_text("\n".join(ln for ln in src if not ln.startswith(("0,", "0.1,", "0.2,", "1,"))) + "\n")  # 0.3 .. 0.9
+    short = variant(hybrid, {"battery.file": str(path)})
+    with pytest.raises(InputError, match=r"covers SoC 0.3-0.9, not the SoC window"):
+        optimize(short, "NEDC", soc_min=0.2, error_estimate=False, with_reference=False)
+    extended = variant(hybrid, {"battery.file": str(path), "battery.table_extrapolation": "clamp"})
+    r = optimize(extended, DriveCycle.load("NEDC").part(0, 200), soc_min=0.2, error_estimate=False, with_reference=False)
+    assert r.soc.min() >= 0.2 - 1e-9
+
+
+# --- the gearbox maps -------------------------------------------------------------------------------------------------
+def _gearbox_map(path: Path, speeds, torques, value) -> str:
+    rows = ["# values: efficiency", "speed_rpm\\torque_nm," + ",".join(f"{t:g}" for t in torques)]
+    rows += [f"{s:g}," + ",".join(f"{value(s, t):.9g}" for t in torques) for s in speeds]
+    path.write_text("\n".join(rows) + "\n")
+    return path.name
+
+
+def _with_gearbox(tmp_path, name: str, rule: str | None) -> Vehicle:
+    import re
+
+    text = Path(Vehicle.load().path).read_text()
+    extra = f'\nmap_extrapolation = "{rule}"' if rule else ""
+    text = re.sub(r"(?m)^efficiency = 0\.92.*\n", f'efficiency_map = "{name}"{extra}\n', text)
+    path = tmp_path / f"gearbox_{rule}.toml"
+    path.write_text(text)
+    return Vehicle.load(path)
+
+
+def test_a_gearbox_map_short_of_the_speeds_driven_follows_its_rule(tmp_path):
+    name = _gearbox_map(tmp_path / "short.csv", [0, 2000], [0, 100, 300], lambda s, t: 0.92)
+    c = DriveCycle.load("NEDC")
+    with pytest.raises(InputError, match=r"short.csv: NEDC, step \d+ \(t = [\d.]+ s\), gear \d: \d+ rpm, [\d.]+ N m is beyond "
+                                         r"the map \(0 to 2000 rpm, 0 to 300 N m\); \d+ such points"):
+        required_torques(_with_gearbox(tmp_path, name, "error"), c, 0.5)
+    constant = required_torques(_with_gearbox(tmp_path, name, None), c, 0.5).torque_nm  # clamp, the default
+    assert np.allclose(constant, required_torques(_with_gearbox(tmp_path, name, "linear"), c, 0.5).torque_nm, rtol=1e-12)
+    base = required_torques(Vehicle.load(), c, 0.5).torque_nm  # efficiency 0.92: a constant map extends to itself
+    assert np.allclose(constant, base, rtol=1e-12)
+    rising = _gearbox_map(tmp_path / "rising.csv", [0, 2000], [0, 100, 300], lambda s, t: 0.90 + 0.04 * s / 2000)
+    with pytest.raises(InputError, match=r"linear extrapolation gives the efficiency 1.0\d+ at"):
+        required_torques(_with_gearbox(tmp_path, rising, "linear"), c, 0.5)
+
+
+# --- the dragged engine's fuel cut-off --------------------------------------------------------------------------------
+def test_with_fuel_cut_off_at_the_drag_torque_the_fuel_falls_linearly_to_zero_there(conventional):
+    drag = variant(conventional, {"engine.fuel_cut_off": "drag_torque"}).engine
+    w = np.array([1000.0, 2500.0, 4000.0]) * RPM
+    td = drag.drag_nm(w)
+    assert np.all(td > 0)
+    idle = drag.co2_rate_g_per_s(w, 0.0)
+    assert np.allclose(drag.co2_rate_g_per_s(w, -0.5 * td), 0.5 * idle)
+    assert np.all(drag.co2_rate_g_per_s(w, -td) == 0) and np.all(drag.co2_rate_g_per_s(w, -2 * td) == 0)
+    assert np.all(conventional.engine.co2_rate_g_per_s(w, -0.5 * td) == 0)  # the default cuts at 0 N m
+    # a gentle deceleration in 4th gear (-0.2 m/s^2 from 72 km/h): the road load leaves the engine
+    # less to absorb than its drag. The NEDC's decelerations in its own gears are all steeper.
+    coast = DriveCycle(np.arange(21.0), np.linspace(20.0, 16.0, 21), gear=np.full(21, 4), name="coast")
+    base = conventional_co2(conventional, coast, 1.0, "prescribed")
+    dragged = conventional_co2(variant(conventional, {"engine.fuel_cut_off": "drag_torque"}), coast, 1.0, "prescribed")
+    t, s = dragged["engine_torque_nm"], dragged["engine_speed_radps"]
+    assert base["co2_g"] == 0 and base["fuel_cut"].all()
+    assert np.all((t < 0) & (t > -drag.drag_nm(s))) and dragged["engine_burning"].all()
+    assert dragged["co2_g"] == pytest.approx(np.sum(drag.co2_rate_g_per_s(s, 0.0) * (1 + t / drag.drag_nm(s))))
+    nedc = DriveCycle.load("NEDC")
+    assert conventional_co2(variant(conventional, {"engine.fuel_cut_off": "drag_torque"}), nedc, 0.5, "prescribed")[
+        "co2_g"] == pytest.approx(conventional_co2(conventional, nedc, 0.5, "prescribed")["co2_g"], rel=1e-12)
+
+
+def test_the_hybrid_never_drags_its_engine_so_the_fuel_cut_off_rule_leaves_its_optimum(hybrid, nedc_result):
+    r = optimize(variant(hybrid, {"engine.fuel_cut_off": "drag_torque"}), "NEDC", with_reference=False)
+    assert r.co2_g_per_km == pytest.approx(nedc_result.co2_g_per_km, rel=1e-12)
+    assert (r.engine_torque_nm[r.engine_on] >= 0).all()
+
+
+def test_a_drag_torque_rule_without_a_drag_column_is_refused(hybrid, tmp_path):
+    src = (MAPS_DIR / "engine_cng_1600_full_load.csv").read_text().splitlines()
+    out = [ln if ln.startswith("#") else ",".join(ln.split(",")[:2]) for ln in src]
+    path = tmp_path / "full_load.csv"
+    path.write_text("\n".join(out) + "\n")
+    with pytest.raises(InputError, match=r"\[engine\] fuel_cut_off: 'drag_torque', but .*full_load.csv gives no drag torque"):
+        variant(hybrid, {"engine.full_load": str(path), "engine.fuel_cut_off": "drag_torque"})
