@@ -251,3 +251,69 @@ def test_a_drag_torque_rule_without_a_drag_column_is_refused(hybrid, tmp_path):
     path.write_text("\n".join(out) + "\n")
     with pytest.raises(InputError, match=r"\[engine\] fuel_cut_off: 'drag_torque', but .*full_load.csv gives no drag torque"):
         variant(hybrid, {"engine.full_load": str(path), "engine.fuel_cut_off": "drag_torque"})
+
+
+# --- SoC-dependent battery current limits -------------------------------------------------------------------------------
+def _battery_with_limits(tmp_path, discharge, charge) -> Path:
+    """The shipped module table with current-limit columns (of one string) given as functions of SoC."""
+    out = []
+    for line in (MAPS_DIR / "battery_nimh6_module.csv").read_text().splitlines():
+        if line.startswith("#"):
+            out.append(line)
+        elif line.startswith("soc"):
+            out.append(line + ",max_discharge_current_a,max_charge_current_a")
+        else:
+            soc = float(line.split(",")[0])
+            out.append(f"{line},{discharge(soc):g},{charge(soc):g}")
+    path = tmp_path / "limited_battery.csv"
+    path.write_text("\n".join(out) + "\n")
+    return path
+
+
+def _low_soc_limit(soc):  # 10 A up to SoC 0.5, 100 A from 0.6 (the table's points are 0.1 apart)
+    return 10.0 if soc <= 0.5 else 100.0
+
+
+def _limits_kept(r, battery) -> np.ndarray:
+    i, soc = r.battery_current_a, r.soc[:-1]
+    return (i <= battery.max_charge_current_at(soc) + 1e-6) & (-i <= battery.max_discharge_current_at(soc) + 1e-6)
+
+
+@pytest.mark.parametrize("method, extra", [("mixed", {}), ("exact", {"soc_levels": 1000}), ("grid", {"soc_levels": 200})])
+def test_soc_dependent_current_limits_hold_at_the_soc_of_every_step_in_every_method(hybrid, tmp_path, method, extra):
+    path = _battery_with_limits(tmp_path, _low_soc_limit, _low_soc_limit)
+    v = variant(hybrid, {"battery.file": str(path)})
+    assert v.battery.soc_dependent_limits
+    assert v.battery.max_discharge_current_at(0.45) == pytest.approx(10.0) and v.battery.max_charge_current_at(0.55) == pytest.approx(55.0)
+    assert v.battery.max_discharge_current_at(0.7) == 100.0  # the file's constant (100 A) caps the column
+    kw = dict(soc_initial=0.5, soc_min=0.4, soc_max=0.8, error_estimate=False, with_reference=False, **extra)
+    free = optimize(hybrid, "NEDC", method=method, **kw)
+    assert not _limits_kept(free, v.battery).all()  # the rule binds: the free optimum breaks it
+    r = optimize(v, "NEDC", method=method, **kw)
+    assert _limits_kept(r, v.battery).all()
+    assert r.co2_g_per_km > free.co2_g_per_km
+
+
+def test_a_constant_limit_column_equals_the_constant_key(hybrid, tmp_path, nedc_result):
+    path = _battery_with_limits(tmp_path, lambda soc: 100.0, lambda soc: 100.0)
+    r = optimize(variant(hybrid, {"battery.file": str(path)}), "NEDC")
+    assert r.co2_g_per_km == pytest.approx(nedc_result.co2_g_per_km, rel=1e-12)
+
+
+def test_the_causal_strategies_keep_soc_dependent_limits(hybrid, tmp_path):
+    from workbench.control import ECMS, RuleBased, simulate
+
+    path = _battery_with_limits(tmp_path, _low_soc_limit, _low_soc_limit)
+    v = variant(hybrid, {"battery.file": str(path)})
+    for strategy in (ECMS(), RuleBased()):
+        r = simulate(v, "NEDC", strategy, with_reference=False)
+        assert _limits_kept(r, v.battery).all(), strategy
+
+
+def test_a_non_positive_limit_in_the_table_is_named(tmp_path):
+    path = _battery_with_limits(tmp_path, lambda soc: 0.0 if soc == 0.3 else 50.0, lambda soc: 50.0)
+    with pytest.raises(InputError, match=r"column 'max_discharge_current_a', SoC 0.3: 0 must be positive"):
+        Battery.from_file(path)
+    strings = Battery.from_file(_battery_with_limits(tmp_path, lambda soc: 40.0, lambda soc: 30.0), strings_in_parallel=2)
+    assert strings.max_discharge_current_at(0.5) == 80.0 and strings.max_charge_current_at(0.5) == 60.0  # per string
+    assert strings.scaled(1.5).max_charge_current_at(0.2) == pytest.approx(90.0)

@@ -32,7 +32,7 @@ def feasible_candidates(sim: Simulator, view, points: int = 25):
     bat = sim.vehicle.battery
     i_b = bat.current_from_power_a(view.soc, p_b)
     soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
-    ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     return cols, modes, te, co2, i_b, soc_next, ok
 
 
@@ -188,9 +188,9 @@ def within_limits(sim: Simulator, view, cmd: Command, points: int = 25) -> Comma
     cols, modes, te, co2, p_b = candidates(sim, t, points)
     i_b = bat.current_from_power_a(view.soc, p_b)
     soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
-    ok = battery_within_limits(bat, i_b, p_b) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     if not ok.any():
-        ok = battery_within_limits(bat, i_b, p_b)  # the window cannot be kept: at least the pack's limits
+        ok = battery_within_limits(bat, i_b, p_b, view.soc)  # the window cannot be kept: at least the pack's limits
     if not ok.any():
         return cmd  # nothing is possible: the simulator says why
     score = np.where(ok, np.abs(p_b - wanted_power), np.inf)

@@ -542,6 +542,10 @@ class Battery:
     max_discharge_power_w: float = np.inf
     max_charge_power_w: float = np.inf
     source: str = ""
+    # SoC-dependent current limits of the pack on the table's ``soc`` (optional columns
+    # max_discharge_current_a, max_charge_current_a of one string), None: only the constants apply
+    discharge_current_curve_a: np.ndarray | None = None
+    charge_current_curve_a: np.ndarray | None = None
 
     @classmethod
     def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, extrapolation: str = "error",
@@ -552,13 +556,16 @@ class Battery:
         table as it is, and a SoC window beyond it is refused when a problem is posed;
         ``clamp`` or ``linear`` extend the table to SoC 0 and 1 by its end values or its end
         segments continued."""
-        f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"], ["r_charge_ohm"])
+        f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"],
+                          ["r_charge_ohm", "max_discharge_current_a", "max_charge_current_a"])
         _check_increasing(path, "soc", c["soc"])
         if c["soc"][0] < 0 or c["soc"][-1] > 1:
             raise InputError(path, "column 'soc'", "SoC must lie in [0, 1]")
-        for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
+        for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm", "max_discharge_current_a", "max_charge_current_a"):
             if col in c and np.any(c[col] <= 0):
-                raise InputError(path, f"column '{col}'", "must be positive")
+                k = int(np.argmax(c[col] <= 0))
+                raise InputError(path, f"column '{col}', SoC {c['soc'][k]:g}", f"{c[col][k]:g} must be positive")
+        limit_columns = [col for col in ("max_discharge_current_a", "max_charge_current_a") if col in c]
         if "r_charge_ohm" not in c:
             c["r_charge_ohm"] = c["r_discharge_ohm"]
         if extrapolation not in EXTRAPOLATION_RULES:
@@ -567,7 +574,7 @@ class Battery:
             x = c["soc"]
             ends = [e for e, beyond in ((0.0, x[0] > 0), (1.0, x[-1] < 1)) if beyond]
             new = np.unique(np.concatenate([x, ends]))
-            for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm"):
+            for col in ["u_internal_v", "r_discharge_ohm", "r_charge_ohm"] + limit_columns:
                 y = c[col]
                 if extrapolation == "clamp":
                     c[col] = np.interp(new, x, y)
@@ -584,11 +591,12 @@ class Battery:
             raise InputError(path, "column 'soc'", "one row: a table needs two SoC points to extrapolate from")
         r_chg = c["r_charge_ohm"]
         ns, npar = modules_in_series, strings_in_parallel
+        curves = {f"{col.split('_')[1]}_current_curve_a": c[col] * npar for col in limit_columns}  # of one string
         return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
                    r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
                    capacity_as=f.meta_float("capacity_ah", lo=0.0, hi=1e5, lo_open=True, unit="Ah") * AS_PER_AH * npar,
                    coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
-                   source=f.metadata.get("source", ""),
+                   source=f.metadata.get("source", ""), **curves,
                    **limits)
 
     @property
@@ -598,6 +606,34 @@ class Battery:
 
     def u_internal(self, soc):
         return np.interp(soc, self.soc, self.u_internal_v)
+
+    @property
+    def soc_dependent_limits(self) -> bool:
+        return self.charge_current_curve_a is not None or self.discharge_current_curve_a is not None
+
+    def max_charge_current_at(self, soc):
+        """The charging current limit at a SoC: the constant, and the table's column if given
+        (linear between its points, its end values beyond). Vectorised."""
+        s = np.asarray(soc, float)
+        if self.charge_current_curve_a is None:
+            return np.full(s.shape, self.max_charge_current_a)
+        return np.minimum(self.max_charge_current_a, np.interp(s, self.soc, self.charge_current_curve_a))
+
+    def max_discharge_current_at(self, soc):
+        """The discharging current limit (positive) at a SoC, as :meth:`max_charge_current_at`."""
+        s = np.asarray(soc, float)
+        if self.discharge_current_curve_a is None:
+            return np.full(s.shape, self.max_discharge_current_a)
+        return np.minimum(self.max_discharge_current_a, np.interp(s, self.soc, self.discharge_current_curve_a))
+
+    @property
+    def peak_charge_current_a(self) -> float:
+        """The highest charging current the pack allows at any SoC."""
+        return float(np.max(self.max_charge_current_at(self.soc)))
+
+    @property
+    def peak_discharge_current_a(self) -> float:
+        return float(np.max(self.max_discharge_current_at(self.soc)))
 
     def resistance(self, soc, charging):
         return np.where(charging, np.interp(soc, self.soc, self.r_charge_ohm), np.interp(soc, self.soc, self.r_discharge_ohm))
@@ -639,7 +675,9 @@ class Battery:
         f = float(strings_factor)
         if not f > 0:
             raise InputError(self.name, "strings factor", f"{strings_factor} must be positive")
-        return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f,
+        curves = {k: getattr(self, k) * f for k in ("charge_current_curve_a", "discharge_current_curve_a")
+                  if getattr(self, k) is not None}
+        return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f, **curves,
                        r_discharge_ohm=self.r_discharge_ohm / f, max_charge_current_a=self.max_charge_current_a * f,
                        max_discharge_current_a=self.max_discharge_current_a * f,
                        max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f)

@@ -458,11 +458,13 @@ def _engine_rows(engine, w_ce):
 # =============================================================================================
 # The battery side of a decision (eqs. 2.7-2.10, 2.8): one step forward
 # =============================================================================================
-def battery_within_limits(battery, current_a, power_w):
-    """The pack's current and power limits (vectorised): True where a step respects them."""
+def battery_within_limits(battery, current_a, power_w, soc):
+    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects
+    them. SoC-dependent current limits (the battery table's columns) apply at the SoC the step
+    starts from, in every solver and strategy (the kernels' _current_ok is the same rule)."""
     i = np.asarray(current_a, float)
     p = np.asarray(power_w, float)
-    return (np.isfinite(i) & (i <= battery.max_charge_current_a + 1e-9) & (-i <= battery.max_discharge_current_a + 1e-9)
+    return (np.isfinite(i) & (i <= battery.max_charge_current_at(soc) + 1e-9) & (-i <= battery.max_discharge_current_at(soc) + 1e-9)
             & (p <= battery.max_charge_power_w + 1e-6) & (-p <= battery.max_discharge_power_w + 1e-6))
 
 
@@ -474,9 +476,10 @@ def battery_step(battery, soc: float, power_w: float, step_s: float) -> tuple[fl
     if not np.isfinite(i_b):
         return i_b, soc, f"the battery cannot deliver {-power_w / 1000:.1f} kW at SoC {soc:.4f}"
     soc_next = soc + float(battery.soc_rate_per_s(i_b)) * step_s
-    if battery_within_limits(battery, i_b, power_w):
+    if battery_within_limits(battery, i_b, power_w, soc):
         return i_b, soc_next, None
-    if i_b > battery.max_charge_current_a + 1e-9 or -i_b > battery.max_discharge_current_a + 1e-9:
-        return i_b, soc_next, (f"battery current {i_b:.1f} A beyond the limits [-{battery.max_discharge_current_a:g}, "
-                               f"{battery.max_charge_current_a:g}] A")
+    chg, dis = float(battery.max_charge_current_at(soc)), float(battery.max_discharge_current_at(soc))
+    if i_b > chg + 1e-9 or -i_b > dis + 1e-9:
+        return i_b, soc_next, (f"battery current {i_b:.1f} A beyond the limits [-{dis:g}, {chg:g}] A"
+                               f"{f' at SoC {soc:.4f}' if battery.soc_dependent_limits else ''}")
     return i_b, soc_next, f"battery power {power_w / 1000:.1f} kW beyond its limits"

@@ -38,7 +38,8 @@ def boost_reason(problem, t: int) -> str:
     if best is None:
         return ""
     g, t_em, i_m, i_b = best
-    limit = f"{bat.max_discharge_current_a:g} A" if np.isfinite(bat.max_discharge_current_a) else "no current limit"
+    dis = float(bat.max_discharge_current_at(settings.soc_max))
+    limit = f"{dis:g} A" if np.isfinite(dis) else "no current limit"
     taken = f"{i_b:.1f} A" if np.isfinite(i_b) else "more than the pack's maximum power"
     return (f": at best gear {g + 1} needs {t_em:.1f} N m from the motor ({i_m:.1f} A at {mot.u_meas_v:g} V), which takes "
             f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
@@ -104,7 +105,7 @@ def raise_unreachable_window(problem, soc_start: float):
         moves = []
         for soc in (lo, hi):
             i = bat.current_from_power_a(soc, p)
-            ok = np.isfinite(i) & (i <= bat.max_charge_current_a + 1e-9) & (-i <= bat.max_discharge_current_a + 1e-9)
+            ok = np.isfinite(i) & (i <= bat.max_charge_current_at(soc) + 1e-9) & (-i <= bat.max_discharge_current_at(soc) + 1e-9)
             moves.append(soc + bat.soc_rate_per_s(i[ok]) * req.step_s)
         nxt = np.concatenate(moves)
         inside = nxt[(nxt >= settings.soc_min - 1e-12) & (nxt <= settings.soc_max + 1e-12)]
@@ -144,9 +145,12 @@ def dead_grid_steps(problem, controls) -> np.ndarray:
     bat, s = problem.vehicle.battery, problem.settings
     p = controls.battery_power_w
     ok = np.zeros(p.shape, bool)
-    for soc in (s.soc_min, s.soc_max):
+    socs = [s.soc_min, s.soc_max]
+    if bat.soc_dependent_limits:  # the limits may be widest inside the window: every table point too
+        socs += [x for x in bat.soc if s.soc_min < x < s.soc_max]
+    for soc in socs:
         i = bat.current_from_power_a(soc, p)
-        ok |= controls.valid & np.isfinite(i) & (i <= bat.max_charge_current_a) & (-i <= bat.max_discharge_current_a)
+        ok |= controls.valid & np.isfinite(i) & (i <= bat.max_charge_current_at(soc)) & (-i <= bat.max_discharge_current_at(soc))
     return np.nonzero(~ok.any(axis=1))[0]
 
 

@@ -95,8 +95,11 @@ def battery_blocks(battery, soc_grid, blocks):
     blocks = min(blocks, x)
     block_of_level = np.minimum((np.arange(x) * blocks) // x, blocks - 1).astype(np.int64)
     centres = np.array([soc_grid[block_of_level == b].mean() for b in range(blocks)])
+    # the current limits that hold at every level of a block (SoC-dependent limits: the least)
+    chg = np.array([battery.max_charge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
+    dis = np.array([battery.max_discharge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
     return block_of_level, kernels.BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
-                                                 np.interp(centres, battery.soc, battery.r_discharge_ohm))
+                                                 np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis)
 
 
 def level_steps(problem: Problem) -> kernels.LevelSteps:
@@ -111,8 +114,8 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     currents = problem.windows.motor_rows.current_a
     i_motor_max = np.nanmax(currents) * motor.u_meas_v / u_min + vehicle.auxiliary_power_w / u_min
     i_motor_min = np.nanmin(currents) * motor.u_meas_v / u_min
-    i_dis = min(bat.max_discharge_current_a, 2.0 * i_motor_max)
-    i_chg = min(bat.max_charge_current_a, 2.0 * max(-i_motor_min, 1.0))
+    i_dis = min(bat.peak_discharge_current_a, 2.0 * i_motor_max)  # SoC-dependent limits: each block's own in the kernel
+    i_chg = min(bat.peak_charge_current_a, 2.0 * max(-i_motor_min, 1.0))
     k_lo = -int(math.floor(i_dis / di_dis + 1e-9))
     k_hi = int(math.floor(i_chg / di_chg + 1e-9))
     if k_lo == 0 or k_hi == 0:

@@ -67,8 +67,13 @@ def grid_controls(problem: Problem):
 
 
 def battery_limits(battery) -> kernels.BatteryLimits:
+    """The pack's capacity and current limits as the kernels take them (constants, and the
+    SoC-dependent limits of the battery table where it gives them)."""
+    soc = np.asarray(battery.soc, float)
     return kernels.BatteryLimits(battery.capacity_as, battery.coulombic_efficiency, battery.max_charge_current_a,
-                                 battery.max_discharge_current_a)
+                                 battery.max_discharge_current_a, bool(battery.soc_dependent_limits), soc,
+                                 np.asarray(battery.max_charge_current_at(soc), float),
+                                 np.asarray(battery.max_discharge_current_at(soc), float))
 
 
 class GridSolver(Solver):

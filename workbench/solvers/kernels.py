@@ -24,11 +24,14 @@ PARALLEL_PARTS = max(1, min(os.cpu_count() or 1, 8))  # the states of a step are
 
 
 class BatteryBlocks(NamedTuple):
-    """Internal voltage and resistances per SoC block (exact method), shape (B,)."""
+    """Internal voltage and resistances per SoC block (exact method), and the current limits that
+    hold at every level of the block (the least over them), shape (B,)."""
 
     u_internal_v: np.ndarray
     r_charge_ohm: np.ndarray
     r_discharge_ohm: np.ndarray
+    max_charge_current_a: np.ndarray
+    max_discharge_current_a: np.ndarray
 
 
 class LevelSteps(NamedTuple):
@@ -84,10 +87,17 @@ class BatteryCurve(NamedTuple):
 
 
 class BatteryLimits(NamedTuple):
+    """Capacity, coulombic efficiency and current limits of the pack: the constants, and where
+    ``soc_dependent`` the limits over ``limit_soc`` as well (the smaller applies)."""
+
     capacity_as: float
     coulombic_efficiency: float
     max_charge_current_a: float
     max_discharge_current_a: float
+    soc_dependent: bool
+    limit_soc: np.ndarray
+    max_charge_curve_a: np.ndarray
+    max_discharge_curve_a: np.ndarray
 
 
 @njit(cache=CACHE, inline="always")
@@ -112,9 +122,27 @@ def _battery_current(u, r_chg, r_dis, p):
 
 
 @njit(cache=CACHE, inline="always")
-def _current_ok(ib, limits):
-    """The pack's current limits (the same rule as workbench.models.powertrain.battery_within_limits)."""
-    return not np.isnan(ib) and ib <= limits.max_charge_current_a + 1e-9 and -ib <= limits.max_discharge_current_a + 1e-9
+def _limits_at(limits, soc):
+    """(charging, discharging) current limits at a SoC (positive)."""
+    chg = limits.max_charge_current_a
+    dis = limits.max_discharge_current_a
+    if limits.soc_dependent:
+        chg = min(chg, np.interp(soc, limits.limit_soc, limits.max_charge_curve_a))
+        dis = min(dis, np.interp(soc, limits.limit_soc, limits.max_discharge_curve_a))
+    return chg, dis
+
+
+@njit(cache=CACHE, inline="always")
+def _current_within(ib, chg, dis):
+    return not np.isnan(ib) and ib <= chg + 1e-9 and -ib <= dis + 1e-9
+
+
+@njit(cache=CACHE, inline="always")
+def _current_ok(ib, limits, soc):
+    """The pack's current limits at the SoC a step starts from (the same rule as
+    workbench.models.powertrain.battery_within_limits)."""
+    chg, dis = _limits_at(limits, soc)
+    return _current_within(ib, chg, dis)
 
 
 @njit(cache=CACHE, inline="always")
@@ -213,6 +241,12 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
             u = blocks.u_internal_v[b]
             rc = blocks.r_charge_ohm[b]
             rd = blocks.r_discharge_ohm[b]
+            # the level steps the block's current limits allow (eq. 4.1), within the global range
+            kb_lo, kb_hi = k_lo, k_hi
+            if blocks.max_discharge_current_a[b] < -k_lo * levels.discharge_current_a:
+                kb_lo = -int(np.floor(blocks.max_discharge_current_a[b] / levels.discharge_current_a + 1e-9))
+            if blocks.max_charge_current_a[b] < k_hi * levels.charge_current_a:
+                kb_hi = int(np.floor(blocks.max_charge_current_a[b] / levels.charge_current_a + 1e-9))
             # the motor without current: the battery feeds the auxiliaries only
             x_off = _level_of_current(_battery_current(u, rc, rd, -elec.auxiliary_power_w), levels)
             k_off = int(np.round(x_off))
@@ -225,7 +259,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
                     if fixed and not fixed_on_levels:
                         continue
                     if not MOTOR_ENERGISED[m]:
-                        if k_lo <= k_off <= k_hi:
+                        if kb_lo <= k_off <= kb_hi:
                             cost = 0.0
                             if ENGINE_FUELLED[m]:
                                 cost = _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, win.required_nm[t, c, m]) * dt
@@ -237,8 +271,8 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
                         continue
                     x_hi = _level_of_current(i_hi, levels) if not np.isnan(i_hi) else k_lo - 1.0
                     x_lo = _level_of_current(i_lo, levels)
-                    ka = max(int(np.ceil(x_hi - 1e-9)), k_lo)
-                    kb = min(int(np.floor(x_lo + 1e-9)), k_hi)
+                    ka = max(int(np.ceil(x_hi - 1e-9)), kb_lo)
+                    kb = min(int(np.floor(x_lo + 1e-9)), kb_hi)
                     if m == ELECTRIC:
                         ka = max(ka, kb)  # more discharge than the least would only feed the friction brakes
                     for k in range(ka, kb + 1):
@@ -409,7 +443,7 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b
         if not controls.valid[t, c]:
             continue
         ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if not _current_ok(ib, limits):
+        if not _current_ok(ib, limits, soc):
             continue
         rate = ib * limits.coulombic_efficiency if ib > 0 else ib
         n_eval += 1
@@ -436,7 +470,7 @@ def _most_charge(t, soc, controls, curve, limits, dt):
         if not controls.valid[t, c]:
             continue
         ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if not _current_ok(ib, limits):
+        if not _current_ok(ib, limits, soc):
             continue
         d = (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
         if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
@@ -704,12 +738,13 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
         u = np.interp(s, curve.soc, curve.u_internal_v)
         rc = np.interp(s, curve.soc, curve.r_charge_ohm)
         rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
+        chg, dis = _limits_at(limits, s)
         v_next = values[t + 1]
         best = INF
         b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
         for f in range(fixed.count[t]):
             ib = _battery_current(u, rc, rd, fixed.battery_power_w[t, f])
-            if not _current_ok(ib, limits):
+            if not _current_within(ib, chg, dis):
                 continue
             s_next = s + (ib * eta if ib > 0 else ib) * dt / q
             total = fixed.cost_g[t, f] + _grid_value(v_next, soc_min, delta_soc, s_next, boundary.soc_lo[t + 1],
@@ -725,10 +760,10 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                 i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
                 if np.isnan(i_lo):
                     continue
-                if np.isnan(i_hi) or i_hi < -limits.max_discharge_current_a:  # bounded by the pack's maximum power
-                    i_hi = max(-limits.max_discharge_current_a, -u / (2.0 * rd))
-                if i_lo > limits.max_charge_current_a:
-                    i_lo = limits.max_charge_current_a
+                if np.isnan(i_hi) or i_hi < -dis:  # bounded by the pack's maximum power
+                    i_hi = max(-dis, -u / (2.0 * rd))
+                if i_lo > chg:
+                    i_lo = chg
                 if i_hi > i_lo:
                     continue
                 # every level the window can land on (exact V)
@@ -806,7 +841,7 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
         rc = np.interp(s, curve.soc, curve.r_charge_ohm)
         rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
         ib = _battery_current(u, rc, rd, battery_power_w[t])
-        if not _current_ok(ib, limits):
+        if not _current_ok(ib, limits, s):
             if first_bad == n:
                 first_bad = t
             if np.isnan(ib):
@@ -830,4 +865,5 @@ def fixed_level_steps(count, battery_power_w, blocks, levels, limits, out):
                     continue
                 ib = _battery_current(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],
                                       battery_power_w[t, f])
-                out[t, b, f] = _level_of_current(ib, levels) if _current_ok(ib, limits) else np.nan
+                ok = _current_within(ib, blocks.max_charge_current_a[b], blocks.max_discharge_current_a[b])
+                out[t, b, f] = _level_of_current(ib, levels) if ok else np.nan

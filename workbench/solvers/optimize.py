@@ -18,6 +18,7 @@ from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
 from ..units import KM_PER_M
 from . import kernels, resolution
 from .base import Problem, final_ceiling, final_target
+from .grid import battery_limits
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings, with_overrides
@@ -198,9 +199,7 @@ def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
     soc = np.empty(n + 1)
     current = np.empty(n)
     first_bad = kernels.replay_soc(float(result.soc[0]), power, kernels.BatteryCurve(bat.soc, bat.u_internal_v,
-                                   bat.r_charge_ohm, bat.r_discharge_ohm), kernels.BatteryLimits(
-                                   bat.capacity_as, bat.coulombic_efficiency, bat.max_charge_current_a,
-                                   bat.max_discharge_current_a), dt, soc, current)
+                                   bat.r_charge_ohm, bat.r_discharge_ohm), battery_limits(bat), dt, soc, current)
     co2 = win.co2_rate_g_per_s(rows, column, result.mode, result.motor_torque_nm)
     return {"soc": soc, "battery_current_a": current, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt),
             "distance_m": problem.required.distance_m, "first_limit_broken": None if first_bad == n else int(first_bad)}
