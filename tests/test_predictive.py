@@ -154,3 +154,14 @@ def test_the_preview_study_on_two_dask_workers_gives_the_serial_rows(hybrid):
     parallel = preview_study(hybrid, part, scheduler="local", workers=2, **kw)
     assert list(serial["strategy"]) == list(parallel["strategy"])
     assert np.array_equal(serial["corrected_g_per_km"].to_numpy(float), parallel["corrected_g_per_km"].to_numpy(float))
+
+
+@pytest.mark.parametrize("horizon_s", [1e9, 60.0])
+def test_the_predictive_controller_ends_inside_a_terminal_window(hybrid, eudc, eudc_price, horizon_s):
+    from workbench import Settings
+
+    window = (0.62, 0.625)  # above the initial 0.6: the controller must charge for it
+    r = simulate(hybrid, eudc, Predictive(horizon_s=horizon_s, price_g_per_soc=eudc_price), Settings(final_soc=window), **QUIET)
+    assert window[0] - 1e-6 <= r.soc[-1] <= window[1] + 1e-6
+    free = simulate(hybrid, eudc, Predictive(horizon_s=horizon_s, price_g_per_soc=eudc_price), **QUIET)
+    assert free.soc[-1] < window[0]  # without the window it would not end there

@@ -75,7 +75,17 @@ class Predictive(Strategy):
         self.dt, self.n = req.step_s, req.n_steps
         self.H = int(round(self.horizon_s / self.dt))
         self.R = max(1, int(round(self.replan_every_s / self.dt)))
-        self.target = sim.settings.initial_soc
+        # the cycle's end condition, as the solvers read it: sustain (the initial SoC, at least),
+        # free, a target (at least) or a window (lo, hi)
+        final = sim.settings.final_soc
+        self.final_soc = sim.settings.initial_soc if final == "sustain" else final
+        if isinstance(final, (tuple, list)):
+            self.end_lo, self.end_hi = float(final[0]), float(final[1])
+        else:
+            self.end_lo = -np.inf if final == "free" else float(self.final_soc)
+            self.end_hi = np.inf
+        self.target = sim.settings.initial_soc if not np.isfinite(self.end_lo) else min(
+            max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
         self.price = self._price(sim)
         base = sim.cycle
         if not (base.is_regular and abs(base.step_s - self.dt) < 1e-12):
@@ -120,7 +130,7 @@ class Predictive(Strategy):
             return
         t0 = time.perf_counter()
         to_end = end == self.n
-        settings = dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.target if to_end else "free",
+        settings = dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc if to_end else "free",
                                        method="mixed", error_estimate=False)
         problem = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False)
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
@@ -141,7 +151,7 @@ class Predictive(Strategy):
         if self.plan is not None and t + 1 < self.plan_end + 1:
             return self.plan.at(t - self.plan_t, soc_next)
         if t + 1 >= self.n:  # the last step: the cycle's end condition
-            return np.where(soc_next >= self.target - 1e-9, 0.0, np.inf)
+            return np.where((soc_next >= self.end_lo - 1e-9) & (soc_next <= self.end_hi + 1e-9), 0.0, np.inf)
         return self.price * (self.target - soc_next)
 
     # --------------------------------------------------------------------------------------
