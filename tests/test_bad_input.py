@@ -2,10 +2,12 @@
 
 import re
 
+import numpy as np
+
 import pytest
 
 from conftest import constant_cycle
-from workbench import DriveCycle, InputError, Vehicle, optimize
+from workbench import DriveCycle, InputError, Vehicle, optimize, required_torques
 from workbench.models.components import Engine, Motor
 from workbench.shipped import MAPS_DIR
 
@@ -286,3 +288,77 @@ def test_report_and_output_options_that_would_mix_or_override_are_refused(tmp_pa
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
     assert not (tmp_path / "same.out").exists() and not (tmp_path / "r").exists()
+
+
+# --- found in this session's pass over issue 11's leftovers ---------------------------------------------------------------
+def _shipped_with_absolute_paths() -> str:
+    return (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
+        '"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6')
+
+
+def test_an_array_of_tables_is_named_as_such(tmp_path):
+    p = tmp_path / "v.toml"
+    p.write_text(_shipped_with_absolute_paths().replace("[body]", "[[body]]"))
+    with pytest.raises(InputError, match=r"\[\[body\]\]: \[\[body\]\] is an array of tables; write \[body\]"):
+        Vehicle.load(p)   # was "body: unknown key; did you mean 'body'?"
+
+
+@pytest.mark.parametrize("name, key, match", [
+    ("motor_pm49_limits.csv", "motor_pm49_limits", r"column 'speed_rpm': 1 row: a curve needs at least two speed_rpm points"),
+    ("engine_cng_1600_full_load.csv", "engine_cng_1600_full_load", r"column 'speed_rpm': 1 row"),
+    ("battery_nimh6_module.csv", "battery_nimh6_module", r"column 'soc': 1 row"),
+])
+def test_a_one_row_curve_is_named_not_blamed_on_a_cycle_step(tmp_path, name, key, match):
+    lines = (MAPS_DIR / name).read_text().splitlines()
+    first = next(k for k, line in enumerate(lines) if not line.startswith("#"))
+    (tmp_path / name).write_text("\n".join(lines[: first + 2]) + "\n")  # the header and one row
+    p = tmp_path / "v.toml"
+    p.write_text(_shipped_with_absolute_paths().replace(f'"{MAPS_DIR}/{name}"', f'"{tmp_path / name}"'))
+    with pytest.raises(InputError, match=match):   # a one-row motor limit was "no gear can drive step 22"
+        Vehicle.load(p)
+
+
+def test_a_motor_map_with_an_unknown_values_line_is_named(tmp_path):
+    p = _copy(tmp_path, "motor_pm49_current.csv", lambda t: t.replace("# values: current_a", "# values: current_amps"))
+    with pytest.raises(InputError, match=r"metadata 'values': 'current_amps': a motor map gives '# values: current_a'"):
+        Motor.from_files(p, MAPS_DIR / "motor_pm49_limits.csv")   # was read as a current map (prefix match)
+
+
+@pytest.mark.parametrize("make, match", [
+    (lambda: DriveCycle(np.array(["0", "1"]), np.array(["1", "2"])), r"cycle: time_s: is not an array of numbers"),
+    (lambda: DriveCycle([0, 1, 2], [0, 1, 0], gear=[0, 1.5, 0]), r"gear: is not an array of whole gear numbers"),
+    (lambda: DriveCycle.load("NEDC").resample("a"), r"NEDC: step_s: 'a' is not a finite number of seconds"),
+    (lambda: DriveCycle.load("NEDC").resample(1e9), r"NEDC: step 1e\+09 s: is longer than the cycle \(1180 s\)"),
+    (lambda: required_torques(Vehicle.load(), DriveCycle.load("NEDC"), "a"), r"step_s: 'a' is not a finite number"),
+])
+def test_python_api_misuse_is_an_input_error_not_a_type_error(make, match):
+    with pytest.raises(InputError, match=match):
+        make()
+
+
+def test_a_step_that_smooths_the_cycle_away_is_refused_with_the_coarsest_that_keeps_it(capsys):
+    from workbench.cli import main
+
+    assert main(["optimize", "--step", "30", "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(r"NEDC: step 30 s: resampled at this step the cycle loses 17% of its "
+                                                    r"accelerations .*use a step of at most 10 s", err), err
+    coarse = DriveCycle.load("NEDC").resample(30.0)  # resampled on purpose: the user's own cycle
+    assert optimize(Vehicle.load(), coarse, step_s=30.0, error_estimate=False, with_reference=False).co2_g_per_km > 0
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("STEP_S=0", r"parameter STEP_S: 0 is not a time step > 0 \[s\]"),
+    ("CYCLE=NEDX", r"parameter CYCLE: NEDX: cycle name: no such cycle"),
+    ("SOC_MIN=0.7", r"parameters SOC_MIN = 0.7 and SOC_MAX = 0.65 \(its default\): SOC_MIN must be below SOC_MAX"),
+    ("T_START=2000", r"the part of NEDC \(0-1180 s\) between them has less than two samples or never moves"),
+    ("HORIZONS=[0,-5]", r"parameter HORIZONS\[1\]: -5 is not a horizon >= 0"),
+    ("VEHICLE=nope", r"parameter VEHICLE: nope: vehicle name: no such vehicle"),
+])
+def test_report_parameter_values_are_checked_before_the_first_notebook(tmp_path, capsys, setting, message):
+    from workbench.cli import main
+
+    code = main(["report", "--notebooks", "01,04,07", "--set", setting, "--out", str(tmp_path / "r")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
+    assert not (tmp_path / "r").exists()

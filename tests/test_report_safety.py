@@ -21,7 +21,7 @@ def fake_execute(monkeypatch):
 
     def execute(nb, params, run_dir, kernel_name="python3"):
         calls.append((nb, dict(params), run_dir.name))
-        if params.get("CYCLE") == "BOOM":
+        if params.get("CYCLE") == "US06":
             raise KeyboardInterrupt
         (run_dir / f"{nb}.html").write_text(f"<p>{nb} {params}</p>")
         return {"co2_g_per_km": 80.0} if nb.startswith("04") else {}
@@ -81,10 +81,10 @@ def test_a_second_report_into_the_same_folder_never_touches_the_first(tmp_path, 
 def test_an_interrupted_report_leaves_an_index_of_its_finished_runs(tmp_path, fake_execute):
     out = tmp_path / "r"
     with pytest.raises(KeyboardInterrupt):
-        run_report({}, {"CYCLE": ["NEDC", "BOOM", "UDDS"]}, ["04_optimal_operation"], out, progress=lambda s: None)
+        run_report({}, {"CYCLE": ["NEDC", "US06", "UDDS"]}, ["04_optimal_operation"], out, progress=lambda s: None)
     index = (out / "index.html").read_text()
     assert "CYCLE=NEDC/04_optimal_operation.html" in index
-    interrupted = json.loads((out / "CYCLE=BOOM" / "status.json").read_text())
+    interrupted = json.loads((out / "CYCLE=US06" / "status.json").read_text())
     assert interrupted["ok"] is False and "interrupted" in interrupted["error"]
     assert not (out / "CYCLE=UDDS").exists() and not (out / runner.LOCK_NAME).exists()
 

@@ -25,6 +25,8 @@ U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest t
 
 
 def _check_increasing(path, name, x):
+    if len(x) < 2:  # one row: a curve over speed (or SoC) needs two points
+        raise InputError(path, f"column '{name}'", f"{len(x)} row: a curve needs at least two {name} points")
     bad = np.nonzero(np.diff(x) <= 0)[0]
     if bad.size:
         raise InputError(path, f"column '{name}'", f"not strictly increasing at {x[bad[0]]} -> {x[bad[0] + 1]}")
@@ -318,13 +320,15 @@ class Motor:
             raise InputError(map_path, "metadata 'u_meas_v'", f"{u_meas:g} V is not a DC-bus voltage in "
                              f"[{U_MEAS_RANGE_V[0]:g}, {U_MEAS_RANGE_V[1]:g}] V (volts, not kilovolts)")
         speed = g.row_values * RAD_PER_S_PER_RPM
-        if kind.startswith("current_a"):
+        if kind == "current_a":
             current = g.values
-        elif kind.startswith("efficiency"):
+        elif kind == "efficiency":
             current = current_map_from_efficiency(map_path, speed, g.column_values, g.values, u_meas, no_load_losses)
         else:
-            raise InputError(map_path, "header", "needs '# values: current_a' or '# values: efficiency'")
-        if kind.startswith("current_a") and no_load_losses != "nearest":
+            raise InputError(map_path, "metadata 'values'", f"{kind!r}: a motor map gives '# values: current_a' (the DC "
+                             "current at u_meas_v, A) or '# values: efficiency' (0-1)" if kind else
+                             "missing: a motor map needs '# values: current_a' or '# values: efficiency'")
+        if kind == "current_a" and no_load_losses != "nearest":
             raise InputError(map_path, "metadata 'values'", f"'current_a': [motor] no_load_losses = {no_load_losses!r} "
                              "applies to an efficiency map (a current map gives its losses everywhere); remove the key")
         if np.any(c["max_torque_nm"] < 0) or np.any(c["min_torque_nm"] > 0):
@@ -570,7 +574,7 @@ class Battery:
             c["r_charge_ohm"] = c["r_discharge_ohm"]
         if extrapolation not in EXTRAPOLATION_RULES:
             raise InputError(path, "[battery] table_extrapolation", f"{extrapolation!r} is not one of {list(EXTRAPOLATION_RULES)}")
-        if extrapolation != "error" and len(c["soc"]) >= 2 and (c["soc"][0] > 0 or c["soc"][-1] < 1):
+        if extrapolation != "error" and (c["soc"][0] > 0 or c["soc"][-1] < 1):
             x = c["soc"]
             ends = [e for e, beyond in ((0.0, x[0] > 0), (1.0, x[-1] < 1)) if beyond]
             new = np.unique(np.concatenate([x, ends]))
@@ -587,8 +591,6 @@ class Battery:
                     raise InputError(path, f"column '{col}'", f"{extrapolation} extrapolation to SoC {new[k]:g} gives "
                                      f"{c[col][k]:.4g}, not positive: use 'clamp' or extend the table")
             c["soc"] = new
-        elif extrapolation != "error" and len(c["soc"]) == 1:
-            raise InputError(path, "column 'soc'", "one row: a table needs two SoC points to extrapolate from")
         r_chg = c["r_charge_ohm"]
         ns, npar = modules_in_series, strings_in_parallel
         curves = {f"{col.split('_')[1]}_current_curve_a": c[col] * npar for col in limit_columns}  # of one string

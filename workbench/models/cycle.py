@@ -50,9 +50,27 @@ class DriveCycle:
     source: str = ""
 
     def __post_init__(self):
+        name = self.name if isinstance(self.name, str) else repr(self.name)
+        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m"):
+            value = getattr(self, label)
+            if value is None:
+                continue
+            try:
+                if isinstance(value, (str, bytes)) or np.asarray(value).dtype.kind not in "biuf":
+                    raise TypeError
+                array = np.asarray(value, dtype=float)
+            except (TypeError, ValueError):
+                first = value if isinstance(value, (str, bytes)) else np.asarray(value, dtype=object).ravel()[:1].tolist()
+                raise InputError(name, label, f"is not an array of numbers (it begins {str(first)[:40]})") from None
+            object.__setattr__(self, label, array)
+        if self.gear is not None:
+            g = np.asarray(self.gear)
+            if g.dtype.kind not in "biuf" or (g.size and not np.all(np.isfinite(g.astype(float)))) or np.any(g != np.round(g)):
+                raise InputError(name, "gear", "is not an array of whole gear numbers (0 = neutral)")
+            object.__setattr__(self, "gear", g.astype(np.int64))
         if self.grade_m_per_m is None:
             object.__setattr__(self, "grade_m_per_m", np.zeros(len(np.atleast_1d(self.time_s))))
-        validate_trace(self.name, self.time_s, self.speed_mps, self.grade_m_per_m)
+        validate_trace(name, self.time_s, self.speed_mps, self.grade_m_per_m)
 
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
@@ -158,9 +176,10 @@ class DriveCycle:
         the last sample at or before each new time. The end time is kept when it is a multiple of
         the step; otherwise the grid ends at the last multiple before it.
         """
-        if step_s <= 0:
-            raise InputError(self.name, "resample", f"step {step_s} s is not positive")
+        step_s = check_step_s(self.name, step_s)
         t0, t1 = self.time_s[0], self.time_s[-1]
+        if step_s > t1 - t0:
+            raise InputError(self.name, f"step {step_s:g} s", f"is longer than the cycle ({t1 - t0:g} s)")
         n = int(np.floor((t1 - t0) / step_s + 1e-9)) + 1
         t = t0 + step_s * np.arange(n)
         gear = None
@@ -196,6 +215,46 @@ class DriveCycle:
         if self.elevation_m is not None:
             data["elevation_m"] = self.elevation_m
         return pd.DataFrame(data)
+
+
+def check_step_s(name: str, step_s) -> float:
+    """A time step: a positive finite number of seconds (not a string, not a bool)."""
+    import numbers
+
+    if isinstance(step_s, bool) or not isinstance(step_s, numbers.Real) or not np.isfinite(float(step_s)):
+        raise InputError(name, "step_s", f"{step_s!r} is not a finite number of seconds")
+    if step_s <= 0:
+        raise InputError(name, "step_s", f"step {step_s:g} s is not positive")
+    return float(step_s)
+
+
+#: a time step coarser than the cycle's that loses more than this share of its positive kinetic
+#: energy (its accelerations) is refused: the problem would no longer be the cycle's
+COARSE_STEP_MAX_LOSS = 0.10
+
+
+def positive_kinetic_energy_j_per_kg(cycle: "DriveCycle") -> float:
+    """The sum of the rises of v^2 / 2 between samples [J/kg]: what the accelerations ask of the car."""
+    return float(np.sum(np.maximum(np.diff(cycle.speed_mps ** 2), 0.0)) / 2.0)
+
+
+def check_resampling(cycle: "DriveCycle", resampled: "DriveCycle", step_s: float) -> None:
+    """Refuse a step that smooths the cycle's accelerations away (more than COARSE_STEP_MAX_LOSS
+    of its positive kinetic energy), naming the loss and the coarsest step that keeps it; a cycle
+    resampled on purpose (DriveCycle.resample) is the user's own cycle and passes."""
+    p0 = positive_kinetic_energy_j_per_kg(cycle)
+    if p0 <= 0:
+        return
+    p1 = positive_kinetic_energy_j_per_kg(resampled)
+    loss = 1.0 - p1 / p0
+    if loss <= COARSE_STEP_MAX_LOSS:
+        return
+    kept = [s for s in (0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0) if s < step_s
+            and 1.0 - positive_kinetic_energy_j_per_kg(cycle.resample(s)) / p0 <= COARSE_STEP_MAX_LOSS]
+    hint = f"use a step of at most {max(kept):g} s" if kept else "use the cycle's own sampling"
+    raise InputError(cycle.name, f"step {step_s:g} s", f"resampled at this step the cycle loses {loss:.0%} of its "
+                     f"accelerations (positive kinetic energy {p1:.0f} of {p0:.0f} J/kg), so the problem is no longer "
+                     f"this cycle: {hint}, or resample the cycle yourself (DriveCycle.resample) to drive it coarse on purpose")
 
 
 def validate_trace(name: str, time_s, speed_mps, grade) -> None:

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..units import KMH_PER_MPS, RPM_PER_RAD_PER_S
-from .cycle import DriveCycle
+from .cycle import DriveCycle, check_resampling, check_step_s
 from .vehicle import Vehicle
 
 
@@ -89,8 +89,12 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     """Eqs. 2.1-2.5 on every step of the cycle, in every gear; ``kinematics``: see the module."""
     if kinematics not in KINEMATICS:
         raise InputError("required_torques", "kinematics", f"{kinematics!r} is not one of {list(KINEMATICS)}")
+    if step_s is not None:
+        step_s = check_step_s(cycle.name, step_s)
     if step_s is not None and not (cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12):
-        cycle = cycle.resample(step_s)
+        resampled = cycle.resample(step_s)
+        check_resampling(cycle, resampled, step_s)
+        cycle = resampled
     dt = cycle.step_s
     v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
     a = (v1 - v0) / dt

@@ -193,6 +193,10 @@ def validate_vehicle(data: dict, path: Path) -> None:
     """Check a parsed vehicle TOML against VEHICLE_SCHEMA; raises InputError at the first problem."""
     sections = set(VEHICLE_SCHEMA) - {""} | FREE_SECTIONS
     for name, value in data.items():
+        if isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
+            kind = f"[[{name}]] is an array of tables"
+            raise InputError(path, f"[[{name}]]", f"{kind}; write [{name}] (one table of keys)" if name in sections
+                             else f"{kind}, and no section of a vehicle file{_suggest(name, sections)}")
         if isinstance(value, dict):
             if name not in sections:
                 raise InputError(path, f"[{name}]", f"unknown section{_suggest(name, sections)} "

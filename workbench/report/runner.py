@@ -140,6 +140,111 @@ def check_parameter(notebook: str, name: str, value, declared: str):
                          f"not {value!r} ({type(value).__name__}){hint}")
 
 
+def _share(x):
+    return 0 <= x <= 1
+
+
+def _positive(x):
+    return x > 0
+
+
+def _non_negative(x):
+    return x >= 0
+
+
+# what the shipped notebooks' parameters must be, beyond their type: checked for every run before
+# the first notebook starts (a report of 50 runs must not fail in run 37 on a value it was given)
+VALUE_RULES = {
+    "STEP_S": (_positive, "a time step > 0 [s]"),
+    "SOC_MIN": (_share, "a SoC in [0, 1]"), "SOC_MAX": (_share, "a SoC in [0, 1]"),
+    "SOC_WINDOW": (lambda x: 0 < x <= 0.8, "a SoC window width in (0, 0.8]"),
+    "RECUPERATION": (_share, "a share in [0, 1]"), "BUDGET_EUR": (_non_negative, "a budget >= 0 [EUR]"),
+    "BATTERY_FACTOR": (_positive, "a number of strings > 0"), "T_START": (_non_negative, "a time >= 0 [s]"),
+    "T_END": (_positive, "a time > 0 [s]"), "COMPARE_HORIZON_S": (_non_negative, "a horizon >= 0 [s]"),
+    "NOISE_MPS": (_non_negative, "a speed error >= 0 [m/s]"), "FROM_SOC": (_share, "a SoC in [0, 1]"),
+    "FROM_TIME_S": (_non_negative, "a time >= 0 [s]"), "LEVELS": (lambda x: x >= 2, "at least 2 SoC levels"),
+    "PARETO_LEVELS": (lambda x: x >= 2, "at least 2 SoC levels"), "STEPS": (lambda x: x >= 3, "at least 3 steps"),
+    "STATES": (lambda x: x >= 1, "at least 1 state"),
+    "PREVIEW": (lambda x: x in ("perfect", "smoothed", "noisy"), "one of perfect, smoothed, noisy"),
+    "COST": (lambda x: x in ("added_cost_eur", "added_mass_kg"), "added_cost_eur or added_mass_kg"),
+}
+LIST_RULES = {"LEVELS": "LEVELS", "STEP_WIDTHS_S": "STEP_S", "CONVERGENCE_LEVELS": "LEVELS",
+              "CONVERGENCE_GRID_LEVELS": "LEVELS", "CONVERGENCE_MIXED_LEVELS": "LEVELS", "BATTERY_FACTORS": "BATTERY_FACTOR",
+              "SOC_WINDOWS": "SOC_WINDOW", "RECUPERATION_SHARES": "RECUPERATION", "HORIZONS": "COMPARE_HORIZON_S",
+              "PARETO_PENALTIES": "NOISE_MPS"}
+
+
+def _declared_defaults(declared: dict) -> dict:
+    """The notebooks' own default values (the first notebook's where several declare one)."""
+    import ast
+
+    out = {}
+    for info in declared.values():
+        for name, spec in info.items():
+            try:
+                out.setdefault(name, ast.literal_eval(spec.get("default", "None")))
+            except (ValueError, SyntaxError):
+                pass
+    return out
+
+
+def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
+    """The values of one run against VALUE_RULES, the vehicle and cycles loaded (a typo in a name
+    is found here, not in a notebook), and the pairs that must be ordered (SOC_MIN < SOC_MAX,
+    T_START < T_END); ValueError naming the parameter and the reason."""
+    from ..errors import InputError
+
+    def bad(name, value, why):
+        return ValueError(f"parameter {name}: {value!r} is not {why}")
+
+    for name, value in params.items():
+        if value is None or isinstance(value, bool):
+            continue
+        rule = VALUE_RULES.get(name)
+        items = [(name, value, rule)]
+        if isinstance(value, list) and name in LIST_RULES:
+            items = [(f"{name}[{k}]", v, VALUE_RULES[LIST_RULES[name]]) for k, v in enumerate(value)]
+        for label, v, r in items:
+            if r is None or isinstance(v, bool):
+                continue
+            try:
+                ok = r[0](v)
+            except TypeError:
+                ok = False
+            if not ok:
+                raise bad(label, v, r[1])
+    from ..models.cycle import DriveCycle
+    from ..models.vehicle import Vehicle
+
+    full = {**(defaults or {}), **params}
+    try:
+        if isinstance(params.get("VEHICLE"), str):
+            Vehicle.load(params["VEHICLE"])
+    except InputError as e:
+        raise ValueError(f"parameter VEHICLE: {e}") from None
+    try:
+        for c in [params["CYCLE"]] if isinstance(params.get("CYCLE"), str) else []:
+            DriveCycle.load(c)
+        for k, c in enumerate(params.get("CYCLES") or []):
+            if isinstance(c, str):
+                DriveCycle.load(c)
+    except InputError as e:
+        raise ValueError(f"parameter CYCLE{'S' if 'CYCLES' in params else ''}: {e}") from None
+    if isinstance(full.get("CYCLE"), str) and (params.get("T_START") is not None or params.get("T_END") is not None):
+        cycle = DriveCycle.load(full["CYCLE"])
+        try:
+            cycle.part(full.get("T_START"), full.get("T_END")).check_moves()
+        except InputError:
+            raise ValueError(f"parameters T_START = {full.get('T_START')!r}, T_END = {full.get('T_END')!r}: the part of "
+                             f"{full['CYCLE']} ({cycle.time_s[0]:g}-{cycle.time_s[-1]:g} s) between them has less than "
+                             "two samples or never moves (no distance for g/km)") from None
+    for lo, hi in (("SOC_MIN", "SOC_MAX"), ("T_START", "T_END")):
+        if (lo in params or hi in params) and isinstance(full.get(lo), (int, float)) and isinstance(full.get(hi), (int, float)) \
+                and not full[lo] < full[hi]:
+            given = lambda k: f"{k} = {full[k]!r}{'' if k in params else ' (its default)'}"  # noqa: E731
+            raise ValueError(f"parameters {given(lo)} and {given(hi)}: {lo} must be below {hi}")
+
+
 def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "python3") -> dict:
     """Run one notebook with the parameters it declares; returns what it recorded."""
     import papermill as pm
@@ -366,6 +471,9 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
         same = [p for p, x in zip(runs, labels) if x == clash]
         raise ValueError(f"runs {same} would share the folder name '{clash}'; give values that differ in letters, "
                          f"digits or . _ - =")
+    defaults = _declared_defaults(declared)
+    for params in runs:  # the values themselves (ranges, the vehicle and cycles found), still before any run
+        check_parameter_values(params, defaults)
     out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
     with ReportLock(out_dir):
