@@ -362,3 +362,18 @@ def test_report_parameter_values_are_checked_before_the_first_notebook(tmp_path,
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
     assert not (tmp_path / "r").exists()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["optimize", "--levels", "abc"], r"^workbench optimize: error: argument --levels: invalid int value: 'abc' \(see "
+                                      r"'workbench optimize --help'\)$"),
+    (["optimize", "--bogus"], r"^workbench: error: unrecognized arguments: --bogus"),
+    (["nothing"], r"^workbench: error: argument command: invalid choice: 'nothing'"),
+])
+def test_an_option_argparse_refuses_is_one_line_exit_2_without_the_usage_block(capsys, args, message):
+    from workbench.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(args)
+    err = capsys.readouterr().err.strip()
+    assert e.value.code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err

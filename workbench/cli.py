@@ -53,12 +53,20 @@ def _notebook_parameters_help() -> str:
     return "\n".join(lines)
 
 
+class _OneLineParser(argparse.ArgumentParser):
+    """argparse, with an error in one line (the usage block of every option would bury it) that
+    says where the options are listed; exit 2 as before."""
+
+    def error(self, message):
+        self.exit(2, f"{self.prog}: error: {message} (see '{self.prog} --help')\n")
+
+
 def build_parser() -> argparse.ArgumentParser:
     from . import __version__
 
-    p = argparse.ArgumentParser(prog="workbench", description="Globally optimal operation of a parallel hybrid by dynamic programming.")
+    p = _OneLineParser(prog="workbench", description="Globally optimal operation of a parallel hybrid by dynamic programming.")
     p.add_argument("--version", action="version", version=f"workbench {__version__} (distribution hev-workbench)")
-    sub = p.add_subparsers(dest="command", required=True)
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_OneLineParser)
     o = sub.add_parser("optimize", help="minimum-CO2 operation over a cycle, with the conventional references",
                        description="The minimum-CO2 operation of the hybrid over a cycle (the default method: mixed), its "
                        "discretisation error estimate, the paper's method at its grid beside it, and the conventional car.")
