@@ -413,3 +413,23 @@ def test_a_motor_or_battery_key_on_a_conventional_car_names_the_car_not_a_missin
     for key in ("motor.power_scale", "battery.strings_in_parallel", "hybrid.recuperation_share"):
         with pytest.raises(InputError, match=f"{key}: a conventional vehicle has no"):
             variant(conventional, {key: 1})
+
+
+def test_a_scheduler_that_cannot_be_reached_leaves_no_study_folder_behind(tmp_path, monkeypatch):
+    """A folder holds one study (other options are refused): a failed start must not bind it."""
+    from workbench.errors import InputError
+    from workbench.studies import execution
+
+    def unreachable(scheduler, workers):
+        raise InputError("scheduler", scheduler, "cannot connect: Timed out")
+
+    monkeypatch.setattr(execution, "open_client", unreachable)
+    out = tmp_path / "study"
+    vary = {"motor.power_scale": [0.5, 0.75, 1.0, 1.25]}
+    with pytest.raises(InputError, match="cannot connect"):
+        sweep("hybrid_wagon_cng", ["NEDC"], vary=vary, scheduler="tcp://127.0.0.1:9", out=out, progress=False)
+    assert not out.exists()
+    (tmp_path / "kept").mkdir()  # a folder the user made stays, and so does a study begun earlier
+    with pytest.raises(InputError):
+        sweep("hybrid_wagon_cng", ["NEDC"], vary=vary, scheduler="tcp://127.0.0.1:9", out=tmp_path / "kept", progress=False)
+    assert (tmp_path / "kept").is_dir() and not list((tmp_path / "kept").iterdir())

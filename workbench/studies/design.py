@@ -268,15 +268,29 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
                          "component_cost_eur": s["component_cost_eur"], "added_cost_eur": added_cost, "task": key})
     description = _study_description(base, cycles, vary, settings)
     out = None if out is None else Path(out)
+    new_folder = out is not None and not (out / STUDY_FILE).exists()
+    made_out = out is not None and not out.exists()
     if out is not None:
         _check_out(out, description)
         out.mkdir(parents=True, exist_ok=True)
         write_text_atomically(out / STUDY_FILE, json.dumps(description, indent=1, default=repr))
     store_dir = Path(store) if store is not None else (out / "tasks" if out is not None else None)
     stats = {}
-    results = run_tasks(solve_task, tasks, ResultStore(store_dir) if store_dir else None, scheduler=scheduler,
-                        workers=workers, desc=f"sweep: {len(built)} variant(s) x {len(cycles)} cycle(s)",
-                        keep=_stored, progress=progress, stats=stats)
+    try:
+        results = run_tasks(solve_task, tasks, ResultStore(store_dir) if store_dir else None, scheduler=scheduler,
+                            workers=workers, desc=f"sweep: {len(built)} variant(s) x {len(cycles)} cycle(s)",
+                            keep=_stored, progress=progress, stats=stats)
+    except InputError:
+        # nothing was computed (a scheduler that cannot be reached): the folder this call began is
+        # not left holding a study that binds it to these options
+        if new_folder and not (store_dir is not None and store_dir.exists() and any(store_dir.iterdir())):
+            (out / STUDY_FILE).unlink(missing_ok=True)
+            for d in (out / "tasks", out) if made_out else (out / "tasks",):
+                try:
+                    d.rmdir()
+                except OSError:
+                    pass
+        raise
     columns = ["status", "co2_g_per_km", "error_estimate_g_per_km", "conventional_best_gear_co2_g_per_km",
                "conventional_prescribed_gears_co2_g_per_km", "co2_g", "distance_km", "soc_final", "soc_levels", "method",
                "reason", "runtime_s", "from_store"]
