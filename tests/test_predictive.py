@@ -165,3 +165,27 @@ def test_the_predictive_controller_ends_inside_a_terminal_window(hybrid, eudc, e
     assert window[0] - 1e-6 <= r.soc[-1] <= window[1] + 1e-6
     free = simulate(hybrid, eudc, Predictive(horizon_s=horizon_s, price_g_per_soc=eudc_price), **QUIET)
     assert free.soc[-1] < window[0]  # without the window it would not end there
+
+
+def test_a_plan_from_the_whole_cycles_tables_is_the_plan_of_its_own_problem(hybrid, eudc):
+    """The controller slices stage costs computed once (a deterministic preview): every plan must
+    be the one its own horizon's problem gives, value for value."""
+    import dataclasses
+
+    from workbench import Settings
+    from workbench.solvers.mixed import MixedSolver
+    from workbench.solvers.optimize import prepare
+
+    settings = dataclasses.replace(Settings(), soc_initial=None, final_soc="free", method="mixed", error_estimate=False)
+    cycle = eudc.resample(settings.step_s)  # the controller's own samples: step k starts at sample k
+    whole = prepare(hybrid, cycle, settings, check=False)
+    tables = MixedSolver().tables(whole)
+    for start, end in ((100, 140), (0, 40), (whole.required.n_steps - 30, whole.required.n_steps)):
+        part = cycle.slice(cycle.time_s[start], cycle.time_s[end])
+        own = prepare(hybrid, part, settings, check=False)
+        terminal = 3000.0 * (0.6 - own.soc_grid)
+        a = MixedSolver().backward(own, terminal_value_g=terminal)
+        b = MixedSolver().backward(whole, terminal_value_g=terminal, tables=tables, start=start, end=end)
+        assert a.values.shape == b.values.shape == (end - start + 1, len(own.soc_grid))
+        assert np.array_equal(a.values, b.values) and np.array_equal(a.boundary.soc_lo, b.boundary.soc_lo)
+        assert np.isfinite(a.values[0]).any()

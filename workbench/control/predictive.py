@@ -100,6 +100,20 @@ class Predictive(Strategy):
             self.predicted_speed = base.speed_mps
         self.plan, self.plan_t, self.plan_end = None, -1, -1
         self.plans, self.planning_s = 0, 0.0
+        # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
+        # for every plan: its stage costs are computed once for the whole predicted cycle and every
+        # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
+        # its backward recursion
+        self.problem = self.tables = None
+        if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
+            t0 = time.perf_counter()
+            self.problem = prepare(sim.vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
+            self.tables = MixedSolver().tables(self.problem)
+            self.planning_s += time.perf_counter() - t0
+
+    def _plan_settings(self):
+        return dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc, method="mixed",
+                                   error_estimate=False)
 
     def _price(self, sim) -> float:
         if self.price_given is not None:
@@ -130,9 +144,11 @@ class Predictive(Strategy):
             return
         t0 = time.perf_counter()
         to_end = end == self.n
-        settings = dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc if to_end else "free",
-                                       method="mixed", error_estimate=False)
-        problem = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False)
+        if self.tables is not None:
+            problem, window = self.problem, dict(tables=self.tables, start=start, end=end)
+        else:
+            settings = dataclasses.replace(self._plan_settings(), final_soc=self.final_soc if to_end else "free")
+            problem, window = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False), {}
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
         import numba
 
@@ -140,7 +156,7 @@ class Predictive(Strategy):
         if end - start < 1000:  # a short horizon: threads cost more than they give (and spin beside other work)
             numba.set_num_threads(1)
         try:
-            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal)
+            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, **window)
         finally:
             numba.set_num_threads(threads)
         self.plans += 1

@@ -87,6 +87,24 @@ class CostToGo:
                          for s in np.atleast_1d(soc)])
 
 
+@dataclass(frozen=True)
+class StageTablesOfProblem:
+    """What :meth:`MixedSolver.tables` computes once per problem (every array over its steps)."""
+
+    block_of_level: np.ndarray
+    sub: object               # kernels.LevelSteps of the continuous decisions
+    cost: np.ndarray          # (n, B, K)
+    span: np.ndarray          # (n, B, 2)
+    fixed: object             # kernels.FixedDecisions
+    f_column: np.ndarray
+    f_mode: np.ndarray
+    f_torque: np.ndarray
+    extremes: object          # kernels.GridControls of the window ends (the boundary line)
+    curve: object
+    limits: object
+    stage_evaluations: int
+
+
 def fixed_decisions(problem: Problem, blocks, levels):
     """kernels.FixedDecisions at this resolution (the level step of each decision from each
     voltage block: eq. 2.10 with the block's U_i, R_i, eq. 4.1 inverted), and per decision its
@@ -120,11 +138,12 @@ class MixedSolver(Solver):
         "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
     )
 
-    def backward(self, problem: Problem, say=None, terminal_value_g=None) -> "CostToGo":
-        """The backward pass alone: the cost-to-go V_t on the SoC grid of every step (and the
-        boundary line of the lowest SoC that can still reach the end). ``terminal_value_g`` (one
-        value per SoC level) replaces the end condition: a receding-horizon controller prices the
-        charge left at its horizon's end with it (workbench.control.predictive)."""
+    def tables(self, problem: Problem, say=None) -> "StageTablesOfProblem":
+        """Everything the backward recursion reads that does not depend on the end condition: the
+        stage costs of the continuous decisions and the fixed decisions of every step, per voltage
+        block (and the extreme decisions the boundary line follows). Computed once per problem; a
+        receding-horizon controller with a deterministic preview slices them for every plan
+        (workbench.control.predictive), so each plan costs only its recursion."""
         say = say or (lambda line: None)
         settings, req, win = problem.settings, problem.required, problem.windows
         bat = problem.vehicle.battery
@@ -143,34 +162,60 @@ class MixedSolver(Solver):
         n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, sub,
                                            electrics(problem.vehicle), req.step_s, False, stage)
         fixed, f_column, f_mode, f_torque = fixed_decisions(problem, blocks, levels)
+        say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in "
+            f"{time.perf_counter() - t0:.2f} s")
+        valid, _, _, _, power, fixed_cost = win.extreme_decisions
+        cost = stage.cost_g[..., 0]
+        return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
+                                    kernels.GridControls(fixed_cost, power, valid),
+                                    kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm),
+                                    battery_limits(bat), int(n_eval))
+
+    def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
+                 start: int = 0, end: int | None = None) -> "CostToGo":
+        """The backward pass alone: the cost-to-go V_t on the SoC grid of every step (and the
+        boundary line of the lowest SoC that can still reach the end). ``terminal_value_g`` (one
+        value per SoC level) replaces the end condition: a receding-horizon controller prices the
+        charge left at its horizon's end with it (workbench.control.predictive). ``tables`` (from
+        :meth:`tables` of this problem) and ``start``, ``end``: the recursion over steps
+        start..end-1 only, from tables computed once; V_0 of the result is then V_start."""
+        say = say or (lambda line: None)
+        settings, req = problem.settings, problem.required
+        n = req.n_steps
+        end = n if end is None else int(end)
+        if not 0 <= start < end <= n:
+            raise ValueError(f"steps {start}..{end} are not inside the problem's 0..{n}")
+        m = end - start
+        soc_grid = problem.soc_grid
+        x = len(soc_grid)
+        tb = tables if tables is not None else self.tables(problem, say)
         t1 = time.perf_counter()
-        say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in {t1 - t0:.2f} s")
-        values = np.empty((n + 1, x))
-        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
+        part = slice(start, end)
+        cost, span = tb.cost[part], tb.span[part]
+        fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
+                                       tb.fixed.level_step[part])
+        extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
+        values = np.empty((m + 1, x))
+        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
         if terminal_value_g is None:
             target = final_target(problem)
-            end = soc_grid[0] if target is None else max(target, soc_grid[0])
-            values[n] = final_values(problem, soc_grid)  # at or above the target (and within a final window)
-            boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
+            end_soc = soc_grid[0] if target is None else max(target, soc_grid[0])
+            values[m] = final_values(problem, soc_grid)  # at or above the target (and within a final window)
+            boundary.value_lo[m] = 0.0 if end_soc > soc_grid[0] else np.nan
         else:
-            target, end = None, soc_grid[0]
-            values[n] = np.asarray(terminal_value_g, float)
-        boundary.soc_lo[n] = end
-        valid, _, _, _, power, fixed_cost = problem.windows.extreme_decisions
-        extremes = kernels.GridControls(fixed_cost, power, valid)
-        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
-        limits = battery_limits(bat)
-        kernels.boundary_line(extremes, curve, limits, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
-        cost = stage.cost_g[..., 0]
-        span = finite_span(cost)
+            target, end_soc = None, soc_grid[0]
+            values[m] = np.asarray(terminal_value_g, float)
+        boundary.soc_lo[m] = end_soc
+        kernels.boundary_line(extremes, tb.curve, tb.limits, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
         evaluated = 0
-        for t_start, t_end in backward_chunks(problem, say):
-            evaluated += kernels.mixed_backward(cost, span, block_of_level, sub.k_lo, R, fixed, values, extremes, curve, limits,
-                                                req.step_s, float(soc_grid[0]), float(settings.delta_soc), boundary,
-                                                t_start, t_end)
+        ranges = backward_chunks(problem, say) if m == n else [(0, m)]
+        for t_start, t_end in ranges:
+            evaluated += kernels.mixed_backward(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps, fixed, values,
+                                                extremes, tb.curve, tb.limits, req.step_s, float(soc_grid[0]),
+                                                float(settings.delta_soc), boundary, t_start, t_end)
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
-        return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, f_column, f_mode,
-                        f_torque, curve, limits, target, evaluated, int(n_eval))
+        return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, tb.f_column[part],
+                        tb.f_mode[part], tb.f_torque[part], tb.curve, tb.limits, target, evaluated, tb.stage_evaluations)
 
     def solve(self, problem: Problem, say) -> Trajectory:
         settings, req, win = problem.settings, problem.required, problem.windows
