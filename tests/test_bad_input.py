@@ -327,6 +327,8 @@ def test_a_motor_map_with_an_unknown_values_line_is_named(tmp_path):
 @pytest.mark.parametrize("make, match", [
     (lambda: DriveCycle(np.array(["0", "1"]), np.array(["1", "2"])), r"cycle: time_s: is not an array of numbers"),
     (lambda: DriveCycle([0, 1, 2], [0, 1, 0], gear=[0, 1.5, 0]), r"gear: is not an array of whole gear numbers"),
+    (lambda: DriveCycle(np.arange(21.0), np.full(21, 5.0), gear=[1, 2]), r"gear: has shape \(2,\): one prescribed gear per "
+                                                                       r"sample \(21\) is expected"),  # was clamped: gear 2 throughout
     (lambda: DriveCycle.load("NEDC").resample("a"), r"NEDC: step_s: 'a' is not a finite number of seconds"),
     (lambda: DriveCycle.load("NEDC").resample(1e9), r"NEDC: step 1e\+09 s: is longer than the cycle \(1180 s\)"),
     (lambda: required_torques(Vehicle.load(), DriveCycle.load("NEDC"), "a"), r"step_s: 'a' is not a finite number"),
@@ -341,10 +343,18 @@ def test_a_step_that_smooths_the_cycle_away_is_refused_with_the_coarsest_that_ke
 
     assert main(["optimize", "--step", "30", "--quiet"]) == 2
     err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and re.search(r"NEDC: step 30 s: resampled at this step the cycle loses 17% of its "
-                                                    r"accelerations .*use a step of at most 10 s", err), err
+    assert len(err.splitlines()) == 1 and re.search(r"NEDC: step 30 s: resampled at this step the cycle asks 21.9% less "
+                                                    r"traction work of the wheels than at 1 s .*use a step of at most 5 s", err), err
+    with pytest.raises(InputError, match=r"step 20 s: .* 10.5% less traction work"):  # it would lower the optimum by 6 %
+        optimize(Vehicle.load(), "NEDC", step_s=20.0, error_estimate=False, with_reference=False)
     coarse = DriveCycle.load("NEDC").resample(30.0)  # resampled on purpose: the user's own cycle
     assert optimize(Vehicle.load(), coarse, step_s=30.0, error_estimate=False, with_reference=False).co2_g_per_km > 0
+    # a 10 Hz log with 5 cm/s of noise: its noise is no acceleration the 0.5 s default smooths away
+    wltc = DriveCycle.load("WLTC_3b")
+    t = np.arange(0.0, wltc.time_s[-1] + 1e-9, 0.1)
+    noisy = np.maximum(np.interp(t, wltc.time_s, wltc.speed_mps) + 0.05 * np.random.default_rng(0).standard_normal(t.size), 0)
+    log = DriveCycle(t, np.where(np.interp(t, wltc.time_s, wltc.speed_mps) > 0, noisy, 0.0), name="log")
+    assert required_torques(Vehicle.load(), log, 0.5).n_steps == int(round(wltc.time_s[-1] / 0.5))
 
 
 @pytest.mark.parametrize("setting, message", [

@@ -118,18 +118,23 @@ def test_a_linear_extrapolation_that_gives_negative_co2_is_refused(hybrid, tmp_p
 
 
 # --- the motor map ----------------------------------------------------------------------------------------------------
-def test_a_motor_map_that_starts_above_standstill_follows_its_rule(hybrid, tmp_path):
+def test_a_motor_map_short_of_its_speeds_follows_its_rule(hybrid, tmp_path):
     text = (MAPS_DIR / "motor_pm49_current.csv").read_text().splitlines()
     data = [k for k, line in enumerate(text) if line[:1].isdigit()]
     path = tmp_path / "motor.csv"
     path.write_text("\n".join(text[: data[0]] + text[data[1]:]) + "\n")  # without the 0 rpm row
     with pytest.raises(InputError, match=r"motor.csv: speed axis: covers \d+ to 8500 rpm, but the power train needs 0 rpm"):
         variant(hybrid, {"motor.map": str(path)})
-    clamp = variant(hybrid, {"motor.map": str(path), "motor.map_extrapolation": "clamp"}).motor
-    first = float(text[data[1]].split(",")[0]) * RPM
-    t = np.array([-40.0, 20.0, 150.0])
-    assert np.allclose(clamp.current_a_at(np.zeros(3), t), clamp.current_a_at(np.full(3, first), t))
-    assert clamp.extrapolated == ("speed 0 rpm (clamp)",)
+    top = tmp_path / "top.csv"
+    top.write_text("\n".join(text[: data[-1]]) + "\n")  # without the 8500 rpm row
+    lin = variant(hybrid, {"motor.map": str(top), "motor.map_extrapolation": "linear"}).motor
+    assert lin.extrapolated == ("speed 8500 rpm (linear)",)
+    s1, s2 = (float(text[data[k]].split(",")[0]) * RPM for k in (-3, -2))
+    t = np.array([-40.0, 20.0, 50.0])
+    i1, i2 = lin.current_a_at(np.full(3, s1), t), lin.current_a_at(np.full(3, s2), t)
+    assert np.allclose(lin.current_a_at(np.full(3, 8500 * RPM), t), i2 + (8500 * RPM - s2) * (i2 - i1) / (s2 - s1))
+    assert np.allclose(lin.current_a_at(np.full(3, 8500 * RPM), t), hybrid.motor.current_a_at(np.full(3, 8500 * RPM), t),
+                       rtol=0.05, atol=1.0)  # near the measured row it replaces
 
 
 def test_zero_no_load_losses_draw_no_current_where_the_efficiency_map_has_no_losses(hybrid):
@@ -188,13 +193,13 @@ def _gearbox_map(path: Path, speeds, torques, value) -> str:
     return path.name
 
 
-def _with_gearbox(tmp_path, name: str, rule: str | None) -> Vehicle:
+def _with_gearbox(tmp_path, name: str, rule: str | None, braking_rule: str | None = None) -> Vehicle:
     import re
 
     text = Path(Vehicle.load().path).read_text()
-    extra = f'\nmap_extrapolation = "{rule}"' if rule else ""
+    extra = (f'\nmap_extrapolation = "{rule}"' if rule else "") + (f'\nbraking_rule = "{braking_rule}"' if braking_rule else "")
     text = re.sub(r"(?m)^efficiency = 0\.92.*\n", f'efficiency_map = "{name}"{extra}\n', text)
-    path = tmp_path / f"gearbox_{rule}.toml"
+    path = tmp_path / f"gearbox_{rule}_{braking_rule}.toml"
     path.write_text(text)
     return Vehicle.load(path)
 
@@ -295,17 +300,30 @@ def test_soc_dependent_current_limits_hold_at_the_soc_of_every_step_in_every_met
 
 
 def test_a_constant_limit_column_equals_the_constant_key(hybrid, tmp_path, nedc_result):
-    path = _battery_with_limits(tmp_path, lambda soc: 100.0, lambda soc: 100.0)
-    r = optimize(variant(hybrid, {"battery.file": str(path)}), "NEDC")
-    assert r.co2_g_per_km == pytest.approx(nedc_result.co2_g_per_km, rel=1e-12)
+    """20 A binds on the NEDC (the optimum draws up to 28 A): given as a column (the constants
+    lifted out of the way) or as the constant keys, the same optimum, and not the free one."""
+    path = _battery_with_limits(tmp_path, lambda soc: 20.0, lambda soc: 20.0)
+    column = variant(hybrid, {"battery.file": str(path), "battery.max_discharge_current_a": 1e6,
+                              "battery.max_charge_current_a": 1e6})
+    keys = variant(hybrid, {"battery.max_discharge_current_a": 20.0, "battery.max_charge_current_a": 20.0})
+    a, b = optimize(column, "NEDC", with_reference=False), optimize(keys, "NEDC", with_reference=False)
+    assert a.co2_g_per_km == pytest.approx(b.co2_g_per_km, rel=1e-12)
+    assert a.co2_g_per_km > nedc_result.co2_g_per_km + nedc_result.error_estimate_g_per_km
+    assert np.abs(a.battery_current_a).max() <= 20.0 + 1e-6 < np.abs(nedc_result.battery_current_a).max()
+
+
+def _mid_soc_limit(soc):  # 10 A up to SoC 0.6, 100 A from 0.7: 10-19 A where ECMS and the rules keep the SoC
+    return 10.0 if soc <= 0.6 else 100.0
 
 
 def test_the_causal_strategies_keep_soc_dependent_limits(hybrid, tmp_path):
     from workbench.control import ECMS, RuleBased, simulate
 
-    path = _battery_with_limits(tmp_path, _low_soc_limit, _low_soc_limit)
+    path = _battery_with_limits(tmp_path, _mid_soc_limit, _mid_soc_limit)
     v = variant(hybrid, {"battery.file": str(path)})
     for strategy in (ECMS(), RuleBased()):
+        free = simulate(hybrid, "NEDC", strategy, with_reference=False)
+        assert not _limits_kept(free, v.battery).all(), strategy  # the limit binds where they drive
         r = simulate(v, "NEDC", strategy, with_reference=False)
         assert _limits_kept(r, v.battery).all(), strategy
 
@@ -317,3 +335,36 @@ def test_a_non_positive_limit_in_the_table_is_named(tmp_path):
     strings = Battery.from_file(_battery_with_limits(tmp_path, lambda soc: 40.0, lambda soc: 30.0), strings_in_parallel=2)
     assert strings.max_discharge_current_at(0.5) == 80.0 and strings.max_charge_current_at(0.5) == 60.0  # per string
     assert strings.scaled(1.5).max_charge_current_at(0.2) == pytest.approx(90.0)
+
+
+@pytest.mark.parametrize("rule", ["clamp", "linear"])
+def test_a_motor_map_extended_into_free_energy_is_refused(hybrid, tmp_path, rule):
+    """The shipped current map without its 0 rpm row: held (clamp) or continued (linear) down to
+    standstill it would return more electrical power than the mechanical power it takes in."""
+    text = (MAPS_DIR / "motor_pm49_current.csv").read_text().splitlines()
+    data = [k for k, line in enumerate(text) if line[:1].isdigit()]
+    path = tmp_path / "motor.csv"
+    path.write_text("\n".join(text[: data[0]] + text[data[1]:]) + "\n")
+    with pytest.raises(InputError, match=rf"speed 0 rpm, torque -?[\d.]+ N m: the motor would give [\d.e+]+ W more than it "
+                                         rf"takes in .*\(the {rule} extrapolation beyond the map"):
+        variant(hybrid, {"motor.map": str(path), "motor.map_extrapolation": rule})
+
+
+def test_zero_no_load_losses_with_a_step_at_0_rpm_are_refused_not_solved_inconsistently(hybrid):
+    v = variant(hybrid, {"motor.map": str(MAPS_DIR / "motor_pm49_efficiency.csv"), "motor.no_load_losses": "zero"})
+    part = DriveCycle.load("NEDC").part(0, 250)
+    with pytest.raises(InputError, match=r"step \d+ \(t = [\d.]+ s\): the step starts from rest, so the motor turns at 0 rpm"):
+        optimize(v, part, kinematics="forward", method="exact", error_estimate=False, with_reference=False)
+    assert optimize(v, part, error_estimate=False, with_reference=False).co2_g > 0  # the mean speed is never 0 while moving
+
+
+def test_the_gearbox_check_skips_braking_points_when_braking_is_lossless(tmp_path):
+    """A signed map down to -1 N m only: braking beyond it is refused under 'error' while the
+    braking losses read the map, and ignored when braking is lossless (no efficiency is read)."""
+    name = _gearbox_map(tmp_path / "signed.csv", [0, 9000], [-1, 0, 100, 400], lambda s, t: 0.92)
+    c = DriveCycle.load("NEDC")
+    with pytest.raises(InputError, match=r"signed.csv: NEDC, step \d+ .* is beyond the map"):
+        required_torques(_with_gearbox(tmp_path, name, "error"), c, 0.5)
+    lossless = required_torques(_with_gearbox(tmp_path, name, "error", "lossless"), c, 0.5)
+    plain = required_torques(_with_gearbox(tmp_path, name, None, "lossless"), c, 0.5)
+    assert np.allclose(lossless.torque_nm, plain.torque_nm, rtol=1e-12)

@@ -38,6 +38,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.cycle import DriveCycle
+from ..solvers.base import end_window
 from ..solvers.mixed import MixedSolver
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
@@ -79,11 +80,8 @@ class Predictive(Strategy):
         # free, a target (at least) or a window (lo, hi)
         final = sim.settings.final_soc
         self.final_soc = sim.settings.initial_soc if final == "sustain" else final
-        if isinstance(final, (tuple, list)):
-            self.end_lo, self.end_hi = float(final[0]), float(final[1])
-        else:
-            self.end_lo = -np.inf if final == "free" else float(self.final_soc)
-            self.end_hi = np.inf
+        lo, self.end_hi = end_window(sim.settings)
+        self.end_lo = -np.inf if lo is None else lo
         self.target = sim.settings.initial_soc if not np.isfinite(self.end_lo) else min(
             max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
         self.price = self._price(sim)

@@ -122,7 +122,8 @@ class Engine:
             extrapolation, "[engine] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
         if np.any(values < 0):
             i, j = np.argwhere(values < 0)[0]
-            how = f" ({extrapolation} extrapolation beyond the map)" if extended else ""
+            own = np.any(np.isclose(g.row_values * RAD_PER_S_PER_RPM, rows[i])) and np.any(np.isclose(g.column_values, cols[j]))
+            how = f" ({extrapolation} extrapolation beyond the map)" if not own else ""
             raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
                              f"negative CO2 flow {values[i, j]:g} g/s{how}")
         return cls(name=g.metadata.get("component", map_path.stem), speed_radps=rows,
@@ -220,6 +221,10 @@ def _optional_float(path, metadata, key, lo=None, hi=None):
 #: map that does not cover what the power train needs, hold the edge value, or extend the edge
 #: cells' bilinear surface (the last two points of each axis) linearly
 EXTRAPOLATION_RULES = ("error", "clamp", "linear")
+#: the rules for the losses an efficiency map cannot give (``[motor] no_load_losses``)
+NO_LOAD_LOSS_RULES = ("nearest", "zero")
+#: where the dragged engine's fuel is cut off (``[engine] fuel_cut_off``)
+FUEL_CUT_OFF_RULES = ("zero_torque", "drag_torque")
 
 
 def bilinear(x, y, z, xq, yq, extrapolation: str = "clamp"):
@@ -339,6 +344,17 @@ class Motor:
             (0.0, float(lim_spd.max()), f"from standstill to the last speed of {limits_path.name}"),
             (float(c["min_torque_nm"].min()), float(c["max_torque_nm"].max()), f"the torque limits of {limits_path.name}"),
             extrapolation, "[motor] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
+        # no free energy: the electrical power at u_meas_v is at least the mechanical power at
+        # every grid point (the losses I u - tau w are bilinear in a cell, so its corners decide)
+        T, W = np.meshgrid(torque, speed)
+        loss = current * u_meas - T * W
+        if np.any(loss < -1e-9 * max(1.0, float(np.max(np.abs(T * W))))):
+            i, j = np.unravel_index(int(np.argmin(loss)), loss.shape)
+            added = not (np.any(np.isclose(g.row_values * RAD_PER_S_PER_RPM, speed[i])) and np.any(np.isclose(g.column_values, torque[j])))
+            how = f" (the {extrapolation} extrapolation beyond the map: use the other rule or extend the map)" if added else ""
+            raise InputError(map_path, f"speed {speed[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque[j]:g} N m",
+                             f"the motor would give {-loss[i, j]:.4g} W more than it takes in (electrical "
+                             f"{current[i, j] * u_meas:.4g} W against mechanical {T[i, j] * W[i, j]:.4g} W){how}")
         motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=torque,
                    current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
@@ -476,8 +492,6 @@ def check_monotone_current(path, motor: "Motor"):
                              "cannot be found from current (within the torque limits)")
 
 
-#: the rules for the losses an efficiency map cannot give (``[motor] no_load_losses``)
-NO_LOAD_LOSS_RULES = ("nearest", "zero")
 
 
 def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas_v, no_load_losses: str = "nearest"):
@@ -550,6 +564,7 @@ class Battery:
     # max_discharge_current_a, max_charge_current_a of one string), None: only the constants apply
     discharge_current_curve_a: np.ndarray | None = None
     charge_current_curve_a: np.ndarray | None = None
+    extrapolated: tuple = ()  # the SoC points [battery] table_extrapolation added to the table's own
 
     @classmethod
     def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, extrapolation: str = "error",
@@ -574,23 +589,19 @@ class Battery:
             c["r_charge_ohm"] = c["r_discharge_ohm"]
         if extrapolation not in EXTRAPOLATION_RULES:
             raise InputError(path, "[battery] table_extrapolation", f"{extrapolation!r} is not one of {list(EXTRAPOLATION_RULES)}")
-        if extrapolation != "error" and (c["soc"][0] > 0 or c["soc"][-1] < 1):
+        extended = []
+        if extrapolation != "error":  # the table over SoC 0-1: each column a grid with one (dummy) second axis
             x = c["soc"]
-            ends = [e for e, beyond in ((0.0, x[0] > 0), (1.0, x[-1] < 1)) if beyond]
-            new = np.unique(np.concatenate([x, ends]))
             for col in ["u_internal_v", "r_discharge_ohm", "r_charge_ohm"] + limit_columns:
-                y = c[col]
-                if extrapolation == "clamp":
-                    c[col] = np.interp(new, x, y)
-                else:  # the end segments continued
-                    lo = y[0] + (new - x[0]) * (y[1] - y[0]) / (x[1] - x[0])
-                    hi = y[-1] + (new - x[-1]) * (y[-1] - y[-2]) / (x[-1] - x[-2])
-                    c[col] = np.where(new < x[0], lo, np.where(new > x[-1], hi, np.interp(new, x, y)))
+                new, _, values, extended = cover_grid(path, x, np.array([0.0, 1.0]), np.stack([c[col], c[col]], axis=1),
+                                                      (0.0, 1.0, "SoC 0 to 1"), (0.0, 1.0, ""), extrapolation,
+                                                      "[battery] table_extrapolation", ("SoC", 1.0, ""), ("-", 1.0, ""))
+                c[col] = values[:, 0]
                 if np.any(c[col] <= 0):
                     k = int(np.argmax(c[col] <= 0))
                     raise InputError(path, f"column '{col}'", f"{extrapolation} extrapolation to SoC {new[k]:g} gives "
                                      f"{c[col][k]:.4g}, not positive: use 'clamp' or extend the table")
-            c["soc"] = new
+            c["soc"] = np.asarray(new, float)
         r_chg = c["r_charge_ohm"]
         ns, npar = modules_in_series, strings_in_parallel
         curves = {f"{col.split('_')[1]}_current_curve_a": c[col] * npar for col in limit_columns}  # of one string
@@ -598,7 +609,7 @@ class Battery:
                    r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
                    capacity_as=f.meta_float("capacity_ah", lo=0.0, hi=1e5, lo_open=True, unit="Ah") * AS_PER_AH * npar,
                    coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
-                   source=f.metadata.get("source", ""), **curves,
+                   source=f.metadata.get("source", ""), **curves, extrapolated=tuple(extended),
                    **limits)
 
     @property

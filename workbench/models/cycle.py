@@ -67,6 +67,9 @@ class DriveCycle:
             g = np.asarray(self.gear)
             if g.dtype.kind not in "biuf" or (g.size and not np.all(np.isfinite(g.astype(float)))) or np.any(g != np.round(g)):
                 raise InputError(name, "gear", "is not an array of whole gear numbers (0 = neutral)")
+            if g.ndim != 1 or len(g) != len(np.atleast_1d(self.time_s)):
+                raise InputError(name, "gear", f"has shape {g.shape}: one prescribed gear per sample "
+                                 f"({len(np.atleast_1d(self.time_s))}) is expected")
             object.__setattr__(self, "gear", g.astype(np.int64))
         if self.grade_m_per_m is None:
             object.__setattr__(self, "grade_m_per_m", np.zeros(len(np.atleast_1d(self.time_s))))
@@ -226,35 +229,6 @@ def check_step_s(name: str, step_s) -> float:
     if step_s <= 0:
         raise InputError(name, "step_s", f"step {step_s:g} s is not positive")
     return float(step_s)
-
-
-#: a time step coarser than the cycle's that loses more than this share of its positive kinetic
-#: energy (its accelerations) is refused: the problem would no longer be the cycle's
-COARSE_STEP_MAX_LOSS = 0.10
-
-
-def positive_kinetic_energy_j_per_kg(cycle: "DriveCycle") -> float:
-    """The sum of the rises of v^2 / 2 between samples [J/kg]: what the accelerations ask of the car."""
-    return float(np.sum(np.maximum(np.diff(cycle.speed_mps ** 2), 0.0)) / 2.0)
-
-
-def check_resampling(cycle: "DriveCycle", resampled: "DriveCycle", step_s: float) -> None:
-    """Refuse a step that smooths the cycle's accelerations away (more than COARSE_STEP_MAX_LOSS
-    of its positive kinetic energy), naming the loss and the coarsest step that keeps it; a cycle
-    resampled on purpose (DriveCycle.resample) is the user's own cycle and passes."""
-    p0 = positive_kinetic_energy_j_per_kg(cycle)
-    if p0 <= 0:
-        return
-    p1 = positive_kinetic_energy_j_per_kg(resampled)
-    loss = 1.0 - p1 / p0
-    if loss <= COARSE_STEP_MAX_LOSS:
-        return
-    kept = [s for s in (0.1, 0.2, 0.5, 1.0, 2.0, 3.0, 5.0, 10.0) if s < step_s
-            and 1.0 - positive_kinetic_energy_j_per_kg(cycle.resample(s)) / p0 <= COARSE_STEP_MAX_LOSS]
-    hint = f"use a step of at most {max(kept):g} s" if kept else "use the cycle's own sampling"
-    raise InputError(cycle.name, f"step {step_s:g} s", f"resampled at this step the cycle loses {loss:.0%} of its "
-                     f"accelerations (positive kinetic energy {p1:.0f} of {p0:.0f} J/kg), so the problem is no longer "
-                     f"this cycle: {hint}, or resample the cycle yourself (DriveCycle.resample) to drive it coarse on purpose")
 
 
 def validate_trace(name: str, time_s, speed_mps, grade) -> None:

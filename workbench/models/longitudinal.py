@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..units import KMH_PER_MPS, RPM_PER_RAD_PER_S
-from .cycle import DriveCycle, check_resampling, check_step_s
+from .cycle import DriveCycle, check_step_s
 from .vehicle import Vehicle
 
 
@@ -85,6 +85,48 @@ class RequiredTorques:
 KINEMATICS = ("mean", "forward")
 
 
+#: a step coarser than 1 s (and than the cycle's own) that loses more than this share of the
+#: positive traction work the cycle asks at 1 s is refused: the problem would no longer be the cycle
+COARSE_STEP_MAX_LOSS = 0.03
+COARSE_STEP_REFERENCE_S = 1.0
+
+
+def positive_traction_work_j(vehicle: Vehicle, cycle: DriveCycle) -> float:
+    """The work the wheels must give where they drive [J]: the sum over steps of max(F v, 0) dt
+    with F the road load and the inertial force at the step's mean speed (eq. 2.1)."""
+    v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
+    dt = np.diff(cycle.time_s)
+    v = 0.5 * (v0 + v1)
+    grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
+    force = road_load_force_n(vehicle, v, grade, (v0 > 0) | (v1 > 0)) + vehicle.mass_kg * (v1 - v0) / dt
+    return float(np.sum(np.maximum(force * v, 0.0) * dt))
+
+
+def check_resampling(vehicle: Vehicle, cycle: DriveCycle, resampled: DriveCycle, step_s: float) -> None:
+    """Refuse a step that smooths the cycle's accelerations away: coarser than 1 s and than the
+    cycle's own sampling, and losing more than COARSE_STEP_MAX_LOSS of the positive traction work
+    the cycle asks at 1 s (a measure of the power it demands that a noisy 10 Hz log does not
+    inflate). A cycle resampled on purpose (DriveCycle.resample) is the user's own and passes."""
+    own_step = float(np.min(np.diff(cycle.time_s)))
+    if step_s <= max(COARSE_STEP_REFERENCE_S, own_step) + 1e-9:
+        return
+    reference = cycle if own_step >= COARSE_STEP_REFERENCE_S - 1e-9 else cycle.resample(COARSE_STEP_REFERENCE_S)
+    w0 = positive_traction_work_j(vehicle, reference)
+    if w0 <= 0:
+        return
+    loss = 1.0 - positive_traction_work_j(vehicle, resampled) / w0
+    if loss <= COARSE_STEP_MAX_LOSS:
+        return
+    kept = [s for s in (2.0, 3.0, 5.0, 10.0) if max(COARSE_STEP_REFERENCE_S, own_step) < s < step_s
+            and 1.0 - positive_traction_work_j(vehicle, cycle.resample(s)) / w0 <= COARSE_STEP_MAX_LOSS]
+    hint = f"use a step of at most {max(kept):g} s" if kept else f"use a step of at most {max(COARSE_STEP_REFERENCE_S, own_step):g} s"
+    raise InputError(cycle.name, f"step {step_s:g} s", f"resampled at this step the cycle asks {loss:.1%} less traction work "
+                     f"of the wheels than at {reference.step_s if reference.is_regular else own_step:g} s "
+                     f"({positive_traction_work_j(vehicle, resampled) / 1e3:.0f} of {w0 / 1e3:.0f} kJ): its accelerations are "
+                     f"smoothed away, so the problem is no longer this cycle: {hint}, or resample the cycle yourself "
+                     "(DriveCycle.resample) to drive it coarse on purpose")
+
+
 def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None = None, kinematics: str = "mean") -> RequiredTorques:
     """Eqs. 2.1-2.5 on every step of the cycle, in every gear; ``kinematics``: see the module."""
     if kinematics not in KINEMATICS:
@@ -93,7 +135,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
         step_s = check_step_s(cycle.name, step_s)
     if step_s is not None and not (cycle.is_regular and abs(cycle.step_s - step_s) < 1e-12):
         resampled = cycle.resample(step_s)
-        check_resampling(cycle, resampled, step_s)
+        check_resampling(vehicle, cycle, resampled, step_s)
         cycle = resampled
     dt = cycle.step_s
     v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
@@ -134,6 +176,8 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
         if vehicle.motor is not None:
             top = max(top, vehicle.motor.max_speed_radps / vehicle.motor_ratio)
         relevant = moving[:, None] & (omega_in <= top)
+        if not vehicle.braking_losses:  # braking without losses reads no efficiency
+            relevant &= tau_wh_ >= 0
         vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
             f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"))
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);

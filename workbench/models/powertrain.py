@@ -350,6 +350,15 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     if vehicle.engine_min_speed_radps is not None:            # ... unless the file gives a hard minimum speed
         engine_turns &= w >= vehicle.engine_min_speed_radps
     motor_turns = w_m <= motor.max_speed_radps
+    at_rest = np.nonzero(~req.standstill & (req.speed_radps == 0).any(axis=1))[0]
+    if at_rest.size and not np.any(motor.current_row_a(0.0)):
+        from ..errors import InputError
+
+        k = int(at_rest[0])
+        raise InputError(motor.name, f"step {k} (t = {req.time_s[k]:g} s)", "the step starts from rest, so the motor turns at "
+                         "0 rpm, where its map draws no current whatever the torque ([motor] no_load_losses = 'zero'): "
+                         "torque cannot be found from current there. Use the mean-speed kinematics or no_load_losses = "
+                         "'nearest'")
     w_m_c = np.minimum(w_m, motor.max_speed_radps)
     t_gen = motor.min_torque_nm(w_m_c)
     t_mot = motor.max_torque_nm(w_m_c)
@@ -458,13 +467,19 @@ def _engine_rows(engine, w_ce):
 # =============================================================================================
 # The battery side of a decision (eqs. 2.7-2.10, 2.8): one step forward
 # =============================================================================================
-def battery_within_limits(battery, current_a, power_w, soc):
-    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects
-    them. SoC-dependent current limits (the battery table's columns) apply at the SoC the step
-    starts from, in every solver and strategy (the kernels' _current_ok is the same rule)."""
+def battery_current_within(battery, current_a, soc):
+    """The pack's current limits (vectorised): True where the current of a step from ``soc`` is
+    finite and within them. SoC-dependent limits (the battery table's columns) apply at the SoC
+    the step starts from, in every solver, strategy and diagnosis (the kernels' _current_ok is
+    the same rule, written for numba)."""
     i = np.asarray(current_a, float)
+    return np.isfinite(i) & (i <= battery.max_charge_current_at(soc) + 1e-9) & (-i <= battery.max_discharge_current_at(soc) + 1e-9)
+
+
+def battery_within_limits(battery, current_a, power_w, soc):
+    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects them."""
     p = np.asarray(power_w, float)
-    return (np.isfinite(i) & (i <= battery.max_charge_current_at(soc) + 1e-9) & (-i <= battery.max_discharge_current_at(soc) + 1e-9)
+    return (battery_current_within(battery, current_a, soc)
             & (p <= battery.max_charge_power_w + 1e-6) & (-p <= battery.max_discharge_power_w + 1e-6))
 
 

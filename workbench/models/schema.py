@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
+from .components import EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, NO_LOAD_LOSS_RULES
 
 
 @dataclass(frozen=True)
@@ -45,7 +46,7 @@ POSITIVE = dict(lo=0.0, lo_open=True)
 NON_NEGATIVE = dict(lo=0.0)
 SHARE = dict(lo=0.0, hi=1.0)
 EFFICIENCY = dict(lo=0.0, hi=1.0, lo_open=True)
-EXTRAPOLATION = ("error", "clamp", "linear")  # = components.EXTRAPOLATION_RULES
+EXTRAPOLATION = EXTRAPOLATION_RULES
 
 VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "": {"name": Key("text")},
@@ -89,7 +90,7 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # the dragged engine's fuel cut-off: 'zero_torque' (the default, no fuel below 0 N m) or
         # 'drag_torque' (fuel cut off only at or below the drag torque, fuel falling to 0 there)
-        "fuel_cut_off": Key("choice", choices=("zero_torque", "drag_torque")),
+        "fuel_cut_off": Key("choice", choices=FUEL_CUT_OFF_RULES),
     },
     "motor": {
         "map": Key("file", required=True),
@@ -101,7 +102,7 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         # where the map does not cover 0 rpm to top speed and the torque limits: 'error' (the default), 'clamp', 'linear'
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # an efficiency map's losses at 0 N m and 0 rpm, which it cannot give: 'nearest' (the default) or 'zero'
-        "no_load_losses": Key("choice", choices=("nearest", "zero")),
+        "no_load_losses": Key("choice", choices=NO_LOAD_LOSS_RULES),
         "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
         "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },

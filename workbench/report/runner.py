@@ -208,7 +208,7 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
             if r is None or isinstance(v, bool):
                 continue
             try:
-                ok = r[0](v)
+                ok = (not isinstance(v, float) or math.isfinite(v)) and r[0](v)
             except TypeError:
                 ok = False
             if not ok:
@@ -225,6 +225,8 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
     try:
         for c in [params["CYCLE"]] if isinstance(params.get("CYCLE"), str) else []:
             DriveCycle.load(c)
+        if isinstance(params.get("CYCLES"), str):
+            raise ValueError(f"parameter CYCLES: {params['CYCLES']!r} is one name, not a list of cycles: write [\"{params['CYCLES']}\"]")
         for k, c in enumerate(params.get("CYCLES") or []):
             if isinstance(c, str):
                 DriveCycle.load(c)

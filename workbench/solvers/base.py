@@ -92,21 +92,26 @@ class Solver:
         raise NotImplementedError
 
 
+def end_window(settings) -> tuple[float | None, float]:
+    """The end condition of the settings as (lowest, highest) final SoC, read once for every
+    solver and controller: 'sustain' is (the initial SoC, soc_max), 'free' (None, soc_max), a
+    target x (x, soc_max), a window (lo, hi) itself."""
+    f = settings.final_soc
+    if isinstance(f, (tuple, list)):
+        return float(f[0]), float(f[1])
+    if f == "free":
+        return None, float(settings.soc_max)
+    return (float(settings.initial_soc) if f == "sustain" else float(f)), float(settings.soc_max)
+
+
 def final_target(problem: Problem) -> float | None:
-    """The SoC the end of the cycle must reach, at least (None: free end); 'sustain': the initial
-    SoC; a window (lo, hi): lo."""
-    s = problem.settings
-    if s.final_soc == "free":
-        return None
-    if isinstance(s.final_soc, (tuple, list)):
-        return float(s.final_soc[0])
-    return float(s.initial_soc) if s.final_soc == "sustain" else float(s.final_soc)
+    """The SoC the end of the cycle must reach, at least (None: free end); see :func:`end_window`."""
+    return end_window(problem.settings)[0]
 
 
 def final_ceiling(problem: Problem) -> float:
     """The SoC the end of the cycle must not exceed: the window's upper end, else the SoC window's."""
-    s = problem.settings
-    return float(s.final_soc[1]) if isinstance(s.final_soc, (tuple, list)) else float(s.soc_max)
+    return end_window(problem.settings)[1]
 
 
 def final_values(problem: Problem, soc_grid) -> np.ndarray:

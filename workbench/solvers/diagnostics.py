@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InfeasibleError
+from ..models.powertrain import battery_current_within
 from ..units import KMH_PER_MPS
 from . import kernels
 
@@ -105,7 +106,7 @@ def raise_unreachable_window(problem, soc_start: float):
         moves = []
         for soc in (lo, hi):
             i = bat.current_from_power_a(soc, p)
-            ok = np.isfinite(i) & (i <= bat.max_charge_current_at(soc) + 1e-9) & (-i <= bat.max_discharge_current_at(soc) + 1e-9)
+            ok = battery_current_within(bat, i, soc)
             moves.append(soc + bat.soc_rate_per_s(i[ok]) * req.step_s)
         nxt = np.concatenate(moves)
         inside = nxt[(nxt >= settings.soc_min - 1e-12) & (nxt <= settings.soc_max + 1e-12)]
@@ -150,7 +151,7 @@ def dead_grid_steps(problem, controls) -> np.ndarray:
         socs += [x for x in bat.soc if s.soc_min < x < s.soc_max]
     for soc in socs:
         i = bat.current_from_power_a(soc, p)
-        ok |= controls.valid & np.isfinite(i) & (i <= bat.max_charge_current_at(soc)) & (-i <= bat.max_discharge_current_at(soc))
+        ok |= controls.valid & battery_current_within(bat, i, soc)
     return np.nonzero(~ok.any(axis=1))[0]
 
 

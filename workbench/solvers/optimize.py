@@ -65,7 +65,8 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     if settings.soc_min < bat.soc[0] - 1e-12 or settings.soc_max > bat.soc[-1] + 1e-12:
         raise InputError(vehicle.path or vehicle.name, "[battery] file",
                          f"the battery table ({bat.name}) covers SoC {bat.soc[0]:g}-{bat.soc[-1]:g}, not the SoC window "
-                         f"{settings.soc_min:g}-{settings.soc_max:g}: its voltage and resistance would be held at the edge")
+                         f"{settings.soc_min:g}-{settings.soc_max:g}: extend the table, narrow the window, or set "
+                         "[battery] table_extrapolation = 'clamp' or 'linear'")
     if settings.recuperation_share is not None:
         vehicle = replace(vehicle, recuperation_share=settings.recuperation_share)
     settings = resolution.resolve(settings, vehicle, solver(settings.method))

@@ -280,9 +280,9 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
         results = run_tasks(solve_task, tasks, ResultStore(store_dir) if store_dir else None, scheduler=scheduler,
                             workers=workers, desc=f"sweep: {len(built)} variant(s) x {len(cycles)} cycle(s)",
                             keep=_stored, progress=progress, stats=stats)
-    except InputError:
-        # nothing was computed (a scheduler that cannot be reached): the folder this call began is
-        # not left holding a study that binds it to these options
+    except BaseException:
+        # nothing was computed (a scheduler that cannot be reached, an interrupt at once): the
+        # folder this call began is not left holding a study that binds it to these options
         if new_folder and not (store_dir is not None and store_dir.exists() and any(store_dir.iterdir())):
             (out / STUDY_FILE).unlink(missing_ok=True)
             for d in (out / "tasks", out) if made_out else (out / "tasks",):

@@ -79,6 +79,11 @@ def check_scheduler(scheduler) -> None:
     if not isinstance(scheduler, str) or not scheduler.startswith(("tcp://", "tls://", "inproc://", "ws://", "wss://")):
         raise InputError("scheduler", repr(scheduler), "is not 'synchronous', 'local' or a Dask scheduler address "
                          "such as tcp://10.0.0.5:8786")
+    if scheduler.startswith(("tcp://", "tls://")):
+        host, _, port = scheduler.split("://", 1)[1].rpartition(":")
+        if not host or not port.isdigit() or not 0 < int(port) < 65536:
+            raise InputError("scheduler", scheduler, "is not HOST:PORT with a port number in 1-65535 "
+                             "(such as tcp://10.0.0.5:8786)")
 
 
 def batch_size(n_tasks: int, n_workers: int, largest: int = 8) -> int:
@@ -181,7 +186,7 @@ def open_client(scheduler, workers: int | None):
         return Client(cluster), cluster
     try:
         client = Client(scheduler, timeout="10s")
-    except (OSError, TimeoutError) as e:
+    except (OSError, TimeoutError, ValueError) as e:  # ValueError: an address Dask cannot parse (a port that is no number)
         raise InputError("scheduler", scheduler, f"cannot connect: {e}") from None
     return client, None
 
