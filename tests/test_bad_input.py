@@ -387,3 +387,15 @@ def test_an_option_argparse_refuses_is_one_line_exit_2_without_the_usage_block(c
         main(args)
     err = capsys.readouterr().err.strip()
     assert e.value.code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
+
+
+@pytest.mark.parametrize("method", ["mixed", "exact", "grid"])
+def test_a_solve_estimated_beyond_the_time_limit_is_refused_with_the_estimate_and_the_option(monkeypatch, method):
+    monkeypatch.setenv("WORKBENCH_TIME_LIMIT_MIN", "0.0001")  # 6 ms: every recursion is estimated longer
+    with pytest.raises(InputError, match=r"settings: resolution: NEDC: the backward recursion: about [\d.e+]+ state transitions "
+                                         r"\(2360 steps x \d+ SoC levels\), estimated at up to [\d.]+ (s|min); .*the limit is 0.0001 "
+                                         r"min; WORKBENCH_TIME_LIMIT_MIN lifts it"):
+        optimize(Vehicle.load(), "NEDC", method=method, error_estimate=False, with_reference=False)
+    monkeypatch.setenv("WORKBENCH_TIME_LIMIT_MIN", "soon")
+    with pytest.raises(InputError, match=r"WORKBENCH_TIME_LIMIT_MIN: soon: is not a positive number of minutes"):
+        optimize(Vehicle.load(), "NEDC", method=method, error_estimate=False, with_reference=False)

@@ -368,3 +368,17 @@ def test_the_gearbox_check_skips_braking_points_when_braking_is_lossless(tmp_pat
     lossless = required_torques(_with_gearbox(tmp_path, name, "error", "lossless"), c, 0.5)
     plain = required_torques(_with_gearbox(tmp_path, name, None, "lossless"), c, 0.5)
     assert np.allclose(lossless.torque_nm, plain.torque_nm, rtol=1e-12)
+
+
+def test_a_measured_motor_map_that_gives_free_energy_is_refused_as_data(hybrid, tmp_path):
+    """Half the motoring current in one row (still rising with torque): less electrical than
+    mechanical power, an error in the data itself, not of an extrapolation."""
+    lines = (MAPS_DIR / "motor_pm49_current.csv").read_text().splitlines()
+    k = next(i for i, line in enumerate(lines) if line.startswith("3000,"))
+    cells = lines[k].split(",")
+    lines[k] = ",".join([cells[0]] + [f"{float(c) * (0.5 if float(c) > 0 else 1.0):.6g}" for c in cells[1:]])
+    path = tmp_path / "motor.csv"
+    path.write_text("\n".join(lines) + "\n")
+    with pytest.raises(InputError, match=r"motor.csv: speed 3000 rpm, torque [\d.]+ N m: the motor would give [\d.e+]+ W more "
+                                         r"than it takes in \(electrical [\d.e+]+ W against mechanical [\d.e+]+ W\)$"):
+        variant(hybrid, {"motor.map": str(path)})

@@ -166,18 +166,20 @@ def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path, capfd):
 
 
 def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(tmp_path):
-    statuses = run_report({"T_END": 100}, {"CYCLE": ["no_such_cycle", "NEDC"]},
+    # a value every check before the run lets through, and the model refuses in the notebook: a
+    # 30 s step smooths the cycle's accelerations away
+    statuses = run_report({"T_END": 100}, {"STEP_S": [30.0, 0.5]},
                           ["01_required_torques", "02_component_maps"], tmp_path, progress=lambda s: None)
     bad, good = statuses
     assert not bad["ok"] and good["ok"]
-    assert "01_required_torques.ipynb failed in cell" in bad["error"] and "no such cycle" in bad["error"]
+    assert "01_required_torques.ipynb failed in cell" in bad["error"] and "less traction work" in bad["error"]
     assert "02_component_maps" not in bad["notebooks"]
     index = (tmp_path / "index.html").read_text()
-    assert "no_such_cycle" in index
+    assert "STEP_S=30.0" in index
     # the failed notebook's page is written and linked, so one sees what did run and the traceback
-    page = (tmp_path / "CYCLE=no_such_cycle" / "01_required_torques.html").read_text()
-    assert "no such cycle" in page
-    assert 'CYCLE=no_such_cycle/01_required_torques.html" class="bad"' in index
+    page = (tmp_path / "STEP_S=30.0" / "01_required_torques.html").read_text()
+    assert "less traction work" in page
+    assert 'STEP_S=30.0/01_required_torques.html" class="bad"' in index
 
 
 def test_the_explorer_reoptimises_when_a_control_changes():

@@ -4,6 +4,7 @@ run and on an interrupt, one report at a time per folder; the CLI's bad options 
 
 import json
 import os
+import re
 import subprocess
 import sys
 
@@ -163,3 +164,55 @@ def test_sigterm_stops_a_report_and_its_kernel_and_leaves_the_index(tmp_path):
     assert not mine & _kernels(), "the kernel outlived its report"
     assert (out / "index.html").exists() and not (out / runner.LOCK_NAME).exists()
     assert "interrupted" in json.loads((out / "default" / "status.json").read_text())["error"]
+
+
+# --- read-only folders (CI runs as root, where nothing is read-only: the refusals are simulated) -------------------------
+def _read_only(monkeypatch, folder):
+    real = os.access
+
+    def access(path, mode, *a, **k):
+        if mode & os.W_OK and os.path.realpath(path).startswith(os.path.realpath(folder)):
+            return False
+        return real(path, mode, *a, **k)
+
+    monkeypatch.setattr(os, "access", access)
+
+
+def test_a_report_into_a_read_only_folder_is_refused_before_any_notebook(tmp_path, monkeypatch, capsys, fake_execute):
+    from workbench.cli import main
+
+    (tmp_path / "ro").mkdir()
+    _read_only(monkeypatch, tmp_path / "ro")
+    code = main(["report", "--notebooks", "04", "--out", str(tmp_path / "ro" / "reports")])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(r"reports: its folder .*ro is not writable", err), err
+    assert fake_execute == [] and not (tmp_path / "ro" / "reports").exists()
+
+
+def test_an_output_file_in_a_read_only_folder_is_refused_before_the_computation(tmp_path, monkeypatch, capsys):
+    import time
+
+    from workbench.cli import main
+
+    _read_only(monkeypatch, tmp_path)
+    t0 = time.perf_counter()
+    code = main(["optimize", "--json", str(tmp_path / "out.json"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and re.search(r"--json: .*out.json: is not writable", err), err
+    assert time.perf_counter() - t0 < 5 and not list(tmp_path.iterdir())
+
+
+def test_a_write_the_file_system_refuses_is_named_and_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """The folder looked writable, but the write itself fails (a read-only mount, a quota)."""
+    import tempfile
+
+    from workbench.cli import main
+
+    def refused(*a, **k):
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(tempfile, "mkstemp", refused)
+    code = main(["optimize", "--cycle", "NEDC", "--csv", str(tmp_path / "out.csv"), "--quiet", "--no-paper-grid"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and re.search(r"out.csv.*Permission denied", err), err
+    assert not list(tmp_path.iterdir())

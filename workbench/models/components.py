@@ -344,6 +344,12 @@ class Motor:
             (0.0, float(lim_spd.max()), f"from standstill to the last speed of {limits_path.name}"),
             (float(c["min_torque_nm"].min()), float(c["max_torque_nm"].max()), f"the torque limits of {limits_path.name}"),
             extrapolation, "[motor] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
+        motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=torque,
+                   current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
+                   max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
+                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
+                   extrapolated=tuple(extended))
+        check_monotone_current(map_path, motor)
         # no free energy: the electrical power at u_meas_v is at least the mechanical power at
         # every grid point (the losses I u - tau w are bilinear in a cell, so its corners decide)
         T, W = np.meshgrid(torque, speed)
@@ -355,12 +361,6 @@ class Motor:
             raise InputError(map_path, f"speed {speed[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque[j]:g} N m",
                              f"the motor would give {-loss[i, j]:.4g} W more than it takes in (electrical "
                              f"{current[i, j] * u_meas:.4g} W against mechanical {T[i, j] * W[i, j]:.4g} W){how}")
-        motor = cls(name=g.metadata.get("component", map_path.stem), speed_radps=speed, torque_nm=torque,
-                   current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
-                   max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
-                   extrapolated=tuple(extended))
-        check_monotone_current(map_path, motor)
         return motor
 
     @property

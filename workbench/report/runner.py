@@ -455,6 +455,9 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     out_dir = Path(out_dir).resolve()  # the notebooks run in notebooks/: every path they get is absolute
     if out_dir.exists() and not out_dir.is_dir():
         raise ValueError(f"{out_dir}: the report folder is a file")
+    existing = next(p for p in (out_dir, *out_dir.parents) if p.exists())
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise ValueError(f"{out_dir}: {'the report folder' if existing == out_dir else f'its folder {existing}'} is not writable")
     declared = {nb: notebook_parameters(NOTEBOOK_DIR / f"{nb}.ipynb") for nb in notebooks}
     names = set().union(*(set(d) for d in declared.values()))
     unknown = sorted((set(base) | set(grid)) - names)

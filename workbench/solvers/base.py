@@ -184,6 +184,45 @@ def table_memory_limit_bytes() -> float:
     return gib * 2**30
 
 
+TIME_LIMIT_ENV = "WORKBENCH_TIME_LIMIT_MIN"
+TIME_LIMIT_MIN = 60.0  # the longest a solve may be estimated to take before it is refused
+# transitions per second of each method's recursion, low on purpose (a third to a tenth of what
+# this 2-core machine does: mixed 55-150 M/s, exact 300-900 M/s, grid 18-24 M/s), so that an
+# estimate from them is an upper figure on a slower machine
+WORK_RATE_PER_S = {"mixed": 20e6, "exact": 100e6, "grid": 6e6}
+SAY_ESTIMATE_ABOVE_S = 30.0
+
+
+def check_work(problem: Problem, transitions: float, what: str, say=None, method: str = "mixed") -> float:
+    """The time a solve of about ``transitions`` state transitions is estimated to take at most:
+    refused with the estimate and the option that lifts it beyond WORKBENCH_TIME_LIMIT_MIN
+    (default 30 min), said beforehand when it is longer than SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
+    import os
+
+    text = os.environ.get(TIME_LIMIT_ENV, "").strip()
+    try:
+        limit_min = float(text) if text else TIME_LIMIT_MIN
+    except ValueError:
+        limit_min = float("nan")
+    if not limit_min > 0:
+        from ..errors import InputError
+
+        raise InputError(TIME_LIMIT_ENV, text, "is not a positive number of minutes")
+    estimate_s = float(transitions) / WORK_RATE_PER_S[method]
+    s = problem.settings
+    if estimate_s > 60 * limit_min:
+        from ..errors import InputError
+
+        raise InputError("settings", "resolution", f"{what}: about {transitions:.3g} state transitions ({problem.required.n_steps} "
+                         f"steps x {s.soc_levels + 1} SoC levels), estimated at up to "
+                         f"{f'{estimate_s:.1f} s' if estimate_s < 120 else f'{estimate_s / 60:.0f} min'}; use a larger "
+                         f"level_current_a, a coarser step or a narrower window (the limit is {limit_min:g} min; "
+                         f"{TIME_LIMIT_ENV} lifts it)")
+    if estimate_s > SAY_ESTIMATE_ABOVE_S and say is not None:
+        say(f"{what}: about {transitions:.3g} state transitions, estimated at up to {estimate_s:.0f} s")
+    return estimate_s
+
+
 def check_table_memory(problem: Problem, nbytes: float, what: str):
     """InputError before a solver allocates more than the table memory limit for its tables."""
     limit = table_memory_limit_bytes()

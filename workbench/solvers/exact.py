@@ -19,7 +19,7 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from . import kernels
-from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values,
+from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values,
                    table_memory_limit_bytes)
 from .diagnostics import diagnose_exact
 
@@ -167,6 +167,13 @@ class ExactSolver(Solver):
                                            electrics(problem.vehicle), req.step_s, True, stage)
         t1 = time.perf_counter()
         say(f"stage costs: {n_eval:,} column x mode x level-step evaluations in {t1 - t0:.2f} s")
+        # the recursion's work: every finite transition from every level and timer state, the
+        # slots' pairs, and a twentieth for the infinite entries it skips
+        T_states = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9)) + 1
+        levels_of_block = np.bincount(block_of_level, minlength=B)
+        finite = np.isfinite(stage.cost_g).sum(axis=(2, 3))  # (n, B)
+        check_work(problem, float(T_states * ((finite * levels_of_block).sum() + len(soc_grid) * n * (S * S + K * S / 20))),
+                   f"{problem.cycle.name}: the backward recursion", say, "exact")
         target = final_target(problem)
         v_final = np.full(len(soc_grid), np.inf)
         if isinstance(settings.final_soc, (tuple, list)):  # a final window: every level inside it (the one rule)

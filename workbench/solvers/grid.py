@@ -15,7 +15,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import MOTOR_ENERGISED, Mode
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
 GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
@@ -108,6 +108,7 @@ class GridSolver(Solver):
         limits = battery_limits(bat)
         n, C = controls.cost_g.shape
         check_table_memory(problem, (n + 1) * len(soc_grid) * 8, "the stored cost-to-go")
+        check_work(problem, float(controls.valid.sum()) * len(soc_grid), f"{problem.cycle.name}: the backward recursion", say, "grid")
         values = np.empty((n + 1, len(soc_grid)))
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])

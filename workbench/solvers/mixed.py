@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import InfeasibleError
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, final_target, final_values
+from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps
 from .grid import battery_limits
@@ -189,6 +189,10 @@ class MixedSolver(Solver):
         soc_grid = problem.soc_grid
         x = len(soc_grid)
         tb = tables if tables is not None else self.tables(problem, say)
+        if m == n:  # a whole solve: its recursion's length, said or refused before it starts
+            levels_of_block = np.bincount(tb.block_of_level, minlength=tb.cost.shape[1])
+            transitions = float(((tb.span[..., 1] - tb.span[..., 0]) * levels_of_block).sum() + tb.fixed.count.sum() * x)
+            check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion", say)
         t1 = time.perf_counter()
         part = slice(start, end)
         cost, span = tb.cost[part], tb.span[part]
