@@ -528,3 +528,31 @@ def test_the_paper_grid_figures_are_reproduced(hybrid, nedc, nedc_paper):
     assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.5960772904709, rel=1e-6)
     grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False)
     assert grid.co2_g_per_km == pytest.approx(80.34442408609335, rel=1e-6)
+
+
+def test_stage_costs_computed_in_ranges_of_steps_equal_one_range(hybrid, monkeypatch):
+    """The stage-cost kernel runs over ranges of steps (Ctrl-C is seen between them): ranges of 16
+    steps must give the tables, and the optimum, of one range over the whole cycle."""
+    from workbench import DriveCycle, optimize
+    from workbench.solvers import exact, kernels
+
+    part = DriveCycle.load("NEDC").part(0, 200)
+    calls = []
+    real = kernels.exact_stage_costs
+
+    def counted(*a):
+        calls.append((a[-2], a[-1]))
+        return real(*a)
+
+    monkeypatch.setattr(kernels, "exact_stage_costs", counted)
+    monkeypatch.setattr(exact, "STAGE_WORK_PER_RANGE", 1e9)
+    whole = [optimize(hybrid, part, method=m, error_estimate=False, with_reference=False, **kw)
+             for m, kw in (("mixed", {}), ("exact", {"soc_levels": 500}))]
+    assert calls == [(0, 400), (0, 400)]
+    calls.clear()
+    monkeypatch.setattr(exact, "STAGE_WORK_PER_RANGE", 1.0)  # the smallest ranges: 16 steps
+    ranged = [optimize(hybrid, part, method=m, error_estimate=False, with_reference=False, **kw)
+              for m, kw in (("mixed", {}), ("exact", {"soc_levels": 500}))]
+    assert calls[:3] == [(0, 16), (16, 32), (32, 48)] and len(calls) == 2 * 25
+    for a, b in zip(whole, ranged):
+        assert b.co2_g == a.co2_g and np.array_equal(a.motor_torque_nm, b.motor_torque_nm)

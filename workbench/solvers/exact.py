@@ -128,6 +128,27 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     return kernels.LevelSteps(k_lo, k_hi, di_dis, di_chg)
 
 
+def stage_tables(problem: Problem, blocks, levels, slots: int, fixed_on_levels: bool):
+    """kernels.StageTables of every step, voltage block and level step (and slot), filled by
+    kernels.exact_stage_costs in ranges of steps of about a tenth of a second each, so that Ctrl-C
+    is seen between them; returns (tables, evaluations)."""
+    req, win = problem.required, problem.windows
+    n, B, K = req.n_steps, len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
+    shape = (n, B, K, slots)
+    stage = kernels.StageTables(np.full(shape, np.inf), np.full(shape, kernels.NO_COLUMN, np.int16), np.zeros(shape),
+                                np.zeros(shape, np.int8), np.zeros(shape, bool))
+    size = max(16, int(STAGE_WORK_PER_RANGE // max(1, B * K * (req.n_gears + 1))))
+    n_eval = 0
+    kw, mr, er, el = win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle)
+    for t_start in range(0, n, size):
+        n_eval += kernels.exact_stage_costs(kw, mr, er, blocks, levels, el, req.step_s, fixed_on_levels, stage, t_start,
+                                            min(n, t_start + size))
+    return stage, n_eval
+
+
+STAGE_WORK_PER_RANGE = 2e7  # (block x level step x column) evaluations per kernel call: about 0.1 s
+
+
 def electrics(vehicle) -> kernels.Electrics:
     bat = vehicle.battery
     return kernels.Electrics(vehicle.motor.u_meas_v, vehicle.auxiliary_power_w, bat.max_charge_power_w,
@@ -150,7 +171,7 @@ class ExactSolver(Solver):
     )
 
     def solve(self, problem: Problem, say) -> Trajectory:
-        settings, req, win = problem.settings, problem.required, problem.windows
+        settings, req = problem.settings, problem.required
         n = req.n_steps
         soc_grid = problem.soc_grid
         problem.check_initial_on_a_level()
@@ -160,11 +181,8 @@ class ExactSolver(Solver):
         B, K = len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
         S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
         check_table_memory(problem, n * B * K * S * 20, "the stage tables")
-        stage = kernels.StageTables(np.full((n, B, K, S), np.inf), np.full((n, B, K, S), kernels.NO_COLUMN, np.int16),
-                                    np.zeros((n, B, K, S)), np.zeros((n, B, K, S), np.int8), np.zeros((n, B, K, S), bool))
         t0 = time.perf_counter()
-        n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, levels,
-                                           electrics(problem.vehicle), req.step_s, True, stage)
+        stage, n_eval = stage_tables(problem, blocks, levels, S, True)
         t1 = time.perf_counter()
         say(f"stage costs: {n_eval:,} column x mode x level-step evaluations in {t1 - t0:.2f} s")
         # the recursion's work: every finite transition from every level and timer state, the

@@ -214,7 +214,7 @@ def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
 
 
 @njit(cache=CACHE, parallel=True)
-def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_levels, out):
+def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_levels, out, t_start, t_end):
     """Stage cost of every (step, voltage block, level step) for the level methods (ch. 4).
 
     ``win`` (KernelWindows): the allowed modes and motor-torque windows of every step, column and
@@ -229,14 +229,16 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
     ``fixed_on_levels`` (the paper's method): the motor without current takes the nearest level
     (``rounded`` where that is not exact), electric driving the level of least discharge within
     its window (the friction brakes take the motor's excess torque). Writes ``out`` (StageTables,
-    cost prefilled with inf). Returns the number of (column, mode, level step) evaluations.
+    cost prefilled with inf). Steps t_start..t_end-1 only (the caller goes through the cycle in
+    ranges, so that Ctrl-C is seen between them). Returns the number of (column, mode, level step)
+    evaluations.
     """
     n, n_cols, n_modes = win.allowed.shape
     n_blk = blocks.u_internal_v.shape[0]
     ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
     n_eval = 0
-    for t in prange(n):
+    for t in prange(t_start, t_end):
         for b in range(n_blk):
             u = blocks.u_internal_v[b]
             rc = blocks.r_charge_ohm[b]

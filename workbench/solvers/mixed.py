@@ -31,7 +31,7 @@ from ..errors import InfeasibleError
 from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
-from .exact import battery_blocks, electrics, level_steps
+from .exact import battery_blocks, electrics, level_steps, stage_tables
 from .grid import battery_limits
 
 @dataclass
@@ -156,11 +156,8 @@ class MixedSolver(Solver):
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
         B, K = len(blocks.u_internal_v), sub.k_hi - sub.k_lo + 1
         check_table_memory(problem, n * B * K * 20 + (n + 1) * x * 8, "the stage costs and the stored cost-to-go")
-        stage = kernels.StageTables(np.full((n, B, K, 1), np.inf), np.full((n, B, K, 1), kernels.NO_COLUMN, np.int16),
-                                    np.zeros((n, B, K, 1)), np.zeros((n, B, K, 1), np.int8), np.zeros((n, B, K, 1), bool))
         t0 = time.perf_counter()
-        n_eval = kernels.exact_stage_costs(win.kernel_windows(), win.motor_rows, win.engine_rows, blocks, sub,
-                                           electrics(problem.vehicle), req.step_s, False, stage)
+        stage, n_eval = stage_tables(problem, blocks, sub, 1, False)
         fixed, f_column, f_mode, f_torque = fixed_decisions(problem, blocks, levels)
         say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in "
             f"{time.perf_counter() - t0:.2f} s")
