@@ -364,6 +364,9 @@ def test_a_step_that_smooths_the_cycle_away_is_refused_with_the_coarsest_that_ke
     ("T_START=2000", r"the part of NEDC \(0-1180 s\) between them has less than two samples or never moves"),
     ("HORIZONS=[0,-5]", r"parameter HORIZONS\[1\]: -5 is not a horizon >= 0"),
     ("VEHICLE=nope", r"parameter VEHICLE: nope: vehicle name: no such vehicle"),
+    ("STEP_S=100", r"parameter STEP_S: NEDC: step 100 s: resampled at this step the cycle asks 53.8% less traction work"),
+    ("METHOD=bogus", r"parameter METHOD: 'bogus' is not one of mixed, exact, grid"),
+    ("LEVELS=100000000", r"parameter LEVELS: 100000000 is not a number of SoC levels in \[2, 200000\]"),
 ])
 def test_report_parameter_values_are_checked_before_the_first_notebook(tmp_path, capsys, setting, message):
     from workbench.cli import main
@@ -399,3 +402,29 @@ def test_a_solve_estimated_beyond_the_time_limit_is_refused_with_the_estimate_an
     monkeypatch.setenv("WORKBENCH_TIME_LIMIT_MIN", "soon")
     with pytest.raises(InputError, match=r"WORKBENCH_TIME_LIMIT_MIN: soon: is not a positive number of minutes"):
         optimize(Vehicle.load(), "NEDC", method=method, error_estimate=False, with_reference=False)
+
+
+@pytest.mark.parametrize("option, which", [("--json", "cycle"), ("--csv", "vehicle"), ("--json", "map")])
+def test_an_output_never_replaces_a_file_the_command_reads(tmp_path, capsys, option, which):
+    from workbench.cli import main
+
+    cycle = tmp_path / "short.csv"
+    cycle.write_text("time_s,speed_mps\n0,0\n10,5\n20,5\n30,0\n")
+    vehicle = tmp_path / "v.toml"
+    vehicle.write_text(_shipped_with_absolute_paths())
+    target = {"cycle": cycle, "vehicle": vehicle, "map": MAPS_DIR / "engine_cng_1600_co2.csv"}[which]
+    before = target.read_bytes()
+    code = main(["optimize", "--cycle", str(cycle), "--vehicle", str(vehicle), option, str(target), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "an output never replaces a file the command reads" in err, err
+    assert target.read_bytes() == before   # was replaced by the result, exit 0
+
+
+def test_a_relative_file_given_to_a_report_is_the_users_not_the_notebooks(tmp_path, monkeypatch):
+    from workbench.report.runner import _absolute_files
+
+    (tmp_path / "mine.csv").write_text("time_s,speed_mps\n0,0\n10,5\n20,0\n")
+    monkeypatch.chdir(tmp_path)
+    out = _absolute_files({"CYCLE": "mine.csv", "CYCLES": ["NEDC", "mine.csv"], "VEHICLE": "hybrid_wagon_cng", "STEP_S": 0.5})
+    assert out == {"CYCLE": str(tmp_path / "mine.csv"), "CYCLES": ["NEDC", str(tmp_path / "mine.csv")],
+                   "VEHICLE": "hybrid_wagon_cng", "STEP_S": 0.5}   # the notebooks run in notebooks/: it was "does not exist"

@@ -192,11 +192,7 @@ def build_parser() -> argparse.ArgumentParser:
 def cmd_optimize(a) -> int:
     from .solvers import Settings, optimize
 
-    for option, path in (("--csv", a.csv), ("--json", a.json)):
-        if path is not None:
-            check_output_path(path, option)
-    if a.csv is not None and a.json is not None and Path(a.csv).resolve() == Path(a.json).resolve():
-        raise InputError("--csv/--json", a.csv, "is given for both: one file would overwrite the other")
+    check_outputs(a, (("--csv", a.csv), ("--json", a.json)))
     from .models import DriveCycle
 
     if isinstance(a.cycle, str):
@@ -339,9 +335,7 @@ def cmd_preview(a) -> int:
     cycle = DriveCycle.load(a.cycle)
     cycle.check_moves()
     figure = a.figure or f"preview_{cycle.name}.html"
-    for option, path in (("--figure", figure), ("--csv", a.csv)):
-        if path is not None:
-            check_output_path(path, option)
+    check_outputs(a, (("--figure", figure), ("--csv", a.csv)))
     say = None if a.quiet else say_line
     if a.workers is not None and a.workers < 1:
         raise InputError("--workers", str(a.workers), "is not a positive whole number")
@@ -399,8 +393,7 @@ def cmd_compare(a) -> int:
     from .control import Recorded, compare
     from .solvers import Settings
 
-    if a.csv is not None:
-        check_output_path(a.csv, "--csv")
+    check_outputs(a, (("--csv", a.csv),))
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
     settings.validate()
     recorded = Recorded.from_csv(a.recorded) if a.recorded else None  # read (and checked) before any solve
@@ -473,6 +466,54 @@ def cmd_sweep(a) -> int:
         print(f"  variant {row['variant']} on {row['cycle']}: {row['status']}: {row['reason']}")
     print(f"Table: {Path(a.out) / 'results.csv'} (and results.parquet)")
     return 0 if bad.empty else 3
+
+
+def input_files(a) -> dict:
+    """The files a command reads (cycle, vehicle and its component maps, recorded trajectory,
+    parameters), resolved: an output path is never one of them."""
+    from .models.schema import VEHICLE_SCHEMA
+    from .models.vehicle import Vehicle, _component_file
+
+    out = {}
+    for attr, kind in (("cycle", "cycle"), ("vehicle", "vehicle"), ("recorded", "recorded trajectory"), ("params", "parameters")):
+        value = getattr(a, attr, None)
+        for x in value if isinstance(value, list) else [value]:
+            if isinstance(x, str) and Path(x).is_file():
+                out[Path(x).resolve()] = f"the {kind} file"
+    vehicle = getattr(a, "vehicle", None)
+    if isinstance(vehicle, str):
+        try:
+            v = Vehicle.load(vehicle)
+        except InputError:
+            return out  # the command itself says what is wrong with it
+        for section, keys in VEHICLE_SCHEMA.items():
+            for key, spec in keys.items():
+                names = (v.source_data or {}).get(section, {}).get(key) if section else None
+                if spec.kind not in ("file", "files") or names is None:
+                    continue
+                for name in names if isinstance(names, list) else [names]:
+                    try:
+                        out[_component_file(v.path, section, key, {section: {key: name}})] = f"[{section}] {key} of the vehicle"
+                    except InputError:
+                        pass
+    return out
+
+
+def check_outputs(a, outputs) -> None:
+    """Every output path checked before the computation (check_output_path), none given twice,
+    and none of them a file the command reads: an output never replaces an input."""
+    given = [(option, path) for option, path in outputs if path is not None]
+    for option, path in given:
+        check_output_path(path, option)
+    inputs = input_files(a)
+    seen = {}
+    for option, path in given:
+        target = Path(path).resolve()
+        if target in inputs:
+            raise InputError(option, path, f"is {inputs[target]}: an output never replaces a file the command reads")
+        if target in seen:
+            raise InputError(f"{seen[target]}/{option}", path, "is given for both: one file would overwrite the other")
+        seen[target] = option
 
 
 def check_output_path(path: str, option: str) -> None:

@@ -167,11 +167,32 @@ VALUE_RULES = {
     "STATES": (lambda x: x >= 1, "at least 1 state"),
     "PREVIEW": (lambda x: x in ("perfect", "smoothed", "noisy"), "one of perfect, smoothed, noisy"),
     "COST": (lambda x: x in ("added_cost_eur", "added_mass_kg"), "added_cost_eur or added_mass_kg"),
+    "METHOD": (lambda x: x in ("mixed", "exact", "grid"), "one of mixed, exact, grid (or None: the default)"),
 }
+VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in [2, 200000]")
+VALUE_RULES["PARETO_LEVELS"] = VALUE_RULES["LEVELS"]
 LIST_RULES = {"LEVELS": "LEVELS", "STEP_WIDTHS_S": "STEP_S", "CONVERGENCE_LEVELS": "LEVELS",
               "CONVERGENCE_GRID_LEVELS": "LEVELS", "CONVERGENCE_MIXED_LEVELS": "LEVELS", "BATTERY_FACTORS": "BATTERY_FACTOR",
               "SOC_WINDOWS": "SOC_WINDOW", "RECUPERATION_SHARES": "RECUPERATION", "HORIZONS": "COMPARE_HORIZON_S",
               "PARETO_PENALTIES": "NOISE_MPS"}
+
+
+FILE_PARAMETERS = ("VEHICLE", "CYCLE", "CYCLES", "SWEEP_TABLE")
+
+
+def _absolute_files(params: dict) -> dict:
+    """The parameters with every file name that exists from here (the user's folder) made
+    absolute: the notebooks run in notebooks/, where a relative name would mean another file."""
+    def absolute(v):
+        if isinstance(v, str) and v.strip() and Path(v).exists() and not Path(v).is_absolute():
+            return str(Path(v).resolve())
+        return v
+
+    out = dict(params)
+    for key in FILE_PARAMETERS:
+        if key in out:
+            out[key] = [absolute(v) for v in out[key]] if isinstance(out[key], list) else absolute(out[key])
+    return out
 
 
 def _declared_defaults(declared: dict) -> dict:
@@ -232,6 +253,16 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
                 DriveCycle.load(c)
     except InputError as e:
         raise ValueError(f"parameter CYCLE{'S' if 'CYCLES' in params else ''}: {e}") from None
+    step = full.get("STEP_S")
+    if isinstance(step, (int, float)) and not isinstance(step, bool) and step > 1 and isinstance(full.get("CYCLE"), str) \
+            and isinstance(full.get("VEHICLE"), str):
+        from ..models.longitudinal import check_resampling
+
+        cycle = DriveCycle.load(full["CYCLE"]).part(full.get("T_START"), full.get("T_END"))
+        try:
+            check_resampling(Vehicle.load(full["VEHICLE"]), cycle, cycle.resample(float(step)), float(step))
+        except InputError as e:
+            raise ValueError(f"parameter STEP_S: {e}") from None
     if isinstance(full.get("CYCLE"), str) and (params.get("T_START") is not None or params.get("T_END") is not None):
         cycle = DriveCycle.load(full["CYCLE"])
         try:
@@ -476,6 +507,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
         same = [p for p, x in zip(runs, labels) if x == clash]
         raise ValueError(f"runs {same} would share the folder name '{clash}'; give values that differ in letters, "
                          f"digits or . _ - =")
+    runs = [_absolute_files(params) for params in runs]  # the notebooks run in notebooks/: a relative file is the user's
     defaults = _declared_defaults(declared)
     for params in runs:  # the values themselves (ranges, the vehicle and cycles found), still before any run
         check_parameter_values(params, defaults)
