@@ -88,7 +88,7 @@ def test_a_vehicle_file_with_a_bad_value_says_which_key(tmp_path):
     text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace("mass_kg = 1633.0", "mass_kg = -5")
     p = tmp_path / "v.toml"
     p.write_text(text.replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
-    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5 is not in \(0, [^ ]+ \[kg\]"):
+    with pytest.raises(InputError, match=r"\[body\] mass_kg: -5 is not in \[50, [^ ]+ \[kg\]"):
         Vehicle.load(p)
 
 
@@ -428,3 +428,47 @@ def test_a_relative_file_given_to_a_report_is_the_users_not_the_notebooks(tmp_pa
     out = _absolute_files({"CYCLE": "mine.csv", "CYCLES": ["NEDC", "mine.csv"], "VEHICLE": "hybrid_wagon_cng", "STEP_S": 0.5})
     assert out == {"CYCLE": str(tmp_path / "mine.csv"), "CYCLES": ["NEDC", str(tmp_path / "mine.csv")],
                    "VEHICLE": "hybrid_wagon_cng", "STEP_S": 0.5}   # the notebooks run in notebooks/: it was "does not exist"
+
+
+@pytest.mark.parametrize("name, edit, match", [
+    ("engine_cng_1600_co2.csv", lambda t: re.sub(r"\n2000,[^,]+,", "\n2000,1e300,", t),
+     r"speed 2000 rpm, torque 0 N m: CO2 flow 1e\+300 g/s is beyond 1000 g/s"),            # was 1.56e306 g/km, exit 0
+    ("engine_cng_1600_full_load.csv", lambda t: re.sub(r"\n3000,([^,]+),[^,\n]+", r"\n3000,\1,1e6", t),
+     r"speed 3000 rpm: drag torque 1e\+06 N m is above the largest full-load torque"),
+])
+def test_implausible_engine_files_are_named(tmp_path, name, edit, match):
+    p = _copy(tmp_path, name, edit)
+    v = tmp_path / "v.toml"
+    v.write_text(_shipped_with_absolute_paths().replace(f'"{MAPS_DIR}/{name}"', f'"{p}"'))
+    with pytest.raises(InputError, match=match):
+        Vehicle.load(v)
+
+
+@pytest.mark.parametrize("body, match", [
+    ("# phase_a: 10-5\ntime_s,speed_mps\n0,0\n10,5\n20,0\n", r"metadata 'phase_a': '10-5' is not a part of the cycle's 0-20 s"),
+    ("# phase_a: 0-500\ntime_s,speed_mps\n0,0\n10,5\n20,0\n", r"'0-500' is not a part of the cycle's 0-20 s"),
+    ("time_s,speed_mps,gear\n0,0,0\n10,5,99999999999999999999\n20,0,0\n", r"column 'gear': gear 1e\+20 is not a whole number in \[0, 99\]"),
+])
+def test_a_cycle_file_with_a_bad_phase_or_gear_is_named(tmp_path, body, match):
+    p = tmp_path / "c.csv"
+    p.write_text(body)
+    with pytest.raises(InputError, match=match):
+        DriveCycle.load(p)
+
+
+def test_a_folder_or_device_given_as_a_file_is_named_as_such(tmp_path):
+    with pytest.raises(InputError, match=r"cycle: is a folder or a device, not a cycle file"):
+        DriveCycle.load(tmp_path)                    # was "no such cycle; shipped cycles are ..."
+    with pytest.raises(InputError, match=r"vehicle: is a folder or a device, not a vehicle file"):
+        Vehicle.load("/dev/null")
+
+
+@pytest.mark.parametrize("kw, match", [
+    (dict(elevation_m=[0, 1]), r"elevation_m: must be a 1-D array of finite numbers as long as time_s"),  # was a traceback
+    (dict(elevation_m=[0, 1, np.nan]), r"elevation_m: must be a 1-D array of finite numbers"),
+    (dict(gear=[-1, 1, 1]), r"gear: is not an array of whole gear numbers in \[0, 99\]"),
+    (dict(gear=[True, False, True]), r"gear: is not an array of whole gear numbers"),
+])
+def test_a_drive_cycle_built_in_python_checks_its_optional_arrays(kw, match):
+    with pytest.raises(InputError, match=match):
+        DriveCycle([0.0, 10.0, 20.0], [0.0, 5.0, 0.0], **kw)

@@ -22,6 +22,7 @@ from ..units import AS_PER_AH, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
 
 U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest traction inverters
+MAX_CO2_G_PER_S = 1000.0  # a map cell beyond this is a unit error (a 400 kW truck engine emits about 70 g/s)
 
 
 def _check_increasing(path, name, x):
@@ -114,12 +115,21 @@ class Engine:
         drag = c.get("drag_torque_nm", np.zeros_like(spd))
         if np.any(drag < 0):
             raise InputError(full_load_path, "column 'drag_torque_nm'", "drag torque must be given as a positive number")
+        if np.any(drag > c["max_torque_nm"].max()):
+            k = int(np.argmax(drag > c["max_torque_nm"].max()))
+            raise InputError(full_load_path, f"speed {c['speed_rpm'][k]:g} rpm", f"drag torque {drag[k]:g} N m is above the "
+                             f"largest full-load torque {c['max_torque_nm'].max():g} N m (friction is a fraction of it)")
         idle = f.meta_float("idle_speed_rpm", lo=0.0, hi=float(c["speed_rpm"].max()), lo_open=True, unit="rpm") * RAD_PER_S_PER_RPM
         rows, cols, values, extended = cover_grid(
             map_path, g.row_values * RAD_PER_S_PER_RPM, g.column_values, g.values,
             (idle, float(spd.max()), f"from the idle speed to the last speed of {full_load_path.name}"),
             (0.0, float(c["max_torque_nm"].max()), f"from 0 N m to the full-load torque of {full_load_path.name}"),
             extrapolation, "[engine] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
+        if np.any(values > MAX_CO2_G_PER_S):
+            i, j = np.argwhere(values > MAX_CO2_G_PER_S)[0]
+            raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
+                             f"CO2 flow {values[i, j]:.4g} g/s is beyond {MAX_CO2_G_PER_S:g} g/s (about 18 MW of fuel "
+                             "power): grams per hour or milligrams per second?")
         if np.any(values < 0):
             i, j = np.argwhere(values < 0)[0]
             own = np.any(np.isclose(g.row_values * RAD_PER_S_PER_RPM, rows[i])) and np.any(np.isclose(g.column_values, cols[j]))

@@ -65,8 +65,9 @@ class DriveCycle:
             object.__setattr__(self, label, array)
         if self.gear is not None:
             g = np.asarray(self.gear)
-            if g.dtype.kind not in "biuf" or (g.size and not np.all(np.isfinite(g.astype(float)))) or np.any(g != np.round(g)):
-                raise InputError(name, "gear", "is not an array of whole gear numbers (0 = neutral)")
+            if g.dtype.kind not in "iuf" or (g.size and not np.all(np.isfinite(g.astype(float)))) or np.any(g != np.round(g)) \
+                    or np.any(g < 0) or np.any(g > MAX_GEAR):
+                raise InputError(name, "gear", f"is not an array of whole gear numbers in [0, {MAX_GEAR}] (0 = neutral)")
             if g.ndim != 1 or len(g) != len(np.atleast_1d(self.time_s)):
                 raise InputError(name, "gear", f"has shape {g.shape}: one prescribed gear per sample "
                                  f"({len(np.atleast_1d(self.time_s))}) is expected")
@@ -74,6 +75,10 @@ class DriveCycle:
         if self.grade_m_per_m is None:
             object.__setattr__(self, "grade_m_per_m", np.zeros(len(np.atleast_1d(self.time_s))))
         validate_trace(name, self.time_s, self.speed_mps, self.grade_m_per_m)
+        if self.elevation_m is not None:
+            e = self.elevation_m
+            if e.ndim != 1 or len(e) != len(self.time_s) or not np.all(np.isfinite(e)):
+                raise InputError(name, "elevation_m", "must be a 1-D array of finite numbers as long as time_s")
 
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
@@ -96,6 +101,8 @@ class DriveCycle:
         if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
             raise InputError(repr(name_or_path), "cycle", "is neither a cycle name nor a cycle file")
         path = Path(name_or_path)
+        if path.exists() and not path.is_file():
+            raise InputError(path, "cycle", "is a folder or a device, not a cycle file")
         if not path.suffix and not path.is_file():  # a name; a file without a suffix is still a file
             found = _available().get(str(name_or_path).lower())
             if found is None:
@@ -115,13 +122,18 @@ class DriveCycle:
                     a, b = (float(x) for x in value.split("-"))
                 except ValueError:
                     raise InputError(path, f"metadata '{key}'", f"'{value}' is not '<start_s>-<end_s>'") from None
+                t0, t1 = float(cols["time_s"][0]), float(cols["time_s"][-1])
+                if not (np.isfinite(a) and np.isfinite(b) and t0 - 1e-9 <= a < b <= t1 + 1e-9):
+                    raise InputError(path, f"metadata '{key}'", f"'{value}' is not a part of the cycle's {t0:g}-{t1:g} s "
+                                     "(start before end, both inside)")
                 phases[key[len("phase_"):]] = (a, b)
         gear = cols.get("gear")
         if gear is not None:
-            if np.any(gear != np.round(gear)) or np.any(gear < 0):
-                bad = int(np.nonzero((gear != np.round(gear)) | (gear < 0))[0][0])
+            wrong = (gear != np.round(gear)) | (gear < 0) | (gear > MAX_GEAR)
+            if np.any(wrong):
+                bad = int(np.nonzero(wrong)[0][0])
                 raise InputError(path, f"line {f.first_data_line + bad}, column 'gear'",
-                                 f"gear {gear[bad]} is not a whole number >= 0")
+                                 f"gear {gear[bad]:g} is not a whole number in [0, {MAX_GEAR}]")
             gear = gear.astype(np.int64)
         try:
             return cls(cols["time_s"], cols["speed_mps"], cols.get("grade_m_per_m", np.zeros(n)),
@@ -218,6 +230,9 @@ class DriveCycle:
         if self.elevation_m is not None:
             data["elevation_m"] = self.elevation_m
         return pd.DataFrame(data)
+
+
+MAX_GEAR = 99  # a prescribed gear beyond this is a typo (an overflowing cast, before)
 
 
 def check_step_s(name: str, step_s) -> float:

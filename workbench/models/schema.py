@@ -51,7 +51,7 @@ EXTRAPOLATION = EXTRAPOLATION_RULES
 VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
     "": {"name": Key("text")},
     "body": {
-        "mass_kg": Key("number", required=True, unit="kg", hi=1e6, **POSITIVE),
+        "mass_kg": Key("number", required=True, unit="kg", lo=50.0, hi=1e6),  # a car, not a typo (1e-9 kg)
         "drag_coefficient": Key("number", unit="-", hi=10.0, **POSITIVE),
         "frontal_area_m2": Key("number", unit="m^2", hi=100.0, **POSITIVE),
         "rolling_resistance": Key("number", unit="-", hi=1.0, **POSITIVE),

@@ -182,6 +182,8 @@ class Vehicle:
         if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
             raise InputError(repr(name_or_path), "vehicle", "is neither a vehicle name nor a vehicle file")
         path = Path(name_or_path)
+        if path.exists() and not path.is_file():
+            raise InputError(path, "vehicle", "is a folder or a device, not a vehicle file")
         if not path.suffix and not path.is_file():  # a name; a file without a suffix is still a file
             path = MAPS_DIR / f"{name_or_path}.toml"
             if not path.exists():
