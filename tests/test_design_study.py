@@ -433,3 +433,25 @@ def test_a_scheduler_that_cannot_be_reached_leaves_no_study_folder_behind(tmp_pa
     with pytest.raises(InputError):
         sweep("hybrid_wagon_cng", ["NEDC"], vary=vary, scheduler="tcp://127.0.0.1:9", out=tmp_path / "kept", progress=False)
     assert (tmp_path / "kept").is_dir() and not list((tmp_path / "kept").iterdir())
+
+
+def test_vary_reads_choices_and_switches_and_refuses_lists():
+    from workbench.errors import InputError
+
+    assert parse_vary("motor.map_extrapolation=clamp,linear") == ("motor.map_extrapolation", ["clamp", "linear"])
+    assert parse_vary("hybrid.standstill_charging=true,False") == ("hybrid.standstill_charging", [True, False])
+    with pytest.raises(InputError, match=r"'maybe' is not true or false"):
+        parse_vary("hybrid.standstill_charging=true,maybe")
+    with pytest.raises(InputError, match=r"driveline.gear_ratios: takes a list per variant"):
+        parse_vary("driveline.gear_ratios=3,2")
+
+
+def test_the_default_level_current_stays_within_the_packs_limit(hybrid):
+    """A motor 20 times the shipped one behind the same 100 A pack: the default level is a quarter
+    of the pack's limit, not 1/24 of the motor's 3800 A (which the pack could never take)."""
+    from workbench.solvers.resolution import default_level_current_a
+
+    assert default_level_current_a(hybrid) == pytest.approx(8.01, abs=0.01)  # the default resolution, unchanged
+    big = variant(hybrid, {"motor.power_scale": 20.0})
+    assert default_level_current_a(big) == pytest.approx(25.0)
+    assert optimize(big, "NEDC", error_estimate=False, with_reference=False).co2_g_per_km > 0  # was "one level ... 160 A"

@@ -498,8 +498,9 @@ def check_monotone_current(path, motor: "Motor"):
         if bad.size:
             j = bad[0]
             raise InputError(path, f"speed {speed / RAD_PER_S_PER_RPM:g} rpm, torque {t[j]:g} -> {t[j + 1]:g} N m",
-                             f"current falls from {cur[j]:.4g} to {cur[j + 1]:.4g} A while torque rises, so torque "
-                             "cannot be found from current (within the torque limits)")
+                             f"current {'falls' if cur[j + 1] < cur[j] else 'stays'} from {cur[j]:.4g} to {cur[j + 1]:.4g} A "
+                             "while torque rises, so torque cannot be found from current (within the torque limits; checked "
+                             "between the map's speeds too)")
 
 
 

@@ -221,8 +221,9 @@ class GearboxEfficiencyMap:
         from .tables import read_grid
 
         g = read_grid(path, "speed_rpm", "torque_nm")
-        if g.metadata.get("values") not in (None, "efficiency"):
-            raise InputError(path, "metadata 'values'", f"{g.metadata.get('values')!r}: a gearbox map gives '# values: efficiency'")
+        if g.metadata.get("values") != "efficiency":
+            raise InputError(path, "metadata 'values'", f"{g.metadata.get('values')!r}: a gearbox map gives '# values: efficiency'"
+                             if "values" in g.metadata else "missing: a gearbox map needs the line '# values: efficiency'")
         if np.any((g.values <= 0) | (g.values > 1)):
             i, j = np.argwhere((g.values <= 0) | (g.values > 1))[0]
             raise InputError(path, f"speed {g.row_values[i]:g} rpm, torque {g.column_values[j]:g} N m",

@@ -177,7 +177,7 @@ def table_memory_limit_bytes() -> float:
         gib = float(text)
     except ValueError:
         gib = float("nan")
-    if not gib > 0 or gib == float("inf"):
+    if not gib > 0:  # inf: no limit (as WORKBENCH_TIME_LIMIT_MIN)
         from ..errors import InputError
 
         raise InputError(MEMORY_LIMIT_ENV, text, "is not a positive number of GiB")
@@ -196,7 +196,8 @@ SAY_ESTIMATE_ABOVE_S = 30.0
 def check_work(problem: Problem, transitions: float, what: str, say=None, method: str = "mixed") -> float:
     """The time a solve of about ``transitions`` state transitions is estimated to take at most:
     refused with the estimate and the option that lifts it beyond WORKBENCH_TIME_LIMIT_MIN
-    (default 30 min), said beforehand when it is longer than SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
+    (default TIME_LIMIT_MIN, 60 min; inf: no limit), said beforehand when it is longer than
+    SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
     import os
 
     text = os.environ.get(TIME_LIMIT_ENV, "").strip()
@@ -230,6 +231,6 @@ def check_table_memory(problem: Problem, nbytes: float, what: str):
         from ..errors import InputError
 
         s = problem.settings
-        raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.1f} GiB ({problem.required.n_steps} "
+        raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.3g} GiB ({problem.required.n_steps} "
                          f"steps x {s.soc_levels + 1} SoC levels); use a larger level_current_a, a coarser step or a "
                          f"narrower window (the limit is {limit / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it)")

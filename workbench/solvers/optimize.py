@@ -60,7 +60,9 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
                          f"({cycle.duration_s:g} s); at most {MAX_STEPS:,} (use a longer step or a part of the cycle)")
     settings = replace(settings, method=settings.chosen_method)
     if not vehicle.is_hybrid:
-        raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery: use conventional_co2()")
+        raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery, so there is nothing to optimise: "
+                         "name it as the [reference] vehicle of a hybrid (its CO2 is then printed beside the hybrid's), or "
+                         "use workbench.models.conventional.conventional_co2 in Python")
     bat = vehicle.battery
     if settings.soc_min < bat.soc[0] - 1e-12 or settings.soc_max > bat.soc[-1] + 1e-12:
         raise InputError(vehicle.path or vehicle.name, "[battery] file",

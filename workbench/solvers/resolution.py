@@ -34,8 +34,16 @@ def motor_battery_current_a(vehicle) -> float:
     return (i_map * motor.u_meas_v + max(vehicle.auxiliary_power_w, 0.0)) / u_min
 
 
+LEVELS_PER_BATTERY_LIMIT = 4   # ... and at most a quarter of the pack's current limit (a motor far larger than the pack)
+
+
 def default_level_current_a(vehicle) -> float:
-    return motor_battery_current_a(vehicle) / LEVELS_PER_MOTOR_CURRENT
+    """1/24 of the motor's largest battery current, and at most a quarter of the pack's current
+    limit, so that the battery can always move a few levels in a step (a motor scaled up to 20
+    times its power behind the same pack would otherwise get levels the pack cannot take)."""
+    bat = vehicle.battery
+    limit = min(bat.peak_discharge_current_a, bat.peak_charge_current_a)
+    return min(motor_battery_current_a(vehicle) / LEVELS_PER_MOTOR_CURRENT, limit / LEVELS_PER_BATTERY_LIMIT)
 
 
 def levels_for_current(settings, battery, level_current_a: float) -> int:

@@ -70,9 +70,17 @@ def parse_vary(text: str) -> tuple[str, list]:
         item = item.strip()
         if not item:
             raise InputError("--vary", repr(text), "has an empty value")
-        if kind in ("file", "text"):
+        if kind in ("file", "text", "choice"):  # a choice is checked with the variant (did-you-mean)
             out.append(item)
             continue
+        if kind == "bool":
+            if item.lower() not in ("true", "false"):
+                raise InputError("--vary", f"{key}={item}", f"{item!r} is not true or false")
+            out.append(item.lower() == "true")
+            continue
+        if kind in ("list", "files"):
+            raise InputError("--vary", key, "takes a list per variant, which --vary cannot give; make the variants in "
+                             "Python with workbench.models.design.variant")
         try:
             number = float(item)
         except ValueError:
