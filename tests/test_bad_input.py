@@ -367,6 +367,8 @@ def test_a_step_that_smooths_the_cycle_away_is_refused_with_the_coarsest_that_ke
     ("STEP_S=100", r"parameter STEP_S: NEDC: step 100 s: resampled at this step the cycle asks 53.8% less traction work"),
     ("METHOD=bogus", r"parameter METHOD: 'bogus' is not one of mixed, exact, grid"),
     ("LEVELS=100000000", r"parameter LEVELS: 100000000 is not a number of SoC levels in \[2, 200000\]"),
+    ("VEHICLE=conventional_wagon_gasoline", r"parameter VEHICLE: conventional_wagon_gasoline has no motor and battery, and "
+                                            r"\['04_optimal_operation', '07_preview'\] need a hybrid"),  # was an AttributeError in 02
 ])
 def test_report_parameter_values_are_checked_before_the_first_notebook(tmp_path, capsys, setting, message):
     from workbench.cli import main

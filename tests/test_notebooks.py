@@ -166,20 +166,32 @@ def test_batch_runner_expands_a_grid_and_writes_an_index(tmp_path, capfd):
 
 
 def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(tmp_path):
-    # a value every check before the run lets through, and the model refuses in the notebook: a
-    # 30 s step smooths the cycle's accelerations away
-    statuses = run_report({"T_END": 100}, {"STEP_S": [30.0, 0.5]},
-                          ["01_required_torques", "02_component_maps"], tmp_path, progress=lambda s: None)
+    # a vehicle every check before the run lets through (it loads), and the model refuses in the
+    # notebook: its gearbox map ends at 2000 rpm under the rule 'error'
+    import re
+
+    from workbench.shipped import MAPS_DIR
+
+    (tmp_path / "gearbox.csv").write_text("# values: efficiency\nspeed_rpm\\torque_nm,0,300\n0,0.92,0.92\n2000,0.92,0.92\n")
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text()
+    for name in re.findall(r'"([a-z0-9_]+\.csv)"', text):
+        text = text.replace(f'"{name}"', f'"{MAPS_DIR / name}"')
+    text = re.sub(r"(?m)^efficiency = 0\.92.*\n", f'efficiency_map = "{tmp_path / "gearbox.csv"}"\nmap_extrapolation = "error"\n', text)
+    (tmp_path / "short_gearbox.toml").write_text(text)
+    out = tmp_path / "report"
+    statuses = run_report({"T_END": 100}, {"VEHICLE": [str(tmp_path / "short_gearbox.toml"), "hybrid_wagon_cng"]},
+                          ["01_required_torques", "02_component_maps"], out, progress=lambda s: None)
     bad, good = statuses
     assert not bad["ok"] and good["ok"]
-    assert "01_required_torques.ipynb failed in cell" in bad["error"] and "less traction work" in bad["error"]
+    assert "01_required_torques.ipynb failed in cell" in bad["error"] and "is beyond the map" in bad["error"]
     assert "02_component_maps" not in bad["notebooks"]
-    index = (tmp_path / "index.html").read_text()
-    assert "STEP_S=30.0" in index
+    index = (out / "index.html").read_text()
+    run = bad["run"]
+    assert run in index
     # the failed notebook's page is written and linked, so one sees what did run and the traceback
-    page = (tmp_path / "STEP_S=30.0" / "01_required_torques.html").read_text()
-    assert "less traction work" in page
-    assert 'STEP_S=30.0/01_required_torques.html" class="bad"' in index
+    page = (out / run / "01_required_torques.html").read_text()
+    assert "is beyond the map" in page
+    assert f'{run}/01_required_torques.html" class="bad"' in index
 
 
 def test_the_explorer_reoptimises_when_a_control_changes():

@@ -178,6 +178,7 @@ LIST_RULES = {"LEVELS": "LEVELS", "STEP_WIDTHS_S": "STEP_S", "CONVERGENCE_LEVELS
 
 
 FILE_PARAMETERS = ("VEHICLE", "CYCLE", "CYCLES", "SWEEP_TABLE")
+EITHER_VEHICLE = {"01_required_torques"}  # the notebooks that take a conventional VEHICLE as well as a hybrid
 
 
 def _absolute_files(params: dict) -> dict:
@@ -511,6 +512,14 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     defaults = _declared_defaults(declared)
     for params in runs:  # the values themselves (ranges, the vehicle and cycles found), still before any run
         check_parameter_values(params, defaults)
+        vehicle = params.get("VEHICLE", defaults.get("VEHICLE"))
+        needs_hybrid = [nb for nb in notebooks if "VEHICLE" in declared[nb] and nb not in EITHER_VEHICLE]
+        if isinstance(vehicle, str) and needs_hybrid:
+            from ..models.vehicle import Vehicle
+
+            if not Vehicle.load(vehicle).is_hybrid:
+                raise ValueError(f"parameter VEHICLE: {vehicle} has no motor and battery, and {needs_hybrid} need a hybrid "
+                                 f"(of the notebooks, {sorted(EITHER_VEHICLE)} take a conventional car too)")
     out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
     with ReportLock(out_dir):
