@@ -132,8 +132,7 @@ class Engine:
                              "power): grams per hour or milligrams per second?")
         if np.any(values < 0):
             i, j = np.argwhere(values < 0)[0]
-            own = np.any(np.isclose(g.row_values * RAD_PER_S_PER_RPM, rows[i])) and np.any(np.isclose(g.column_values, cols[j]))
-            how = f" ({extrapolation} extrapolation beyond the map)" if not own else ""
+            how = "" if _on_own_grid(g, rows[i], cols[j]) else f" ({extrapolation} extrapolation beyond the map)"
             raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
                              f"negative CO2 flow {values[i, j]:g} g/s{how}")
         return cls(name=g.metadata.get("component", map_path.stem), speed_radps=rows,
@@ -189,8 +188,7 @@ class Engine:
         if self.fuel_cut_off != "drag_torque":
             return np.where(t < 0, 0.0, fuelled)
         drag = self.drag_nm(s)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)
+        share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)  # no fuel at -T_drag
         return np.where(t < 0, fuelled * share, fuelled)
 
     @property
@@ -251,6 +249,13 @@ def bilinear(x, y, z, xq, yq, extrapolation: str = "clamp"):
     b = (yq - y[j]) / (y[j + 1] - y[j])
     return ((1 - a) * (1 - b) * z[i, j] + a * (1 - b) * z[i + 1, j]
             + (1 - a) * b * z[i, j + 1] + a * b * z[i + 1, j + 1])
+
+
+def _on_own_grid(grid, speed_radps: float, torque_nm: float) -> bool:
+    """Whether a point of an extended map is one of the file's own points (not a line that
+    cover_grid added), for a message that blames the data or the extrapolation."""
+    return bool(np.any(np.isclose(grid.row_values * RAD_PER_S_PER_RPM, speed_radps))
+                and np.any(np.isclose(grid.column_values, torque_nm)))
 
 
 def cover_grid(path, rows, columns, values, need_rows, need_columns, rule: str, key: str,
@@ -366,8 +371,8 @@ class Motor:
         loss = current * u_meas - T * W
         if np.any(loss < -1e-9 * max(1.0, float(np.max(np.abs(T * W))))):
             i, j = np.unravel_index(int(np.argmin(loss)), loss.shape)
-            added = not (np.any(np.isclose(g.row_values * RAD_PER_S_PER_RPM, speed[i])) and np.any(np.isclose(g.column_values, torque[j])))
-            how = f" (the {extrapolation} extrapolation beyond the map: use the other rule or extend the map)" if added else ""
+            how = ("" if _on_own_grid(g, speed[i], torque[j])
+                   else f" (the {extrapolation} extrapolation beyond the map: use the other rule or extend the map)")
             raise InputError(map_path, f"speed {speed[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque[j]:g} N m",
                              f"the motor would give {-loss[i, j]:.4g} W more than it takes in (electrical "
                              f"{current[i, j] * u_meas:.4g} W against mechanical {T[i, j] * W[i, j]:.4g} W){how}")

@@ -91,14 +91,19 @@ COARSE_STEP_MAX_LOSS = 0.03
 COARSE_STEP_REFERENCE_S = 1.0
 
 
+def driving_force_n(vehicle: Vehicle, speed_mps, grade_m_per_m, moving, acceleration_mps2):
+    """Eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl, the road load and the force that accelerates the mass."""
+    return road_load_force_n(vehicle, speed_mps, grade_m_per_m, moving) + vehicle.mass_kg * acceleration_mps2
+
+
 def positive_traction_work_j(vehicle: Vehicle, cycle: DriveCycle) -> float:
     """The work the wheels must give where they drive [J]: the sum over steps of max(F v, 0) dt
-    with F the road load and the inertial force at the step's mean speed (eq. 2.1)."""
+    with F of eq. 2.1 at the step's mean speed."""
     v0, v1 = cycle.speed_mps[:-1], cycle.speed_mps[1:]
     dt = np.diff(cycle.time_s)
     v = 0.5 * (v0 + v1)
     grade = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])
-    force = road_load_force_n(vehicle, v, grade, (v0 > 0) | (v1 > 0)) + vehicle.mass_kg * (v1 - v0) / dt
+    force = driving_force_n(vehicle, v, grade, (v0 > 0) | (v1 > 0), (v1 - v0) / dt)
     return float(np.sum(np.maximum(force * v, 0.0) * dt))
 
 
@@ -114,7 +119,8 @@ def check_resampling(vehicle: Vehicle, cycle: DriveCycle, resampled: DriveCycle,
     w0 = positive_traction_work_j(vehicle, reference)
     if w0 <= 0:
         return
-    loss = 1.0 - positive_traction_work_j(vehicle, resampled) / w0
+    w1 = positive_traction_work_j(vehicle, resampled)
+    loss = 1.0 - w1 / w0
     if loss <= COARSE_STEP_MAX_LOSS:
         return
     kept = [s for s in (2.0, 3.0, 5.0, 10.0) if max(COARSE_STEP_REFERENCE_S, own_step) < s < step_s
@@ -122,7 +128,7 @@ def check_resampling(vehicle: Vehicle, cycle: DriveCycle, resampled: DriveCycle,
     hint = f"use a step of at most {max(kept):g} s" if kept else f"use a step of at most {max(COARSE_STEP_REFERENCE_S, own_step):g} s"
     raise InputError(cycle.name, f"step {step_s:g} s", f"resampled at this step the cycle asks {loss:.1%} less traction work "
                      f"of the wheels than at {reference.step_s if reference.is_regular else own_step:g} s "
-                     f"({positive_traction_work_j(vehicle, resampled) / 1e3:.0f} of {w0 / 1e3:.0f} kJ): its accelerations are "
+                     f"({w1 / 1e3:.0f} of {w0 / 1e3:.0f} kJ): its accelerations are "
                      f"smoothed away, so the problem is no longer this cycle: {hint}, or resample the cycle yourself "
                      "(DriveCycle.resample) to drive it coarse on purpose")
 
@@ -149,7 +155,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     moving = (v0 > 0) | (v1 > 0)
     r_wh = vehicle.wheel_radius_m
     # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl
-    force = road_load_force_n(vehicle, v, grade, moving) + vehicle.mass_kg * a
+    force = driving_force_n(vehicle, v, grade, moving, a)
     # eq. 2.2: tau_wh = F_dr r_wh + 4 J_wh alpha_wh. The paper calls r_wh a diameter; the lever arm
     # of the tyre force is the (rolling) radius, which is what is used here.
     alpha_wh = a / r_wh
