@@ -42,7 +42,7 @@ def main(argv=None) -> int:
         print(f"\n{cycle}: price of charge {df.attrs['price_g_per_soc']:.0f} g per unit SoC; "
               f"battery unused {'n/a' if base is None else f'{base:.2f} g/km'}; study {took:.0f} s")
         cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision",
-                "decisions/s", "runtime_s"]
+                "decisions/s", "longest_plan_ms", "runtime_s"]
         with pd.option_context("display.width", 200, "display.max_columns", 20):
             print(df[cols].to_string(index=False, float_format=lambda x: f"{x:.2f}", na_rep=""))
     return 0

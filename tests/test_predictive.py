@@ -189,3 +189,73 @@ def test_a_plan_from_the_whole_cycles_tables_is_the_plan_of_its_own_problem(hybr
         assert a.values.shape == b.values.shape == (end - start + 1, len(own.soc_grid))
         assert np.array_equal(a.values, b.values) and np.array_equal(a.boundary.soc_lo, b.boundary.soc_lo)
         assert np.isfinite(a.values[0]).any()
+
+
+def test_a_plan_reduced_to_the_reachable_band_has_the_full_plans_values_where_the_soc_can_be(hybrid, eudc):
+    """backward(reachable_from=) computes only the levels a start SoC can reach: inside that band
+    the values must be those of the full recursion, and no decision of the cycle, from any SoC,
+    may move the SoC further in a step than the band grows (else the controller would meet inf)."""
+    import dataclasses
+
+    from workbench import Settings
+    from workbench.control.simulator import Simulator
+    from workbench.control.strategies import feasible_candidates
+    from workbench.solvers.mixed import MixedSolver, reach_band
+    from workbench.solvers.optimize import prepare
+
+    settings = dataclasses.replace(Settings(), soc_initial=None, final_soc="free", method="mixed", error_estimate=False)
+    problem = prepare(hybrid, eudc.resample(settings.step_s), settings, check=False)
+    tables = MixedSolver().tables(problem)
+    grid, ds, dt = problem.soc_grid, problem.settings.delta_soc, settings.step_s
+    terminal = 3000.0 * (0.6 - grid)
+    for soc, (start, end) in ((0.6, (100, 140)), (0.556, (0, 40)), (0.6431, (300, 380))):
+        full = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end)
+        band = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end,
+                                      reachable_from=(soc, 1))
+        first, last = reach_band(tables.limits, dt, len(grid), end - start, grid, ds, (soc, 1))
+        assert last[0] - first[0] < 40 and (last - first < len(grid)).sum() >= 5  # narrower than the grid
+        for j in range(end - start):
+            inside = slice(first[j], last[j])
+            np.testing.assert_array_equal(band.values[j, inside], full.values[j, inside])
+            assert not np.isfinite(band.values[j, :first[j]]).any() and not np.isfinite(band.values[j, last[j]:]).any()
+    # the band's growth per step against the largest SoC move of any candidate decision, from any SoC
+    sim = Simulator(hybrid, eudc, settings)
+    first, last = reach_band(tables.limits, dt, len(grid), 3, grid, ds, (0.6, 0))
+    per_step = (last[2] - first[2] - 2) / 4  # levels per step: the band's half width after two steps, over two
+    largest = 0.0
+    for t in range(0, sim.req.n_steps, 3):
+        for soc in (grid[0], 0.6, grid[-1]):
+            *_, soc_next, ok = feasible_candidates(sim, sim.view(t, soc, 0), 41)
+            if ok.any():
+                largest = max(largest, float(np.abs(soc_next[ok] - soc).max()) / ds)
+    assert 0.5 * per_step < largest <= per_step + 1e-6, (largest, per_step)
+
+
+def test_the_candidate_table_holds_each_steps_candidates_and_their_costs(hybrid):
+    """The strategies read a step's candidates from a table built once for the cycle: it must be
+    the per-step candidates, in their order, with the CO2 rate and battery power of the models."""
+    from workbench.control.simulator import Simulator
+
+    from workbench import DriveCycle
+
+    win = Simulator(hybrid, DriveCycle.load("WLTC_3b")).windows
+    table = win.candidate_table(25)
+    for t in range(0, win.n_steps, 5):
+        cols, modes, te = win.candidates(t, 25)
+        c2, m2, te2, co2, p_b = table.at(t)
+        assert np.array_equal(cols, c2) and np.array_equal(modes, m2) and np.array_equal(te, te2)
+        assert np.array_equal(co2, win.co2_rate_g_per_s(t, cols, modes, te))
+        assert np.array_equal(p_b, win.battery_power_w(t, cols, modes, te))
+    assert table.offsets[-1] == table.column.size and (np.diff(table.offsets) > 0).all()
+
+
+def test_the_default_replanning_interval_costs_little_against_replanning_every_step(hybrid, eudc, eudc_price):
+    """Re-planning every fifth of the horizon (the default) against every step (the MPC textbook):
+    within 0.05 g/km on the EUDC at 20 s and at 60 s."""
+    for h in (20.0, 60.0):
+        default = Predictive(horizon_s=h, price_g_per_soc=eudc_price)
+        assert default.replan_every_s == h / 5
+        every = Predictive(horizon_s=h, replan_every_s=0.5, price_g_per_soc=eudc_price)
+        a, b = (_corrected(simulate(hybrid, eudc, st, **QUIET), eudc_price) for st in (default, every))
+        assert abs(a - b) < 0.05, (h, a, b)
+        assert every.plans > 4 * default.plans

@@ -138,7 +138,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what the controller sees ahead: the cycle itself, route data (speeds smoothed), or noisy speeds "
                          "(default %(default)s)")
     pv.add_argument("--replan", type=float, default=None,
-                    help="re-planning interval [s] (default: a twentieth of the horizon, at least 1 s)")
+                    help="re-planning interval [s] (default: a fifth of the horizon, at least 1 s)")
     pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
@@ -345,7 +345,8 @@ def cmd_preview(a) -> int:
     shown["horizon"] = [("whole" if h == WHOLE_CYCLE else f"{h:g} s") if isinstance(h, float) and not math.isnan(h) else ""
                         for h in shown["horizon_s"]]
     shown["failure"] = shown["failure"].fillna("")
-    cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision", "failure"]
+    cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision",
+            "longest_plan_ms", "failure"]
     print(f"\nWhat preview is worth: {df.attrs['cycle']}, preview '{a.preview}', charge priced at "
           f"{df.attrs['price_g_per_soc']:.0f} g CO2 per unit SoC (the DP's marginal cost); g/km SoC-corrected")
     base = df.attrs["battery_unused_g_per_km"]
@@ -353,7 +354,8 @@ def cmd_preview(a) -> int:
           + (f" ({base:.2f} g/km)" if base is not None else " (not defined here: that car cannot drive this cycle)")
           + "; preview gain: of the gap between no preview (0 s) and the DP")
     print(shown[cols].rename(columns={"corrected_g_per_km": "g/km", "saving_captured_percent": "saving captured %",
-                                      "preview_gain_percent": "preview gain %", "ms_per_decision": "ms/decision"})
+                                      "preview_gain_percent": "preview gain %", "ms_per_decision": "ms/decision",
+                                      "longest_plan_ms": "longest plan ms"})
           .to_string(index=False, float_format=lambda x: f"{x:.2f}", na_rep=""))
     from .viz import plots
 

@@ -1,6 +1,6 @@
 """A causal controller with a preview of the road ahead: receding-horizon dynamic programming.
 
-At each re-planning instant (every ``replan_every_s``; by default a twentieth of the horizon, at
+At each re-planning instant (every ``replan_every_s``; by default a fifth of the horizon, at
 least every second) the controller solves the DP (the default mixed method) over the
 ``horizon_s`` ahead of it, on what it *predicts* of the road, with a terminal cost on the SoC at
 the horizon's end: the charge left there is priced at ``price_g_per_soc`` grams of CO2 per unit
@@ -45,6 +45,13 @@ from .simulator import Strategy
 from .strategies import command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
+#: the default re-planning interval as a share of the horizon: every decision is taken with at
+#: least 80 % of the horizon ahead of it. Measured against re-planning every twentieth of the
+#: horizon, at least every second (NREL2VAIL, perfect preview, SoC-corrected g/km): 20 s 117.910
+#: -> 117.918, 60 s 117.682 -> 117.687, 120 s 117.440 -> 117.442, 300 s 117.078 -> 117.090; NEDC
+#: 20 s 80.804 -> 80.824. That is at most a tenth of the gap between neighbouring horizons, and
+#: the backward stages per decision fall from 20 (or H at 1 s) to 5
+REPLAN_SHARE = 0.2
 
 
 class Predictive(Strategy):
@@ -54,8 +61,8 @@ class Predictive(Strategy):
                  name: str | None = None):
         if preview not in PREVIEWS:
             raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
-        if replan_every_s is None:  # a twentieth of the horizon, at least every second
-            replan_every_s = max(1.0, min(horizon_s, 1e6) / 20.0)
+        if replan_every_s is None:  # a fifth of the horizon, at least every second (REPLAN_SHARE)
+            replan_every_s = max(1.0, min(horizon_s, 1e6) * REPLAN_SHARE)
         for key, value in (("horizon_s", horizon_s), ("replan_every_s", replan_every_s), ("smoothing_s", smoothing_s),
                            ("noise_mps", noise_mps)):
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
@@ -67,7 +74,8 @@ class Predictive(Strategy):
         self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), points
         self.name = name or f"predictive ({horizon_s:g} s, {preview})"
         self.plans = 0
-        self.planning_s = 0.0
+        self.planning_s = 0.0      # all planning, the shared stage tables included
+        self.longest_plan_s = 0.0  # the longest single plan: the latency at a re-planning instant
 
     # --------------------------------------------------------------------------------------
     def reset(self, sim):
@@ -97,7 +105,7 @@ class Predictive(Strategy):
         else:
             self.predicted_speed = base.speed_mps
         self.plan, self.plan_t, self.plan_end = None, -1, -1
-        self.plans, self.planning_s = 0, 0.0
+        self.plans, self.planning_s, self.longest_plan_s = 0, 0.0, 0.0
         # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
         # for every plan: its stage costs are computed once for the whole predicted cycle and every
         # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
@@ -134,7 +142,7 @@ class Predictive(Strategy):
         return DriveCycle(s.time_s[start:end + 1] - s.time_s[start], v, s.grade_m_per_m[start:end + 1],
                           name=f"{s.name} ahead of {s.time_s[start]:g} s", gear=gear)
 
-    def _replan(self, t: int):
+    def _replan(self, t: int, soc: float):
         start = t + 1
         end = min(self.n, start + self.H)
         self.plan, self.plan_t, self.plan_end = None, t, end
@@ -154,11 +162,14 @@ class Predictive(Strategy):
         if end - start < 1000:  # a short horizon: threads cost more than they give (and spin beside other work)
             numba.set_num_threads(1)
         try:
-            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, **window)
+            # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one
+            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
         finally:
             numba.set_num_threads(threads)
+        took = time.perf_counter() - t0
         self.plans += 1
-        self.planning_s += time.perf_counter() - t0
+        self.planning_s += took
+        self.longest_plan_s = max(self.longest_plan_s, took)
 
     def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
         """V_{t+1} at the SoC each candidate reaches."""
@@ -174,7 +185,7 @@ class Predictive(Strategy):
         whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
         if self.H > 0 and t + 1 < self.n and not whole_known and (self.plan_t < 0 or t - self.plan_t >= self.R
                                                                  or t + 1 > self.plan_end):
-            self._replan(t)
+            self._replan(t, view.soc)
         cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
         if ok.any():

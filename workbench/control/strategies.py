@@ -19,9 +19,7 @@ def candidates(sim: Simulator, t: int, points: int = 25):
     """Every decision the power train allows in step t, the motor torque sampled at ``points``
     points per window: arrays of column, mode, motor torque, CO2 rate [g/s] and battery terminal
     power [W]."""
-    win = sim.windows
-    cols, modes, te = win.candidates(t, points)
-    return cols, modes, te, win.co2_rate_g_per_s(t, cols, modes, te), win.battery_power_w(t, cols, modes, te)
+    return sim.windows.candidate_table(points).at(t)
 
 
 def feasible_candidates(sim: Simulator, view, points: int = 25):

@@ -305,16 +305,85 @@ class PowertrainWindows:
 
     def candidates(self, step: int, points: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Every allowed decision of a step with the motor torque sampled at ``points`` points per
-        window (one point where the torque is fixed): arrays of column, mode and motor torque."""
+        window (one point where the torque is fixed): arrays of column, mode and motor torque,
+        ordered by column, then mode, then torque."""
         cols, modes, torques = [], [], []
         for c in range(self.n_gears + 1):
             for m in np.nonzero(self.allowed[step, c])[0]:
-                lo, hi = self.motor_lo_nm[step, c, m], self.motor_hi_nm[step, c, m]
-                x = [0.0] if not MOTOR_ENERGISED[m] else ([lo] if m == Mode.ELECTRIC or hi <= lo else np.linspace(lo, hi, points))
-                cols.extend([c] * len(x))
-                modes.extend([m] * len(x))
+                x = self._sampled_torques(self.motor_lo_nm[step, c, m], self.motor_hi_nm[step, c, m], m, points)
+                cols.extend([c] * x.shape[-1])
+                modes.extend([m] * x.shape[-1])
                 torques.extend(x)
         return np.array(cols, np.int64), np.array(modes, np.int64), np.array(torques, float)
+
+    @staticmethod
+    def _sampled_torques(lo, hi, mode: int, points: int) -> np.ndarray:
+        """The motor torques a candidate set tries in a window [lo, hi] (arrays of rows, or
+        scalars): 0 without current, the lower end where the torque is fixed (electric driving, a
+        window of one point), else ``points`` points from lo to hi."""
+        lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+        if not MOTOR_ENERGISED[mode]:
+            return np.zeros(lo.shape + (1,))
+        if mode == Mode.ELECTRIC or np.all(hi <= lo):
+            return lo[..., None].copy()
+        return np.linspace(lo, hi, points, axis=-1)
+
+    def candidate_table(self, points: int) -> "CandidateTable":
+        """:meth:`candidates` of every step at once, with their CO2 rate [g/s] and battery power
+        [W] (the same decisions, in the same order, and the same numbers: the forward simulator
+        and the strategies read a step's candidates from here instead of building them each step).
+        Computed once per number of points."""
+        cache = self.__dict__.setdefault("_candidate_tables", {})
+        if points not in cache:
+            cache[points] = self._build_candidate_table(points)
+        return cache[points]
+
+    def _build_candidate_table(self, points: int) -> "CandidateTable":
+        n = self.n_steps
+        parts = []  # (step, column, mode, torque) of each (column, mode), in the order candidates() takes them
+        for c in range(self.n_gears + 1):
+            for m in Mode:
+                rows = np.nonzero(self.allowed[:, c, m])[0]
+                if rows.size == 0:
+                    continue
+                lo, hi = self.motor_lo_nm[rows, c, m], self.motor_hi_nm[rows, c, m]
+                one = ~MOTOR_ENERGISED[m] or m == Mode.ELECTRIC
+                wide = np.zeros(rows.size, bool) if one else hi > lo  # rows sampled at `points` torques
+                for sel in (~wide, wide):
+                    if sel.any():
+                        x = self._sampled_torques(lo[sel], hi[sel], m, points if sel is wide else 1)
+                        k = x.shape[1]
+                        parts.append((np.repeat(rows[sel], k), c, int(m), x.ravel()))
+        step = np.concatenate([p[0] for p in parts])
+        order = np.argsort(step, kind="stable")  # by step; within a step the (column, mode) order above
+        column = np.concatenate([np.full(p[0].size, p[1], np.int64) for p in parts])[order]
+        mode = np.concatenate([np.full(p[0].size, p[2], np.int64) for p in parts])[order]
+        torque = np.concatenate([p[3] for p in parts])[order]
+        step = step[order]
+        co2, power = np.empty(step.size), np.empty(step.size)
+        for a in range(0, step.size, 1 << 18):  # in blocks, to bound the temporaries
+            b = slice(a, a + (1 << 18))
+            co2[b] = self.co2_rate_g_per_s(step[b], column[b], mode[b], torque[b])
+            power[b] = self.battery_power_w(step[b], column[b], mode[b], torque[b])
+        offsets = np.zeros(n + 1, np.int64)
+        offsets[1:] = np.cumsum(np.bincount(step, minlength=n))
+        return CandidateTable(offsets, column, mode, torque, co2, power)
+
+
+class CandidateTable(NamedTuple):
+    """:meth:`PowertrainWindows.candidates` of every step (rows ``offsets[t]:offsets[t + 1]`` are step t)."""
+
+    offsets: np.ndarray              # (n + 1,)
+    column: np.ndarray               # (K,)
+    mode: np.ndarray                 # (K,)
+    motor_torque_nm: np.ndarray      # (K,)
+    co2_rate_g_per_s: np.ndarray     # (K,)
+    battery_power_w: np.ndarray      # (K,)
+
+    def at(self, step: int):
+        """Column, mode, motor torque, CO2 rate [g/s] and battery power [W] of step ``step``'s candidates."""
+        s = slice(self.offsets[step], self.offsets[step + 1])
+        return self.column[s], self.mode[s], self.motor_torque_nm[s], self.co2_rate_g_per_s[s], self.battery_power_w[s]
 
 
 def classify(mode, motor_torque_nm, battery_current_a):

@@ -681,7 +681,7 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
 
 @njit(cache=CACHE, parallel=True)
 def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, extremes, curve, limits, dt, s0, ds,
-                   boundary, t_start, t_end):
+                   boundary, t_start, t_end, level_first, level_end):
     """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
     min_f c_t(f) + V_{t+1}(i + x_f(b(i))) ), the second term interpolated linearly in the level
     index (x_f real: a fixed battery power moves the SoC by a fraction of levels). cost (n, B, K)
@@ -690,17 +690,22 @@ def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, 
     entries. As in the grid method, the boundary line of the feasible SoC (Boundary, from the
     most charging of the ``extremes``, GridControls of the window ends) bounds the infeasible
     region, and the cell it cuts is interpolated to the boundary point. ``values`` (n+1, X) holds
-    V_{t_end} on entry and V_t for t_start <= t < t_end on return. Returns the transitions
-    evaluated."""
-    x = values.shape[1]
-    parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
+    V_{t_end} on entry and V_t for t_start <= t < t_end on return. Only the levels
+    level_first[t] <= i < level_end[t] of step t are computed (a band the caller knows to hold
+    every SoC it will ask for: a receding-horizon plan needs only the levels its start can reach);
+    the others are set to inf. Returns the transitions evaluated."""
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
+        i0, i1 = level_first[t], level_end[t]
+        values[t, :i0] = INF
+        values[t, i1:] = INF
+        parts = PARALLEL_PARTS if i1 - i0 >= 64 * PARALLEL_PARTS else 1
         for part in prange(parts):  # the boundary's SoC is known (boundary_line); part 0 adds its value
             if part == 0:
                 _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)
-            evaluated += _mixed_states(t, part * x // parts, (part + 1) * x // parts, cost, k_span, block_of_level, k_lo,
-                                       substeps, fixed, values[t + 1], values[t], s0, ds, boundary)
+            evaluated += _mixed_states(t, i0 + part * (i1 - i0) // parts, i0 + (part + 1) * (i1 - i0) // parts, cost,
+                                       k_span, block_of_level, k_lo, substeps, fixed, values[t + 1], values[t], s0, ds,
+                                       boundary)
     return evaluated
 
 

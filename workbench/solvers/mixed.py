@@ -125,6 +125,25 @@ def finite_span(cost):
     return np.stack([first, last], axis=2).astype(np.int64)
 
 
+def reach_band(limits, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
+    """The levels first[j] <= i < last[j] the recursion computes at each of its m steps: all of
+    them, or (``reachable_from = (soc, lead)``) those a SoC can be at after j + lead steps from
+    ``soc``, the pack's largest current flowing in every step (eq. 2.8), with the cell around it."""
+    first, last = np.zeros(m, np.int64), np.full(m, x, np.int64)
+    if reachable_from is None:
+        return first, last
+    soc, lead = reachable_from
+    fastest_a = max(limits.max_charge_current_a * limits.coulombic_efficiency, limits.max_discharge_current_a)
+    per_step = fastest_a * step_s / (limits.capacity_as * delta_soc)  # levels per step, at most
+    if not np.isfinite(per_step):
+        return first, last
+    centre = (float(soc) - float(soc_grid[0])) / delta_soc
+    radius = (np.arange(m) + int(lead)) * per_step
+    first[:] = np.clip(np.floor(centre - radius - 1e-9), 0, x)
+    last[:] = np.clip(np.ceil(centre + radius + 1e-9) + 1, 0, x)
+    return first, last
+
+
 class MixedSolver(Solver):
     name = "mixed"
     substeps = 1    # continuous decisions every 1/substeps of a level in the backward pass (V interpolated between)
@@ -169,13 +188,18 @@ class MixedSolver(Solver):
                                     battery_limits(bat), int(n_eval))
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
-                 start: int = 0, end: int | None = None) -> "CostToGo":
+                 start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
         """The backward pass alone: the cost-to-go V_t on the SoC grid of every step (and the
         boundary line of the lowest SoC that can still reach the end). ``terminal_value_g`` (one
         value per SoC level) replaces the end condition: a receding-horizon controller prices the
         charge left at its horizon's end with it (workbench.control.predictive). ``tables`` (from
         :meth:`tables` of this problem) and ``start``, ``end``: the recursion over steps
-        start..end-1 only, from tables computed once; V_0 of the result is then V_start."""
+        start..end-1 only, from tables computed once; V_0 of the result is then V_start.
+        ``reachable_from=(soc, lead)``: V is wanted only at the SoCs the battery can reach in
+        ``lead`` steps (and one more per step of the window) from ``soc``; the recursion computes
+        those levels alone and leaves inf elsewhere. A level of the band needs the next step's
+        values only within one step's reach of it, which the next band holds, so every value of
+        the band is that of the full recursion."""
         say = say or (lambda line: None)
         settings, req = problem.settings, problem.required
         n = req.n_steps
@@ -208,12 +232,13 @@ class MixedSolver(Solver):
             values[m] = np.asarray(terminal_value_g, float)
         boundary.soc_lo[m] = end_soc
         kernels.boundary_line(extremes, tb.curve, tb.limits, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
+        first, last = reach_band(tb.limits, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
         evaluated = 0
         ranges = backward_chunks(problem, say) if m == n else [(0, m)]
         for t_start, t_end in ranges:
             evaluated += kernels.mixed_backward(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps, fixed, values,
                                                 extremes, tb.curve, tb.limits, req.step_s, float(soc_grid[0]),
-                                                float(settings.delta_soc), boundary, t_start, t_end)
+                                                float(settings.delta_soc), boundary, t_start, t_end, first, last)
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, tb.f_column[part],
                         tb.f_mode[part], tb.f_torque[part], tb.curve, tb.limits, target, evaluated, tb.stage_evaluations)

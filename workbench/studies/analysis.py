@@ -414,20 +414,20 @@ def _preview_run(payload) -> dict:
                             preview=preview, price_g_per_soc=lam, **predictive)
             r = simulate(vehicle, cycle, st, settings, with_reference=False)
             label = f"predictive, {'whole cycle' if h == WHOLE_CYCLE else f'{h:g} s'} ({preview})"
-            plans = st.plans
+            plans, longest = st.plans, 1000 * st.longest_plan_s
         elif kind == "ECMS":
             s_star, r = tune_ecms(vehicle, cycle, settings)
-            label, plans = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None
+            label, plans, longest = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None, None
         else:
             r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
-            label, plans = "A-ECMS", None
+            label, plans, longest = "A-ECMS", None, None
     except WorkbenchError as e:  # a controller that breaks a limit fails its own row
         return {"strategy": kind, "horizon_s": h, "failure": str(e), "runtime_s": time.perf_counter() - t0}
     elapsed = time.perf_counter() - t0
     return {"strategy": label, "horizon_s": h, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
             "corrected_g_per_km": soc_corrected_g_per_km(r, lam),
             "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
-            "plans": plans, "runtime_s": elapsed, "failure": None}
+            "plans": plans, "longest_plan_ms": longest, "runtime_s": elapsed, "failure": None}
 
 
 def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300, WHOLE_CYCLE), preview: str = "perfect",
@@ -440,7 +440,8 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     never uses its battery (start-stop and fuel cut only; None where that car cannot drive the
     cycle), ``preview_gain_percent`` the share of the gap between the controller without preview
     (horizon 0: a constant price of charge) and the DP; ``ms_per_decision`` the controller's
-    computing time per step (planning included). ``scheduler``/``workers``: the runs as tasks of
+    computing time per step (planning included), ``longest_plan_ms`` its longest single plan (the
+    latency at a re-planning instant, what a real-time budget must hold). ``scheduler``/``workers``: the runs as tasks of
     workbench.studies.execution ('local' runs them on a Dask cluster, one per core; the default
     runs them here, one after the other)."""
     import pandas as pd
@@ -459,7 +460,7 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     corrected = lambda r: soc_corrected_g_per_km(r, lam)  # noqa: E731
     rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "co2_g_per_km": dp.co2_g_per_km,
              "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
-             "plans": None, "runtime_s": dp.runtime_s, "failure": None}]
+             "plans": None, "longest_plan_ms": None, "runtime_s": dp.runtime_s, "failure": None}]
     runs = [("predictive", h) for h in horizons] + ([("ECMS", None), ("A-ECMS", None)] if with_ecms else [])
     from .execution import run_tasks
 
@@ -470,8 +471,11 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
 
     tasks = [(str(i), (kind, h, vehicle, cycle, settings, lam, preview, replan_every_s, predictive))
              for i, (kind, h) in enumerate(runs)]
+    # the longest first, so that on parallel workers none is left alone at the end: the ECMS tuning
+    # (a bisection of about ten runs), then the longer horizons
+    tasks.sort(key=lambda task: (task[1][0] != "ECMS", -(task[1][1] or 0.0) if task[1][1] != WHOLE_CYCLE else 0.0))
     done = run_tasks(_preview_run, tasks, scheduler=scheduler, workers=workers, desc=f"{cycle.name}: preview study",
-                     progress=progress is not None, on_result=said)
+                     progress=progress is not None, on_result=said, largest_batch=1)
     rows += [{k: v for k, v in done[str(i)].items() if k != "from_store"} for i in range(len(runs))]
     df = pd.DataFrame(rows)
     j_dp = corrected(dp)

@@ -193,13 +193,14 @@ def open_client(scheduler, workers: int | None):
 
 def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None, workers: int | None = None,
               desc: str = "tasks", keep=lambda record: True, progress=True, stats: dict | None = None,
-              on_result=None) -> dict:
+              on_result=None, largest_batch: int = 8) -> dict:
     """``{key: fn(payload)}`` for ``tasks`` = [(key, payload), ...]: the stored ones read back, the
     others computed (see the module's documentation for ``scheduler``) and stored as they arrive
     when ``keep(record)``. ``fn`` must be importable on the workers (a module-level function).
     ``stats`` (a dict) receives how many were stored, computed, the workers and the wall time;
     ``on_result(key, record)`` is called in this process as each result arrives (and its return
-    value is kept instead of the record)."""
+    value is kept instead of the record). ``largest_batch``: at most this many tasks go to a worker
+    at once (1 for a few long tasks given longest first, so that the order holds)."""
     check_scheduler(scheduler)
     t0 = time.perf_counter()
     results, pending, queued = {}, [], set()
@@ -254,7 +255,7 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
                 say_(f"{desc}: {len(pending)} task(s) on {n_workers} Dask worker(s) ({info['scheduler']})"
                      + (f"; dashboard {info['dashboard']}" if info["dashboard"] else ""))
                 client.register_plugin(WarmUp(), name=WarmUp.name)
-                size = batch_size(len(pending), n_workers)
+                size = batch_size(len(pending), n_workers, largest_batch)
                 batches = [pending[i:i + size] for i in range(0, len(pending), size)]
                 futures = [client.submit(_run_batch, fn, b, pure=False) for b in batches]
                 batch_of = {f.key: b for f, b in zip(futures, batches)}
