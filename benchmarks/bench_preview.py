@@ -10,7 +10,6 @@ anyway; the DP and the price of charge use all cores otherwise).
 """
 
 import argparse
-import math
 import os
 import sys
 import time
@@ -35,8 +34,6 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         df = preview_study(vehicle, cycle, horizons, a.preview)
         took = time.perf_counter() - t0
-        df["horizon"] = ["" if not isinstance(h, float) or math.isnan(h) else "whole" if math.isinf(h) else f"{h:g} s"
-                         for h in df["horizon_s"]]
         df["decisions/s"] = 1000.0 / df["ms_per_decision"]
         base = df.attrs["battery_unused_g_per_km"]
         print(f"\n{cycle}: price of charge {df.attrs['price_g_per_soc']:.0f} g per unit SoC; "

@@ -259,3 +259,30 @@ def test_the_default_replanning_interval_costs_little_against_replanning_every_s
         a, b = (_corrected(simulate(hybrid, eudc, st, **QUIET), eudc_price) for st in (default, every))
         assert abs(a - b) < 0.05, (h, a, b)
         assert every.plans > 4 * default.plans
+
+
+def test_a_horizon_in_metres_reaches_that_distance_of_road_and_looks_past_a_stop(hybrid, nedc, eudc, eudc_price):
+    """horizon_m: every plan reaches the first sample where the predicted road has covered the
+    distance; at a stop it reaches past the stop; a distance beyond the cycle is the whole cycle;
+    more road ahead never costs CO2."""
+    from workbench.control.simulator import Simulator
+
+    sim = Simulator(hybrid, nedc)
+    st = Predictive(horizon_m=400.0, price_g_per_soc=1000.0)
+    st.reset(sim)
+    d = st.predicted_m
+    stopped = np.flatnonzero(st.predicted_speed[:-1] == 0)
+    for start in list(range(0, st.n - 1, 97)) + list(stopped[::40]):
+        end = st._horizon_end(start)
+        assert end == st.n or (d[end] - d[start] >= 400.0 - 1e-6 and d[end - 1] - d[start] < 400.0), start
+    ends = np.array([st._horizon_end(s) for s in stopped])
+    assert ((ends > stopped + 1) | (ends == st.n)).all()  # from a stop the plan reaches past it (or to the end)
+    assert (st.predicted_speed[ends[ends < st.n]] > 0).all()
+    with pytest.raises(InputError, match="not both"):
+        Predictive(horizon_s=20.0, horizon_m=400.0)
+    whole = simulate(hybrid, eudc, Predictive(horizon_s=1e9, price_g_per_soc=eudc_price), **QUIET)
+    beyond = simulate(hybrid, eudc, Predictive(horizon_m=1e6, price_g_per_soc=eudc_price), **QUIET)
+    np.testing.assert_array_equal(whole.soc, beyond.soc)
+    j = [_corrected(simulate(hybrid, eudc, Predictive(horizon_m=m, price_g_per_soc=eudc_price), **QUIET), eudc_price)
+         for m in (0.0, 200.0, 1000.0)]
+    assert j[1] < j[0] - 0.2 and j[2] <= j[1] + 0.02, j

@@ -122,7 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--csv", help="write the table to this CSV file")
     cmp_.add_argument("--strategy", action="append", choices=["predictive"], default=[],
                       help="also a strategy that is not in the shipped set: 'predictive' (receding-horizon DP with a preview)")
-    cmp_.add_argument("--horizon", type=float, default=20.0, help="the predictive strategy's horizon [s] (default %(default)s)")
+    cmp_.add_argument("--horizon", type=float, default=None, help="the predictive strategy's horizon [s] (default 20)")
+    cmp_.add_argument("--horizon-m", type=float, default=None,
+                      help="the predictive strategy's horizon in metres of road ahead instead [m]")
     cmp_.add_argument("--preview", choices=["perfect", "smoothed", "noisy"], default="perfect",
                       help="what the predictive strategy sees of the road ahead (default %(default)s)")
     cmp_.add_argument("--quiet", action="store_true", help="no progress lines")
@@ -133,7 +135,8 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
     pv.add_argument("--cycle", default="NEDC", help="a shipped cycle or a cycle file (default %(default)s)")
     pv.add_argument("--horizons", default="0,5,10,20,60,120,300,whole",
-                    help="comma-separated horizons in s, 'whole' for the whole cycle (default %(default)s)")
+                    help="comma-separated horizons in s, in metres of road ahead with an 'm' (500m), 'whole' for the "
+                         "whole cycle (default %(default)s)")
     pv.add_argument("--preview", choices=["perfect", "smoothed", "noisy"], default="perfect",
                     help="what the controller sees ahead: the cycle itself, route data (speeds smoothed), or noisy speeds "
                          "(default %(default)s)")
@@ -318,16 +321,18 @@ def cmd_preview(a) -> int:
     from .studies import preview_study
     from .studies.analysis import WHOLE_CYCLE
 
-    horizons = []
+    horizons, horizons_m = [], []
     for text in a.horizons.split(","):
         text = text.strip()
+        metres = text.endswith("m")
+        number = text[:-1].strip() if metres or text.endswith("s") else text
         try:
-            h = WHOLE_CYCLE if text in ("whole", "inf") else float(text)
+            h = WHOLE_CYCLE if text in ("whole", "inf") else float(number)
         except ValueError:
-            raise InputError("--horizons", text, "is not a number of seconds or 'whole'") from None
-        if not (h >= 0 and (math.isfinite(h) or h == WHOLE_CYCLE)):
-            raise InputError("--horizons", text, "must be a number of seconds >= 0 or 'whole'")
-        horizons.append(h)
+            raise InputError("--horizons", text, "is not a number of seconds, of metres (500m) or 'whole'") from None
+        if not (h >= 0 and (math.isfinite(h) or h == WHOLE_CYCLE)) or (metres and not math.isfinite(h)):
+            raise InputError("--horizons", text, "must be a number of seconds or metres >= 0, or 'whole'")
+        (horizons_m if metres else horizons).append(h)
     if a.replan is not None and not (math.isfinite(a.replan) and a.replan > 0):
         raise InputError("--replan", str(a.replan), "must be a positive number of seconds")
     from .models import DriveCycle
@@ -340,10 +345,8 @@ def cmd_preview(a) -> int:
     if a.workers is not None and a.workers < 1:
         raise InputError("--workers", str(a.workers), "is not a positive whole number")
     df = preview_study(a.vehicle, cycle, horizons, a.preview, replan_every_s=a.replan, with_ecms=not a.no_ecms, progress=say,
-                       scheduler=a.scheduler, workers=a.workers)
+                       scheduler=a.scheduler, workers=a.workers, horizons_m=horizons_m)
     shown = df.copy()
-    shown["horizon"] = [("whole" if h == WHOLE_CYCLE else f"{h:g} s") if isinstance(h, float) and not math.isnan(h) else ""
-                        for h in shown["horizon_s"]]
     shown["failure"] = shown["failure"].fillna("")
     cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision",
             "longest_plan_ms", "failure"]
@@ -396,6 +399,11 @@ def cmd_compare(a) -> int:
     from .solvers import Settings
 
     check_outputs(a, (("--csv", a.csv),))
+    if "predictive" not in a.strategy:  # the predictive strategy's options say nothing without it
+        for flag, value, default in (("--horizon", a.horizon, None), ("--horizon-m", a.horizon_m, None),
+                                     ("--preview", a.preview, "perfect")):
+            if value != default:
+                raise InputError(flag, str(value), "applies to the predictive strategy: add --strategy predictive")
     settings = Settings(step_s=a.step, soc_levels=a.levels, soc_min=a.soc_min, soc_max=a.soc_max)
     settings.validate()
     recorded = Recorded.from_csv(a.recorded) if a.recorded else None  # read (and checked) before any solve
@@ -410,7 +418,7 @@ def cmd_compare(a) -> int:
         if "predictive" in a.strategy:
             from .control import Predictive
 
-            extra.append(Predictive(horizon_s=a.horizon, preview=a.preview))
+            extra.append(Predictive(horizon_s=a.horizon, horizon_m=a.horizon_m, preview=a.preview))
         table, _ = compare(a.vehicle, cycle, settings, progress=say, extra=extra)
         table.insert(0, "cycle", cycle)
         tables.append(table)

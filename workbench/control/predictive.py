@@ -55,34 +55,44 @@ REPLAN_SHARE = 0.2
 
 
 class Predictive(Strategy):
-    def __init__(self, horizon_s: float = 20.0, replan_every_s: float | None = None, preview: str = "perfect",
+    """See the module's documentation. The horizon is ``horizon_s`` seconds (default 20 s) or
+    ``horizon_m`` metres of road ahead (as a navigation system gives it: the plan then reaches
+    the sample where the predicted speeds have covered that distance, so a plan made before a
+    stop looks past it); not both."""
+
+    def __init__(self, horizon_s: float | None = None, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
                  smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,
-                 name: str | None = None):
+                 name: str | None = None, horizon_m: float | None = None):
         if preview not in PREVIEWS:
             raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
-        if replan_every_s is None:  # a fifth of the horizon, at least every second (REPLAN_SHARE)
-            replan_every_s = max(1.0, min(horizon_s, 1e6) * REPLAN_SHARE)
-        for key, value in (("horizon_s", horizon_s), ("replan_every_s", replan_every_s), ("smoothing_s", smoothing_s),
-                           ("noise_mps", noise_mps)):
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
-                raise InputError("Predictive", key, f"{value!r} is not a finite number >= 0")
+        if horizon_s is not None and horizon_m is not None:
+            raise InputError("Predictive", "horizon_m", "give the horizon in seconds (horizon_s) or in metres (horizon_m), "
+                             "not both")
+        self.horizon_m = None if horizon_m is None else _non_negative("horizon_m", horizon_m)
+        horizon_s = 20.0 if horizon_s is None and horizon_m is None else horizon_s
+        self.horizon_s = None if horizon_s is None else _non_negative("horizon_s", horizon_s)
+        self.replan_given = replan_every_s is not None
+        if replan_every_s is None:  # a fifth of the horizon (REPLAN_SHARE), and not more often than every second
+            replan_every_s = 1.0 if horizon_s is None else max(1.0, min(self.horizon_s, 1e6) * REPLAN_SHARE)
+        for key, value in (("replan_every_s", replan_every_s), ("smoothing_s", smoothing_s), ("noise_mps", noise_mps)):
+            _non_negative(key, value)
         if replan_every_s <= 0:
             raise InputError("Predictive", "replan_every_s", f"{replan_every_s!r} must be positive")
-        self.horizon_s, self.replan_every_s, self.preview = float(horizon_s), float(replan_every_s), preview
+        self.replan_every_s, self.preview = float(replan_every_s), preview
         self.price_given, self.price_from = price_g_per_soc, price_from
         self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), points
-        self.name = name or f"predictive ({horizon_s:g} s, {preview})"
+        ahead = f"{horizon_s:g} s" if horizon_m is None else f"{horizon_m:g} m"
+        self.name = name or f"predictive ({ahead}, {preview})"
         self.plans = 0
         self.planning_s = 0.0      # all planning, the shared stage tables included
-        self.longest_plan_s = 0.0  # the longest single plan: the latency at a re-planning instant
+        self.longest_plan_s = 0.0  # the longest single plan after the first: the latency at a re-planning instant
 
     # --------------------------------------------------------------------------------------
     def reset(self, sim):
         self.sim = sim
         req = sim.req
         self.dt, self.n = req.step_s, req.n_steps
-        self.H = int(round(self.horizon_s / self.dt))
         self.R = max(1, int(round(self.replan_every_s / self.dt)))
         # the cycle's end condition, as the solvers read it: sustain (the initial SoC, at least),
         # free, a target (at least) or a window (lo, hi)
@@ -104,6 +114,12 @@ class Predictive(Strategy):
             self.predicted_speed = np.where(base.speed_mps > 0, np.maximum(v, 0.0), 0.0)  # stops stay stops
         else:
             self.predicted_speed = base.speed_mps
+        if self.horizon_m is None:
+            self.H = int(round(self.horizon_s / self.dt))
+        else:  # the distance the predicted speeds cover by each sample (the steps' mean speeds, as the model drives them)
+            v = self.predicted_speed
+            self.predicted_m = np.concatenate([[0.0], np.cumsum(0.5 * (v[:-1] + v[1:]) * self.dt)])
+            self.H = 0 if self.horizon_m == 0 else self.n
         self.plan, self.plan_t, self.plan_end = None, -1, -1
         self.plans, self.planning_s, self.longest_plan_s = 0, 0.0, 0.0
         # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
@@ -142,9 +158,27 @@ class Predictive(Strategy):
         return DriveCycle(s.time_s[start:end + 1] - s.time_s[start], v, s.grade_m_per_m[start:end + 1],
                           name=f"{s.name} ahead of {s.time_s[start]:g} s", gear=gear)
 
+    def _horizon_end(self, start: int) -> int:
+        """The sample the plan from sample ``start`` reaches."""
+        if self.horizon_m is None:
+            return min(self.n, start + self.H)
+        d = self.predicted_m
+        return min(self.n, max(start + 1, int(np.searchsorted(d, d[start] + self.horizon_m - 1e-9))))
+
+    def _due(self, t: int) -> bool:
+        """Whether step t re-plans: every R steps (time), or once the predicted road has moved a
+        fifth of the distance horizon on (and at least R steps on), or where the plan ends."""
+        if self.plan_t < 0 or t + 1 > self.plan_end:
+            return True
+        if t - self.plan_t < self.R:
+            return False
+        if self.horizon_m is None or self.replan_given:
+            return True
+        return self.predicted_m[t] - self.predicted_m[self.plan_t] >= REPLAN_SHARE * self.horizon_m
+
     def _replan(self, t: int, soc: float):
         start = t + 1
-        end = min(self.n, start + self.H)
+        end = self._horizon_end(start)
         self.plan, self.plan_t, self.plan_end = None, t, end
         if end <= start:
             return
@@ -169,7 +203,8 @@ class Predictive(Strategy):
         took = time.perf_counter() - t0
         self.plans += 1
         self.planning_s += took
-        self.longest_plan_s = max(self.longest_plan_s, took)
+        if self.plans > 1:  # the first plan also loads the compiled kernels, which a controller does before it drives
+            self.longest_plan_s = max(self.longest_plan_s, took)
 
     def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
         """V_{t+1} at the SoC each candidate reaches."""
@@ -183,8 +218,7 @@ class Predictive(Strategy):
     def control(self, view, sim):
         t = view.step
         whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
-        if self.H > 0 and t + 1 < self.n and not whole_known and (self.plan_t < 0 or t - self.plan_t >= self.R
-                                                                 or t + 1 > self.plan_end):
+        if self.H > 0 and t + 1 < self.n and not whole_known and self._due(t):
             self._replan(t, view.soc)
         cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
@@ -196,3 +230,9 @@ class Predictive(Strategy):
                 j = np.where(np.isfinite(i_b), np.abs(soc_next - self.target), np.inf)
         k = int(np.argmin(j))
         return command(sim, cols[k], modes[k], te[k])
+
+
+def _non_negative(key: str, value) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+        raise InputError("Predictive", key, f"{value!r} is not a finite number >= 0")
+    return float(value)

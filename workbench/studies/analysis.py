@@ -406,15 +406,16 @@ def _preview_run(payload) -> dict:
     """One row of :func:`preview_study`: a controller simulated over the cycle (on a worker, or here)."""
     from ..control import ECMS, Predictive, simulate, soc_corrected_g_per_km, tune_ecms
 
-    kind, h, vehicle, cycle, settings, lam, preview, replan_every_s, predictive = payload
+    kind, (h, m), vehicle, cycle, settings, lam, preview, replan_every_s, predictive = payload
+    ahead = {"horizon_s": h, "horizon_m": m, "horizon": horizon_label(h, m)}
     t0 = time.perf_counter()
     try:
         if kind == "predictive":
-            st = Predictive(horizon_s=1e12 if h == WHOLE_CYCLE else h, replan_every_s=replan_every_s,
-                            preview=preview, price_g_per_soc=lam, **predictive)
+            horizon = dict(horizon_s=1e12 if h == WHOLE_CYCLE else h) if m is None else dict(horizon_m=m)
+            st = Predictive(**horizon, replan_every_s=replan_every_s, preview=preview, price_g_per_soc=lam, **predictive)
             r = simulate(vehicle, cycle, st, settings, with_reference=False)
-            label = f"predictive, {'whole cycle' if h == WHOLE_CYCLE else f'{h:g} s'} ({preview})"
-            plans, longest = st.plans, 1000 * st.longest_plan_s
+            label = f"predictive, {ahead['horizon']} ({preview})"
+            plans, longest = st.plans, (1000 * st.longest_plan_s if st.plans > 1 else None)
         elif kind == "ECMS":
             s_star, r = tune_ecms(vehicle, cycle, settings)
             label, plans, longest = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None, None
@@ -422,26 +423,38 @@ def _preview_run(payload) -> dict:
             r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
             label, plans, longest = "A-ECMS", None, None
     except WorkbenchError as e:  # a controller that breaks a limit fails its own row
-        return {"strategy": kind, "horizon_s": h, "failure": str(e), "runtime_s": time.perf_counter() - t0}
+        return {"strategy": kind, **ahead, "failure": str(e), "runtime_s": time.perf_counter() - t0}
     elapsed = time.perf_counter() - t0
-    return {"strategy": label, "horizon_s": h, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
+    return {"strategy": label, **ahead, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
             "corrected_g_per_km": soc_corrected_g_per_km(r, lam),
             "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
             "plans": plans, "longest_plan_ms": longest, "runtime_s": elapsed, "failure": None}
 
 
+def horizon_label(horizon_s, horizon_m=None) -> str:
+    """How tables and figures name a horizon: '20 s', '500 m', 'whole cycle' ('' for none)."""
+    if horizon_m is not None and horizon_m == horizon_m:
+        return f"{horizon_m:g} m"
+    if horizon_s is None or horizon_s != horizon_s:
+        return ""
+    return "whole cycle" if horizon_s == WHOLE_CYCLE else f"{horizon_s:g} s"
+
+
 def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300, WHOLE_CYCLE), preview: str = "perfect",
                   settings: Settings | None = None, replan_every_s: float | None = None, with_ecms: bool = True, progress=None,
-                  scheduler="synchronous", workers: int | None = None, **predictive):
+                  scheduler="synchronous", workers: int | None = None, horizons_m=(), **predictive):
     """The predictive controller at each horizon (``inf``: the whole cycle) against the DP
     optimum, tuned ECMS and A-ECMS, every figure SoC-corrected at the DP's marginal cost of charge.
+    ``horizons_m``: horizons in metres of road ahead as well (their rows come after the finite
+    time horizons, before the whole cycle).
 
     Columns: ``saving_captured_percent`` is the share of the DP's saving over the hybrid that
     never uses its battery (start-stop and fuel cut only; None where that car cannot drive the
     cycle), ``preview_gain_percent`` the share of the gap between the controller without preview
     (horizon 0: a constant price of charge) and the DP; ``ms_per_decision`` the controller's
-    computing time per step (planning included), ``longest_plan_ms`` its longest single plan (the
-    latency at a re-planning instant, what a real-time budget must hold). ``scheduler``/``workers``: the runs as tasks of
+    computing time per step (planning included), ``longest_plan_ms`` its longest single plan after the
+    first, which also loads the compiled kernels (the latency at a re-planning instant, what a
+    real-time budget must hold). ``scheduler``/``workers``: the runs as tasks of
     workbench.studies.execution ('local' runs them on a Dask cluster, one per core; the default
     runs them here, one after the other)."""
     import pandas as pd
@@ -458,10 +471,13 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     never = battery_unused_co2_g(vehicle, cycle, dp.settings)
     base = None if never is None else never / km
     corrected = lambda r: soc_corrected_g_per_km(r, lam)  # noqa: E731
-    rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "co2_g_per_km": dp.co2_g_per_km,
+    rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "horizon_m": None,
+             "horizon": horizon_label(WHOLE_CYCLE), "co2_g_per_km": dp.co2_g_per_km,
              "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
              "plans": None, "longest_plan_ms": None, "runtime_s": dp.runtime_s, "failure": None}]
-    runs = [("predictive", h) for h in horizons] + ([("ECMS", None), ("A-ECMS", None)] if with_ecms else [])
+    ahead = ([(float(h), None) for h in horizons if h != WHOLE_CYCLE] + [(None, float(m)) for m in horizons_m]
+             + [(WHOLE_CYCLE, None) for h in horizons if h == WHOLE_CYCLE])
+    runs = [("predictive", a) for a in ahead] + ([("ECMS", (None, None)), ("A-ECMS", (None, None))] if with_ecms else [])
     from .execution import run_tasks
 
     def said(key, record):
@@ -473,7 +489,11 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
              for i, (kind, h) in enumerate(runs)]
     # the longest first, so that on parallel workers none is left alone at the end: the ECMS tuning
     # (a bisection of about ten runs), then the longer horizons
-    tasks.sort(key=lambda task: (task[1][0] != "ECMS", -(task[1][1] or 0.0) if task[1][1] != WHOLE_CYCLE else 0.0))
+    def longest_first(task):
+        kind, (h, m) = task[1][:2]
+        return kind != "ECMS", 0.0 if h == WHOLE_CYCLE else -(h or 0.0) - (m or 0.0) / 20.0  # metres as seconds at 20 m/s
+
+    tasks.sort(key=longest_first)
     done = run_tasks(_preview_run, tasks, scheduler=scheduler, workers=workers, desc=f"{cycle.name}: preview study",
                      progress=progress is not None, on_result=said, largest_batch=1)
     rows += [{k: v for k, v in done[str(i)].items() if k != "from_store"} for i in range(len(runs))]

@@ -508,10 +508,8 @@ def strategy_soc_figure(results: dict):
 def preview_figure(df):
     """The predictive controller's SoC-corrected g/km over its horizon, with the DP, tuned ECMS
     and A-ECMS as lines, and its computing time per decision below (workbench.studies.preview_study)."""
-    import math
-
     pred = df[df["strategy"].str.startswith("predictive") & df["corrected_g_per_km"].notna()]
-    labels = ["whole cycle" if math.isinf(h) else f"{h:g} s" for h in pred["horizon_s"]]
+    labels = list(pred["horizon"])
     fig = make_subplots(rows=2, cols=1, shared_xaxes=True, vertical_spacing=0.08, row_heights=[0.7, 0.3],
                         subplot_titles=("CO2, SoC-corrected [g/km]", "computing time per decision [ms]"))
     captured = pred["saving_captured_percent"] if pred["saving_captured_percent"].notna().any() else pred["preview_gain_percent"]
