@@ -4,6 +4,7 @@ next to the DP, tuned ECMS and A-ECMS. Prints the tables (SoC-corrected g/km, th
 DP's saving captured, ms per decision) and the runtime of each study; does not assert.
 
     python benchmarks/bench_preview.py [CYCLE ...] [--horizons 0,5,10,20,60,120,300,whole] [--preview perfect]
+                                       [--scheduler synchronous|local]
 
 Run it with NUMBA_NUM_THREADS=1 for the one-core figures (the controller plans with one thread
 anyway; the DP and the price of charge use all cores otherwise).
@@ -26,13 +27,16 @@ def main(argv=None) -> int:
     ap.add_argument("cycles", nargs="*", default=["NEDC", "WLTC_3b", "NREL2VAIL"])
     ap.add_argument("--horizons", default="0,5,10,20,60,120,300,whole")
     ap.add_argument("--preview", default="perfect")
+    ap.add_argument("--scheduler", default="synchronous",
+                    help="synchronous (one after the other: the one-core figures with NUMBA_NUM_THREADS=1) or local "
+                         "(a Dask worker per core, as `workbench preview` runs by default)")
     a = ap.parse_args(argv)
     horizons = [WHOLE_CYCLE if h == "whole" else float(h) for h in a.horizons.split(",")]
     vehicle = Vehicle.load()
     print(f"numba threads: {os.environ.get('NUMBA_NUM_THREADS', 'all')}; preview {a.preview}; horizons {a.horizons}")
     for cycle in a.cycles:
         t0 = time.perf_counter()
-        df = preview_study(vehicle, cycle, horizons, a.preview)
+        df = preview_study(vehicle, cycle, horizons, a.preview, scheduler=a.scheduler)
         took = time.perf_counter() - t0
         df["decisions/s"] = 1000.0 / df["ms_per_decision"]
         base = df.attrs["battery_unused_g_per_km"]

@@ -112,6 +112,7 @@ def test_preview_notebook_records_the_horizons_against_the_dp(executed):
     assert r["horizons_s"] == [0, 10, "whole"] and g[1] < g[0]            # 10 s of preview beats none
     assert abs(g[2] - r["dp_g_per_km"]) <= r["dp_error_estimate_g_per_km"]  # the whole cycle: the DP
     assert set(r["previews"]) == {"perfect", "smoothed", "noisy"} and r["previews"]["perfect"] == pytest.approx(g[1], abs=1e-9)
+    assert max(r["previews"].values()) < g[0]  # route data and a noisy preview are still worth something
     assert any(k.startswith("ECMS") for k in r["ecms_g_per_km"]) and "A-ECMS" in r["ecms_g_per_km"]
 
 

@@ -50,9 +50,26 @@ def test_a_noisy_preview_without_noise_is_the_perfect_one_and_noise_costs(hybrid
     silent = simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=0.0, price_g_per_soc=eudc_price), **QUIET)
     np.testing.assert_array_equal(perfect.gear, silent.gear)
     np.testing.assert_allclose(perfect.soc, silent.soc, rtol=0, atol=0)
-    noisy = [simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=3.0, seed=s, price_g_per_soc=eudc_price),
+    noisy = [simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=1.0, seed=s, price_g_per_soc=eudc_price),
                       **QUIET) for s in (1, 2)]
-    assert np.mean([_corrected(r, eudc_price) for r in noisy]) >= _corrected(perfect, eudc_price) - 0.02
+    none = simulate(hybrid, eudc, Predictive(horizon_s=0, price_g_per_soc=eudc_price), **QUIET)
+    j_noisy = np.mean([_corrected(r, eudc_price) for r in noisy])
+    # noise costs, but a preview that errs by 1 m/s at 10 s ahead is still worth most of a perfect one
+    # (an independent error per sample had made half the plans undriveable: 134 g/km on the NEDC)
+    assert _corrected(perfect, eudc_price) - 0.02 <= j_noisy < _corrected(none, eudc_price) - 0.5 * (
+        _corrected(none, eudc_price) - _corrected(perfect, eudc_price)), (j_noisy, _corrected(perfect, eudc_price))
+
+
+def test_a_prediction_the_car_cannot_drive_shortens_the_plan_and_keeps_the_limits(hybrid, eudc, eudc_price):
+    """A wild noisy preview (20 m/s at 10 s ahead) predicts speed jumps no power train can follow:
+    the plans end before them (or the price alone decides); the controller still drives within
+    every limit and is no worse than a whole kilometre's CO2 against no preview."""
+    st = Predictive(horizon_s=20, preview="noisy", noise_mps=20.0, seed=1, price_g_per_soc=eudc_price)
+    r = simulate(hybrid, eudc, st, **QUIET)
+    none = simulate(hybrid, eudc, Predictive(horizon_s=0, price_g_per_soc=eudc_price), **QUIET)
+    assert st.cut_plans > 0 and st.dead_plans > 0
+    assert (r.soc >= 0.55 - 1e-5).all() and (r.soc <= 0.65 + 1e-5).all()
+    assert _corrected(r, eudc_price) < _corrected(none, eudc_price) + 0.5
 
 
 @pytest.mark.parametrize("preview", ["perfect", "smoothed", "noisy"])

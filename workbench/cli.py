@@ -145,10 +145,10 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")
-    pv.add_argument("--scheduler", default="synchronous",
-                    help="run the controllers as Dask tasks: 'local' (one worker per core), tcp://HOST:PORT, or "
-                         "'synchronous' (one after the other here; the default, and the one whose ms per decision "
-                         "is that of one process alone)")
+    pv.add_argument("--scheduler", default=None,
+                    help="run the controllers as Dask tasks: 'local' (one worker per core, each on one thread), "
+                         "tcp://HOST:PORT, or 'synchronous' (one after the other here). Default: local where Dask is "
+                         "installed and the machine has several cores, else synchronous")
     pv.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
     pv.add_argument("--quiet", action="store_true", help="no progress lines")
     sw = sub.add_parser("sweep", help="a design study: the optimum of every component-size variant on every cycle (Dask)",

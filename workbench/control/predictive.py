@@ -24,9 +24,14 @@ limits and the SoC window). So it is causal: only the preview is knowledge of th
 Previews (``preview=``): "perfect" (the cycle ahead as it will be driven: the upper bound of
 what preview is worth), "smoothed" (route data only: the speeds ahead averaged over
 ``smoothing_s``, as a prediction from speed limits and traffic would be; the grade exact), and
-"noisy" (the speeds ahead with a seeded error that grows with the look-ahead time:
-``noise_mps`` at 10 s ahead, growing with the square root of the look-ahead; zero noise equals
-the perfect preview).
+"noisy" (the speeds ahead with a seeded error that wanders with the look-ahead time, a random
+walk: ``noise_mps`` standard deviation at 10 s ahead, growing with the square root of the
+look-ahead, none on the present; zero noise equals the perfect preview).
+
+A predicted road the vehicle cannot drive (a noisy speed jump beyond what the power train can
+accelerate) ends the plan before that step: the plan reaches the last step it can drive and
+prices the charge there; if nothing of it can be driven the step is decided on the price alone.
+``cut_plans`` counts the plans so shortened, ``dead_plans`` those left without a plan.
 """
 
 from __future__ import annotations
@@ -39,7 +44,7 @@ import numpy as np
 from ..errors import InputError
 from ..models.cycle import DriveCycle
 from ..solvers.base import end_window
-from ..solvers.mixed import MixedSolver
+from ..solvers.mixed import MixedSolver, undriveable_steps
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
 from .strategies import command, feasible_candidates
@@ -87,6 +92,7 @@ class Predictive(Strategy):
         self.plans = 0
         self.planning_s = 0.0      # all planning, the shared stage tables included
         self.longest_plan_s = 0.0  # the longest single plan after the first: the latency at a re-planning instant
+        self.cut_plans = self.dead_plans = 0
 
     # --------------------------------------------------------------------------------------
     def reset(self, sim):
@@ -122,6 +128,7 @@ class Predictive(Strategy):
             self.H = 0 if self.horizon_m == 0 else self.n
         self.plan, self.plan_t, self.plan_end = None, -1, -1
         self.plans, self.planning_s, self.longest_plan_s = 0, 0.0, 0.0
+        self.cut_plans = self.dead_plans = 0
         # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
         # for every plan: its stage costs are computed once for the whole predicted cycle and every
         # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
@@ -131,6 +138,7 @@ class Predictive(Strategy):
             t0 = time.perf_counter()
             self.problem = prepare(sim.vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
             self.tables = MixedSolver().tables(self.problem)
+            self.undriveable = undriveable_steps(self.tables.cost, self.tables.fixed)
             self.planning_s += time.perf_counter() - t0
 
     def _plan_settings(self):
@@ -151,8 +159,9 @@ class Predictive(Strategy):
         v = self.predicted_speed[start:end + 1].copy()
         if self.preview == "noisy" and self.noise_mps > 0:
             rng = np.random.default_rng((self.seed, start))
-            ahead_s = (np.arange(len(v)) + 1) * self.dt
-            v = v + self.noise_mps * np.sqrt(ahead_s / 10.0) * rng.standard_normal(len(v))
+            # a random walk over the look-ahead: std noise_mps at 10 s, sqrt(look-ahead) growth, 0 now
+            steps = self.noise_mps * np.sqrt(self.dt / 10.0) * rng.standard_normal(len(v) - 1)
+            v = v + np.concatenate([[0.0], np.cumsum(steps)])
             v = np.where(s.speed_mps[start:end + 1] > 0, np.maximum(v, 0.0), 0.0)
         gear = None if s.gear is None else s.gear[start:end + 1]  # a prescribed schedule is known ahead too
         return DriveCycle(s.time_s[start:end + 1] - s.time_s[start], v, s.grade_m_per_m[start:end + 1],
@@ -185,10 +194,23 @@ class Predictive(Strategy):
         t0 = time.perf_counter()
         to_end = end == self.n
         if self.tables is not None:
-            problem, window = self.problem, dict(tables=self.tables, start=start, end=end)
+            problem, tables, offset = self.problem, self.tables, 0
+            undriveable = self.undriveable
         else:
             settings = dataclasses.replace(self._plan_settings(), final_soc=self.final_soc if to_end else "free")
-            problem, window = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False), {}
+            problem, offset = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False), start
+            tables = MixedSolver().tables(problem)
+            undriveable = np.concatenate([np.zeros(start, bool), undriveable_steps(tables.cost, tables.fixed)])
+        dead = np.flatnonzero(undriveable[start:end])
+        if dead.size:  # the prediction cannot be driven from this step on: plan up to it, price the charge there
+            self.cut_plans += 1
+            end, to_end = start + int(dead[0]), False
+            self.plan_end = end
+            if end <= start:
+                self.dead_plans += 1
+                self.planning_s += time.perf_counter() - t0
+                return
+        window = dict(tables=tables, start=start - offset, end=end - offset)
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
         import numba
 
@@ -200,6 +222,9 @@ class Predictive(Strategy):
             self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
         finally:
             numba.set_num_threads(threads)
+        if not np.isfinite(self.plan.values[0]).any():  # no SoC can follow the prediction: the price alone decides
+            self.plan = None
+            self.dead_plans += 1
         took = time.perf_counter() - t0
         self.plans += 1
         self.planning_s += took

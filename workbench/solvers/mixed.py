@@ -125,6 +125,12 @@ def finite_span(cost):
     return np.stack([first, last], axis=2).astype(np.int64)
 
 
+def undriveable_steps(cost, fixed) -> np.ndarray:
+    """(n,) True where no decision of the step is feasible from any SoC level: no finite
+    continuous cost and no fixed decision within the pack's limits."""
+    return ~np.isfinite(cost).any(axis=(1, 2)) & ~np.isfinite(fixed.level_step).any(axis=(1, 2))
+
+
 def reach_band(limits, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
     """The levels first[j] <= i < last[j] the recursion computes at each of its m steps: all of
     them, or (``reachable_from = (soc, lead)``) those a SoC can be at after j + lead steps from
@@ -255,8 +261,7 @@ class MixedSolver(Solver):
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
                                                boundary.soc_lo[0], boundary.value_lo[0])):
-            has_fixed = np.isfinite(fixed.level_step).any(axis=(1, 2))
-            raise_dead_step(problem, np.nonzero(~np.isfinite(cost).any(axis=(1, 2)) & ~has_fixed)[0])
+            raise_dead_step(problem, np.nonzero(undriveable_steps(cost, fixed))[0])
             raise_unreachable_window(problem, s_start)
             raise_unreachable_end(problem, np.isfinite(values), s_start, target)
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),

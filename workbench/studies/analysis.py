@@ -416,19 +416,20 @@ def _preview_run(payload) -> dict:
             r = simulate(vehicle, cycle, st, settings, with_reference=False)
             label = f"predictive, {ahead['horizon']} ({preview})"
             plans, longest = st.plans, (1000 * st.longest_plan_s if st.plans > 1 else None)
+            cut = st.cut_plans
         elif kind == "ECMS":
             s_star, r = tune_ecms(vehicle, cycle, settings)
-            label, plans, longest = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None, None
+            label, plans, longest, cut = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None, None, None
         else:
             r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
-            label, plans, longest = "A-ECMS", None, None
+            label, plans, longest, cut = "A-ECMS", None, None, None
     except WorkbenchError as e:  # a controller that breaks a limit fails its own row
         return {"strategy": kind, **ahead, "failure": str(e), "runtime_s": time.perf_counter() - t0}
     elapsed = time.perf_counter() - t0
     return {"strategy": label, **ahead, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
             "corrected_g_per_km": soc_corrected_g_per_km(r, lam),
             "ms_per_decision": 1000 * elapsed / len(r.time_s) if kind != "ECMS" else None,
-            "plans": plans, "longest_plan_ms": longest, "runtime_s": elapsed, "failure": None}
+            "plans": plans, "plans_cut": cut, "longest_plan_ms": longest, "runtime_s": elapsed, "failure": None}
 
 
 def horizon_label(horizon_s, horizon_m=None) -> str:
@@ -454,7 +455,8 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     (horizon 0: a constant price of charge) and the DP; ``ms_per_decision`` the controller's
     computing time per step (planning included), ``longest_plan_ms`` its longest single plan after the
     first, which also loads the compiled kernels (the latency at a re-planning instant, what a
-    real-time budget must hold). ``scheduler``/``workers``: the runs as tasks of
+    real-time budget must hold); ``plans_cut`` the plans that ended early because the predicted
+    road could not be driven (Predictive.cut_plans). ``scheduler``/``workers``: the runs as tasks of
     workbench.studies.execution ('local' runs them on a Dask cluster, one per core; the default
     runs them here, one after the other)."""
     import pandas as pd
@@ -474,7 +476,7 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     rows = [{"strategy": f"DP ({dp.method}, whole cycle known)", "horizon_s": WHOLE_CYCLE, "horizon_m": None,
              "horizon": horizon_label(WHOLE_CYCLE), "co2_g_per_km": dp.co2_g_per_km,
              "soc_final": float(dp.soc[-1]), "corrected_g_per_km": corrected(dp), "ms_per_decision": None,
-             "plans": None, "longest_plan_ms": None, "runtime_s": dp.runtime_s, "failure": None}]
+             "plans": None, "plans_cut": None, "longest_plan_ms": None, "runtime_s": dp.runtime_s, "failure": None}]
     ahead = ([(float(h), None) for h in horizons if h != WHOLE_CYCLE] + [(None, float(m)) for m in horizons_m]
              + [(WHOLE_CYCLE, None) for h in horizons if h == WHOLE_CYCLE])
     runs = [("predictive", a) for a in ahead] + ([("ECMS", (None, None)), ("A-ECMS", (None, None))] if with_ecms else [])

@@ -4,8 +4,8 @@ or on a Dask cluster at an address, each result stored the moment it arrives.
 ``scheduler`` is, everywhere it is accepted:
 
 * ``None`` (the default): a local ``dask.distributed.LocalCluster`` with one single-threaded
-  worker process per core; a sweep of fewer than :data:`SMALL_SWEEP` tasks runs in this process
-  instead (starting workers would cost more than it saves);
+  worker process per core; a sweep of fewer than :data:`SMALL_SWEEP` tasks, or on a machine of
+  one core, runs in this process instead (starting workers would cost more than it saves);
 * ``"synchronous"``: in this process, one task after the other (for debugging, and the serial
   reference that a parallel run must equal);
 * ``"local"``: always a LocalCluster (``workers`` sets its size);
@@ -223,7 +223,8 @@ def run_tasks(fn, tasks: list, store: ResultStore | None = None, scheduler=None,
             store.put(key, {k: v for k, v in record.items() if k != "from_store"})
         results[key] = record
 
-    local = scheduler == "synchronous" or (scheduler is None and (len(pending) < SMALL_SWEEP or (workers or 0) == 1))
+    one_core = workers == 1 or (workers is None and (os.cpu_count() or 1) == 1)  # a cluster of one worker only adds its start
+    local = scheduler == "synchronous" or (scheduler is None and (len(pending) < SMALL_SWEEP or one_core))
     if scheduler is None and not local and not _has_dask():
         say_(f"{desc}: Dask is not installed, so the tasks run in this process "
              "(pip install 'hev-workbench[studies]' for parallel workers)")
