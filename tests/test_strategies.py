@@ -101,7 +101,7 @@ def test_the_readme_strategy_table_is_reproduced(comparison):
     table, _ = comparison
     assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1049.6518977896237, rel=1e-6)
     pinned = {"DP, mixed": (80.24545498766525, 80.24545498766525), "DP, the paper's": (84.69590476005474, 84.69590476005474),
-              "DP, grid": (80.34442408609335, 80.3435814681932), "ECMS": (81.50862805699182, 81.4879580754824),
+              "DP, grid": (80.34442408609335, 80.3435814681932), "ECMS": (81.48598089136999, 81.51203298196275),
               "rule-based": (104.5045215609216, 102.04731872361474), "A-ECMS": (84.97563865031125, 81.8068289375909)}
     for prefix, (raw, corrected) in pinned.items():
         row = table[table.strategy.str.startswith(prefix)].iloc[0]

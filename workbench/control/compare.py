@@ -64,7 +64,7 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
     results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels)": dp, "DP, the paper's exact levels (1000)": paper,
                "DP, grid method (200 levels, 21 torques)": grid}
     if strategies is None:
-        s_star, ecms = tune_ecms(vehicle, cycle, settings)
+        s_star, ecms = tune_ecms(vehicle, cycle, settings, price_g_per_soc=lam)
         ecms.method = f"ECMS (s = {s_star:.3f}, tuned)"
         results[f"ECMS (tuned s = {s_star:.3f})"] = ecms
         say(f"ECMS tuned: s = {s_star:.3f}")

@@ -85,26 +85,55 @@ class ECMS(Strategy):
         return command(sim, cols[k], modes[k], te[k])
 
 
+def equivalence_factor_of_price(vehicle: Vehicle, price_g_per_soc: float) -> float:
+    """The ECMS factor whose price of battery energy equals a price of charge: s c_f U_i dQ =
+    price dSoC with dQ = Q dSoC, so s = price / (Q U_i c_f), at the pack's mean internal voltage."""
+    bat, e = vehicle.battery, vehicle.engine
+    if e.co2_g_per_mj is None:
+        return float("nan")
+    return float(price_g_per_soc / (bat.capacity_as * np.mean(bat.u_internal_v) * e.co2_g_per_mj / J_PER_MJ))
+
+
 def tune_ecms(vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None, s_range=(1.0, 6.0),
-              tolerance_soc: float = 5e-4, iterations: int = 24, points: int = 25):
-    """The equivalence factor that makes ECMS charge-sustaining on this cycle (bisection on the
-    final SoC; a larger s makes battery energy dearer, so the final SoC rises with s)."""
+              tolerance_soc: float = 5e-4, iterations: int = 24, points: int = 25, price_g_per_soc: float | None = None):
+    """The equivalence factor that makes ECMS charge-sustaining on this cycle: a bracketed search
+    on the final SoC, which rises with s (a larger s makes battery energy dearer). It starts at
+    the factor of a known price of charge (``price_g_per_soc``, the DP's marginal cost: usually
+    within a few per cent) or in the middle of ``s_range``, steps out until the final SoC changes
+    sign, then takes regula-falsi steps (bisection where they would crawl along one end). It
+    stops within ``tolerance_soc`` of the initial SoC, or where the bracket is narrower than
+    0.1 % of s (the final SoC jumps with s: a tolerance it steps over cannot be met).
+    Returns (s, result)."""
     sim = Simulator(vehicle, cycle, settings)
     target = sim.settings.initial_soc
     lo, hi = s_range
+    f_lo = f_hi = None
+    guess = None if price_g_per_soc is None else equivalence_factor_of_price(vehicle, price_g_per_soc)
+    s = guess if guess is not None and lo < guess < hi else 0.5 * (lo + hi)
+    step = 0.05
     best = None
     for _ in range(iterations):
-        mid = 0.5 * (lo + hi)
-        r = sim.run(ECMS(mid, points=points), with_reference=False, enforce_window=False)
+        r = sim.run(ECMS(s, points=points), with_reference=False, enforce_window=False)
         err = r.soc[-1] - target
         if best is None or abs(err) < abs(best[1]):
-            best = (mid, err, r)
+            best = (s, err, r)
         if abs(err) <= tolerance_soc:
             break
         if err < 0:
-            lo = mid
+            lo, f_lo = s, err
         else:
-            hi = mid
+            hi, f_hi = s, err
+        if hi - lo <= 1e-3 * hi:
+            break
+        if f_lo is not None and f_hi is not None:  # bracketed: regula falsi, kept off the ends
+            s = lo - f_lo * (hi - lo) / (f_hi - f_lo)
+            if not lo + 0.1 * (hi - lo) < s < hi - 0.1 * (hi - lo):
+                s = 0.5 * (lo + hi)
+        elif guess is not None:  # one side known: step out from the guess, twice as far each time
+            s = min(max(s * (1 - step if err > 0 else 1 + step), lo + 1e-9), hi - 1e-9)
+            step *= 2
+        else:
+            s = 0.5 * (lo + hi)
     return best[0], best[2]
 
 

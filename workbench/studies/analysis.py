@@ -418,7 +418,7 @@ def _preview_run(payload) -> dict:
             plans, longest = st.plans, (1000 * st.longest_plan_s if st.plans > 1 else None)
             cut = st.cut_plans
         elif kind == "ECMS":
-            s_star, r = tune_ecms(vehicle, cycle, settings)
+            s_star, r = tune_ecms(vehicle, cycle, settings, price_g_per_soc=lam)
             label, plans, longest, cut = f"ECMS (s = {s_star:.3f}, tuned on the cycle)", None, None, None
         else:
             r = simulate(vehicle, cycle, ECMS(adaptive=True), settings, with_reference=False)
