@@ -303,3 +303,18 @@ def test_a_horizon_in_metres_reaches_that_distance_of_road_and_looks_past_a_stop
     j = [_corrected(simulate(hybrid, eudc, Predictive(horizon_m=m, price_g_per_soc=eudc_price), **QUIET), eudc_price)
          for m in (0.0, 200.0, 1000.0)]
     assert j[1] < j[0] - 0.2 and j[2] <= j[1] + 0.02, j
+
+
+@pytest.mark.parametrize("horizon_s, preview", [(20.0, "perfect"), (0.0, "perfect"), (10.0, "noisy"), (1e9, "smoothed")])
+def test_the_compiled_decision_is_the_python_decision_step_for_step(hybrid, eudc, eudc_price, horizon_s, preview):
+    """The controller decides with kernels.best_candidate (a plan's row, the price line, the end
+    window); feasible_candidates and CostToGo.at in Python are the reference: same decisions."""
+    runs = []
+    for reference in (False, True):
+        st = Predictive(horizon_s=horizon_s, preview=preview, noise_mps=2.0, price_g_per_soc=eudc_price)
+        st.reference_decisions = reference
+        runs.append(simulate(hybrid, eudc, st, **QUIET))
+    fast, slow = runs
+    np.testing.assert_array_equal(fast.gear, slow.gear)
+    np.testing.assert_array_equal(fast.motor_torque_nm, slow.motor_torque_nm)
+    np.testing.assert_array_equal(fast.soc, slow.soc)

@@ -47,7 +47,9 @@ from ..solvers.base import end_window
 from ..solvers.mixed import MixedSolver, undriveable_steps
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
-from .strategies import command, feasible_candidates
+from ..solvers import kernels
+from ..solvers.grid import battery_limits
+from .strategies import candidates, command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
 #: the default re-planning interval as a share of the horizon: every decision is taken with at
@@ -109,6 +111,11 @@ class Predictive(Strategy):
         self.target = sim.settings.initial_soc if not np.isfinite(self.end_lo) else min(
             max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
         self.price = self._price(sim)
+        bat = sim.vehicle.battery
+        self.curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
+        self.limits = battery_limits(bat)
+        self.max_power_w = (float(bat.max_charge_power_w), float(bat.max_discharge_power_w))
+        self._no_row = np.full(2, np.inf)
         base = sim.cycle
         if not (base.is_regular and abs(base.step_s - self.dt) < 1e-12):
             base = base.resample(self.dt)
@@ -240,11 +247,34 @@ class Predictive(Strategy):
         return self.price * (self.target - soc_next)
 
     # --------------------------------------------------------------------------------------
+    reference_decisions = False  # True: decide in Python (feasible_candidates), what the kernel is tested against
+
     def control(self, view, sim):
         t = view.step
         whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
         if self.H > 0 and t + 1 < self.n and not whole_known and self._due(t):
             self._replan(t, view.soc)
+        if not self.reference_decisions:
+            cols, modes, te, co2, p_b = candidates(sim, t, self.points)
+            k = kernels.best_candidate(co2, p_b, view.soc, self.dt, self.curve, self.limits, self.max_power_w[0],
+                                       self.max_power_w[1], view.soc_min, view.soc_max, *self._value_kind(t))
+            if k >= 0:
+                return command(sim, cols[k], modes[k], te[k])
+        return self._decide(view, sim)  # also where nothing reaches a finite cost-to-go
+
+    def _value_kind(self, t: int):
+        """V_{t+1} for kernels.best_candidate: the plan's row, the price line, or the end window."""
+        if self.plan is not None and t + 1 < self.plan_end + 1:
+            j = t - self.plan_t
+            b = self.plan.boundary
+            return 0, self.plan.values[j], self.plan.soc0, self.plan.delta_soc, b.soc_lo[j], b.value_lo[j], 0.0, 0.0, 0.0, 0.0
+        no_row = self._no_row
+        if t + 1 >= self.n:
+            return 2, no_row, 0.0, 1.0, -np.inf, np.nan, 0.0, 0.0, self.end_lo, self.end_hi
+        return 1, no_row, 0.0, 1.0, -np.inf, np.nan, self.price, self.target, 0.0, 0.0
+
+    def _decide(self, view, sim):
+        t = view.step
         cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
         if ok.any():

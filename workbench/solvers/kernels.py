@@ -640,6 +640,45 @@ def _interp_value(v, y):
 
 
 @njit(cache=CACHE)
+def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_power_w, max_discharge_power_w, soc_min,
+                   soc_max, kind, v_row, s0, ds, b_soc, b_value, price, target, end_lo, end_hi):
+    """A causal controller's decision against a cost-to-go: the index of the candidate (CO2 rate
+    and battery power of each decision of the step) with the least CO2 dt + V(SoC after it) among
+    those within the pack's current and power limits (eq. 2.10 at the SoC now, the limits at that
+    SoC) whose next SoC (eq. 2.8) stays in the window; -1 if none is finite. V: ``kind`` 0 the
+    grid values v_row (with their boundary point), 1 the price line price (target - SoC), 2 the
+    end window [end_lo, end_hi] (0 inside, inf outside). The same numbers, in the same order of
+    operations, as workbench.control.strategies.feasible_candidates and CostToGo.at."""
+    u = np.interp(soc, curve.soc, curve.u_internal_v)
+    rc = np.interp(soc, curve.soc, curve.r_charge_ohm)
+    rd = np.interp(soc, curve.soc, curve.r_discharge_ohm)
+    chg, dis = _limits_at(limits, soc)
+    q = limits.capacity_as
+    eta = limits.coulombic_efficiency
+    best = INF
+    k_best = -1
+    for k in range(co2_g_per_s.shape[0]):
+        p = power_w[k]
+        ib = _battery_current(u, rc, rd, p)
+        if not _current_within(ib, chg, dis) or p > max_charge_power_w + 1e-6 or -p > max_discharge_power_w + 1e-6:
+            continue
+        s_next = soc + ((eta * ib if ib > 0 else ib) / q) * dt
+        if s_next < soc_min or s_next > soc_max:
+            continue
+        if kind == 0:
+            v = _grid_value(v_row, s0, ds, s_next, b_soc, b_value)
+        elif kind == 1:
+            v = price * (target - s_next)
+        else:
+            v = 0.0 if end_lo - 1e-9 <= s_next <= end_hi + 1e-9 else INF
+        j = co2_g_per_s[k] * dt + v
+        if j < best:
+            best = j
+            k_best = k
+    return k_best
+
+
+@njit(cache=CACHE)
 def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now, s0, ds,
                   boundary):
     nf = fixed.count[t]
