@@ -19,7 +19,7 @@ SMALL = {
                        "CYCLES": ["NEDC", "US06"]},
     "06_strategies": {"T_END": 390, "LEVELS": 500, "PARETO_CYCLES": ["NEDC"], "PARETO_PENALTIES": [0.0, 1.0],
                       "PARETO_LEVELS": 200},
-    "07_preview": {"T_START": 780, "T_END": 1180, "HORIZONS": [0, 10], "COMPARE_HORIZON_S": 10.0},
+    "07_preview": {"T_START": 780, "T_END": 1180, "HORIZONS": [0, 10], "HORIZONS_M": [1000], "COMPARE_HORIZON_S": 10.0},
     "08_design_study": {},  # it reads the shipped sweep table: no solve
 }
 
@@ -108,11 +108,12 @@ def test_strategies_notebook_records_the_comparison_and_the_pareto_front(execute
 
 def test_preview_notebook_records_the_horizons_against_the_dp(executed):
     r = executed[0]["07_preview"]
-    g = r["predictive_g_per_km"]
-    assert r["horizons_s"] == [0, 10, "whole"] and g[1] < g[0]            # 10 s of preview beats none
-    assert abs(g[2] - r["dp_g_per_km"]) <= r["dp_error_estimate_g_per_km"]  # the whole cycle: the DP
-    assert set(r["previews"]) == {"perfect", "smoothed", "noisy"} and r["previews"]["perfect"] == pytest.approx(g[1], abs=1e-9)
-    assert max(r["previews"].values()) < g[0]  # route data and a noisy preview are still worth something
+    assert r["horizons"] == ["0 s", "10 s", "1000 m", "whole cycle"] and r["horizons_s"] == [0, 10, "whole"]
+    g = dict(zip(r["horizons"], r["predictive_g_per_km"]))
+    assert g["10 s"] < g["0 s"] and g["1000 m"] < g["10 s"]                        # more preview beats less
+    assert abs(g["whole cycle"] - r["dp_g_per_km"]) <= r["dp_error_estimate_g_per_km"]  # the whole cycle: the DP
+    assert set(r["previews"]) == {"perfect", "smoothed", "noisy"} and r["previews"]["perfect"] == pytest.approx(g["10 s"], abs=1e-9)
+    assert max(r["previews"].values()) < g["0 s"]  # route data and a noisy preview are still worth something
     assert any(k.startswith("ECMS") for k in r["ecms_g_per_km"]) and "A-ECMS" in r["ecms_g_per_km"]
 
 

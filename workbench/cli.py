@@ -141,7 +141,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="what the controller sees ahead: the cycle itself, route data (speeds smoothed), or noisy speeds "
                          "(default %(default)s)")
     pv.add_argument("--replan", type=float, default=None,
-                    help="re-planning interval [s] (default: a fifth of the horizon, at least 1 s)")
+                    help="re-planning interval [s] (default: a fifth of the horizon, and at least 1 s)")
     pv.add_argument("--figure", default=None, help="write the figure to this HTML file (default preview_<cycle>.html)")
     pv.add_argument("--csv", default=None, help="write the table to this CSV file")
     pv.add_argument("--no-ecms", action="store_true", help="without the ECMS and A-ECMS rows")

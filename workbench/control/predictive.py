@@ -1,7 +1,7 @@
 """A causal controller with a preview of the road ahead: receding-horizon dynamic programming.
 
-At each re-planning instant (every ``replan_every_s``; by default a fifth of the horizon, at
-least every second) the controller solves the DP (the default mixed method) over the
+At each re-planning instant (every ``replan_every_s``; by default a fifth of the horizon, and
+never more often than once a second) the controller solves the DP (the default mixed method) over the
 ``horizon_s`` ahead of it, on what it *predicts* of the road, with a terminal cost on the SoC at
 the horizon's end: the charge left there is priced at ``price_g_per_soc`` grams of CO2 per unit
 of SoC, V_H(SoC) = price (SoC_target - SoC). This gives the cost-to-go V_{t+1}(SoC) of every step
@@ -54,10 +54,10 @@ from .strategies import candidates, command, feasible_candidates
 PREVIEWS = ("perfect", "smoothed", "noisy")
 #: the default re-planning interval as a share of the horizon: every decision is taken with at
 #: least 80 % of the horizon ahead of it. Measured against re-planning every twentieth of the
-#: horizon, at least every second (NREL2VAIL, perfect preview, SoC-corrected g/km): 20 s 117.910
+#: horizon, once a second at most (NREL2VAIL, perfect preview, SoC-corrected g/km): 20 s 117.910
 #: -> 117.918, 60 s 117.682 -> 117.687, 120 s 117.440 -> 117.442, 300 s 117.078 -> 117.090; NEDC
 #: 20 s 80.804 -> 80.824. That is at most a tenth of the gap between neighbouring horizons, and
-#: the backward stages per decision fall from 20 (or H at 1 s) to 5
+#: the backward stages per decision fall from 20 (or H where that is every second) to 5
 REPLAN_SHARE = 0.2
 
 

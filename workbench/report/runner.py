@@ -161,7 +161,7 @@ VALUE_RULES = {
     "RECUPERATION": (_share, "a share in [0, 1]"), "BUDGET_EUR": (_non_negative, "a budget >= 0 [EUR]"),
     "BATTERY_FACTOR": (_positive, "a number of strings > 0"), "T_START": (_non_negative, "a time >= 0 [s]"),
     "T_END": (_positive, "a time > 0 [s]"), "COMPARE_HORIZON_S": (_non_negative, "a horizon >= 0 [s]"),
-    "NOISE_MPS": (_non_negative, "a speed error >= 0 [m/s]"), "FROM_SOC": (_share, "a SoC in [0, 1]"),
+    "NOISE_MPS": (_non_negative, "a speed error >= 0 [m/s]"), "HORIZON_M": (_non_negative, "a horizon >= 0 [m]"), "FROM_SOC": (_share, "a SoC in [0, 1]"),
     "FROM_TIME_S": (_non_negative, "a time >= 0 [s]"), "LEVELS": (lambda x: x >= 2, "at least 2 SoC levels"),
     "PARETO_LEVELS": (lambda x: x >= 2, "at least 2 SoC levels"), "STEPS": (lambda x: x >= 3, "at least 3 steps"),
     "STATES": (lambda x: x >= 1, "at least 1 state"),
@@ -173,7 +173,7 @@ VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in
 VALUE_RULES["PARETO_LEVELS"] = VALUE_RULES["LEVELS"]
 LIST_RULES = {"LEVELS": "LEVELS", "STEP_WIDTHS_S": "STEP_S", "CONVERGENCE_LEVELS": "LEVELS",
               "CONVERGENCE_GRID_LEVELS": "LEVELS", "CONVERGENCE_MIXED_LEVELS": "LEVELS", "BATTERY_FACTORS": "BATTERY_FACTOR",
-              "SOC_WINDOWS": "SOC_WINDOW", "RECUPERATION_SHARES": "RECUPERATION", "HORIZONS": "COMPARE_HORIZON_S",
+              "SOC_WINDOWS": "SOC_WINDOW", "RECUPERATION_SHARES": "RECUPERATION", "HORIZONS": "COMPARE_HORIZON_S", "HORIZONS_M": "HORIZON_M",
               "PARETO_PENALTIES": "NOISE_MPS"}
 
 
