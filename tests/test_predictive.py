@@ -224,8 +224,19 @@ def test_a_plan_reduced_to_the_reachable_band_has_the_full_plans_values_where_th
     problem = prepare(hybrid, eudc.resample(settings.step_s), settings, check=False)
     tables = MixedSolver().tables(problem)
     grid, ds, dt = problem.soc_grid, problem.settings.delta_soc, settings.step_s
-    terminal = 3000.0 * (0.6 - grid)
-    for soc, (start, end) in ((0.6, (100, 140)), (0.556, (0, 40)), (0.6431, (300, 380))):
+    windows = [(3000.0, 0.6, (100, 140)), (3000.0, 0.556, (0, 40)), (3000.0, 0.6431, (300, 380))]
+    # a dear charge makes the decisions at the pack's limit the best ones at the band's edge: the
+    # steps where a fixed decision moves further than the whole level steps do (a band grown by a
+    # fraction of a level per step lost them at its outermost level), from many SoCs
+    steps = tables.fixed.level_step
+    beyond = np.flatnonzero(np.nanmax(np.abs(np.where(np.isnan(steps), 0.0, steps)), axis=(1, 2)) > tables.sub.k_hi + 1e-9)
+    assert beyond.size > 0
+    n = problem.required.n_steps
+    for t in beyond[:: max(1, beyond.size // 6)]:
+        start = int(min(max(t - 1, 0), n - 10))
+        windows += [(5000.0, float(soc), (start, start + 10)) for soc in np.linspace(grid[40], grid[-40], 9)]
+    for price, soc, (start, end) in windows:
+        terminal = price * (0.6 - grid)
         full = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end)
         band = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end,
                                       reachable_from=(soc, 1))
@@ -305,16 +316,52 @@ def test_a_horizon_in_metres_reaches_that_distance_of_road_and_looks_past_a_stop
     assert j[1] < j[0] - 0.2 and j[2] <= j[1] + 0.02, j
 
 
-@pytest.mark.parametrize("horizon_s, preview", [(20.0, "perfect"), (0.0, "perfect"), (10.0, "noisy"), (1e9, "smoothed")])
-def test_the_compiled_decision_is_the_python_decision_step_for_step(hybrid, eudc, eudc_price, horizon_s, preview):
+@pytest.mark.parametrize("horizon_s, preview, limited", [(20.0, "perfect", False), (0.0, "perfect", False),
+                                                        (10.0, "noisy", False), (1e9, "smoothed", False),
+                                                        (20.0, "perfect", True), (0.0, "perfect", True)])
+def test_the_compiled_decision_is_the_python_decision_step_for_step(hybrid, eudc, eudc_price, horizon_s, preview, limited):
     """The controller decides with kernels.best_candidate (a plan's row, the price line, the end
-    window); feasible_candidates and CostToGo.at in Python are the reference: same decisions."""
+    window); feasible_candidates and CostToGo.at in Python are the reference: same decisions, also
+    where the pack's power limits and SoC-dependent current limits bind (``limited``)."""
+    import dataclasses
+
+    vehicle = hybrid
+    if limited:
+        bat = hybrid.battery
+        curve = np.where(np.asarray(bat.soc) <= 0.6, 15.0, 100.0)  # 15 A at or below SoC 0.6, in both directions
+        vehicle = dataclasses.replace(hybrid, battery=dataclasses.replace(
+            bat, max_charge_power_w=6000.0, max_discharge_power_w=5000.0, charge_current_curve_a=curve,
+            discharge_current_curve_a=curve))
     runs = []
     for reference in (False, True):
         st = Predictive(horizon_s=horizon_s, preview=preview, noise_mps=2.0, price_g_per_soc=eudc_price)
         st.reference_decisions = reference
-        runs.append(simulate(hybrid, eudc, st, **QUIET))
+        runs.append(simulate(vehicle, eudc, st, **QUIET))
+    if limited:  # the limits bind (the free controller breaks them), and the limited one keeps them
+        free = simulate(hybrid, eudc, Predictive(horizon_s=horizon_s, price_g_per_soc=eudc_price), **QUIET)
+        low = free.soc[:-1] <= 0.6
+        assert (np.abs(free.battery_current_a[low]) > 15.0 + 1e-6).any() and (free.battery_power_w > 6000.0).any()
+        assert (free.battery_power_w < -5000.0).any()
+        r = runs[0]
+        assert (np.abs(r.battery_current_a[r.soc[:-1] <= 0.6]) <= 15.0 + 1e-6).all()
+        assert (r.battery_power_w <= 6000.0 + 1e-3).all() and (r.battery_power_w >= -5000.0 - 1e-3).all()
     fast, slow = runs
     np.testing.assert_array_equal(fast.gear, slow.gear)
     np.testing.assert_array_equal(fast.motor_torque_nm, slow.motor_torque_nm)
     np.testing.assert_array_equal(fast.soc, slow.soc)
+
+
+def test_a_boundary_point_of_infinite_value_gives_inf_not_nan_in_both_interpolations():
+    """In the cell the boundary line cuts, V is linear from the boundary point to the node above;
+    a boundary point that cannot reach the end either (value inf) must give inf: the kernel's
+    decision skips NaN while the Python argmin would pick it."""
+    from workbench.solvers import kernels
+    from workbench.solvers.mixed import CostToGo
+
+    row = np.array([np.inf, np.inf, 5.0, 4.0])
+    boundary = kernels.Boundary(np.array([0.515]), np.array([np.inf]), np.array([0]))
+    ahead = CostToGo(row[None, :], boundary, 0.5, 0.01, *([None] * 8), 0, 0)
+    for s in (0.517, 0.5199):
+        assert kernels._grid_value(row, 0.5, 0.01, s, 0.515, np.inf) == np.inf
+        assert ahead.at(0, [s])[0] == np.inf
+    assert ahead.at(0, [0.52])[0] == 5.0 and ahead.at(0, [0.51])[0] == np.inf

@@ -148,7 +148,8 @@ def build_parser() -> argparse.ArgumentParser:
     pv.add_argument("--scheduler", default=None,
                     help="run the controllers as Dask tasks: 'local' (one worker per core, each on one thread), "
                          "tcp://HOST:PORT, or 'synchronous' (one after the other here). Default: local where Dask is "
-                         "installed and the machine has several cores, else synchronous")
+                         "installed and the machine has several cores, else synchronous. ms per decision is measured "
+                         "in each worker, beside the others: for one core alone use synchronous with NUMBA_NUM_THREADS=1")
     pv.add_argument("--workers", type=int, default=None, help="workers of the local cluster (default: one per core)")
     pv.add_argument("--quiet", action="store_true", help="no progress lines")
     sw = sub.add_parser("sweep", help="a design study: the optimum of every component-size variant on every cycle (Dask)",

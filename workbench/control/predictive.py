@@ -30,8 +30,15 @@ look-ahead, none on the present; zero noise equals the perfect preview).
 
 A predicted road the vehicle cannot drive (a noisy speed jump beyond what the power train can
 accelerate) ends the plan before that step: the plan reaches the last step it can drive and
-prices the charge there; if nothing of it can be driven the step is decided on the price alone.
-``cut_plans`` counts the plans so shortened, ``dead_plans`` those left without a plan.
+prices the charge there. Where no SoC the step can reach has a finite plan (the next predicted
+step cannot be driven, or the window cannot be kept), the step is decided on the price alone and
+the next step plans again; a plan to the cycle's end that cannot meet its end condition steers
+closest to the target. ``plans`` counts the backward recursions, ``cut_plans`` the plans so
+shortened, ``dead_plans`` the re-planning instants left without a finite plan.
+
+A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
+under the noisy preview by the route's speeds without the noise (the error is on the speeds the
+plan optimises over, not on where it ends).
 """
 
 from __future__ import annotations
@@ -54,7 +61,7 @@ from .strategies import candidates, command, feasible_candidates
 PREVIEWS = ("perfect", "smoothed", "noisy")
 #: the default re-planning interval as a share of the horizon: every decision is taken with at
 #: least 80 % of the horizon ahead of it. Measured against re-planning every twentieth of the
-#: horizon, once a second at most (NREL2VAIL, perfect preview, SoC-corrected g/km): 20 s 117.910
+#: horizon, once a second at most (NREL2VAIL, perfect preview, 1056 g per unit SoC, g/km): 20 s 117.910
 #: -> 117.918, 60 s 117.682 -> 117.687, 120 s 117.440 -> 117.442, 300 s 117.078 -> 117.090; NEDC
 #: 20 s 80.804 -> 80.824. That is at most a tenth of the gap between neighbouring horizons, and
 #: the backward stages per decision fall from 20 (or H where that is every second) to 5
@@ -213,7 +220,7 @@ class Predictive(Strategy):
             self.cut_plans += 1
             end, to_end = start + int(dead[0]), False
             self.plan_end = end
-            if end <= start:
+            if end <= start:  # not even the next step: the price decides it
                 self.dead_plans += 1
                 self.planning_s += time.perf_counter() - t0
                 return
@@ -229,9 +236,11 @@ class Predictive(Strategy):
             self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
         finally:
             numba.set_num_threads(threads)
-        if not np.isfinite(self.plan.values[0]).any():  # no SoC can follow the prediction: the price alone decides
-            self.plan = None
+        if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
+            if not to_end:  # the price decides this step, and the next step plans again
+                self.plan, self.plan_end = None, start
+            # to the cycle's end: the inf plan stays, and the step goes closest to the target (_decide)
         took = time.perf_counter() - t0
         self.plans += 1
         self.planning_s += took

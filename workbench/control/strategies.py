@@ -85,31 +85,35 @@ class ECMS(Strategy):
         return command(sim, cols[k], modes[k], te[k])
 
 
-def equivalence_factor_of_price(vehicle: Vehicle, price_g_per_soc: float) -> float:
-    """The ECMS factor whose price of battery energy equals a price of charge: s c_f U_i dQ =
-    price dSoC with dQ = Q dSoC, so s = price / (Q U_i c_f), at the pack's mean internal voltage."""
+def equivalence_factor_of_price(vehicle: Vehicle, price_g_per_soc: float, soc: float) -> float:
+    """The ECMS factor whose price of battery energy equals a price of charge at a SoC: for a
+    discharge, s c_f U_i dQ = price dSoC with dQ = Q dSoC, so s = price / (Q U_i(SoC) c_f) (a
+    charge adds the coulombic efficiency; a starting guess needs no more). NaN without c_f."""
     bat, e = vehicle.battery, vehicle.engine
     if e.co2_g_per_mj is None:
         return float("nan")
-    return float(price_g_per_soc / (bat.capacity_as * np.mean(bat.u_internal_v) * e.co2_g_per_mj / J_PER_MJ))
+    return float(price_g_per_soc / (bat.capacity_as * float(bat.u_internal(soc)) * e.co2_g_per_mj / J_PER_MJ))
 
 
 def tune_ecms(vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None, s_range=(1.0, 6.0),
               tolerance_soc: float = 5e-4, iterations: int = 24, points: int = 25, price_g_per_soc: float | None = None):
     """The equivalence factor that makes ECMS charge-sustaining on this cycle: a bracketed search
-    on the final SoC, which rises with s (a larger s makes battery energy dearer). It starts at
-    the factor of a known price of charge (``price_g_per_soc``, the DP's marginal cost: usually
-    within a few per cent) or in the middle of ``s_range``, steps out until the final SoC changes
-    sign, then takes regula-falsi steps (bisection where they would crawl along one end). It
-    stops within ``tolerance_soc`` of the initial SoC, or where the bracket is narrower than
-    0.1 % of s (the final SoC jumps with s: a tolerance it steps over cannot be met).
-    Returns (s, result)."""
+    on the final SoC, which rises with s (a larger s makes battery energy dearer). With a known
+    price of charge (``price_g_per_soc``, the DP's marginal cost: its factor is usually within a
+    few per cent) it starts there and steps out, 5 %, 10 %, 20 %, ..., until the final SoC changes
+    sign; without one (or with one outside ``s_range``) it bisects ``s_range``. Once bracketed it
+    takes regula-falsi steps (bisection where they would crawl along one end). It stops within
+    ``tolerance_soc`` of the initial SoC, or where the bracket is narrower than 0.1 % of s (the
+    final SoC jumps with s: a tolerance it steps over cannot be met). Returns (s, result) of the
+    factor whose final SoC came closest."""
     sim = Simulator(vehicle, cycle, settings)
     target = sim.settings.initial_soc
     lo, hi = s_range
     f_lo = f_hi = None
-    guess = None if price_g_per_soc is None else equivalence_factor_of_price(vehicle, price_g_per_soc)
-    s = guess if guess is not None and lo < guess < hi else 0.5 * (lo + hi)
+    guess = None if price_g_per_soc is None else equivalence_factor_of_price(vehicle, price_g_per_soc, target)
+    if guess is not None and not lo < guess < hi:  # NaN, or outside the range: bisect
+        guess = None
+    s = 0.5 * (lo + hi) if guess is None else guess
     step = 0.05
     best = None
     for _ in range(iterations):

@@ -432,6 +432,8 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
     s_node = s0 + (j + 1) * ds
     if s_node - b_soc < 1e-12:
         return v_next[j + 1]
+    if b_value == INF:  # a boundary point that cannot reach the end either: inf (the formula would give NaN)
+        return INF
     return b_value + (s_next - b_soc) / (s_node - b_soc) * (v_next[j + 1] - b_value)
 
 

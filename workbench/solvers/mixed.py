@@ -76,6 +76,7 @@ class CostToGo:
             cut = ~np.isfinite(v) & ~np.isfinite(lo) & np.isfinite(hi) & (y >= -1e-9) & (y <= x - 1 + 1e-9)
             with np.errstate(invalid="ignore", divide="ignore"):
                 inside = np.where(node - b_soc < 1e-12, hi, b_value + (s - b_soc) / (node - b_soc) * (hi - b_value))
+            inside = np.where(np.isnan(inside), np.inf, inside)  # a boundary point of infinite value: inf, not NaN
             v = np.where(cut, inside, v)
         return np.where(s < b_soc - 1e-12, np.inf, v)
 
@@ -141,10 +142,13 @@ def reach_band(limits, step_s: float, x: int, m: int, soc_grid, delta_soc: float
     soc, lead = reachable_from
     fastest_a = max(limits.max_charge_current_a * limits.coulombic_efficiency, limits.max_discharge_current_a)
     per_step = fastest_a * step_s / (limits.capacity_as * delta_soc)  # levels per step, at most
-    if not np.isfinite(per_step):
+    if not np.isfinite(per_step) or per_step > x:
         return first, last
+    # the band grows by whole levels: a decision moving up to per_step (a real number of levels)
+    # from the band's edge lands in a cell whose far node is floor(per_step) + 1 levels out
+    grow = np.floor(per_step) + 1.0
     centre = (float(soc) - float(soc_grid[0])) / delta_soc
-    radius = (np.arange(m) + int(lead)) * per_step
+    radius = (np.arange(m) + int(lead)) * grow
     first[:] = np.clip(np.floor(centre - radius - 1e-9), 0, x)
     last[:] = np.clip(np.ceil(centre + radius + 1e-9) + 1, 0, x)
     return first, last

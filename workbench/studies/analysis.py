@@ -490,7 +490,7 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     tasks = [(str(i), (kind, h, vehicle, cycle, settings, lam, preview, replan_every_s, predictive))
              for i, (kind, h) in enumerate(runs)]
     # the longest first, so that on parallel workers none is left alone at the end: the ECMS tuning
-    # (a bisection of about ten runs), then the longer horizons
+    # (five to ten runs of the simulator), then the longer horizons
     def longest_first(task):
         kind, (h, m) = task[1][:2]
         return kind != "ECMS", 0.0 if h == WHOLE_CYCLE else -(h or 0.0) - (m or 0.0) / 20.0  # metres as seconds at 20 m/s
