@@ -275,6 +275,12 @@ def test_the_candidate_table_holds_each_steps_candidates_and_their_costs(hybrid)
         assert np.array_equal(co2, win.co2_rate_g_per_s(t, cols, modes, te))
         assert np.array_equal(p_b, win.battery_power_w(t, cols, modes, te))
     assert table.offsets[-1] == table.column.size and (np.diff(table.offsets) > 0).all()
+    # the simulator reads a commanded candidate's numbers back; anything else is computed
+    t = 400
+    cols, modes, te, co2, p_b = table.at(t)
+    k = len(cols) // 2
+    assert win.tabulated(t, cols[k], modes[k], te[k]) == (p_b[k], co2[k])
+    assert win.tabulated(t, cols[k], modes[k], te[k] + 1e-3) is None
 
 
 def test_the_default_replanning_interval_costs_little_against_replanning_every_step(hybrid, eudc, eudc_price):

@@ -116,24 +116,13 @@ class Simulator:
         reason = win.explain(t, c, m, te, TOL_NM)
         if reason:
             raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
-        p_b, co2_rate = self._known(t, c, m, te)
-        if p_b is None:
-            p_b, co2_rate = float(win.battery_power_w(t, c, m, te)), float(win.co2_rate_g_per_s(t, c, m, te))
+        known = win.tabulated(t, c, m, te)  # a candidate's numbers, computed once for the cycle
+        p_b, co2_rate = known or (float(win.battery_power_w(t, c, m, te)), float(win.co2_rate_g_per_s(t, c, m, te)))
         i_b, soc_next, reason = battery_step(self.vehicle.battery, soc, p_b, self.req.step_s)
         if reason:
             raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
         return {"column": c, "mode": int(m), "motor_torque_nm": te, "battery_current_a": i_b, "battery_power_w": p_b,
                 "co2_g": co2_rate * self.req.step_s, "soc_next": soc_next}
-
-    def _known(self, t: int, c: int, m: int, te: float):
-        """Battery power and CO2 rate of a decision that is one of the step's candidates (the
-        strategies' usual case: the same functions computed them for the whole cycle), else None, None."""
-        for table in self.windows.__dict__.get("_candidate_tables", {}).values():
-            cols, modes, torques, co2, p_b = table.at(t)
-            k = np.flatnonzero((torques == te) & (cols == c) & (modes == m))
-            if k.size:
-                return float(p_b[k[0]]), float(co2[k[0]])
-        return None, None
 
     def view(self, t: int, soc: float, previous_gear: int) -> StepView:
         req, s = self.req, self.settings

@@ -338,6 +338,16 @@ class PowertrainWindows:
             cache[points] = self._build_candidate_table(points)
         return cache[points]
 
+    def tabulated(self, step: int, column: int, mode: int, motor_torque_nm: float):
+        """(battery power [W], CO2 rate [g/s]) of a decision that is one of the step's candidates
+        in a table already built (the strategies' usual command), else None."""
+        for table in self.__dict__.get("_candidate_tables", {}).values():
+            cols, modes, torques, co2, p_b = table.at(step)
+            k = np.flatnonzero((torques == motor_torque_nm) & (cols == column) & (modes == mode))
+            if k.size:
+                return float(p_b[k[0]]), float(co2[k[0]])
+        return None
+
     def _build_candidate_table(self, points: int) -> "CandidateTable":
         n = self.n_steps
         parts = []  # (step, column, mode, torque) of each (column, mode), in the order candidates() takes them
