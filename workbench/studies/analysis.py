@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from ..errors import WorkbenchError
+from ..errors import InputError, WorkbenchError
 from ..models.conventional import conventional_co2
 from ..progress import bar
 from ..models.cycle import DriveCycle
@@ -141,14 +141,96 @@ class BellmanExample:
         return len(self.costs) + 1
 
 
+def _whole(value, name: str, least: int, where: str) -> int:
+    """``value`` as a Python int (exact at any size: numpy integers overflow at 2^63), at least ``least``."""
+    import operator
+
+    try:
+        whole = operator.index(value)
+    except TypeError:
+        raise InputError(where, name, f"{value!r} is not a whole number") from None
+    if whole < least:
+        raise InputError(where, name, f"{whole} must be at least {least}")
+    return int(whole)
+
+
 def decisions_eq_3_1(states: int, steps: int) -> int:
-    """Eq. 3.1: d = x^2 (n - 3) + 2 x, for one state in the first and the last step."""
-    return states * states * (steps - 3) + 2 * states
+    """Eq. 3.1: the transitions the DP compares, d = x^2 (n - 3) + 2 x.
+
+    Parameters
+    ----------
+    states : int
+        x, the states of every inner step (the first and the last step have one state).
+    steps : int
+        n, the steps, at least 3.
+
+    Returns
+    -------
+    int
+        d, exact (a Python int, whatever integer type the arguments have).
+
+    Raises
+    ------
+    InputError
+        For a count that is not a whole number, fewer than 1 state or fewer than 3 steps.
+    """
+    x = _whole(states, "states", 1, "eq. 3.1")
+    n = _whole(steps, "steps", 3, "eq. 3.1")
+    return x * x * (n - 3) + 2 * x
 
 
 def combinations_eq_3_2(states: int, steps: int) -> int:
-    """Eq. 3.2: c = x^(n - 2)."""
-    return states ** (steps - 2)
+    """Eq. 3.2: the paths brute force enumerates, c = x^(n - 2).
+
+    Exact at any size (a Python int: 100 states over 200 steps give 10^396, far beyond int64's
+    9.2e18 and float64's 1.8e308); :func:`log10_count` gives its order of magnitude for a figure.
+
+    Parameters
+    ----------
+    states : int
+        x, the states of every inner step.
+    steps : int
+        n, the steps, at least 3 (the first and the last with one state).
+
+    Returns
+    -------
+    int
+        c, exact.
+
+    Raises
+    ------
+    InputError
+        For a count that is not a whole number, fewer than 1 state or fewer than 3 steps.
+    """
+    x = _whole(states, "states", 1, "eq. 3.2")
+    n = _whole(steps, "steps", 3, "eq. 3.2")
+    return x ** (n - 2)
+
+
+def log10_count(count: int) -> float:
+    """log10 of a positive whole count of any size (``math.log10`` takes Python ints beyond float64)."""
+    c = _whole(count, "count", 1, "log10_count")
+    return math.log10(c)
+
+
+def power_of_ten_text(count: int, digits: int = 3, html: bool = False) -> str:
+    """A count as a reader writes it: '56', '1.97·10^6', '10^396', rounded to ``digits``
+    significant digits in integer arithmetic (never through a float, so that any size works);
+    ``html``: the exponent as <sup>...</sup> (for plotly)."""
+    c = _whole(count, "count", 0, "power_of_ten_text")
+    digits = _whole(digits, "digits", 1, "power_of_ten_text")
+    if c < 10_000:
+        return str(c)
+    exponent = len(str(c)) - 1
+    scale = 10 ** (exponent - digits + 1)
+    mantissa = (c + scale // 2) // scale          # the leading digits, rounded
+    if len(str(mantissa)) > digits:                # 9.996e6 rounds to 10.0e6
+        mantissa //= 10
+        exponent += 1
+    m = str(mantissa).rstrip("0")
+    m = m[0] + ("." + m[1:] if len(m) > 1 else "")
+    power = f"10<sup>{exponent}</sup>" if html else f"10^{exponent}"
+    return power if m == "1" else f"{m}·{power}"
 
 
 def bellman_example(steps: int = 6, states: int = 4, seed: int = 3, direction: str = "backward") -> BellmanExample:
@@ -337,63 +419,189 @@ def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
 def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), grid_levels=(100, 200, 400),
                      step_s: float = 0.5, progress=None, mixed_levels=(135, 270, 540, 1080)):
     """g CO2/km of the three methods as the SoC grid is refined: the paper's exact levels, the
-    grid method and the default mixed method."""
+    grid method and the default mixed method, with the runtime of each solve.
+
+    The runtimes are warm: before its timed runs, each method solves its first level count once,
+    untimed, so that compiling (or loading from numba's cache) its kernels is not counted in the
+    first run, which would otherwise look slower than finer grids. ``attrs['runtime']`` says so.
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns method, soc_levels, step_s, co2_g_per_km, runtime_s [s, warm].
+    """
     import pandas as pd
 
     rows = []
     runs = [(method, n) for method, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels))
             for n in values]
-    with bar(len(runs), "grid convergence", unit="solve") as shown:
+    first = {}
+    for method, n in runs:
+        first.setdefault(method, n)
+    solve = lambda method, n: optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s,  # noqa: E731
+                                       with_reference=False, error_estimate=False)
+    with bar(len(runs) + len(first), "grid convergence", unit="solve") as shown:
         for method, n in runs:
-            r = optimize(vehicle, cycle, method=method, soc_levels=n, step_s=step_s, with_reference=False,
-                         error_estimate=False)
+            if first.pop(method, None) is not None:   # the warm-up: compiles or loads the method's kernels
+                solve(method, n)
+                shown.update()
+            r = solve(method, n)
             rows.append({"method": method, "soc_levels": n, "step_s": step_s, "co2_g_per_km": r.co2_g_per_km,
                          "runtime_s": r.runtime_s})
             shown.update()
             if progress:
                 progress(f"{method} {n} levels: {r.co2_g_per_km:.3f} g/km in {r.runtime_s:.2f} s")
-    return pd.DataFrame(rows)
-
-
-def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 3.0), kind: str = "shift",
-                        settings: Settings | None = None, progress=None):
-    """CO2 against gear shifts and engine starts as a penalty grows (the price of driveability).
-
-    ``kind``: 'shift' (a cost per gear shift), 'start' (per engine start) or 'both'. Penalties in
-    g CO2-equivalent; the CO2 reported is the physical CO2, without the penalties."""
-    import pandas as pd
-
-    settings = settings or Settings()
-    rows = []
-    penalties = list(penalties)
-    with bar(len(penalties), f"{load_cycle(cycle).name}: {kind} penalties", unit="solve") as shown:
-        for p in penalties:
-            s = dataclasses.replace(settings, augmented=True,
-                                    shift_penalty_g=p if kind in ("shift", "both") else 0.0,
-                                    start_penalty_g=p if kind in ("start", "both") else 0.0)
-            r = optimize(vehicle, cycle, dataclasses.replace(s, error_estimate=False), with_reference=False)
-            summary = r.summary()
-            rows.append({"penalty_g": p, "kind": kind, "co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
-                         "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
-                         "runtime_s": r.runtime_s})
-            shown.update()
-            if progress:
-                progress(f"{kind} penalty {p:g} g: {r.co2_g_per_km:.2f} g/km, {summary['gear_shifts']} shifts, "
-                         f"{summary['engine_starts']} starts")
     df = pd.DataFrame(rows)
-    df["co2_increase_percent"] = 100 * (df["co2_g_per_km"] / df["co2_g_per_km"].iloc[0] - 1)
+    df.attrs["runtime"] = "warm (each method solved once before timing: its kernels compiled or loaded)"
     return df
 
 
-def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings | None = None, progress=None) -> dict:
-    """The shift-penalty and the start-penalty fronts of every cycle: label -> DataFrame."""
+def driveability_pareto(vehicle: Vehicle, cycle, penalties=(0.0, 0.1, 0.3, 1.0, 3.0), kind: str = "shift",
+                        settings: Settings | None = None, progress=None, reference=None, solved: dict | None = None):
+    """CO2 against gear shifts and engine starts as a penalty grows (the price of driveability).
+
+    The penalties need the DP augmented by the previous gear and the engine state, which only the
+    exact-level method has: the front is computed by it, at ``settings``' levels. That method
+    rounds electric driving to whole levels, so the whole front lies above the default (mixed)
+    optimum by an offset that shrinks as the levels get finer; with ``reference`` (a result of the
+    default method on the same cycle) the offset is computed and kept in ``attrs``. The front
+    always starts at penalty 0, its own zero-penalty point, against which
+    ``co2_above_zero_penalty_g_per_km`` and ``co2_increase_percent`` measure the price.
+
+    Parameters
+    ----------
+    vehicle, cycle
+        The hybrid and the cycle (a DriveCycle or a shipped cycle's name).
+    penalties : sequence of float
+        Penalties [g CO2-equivalent per shift or start]; 0 is added if missing, sorted.
+    kind : str
+        'shift' (a cost per gear shift), 'start' (per engine start) or 'both'.
+    settings : Settings
+        The settings of the exact method's solves (levels, step); their penalties are replaced.
+    reference : OptimizationResult, optional
+        The default method's optimum on the same cycle: the offset of the front against it.
+    solved : dict, optional
+        A cache (shift, start penalty) -> row shared by fronts of one cycle (their zero-penalty
+        point is one solve).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per penalty: penalty_g, kind, co2_g_per_km (the physical CO2, without the
+        penalties), gear_shifts, gear_shifts_per_min, engine_starts, runtime_s [s],
+        co2_above_zero_penalty_g_per_km, co2_increase_percent. ``attrs``: cycle, kind, method,
+        soc_levels, level_current_a [A], zero_penalty_co2_g_per_km, rounded_to_level_steps,
+        rounded_to_level_friction_energy_kj, electric_time_share (of the zero-penalty point) and,
+        with ``reference``, default_method, default_co2_g_per_km, default_error_estimate_g_per_km,
+        default_electric_time_share, offset_g_per_km (the zero-penalty point minus the default
+        optimum) and offset_percent.
+    """
+    import pandas as pd
+
+    if kind not in ("shift", "start", "both"):
+        raise InputError("driveability_pareto", "kind", f"{kind!r} is not 'shift', 'start' or 'both'")
+    cycle = load_cycle(cycle)
+    settings = settings or Settings()
+    solved = {} if solved is None else solved
+    rows = []
+    penalties = sorted({0.0, *(float(p) for p in penalties)})
+    zero = None
+    with bar(len(penalties), f"{cycle.name}: {kind} penalties", unit="solve") as shown:
+        for p in penalties:
+            key = (p if kind in ("shift", "both") else 0.0, p if kind in ("start", "both") else 0.0)
+            if key not in solved:
+                s = dataclasses.replace(settings, augmented=True, shift_penalty_g=key[0], start_penalty_g=key[1],
+                                        error_estimate=False)
+                r = optimize(vehicle, cycle, s, with_reference=False)
+                summary = r.summary()
+                solved[key] = {"co2_g_per_km": r.co2_g_per_km, "gear_shifts": summary["gear_shifts"],
+                               "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],
+                               "runtime_s": r.runtime_s, "method": r.method, "soc_levels": r.settings.soc_levels,
+                               "level_current_a": r.counts.get("level_current_a"),
+                               "rounded_to_level_steps": r.counts.get("rounded_to_level_steps"),
+                               "rounded_to_level_friction_energy_j": r.counts.get("rounded_to_level_friction_energy_j"),
+                               "electric_time_share": r.mode_shares()["electric"]["time_share"]}
+            row = solved[key]
+            zero = zero or row
+            rows.append({"penalty_g": p, "kind": kind, **{k: row[k] for k in ("co2_g_per_km", "gear_shifts", "gear_shifts_per_min",
+                                                                            "engine_starts", "runtime_s")}})
+            shown.update()
+            if progress:
+                progress(f"{kind} penalty {p:g} g: {row['co2_g_per_km']:.2f} g/km, {row['gear_shifts']} shifts, "
+                         f"{row['engine_starts']} starts")
+    df = pd.DataFrame(rows)
+    base = zero["co2_g_per_km"]
+    df["co2_above_zero_penalty_g_per_km"] = df["co2_g_per_km"] - base
+    df["co2_increase_percent"] = 100 * (df["co2_g_per_km"] / base - 1)
+    energy = zero["rounded_to_level_friction_energy_j"]
+    df.attrs.update(cycle=cycle.name, kind=kind, method=zero["method"], soc_levels=zero["soc_levels"],
+                    level_current_a=zero["level_current_a"], zero_penalty_co2_g_per_km=base,
+                    rounded_to_level_steps=zero["rounded_to_level_steps"],
+                    rounded_to_level_friction_energy_kj=None if energy is None else energy / 1000.0,
+                    electric_time_share=zero["electric_time_share"])
+    if reference is not None:
+        df.attrs.update(default_method=reference.method, default_co2_g_per_km=reference.co2_g_per_km,
+                        default_error_estimate_g_per_km=reference.error_estimate_g_per_km,
+                        default_electric_time_share=reference.mode_shares()["electric"]["time_share"],
+                        offset_g_per_km=base - reference.co2_g_per_km,
+                        offset_percent=100 * (base / reference.co2_g_per_km - 1))
+    return df
+
+
+def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings | None = None, progress=None,
+                        reference_settings: Settings | None = None) -> dict:
+    """The shift-penalty and the start-penalty fronts of every cycle: label -> DataFrame
+    (:func:`driveability_pareto`), each with its offset against the default optimum of its cycle.
+
+    ``settings`` are the exact method's (its levels set the offset); ``reference_settings`` those of
+    the default optimum (None: ``settings`` with the default method and resolution, without
+    driveability terms, with its error estimate). The zero-penalty point is solved once per cycle."""
+    settings = settings or Settings()
+    if reference_settings is None:
+        reference_settings = dataclasses.replace(settings, method=None, soc_levels=None, level_current_a=None, augmented=False,
+                                                 shift_penalty_g=0.0, start_penalty_g=0.0, no_shift_when_braking=False,
+                                                 min_shift_interval_s=0.0, error_estimate=True)
     fronts = {}
     for name in cycles:
         cycle = load_cycle(name)
         label = name if isinstance(name, str) else cycle.name
+        reference = optimize(vehicle, cycle, reference_settings, with_reference=False)
+        if progress:
+            est = reference.error_estimate_g_per_km
+            progress(f"{label}: default optimum ({reference.method}) {reference.co2_g_per_km:.2f}"
+                     + ("" if est is None else f" +- {est:.2f}") + " g/km")
+        solved = {}
         for kind in ("shift", "start"):
-            fronts[f"{label}, {kind} penalty"] = driveability_pareto(vehicle, cycle, penalties, kind, settings, progress)
+            fronts[f"{label}, {kind} penalty"] = driveability_pareto(vehicle, cycle, penalties, kind, settings, progress,
+                                                                     reference=reference, solved=solved)
     return fronts
+
+
+def front_offsets(fronts: dict):
+    """One row per cycle of :func:`driveability_fronts`: where its fronts start (the exact method's
+    zero-penalty point) against the default optimum and its error estimate, the offset in g/km
+    and %, the exact method's levels and level current (eq. 4.1), and what its rounding of electric
+    driving to whole levels did (steps rounded, energy to the friction brakes, and how much less
+    it drives electrically than the default optimum, where rounding costs too much).
+
+    Returns
+    -------
+    pandas.DataFrame
+        Columns cycle, method, soc_levels, level_current_a [A], zero_penalty_co2_g_per_km,
+        default_method, default_co2_g_per_km, default_error_estimate_g_per_km, offset_g_per_km,
+        offset_percent, rounded_to_level_steps, rounded_to_level_friction_energy_kj,
+        electric_time_share, default_electric_time_share (shares of the cycle's time).
+    """
+    import pandas as pd
+
+    keys = ("cycle", "method", "soc_levels", "level_current_a", "zero_penalty_co2_g_per_km", "default_method",
+            "default_co2_g_per_km", "default_error_estimate_g_per_km", "offset_g_per_km", "offset_percent",
+            "rounded_to_level_steps", "rounded_to_level_friction_energy_kj", "electric_time_share",
+            "default_electric_time_share")
+    rows = {}
+    for df in fronts.values():
+        rows.setdefault(df.attrs["cycle"], {k: df.attrs.get(k) for k in keys})
+    return pd.DataFrame(list(rows.values()), columns=list(keys))
 
 
 # ------------------------------------------------------------------------------------------

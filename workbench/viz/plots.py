@@ -299,14 +299,43 @@ def bellman_figure(example):
     return fig
 
 
-def decision_count_figure(states=(10, 100, 1000), steps=np.arange(4, 41)):
+def decision_count_figure(states=(10, 100, 1000), steps=range(3, 201), paper=(100, 200)):
+    """Decisions of the DP (eq. 3.1) against all paths of brute force (eq. 3.2), exact at any size.
+
+    The counts are exact integers (brute force over 1000 states and 200 steps: 10^594 paths,
+    beyond float64's 1.8e308): the figure plots their log10 on a linear axis labelled in powers of
+    ten, and marks the paper's example, ``paper`` = (states, steps): 100 states and 200 steps give
+    d = 1.97·10^6 decisions against c = 10^396 paths."""
+    from ..studies.analysis import log10_count, power_of_ten_text
+
+    steps = [int(n) for n in steps]
     fig = go.Figure()
-    for x in states:
-        fig.add_scatter(x=steps, y=[decisions_eq_3_1(x, n) for n in steps], name=f"DP, eq. 3.1, {x} states")
-        fig.add_scatter(x=steps, y=[float(combinations_eq_3_2(x, n)) for n in steps], name=f"brute force, eq. 3.2, {x} states",
-                        line=dict(dash="dot"))
-    fig.update_layout(title="Decisions of the DP (eq. 3.1) against all combinations (eq. 3.2)", xaxis_title="steps n",
-                      yaxis=dict(title="count", type="log", exponentformat="power"), height=430, **LAYOUT)
+    top = 0.0
+    for k, x in enumerate(states):
+        colour = GEAR_COLOURS[k % len(GEAR_COLOURS)]
+        for what, count, dash in (("DP, eq. 3.1", decisions_eq_3_1, "solid"), ("brute force, eq. 3.2", combinations_eq_3_2, "dot")):
+            counts = [count(x, n) for n in steps]
+            y = [log10_count(c) for c in counts]
+            top = max(top, max(y))
+            fig.add_scatter(x=steps, y=y, name=f"{what}, {x} states", line=dict(color=colour, dash=dash),
+                            customdata=[power_of_ten_text(c, html=True) for c in counts],
+                            hovertemplate=f"{what}, {x} states, %{{x}} steps: %{{customdata}}<extra></extra>")
+    if paper is not None:
+        x, n = paper
+        d, c = decisions_eq_3_1(x, n), combinations_eq_3_2(x, n)
+        fig.add_scatter(x=[n, n], y=[log10_count(d), log10_count(c)], mode="markers+text", name=f"the paper: {x} states, {n} steps",
+                        marker=dict(size=11, color="black", symbol="circle-open", line=dict(width=2)),
+                        text=[f"d = {power_of_ten_text(d, html=True)} decisions", f"c = {power_of_ten_text(c, html=True)} paths"],
+                        textposition=["top left", "middle left"], hoverinfo="skip")
+    step = 100 if top > 300 else 50 if top > 100 else 10 if top > 30 else 1
+    ticks = list(range(0, int(top // step) * step + step + 1, step))
+    dp_top = max(decisions_eq_3_1(x, max(steps)) for x in states)
+    fig.update_layout(title="Decisions of the DP (eq. 3.1) against all combinations (eq. 3.2), exact counts<br>"
+                            f"<sup>the DP's lines lie along the bottom: at most {power_of_ten_text(dp_top, html=True)} "
+                            "decisions here</sup>",
+                      xaxis_title="steps n", height=470, **{**LAYOUT, "hovermode": "closest"},
+                      yaxis=dict(title="count (powers of ten)", tickvals=ticks, range=[-0.02 * ticks[-1], ticks[-1]],
+                                 ticktext=["1" if t == 0 else f"10<sup>{t}</sup>" for t in ticks]))
     return fig
 
 
@@ -430,66 +459,206 @@ def saving_waterfall_figure(steps):
     return fig
 
 
+def nice_axis(values, include_zero: bool = True, intervals: int = 5, headroom: float = 0.04, suffix: str = "") -> dict:
+    """A value axis that tells the truth: a range that holds every finite value (and zero, with
+    ``include_zero``), round ticks 1, 2, 2.5 or 5 times a power of ten apart, and tick labels with
+    just enough decimals to be distinct. Plotly's own ranging of a secondary axis zooms into the
+    data (a 0.5-point change then climbs across the plot) and a fixed tick format can print the
+    same label twice ('38.8', '38.8').
+
+    Parameters
+    ----------
+    values : array-like
+        The values the axis must show; NaN and None are ignored.
+    include_zero : bool
+        Start (or end) the range at zero, as a bar chart must and a share usually should.
+    intervals : int
+        About how many tick intervals.
+    headroom : float
+        Share of the span kept free above the largest value (for marker labels).
+    suffix : str
+        Appended to every tick label (' %').
+
+    Returns
+    -------
+    dict
+        ``range``, ``tickvals``, ``ticktext`` and ``tickmode='array'``, for ``update_yaxes``.
+    """
+    v = pd.to_numeric(pd.Series(np.ravel(np.asarray(values, dtype=object))), errors="coerce").to_numpy(float)
+    v = v[np.isfinite(v)]
+    lo, hi = (float(v.min()), float(v.max())) if v.size else (0.0, 1.0)
+    if include_zero:
+        lo, hi = min(lo, 0.0), max(hi, 0.0)
+    if hi - lo < 1e-12 * max(1.0, abs(hi)):
+        lo, hi = (lo - 1.0, hi + 1.0) if not include_zero else (lo, hi + max(1.0, abs(hi)))
+    if hi > 0 or not include_zero:   # room above the largest value; none above a zero that ends the range
+        hi += headroom * (hi - lo)
+    raw = (hi - lo) / max(int(intervals), 1)
+    power = 10.0 ** np.floor(np.log10(raw))
+    step = next(m * power for m in (1.0, 2.0, 2.5, 5.0, 10.0) if m * power >= raw * (1 - 1e-9))
+    first, last = np.floor(lo / step + 1e-9) * step, np.ceil(hi / step - 1e-9) * step
+    ticks = np.round(np.arange(round((last - first) / step) + 1) * step + first, 12)
+    ticks[np.abs(ticks) < 1e-9 * step] = 0.0   # no '-0' 
+    decimals = max(0, -int(np.floor(np.log10(step) + 1e-9)))
+    while len({f"{t:.{decimals}f}" for t in ticks}) < len(ticks) or any(abs(float(f"{t:.{decimals}f}") - t) > 1e-9 * step for t in ticks):
+        decimals += 1
+    text = [f"{t:.{decimals}f}{suffix}" for t in ticks]
+    return dict(range=[float(first) + 0.0, float(last) + 0.0], tickmode="array", tickvals=[float(t) for t in ticks], ticktext=text)
+
+
+METHOD_COLOURS = {"exact": "#d62728", "grid": "#2ca02c", "mixed": "#1f77b4"}
+
+
 def convergence_figure(df):
-    fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", "runtime"))
-    for method, d in df.groupby("method"):
+    """g CO2/km and runtime of every method over its SoC levels (analysis.grid_convergence); one
+    colour per method in both panels. The runtime panel says whether its runtimes are warm
+    (``df.attrs['runtime']``): a first call's compile time is no property of a grid."""
+    timing = df.attrs.get("runtime", "")
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", f"runtime of one solve, {timing}" if timing else "runtime of one solve"))
+    for k, (method, d) in enumerate(df.groupby("method", sort=False)):
+        colour = METHOD_COLOURS.get(method, GEAR_COLOURS[k % len(GEAR_COLOURS)])
         fig.add_scatter(x=d["soc_levels"], y=d["co2_g_per_km"], name=f"{method}", mode="lines+markers", row=1, col=1,
-                        hovertemplate="%{x} levels: %{y:.3f} g/km")
+                        line=dict(color=colour), legendgroup=method, hovertemplate="%{x} levels: %{y:.3f} g/km")
         fig.add_scatter(x=d["soc_levels"], y=d["runtime_s"], name=f"{method} runtime", mode="lines+markers", row=1, col=2,
+                        line=dict(color=colour, dash="dot"), legendgroup=method, showlegend=False,
                         hovertemplate="%{x} levels: %{y:.2f} s")
     fig.update_xaxes(title_text="SoC levels", type="log")
     fig.update_yaxes(title_text="g CO2/km", row=1, col=1)
     fig.update_yaxes(title_text="s", type="log", row=1, col=2)
-    fig.update_layout(title="Grid convergence of both methods", height=420, **{**LAYOUT, "hovermode": "closest"})
+    methods = " and ".join(dict.fromkeys(df["method"]))
+    fig.update_layout(title=f"Grid convergence of the methods ({methods})", height=420, **{**LAYOUT, "hovermode": "closest"})
     return fig
 
 
 def sweep_figure(df, parameter, title, xaxis_title):
+    """The optimum, the conventional car and the saving over one swept parameter (analysis.sensitivity).
+
+    Two value axes, both from zero with round ticks (:func:`nice_axis`): g CO2/km on the left, the
+    saving in % on the right, so that neither zooms into a change of a few tenths. A point the
+    hybrid cannot drive (``co2_g_per_km`` missing) is marked 'not driveable'."""
     fig = make_subplots(specs=[[{"secondary_y": True}]])
     x = df[parameter]
-    saving = 100 * df["saving_vs_best_gear"].astype(float) if "saving_vs_best_gear" in df else None
+    co2 = pd.to_numeric(df["co2_g_per_km"], errors="coerce")
+    conventional = pd.to_numeric(df.get("conventional_best_gear_co2_g_per_km", pd.Series(np.nan, index=df.index)), errors="coerce")
+    saving = 100 * pd.to_numeric(df["saving_vs_best_gear"], errors="coerce") if "saving_vs_best_gear" in df else None
     if not pd.api.types.is_numeric_dtype(x):  # categories (cycles): bars, the saving as markers
-        fig.add_bar(x=x, y=df["co2_g_per_km"], name="hybrid optimum", secondary_y=False, hovertemplate="%{y:.2f} g/km")
-        fig.add_bar(x=x, y=df.get("conventional_best_gear_co2_g_per_km"), name="conventional, best gear", secondary_y=False,
+        fig.add_bar(x=x, y=co2, name="hybrid optimum", secondary_y=False, hovertemplate="%{y:.2f} g/km")
+        fig.add_bar(x=x, y=conventional, name="conventional, best gear", secondary_y=False,
                     hovertemplate="%{y:.2f} g/km")
         if saving is not None:
             fig.add_scatter(x=x, y=saving, name="saving [%]", mode="markers", marker=dict(size=11, color="#2ca02c", symbol="diamond"),
                             secondary_y=True, hovertemplate="%{y:.1f} %")
         fig.update_layout(barmode="group")
     else:
-        fig.add_scatter(x=x, y=df["co2_g_per_km"], name="hybrid optimum", mode="lines+markers", secondary_y=False,
+        fig.add_scatter(x=x, y=co2, name="hybrid optimum", mode="lines+markers", secondary_y=False,
                         hovertemplate="%{y:.2f} g/km")
-        fig.add_scatter(x=x, y=df["conventional_best_gear_co2_g_per_km"], name="conventional, best gear", mode="lines+markers",
+        fig.add_scatter(x=x, y=conventional, name="conventional, best gear", mode="lines+markers",
                         line=dict(dash="dash"), secondary_y=False, hovertemplate="%{y:.2f} g/km")
-        fig.add_scatter(x=x, y=saving, name="saving [%]", mode="lines+markers", secondary_y=True,
-                        line=dict(color="#2ca02c"), hovertemplate="%{y:.1f} %")
-    fig.update_yaxes(rangemode="tozero", secondary_y=False)
-    fig.update_yaxes(title_text="g CO2/km", secondary_y=False)
-    fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True, tickformat=".1f", showgrid=False)
+        if saving is not None:
+            fig.add_scatter(x=x, y=saving, name="saving [%]", mode="lines+markers", secondary_y=True,
+                            line=dict(color="#2ca02c"), hovertemplate="%{y:.1f} %")
+    for xv in x[co2.isna()]:
+        fig.add_annotation(x=xv, y=0, yref="y", text="not driveable", showarrow=False, yanchor="bottom", textangle=-90,
+                           font=dict(color="#d62728"))
+    fig.update_yaxes(title_text="g CO2/km", secondary_y=False, **nice_axis(np.r_[co2, conventional], intervals=6))
+    if saving is not None:
+        fig.update_yaxes(title_text="saving against the conventional car [%]", secondary_y=True, showgrid=False,
+                         **nice_axis(saving, intervals=5))
     fig.update_layout(title=title, xaxis_title=xaxis_title, height=420, **LAYOUT)
     return fig
 
 
+def front_offset_text(attrs: dict, html: bool = True) -> str:
+    """One sentence on where a driveability front starts against the default optimum, and why,
+    from the numbers :func:`workbench.studies.analysis.driveability_pareto` keeps in ``attrs``."""
+    est = attrs.get("default_error_estimate_g_per_km")
+    pm = "±" if html else "+-"
+    default = f"{attrs['default_co2_g_per_km']:.2f}" + ("" if est is None else f" {pm} {est:.2f}")
+    text = (f"{attrs['cycle']}: the front starts at {attrs['zero_penalty_co2_g_per_km']:.2f} g/km (zero penalty), "
+            f"{attrs['offset_g_per_km']:+.2f} g/km ({attrs['offset_percent']:+.1f} %) from the default optimum {default} "
+            f"({attrs['default_method']}). The augmented DP exists only in the {attrs['method']} method, which at "
+            f"{attrs['soc_levels']} levels ({attrs['level_current_a']:.2f} A per level, eq. 4.1) must round the fixed "
+            f"current of electric driving to whole levels")
+    if attrs.get("rounded_to_level_steps") is not None:
+        text += (f": {attrs['rounded_to_level_steps']} steps rounded ({attrs['rounded_to_level_friction_energy_kj']:.0f} kJ "
+                 f"to the friction brakes)")
+    if attrs.get("default_electric_time_share") is not None:
+        text += (f", electric driving {100 * attrs['electric_time_share']:.1f} % of the time against "
+                 f"{100 * attrs['default_electric_time_share']:.1f} % in the default optimum")
+    return text + "."
+
+
 def pareto_figure(frames: dict):
     """CO2 against gear shifts and engine starts as the driveability penalty grows; frames:
-    label -> DataFrame from analysis.driveability_pareto."""
-    fig = make_subplots(rows=1, cols=2, subplot_titles=("gear shifts", "engine starts"), shared_yaxes=True)
-    for k, (label, df) in enumerate(frames.items()):
-        c = GEAR_COLOURS[k % len(GEAR_COLOURS)]
+    label -> DataFrame from analysis.driveability_pareto (or driveability_fronts).
+
+    One colour per cycle; shift-penalty fronts solid, start-penalty fronts dotted, each labelled
+    with its penalties in the panel of what it penalises. Top: the fronts in g CO2/km, their
+    zero-penalty points starred, beside the default optimum of each cycle (dashed, its error
+    estimate as a band) where the frames carry it; the offset between the two is written under
+    the figure with its cause. Bottom: the same fronts above their own zero-penalty points, the
+    price of driveability free of that offset."""
+    fig = make_subplots(rows=2, cols=2, shared_yaxes="rows", shared_xaxes="columns", vertical_spacing=0.1,
+                        row_heights=[0.55, 0.45],
+                        subplot_titles=("gear shifts", "engine starts", "above the front's own zero-penalty point",
+                                        "above the front's own zero-penalty point"))
+    notes, colours = [], {}
+    for label, df in frames.items():
+        cycle = df.attrs.get("cycle", label)
+        first = cycle not in colours
+        c = colours.setdefault(cycle, GEAR_COLOURS[len(colours) % len(GEAR_COLOURS)])
+        kind = df.attrs.get("kind", df["kind"].iloc[0] if "kind" in df else "shift")
+        dash = "solid" if kind != "start" else "dot"
         text = [f"{p:g} g" for p in df["penalty_g"]]
-        positions = ["top right", "bottom left"][k % 2]  # fronts side by side: their labels on either side
-        fig.add_scatter(x=df["gear_shifts"], y=df["co2_g_per_km"], mode="lines+markers+text", text=text, textposition=positions,
-                        name=label, line=dict(color=c), row=1, col=1, legendgroup=label,
-                        hovertemplate="%{x} shifts: %{y:.2f} g/km<extra>" + label + "</extra>")
-        fig.add_scatter(x=df["engine_starts"], y=df["co2_g_per_km"], mode="lines+markers", name=label, line=dict(color=c),
-                        row=1, col=2, legendgroup=label, showlegend=False,
-                        hovertemplate="%{x} starts: %{y:.2f} g/km<extra>" + label + "</extra>")
-    fig.update_xaxes(title_text="gear shifts over the cycle", row=1, col=1)
-    fig.update_xaxes(title_text="engine starts over the cycle", row=1, col=2)
+        own_col = 2 if kind == "start" else 1   # its penalty labels where what it penalises is counted
+        above = df["co2_above_zero_penalty_g_per_km"] if "co2_above_zero_penalty_g_per_km" in df \
+            else df["co2_g_per_km"] - df["co2_g_per_km"].iloc[0]
+        for row, y in ((1, df["co2_g_per_km"]), (2, above)):
+            unit = "g/km" if row == 1 else "g/km above zero penalty"
+            for col, x in ((1, "gear_shifts"), (2, "engine_starts")):
+                labelled = row == 1 and col == own_col
+                fig.add_scatter(x=df[x], y=y, mode="lines+markers+text" if labelled else "lines+markers",
+                                text=text if labelled else None, textposition="top right", name=label,
+                                line=dict(color=c, dash=dash), row=row, col=col, legendgroup=label,
+                                showlegend=row == 1 and col == 1, customdata=df["penalty_g"],
+                                hovertemplate=f"penalty %{{customdata:g}} g: %{{x}} {x.split('_')[-1]}, %{{y:.2f}} {unit}"
+                                              f"<extra>{label}</extra>")
+        zero = df[df["penalty_g"] == 0]
+        for col, x in ((1, "gear_shifts"), (2, "engine_starts")):
+            fig.add_scatter(x=zero[x], y=zero["co2_g_per_km"], mode="markers", marker=dict(size=13, symbol="star", color=c,
+                            line=dict(color="black", width=1)), name=f"{label}: zero penalty", legendgroup=label, showlegend=False,
+                            hovertemplate="zero penalty: %{y:.2f} g/km<extra>" + label + "</extra>", row=1, col=col)
+        a = df.attrs
+        if "default_co2_g_per_km" in a and first:
+            est = a.get("default_error_estimate_g_per_km") or 0.0
+            y0 = a["default_co2_g_per_km"]
+            for col in (1, 2):
+                if est > 0:
+                    fig.add_hrect(y0=y0 - est, y1=y0 + est, row=1, col=col, fillcolor=c, opacity=0.2, line_width=0)
+                words = {} if col == 1 else dict(
+                    annotation_text=f"{cycle}: default optimum ({a['default_method']}) {y0:.2f}" + (f" ± {est:.2f}" if est else ""),
+                    annotation_position="bottom right", annotation_font=dict(color=c))
+                fig.add_hline(y=y0, row=1, col=col, line=dict(color=c, dash="dash", width=1.5), **words)
+            notes.append(front_offset_text(a))
+    fig.update_xaxes(title_text="gear shifts over the cycle", row=2, col=1)
+    fig.update_xaxes(title_text="engine starts over the cycle", row=2, col=2)
     fig.update_yaxes(title_text="g CO2/km", row=1, col=1)
-    fig.update_layout(title="The price of driveability: CO2 against shifts and starts as the penalty grows (labels: penalty)",
-                      height=450, **{**LAYOUT, "hovermode": "closest"})
+    fig.update_yaxes(title_text="g CO2/km above zero penalty", row=2, col=1)
+    for j, note in enumerate(notes):
+        fig.add_annotation(xref="paper", yref="paper", x=0, y=-0.12 - 0.09 * j, xanchor="left", yanchor="top", showarrow=False,
+                           align="left", text=_wrap(note, 160), font=dict(size=11))
+    title = ("The price of driveability: CO2 against shifts and starts as the penalty grows<br><sup>solid: shift penalty, dotted: "
+             "start penalty; labels: penalty per shift or start; stars: zero penalty</sup>")
+    fig.update_layout(title=title, height=700 + 60 * len(notes),
+                      **{**LAYOUT, "hovermode": "closest", "margin": dict(LAYOUT["margin"], t=80, b=90 + 60 * len(notes))})
     return fig
+
+
+def _wrap(text: str, width: int) -> str:
+    """Plain text broken into lines of at most ``width`` characters with <br> (plotly does not wrap)."""
+    import textwrap
+
+    return "<br>".join(textwrap.wrap(text, width))
 
 
 def strategy_soc_figure(results: dict):
