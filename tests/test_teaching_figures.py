@@ -204,3 +204,32 @@ def test_the_shift_and_the_start_front_share_one_zero_penalty_solve(monkeypatch,
     monkeypatch.setattr(analysis, "optimize", counting)
     analysis.driveability_fronts(hybrid, [DriveCycle.load("NEDC").part(0, 100)], [0.0, 1.0], Settings(soc_levels=200))
     assert sorted(solves) == sorted([(0.0, 0.0, False), (0.0, 0.0, True), (1.0, 0.0, True), (0.0, 1.0, True)])
+
+
+def test_the_offset_table_gives_electric_driving_in_percent_of_the_time(fronts):
+    fronts, part = fronts
+    a = next(iter(fronts.values())).attrs
+    row = analysis.front_offsets(fronts).iloc[0]
+    assert row["electric_time_percent"] == pytest.approx(100 * a["electric_time_share"])
+    assert row["default_electric_time_percent"] == pytest.approx(100 * a["default_electric_time_share"])
+
+
+# ------------------------------------------------------------------------------------------
+# The other figures of notebooks 03 and 06
+# ------------------------------------------------------------------------------------------
+def test_the_cost_to_go_figure_names_the_exact_methods_levels_beside_its_g_per_km(hybrid):
+    part = DriveCycle.load("NEDC").part(0, 120)
+    exact = optimize(hybrid, part, method="exact", soc_levels=200, error_estimate=False, with_reference=False)
+    title = plots.cost_to_go_figure(exact, hybrid.battery).layout.title.text
+    assert f"({exact.co2_g_per_km:.2f} g/km)" in title and "200 levels of 21.60 A" in title and "rounded" in title
+
+
+def test_a_result_that_ends_at_another_soc_says_so_beside_its_g_per_km(hybrid):
+    from workbench import control
+
+    part = DriveCycle.load("NEDC").part(0, 390)
+    rule = control.simulate(hybrid, part, control.RuleBased(), with_reference=False)
+    title = plots.result_figure(rule).layout.title.text
+    assert f"SoC {rule.soc[0]:.4f} -> {rule.soc[-1]:.4f} (not SoC-corrected)" in title
+    dp = optimize(hybrid, part, with_reference=False)          # charge-sustaining: nothing to say
+    assert "SoC-corrected" not in plots.result_figure(dp).layout.title.text

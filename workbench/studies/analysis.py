@@ -452,7 +452,7 @@ def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), gri
             if progress:
                 progress(f"{method} {n} levels: {r.co2_g_per_km:.3f} g/km in {r.runtime_s:.2f} s")
     df = pd.DataFrame(rows)
-    df.attrs["runtime"] = "warm (each method solved once before timing: its kernels compiled or loaded)"
+    df.attrs["runtime"] = "warm: compiled before timing"
     return df
 
 
@@ -590,7 +590,7 @@ def front_offsets(fronts: dict):
         Columns cycle, method, soc_levels, level_current_a [A], zero_penalty_co2_g_per_km,
         default_method, default_co2_g_per_km, default_error_estimate_g_per_km, offset_g_per_km,
         offset_percent, rounded_to_level_steps, rounded_to_level_friction_energy_kj,
-        electric_time_share, default_electric_time_share (shares of the cycle's time).
+        electric_time_percent, default_electric_time_percent (electric driving, % of the cycle's time).
     """
     import pandas as pd
 
@@ -601,7 +601,10 @@ def front_offsets(fronts: dict):
     rows = {}
     for df in fronts.values():
         rows.setdefault(df.attrs["cycle"], {k: df.attrs.get(k) for k in keys})
-    return pd.DataFrame(list(rows.values()), columns=list(keys))
+    table = pd.DataFrame(list(rows.values()), columns=list(keys))
+    for share in ("electric_time_share", "default_electric_time_share"):   # in % of the cycle's time
+        table[share.replace("_share", "_percent")] = 100 * pd.to_numeric(table.pop(share), errors="coerce")
+    return table
 
 
 # ------------------------------------------------------------------------------------------

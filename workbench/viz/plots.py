@@ -386,9 +386,13 @@ def cost_to_go_figure(result, battery, step=None, soc=None, columns=160, rows=90
     fig.update_yaxes(title_text="SoC", row=1, col=1)
     fig.update_yaxes(title_text="g/kWh", row=2, col=1, range=[0, float(np.nanpercentile(along["equivalence_g_per_kwh"], 99)) * 1.15])
     fig.update_xaxes(title_text="time [s]", row=2, col=1)
+    level_a = result.counts.get("level_current_a")
+    grid = f"{result.settings.soc_levels} levels" + ("" if level_a is None else f" of {level_a:.2f} A")
     fig.update_layout(title=f"The cost-to-go of the exact method on {result.cycle_name}: {along['cost_to_go_g'].iloc[0]:.1f} g from the start "
-                            f"({result.co2_g_per_km:.2f} g/km)",
-                      height=640, legend=dict(orientation="h", y=-0.12), **{**LAYOUT, "hovermode": "closest"})
+                            f"({result.co2_g_per_km:.2f} g/km)<br><sup>{grid}: electric driving rounded to whole levels, which costs "
+                            f"CO2 (notebook 05, grid convergence); the shape of V is what this figure shows</sup>",
+                      height=660, legend=dict(orientation="h", y=-0.12),
+                      **{**LAYOUT, "hovermode": "closest", "margin": dict(LAYOUT["margin"], t=95)})
     return fig
 
 
@@ -430,7 +434,10 @@ def result_figure(result, t_range=None):
 
     what = f"Optimal operation ({r.method})" if r.method in METHODS else f"Operation by {r.method}"
     est = "" if r.error_estimate_g_per_km is None else f" +- {r.error_estimate_g_per_km:.2f}"
-    fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f}{est} g CO2/km (Fig. 6-1)",
+    # a strategy that ends at another SoC than it started has stored or spent charge its g/km do not count
+    soc0, soc1 = f"{r.soc[0]:.4f}", f"{r.soc[-1]:.4f}"
+    charge = "" if soc0 == soc1 else f", SoC {soc0} -> {soc1} (not SoC-corrected)"
+    fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f}{est} g CO2/km{charge} (Fig. 6-1)",
                       height=950, showlegend=True, **LAYOUT)
     return fig
 
@@ -514,7 +521,7 @@ def convergence_figure(df):
     colour per method in both panels. The runtime panel says whether its runtimes are warm
     (``df.attrs['runtime']``): a first call's compile time is no property of a grid."""
     timing = df.attrs.get("runtime", "")
-    fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", f"runtime of one solve, {timing}" if timing else "runtime of one solve"))
+    fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", f"runtime of one solve ({timing})" if timing else "runtime of one solve"))
     for k, (method, d) in enumerate(df.groupby("method", sort=False)):
         colour = METHOD_COLOURS.get(method, GEAR_COLOURS[k % len(GEAR_COLOURS)])
         fig.add_scatter(x=d["soc_levels"], y=d["co2_g_per_km"], name=f"{method}", mode="lines+markers", row=1, col=1,
