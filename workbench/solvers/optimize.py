@@ -123,7 +123,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
     result = _solve(problem, say, started)
     if s.error_estimate or converge_g_per_km is not None:
-        estimate_error(problem, result, say)
+        problem, result = estimate_error(problem, result, say, started)
         while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
                and result.error_estimate_g_per_km > converge_g_per_km):
             finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
@@ -150,42 +150,78 @@ def _study_row(result) -> dict:
 
 def _set_estimate(result):
     j = [row["co2_g_per_km"] for row in result.resolution_study]
-    result.error_estimate_g_per_km = max(abs(a - b) for a, b in zip(j, j[1:])) if len(j) >= 3 else None
+    result.error_estimate_g_per_km = error_bound(j) if len(j) >= 3 else None
 
 
-def estimate_error(problem: Problem, result: OptimizationResult, say=None):
-    """The discretisation error estimate of a result: the same method at half and at a quarter of
-    the resolution (``Solver.coarser``), and the larger of the two changes of g CO2/km,
+def error_bound(j) -> float:
+    """The discretisation error bound of J(h) from a resolution study [J(h), J(2h), J(4h)] (g/km),
 
         e = max(|J(h) - J(2h)|, |J(2h) - J(4h)|).
 
     The optimum is flat and not convex (different gear and mode sequences cost nearly the same),
-    so J changes unevenly with the resolution; the larger of two changes covers that (tested
-    against fine solves in tests/test_trust.py). The coarser solves share the problem and cost
-    about a third of the main one. Writes ``result.resolution_study`` and
-    ``result.error_estimate_g_per_km`` (None if a coarser resolution is infeasible)."""
+    so J changes unevenly with the resolution; the larger of two changes covers that. Every
+    result is a feasible trajectory of the continuous model (it replays), so J(h) is never below
+    the converged optimum J*: the bound is one-sided, J* in [J(h) - e, J(h)]. Measured coverage:
+    benchmarks/bench_error_bar.py."""
+    return max(abs(a - b) for a, b in zip(j, j[1:3]))
+
+
+def estimate_error(problem: Problem, result: OptimizationResult, say=None, started: float | None = None):
+    """The discretisation error estimate of a result: the same method at half and at a quarter of
+    the resolution (``Solver.coarser``) and :func:`error_bound` of the three optima. The coarser
+    solves share the problem and cost about a third of the main one.
+
+    Where a coarser resolution cannot be solved (its level current beyond what the battery can
+    take, or infeasible), the study goes the other way: the result is solved again at twice (and,
+    if needed, four times) the resolution, which becomes the result, and the study is
+    [J(h/2), J(h), J(2h)] or [J(h/4), J(h/2), J(h)]; the result's ``counts['error_estimate_note']``
+    says so. Only where that too is impossible (beyond the level limit) the estimate is None,
+    with the reason in the note.
+
+    Returns
+    -------
+    (Problem, OptimizationResult)
+        The problem and the result the estimate belongs to (the refined ones after a refinement),
+        with ``resolution_study`` and ``error_estimate_g_per_km`` set.
+    """
     cls = solver(problem.settings.method)
     rows = [_study_row(result)]
     settings = problem.settings
     km = problem.required.distance_m * KM_PER_M
+    refused = None
     for _ in range(2):
         settings = cls.coarser(settings)
         try:
             coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
         except (InfeasibleError, InputError) as e:
-            result.resolution_study = rows
-            result.error_estimate_g_per_km = None
-            result.counts["error_estimate_note"] = f"{settings.soc_levels} levels: {e}"
-            return result
+            refused = f"{settings.soc_levels} levels: {e}"
+            break
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
                      "co2_g_per_km": float(np.sum(coarse.co2_g)) / km})
-    result.resolution_study = rows
+    while refused is not None and len(rows) < 3:  # refine instead: the finer result replaces this one
+        finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
+        if finer.soc_levels > MAX_LEVELS:
+            result.resolution_study = rows
+            result.error_estimate_g_per_km = None
+            result.counts["error_estimate_note"] = (f"no error estimate: a coarser resolution is refused ({refused}) and a "
+                                                    f"finer one is beyond the limit of {MAX_LEVELS} levels")
+            if say:
+                say(result.counts["error_estimate_note"])
+            return problem, result
+        if say:
+            say(f"error estimate: a coarser resolution is refused ({refused}); refining to {finer.soc_levels + 1} levels instead")
+        problem = replace(problem, settings=finer)
+        result = _solve(problem, say or (lambda line: None), started if started is not None else time.perf_counter())
+        rows = [_study_row(result), *rows]
+        result.counts["error_estimate_note"] = (f"estimated from finer resolutions: a coarser one is refused ({refused}); "
+                                                f"the result is the finest solve")
+    result.resolution_study = rows[:3]
     _set_estimate(result)
     if say:
-        say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in rows)
-            + f" g/km -> +- {result.error_estimate_g_per_km:.4f} g/km")
-    return result
+        say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
+            + f" g/km -> the converged optimum lies within {result.error_estimate_g_per_km:.4f} g/km below")
+    return problem, result
 
 
 def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
