@@ -207,10 +207,11 @@ def _with_gearbox(tmp_path, name: str, rule: str | None, braking_rule: str | Non
 def test_a_gearbox_map_short_of_the_speeds_driven_follows_its_rule(tmp_path):
     name = _gearbox_map(tmp_path / "short.csv", [0, 2000], [0, 100, 300], lambda s, t: 0.92)
     c = DriveCycle.load("NEDC")
-    with pytest.raises(InputError, match=r"short.csv: NEDC, step \d+ \(t = [\d.]+ s\), gear \d: \d+ rpm, [\d.]+ N m is beyond "
-                                         r"the map \(0 to 2000 rpm, 0 to 300 N m\); \d+ such points"):
-        required_torques(_with_gearbox(tmp_path, name, "error"), c, 0.5)
-    constant = required_torques(_with_gearbox(tmp_path, name, None), c, 0.5).torque_nm  # clamp, the default
+    for rule in ("error", None):  # 'error' is the default, as for every other map
+        with pytest.raises(InputError, match=r"short.csv: NEDC, step \d+ \(t = [\d.]+ s\), gear \d: \d+ rpm, [\d.]+ N m is "
+                                             r"beyond the map \(0 to 2000 rpm, 0 to 300 N m\); \d+ such points"):
+            required_torques(_with_gearbox(tmp_path, name, rule), c, 0.5)
+    constant = required_torques(_with_gearbox(tmp_path, name, "clamp"), c, 0.5).torque_nm
     assert np.allclose(constant, required_torques(_with_gearbox(tmp_path, name, "linear"), c, 0.5).torque_nm, rtol=1e-12)
     base = required_torques(Vehicle.load(), c, 0.5).torque_nm  # efficiency 0.92: a constant map extends to itself
     assert np.allclose(constant, base, rtol=1e-12)

@@ -295,7 +295,7 @@ def battery(shared: Path):
     cap = float(matlab_array(src, "ess_max_ah_cap").ravel()[0])
     write_csv(MAPS / "battery_nimh6_module.csv",
               {"component": "battery_nimh6_module", "source": "../shared/data/advisor/ESS_NIMH6.m (spiral-wound NiMH module of the Insight and Japanese Prius; NREL ADVISOR 2002 data, notice in maps/LICENSE-NREL-data.txt)",
-               "capacity_ah": cap, "coulombic_efficiency_published": 0.905, "module_mass_kg": round(44 * 0.4536 / 20, 3)},
+               "capacity_ah": cap, "cells_in_series": 6, "coulombic_efficiency_published": 0.905, "module_mass_kg": round(44 * 0.4536 / 20, 3)},
               ["One 6-cell 7.2 V module at 25 C: open-circuit (internal) voltage and internal resistance for",
                "discharge and charge over SoC, as published (ess_voc, ess_r_dis, ess_r_chg); capacity ess_max_ah_cap",
                "at 6.5 A. The published coulombic efficiency 0.905 is recorded but not applied by default (the",

@@ -55,7 +55,7 @@ from ..solvers.mixed import MixedSolver, undriveable_steps
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
 from ..solvers import kernels
-from ..solvers.grid import battery_limits
+from ..solvers.grid import battery_curve, battery_limits
 from .strategies import candidates, command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
@@ -119,7 +119,7 @@ class Predictive(Strategy):
             max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
         self.price = self._price(sim)
         bat = sim.vehicle.battery
-        self.curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
+        self.curve = battery_curve(bat)
         self.limits = battery_limits(bat)
         self.max_power_w = (float(bat.max_charge_power_w), float(bat.max_discharge_power_w))
         self._no_row = np.full(2, np.inf)

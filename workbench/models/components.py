@@ -18,11 +18,41 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import InputError
-from ..units import AS_PER_AH, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
+from ..units import AS_PER_AH, J_PER_MJ, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
 
 U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest traction inverters
 MAX_CO2_G_PER_S = 1000.0  # a map cell beyond this is a unit error (a 400 kW truck engine emits about 70 g/s)
+MAX_CO2_G_PER_MJ = 150.0  # CO2 per MJ of fuel energy: hydrogen 0, methane 55-56, gasoline 73, diesel 74, coal about 95
+CO2_G_PER_MJ_EXAMPLES = "about 56 for natural gas, 73.4 for gasoline, 74 for diesel"
+#: the largest brake efficiency a map point may imply (mechanical power over fuel power): the best
+#: engines in production reach 0.40-0.45 at their best point, large marine diesels about 0.5
+MAX_BRAKE_EFFICIENCY = 0.5
+#: the least a map's best point may reach: car engines have 0.25-0.45 at their best point, small
+#: utility engines about 0.2; a best point below this is a map whose CO2 flow is too large (g/h, mg/s)
+MIN_PEAK_BRAKE_EFFICIENCY = 0.15
+TYPICAL_PEAK_BRAKE_EFFICIENCY = 0.35  # for the factor the messages name
+
+
+def frozen_array(value, dtype=float) -> np.ndarray:
+    """A read-only array of ``value``: the array itself if it is one already, else a copy.
+
+    Components and cycles are shared (loaded once per file content, see :func:`tables.cached_load`,
+    and passed between solvers); an array a caller could change in place would change every later
+    user's vehicle. Arrays the caller passes in are copied, never locked under their feet."""
+    if isinstance(value, np.ndarray) and not value.flags.writeable and (dtype is None or value.dtype == dtype):
+        return value
+    a = np.array(value, dtype=dtype, copy=True)
+    a.flags.writeable = False
+    return a
+
+
+def freeze_arrays(obj, names) -> None:
+    """Replace the array fields ``names`` of a frozen dataclass by read-only arrays (None stays)."""
+    for name in names:
+        value = getattr(obj, name)
+        if value is not None:
+            object.__setattr__(obj, name, frozen_array(value, None if np.asarray(value).dtype.kind in "iub" else float))
 
 
 def _check_increasing(path, name, x):
@@ -31,6 +61,127 @@ def _check_increasing(path, name, x):
     bad = np.nonzero(np.diff(x) <= 0)[0]
     if bad.size:
         raise InputError(path, f"column '{name}'", f"not strictly increasing at {x[bad[0]]} -> {x[bad[0] + 1]}")
+
+
+def _axis_problem(values, name: str) -> str | None:
+    a = np.asarray(values)
+    if a.ndim != 1 or a.size < 2 or a.dtype.kind not in "iuf":
+        return f"{name} is not a 1-D array of at least two numbers"
+    if not np.all(np.isfinite(a)):
+        return f"{name} has NaN or infinite values"
+    if np.any(np.diff(a) <= 0):
+        k = int(np.nonzero(np.diff(a) <= 0)[0][0])
+        return f"{name} is not strictly increasing at {a[k]:g} -> {a[k + 1]:g}"
+    return None
+
+
+def check_engine(engine: "Engine", map_source, full_load_source=None, own_grid=None, rule: str = "error") -> None:
+    """The rules every engine obeys, loaded from files or built in Python.
+
+    The arrays are finite and consistent (axes strictly increasing, the map of shape speeds x
+    torques), the full-load and drag torques non-negative, the idle speed inside the speeds; the
+    CO2 flow lies in [0, MAX_CO2_G_PER_S] and never falls as the torque rises at a speed (more work
+    from less fuel); and the brake efficiency it implies with the fuel's ``co2_g_per_mj``,
+
+        eta = P_mech / P_fuel = (omega T) / (co2_g_per_s / co2_g_per_mj * 1e6),
+
+    is at most MAX_BRAKE_EFFICIENCY on every map point with positive power, and at least
+    MIN_PEAK_BRAKE_EFFICIENCY at the map's best point. A map in kg/s, or divided by 10, implies an
+    engine better than any built; one in g/h an engine far worse.
+
+    Parameters
+    ----------
+    engine : Engine
+    map_source, full_load_source : path or text
+        Named in the messages (the map file and the full-load file, or the vehicle built in Python).
+    own_grid : (speeds [rad/s], torques [N m]) or None
+        The map file's own axes, for a message that tells a file's point from one that the
+        extrapolation rule ``rule`` added.
+
+    Raises
+    ------
+    InputError
+        naming the source, the point (speed in rpm, torque in N m) and the reason.
+    """
+    fl_source = map_source if full_load_source is None else full_load_source
+    for name, values in (("speed axis", engine.speed_radps), ("torque axis", engine.torque_nm)):
+        problem = _axis_problem(values, name)
+        if problem:
+            raise InputError(map_source, name, problem)
+    co2 = np.asarray(engine.co2_g_per_s, float)
+    if co2.shape != (len(engine.speed_radps), len(engine.torque_nm)) or not np.all(np.isfinite(co2)):
+        raise InputError(map_source, "co2_g_per_s", f"shape {co2.shape} or values: one finite CO2 flow per speed and "
+                         f"torque ({len(engine.speed_radps)} x {len(engine.torque_nm)}) is needed")
+    problem = _axis_problem(engine.full_load_speed_radps, "full-load speeds")
+    if problem:
+        raise InputError(fl_source, "speed_rpm", problem)
+    n_fl = len(engine.full_load_speed_radps)
+    for name in ("full_load_torque_nm", "drag_torque_nm"):
+        v = np.asarray(getattr(engine, name), float)
+        if v.shape != (n_fl,) or not np.all(np.isfinite(v)) or np.any(v < 0):
+            raise InputError(fl_source, name, f"must be {n_fl} finite non-negative torques, one per full-load speed")
+    for name, lo, hi in (("idle_speed_radps", 0.0, float(engine.full_load_speed_radps[-1])),
+                         ("max_speed_radps", 0.0, float(engine.full_load_speed_radps[-1])), ("inertia_kg_m2", -1e-300, 1e3)):
+        v = getattr(engine, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or not (lo < v <= hi + 1e-9 * abs(hi)):
+            raise InputError(fl_source, name, f"{v!r} is not in ({lo:g}, {hi:g}]")
+    if engine.fuel_cut_off not in FUEL_CUT_OFF_RULES:
+        raise InputError(map_source, "[engine] fuel_cut_off", f"{engine.fuel_cut_off!r} is not one of {list(FUEL_CUT_OFF_RULES)}")
+    rows, cols = np.asarray(engine.speed_radps, float), np.asarray(engine.torque_nm, float)
+
+    def at(i, j):
+        return f"speed {rows[i] / RAD_PER_S_PER_RPM:.6g} rpm, torque {cols[j]:.6g} N m"
+
+    def how(i, j):
+        if own_grid is None or (np.any(np.isclose(own_grid[0], rows[i])) and np.any(np.isclose(own_grid[1], cols[j]))):
+            return ""
+        return f" ({rule} extrapolation beyond the map)"
+
+    if np.any(co2 > MAX_CO2_G_PER_S):
+        i, j = np.argwhere(co2 > MAX_CO2_G_PER_S)[0]
+        raise InputError(map_source, at(i, j), f"CO2 flow {co2[i, j]:.4g} g/s is beyond {MAX_CO2_G_PER_S:g} g/s (about 18 MW "
+                         "of fuel power): grams per hour or milligrams per second?")
+    if np.any(co2 < 0):
+        i, j = np.argwhere(co2 < 0)[0]
+        raise InputError(map_source, at(i, j), f"negative CO2 flow {co2[i, j]:g} g/s{how(i, j)}")
+    # at every speed the fuel rises with the torque (a Willans line: friction plus work over
+    # efficiency); a fall is more work from less fuel. Equal neighbours are kept (a clamped edge,
+    # or the rounding of a table).
+    falls = np.diff(co2, axis=1) < -1e-9 * max(1.0, float(co2.max()))
+    if falls.any():
+        i, j = np.argwhere(falls)[0]
+        raise InputError(map_source, f"speed {rows[i] / RAD_PER_S_PER_RPM:.6g} rpm, torque {cols[j]:.6g} -> {cols[j + 1]:.6g} N m",
+                         f"the CO2 flow falls from {co2[i, j]:.4g} to {co2[i, j + 1]:.4g} g/s while the torque rises: more "
+                         f"work from less fuel ({int(falls.sum())} such cells; is a row or the torque axis in the wrong "
+                         f"order?){how(i, j + 1)}")
+    x = engine.co2_g_per_mj
+    if isinstance(x, bool) or not isinstance(x, (int, float, np.floating)) or not (0 < x <= MAX_CO2_G_PER_MJ):
+        raise InputError(map_source, "co2_g_per_mj", f"{x!r}: an engine needs its fuel's CO2 per MJ of fuel energy in "
+                         f"(0, {MAX_CO2_G_PER_MJ:g}] ({CO2_G_PER_MJ_EXAMPLES}): the map's brake efficiency is checked "
+                         "with it, and ECMS needs the fuel's CO2 per energy")
+    W, T = np.meshgrid(rows, cols, indexing="ij")
+    p_mech_w = W * T
+    p_fuel_w = co2 / x * J_PER_MJ
+    powered = p_mech_w > 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        eta = np.where(powered, p_mech_w / p_fuel_w, np.nan)
+    if not powered.any():
+        raise InputError(map_source, "torque axis", "no point of the map gives power (no positive torque at a positive speed)")
+    i, j = np.unravel_index(int(np.nanargmax(eta)), eta.shape)
+    best = float(eta[i, j])
+    if best > MAX_BRAKE_EFFICIENCY:
+        factor = best / TYPICAL_PEAK_BRAKE_EFFICIENCY
+        raise InputError(map_source, at(i, j), f"the CO2 flow {co2[i, j]:.4g} g/s and co2_g_per_mj {x:g} imply a brake "
+                         f"efficiency of {best:.3g} ({p_mech_w[i, j] / W_PER_KW:.1f} kW of work from "
+                         f"{p_fuel_w[i, j] / W_PER_KW:.1f} kW of fuel); no engine exceeds {MAX_BRAKE_EFFICIENCY:g}. The "
+                         f"CO2 flow is about {factor:.3g} times too small for the power: a map in kg/s (1000 times), "
+                         f"a wrong conversion (kg/h and g/s differ by 3.6) or a wrong co2_g_per_mj?{how(i, j)}")
+    if best < MIN_PEAK_BRAKE_EFFICIENCY:
+        factor = TYPICAL_PEAK_BRAKE_EFFICIENCY / best
+        raise InputError(map_source, at(i, j), f"the map's best point has a brake efficiency of {best:.3g} (CO2 flow "
+                         f"{co2[i, j]:.4g} g/s, co2_g_per_mj {x:g}); engines reach 0.2-0.45 at their best point. The CO2 "
+                         f"flow is about {factor:.3g} times too large for the power: a map in g/h or mg/s, a wrong "
+                         "conversion (kg/h and g/s differ by 3.6) or a wrong co2_g_per_mj?")
 
 
 # =============================================================================================
@@ -61,6 +212,11 @@ class Engine:
     # at or below minus the drag torque, the fuel flow falling linearly to 0 between 0 N m and there)
     fuel_cut_off: str = "zero_torque"
 
+    ARRAYS = ("speed_radps", "torque_nm", "co2_g_per_s", "full_load_speed_radps", "full_load_torque_nm", "drag_torque_nm")
+
+    def __post_init__(self):
+        freeze_arrays(self, self.ARRAYS)
+
     @classmethod
     def from_files(cls, map_path: Path, full_load_path: Path, co2_g_per_g_fuel: float | None = None,
                    extrapolation: str = "error") -> "Engine":
@@ -77,26 +233,22 @@ class Engine:
         if co2_g_per_g_fuel is not None and kind != "fuel_g_per_s":
             raise InputError(map_path, "metadata 'values'", f"{kind!r}: [engine] co2_g_per_g_fuel is given, but this is "
                              "not a fuel map ('# values: fuel_g_per_s'); remove the factor or give the fuel map")
+        co2_per_mj = _optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=MAX_CO2_G_PER_MJ)
+        lhv = _optional_float(map_path, g.metadata, "fuel_lhv_mj_per_kg", lo=0.0, hi=200.0)
         if kind == "fuel_g_per_s" and co2_g_per_g_fuel is not None:
-            meta = g.metadata
-            if "fuel_lhv_mj_per_kg" in meta and "co2_g_per_mj" in meta:  # ECMS prices fuel by the map's g/MJ
-                try:
-                    own = float(meta["fuel_lhv_mj_per_kg"]) * float(meta["co2_g_per_mj"]) / 1000.0
-                except ValueError:
-                    own = None
-                if own is not None and abs(own / float(co2_g_per_g_fuel) - 1) > 0.01:
-                    raise InputError(map_path, "metadata 'co2_g_per_mj'", f"{meta['fuel_lhv_mj_per_kg']} MJ/kg x "
-                                     f"{meta['co2_g_per_mj']} g/MJ = {own:.4g} g CO2 per g fuel, but the vehicle file's "
+            if lhv is not None and co2_per_mj is not None:  # ECMS prices fuel by the map's g/MJ
+                own = lhv * co2_per_mj / 1000.0
+                if abs(own / float(co2_g_per_g_fuel) - 1) > 0.01:
+                    raise InputError(map_path, "metadata 'co2_g_per_mj'", f"{g.metadata['fuel_lhv_mj_per_kg']} MJ/kg x "
+                                     f"{g.metadata['co2_g_per_mj']} g/MJ = {own:.4g} g CO2 per g fuel, but the vehicle file's "
                                      f"co2_g_per_g_fuel is {co2_g_per_g_fuel:g}: which fuel is it?")
+            if co2_per_mj is None and lhv is not None:  # g CO2 per g fuel over MJ per kg fuel
+                co2_per_mj = float(co2_g_per_g_fuel) * 1000.0 / lhv
             g = replace(g, values=g.values * float(co2_g_per_g_fuel))  # the CO2 of burning the fuel completely
             kind = "co2_g_per_s"
         elif kind == "fuel_g_per_s":
-            meta = g.metadata
-            try:
-                derived = float(meta["fuel_lhv_mj_per_kg"]) * float(meta["co2_g_per_mj"]) / 1000.0
-                known = f" (this map's own metadata give {meta['fuel_lhv_mj_per_kg']} MJ/kg x {meta['co2_g_per_mj']} g/MJ = {derived:.4g})"
-            except (KeyError, ValueError):
-                known = ""
+            known = f" (this map's own metadata give {lhv:g} MJ/kg x {co2_per_mj:g} g/MJ = {lhv * co2_per_mj / 1000:.4g})" \
+                if lhv is not None and co2_per_mj is not None else ""
             raise InputError(map_path, "metadata 'values'", f"'fuel_g_per_s': a fuel map needs the fuel's CO2 per gram: "
                              f"give [engine] co2_g_per_g_fuel in the vehicle file (about 3.17 for gasoline, 3.16 for "
                              f"diesel, 2.75 for methane){known}")
@@ -105,6 +257,12 @@ class Engine:
                     "diesel, 2.75 for methane), add '# co2_g_per_mj: <value>' and write '# values: co2_g_per_s'"
                     if kind and "fuel" in kind else "the engine map gives the CO2 flow: '# values: co2_g_per_s'")
             raise InputError(map_path, "metadata 'values'", f"{kind!r}: {hint}" if kind else f"missing: {hint}")
+        if co2_per_mj is None:  # the brake-efficiency check below and ECMS need it: refused here, not after a solve
+            how = ("a fuel map: add '# fuel_lhv_mj_per_kg: <value>' (the fuel's lower heating value) or '# co2_g_per_mj'"
+                   if g.metadata.get("values") == "fuel_g_per_s" else "add it")
+            raise InputError(map_path, "header", "missing metadata line '# co2_g_per_mj: <value>': the fuel's CO2 per MJ of "
+                             f"its energy ({CO2_G_PER_MJ_EXAMPLES}), with which the map's brake efficiency is checked and "
+                             f"ECMS prices the fuel; {how}")
         f, c = read_table(full_load_path, ["speed_rpm", "max_torque_nm"], ["drag_torque_nm"])
         _check_increasing(full_load_path, "speed_rpm", c["speed_rpm"])
         spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
@@ -125,22 +283,15 @@ class Engine:
             (idle, float(spd.max()), f"from the idle speed to the last speed of {full_load_path.name}"),
             (0.0, float(c["max_torque_nm"].max()), f"from 0 N m to the full-load torque of {full_load_path.name}"),
             extrapolation, "[engine] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
-        if np.any(values > MAX_CO2_G_PER_S):
-            i, j = np.argwhere(values > MAX_CO2_G_PER_S)[0]
-            raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
-                             f"CO2 flow {values[i, j]:.4g} g/s is beyond {MAX_CO2_G_PER_S:g} g/s (about 18 MW of fuel "
-                             "power): grams per hour or milligrams per second?")
-        if np.any(values < 0):
-            i, j = np.argwhere(values < 0)[0]
-            how = "" if _on_own_grid(g, rows[i], cols[j]) else f" ({extrapolation} extrapolation beyond the map)"
-            raise InputError(map_path, f"speed {rows[i] / RAD_PER_S_PER_RPM:g} rpm, torque {cols[j]:g} N m",
-                             f"negative CO2 flow {values[i, j]:g} g/s{how}")
-        return cls(name=g.metadata.get("component", map_path.stem), speed_radps=rows,
-                   torque_nm=cols, co2_g_per_s=values, full_load_speed_radps=spd,
-                   full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
-                   max_speed_radps=min(spd.max(), rows.max()), extrapolated=tuple(extended),
-                   inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
-                   co2_g_per_mj=_optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=150.0))
+        engine = cls(name=g.metadata.get("component", map_path.stem), speed_radps=rows,
+                     torque_nm=cols, co2_g_per_s=values, full_load_speed_radps=spd,
+                     full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
+                     max_speed_radps=min(spd.max(), rows.max()), extrapolated=tuple(extended),
+                     inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"),
+                     source=g.metadata.get("source", ""), co2_g_per_mj=co2_per_mj)
+        own = (g.row_values * RAD_PER_S_PER_RPM, g.column_values)
+        check_engine(engine, map_path, full_load_path, own_grid=own, rule=extrapolation)
+        return engine
 
     @property
     def max_power_w(self) -> float:
@@ -316,6 +467,11 @@ class Motor:
     source: str = ""
     extrapolated: tuple = ()  # the grid lines [motor] map_extrapolation added to the map's own
 
+    ARRAYS = ("speed_radps", "torque_nm", "current_a", "limit_speed_radps", "max_torque_nm_curve", "min_torque_nm_curve")
+
+    def __post_init__(self):
+        freeze_arrays(self, self.ARRAYS)
+
     @classmethod
     def from_files(cls, map_path: Path, limits_path: Path, extrapolation: str = "error",
                    no_load_losses: str = "nearest") -> "Motor":
@@ -364,18 +520,7 @@ class Motor:
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
                    inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
                    extrapolated=tuple(extended))
-        check_monotone_current(map_path, motor)
-        # no free energy: the electrical power at u_meas_v is at least the mechanical power at
-        # every grid point (the losses I u - tau w are bilinear in a cell, so its corners decide)
-        T, W = np.meshgrid(torque, speed)
-        loss = current * u_meas - T * W
-        if np.any(loss < -1e-9 * max(1.0, float(np.max(np.abs(T * W))))):
-            i, j = np.unravel_index(int(np.argmin(loss)), loss.shape)
-            how = ("" if _on_own_grid(g, speed[i], torque[j])
-                   else f" (the {extrapolation} extrapolation beyond the map: use the other rule or extend the map)")
-            raise InputError(map_path, f"speed {speed[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque[j]:g} N m",
-                             f"the motor would give {-loss[i, j]:.4g} W more than it takes in (electrical "
-                             f"{current[i, j] * u_meas:.4g} W against mechanical {T[i, j] * W[i, j]:.4g} W){how}")
+        check_motor(motor, map_path, limits_path, own_grid=(g.row_values * RAD_PER_S_PER_RPM, g.column_values), rule=extrapolation)
         return motor
 
     @property
@@ -510,6 +655,57 @@ def check_monotone_current(path, motor: "Motor"):
 
 
 
+def check_motor(motor: "Motor", map_source, limits_source=None, own_grid=None, rule: str = "error") -> None:
+    """The rules every motor obeys, loaded from files or built in Python: finite arrays of
+    consistent shapes, axes strictly increasing, the measuring voltage a DC-bus voltage, the
+    motoring limit >= 0 >= the generating limit; the current rising strictly with torque between
+    the limits at every speed (:func:`check_monotone_current`), and no free energy: the electrical
+    power at U_meas is at least the mechanical power on every grid point (eq. 2.6; the losses
+    I U - tau w are bilinear in a cell, so its corners decide).
+
+    Raises
+    ------
+    InputError
+        naming the source, the point and the reason.
+    """
+    lim_source = map_source if limits_source is None else limits_source
+    for name, values in (("speed axis", motor.speed_radps), ("torque axis", motor.torque_nm)):
+        problem = _axis_problem(values, name)
+        if problem:
+            raise InputError(map_source, name, problem)
+    speed, torque, current = (np.asarray(motor.speed_radps, float), np.asarray(motor.torque_nm, float),
+                              np.asarray(motor.current_a, float))
+    if current.shape != (len(speed), len(torque)) or not np.all(np.isfinite(current)):
+        raise InputError(map_source, "current_a", f"shape {current.shape} or values: one finite current per speed and "
+                         f"torque ({len(speed)} x {len(torque)}) is needed")
+    u = motor.u_meas_v
+    if isinstance(u, bool) or not isinstance(u, (int, float, np.floating)) or not (U_MEAS_RANGE_V[0] <= u <= U_MEAS_RANGE_V[1]):
+        raise InputError(map_source, "metadata 'u_meas_v'", f"{u!r} V is not a DC-bus voltage in "
+                         f"[{U_MEAS_RANGE_V[0]:g}, {U_MEAS_RANGE_V[1]:g}] V (volts, not kilovolts)")
+    problem = _axis_problem(motor.limit_speed_radps, "limit speeds")
+    if problem:
+        raise InputError(lim_source, "speed_rpm", problem)
+    n = len(motor.limit_speed_radps)
+    hi_curve, lo_curve = np.asarray(motor.max_torque_nm_curve, float), np.asarray(motor.min_torque_nm_curve, float)
+    if hi_curve.shape != (n,) or lo_curve.shape != (n,) or not (np.all(np.isfinite(hi_curve)) and np.all(np.isfinite(lo_curve))):
+        raise InputError(lim_source, "torque limits", f"must be {n} finite torques each, one per limit speed")
+    if np.any(hi_curve < 0) or np.any(lo_curve > 0):
+        raise InputError(lim_source, "torque limits", "max_torque_nm must be >= 0 and min_torque_nm <= 0")
+    j = motor.inertia_kg_m2
+    if isinstance(j, bool) or not isinstance(j, (int, float, np.floating)) or not (0 <= j <= 1e3):
+        raise InputError(lim_source, "metadata 'inertia_kg_m2'", f"{j!r} is not in [0, 1000] [kg m^2]")
+    check_monotone_current(map_source, motor)
+    T, W = np.meshgrid(torque, speed)
+    loss = current * u - T * W
+    if np.any(loss < -1e-9 * max(1.0, float(np.max(np.abs(T * W))))):
+        i, k = np.unravel_index(int(np.argmin(loss)), loss.shape)
+        own = own_grid is None or (np.any(np.isclose(own_grid[0], speed[i])) and np.any(np.isclose(own_grid[1], torque[k])))
+        how = "" if own else f" (the {rule} extrapolation beyond the map: use the other rule or extend the map)"
+        raise InputError(map_source, f"speed {speed[i] / RAD_PER_S_PER_RPM:g} rpm, torque {torque[k]:g} N m",
+                         f"the motor would give {-loss[i, k]:.4g} W more than it takes in (electrical "
+                         f"{current[i, k] * u:.4g} W against mechanical {T[i, k] * W[i, k]:.4g} W){how}")
+
+
 def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas_v, no_load_losses: str = "nearest"):
     """Current map from an efficiency map, at the measuring voltage (eq. 2.6).
 
@@ -581,12 +777,24 @@ class Battery:
     discharge_current_curve_a: np.ndarray | None = None
     charge_current_curve_a: np.ndarray | None = None
     extrapolated: tuple = ()  # the SoC points [battery] table_extrapolation added to the table's own
+    # the pack's cells: in series (the module's cells_in_series x the modules in series) and in
+    # parallel (the module's cells_in_parallel x the strings); the plausibility of the voltage,
+    # resistance and capacity is checked per cell (check_battery)
+    cells_in_series: int | None = None
+    cells_in_parallel: float | None = None
+
+    ARRAYS = ("soc", "u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a")
+
+    def __post_init__(self):
+        freeze_arrays(self, self.ARRAYS)
 
     @classmethod
     def from_file(cls, path: Path, modules_in_series: int = 1, strings_in_parallel: int = 1, extrapolation: str = "error",
                   **limits) -> "Battery":
         """A module's table over SoC, times the modules in series and the strings in parallel.
 
+        The module file declares its cells (``# cells_in_series``, ``# cells_in_parallel``, default
+        1), so that its voltage, resistance and capacity are checked per cell (:func:`check_battery`).
         ``extrapolation`` (``[battery] table_extrapolation``): ``error`` (the default) keeps the
         table as it is, and a SoC window beyond it is refused when a problem is posed;
         ``clamp`` or ``linear`` extend the table to SoC 0 and 1 by its end values or its end
@@ -620,13 +828,21 @@ class Battery:
             c["soc"] = np.asarray(new, float)
         r_chg = c["r_charge_ohm"]
         ns, npar = modules_in_series, strings_in_parallel
+        if "cells_in_series" not in f.metadata:
+            raise InputError(path, "header", "missing metadata line '# cells_in_series: <n>': the cells in series in one "
+                             "module (6 in a 7.2 V NiMH module, 12 in a 44 V lithium-ion one), by which its voltage, "
+                             "resistance and capacity are checked per cell")
+        cells_s = _whole_meta(f, "cells_in_series")
+        cells_p = _whole_meta(f, "cells_in_parallel", 1)
         curves = {f"{col.split('_')[1]}_current_curve_a": c[col] * npar for col in limit_columns}  # of one string
-        return cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
-                   r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
-                   capacity_as=f.meta_float("capacity_ah", lo=0.0, hi=1e5, lo_open=True, unit="Ah") * AS_PER_AH * npar,
-                   coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
-                   source=f.metadata.get("source", ""), **curves, extrapolated=tuple(extended),
-                   **limits)
+        battery = cls(name=f.metadata.get("component", path.stem), soc=c["soc"], u_internal_v=c["u_internal_v"] * ns,
+                      r_discharge_ohm=c["r_discharge_ohm"] * ns / npar, r_charge_ohm=r_chg * ns / npar,
+                      capacity_as=f.meta_float("capacity_ah", lo=0.0, hi=1e5, lo_open=True, unit="Ah") * AS_PER_AH * npar,
+                      coulombic_efficiency=f.meta_float("coulombic_efficiency", 1.0, lo=0.0, hi=1.0, lo_open=True),
+                      source=f.metadata.get("source", ""), **curves, extrapolated=tuple(extended),
+                      cells_in_series=cells_s * ns, cells_in_parallel=cells_p * npar, **limits)
+        check_battery(battery, path, module=(cells_s, cells_p, ns, npar))
+        return battery
 
     @property
     def energy_kwh(self) -> float:
@@ -706,7 +922,8 @@ class Battery:
             raise InputError(self.name, "strings factor", f"{strings_factor} must be positive")
         curves = {k: getattr(self, k) * f for k in ("charge_current_curve_a", "discharge_current_curve_a")
                   if getattr(self, k) is not None}
-        return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f, **curves,
+        cells = {} if self.cells_in_parallel is None else {"cells_in_parallel": self.cells_in_parallel * f}
+        return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f, **curves, **cells,
                        r_discharge_ohm=self.r_discharge_ohm / f, max_charge_current_a=self.max_charge_current_a * f,
                        max_discharge_current_a=self.max_discharge_current_a * f,
                        max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f)
@@ -714,3 +931,104 @@ class Battery:
     def integrate_soc(self, soc0, current_a, step_s):
         """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
         return soc0 + np.concatenate([[0.0], np.cumsum(self.soc_rate_per_s(current_a) * step_s)])
+
+
+#: a cell's open-circuit (internal) voltage: NiMH and NiCd 1.0-1.45 V, lead-acid 1.9-2.2 V,
+#: lithium-ion 2.5-4.3 V (lithium titanate from 1.8 V)
+CELL_VOLTAGE_RANGE_V = (1.0, 4.5)
+#: a cell's internal resistance: about 0.1 mOhm for a 200 Ah lithium-ion cell, 2-5 mOhm for a 6 Ah
+#: NiMH cell, 0.05-0.2 Ohm for a small 18650 cell worn out; outside is a unit error
+CELL_RESISTANCE_RANGE_OHM = (1e-5, 1.0)
+#: a cell's capacity: 0.01 Ah (a coin cell) to about 1000 Ah (the largest prismatic cells)
+CELL_CAPACITY_RANGE_AH = (0.01, 1000.0)
+
+
+def _whole_meta(f, key: str, default: int | None = None) -> int:
+    v = f.meta_float(key, default, lo=1.0, hi=10_000.0)
+    if v != int(v):
+        raise InputError(f.path, f"metadata '{key}'", f"{f.metadata[key]} is not a whole number of cells")
+    return int(v)
+
+
+def check_battery(battery: Battery, source, module: tuple | None = None) -> None:
+    """The rules every battery obeys, loaded from a file or built in Python.
+
+    The table is finite (SoC strictly increasing in [0, 1], voltages and resistances positive,
+    one per SoC point), the capacity, the coulombic efficiency and the limits positive; and per
+    cell (the pack's voltage over its cells in series, its resistance times the cells in parallel
+    over the cells in series, its capacity over the cells in parallel) the voltage lies in
+    CELL_VOLTAGE_RANGE_V, the resistance in CELL_RESISTANCE_RANGE_OHM and the capacity in
+    CELL_CAPACITY_RANGE_AH: a capacity in mAh, a resistance in mOhm or a voltage in kV is named
+    for what it is, not found later as a resolution or a feasibility problem.
+
+    Parameters
+    ----------
+    battery : Battery
+    source : path or text
+        Named in the messages: the module file, or the vehicle built in Python.
+    module : (cells in series, cells in parallel, modules in series, strings in parallel) or None
+        How the pack was built from a module file, for the messages.
+
+    Raises
+    ------
+    InputError
+    """
+    b = battery
+    problem = _axis_problem(b.soc, "column 'soc'")
+    if problem:
+        raise InputError(source, "column 'soc'", problem)
+    if b.soc[0] < 0 or b.soc[-1] > 1:
+        raise InputError(source, "column 'soc'", "SoC must lie in [0, 1]")
+    n = len(b.soc)
+    for col in ("u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a"):
+        v = getattr(b, col)
+        if v is None and col.endswith("curve_a"):
+            continue
+        v = np.asarray(v, float)
+        if v.shape != (n,) or not np.all(np.isfinite(v)):
+            raise InputError(source, f"column '{col}'", f"must be {n} finite numbers, one per SoC point")
+        if np.any(v <= 0):
+            k = int(np.argmax(v <= 0))
+            raise InputError(source, f"column '{col}', SoC {b.soc[k]:g}", f"{v[k]:g} must be positive")
+    for name, lo_open, hi in (("capacity_as", True, None), ("coulombic_efficiency", True, 1.0),
+                              ("max_discharge_current_a", True, np.inf), ("max_charge_current_a", True, np.inf),
+                              ("max_discharge_power_w", True, np.inf), ("max_charge_power_w", True, np.inf)):
+        v = getattr(b, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or np.isnan(v) or v <= 0 \
+                or (hi is not None and v > hi) or (hi is None and not np.isfinite(v)):
+            raise InputError(source, name, f"{v!r} must be a positive number{'' if hi is None else f' at most {hi:g}'}")
+    s_cells, p_cells = b.cells_in_series, b.cells_in_parallel
+    for name, v in (("cells_in_series", s_cells), ("cells_in_parallel", p_cells)):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (np.isfinite(v) and v > 0):
+            raise InputError(source, name, f"{v!r}: the pack's cells in series and in parallel are needed (positive "
+                             "numbers; a module file declares them with '# cells_in_series' and '# cells_in_parallel') to "
+                             "check its voltage, resistance and capacity per cell")
+    built = "" if module is None else (f" (a module of {module[0]} cell(s) in series{f' x {module[1]} in parallel' if module[1] != 1 else ''}, "
+                                       f"{module[2]} module(s) in series, {module[3]} string(s))")
+    u_cell = np.asarray(b.u_internal_v) / s_cells
+    lo, hi = CELL_VOLTAGE_RANGE_V
+    bad = np.nonzero((u_cell < lo) | (u_cell > hi))[0]
+    if bad.size:
+        k = int(bad[0])
+        unit = "kilovolts or millivolts?" if u_cell[k] < lo / 100 or u_cell[k] > 100 * hi else "the wrong cells_in_series?"
+        raise InputError(source, f"column 'u_internal_v', SoC {b.soc[k]:g}",
+                         f"{u_cell[k] * (module[0] if module else 1):.4g} V for {module[0] if module else s_cells} cell(s) "
+                         f"in series is {u_cell[k]:.3g} V a cell{built}; a cell has {lo:g}-{hi:g} V (NiMH 1.2, "
+                         f"lithium-ion 3.2-4.2): {unit}")
+    lo, hi = CELL_RESISTANCE_RANGE_OHM
+    for col in ("r_discharge_ohm", "r_charge_ohm"):
+        r_cell = np.asarray(getattr(b, col)) * p_cells / s_cells
+        bad = np.nonzero((r_cell < lo) | (r_cell > hi))[0]
+        if bad.size:
+            k = int(bad[0])
+            unit = "milliohms?" if r_cell[k] > hi else "a resistance in another unit?"
+            raise InputError(source, f"column '{col}', SoC {b.soc[k]:g}",
+                             f"{r_cell[k]:.3g} Ohm a cell{built}; a cell has {lo * 1e3:g} mOhm to {hi:g} Ohm (a 6 Ah NiMH "
+                             f"cell about 3 mOhm, a 100 Ah lithium-ion cell about 0.3 mOhm): {unit}")
+    q_cell = b.capacity_as / AS_PER_AH / p_cells
+    lo, hi = CELL_CAPACITY_RANGE_AH
+    if not lo <= q_cell <= hi:
+        unit = (f"milliampere-hours? ({q_cell * (module[1] if module else p_cells):g} mAh is "
+                f"{q_cell * (module[1] if module else p_cells) / 1000:g} Ah)" if q_cell > hi else "ampere-seconds or kAh?")
+        raise InputError(source, "metadata 'capacity_ah'" if module else "capacity_as",
+                         f"{q_cell:.4g} Ah a cell{built}; a cell holds {lo:g} to about {hi:g} Ah: {unit}")

@@ -5,6 +5,18 @@ A cycle file is a table CSV (see :mod:`workbench.tables`) with the columns ``tim
 ``elevation_m`` and ``gear`` (prescribed gear, 0 = neutral). Metadata lines name the source.
 Phases are given as ``# phase_<name>: <start_s>-<end_s>``.
 
+The road's slope is given by ``grade_m_per_m`` or by ``elevation_m`` (see cycles/README.md):
+
+* elevation alone: the grade follows from it (:func:`grade_from_elevation`). The distance the
+  trace covers is measured along the road, so d(elevation)/d(distance) is the sine of the slope
+  angle, and the grade (its tangent) is sin / sqrt(1 - sin^2); the slope force m g sin(alpha) of
+  eq. 2.1 then does exactly the work m g (h_end - h_start) over a climb.
+* both: the grade column is used, and the elevation must agree with it: the grade integrated
+  over the distance (sin(arctan(grade)) ds) must give the elevation within
+  ELEVATION_TOLERANCE_M or ELEVATION_TOLERANCE_SHARE of its range, else the cycle is refused
+  (a 500 m climb beside a grade column of 0 is a file that contradicts itself).
+* neither: the road is flat.
+
 The trace is read as piecewise linear between samples, so resampling onto a grid that contains
 every original sample time keeps trace and distance exactly.
 """
@@ -72,13 +84,24 @@ class DriveCycle:
                 raise InputError(name, "gear", f"has shape {g.shape}: one prescribed gear per sample "
                                  f"({len(np.atleast_1d(self.time_s))}) is expected")
             object.__setattr__(self, "gear", g.astype(np.int64))
-        if self.grade_m_per_m is None:
+        given_grade = self.grade_m_per_m is not None
+        if not given_grade:
             object.__setattr__(self, "grade_m_per_m", np.zeros(len(np.atleast_1d(self.time_s))))
         validate_trace(name, self.time_s, self.speed_mps, self.grade_m_per_m)
         if self.elevation_m is not None:
             e = self.elevation_m
             if e.ndim != 1 or len(e) != len(self.time_s) or not np.all(np.isfinite(e)):
                 raise InputError(name, "elevation_m", "must be a 1-D array of finite numbers as long as time_s")
+            if given_grade:
+                check_grade_agrees_with_elevation(name, self.time_s, self.speed_mps, self.grade_m_per_m, e)
+            else:
+                object.__setattr__(self, "grade_m_per_m", grade_from_elevation(name, self.time_s, self.speed_mps, e))
+        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):  # shared: never changed in place
+            value = getattr(self, label)
+            if value is not None and value.flags.writeable:  # a copy: the caller's own array stays writable
+                value = value.copy()
+                value.flags.writeable = False
+                object.__setattr__(self, label, value)
 
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
@@ -136,7 +159,7 @@ class DriveCycle:
                                  f"gear {gear[bad]:g} is not a whole number in [0, {MAX_GEAR}]")
             gear = gear.astype(np.int64)
         try:
-            return cls(cols["time_s"], cols["speed_mps"], cols.get("grade_m_per_m", np.zeros(n)),
+            return cls(cols["time_s"], cols["speed_mps"], cols.get("grade_m_per_m"),
                        name=f.metadata.get("cycle", path.stem), gear=gear,
                        elevation_m=cols.get("elevation_m"), phases=phases,
                        source=f.metadata.get("source", ""))
@@ -266,3 +289,93 @@ def validate_trace(name: str, time_s, speed_mps, grade) -> None:
         i = bad[0]
         raise InputError(name, f"sample {i} (t = {time_s[i]:g} s)", f"negative speed {speed_mps[i]:g} m/s")
 
+
+
+#: when a cycle gives both grade and elevation, the grade integrated over the distance must meet
+#: the elevation within the larger of these (the NREL2VAIL route: 4.0 m over a 1671 m range)
+ELEVATION_TOLERANCE_M = 5.0
+ELEVATION_TOLERANCE_SHARE = 0.01
+#: elevation may change this much while the vehicle stands (a barometric log's noise); more is refused
+STANDSTILL_ELEVATION_TOLERANCE_M = 0.5
+#: the steepest grade a road has (the steepest streets are about 0.35); a steeper derived grade is
+#: an elevation in another unit or too noisy to differentiate
+MAX_ROAD_GRADE = 0.45
+
+
+def _distance_m(time_s, speed_mps) -> np.ndarray:
+    t, v = np.asarray(time_s, float), np.asarray(speed_mps, float)
+    return np.concatenate([[0.0], np.cumsum(np.diff(t) * 0.5 * (v[1:] + v[:-1]))])
+
+
+def _elevation_over_distance(name, time_s, speed_mps, elevation_m):
+    """The elevation as a function of the distance along the road: the distinct distances the
+    trace reaches and the elevation there (the mean while the vehicle stands), and for every
+    sample the index of its distance."""
+    s = _distance_m(time_s, speed_mps)
+    h = np.asarray(elevation_m, float)
+    new_point = np.concatenate([[True], np.diff(s) > 0])
+    index = np.cumsum(new_point) - 1
+    n = int(index[-1]) + 1
+    counts = np.bincount(index, minlength=n)
+    h_mean = np.bincount(index, weights=h, minlength=n) / counts
+    spread = np.zeros(n)
+    np.maximum.at(spread, index, np.abs(h - h_mean[index]))
+    bad = np.nonzero(spread > STANDSTILL_ELEVATION_TOLERANCE_M / 2)[0]
+    if bad.size:
+        k = np.nonzero(index == bad[0])[0]
+        raise InputError(name, f"elevation_m, samples {k[0]}-{k[-1]} (t = {time_s[k[0]]:g}-{time_s[k[-1]]:g} s)",
+                         f"the elevation changes by {np.ptp(h[k]):.3g} m while the vehicle stands: a road rises only as "
+                         "the vehicle moves along it (smooth the elevation, or give grade_m_per_m)")
+    return s[new_point], h_mean, index
+
+
+def grade_from_elevation(name, time_s, speed_mps, elevation_m) -> np.ndarray:
+    """The grade (rise over run, tan of the slope angle) at every sample from the elevation.
+
+    The trace's distance s is measured along the road, so dh/ds = sin(alpha): at each distinct
+    distance the derivative of the elevation over the distance (second-order differences on the
+    uneven points, numpy.gradient), then grade = sin / sqrt(1 - sin^2). A sample where the vehicle
+    stands takes the grade of the place it stands at.
+
+    Raises
+    ------
+    InputError
+        where the elevation rises while the vehicle stands, or gives a slope steeper than
+        MAX_ROAD_GRADE (an elevation in feet over a distance in metres would not, but a noisy
+        log differentiated over a few centimetres may).
+    """
+    s, h, index = _elevation_over_distance(name, time_s, speed_mps, elevation_m)
+    if len(s) < 2:
+        return np.zeros(len(time_s))  # never moves: the elevation is constant (checked above)
+    sin = np.gradient(h, s, edge_order=1)
+    grade = sin / np.sqrt(np.maximum(1.0 - sin * sin, 1e-300))
+    steep = np.nonzero(~(np.abs(grade) <= MAX_ROAD_GRADE))[0]
+    if steep.size:
+        k = int(np.nonzero(index == steep[0])[0][0])
+        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[steep[0]]:.1f} m along the road)",
+                         f"the elevation gives a grade of {100 * grade[steep[0]]:.0f} % ({sin[steep[0]]:.3g} m up per m "
+                         f"along the road); no road is steeper than {100 * MAX_ROAD_GRADE:.0f} %: is the elevation in "
+                         "another unit, or too noisy to differentiate (smooth or resample it, or give grade_m_per_m)?")
+    return grade[index]
+
+
+def check_grade_agrees_with_elevation(name, time_s, speed_mps, grade, elevation_m) -> None:
+    """Refuse a cycle whose grade column and elevation column contradict each other.
+
+    The grade is integrated along the road as the models use it (the mean of the step's end
+    grades, sin(arctan(grade)) times the distance of the step) and compared with the elevation
+    from its first sample; the largest difference must be within ELEVATION_TOLERANCE_M or
+    ELEVATION_TOLERANCE_SHARE of the elevation's range, whichever is larger."""
+    s = _distance_m(time_s, speed_mps)
+    h = np.asarray(elevation_m, float)
+    g = np.asarray(grade, float)
+    rise = np.sin(np.arctan(0.5 * (g[1:] + g[:-1]))) * np.diff(s)
+    from_grade = h[0] + np.concatenate([[0.0], np.cumsum(rise)])
+    gap = np.abs(from_grade - h)
+    allowed = max(ELEVATION_TOLERANCE_M, ELEVATION_TOLERANCE_SHARE * float(np.ptp(h)))
+    if gap.max() > allowed:
+        k = int(np.argmax(gap > allowed))
+        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[k] / 1000:.3f} km along the road)",
+                         f"the grade column gives an elevation of {from_grade[k]:.1f} m there, the elevation column "
+                         f"{h[k]:.1f} m ({gap[k]:.1f} m apart, more than the {allowed:.1f} m allowed): the two columns "
+                         "describe different roads; give one of them (the grade follows from the elevation)")

@@ -17,11 +17,22 @@ key                            what scales (workbench.models.components)  mass a
 ``battery.strings_in_parallel``  capacity, current limits, 1/resistance   cost_eur_per_module
 =============================  =========================================  ==========================
 
-``[body] mass_kg`` is the mass of the vehicle as its file describes it; a variant's mass is that
-plus the mass per unit times the change of the size (kW of full-load power, battery modules).
-Changing a size whose mass per unit the file does not give is an error (set it to 0 to keep the
-mass fixed on purpose): a bigger battery that weighs nothing is a result nobody should get by
-accident. Costs are optional; without them a variant has no cost.
+The mass follows the sizes in a vehicle file and in a variant alike, so that a file edited to
+some sizes and a variant of the same keys are the same vehicle with the same result. ``[body]
+mass_kg`` is the vehicle's mass at the sizes ``[body] mass_at_displacement_scale``,
+``mass_at_power_scale`` and ``mass_at_battery_modules`` state (the shipped hybrid: 1633 kg at 1,
+1 and 40 modules); the vehicle weighs that plus, for each component whose mass per unit is
+given, the mass per unit times the change of its size from there (kW of the map's full-load
+power times the change of the scale, or modules):
+
+    mass = mass_kg + sum(rate x (size - size mass_kg is stated at)).
+
+Changing ``[body] mass_kg`` (by file or ``--vary``) changes the mass at the stated sizes; the
+sizes still add theirs. A mass per unit needs its stated size, and a size that differs from its
+stated size needs its mass per unit; varying a size whose mass per unit the file does not give
+is an error (set it to 0 to keep the mass fixed on purpose): a bigger battery that weighs
+nothing is a result nobody should get by accident. Costs are optional; without them a variant
+has no cost.
 """
 
 from __future__ import annotations
@@ -119,43 +130,15 @@ def variant(vehicle: Vehicle, changes: dict) -> Vehicle:
             value = value.item()
         data.setdefault(section, {})[name] = value
     validate_vehicle(data, where)  # the changed values checked like the file's own (type, range, whole counts)
-    mass_change = 0.0
     for key, (section, mass_key, _) in SIZE_KEYS.items():
-        if key not in changes:
-            continue
-        if mass_key not in data.get(section, {}):
+        if key in changes and mass_key not in data.get(section, {}):
             raise InputError(where, f"[{section}] {mass_key}",
                              f"missing: varying {key} needs it for the vehicle mass to follow (0 keeps the mass fixed)")
-    old_engine_map_kw = vehicle.engine.max_power_w / W_PER_KW / float(base["engine"].get("displacement_scale", 1.0))
-    if "engine.displacement_scale" in changes:
-        new_scale = _positive_number(where, "engine.displacement_scale", data["engine"]["displacement_scale"])
-        mass_change += float(data["engine"]["mass_kg_per_kw"]) * old_engine_map_kw * (
-            new_scale - float(base["engine"].get("displacement_scale", 1.0)))
-    if "motor.power_scale" in changes:
-        old_motor_map_kw = vehicle.motor.max_power_w / W_PER_KW / float(base["motor"].get("power_scale", 1.0))
-        new_scale = _positive_number(where, "motor.power_scale", data["motor"]["power_scale"])
-        mass_change += float(data["motor"]["mass_kg_per_kw"]) * old_motor_map_kw * (
-            new_scale - float(base["motor"].get("power_scale", 1.0)))
-    if "battery.modules_in_series" in changes or "battery.strings_in_parallel" in changes:
-        count = lambda d: _whole(where, d["battery"].get("modules_in_series", 1)) * _whole(where, d["battery"].get("strings_in_parallel", 1))  # noqa: E731
-        mass_change += float(data["battery"]["module_mass_kg"]) * (count(data) - count(base))
-    if "body.mass_kg" not in changes and mass_change:
-        data["body"]["mass_kg"] = float(data["body"]["mass_kg"]) + mass_change
+    # the mass follows the sizes as in any vehicle file (vehicle._mass_following_sizes): a variant
+    # and a file with the same keys are the same vehicle
     label = ", ".join(f"{k}={_fmt(v)}" for k, v in changes.items())
     data["name"] = f"{vehicle.name} [{label}]"
     return vehicle_from_dict(data, vehicle.path or where)
-
-
-def _positive_number(where, key, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not np.isfinite(value) or value <= 0:
-        raise InputError(where, key, f"{value!r} is not a positive finite number")
-    return float(value)
-
-
-def _whole(where, value) -> int:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or value != int(value):
-        raise InputError(where, "battery", f"{value!r} is not a whole number of modules")
-    return int(value)
 
 
 def _fmt(v) -> str:

@@ -72,6 +72,9 @@ class RequiredTorques:
     standstill: np.ndarray
     distance_m: float
     decoupled_torque_nm: np.ndarray | None = None  # the same with clutch1 open: without the engine's inertia
+    # what the vehicle's maps gave beyond their own data here (Vehicle.extrapolations, the gearbox
+    # map's clamp or linear rule at the points it was used): lines for the result's assumptions
+    notes: tuple = ()
 
     @property
     def n_steps(self) -> int:
@@ -168,6 +171,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     tau_wh_ = tau_wh[:, None]
     eta_back = eta if vehicle.braking_losses else 1.0  # [driveline] braking_rule
     tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta), tau_wh_ * eta_back / i_n)
+    notes = vehicle.extrapolations()  # what the maps give beyond their data, for the result's assumptions
     if vehicle.efficiency_map is not None:
         # efficiency over input speed and input torque (one map, or one per gear): eq. 2.3 becomes
         # implicit in tau_in; a few fixed-point steps converge (the efficiency changes slowly with torque)
@@ -184,7 +188,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
         relevant = moving[:, None] & (omega_in <= top)
         if not vehicle.braking_losses:  # braking without losses reads no efficiency
             relevant &= tau_wh_ >= 0
-        vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
+        notes += vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
             f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"))
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
@@ -205,7 +209,7 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     return RequiredTorques(time_s=cycle.time_s[:-1], step_s=dt, speed_mps=v, acceleration_mps2=a,
                            grade_m_per_m=grade, force_n=force, wheel_torque_nm=tau_wh, wheel_speed_radps=omega_wh,
                            torque_nm=tau_en, speed_radps=omega_en, standstill=~moving,
-                           distance_m=float(np.sum(v * dt)), decoupled_torque_nm=tau_dec)
+                           distance_m=float(np.sum(v * dt)), decoupled_torque_nm=tau_dec, notes=tuple(notes))
 
 
 @dataclass(frozen=True)

@@ -32,6 +32,7 @@ class Key:
     lo_open: bool = False
     required: bool = False
     unit: str = ""
+    why: str = ""  # appended to an out-of-range message: what the range means, what the value may be instead
 
     def range_text(self) -> str:
         if self.lo is None and self.hi is None:
@@ -58,6 +59,11 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "road_load_f0_n": Key("number", unit="N", hi=1e6, **NON_NEGATIVE),
         "road_load_f1_n_per_mps": Key("number", unit="N per m/s", lo=-1e5, hi=1e5),
         "road_load_f2_n_per_mps2": Key("number", unit="N per (m/s)^2", hi=1e4, **NON_NEGATIVE),
+        # the sizes [body] mass_kg is stated at; where a component's mass per unit is given, the
+        # vehicle's mass follows its size from there (see workbench/models/design.py)
+        "mass_at_displacement_scale": Key("number", unit="-", lo=0.05, hi=20.0),
+        "mass_at_power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
+        "mass_at_battery_modules": Key("count", lo=0, hi=1e8),
     },
     "wheels": {
         "radius_m": Key("number", required=True, unit="m", hi=10.0, **POSITIVE),
@@ -98,7 +104,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
         "power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
         # the map is of the machine alone (AC side): the DC current through an inverter of this efficiency
-        "inverter_efficiency": Key("number", unit="-", **EFFICIENCY),
+        "inverter_efficiency": Key("number", unit="-", lo=0.5, hi=1.0,
+                                   why="an inverter passes 0.9-0.99 of the power it converts (a share, not a percentage)"),
         # where the map does not cover 0 rpm to top speed and the torque limits: 'error' (the default), 'clamp', 'linear'
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # an efficiency map's losses at 0 N m and 0 rpm, which it cannot give: 'nearest' (the default) or 'zero'
@@ -156,7 +163,8 @@ def _number(path: Path, place: str, value, key: Key) -> float:
     below = key.lo is not None and (v <= key.lo if key.lo_open else v < key.lo)
     above = key.hi is not None and v > key.hi
     if below or above:
-        raise InputError(path, place, f"{value!r} is not {key.range_text()}{f' [{key.unit}]' if key.unit else ''}")
+        raise InputError(path, place, f"{value!r} is not {key.range_text()}{f' [{key.unit}]' if key.unit else ''}"
+                         f"{f': {key.why}' if key.why else ''}")
     return v
 
 

@@ -196,23 +196,37 @@ def write_csv(path: str | Path, metadata: dict[str, object], prose: list[str], h
 
 
 _LOADED: dict = {}
+MAX_CACHED = 256
 
 
-def cached_load(loader, *paths, **options):
-    """``loader(*paths, **options)``, computed once per content of the files: the key holds each
-    file's resolved path, size and modification time, so an edited file is read again. The object
-    returned is shared between callers: derive variants with ``dataclasses.replace``."""
-    stamps = []
+def content_key(*paths) -> tuple | None:
+    """What a file-loaded object depends on: each file's resolved path and the SHA-256 of its
+    bytes (not its size and time: an edit within the file system's time resolution, or one that
+    keeps the size, is still seen). None if a file cannot be read (its loader says why)."""
+    import hashlib
+
+    key = []
     for p in paths:
         p = Path(p)
         try:
-            st = p.stat()
+            data = p.read_bytes()
         except OSError:
-            return loader(*paths, **options)  # let the loader say what is wrong with the file
-        stamps.append((str(p.resolve()), st.st_size, st.st_mtime_ns))
-    key = (loader.__qualname__, tuple(stamps), tuple(sorted(options.items())))
+            return None
+        key.append((str(p.resolve()), hashlib.sha256(data).hexdigest()))
+    return tuple(key)
+
+
+def cached_load(loader, *paths, **options):
+    """``loader(*paths, **options)``, computed once per content of the files (:func:`content_key`),
+    so an edited file is read again. The object returned is shared between callers: its arrays
+    are read-only (components and cycles freeze them), so no caller can change what a later one
+    loads; derive variants with ``dataclasses.replace``."""
+    stamps = content_key(*paths)
+    if stamps is None:
+        return loader(*paths, **options)  # let the loader say what is wrong with the file
+    key = (loader.__module__, loader.__qualname__, stamps, tuple(sorted(options.items())))
     if key not in _LOADED:
-        if len(_LOADED) > 256:
+        if len(_LOADED) >= MAX_CACHED:
             _LOADED.clear()
         _LOADED[key] = loader(*paths, **options)
     return _LOADED[key]

@@ -5,6 +5,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import tomllib
+import weakref
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -12,10 +13,10 @@ import numpy as np
 
 from ..errors import InputError
 from ..shipped import MAPS_DIR
-from ..units import AIR_DENSITY_KG_PER_M3, AS_PER_AH, GRAVITY_MPS2, RAD_PER_S_PER_RPM
-from .components import Battery, Engine, Motor
+from ..units import AIR_DENSITY_KG_PER_M3, AS_PER_AH, GRAVITY_MPS2, RAD_PER_S_PER_RPM, W_PER_KW
+from .components import Battery, Engine, Motor, check_battery, check_engine, check_motor, freeze_arrays
 from .schema import validate_vehicle
-from .tables import cached_load
+from .tables import cached_load, content_key
 
 DEFAULT_VEHICLE = "hybrid_wagon_cng"
 CONVENTIONAL_VEHICLE = "conventional_wagon_gasoline"
@@ -61,6 +62,21 @@ class Vehicle:
     # the checked vehicle-file contents it was built from (None when built in Python): design
     # variants change its keys (workbench.models.design)
     source_data: dict | None = field(default=None, compare=False, repr=False)
+
+    def __post_init__(self):
+        freeze_arrays(self, ("gear_ratios", "driveline_efficiency"))
+
+    def extrapolations(self) -> list[str]:
+        """What the vehicle's maps give beyond their own data, for a result's assumptions: the
+        grid lines the engine and motor maps and the battery table were extended by on load
+        (their ``map_extrapolation`` or ``table_extrapolation`` rule), and the gearbox maps' rule
+        (where it was used over a cycle, :class:`~workbench.models.longitudinal.RequiredTorques`
+        ``notes`` say)."""
+        out = []
+        for label, part in (("engine map", self.engine), ("motor map", self.motor), ("battery table", self.battery)):
+            if part is not None and part.extrapolated:
+                out.append(f"Data: the {label} ({part.name}) extended beyond its own points: {'; '.join(part.extrapolated)}.")
+        return out
 
     def __repr__(self) -> str:
         kind = "hybrid" if self.is_hybrid else "conventional"
@@ -210,14 +226,19 @@ class GearboxEfficiencyMap:
     torque_nm: np.ndarray
     efficiency: np.ndarray
     path: Path | None = None
-    extrapolation: str = "clamp"  # [driveline] map_extrapolation: beyond the map's edges (error, clamp, linear)
+    # [driveline] map_extrapolation: beyond the map's edges ('error', the default as for every map;
+    # 'clamp', 'linear'); where 'clamp' or 'linear' is used over a cycle, the result says so
+    extrapolation: str = "error"
+
+    def __post_init__(self):
+        freeze_arrays(self, ("speed_radps", "torque_nm", "efficiency"))
 
     @property
     def signed(self) -> bool:
         return bool(self.torque_nm[0] < 0)
 
     @classmethod
-    def from_file(cls, path: Path, extrapolation: str = "clamp") -> "GearboxEfficiencyMap":
+    def from_file(cls, path: Path, extrapolation: str = "error") -> "GearboxEfficiencyMap":
         from .tables import read_grid
 
         g = read_grid(path, "speed_rpm", "torque_nm")
@@ -237,17 +258,28 @@ class GearboxEfficiencyMap:
         return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, t if self.signed else np.abs(t),
                         self.extrapolation)
 
-    def check(self, speed_radps, torque_nm, relevant, where) -> None:
+    def check(self, speed_radps, torque_nm, relevant, where) -> list[str]:
         """Raise where a relevant point (a moving step in a gear the power train can turn) lies
         beyond the map under the rule ``error``, or where ``linear`` extrapolation leaves (0, 1].
-        ``where(k)`` names point k (its step and gear)."""
+        ``where(k)`` names point k (its step and gear). Returns what the rule ``clamp`` or
+        ``linear`` did (one line for the result's assumptions), or nothing if every point lies on
+        the map."""
         w = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         t = t if self.signed else np.abs(t)
         tol = 1e-9
+        out = relevant & ((w < self.speed_radps[0] - tol) | (w > self.speed_radps[-1] * (1 + tol))
+                          | (t < self.torque_nm[0] - tol) | (t > self.torque_nm[-1] * (1 + tol) + tol))
+        notes = []
+        if out.any() and self.extrapolation != "error":
+            name = self.path.name if isinstance(self.path, Path) else "gearbox map"
+            notes.append(f"Data: the gearbox efficiency map {name} ({self.speed_radps[0] / RAD_PER_S_PER_RPM:g}-"
+                         f"{self.speed_radps[-1] / RAD_PER_S_PER_RPM:g} rpm, {self.torque_nm[0]:g}-{self.torque_nm[-1]:g} "
+                         f"N m) is extended by the rule '{self.extrapolation}' ([driveline] map_extrapolation) at "
+                         f"{int(out.sum())} of {int(np.sum(relevant))} operating points (up to "
+                         f"{float(np.max(np.where(out, w, 0.0))) / RAD_PER_S_PER_RPM:.0f} rpm and "
+                         f"{float(np.max(np.where(out, t, 0.0))):.0f} N m).")
         if self.extrapolation == "error":
-            out = relevant & ((w < self.speed_radps[0] - tol) | (w > self.speed_radps[-1] * (1 + tol))
-                              | (t < self.torque_nm[0] - tol) | (t > self.torque_nm[-1] * (1 + tol) + tol))
             if out.any():
                 k = np.argwhere(out)[0]
                 raise InputError(self.path, where(k), f"{w[tuple(k)] / RAD_PER_S_PER_RPM:.0f} rpm, {t[tuple(k)]:.1f} N m is "
@@ -263,6 +295,7 @@ class GearboxEfficiencyMap:
                 raise InputError(self.path, where(k), f"linear extrapolation gives the efficiency {eta[tuple(k)]:.4g} at "
                                  f"{w[tuple(k)] / RAD_PER_S_PER_RPM:.0f} rpm, {t[tuple(k)]:.1f} N m (not in (0, 1]): "
                                  "extend the map or use [driveline] map_extrapolation = 'clamp'")
+        return notes
 
 
 @dataclass(frozen=True)
@@ -276,10 +309,12 @@ class PerGearEfficiencyMaps:
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         return np.stack([m(w[..., g], t[..., g]) for g, m in enumerate(self.maps)], axis=-1)
 
-    def check(self, speed_radps, torque_nm, relevant, where) -> None:
+    def check(self, speed_radps, torque_nm, relevant, where) -> list[str]:
         w, t, r = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float), relevant)
+        notes = []
         for g, m in enumerate(self.maps):
-            m.check(w[..., g], t[..., g], r[..., g], lambda k, g=g: where((*k, g)))
+            notes += [f"Gear {g + 1}: {n}" for n in m.check(w[..., g], t[..., g], r[..., g], lambda k, g=g: where((*k, g)))]
+        return notes
 
 
 def _get(data: dict, path: Path, section: str, key: str, default=None, kind=float):
@@ -326,7 +361,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         raise InputError(path, "[driveline] gear_ratios", "needs a list of positive gearbox ratios")
     eff = data.get("driveline", {}).get("efficiency", None)
     eff_map = None
-    gearbox_rule = data.get("driveline", {}).get("map_extrapolation", "clamp")
+    gearbox_rule = data.get("driveline", {}).get("map_extrapolation", "error")
     if "efficiency_map" in data.get("driveline", {}):
         eff_map = GearboxEfficiencyMap.from_file(_component_file(path, "driveline", "efficiency_map", data), gearbox_rule)
         eff = 1.0 if eff is None else eff
@@ -350,6 +385,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                          _component_file(path, "engine", "full_load", data),
                          **({} if fuel_factor is None else {"co2_g_per_g_fuel": float(fuel_factor)}),
                          extrapolation=data["engine"].get("map_extrapolation", "error"))
+    engine_map_kw = engine.max_power_w / W_PER_KW  # the map's own engine, before scaling
     engine = engine.scaled(data["engine"].get("displacement_scale", 1.0))  # the map's engine at another size
     if data["engine"].get("fuel_cut_off", "zero_torque") == "drag_torque":
         if not np.any(engine.drag_torque_nm > 0):
@@ -357,11 +393,13 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                              "drag torque (a drag_torque_nm column with positive values)")
         engine = dataclasses.replace(engine, fuel_cut_off="drag_torque")
     motor = battery = None
+    motor_map_kw = None
     if "motor" in data:
         motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
                             _component_file(path, "motor", "limits", data),
                             extrapolation=data["motor"].get("map_extrapolation", "error"),
                             no_load_losses=data["motor"].get("no_load_losses", "nearest"))
+        motor_map_kw = motor.max_power_w / W_PER_KW
         motor = motor.scaled(data["motor"].get("power_scale", 1.0)).with_inverter(data["motor"].get("inverter_efficiency", 1.0))
     if "battery" in data:
         b = data["battery"]
@@ -373,39 +411,22 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                 # current); power limits are the whole pack's (or its inverter's)
                 limits[key] = positive("battery", key) * (strings if key.endswith("current_a") else 1)
         battery = cached_load(Battery.from_file, _component_file(path, "battery", "file", data),
-                                    modules_in_series=int(b.get("modules_in_series", 1)),
-                                    strings_in_parallel=strings,
-                                    extrapolation=b.get("table_extrapolation", "error"), **limits)
+                              modules_in_series=int(b.get("modules_in_series", 1)),
+                              strings_in_parallel=strings,
+                              extrapolation=b.get("table_extrapolation", "error"), **limits)
         if "coulombic_efficiency" in b:
-            ce = _get(data, path, "battery", "coulombic_efficiency")
-            if not 0 < ce <= 1:
-                raise InputError(path, "[battery] coulombic_efficiency", f"{ce} is not in (0, 1]")
-            battery = dataclasses.replace(battery, coulombic_efficiency=ce)
+            battery = dataclasses.replace(battery, coulombic_efficiency=_get(data, path, "battery", "coulombic_efficiency"))
     if (motor is None) != (battery is None):
         raise InputError(path, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
     road_load = None
     if "road_load_f0_n" in body:
         road_load = tuple(_get(data, path, "body", k, 0.0) for k in ("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2"))
-    else:
-        for key in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
-            positive("body", key)
-    charging_rpm = _get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0)
-    if motor is not None and charging_rpm * RAD_PER_S_PER_RPM < engine.idle_speed_radps - 1e-9:
-        raise InputError(path, "[hybrid] standstill_charging_speed_rpm", f"{charging_rpm:g} rpm is below the engine's idle "
-                         f"speed {engine.idle_speed_radps / RAD_PER_S_PER_RPM:g} rpm: the engine cannot charge there")
-    min_rpm = data["engine"].get("min_speed_rpm")
-    if min_rpm is not None and motor is None:
-        raise InputError(path, "[engine] min_speed_rpm", "applies to a hybrid (whose engine can stay decoupled); a "
-                         "conventional car slips its clutch below idle")
-    if min_rpm is not None and data.get("hybrid", {}).get("standstill_charging", True) and min_rpm > charging_rpm:
-        raise InputError(path, "[engine] min_speed_rpm", f"{min_rpm:g} rpm is above the standstill charging speed "
-                         f"{charging_rpm:g} rpm, which would switch standstill charging off: raise that speed or set "
-                         "[hybrid] standstill_charging = false")
-    share = _get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0)
-    if not 0 <= share <= 1:
-        raise InputError(path, "[hybrid] recuperation_share", f"{share} is not in [0, 1]")
-    return Vehicle(
-        name=str(data.get("name", path.stem)), mass_kg=positive("body", "mass_kg"),
+    if motor is None and "reference" in data:
+        raise InputError(path, "[reference] vehicle", "a conventional car (no [motor] and [battery]) is the reference a "
+                         "hybrid's saving is measured against; it names none itself")
+    mass = positive("body", "mass_kg") + _mass_following_sizes(data, path, engine_map_kw, motor_map_kw)
+    vehicle = Vehicle(
+        name=str(data.get("name", path.stem)), mass_kg=mass,
         wheel_radius_m=positive("wheels", "radius_m"), wheel_inertia_kg_m2=_get(data, path, "wheels", "inertia_kg_m2"),
         gear_ratios=ratios * final, driveline_efficiency=eff, engine=engine, motor=motor, battery=battery,
         motor_ratio=_get(data, path, "motor", "ratio", 1.0) if motor else 1.0,
@@ -413,7 +434,7 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         frontal_area_m2=float(body.get("frontal_area_m2", 0.0)), road_load_n=road_load,
         extra_inertia_kg_m2=_get(data, path, "driveline", "clutch_inertia_kg_m2", 0.0), efficiency_map=eff_map,
         braking_losses=data.get("driveline", {}).get("braking_rule", "losses") == "losses",
-        recuperation_share=share,
+        recuperation_share=_get(data, path, "hybrid", "recuperation_share", 1.0 / 3.0),
         standstill_charging_speed_radps=_get(data, path, "hybrid", "standstill_charging_speed_rpm", 2500.0) * RAD_PER_S_PER_RPM,
         auxiliary_power_w=_get(data, path, "battery", "auxiliary_power_w", 0.0) if battery else 0.0,
         standstill_charging=bool(data.get("hybrid", {}).get("standstill_charging", True)),
@@ -422,6 +443,59 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         path=path, sources=dict(data.get("sources", {})), source_data=copy.deepcopy(data),
         reference=_reference(data, path),
     )
+    check_vehicle(vehicle, path, components=False)  # the rules between the keys, as for a vehicle built in Python
+    _mark_checked(vehicle)
+    return vehicle
+
+
+#: the size keys whose mass follows them: size key, the mass per unit, the [body] key of the size
+#: that [body] mass_kg is stated at, and what one unit of size is
+MASS_FOLLOWS = (
+    ("engine", "displacement_scale", "mass_kg_per_kw", "mass_at_displacement_scale", "engine displacement scale"),
+    ("motor", "power_scale", "mass_kg_per_kw", "mass_at_power_scale", "motor power scale"),
+    ("battery", "modules", "module_mass_kg", "mass_at_battery_modules", "number of battery modules"),
+)
+
+
+def _mass_following_sizes(data: dict, path: Path, engine_map_kw: float, motor_map_kw: float | None) -> float:
+    """The mass [kg] the sized components add to ``[body] mass_kg``.
+
+    ``[body] mass_kg`` is the vehicle's mass at the sizes ``[body] mass_at_displacement_scale``,
+    ``mass_at_power_scale`` and ``mass_at_battery_modules`` say. Where the file gives a
+    component's mass per unit (``[engine]`` or ``[motor] mass_kg_per_kw``, ``[battery]
+    module_mass_kg``), the vehicle's mass follows its size: the rate times the full-load power of
+    the map's component times (scale - stated scale), or the module mass times (modules -
+    stated modules). A file and a design variant (``--vary``) with the same keys are then the same
+    vehicle (workbench.models.design). A rate needs its stated size; a size that differs from
+    its stated size needs its rate (0 keeps the mass fixed on purpose)."""
+    body = data.get("body", {})
+    amounts = {"engine": engine_map_kw, "motor": motor_map_kw, "battery": 1.0}
+    added = 0.0
+    for section, size_key, rate_key, stated_key, what in MASS_FOLLOWS:
+        if section not in data:
+            if stated_key in body:
+                raise InputError(path, f"[body] {stated_key}", f"the vehicle has no [{section}] whose size the mass could follow")
+            continue
+        table = data[section]
+        if size_key == "modules":
+            size = float(int(table.get("modules_in_series", 1)) * int(table.get("strings_in_parallel", 1)))
+            size_text = "modules_in_series x strings_in_parallel"
+        else:
+            size = float(table.get(size_key, 1.0))
+            size_text = f"[{section}] {size_key}"
+        rate, stated = table.get(rate_key), body.get(stated_key)
+        if rate is not None and stated is None:
+            raise InputError(path, f"[body] {stated_key}", f"missing: [{section}] {rate_key} is given, so the vehicle's mass "
+                             f"follows the {what}; say at which {what} [body] mass_kg is stated (this file has {size:g}, "
+                             f"{size_text})")
+        if rate is None:
+            if stated is not None and float(stated) != size:
+                raise InputError(path, f"[{section}] {rate_key}", f"missing: [body] mass_kg is stated at a {what} of "
+                                 f"{float(stated):g}, and this file has {size:g} ({size_text}): give the mass per unit for "
+                                 "the mass to follow (0 keeps it fixed), or state the mass at this size")
+            continue
+        added += float(rate) * amounts[section] * (size - float(stated))
+    return added
 
 
 def _reference(data: dict, path: Path) -> str | None:
@@ -442,9 +516,232 @@ def _reference(data: dict, path: Path) -> str | None:
                      f"and in {MAPS_DIR})")
 
 
+def _reference_file(reference: str) -> Path:
+    return (MAPS_DIR / f"{reference}.toml") if not Path(reference).suffix else Path(reference)
+
+
+_REFERENCES: dict = {}
+
+
+def _vehicle_files(path: Path, data: dict) -> list[Path]:
+    """The files a vehicle file's vehicle is built from: itself and its component files."""
+    files = [path]
+    for section, key in (("engine", "map"), ("engine", "full_load"), ("motor", "map"), ("motor", "limits"),
+                         ("battery", "file"), ("driveline", "efficiency_map")):
+        if key in data.get(section, {}):
+            files.append(_component_file(path, section, key, data))
+    for name in data.get("driveline", {}).get("efficiency_maps", []):
+        files.append(_component_file(path, "driveline", "efficiency_map", {"driveline": {"efficiency_map": name}}))
+    return files
+
+
+def reference_vehicle(reference: str) -> Vehicle:
+    """The reference car named by a ``[reference] vehicle`` (a shipped name or a file path),
+    loaded once per content of its file and of every component file it names (an edited
+    reference map is read again). Shared between callers: its arrays are read-only."""
+    path = _reference_file(reference)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        files = _vehicle_files(path.resolve(), data)
+    except (OSError, ValueError, InputError, TypeError, AttributeError):
+        return Vehicle.load(reference)  # the loader says what is wrong
+    key = content_key(*files)
+    if key is None:
+        return Vehicle.load(reference)
+    if key not in _REFERENCES:
+        if len(_REFERENCES) >= 64:
+            _REFERENCES.clear()
+        _REFERENCES[key] = Vehicle.load(reference)
+    return _REFERENCES[key]
+
+
+def check_reference(reference: str | None, source, own_path: Path | None = None) -> Vehicle | None:
+    """The reference car, refused unless it is a conventional car other than the vehicle itself
+    that names no reference of its own (so references never chain or loop), and loads; a broken
+    reference is found here, before the hybrid is solved."""
+    if reference is None:
+        return None
+    if not isinstance(reference, str) or not reference.strip():
+        raise InputError(source, "[reference] vehicle", f"{reference!r} is not a vehicle name or file")
+    path = _reference_file(reference)
+    try:
+        same = own_path is not None and path.resolve() == Path(own_path).resolve()
+    except OSError:
+        same = False
+    if same:
+        raise InputError(source, "[reference] vehicle", "names the vehicle itself: the reference is the conventional car "
+                         "the hybrid's saving is measured against")
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise InputError(source, "[reference] vehicle", f"{path}: cannot be read as a vehicle file ({e})") from None
+    if "motor" in data or "battery" in data:
+        raise InputError(source, "[reference] vehicle", f"names {path.name}, a hybrid (it has [motor] and [battery]): the "
+                         "reference is the conventional car the saving is measured against")
+    if "reference" in data:
+        raise InputError(source, "[reference] vehicle", f"names {path.name}, which names a reference of its own: a "
+                         "reference is a conventional car, and references do not chain (nor run in a circle)")
+    try:
+        return reference_vehicle(reference)
+    except InputError as e:
+        raise InputError(source, "[reference] vehicle", f"the reference car is broken: {e}") from None
+
+
 def _positive(data, path, section, key, default=None):
     v = _get(data, path, section, key, default)
     if v <= 0:
         raise InputError(path, f"[{section}] {key}", f"{v} must be positive")
     return v
 
+
+
+# ---------------------------------------------------------------------------------------------
+# The rules of a vehicle object: for a file's vehicle (after the schema) and one built in Python
+# ---------------------------------------------------------------------------------------------
+_CHECKED = weakref.WeakValueDictionary()  # id -> vehicle that passed check_vehicle (frozen, arrays read-only)
+
+
+def _mark_checked(vehicle: Vehicle) -> None:
+    _CHECKED[id(vehicle)] = vehicle
+
+
+def ensure_valid(vehicle) -> Vehicle:
+    """The vehicle, checked by :func:`check_vehicle` unless it passed already (a vehicle is frozen
+    and its arrays read-only, so a vehicle that passed stays valid). The entry points
+    (``optimize``, ``simulate``, ``sweep``) call it, so a vehicle built or changed in Python
+    (``dataclasses.replace(v, mass_kg=-5)``) meets the rules of a vehicle file."""
+    if not isinstance(vehicle, Vehicle):
+        raise InputError("vehicle", "vehicle", f"{type(vehicle).__name__} is not a workbench.Vehicle")
+    if _CHECKED.get(id(vehicle)) is not vehicle:
+        check_vehicle(vehicle, f"{vehicle.name!r} (built or changed in Python)")
+        _mark_checked(vehicle)
+    return vehicle
+
+
+def _schema_number(source, section: str, key: str, value, factor: float = 1.0):
+    from .schema import VEHICLE_SCHEMA, check_value
+
+    v = value
+    if isinstance(v, (np.floating, np.integer)):
+        v = v.item()
+    if isinstance(v, float) and factor != 1.0:
+        v = v * factor
+    check_value(source, section, key, v, VEHICLE_SCHEMA[section][key])
+
+
+def check_vehicle(vehicle: Vehicle, source, components: bool = True) -> None:
+    """The rules of a vehicle, checked on the object: every number inside the range its vehicle-file
+    key has (models/schema.py), the arrays consistent, the rules between the keys, and (with
+    ``components``) the engine's, motor's and battery's own rules (:func:`check_engine`,
+    :func:`check_motor`, :func:`check_battery`) and the reference car.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    source : path or text
+        Named in the messages: the vehicle file, or the vehicle built in Python.
+    components : bool
+        False for a vehicle just built from a file, whose components were checked on load.
+
+    Raises
+    ------
+    InputError
+        naming the source, the ``[section] key`` of the file the value belongs to, and the reason.
+    """
+    v = vehicle
+    if not isinstance(v.name, str):
+        raise InputError(source, "name", f"{v.name!r} is not a text")
+    for section, key, value, factor in (("body", "mass_kg", v.mass_kg, 1.0), ("wheels", "radius_m", v.wheel_radius_m, 1.0),
+                                        ("wheels", "inertia_kg_m2", v.wheel_inertia_kg_m2, 1.0),
+                                        ("driveline", "clutch_inertia_kg_m2", v.extra_inertia_kg_m2, 1.0),
+                                        ("hybrid", "recuperation_share", v.recuperation_share, 1.0)):
+        _schema_number(source, section, key, value, factor)
+    ratios = np.asarray(v.gear_ratios)
+    if ratios.ndim != 1 or ratios.size == 0 or ratios.dtype.kind not in "iuf" or not np.all(np.isfinite(ratios)) \
+            or np.any(ratios <= 0) or np.any(ratios > 1e4):
+        raise InputError(source, "[driveline] gear_ratios", f"{ratios!r}: the overall ratios (gearbox x final drive) must be a "
+                         "list of positive finite numbers, at most 1e4")
+    eff = np.asarray(v.driveline_efficiency)
+    if eff.shape != ratios.shape or eff.dtype.kind not in "iuf" or not np.all((eff > 0) & (eff <= 1)):
+        raise InputError(source, "[driveline] efficiency", f"{eff!r}: one efficiency in (0, 1] per gear ({ratios.size})")
+    if v.efficiency_map is not None:
+        maps = v.efficiency_map.maps if isinstance(v.efficiency_map, PerGearEfficiencyMaps) else (v.efficiency_map,)
+        if isinstance(v.efficiency_map, PerGearEfficiencyMaps) and len(maps) != ratios.size:
+            raise InputError(source, "[driveline] efficiency_maps", f"{len(maps)} maps for {ratios.size} gears")
+        for m in maps:
+            if not isinstance(m, GearboxEfficiencyMap):
+                raise InputError(source, "[driveline] efficiency_map", f"{type(m).__name__} is not a GearboxEfficiencyMap")
+            if m.extrapolation not in ("error", "clamp", "linear"):
+                raise InputError(m.path or source, "[driveline] map_extrapolation", f"{m.extrapolation!r} is not one of "
+                                 "['error', 'clamp', 'linear']")
+            e = np.asarray(m.efficiency, float)
+            if e.shape != (len(m.speed_radps), len(m.torque_nm)) or not np.all((e > 0) & (e <= 1)):
+                raise InputError(m.path or source, "efficiency", "one efficiency in (0, 1] per speed and torque is needed")
+    if not isinstance(v.braking_losses, (bool, np.bool_)) or not isinstance(v.standstill_charging, (bool, np.bool_)):
+        raise InputError(source, "[driveline] braking_rule / [hybrid] standstill_charging", "must be true or false")
+    if v.road_load_n is not None:
+        if not isinstance(v.road_load_n, (tuple, list)) or len(v.road_load_n) != 3:
+            raise InputError(source, "[body] road_load_f0_n", f"{v.road_load_n!r}: road_load_n is (f0, f1, f2)")
+        from .schema import _check_road_load
+
+        coefficients = dict(zip(("road_load_f0_n", "road_load_f1_n_per_mps", "road_load_f2_n_per_mps2"), v.road_load_n))
+        for key, value in coefficients.items():
+            _schema_number(source, "body", key, value)
+        _check_road_load({k: float(x) for k, x in coefficients.items()}, source)
+    else:
+        for key in ("rolling_resistance", "drag_coefficient", "frontal_area_m2"):
+            _schema_number(source, "body", key, getattr(v, key))
+    for name, value, hi in (("air_density_kg_per_m3", v.air_density_kg_per_m3, 5.0), ("gravity_mps2", v.gravity_mps2, 30.0)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating)) or not (0 < value <= hi):
+            raise InputError(source, name, f"{value!r} is not in (0, {hi:g}]")
+    if not isinstance(v.engine, Engine):
+        raise InputError(source, "[engine]", f"{type(v.engine).__name__} is not a workbench Engine")
+    if (v.motor is None) != (v.battery is None):
+        raise InputError(source, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
+    if v.motor is not None and (not isinstance(v.motor, Motor) or not isinstance(v.battery, Battery)):
+        raise InputError(source, "[motor]/[battery]", f"{type(v.motor).__name__}/{type(v.battery).__name__} are not a "
+                         "workbench Motor and Battery")
+    eng = v.engine
+    if components:
+        check_engine(eng, f"{source}: engine {eng.name}")
+        if v.motor is not None:
+            check_motor(v.motor, f"{source}: motor {v.motor.name}")
+            check_battery(v.battery, f"{source}: battery {v.battery.name}")
+    if eng.fuel_cut_off == "drag_torque" and not np.any(np.asarray(eng.drag_torque_nm) > 0):
+        raise InputError(source, "[engine] fuel_cut_off", "'drag_torque', but the engine has no drag torque (a "
+                         "drag_torque_nm column with positive values)")
+    rpm = RAD_PER_S_PER_RPM
+    top_rpm = eng.max_speed_radps / rpm
+    idle_rpm = eng.idle_speed_radps / rpm
+    min_rpm = None if v.engine_min_speed_radps is None else v.engine_min_speed_radps / rpm
+    if min_rpm is not None:
+        _schema_number(source, "engine", "min_speed_rpm", float(min_rpm))
+        if v.motor is None:
+            raise InputError(source, "[engine] min_speed_rpm", "applies to a hybrid (whose engine can stay decoupled); a "
+                             "conventional car slips its clutch below idle")
+        if min_rpm >= top_rpm:
+            raise InputError(source, "[engine] min_speed_rpm", f"{min_rpm:g} rpm is at or above the engine's maximum speed "
+                             f"{top_rpm:g} rpm (the last speed of its full-load curve): the engine could never run coupled")
+    if v.motor is None:
+        if v.auxiliary_power_w != 0:
+            raise InputError(source, "[battery] auxiliary_power_w", "a conventional car has no battery to draw it from")
+        return
+    _schema_number(source, "motor", "ratio", v.motor_ratio)
+    _schema_number(source, "battery", "auxiliary_power_w", v.auxiliary_power_w)
+    charging_rpm = v.standstill_charging_speed_radps / rpm
+    _schema_number(source, "hybrid", "standstill_charging_speed_rpm", float(charging_rpm))
+    if charging_rpm < idle_rpm - 1e-9:
+        raise InputError(source, "[hybrid] standstill_charging_speed_rpm", f"{charging_rpm:g} rpm is below the engine's idle "
+                         f"speed {idle_rpm:g} rpm: the engine cannot charge there")
+    if v.standstill_charging:
+        motor_top_rpm = v.motor.max_speed_radps / rpm
+        if charging_rpm > top_rpm + 1e-9 or charging_rpm * v.motor_ratio > motor_top_rpm + 1e-9:
+            raise InputError(source, "[hybrid] standstill_charging_speed_rpm", f"{charging_rpm:g} rpm is beyond the "
+                             f"engine's maximum speed {top_rpm:g} rpm or the motor's {motor_top_rpm:g} rpm (at ratio "
+                             f"{v.motor_ratio:g}): the engine could never charge at standstill (set [hybrid] "
+                             "standstill_charging = false to mean that)")
+        if min_rpm is not None and min_rpm > charging_rpm:
+            raise InputError(source, "[engine] min_speed_rpm", f"{min_rpm:g} rpm is above the standstill charging speed "
+                             f"{charging_rpm:g} rpm, which would switch standstill charging off: raise that speed or set "
+                             "[hybrid] standstill_charging = false")
+    check_reference(v.reference, source, v.path)

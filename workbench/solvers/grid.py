@@ -66,10 +66,17 @@ def grid_controls(problem: Problem):
     return kernels.GridControls(co2, p_batt, valid), column, mode, te
 
 
+def battery_curve(battery) -> kernels.BatteryCurve:
+    """The pack's U_i(SoC), R_i(SoC) table as the kernels take it: writable copies of the
+    battery's read-only arrays (numba compiles read-only arrays as another type)."""
+    return kernels.BatteryCurve(*(np.array(a, float) for a in (battery.soc, battery.u_internal_v, battery.r_charge_ohm,
+                                                                battery.r_discharge_ohm)))
+
+
 def battery_limits(battery) -> kernels.BatteryLimits:
     """The pack's capacity and current limits as the kernels take them (constants, and the
     SoC-dependent limits of the battery table where it gives them)."""
-    soc = np.asarray(battery.soc, float)
+    soc = np.array(battery.soc, float)  # a writable copy (see battery_curve)
     return kernels.BatteryLimits(battery.capacity_as, battery.coulombic_efficiency, battery.max_charge_current_a,
                                  battery.max_discharge_current_a, bool(battery.soc_dependent_limits), soc,
                                  np.asarray(battery.max_charge_current_at(soc), float),
@@ -116,7 +123,7 @@ class GridSolver(Solver):
         boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
-        curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
+        curve = battery_curve(bat)
         t0 = time.perf_counter()
         evaluated = 0
         u_soc = bat.u_internal(soc_grid)
@@ -134,8 +141,8 @@ class GridSolver(Solver):
             diagnose_grid(problem, boundary, s_start, target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
-        done = kernels.grid_forward(s_start, controls, soc_grid, bat.soc, bat.u_internal_v, bat.r_charge_ohm,
-                                    bat.r_discharge_ohm, limits, dt, values, boundary, choice, soc_path)
+        done = kernels.grid_forward(s_start, controls, soc_grid, curve.soc, curve.u_internal_v, curve.r_charge_ohm,
+                                    curve.r_discharge_ohm, limits, dt, values, boundary, choice, soc_path)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)

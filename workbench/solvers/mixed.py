@@ -32,7 +32,7 @@ from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, electrics, level_steps, stage_tables
-from .grid import battery_limits
+from .grid import battery_curve, battery_limits
 
 @dataclass
 class CostToGo:
@@ -194,7 +194,7 @@ class MixedSolver(Solver):
         cost = stage.cost_g[..., 0]
         return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
                                     kernels.GridControls(fixed_cost, power, valid),
-                                    kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm),
+                                    battery_curve(bat),
                                     battery_limits(bat), int(n_eval))
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,

@@ -14,11 +14,11 @@ from ..models.conventional import vehicle_reference
 from ..models.cycle import DriveCycle
 from ..models.longitudinal import check_driveable, required_torques
 from ..models.powertrain import prescribe_gears, windows
-from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
+from ..models.vehicle import DEFAULT_VEHICLE, Vehicle, ensure_valid
 from ..units import KM_PER_M
 from . import kernels, resolution
 from .base import Problem, final_ceiling, final_target
-from .grid import battery_limits
+from .grid import battery_curve, battery_limits
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings, with_overrides
@@ -30,8 +30,10 @@ MAX_STEPS = 2_000_000  # time steps of one problem (a 278 h route at 0.5 s; --st
 
 
 def load_vehicle(vehicle: Vehicle | str | None) -> Vehicle:
+    """A vehicle object, or the vehicle file of a name or path; a vehicle built or changed in
+    Python is checked by the rules of a vehicle file (models.vehicle.ensure_valid)."""
     if isinstance(vehicle, Vehicle):
-        return vehicle
+        return ensure_valid(vehicle)
     return Vehicle.load(DEFAULT_VEHICLE if vehicle is None else vehicle)  # '' is an error, not the default
 
 
@@ -201,8 +203,7 @@ def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
     bat = problem.vehicle.battery
     soc = np.empty(n + 1)
     current = np.empty(n)
-    first_bad = kernels.replay_soc(float(result.soc[0]), power, kernels.BatteryCurve(bat.soc, bat.u_internal_v,
-                                   bat.r_charge_ohm, bat.r_discharge_ohm), battery_limits(bat), dt, soc, current)
+    first_bad = kernels.replay_soc(float(result.soc[0]), power, battery_curve(bat), battery_limits(bat), dt, soc, current)
     co2 = win.co2_rate_g_per_s(rows, column, result.mode, result.motor_torque_nm)
     return {"soc": soc, "battery_current_a": current, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt),
             "distance_m": problem.required.distance_m, "first_limit_broken": None if first_bad == n else int(first_bad)}

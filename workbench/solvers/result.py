@@ -208,5 +208,5 @@ def build_result(problem: Problem, trajectory: Trajectory, method: str, assumpti
         battery_current_a=tr.battery_current_a, battery_power_w=tr.battery_power_w, soc=tr.soc,
         co2_g_per_s=tr.co2_g / dt, friction_brake_torque_nm=op["friction_brake_torque_nm"],
         gearbox_speed_radps=op["gearbox_speed_radps"], motor_speed_radps=op["motor_speed_radps"], motor_off=op["motor_off"],
-        distance_m=req.distance_m, runtime_s=runtime_s, counts=counts, assumptions=list(ASSUMPTIONS) + list(assumptions),
+        distance_m=req.distance_m, runtime_s=runtime_s, counts=counts, assumptions=list(ASSUMPTIONS) + list(assumptions) + list(req.notes),
         decision_tables=tr.decision_tables)

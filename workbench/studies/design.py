@@ -122,22 +122,11 @@ def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
-_REFERENCES: dict = {}
-
-
 def _reference_vehicle(name: str) -> Vehicle:
-    """The reference car, loaded once per content of its file (an edited file is read again)."""
-    from ..shipped import MAPS_DIR
+    """The reference car, loaded once per content of its file and of its component files."""
+    from ..models.vehicle import reference_vehicle
 
-    path = Path(name) if Path(name).suffix else MAPS_DIR / f"{name}.toml"
-    try:
-        st = path.stat()
-        stamp = (str(path), st.st_size, st.st_mtime_ns)
-    except OSError:
-        return Vehicle.load(name)  # let the loader say what is wrong
-    if stamp not in _REFERENCES:
-        _REFERENCES[stamp] = Vehicle.load(name)
-    return _REFERENCES[stamp]
+    return reference_vehicle(name)
 
 
 _CODE: list = []
