@@ -111,7 +111,7 @@ def _vehicle_with_efficiency_map(tmp_path, values):
     rows = "\n".join(f"{s}," + ",".join(str(values(s, t)) for t in (0, 50, 100, 200)) for s in (0, 2000, 4000, 8000))
     grid.write_text("# values: efficiency\nspeed_rpm\\torque_nm,0,50,100,200\n" + rows + "\n")
     text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace(
-        "efficiency = 0.92 ", f'efficiency_map = "{grid}"\n# ').replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
+        "efficiency = 0.92 ", f'efficiency_map = "{grid}"\nmap_extrapolation = "clamp"\n# ').replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace(
         '"motor_pm49', f'"{MAPS_DIR}/motor_pm49').replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6')
     p = tmp_path / "v.toml"
     p.write_text(text)

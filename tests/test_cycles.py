@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from workbench import DriveCycle
+from workbench.errors import InputError
 
 # name: (duration s, distance m, relative tolerance on distance)
 REFERENCE = {
@@ -73,3 +74,83 @@ def test_an_irregular_trace_is_brought_onto_a_regular_grid():
     r = c.resample(0.1)
     assert r.is_regular and r.time_s[-1] == pytest.approx(3.1)
     assert r.distance_m == pytest.approx(c.distance_m, rel=1e-9)
+
+
+# ------------------------------------------------------------------------------------------
+# Elevation: turned into grade, or refused when a grade column contradicts it (issue 25)
+# ------------------------------------------------------------------------------------------
+def _climb(rise_m: float, speed_mps: float = 15.0, n: int = 400, with_grade=None):
+    """A cycle at constant speed (after a launch) whose road rises ``rise_m`` evenly along it."""
+    t = np.arange(n, dtype=float)
+    v = np.minimum(t, speed_mps)
+    s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]))])
+    h = 100.0 + rise_m * s / s[-1]
+    return DriveCycle(t, v, with_grade, name="climb", elevation_m=h)
+
+
+def test_an_elevation_column_gives_the_grade_whose_slope_force_does_the_work_of_the_climb(hybrid):
+    from workbench import required_torques
+
+    climb, flat = _climb(500.0), _climb(0.0)
+    sin = 500.0 / climb.distance_m
+    moving = climb.speed_mps > 0
+    # the distance runs along the road: d(elevation)/d(distance) is the sine, the grade the tangent
+    assert climb.grade_m_per_m[moving] == pytest.approx(sin / np.sqrt(1 - sin ** 2), rel=1e-9)
+    a, b = required_torques(hybrid, climb, 1.0), required_torques(hybrid, flat, 1.0)
+    work_j = np.sum((a.force_n - b.force_n) * a.speed_mps * a.step_s)
+    m, g = hybrid.mass_kg, hybrid.gravity_mps2
+    # the extra wheel work is m g h (less the rolling resistance's cos(alpha) share)
+    assert work_j == pytest.approx(m * g * 500.0 - m * g * hybrid.rolling_resistance * (1 - np.sqrt(1 - sin ** 2)) * climb.distance_m,
+                                   rel=1e-6)
+
+
+def test_a_cycle_file_with_only_an_elevation_column_is_driven_uphill(tmp_path, hybrid):
+    from workbench import required_torques
+
+    c = _climb(500.0)
+    path = tmp_path / "climb.csv"
+    path.write_text("time_s,speed_mps,elevation_m\n" + "\n".join(f"{t:g},{v:g},{h:.9g}" for t, v, h in
+                                                                 zip(c.time_s, c.speed_mps, c.elevation_m)) + "\n")
+    loaded = DriveCycle.load(path)
+    assert loaded.grade_m_per_m.max() == pytest.approx(c.grade_m_per_m.max(), rel=1e-5)  # the file's 9 digits
+    flat = DriveCycle(c.time_s, c.speed_mps, name="flat")
+    assert required_torques(hybrid, loaded, 1.0).torque_nm.sum() > required_torques(hybrid, flat, 1.0).torque_nm.sum() * 1.5
+
+
+def test_an_elevation_beside_a_grade_column_that_contradicts_it_is_refused():
+    zero = np.zeros(400)
+    with pytest.raises(InputError, match=r"climb: elevation_m, sample \d+ .*the grade column gives an elevation of 100.0 m "
+                                         r"there, the elevation column .* the two columns describe different roads"):
+        _climb(500.0, with_grade=zero)
+    agreeing = _climb(500.0)
+    DriveCycle(agreeing.time_s, agreeing.speed_mps, agreeing.grade_m_per_m, name="both", elevation_m=agreeing.elevation_m)
+
+
+def test_an_elevation_that_rises_while_the_vehicle_stands_or_steeper_than_a_road_is_refused():
+    t = np.arange(10.0)
+    v = np.array([0, 0, 0, 1, 2, 3, 3, 3, 3, 3.0])
+    with pytest.raises(InputError, match=r"elevation_m, samples 0-2 \(t = 0-2 s\): the elevation changes by 5 m while the vehicle stands"):
+        DriveCycle(t, v, name="stand", elevation_m=np.array([0, 5, 5, 5, 5, 5, 5, 5, 5, 5.0]))
+    with pytest.raises(InputError, match=r"elevation_m, sample \d+ .*grade of \d+ %.*no road is steeper"):
+        DriveCycle(t, v, name="wall", elevation_m=np.concatenate([np.zeros(5), 10 * np.arange(5.0)]))
+
+
+def test_the_shipped_cycles_with_an_elevation_have_a_grade_that_agrees_with_it():
+    with_elevation = [n for n in DriveCycle.names() if DriveCycle.load(n).elevation_m is not None]
+    assert with_elevation == ["NREL2VAIL"]  # and its grade column is used as it is: its optimum stays 116.93 g/km
+    from workbench.models.cycle import _distance_m
+
+    c = DriveCycle.load("NREL2VAIL")
+    risen = c.elevation_m[0] + np.concatenate([[0.0], np.cumsum(np.sin(np.arctan(0.5 * (c.grade_m_per_m[1:] + c.grade_m_per_m[:-1])))
+                                                                 * np.diff(_distance_m(c.time_s, c.speed_mps)))])
+    assert np.max(np.abs(risen - c.elevation_m)) < 5.0
+
+
+def test_cycle_arrays_are_read_only_and_a_loaded_cycle_cannot_be_changed_for_later_loads():
+    c = DriveCycle.load("NEDC")
+    with pytest.raises(ValueError, match="read-only"):
+        c.speed_mps[:] *= 2
+    assert DriveCycle.load("NEDC").max_speed_kmh == pytest.approx(120.0)
+    mine = np.array([0.0, 1.0, 2.0])
+    DriveCycle(np.arange(3.0), mine, name="mine")
+    mine[0] = 0.5  # the caller's own array stays the caller's

@@ -193,7 +193,7 @@ def test_an_inverter_divides_the_motoring_current_and_multiplies_the_generating_
     r = optimize(v, "NEDC")
     assert r.co2_g_per_km > nedc_result.co2_g_per_km + nedc_result.error_estimate_g_per_km + r.error_estimate_g_per_km
     assert variant(hybrid, {"motor.inverter_efficiency": 1.0}).motor is hybrid.motor
-    with pytest.raises(InputError, match=r"inverter_efficiency.*not in \(0, 1\]"):
+    with pytest.raises(InputError, match=r"inverter_efficiency.*not in \[0.5, 1\]"):
         variant(hybrid, {"motor.inverter_efficiency": 1.2})
 
 

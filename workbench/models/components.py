@@ -247,8 +247,9 @@ class Engine:
             g = replace(g, values=g.values * float(co2_g_per_g_fuel))  # the CO2 of burning the fuel completely
             kind = "co2_g_per_s"
         elif kind == "fuel_g_per_s":
-            known = f" (this map's own metadata give {lhv:g} MJ/kg x {co2_per_mj:g} g/MJ = {lhv * co2_per_mj / 1000:.4g})" \
-                if lhv is not None and co2_per_mj is not None else ""
+            meta = g.metadata
+            known = (f" (this map's own metadata give {meta['fuel_lhv_mj_per_kg']} MJ/kg x {meta['co2_g_per_mj']} g/MJ = "
+                     f"{lhv * co2_per_mj / 1000:.4g})" if lhv is not None and co2_per_mj is not None else "")
             raise InputError(map_path, "metadata 'values'", f"'fuel_g_per_s': a fuel map needs the fuel's CO2 per gram: "
                              f"give [engine] co2_g_per_g_fuel in the vehicle file (about 3.17 for gasoline, 3.16 for "
                              f"diesel, 2.75 for methane){known}")

@@ -148,11 +148,16 @@ def _fmt(v) -> str:
 # ---------------------------------------------------------------------------------------------
 # Fingerprints: what a result depends on, for the content-addressed result store
 # ---------------------------------------------------------------------------------------------
+#: fields no result depends on: where the data came from, and the battery's cell counts (they only
+#: scale the per-cell plausibility checks)
+NOT_FINGERPRINTED = ("path", "sources", "source_data", "source", "cells_in_series", "cells_in_parallel")
+
+
 def _feed(h, obj, with_name: bool):
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         h.update(type(obj).__name__.encode())
         for f in dataclasses.fields(obj):
-            if f.name in ("path", "sources", "source_data", "source") or (f.name == "name" and not with_name):
+            if f.name in NOT_FINGERPRINTED or (f.name == "name" and not with_name):
                 continue
             h.update(f.name.encode())
             _feed(h, getattr(obj, f.name), with_name)
