@@ -39,7 +39,7 @@ def test_a_file_edited_to_some_sizes_is_the_variant_of_the_same_keys(tmp_path, h
     edited = Vehicle.load(_file(tmp_path, lambda t: t.replace("\npower_scale = 1.0", "\npower_scale = 1.2").replace(
         "modules_in_series = 40", "modules_in_series = 50")))
     varied = variant(Vehicle.load(_absolute_copy(tmp_path)), changes)
-    expected = 1633.0 + MOTOR_KG_PER_KW * 0.2 * hybrid.motor.max_power_w / 1e3 + MODULE_KG * 10  # 15.9 kg before only by --vary
+    expected = 1633.0 + MOTOR_KG_PER_KW * 0.2 * hybrid.motor.max_power_w / 1e3 + MODULE_KG * 10  # the file kept 1633 kg before
     assert edited.mass_kg == pytest.approx(expected) and varied.mass_kg == pytest.approx(expected)
     assert fingerprint(edited, with_name=False) == fingerprint(varied, with_name=False)
     cycle = DriveCycle.load("NEDC").slice(780, 1000)

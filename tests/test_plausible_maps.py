@@ -205,3 +205,23 @@ def test_an_engine_map_extended_on_load_is_named_in_the_result(tmp_path):
 
 def _short_cycle():
     return DriveCycle.load("NEDC").slice(780, 1000)
+
+
+# --- motor and gearbox efficiencies: checked as before -----------------------------------------------------
+def test_a_motor_or_gearbox_efficiency_above_one_is_refused_naming_the_point(tmp_path):
+    motor = tmp_path / "motor_pm49_efficiency.csv"
+    text = (MAPS_DIR / "motor_pm49_efficiency.csv").read_text().splitlines()
+    k = next(i for i, line in enumerate(text) if line.startswith("3000,"))
+    cells = text[k].split(",")
+    cells[3] = "1.05"
+    text[k] = ",".join(cells)
+    motor.write_text("\n".join(text) + "\n")
+    path = _car(tmp_path, lambda t: t.replace(f'"{MAPS_DIR / "motor_pm49_current.csv"}"', f'"{motor}"'))
+    with pytest.raises(InputError, match=r"motor_pm49_efficiency.csv: speed 3000 rpm, torque -?[\d.]+ N m: efficiency 1.05 is "
+                                         r"not in \(0, 1\]"):
+        Vehicle.load(path)
+    gearbox = tmp_path / "gearbox.csv"
+    gearbox.write_text("# values: efficiency\nspeed_rpm\\torque_nm,0,300\n0,0.9,0.9\n7000,0.9,1.01\n")
+    path = _car(tmp_path, lambda t: t.replace("efficiency = 0.92 ", f'efficiency_map = "{gearbox}"\n# '))
+    with pytest.raises(InputError, match=r"gearbox.csv: speed 7000 rpm, torque 300 N m: efficiency 1.01 is not in \(0, 1\]"):
+        Vehicle.load(path)

@@ -25,6 +25,11 @@ def test_a_loaded_vehicles_arrays_are_read_only_so_no_later_load_is_changed():
         with pytest.raises(ValueError, match="read-only"):
             array[:] *= 0.5  # the notebook line that halved the CO2 of every later load of the session
     assert Vehicle.load().engine.co2_g_per_s.sum() == before
+    import pickle
+
+    shipped = pickle.loads(pickle.dumps(v))  # as a Dask worker receives it
+    with pytest.raises(ValueError, match="read-only"):
+        shipped.battery.soc[0] = 0.5
     mine = np.array([3.0, 2.0, 1.0])
     w = dataclasses.replace(v, gear_ratios=mine, driveline_efficiency=np.full(3, 0.9))
     mine[0] = 9.0  # the caller's own array stays the caller's, and the vehicle keeps its copy

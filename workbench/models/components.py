@@ -51,8 +51,15 @@ def freeze_arrays(obj, names) -> None:
     """Replace the array fields ``names`` of a frozen dataclass by read-only arrays (None stays)."""
     for name in names:
         value = getattr(obj, name)
-        if value is not None:
-            object.__setattr__(obj, name, frozen_array(value, None if np.asarray(value).dtype.kind in "iub" else float))
+        if value is None:
+            continue
+        try:
+            kind = np.asarray(value).dtype.kind
+            array = frozen_array(value, None if kind in "iub" else float)
+        except (TypeError, ValueError):  # not numbers: kept as given, for the checks to name (check_vehicle)
+            array = np.array(value, dtype=object)
+            array.flags.writeable = False
+        object.__setattr__(obj, name, array)
 
 
 def _check_increasing(path, name, x):
@@ -215,6 +222,10 @@ class Engine:
     ARRAYS = ("speed_radps", "torque_nm", "co2_g_per_s", "full_load_speed_radps", "full_load_torque_nm", "drag_torque_nm")
 
     def __post_init__(self):
+        freeze_arrays(self, self.ARRAYS)
+
+    def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
+        self.__dict__.update(state)
         freeze_arrays(self, self.ARRAYS)
 
     @classmethod
@@ -473,6 +484,10 @@ class Motor:
     def __post_init__(self):
         freeze_arrays(self, self.ARRAYS)
 
+    def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
+        self.__dict__.update(state)
+        freeze_arrays(self, self.ARRAYS)
+
     @classmethod
     def from_files(cls, map_path: Path, limits_path: Path, extrapolation: str = "error",
                    no_load_losses: str = "nearest") -> "Motor":
@@ -639,7 +654,16 @@ def check_monotone_current(path, motor: "Motor"):
     s = np.unique(np.concatenate([np.linspace(motor.speed_radps[0], motor.speed_radps[-1], 4 * len(motor.speed_radps) + 1),
                                   motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
     s = s[s <= motor.max_speed_radps]
-    for speed in s:
+    # all speeds at once: the torque points [lo, the map's torques clipped to [lo, hi], hi] in order;
+    # a clipped point repeats a limit (no torque step), so only steps of positive torque count
+    lo, hi = np.asarray(motor.min_torque_nm(s), float), np.asarray(motor.max_torque_nm(s), float)
+    grid = np.asarray(motor.torque_nm, float)
+    t_all = np.concatenate([lo[:, None], np.clip(grid[None, :], lo[:, None], hi[:, None]), hi[:, None]], axis=1)
+    cur_all = motor.current_a_at(np.broadcast_to(s[:, None], t_all.shape), t_all)
+    skip = (s == 0.0) & (not np.any(motor.current_row_a(0.0)))
+    if not np.any((np.diff(t_all, axis=1) > 0) & (np.diff(cur_all, axis=1) <= 0) & ~skip[:, None]):
+        return
+    for speed in s:  # the first speed that fails, for the message
         if speed == 0.0 and not np.any(motor.current_row_a(0.0)):
             continue  # no current at standstill whatever the torque: [motor] no_load_losses = 'zero' says so
         lo, hi = float(motor.min_torque_nm(speed)), float(motor.max_torque_nm(speed))
@@ -787,6 +811,10 @@ class Battery:
     ARRAYS = ("soc", "u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a")
 
     def __post_init__(self):
+        freeze_arrays(self, self.ARRAYS)
+
+    def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
+        self.__dict__.update(state)
         freeze_arrays(self, self.ARRAYS)
 
     @classmethod

@@ -103,6 +103,13 @@ class DriveCycle:
                 value.flags.writeable = False
                 object.__setattr__(self, label, value)
 
+    def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
+        self.__dict__.update(state)
+        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):
+            value = self.__dict__.get(label)
+            if isinstance(value, np.ndarray) and value.flags.writeable:
+                value.flags.writeable = False
+
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
                 f"{self.max_speed_kmh:.1f} km/h, {len(self.time_s)} samples)")

@@ -66,6 +66,10 @@ class Vehicle:
     def __post_init__(self):
         freeze_arrays(self, ("gear_ratios", "driveline_efficiency"))
 
+    def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
+        self.__dict__.update(state)
+        freeze_arrays(self, ("gear_ratios", "driveline_efficiency"))
+
     def extrapolations(self) -> list[str]:
         """What the vehicle's maps give beyond their own data, for a result's assumptions: the
         grid lines the engine and motor maps and the battery table were extended by on load
@@ -231,6 +235,10 @@ class GearboxEfficiencyMap:
     extrapolation: str = "error"
 
     def __post_init__(self):
+        freeze_arrays(self, ("speed_radps", "torque_nm", "efficiency"))
+
+    def __setstate__(self, state):  # unpickled: read-only again
+        self.__dict__.update(state)
         freeze_arrays(self, ("speed_radps", "torque_nm", "efficiency"))
 
     @property
