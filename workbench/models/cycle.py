@@ -144,7 +144,6 @@ class DriveCycle:
     @classmethod
     def _from_file(cls, path: Path) -> "DriveCycle":
         f, cols = read_table(path, ["time_s", "speed_mps"], ["grade_m_per_m", "elevation_m", "gear"])
-        n = len(cols["time_s"])
         phases = {}
         for key, value in f.metadata.items():
             if key.startswith("phase_"):

@@ -41,7 +41,6 @@ import copy
 import dataclasses
 import hashlib
 import json
-import numbers
 
 import numpy as np
 
