@@ -529,11 +529,12 @@ def _reference_file(reference: str) -> Path:
 
 
 _REFERENCES: dict = {}
+_PARSED: dict = {}
 
 
 def _vehicle_files(path: Path, data: dict) -> list[Path]:
-    """The files a vehicle file's vehicle is built from: itself and its component files."""
-    files = [path]
+    """The component files a vehicle file's vehicle is built from."""
+    files = []
     for section, key in (("engine", "map"), ("engine", "full_load"), ("motor", "map"), ("motor", "limits"),
                          ("battery", "file"), ("driveline", "efficiency_map")):
         if key in data.get(section, {}):
@@ -543,17 +544,35 @@ def _vehicle_files(path: Path, data: dict) -> list[Path]:
     return files
 
 
+def _parsed(path: Path):
+    """(contents, component files) of a vehicle file, parsed once per content of the file (the key
+    is its SHA-256); raises OSError or a TOML error for the caller to word."""
+    import hashlib
+
+    raw = path.read_bytes()
+    key = (str(path.resolve()), hashlib.sha256(raw).hexdigest())
+    if key not in _PARSED:
+        if len(_PARSED) >= 64:
+            _PARSED.clear()
+        data = tomllib.loads(raw.decode("utf-8"))
+        try:
+            files = _vehicle_files(path.resolve(), data)
+        except (InputError, TypeError, AttributeError):
+            files = None  # a component the loader will name
+        _PARSED[key] = (data, files)
+    return _PARSED[key]
+
+
 def reference_vehicle(reference: str) -> Vehicle:
     """The reference car named by a ``[reference] vehicle`` (a shipped name or a file path),
     loaded once per content of its file and of every component file it names (an edited
     reference map is read again). Shared between callers: its arrays are read-only."""
     path = _reference_file(reference)
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-        files = _vehicle_files(path.resolve(), data)
-    except (OSError, ValueError, InputError, TypeError, AttributeError):
+        _, files = _parsed(path)
+    except (OSError, ValueError):
         return Vehicle.load(reference)  # the loader says what is wrong
-    key = content_key(*files)
+    key = None if files is None else content_key(path, *files)
     if key is None:
         return Vehicle.load(reference)
     if key not in _REFERENCES:
@@ -580,7 +599,7 @@ def check_reference(reference: str | None, source, own_path: Path | None = None)
         raise InputError(source, "[reference] vehicle", "names the vehicle itself: the reference is the conventional car "
                          "the hybrid's saving is measured against")
     try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
+        data, _ = _parsed(path)
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
         raise InputError(source, "[reference] vehicle", f"{path}: cannot be read as a vehicle file ({e})") from None
     if "motor" in data or "battery" in data:
