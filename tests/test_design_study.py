@@ -235,10 +235,7 @@ def test_the_same_sweep_runs_on_a_dask_scheduler_at_an_address(serial, short_cyc
                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
     worker = None
     try:
-        for _ in range(300):
-            if info.exists() and info.stat().st_size:
-                break
-            time.sleep(0.1)
+        _wait_for(lambda: info.exists() and info.stat().st_size > 0, sched)
         address = json.loads(info.read_text())["address"]
         assert address.startswith("tcp://127.0.0.1:")
         worker = subprocess.Popen([*worker_cmd, address, "--nworkers", "2", "--nthreads", "1", "--no-dashboard"],
@@ -256,21 +253,38 @@ def test_the_same_sweep_runs_on_a_dask_scheduler_at_an_address(serial, short_cyc
                     p.kill()
 
 
-def test_an_interrupted_cli_sweep_resumes_without_recomputing_finished_tasks(tmp_path):
-    out = tmp_path / "study"
-    args = [sys.executable, "-m", "workbench.cli", "sweep", "--cycle", "NEDC", "--vary", "motor.power_scale=0.5,0.6,0.7,0.8,0.9,1.0",
-            "--vary", "battery.strings_in_parallel=1,2", "--step", "1", "--scheduler", "synchronous", "--out", str(out)]
-    p = subprocess.Popen(args, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    tasks = out / "tasks"
-    deadline = time.monotonic() + 240  # a loaded machine is slow; the point is to stop it half-way
-    while time.monotonic() < deadline and not (tasks.exists() and len(list(tasks.glob("*.json"))) >= 2):
+def _wait_for(condition, process=None):
+    """Until ``condition()`` holds (an event, not a time): each look costs 50 ms; a process that
+    ended before it is a failure of the test, not a wait for ever."""
+    while not condition():
+        if process is not None and process.poll() is not None:
+            raise AssertionError(f"the process ended ({process.returncode}) before the event: {process.communicate()}")
         time.sleep(0.05)
+
+
+def test_an_interrupted_cli_sweep_resumes_without_recomputing_finished_tasks(tmp_path):
+    """Two optima computed, the third waits for an event the test never gives: Ctrl-C reaches the
+    sweep while a task runs, whatever the machine's speed (no time limit anywhere)."""
+    cycle = tmp_path / "nedc_300.csv"
+    DriveCycle.load("NEDC").part(0, 300).to_dataframe()[["time_s", "speed_mps"]].to_csv(cycle, index=False)
+    out, gate = tmp_path / "study", tmp_path / "gate"
+    gate.mkdir()
+    args = ["sweep", "--cycle", str(cycle), "--vary", "motor.power_scale=0.5,0.6,0.7,0.8,0.9,1.0",
+            "--vary", "battery.strings_in_parallel=1,2", "--step", "1", "--scheduler", "synchronous", "--out", str(out)]
+    tests = str(Path(__file__).parent)
+    env = dict(os.environ, WORKBENCH_TEST_GATE=str(gate), WORKBENCH_TEST_GATE_AFTER="2", NUMBA_NUM_THREADS="1",
+               PYTHONPATH=os.pathsep.join([tests, os.environ.get("PYTHONPATH", "")]))
+    p = subprocess.Popen([sys.executable, "-m", "gated_tasks", *args], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                         text=True, env=env)
+    _wait_for(lambda: any(gate.glob("waiting-*")), p)  # two optima stored, the third task running
     p.send_signal(signal.SIGINT)
-    _, err = p.communicate(timeout=60)
+    _, err = p.communicate()
+    tasks = out / "tasks"
     done = len(list(tasks.glob("*.json")))
-    assert p.returncode == 130 and "resumes" in err
-    assert 2 <= done < 12 and not list(tasks.glob(".*partial"))
-    r = subprocess.run(args, capture_output=True, text=True, timeout=300)
+    assert p.returncode == 130 and "resumes" in err and "Traceback" not in err, err
+    assert done == 2 and not list(tasks.glob(".*partial"))
+    r = subprocess.run([sys.executable, "-m", "workbench.cli", *args], capture_output=True, text=True,
+                       env=dict(os.environ, NUMBA_NUM_THREADS="1"))
     assert r.returncode == 0, r.stderr
     m = re.search(r"(\d+) computed on .*?, (\d+) read from the store", r.stdout)
     assert m and int(m.group(1)) == 12 - done and int(m.group(2)) == done, r.stdout
@@ -420,10 +434,10 @@ def test_a_scheduler_that_cannot_be_reached_leaves_no_study_folder_behind(tmp_pa
     from workbench.errors import InputError
     from workbench.studies import execution
 
-    def unreachable(scheduler, workers):
+    def unreachable(scheduler, workers, say_=None):
         raise InputError("scheduler", scheduler, "cannot connect: Timed out")
 
-    monkeypatch.setattr(execution, "open_client", unreachable)
+    monkeypatch.setattr(execution, "open_cluster", unreachable)
     out = tmp_path / "study"
     vary = {"motor.power_scale": [0.5, 0.75, 1.0, 1.25]}
     with pytest.raises(InputError, match="cannot connect"):
@@ -455,3 +469,104 @@ def test_the_default_level_current_stays_within_the_packs_limit(hybrid):
     big = variant(hybrid, {"motor.power_scale": 20.0})
     assert default_level_current_a(big) == pytest.approx(25.0)
     assert optimize(big, "NEDC", error_estimate=False, with_reference=False).co2_g_per_km > 0  # was "one level ... 160 A"
+
+
+# --- a study is counted, estimated and refused before it is built; built as it runs ---------------
+def test_a_sweep_says_its_estimate_before_it_builds_a_variant_and_builds_them_as_they_are_solved(short_cycles, monkeypatch,
+                                                                                                 capsys):
+    """It built and keyed every variant first, saying nothing (10^4 variants: minutes of silence)."""
+    from workbench.studies import design
+
+    built, said, at_first_solve = [], [], []
+    real_variant, real_solve = design.variant, design.solve_task
+
+    def counted(vehicle, changes):
+        built.append(len(changes))
+        return real_variant(vehicle, changes)
+
+    def first_solve(payload):
+        if not at_first_solve:
+            at_first_solve.append(sum(1 for n in built if n == 2))
+        return real_solve(payload)
+
+    monkeypatch.setattr(design, "variant", counted)
+    monkeypatch.setattr(design, "solve_task", first_solve)
+    monkeypatch.setattr(design, "say", lambda line: said.append((line, sum(1 for n in built if n == 2))), raising=False)
+    monkeypatch.setenv("WORKBENCH_PROGRESS", "1")
+    t = sweep(cycles=short_cycles[:1], vary=VARY, step_s=1.0, scheduler="synchronous")
+    assert len(t) == 12 and (t["status"] == "ok").all()
+    line, combinations_built = said[0]
+    assert re.match(r"sweep: 12 variant\(s\) x 1 cycle\(s\) = 12 optima; estimated at up to \d+ s on 1 worker\(s\)", line), line
+    assert combinations_built == 0            # said before any combination was built
+    assert at_first_solve[0] <= 4             # the first optimum after four variants, not after all twelve
+    assert "0/12" in capsys.readouterr().err  # the bar from the start
+
+
+def test_a_sweep_estimated_beyond_the_time_limit_of_a_solve_is_refused_in_one_line_before_anything_is_built(tmp_path, capsys,
+                                                                                                            monkeypatch):
+    """10^6 variants were allowed (about 18 h and 5 GB before the first solve, with no estimate)."""
+    from workbench.cli import main
+    from workbench.studies import design
+
+    def never(*a, **k):
+        raise AssertionError("a variant was built")
+
+    values = ",".join(f"{0.5 + i * 1e-3:.3f}" for i in range(1000))
+    monkeypatch.setattr(design, "variant", never)
+    args = ["sweep", "--vary", f"motor.power_scale={values}", "--vary", f"engine.displacement_scale={values}", "--quiet"]
+    assert main(args + ["--out", str(tmp_path / "big")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert re.search(r"sweep: size: 1,000,000 variant\(s\) x 1 cycle\(s\) = 1,000,000 optima are estimated at more than "
+                     r"[0-9.]+ h to build and key the variants alone.*the limit is 60 min; WORKBENCH_TIME_LIMIT_MIN lifts it",
+                     err), err
+    monkeypatch.undo()
+    monkeypatch.setenv("WORKBENCH_TIME_LIMIT_MIN", "0.01")  # 0.6 s: two optima of the NEDC are estimated longer
+    assert main(["sweep", "--vary", "motor.power_scale=0.8,1", "--scheduler", "synchronous", "--quiet",
+                 "--out", str(tmp_path / "small")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(r"= 2 optima are estimated at up to \d+ s on 1 worker\(s\); vary fewer "
+                                                    r"values, or use more workers \(the limit is 0.01 min", err), err
+    assert not (tmp_path / "big").exists() and not (tmp_path / "small").exists()
+
+
+def test_the_estimate_of_a_study_follows_the_size_of_its_problems(hybrid, short_cycles):
+    """One optimum's figure grows with the SoC levels a bigger battery gets (3 strings: 3 times the
+    levels at the same level current) and with the steps; the study's is the sum over its variants
+    (exact for one varied key, the product of the keys' factors for several)."""
+    from workbench.solvers import Settings
+    from workbench.studies.design import estimate_sweep, solve_seconds, value_lists
+
+    nedc = DriveCycle.load("NEDC")
+    base = solve_seconds(hybrid, nedc, Settings())
+    assert solve_seconds(hybrid, nedc, Settings(step_s=1.0)) == pytest.approx(base / 4, rel=0.02)  # half the steps, levels
+    three = solve_seconds(variant(hybrid, {"battery.strings_in_parallel": 3}), nedc, Settings())
+    assert 3 < three / base < 10
+    one_key = {"battery.strings_in_parallel": [1, 2, 3]}
+    e = estimate_sweep(hybrid, [nedc], value_lists(hybrid, one_key), Settings(), workers=2)
+    direct = sum(solve_seconds(variant(hybrid, {"battery.strings_in_parallel": k}), nedc, Settings()) for k in (1, 2, 3))
+    assert e.solve_s == pytest.approx(direct, rel=1e-9) and e.tasks == 3 and e.wall_s == pytest.approx(e.build_s + direct / 2)
+    two = estimate_sweep(hybrid, [nedc], value_lists(hybrid, VARY), Settings(), workers=1)
+    every = sum(solve_seconds(variant(hybrid, {"battery.strings_in_parallel": k, "motor.power_scale": p}), nedc, Settings())
+                for k in VARY["battery.strings_in_parallel"] for p in VARY["motor.power_scale"])
+    assert two.solve_s == pytest.approx(every, rel=0.3)
+    resumed = estimate_sweep(hybrid, [nedc], value_lists(hybrid, one_key), Settings(), workers=2, stored=2)
+    assert resumed.solve_s == pytest.approx(direct / 3) and resumed.stored == 2
+
+
+def test_a_combination_that_cannot_be_built_is_a_row_with_its_reason(short_cycles, monkeypatch):
+    from workbench.studies import design
+
+    real = design.variant
+
+    def refuse_one(vehicle, changes):
+        if changes == {"battery.strings_in_parallel": 2, "motor.power_scale": 0.6}:
+            raise InputError("my.toml", "[battery]", "these two together are not a battery")
+        return real(vehicle, changes)
+
+    monkeypatch.setattr(design, "variant", refuse_one)
+    t = sweep(cycles=short_cycles[:1], vary=VARY, step_s=1.0, scheduler="synchronous", progress=False)
+    bad = t[t["status"] == "invalid"]
+    assert len(bad) == 1 and "these two together are not a battery (in the variant battery.strings_in_parallel=2, " \
+                               "motor.power_scale=0.6)" in bad["reason"].iloc[0]
+    assert (t[t["status"] != "invalid"]["status"] == "ok").all() and len(t) == 12

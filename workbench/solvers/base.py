@@ -193,11 +193,9 @@ WORK_RATE_PER_S = {"mixed": 20e6, "exact": 100e6, "grid": 6e6}
 SAY_ESTIMATE_ABOVE_S = 30.0
 
 
-def check_work(problem: Problem, transitions: float, what: str, say=None, method: str = "mixed") -> float:
-    """The time a solve of about ``transitions`` state transitions is estimated to take at most:
-    refused with the estimate and the option that lifts it beyond WORKBENCH_TIME_LIMIT_MIN
-    (default TIME_LIMIT_MIN, 60 min; inf: no limit), said beforehand when it is longer than
-    SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
+def time_limit_min() -> float:
+    """TIME_LIMIT_MIN, or the environment's WORKBENCH_TIME_LIMIT_MIN (inf: no limit) [min]: the
+    longest a solve, or a design study, may be estimated to take before it is refused."""
     import os
 
     text = os.environ.get(TIME_LIMIT_ENV, "").strip()
@@ -209,6 +207,15 @@ def check_work(problem: Problem, transitions: float, what: str, say=None, method
         from ..errors import InputError
 
         raise InputError(TIME_LIMIT_ENV, text, "is not a positive number of minutes")
+    return limit_min
+
+
+def check_work(problem: Problem, transitions: float, what: str, say=None, method: str = "mixed") -> float:
+    """The time a solve of about ``transitions`` state transitions is estimated to take at most:
+    refused with the estimate and the option that lifts it beyond WORKBENCH_TIME_LIMIT_MIN
+    (default TIME_LIMIT_MIN, 60 min; inf: no limit), said beforehand when it is longer than
+    SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
+    limit_min = time_limit_min()
     estimate_s = float(transitions) / WORK_RATE_PER_S[method]
     s = problem.settings
     if estimate_s > 60 * limit_min:

@@ -16,6 +16,7 @@ cannot drive the cycle (a failed task never stops the sweep). ``out`` gets ``res
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -27,6 +28,7 @@ from pathlib import Path
 from .. import __version__
 from ..errors import InputError, WorkbenchError
 from ..files import write_atomically, write_text_atomically
+from ..progress import say
 from ..models.cycle import DriveCycle
 from ..models.design import fingerprint, sizes, split_key, variant
 from ..models.vehicle import Vehicle
@@ -97,18 +99,8 @@ def parse_vary(text: str) -> tuple[str, list]:
 
 def variants(vehicle: Vehicle, vary: dict) -> list[dict]:
     """Every combination of the values in ``vary`` (the first key varies slowest)."""
-    if not isinstance(vary, dict):
-        raise InputError("vary", repr(vary), "is not a dict of 'section.key': [values]")
-    keys = list(vary)
-    for key in keys:
-        split_key(vehicle.name, key)
-    lists = [_values(k, vary[k]) for k in keys]
-    n = 1
-    for values in lists:
-        n *= len(values)
-    if n > MAX_TASKS:
-        raise InputError("vary", ", ".join(keys), f"makes {n:,} variants; at most {MAX_TASKS:,}")
-    return [dict(zip(keys, combo)) for combo in itertools.product(*lists)]
+    lists = value_lists(vehicle, vary)
+    return [dict(zip(lists, combo)) for combo in itertools.product(*lists.values())]
 
 
 def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
@@ -227,10 +219,45 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
     """The optimum of every variant of ``vehicle`` (every combination of ``vary``: 'section.key'
     -> values) on every cycle, as a tidy pandas table; see the module's documentation.
 
-    ``scheduler``/``workers``: where the tasks run (workbench.studies.execution). ``out``: a
-    folder for the table and the result store (a second run with the same arguments reads every
-    stored optimum back and computes only what is missing). ``store``: another result store
-    folder (default ``<out>/tasks``; none without ``out``). ``overrides``: Settings fields."""
+    Before anything is built the study is counted and estimated (:func:`estimate_sweep`: the
+    optima, the time at the solvers' own work rates, the memory of the table) and said, and it is
+    refused beyond the time limit of a solve (WORKBENCH_TIME_LIMIT_MIN) or the memory limit
+    (WORKBENCH_MEMORY_LIMIT_GIB). Every value is checked on its own first (a variant of that one
+    change); the combinations are then built as the workers take them, with a progress bar from
+    the first one. A combination that cannot be built is a row with status 'invalid' and the
+    reason.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        A hybrid loaded from a vehicle file (or its name or path).
+    cycles : sequence of DriveCycle or str
+    vary : dict
+        'section.key' -> list of values (every combination is a variant).
+    settings : Settings, optional
+        ``overrides`` are Settings fields.
+    scheduler, workers
+        Where the tasks run (workbench.studies.execution).
+    out : str or Path, optional
+        A folder for the table and the result store (a second run with the same arguments reads
+        every stored optimum back and computes only what is missing).
+    store : str or Path, optional
+        Another result store folder (default ``<out>/tasks``; none without ``out``).
+    progress : bool
+        The estimate and a progress bar on stderr.
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (variant, cycle); ``attrs`` hold the study and the run's figures.
+
+    Raises
+    ------
+    InputError
+        Bad arguments, a value that makes no valid vehicle, a study estimated beyond the limits.
+    ClusterError
+        A Dask cluster that fails as a whole (workbench.studies.execution).
+    """
     import pandas as pd
 
     check_scheduler(scheduler)
@@ -253,71 +280,275 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
     settings = with_overrides(settings, overrides)
     settings.validate()
     vary = dict(vary or {})
-    combos = variants(base, vary)
-    built = []
-    for changes in combos:  # every variant built and checked before the first solve
-        try:
-            built.append(variant(base, changes))
-        except InputError as e:
-            label = ", ".join(f"{k}={v!r}" for k, v in changes.items())
-            raise InputError(e.source, e.place, f"{e.reason} (in the variant {label})") from None
-    base_sizes = sizes(base)
-    tasks, rows = [], []
-    for i, (changes, v) in enumerate(zip(combos, built)):
-        s = sizes(v)
-        for c in cycles:
-            key = task_key(v, c, settings)
-            tasks.append((key, (v, c, settings)))
-            added_cost = (None if s["component_cost_eur"] is None or base_sizes["component_cost_eur"] is None
-                          else s["component_cost_eur"] - base_sizes["component_cost_eur"])
-            rows.append({"variant": i, **changes, "cycle": c.name, "mass_kg": s["mass_kg"],
-                         "added_mass_kg": s["mass_kg"] - base_sizes["mass_kg"], "engine_power_kw": s["engine_power_kw"],
-                         "motor_power_kw": s["motor_power_kw"], "battery_energy_kwh": s["battery_energy_kwh"],
-                         "component_cost_eur": s["component_cost_eur"], "added_cost_eur": added_cost, "task": key})
-    description = _study_description(base, cycles, vary, settings)
+    lists = value_lists(base, vary)  # counted and each value checked, nothing combined yet
+    say_ = say if progress else (lambda line: None)
     out = None if out is None else Path(out)
-    new_folder = out is not None and not (out / STUDY_FILE).exists()
-    made_out = out is not None and not out.exists()
-    if out is not None:
-        _check_out(out, description)
-        out.mkdir(parents=True, exist_ok=True)
-        write_text_atomically(out / STUDY_FILE, json.dumps(description, indent=1, default=repr))
     store_dir = Path(store) if store is not None else (out / "tasks" if out is not None else None)
-    stats = {}
+    result_store = ResultStore(store_dir) if store_dir else None
+    cluster = None
+    if isinstance(scheduler, str) and "://" in scheduler:  # reached (and its workers counted) before any work
+        from .execution import open_cluster
+
+        cluster = open_cluster(scheduler, workers, say_)
     try:
-        results = run_tasks(solve_task, tasks, ResultStore(store_dir) if store_dir else None, scheduler=scheduler,
-                            workers=workers, desc=f"sweep: {len(built)} variant(s) x {len(cycles)} cycle(s)",
-                            keep=_stored, progress=progress, stats=stats)
-    except BaseException:
-        # nothing was computed (a scheduler that cannot be reached, an interrupt at once): the
-        # folder this call began is not left holding a study that binds it to these options
-        if new_folder and not (store_dir is not None and store_dir.exists() and any(store_dir.iterdir())):
-            (out / STUDY_FILE).unlink(missing_ok=True)
-            for d in (out / "tasks", out) if made_out else (out / "tasks",):
+        n_workers = _workers_for_estimate(scheduler, workers, cluster, len(lists), len(cycles))
+        estimate = estimate_sweep(base, cycles, lists, settings, n_workers,
+                                  stored=result_store.count() if result_store else 0)
+        say_(estimate.describe())
+        estimate.check()
+        description = _study_description(base, cycles, vary, settings)
+        new_folder = out is not None and not (out / STUDY_FILE).exists()
+        made_out = out is not None and not out.exists()
+        if out is not None:
+            _check_out(out, description)
+            out.mkdir(parents=True, exist_ok=True)
+            write_text_atomically(out / STUDY_FILE, json.dumps(description, indent=1, default=repr))
+        rows, base_sizes = [], sizes(base)
+
+        def tasks():
+            """(key, payload) of every variant on every cycle, each variant built when it is sent."""
+            for i, combo in enumerate(itertools.product(*lists.values())):
+                changes = dict(zip(lists, combo))
                 try:
-                    d.rmdir()
-                except OSError:
-                    pass
-        raise
+                    v = variant(base, changes)
+                except InputError as e:  # a combination of values that are valid alone
+                    for c in cycles:
+                        rows.append({"variant": i, **changes, "cycle": c.name, "task": None, "status": "invalid",
+                                     "reason": f"{e} (in the variant {_label(changes)})"})
+                    continue
+                s = sizes(v)
+                added_cost = (None if s["component_cost_eur"] is None or base_sizes["component_cost_eur"] is None
+                              else s["component_cost_eur"] - base_sizes["component_cost_eur"])
+                for c in cycles:
+                    key = task_key(v, c, settings)
+                    rows.append({"variant": i, **changes, "cycle": c.name, "mass_kg": s["mass_kg"],
+                                 "added_mass_kg": s["mass_kg"] - base_sizes["mass_kg"],
+                                 "engine_power_kw": s["engine_power_kw"], "motor_power_kw": s["motor_power_kw"],
+                                 "battery_energy_kwh": s["battery_energy_kwh"], "component_cost_eur": s["component_cost_eur"],
+                                 "added_cost_eur": added_cost, "task": key})
+                    yield key, (v, c, settings)
+
+        stats = {}
+        try:
+            results = run_tasks(solve_task, tasks(), result_store, scheduler=scheduler, workers=workers,
+                                desc=f"sweep: {estimate.variants} variant(s) x {len(cycles)} cycle(s)", keep=_stored,
+                                progress=progress, stats=stats, n_tasks=estimate.tasks, cluster=cluster)
+        except BaseException:
+            # nothing was computed (a scheduler that cannot be reached, an interrupt at once): the
+            # folder this call began is not left holding a study that binds it to these options
+            if new_folder and not (store_dir is not None and store_dir.exists() and any(store_dir.iterdir())):
+                (out / STUDY_FILE).unlink(missing_ok=True)
+                for d in (out / "tasks", out) if made_out else (out / "tasks",):
+                    try:
+                        d.rmdir()
+                    except OSError:
+                        pass
+            raise
+    finally:
+        if cluster is not None:
+            cluster.close()
     columns = ["status", "co2_g_per_km", "error_estimate_g_per_km", "conventional_best_gear_co2_g_per_km",
                "conventional_prescribed_gears_co2_g_per_km", "co2_g", "distance_km", "soc_final", "soc_levels", "method",
                "reason", "runtime_s", "from_store"]
     for row in rows:
-        rec = results[row["task"]]
-        row.update({k: rec.get(k) for k in columns})
-        conv = row["conventional_best_gear_co2_g_per_km"]
+        rec = results.get(row["task"], {}) if row["task"] is not None else {}
+        for k in columns:
+            row.setdefault(k, rec.get(k))
+        conv = row.get("conventional_best_gear_co2_g_per_km")
         row["saving_vs_best_gear"] = None if row["co2_g_per_km"] is None or not conv else 1 - row["co2_g_per_km"] / conv
-    table = pd.DataFrame(rows)
     order = ["variant", *vary, "cycle", "status", "co2_g_per_km", "error_estimate_g_per_km", "saving_vs_best_gear",
              "conventional_best_gear_co2_g_per_km", "conventional_prescribed_gears_co2_g_per_km", "mass_kg", "added_mass_kg",
              "engine_power_kw", "motor_power_kw", "battery_energy_kwh", "component_cost_eur", "added_cost_eur", "co2_g",
              "distance_km", "soc_final", "soc_levels", "method", "runtime_s", "from_store", "reason", "task"]
-    table = table[order]
+    table = pd.DataFrame(rows, columns=order)
     table.attrs.update({"vehicle": base.name, "cycles": [c.name for c in cycles], "vary": list(vary),
-                        "settings": asdict(settings), **{f"run_{k}": v for k, v in stats.items()}})
+                        "settings": asdict(settings), "estimate": asdict(estimate),
+                        **{f"run_{k}": v for k, v in stats.items()}})
     if out is not None:
         write_table(table, out)
     return table
+
+
+def _label(changes: dict) -> str:
+    return ", ".join(f"{k}={v!r}" for k, v in changes.items())
+
+
+def value_lists(base: Vehicle, vary: dict) -> dict:
+    """``vary`` checked without combining it: the keys, each list of values (no value twice), the
+    number of variants (at most MAX_TASKS), and every value on its own (a variant of the base with
+    that one change must be a valid vehicle; the error names the value)."""
+    if not isinstance(vary, dict):
+        raise InputError("vary", repr(vary), "is not a dict of 'section.key': [values]")
+    for key in vary:
+        split_key(base.name, key)
+    lists = {k: _values(k, vary[k]) for k in vary}
+    n = math.prod(len(v) for v in lists.values())
+    if n > MAX_TASKS:
+        raise InputError("vary", ", ".join(lists), f"makes {n:,} variants; at most {MAX_TASKS:,}")
+    return lists
+
+
+def _single_variants(base: Vehicle, lists: dict) -> dict:
+    """{key: [variant of the base with that one value, ...]}: every value checked on its own."""
+    out = {}
+    for key, values in lists.items():
+        out[key] = []
+        for value in values:
+            try:
+                out[key].append(variant(base, {key: value}))
+            except InputError as e:
+                raise InputError(e.source, e.place, f"{e.reason} (in the variant {key}={value!r})") from None
+    return out
+
+
+def _workers_for_estimate(scheduler, workers, cluster, n_keys, n_cycles) -> int:
+    if cluster is not None:
+        return cluster.n_workers
+    if scheduler == "synchronous":
+        return 1
+    return workers or (os.cpu_count() or 1)
+
+
+#: the estimate of one optimum, as a solver's own check_work counts it (workbench.solvers.base):
+#: state transitions of its recursion per (step, SoC level) are the level steps the battery can
+#: make in a step (mixed, exact) or the torque points of every gear (grid), times a factor measured
+#: on the shipped hybrid (NEDC and WLTC, 1-3 strings, 0.6-1.2 of the motor: the measured work was
+#: at most these factors, the reference cars, the stage costs and the replay included); the
+#: error estimate's two coarser solves add a quarter and a sixteenth
+WORK_FACTOR = {"mixed": 1.5, "exact": 2.0, "grid": 1.0}
+ERROR_ESTIMATE_WORK = 1.0 + 0.25 + 0.0625
+#: building one variant and keying it in this process (measured 7 ms on a busy 2-core machine)
+BUILD_S_PER_VARIANT = 0.015
+KEY_S_PER_TASK = 0.003
+#: memory of one task in this process: its table row, its result record and their share of the
+#: final table (measured 2.4 KB per task with the table; writing the CSV and Parquet copies it)
+MEMORY_PER_TASK_BYTES = 8 * 1024
+
+
+def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> float:
+    """An upper figure of the time one optimum of ``vehicle`` on ``cycle`` takes [s], from the size
+    of its problem (steps, SoC levels, level steps or torque points) at the work rates of the
+    solvers' own time check (WORK_RATE_PER_S: a busy machine's), without solving it."""
+    from ..solvers import resolution
+    from ..solvers.base import WORK_RATE_PER_S
+    from ..solvers.registry import solver
+
+    method = settings.chosen_method
+    s = resolution.resolve(dataclasses.replace(settings, method=method), vehicle, solver(method))
+    n = cycle.duration_s / s.step_s
+    x = s.soc_levels + 1
+    if method == "grid":
+        per_state = s.torque_points * (vehicle.n_gears + 1)
+    else:
+        bat = vehicle.battery
+        di = resolution.level_current_a(s, bat)
+        i_motor = resolution.motor_battery_current_a(vehicle)
+        per_state = (min(bat.peak_discharge_current_a, 2 * i_motor) + min(bat.peak_charge_current_a, 2 * i_motor)) / di + 1
+    work = n * x * per_state * WORK_FACTOR.get(method, 2.0) * (ERROR_ESTIMATE_WORK if s.error_estimate else 1.0)
+    return float(work / WORK_RATE_PER_S.get(method, min(WORK_RATE_PER_S.values())))
+
+
+@dataclasses.dataclass(frozen=True)
+class SweepEstimate:
+    """What a design study will cost, said and checked before it is built."""
+
+    variants: int
+    cycles: int
+    tasks: int
+    stored: int              # results already in the store (at most; read back, not computed)
+    solve_s: float           # the optima still to compute, on one worker [s]
+    build_s: float           # building and keying the variants in this process [s]
+    workers: int
+    wall_s: float            # the whole study on ``workers`` [s]
+    memory_bytes: float      # the table and the results held in this process
+    time_limit_min: float    # WORKBENCH_TIME_LIMIT_MIN, the limit of a solve
+    memory_limit_bytes: float  # memory_limit_bytes(): half of the machine's
+
+    def describe(self) -> str:
+        stored = f", {self.stored} stored" if self.stored else ""
+        return (f"sweep: {self.variants:,} variant(s) x {self.cycles} cycle(s) = {self.tasks:,} optima{stored}; "
+                f"estimated at up to {_duration(self.wall_s)} on {self.workers} worker(s) ({_duration(self.solve_s)} of "
+                f"solving, {_duration(self.build_s)} to build the variants), {_size(self.memory_bytes)} in this process")
+
+    def check(self, solves_counted: bool = True) -> None:
+        """InputError beyond the time limit of a solve or the memory limit (``solves_counted``
+        False: the figure is that of building the variants alone, before the optima are estimated)."""
+        from ..solvers.base import TIME_LIMIT_ENV
+
+        if self.wall_s > 60 * self.time_limit_min:
+            figure = (f"up to {_duration(self.wall_s)} on {self.workers} worker(s)" if solves_counted else
+                      f"more than {_duration(self.wall_s)} to build and key the variants alone, before any optimum")
+            raise InputError("sweep", "size", f"{self.variants:,} variant(s) x {self.cycles} cycle(s) = {self.tasks:,} optima "
+                             f"are estimated at {figure}; vary fewer values{', or use more workers' if solves_counted else ''} (the limit is "
+                             f"{self.time_limit_min:g} min; {TIME_LIMIT_ENV} lifts it)")
+        if self.memory_bytes > self.memory_limit_bytes:
+            raise InputError("sweep", "size", f"{self.tasks:,} optima would hold about {self.memory_bytes / 2**30:.3g} GiB "
+                             f"in this process, more than half of this machine's memory ({2 * self.memory_limit_bytes / 2**30:.3g} "
+                             "GiB); vary fewer values, or split the study (each part in its own --out folder)")
+
+
+def memory_limit_bytes() -> float:
+    """Half of this machine's physical memory (inf where the system does not say): the most a
+    study's table and results may be estimated to hold in the process that runs it."""
+    try:
+        return 0.5 * os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (AttributeError, OSError, ValueError):
+        return math.inf
+
+
+def _size(nbytes: float) -> str:
+    return f"{nbytes / 2**20:.1f} MB" if nbytes < 100 * 2**20 else f"{nbytes / 2**30:.2f} GiB"
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 2 * 3600:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:,.1f} h"
+
+
+def estimate_sweep(base: Vehicle, cycles, lists: dict, settings: Settings, workers: int, stored: int = 0) -> SweepEstimate:
+    """The count, time and memory of a study before its variants are built (see
+    :func:`solve_seconds`). Each value is built on its own (which also checks it); the time of a
+    combination is the base's times the factor each of its values gives alone (the sizes act on
+    the levels and level steps as a product).
+
+    Parameters
+    ----------
+    base : Vehicle
+    cycles : list of DriveCycle
+    lists : dict
+        'section.key' -> values (:func:`value_lists`).
+    settings : Settings
+    workers : int
+        The workers the optima are spread over.
+    stored : int
+        Results already in the store (not computed again).
+
+    Returns
+    -------
+    SweepEstimate
+    """
+    from ..solvers.base import time_limit_min
+
+    n_variants = math.prod(len(v) for v in lists.values())
+    tasks = n_variants * len(cycles)
+    build_s = n_variants * BUILD_S_PER_VARIANT + tasks * KEY_S_PER_TASK
+    workers, stored = max(1, workers), min(stored, tasks)
+
+    def estimate(solve_s):
+        return SweepEstimate(n_variants, len(cycles), tasks, stored, solve_s, build_s, workers, build_s + solve_s / workers,
+                             float(tasks * MEMORY_PER_TASK_BYTES), time_limit_min(), memory_limit_bytes())
+
+    estimate(0.0).check(solves_counted=False)  # what counting alone refuses is refused before anything is built
+    singles = _single_variants(base, lists)
+    per_cycle = [solve_seconds(base, c, settings) for c in cycles]
+    factor = 1.0
+    for key, built in singles.items():
+        factor *= sum(solve_seconds(v, cycles[0], settings) for v in built) / per_cycle[0]  # a sum over its values
+    todo = max(0, tasks - stored) / tasks if tasks else 0.0
+    return estimate(sum(per_cycle) * factor * todo)
 
 
 def write_table(table, out: Path) -> None:
