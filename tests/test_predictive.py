@@ -1,6 +1,8 @@
 """The predictive (receding-horizon DP) controller: the whole cycle known recovers the DP, more
 preview never costs CO2, a noisy preview without noise is the perfect one, limits hold."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -96,10 +98,55 @@ def test_the_price_of_charge_comes_from_the_global_dp_or_another_cycle(hybrid, e
     (dict(horizon_s=-5), r"horizon_s: -5 is not a finite number >= 0"),
     (dict(horizon_s=float("nan")), r"horizon_s: nan is not a finite number"),
     (dict(replan_every_s=0), r"replan_every_s: 0 must be positive"),
+    # accepted before, or a bare traceback (issue 25): each names the argument, the value and the range
+    (dict(price_g_per_soc=float("nan")), r"Predictive: price_g_per_soc: nan is not a finite number > 0 \(g CO2 per unit of SoC"),
+    (dict(price_g_per_soc=-1e9), r"price_g_per_soc: -1000000000.0 is not a finite number > 0.*drains the battery"),
+    (dict(price_g_per_soc="1000"), r"price_g_per_soc: '1000' is not a finite number > 0"),
+    (dict(points=0), r"Predictive: points: 0 is not a whole number in 2-1000"),
+    (dict(points=-3), r"points: -3 is not a whole number in 2-1000"),
+    (dict(points=10**7), r"points: 10000000 is not a whole number in 2-1000"),
+    (dict(points=4.5), r"points: 4.5 is not a whole number in 2-1000"),
+    (dict(seed="x"), r"Predictive: seed: 'x' is not a whole number >= 0"),
+    (dict(seed=-1), r"seed: -1 is not a whole number >= 0"),
+    (dict(seed=True), r"seed: True is not a whole number >= 0"),
 ])
 def test_bad_predictive_settings_are_input_errors(kwargs, message):
-    with pytest.raises(InputError, match=message):
+    with pytest.raises(InputError, match=message) as e:
         Predictive(**kwargs)
+    assert len(str(e.value).splitlines()) == 1
+
+
+@pytest.mark.parametrize("kwargs,message", [
+    (dict(preview="smoothed", smoothing_s=1e9), r"Predictive: smoothing_s: 1e\+09 s is longer than the cycle .* \(400 s\): "
+                                                r"the speeds ahead are averaged over 0-400 s"),     # asked for 7.45 GiB
+    (dict(price_g_per_soc=1e9), r"price_g_per_soc: 1e\+09 g per unit of SoC is .* g CO2 per kWh of this 1.85 kWh battery; "
+                                r"at most 10,000 g/kWh"),                                             # a unit slip
+])
+def test_what_the_cycle_or_the_battery_bounds_is_refused_when_the_drive_starts(hybrid, eudc, kwargs, message):
+    with pytest.raises(InputError, match=message):
+        simulate(hybrid, eudc, Predictive(horizon_s=20, **({"price_g_per_soc": 1000.0} | kwargs)), **QUIET)
+
+
+def test_a_candidate_table_beyond_the_memory_limit_is_refused_before_it_is_built(hybrid, eudc, monkeypatch):
+    """points=10**7 reached 13.8 GB; the largest points allowed are held to the solvers' table limit."""
+    from workbench.models.powertrain import PowertrainWindows
+
+    def never(self, points):
+        raise AssertionError("the candidate table was built")
+
+    monkeypatch.setattr(PowertrainWindows, "_build_candidate_table", never)
+    monkeypatch.setenv("WORKBENCH_MEMORY_LIMIT_GIB", "0.01")
+    with pytest.raises(InputError, match=r"Predictive: points: 1000: the candidate table of .* would take [0-9.]+ GiB "
+                                         r"\([0-9,]+ torque windows x 1000 torques\); use fewer points \(the limit is 0.01 GiB; "
+                                         r"WORKBENCH_MEMORY_LIMIT_GIB lifts it\)"):
+        simulate(hybrid, eudc, Predictive(horizon_s=20, points=1000, price_g_per_soc=1000.0), **QUIET)
+
+
+def test_two_points_per_window_is_the_fewest_and_keeps_the_battery_in_use(hybrid, eudc, eudc_price):
+    """points=0 gave windows of no torque: the controller could only drive electric or without the
+    motor, and drained the battery. Two points (both ends of each window) is the fewest allowed."""
+    r = simulate(hybrid, eudc, Predictive(horizon_s=20, points=2, price_g_per_soc=eudc_price), **QUIET)
+    assert r.soc[-1] >= r.soc[0] - 1e-6 and r.co2_g_per_km > 0
 
 
 def test_the_preview_cli_prints_the_table_and_writes_the_figure(tmp_path, capsys):
@@ -120,6 +167,59 @@ def test_the_preview_cli_prints_the_table_and_writes_the_figure(tmp_path, capsys
     whole = df[df["strategy"] == "predictive, whole cycle (perfect)"]["corrected_g_per_km"].iloc[0]
     assert whole == pytest.approx(df["corrected_g_per_km"].iloc[0], abs=0.2)   # the DP's row
     assert main(["preview", "--horizons", "ten", "--quiet"]) == 2
+
+
+def _triangle_cycle(path):
+    """Two minutes up to 14 m/s and down: no preview is as good as the DP here, within its error estimate."""
+    t = np.arange(0, 121.0)
+    v = np.clip(np.minimum(t, 120 - t) * 0.5, 0, 14)
+    path.write_text("time_s,speed_mps\n" + "".join(f"{a:g},{b:g}\n" for a, b in zip(t, v)))
+    return path
+
+
+@pytest.mark.parametrize("horizons,message", [
+    ("0,0,whole,inf", r"--horizons: '0': is given twice: give each horizon once"),
+    ("0,whole,inf", r"--horizons: 'whole' and 'inf': are the same horizon \(the whole cycle NEDC"),
+    ("5,0,0m", r"--horizons: '0' and '0m': are the same horizon \(no preview\)"),
+    ("20,2000,whole", r"--horizons: '2000' and 'whole': are the same horizon \(the whole cycle NEDC \(1180 s"),
+])
+def test_a_horizon_given_twice_is_refused_before_any_solve(capsys, monkeypatch, horizons, message):
+    """'--horizons 0,0,whole,inf' solved every one of them, twice each."""
+    from workbench.cli import main
+
+    def never(*a, **k):
+        raise AssertionError("solved before the horizons were checked")
+
+    monkeypatch.setattr("workbench.studies.preview_study", never)
+    assert main(["preview", "--horizons", horizons, "--quiet"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and re.search(message, err), err
+    from workbench.studies.analysis import preview_study
+
+    with pytest.raises(InputError, match=r"preview_study: '0 s': is given twice"):
+        preview_study("hybrid_wagon_cng", "NEDC", horizons=(0, 20, 0))
+
+
+def test_a_share_of_a_gap_within_the_error_estimate_is_not_printed(tmp_path, capsys):
+    """'preview gain 263 %': a share of a gap between no preview and the DP smaller than the DP's
+    own error estimate. The share is left out, and the table says why."""
+    import pandas as pd
+
+    from workbench.cli import main
+
+    cycle = _triangle_cycle(tmp_path / "short.csv")
+    table = tmp_path / "p.csv"
+    assert main(["preview", "--cycle", str(cycle), "--horizons", "0,whole", "--no-ecms", "--figure", str(tmp_path / "p.html"),
+                 "--csv", str(table), "--quiet"]) == 0
+    out = capsys.readouterr().out
+    df = pd.read_csv(table)
+    dp, none = df["corrected_g_per_km"].iloc[0], df.loc[df["horizon_s"] == 0, "corrected_g_per_km"].iloc[0]
+    estimate = float(re.search(r"\+- ([0-9.]+) g/km\): no share", out).group(1))
+    assert abs(none - dp) <= estimate                 # the case: no preview is within the DP's error bar
+    assert df["preview_gain_percent"].isna().all()
+    assert re.search(r"preview gain %: not given: the controller without preview \(0 s\), [0-9.]+ g/km, is within the "
+                     r"error estimate of the DP", out), out
+    assert df["saving_captured_percent"].notna().all()  # that gap (the battery unused) is far larger than the estimate
 
 
 def test_the_vectorised_cost_to_go_equals_the_kernels_everywhere(hybrid, eudc):

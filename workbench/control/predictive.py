@@ -44,6 +44,8 @@ plan optimises over, not on where it ends).
 from __future__ import annotations
 
 import dataclasses
+import math
+import numbers
 import time
 
 import numpy as np
@@ -59,6 +61,9 @@ from ..solvers.grid import battery_limits
 from .strategies import candidates, command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
+MIN_POINTS, MAX_POINTS = 2, 1000   # motor torques per window: both ends at least; 1000 is 0.1 % of a window
+CANDIDATE_BYTES = 48               # peak memory of building the candidate table per window and point (NEDC: 32-56 B)
+MAX_PRICE_G_PER_KWH = 10_000.0     # a price of charge beyond this per kWh of battery is a unit slip (mg, or per kWh)
 #: the default re-planning interval as a share of the horizon: every decision is taken with at
 #: least 80 % of the horizon ahead of it. Measured against re-planning every twentieth of the
 #: horizon, once a second at most (NREL2VAIL, perfect preview, 1056 g per unit SoC, g/km): 20 s 117.910
@@ -93,9 +98,20 @@ class Predictive(Strategy):
             _non_negative(key, value)
         if replan_every_s <= 0:
             raise InputError("Predictive", "replan_every_s", f"{replan_every_s!r} must be positive")
+        if price_g_per_soc is not None:
+            if isinstance(price_g_per_soc, bool) or not isinstance(price_g_per_soc, numbers.Real) \
+                    or not (math.isfinite(price_g_per_soc) and price_g_per_soc > 0):
+                raise InputError("Predictive", "price_g_per_soc", f"{price_g_per_soc!r} is not a finite number > 0 (g CO2 "
+                                 "per unit of SoC; the DP's marginal cost of charge of the shipped hybrid is 300-3000); "
+                                 "a price of 0 or less makes charge worthless and drains the battery")
+        if isinstance(seed, bool) or not isinstance(seed, numbers.Integral) or seed < 0:
+            raise InputError("Predictive", "seed", f"{seed!r} is not a whole number >= 0 (the noisy preview's random seed)")
+        if isinstance(points, bool) or not isinstance(points, numbers.Integral) or not MIN_POINTS <= points <= MAX_POINTS:
+            raise InputError("Predictive", "points", f"{points!r} is not a whole number in {MIN_POINTS}-{MAX_POINTS} (motor "
+                             "torques tried in each torque window; fewer than 2 leave only one end of every window)")
         self.replan_every_s, self.preview = float(replan_every_s), preview
-        self.price_given, self.price_from = price_g_per_soc, price_from
-        self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), points
+        self.price_given, self.price_from = (None if price_g_per_soc is None else float(price_g_per_soc)), price_from
+        self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), int(points)
         ahead = f"{horizon_s:g} s" if horizon_m is None else f"{horizon_m:g} m"
         self.name = name or f"predictive ({ahead}, {preview})"
         self.plans = 0
@@ -117,6 +133,7 @@ class Predictive(Strategy):
         self.end_lo = -np.inf if lo is None else lo
         self.target = sim.settings.initial_soc if not np.isfinite(self.end_lo) else min(
             max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
+        self._check_sizes(sim)
         self.price = self._price(sim)
         bat = sim.vehicle.battery
         self.curve = kernels.BatteryCurve(bat.soc, bat.u_internal_v, bat.r_charge_ohm, bat.r_discharge_ohm)
@@ -155,6 +172,29 @@ class Predictive(Strategy):
             self.undriveable = undriveable_steps(self.tables.cost, self.tables.fixed)
             self.planning_s += time.perf_counter() - t0
 
+    def _check_sizes(self, sim) -> None:
+        """What only the cycle and the vehicle bound, refused before any work: the smoothing window
+        within the cycle, the candidate table within the memory limit of the solvers' tables, a
+        given price of charge of a plausible size for the battery."""
+        from ..solvers.base import MEMORY_LIMIT_ENV, table_memory_limit_bytes
+
+        duration_s = sim.cycle.duration_s
+        if self.preview == "smoothed" and self.smoothing_s > duration_s:
+            raise InputError("Predictive", "smoothing_s", f"{self.smoothing_s:g} s is longer than the cycle {sim.cycle.name} "
+                             f"({duration_s:g} s): the speeds ahead are averaged over 0-{duration_s:g} s")
+        rows = int(np.count_nonzero(sim.windows.allowed))  # (step, gear, mode) windows, each sampled at `points` torques
+        nbytes = rows * self.points * CANDIDATE_BYTES
+        if nbytes > table_memory_limit_bytes():
+            raise InputError("Predictive", "points", f"{self.points}: the candidate table of {sim.cycle.name} would take "
+                             f"{nbytes / 2**30:.3g} GiB ({rows:,} torque windows x {self.points} torques); use fewer points "
+                             f"(the limit is {table_memory_limit_bytes() / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it)")
+        energy_kwh = sim.vehicle.battery.energy_kwh
+        if self.price_given is not None and self.price_given > MAX_PRICE_G_PER_KWH * energy_kwh:
+            raise InputError("Predictive", "price_g_per_soc", f"{self.price_given:g} g per unit of SoC is "
+                             f"{self.price_given / energy_kwh:,.0f} g CO2 per kWh of this {energy_kwh:.2f} kWh battery; at "
+                             f"most {MAX_PRICE_G_PER_KWH:,.0f} g/kWh (charge made by the engine at 2-3 % efficiency), "
+                             f"{MAX_PRICE_G_PER_KWH * energy_kwh:,.0f} g per unit of SoC here")
+
     def _plan_settings(self):
         return dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc, method="mixed",
                                    error_estimate=False)
@@ -165,7 +205,11 @@ class Predictive(Strategy):
         from .compare import soc_correction_factor
 
         cycle = sim.cycle if self.price_from is None else load_cycle(self.price_from)
-        return float(soc_correction_factor(sim.vehicle, cycle, sim.settings))
+        price = float(soc_correction_factor(sim.vehicle, cycle, sim.settings))
+        if not (math.isfinite(price) and price > 0):
+            raise InputError("Predictive", "price", f"the DP's marginal cost of charge on {cycle.name} is {price:g} g per unit "
+                             "of SoC, no price for the charge left at the horizon: give price_g_per_soc")
+        return price
 
     def _predicted_part(self, start: int, end: int) -> DriveCycle:
         """What the controller believes of samples start..end (steps start..end-1)."""

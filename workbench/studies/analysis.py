@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from ..errors import WorkbenchError
+from ..errors import InputError, WorkbenchError
 from ..models.conventional import conventional_co2
 from ..progress import bar
 from ..models.cycle import DriveCycle
@@ -462,10 +462,13 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     import pandas as pd
 
     from ..control import soc_corrected_g_per_km, soc_correction_factor
-
     from ..solvers.optimize import load_vehicle
+    from .execution import check_scheduler
 
+    check_scheduler(scheduler, reach=True)  # a wrong address before the DP, not after it
     vehicle, cycle = load_vehicle(vehicle), load_cycle(cycle)
+    distinct_horizons([(f"{h:g} s" if h != WHOLE_CYCLE else "whole", h, None) for h in horizons]
+                      + [(f"{m:g} m", None, m) for m in horizons_m], cycle, "preview_study")
     settings = settings or Settings()
     dp = optimize(vehicle, cycle, settings)
     km = dp.distance_m * KM_PER_M
@@ -501,11 +504,46 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
     rows += [{k: v for k, v in done[str(i)].items() if k != "from_store"} for i in range(len(runs))]
     df = pd.DataFrame(rows)
     j_dp = corrected(dp)
-    j0 = df.loc[(df["strategy"].str.startswith("predictive")) & (df["horizon_s"] == 0), "corrected_g_per_km"]
+    none = (df["strategy"].str.startswith("predictive")) & ((df["horizon_s"] == 0) | (df["horizon_m"] == 0))
+    j0 = df.loc[none, "corrected_g_per_km"]
     j0 = float(j0.iloc[0]) if len(j0) and pd.notna(j0.iloc[0]) else None
-    df["saving_captured_percent"] = None if base is None else 100 * (base - df["corrected_g_per_km"]) / (base - j_dp)
-    df["preview_gain_percent"] = (None if j0 is None or abs(j0 - j_dp) < 1e-9
-                                  else 100 * (j0 - df["corrected_g_per_km"]) / (j0 - j_dp))
+    # a share is given only of a gap larger than the DP's error estimate: below it, the DP's figure
+    # itself may be off by more than the gap, and the share means nothing
+    est = dp.error_estimate_g_per_km or 0.0
+    notes = {}
+
+    def share(reference, name, what):
+        if reference is None:
+            return float("nan")
+        gap = reference - j_dp
+        if abs(gap) <= max(est, 1e-9):
+            notes[name] = (f"{what}, {reference:.2f} g/km, is within the error estimate of the DP ({j_dp:.2f} +- "
+                           f"{est:.2f} g/km): no share of a gap of {gap:+.2f} g/km is given")
+            return float("nan")
+        return 100 * (reference - df["corrected_g_per_km"]) / gap
+
+    df["saving_captured_percent"] = share(base, "saving_captured_percent", "the hybrid that never uses its battery")
+    df["preview_gain_percent"] = share(j0, "preview_gain_percent", "the controller without preview (0 s)")
     df.attrs.update(cycle=cycle.name, preview=preview, price_g_per_soc=lam, battery_unused_g_per_km=base,
-                    dp_error_estimate_g_per_km=dp.error_estimate_g_per_km)
+                    dp_error_estimate_g_per_km=dp.error_estimate_g_per_km, share_notes=notes)
     return df
+
+
+def distinct_horizons(horizons, cycle, source: str = "--horizons") -> None:
+    """InputError where two of ``horizons`` ((text, seconds or None, metres or None), as given) are
+    the same controller: the same number, 0 s and 0 m (no preview), 'whole' and 'inf', or two
+    that both reach beyond the cycle's end (its duration in s, its distance in m)."""
+    seen = {}
+    for text, h_s, h_m in horizons:
+        if h_s == 0 or h_m == 0:
+            key, what = "none", "no preview"
+        elif h_s == WHOLE_CYCLE or (h_s is not None and h_s >= cycle.duration_s) \
+                or (h_m is not None and h_m >= cycle.distance_m):
+            key, what = "whole", f"the whole cycle {cycle.name} ({cycle.duration_s:g} s, {cycle.distance_m:.0f} m)"
+        else:
+            key, what = ("s", h_s) if h_m is None else ("m", h_m), None
+        if key in seen:
+            same = f"the same horizon ({what})" if what else "the same horizon"
+            raise InputError(source, f"{seen[key]!r} and {text!r}" if seen[key] != text else repr(text),
+                             f"{'are ' + same if seen[key] != text else 'is given twice'}: give each horizon once")
+        seen[key] = text
