@@ -1,6 +1,7 @@
 """Bad input raises an error that names the file, the place and the reason."""
 
 import re
+from pathlib import Path
 
 import numpy as np
 
@@ -139,16 +140,18 @@ def test_a_cycle_that_is_none_is_an_input_error(hybrid):
     (["compare", "--recorded", "{tmp}/none.csv"], r"none.csv: file: does not exist"),
     (["compare", "--csv", "{tmp}"], r"--csv: .*: is a folder"),
 ])
-def test_bad_options_exit_2_at_once_with_one_line(tmp_path, capsys, args, message):
-    import time
-
+def test_bad_options_exit_2_at_once_with_one_line(tmp_path, capsys, monkeypatch, args, message):
     from workbench.cli import main
 
-    t0 = time.perf_counter()
+    def never(*a, **k):  # refused before the computation, not after it (an event, not a time)
+        raise AssertionError("the computation began before the option was refused")
+
+    import importlib
+
+    monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
     code = main([a.format(tmp=tmp_path) for a in args])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
-    assert time.perf_counter() - t0 < 5  # refused before the computation, not after it
 
 
 def test_a_recorded_trajectory_with_a_gear_beyond_the_gearbox_fails_its_own_row(tmp_path, hybrid, nedc):
@@ -474,3 +477,60 @@ def test_a_folder_or_device_given_as_a_file_is_named_as_such(tmp_path):
 def test_a_drive_cycle_built_in_python_checks_its_optional_arrays(kw, match):
     with pytest.raises(InputError, match=match):
         DriveCycle([0.0, 10.0, 20.0], [0.0, 5.0, 0.0], **kw)
+
+
+# ------------------------------------------------------------------------------------------
+# Issue 25, point 7: every error early, named and one line
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("text,line,key", [
+    ("parameters:\n  CYCLE: NEDC\n  LEVELS: 200\n  CYCLE: UDDS\n", 4, "CYCLE"),
+    ("parameters:\n  CYCLE: NEDC\ngrid:\n  LEVELS: [100, 200]\nparameters:\n  LEVELS: 300\n", 5, "parameters"),
+    ("grid:\n  CYCLE: [NEDC]\n  CYCLE: [UDDS]\n", 3, "CYCLE"),
+])
+def test_a_study_file_with_a_key_given_twice_is_refused_naming_file_line_and_key(tmp_path, capsys, text, line, key):
+    """YAML takes the last of two equal keys silently: the study would have run with one of them."""
+    from workbench.cli import main
+
+    study = tmp_path / "study.yaml"
+    study.write_text(text)
+    assert main(["report", "--params", str(study), "--out", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert re.search(rf"study.yaml: line {line}: key '{key}' is given twice \(first on line \d\)", err), err
+    assert not (tmp_path / "r").exists()
+    with pytest.raises(InputError, match=r"--set A=\{x: 1, x: 2\}: line 1: key 'x' is given twice"):
+        from workbench.cli import _yaml_value
+
+        _yaml_value("{x: 1, x: 2}", "--set A={x: 1, x: 2}")
+
+
+def test_a_result_plotted_with_an_argument_the_figure_does_not_take_names_the_ones_it_takes(hybrid):
+    """result.plot(bogus=1) was a bare TypeError from plotly's side."""
+    pytest.importorskip("plotly")
+    r = optimize(hybrid, DriveCycle.load("NEDC").part(0, 60), error_estimate=False, with_reference=False)
+    with pytest.raises(InputError, match=r"result.plot: bogus: is not an argument of the figure; it takes t_range"):
+        r.plot(bogus=1)
+    assert len(r.plot(t_range=(0, 30)).data) > 0
+
+
+def test_the_source_data_converter_without_the_source_data_says_so_in_one_line_and_writes_nothing(tmp_path):
+    """In a clone without ../shared/data it was a raw FileNotFoundError traceback."""
+    import subprocess
+    import sys
+
+    from workbench.shipped import CYCLES_DIR
+
+    tool = Path(__file__).resolve().parent.parent / "tools" / "convert_source_data.py"
+    if not tool.exists():
+        pytest.skip("an installed copy without the tools")
+    before = {p: p.stat().st_mtime_ns for p in CYCLES_DIR.glob("*.csv")}
+    r = subprocess.run([sys.executable, str(tool), "--shared", str(tmp_path / "nowhere")], capture_output=True, text=True)
+    err = r.stderr.strip()
+    assert r.returncode == 2 and len(err.splitlines()) == 1 and "Traceback" not in err, err
+    assert re.search(r"convert_source_data.py: .*nowhere/data: no such folder: the public source data is not beside this "
+                     r"clone .* give --shared PATH", err), err
+    (tmp_path / "half" / "data" / "nedc").mkdir(parents=True)
+    r = subprocess.run([sys.executable, str(tool), "--shared", str(tmp_path / "half")], capture_output=True, text=True)
+    assert r.returncode == 2 and re.search(r"half/data/nedc/nedc_manual_breakpoints.csv: missing \(12 of the 12 source "
+                                           r"files are\), so nothing was written", r.stderr), r.stderr
+    assert {p: p.stat().st_mtime_ns for p in CYCLES_DIR.glob("*.csv")} == before

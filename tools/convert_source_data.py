@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import re
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -304,17 +305,45 @@ def battery(shared: Path):
               [[float(a), float(b), float(c), float(d)] for a, b, c, d in zip(soc, voc, r_dis, r_chg)], fmt="%.6g")
 
 
-def main():
+#: every source file the conversion reads, relative to <shared>/data
+SOURCES = ["nedc/nedc_manual_breakpoints.csv", "nedc/nedc_manual_gears.csv", "jrc-wltp/V_class3a.txt",
+           "jrc-wltp/V_class3b.txt", "fastsim/cycles/udds.csv", "fastsim/cycles/hwfet.csv", "fastsim/cycles/us06.csv",
+           "carculator/driving_cycles.csv", "advisor/CYC_NREL2VAIL.mat", "advisor/FC_SI95.m", "advisor/MC_PM49.m",
+           "advisor/ESS_NIMH6.m"]
+
+
+def missing_sources(shared: Path) -> str | None:
+    """Why the conversion cannot run from ``shared`` (the data folder), in one line, or None."""
+    if not shared.is_dir():
+        return (f"{shared}: no such folder: the public source data is not beside this clone (the converted cycles/ and "
+                "maps/ are committed, so nothing needs converting); to convert again, give --shared PATH, a folder "
+                "holding data/ (see README.md, Data and licences)")
+    missing = [name for name in SOURCES if not (shared / name).is_file()]
+    if missing:
+        return f"{shared / missing[0]}: missing ({len(missing)} of the {len(SOURCES)} source files are), so nothing was written"
+    try:
+        import scipy.io  # noqa: F401 - the Vail route is a MATLAB .mat file
+    except ImportError:
+        return "scipy is needed to read advisor/CYC_NREL2VAIL.mat: pip install -e '.[convert]' (nothing was written)"
+    return None
+
+
+def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__)
     p.add_argument("--shared", default=str(ROOT.parent / "shared"))
-    args = p.parse_args()
+    args = p.parse_args(argv)
     shared = Path(args.shared) / "data"
+    reason = missing_sources(shared)
+    if reason:  # checked before anything is written: the committed files stay as they are
+        print(f"convert_source_data.py: {reason}", file=sys.stderr)
+        return 2
     CYCLES.mkdir(exist_ok=True)
     MAPS.mkdir(exist_ok=True)
     nedc(shared); wltc(shared); fastsim(shared); artemis(shared); vail(shared)
     engines(shared); motor(shared); battery(shared)
     print(f"wrote {len(list(CYCLES.glob('*.csv')))} cycles and {len(list(MAPS.glob('*.csv')))} map files")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -320,9 +320,11 @@ def cmd_preview(a) -> int:
     import math
 
     from .studies import preview_study
-    from .studies.analysis import WHOLE_CYCLE
+    from .studies.analysis import WHOLE_CYCLE, distinct_horizons
+    from .studies.execution import check_scheduler
 
-    horizons, horizons_m = [], []
+    check_scheduler(a.scheduler, reach=True)  # before any work: a wrong address is known at once
+    horizons, horizons_m, given = [], [], []
     for text in a.horizons.split(","):
         text = text.strip()
         metres = text.endswith("m")
@@ -334,12 +336,14 @@ def cmd_preview(a) -> int:
         if not (h >= 0 and (math.isfinite(h) or h == WHOLE_CYCLE)) or (metres and not math.isfinite(h)):
             raise InputError("--horizons", text, "must be a number of seconds or metres >= 0, or 'whole'")
         (horizons_m if metres else horizons).append(h)
+        given.append((text, None if metres else h, h if metres else None))
     if a.replan is not None and not (math.isfinite(a.replan) and a.replan > 0):
         raise InputError("--replan", str(a.replan), "must be a positive number of seconds")
     from .models import DriveCycle
 
     cycle = DriveCycle.load(a.cycle)
     cycle.check_moves()
+    distinct_horizons(given, cycle)
     figure = a.figure or f"preview_{cycle.name}.html"
     check_outputs(a, (("--figure", figure), ("--csv", a.csv)))
     say = None if a.quiet else say_line
@@ -349,6 +353,8 @@ def cmd_preview(a) -> int:
                        scheduler=a.scheduler, workers=a.workers, horizons_m=horizons_m)
     shown = df.copy()
     shown["failure"] = shown["failure"].fillna("")
+    for col in ("ms_per_decision", "longest_plan_ms"):  # the DP's row has none: blank, not 'None'
+        shown[col] = [f"{x:.2f}" if isinstance(x, (int, float)) and math.isfinite(x) else "" for x in shown[col]]
     cols = ["strategy", "corrected_g_per_km", "saving_captured_percent", "preview_gain_percent", "ms_per_decision",
             "longest_plan_ms", "failure"]
     print(f"\nWhat preview is worth: {df.attrs['cycle']}, preview '{a.preview}', charge priced at "
@@ -361,6 +367,8 @@ def cmd_preview(a) -> int:
                                       "preview_gain_percent": "preview gain %", "ms_per_decision": "ms/decision",
                                       "longest_plan_ms": "longest plan ms"})
           .to_string(index=False, float_format=lambda x: f"{x:.2f}", na_rep=""))
+    for name, note in df.attrs.get("share_notes", {}).items():
+        print(f"  {'saving captured' if name.startswith('saving') else 'preview gain'} %: not given: {note}")
     from .viz import plots
 
     fig = plots.preview_figure(df)
@@ -547,15 +555,38 @@ def check_output_path(path: str, option: str) -> None:
         raise InputError(option, path, "is not writable")
 
 
+def _unique_key_loader(where: str):
+    """A yaml.SafeLoader that refuses a key given twice in one mapping (YAML itself would take the
+    last one silently), naming the line of both."""
+    import yaml
+
+    class UniqueKeyLoader(yaml.SafeLoader):
+        def construct_mapping(self, node, deep=False):
+            seen = {}
+            for key_node, _ in node.value:
+                key = self.construct_object(key_node, deep=True)
+                try:
+                    first = seen.get(key)
+                except TypeError:  # an unhashable key: the constructor says what is wrong with it
+                    break
+                if first is not None:
+                    raise InputError(where, f"line {key_node.start_mark.line + 1}", f"key {key!r} is given twice (first on "
+                                     f"line {first}); YAML would keep only the last: give it once")
+                seen[key] = key_node.start_mark.line + 1
+            return super().construct_mapping(node, deep=deep)
+
+    return UniqueKeyLoader
+
+
 def _safe_yaml(text: str, where: str):
-    """YAML without anchors and aliases (a few hundred bytes of aliases expand to gigabytes) and
-    without Python tags; an error names the place."""
+    """YAML without anchors and aliases (a few hundred bytes of aliases expand to gigabytes),
+    without Python tags and without a key given twice; an error names the place."""
     import yaml
 
     try:
         if any(isinstance(t, (yaml.AliasToken, yaml.AnchorToken)) for t in yaml.scan(text)):
             raise InputError(where, "YAML", "anchors and aliases (& and *) are not accepted; write the values out")
-        return yaml.safe_load(text)
+        return yaml.load(text, Loader=_unique_key_loader(where))  # noqa: S506 - a SafeLoader
     except yaml.YAMLError as e:
         first = str(e).splitlines()[0] if str(e) else "not valid YAML"
         mark = getattr(e, "problem_mark", None)

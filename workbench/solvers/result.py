@@ -78,10 +78,34 @@ class OptimizationResult:
 
     def plot(self, **kwargs):
         """The result over time (speed, torques, gear, SoC, mode): workbench.viz.plots.result_figure.
-        The one reference from the core to the figures, resolved when called (needs plotly)."""
+        The one reference from the core to the figures, resolved when called (needs plotly).
+
+        Parameters
+        ----------
+        **kwargs
+            The arguments of result_figure after the result (``t_range=(t0_s, t1_s)``).
+
+        Returns
+        -------
+        plotly.graph_objects.Figure
+
+        Raises
+        ------
+        InputError
+            An argument result_figure does not take (the message lists those it takes), or no plotly.
+        """
+        import inspect
         from importlib import import_module
 
-        return import_module("workbench.viz.plots").result_figure(self, **kwargs)
+        try:
+            figure = import_module("workbench.viz.plots").result_figure
+        except ImportError as e:
+            raise InputError("result.plot", "plotly", f"is needed for figures ({e}): pip install 'hev-workbench[notebooks]'") from None
+        valid = list(inspect.signature(figure).parameters)[1:]  # after the result
+        unknown = [k for k in kwargs if k not in valid]
+        if unknown:
+            raise InputError("result.plot", unknown[0], f"is not an argument of the figure; it takes {', '.join(valid) or 'none'}")
+        return figure(self, **kwargs)
 
     @property
     def co2_g(self) -> float:
