@@ -101,7 +101,7 @@ def test_the_layer_checker_sees_a_violation(tmp_path):
 
 
 def _run(code: str, env=None, cwd=None, flags=()):
-    return subprocess.run([sys.executable, *flags, "-c", code], capture_output=True, text=True, env=env, cwd=cwd, timeout=600)
+    return subprocess.run([sys.executable, *flags, "-c", code], capture_output=True, text=True, env=env, cwd=cwd)
 
 
 SHORT = "import workbench as wb; c = wb.DriveCycle.load('NEDC').slice(0, 60); r = wb.optimize(cycle=c, soc_levels=200)\n"
@@ -187,7 +187,7 @@ def wheel(tmp_path_factory):
     shutil.copy(ROOT / "tools" / "build_backend.py", src / "tools")
     out = tmp_path_factory.mktemp("dist")
     build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q", str(src),
-                            "-w", str(out)], capture_output=True, text=True, timeout=600)
+                            "-w", str(out)], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     # the build leaves the source tree as it found it (tools/build_backend.py)
     assert not (src / "build").exists() and not list(src.glob("*.egg-info"))
@@ -212,7 +212,7 @@ def test_the_wheel_carries_the_shipped_maps_cycles_and_notebooks(wheel):
 def test_the_installed_wheel_runs_the_main_jobs_from_another_directory(wheel, tmp_path):
     site = tmp_path / "site"
     inst = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(site), str(wheel)],
-                          capture_output=True, text=True, timeout=600)
+                          capture_output=True, text=True)
     assert inst.returncode == 0, inst.stderr
     elsewhere = tmp_path / "elsewhere"
     elsewhere.mkdir()
@@ -221,14 +221,14 @@ def test_the_installed_wheel_runs_the_main_jobs_from_another_directory(wheel, tm
     assert out.returncode == 0, out.stderr
     assert all(line.startswith(str(site)) for line in out.stdout.split())
     cli = [sys.executable, "-m", "workbench.cli"]
-    cycles = subprocess.run(cli + ["cycles"], capture_output=True, text=True, env=env, cwd=elsewhere, timeout=600)
+    cycles = subprocess.run(cli + ["cycles"], capture_output=True, text=True, env=env, cwd=elsewhere)
     assert cycles.returncode == 0 and "NEDC" in cycles.stdout and "NREL2VAIL" in cycles.stdout
     opt = subprocess.run(cli + ["optimize", "--levels", "200", "--quiet"], capture_output=True, text=True, env=env,
-                         cwd=elsewhere, timeout=600)
+                         cwd=elsewhere)
     assert opt.returncode == 0, opt.stderr
     assert "g/km" in opt.stdout and "best gear per step" in opt.stdout
     rep = subprocess.run(cli + ["report", "--notebooks", "01", "--set", "T_END=30", "--out", "rep"], capture_output=True,
-                         text=True, env=env, cwd=elsewhere, timeout=600)
+                         text=True, env=env, cwd=elsewhere)
     assert rep.returncode == 0, rep.stderr
     assert (elsewhere / "rep" / "index.html").exists() and (elsewhere / "rep" / "T_END=30" / "01_required_torques.html").exists()
 

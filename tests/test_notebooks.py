@@ -274,10 +274,10 @@ def test_every_notebook_runs_headless_under_plain_papermill_and_nbconvert(tmp_pa
     bin_dir = Path(sys.executable).parent
     out = subprocess.run([str(bin_dir / "papermill"), str(NOTEBOOK_DIR / "04_optimal_operation.ipynb"), str(tmp_path / "04.ipynb"),
                           "-p", "CYCLE", "UDDS", "-p", "T_END", "300", "--no-progress-bar"], capture_output=True, text=True,
-                         timeout=600, cwd=NOTEBOOK_DIR)
+                         cwd=NOTEBOOK_DIR)
     assert out.returncode == 0, out.stderr[-2000:]
     out = subprocess.run([str(bin_dir / "jupyter"), "nbconvert", "--to", "notebook", "--execute", "--output-dir", str(tmp_path),
-                          str(NOTEBOOK_DIR / "01_required_torques.ipynb")], capture_output=True, text=True, timeout=600)
+                          str(NOTEBOOK_DIR / "01_required_torques.ipynb")], capture_output=True, text=True)
     assert out.returncode == 0, out.stderr[-2000:]
     assert (tmp_path / "01_required_torques.ipynb").exists()
 

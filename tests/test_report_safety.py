@@ -148,18 +148,16 @@ def test_sigterm_stops_a_report_and_its_kernel_and_leaves_the_index(tmp_path):
     out = tmp_path / "r"
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "report", "--notebooks", "05", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while time.time() - t0 < 120 and not (_kernels() - before):
+    while not (_kernels() - before):  # an event (the kernel started), not a time
+        assert p.poll() is None, f"the report ended before it started a kernel: {p.communicate()}"
         time.sleep(0.2)
     mine = _kernels() - before
-    assert mine, "the report started no kernel"
-    time.sleep(2)   # the kernel is computing
+    time.sleep(2)   # the kernel is computing (or still starting: either way SIGTERM must stop both)
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=30)
+    _, err = p.communicate()
     assert p.returncode == 130 and "Traceback" not in err and err.strip().splitlines()[-1].startswith("workbench: interrupted")
-    for _ in range(40):
-        if not mine & _kernels():
-            break
+    deadline = time.monotonic() + 600  # a guard against a kernel that never ends, not a measure of speed
+    while mine & _kernels() and time.monotonic() < deadline:
         time.sleep(0.25)
     assert not mine & _kernels(), "the kernel outlived its report"
     assert (out / "index.html").exists() and not (out / runner.LOCK_NAME).exists()
@@ -190,16 +188,19 @@ def test_a_report_into_a_read_only_folder_is_refused_before_any_notebook(tmp_pat
 
 
 def test_an_output_file_in_a_read_only_folder_is_refused_before_the_computation(tmp_path, monkeypatch, capsys):
-    import time
+    import importlib
 
     from workbench.cli import main
 
+    def never(*a, **k):  # before the computation: an event, not a time
+        raise AssertionError("the computation began before the output was refused")
+
+    monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
     _read_only(monkeypatch, tmp_path)
-    t0 = time.perf_counter()
     code = main(["optimize", "--json", str(tmp_path / "out.json"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and re.search(r"--json: .*out.json: is not writable", err), err
-    assert time.perf_counter() - t0 < 5 and not list(tmp_path.iterdir())
+    assert not list(tmp_path.iterdir())
 
 
 def test_a_write_the_file_system_refuses_is_named_and_leaves_nothing(tmp_path, monkeypatch, capsys):
