@@ -428,7 +428,8 @@ def run_tasks(fn, tasks, store: ResultStore | None = None, scheduler=None, worke
     def pending():
         """The tasks to compute, in order; the stored ones (and a key given twice) are taken on the way."""
         for key, payload in source:
-            if key in results or key in queued:
+            if key in results or key in queued:  # the same task twice (two variants that are one vehicle)
+                shown.update()
                 continue
             record = store.get(key) if store is not None else None
             if record is not None:
