@@ -77,7 +77,35 @@ class Predictive(Strategy):
     """See the module's documentation. The horizon is ``horizon_s`` seconds (default 20 s) or
     ``horizon_m`` metres of road ahead (as a navigation system gives it: the plan then reaches
     the sample where the predicted speeds have covered that distance, so a plan made before a
-    stop looks past it); not both."""
+    stop looks past it); not both.
+
+    Parameters
+    ----------
+    horizon_s, horizon_m : float, optional
+        The look-ahead [s] or [m], finite and >= 0 (0: no preview; beyond the cycle's end: the whole cycle).
+    replan_every_s : float, optional
+        Re-planning interval [s], > 0 (default: a fifth of the horizon, at least 1 s).
+    preview : {'perfect', 'smoothed', 'noisy'}
+    price_g_per_soc : float, optional
+        The price of the charge left at the horizon [g CO2 per unit of SoC], finite and > 0, at most
+        MAX_PRICE_G_PER_KWH per kWh of the battery (default: the DP's marginal cost on the cycle,
+        or on ``price_from``).
+    smoothing_s : float
+        The smoothed preview's averaging window [s], 0 to the cycle's duration.
+    noise_mps : float
+        The noisy preview's error at 10 s ahead [m/s], >= 0.
+    seed : int
+        The noisy preview's random seed, a whole number >= 0.
+    points : int
+        Motor torques tried per torque window, MIN_POINTS-MAX_POINTS; its candidate table must fit
+        the solvers' table memory limit (WORKBENCH_MEMORY_LIMIT_GIB).
+
+    Raises
+    ------
+    InputError
+        An argument out of its range (when built), or beyond what the cycle and the vehicle bound
+        (when the drive starts, before any work).
+    """
 
     def __init__(self, horizon_s: float | None = None, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,

@@ -221,10 +221,9 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
 
     Before anything is built the study is counted and estimated (:func:`estimate_sweep`: the
     optima, the time at the solvers' own work rates, the memory of the table) and said, and it is
-    refused beyond the time limit of a solve (WORKBENCH_TIME_LIMIT_MIN) or the memory limit
-    (WORKBENCH_MEMORY_LIMIT_GIB). Every value is checked on its own first (a variant of that one
-    change); the combinations are then built as the workers take them, with a progress bar from
-    the first one. A combination that cannot be built is a row with status 'invalid' and the
+    refused beyond the time limit of a solve (WORKBENCH_TIME_LIMIT_MIN) or half of the machine's
+    memory. Every value is checked on its own first (a variant of that one change); the
+    combinations are then built as the workers take them, with a progress bar from the first one. A combination that cannot be built is a row with status 'invalid' and the
     reason.
 
     Parameters
@@ -291,7 +290,7 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
 
         cluster = open_cluster(scheduler, workers, say_)
     try:
-        n_workers = _workers_for_estimate(scheduler, workers, cluster, len(lists), len(cycles))
+        n_workers = _workers_for_estimate(scheduler, workers, cluster, math.prod(map(len, lists.values())) * len(cycles))
         estimate = estimate_sweep(base, cycles, lists, settings, n_workers,
                                   stored=result_store.count() if result_store else 0)
         say_(estimate.describe())
@@ -374,9 +373,8 @@ def _label(changes: dict) -> str:
 
 
 def value_lists(base: Vehicle, vary: dict) -> dict:
-    """``vary`` checked without combining it: the keys, each list of values (no value twice), the
-    number of variants (at most MAX_TASKS), and every value on its own (a variant of the base with
-    that one change must be a valid vehicle; the error names the value)."""
+    """``vary`` checked without combining or building anything: the keys, each list of values (no
+    value twice) and the number of variants (at most MAX_TASKS). Returns {key: values}."""
     if not isinstance(vary, dict):
         raise InputError("vary", repr(vary), "is not a dict of 'section.key': [values]")
     for key in vary:
@@ -401,12 +399,16 @@ def _single_variants(base: Vehicle, lists: dict) -> dict:
     return out
 
 
-def _workers_for_estimate(scheduler, workers, cluster, n_keys, n_cycles) -> int:
+def _workers_for_estimate(scheduler, workers, cluster, n_tasks: int) -> int:
+    """The workers the optima will be spread over (as execution.run_tasks chooses them)."""
+    from .execution import SMALL_SWEEP
+
     if cluster is not None:
         return cluster.n_workers
-    if scheduler == "synchronous":
+    n = workers or (os.cpu_count() or 1)
+    if scheduler == "synchronous" or (scheduler is None and (n_tasks < SMALL_SWEEP or n == 1)):
         return 1
-    return workers or (os.cpu_count() or 1)
+    return n
 
 
 #: the estimate of one optimum, as a solver's own check_work counts it (workbench.solvers.base):
@@ -476,11 +478,13 @@ class SweepEstimate:
         from ..solvers.base import TIME_LIMIT_ENV
 
         if self.wall_s > 60 * self.time_limit_min:
-            figure = (f"up to {_duration(self.wall_s)} on {self.workers} worker(s)" if solves_counted else
-                      f"more than {_duration(self.wall_s)} to build and key the variants alone, before any optimum")
+            if solves_counted:
+                figure, more = f"up to {_duration(self.wall_s)} on {self.workers} worker(s)", ", or use more workers"
+            else:
+                figure, more = f"more than {_duration(self.wall_s)} to build and key the variants alone, before any optimum", ""
             raise InputError("sweep", "size", f"{self.variants:,} variant(s) x {self.cycles} cycle(s) = {self.tasks:,} optima "
-                             f"are estimated at {figure}; vary fewer values{', or use more workers' if solves_counted else ''} (the limit is "
-                             f"{self.time_limit_min:g} min; {TIME_LIMIT_ENV} lifts it)")
+                             f"are estimated at {figure}; vary fewer values{more} (the limit is {self.time_limit_min:g} min; "
+                             f"{TIME_LIMIT_ENV} lifts it)")
         if self.memory_bytes > self.memory_limit_bytes:
             raise InputError("sweep", "size", f"{self.tasks:,} optima would hold about {self.memory_bytes / 2**30:.3g} GiB "
                              f"in this process, more than half of this machine's memory ({2 * self.memory_limit_bytes / 2**30:.3g} "
