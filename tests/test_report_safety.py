@@ -126,17 +126,30 @@ def test_bad_report_options_exit_2_with_one_line(tmp_path, capsys, args, message
     assert not (tmp_path / "r" / "index.html").exists()
 
 
-def _kernels() -> set:
-    found = set()
+def _kernels(ancestor: int | None = None) -> set:
+    """The ipykernel processes (of ``ancestor`` only, if given: other programs on the machine may
+    run kernels of their own)."""
+    found, parent = set(), {}
     for pid in os.listdir("/proc"):
         if pid.isdigit():
             try:
                 cmd = open(f"/proc/{pid}/cmdline", "rb").read()
-            except OSError:
+                parent[int(pid)] = int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
                 continue
             if b"ipykernel" in cmd:
                 found.add(int(pid))
-    return found
+    if ancestor is None:
+        return found
+
+    def descends(pid):
+        while pid > 1:
+            pid = parent.get(pid, 0)
+            if pid == ancestor:
+                return True
+        return False
+
+    return {pid for pid in found if descends(pid)}
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the kernels in /proc (Linux)")
@@ -148,10 +161,10 @@ def test_sigterm_stops_a_report_and_its_kernel_and_leaves_the_index(tmp_path):
     out = tmp_path / "r"
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "report", "--notebooks", "05", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    while not (_kernels() - before):  # an event (the kernel started), not a time
+    while not (_kernels(p.pid) - before):  # an event (its kernel started), not a time
         assert p.poll() is None, f"the report ended before it started a kernel: {p.communicate()}"
         time.sleep(0.2)
-    mine = _kernels() - before
+    mine = _kernels(p.pid) - before
     time.sleep(2)   # the kernel is computing (or still starting: either way SIGTERM must stop both)
     p.send_signal(signal.SIGTERM)
     _, err = p.communicate()

@@ -197,8 +197,8 @@ def interrupt_held():
     blocked (a terminal's Ctrl-C reaches the whole process group, and a worker interrupted while
     it imports prints pages of tracebacks); the cluster, once started, is then shut down whole by
     the caller. Outside the main thread (where Python takes no signals) it does nothing."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield  # no signals here (another thread), or no signal masks (Windows)
         return
     caught = []
 
