@@ -126,17 +126,30 @@ def test_bad_report_options_exit_2_with_one_line(tmp_path, capsys, args, message
     assert not (tmp_path / "r" / "index.html").exists()
 
 
-def _kernels() -> set:
-    found = set()
+def _kernels(ancestor: int | None = None) -> set:
+    """The ipykernel processes (of ``ancestor`` only, if given: other programs on the machine may
+    run kernels of their own)."""
+    found, parent = set(), {}
     for pid in os.listdir("/proc"):
         if pid.isdigit():
             try:
                 cmd = open(f"/proc/{pid}/cmdline", "rb").read()
-            except OSError:
+                parent[int(pid)] = int(open(f"/proc/{pid}/stat").read().rsplit(")", 1)[1].split()[1])
+            except (OSError, ValueError, IndexError):
                 continue
             if b"ipykernel" in cmd:
                 found.add(int(pid))
-    return found
+    if ancestor is None:
+        return found
+
+    def descends(pid):
+        while pid > 1:
+            pid = parent.get(pid, 0)
+            if pid == ancestor:
+                return True
+        return False
+
+    return {pid for pid in found if descends(pid)}
 
 
 @pytest.mark.skipif(not os.path.isdir("/proc"), reason="finds the kernels in /proc (Linux)")
@@ -148,18 +161,16 @@ def test_sigterm_stops_a_report_and_its_kernel_and_leaves_the_index(tmp_path):
     out = tmp_path / "r"
     p = subprocess.Popen([sys.executable, "-m", "workbench.cli", "report", "--notebooks", "05", "--out", str(out)],
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-    t0 = time.time()
-    while time.time() - t0 < 120 and not (_kernels() - before):
+    while not (_kernels(p.pid) - before):  # an event (its kernel started), not a time
+        assert p.poll() is None, f"the report ended before it started a kernel: {p.communicate()}"
         time.sleep(0.2)
-    mine = _kernels() - before
-    assert mine, "the report started no kernel"
-    time.sleep(2)   # the kernel is computing
+    mine = _kernels(p.pid) - before
+    time.sleep(2)   # the kernel is computing (or still starting: either way SIGTERM must stop both)
     p.send_signal(signal.SIGTERM)
-    _, err = p.communicate(timeout=30)
+    _, err = p.communicate()
     assert p.returncode == 130 and "Traceback" not in err and err.strip().splitlines()[-1].startswith("workbench: interrupted")
-    for _ in range(40):
-        if not mine & _kernels():
-            break
+    deadline = time.monotonic() + 600  # a guard against a kernel that never ends, not a measure of speed
+    while mine & _kernels() and time.monotonic() < deadline:
         time.sleep(0.25)
     assert not mine & _kernels(), "the kernel outlived its report"
     assert (out / "index.html").exists() and not (out / runner.LOCK_NAME).exists()
@@ -190,16 +201,19 @@ def test_a_report_into_a_read_only_folder_is_refused_before_any_notebook(tmp_pat
 
 
 def test_an_output_file_in_a_read_only_folder_is_refused_before_the_computation(tmp_path, monkeypatch, capsys):
-    import time
+    import importlib
 
     from workbench.cli import main
 
+    def never(*a, **k):  # before the computation: an event, not a time
+        raise AssertionError("the computation began before the output was refused")
+
+    monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
     _read_only(monkeypatch, tmp_path)
-    t0 = time.perf_counter()
     code = main(["optimize", "--json", str(tmp_path / "out.json"), "--quiet"])
     err = capsys.readouterr().err.strip()
     assert code == 2 and re.search(r"--json: .*out.json: is not writable", err), err
-    assert time.perf_counter() - t0 < 5 and not list(tmp_path.iterdir())
+    assert not list(tmp_path.iterdir())
 
 
 def test_a_write_the_file_system_refuses_is_named_and_leaves_nothing(tmp_path, monkeypatch, capsys):
