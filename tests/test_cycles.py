@@ -154,3 +154,18 @@ def test_cycle_arrays_are_read_only_and_a_loaded_cycle_cannot_be_changed_for_lat
     mine = np.array([0.0, 1.0, 2.0])
     DriveCycle(np.arange(3.0), mine, name="mine")
     mine[0] = 0.5  # the caller's own array stays the caller's
+
+
+def test_a_cycle_with_grade_and_elevation_resampled_to_a_coarse_step_is_not_refused_as_two_roads():
+    # NREL2VAIL at 5 s: the coarse trace's distance differs from the file's, so its integrated
+    # grade drifts 16.8 m from the interpolated elevation; that is the resampling, not the file
+    c = DriveCycle.load("NREL2VAIL")
+    elevation_only = DriveCycle(c.time_s, c.speed_mps, name="elevation only", elevation_m=c.elevation_m)
+    for cycle in (c, elevation_only):
+        for step_s in (5.0, 10.0):
+            r = cycle.resample(step_s)
+            assert r.elevation_m is not None and not r.elevation_m.flags.writeable
+            assert np.array_equal(r.grade_m_per_m, np.interp(r.time_s, cycle.time_s, cycle.grade_m_per_m))
+            assert np.array_equal(r.elevation_m, np.interp(r.time_s, cycle.time_s, cycle.elevation_m))
+    part = c.slice(1000, 2000)
+    assert np.array_equal(part.elevation_m, c.elevation_m[(c.time_s >= 1000) & (c.time_s <= 2000)])

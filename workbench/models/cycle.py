@@ -230,10 +230,10 @@ class DriveCycle:
         if self.gear is not None:
             idx = np.searchsorted(self.time_s, t + 1e-9, side="right") - 1
             gear = self.gear[np.clip(idx, 0, len(self.gear) - 1)]
-        elev = None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m)
-        return DriveCycle(t, np.interp(t, self.time_s, self.speed_mps),
-                          np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
-                          elevation_m=elev, phases=dict(self.phases), source=self.source)
+        out = DriveCycle(t, np.interp(t, self.time_s, self.speed_mps),
+                         np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
+                         phases=dict(self.phases), source=self.source)
+        return out._with_elevation(None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m))
 
     def part(self, start_s: float | None = None, end_s: float | None = None) -> "DriveCycle":
         """The cycle between two times, either of which may be None (the start, the end)."""
@@ -245,9 +245,22 @@ class DriveCycle:
         """The part between two times (inclusive), time kept as in the full cycle."""
         m = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
         sel = lambda a: None if a is None else a[m]  # noqa: E731
-        return DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
-                          name=f"{self.name}[{start_s:g}-{end_s:g}]", gear=sel(self.gear),
-                          elevation_m=sel(self.elevation_m), source=self.source)
+        out = DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
+                         name=f"{self.name}[{start_s:g}-{end_s:g}]", gear=sel(self.gear), source=self.source)
+        return out._with_elevation(sel(self.elevation_m))
+
+    def _with_elevation(self, elevation_m) -> "DriveCycle":
+        """This cycle (derived from one whose grade and elevation were checked or derived) with
+        its elevation carried along, read-only. The grade stays the one the models use: it is not
+        derived again, nor checked against an elevation that was interpolated in time (on a coarse
+        step the distance of the resampled trace differs from the original, and the integrated
+        grade drifts from the elevation: NREL2VAIL at 5 s by 16.8 m, refused as "two different
+        roads" although it is the shipped file)."""
+        if elevation_m is not None:
+            e = np.array(elevation_m, float)
+            e.flags.writeable = False
+            object.__setattr__(self, "elevation_m", e)
+        return self
 
     def to_dataframe(self):
         import pandas as pd
