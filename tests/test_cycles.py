@@ -1,5 +1,7 @@
 """Every shipped cycle against the reference totals of ../shared/data/README.md."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -131,7 +133,8 @@ def test_an_elevation_that_rises_while_the_vehicle_stands_or_steeper_than_a_road
     v = np.array([0, 0, 0, 1, 2, 3, 3, 3, 3, 3.0])
     with pytest.raises(InputError, match=r"elevation_m, samples 0-2 \(t = 0-2 s\): the elevation changes by 5 m while the vehicle stands"):
         DriveCycle(t, v, name="stand", elevation_m=np.array([0, 5, 5, 5, 5, 5, 5, 5, 5, 5.0]))
-    with pytest.raises(InputError, match=r"elevation_m, sample \d+ .*grade of \d+ %.*no road is steeper"):
+    with pytest.raises(InputError, match=r"elevation_m, sample \d+ .*(grade of \d+ %|no slope at all: the elevation changes by "
+                                         r"more than the distance).*no road is steeper"):
         DriveCycle(t, v, name="wall", elevation_m=np.concatenate([np.zeros(5), 10 * np.arange(5.0)]))
 
 
@@ -169,3 +172,18 @@ def test_a_cycle_with_grade_and_elevation_resampled_to_a_coarse_step_is_not_refu
             assert np.array_equal(r.elevation_m, np.interp(r.time_s, cycle.time_s, cycle.elevation_m))
     part = c.slice(1000, 2000)
     assert np.array_equal(part.elevation_m, c.elevation_m[(c.time_s >= 1000) & (c.time_s <= 2000)])
+
+
+def test_an_elevation_in_whole_metres_that_jumps_more_than_the_distance_is_named_without_an_absurd_grade():
+    c = DriveCycle.load("NREL2VAIL")
+    with pytest.raises(InputError) as e:
+        DriveCycle(c.time_s, c.speed_mps, name="whole metres", elevation_m=np.round(c.elevation_m))
+    message = str(e.value)
+    assert re.search(r"whole metres: elevation_m, sample \d+ \(t = \d+ s, [\d.]+ m along the road\): the elevation gives (a "
+                     r"grade of \d{2,3} %|no slope at all: the elevation changes by more than the distance along the road)",
+                     message), message
+    assert "e+" not in message and len(message) < 600 and "Smooth it over some tens of metres" in message
+    t = np.arange(6.0)
+    with pytest.raises(InputError, match=r"no slope at all: the elevation changes by more than the distance along the road "
+                                         r"\(2 m up per m"):
+        DriveCycle(t, np.ones(6), name="jump", elevation_m=2 * t)

@@ -370,11 +370,16 @@ def grade_from_elevation(name, time_s, speed_mps, elevation_m) -> np.ndarray:
     grade = sin / np.sqrt(np.maximum(1.0 - sin * sin, 1e-300))
     steep = np.nonzero(~(np.abs(grade) <= MAX_ROAD_GRADE))[0]
     if steep.size:
-        k = int(np.nonzero(index == steep[0])[0][0])
-        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[steep[0]]:.1f} m along the road)",
-                         f"the elevation gives a grade of {100 * grade[steep[0]]:.0f} % ({sin[steep[0]]:.3g} m up per m "
-                         f"along the road); no road is steeper than {100 * MAX_ROAD_GRADE:.0f} %: is the elevation in "
-                         "another unit, or too noisy to differentiate (smooth or resample it, or give grade_m_per_m)?")
+        j = int(steep[0])
+        k = int(np.nonzero(index == j)[0][0])
+        # |sin| >= 1: the elevation changes by more than the road's length there (no grade at all)
+        what = (f"a grade of {100 * grade[j]:.0f} %" if abs(sin[j]) < 1 else
+                "no slope at all: the elevation changes by more than the distance along the road")
+        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[j]:.1f} m along the road)",
+                         f"the elevation gives {what} ({sin[j]:.3g} m up per m along the road); no road is steeper than "
+                         f"{100 * MAX_ROAD_GRADE:.0f} %: is the elevation in another unit, or too coarse or noisy to "
+                         "differentiate (whole metres over the centimetres a launching vehicle covers)? Smooth it over "
+                         "some tens of metres of road, or give grade_m_per_m")
     return grade[index]
 
 
