@@ -225,3 +225,50 @@ def test_a_motor_or_gearbox_efficiency_above_one_is_refused_naming_the_point(tmp
     path = _car(tmp_path, lambda t: t.replace("efficiency = 0.92 ", f'efficiency_map = "{gearbox}"\n# '))
     with pytest.raises(InputError, match=r"gearbox.csv: speed 7000 rpm, torque 300 N m: efficiency 1.01 is not in \(0, 1\]"):
         Vehicle.load(path)
+
+
+# --- real measured maps: noise at low load, and rectangles filled above the full-load curve --------------
+def _cell(speed_rpm: str, column: int, value: float):
+    """An edit of one cell of the engine map (column 1 is the first torque, 0 N m)."""
+    def apply(text):
+        out = []
+        for line in text.splitlines():
+            if line.startswith(speed_rpm + ","):
+                cells = line.split(",")
+                cells[column] = repr(value)
+                line = ",".join(cells)
+            out.append(line)
+        return "\n".join(out) + "\n"
+    return apply
+
+
+def test_a_measured_map_with_a_dip_of_noise_at_low_load_is_accepted_and_the_dip_is_named_in_the_result(tmp_path):
+    # 1500 rpm: 0.5466 g/s at 0 N m, 0.8447 at 13.1 N m; the second measured 2 % below the first
+    # (0.011 g/s, 0.28 % of the row's 3.8 g/s range): refused before as "more work from less fuel"
+    path = _car(tmp_path, **{ENGINE: _cell("1500", 2, 0.546588 * 0.98)})
+    r = optimize(Vehicle.load(path), _short_cycle(), error_estimate=False, with_reference=False)
+    named = [a for a in r.assumptions if "falling slightly as the torque rises" in a]
+    assert len(named) == 1 and re.search(r"at 1 point\(s\), taken as measurement noise \(at most 0.0109 g/s, 0.28 % of its "
+                                         r"speed's range, at 1500 rpm and 13.1 N m\)", named[0]), named
+    plain = optimize(Vehicle.load(), _short_cycle(), error_estimate=False, with_reference=False)
+    assert not [a for a in plain.assumptions if "falling slightly" in a]
+
+
+def test_a_dip_deeper_than_noise_is_refused_naming_the_higher_flow_at_the_lower_torque(tmp_path):
+    # 0.1 g/s below the 0 N m point: 2.6 % of the 1500 rpm row's range
+    path = _car(tmp_path, **{ENGINE: _cell("1500", 2, 0.546588 - 0.1)})
+    with pytest.raises(InputError, match=r"engine_cng_1600_co2.csv: speed 1500 rpm, torque 0 -> 13.1368 N m: the CO2 flow falls "
+                                         r"from 0.5466 to 0.4466 g/s while the torque rises: more work from less fuel \(1 such "
+                                         r"points, more than 2 % of the row's range"):
+        Vehicle.load(path)
+
+
+def test_cells_of_a_rectangular_map_above_the_full_load_curve_are_not_judged_but_the_one_interpolated_from_is(tmp_path):
+    # 500 rpm: full load 94.6 N m (113.0 at 1000 rpm); a filler of 0.2 g/s at 144.5 N m is never read
+    path = _car(tmp_path, **{ENGINE: _cell("500", 12, 0.2)})
+    assert Vehicle.load(path).engine.co2_g_per_s[0, -1] == 0.2
+    # ... but 118.2 N m is: interpolation up to the full-load torque between 500 and 1000 rpm reads it
+    path = _car(tmp_path, **{ENGINE: _cell("500", 10, 0.5)})
+    with pytest.raises(InputError, match=r"engine_cng_1600_co2.csv: speed 500 rpm, torque 105.095 -> 118.232 N m: the CO2 flow "
+                                         r"falls from 1.193 to 0.5 g/s"):
+        Vehicle.load(path)

@@ -82,6 +82,77 @@ def _axis_problem(values, name: str) -> str | None:
     return None
 
 
+#: a fall of the CO2 flow as the torque rises at a speed, tolerated up to this share of the row's
+#: range (its largest minus its smallest flow on the operated points): the noise of a measured
+#: map at low load. A map whose rows or torque axis are reversed falls by its whole range.
+MAX_CO2_DIP_SHARE = 0.02
+
+
+def operated_points(engine: "Engine") -> np.ndarray:
+    """Which points of the CO2 map an operating point can interpolate from, (speeds, torques) bool.
+
+    The engine runs at torques from 0 N m (below, the fuel is cut off: the map is read at 0) to its
+    full-load torque, at speeds up to its maximum speed; bilinear interpolation at (w, T) reads
+    the four points around it. So point (i, j) is used when some speed between its neighbouring
+    speeds (rows i - 1 and i + 1) lies below the maximum speed, and some torque between its
+    neighbouring torques lies in [0, the highest full-load torque over those speeds]."""
+    rows = np.asarray(engine.speed_radps, float)
+    cols = np.asarray(engine.torque_nm, float)
+    fl_w = np.asarray(engine.full_load_speed_radps, float)
+    fl_t = np.asarray(engine.full_load_torque_nm, float)
+    top = float(engine.max_speed_radps)
+    n = len(rows)
+    lo = np.concatenate([[-np.inf], rows[:-1]])  # the neighbouring speeds of each row
+    hi = np.concatenate([rows[1:], [np.inf]])
+    speed_used = lo < top
+    t_top = np.empty(n)
+    for i in range(n):  # the highest full-load torque between the neighbouring speeds (the curve's own knots count)
+        a, b = max(lo[i], rows[0], fl_w[0]), min(hi[i], top, max(rows[-1], fl_w[-1]))
+        knots = fl_w[(fl_w > a) & (fl_w < b)]
+        t_top[i] = float(np.max(np.interp(np.concatenate([[a, b], knots]), fl_w, fl_t)))
+    below = np.concatenate([[-np.inf], cols[:-1]])  # the neighbouring torques of each column
+    above = np.concatenate([cols[1:], [np.inf]])
+    return speed_used[:, None] & (below[None, :] < t_top[:, None]) & (above[None, :] > 0)
+
+
+def co2_dips(engine: "Engine", used: np.ndarray | None = None) -> dict:
+    """Where the CO2 flow falls as the torque rises at a speed, on the operated points.
+
+    At each speed the flow of every point is compared with the largest flow at a lower torque of
+    that speed: a dip within MAX_CO2_DIP_SHARE of the row's range is tolerated (noise), a deeper
+    one refused (:func:`check_engine`).
+
+    Returns
+    -------
+    dict
+        ``refused``: (row, column of the higher flow, column) of the first refused dip, or None;
+        ``n_refused``; ``n_tolerated``, ``largest_g_per_s`` and ``largest_share`` (of its row's
+        range) of the tolerated dips, and ``where`` (row, column) of the largest.
+    """
+    co2 = np.asarray(engine.co2_g_per_s, float)
+    used = operated_points(engine) if used is None else used
+    masked = np.where(used, co2, -np.inf)
+    running = np.maximum.accumulate(masked, axis=1)  # the largest flow at this or a lower torque
+    before = np.concatenate([np.full((co2.shape[0], 1), -np.inf), running[:, :-1]], axis=1)
+    drop = np.where(used & np.isfinite(before), before - co2, 0.0)
+    span = np.max(masked, axis=1) - np.min(np.where(used, co2, np.inf), axis=1)  # the row's range on its operated points
+    span = np.where(used.any(axis=1), span, 0.0)
+    rounding = 1e-9 * max(1.0, float(np.max(np.abs(co2)))) if co2.size else 0.0
+    refused = drop > MAX_CO2_DIP_SHARE * span[:, None] + rounding
+    tolerated = (drop > rounding) & ~refused
+    out = {"refused": None, "n_refused": int(refused.sum()), "n_tolerated": int(tolerated.sum()),
+           "largest_g_per_s": 0.0, "largest_share": 0.0, "where": None}
+    if refused.any():
+        i, j = (int(k) for k in np.argwhere(refused)[0])
+        j0 = int(np.nonzero(masked[i, :j] == before[i, j])[0][0])
+        out["refused"] = (i, j0, j)
+    if tolerated.any():
+        share = np.where(tolerated, drop / np.where(span[:, None] > 0, span[:, None], 1.0), 0.0)
+        i, j = np.unravel_index(int(np.argmax(share)), share.shape)
+        out.update(largest_g_per_s=float(drop[i, j]), largest_share=float(share[i, j]), where=(int(i), int(j)))
+    return out
+
+
 def check_engine(engine: "Engine", map_source, full_load_source=None, own_grid=None, rule: str = "error") -> None:
     """The rules every engine obeys, loaded from files or built in Python.
 
@@ -151,16 +222,21 @@ def check_engine(engine: "Engine", map_source, full_load_source=None, own_grid=N
     if np.any(co2 < 0):
         i, j = np.argwhere(co2 < 0)[0]
         raise InputError(map_source, at(i, j), f"negative CO2 flow {co2[i, j]:g} g/s{how(i, j)}")
+    used = operated_points(engine)
     # at every speed the fuel rises with the torque (a Willans line: friction plus work over
     # efficiency); a fall is more work from less fuel. Equal neighbours are kept (a clamped edge,
-    # or the rounding of a table).
-    falls = np.diff(co2, axis=1) < -1e-9 * max(1.0, float(co2.max()))
-    if falls.any():
-        i, j = np.argwhere(falls)[0]
-        raise InputError(map_source, f"speed {rows[i] / RAD_PER_S_PER_RPM:.6g} rpm, torque {cols[j]:.6g} -> {cols[j + 1]:.6g} N m",
-                         f"the CO2 flow falls from {co2[i, j]:.4g} to {co2[i, j + 1]:.4g} g/s while the torque rises: more "
-                         f"work from less fuel ({int(falls.sum())} such cells; is a row or the torque axis in the wrong "
-                         f"order?){how(i, j + 1)}")
+    # or the rounding of a table), and so is a dip of at most MAX_CO2_DIP_SHARE of the row's range
+    # (measurement noise at low load; named in the result's assumptions, co2_dips). Only the
+    # points an operating point interpolates from are checked: a rectangular map's cells above
+    # the full-load curve are never used.
+    dips = co2_dips(engine, used)
+    if dips["refused"] is not None:
+        i, j0, j = dips["refused"]
+        raise InputError(map_source, f"speed {rows[i] / RAD_PER_S_PER_RPM:.6g} rpm, torque {cols[j0]:.6g} -> {cols[j]:.6g} N m",
+                         f"the CO2 flow falls from {co2[i, j0]:.4g} to {co2[i, j]:.4g} g/s while the torque rises: more "
+                         f"work from less fuel ({dips['n_refused']} such points, more than {100 * MAX_CO2_DIP_SHARE:g} % of "
+                         f"the row's range, which measurement noise is not; is a row or the torque axis in the wrong "
+                         f"order?){how(i, j)}")
     x = engine.co2_g_per_mj
     if isinstance(x, bool) or not isinstance(x, (int, float, np.floating)) or not (0 < x <= MAX_CO2_G_PER_MJ):
         raise InputError(map_source, "co2_g_per_mj", f"{x!r}: an engine needs its fuel's CO2 per MJ of fuel energy in "
@@ -169,11 +245,12 @@ def check_engine(engine: "Engine", map_source, full_load_source=None, own_grid=N
     W, T = np.meshgrid(rows, cols, indexing="ij")
     p_mech_w = W * T
     p_fuel_w = co2 / x * J_PER_MJ
-    powered = p_mech_w > 0
+    powered = (p_mech_w > 0) & used
     with np.errstate(divide="ignore", invalid="ignore"):
         eta = np.where(powered, p_mech_w / p_fuel_w, np.nan)
     if not powered.any():
-        raise InputError(map_source, "torque axis", "no point of the map gives power (no positive torque at a positive speed)")
+        raise InputError(map_source, "torque axis", "no point of the map gives power (no positive torque at a positive speed "
+                         "up to the full-load curve)")
     i, j = np.unravel_index(int(np.nanargmax(eta)), eta.shape)
     best = float(eta[i, j])
     if best > MAX_BRAKE_EFFICIENCY:

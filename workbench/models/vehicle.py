@@ -14,7 +14,7 @@ import numpy as np
 from ..errors import InputError
 from ..shipped import MAPS_DIR
 from ..units import AIR_DENSITY_KG_PER_M3, AS_PER_AH, GRAVITY_MPS2, RAD_PER_S_PER_RPM, W_PER_KW
-from .components import Battery, Engine, Motor, check_battery, check_engine, check_motor, freeze_arrays
+from .components import Battery, Engine, Motor, check_battery, check_engine, check_motor, co2_dips, freeze_arrays
 from .schema import validate_vehicle
 from .tables import cached_load, content_key
 
@@ -73,13 +73,21 @@ class Vehicle:
     def extrapolations(self) -> list[str]:
         """What the vehicle's maps give beyond their own data, for a result's assumptions: the
         grid lines the engine and motor maps and the battery table were extended by on load
-        (their ``map_extrapolation`` or ``table_extrapolation`` rule), and the gearbox maps' rule
+        (their ``map_extrapolation`` or ``table_extrapolation`` rule), the engine map's tolerated
+        dips of CO2 with rising torque (:func:`~workbench.models.components.co2_dips`), and the gearbox maps' rule
         (where it was used over a cycle, :class:`~workbench.models.longitudinal.RequiredTorques`
         ``notes`` say)."""
         out = []
         for label, part in (("engine map", self.engine), ("motor map", self.motor), ("battery table", self.battery)):
             if part is not None and part.extrapolated:
                 out.append(f"Data: the {label} ({part.name}) extended beyond its own points: {'; '.join(part.extrapolated)}.")
+        dips = co2_dips(self.engine)
+        if dips["n_tolerated"]:
+            i, j = dips["where"]
+            out.append(f"Data: the engine map ({self.engine.name}) has its CO2 flow falling slightly as the torque rises at "
+                       f"{dips['n_tolerated']} point(s), taken as measurement noise (at most {dips['largest_g_per_s']:.3g} g/s, "
+                       f"{100 * dips['largest_share']:.2g} % of its speed's range, at {self.engine.speed_radps[i] / RAD_PER_S_PER_RPM:.0f} "
+                       f"rpm and {self.engine.torque_nm[j]:.1f} N m): the optimum may use the dip.")
         return out
 
     def __repr__(self) -> str:
