@@ -272,3 +272,14 @@ def test_cells_of_a_rectangular_map_above_the_full_load_curve_are_not_judged_but
     with pytest.raises(InputError, match=r"engine_cng_1600_co2.csv: speed 500 rpm, torque 105.095 -> 118.232 N m: the CO2 flow "
                                          r"falls from 1.193 to 0.5 g/s"):
         Vehicle.load(path)
+
+
+def test_a_battery_built_in_python_with_its_voltage_in_kilovolts_is_named_with_the_packs_own_voltage(hybrid):
+    import dataclasses
+
+    from workbench.models.components import check_battery
+
+    b = hybrid.battery  # 40 modules of 6 cells: 289.5 V at SoC 0
+    with pytest.raises(InputError, match=r"mine: column 'u_internal_v', SoC 0: 0.2895 V for 240 cell\(s\) in series is 0.00121 V "
+                                         r"a cell; .*kilovolts or millivolts\?"):
+        check_battery(dataclasses.replace(b, u_internal_v=b.u_internal_v / 1000), "mine")

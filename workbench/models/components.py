@@ -1118,7 +1118,7 @@ def check_battery(battery: Battery, source, module: tuple | None = None) -> None
         k = int(bad[0])
         unit = "kilovolts or millivolts?" if u_cell[k] < lo / 100 or u_cell[k] > 100 * hi else "the wrong cells_in_series?"
         raise InputError(source, f"column 'u_internal_v', SoC {b.soc[k]:g}",
-                         f"{u_cell[k] * (module[0] if module else 1):.4g} V for {module[0] if module else s_cells} cell(s) "
+                         f"{u_cell[k] * (module[0] if module else s_cells):.4g} V for {module[0] if module else s_cells} cell(s) "
                          f"in series is {u_cell[k]:.3g} V a cell{built}; a cell has {lo:g}-{hi:g} V (NiMH 1.2, "
                          f"lithium-ion 3.2-4.2): {unit}")
     lo, hi = CELL_RESISTANCE_RANGE_OHM
