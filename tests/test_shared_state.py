@@ -107,3 +107,17 @@ def test_a_vehicle_changed_in_python_meets_the_rules_of_a_vehicle_file_in_optimi
             optimize(dataclasses.replace(hybrid, **change), cycle, **SHORT)
     two_gears = dataclasses.replace(hybrid, gear_ratios=hybrid.gear_ratios[2:4], driveline_efficiency=hybrid.driveline_efficiency[2:4])
     assert optimize(two_gears, cycle, **SHORT).co2_g_per_km > 0  # a valid change passes
+
+
+def test_the_reference_car_follows_a_map_put_beside_its_file_that_now_shadows_the_shipped_one(tmp_path):
+    from workbench.models.vehicle import reference_vehicle
+
+    reference = tmp_path / "old_car.toml"
+    shutil.copy(MAPS_DIR / "conventional_wagon_gasoline.toml", reference)  # names its maps: found in maps/ at first
+    before = reference_vehicle(str(reference)).engine.co2_g_per_s.sum()
+    text = (MAPS_DIR / "engine_gasoline_1600_co2.csv").read_text()
+    lines = [",".join([c[0]] + [repr(float(x) * 1.1) for x in c[1:]]) if line[:1].isdigit() else line
+             for line in text.splitlines() for c in [line.split(",")]]
+    (tmp_path / "engine_gasoline_1600_co2.csv").write_text("\n".join(lines) + "\n")  # now beside the file: it is the one used
+    assert Vehicle.load(reference).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)
+    assert reference_vehicle(str(reference)).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)

@@ -554,7 +554,9 @@ def _vehicle_files(path: Path, data: dict) -> list[Path]:
 
 def _parsed(path: Path):
     """(contents, component files) of a vehicle file, parsed once per content of the file (the key
-    is its SHA-256); raises OSError or a TOML error for the caller to word."""
+    is its SHA-256); raises OSError or a TOML error for the caller to word. The component files
+    are found again on every call (a file put beside the vehicle file later takes the place of
+    the shipped one of that name, as Vehicle.load finds it)."""
     import hashlib
 
     raw = path.read_bytes()
@@ -562,13 +564,13 @@ def _parsed(path: Path):
     if key not in _PARSED:
         if len(_PARSED) >= 64:
             _PARSED.clear()
-        data = tomllib.loads(raw.decode("utf-8"))
-        try:
-            files = _vehicle_files(path.resolve(), data)
-        except (InputError, TypeError, AttributeError):
-            files = None  # a component the loader will name
-        _PARSED[key] = (data, files)
-    return _PARSED[key]
+        _PARSED[key] = tomllib.loads(raw.decode("utf-8"))
+    data = _PARSED[key]
+    try:
+        files = _vehicle_files(path.resolve(), data)
+    except (InputError, TypeError, AttributeError):
+        files = None  # a component the loader will name
+    return data, files
 
 
 def reference_vehicle(reference: str) -> Vehicle:
