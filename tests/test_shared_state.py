@@ -121,3 +121,15 @@ def test_the_reference_car_follows_a_map_put_beside_its_file_that_now_shadows_th
     (tmp_path / "engine_gasoline_1600_co2.csv").write_text("\n".join(lines) + "\n")  # now beside the file: it is the one used
     assert Vehicle.load(reference).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)
     assert reference_vehicle(str(reference)).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)
+
+
+def test_a_conventional_car_changed_in_python_meets_the_rules_of_a_vehicle_file_in_conventional_co2_and_reference_co2():
+    from workbench import conventional_co2, reference_co2
+
+    light = dataclasses.replace(Vehicle.load("conventional_wagon_gasoline"), mass_kg=-5.0)  # gave 79.64 g/km, a saving against it
+    cycle = DriveCycle.load("NEDC")
+    pattern = r"'Conventional wagon.*' \(built or changed in Python\): \[body\] mass_kg: -5.0 is not in \[50, 1e\+06\] \[kg\]"
+    with pytest.raises(InputError, match=pattern):
+        conventional_co2(light, cycle, 0.5)
+    with pytest.raises(InputError, match=pattern):
+        reference_co2(cycle, 0.5, light)

@@ -10,7 +10,7 @@ from ..errors import InputError
 from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .cycle import DriveCycle
 from .longitudinal import required_torques
-from .vehicle import CONVENTIONAL_VEHICLE, Vehicle, reference_vehicle
+from .vehicle import CONVENTIONAL_VEHICLE, Vehicle, ensure_valid, reference_vehicle
 
 LAUNCH_SLIP_SPEED_RPM = 1500.0
 
@@ -25,6 +25,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     """
     if gears not in ("best", "prescribed"):
         raise InputError("conventional_co2", "gears", f"{gears!r} is not 'best' or 'prescribed'")
+    ensure_valid(vehicle)  # a car built or changed in Python meets the rules of a vehicle file
     req = required_torques(vehicle, cycle, step_s, kinematics)
     eng = vehicle.engine
     n, G = req.torque_nm.shape
@@ -99,7 +100,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
 def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None, kinematics: str = "mean") -> dict:
     """g CO2/km of the conventional car with prescribed gears (if the cycle has them) and in the
     best gear per step; a reference that cannot be computed is None with the reason in ``notes``."""
-    conv = vehicle if isinstance(vehicle, Vehicle) else reference_vehicle(vehicle or CONVENTIONAL_VEHICLE)
+    conv = ensure_valid(vehicle) if isinstance(vehicle, Vehicle) else reference_vehicle(vehicle or CONVENTIONAL_VEHICLE)
     out = {"vehicle": conv.name, "conventional_prescribed_gears_co2_g_per_km": None,
            "conventional_best_gear_co2_g_per_km": None, "notes": []}
     for key, gears in (("conventional_best_gear_co2_g_per_km", "best"), ("conventional_prescribed_gears_co2_g_per_km", "prescribed")):
