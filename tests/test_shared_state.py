@@ -133,3 +133,27 @@ def test_a_conventional_car_changed_in_python_meets_the_rules_of_a_vehicle_file_
         conventional_co2(light, cycle, 0.5)
     with pytest.raises(InputError, match=pattern):
         reference_co2(cycle, 0.5, light)
+
+
+def test_a_shared_array_cannot_be_unlocked_and_a_read_only_view_of_the_callers_array_is_copied():
+    v = Vehicle.load()
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        v.engine.co2_g_per_s.flags.writeable = True  # and then halve the CO2 of every later load
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        DriveCycle.load("NEDC").speed_mps.flags.writeable = True
+    mine = np.array([0.0, 1.0, 2.0, 2.0])
+    view = mine[:]
+    view.flags.writeable = False  # read-only for the cycle, yet the caller still writes through `mine`
+    c = DriveCycle(np.arange(4.0), view, name="mine")
+    ratios = v.gear_ratios.copy()
+    ro = ratios[:]
+    ro.flags.writeable = False
+    w = dataclasses.replace(v, gear_ratios=ro)
+    mine[:] = 9.0
+    ratios[:] = 1.0
+    assert c.speed_mps.tolist() == [0.0, 1.0, 2.0, 2.0] and w.gear_ratios[0] == v.gear_ratios[0]
+    import pickle
+
+    shipped = pickle.loads(pickle.dumps(v))  # as a Dask worker receives it
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        shipped.engine.co2_g_per_s.flags.writeable = True

@@ -34,17 +34,32 @@ MIN_PEAK_BRAKE_EFFICIENCY = 0.15
 TYPICAL_PEAK_BRAKE_EFFICIENCY = 0.35  # for the factor the messages name
 
 
+def _locked(a: np.ndarray) -> bool:
+    """Whether nobody can write ``a``'s memory: it and every array it views are read-only, and
+    the memory is its own or immutable bytes (a read-only view of a caller's writable array is
+    not: the caller changes it through the array it holds)."""
+    while isinstance(a, np.ndarray):
+        if a.flags.writeable:
+            return False
+        a = a.base
+    return a is None or isinstance(a, bytes)
+
+
 def frozen_array(value, dtype=float) -> np.ndarray:
-    """A read-only array of ``value``: the array itself if it is one already, else a copy.
+    """A read-only array of ``value``: the array itself if it is locked already, else a copy.
 
     Components and cycles are shared (loaded once per file content, see :func:`tables.cached_load`,
     and passed between solvers); an array a caller could change in place would change every later
-    user's vehicle. Arrays the caller passes in are copied, never locked under their feet."""
-    if isinstance(value, np.ndarray) and not value.flags.writeable and (dtype is None or value.dtype == dtype):
+    user's vehicle. Arrays the caller passes in are copied, never locked under their feet. The
+    copy is handed out as a read-only view of a read-only array, so that its WRITEABLE flag
+    cannot be set again (numpy lets the owner of the memory do that)."""
+    if isinstance(value, np.ndarray) and (dtype is None or value.dtype == dtype) and _locked(value):
         return value
     a = np.array(value, dtype=dtype, copy=True)
     a.flags.writeable = False
-    return a
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 def freeze_arrays(obj, names) -> None:

@@ -31,6 +31,7 @@ import numpy as np
 from ..errors import InputError
 from ..shipped import CYCLES_DIR
 from ..units import KMH_PER_MPS
+from .components import frozen_array
 from .tables import cached_load, read_table
 
 
@@ -96,19 +97,19 @@ class DriveCycle:
                 check_grade_agrees_with_elevation(name, self.time_s, self.speed_mps, self.grade_m_per_m, e)
             else:
                 object.__setattr__(self, "grade_m_per_m", grade_from_elevation(name, self.time_s, self.speed_mps, e))
-        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):  # shared: never changed in place
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Shared: never changed in place. Each array read-only and locked (a copy where the
+        caller could still write it: the caller's own array stays writable and theirs)."""
+        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):
             value = getattr(self, label)
-            if value is not None and value.flags.writeable:  # a copy: the caller's own array stays writable
-                value = value.copy()
-                value.flags.writeable = False
-                object.__setattr__(self, label, value)
+            if value is not None:
+                object.__setattr__(self, label, frozen_array(value, None))
 
     def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
         self.__dict__.update(state)
-        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):
-            value = self.__dict__.get(label)
-            if isinstance(value, np.ndarray) and value.flags.writeable:
-                value.flags.writeable = False
+        self._freeze()
 
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
@@ -257,9 +258,7 @@ class DriveCycle:
         grade drifts from the elevation: NREL2VAIL at 5 s by 16.8 m, refused as "two different
         roads" although it is the shipped file)."""
         if elevation_m is not None:
-            e = np.array(elevation_m, float)
-            e.flags.writeable = False
-            object.__setattr__(self, "elevation_m", e)
+            object.__setattr__(self, "elevation_m", frozen_array(elevation_m))
         return self
 
     def to_dataframe(self):
