@@ -187,3 +187,12 @@ def test_an_elevation_in_whole_metres_that_jumps_more_than_the_distance_is_named
     with pytest.raises(InputError, match=r"no slope at all: the elevation changes by more than the distance along the road "
                                          r"\(2 m up per m"):
         DriveCycle(t, np.ones(6), name="jump", elevation_m=2 * t)
+
+
+def test_a_grade_and_elevation_beside_a_speed_trace_a_few_per_cent_off_the_roads_distance_are_accepted():
+    # a speedometer that reads 3 % high: the integrated grade misses the elevation by about 3 % of
+    # the climb (50 m at the Vail route's summit), which is no other road
+    c = DriveCycle.load("NREL2VAIL")
+    DriveCycle(c.time_s, c.speed_mps * 1.03, c.grade_m_per_m, name="speedometer", elevation_m=c.elevation_m)
+    with pytest.raises(InputError, match=r"feet: elevation_m, sample \d+ .*the two columns describe different roads"):
+        DriveCycle(c.time_s, c.speed_mps, c.grade_m_per_m, name="feet", elevation_m=c.elevation_m / 0.3048)

@@ -10,7 +10,8 @@ The road's slope is given by ``grade_m_per_m`` or by ``elevation_m`` (see cycles
 * elevation alone: the grade follows from it (:func:`grade_from_elevation`). The distance the
   trace covers is measured along the road, so d(elevation)/d(distance) is the sine of the slope
   angle, and the grade (its tangent) is sin / sqrt(1 - sin^2); the slope force m g sin(alpha) of
-  eq. 2.1 then does exactly the work m g (h_end - h_start) over a climb.
+  eq. 2.1 then does the work m g (h_end - h_start) over a climb (exactly on an even slope; on a
+  varying one to the second-order error of the differences: 308.42 against 308.33 m on a wavy road).
 * both: the grade column is used, and the elevation must agree with it: the grade integrated
   over the distance (sin(arctan(grade)) ds) must give the elevation within
   ELEVATION_TOLERANCE_M or ELEVATION_TOLERANCE_SHARE of its range, else the cycle is refused
@@ -310,9 +311,14 @@ def validate_trace(name: str, time_s, speed_mps, grade) -> None:
 
 
 #: when a cycle gives both grade and elevation, the grade integrated over the distance must meet
-#: the elevation within the larger of these (the NREL2VAIL route: 4.0 m over a 1671 m range)
+#: the elevation within the larger of these (the NREL2VAIL route: 4.0 m over a 1671 m range). The
+#: share allows a trace whose distance is a few per cent off the road's (speedometers read 2-5 %
+#: high, GPS and wheel distances differ by 1-3 %): the integrated grade then misses the elevation
+#: by about that share of the climb (NREL2VAIL with its speed 2 % high: 30.6 m, 1.8 % of its range).
+#: Columns of different roads miss by their whole range (a 500 m climb beside a grade of 0), a
+#: grade in per cent by 100 times, an elevation in feet by 2.3 times the range.
 ELEVATION_TOLERANCE_M = 5.0
-ELEVATION_TOLERANCE_SHARE = 0.01
+ELEVATION_TOLERANCE_SHARE = 0.05
 #: elevation may change this much while the vehicle stands (a barometric log's noise); more is refused
 STANDSTILL_ELEVATION_TOLERANCE_M = 0.5
 #: the steepest grade a road has (the steepest streets are about 0.35); a steeper derived grade is
