@@ -283,3 +283,14 @@ def test_a_battery_built_in_python_with_its_voltage_in_kilovolts_is_named_with_t
     with pytest.raises(InputError, match=r"mine: column 'u_internal_v', SoC 0: 0.2895 V for 240 cell\(s\) in series is 0.00121 V "
                                          r"a cell; .*kilovolts or millivolts\?"):
         check_battery(dataclasses.replace(b, u_internal_v=b.u_internal_v / 1000), "mine")
+
+
+def test_the_required_torques_of_a_vehicle_whose_co2_map_is_broken_in_python_read_no_co2_and_optimize_names_it(hybrid):
+    import dataclasses
+
+    from workbench import required_torques
+
+    broken = dataclasses.replace(hybrid, engine=dataclasses.replace(hybrid.engine, co2_g_per_s=np.ones(3)))
+    assert required_torques(broken, _short_cycle(), 1.0).notes == ()  # the torques need no CO2 map
+    with pytest.raises(InputError, match=r"engine engine_cng_1600: co2_g_per_s: shape \(3,\)"):
+        optimize(broken, _short_cycle(), error_estimate=False, with_reference=False)

@@ -145,7 +145,11 @@ def co2_dips(engine: "Engine", used: np.ndarray | None = None) -> dict:
         range) of the tolerated dips, and ``where`` (row, column) of the largest.
     """
     co2 = np.asarray(engine.co2_g_per_s, float)
-    used = operated_points(engine) if used is None else used
+    out = {"refused": None, "n_refused": 0, "n_tolerated": 0, "largest_g_per_s": 0.0, "largest_share": 0.0, "where": None}
+    if used is None:
+        if co2.shape != (np.size(engine.speed_radps), np.size(engine.torque_nm)) or not np.all(np.isfinite(co2)):
+            return out  # not a map at all: check_engine names it (required_torques reads no CO2)
+        used = operated_points(engine)
     masked = np.where(used, co2, -np.inf)
     running = np.maximum.accumulate(masked, axis=1)  # the largest flow at this or a lower torque
     before = np.concatenate([np.full((co2.shape[0], 1), -np.inf), running[:, :-1]], axis=1)
@@ -155,8 +159,7 @@ def co2_dips(engine: "Engine", used: np.ndarray | None = None) -> dict:
     rounding = 1e-9 * max(1.0, float(np.max(np.abs(co2)))) if co2.size else 0.0
     refused = drop > MAX_CO2_DIP_SHARE * span[:, None] + rounding
     tolerated = (drop > rounding) & ~refused
-    out = {"refused": None, "n_refused": int(refused.sum()), "n_tolerated": int(tolerated.sum()),
-           "largest_g_per_s": 0.0, "largest_share": 0.0, "where": None}
+    out.update(n_refused=int(refused.sum()), n_tolerated=int(tolerated.sum()))
     if refused.any():
         i, j = (int(k) for k in np.argwhere(refused)[0])
         j0 = int(np.nonzero(masked[i, :j] == before[i, j])[0][0])
