@@ -294,3 +294,12 @@ def test_the_required_torques_of_a_vehicle_whose_co2_map_is_broken_in_python_rea
     assert required_torques(broken, _short_cycle(), 1.0).notes == ()  # the torques need no CO2 map
     with pytest.raises(InputError, match=r"engine engine_cng_1600: co2_g_per_s: shape \(3,\)"):
         optimize(broken, _short_cycle(), error_estimate=False, with_reference=False)
+
+
+def test_an_inverter_of_impossible_efficiency_is_refused_in_python_as_in_a_file(hybrid):
+    # with_inverter(1e-6) took a millionth of the generated current: "the motor and the battery can exchange 2 A"
+    for eta in (1e-6, 0.3, 1.2, float("nan")):
+        with pytest.raises(InputError, match=r"motor_pm49: inverter_efficiency: .* is not in \[0.5, 1\]: an inverter "
+                                             r"passes 0.9-0.99"):
+            hybrid.motor.with_inverter(eta)
+    assert hybrid.motor.with_inverter(0.95).current_a.max() == pytest.approx(hybrid.motor.current_a.max() / 0.95)

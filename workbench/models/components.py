@@ -22,6 +22,10 @@ from ..units import AS_PER_AH, J_PER_MJ, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
 
 U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest traction inverters
+#: an inverter's efficiency ([motor] inverter_efficiency, Motor.with_inverter): below this a share
+#: was given as a fraction of a per cent, or the inverter is no traction inverter
+INVERTER_EFFICIENCY_RANGE = (0.5, 1.0)
+INVERTER_EFFICIENCY_WHY = "an inverter passes 0.9-0.99 of the power it converts (a share, not a percentage)"
 MAX_CO2_G_PER_S = 1000.0  # a map cell beyond this is a unit error (a 400 kW truck engine emits about 70 g/s)
 MAX_CO2_G_PER_MJ = 150.0  # CO2 per MJ of fuel energy: hydrogen 0, methane 55-56, gasoline 73, diesel 74, coal about 95
 CO2_G_PER_MJ_EXAMPLES = "about 56 for natural gas, 73.4 for gasoline, 74 for diesel"
@@ -658,9 +662,13 @@ class Motor:
         machine's own (AC) side: the DC current is I / eta when motoring and I * eta when
         generating (eq. 2.6 at the same U_meas). The current still rises with torque, so torque
         from current stays exact. 1 (the default): the map is already the DC side's."""
-        eta = float(efficiency)
-        if not (np.isfinite(eta) and 0 < eta <= 1):
-            raise InputError(self.name, "inverter_efficiency", f"{efficiency!r} is not in (0, 1]")
+        try:
+            eta = float(efficiency)
+        except (TypeError, ValueError):
+            eta = float("nan")
+        lo, hi = INVERTER_EFFICIENCY_RANGE
+        if not (np.isfinite(eta) and lo <= eta <= hi):  # the rule of [motor] inverter_efficiency (models/schema.py)
+            raise InputError(self.name, "inverter_efficiency", f"{efficiency!r} is not in [{lo:g}, {hi:g}]: {INVERTER_EFFICIENCY_WHY}")
         if eta == 1.0:
             return self
         return replace(self, name=f"{self.name} (inverter {eta:g})",

@@ -16,7 +16,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from .components import EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, NO_LOAD_LOSS_RULES
+from .components import (EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, INVERTER_EFFICIENCY_RANGE, INVERTER_EFFICIENCY_WHY,
+                         NO_LOAD_LOSS_RULES)
 
 
 @dataclass(frozen=True)
@@ -104,8 +105,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "ratio": Key("number", unit="-", hi=100.0, **POSITIVE),
         "power_scale": Key("number", unit="-", lo=0.05, hi=20.0),
         # the map is of the machine alone (AC side): the DC current through an inverter of this efficiency
-        "inverter_efficiency": Key("number", unit="-", lo=0.5, hi=1.0,
-                                   why="an inverter passes 0.9-0.99 of the power it converts (a share, not a percentage)"),
+        "inverter_efficiency": Key("number", unit="-", lo=INVERTER_EFFICIENCY_RANGE[0], hi=INVERTER_EFFICIENCY_RANGE[1],
+                                   why=INVERTER_EFFICIENCY_WHY),
         # where the map does not cover 0 rpm to top speed and the torque limits: 'error' (the default), 'clamp', 'linear'
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # an efficiency map's losses at 0 N m and 0 rpm, which it cannot give: 'nearest' (the default) or 'zero'
