@@ -1,5 +1,7 @@
 """Every shipped cycle against the reference totals of ../shared/data/README.md."""
 
+import re
+
 import numpy as np
 import pytest
 
@@ -131,7 +133,8 @@ def test_an_elevation_that_rises_while_the_vehicle_stands_or_steeper_than_a_road
     v = np.array([0, 0, 0, 1, 2, 3, 3, 3, 3, 3.0])
     with pytest.raises(InputError, match=r"elevation_m, samples 0-2 \(t = 0-2 s\): the elevation changes by 5 m while the vehicle stands"):
         DriveCycle(t, v, name="stand", elevation_m=np.array([0, 5, 5, 5, 5, 5, 5, 5, 5, 5.0]))
-    with pytest.raises(InputError, match=r"elevation_m, sample \d+ .*grade of \d+ %.*no road is steeper"):
+    with pytest.raises(InputError, match=r"elevation_m, sample \d+ .*(grade of \d+ %|no slope at all: the elevation changes by "
+                                         r"more than the distance).*no road is steeper"):
         DriveCycle(t, v, name="wall", elevation_m=np.concatenate([np.zeros(5), 10 * np.arange(5.0)]))
 
 
@@ -154,3 +157,42 @@ def test_cycle_arrays_are_read_only_and_a_loaded_cycle_cannot_be_changed_for_lat
     mine = np.array([0.0, 1.0, 2.0])
     DriveCycle(np.arange(3.0), mine, name="mine")
     mine[0] = 0.5  # the caller's own array stays the caller's
+
+
+def test_a_cycle_with_grade_and_elevation_resampled_to_a_coarse_step_is_not_refused_as_two_roads():
+    # NREL2VAIL at 5 s: the coarse trace's distance differs from the file's, so its integrated
+    # grade drifts 16.8 m from the interpolated elevation; that is the resampling, not the file
+    c = DriveCycle.load("NREL2VAIL")
+    elevation_only = DriveCycle(c.time_s, c.speed_mps, name="elevation only", elevation_m=c.elevation_m)
+    for cycle in (c, elevation_only):
+        for step_s in (5.0, 10.0):
+            r = cycle.resample(step_s)
+            assert r.elevation_m is not None and not r.elevation_m.flags.writeable
+            assert np.array_equal(r.grade_m_per_m, np.interp(r.time_s, cycle.time_s, cycle.grade_m_per_m))
+            assert np.array_equal(r.elevation_m, np.interp(r.time_s, cycle.time_s, cycle.elevation_m))
+    part = c.slice(1000, 2000)
+    assert np.array_equal(part.elevation_m, c.elevation_m[(c.time_s >= 1000) & (c.time_s <= 2000)])
+
+
+def test_an_elevation_in_whole_metres_that_jumps_more_than_the_distance_is_named_without_an_absurd_grade():
+    c = DriveCycle.load("NREL2VAIL")
+    with pytest.raises(InputError) as e:
+        DriveCycle(c.time_s, c.speed_mps, name="whole metres", elevation_m=np.round(c.elevation_m))
+    message = str(e.value)
+    assert re.search(r"whole metres: elevation_m, sample \d+ \(t = \d+ s, [\d.]+ m along the road\): the elevation gives (a "
+                     r"grade of \d{2,3} %|no slope at all: the elevation changes by more than the distance along the road)",
+                     message), message
+    assert "e+" not in message and len(message) < 600 and "Smooth it over some tens of metres" in message
+    t = np.arange(6.0)
+    with pytest.raises(InputError, match=r"no slope at all: the elevation changes by more than the distance along the road "
+                                         r"\(2 m up per m"):
+        DriveCycle(t, np.ones(6), name="jump", elevation_m=2 * t)
+
+
+def test_a_grade_and_elevation_beside_a_speed_trace_a_few_per_cent_off_the_roads_distance_are_accepted():
+    # a speedometer that reads 3 % high: the integrated grade misses the elevation by about 3 % of
+    # the climb (50 m at the Vail route's summit), which is no other road
+    c = DriveCycle.load("NREL2VAIL")
+    DriveCycle(c.time_s, c.speed_mps * 1.03, c.grade_m_per_m, name="speedometer", elevation_m=c.elevation_m)
+    with pytest.raises(InputError, match=r"feet: elevation_m, sample \d+ .*the two columns describe different roads"):
+        DriveCycle(c.time_s, c.speed_mps, c.grade_m_per_m, name="feet", elevation_m=c.elevation_m / 0.3048)

@@ -107,3 +107,53 @@ def test_a_vehicle_changed_in_python_meets_the_rules_of_a_vehicle_file_in_optimi
             optimize(dataclasses.replace(hybrid, **change), cycle, **SHORT)
     two_gears = dataclasses.replace(hybrid, gear_ratios=hybrid.gear_ratios[2:4], driveline_efficiency=hybrid.driveline_efficiency[2:4])
     assert optimize(two_gears, cycle, **SHORT).co2_g_per_km > 0  # a valid change passes
+
+
+def test_the_reference_car_follows_a_map_put_beside_its_file_that_now_shadows_the_shipped_one(tmp_path):
+    from workbench.models.vehicle import reference_vehicle
+
+    reference = tmp_path / "old_car.toml"
+    shutil.copy(MAPS_DIR / "conventional_wagon_gasoline.toml", reference)  # names its maps: found in maps/ at first
+    before = reference_vehicle(str(reference)).engine.co2_g_per_s.sum()
+    text = (MAPS_DIR / "engine_gasoline_1600_co2.csv").read_text()
+    lines = [",".join([c[0]] + [repr(float(x) * 1.1) for x in c[1:]]) if line[:1].isdigit() else line
+             for line in text.splitlines() for c in [line.split(",")]]
+    (tmp_path / "engine_gasoline_1600_co2.csv").write_text("\n".join(lines) + "\n")  # now beside the file: it is the one used
+    assert Vehicle.load(reference).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)
+    assert reference_vehicle(str(reference)).engine.co2_g_per_s.sum() == pytest.approx(1.1 * before)
+
+
+def test_a_conventional_car_changed_in_python_meets_the_rules_of_a_vehicle_file_in_conventional_co2_and_reference_co2():
+    from workbench import conventional_co2, reference_co2
+
+    light = dataclasses.replace(Vehicle.load("conventional_wagon_gasoline"), mass_kg=-5.0)  # gave 79.64 g/km, a saving against it
+    cycle = DriveCycle.load("NEDC")
+    pattern = r"'Conventional wagon.*' \(built or changed in Python\): \[body\] mass_kg: -5.0 is not in \[50, 1e\+06\] \[kg\]"
+    with pytest.raises(InputError, match=pattern):
+        conventional_co2(light, cycle, 0.5)
+    with pytest.raises(InputError, match=pattern):
+        reference_co2(cycle, 0.5, light)
+
+
+def test_a_shared_array_cannot_be_unlocked_and_a_read_only_view_of_the_callers_array_is_copied():
+    v = Vehicle.load()
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        v.engine.co2_g_per_s.flags.writeable = True  # and then halve the CO2 of every later load
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        DriveCycle.load("NEDC").speed_mps.flags.writeable = True
+    mine = np.array([0.0, 1.0, 2.0, 2.0])
+    view = mine[:]
+    view.flags.writeable = False  # read-only for the cycle, yet the caller still writes through `mine`
+    c = DriveCycle(np.arange(4.0), view, name="mine")
+    ratios = v.gear_ratios.copy()
+    ro = ratios[:]
+    ro.flags.writeable = False
+    w = dataclasses.replace(v, gear_ratios=ro)
+    mine[:] = 9.0
+    ratios[:] = 1.0
+    assert c.speed_mps.tolist() == [0.0, 1.0, 2.0, 2.0] and w.gear_ratios[0] == v.gear_ratios[0]
+    import pickle
+
+    shipped = pickle.loads(pickle.dumps(v))  # as a Dask worker receives it
+    with pytest.raises(ValueError, match="WRITEABLE"):
+        shipped.engine.co2_g_per_s.flags.writeable = True

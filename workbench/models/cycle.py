@@ -10,7 +10,8 @@ The road's slope is given by ``grade_m_per_m`` or by ``elevation_m`` (see cycles
 * elevation alone: the grade follows from it (:func:`grade_from_elevation`). The distance the
   trace covers is measured along the road, so d(elevation)/d(distance) is the sine of the slope
   angle, and the grade (its tangent) is sin / sqrt(1 - sin^2); the slope force m g sin(alpha) of
-  eq. 2.1 then does exactly the work m g (h_end - h_start) over a climb.
+  eq. 2.1 then does the work m g (h_end - h_start) over a climb (exactly on an even slope; on a
+  varying one to the second-order error of the differences: 308.42 against 308.33 m on a wavy road).
 * both: the grade column is used, and the elevation must agree with it: the grade integrated
   over the distance (sin(arctan(grade)) ds) must give the elevation within
   ELEVATION_TOLERANCE_M or ELEVATION_TOLERANCE_SHARE of its range, else the cycle is refused
@@ -31,6 +32,7 @@ import numpy as np
 from ..errors import InputError
 from ..shipped import CYCLES_DIR
 from ..units import KMH_PER_MPS
+from .components import frozen_array
 from .tables import cached_load, read_table
 
 
@@ -96,19 +98,19 @@ class DriveCycle:
                 check_grade_agrees_with_elevation(name, self.time_s, self.speed_mps, self.grade_m_per_m, e)
             else:
                 object.__setattr__(self, "grade_m_per_m", grade_from_elevation(name, self.time_s, self.speed_mps, e))
-        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):  # shared: never changed in place
+        self._freeze()
+
+    def _freeze(self) -> None:
+        """Shared: never changed in place. Each array read-only and locked (a copy where the
+        caller could still write it: the caller's own array stays writable and theirs)."""
+        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):
             value = getattr(self, label)
-            if value is not None and value.flags.writeable:  # a copy: the caller's own array stays writable
-                value = value.copy()
-                value.flags.writeable = False
-                object.__setattr__(self, label, value)
+            if value is not None:
+                object.__setattr__(self, label, frozen_array(value, None))
 
     def __setstate__(self, state):  # unpickled (a Dask worker): read-only again
         self.__dict__.update(state)
-        for label in ("time_s", "speed_mps", "grade_m_per_m", "elevation_m", "gear"):
-            value = self.__dict__.get(label)
-            if isinstance(value, np.ndarray) and value.flags.writeable:
-                value.flags.writeable = False
+        self._freeze()
 
     def __repr__(self) -> str:
         return (f"DriveCycle({self.name!r}, {self.duration_s:.0f} s, {self.distance_m / 1000:.3f} km, max "
@@ -230,10 +232,10 @@ class DriveCycle:
         if self.gear is not None:
             idx = np.searchsorted(self.time_s, t + 1e-9, side="right") - 1
             gear = self.gear[np.clip(idx, 0, len(self.gear) - 1)]
-        elev = None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m)
-        return DriveCycle(t, np.interp(t, self.time_s, self.speed_mps),
-                          np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
-                          elevation_m=elev, phases=dict(self.phases), source=self.source)
+        out = DriveCycle(t, np.interp(t, self.time_s, self.speed_mps),
+                         np.interp(t, self.time_s, self.grade_m_per_m), name=self.name, gear=gear,
+                         phases=dict(self.phases), source=self.source)
+        return out._with_elevation(None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m))
 
     def part(self, start_s: float | None = None, end_s: float | None = None) -> "DriveCycle":
         """The cycle between two times, either of which may be None (the start, the end)."""
@@ -245,9 +247,20 @@ class DriveCycle:
         """The part between two times (inclusive), time kept as in the full cycle."""
         m = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
         sel = lambda a: None if a is None else a[m]  # noqa: E731
-        return DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
-                          name=f"{self.name}[{start_s:g}-{end_s:g}]", gear=sel(self.gear),
-                          elevation_m=sel(self.elevation_m), source=self.source)
+        out = DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
+                         name=f"{self.name}[{start_s:g}-{end_s:g}]", gear=sel(self.gear), source=self.source)
+        return out._with_elevation(sel(self.elevation_m))
+
+    def _with_elevation(self, elevation_m) -> "DriveCycle":
+        """This cycle (derived from one whose grade and elevation were checked or derived) with
+        its elevation carried along, read-only. The grade stays the one the models use: it is not
+        derived again, nor checked against an elevation that was interpolated in time (on a coarse
+        step the distance of the resampled trace differs from the original, and the integrated
+        grade drifts from the elevation: NREL2VAIL at 5 s by 16.8 m, refused as "two different
+        roads" although it is the shipped file)."""
+        if elevation_m is not None:
+            object.__setattr__(self, "elevation_m", frozen_array(elevation_m))
+        return self
 
     def to_dataframe(self):
         import pandas as pd
@@ -298,9 +311,14 @@ def validate_trace(name: str, time_s, speed_mps, grade) -> None:
 
 
 #: when a cycle gives both grade and elevation, the grade integrated over the distance must meet
-#: the elevation within the larger of these (the NREL2VAIL route: 4.0 m over a 1671 m range)
+#: the elevation within the larger of these (the NREL2VAIL route: 4.0 m over a 1671 m range). The
+#: share allows a trace whose distance is a few per cent off the road's (speedometers read 2-5 %
+#: high, GPS and wheel distances differ by 1-3 %): the integrated grade then misses the elevation
+#: by about that share of the climb (NREL2VAIL with its speed 2 % high: 30.6 m, 1.8 % of its range).
+#: Columns of different roads miss by their whole range (a 500 m climb beside a grade of 0), a
+#: grade in per cent by 100 times, an elevation in feet by 2.3 times the range.
 ELEVATION_TOLERANCE_M = 5.0
-ELEVATION_TOLERANCE_SHARE = 0.01
+ELEVATION_TOLERANCE_SHARE = 0.05
 #: elevation may change this much while the vehicle stands (a barometric log's noise); more is refused
 STANDSTILL_ELEVATION_TOLERANCE_M = 0.5
 #: the steepest grade a road has (the steepest streets are about 0.35); a steeper derived grade is
@@ -357,11 +375,16 @@ def grade_from_elevation(name, time_s, speed_mps, elevation_m) -> np.ndarray:
     grade = sin / np.sqrt(np.maximum(1.0 - sin * sin, 1e-300))
     steep = np.nonzero(~(np.abs(grade) <= MAX_ROAD_GRADE))[0]
     if steep.size:
-        k = int(np.nonzero(index == steep[0])[0][0])
-        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[steep[0]]:.1f} m along the road)",
-                         f"the elevation gives a grade of {100 * grade[steep[0]]:.0f} % ({sin[steep[0]]:.3g} m up per m "
-                         f"along the road); no road is steeper than {100 * MAX_ROAD_GRADE:.0f} %: is the elevation in "
-                         "another unit, or too noisy to differentiate (smooth or resample it, or give grade_m_per_m)?")
+        j = int(steep[0])
+        k = int(np.nonzero(index == j)[0][0])
+        # |sin| >= 1: the elevation changes by more than the road's length there (no grade at all)
+        what = (f"a grade of {100 * grade[j]:.0f} %" if abs(sin[j]) < 1 else
+                "no slope at all: the elevation changes by more than the distance along the road")
+        raise InputError(name, f"elevation_m, sample {k} (t = {time_s[k]:g} s, {s[j]:.1f} m along the road)",
+                         f"the elevation gives {what} ({sin[j]:.3g} m up per m along the road); no road is steeper than "
+                         f"{100 * MAX_ROAD_GRADE:.0f} %: is the elevation in another unit, or too coarse or noisy to "
+                         "differentiate (whole metres over the centimetres a launching vehicle covers)? Smooth it over "
+                         "some tens of metres of road, or give grade_m_per_m")
     return grade[index]
 
 
