@@ -196,31 +196,67 @@ def test_a_failing_notebook_stops_only_its_own_run_and_names_notebook_and_cell(t
     assert f'{run}/01_required_torques.html" class="bad"' in index
 
 
+def _shown(area):
+    """The traces an explorer's figure area sends to the page (its Output widget's state), their
+    arrays decoded (plotly sends numpy arrays as base64 typed arrays)."""
+    import base64
+
+    import numpy as np
+
+    def decode(v):
+        if isinstance(v, dict) and "bdata" in v:
+            return np.frombuffer(base64.b64decode(v["bdata"]), dtype=v["dtype"]).tolist()
+        return v
+
+    (out,) = area.widget.outputs
+    return [{k: decode(v) for k, v in t.items()} for t in out["data"]["application/vnd.plotly.v1+json"]["data"]]
+
+
 def test_the_explorer_reoptimises_when_a_control_changes():
-    from workbench.viz.explorer import Explorer
+    from workbench.viz.explorer import FIGURE_CLASS, Explorer
 
     e = Explorer(level_current_a=16.0)
     r1 = e.update()
     assert "g CO2/km" in e.status.value
-    figure = e.figure
-    assert type(figure).__name__ == "FigureWidget" and e.figure_box.children == (figure,)
+    # the figure reaches the page as a plotly mime bundle in an Output widget (drawn by
+    # JupyterLab's plotly extension), with the HTML beside it for exports; no FigureWidget, whose
+    # traces anywidget drops when its module takes more than 2 s to load
+    assert type(e.figure).__name__ == "Figure" and FIGURE_CLASS in e.area.widget._dom_classes
+    assert set(e.area.widget.outputs[0]["data"]) == {"application/vnd.plotly.v1+json", "text/html"}
+    assert _shown(e.area)[0]["y"] == list(r1.speed_mps * 3.6)
     e.battery.value = 2.0  # observed: re-runs by itself
     assert e.result is not r1
     # the levels follow the capacity (one level keeps its current), so a bigger battery never
-    # looks worse; the title names the battery on screen; the figure is updated in place
+    # looks worse; the title names the battery on screen; the figure on the page is the new one
     assert e.result.settings.soc_levels == 2 * r1.settings.soc_levels
     assert e.result.co2_g_per_km <= r1.co2_g_per_km + r1.error_estimate_g_per_km
-    assert e.figure is figure and "12 Ah NiMH (battery x2)" in figure.layout.title.text
-    assert list(figure.data[0].y) == list(e.result.speed_mps * 3.6)
+    assert "12 Ah NiMH (battery x2)" in e.figure.layout.title.text
+    assert _shown(e.area)[0]["y"] == list(e.result.speed_mps * 3.6)
     e.window.value = (0.64, 0.65)
     assert e.result.settings.soc_min == 0.64
     # a cycle the vehicle cannot drive: the error replaces the figure, none is left from before
     e.battery.value = 1.0
     e.window.value = (0.55, 0.65)
     e.cycle.value = "US06"
-    assert e.result is None and e.figure_box.children == () and "InfeasibleError" in e.status.value
+    assert e.result is None and e.area.widget.outputs == () and e.figure is None and "InfeasibleError" in e.status.value
     e.cycle.value = "UDDS"
-    assert e.figure_box.children == (figure,) and "UDDS" in figure.layout.title.text
+    assert len(e.area.widget.outputs) == 1 and "UDDS" in e.figure.layout.title.text
+
+
+def test_the_preview_explorer_redraws_the_controllers_soc_when_the_preview_changes():
+    import workbench as wb
+    from workbench.viz.explorer import PreviewExplorer
+
+    vehicle = wb.Vehicle.load("hybrid_wagon_cng")
+    cycle = wb.DriveCycle.load("NEDC").part(780, 1000)
+    dp = wb.optimize(vehicle, cycle, error_estimate=False, with_reference=False)
+    e = PreviewExplorer(vehicle, cycle, dp, price_g_per_soc=1500.0, horizon_s=10)
+    r1 = e.update()
+    dp_trace, first = _shown(e.area)
+    assert dp_trace["y"] == list(dp.soc[:-1]) and first["y"] == list(r1.soc[:-1]) and "g/km" in e.status.value
+    e.preview.value = "noisy"
+    second = _shown(e.area)[1]
+    assert e.result is not r1 and second["y"] == list(e.result.soc[:-1]) and second["y"] != first["y"]
 
 
 def test_the_batch_runner_accepts_a_relative_output_folder(tmp_path, monkeypatch):

@@ -333,59 +333,45 @@ def markdown_math_to_mathml(source: str) -> str:
 
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-PLOTLY_JS = "plotly.min.js"
-_INLINE_PLOTLY = re.compile(r"<script>/\*\*\s*\n\* plotly\.js v.*?</script>", re.S)
-_CDN_MATHJAX = re.compile(r'<script src="https://cdn[^"]*mathjax[^"]*"></script>')  # plotly adds one per figure
+PLOTLY_MIMETYPE = "application/vnd.plotly.v1+json"
 
 
-def share_plotly(html_text: str, folder: Path, prefix: str = "../") -> str:
-    """The page with its inline copy of plotly.js replaced by one file shared by the report
-    (``<folder>/plotly.min.js``, written once): a page of a few hundred kB instead of 5 MB, still
-    offline. The MathJax that plotly's notebook renderer fetches for every figure is dropped (no
-    figure has LaTeX labels)."""
-    html_text = _CDN_MATHJAX.sub("", html_text)
-    if not _INLINE_PLOTLY.search(html_text):
-        return html_text
-    target = folder / PLOTLY_JS
-    if not target.exists():
-        from plotly.offline import get_plotlyjs
-
-        write_text_atomically(target, get_plotlyjs())
-    return _INLINE_PLOTLY.sub(f'<script src="{prefix}{PLOTLY_JS}"></script>', html_text, count=1)
-
-
-def _strip_plotly_from_outputs(nb, folder: Path):
-    for cell in nb.cells:
-        for out in cell.get("outputs", []):
-            data = out.get("data", {})
-            if "text/html" in data:
-                text = data["text/html"] if isinstance(data["text/html"], str) else "".join(data["text/html"])
-                data["text/html"] = share_plotly(text, folder)
+def _has_figures(nb) -> bool:
+    return any(PLOTLY_MIMETYPE in out.get("data", {}) or "Plotly.newPlot" in str(out.get("data", {}).get("text/html", ""))
+               for cell in nb.cells for out in cell.get("outputs", []))
 
 
 def export_html(ipynb: Path, html_path: Path):
-    """An HTML page that needs no network: plotly.js from the report folder's shared copy, the
-    equations as MathML, no MathJax, no require.js; the executed notebook keeps only a reference
-    to the shared plotly.js as well."""
+    """A self-contained HTML page that needs no network: one inline copy of plotly.js in its head
+    when it has figures (the figures' own HTML embeds none: workbench.viz.plots.figure_html), the
+    equations as MathML, no MathJax, no require.js. A page copied alone still draws."""
     import nbformat
     from nbconvert import HTMLExporter
+    from plotly.offline import get_plotlyjs
 
-    folder = html_path.parent.parent
     nb = nbformat.read(str(ipynb), as_version=4)
-    _strip_plotly_from_outputs(nb, folder)
-    nbformat.write(nb, str(ipynb))
     for cell in nb.cells:
         if cell.cell_type == "markdown":
             cell.source = markdown_math_to_mathml(cell.source)
         if "injected-parameters" in cell.metadata.get("tags", []):  # the results path is the runner's business
             cell.source = "\n".join(ln for ln in cell.source.splitlines() if not ln.startswith(RESULTS_PARAMETER))
-    headings = [ln[2:].strip() for c in nb.cells if c.cell_type == "markdown" for ln in c.source.splitlines()
-                if ln.startswith("# ")]
     run = html_path.parent.name
-    nb.metadata["title"] = f"{headings[0] if headings else html_path.stem} ({run})"  # the tab's title, not "Notebook"
+    nb.metadata["title"] = f"{notebook_title(nb) or html_path.stem} ({run})"  # the tab's title, not "Notebook"
     exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
-    body, _ = exporter.from_notebook_node(nb)
+    resources = {"workbench_plotlyjs": get_plotlyjs() if _has_figures(nb) else ""}
+    body, _ = exporter.from_notebook_node(nb, resources=resources)
     write_text_atomically(html_path, body)  # a full disk leaves no truncated page
+
+
+def notebook_title(nb) -> str | None:
+    """The notebook's first level-1 heading ('# 4 · The optimal operation on a cycle'), without
+    the '#'; None if it has none."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for line in cell.source.splitlines():
+                if line.startswith("# "):
+                    return line[2:].strip()
+    return None
 
 
 def _write_json(path: Path, data) -> None:
@@ -572,7 +558,7 @@ def _finished_run(out_dir: Path, name: str, params: dict, notebooks: list[str]) 
 
 def _remote_run(payload) -> dict:
     """On a Dask worker: one run's notebooks executed in a folder of the worker's own; returns its
-    status and every file it wrote (the run's and the report's shared plotly.min.js) as bytes."""
+    status and every file it wrote as bytes."""
     import tempfile
 
     params, notebooks, name, kernel_name = payload
@@ -614,7 +600,7 @@ def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, 
         for rel, data in record["files"].items():
             first, _, rest = rel.partition("/")
             target = run_dir / rest if rest else out_dir / first
-            if not rest and target.exists():  # the shared plotly.min.js is the same for every run
+            if not rest and target.exists():  # a file of the report's own (none is written today) is kept
                 continue
             target.parent.mkdir(parents=True, exist_ok=True)
             write_atomically(target, lambda tmp, data=data: tmp.write_bytes(data))
@@ -667,36 +653,86 @@ def headline(results: dict) -> dict:
     hybrid with a conventional car that has the hybrid's engine and fuel (best gear): the saving
     of hybridisation, without the fuel switch that ``saving_vs_best_gear`` (against the gasoline
     car) contains."""
+    def number(v):  # a results file edited or written by something else shows blanks, never fails
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
     r4 = results.get("04_optimal_operation", {})
-    out = {k: r4.get(k) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
-                                  "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
-    same_engine = (r4.get("breakdown") or {}).get("natural gas")
-    out["saving_vs_same_engine"] = (None if same_engine is None or out["co2_g_per_km"] is None
+    r4 = r4 if isinstance(r4, dict) else {}
+    out = {k: number(r4.get(k)) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
+                                          "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
+    breakdown = r4.get("breakdown")
+    same_engine = number(breakdown.get("natural gas")) if isinstance(breakdown, dict) else None
+    out["saving_vs_same_engine"] = (None if not same_engine or out["co2_g_per_km"] is None
                                     else 1 - out["co2_g_per_km"] / same_engine)
     return out
 
 
+_TITLES: dict[str, str] = {}
+
+
+def shipped_title(notebook: str) -> str:
+    """'04_optimal_operation' -> '4 · The optimal operation on a cycle' (the shipped notebook's
+    first heading; the name itself for a notebook without one or not shipped)."""
+    if notebook not in _TITLES:
+        import nbformat
+
+        try:
+            title = notebook_title(nbformat.read(str(NOTEBOOK_DIR / f"{notebook}.ipynb"), as_version=4))
+        except (OSError, ValueError):
+            title = None
+        _TITLES[notebook] = title or notebook
+    return _TITLES[notebook]
+
+
+def _read_run(run_dir: Path) -> tuple[dict | None, dict, str | None]:
+    """A run folder's status and results as the index needs them, or (None, {}, why) for a folder
+    that holds no run of a workbench report (a foreign or malformed status.json): the index lists
+    every run and names what it skipped, it never fails on a file it did not write."""
+    try:
+        st = json.loads((run_dir / "status.json").read_text())
+    except (OSError, ValueError) as e:
+        return None, {}, f"status.json unreadable ({type(e).__name__})"
+    kinds = {"notebooks": dict, "parameters": dict, "ok": bool}
+    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) for k, t in kinds.items()) \
+            or not all(isinstance(v, dict) for v in st["notebooks"].values()):
+        return None, {}, "status.json is not a workbench report's (no notebooks, parameters and ok)"
+    try:
+        res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+    except (OSError, ValueError):
+        res = {}
+    if not isinstance(res, dict) or not all(isinstance(v, dict) for v in res.values()):
+        res = {}
+    return st, res, None
+
+
 def write_index(out_dir: Path):
-    """reports/index.html: every run found in the folder, with its headline numbers and links."""
-    rows = []
+    """reports/index.html: every run found in the folder, with its headline numbers and links to
+    its notebooks by title; folders whose status.json is not a run's are named, not listed."""
+    rows, skipped = [], []
     for status_file in sorted(Path(out_dir).glob("*/status.json")):
         run_dir = status_file.parent
-        st = json.loads(status_file.read_text())
-        res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+        st, res, why = _read_run(run_dir)
+        if st is None:
+            skipped.append(f"<li>{html.escape(run_dir.name)}/: {html.escape(why)}</li>")
+            continue
         h = headline(res)
-        fmt = lambda v, f: "" if v is None else format(v, f)  # noqa: E731
-        links = " ".join(f'<a href="{html.escape(run_dir.name)}/{nb}.html"'
-                         + ('' if info.get("ok", True) else ' class="bad" title="failed: the page shows where"')
-                         + f'>{nb[:2]}</a>'
-                         for nb, info in st["notebooks"].items() if (run_dir / f"{nb}.html").exists())
+        fmt = lambda v, f: "" if not isinstance(v, (int, float)) or isinstance(v, bool) else format(v, f)  # noqa: E731
+        links = "<br>".join(f'<a href="{html.escape(run_dir.name)}/{html.escape(nb)}.html"'
+                            + ('' if info.get("ok", True) else ' class="bad" title="failed: the page shows where"')
+                            + f'>{html.escape(shipped_title(nb))}</a>'
+                            for nb, info in st["notebooks"].items() if (run_dir / f"{nb}.html").exists())
         params = ", ".join(f"{k}={v}" for k, v in st["parameters"].items())
-        state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(st['error'] or 'failed')}</span>"
+        state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(str(st.get('error') or 'failed'))}</span>"
+        saving = h["saving_vs_best_gear"]
+        same = h["saving_vs_same_engine"]
         rows.append(f"<tr><td>{html.escape(run_dir.name)}</td><td>{html.escape(params)}</td>"
                     f"<td>{fmt(h['co2_g_per_km'], '.2f')}</td><td>{fmt(h['conventional_prescribed_gears_co2_g_per_km'], '.2f')}</td>"
                     f"<td>{fmt(h['conventional_best_gear_co2_g_per_km'], '.2f')}</td>"
-                    f"<td>{fmt(None if h['saving_vs_best_gear'] is None else 100 * h['saving_vs_best_gear'], '.1f')}</td>"
-                    f"<td>{fmt(None if h['saving_vs_same_engine'] is None else 100 * h['saving_vs_same_engine'], '.1f')}</td>"
+                    f"<td>{fmt(None if not isinstance(saving, (int, float)) else 100 * saving, '.1f')}</td>"
+                    f"<td>{fmt(None if not isinstance(same, (int, float)) else 100 * same, '.1f')}</td>"
                     f"<td>{links}</td><td>{state}</td></tr>")
+    note = (f"<p>Not listed (their status.json is not a run of a workbench report):</p><ul>{''.join(skipped)}</ul>"
+            if skipped else "")
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title><link rel="icon" href="data:,">
 <style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
 th{{background:#f0f0f0}} .bad{{color:#b00}}</style></head><body>
@@ -706,5 +742,5 @@ hybrid against a conventional car with the hybrid's own engine (the decompositio
 <table><tr><th>run</th><th>parameters</th><th>hybrid g CO2/km</th><th>conventional, prescribed gears</th>
 <th>conventional, best gear</th><th>saving [%]</th><th>of it, by the hybrid: against its engine in the conventional car [%]</th>
 <th>notebooks</th><th>status</th></tr>
-{''.join(rows)}</table></body></html>"""
+{''.join(rows)}</table>{note}</body></html>"""
     write_text_atomically(Path(out_dir) / "index.html", page)

@@ -1,5 +1,12 @@
-"""An ipywidgets explorer: controls for cycle, battery, SoC window, levels and recuperation;
-the optimiser re-runs and the figures update in place. For JupyterLab, not for papermill."""
+"""ipywidgets explorers: controls for cycle, battery, SoC window, levels and recuperation (the
+optimum, notebook 04) or for the horizon and preview of the predictive controller (notebook 07);
+the computation re-runs and the figure is redrawn. For JupyterLab, not for papermill.
+
+The figure is a plotly mime bundle in an ``ipywidgets.Output`` (``FigureArea``), which
+JupyterLab's plotly extension draws, not a ``go.FigureWidget``: anywidget gives a widget's
+JavaScript module 2 s of wall-clock time to load and then drops every message to the widget, and
+FigureWidget's module (a second copy of plotly.js, 5 MB) sends its traces in such a message: on a
+busy page or machine its figure stays an empty grid."""
 
 from __future__ import annotations
 
@@ -12,6 +19,32 @@ from ..models.vehicle import Vehicle
 from ..solvers.optimize import optimize
 from ..solvers.resolution import default_level_current_a
 from ..solvers.settings import Settings
+
+
+FIGURE_CLASS = "workbench-explorer-figure"  # the CSS class of an explorer's figure area (the browser test finds it)
+
+
+class FigureArea:
+    """Where an explorer draws: ``show(fig)`` replaces the figure, ``clear()`` removes it.
+    ``widget`` is the ``ipywidgets.Output`` to put into a layout; ``figure`` the figure shown
+    (a ``go.Figure``) or None."""
+
+    def __init__(self):
+        self.widget = W.Output()
+        self.widget.add_class(FIGURE_CLASS)
+        self.figure = None
+
+    def show(self, fig):
+        from .plots import mime_bundle
+
+        self.figure = fig
+        # set as the widget's state (what Output.append_display_data does), so it needs no kernel
+        # context manager and works the same from a callback, a test or a cell
+        self.widget.outputs = ({"output_type": "display_data", "data": mime_bundle(fig), "metadata": {}},)
+
+    def clear(self):
+        self.figure = None
+        self.widget.outputs = ()
 
 
 class Explorer:
@@ -39,13 +72,17 @@ class Explorer:
                                           description="recuperation share", style=style, layout=lay,
                                           continuous_update=False)
         self.status = W.HTML()
-        self.figure = None        # a plotly FigureWidget, updated in place
-        self.figure_box = W.VBox()
+        self.area = FigureArea()
         self.result = None
         for w in (self.cycle, self.battery, self.window, self.levels, self.recuperation):
             w.observe(lambda change: self.update(), names="value")
         controls = W.VBox([self.cycle, self.battery, self.window, self.levels, self.recuperation, self.status])
-        self.widget = W.VBox([controls, self.figure_box])
+        self.widget = W.VBox([controls, self.area.widget])
+
+    @property
+    def figure(self):
+        """The figure on screen (a ``go.Figure``), None while an error is shown."""
+        return self.area.figure
 
     def settings(self) -> Settings:
         lo, hi = self.window.value
@@ -62,7 +99,7 @@ class Explorer:
             r = optimize(vehicle, self.cycle.value, self.settings())
         except Exception as e:  # shown to the user, the explorer stays usable
             self.result = None
-            self.figure_box.children = ()
+            self.area.clear()
             self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
             return None
         self.result = r
@@ -76,26 +113,70 @@ class Explorer:
         return r
 
     def _draw(self, new):
-        """The first figure becomes a FigureWidget; later ones update its traces and layout in
-        place (same traces: new data; a different set, say a mode that now occurs: new traces)."""
-        import plotly.graph_objects as go
-
         new.update_layout(height=800)
-        if self.figure is None:
-            self.figure = go.FigureWidget(new)
-        else:
-            with self.figure.batch_update():
-                if [t.name for t in self.figure.data] == [t.name for t in new.data]:
-                    for old, trace in zip(self.figure.data, new.data):
-                        old.update(trace.to_plotly_json(), overwrite=True)
-                else:
-                    self.figure.data = ()
-                    self.figure.add_traces(list(new.data))
-                self.figure.layout.update(new.layout.to_plotly_json(), overwrite=True)
-        self.figure_box.children = (self.figure,)
+        self.area.show(new)
 
 
 def explorer(**kwargs) -> W.Widget:
     e = Explorer(**kwargs)
+    e.update()
+    return e.widget
+
+
+class PreviewExplorer:
+    """Notebook 07: the predictive controller (workbench.control.Predictive) at a chosen horizon
+    and preview, simulated on ``cycle``, its SoC drawn against the DP's (``dp``, a result of
+    workbench.optimize); the status line gives its SoC-corrected g/km at ``price_g_per_soc``."""
+
+    HORIZONS_S = (0, 5, 10, 20, 40, 60, 120, 300)
+
+    def __init__(self, vehicle, cycle, dp, price_g_per_soc: float, noise_mps: float = 2.0, seed: int = 0,
+                 horizon_s: float = 20):
+        self.vehicle, self.cycle, self.dp = vehicle, cycle, dp
+        self.price_g_per_soc, self.noise_mps, self.seed = float(price_g_per_soc), float(noise_mps), int(seed)
+        self.horizon = W.SelectionSlider(options=list(self.HORIZONS_S), value=horizon_s, description="horizon [s]")
+        self.preview = W.ToggleButtons(options=["perfect", "smoothed", "noisy"], description="preview")
+        self.status = W.HTML()
+        self.area = FigureArea()
+        self.result = None
+        self.horizon.observe(lambda change: self.update(), names="value")
+        self.preview.observe(lambda change: self.update(), names="value")
+        self.widget = W.VBox([W.HBox([self.horizon, self.preview]), self.status, self.area.widget])
+
+    @property
+    def figure(self):
+        return self.area.figure
+
+    def update(self):
+        """Simulate the controller with the controls' values and redraw; an error is shown instead
+        of the figure."""
+        import plotly.graph_objects as go
+
+        from ..control import Predictive, simulate, soc_corrected_g_per_km
+
+        self.status.value = "<i>simulating ...</i>"
+        try:
+            st = Predictive(horizon_s=float(self.horizon.value), preview=self.preview.value, noise_mps=self.noise_mps,
+                            seed=self.seed, price_g_per_soc=self.price_g_per_soc)
+            r = simulate(self.vehicle, self.cycle, st, with_reference=False)
+        except Exception as e:  # shown to the user, the explorer stays usable
+            self.result = None
+            self.area.clear()
+            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
+            return None
+        self.result = r
+        fig = go.Figure(layout=dict(title="SoC: the DP and the predictive controller", height=420,
+                                    xaxis_title="time [s]", yaxis_title="SoC", template="plotly_white"))
+        fig.add_scatter(x=self.dp.time_s, y=self.dp.soc[:-1], name="DP")
+        fig.add_scatter(x=r.time_s, y=r.soc[:-1], name=f"predictive, {self.horizon.value} s, {self.preview.value}")
+        self.area.show(fig)
+        self.status.value = (f"<b>{soc_corrected_g_per_km(r, self.price_g_per_soc):.2f} g/km</b> (SoC-corrected; the DP "
+                             f"{self.dp.co2_g_per_km:.2f}), {st.plans} plans")
+        return r
+
+
+def preview_explorer(vehicle, cycle, dp, price_g_per_soc: float, noise_mps: float = 2.0, seed: int = 0) -> W.Widget:
+    """The widget of a ``PreviewExplorer``, drawn once."""
+    e = PreviewExplorer(vehicle, cycle, dp, price_g_per_soc, noise_mps, seed)
     e.update()
     return e.widget

@@ -20,12 +20,68 @@ MODE_COLOURS = {"standstill_off": "#bbbbbb", "standstill_charging": "#17becf", "
 LAYOUT = dict(template="plotly_white", hovermode="x unified", margin=dict(l=70, r=30, t=60, b=50))
 
 
-def setup_notebook():
-    """Figures render in JupyterLab and, with plotly.js embedded once, in offline HTML exports."""
+PLOTLY_MIMETYPE = "application/vnd.plotly.v1+json"
+RENDERER = "workbench"
+# shown in a figure's place where its HTML runs on a page without plotly.js (a classic notebook, a
+# page exported by plain nbconvert): a reader sees why the figure is missing, not an empty space
+NO_PLOTLY_JS = ("This figure needs plotly.js, which this page does not load. Open the notebook in JupyterLab, "
+                "or read its report page (workbench report embeds plotly.js in every page).")
+NO_PLOTLY_CLASS = "workbench-no-plotly"
+_GUARD = 'if (document.getElementById("'
+
+
+def figure_html(fig) -> str:
+    """The figure (a Figure or its dict) as an HTML fragment that draws with the page's own
+    plotly.js (none is embedded: a report page carries one copy in its head) and, on a page
+    without plotly.js, shows ``NO_PLOTLY_JS`` in the figure's place instead of an empty box."""
+    import json
+
     import plotly.io as pio
 
-    pio.renderers.default = "plotly_mimetype+notebook"
-    pio.renderers["notebook"].auto_play = False  # figures with frames open on their last frame
+    fragment = pio.to_html(fig, include_plotlyjs=False, full_html=False, default_width="100%", default_height=525,
+                           auto_play=False, validate=False)  # figures with frames open on their last frame
+    if _GUARD not in fragment:  # plotly changed the fragment it writes: fail loudly, not with a blank page
+        raise RuntimeError("plotly.io.to_html no longer writes 'if (document.getElementById(...))': "
+                           "workbench.viz.plots.figure_html needs updating")
+    div = fragment[fragment.index(_GUARD) + len(_GUARD):].split('"', 1)[0]
+    message = json.dumps(f"<p style='color:#b00;border:1px solid #b00;padding:0.5em'>{NO_PLOTLY_JS}</p>")
+    missing = (f'if (!window.Plotly) {{ const gd = document.getElementById("{div}"); if (gd) {{ '
+               f'gd.classList.add("{NO_PLOTLY_CLASS}"); gd.parentNode.style.height = "auto"; gd.innerHTML = {message}; }} }} '
+               f'else ')
+    return fragment.replace(_GUARD, missing + _GUARD, 1)
+
+
+def mime_bundle(fig) -> dict:
+    """What a notebook output of the figure (a Figure or its dict) holds: plotly's mime type,
+    which JupyterLab and Notebook 7 draw with their plotly extension, and ``figure_html`` for
+    HTML exports."""
+    import json
+
+    import plotly.io as pio
+
+    return {PLOTLY_MIMETYPE: json.loads(pio.to_json(fig, validate=False, remove_uids=False)), "text/html": figure_html(fig)}
+
+
+def setup_notebook():
+    """Figures become ``mime_bundle``: drawn by JupyterLab's plotly extension, and in an HTML
+    export by the plotly.js that the report's page template embeds once
+    (workbench.report.runner.export_html).
+
+    No plotly.js goes into the notebook's outputs. plotly's ``notebook`` renderer (used here
+    before) puts a 4.8 MB inline copy into the first output, and so into every saved notebook; in
+    JupyterLab its evaluation competes with the 5 MB module of a ``go.FigureWidget``, which
+    anywidget gives 2 s to load before it drops every message to the widget, the traces
+    included: the figure stayed an empty grid. The explorers draw without FigureWidget
+    (workbench.viz.explorer)."""
+    import plotly.io as pio
+    from plotly.io._base_renderers import MimetypeRenderer
+
+    class WorkbenchRenderer(MimetypeRenderer):
+        def to_mimebundle(self, fig_dict):
+            return mime_bundle(fig_dict)
+
+    pio.renderers[RENDERER] = WorkbenchRenderer()
+    pio.renderers.default = RENDERER
 
 
 # the unit suffixes of the workbench's names, as a reader writes them (longest first)
