@@ -216,3 +216,115 @@ def test_a_write_the_file_system_refuses_is_named_and_leaves_nothing(tmp_path, m
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and re.search(r"out.csv.*Permission denied", err), err
     assert not list(tmp_path.iterdir())
+
+
+# ------------------------------------------------------------------------------------------
+# Plain papermill checks the parameters as the report does (issue 25)
+# ------------------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ["01_required_torques", "02_component_maps", "04_optimal_operation", "07_preview",
+                                  "08_design_study"])
+def test_the_cell_after_the_parameters_checks_them_as_the_report_does(name):
+    import nbformat
+
+    from workbench.report import NOTEBOOK_DIR
+
+    cells = nbformat.read(str(NOTEBOOK_DIR / f"{name}.ipynb"), as_version=4).cells
+    k = next(i for i, c in enumerate(cells) if "parameters" in c.metadata.get("tags", []))
+    assert cells[k + 1].source.splitlines()[0].startswith(f'check_parameters(globals(), "{name}")')
+    assert len(cells[k + 1].source.splitlines()) == 1
+
+
+@pytest.mark.parametrize("name, value, report_message", [
+    ("LEVELS", "-3", "parameter LEVELS: -3 is not a number of SoC levels in [2, 200000]"),
+    ("STEP_S", "abc", "parameter STEP_S of 04_optimal_operation is a float, not 'abc' (str)"),
+])
+def test_plain_papermill_with_a_bad_value_stops_after_the_parameters_with_the_reports_message(tmp_path, capsys, name,
+                                                                                               value, report_message):
+    from pathlib import Path
+
+    from workbench.report import NOTEBOOK_DIR
+
+    # what `workbench report` says of the value, before any notebook runs
+    assert cli_main(["report", "--set", f"{name}={value}", "--notebooks", "04", "--out", str(tmp_path / "r")]) == 2
+    assert report_message in capsys.readouterr().err
+    bin_dir = Path(sys.executable).parent
+    out = subprocess.run([str(bin_dir / "papermill"), str(NOTEBOOK_DIR / "04_optimal_operation.ipynb"), str(tmp_path / "04.ipynb"),
+                          "-p", name, value, "--no-progress-bar"], capture_output=True, text=True, timeout=900, cwd=tmp_path)
+    assert out.returncode != 0
+    # the check's cell (the one after the parameters and papermill's injected cell) failed, with
+    # that message on one line and no traceback, before the optimisation of the next cell ran
+    assert f"ParameterError: {report_message}" in out.stderr, out.stderr[-3000:]
+    assert "Traceback" not in out.stderr.split("Exception encountered")[-1] and "check_parameters" not in \
+        out.stderr.split("Exception encountered")[-1].split("ParameterError")[0].split("\n", 2)[-1]
+    import nbformat
+
+    cells = nbformat.read(str(tmp_path / "04.ipynb"), as_version=4).cells
+    failed = [c for c in cells if c.cell_type == "code" and any(o.get("output_type") == "error" for o in c.get("outputs", []))]
+    assert len(failed) == 1 and failed[0].source.startswith("check_parameters(")
+    after = cells[cells.index(failed[0]) + 1:]
+    assert all(c.get("execution_count") is None for c in after if c.cell_type == "code")
+
+
+def test_check_parameters_passes_the_defaults_and_refuses_a_conventional_car_where_a_hybrid_is_needed():
+    from workbench.report import ParameterError, check_parameters
+    from workbench.report.runner import declared_parameters
+
+    defaults = {k: d for k, (_, d) in declared_parameters("04_optimal_operation").items()}
+    check_parameters(dict(defaults), "04_optimal_operation")
+    with pytest.raises(ParameterError, match=r"parameter VEHICLE: conventional_wagon_gasoline has no motor and battery"):
+        check_parameters(dict(defaults, VEHICLE="conventional_wagon_gasoline"), "04_optimal_operation")
+    check_parameters({**{k: d for k, (_, d) in declared_parameters("01_required_torques").items()},
+                      "VEHICLE": "conventional_wagon_gasoline"}, "01_required_torques")
+    with pytest.raises(ParameterError, match=r"parameters SOC_MIN = 0.7 and SOC_MAX = 0.65 \(its default\)"):
+        check_parameters(dict(defaults, SOC_MIN=0.7), "04_optimal_operation")
+
+
+# ------------------------------------------------------------------------------------------
+# The index: titles, and foreign or malformed files in its folder (issue 25)
+# ------------------------------------------------------------------------------------------
+def _a_run(folder, name, notebooks=("04_optimal_operation",), results=None):
+    run = folder / name
+    run.mkdir()
+    (run / "status.json").write_text(json.dumps({"run": name, "parameters": {"CYCLE": "NEDC"}, "ok": True, "error": None,
+                                                 "notebooks": {nb: {"ok": True, "seconds": 1.0} for nb in notebooks}}))
+    (run / "results.json").write_text(json.dumps(results if results is not None else
+                                                 {"04_optimal_operation": {"co2_g_per_km": 80.25}}))
+    for nb in notebooks:
+        (run / f"{nb}.html").write_text("<p>page</p>")
+    return run
+
+
+def test_the_index_names_the_notebooks_by_their_titles(tmp_path):
+    _a_run(tmp_path, "default", ["01_required_torques", "04_optimal_operation"])
+    runner.write_index(tmp_path)
+    page = (tmp_path / "index.html").read_text()
+    assert '<a href="default/04_optimal_operation.html">4 · The optimal operation on a cycle</a>' in page
+    assert '>1 · Required torques: the backward vehicle model</a>' in page
+
+
+@pytest.mark.parametrize("foreign", [
+    '{"status": "done"}',                                   # another tool's status file
+    '[1, 2, 3]',                                            # JSON, not an object
+    '{"notebooks": [], "parameters": {}, "ok": true}',      # the keys, of the wrong kinds
+    '{"notebooks": {"04": 1}, "parameters": {}, "ok": true}',
+    'not json at all',
+    '',
+])
+def test_a_foreign_or_malformed_status_file_in_the_report_folder_is_named_and_the_index_still_lists_the_runs(tmp_path,
+                                                                                                           foreign):
+    _a_run(tmp_path, "default")
+    (tmp_path / "other").mkdir()
+    (tmp_path / "other" / "status.json").write_text(foreign)
+    runner.write_index(tmp_path)
+    page = (tmp_path / "index.html").read_text()
+    assert "<td>80.25</td>" in page and "<li>other/: status.json" in page
+
+
+def test_a_results_file_of_the_wrong_shape_gives_blanks_in_the_index_not_an_error(tmp_path):
+    _a_run(tmp_path, "a", results={"04_optimal_operation": {"co2_g_per_km": "80", "breakdown": [1]}})
+    _a_run(tmp_path, "b", results=[1])
+    (tmp_path / "c").mkdir()
+    (tmp_path / "c" / "status.json").mkdir()  # a folder where the file should be
+    runner.write_index(tmp_path)
+    page = (tmp_path / "index.html").read_text()
+    assert page.count("<td>ok</td>") == 2 and "<li>c/: status.json unreadable" in page

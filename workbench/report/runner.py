@@ -279,6 +279,79 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
             raise ValueError(f"parameters {given(lo)} and {given(hi)}: {lo} must be below {hi}")
 
 
+def check_vehicle_kind(params: dict, defaults: dict, notebooks: list[str], declared: dict) -> None:
+    """The notebooks that solve a hybrid refuse a conventional VEHICLE before they run."""
+    vehicle = params.get("VEHICLE", defaults.get("VEHICLE"))
+    needs_hybrid = [nb for nb in notebooks if "VEHICLE" in declared[nb] and nb not in EITHER_VEHICLE]
+    if isinstance(vehicle, str) and needs_hybrid:
+        from ..models.vehicle import Vehicle
+
+        if not Vehicle.load(vehicle).is_hybrid:
+            raise ValueError(f"parameter VEHICLE: {vehicle} has no motor and battery, and {needs_hybrid} need a hybrid "
+                             f"(of the notebooks, {sorted(EITHER_VEHICLE)} take a conventional car too)")
+
+
+def declared_parameters(notebook: str) -> dict[str, tuple[str, object]]:
+    """The parameters a shipped notebook declares in its ``parameters`` cell, read without
+    papermill: name -> (the annotation as written, 'Optional[int]', and the default value)."""
+    import ast
+
+    import nbformat
+
+    nb = nbformat.read(str(NOTEBOOK_DIR / f"{notebook}.ipynb"), as_version=4)
+    cell = next(c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", []))
+    out = {}
+    for node in ast.parse(cell.source).body:
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            try:
+                default = ast.literal_eval(node.value) if node.value is not None else None
+            except ValueError:
+                default = None
+            out[node.target.id] = (ast.unparse(node.annotation), default)
+    return out
+
+
+class ParameterError(ValueError):
+    """A notebook's parameter refused by ``check_parameters``. In a notebook (and so in plain
+    papermill's output) it shows as its one line, without a traceback."""
+
+    def _render_traceback_(self):  # IPython's hook for an exception's own rendering
+        return [f"{type(self).__name__}: {self}"]
+
+
+def check_parameters(namespace: dict, notebook: str) -> None:
+    """The first cell after a notebook's parameters: its parameters checked as ``workbench report``
+    checks them before any run (the declared type, VALUE_RULES, the vehicle and cycles found, the
+    ordered pairs, a hybrid where one is needed), so that plain papermill with a bad value fails
+    here, with the report's one-line message, instead of deep in the computation or not at all.
+
+    Parameters
+    ----------
+    namespace : dict
+        The notebook's ``globals()`` after the parameters cell (and papermill's injected one).
+    notebook : str
+        The notebook's name, '04_optimal_operation': its shipped parameters cell gives the
+        declared types and defaults.
+
+    Raises
+    ------
+    ParameterError
+        A ValueError naming the parameter, its value and the rule (a typo in a name cannot be seen
+        from inside the notebook: papermill only warns of it)."""
+    declared = declared_parameters(notebook)
+    skip = (RESULTS_PARAMETER, "INTERACTIVE")
+    given = {k: namespace[k] for k in declared if k in namespace and k not in skip}
+    defaults = {k: default for k, (_, default) in declared.items()}
+    try:
+        for key, value in given.items():
+            check_parameter(notebook, key, value, declared[key][0])
+        changed = {k: v for k, v in given.items() if _clean(v) != _clean(defaults[k]) or type(v) is not type(defaults[k])}
+        check_parameter_values(changed, defaults)
+        check_vehicle_kind(changed, defaults, [notebook], {notebook: declared})
+    except ValueError as e:
+        raise ParameterError(str(e)) from None
+
+
 def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "python3") -> dict:
     """Run one notebook with the parameters it declares; returns what it recorded."""
     import papermill as pm
@@ -498,14 +571,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     defaults = _declared_defaults(declared)
     for params in runs:  # the values themselves (ranges, the vehicle and cycles found), still before any run
         check_parameter_values(params, defaults)
-        vehicle = params.get("VEHICLE", defaults.get("VEHICLE"))
-        needs_hybrid = [nb for nb in notebooks if "VEHICLE" in declared[nb] and nb not in EITHER_VEHICLE]
-        if isinstance(vehicle, str) and needs_hybrid:
-            from ..models.vehicle import Vehicle
-
-            if not Vehicle.load(vehicle).is_hybrid:
-                raise ValueError(f"parameter VEHICLE: {vehicle} has no motor and battery, and {needs_hybrid} need a hybrid "
-                                 f"(of the notebooks, {sorted(EITHER_VEHICLE)} take a conventional car too)")
+        check_vehicle_kind(params, defaults, notebooks, declared)
     out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
     with ReportLock(out_dir):

@@ -21,7 +21,9 @@ from ..solvers.resolution import default_level_current_a
 from ..solvers.settings import Settings
 
 
-FIGURE_CLASS = "workbench-explorer-figure"  # the CSS class of an explorer's figure area (the browser test finds it)
+# the CSS classes of an explorer and of its figure area (the browser test finds them by these)
+EXPLORER_CLASS = "workbench-explorer"
+FIGURE_CLASS = "workbench-explorer-figure"
 
 
 class FigureArea:
@@ -78,6 +80,7 @@ class Explorer:
             w.observe(lambda change: self.update(), names="value")
         controls = W.VBox([self.cycle, self.battery, self.window, self.levels, self.recuperation, self.status])
         self.widget = W.VBox([controls, self.area.widget])
+        self.widget.add_class(EXPLORER_CLASS)
 
     @property
     def figure(self):
@@ -142,6 +145,7 @@ class PreviewExplorer:
         self.horizon.observe(lambda change: self.update(), names="value")
         self.preview.observe(lambda change: self.update(), names="value")
         self.widget = W.VBox([W.HBox([self.horizon, self.preview]), self.status, self.area.widget])
+        self.widget.add_class(EXPLORER_CLASS)
 
     @property
     def figure(self):
