@@ -309,7 +309,7 @@ def test_report_runs_as_dask_tasks_and_resumes(tmp_path):
         assert (tmp_path / run / "01_required_torques.html").exists()
         st = json.loads((tmp_path / run / "status.json").read_text())
         assert st["ok"] and st["run"] == run and "01_required_torques" in st["notebooks"]
-    assert (tmp_path / "plotly.min.js").exists() and "CYCLE=UDDS" in (tmp_path / "index.html").read_text()
+    assert "CYCLE=UDDS" in (tmp_path / "index.html").read_text()  # (plotly.js is in every page: no shared copy)
     assert statuses[1]["results"]["01_required_torques"]  # the recorded numbers came back from the worker
     lines.clear()
     again = run_report({"T_END": 60}, {"CYCLE": ["NEDC", "UDDS"]}, ["01_required_torques"], tmp_path,

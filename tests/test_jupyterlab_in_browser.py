@@ -142,15 +142,23 @@ CELL_ERRORS = """() => {
     });
     return out;
 }"""
-# the explorer's figure as drawn: its traces (plotly's gd.data and the SVG traces) and their data
-FIGURE = """() => {
+# the explorer's cell: the one that starts 'if INTERACTIVE:' (found by its source, so that the
+# test does not depend on how the explorer is built)
+EXPLORER_CELL = """() => {
     const w = window.jupyterapp.shell.currentWidget;
-    const gd = w.node.querySelector('.workbench-explorer .workbench-explorer-figure .js-plotly-plot');
+    const cell = w.content.widgets.find(c => c.model.type === 'code'
+        && c.model.sharedModel.getSource().startsWith('if INTERACTIVE:'));
+    return cell ? cell.node : null;
+}"""
+# the explorer's figure as drawn: its traces (plotly's gd.data and the SVG traces) and their data
+FIGURE = f"""() => {{
+    const cell = ({EXPLORER_CELL})();
+    const gd = cell && cell.querySelector('.jp-OutputArea .js-plotly-plot');
     if (!gd || !gd.data) return null;
     // plotly keeps the arrays as it received them: lists, or numpy's base64 typed arrays
-    return {traces: gd.data.length, drawn: gd.querySelectorAll('.scatterlayer .trace').length,
-            data: JSON.stringify(gd.data.map(t => [t.x === undefined ? null : t.x, t.y === undefined ? null : t.y]))};
-}"""
+    return {{traces: gd.data.length, drawn: gd.querySelectorAll('.scatterlayer .trace').length,
+            data: JSON.stringify(gd.data.map(t => [t.x === undefined ? null : t.x, t.y === undefined ? null : t.y]))}};
+}}"""
 
 
 def _arrays(figure) -> list[list]:
@@ -208,12 +216,16 @@ def _run_explorer(browser, lab, name, move):
         context.close()
 
 
+def _explorer(page):
+    return page.locator(".jp-Notebook .jp-CodeCell", has_text="if INTERACTIVE:").last
+
+
 def _choose_cycle(page):
-    page.locator(".workbench-explorer select").first.select_option("UDDS")
+    _explorer(page).locator(".jp-OutputArea select").first.select_option("UDDS")
 
 
 def _choose_noisy_preview(page):
-    page.locator(".workbench-explorer .widget-toggle-button", has_text="noisy").click()
+    _explorer(page).locator(".jp-OutputArea .widget-toggle-button", has_text="noisy").click()
 
 
 def test_the_optimum_explorer_draws_and_redraws_its_figure_in_jupyterlab(browser, lab):

@@ -38,7 +38,7 @@ def report(tmp_path_factory):
     out = tmp_path_factory.mktemp("report")
     (status,) = run_report({"T_END": 120}, {}, ["01_required_torques"], out, progress=lambda line: None)
     assert status["ok"], status["error"]
-    return out
+    return out, out / status["run"]
 
 
 def _check(target: Path) -> subprocess.CompletedProcess:
@@ -47,14 +47,14 @@ def _check(target: Path) -> subprocess.CompletedProcess:
 
 
 def test_a_small_report_draws_every_figure_offline_in_chromium(report):
-    out = _check(report)
+    out = _check(report[0])
     assert out.returncode == 0, out.stdout + out.stderr
     assert "2 of 2 pages ok" in out.stdout and re.search(r"01_required_torques\.html: [1-9]\d* figures drawn [1-9]", out.stdout)
 
 
 def test_a_page_copied_alone_into_an_empty_folder_draws_its_figures(report, tmp_path):
     page = tmp_path / "01_required_torques.html"
-    shutil.copy(report / "default" / "01_required_torques.html", page)
+    shutil.copy(report[1] / "01_required_torques.html", page)
     assert sorted(p.name for p in tmp_path.iterdir()) == [page.name]  # nothing beside it
     out = _check(page)
     assert out.returncode == 0, out.stdout + out.stderr
@@ -66,7 +66,7 @@ def test_a_page_copied_alone_into_an_empty_folder_draws_its_figures(report, tmp_
 
 
 def test_a_page_without_its_plotly_js_says_so_in_every_figures_place(report, tmp_path):
-    text = (report / "default" / "01_required_torques.html").read_text()
+    text = (report[1] / "01_required_torques.html").read_text()
     start = text.index('<script type="text/javascript">/**\n* plotly.js v')
     end = text.index("</script>", start) + len("</script>")
     page = tmp_path / "stripped.html"

@@ -328,3 +328,22 @@ def test_a_results_file_of_the_wrong_shape_gives_blanks_in_the_index_not_an_erro
     runner.write_index(tmp_path)
     page = (tmp_path / "index.html").read_text()
     assert page.count("<td>ok</td>") == 2 and "<li>c/: status.json unreadable" in page
+
+
+def test_a_report_on_a_local_dask_cluster_shows_each_notebook_as_it_ends_and_no_traceback(tmp_path):
+    from pathlib import Path
+
+    env = dict(os.environ, WORKBENCH_PROGRESS="0")
+    cmd = [str(Path(sys.executable).parent / "workbench"), "report", "--scheduler", "local", "--workers", "2",
+           "--notebooks", "01,02", "--set", "T_END=60", "--grid", "CYCLE=NEDC,UDDS", "--out", str(tmp_path / "r")]
+    out = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=env)
+    assert out.returncode == 0, out.stderr[-3000:]
+    for run in ("CYCLE=NEDC", "CYCLE=UDDS"):
+        for nb in ("01_required_torques", "02_component_maps"):
+            assert re.search(rf"\[run [12]/2 {re.escape(run)}\] {nb} done in \d+\.\d s", out.stderr), out.stderr
+        assert re.search(rf"\[run [12]/2 {re.escape(run)}\] done$", out.stderr, re.M), out.stderr
+        st = json.loads((tmp_path / "r" / run / "status.json").read_text())
+        assert st["ok"] and list(st["notebooks"]) == ["01_required_torques", "02_component_maps"]
+    # a clean shutdown of the cluster: no tracebacks, no heartbeat errors from the workers
+    assert "Traceback" not in out.stderr and "ERROR" not in out.stderr and "heartbeat" not in out.stderr.lower(), \
+        out.stderr[-3000:]

@@ -93,6 +93,8 @@ def main(argv=None) -> int:
     elif not (a.report / "index.html").is_file():
         print(f"{a.report}: no index.html (run 'workbench report --out {a.report}' first)", file=sys.stderr)
         return 2
+    else:
+        pages = ["index.html"] + sorted(str(p.relative_to(a.report)) for p in a.report.glob("*/*.html"))
     chromium = os.environ.get("CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     if not chromium:
         print("no Chromium found: install Debian's 'chromium' or set CHROMIUM", file=sys.stderr)
@@ -102,8 +104,6 @@ def main(argv=None) -> int:
     except ImportError:
         print("needs the Python package playwright: pip install playwright", file=sys.stderr)
         return 2
-    else:
-        pages = ["index.html"] + sorted(str(p.relative_to(a.report)) for p in a.report.glob("*/*.html"))
     server = serve(a.report.resolve())
     host = f"127.0.0.1:{server.server_address[1]}"
     if a.screenshots:

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from ..files import write_atomically, write_text_atomically
-from ..progress import _Quiet, bar, say as say_line
+from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
              "06_strategies", "07_preview", "08_design_study"]
@@ -622,65 +622,81 @@ def _finished_run(out_dir: Path, name: str, params: dict, notebooks: list[str]) 
     return None
 
 
-def _remote_run(payload) -> dict:
-    """On a Dask worker: one run's notebooks executed in a folder of the worker's own; returns its
-    status and every file it wrote as bytes."""
+def _remote_notebook(payload) -> dict:
+    """On a Dask worker: one notebook of a run executed in a folder of the worker's own; returns
+    its status entry, what it recorded and every file it wrote, as bytes (so that workers need no
+    shared file system)."""
     import tempfile
 
-    params, notebooks, name, kernel_name = payload
+    params, notebook, name, kernel_name = payload
     with tempfile.TemporaryDirectory(prefix="workbench-report-") as tmp:
-        out = Path(tmp)
-        run_dir = out / name
+        run_dir = Path(tmp) / name
         run_dir.mkdir()
-        lines = []
-        status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _Quiet())
-        files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    return {"status": status, "files": files, "lines": lines}
+        t0 = time.perf_counter()
+        try:
+            results = execute(notebook, params, run_dir, kernel_name)
+            entry = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+        except NotebookFailed as e:
+            results, entry = {}, {"ok": False, "error": str(e)}
+        files = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    return {"entry": entry, "results": results, "files": files}
 
 
 def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept,
                  resume: bool = False) -> list[dict]:
+    """Every notebook of every run a Dask task of its own, so that each one's end is shown as it
+    arrives (``[run 1/4 CYCLE=NEDC] 04_optimal_operation done in 41.2 s``) and the notebooks of a
+    run go to several workers. A notebook that fails marks its run failed; the run's other
+    notebooks, already under way in parallel, still finish and are kept."""
     from ..studies.execution import run_tasks
 
     statuses = dict(kept)
-    tasks, folders = [], {}
+    tasks, folders, arrived_of = [], {}, {}
     for n, (params, name) in enumerate(zip(runs, labels)):
         if n in kept:
             continue
         # taken now: two runs never share a folder
         run_dir = (resume and _interrupted_run_dir(out_dir, name, params)) or _fresh_run_dir(out_dir, name)
-        folders[str(n)] = run_dir
+        folders[n] = run_dir
+        arrived_of[n] = {}
         status = {"run": run_dir.name, "parameters": params, "notebooks": {}, "ok": False,
                   "error": "waiting for a Dask worker (or interrupted)", "started": time.strftime("%Y-%m-%d %H:%M:%S")}
         _write_json(run_dir / "parameters.json", params)
         _write_json(run_dir / "status.json", status)
-        tasks.append((str(n), (params, notebooks, run_dir.name, kernel_name)))
+        tasks += [(f"{n}/{nb}", (params, nb, run_dir.name, kernel_name)) for nb in notebooks]
 
     def arrived(key, record):
-        run_dir = folders[key]
-        if "files" not in record:  # the worker died: the run failed, the report goes on
-            st = {"run": run_dir.name, "parameters": runs[int(key)], "notebooks": {}, "ok": False,
-                  "error": record.get("reason", "failed on its worker"), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
-            _write_json(run_dir / "status.json", st)
-            return dict(st, results={})
-        for rel, data in record["files"].items():
-            first, _, rest = rel.partition("/")
-            target = run_dir / rest if rest else out_dir / first
-            if not rest and target.exists():  # a file of the report's own (none is written today) is kept
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            write_atomically(target, lambda tmp, data=data: tmp.write_bytes(data))
-        st = dict(record["status"], run=run_dir.name)
-        _write_json(run_dir / "status.json", {k: v for k, v in st.items() if k != "results"})
-        ok = "done" if st["ok"] else f"FAILED: {st['error']}"
-        progress(f"[run {int(key) + 1}/{len(runs)} {run_dir.name}] {ok}")
+        n_text, _, nb = key.partition("/")
+        n = int(n_text)
+        run_dir = folders[n]
+        if "files" in record:
+            for file_name, data in record["files"].items():
+                write_atomically(run_dir / file_name, lambda tmp, data=data: tmp.write_bytes(data))
+            entry, results = record["entry"], record["results"]
+        else:  # the worker died: the notebook failed, the report goes on
+            entry, results = {"ok": False, "error": f"{nb}: {record.get('reason', 'failed on its worker')}"}, {}
+        got = arrived_of[n]
+        got[nb] = (entry, results)
+        done = entry["ok"]
+        progress(f"[run {n + 1}/{len(runs)} {run_dir.name}] {nb} " + (f"done in {entry['seconds']:.1f} s" if done else
+                                                                     f"FAILED: {entry['error']}"))
+        ordered = [x for x in notebooks if x in got]  # the status lists the notebooks in their order
+        errors = [got[x][0]["error"] for x in ordered if not got[x][0]["ok"]]
+        status = {"run": run_dir.name, "parameters": runs[n], "notebooks": {x: got[x][0] for x in ordered},
+                  "ok": not errors and len(got) == len(notebooks),
+                  "error": errors[0] if errors else (None if len(got) == len(notebooks) else "running (or interrupted)")}
+        all_results = {x: got[x][1] for x in ordered if got[x][0]["ok"]}
+        _write_json(run_dir / "results.json", all_results)
+        if len(got) == len(notebooks):
+            status["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
+            progress(f"[run {n + 1}/{len(runs)} {run_dir.name}] " + ("done" if status["ok"] else f"FAILED: {status['error']}"))
+        _write_json(run_dir / "status.json", status)
         write_index(out_dir)
-        return st
+        statuses[n] = dict(status, results=all_results)
+        return {"status": "ok" if done else "failed"}
 
-    records = run_tasks(_remote_run, tasks, scheduler=scheduler, workers=workers,
-                        desc=f"report: {len(tasks)} run(s) x {len(notebooks)} notebook(s)", on_result=arrived)
-    for key, record in records.items():
-        statuses[int(key)] = record
+    run_tasks(_remote_notebook, tasks, scheduler=scheduler, workers=workers, largest_batch=1,
+              desc=f"report: {len(runs) - len(kept)} run(s) x {len(notebooks)} notebook(s)", on_result=arrived)
     return [statuses[n] for n in sorted(statuses)]
 
 
