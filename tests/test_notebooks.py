@@ -130,15 +130,18 @@ def test_design_study_notebook_reads_the_shipped_table_and_picks_the_best_design
     assert 1 <= r["pareto_designs"] < r["variants"]
 
 
-def test_executed_notebooks_render_to_offline_html_with_one_shared_plotly(executed):
+def test_executed_notebooks_render_to_self_contained_offline_html(executed):
     html = (executed[1] / "04_optimal_operation.html").read_text()
-    assert '<script src="../plotly.min.js"></script>' in html and "Plotly.newPlot" in html
-    assert "plotly.js v" in (executed[1].parent / "plotly.min.js").read_text()[:2000]  # one copy for the report
+    # plotly.js once, inline in the page's head (a page copied alone draws); the figures embed none
+    assert html.count("* plotly.js v") == 1 and html.index("* plotly.js v") < html.index("Plotly.newPlot")
+    assert not (executed[1].parent / "plotly.min.js").exists()
     assert html.count("<math") > 3 and "\\tau_{dr}" not in html  # equations as MathML, no MathJax needed
-    assert not re.search(r'<script[^>]+src="https?://', html)  # nothing from a network: no CDN, no require.js
-    assert len(html) < 1_500_000  # was about 5 MB with plotly.js in every page
+    assert not re.search(r'<script[^>]+src=', html)  # nothing loaded: no CDN, no require.js, no shared file
+    assert 4_500_000 < len(html) < 7_000_000  # the cost of a self-contained page: plotly.js is 4.8 MB
     assert re.search(r'<link href="data:," rel="icon"/?>', html)  # no favicon request, which fails offline
     assert re.search(r"<title>4 · The optimal operation on a cycle \(notebooks0\)</title>", html)
+    # the executed notebook holds no copy of plotly.js (it was 4.8 MB in its first output)
+    assert "* plotly.js v" not in (executed[1] / "04_optimal_operation.ipynb").read_text()
 
 
 def test_report_pages_show_short_tables_and_no_dumps(executed):
@@ -359,3 +362,28 @@ def test_a_table_names_columns_in_words_with_units_rounds_and_takes_any_index():
     page = table(df).to_html()
     assert ">CO2 [g/km]<" in page and ">80.25<" in page and ">540<" in page and ">0.6000<" in page
     assert "nan" not in page.lower().replace("nan-", "") and "text-align: left" in page
+
+
+def test_setup_notebook_puts_no_plotly_js_into_a_notebooks_outputs(monkeypatch):
+    # plotly's 'notebook' renderer (selected here before) displayed a 4.8 MB inline plotly.js when
+    # activated: in JupyterLab its evaluation delayed the 5 MB FigureWidget module past anywidget's
+    # 2 s, and the explorer's figure stayed an empty grid
+    import plotly.graph_objects as go
+    import plotly.io as pio
+    from plotly.io import _base_renderers
+
+    from workbench.viz import plots
+
+    shown = []
+    monkeypatch.setattr(_base_renderers.ipython_display, "display_html", lambda *a, **k: shown.append(a))
+    previous = pio.renderers.default
+    try:
+        plots.setup_notebook()
+        bundle = pio.renderers._build_mime_bundle(go.Figure(go.Scatter(x=[1, 2, 3], y=[3, 1, 2])).to_dict())
+    finally:
+        pio.renderers.default = previous
+    assert not shown and "plotly.js v" not in json.dumps(bundle)
+    assert set(bundle) == {"application/vnd.plotly.v1+json", "text/html"}
+    # the HTML draws with the page's plotly.js, and says so where the page has none
+    assert "Plotly.newPlot" in bundle["text/html"] and "if (!window.Plotly)" in bundle["text/html"]
+    assert plots.NO_PLOTLY_JS in bundle["text/html"]
