@@ -1,10 +1,14 @@
 """Batch reports: the notebooks executed by papermill into ``reports/<run>/``.
 
-Each run gets the executed notebooks, a self-contained HTML rendering of each (plotly.js embedded,
-so the figures work offline), ``parameters.json``, ``results.json`` (what every notebook recorded
-in its last cell) and ``status.json``; ``reports/index.html`` lists the runs with their headline
-numbers. A grid of parameters expands into one run per combination. A failing notebook stops its
-own run, with a message naming the notebook and the cell; the other runs go on.
+Each run gets the executed notebooks, a self-contained HTML rendering of each (plotly.js inline
+in every page with figures, so that a page works offline and alone), ``parameters.json``,
+``results.json`` (what every notebook recorded in its last cell) and ``status.json``;
+``reports/index.html`` lists the runs with their headline numbers and their notebooks by title.
+A grid of parameters expands into one run per combination. A failing notebook stops its own run,
+with a message naming the notebook and the cell; the other runs go on (on Dask every notebook is
+a task of its own, run in parallel: a failure marks its run failed, the run's other notebooks
+finish). Plain papermill checks a shipped notebook's parameters as the report does, in the cell
+after them (``check_parameters``).
 """
 
 from __future__ import annotations
