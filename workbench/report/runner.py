@@ -1,10 +1,14 @@
 """Batch reports: the notebooks executed by papermill into ``reports/<run>/``.
 
-Each run gets the executed notebooks, a self-contained HTML rendering of each (plotly.js embedded,
-so the figures work offline), ``parameters.json``, ``results.json`` (what every notebook recorded
-in its last cell) and ``status.json``; ``reports/index.html`` lists the runs with their headline
-numbers. A grid of parameters expands into one run per combination. A failing notebook stops its
-own run, with a message naming the notebook and the cell; the other runs go on.
+Each run gets the executed notebooks, a self-contained HTML rendering of each (plotly.js inline
+in every page with figures, so that a page works offline and alone), ``parameters.json``,
+``results.json`` (what every notebook recorded in its last cell) and ``status.json``;
+``reports/index.html`` lists the runs with their headline numbers and their notebooks by title.
+A grid of parameters expands into one run per combination. A failing notebook stops its own run,
+with a message naming the notebook and the cell; the other runs go on (on Dask every notebook is
+a task of its own, run in parallel: a failure marks its run failed, the run's other notebooks
+finish). Plain papermill checks a shipped notebook's parameters as the report does, in the cell
+after them (``check_parameters``).
 """
 
 from __future__ import annotations
@@ -20,7 +24,7 @@ import time
 from pathlib import Path
 
 from ..files import write_atomically, write_text_atomically
-from ..progress import _Quiet, bar, say as say_line
+from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
              "06_strategies", "07_preview", "08_design_study"]
@@ -279,6 +283,79 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
             raise ValueError(f"parameters {given(lo)} and {given(hi)}: {lo} must be below {hi}")
 
 
+def check_vehicle_kind(params: dict, defaults: dict, notebooks: list[str], declared: dict) -> None:
+    """The notebooks that solve a hybrid refuse a conventional VEHICLE before they run."""
+    vehicle = params.get("VEHICLE", defaults.get("VEHICLE"))
+    needs_hybrid = [nb for nb in notebooks if "VEHICLE" in declared[nb] and nb not in EITHER_VEHICLE]
+    if isinstance(vehicle, str) and needs_hybrid:
+        from ..models.vehicle import Vehicle
+
+        if not Vehicle.load(vehicle).is_hybrid:
+            raise ValueError(f"parameter VEHICLE: {vehicle} has no motor and battery, and {needs_hybrid} need a hybrid "
+                             f"(of the notebooks, {sorted(EITHER_VEHICLE)} take a conventional car too)")
+
+
+def declared_parameters(notebook: str) -> dict[str, tuple[str, object]]:
+    """The parameters a shipped notebook declares in its ``parameters`` cell, read without
+    papermill: name -> (the annotation as written, 'Optional[int]', and the default value)."""
+    import ast
+
+    import nbformat
+
+    nb = nbformat.read(str(NOTEBOOK_DIR / f"{notebook}.ipynb"), as_version=4)
+    cell = next(c for c in nb.cells if "parameters" in c.get("metadata", {}).get("tags", []))
+    out = {}
+    for node in ast.parse(cell.source).body:
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name):
+            try:
+                default = ast.literal_eval(node.value) if node.value is not None else None
+            except ValueError:
+                default = None
+            out[node.target.id] = (ast.unparse(node.annotation), default)
+    return out
+
+
+class ParameterError(ValueError):
+    """A notebook's parameter refused by ``check_parameters``. In a notebook (and so in plain
+    papermill's output) it shows as its one line, without a traceback."""
+
+    def _render_traceback_(self):  # IPython's hook for an exception's own rendering
+        return [f"{type(self).__name__}: {self}"]
+
+
+def check_parameters(namespace: dict, notebook: str) -> None:
+    """The first cell after a notebook's parameters: its parameters checked as ``workbench report``
+    checks them before any run (the declared type, VALUE_RULES, the vehicle and cycles found, the
+    ordered pairs, a hybrid where one is needed), so that plain papermill with a bad value fails
+    here, with the report's one-line message, instead of deep in the computation or not at all.
+
+    Parameters
+    ----------
+    namespace : dict
+        The notebook's ``globals()`` after the parameters cell (and papermill's injected one).
+    notebook : str
+        The notebook's name, '04_optimal_operation': its shipped parameters cell gives the
+        declared types and defaults.
+
+    Raises
+    ------
+    ParameterError
+        A ValueError naming the parameter, its value and the rule (a typo in a name cannot be seen
+        from inside the notebook: papermill only warns of it)."""
+    declared = declared_parameters(notebook)
+    skip = (RESULTS_PARAMETER, "INTERACTIVE")
+    given = {k: namespace[k] for k in declared if k in namespace and k not in skip}
+    defaults = {k: default for k, (_, default) in declared.items()}
+    try:
+        for key, value in given.items():
+            check_parameter(notebook, key, value, declared[key][0])
+        changed = {k: v for k, v in given.items() if _clean(v) != _clean(defaults[k]) or type(v) is not type(defaults[k])}
+        check_parameter_values(changed, defaults)
+        check_vehicle_kind(changed, defaults, [notebook], {notebook: declared})
+    except ValueError as e:
+        raise ParameterError(str(e)) from None
+
+
 def execute(notebook: str, params: dict, run_dir: Path, kernel_name: str = "python3") -> dict:
     """Run one notebook with the parameters it declares; returns what it recorded."""
     import papermill as pm
@@ -333,59 +410,45 @@ def markdown_math_to_mathml(source: str) -> str:
 
 
 TEMPLATES = Path(__file__).resolve().parent / "templates"
-PLOTLY_JS = "plotly.min.js"
-_INLINE_PLOTLY = re.compile(r"<script>/\*\*\s*\n\* plotly\.js v.*?</script>", re.S)
-_CDN_MATHJAX = re.compile(r'<script src="https://cdn[^"]*mathjax[^"]*"></script>')  # plotly adds one per figure
+PLOTLY_MIMETYPE = "application/vnd.plotly.v1+json"
 
 
-def share_plotly(html_text: str, folder: Path, prefix: str = "../") -> str:
-    """The page with its inline copy of plotly.js replaced by one file shared by the report
-    (``<folder>/plotly.min.js``, written once): a page of a few hundred kB instead of 5 MB, still
-    offline. The MathJax that plotly's notebook renderer fetches for every figure is dropped (no
-    figure has LaTeX labels)."""
-    html_text = _CDN_MATHJAX.sub("", html_text)
-    if not _INLINE_PLOTLY.search(html_text):
-        return html_text
-    target = folder / PLOTLY_JS
-    if not target.exists():
-        from plotly.offline import get_plotlyjs
-
-        write_text_atomically(target, get_plotlyjs())
-    return _INLINE_PLOTLY.sub(f'<script src="{prefix}{PLOTLY_JS}"></script>', html_text, count=1)
-
-
-def _strip_plotly_from_outputs(nb, folder: Path):
-    for cell in nb.cells:
-        for out in cell.get("outputs", []):
-            data = out.get("data", {})
-            if "text/html" in data:
-                text = data["text/html"] if isinstance(data["text/html"], str) else "".join(data["text/html"])
-                data["text/html"] = share_plotly(text, folder)
+def _has_figures(nb) -> bool:
+    return any(PLOTLY_MIMETYPE in out.get("data", {}) or "Plotly.newPlot" in str(out.get("data", {}).get("text/html", ""))
+               for cell in nb.cells for out in cell.get("outputs", []))
 
 
 def export_html(ipynb: Path, html_path: Path):
-    """An HTML page that needs no network: plotly.js from the report folder's shared copy, the
-    equations as MathML, no MathJax, no require.js; the executed notebook keeps only a reference
-    to the shared plotly.js as well."""
+    """A self-contained HTML page that needs no network: one inline copy of plotly.js in its head
+    when it has figures (the figures' own HTML embeds none: workbench.viz.plots.figure_html), the
+    equations as MathML, no MathJax, no require.js. A page copied alone still draws."""
     import nbformat
     from nbconvert import HTMLExporter
+    from plotly.offline import get_plotlyjs
 
-    folder = html_path.parent.parent
     nb = nbformat.read(str(ipynb), as_version=4)
-    _strip_plotly_from_outputs(nb, folder)
-    nbformat.write(nb, str(ipynb))
     for cell in nb.cells:
         if cell.cell_type == "markdown":
             cell.source = markdown_math_to_mathml(cell.source)
         if "injected-parameters" in cell.metadata.get("tags", []):  # the results path is the runner's business
             cell.source = "\n".join(ln for ln in cell.source.splitlines() if not ln.startswith(RESULTS_PARAMETER))
-    headings = [ln[2:].strip() for c in nb.cells if c.cell_type == "markdown" for ln in c.source.splitlines()
-                if ln.startswith("# ")]
     run = html_path.parent.name
-    nb.metadata["title"] = f"{headings[0] if headings else html_path.stem} ({run})"  # the tab's title, not "Notebook"
+    nb.metadata["title"] = f"{notebook_title(nb) or html_path.stem} ({run})"  # the tab's title, not "Notebook"
     exporter = HTMLExporter(template_name="offline", extra_template_basedirs=[str(TEMPLATES)])
-    body, _ = exporter.from_notebook_node(nb)
+    resources = {"workbench_plotlyjs": get_plotlyjs() if _has_figures(nb) else ""}
+    body, _ = exporter.from_notebook_node(nb, resources=resources)
     write_text_atomically(html_path, body)  # a full disk leaves no truncated page
+
+
+def notebook_title(nb) -> str | None:
+    """The notebook's first level-1 heading ('# 4 · The optimal operation on a cycle'), without
+    the '#'; None if it has none."""
+    for cell in nb.cells:
+        if cell.cell_type == "markdown":
+            for line in cell.source.splitlines():
+                if line.startswith("# "):
+                    return line[2:].strip()
+    return None
 
 
 def _write_json(path: Path, data) -> None:
@@ -512,14 +575,7 @@ def run_report(base: dict | None = None, grid: dict | None = None, notebooks: li
     defaults = _declared_defaults(declared)
     for params in runs:  # the values themselves (ranges, the vehicle and cycles found), still before any run
         check_parameter_values(params, defaults)
-        vehicle = params.get("VEHICLE", defaults.get("VEHICLE"))
-        needs_hybrid = [nb for nb in notebooks if "VEHICLE" in declared[nb] and nb not in EITHER_VEHICLE]
-        if isinstance(vehicle, str) and needs_hybrid:
-            from ..models.vehicle import Vehicle
-
-            if not Vehicle.load(vehicle).is_hybrid:
-                raise ValueError(f"parameter VEHICLE: {vehicle} has no motor and battery, and {needs_hybrid} need a hybrid "
-                                 f"(of the notebooks, {sorted(EITHER_VEHICLE)} take a conventional car too)")
+        check_vehicle_kind(params, defaults, notebooks, declared)
     out_dir.mkdir(parents=True, exist_ok=True)
     statuses = []
     with ReportLock(out_dir):
@@ -570,65 +626,81 @@ def _finished_run(out_dir: Path, name: str, params: dict, notebooks: list[str]) 
     return None
 
 
-def _remote_run(payload) -> dict:
-    """On a Dask worker: one run's notebooks executed in a folder of the worker's own; returns its
-    status and every file it wrote (the run's and the report's shared plotly.min.js) as bytes."""
+def _remote_notebook(payload) -> dict:
+    """On a Dask worker: one notebook of a run executed in a folder of the worker's own; returns
+    its status entry, what it recorded and every file it wrote, as bytes (so that workers need no
+    shared file system)."""
     import tempfile
 
-    params, notebooks, name, kernel_name = payload
+    params, notebook, name, kernel_name = payload
     with tempfile.TemporaryDirectory(prefix="workbench-report-") as tmp:
-        out = Path(tmp)
-        run_dir = out / name
+        run_dir = Path(tmp) / name
         run_dir.mkdir()
-        lines = []
-        status = _run(1, 1, run_dir, params, notebooks, kernel_name, lines.append, _Quiet())
-        files = {p.relative_to(out).as_posix(): p.read_bytes() for p in out.rglob("*") if p.is_file()}
-    return {"status": status, "files": files, "lines": lines}
+        t0 = time.perf_counter()
+        try:
+            results = execute(notebook, params, run_dir, kernel_name)
+            entry = {"ok": True, "seconds": round(time.perf_counter() - t0, 1)}
+        except NotebookFailed as e:
+            results, entry = {}, {"ok": False, "error": str(e)}
+        files = {p.name: p.read_bytes() for p in run_dir.iterdir() if p.is_file()}
+    return {"entry": entry, "results": results, "files": files}
 
 
 def _run_on_dask(runs, labels, notebooks, out_dir: Path, kernel_name, progress, scheduler, workers, kept,
                  resume: bool = False) -> list[dict]:
+    """Every notebook of every run a Dask task of its own, so that each one's end is shown as it
+    arrives (``[run 1/4 CYCLE=NEDC] 04_optimal_operation done in 41.2 s``) and the notebooks of a
+    run go to several workers. A notebook that fails marks its run failed; the run's other
+    notebooks, already under way in parallel, still finish and are kept."""
     from ..studies.execution import run_tasks
 
     statuses = dict(kept)
-    tasks, folders = [], {}
+    tasks, folders, arrived_of = [], {}, {}
     for n, (params, name) in enumerate(zip(runs, labels)):
         if n in kept:
             continue
         # taken now: two runs never share a folder
         run_dir = (resume and _interrupted_run_dir(out_dir, name, params)) or _fresh_run_dir(out_dir, name)
-        folders[str(n)] = run_dir
+        folders[n] = run_dir
+        arrived_of[n] = {}
         status = {"run": run_dir.name, "parameters": params, "notebooks": {}, "ok": False,
                   "error": "waiting for a Dask worker (or interrupted)", "started": time.strftime("%Y-%m-%d %H:%M:%S")}
         _write_json(run_dir / "parameters.json", params)
         _write_json(run_dir / "status.json", status)
-        tasks.append((str(n), (params, notebooks, run_dir.name, kernel_name)))
+        tasks += [(f"{n}/{nb}", (params, nb, run_dir.name, kernel_name)) for nb in notebooks]
 
     def arrived(key, record):
-        run_dir = folders[key]
-        if "files" not in record:  # the worker died: the run failed, the report goes on
-            st = {"run": run_dir.name, "parameters": runs[int(key)], "notebooks": {}, "ok": False,
-                  "error": record.get("reason", "failed on its worker"), "finished": time.strftime("%Y-%m-%d %H:%M:%S")}
-            _write_json(run_dir / "status.json", st)
-            return dict(st, results={})
-        for rel, data in record["files"].items():
-            first, _, rest = rel.partition("/")
-            target = run_dir / rest if rest else out_dir / first
-            if not rest and target.exists():  # the shared plotly.min.js is the same for every run
-                continue
-            target.parent.mkdir(parents=True, exist_ok=True)
-            write_atomically(target, lambda tmp, data=data: tmp.write_bytes(data))
-        st = dict(record["status"], run=run_dir.name)
-        _write_json(run_dir / "status.json", {k: v for k, v in st.items() if k != "results"})
-        ok = "done" if st["ok"] else f"FAILED: {st['error']}"
-        progress(f"[run {int(key) + 1}/{len(runs)} {run_dir.name}] {ok}")
+        n_text, _, nb = key.partition("/")
+        n = int(n_text)
+        run_dir = folders[n]
+        if "files" in record:
+            for file_name, data in record["files"].items():
+                write_atomically(run_dir / file_name, lambda tmp, data=data: tmp.write_bytes(data))
+            entry, results = record["entry"], record["results"]
+        else:  # the worker died: the notebook failed, the report goes on
+            entry, results = {"ok": False, "error": f"{nb}: {record.get('reason', 'failed on its worker')}"}, {}
+        got = arrived_of[n]
+        got[nb] = (entry, results)
+        done = entry["ok"]
+        progress(f"[run {n + 1}/{len(runs)} {run_dir.name}] {nb} " + (f"done in {entry['seconds']:.1f} s" if done else
+                                                                     f"FAILED: {entry['error']}"))
+        ordered = [x for x in notebooks if x in got]  # the status lists the notebooks in their order
+        errors = [got[x][0]["error"] for x in ordered if not got[x][0]["ok"]]
+        status = {"run": run_dir.name, "parameters": runs[n], "notebooks": {x: got[x][0] for x in ordered},
+                  "ok": not errors and len(got) == len(notebooks),
+                  "error": errors[0] if errors else (None if len(got) == len(notebooks) else "running (or interrupted)")}
+        all_results = {x: got[x][1] for x in ordered if got[x][0]["ok"]}
+        _write_json(run_dir / "results.json", all_results)
+        if len(got) == len(notebooks):
+            status["finished"] = time.strftime("%Y-%m-%d %H:%M:%S")
+            progress(f"[run {n + 1}/{len(runs)} {run_dir.name}] " + ("done" if status["ok"] else f"FAILED: {status['error']}"))
+        _write_json(run_dir / "status.json", status)
         write_index(out_dir)
-        return st
+        statuses[n] = dict(status, results=all_results)
+        return {"status": "ok" if done else "failed"}
 
-    records = run_tasks(_remote_run, tasks, scheduler=scheduler, workers=workers,
-                        desc=f"report: {len(tasks)} run(s) x {len(notebooks)} notebook(s)", on_result=arrived)
-    for key, record in records.items():
-        statuses[int(key)] = record
+    run_tasks(_remote_notebook, tasks, scheduler=scheduler, workers=workers, largest_batch=1,
+              desc=f"report: {len(runs) - len(kept)} run(s) x {len(notebooks)} notebook(s)", on_result=arrived)
     return [statuses[n] for n in sorted(statuses)]
 
 
@@ -667,36 +739,86 @@ def headline(results: dict) -> dict:
     hybrid with a conventional car that has the hybrid's engine and fuel (best gear): the saving
     of hybridisation, without the fuel switch that ``saving_vs_best_gear`` (against the gasoline
     car) contains."""
+    def number(v):  # a results file edited or written by something else shows blanks, never fails
+        return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v) else None
+
     r4 = results.get("04_optimal_operation", {})
-    out = {k: r4.get(k) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
-                                  "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
-    same_engine = (r4.get("breakdown") or {}).get("natural gas")
-    out["saving_vs_same_engine"] = (None if same_engine is None or out["co2_g_per_km"] is None
+    r4 = r4 if isinstance(r4, dict) else {}
+    out = {k: number(r4.get(k)) for k in ("co2_g_per_km", "conventional_best_gear_co2_g_per_km",
+                                          "conventional_prescribed_gears_co2_g_per_km", "saving_vs_best_gear", "soc_final")}
+    breakdown = r4.get("breakdown")
+    same_engine = number(breakdown.get("natural gas")) if isinstance(breakdown, dict) else None
+    out["saving_vs_same_engine"] = (None if not same_engine or out["co2_g_per_km"] is None
                                     else 1 - out["co2_g_per_km"] / same_engine)
     return out
 
 
+_TITLES: dict[str, str] = {}
+
+
+def shipped_title(notebook: str) -> str:
+    """'04_optimal_operation' -> '4 · The optimal operation on a cycle' (the shipped notebook's
+    first heading; the name itself for a notebook without one or not shipped)."""
+    if notebook not in _TITLES:
+        import nbformat
+
+        try:
+            title = notebook_title(nbformat.read(str(NOTEBOOK_DIR / f"{notebook}.ipynb"), as_version=4))
+        except (OSError, ValueError):
+            title = None
+        _TITLES[notebook] = title or notebook
+    return _TITLES[notebook]
+
+
+def _read_run(run_dir: Path) -> tuple[dict | None, dict, str | None]:
+    """A run folder's status and results as the index needs them, or (None, {}, why) for a folder
+    that holds no run of a workbench report (a foreign or malformed status.json): the index lists
+    every run and names what it skipped, it never fails on a file it did not write."""
+    try:
+        st = json.loads((run_dir / "status.json").read_text())
+    except (OSError, ValueError) as e:
+        return None, {}, f"status.json unreadable ({type(e).__name__})"
+    kinds = {"notebooks": dict, "parameters": dict, "ok": bool}
+    if not isinstance(st, dict) or any(not isinstance(st.get(k), t) for k, t in kinds.items()) \
+            or not all(isinstance(v, dict) for v in st["notebooks"].values()):
+        return None, {}, "status.json is not a workbench report's (no notebooks, parameters and ok)"
+    try:
+        res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+    except (OSError, ValueError):
+        res = {}
+    if not isinstance(res, dict) or not all(isinstance(v, dict) for v in res.values()):
+        res = {}
+    return st, res, None
+
+
 def write_index(out_dir: Path):
-    """reports/index.html: every run found in the folder, with its headline numbers and links."""
-    rows = []
+    """reports/index.html: every run found in the folder, with its headline numbers and links to
+    its notebooks by title; folders whose status.json is not a run's are named, not listed."""
+    rows, skipped = [], []
     for status_file in sorted(Path(out_dir).glob("*/status.json")):
         run_dir = status_file.parent
-        st = json.loads(status_file.read_text())
-        res = json.loads((run_dir / "results.json").read_text()) if (run_dir / "results.json").exists() else {}
+        st, res, why = _read_run(run_dir)
+        if st is None:
+            skipped.append(f"<li>{html.escape(run_dir.name)}/: {html.escape(why)}</li>")
+            continue
         h = headline(res)
-        fmt = lambda v, f: "" if v is None else format(v, f)  # noqa: E731
-        links = " ".join(f'<a href="{html.escape(run_dir.name)}/{nb}.html"'
-                         + ('' if info.get("ok", True) else ' class="bad" title="failed: the page shows where"')
-                         + f'>{nb[:2]}</a>'
-                         for nb, info in st["notebooks"].items() if (run_dir / f"{nb}.html").exists())
+        fmt = lambda v, f: "" if not isinstance(v, (int, float)) or isinstance(v, bool) else format(v, f)  # noqa: E731
+        links = "<br>".join(f'<a href="{html.escape(run_dir.name)}/{html.escape(nb)}.html"'
+                            + ('' if info.get("ok", True) else ' class="bad" title="failed: the page shows where"')
+                            + f'>{html.escape(shipped_title(nb))}</a>'
+                            for nb, info in st["notebooks"].items() if (run_dir / f"{nb}.html").exists())
         params = ", ".join(f"{k}={v}" for k, v in st["parameters"].items())
-        state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(st['error'] or 'failed')}</span>"
+        state = "ok" if st["ok"] else f"<span class='bad'>{html.escape(str(st.get('error') or 'failed'))}</span>"
+        saving = h["saving_vs_best_gear"]
+        same = h["saving_vs_same_engine"]
         rows.append(f"<tr><td>{html.escape(run_dir.name)}</td><td>{html.escape(params)}</td>"
                     f"<td>{fmt(h['co2_g_per_km'], '.2f')}</td><td>{fmt(h['conventional_prescribed_gears_co2_g_per_km'], '.2f')}</td>"
                     f"<td>{fmt(h['conventional_best_gear_co2_g_per_km'], '.2f')}</td>"
-                    f"<td>{fmt(None if h['saving_vs_best_gear'] is None else 100 * h['saving_vs_best_gear'], '.1f')}</td>"
-                    f"<td>{fmt(None if h['saving_vs_same_engine'] is None else 100 * h['saving_vs_same_engine'], '.1f')}</td>"
+                    f"<td>{fmt(None if not isinstance(saving, (int, float)) else 100 * saving, '.1f')}</td>"
+                    f"<td>{fmt(None if not isinstance(same, (int, float)) else 100 * same, '.1f')}</td>"
                     f"<td>{links}</td><td>{state}</td></tr>")
+    note = (f"<p>Not listed (their status.json is not a run of a workbench report):</p><ul>{''.join(skipped)}</ul>"
+            if skipped else "")
     page = f"""<!doctype html><html><head><meta charset="utf-8"><title>workbench reports</title><link rel="icon" href="data:,">
 <style>body{{font-family:sans-serif;margin:2em}} table{{border-collapse:collapse}} td,th{{border:1px solid #ccc;padding:4px 8px;text-align:left}}
 th{{background:#f0f0f0}} .bad{{color:#b00}}</style></head><body>
@@ -706,5 +828,5 @@ hybrid against a conventional car with the hybrid's own engine (the decompositio
 <table><tr><th>run</th><th>parameters</th><th>hybrid g CO2/km</th><th>conventional, prescribed gears</th>
 <th>conventional, best gear</th><th>saving [%]</th><th>of it, by the hybrid: against its engine in the conventional car [%]</th>
 <th>notebooks</th><th>status</th></tr>
-{''.join(rows)}</table></body></html>"""
+{''.join(rows)}</table>{note}</body></html>"""
     write_text_atomically(Path(out_dir) / "index.html", page)
