@@ -235,7 +235,8 @@ def test_a_write_the_file_system_refuses_is_named_and_leaves_nothing(tmp_path, m
 # ------------------------------------------------------------------------------------------
 # Plain papermill checks the parameters as the report does (issue 25)
 # ------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("name", ["01_required_torques", "02_component_maps", "04_optimal_operation", "07_preview",
+@pytest.mark.parametrize("name", ["01_required_torques", "02_component_maps", "03_dynamic_programming",
+                                  "04_optimal_operation", "05_sensitivity", "06_strategies", "07_preview",
                                   "08_design_study"])
 def test_the_cell_after_the_parameters_checks_them_as_the_report_does(name):
     import nbformat
