@@ -225,9 +225,15 @@ def cmd_optimize(a) -> int:
     print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
           f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}], "
           f"{s['level_current_a']:.2f} A per level{extra})")
+    from .solvers.result import with_error_bar
+
     est = s["co2_g_per_km_error_estimate"]
-    co2 = f"{s['co2_g_per_km']:.2f} g/km" + ("" if est is None else f" +- {est:.2f} (discretisation error estimate)")
+    co2 = with_error_bar(s["co2_g_per_km"], est) + ("" if est is None else
+                                                     f": the converged optimum lies at most {est:.2f} below")
     rows = [("CO2", co2)]
+    note = s["counts"].get("error_estimate_note")
+    if note:  # why there is none, or why it came from finer resolutions
+        rows.append(("error estimate", note))
     if isinstance(paper, WorkbenchError):
         rows.append(("the paper's method, its grid", f"not solvable: {paper}"))
     elif paper is not None:
@@ -478,7 +484,10 @@ def cmd_sweep(a) -> int:
             continue
         best = rows.loc[rows["co2_g_per_km"].idxmin()]
         values = ", ".join(f"{k}={best[k]:g}" if isinstance(best[k], (int, float)) else f"{k}={best[k]}" for k in att["vary"])
-        print(f"  {cycle}: lowest {best['co2_g_per_km']:.2f} +- {best['error_estimate_g_per_km']:.2f} g CO2/km with {values} "
+        from .solvers.result import with_error_bar
+
+        bound = best['error_estimate_g_per_km']
+        print(f"  {cycle}: lowest {with_error_bar(best['co2_g_per_km'], None if bound != bound else bound, 'g CO2/km')} with {values} "
               f"({best['added_mass_kg']:+.0f} kg); range {rows['co2_g_per_km'].min():.2f}-{rows['co2_g_per_km'].max():.2f}")
     bad = table[table["status"] != "ok"]
     for _, row in bad.iterrows():

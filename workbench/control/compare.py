@@ -8,6 +8,7 @@ import time
 from ..errors import WorkbenchError
 from ..progress import bar
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
+from ..solvers.result import with_error_bar
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
 from .simulator import simulate
@@ -58,8 +59,7 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
                                                         error_estimate=False), with_reference=False)
     shown.update()
     lam = soc_correction_factor(vehicle, cycle, settings)
-    est = "" if dp.error_estimate_g_per_km is None else f" +- {dp.error_estimate_g_per_km:.2f}"
-    say(f"DP optimum {dp.co2_g_per_km:.2f}{est} g/km ({dp.method}, {dp.settings.soc_levels} levels); the paper's exact "
+    say(f"DP optimum {with_error_bar(dp.co2_g_per_km, dp.error_estimate_g_per_km)} ({dp.method}, {dp.settings.soc_levels} levels); the paper's exact "
         f"levels {paper.co2_g_per_km:.2f}, the grid method {grid.co2_g_per_km:.2f}; SoC correction {lam:.1f} g per unit SoC")
     results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels)": dp, "DP, the paper's exact levels (1000)": paper,
                "DP, grid method (200 levels, 21 torques)": grid}

@@ -155,17 +155,37 @@ def _set_estimate(result):
     result.error_estimate_g_per_km = error_bound(j) if len(j) >= 3 else None
 
 
+# the factor on the larger change of the resolution study, calibrated on the corpus of
+# benchmarks/bench_error_bar.py (9 cycles x 14 problem variants against solves at 16 times the
+# levels): 1 covered 88 % of the cases, 2 covered 96 %, 2.5 covers 97.5 %
+ERROR_BAR_FACTOR = 2.5  # what the bound means, in words: workbench.solvers.result.ERROR_BAR_TEXT
+
+
 def error_bound(j) -> float:
     """The discretisation error bound of J(h) from a resolution study [J(h), J(2h), J(4h)] (g/km),
 
-        e = max(|J(h) - J(2h)|, |J(2h) - J(4h)|).
+        e = ERROR_BAR_FACTOR * max(|J(h) - J(2h)|, |J(2h) - J(4h)|).
 
-    The optimum is flat and not convex (different gear and mode sequences cost nearly the same),
-    so J changes unevenly with the resolution; the larger of two changes covers that. Every
-    result is a feasible trajectory of the continuous model (it replays), so J(h) is never below
-    the converged optimum J*: the bound is one-sided, J* in [J(h) - e, J(h)]. Measured coverage:
-    benchmarks/bench_error_bar.py."""
-    return max(abs(a - b) for a, b in zip(j, j[1:3]))
+    One-sided: every result is a feasible operation of the continuous model (its decisions replay
+    to its own SoC and CO2), so J(h) is never below the converged optimum J*, and J* lies in
+    [J(h) - e, J(h)]. The optimum is flat and not convex (different gear and mode sequences cost
+    nearly the same), so J changes unevenly with the resolution, and a change can be small by
+    chance: the larger of two changes alone covered J(h) - J* in 88 % of the corpus of
+    benchmarks/bench_error_bar.py (the worst 21 times over), the factor 2.5 in 97.5 %. The misses
+    are on Artemis urban, whose low speeds make one level a large torque step: the coarse solves
+    are all too coarse to use the load-point shift there, so they agree while the finer ones gain.
+
+    Parameters
+    ----------
+    j : sequence of float
+        g CO2/km at the result's resolution and at twice and four times coarser, finest first.
+
+    Returns
+    -------
+    float
+        e [g CO2/km], at least 0.
+    """
+    return ERROR_BAR_FACTOR * max(abs(a - b) for a, b in zip(j, j[1:3]))
 
 
 def estimate_error(problem: Problem, result: OptimizationResult, say=None, started: float | None = None):
@@ -222,7 +242,7 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
     _set_estimate(result)
     if say:
         say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
-            + f" g/km -> the converged optimum lies within {result.error_estimate_g_per_km:.4f} g/km below")
+            + f" g/km -> the converged optimum lies at most {result.error_estimate_g_per_km:.4f} g/km below")
     return problem, result
 
 

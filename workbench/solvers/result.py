@@ -16,6 +16,36 @@ from .base import Problem, Trajectory
 from .settings import Settings
 
 
+# what the error estimate of every result is (workbench.solvers.optimize.error_bound)
+ERROR_BAR_TEXT = ("one-sided discretisation error bound: the converged optimum lies at most this much below the "
+                  "result (every result is a feasible operation, so never above it); it covered 97.5 % of 120 "
+                  "benchmark cases (benchmarks/bench_error_bar.py)")
+
+
+def with_error_bar(value: float, bound: float | None, unit: str = "g/km", digits: int = 2, html: bool = False) -> str:
+    """A result with its one-sided error bar as a reader writes it: ``80.25 (+0/-0.38) g/km``
+    (the converged optimum lies in [80.25 - 0.38, 80.25]); without a bound, the value alone.
+
+    Parameters
+    ----------
+    value : float
+        The result, e.g. g CO2/km.
+    bound : float or None
+        Its error bound (``OptimizationResult.error_estimate_g_per_km``), in the unit of ``value``.
+    unit : str
+        Written after the figure; "" for none.
+    digits : int
+        Decimals of value and bound.
+    html : bool
+        A minus sign and thin spaces for HTML.
+    """
+    unit = f" {unit}" if unit else ""
+    if bound is None:
+        return f"{value:.{digits}f}{unit}"
+    minus = "&minus;" if html else "-"
+    return f"{value:.{digits}f} (+0/{minus}{bound:.{digits}f}){unit}"
+
+
 @dataclass(repr=False)
 class OptimizationResult:
     """Trajectories (per step, shape (n,) unless stated), summary and settings.
@@ -57,8 +87,7 @@ class OptimizationResult:
     def _headline(self) -> str:
         if not self.distance_m > 0:
             return f"{self.co2_g:.2f} g CO2 (no distance)"
-        est = "" if self.error_estimate_g_per_km is None else f" +- {self.error_estimate_g_per_km:.2f}"
-        return f"{self.co2_g_per_km:.2f}{est} g CO2/km"
+        return with_error_bar(self.co2_g_per_km, self.error_estimate_g_per_km, "g CO2/km")
 
     def __repr__(self) -> str:
         return (f"OptimizationResult({self.cycle_name}, {self.method}, {self._headline()}, SoC {self.soc[0]:.4f} -> "
@@ -158,7 +187,8 @@ class OptimizationResult:
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
             "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
             "engine_starts": self.engine_starts, "modes": self.mode_shares(), "counts": self.counts,
-            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km, "resolution_study": self.resolution_study,
+            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km, "error_estimate_kind": ERROR_BAR_TEXT,
+            "resolution_study": self.resolution_study,
             "soc_final_replayed": self.counts.get("soc_final_replayed"),
             "level_current_a": self.counts.get("level_current_a"),
             "kinematics": s.kinematics, "prescribed_gears": s.prescribed_gears,

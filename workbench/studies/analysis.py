@@ -12,6 +12,7 @@ import time
 import numpy as np
 
 from ..errors import InputError, WorkbenchError
+from ..solvers.result import with_error_bar
 from ..models.conventional import conventional_co2
 from ..progress import bar
 from ..models.cycle import DriveCycle
@@ -567,9 +568,8 @@ def driveability_fronts(vehicle: Vehicle, cycles, penalties, settings: Settings 
         label = name if isinstance(name, str) else cycle.name
         reference = optimize(vehicle, cycle, reference_settings, with_reference=False)
         if progress:
-            est = reference.error_estimate_g_per_km
-            progress(f"{label}: default optimum ({reference.method}) {reference.co2_g_per_km:.2f}"
-                     + ("" if est is None else f" +- {est:.2f}") + " g/km")
+            progress(f"{label}: default optimum ({reference.method}) "
+                     f"{with_error_bar(reference.co2_g_per_km, reference.error_estimate_g_per_km)}")
         solved = {}
         for kind in ("shift", "start"):
             fronts[f"{label}, {kind} penalty"] = driveability_pareto(vehicle, cycle, penalties, kind, settings, progress,
@@ -728,8 +728,8 @@ def preview_study(vehicle: Vehicle, cycle, horizons=(0, 5, 10, 20, 60, 120, 300,
             return float("nan")
         gap = reference - j_dp
         if abs(gap) <= max(est, 1e-9):
-            notes[name] = (f"{what}, {reference:.2f} g/km, is within the error estimate of the DP ({j_dp:.2f} +- "
-                           f"{est:.2f} g/km): no share of a gap of {gap:+.2f} g/km is given")
+            notes[name] = (f"{what}, {reference:.2f} g/km, is within the error estimate of the DP "
+                           f"({with_error_bar(j_dp, est)}): no share of a gap of {gap:+.2f} g/km is given")
             return float("nan")
         return 100 * (reference - df["corrected_g_per_km"]) / gap
 

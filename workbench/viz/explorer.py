@@ -17,6 +17,7 @@ import ipywidgets as W
 from ..models.cycle import DriveCycle
 from ..models.vehicle import Vehicle
 from ..solvers.optimize import optimize
+from ..solvers.result import with_error_bar
 from ..solvers.resolution import default_level_current_a
 from ..solvers.settings import Settings
 
@@ -108,8 +109,7 @@ class Explorer:
         self.result = r
         ref = r.reference["conventional_best_gear_co2_g_per_km"]
         saving = "" if ref is None else f", {100 * (1 - r.co2_g_per_km / ref):.1f} % below the conventional car ({ref:.1f} g/km)"
-        est = "" if r.error_estimate_g_per_km is None else f" &plusmn; {r.error_estimate_g_per_km:.2f}"
-        self.status.value = (f"<b>{r.co2_g_per_km:.2f}{est} g CO2/km</b>{saving}; {r.settings.soc_levels} levels "
+        self.status.value = (f"<b>{with_error_bar(r.co2_g_per_km, r.error_estimate_g_per_km, 'g CO2/km', html=True)}</b>{saving}; {r.settings.soc_levels} levels "
                              f"({r.counts['level_current_a']:.2f} A per level), solved in {r.runtime_s:.2f} s "
                              f"({r.counts['transitions_evaluated']:,} transitions)")
         self._draw(self._plots.result_figure(r))

@@ -10,6 +10,7 @@ from plotly.subplots import make_subplots
 
 from ..models.longitudinal import max_gearbox_torque_nm, resistance_forces_n
 from ..models.powertrain import OPERATION_NAMES
+from ..solvers.result import with_error_bar
 from ..studies.analysis import combinations_eq_3_2, decisions_eq_3_1
 from ..units import KMH_PER_MPS, RPM_PER_RAD_PER_S
 
@@ -489,11 +490,10 @@ def result_figure(result, t_range=None):
     from ..solvers.registry import METHODS
 
     what = f"Optimal operation ({r.method})" if r.method in METHODS else f"Operation by {r.method}"
-    est = "" if r.error_estimate_g_per_km is None else f" +- {r.error_estimate_g_per_km:.2f}"
     # a strategy that ends at another SoC than it started has stored or spent charge its g/km do not count
     soc0, soc1 = f"{r.soc[0]:.4f}", f"{r.soc[-1]:.4f}"
     charge = "" if soc0 == soc1 else f", SoC {soc0} -> {soc1} (not SoC-corrected)"
-    fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {r.co2_g_per_km:.2f}{est} g CO2/km{charge} (Fig. 6-1)",
+    fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {with_error_bar(r.co2_g_per_km, r.error_estimate_g_per_km, 'g CO2/km')}{charge} (Fig. 6-1)",
                       height=950, showlegend=True, **LAYOUT)
     return fig
 
@@ -635,8 +635,7 @@ def front_offset_text(attrs: dict, html: bool = True) -> str:
     """One sentence on where a driveability front starts against the default optimum, and why,
     from the numbers :func:`workbench.studies.analysis.driveability_pareto` keeps in ``attrs``."""
     est = attrs.get("default_error_estimate_g_per_km")
-    pm = "±" if html else "+-"
-    default = f"{attrs['default_co2_g_per_km']:.2f}" + ("" if est is None else f" {pm} {est:.2f}")
+    default = with_error_bar(attrs["default_co2_g_per_km"], est, "", html=html)
     text = (f"{attrs['cycle']}: the front starts at {attrs['zero_penalty_co2_g_per_km']:.2f} g/km (zero penalty), "
             f"{attrs['offset_g_per_km']:+.2f} g/km ({attrs['offset_percent']:+.1f} %) from the default optimum {default} "
             f"({attrs['default_method']}). The augmented DP exists only in the {attrs['method']} method, which at "
@@ -696,10 +695,11 @@ def pareto_figure(frames: dict):
             est = a.get("default_error_estimate_g_per_km") or 0.0
             y0 = a["default_co2_g_per_km"]
             for col in (1, 2):
-                if est > 0:
-                    fig.add_hrect(y0=y0 - est, y1=y0 + est, row=1, col=col, fillcolor=c, opacity=0.2, line_width=0)
+                if est > 0:  # one-sided: the converged optimum lies in [y0 - est, y0]
+                    fig.add_hrect(y0=y0 - est, y1=y0, row=1, col=col, fillcolor=c, opacity=0.2, line_width=0)
                 words = {} if col == 1 else dict(
-                    annotation_text=f"{cycle}: default optimum ({a['default_method']}) {y0:.2f}" + (f" ± {est:.2f}" if est else ""),
+                    annotation_text=f"{cycle}: default optimum ({a['default_method']}) "
+                                    + with_error_bar(y0, est or None, "", html=True),
                     annotation_position="bottom right", annotation_font=dict(color=c))
                 fig.add_hline(y=y0, row=1, col=col, line=dict(color=c, dash="dash", width=1.5), **words)
             notes.append(front_offset_text(a))
@@ -794,7 +794,8 @@ def design_map_figure(table, value: str = "co2_g_per_km", fixed: dict | None = N
         grid = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values=value)
         err = r.pivot_table(index="motor_power_kw", columns="battery_energy_kwh", values="error_estimate_g_per_km")
         scale = 100.0 if value.startswith("saving") else 1.0
-        text = [[("" if z != z else f"{scale * z:.2f}" + ("" if scale != 1 else f"<br>±{e:.2f}")) for z, e in zip(zr, er)]
+        text = [[("" if z != z else f"{scale * z:.2f}" + ("" if scale != 1 or e != e else f"<br>&minus;{e:.2f}"))
+                 for z, e in zip(zr, er)]
                 for zr, er in zip(grid.to_numpy(), err.reindex_like(grid).to_numpy())]
         fig.add_heatmap(x=[f"{x:.2f}" for x in grid.columns], y=[f"{y:.0f}" for y in grid.index], z=scale * grid.to_numpy(),
                         text=text, texttemplate="%{text}", colorscale="Viridis" if scale == 1 else "Viridis_r",
@@ -803,7 +804,7 @@ def design_map_figure(table, value: str = "co2_g_per_km", fixed: dict | None = N
                         hovertemplate="battery %{x} kWh, motor %{y} kW: %{z:.2f}<extra>" + c + "</extra>")
         fig.update_xaxes(title_text="battery energy [kWh]", type="category", row=1, col=k)
         fig.update_yaxes(title_text="motor power [kW]", type="category", row=1, col=k)
-    what = "CO2 of the optimum [g/km] ± its error estimate" if value == "co2_g_per_km" else "saving against the conventional car [%]"
+    what = "CO2 of the optimum [g/km], below it how much lower the converged optimum may be" if value == "co2_g_per_km" else "saving against the conventional car [%]"
     where = "" if not fixed else " (" + ", ".join(f"{k} = {v:g}" for k, v in fixed.items()) + ")"
     fig.update_layout(title=f"{what} over battery and motor size{where}", height=460, **{**LAYOUT, "hovermode": "closest"})
     return fig
