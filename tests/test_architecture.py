@@ -242,6 +242,6 @@ def test_the_only_reference_from_the_core_to_the_figures_is_result_plot_at_call_
 def test_results_vehicles_and_cycles_have_short_reprs(nedc_result, hybrid, nedc):
     for obj in (nedc_result, hybrid, nedc):
         assert len(repr(obj)) < 200
-    assert "g CO2/km" in repr(nedc_result) and "+-" in repr(nedc_result)
+    assert "g CO2/km" in repr(nedc_result) and "(+0/-" in repr(nedc_result)  # the one-sided error bar
     assert "<table>" in nedc_result._repr_html_() and "<table>" in hybrid._repr_html_()
     assert len(nedc_result.plot().data) > 5

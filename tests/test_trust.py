@@ -252,6 +252,41 @@ def test_the_error_estimate_brackets_the_error_against_a_fine_solve(hybrid, cycl
     assert fine.co2_g_per_km <= r.co2_g_per_km + 1e-9 + r.error_estimate_g_per_km
 
 
+def test_the_error_bar_covers_the_artemis_motorway_case_the_bare_change_of_the_resolution_study_missed(hybrid):
+    # issue 25: the larger change of the resolution study alone (0.0102 g/km) was below the
+    # error against a solve at 8 times the levels (0.0182; at 16 times 0.0199); the bound of the
+    # corpus of benchmarks/bench_error_bar.py, 2.5 times that change, covers it
+    r = optimize(hybrid, "Artemis_motorway_130", with_reference=False)
+    fine = optimize(hybrid, "Artemis_motorway_130", soc_levels=8 * r.settings.soc_levels, **QUIET)
+    j = [row["co2_g_per_km"] for row in r.resolution_study]
+    bare = max(abs(j[0] - j[1]), abs(j[1] - j[2]))
+    error = r.co2_g_per_km - fine.co2_g_per_km
+    assert bare < error <= r.error_estimate_g_per_km
+    assert r.error_estimate_g_per_km == pytest.approx(2.5 * bare, rel=1e-12)
+
+
+def test_every_result_says_its_error_estimate_is_a_one_sided_bound(nedc_result):
+    s = nedc_result.summary()
+    assert "one-sided" in s["error_estimate_kind"] and "below" in s["error_estimate_kind"]
+    e = nedc_result.error_estimate_g_per_km
+    assert f"{nedc_result.co2_g_per_km:.2f} (+0/-{e:.2f}) g CO2/km" in repr(nedc_result)
+
+
+def test_where_a_coarser_resolution_is_refused_the_estimate_refines_instead_of_vanishing(hybrid, nedc):
+    # a motor five times larger behind the same pack: the level current sits at its cap (a quarter
+    # of the pack's 100 A), and four times coarser is more than the pack can take; the estimate
+    # was None with the reason only in the counts
+    big = dataclasses.replace(hybrid, motor=hybrid.motor.scaled(5.0))
+    lines = []
+    r = optimize(big, nedc.slice(0, 195), with_reference=False, progress=lines.append)
+    levels = [row["soc_levels"] for row in r.resolution_study]
+    assert r.error_estimate_g_per_km is not None and r.error_estimate_g_per_km >= 0
+    assert levels == [r.settings.soc_levels, r.settings.soc_levels // 2, r.settings.soc_levels // 4]
+    assert "estimated from finer resolutions" in r.counts["error_estimate_note"]
+    assert any("refining to" in line for line in lines)
+    assert r.counts["soc_final_replayed"] == pytest.approx(r.soc[-1], abs=1e-5)   # the refined result replays
+
+
 def test_the_default_is_within_a_tenth_of_a_percent_of_the_converged_nedc_optimum(nedc_result):
     # converged: 80.1864 g/km at 17 280 levels (0.25 A per level), still falling about 0.004 per halving
     converged = 80.1864

@@ -157,7 +157,7 @@ def _set_estimate(result):
 
 # the factor on the larger change of the resolution study, calibrated on the corpus of
 # benchmarks/bench_error_bar.py (9 cycles x 14 problem variants against solves at 16 times the
-# levels): 1 covered 88 % of the cases, 2 covered 96 %, 2.5 covers 97.5 %
+# levels, 124 cases): 1 covered 88.7 % of them, 2 covered 96.0 %, 2.5 covers 97.6 %
 ERROR_BAR_FACTOR = 2.5  # what the bound means, in words: workbench.solvers.result.ERROR_BAR_TEXT
 
 
@@ -171,9 +171,10 @@ def error_bound(j) -> float:
     [J(h) - e, J(h)]. The optimum is flat and not convex (different gear and mode sequences cost
     nearly the same), so J changes unevenly with the resolution, and a change can be small by
     chance: the larger of two changes alone covered J(h) - J* in 88 % of the corpus of
-    benchmarks/bench_error_bar.py (the worst 21 times over), the factor 2.5 in 97.5 %. The misses
-    are on Artemis urban, whose low speeds make one level a large torque step: the coarse solves
-    are all too coarse to use the load-point shift there, so they agree while the finer ones gain.
+    benchmarks/bench_error_bar.py (the worst 21 times over), the factor 2.5 in 97.6 % (121 of 124).
+    The three misses are on Artemis urban (1.5, 1.6 and 8.6 times the bar), whose low speeds make
+    one level a large torque step: the coarse solves are all too coarse to use the load-point
+    shift there, so they agree while the finer ones gain.
 
     Parameters
     ----------

@@ -18,7 +18,7 @@ from .settings import Settings
 
 # what the error estimate of every result is (workbench.solvers.optimize.error_bound)
 ERROR_BAR_TEXT = ("one-sided discretisation error bound: the converged optimum lies at most this much below the "
-                  "result (every result is a feasible operation, so never above it); it covered 97.5 % of 120 "
+                  "result (every result is a feasible operation, so never above it); it covered 97.6 % of 124 "
                   "benchmark cases (benchmarks/bench_error_bar.py)")
 
 
