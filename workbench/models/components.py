@@ -623,7 +623,8 @@ class Motor:
         """Torque and current points of the piecewise-linear map row at one speed, restricted to
         the torque limits there; the current rises strictly along them (checked on load)."""
         lo, hi = float(self.min_torque_nm(speed_radps)), float(self.max_torque_nm(speed_radps))
-        inner = self.torque_nm[(self.torque_nm > lo) & (self.torque_nm < hi)]
+        tol = same_torque_tolerance_nm(self.torque_nm)  # a map point at a limit up to round-off is the limit
+        inner = self.torque_nm[(self.torque_nm > lo + tol) & (self.torque_nm < hi - tol)]
         t = np.concatenate([[lo], inner, [hi]])
         return t, self.current_a_at(np.full_like(t, speed_radps), t)
 
@@ -644,40 +645,52 @@ class Motor:
         return out
 
 
+#: torque points closer than this share of the torque axis's least spacing are one point: a limit
+#: interpolated from the limit curve and the map point it lies on differ by round-off (4e-15 N m on a
+#: map resampled x16), which is no torque step
+SAME_TORQUE_SHARE_OF_SPACING = 1e-9
+
+
+def same_torque_tolerance_nm(torque_axis_nm) -> float:
+    """The torque difference [N m] below which two torque points of a motor map are the same point:
+    SAME_TORQUE_SHARE_OF_SPACING of the axis's least spacing."""
+    return SAME_TORQUE_SHARE_OF_SPACING * float(np.min(np.diff(np.asarray(torque_axis_nm, float))))
+
+
 def check_monotone_current(path, motor: "Motor"):
     """The current must rise strictly with torque between the torque limits at every speed.
 
     Checked on every map speed, half-way between and on a finer even grid, on the map's torque
     points inside the limits plus the limits themselves (the map is piecewise linear in torque at
-    a fixed speed).
+    a fixed speed). Two torque points closer than :func:`same_torque_tolerance_nm` (a limit and
+    the map point it lies on, up to round-off) are one point, not a torque step.
     """
     s = np.unique(np.concatenate([np.linspace(motor.speed_radps[0], motor.speed_radps[-1], 4 * len(motor.speed_radps) + 1),
                                   motor.speed_radps, 0.5 * (motor.speed_radps[1:] + motor.speed_radps[:-1])]))
     s = s[s <= motor.max_speed_radps]
+    tol = same_torque_tolerance_nm(motor.torque_nm)
     # all speeds at once: the torque points [lo, the map's torques clipped to [lo, hi], hi] in order;
-    # a clipped point repeats a limit (no torque step), so only steps of positive torque count
+    # a clipped point repeats a limit (no torque step), so only steps of more than tol count
     lo, hi = np.asarray(motor.min_torque_nm(s), float), np.asarray(motor.max_torque_nm(s), float)
     grid = np.asarray(motor.torque_nm, float)
     t_all = np.concatenate([lo[:, None], np.clip(grid[None, :], lo[:, None], hi[:, None]), hi[:, None]], axis=1)
     cur_all = motor.current_a_at(np.broadcast_to(s[:, None], t_all.shape), t_all)
     skip = (s == 0.0) & (not np.any(motor.current_row_a(0.0)))
-    if not np.any((np.diff(t_all, axis=1) > 0) & (np.diff(cur_all, axis=1) <= 0) & ~skip[:, None]):
+    if not np.any((np.diff(t_all, axis=1) > tol) & (np.diff(cur_all, axis=1) <= 0) & ~skip[:, None]):
         return
     for speed in s:  # the first speed that fails, for the message
         if speed == 0.0 and not np.any(motor.current_row_a(0.0)):
             continue  # no current at standstill whatever the torque: [motor] no_load_losses = 'zero' says so
         lo, hi = float(motor.min_torque_nm(speed)), float(motor.max_torque_nm(speed))
-        t = np.unique(np.concatenate([[lo, hi], motor.torque_nm[(motor.torque_nm > lo) & (motor.torque_nm < hi)]]))
+        t = np.concatenate([[lo], motor.torque_nm[(motor.torque_nm > lo + tol) & (motor.torque_nm < hi - tol)], [hi]])
         cur = motor.current_a_at(np.full_like(t, speed), t)
-        bad = np.nonzero(np.diff(cur) <= 0)[0]
+        bad = np.nonzero((np.diff(cur) <= 0) & (np.diff(t) > tol))[0]
         if bad.size:
             j = bad[0]
             raise InputError(path, f"speed {speed / RAD_PER_S_PER_RPM:g} rpm, torque {t[j]:g} -> {t[j + 1]:g} N m",
                              f"current {'falls' if cur[j + 1] < cur[j] else 'stays'} from {cur[j]:.4g} to {cur[j + 1]:.4g} A "
                              "while torque rises, so torque cannot be found from current (within the torque limits; checked "
                              "between the map's speeds too)")
-
-
 
 
 def check_motor(motor: "Motor", map_source, limits_source=None, own_grid=None, rule: str = "error") -> None:

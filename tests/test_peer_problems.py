@@ -1,0 +1,54 @@
+"""Issue 27: the defects met when posing the DPM and DynaProg HEV examples with the workbench's
+keys (``maps/README.md``, "Posing a problem as DPM or DynaProg do"), each with the physics that
+decides it. The peers' motor maps are shipped in ``maps/examples/`` (DPM's PM25, DynaProg's AC75)."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from workbench import DriveCycle, InputError, optimize
+from workbench.models.components import Motor, bilinear
+from workbench.models.design import variant
+from workbench.models.tables import read_grid
+from workbench.shipped import MAPS_DIR
+
+EXAMPLES = MAPS_DIR / "examples"
+RPM = 2 * np.pi / 60
+
+
+def _finer(axis, k: int) -> np.ndarray:
+    """The axis with k - 1 points added evenly in every interval."""
+    return np.unique(np.concatenate([np.linspace(a, b, k + 1) for a, b in zip(axis[:-1], axis[1:])]))
+
+
+def resampled_efficiency_map(source: Path, target: Path, k: int) -> Path:
+    """The efficiency map ``source`` on a grid k times finer in both axes, its efficiency
+    interpolated bilinearly (the map as DPM and DynaProg read it), written to ``target``."""
+    g = read_grid(source, "speed_rpm", "torque_nm")
+    speeds, torques = _finer(g.row_values, k), _finer(g.column_values, k)
+    s, t = np.meshgrid(speeds, torques, indexing="ij")
+    eta = bilinear(g.row_values, g.column_values, g.values, s, t)
+    lines = [f"# u_meas_v: {g.metadata['u_meas_v']}", "# values: efficiency",
+             "speed_rpm\\torque_nm," + ",".join(f"{x:.12g}" for x in torques)]
+    lines += [f"{w:.12g}," + ",".join(f"{x:.12g}" for x in row) for w, row in zip(speeds, eta)]
+    target.write_text("\n".join(lines) + "\n")
+    return target
+
+
+# --- 3. a limit and the map point it lies on, up to round-off ------------------------------------------------------
+@pytest.mark.parametrize("rule", ["zero", "nearest"])
+def test_a_valid_efficiency_map_resampled_finer_is_not_refused_for_the_round_off_of_its_torque_limit(tmp_path, rule):
+    """DPM's motor map resampled x8 and x16: the generating limit interpolated from the limit curve
+    and the map point it lies on differ by a few 1e-15 N m; that is one point, not a torque step
+    at which the current 'stays' (it was refused: "torque -87.5 -> -87.5 N m: current stays")."""
+    limits = EXAMPLES / "motor_pm25_dpm_limits.csv"
+    for k in (2, 4, 8, 16):
+        path = resampled_efficiency_map(EXAMPLES / "motor_pm25_dpm_efficiency.csv", tmp_path / f"x{k}.csv", k)
+        motor = Motor.from_files(path, limits, no_load_losses=rule)
+        # the inverse is exact at the limits and inside, at every map speed below the top speed
+        for w in motor.speed_radps[(motor.speed_radps > 0) & (motor.speed_radps <= motor.max_speed_radps)][::7]:
+            lo, hi = float(motor.min_torque_nm(w)), float(motor.max_torque_nm(w))
+            t = np.array([lo, 0.5 * (lo + hi), hi])
+            back = motor.torque_from_current_nm(np.full(3, w), motor.current_a_at(np.full(3, w), t))
+            assert back == pytest.approx(t, abs=1e-9)
