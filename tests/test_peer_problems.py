@@ -52,3 +52,24 @@ def test_a_valid_efficiency_map_resampled_finer_is_not_refused_for_the_round_off
             t = np.array([lo, 0.5 * (lo + hi), hi])
             back = motor.torque_from_current_nm(np.full(3, w), motor.current_a_at(np.full(3, w), t))
             assert back == pytest.approx(t, abs=1e-9)
+
+
+# --- 6. the grid method's resolution study names its torque points -------------------------------------------------
+def test_the_grid_methods_resolution_study_stores_and_prints_the_torque_points_it_halves(tmp_path, capsys):
+    """The grid method's error estimate halves the motor-torque points with the levels
+    (GridSolver.coarser: 21 -> 11 -> 6); the study rows and the printed study say so, the level
+    methods' rows have no torque points."""
+    from workbench.cli import main
+
+    part = DriveCycle.load("NEDC").slice(0, 195)
+    grid = optimize("hybrid_wagon_cng", part, method="grid", soc_levels=100, torque_points=21, with_reference=False)
+    assert [row["torque_points"] for row in grid.resolution_study] == [21, 11, 6]
+    assert [row["soc_levels"] for row in grid.resolution_study] == [100, 50, 25]
+    mixed = optimize("hybrid_wagon_cng", part, with_reference=False)
+    assert all("torque_points" not in row for row in mixed.resolution_study)
+    path = tmp_path / "ece.csv"
+    part.to_dataframe()[["time_s", "speed_mps"]].to_csv(path, index=False)
+    assert main(["optimize", "--cycle", str(path), "--method", "grid", "--levels", "100", "--torque-points", "21",
+                 "--no-paper-grid", "--quiet"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines() if "resolution study" in x)
+    assert "100 levels x 21 torque points" in line and "50 levels x 11 torque points" in line and "25 levels x 6 torque points" in line

@@ -240,8 +240,9 @@ def cmd_optimize(a) -> int:
             ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
             ("runtime", f"{s['runtime_s']:.2f} s (with the error estimate; the first call also compiles the kernels)")]
     if s["resolution_study"]:
-        rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels {x['co2_g_per_km']:.3f}" for x in s["resolution_study"])
-                     + " g/km"))
+        rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels"
+                                                   f"{' x %d torque points' % x['torque_points'] if 'torque_points' in x else ''}"
+                                                   f" {x['co2_g_per_km']:.3f}" for x in s["resolution_study"]) + " g/km"))
     c = s["counts"]
     if "rounded_to_level_steps" in c:
         rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))

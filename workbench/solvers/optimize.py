@@ -147,7 +147,13 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
 
 def _study_row(result) -> dict:
     return {"soc_levels": result.settings.soc_levels, "level_current_a": result.counts["level_current_a"],
-            "co2_g_per_km": result.co2_g_per_km}
+            "co2_g_per_km": result.co2_g_per_km, **_torque_points(result.settings)}
+
+
+def _torque_points(settings) -> dict:
+    """The motor-torque points of a study row, where the method has them (the grid method halves
+    them with the levels, GridSolver.coarser)."""
+    return {"torque_points": settings.torque_points} if settings.method == "grid" else {}
 
 
 def _set_estimate(result):
@@ -200,7 +206,7 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
             break
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km})
+                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km, **_torque_points(settings)})
     while refused is not None and len(rows) < 3:  # refine instead: the finer result replaces this one
         finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
         if finer.soc_levels > MAX_LEVELS:
