@@ -351,14 +351,6 @@ def test_a_motor_map_extended_into_free_energy_is_refused(hybrid, tmp_path, rule
         variant(hybrid, {"motor.map": str(path), "motor.map_extrapolation": rule})
 
 
-def test_zero_no_load_losses_with_a_step_at_0_rpm_are_refused_not_solved_inconsistently(hybrid):
-    v = variant(hybrid, {"motor.map": str(MAPS_DIR / "motor_pm49_efficiency.csv"), "motor.no_load_losses": "zero"})
-    part = DriveCycle.load("NEDC").part(0, 250)
-    with pytest.raises(InputError, match=r"step \d+ \(t = [\d.]+ s\): the step starts from rest, so the motor turns at 0 rpm"):
-        optimize(v, part, kinematics="forward", method="exact", error_estimate=False, with_reference=False)
-    assert optimize(v, part, error_estimate=False, with_reference=False).co2_g > 0  # the mean speed is never 0 while moving
-
-
 def test_the_gearbox_check_skips_braking_points_when_braking_is_lossless(tmp_path):
     """A signed map down to -1 N m only: braking beyond it is refused under 'error' while the
     braking losses read the map, and ignored when braking is lossless (no efficiency is read)."""

@@ -59,9 +59,10 @@ def test_forward_kinematics_takes_the_speed_at_the_start_of_the_step(hybrid):
     c = DriveCycle(np.arange(5.0), np.array([0.0, 2.0, 4.0, 4.0, 0.0]), name="ramp")
     mean = required_torques(hybrid, c, 1.0)
     fwd = required_torques(hybrid, c, 1.0, "forward")
-    assert np.allclose(mean.speed_mps, [1, 3, 4, 2]) and np.allclose(fwd.speed_mps, [0, 2, 4, 4])
+    # the step from rest moves: it is taken at its mean speed (tests/test_peer_problems.py)
+    assert np.allclose(mean.speed_mps, [1, 3, 4, 2]) and np.allclose(fwd.speed_mps, [1, 2, 4, 4])
     assert np.allclose(mean.acceleration_mps2, fwd.acceleration_mps2)
-    assert fwd.distance_m == pytest.approx(10.0) and mean.distance_m == pytest.approx(10.0)
+    assert fwd.distance_m == pytest.approx(11.0) and mean.distance_m == pytest.approx(10.0)
     flat = DriveCycle(np.arange(5.0), np.full(5, 10.0), name="flat")  # constant speed: the same problem
     assert np.allclose(required_torques(hybrid, flat, 1.0).torque_nm, required_torques(hybrid, flat, 1.0, "forward").torque_nm)
 
@@ -307,8 +308,8 @@ def test_the_worked_example_is_reproduced_by_an_independent_method():
     kw = dict(cycle="UDDS", step_s=1.0, kinematics="forward", soc_min=0.4, soc_max=0.7, soc_initial=0.6,
               final_soc=(0.595, 0.605))
     mixed = optimize(v, **kw)
-    assert mixed.co2_g_per_km == pytest.approx(100.10, abs=0.01) and 0.595 - 1e-5 <= mixed.soc[-1] <= 0.605 + 1e-5
+    assert mixed.co2_g_per_km == pytest.approx(100.35, abs=0.01) and 0.595 - 1e-5 <= mixed.soc[-1] <= 0.605 + 1e-5
     fine = optimize(v, method="grid", soc_levels=1200, torque_points=81, error_estimate=False, with_reference=False, **kw)
-    assert abs(fine.co2_g_per_km - mixed.co2_g_per_km) <= mixed.error_estimate_g_per_km  # measured 0.012 <= 0.105
+    assert abs(fine.co2_g_per_km - mixed.co2_g_per_km) <= mixed.error_estimate_g_per_km  # measured 0.013 <= 0.127
     dynaprog = optimize(v, method="grid", soc_levels=300, torque_points=21, error_estimate=False, with_reference=False, **kw)
-    assert fine.co2_g_per_km < dynaprog.co2_g_per_km < fine.co2_g_per_km * 1.005  # the coarse grid: +0.24 %
+    assert fine.co2_g_per_km < dynaprog.co2_g_per_km < fine.co2_g_per_km * 1.005  # the coarse grid: +0.14 %

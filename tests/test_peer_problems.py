@@ -73,3 +73,34 @@ def test_the_grid_methods_resolution_study_stores_and_prints_the_torque_points_i
                  "--no-paper-grid", "--quiet"]) == 0
     line = next(x for x in capsys.readouterr().out.splitlines() if "resolution study" in x)
     assert "100 levels x 21 torque points" in line and "50 levels x 11 torque points" in line and "25 levels x 6 torque points" in line
+
+
+# --- 1. a standing start under the forward kinematics ---------------------------------------------------------------
+def test_a_step_from_rest_under_forward_kinematics_moves_at_its_mean_speed_and_pays_the_launch(hybrid):
+    """The forward kinematics take a step at its start speed; a step from rest (0 -> 2 m/s) would
+    be a torque at 0 rpm, which takes no mechanical power. It moves (its mean speed is positive),
+    so it is taken at v1 / 2: the accelerating force times that speed over the step is the
+    launch's kinetic energy m v1^2 / 2 exactly (DPM and DynaProg give it no force at all)."""
+    from workbench import required_torques
+
+    c = DriveCycle(np.arange(5.0), np.array([0.0, 2.0, 4.0, 4.0, 0.0]), name="launch")
+    fwd = required_torques(hybrid, c, 1.0, "forward")
+    assert fwd.speed_mps[0] == pytest.approx(1.0) and np.allclose(fwd.speed_mps[1:], [2.0, 4.0, 4.0])
+    work_j = hybrid.mass_kg * fwd.acceleration_mps2[0] * fwd.speed_mps[0] * 1.0
+    assert work_j == pytest.approx(0.5 * hybrid.mass_kg * 2.0 ** 2)
+    assert np.all(fwd.speed_radps[0] > 0) and np.all(fwd.torque_nm[0] > 0)  # the machines turn and drive
+
+
+@pytest.mark.parametrize("method", ["exact", "mixed", "grid"])
+def test_zero_no_load_losses_solve_a_standing_start_under_forward_kinematics(hybrid, method):
+    """[motor] no_load_losses = 'zero' (no current at 0 rpm) with the forward kinematics was
+    refused on any cycle with a standing start ("step 20 ... starts from rest"); the step from rest
+    now turns the motor at its mean speed, where the map has current, and every launch is driven."""
+    v = variant(hybrid, {"motor.map": str(MAPS_DIR / "motor_pm49_efficiency.csv"), "motor.no_load_losses": "zero"})
+    part = DriveCycle.load("NEDC").part(0, 250)
+    r = optimize(v, part, step_s=1.0, kinematics="forward", method=method, error_estimate=False, with_reference=False)
+    speed = np.asarray(part.speed_mps)
+    launches = np.nonzero((speed[:-1] == 0) & (speed[1:] > 0))[0]
+    assert launches.size >= 2
+    assert np.all(r.gear[launches] > 0) and np.all(r.gearbox_speed_radps[launches] > 0)
+    assert r.co2_g > 0 and np.isfinite(r.co2_g)

@@ -8,9 +8,13 @@ use (``Settings.kinematics``, :data:`KINEMATICS`):
   step, F v_mean dt, then contains exactly the change of kinetic energy m (v1^2 - v0^2) / 2, and
   the distance is the trapezoidal integral of the speed.
 * ``"forward"``: the speed and grade at the start of the step, the forward-difference
-  acceleration (v1 - v0) / dt, the distance the sum of v0 dt (the convention of the DPM and
-  DynaProg examples). Its kinetic energy balance is off by m (v1 - v0)^2 / 2 a step, and a launch
-  from standstill is a step at zero speed that accelerates.
+  acceleration (v1 - v0) / dt, the distance the sum of v dt (the convention of the DPM and
+  DynaProg examples). Its kinetic energy balance is off by m (v1 - v0)^2 / 2 a step. A step that
+  starts from rest (v0 = 0 < v1) is taken at its mean speed v1 / 2 and mean grade: it moves
+  (its mean speed is positive), so the machines turn and give the launch's kinetic energy
+  m v1^2 / 2 exactly, where at the start speed 0 they would give a torque at 0 rpm, which takes
+  no mechanical power. DPM and DynaProg take such a step as standstill (the force is 0 where the
+  start speed is 0), so the launch's kinetic energy is never paid there (see maps/README.md).
 """
 
 from __future__ import annotations
@@ -155,6 +159,9 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     else:
         v = v0.copy()
         grade = cycle.grade_m_per_m[:-1].copy()
+        launch = (v0 == 0) & (v1 > 0)  # a step from rest moves: its mean speed (see the module docstring)
+        v[launch] = 0.5 * v1[launch]
+        grade[launch] = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])[launch]
     moving = (v0 > 0) | (v1 > 0)
     r_wh = vehicle.wheel_radius_m
     # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl
