@@ -104,3 +104,85 @@ def test_zero_no_load_losses_solve_a_standing_start_under_forward_kinematics(hyb
     assert launches.size >= 2
     assert np.all(r.gear[launches] > 0) and np.all(r.gearbox_speed_radps[launches] > 0)
     assert r.co2_g > 0 and np.isfinite(r.co2_g)
+
+
+# --- 4. a gearbox efficiency map over input torque, below the spin loss ---------------------------------------------
+def _spin_loss_gearbox(tmp_path, signed: bool = False) -> Path:
+    """A gearbox map over input torque from a loss model: a spin loss of 1-2 N m (rising with
+    speed) and 3 % of the torque, eta = (T - spin - 0.03 T) / T, at least 0.05. Below the spin
+    loss eta rises steeply with T: the fixed point T <- tau_out / (i eta(T)) diverges there."""
+    speeds = [0, 1000, 2000, 3000, 4000, 5000, 6000, 7000, 12000]
+    torques = [0, 1, 2, 3, 5, 10, 20, 50, 100, 200, 400]
+    if signed:
+        torques = [-t for t in torques[:0:-1]] + torques
+
+    def eta(s, t):
+        spin = 1.0 + s / 6000
+        return 0.05 if t == 0 else max((abs(t) - spin - 0.03 * abs(t)) / abs(t), 0.05)
+
+    rows = ["# values: efficiency", "speed_rpm\\torque_nm," + ",".join(f"{t:g}" for t in torques)]
+    rows += [f"{s:g}," + ",".join(f"{eta(s, t):.9g}" for t in torques) for s in speeds]
+    path = tmp_path / ("spin_signed.csv" if signed else "spin.csv")
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _with_gearbox_map(tmp_path, gearbox: Path, extra: str = ""):
+    import re
+
+    from workbench import Vehicle
+
+    text = Path(Vehicle.load().path).read_text()
+    text = re.sub(r"(?m)^efficiency = 0\.92.*\n", f'efficiency_map = "{gearbox}"\n{extra}', text)
+    path = tmp_path / f"{gearbox.stem}.toml"
+    path.write_text(text.replace('"engine_cng', f'"{MAPS_DIR}/engine_cng').replace('"motor_pm49', f'"{MAPS_DIR}/motor_pm49')
+                    .replace('"battery_nimh6', f'"{MAPS_DIR}/battery_nimh6'))
+    return Vehicle.load(path)
+
+
+def _eq_2_3_residual(vehicle, req):
+    """|tau_in eta i - tau_wh| (traction) and |tau_in i - tau_wh eta| (braking) over |tau_wh| at
+    every moving step and gear a machine can turn, from the required torques' own tau_in."""
+    i_n = vehicle.gear_ratios[None, :]
+    w_in = (req.speed_mps / vehicle.wheel_radius_m)[:, None] * i_n
+    alpha_in = i_n * (req.acceleration_mps2 / vehicle.wheel_radius_m)[:, None]
+    tau_in = req.decoupled_torque_nm - vehicle.decoupled_inertia_kg_m2 * alpha_in
+    tau_wh = np.broadcast_to(req.wheel_torque_nm[:, None], tau_in.shape)
+    eta = vehicle.efficiency_map(w_in, tau_in)
+    res = np.where(tau_wh >= 0, tau_in * eta * i_n - tau_wh, tau_in * i_n - tau_wh * eta)
+    top = max(vehicle.engine.max_speed_radps, vehicle.motor.max_speed_radps / vehicle.motor_ratio)
+    relevant = ~req.standstill[:, None] & (w_in <= top) & (np.abs(tau_wh) > 1e-6)
+    return np.abs(res[relevant]) / np.abs(tau_wh[relevant])
+
+
+@pytest.mark.parametrize("signed", [False, True])
+def test_eq_2_3_holds_on_every_step_and_gear_with_a_gearbox_map_below_its_spin_loss(tmp_path, signed):
+    """The input torque on a map over input torque is solved piece by piece of the map (exact);
+    the fixed-point iteration it replaces left 166 of 5361 UDDS step x gear points more than
+    0.1 % off, up to 94 %, with no warning."""
+    from workbench import required_torques
+
+    v = _with_gearbox_map(tmp_path, _spin_loss_gearbox(tmp_path, signed))
+    req = required_torques(v, DriveCycle.load("UDDS"), 1.0)
+    assert _eq_2_3_residual(v, req).max() < 1e-9
+    # below the spin loss at the input, nearly all the traction torque goes into it
+    small = (req.wheel_torque_nm > 0) & (req.wheel_torque_nm / v.gear_ratios[0] < 0.5) & ~req.standstill
+    assert small.any()
+
+
+def test_where_the_gearbox_map_has_several_input_torques_the_result_says_which_was_taken(tmp_path):
+    """Braking on this map: tau_in = tau_wh eta(tau_in) / i has a second, spurious root near
+    eta(0) |tau_wh| / i where eta rises steeply; the largest received torque is taken (the branch
+    that tends to |tau_wh| / i minus the losses), and the result's notes say how often."""
+    from workbench import required_torques
+
+    v = _with_gearbox_map(tmp_path, _spin_loss_gearbox(tmp_path))
+    req = required_torques(v, DriveCycle.load("UDDS"), 1.0)
+    note = next(n for n in req.notes if "more than one input torque" in n)
+    assert "braking the largest received torque" in note
+    strong = (req.wheel_torque_nm < -200) & ~req.standstill  # far above the spin loss: the physical branch
+    i_n = v.gear_ratios[None, :]
+    alpha_in = i_n * (req.acceleration_mps2 / v.wheel_radius_m)[:, None]
+    tau_in = (req.decoupled_torque_nm - v.decoupled_inertia_kg_m2 * alpha_in)[strong, 4]
+    lossless = (req.wheel_torque_nm[:, None] / i_n)[strong, 4]
+    assert np.all(tau_in / lossless > 0.9)  # not the spurious root near 0.05 of it

@@ -181,12 +181,11 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     notes = vehicle.extrapolations()  # what the maps give beyond their data, for the result's assumptions
     if vehicle.efficiency_map is not None:
         # efficiency over input speed and input torque (one map, or one per gear): eq. 2.3 becomes
-        # implicit in tau_in; a few fixed-point steps converge (the efficiency changes slowly with torque)
+        # implicit in tau_in, solved exactly piece by piece of the map (a fixed-point iteration
+        # diverged below the spin loss: 48 step x gear points more than 1 % off, up to 60 %)
         omega_in = (v / r_wh)[:, None] * i_n
-        for _ in range(8):
-            eta_map = vehicle.efficiency_map(omega_in, tau_in)
-            eta_back = eta_map if vehicle.braking_losses else 1.0
-            tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_back / i_n)
+        tau_in, several = vehicle.efficiency_map.input_torque_nm(omega_in, np.broadcast_to(tau_wh_ / i_n, omega_in.shape),
+                                                                 vehicle.braking_losses)
         # [driveline] map_extrapolation: checked on the points that matter, the moving steps in
         # gears whose input speed a machine of the power train can turn
         top = vehicle.engine.max_speed_radps
@@ -195,8 +194,25 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
         relevant = moving[:, None] & (omega_in <= top)
         if not vehicle.braking_losses:  # braking without losses reads no efficiency
             relevant &= tau_wh_ >= 0
-        notes += vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
-            f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"))
+        def where(k):
+            return f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"
+
+        unsolved = relevant & ~np.isfinite(tau_in)
+        if unsolved.any():
+            k = tuple(np.argwhere(unsolved)[0])
+            raise InputError(getattr(vehicle.efficiency_map, "path", None) or "gearbox map", where(k),
+                             f"no input torque gives the {tau_wh_[k[0], 0] / i_n[0, k[1]]:.1f} N m (output torque / ratio) "
+                             f"at {omega_in[k] * RPM_PER_RAD_PER_S:.0f} rpm: the output torque T eta(T) of the map's "
+                             f"linear extrapolation stays below it ({int(unsolved.sum())} such points); extend the map "
+                             "or use [driveline] map_extrapolation = 'clamp'")
+        tau_in = np.where(np.isfinite(tau_in), tau_in, 0.0)  # the points no machine turns (not relevant)
+        several &= relevant
+        if several.any():
+            notes.append(f"Data: the gearbox efficiency map gives more than one input torque for {int(several.sum())} of "
+                         f"{int(relevant.sum())} operating points (its efficiency changes so steeply with torque that eq. 2.3 "
+                         "has several roots there, first at " + where(tuple(np.argwhere(several)[0])) + "): traction takes "
+                         "the least input torque, braking the largest received torque.")
+        notes += vehicle.efficiency_map.check(omega_in, tau_in, relevant, where)
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
     # The paper adds the engine's inertia always ("assuming it is always revolving"); here it counts

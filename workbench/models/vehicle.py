@@ -266,6 +266,81 @@ class GearboxEfficiencyMap:
         return bilinear(self.speed_radps, self.torque_nm, self.efficiency, speed_radps, t if self.signed else np.abs(t),
                         self.extrapolation)
 
+    def input_torque_nm(self, speed_radps, lossless_torque_nm, braking_losses: bool = True):
+        """Eq. 2.3 solved exactly for the gearbox input torque on this map (over input torque).
+
+        ``lossless_torque_nm`` is tau_out / i, the input torque a lossless gearbox would need.
+        While power flows to the wheels (>= 0) the input torque T gives T eta(w, T) = tau_out / i;
+        when it flows back (< 0) T = tau_out eta(w, T) / i (or T = tau_out / i with
+        ``braking_losses`` False). At a fixed speed the map is piecewise linear in torque, eta = p +
+        q T between two torque points, so each piece is a quadratic (traction) or a linear
+        (braking) equation in T, solved in closed form; the root of least magnitude is taken.
+        Beyond the torque axis the map's ``extrapolation`` rule holds (the edge value for
+        ``error``, whose points :meth:`check` refuses, and ``clamp``; the edge piece for ``linear``).
+        A fixed-point iteration T <- tau_out / (i eta(T)) diverges below the spin loss (where
+        eta rises steeply with T); this converges everywhere.
+
+        Where a piece-wise solution is not unique (a map whose output torque T eta(T) does not
+        rise with T, or whose braking efficiency rises faster than 1 / |tau_out / i|), traction
+        takes the least input torque and braking the largest received torque; ``several`` marks
+        those points, for a note in the result.
+
+        Returns
+        -------
+        (ndarray, ndarray)
+            The input torque [N m], NaN where the map gives no input torque for the demand (a
+            linear extrapolation whose output torque T eta(T) stays below it); and ``several``
+            (bool), where more than one input torque meets the demand.
+        """
+        w, y = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(lossless_torque_nm, float))
+        axis = np.asarray(self.torque_nm, float)
+        speeds = np.asarray(self.speed_radps, float)
+        ws = w if self.extrapolation == "linear" else np.clip(w, speeds[0], speeds[-1])
+        i = np.clip(np.searchsorted(speeds, ws, side="right") - 1, 0, len(speeds) - 2)
+        a = ((ws - speeds[i]) / (speeds[i + 1] - speeds[i]))[..., None]
+        row = (1 - a) * self.efficiency[i] + a * self.efficiency[i + 1]      # (..., J) at each point's speed
+        q = np.diff(row, axis=-1) / np.diff(axis)                             # (..., J - 1): eta = p + q T per piece
+        p = row[..., :-1] - q * axis[:-1]
+        edge = "linear" if self.extrapolation == "linear" else "flat"
+        lo_q = q[..., :1] if edge == "linear" else np.zeros_like(q[..., :1])
+        hi_q = q[..., -1:] if edge == "linear" else np.zeros_like(q[..., :1])
+        lo_p = p[..., :1] if edge == "linear" else row[..., :1]
+        hi_p = p[..., -1:] if edge == "linear" else row[..., -1:]
+        P = np.concatenate([lo_p, p, hi_p], axis=-1)                         # pieces: below, inside, beyond the axis
+        Q = np.concatenate([lo_q, q, hi_q], axis=-1)
+        start = np.concatenate([[-np.inf], axis])
+        end = np.concatenate([axis, [np.inf]])
+        braking = y < 0
+        # the unknown x: the input torque on the map's own axis (signed, or the magnitude)
+        sign = np.where(braking & ~self.signed, -1.0, 1.0)
+        z = (y * sign)[..., None]                                            # the demand on that axis
+        with np.errstate(divide="ignore", invalid="ignore"):
+            # traction: x (p + q x) = z, x >= 0; the root of q x^2 + p x - z = 0 nearest 0 (q = 0: z / p)
+            disc = P * P + 4.0 * Q * z
+            root = np.where(np.abs(Q) * np.maximum(np.abs(z), 1.0) < 1e-12 * np.abs(P), z / P,
+                            2.0 * z / (P + np.sqrt(np.where(disc >= 0, disc, np.nan))))
+            # braking: x = z (p + q x), so x = z p / (1 - z q), on the braking side of the axis
+            back = z * P / (1.0 - z * Q)
+        x = np.where(braking[..., None], back, root)
+        side = np.where(braking[..., None] & self.signed, x <= 0, x >= 0)
+        tol = 1e-9 * max(1.0, float(np.max(np.abs(axis))))
+        ok = np.isfinite(x) & side & (x >= start - tol) & (x <= end + tol)
+        # traction: the least input torque that gives the output (where T eta(T) rises, as it must);
+        # braking: the most torque received, the branch where eta changes slowly (a map whose
+        # efficiency rises steeply at low torque has a second, spurious root near eta(0) |z|)
+        least = np.argmin(np.where(ok, np.abs(x), np.inf), axis=-1)
+        most = np.argmax(np.where(ok, np.abs(x), -np.inf), axis=-1)
+        pick = np.where(braking, most, least)[..., None]
+        best = np.where(ok.any(axis=-1), np.take_along_axis(x, pick, axis=-1)[..., 0], np.nan)
+        tau_in = best * sign
+        if not braking_losses:
+            tau_in = np.where(braking, y, tau_in)
+        # the points with more than one root (a root on a torque point is found in both its pieces)
+        twice = ok[..., :-1] & ok[..., 1:] & (np.abs(x[..., :-1] - x[..., 1:]) <= tol)
+        self_roots = ok.sum(axis=-1) - twice.sum(axis=-1)
+        several = (self_roots > 1) & (y != 0) & (braking_losses | ~braking)
+        return np.where(y == 0, 0.0, tau_in), several
+
     def check(self, speed_radps, torque_nm, relevant, where) -> list[str]:
         """Raise where a relevant point (a moving step in a gear the power train can turn) lies
         beyond the map under the rule ``error``, or where ``linear`` extrapolation leaves (0, 1].
@@ -316,6 +391,12 @@ class PerGearEfficiencyMaps:
     def __call__(self, speed_radps, torque_nm):
         w, t = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float))
         return np.stack([m(w[..., g], t[..., g]) for g, m in enumerate(self.maps)], axis=-1)
+
+    def input_torque_nm(self, speed_radps, lossless_torque_nm, braking_losses: bool = True):
+        """:meth:`GearboxEfficiencyMap.input_torque_nm` of each gear's column on its own map."""
+        w, y = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(lossless_torque_nm, float))
+        parts = [m.input_torque_nm(w[..., g], y[..., g], braking_losses) for g, m in enumerate(self.maps)]
+        return np.stack([a for a, _ in parts], axis=-1), np.stack([b for _, b in parts], axis=-1)
 
     def check(self, speed_radps, torque_nm, relevant, where) -> list[str]:
         w, t, r = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(torque_nm, float), relevant)
