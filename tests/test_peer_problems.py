@@ -186,3 +186,50 @@ def test_where_the_gearbox_map_has_several_input_torques_the_result_says_which_w
     tau_in = (req.decoupled_torque_nm - v.decoupled_inertia_kg_m2 * alpha_in)[strong, 4]
     lossless = (req.wheel_torque_nm[:, None] / i_n)[strong, 4]
     assert np.all(tau_in / lossless > 0.9)  # not the spurious root near 0.05 of it
+
+
+# --- 5. an efficiency map read as DPM and DynaProg read it ----------------------------------------------------------
+def _native_power_w(path: Path, w, t):
+    """P_el of the efficiency map interpolated bilinearly in efficiency: P / eta motoring, P eta
+    generating (DynaProg's hev.m, DPM's hev.m)."""
+    g = read_grid(path, "speed_rpm", "torque_nm")
+    eta = bilinear(g.row_values * RPM, g.column_values, g.values, w, t)
+    p = w * t
+    return np.where(p > 0, p / eta, p * eta)
+
+
+@pytest.mark.parametrize("name", ["motor_ac75", "motor_pm25_dpm"])
+def test_map_interpolation_efficiency_keeps_the_peers_reading_of_their_efficiency_maps(name):
+    """DynaProg's (AC75) and DPM's (PM25) motor maps: read bilinearly in the current derived on
+    their own grid (the default) the electrical power differs from their own reading (bilinear in
+    efficiency) by up to 24-40 % of the mechanical power (mean 2-3 %); with map_interpolation =
+    'efficiency' the resampled map is within the 1 % it states."""
+    eff, limits = EXAMPLES / f"{name}_efficiency.csv", EXAMPLES / f"{name}_limits.csv"
+    native = Motor.from_files(eff, limits, no_load_losses="zero", interpolation="efficiency")
+    default = Motor.from_files(eff, limits, no_load_losses="zero")
+    assert "resampled on load" in native.interpolation_note and "at most 0.7" in native.interpolation_note
+    rng = np.random.default_rng(27)
+    w = rng.uniform(0.0, native.max_speed_radps, 4000)
+    t = rng.uniform(native.published_min_torque_nm(w), native.max_torque_nm(w))
+    floor_w = 0.01 * native.max_power_w
+    expected = _native_power_w(eff, w, t)
+
+    def error(motor):
+        return np.abs(motor.electric_power_w(w, t) - expected) / np.maximum(np.abs(w * t), floor_w)
+
+    assert error(native).max() < 0.01
+    assert error(default).max() > 0.2 and error(default).mean() > 0.01
+
+
+def test_the_efficiency_reading_is_named_in_the_results_assumptions_and_needs_the_peers_no_load_rule(hybrid):
+    base = {"motor.map": str(EXAMPLES / "motor_ac75_efficiency.csv"), "motor.limits": str(EXAMPLES / "motor_ac75_limits.csv")}
+    v = variant(hybrid, {**base, "motor.no_load_losses": "zero", "motor.map_interpolation": "efficiency"})
+    r = optimize(v, DriveCycle.load("NEDC").part(0, 200), error_estimate=False, with_reference=False)
+    assert any("map_interpolation = 'efficiency'" in a and "resampled on load" in a for a in r.assumptions)
+    with pytest.raises(InputError, match=r"map_interpolation: 'efficiency' reads the map as DPM and DynaProg do.*"
+                                         r"needs \[motor\] no_load_losses = 'zero'"):
+        variant(hybrid, {**base, "motor.map_interpolation": "efficiency"})
+    with pytest.raises(InputError, match=r"'current_a': \[motor\] map_interpolation = 'efficiency' applies to an efficiency map"):
+        variant(hybrid, {"motor.map_interpolation": "efficiency"})
+    with pytest.raises(InputError, match=r"map_interpolation"):
+        variant(hybrid, {**base, "motor.map_interpolation": "spline"})

@@ -394,6 +394,19 @@ def _optional_float(path, metadata, key, lo=None, hi=None):
 EXTRAPOLATION_RULES = ("error", "clamp", "linear")
 #: the rules for the losses an efficiency map cannot give (``[motor] no_load_losses``)
 NO_LOAD_LOSS_RULES = ("nearest", "zero")
+#: how an efficiency motor map is interpolated (``[motor] map_interpolation``): bilinearly in the
+#: current derived from it on its own grid, or bilinearly in efficiency (as DPM and DynaProg read
+#: it), the current then derived; the second is resampled on load (see efficiency_interpolated_map)
+MOTOR_INTERPOLATION_RULES = ("current", "efficiency")
+#: the resampling of map_interpolation = 'efficiency' (efficiency_interpolated_map) refines the grid,
+#: by these (speed, torque) factors, until the electrical power of the bilinear current map differs
+#: from that of the efficiency interpolation by at most this share of the mechanical power, inside
+#: the torque limits (or to the last factors, with the error reached stated). The speed factor is
+#: cheap (the power train reads one row per step), the torque factor lengthens every row.
+EFFICIENCY_RESAMPLING_TOLERANCE = 0.01
+EFFICIENCY_RESAMPLING_FACTORS = ((4, 2), (8, 4), (16, 8))
+RESAMPLING_POINTS_TOWARD_ZERO = 6  # more grid lines halving toward 0 rpm and 0 N m in the cells next to them
+EFFICIENCY_RESAMPLING_POWER_FLOOR = 0.01  # of the motor's peak power: the least power the error is relative to
 #: where the dragged engine's fuel is cut off (``[engine] fuel_cut_off``)
 FUEL_CUT_OFF_RULES = ("zero_torque", "drag_torque")
 
@@ -478,6 +491,7 @@ class Motor:
     inertia_kg_m2: float
     source: str = ""
     extrapolated: tuple = ()  # the grid lines [motor] map_extrapolation added to the map's own
+    interpolation_note: str = ""  # how [motor] map_interpolation = 'efficiency' resampled the map, and its error
 
     ARRAYS = ("speed_radps", "torque_nm", "current_a", "limit_speed_radps", "max_torque_nm_curve", "min_torque_nm_curve")
 
@@ -490,14 +504,17 @@ class Motor:
 
     @classmethod
     def from_files(cls, map_path: Path, limits_path: Path, extrapolation: str = "error",
-                   no_load_losses: str = "nearest") -> "Motor":
+                   no_load_losses: str = "nearest", interpolation: str = "current") -> "Motor":
         """Load a current map (``current_a``) or an efficiency map (``efficiency``), see maps/README.
 
         The map must cover the speeds from 0 to the limit curve's last speed and the torques
         between its generating and motoring limits; ``extrapolation`` (``[motor]
         map_extrapolation``: error, clamp or linear) says what happens where it does not.
         ``no_load_losses`` (``[motor] no_load_losses``) is the rule for the losses an efficiency
-        map cannot give (see :func:`current_map_from_efficiency`)."""
+        map cannot give (see :func:`current_map_from_efficiency`). ``interpolation`` (``[motor]
+        map_interpolation``) of an efficiency map: ``current`` (the current derived on the map's
+        own grid, bilinear in current) or ``efficiency`` (bilinear in efficiency, as DPM and
+        DynaProg read it: :func:`efficiency_interpolated_map`)."""
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
@@ -512,8 +529,19 @@ class Motor:
             raise InputError(map_path, "metadata 'u_meas_v'", f"{u_meas:g} V is not a DC-bus voltage in "
                              f"[{U_MEAS_RANGE_V[0]:g}, {U_MEAS_RANGE_V[1]:g}] V (volts, not kilovolts)")
         speed = g.row_values * RAD_PER_S_PER_RPM
+        torque_axis, note = g.column_values, ""
+        if interpolation not in MOTOR_INTERPOLATION_RULES:
+            raise InputError(map_path, "[motor] map_interpolation", f"{interpolation!r} is not one of {list(MOTOR_INTERPOLATION_RULES)}")
         if kind == "current_a":
             current = g.values
+            if interpolation != "current":
+                raise InputError(map_path, "metadata 'values'", f"'current_a': [motor] map_interpolation = {interpolation!r} "
+                                 "applies to an efficiency map (a current map is interpolated in current); remove the key")
+        elif kind == "efficiency" and interpolation == "efficiency":
+            _check_increasing(limits_path, "speed_rpm", c["speed_rpm"])
+            limits = (c["speed_rpm"] * RAD_PER_S_PER_RPM, c["min_torque_nm"], c["max_torque_nm"])
+            speed, torque_axis, current, note = efficiency_interpolated_map(map_path, speed, g.column_values, g.values, u_meas,
+                                                                            no_load_losses, limits)
         elif kind == "efficiency":
             current = current_map_from_efficiency(map_path, speed, g.column_values, g.values, u_meas, no_load_losses)
         else:
@@ -526,8 +554,9 @@ class Motor:
         if np.any(c["max_torque_nm"] < 0) or np.any(c["min_torque_nm"] > 0):
             raise InputError(limits_path, "torque limits", "max_torque_nm must be >= 0 and min_torque_nm <= 0")
         lim_spd = c["speed_rpm"] * RAD_PER_S_PER_RPM
+        own_speeds = speed
         speed, torque, current, extended = cover_grid(
-            map_path, speed, g.column_values, current,
+            map_path, speed, torque_axis, current,
             (0.0, float(lim_spd.max()), f"from standstill to the last speed of {limits_path.name}"),
             (float(c["min_torque_nm"].min()), float(c["max_torque_nm"].max()), f"the torque limits of {limits_path.name}"),
             extrapolation, "[motor] map_extrapolation", ("speed", 1 / RAD_PER_S_PER_RPM, "rpm"), ("torque", 1.0, "N m"))
@@ -535,8 +564,8 @@ class Motor:
                    current_a=current, u_meas_v=u_meas, limit_speed_radps=lim_spd,
                    max_torque_nm_curve=c["max_torque_nm"], min_torque_nm_curve=c["min_torque_nm"],
                    inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"), source=g.metadata.get("source", ""),
-                   extrapolated=tuple(extended))
-        check_motor(motor, map_path, limits_path, own_grid=(g.row_values * RAD_PER_S_PER_RPM, g.column_values), rule=extrapolation)
+                   extrapolated=tuple(extended), interpolation_note=note)
+        check_motor(motor, map_path, limits_path, own_grid=(own_speeds, torque_axis), rule=extrapolation)
         return motor
 
     @property
@@ -784,6 +813,90 @@ def current_map_from_efficiency(path, speed_radps, torque_nm, efficiency, u_meas
         loss[:, j] = np.min(loss[:, neighbours], axis=1)
         loss[zero_s, j] = 0.0  # no torque, no speed: the motor draws nothing
     return (p_mech + loss) / u_meas_v
+
+
+def efficiency_interpolated_map(path, speed_radps, torque_nm, efficiency, u_meas_v, no_load_losses: str, limits):
+    """A current map that reproduces an efficiency map interpolated bilinearly in efficiency.
+
+    DPM and DynaProg read an efficiency map by bilinear interpolation of eta and compute
+    P_el = P / eta motoring, P eta generating, so no current at 0 N m and at 0 rpm (the rule
+    ``no_load_losses = 'zero'``, which this reading requires). The power train needs a current
+    map that is piecewise linear in torque at every speed (torque from current exactly, eq. 2.6),
+    so the map is resampled: on a finer grid the efficiency is the bilinear interpolation of the
+    map's own and the current is derived there (:func:`current_map_from_efficiency`). The grid is
+    k_s times finer in speed and k_t in torque (EFFICIENCY_RESAMPLING_FACTORS, the first pair
+    that meets the tolerance), with RESAMPLING_POINTS_TOWARD_ZERO more points halving toward 0 rpm
+    and 0 N m in the cells next to them (there P_el / P follows 1 / eta, which a line through 0
+    cannot: the error is of first order in the spacing). The error stated is the largest
+    difference of electrical power between the resampled current map and the efficiency
+    interpolation, over max(|P|, EFFICIENCY_RESAMPLING_POWER_FLOOR x the peak power), on 9 points
+    of every fine cell inside the torque limits.
+
+    Parameters
+    ----------
+    path : path
+        The map file, for the messages.
+    speed_radps, torque_nm, efficiency : arrays
+        The map's own axes [rad/s], [N m] and efficiency (speeds x torques).
+    u_meas_v : float
+        The measuring voltage [V].
+    no_load_losses : str
+        Must be ``zero`` (the reading DPM and DynaProg use).
+    limits : (speeds [rad/s], generating limit [N m], motoring limit [N m])
+        The torque limits, inside which the error is measured.
+
+    Returns
+    -------
+    (speeds [rad/s], torques [N m], current [A], note)
+        The resampled current map and a line for the result's assumptions (the factors and the
+        error reached).
+
+    Raises
+    ------
+    InputError
+        with ``no_load_losses = 'nearest'``.
+    """
+    if no_load_losses != "zero":
+        raise InputError(path, "[motor] map_interpolation", "'efficiency' reads the map as DPM and DynaProg do, with "
+                         "P_el = P / eta, so without losses at 0 N m and 0 rpm: it needs [motor] no_load_losses = 'zero' "
+                         "(or map_interpolation = 'current' for the 'nearest' losses)")
+    speed, torque = np.asarray(speed_radps, float), np.asarray(torque_nm, float)
+    eff = np.asarray(efficiency, float)
+    current_map_from_efficiency(path, speed, torque, eff, u_meas_v, no_load_losses)  # the map's own checks first
+    lim_w, lim_lo, lim_hi = (np.asarray(a, float) for a in limits)
+    # the error is relative to the mechanical power, but not to less than a share of the peak
+    # power: near standstill and 0 N m both vanish, and a relative error there is no error of a result
+    floor_w = EFFICIENCY_RESAMPLING_POWER_FLOOR * float(np.max(lim_w * lim_hi))
+
+    def finer(axis, k):
+        out = np.unique(np.concatenate([np.linspace(a, b, k + 1) for a, b in zip(axis[:-1], axis[1:])]))
+        extra = [out[j] * 0.5 ** np.arange(1, RESAMPLING_POINTS_TOWARD_ZERO + 1)
+                 for z in np.nonzero(out == 0.0)[0] for j in (z - 1, z + 1) if 0 <= j < len(out)]
+        return np.unique(np.concatenate([out, *extra]))
+
+    f = np.array([0.25, 0.5, 0.75])
+    for k_s, k_t in EFFICIENCY_RESAMPLING_FACTORS:
+        s_f, t_f = finer(speed, k_s), finer(torque, k_t)
+        current = current_map_from_efficiency(path, s_f, t_f, bilinear(speed, torque, eff, *np.meshgrid(s_f, t_f, indexing="ij")),
+                                              u_meas_v, no_load_losses)
+        ws = (s_f[:-1, None] + f[None, :] * np.diff(s_f)[:, None]).ravel()
+        ts = (t_f[:-1, None] + f[None, :] * np.diff(t_f)[:, None]).ravel()
+        w, t = (a.ravel() for a in np.meshgrid(ws, ts, indexing="ij"))
+        inside = (t >= np.interp(w, lim_w, lim_lo)) & (t <= np.interp(w, lim_w, lim_hi)) & (w * np.abs(t) > 0)
+        w, t = w[inside], t[inside]
+        p = w * t
+        eta = bilinear(speed, torque, eff, w, t)
+        native_w = np.where(p > 0, p / eta, p * eta)
+        error = np.abs(bilinear(s_f, t_f, current, w, t) * u_meas_v - native_w) / np.maximum(np.abs(p), floor_w)
+        worst, mean = (float(np.max(error)), float(np.mean(error))) if error.size else (0.0, 0.0)
+        if worst <= EFFICIENCY_RESAMPLING_TOLERANCE:
+            break
+    note = (f"[motor] map_interpolation = 'efficiency' (bilinear in efficiency, as DPM and DynaProg read the map): resampled "
+            f"on load, {len(speed)} x {len(torque)} -> {len(s_f)} x {len(t_f)} points (speed x{k_s}, torque x{k_t}); inside "
+            f"the torque limits its electrical power differs from the efficiency interpolation's by at most {worst:.2%} "
+            f"(mean {mean:.3%}) of the mechanical power (of {EFFICIENCY_RESAMPLING_POWER_FLOOR:.0%} of the peak power where "
+            "that is less)")
+    return s_f, t_f, current, note
 
 
 # =============================================================================================

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
-from .components import EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, NO_LOAD_LOSS_RULES
+from .components import EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, MOTOR_INTERPOLATION_RULES, NO_LOAD_LOSS_RULES
 
 
 @dataclass(frozen=True)
@@ -110,6 +110,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # an efficiency map's losses at 0 N m and 0 rpm, which it cannot give: 'nearest' (the default) or 'zero'
         "no_load_losses": Key("choice", choices=NO_LOAD_LOSS_RULES),
+        # an efficiency map read bilinearly in current (derived on its grid, the default) or in efficiency (DPM, DynaProg)
+        "map_interpolation": Key("choice", choices=MOTOR_INTERPOLATION_RULES),
         "mass_kg_per_kw": Key("number", unit="kg/kW", hi=100.0, **NON_NEGATIVE),
         "cost_eur_per_kw": Key("number", unit="EUR/kW", hi=1e5, **NON_NEGATIVE),
     },

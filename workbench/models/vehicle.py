@@ -80,6 +80,8 @@ class Vehicle:
         for label, part in (("engine map", self.engine), ("motor map", self.motor), ("battery table", self.battery)):
             if part is not None and part.extrapolated:
                 out.append(f"Data: the {label} ({part.name}) extended beyond its own points: {'; '.join(part.extrapolated)}.")
+        if self.motor is not None and self.motor.interpolation_note:
+            out.append(f"Data: the motor map ({self.motor.name}): {self.motor.interpolation_note}.")
         return out
 
     def __repr__(self) -> str:
@@ -487,7 +489,8 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
         motor = cached_load(Motor.from_files, _component_file(path, "motor", "map", data),
                             _component_file(path, "motor", "limits", data),
                             extrapolation=data["motor"].get("map_extrapolation", "error"),
-                            no_load_losses=data["motor"].get("no_load_losses", "nearest"))
+                            no_load_losses=data["motor"].get("no_load_losses", "nearest"),
+                            interpolation=data["motor"].get("map_interpolation", "current"))
         motor_map_kw = motor.max_power_w / W_PER_KW
         motor = motor.scaled(data["motor"].get("power_scale", 1.0)).with_inverter(data["motor"].get("inverter_efficiency", 1.0))
     if "battery" in data:
