@@ -233,3 +233,47 @@ def test_the_efficiency_reading_is_named_in_the_results_assumptions_and_needs_th
         variant(hybrid, {"motor.map_interpolation": "efficiency"})
     with pytest.raises(InputError, match=r"map_interpolation"):
         variant(hybrid, {**base, "motor.map_interpolation": "spline"})
+
+
+# --- 2. the exact method's whole levels and a fixed current ---------------------------------------------------------
+DP_KW = dict(cycle="UDDS", step_s=1.0, kinematics="forward", soc_min=0.4, soc_max=0.7, soc_initial=0.6,
+             final_soc=(0.599, 0.601), with_reference=False)
+
+
+def test_the_exact_method_names_the_level_rounding_of_a_fixed_current_where_the_power_train_can_take_the_step():
+    """DynaProg's example at 3000 levels (9 A a level): creeping at 0.1 km/h the engine cannot run
+    (below its first map speed) and electric driving draws 2.32-4.74 A with the auxiliaries, no
+    whole level. The diagnosis said "no gear and mode can take this step at any SoC ... the
+    battery allows no current limit"; it now names the level rounding with the numbers, and the
+    mixed method solves the problem."""
+    from workbench import InfeasibleError, Vehicle
+
+    v = Vehicle.load(EXAMPLES / "dynaprog_hev.toml")
+    with pytest.raises(InfeasibleError, match=r"step 1100 .*: the power train can take this step .*whole SoC levels of "
+                                              r"9\.00 A .*electric in gear 1: -4\.7\d to -2\.3\d A.*Use method 'mixed'"):
+        optimize(v, method="exact", soc_levels=3000, error_estimate=False, **DP_KW)
+    mixed = optimize(v, error_estimate=False, **DP_KW)
+    assert 0.599 - 1e-9 <= mixed.soc[-1] <= 0.601 + 1e-9 and mixed.counts["soc_replay_max_deviation"] < 1e-5
+
+
+def test_the_exact_method_refuses_a_path_whose_rounded_auxiliary_current_moves_its_soc_naming_the_currents():
+    """The worked example with 700 W of auxiliaries: where the machines are off the battery feeds
+    2.28 A, 1.057 levels of 2.16 A; the level table takes it as one level, and the path's SoC
+    drifts off the battery's. That was a replay error after the solve; it is refused with the
+    numbers (no whole level balances the energy there), and the mixed method takes the
+    auxiliaries' current exactly at every standstill step."""
+    from workbench import Vehicle
+
+    v = variant(Vehicle.load(EXAMPLES / "saturn_p2.toml"), {"battery.auxiliary_power_w": 700.0})
+    kw = {**DP_KW, "final_soc": (0.595, 0.605)}
+    with pytest.raises(InputError, match=r"method 'exact': the 700 W of auxiliaries draw 2\.28 A from the battery where "
+                                         r"the machines are off, 1\.05\d of a SoC level per step \(2\.16 A.*nothing draws or "
+                                         r"gives the difference\. Use method 'mixed'"):
+        optimize(v, method="exact", soc_levels=3000, error_estimate=False, **kw)
+    mixed = optimize(v, error_estimate=False, **kw)
+    still = mixed.gear == 0
+    soc = mixed.soc[:-1][still]
+    bat = v.battery
+    expected = bat.current_from_power_a(soc, np.full(soc.shape, -700.0))
+    off = mixed.operation[still] == 0  # standstill, both machines off
+    assert off.sum() > 100 and np.allclose(mixed.battery_current_a[still][off], expected[off], rtol=1e-9, atol=1e-9)

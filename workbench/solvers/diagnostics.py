@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.powertrain import battery_current_within
+from ..models.powertrain import Mode, battery_current_within
 from ..units import KMH_PER_MPS
 from . import kernels
 
@@ -46,20 +46,64 @@ def boost_reason(problem, t: int) -> str:
             f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
 
 
+def step_currents_a(problem, t: int):
+    """The battery currents [A] the power train's decisions of step t can take, at the top and the
+    bottom of the SoC window, within the battery's limits: a list of (low, high, what) intervals,
+    one per allowed column and mode (a fixed current is an interval of one point). Empty where no
+    decision of the continuous model can take the step."""
+    win, bat, s = problem.windows, problem.vehicle.battery, problem.settings
+    out = []
+    for c in range(win.n_gears + 1):
+        for m in np.nonzero(win.allowed[t, c])[0]:
+            torques = np.array([win.motor_lo_nm[t, c, m], win.motor_hi_nm[t, c, m]])
+            power = win.battery_power_w(np.full(2, t), np.full(2, c), np.full(2, m), torques)
+            for soc in (s.soc_min, s.soc_max):
+                i = bat.current_from_power_a(soc, power)
+                if np.all(battery_current_within(bat, i, soc)):
+                    gear = f"gear {c + 1}" if c < win.n_gears else "neutral"
+                    out.append((float(i.min()), float(i.max()), f"{Mode(int(m)).name.lower()} in {gear}"))
+                    break
+    return out
+
+
+def level_rounding_reason(problem, t: int, count: int = 1) -> str | None:
+    """Why the exact method cannot take step t although the power train can: the battery currents
+    of its decisions, the current of one SoC level per step, and that no whole level lies in any
+    decision's range (a fixed current, such as electric driving at the required torque with the
+    auxiliaries drawing, is one point). None where the power train itself cannot take the step."""
+    from .resolution import level_current_a
+
+    spans = step_currents_a(problem, t)
+    if not spans:
+        return None
+    s, bat = problem.settings, problem.vehicle.battery
+    di = level_current_a(s, bat)
+    lo, hi, what = max(spans, key=lambda x: x[1] - x[0])
+    width = hi - lo
+    shown = "; ".join(f"{w}: {a:.2f} A" if a == b else f"{w}: {a:.2f} to {b:.2f} A" for a, b, w in spans[:3])
+    more = f" and {len(spans) - 3} more" if len(spans) > 3 else ""
+    aux = problem.vehicle.auxiliary_power_w
+    finer = (f", or levels of at most {width:.2f} A (soc_levels >= "
+             f"{int(np.ceil((s.soc_max - s.soc_min) * bat.capacity_as / (s.step_s * width)))})" if width > 1e-9 else "")
+    steps = f" (one of {count} steps the exact method cannot take)" if count > 1 else ""
+    return (f"the power train can take this step{steps}, but the exact method takes battery currents in whole SoC levels of "
+            f"{di:.2f} A (eq. 4.1: {s.soc_levels} levels over [{s.soc_min}, {s.soc_max}] of {bat.capacity_as / 3600:.1f} Ah "
+            f"in {s.step_s:g} s), and no whole level lies in the currents its decisions can take ({shown}{more}; positive "
+            f"charges{f', the {aux:g} W of auxiliaries included' if aux > 0 else ''}); the widest is {width:.2f} A. Use "
+            f"method 'mixed', which takes such fixed currents exactly{finer}")
+
+
 def diagnose_exact(problem, cost, block_of_level, k_lo, target):
     """Raise the InfeasibleError that says where the exact method's problem fails; cost (n, B, K)."""
     req, settings, name = problem.required, problem.settings, problem.cycle.name
     soc_grid = problem.soc_grid
     n = cost.shape[0]
     dead = np.nonzero(~np.isfinite(cost).any(axis=(1, 2)))[0]
-    if dead.size and problem.windows.allowed[int(dead[0])].any() and not boost_reason(problem, int(dead[0])):
+    if dead.size:
         t = int(dead[0])
-        from .resolution import level_current_a
-
-        raise InfeasibleError(
-            f"{place(problem, t, False)}: the power train can take this step, but each of its decisions lies between two "
-            f"SoC levels (one level per step is {level_current_a(settings, problem.vehicle.battery):.1f} A); refine the "
-            "levels or use method 'mixed'", step=t, time_s=float(req.time_s[t]))
+        reason = level_rounding_reason(problem, t, dead.size)
+        if reason is not None:
+            raise InfeasibleError(f"{place(problem, t, False)}: {reason}", step=t, time_s=float(req.time_s[t]))
     raise_dead_step(problem, dead)
     reach = np.zeros((n + 1, len(soc_grid)), np.bool_)
     kernels.reachable_levels(cost, block_of_level, k_lo, problem.initial_level, reach)

@@ -155,6 +155,56 @@ def electrics(vehicle) -> kernels.Electrics:
                              bat.max_discharge_power_w, vehicle.motor_ratio)
 
 
+def check_fixed_current_rounding(problem, rounded, mode, level_steps_taken, block, blocks, levels) -> None:
+    """Refuse an exact-method path whose level rounding of a fixed current moves its SoC away from
+    the battery's by more than the replay tolerance.
+
+    With the machines off (standstill, the engine driving alone, the friction brakes braking) the
+    battery feeds only the auxiliaries: a fixed current I_aux (eq. 2.10 for -P_aux) that is x_aux
+    = I_aux / dI levels of dI = delta_soc Q / dt (eq. 4.1). The level table takes it as the
+    nearest whole level, so each such step changes the tracked SoC by (k - x_aux) delta_soc more
+    than the battery's. No rounding balances energy there: with the machines off nothing draws or
+    gives the difference (a level below would feed the auxiliaries more than they take, a level
+    above feed them for free), so where the drift exceeds the replay tolerance the path is refused
+    with the numbers, before the replay would find it.
+
+    Raises
+    ------
+    InputError
+        naming the auxiliaries' current, the level current, the rounding, the steps and the drift,
+        and suggesting the mixed method.
+    """
+    from ..models.powertrain import MOTOR_ENERGISED, STANDSTILL_MODES
+    from .optimize import SOC_REPLAY_TOLERANCE
+
+    aux = problem.vehicle.auxiliary_power_w
+    off = np.asarray(rounded, bool) & ~MOTOR_ENERGISED[np.asarray(mode)]
+    if aux <= 0 or not off.any():
+        return
+    u, r = blocks.u_internal_v[block], blocks.r_discharge_ohm[block]
+    i_aux = (-u + np.sqrt(np.maximum(u * u - 4.0 * aux * r, 0.0))) / (2.0 * r)  # eq. 2.10, negative: discharging
+    x_aux = i_aux / levels.discharge_current_a
+    delta_soc = problem.settings.delta_soc
+    drift = np.cumsum(np.where(off, (level_steps_taken - x_aux) * delta_soc, 0.0))
+    worst = int(np.argmax(np.abs(drift)))
+    if abs(drift[worst]) <= SOC_REPLAY_TOLERANCE:
+        return
+    s, bat = problem.settings, problem.vehicle.battery
+    k = np.nonzero(off)[0]
+    standstill = int(np.sum(STANDSTILL_MODES[np.asarray(mode)[k]]))
+    j = int(k[0])
+    taken = int(level_steps_taken[j])
+    raise InputError("settings", "method 'exact'", (
+        f"the {aux:g} W of auxiliaries draw {-i_aux[j]:.2f} A from the battery where the machines are off, "
+        f"{-x_aux[j]:.3f} of a SoC level per step ({levels.discharge_current_a:.2f} A, eq. 4.1: {s.soc_levels} levels over "
+        f"[{s.soc_min}, {s.soc_max}] of {bat.capacity_as / 3600:.1f} Ah in {s.step_s:g} s); the exact method takes such a "
+        f"fixed current as the nearest whole level ({taken} level{'s' if abs(taken) != 1 else ''}, "
+        f"{-taken * levels.discharge_current_a:.2f} A), which its optimal path does in {k.size} steps ({standstill} at "
+        f"standstill, first step {j}), so the SoC it tracks is {drift[worst]:+.5f} off the battery's by step {worst} "
+        f"(the replay allows {SOC_REPLAY_TOLERANCE:g}). No whole level balances the energy there: with the machines off "
+        "nothing draws or gives the difference. Use method 'mixed', which takes fixed currents exactly"))
+
+
 class ExactSolver(Solver):
     name = "exact"
     label = "exact levels (the paper's method)"
@@ -164,7 +214,8 @@ class ExactSolver(Solver):
         "is fixed), so the next level on the discharge side is used and the friction brakes absorb the motor's excess "
         "torque. The motor torque recorded is the one the level's exact current gives, so the replay is exact; the "
         "result counts these steps and the energy the brakes take for it. With machines off and auxiliaries drawing "
-        "current, the nearest level is used and the result counts it.",
+        "current, the nearest level is used and the result counts it; a path on which that moves the SoC by more than the "
+        "replay tolerance is refused, naming the currents (no whole level balances the energy there).",
         "Battery SoC-dependence: the internal voltage and resistance of a transition are taken at the centre of the "
         "source level's voltage block (voltage_blocks blocks over the window; as many blocks as levels is exact per "
         "level).",
@@ -253,6 +304,7 @@ class ExactSolver(Solver):
             counts.update({"state_slots": S, "shift_timer_states": T,
                            "objective_with_penalties_g": float(v0[i0, start_slot, min_gap])})
         pick = (rows, blk, kk, slots)
+        check_fixed_current_rounding(problem, stage.rounded[pick], stage.mode[pick], ks, blk, blocks, levels)
         return Trajectory(column=stage.column[pick].astype(np.int64), mode=stage.mode[pick].astype(np.int64),
                           motor_torque_nm=stage.motor_torque_nm[pick], battery_current_a=current, battery_power_w=power,
                           soc=soc_grid[lv], co2_g=stage.cost_g[pick], objective_g=float(v0[i0, start_slot, min_gap]),
