@@ -277,3 +277,16 @@ def test_the_exact_method_refuses_a_path_whose_rounded_auxiliary_current_moves_i
     expected = bat.current_from_power_a(soc, np.full(soc.shape, -700.0))
     off = mixed.operation[still] == 0  # standstill, both machines off
     assert off.sum() > 100 and np.allclose(mixed.battery_current_a[still][off], expected[off], rtol=1e-9, atol=1e-9)
+
+
+# --- the examples -----------------------------------------------------------------------------------------------------
+def test_dynaprogs_example_loads_and_solves_inside_its_final_window_with_its_figure():
+    from workbench import Vehicle
+
+    v = Vehicle.load(EXAMPLES / "dynaprog_hev.toml")
+    assert v.engine.max_power_w == pytest.approx(41.0e3, rel=0.01) and v.motor_ratio == 1.74
+    assert v.battery.capacity_as == pytest.approx(25 * 3600) and v.auxiliary_power_w == 700.0
+    r = optimize(v, **DP_KW)
+    assert r.co2_g_per_km == pytest.approx(104.36, abs=0.01) and r.error_estimate_g_per_km < 1.0
+    assert 0.599 - 1e-9 <= r.soc[-1] <= 0.601 + 1e-9
+    assert any("map_interpolation = 'efficiency'" in a for a in r.assumptions)
