@@ -290,3 +290,17 @@ def test_dynaprogs_example_loads_and_solves_inside_its_final_window_with_its_fig
     assert r.co2_g_per_km == pytest.approx(104.36, abs=0.01) and r.error_estimate_g_per_km < 1.0
     assert 0.599 - 1e-9 <= r.soc[-1] <= 0.601 + 1e-9
     assert any("map_interpolation = 'efficiency'" in a for a in r.assumptions)
+
+
+def test_a_linear_gearbox_extrapolation_that_gives_no_input_torque_is_refused_naming_the_step(tmp_path):
+    """Continued linearly beyond 20 N m, this map's efficiency falls so fast that T eta(T) never
+    exceeds 10 N m: a demand above that has no input torque (the fixed point returned a number)."""
+    from workbench import required_torques
+
+    path = tmp_path / "falling.csv"
+    path.write_text("# values: efficiency\nspeed_rpm\\torque_nm,0,10,20\n" +
+                    "\n".join(f"{s},0.9,0.9,0.5" for s in (0, 3000, 12000)) + "\n")
+    v = _with_gearbox_map(tmp_path, path, 'map_extrapolation = "linear"\n')
+    with pytest.raises(InputError, match=r"falling.csv: UDDS, step \d+ \(t = \d+ s\), gear \d: no input torque gives the "
+                                         r"[\d.]+ N m .*linear extrapolation stays below it"):
+        required_torques(v, DriveCycle.load("UDDS"), 1.0)
