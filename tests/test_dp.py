@@ -374,7 +374,7 @@ ECE_PAPER = dict(ECE, method="exact")
 
 
 def test_an_auxiliary_load_costs_co2_and_the_exact_method_refuses_what_its_levels_cannot_hold(hybrid, nedc):
-    from workbench.errors import ReplayError
+    from workbench.errors import InputError
 
     ece = nedc.slice(0, 195)
     aux_vehicle = dataclasses.replace(hybrid, auxiliary_power_w=400.0)
@@ -386,8 +386,9 @@ def test_an_auxiliary_load_costs_co2_and_the_exact_method_refuses_what_its_level
     assert aux.co2_g - base.co2_g > 0.9 * energy_j * best_g_per_j / 1.2  # the battery round trip may help a little
     assert aux.counts["soc_final_replayed"] == pytest.approx(aux.soc[-1], abs=1e-9)
     # the paper's method must round the auxiliaries' current to a level at standstill: its result
-    # would not replay, so it is refused with the reason
-    with pytest.raises(ReplayError, match=r"does not replay.*rounded \d+ fixed currents to a level.*use method 'mixed'"):
+    # would not replay, so it is refused with the reason and the numbers (before the replay)
+    with pytest.raises(InputError, match=r"the 400 W of auxiliaries draw 1\.30 A .*0\.120 of a SoC level per step "
+                                         r"\(10\.80 A.*nearest whole level.*Use method 'mixed'"):
         optimize(aux_vehicle, ece, **ECE_PAPER)
 
 

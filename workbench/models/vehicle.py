@@ -276,7 +276,7 @@ class GearboxEfficiencyMap:
         when it flows back (< 0) T = tau_out eta(w, T) / i (or T = tau_out / i with
         ``braking_losses`` False). At a fixed speed the map is piecewise linear in torque, eta = p +
         q T between two torque points, so each piece is a quadratic (traction) or a linear
-        (braking) equation in T, solved in closed form; the root of least magnitude is taken.
+        (braking) equation in T, solved in closed form (in blocks of points, to bound the memory).
         Beyond the torque axis the map's ``extrapolation`` rule holds (the edge value for
         ``error``, whose points :meth:`check` refuses, and ``clamp``; the edge piece for ``linear``).
         A fixed-point iteration T <- tau_out / (i eta(T)) diverges below the spin loss (where
@@ -295,6 +295,16 @@ class GearboxEfficiencyMap:
             (bool), where more than one input torque meets the demand.
         """
         w, y = np.broadcast_arrays(np.asarray(speed_radps, float), np.asarray(lossless_torque_nm, float))
+        tau_in, several = np.empty(w.shape), np.empty(w.shape, bool)
+        flat_w, flat_y = w.ravel(), y.ravel()
+        block = max(1, 2_000_000 // (len(self.torque_nm) + 1))  # points x pieces per block: a few tens of MB
+        for a in range(0, flat_w.size, block):
+            t, m = self._input_torque_block(flat_w[a:a + block], flat_y[a:a + block], braking_losses)
+            tau_in.ravel()[a:a + block], several.ravel()[a:a + block] = t, m
+        return tau_in, several
+
+    def _input_torque_block(self, w, y, braking_losses: bool):
+        """:meth:`input_torque_nm` of 1-D arrays of points."""
         axis = np.asarray(self.torque_nm, float)
         speeds = np.asarray(self.speed_radps, float)
         ws = w if self.extrapolation == "linear" else np.clip(w, speeds[0], speeds[-1])
