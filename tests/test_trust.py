@@ -233,7 +233,11 @@ def test_the_auxiliaries_cost_at_least_their_energy_at_the_engines_best_efficien
 
 
 def test_a_result_that_does_not_replay_is_an_error_not_a_result(hybrid, nedc):
-    with pytest.raises(ReplayError, match=r"does not replay: its SoC 0.60000 at the end, replayed 0.5[0-9]+"):
+    # one voltage block: U_i and R_i of the window's centre for every level, which the replay does not share
+    with pytest.raises(ReplayError, match=r"does not replay: its SoC 0.60000 at the end, replayed 0.5[0-9]+.*voltage_blocks"):
+        optimize(hybrid, nedc, method="exact", soc_levels=1000, voltage_blocks=1, **QUIET)
+    # the auxiliaries' current rounded to levels is refused before the replay, with its numbers (test_peer_problems.py)
+    with pytest.raises(InputError, match=r"the 500 W of auxiliaries draw [\d.]+ A from the battery where the machines are off"):
         optimize(dataclasses.replace(hybrid, auxiliary_power_w=500.0), nedc, method="exact", soc_levels=1000, **QUIET)
 
 
