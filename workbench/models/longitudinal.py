@@ -8,9 +8,13 @@ use (``Settings.kinematics``, :data:`KINEMATICS`):
   step, F v_mean dt, then contains exactly the change of kinetic energy m (v1^2 - v0^2) / 2, and
   the distance is the trapezoidal integral of the speed.
 * ``"forward"``: the speed and grade at the start of the step, the forward-difference
-  acceleration (v1 - v0) / dt, the distance the sum of v0 dt (the convention of the DPM and
-  DynaProg examples). Its kinetic energy balance is off by m (v1 - v0)^2 / 2 a step, and a launch
-  from standstill is a step at zero speed that accelerates.
+  acceleration (v1 - v0) / dt, the distance the sum of v dt (the convention of the DPM and
+  DynaProg examples). Its kinetic energy balance is off by m (v1 - v0)^2 / 2 a step. A step that
+  starts from rest (v0 = 0 < v1) is taken at its mean speed v1 / 2 and mean grade: it moves
+  (its mean speed is positive), so the machines turn and give the launch's kinetic energy
+  m v1^2 / 2 exactly, where at the start speed 0 they would give a torque at 0 rpm, which takes
+  no mechanical power. DPM and DynaProg take such a step as standstill (the force is 0 where the
+  start speed is 0), so the launch's kinetic energy is never paid there (see maps/README.md).
 """
 
 from __future__ import annotations
@@ -155,6 +159,9 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     else:
         v = v0.copy()
         grade = cycle.grade_m_per_m[:-1].copy()
+        launch = (v0 == 0) & (v1 > 0)  # a step from rest moves: its mean speed (see the module docstring)
+        v[launch] = 0.5 * v1[launch]
+        grade[launch] = 0.5 * (cycle.grade_m_per_m[:-1] + cycle.grade_m_per_m[1:])[launch]
     moving = (v0 > 0) | (v1 > 0)
     r_wh = vehicle.wheel_radius_m
     # eq. 2.1: F_dr = F_rr + F_wd + F_a + F_sl
@@ -174,12 +181,11 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
     notes = vehicle.extrapolations()  # what the maps give beyond their data, for the result's assumptions
     if vehicle.efficiency_map is not None:
         # efficiency over input speed and input torque (one map, or one per gear): eq. 2.3 becomes
-        # implicit in tau_in; a few fixed-point steps converge (the efficiency changes slowly with torque)
+        # implicit in tau_in, solved exactly piece by piece of the map (a fixed-point iteration
+        # diverged below the spin loss: 48 step x gear points more than 1 % off, up to 60 %)
         omega_in = (v / r_wh)[:, None] * i_n
-        for _ in range(8):
-            eta_map = vehicle.efficiency_map(omega_in, tau_in)
-            eta_back = eta_map if vehicle.braking_losses else 1.0
-            tau_in = np.where(tau_wh_ >= 0, tau_wh_ / (i_n * eta_map), tau_wh_ * eta_back / i_n)
+        tau_in, several = vehicle.efficiency_map.input_torque_nm(omega_in, np.broadcast_to(tau_wh_ / i_n, omega_in.shape),
+                                                                 vehicle.braking_losses)
         # [driveline] map_extrapolation: checked on the points that matter, the moving steps in
         # gears whose input speed a machine of the power train can turn
         top = vehicle.engine.max_speed_radps
@@ -188,8 +194,25 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
         relevant = moving[:, None] & (omega_in <= top)
         if not vehicle.braking_losses:  # braking without losses reads no efficiency
             relevant &= tau_wh_ >= 0
-        notes += vehicle.efficiency_map.check(omega_in, tau_in, relevant, lambda k: (
-            f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"))
+        def where(k):
+            return f"{cycle.name}, step {k[0]} (t = {cycle.time_s[k[0]]:g} s), gear {k[1] + 1}"
+
+        unsolved = relevant & ~np.isfinite(tau_in)
+        if unsolved.any():
+            k = tuple(np.argwhere(unsolved)[0])
+            raise InputError(getattr(vehicle.efficiency_map, "path", None) or "gearbox map", where(k),
+                             f"no input torque gives the {tau_wh_[k[0], 0] / i_n[0, k[1]]:.1f} N m (output torque / ratio) "
+                             f"at {omega_in[k] * RPM_PER_RAD_PER_S:.0f} rpm: the output torque T eta(T) of the map's "
+                             f"linear extrapolation stays below it ({int(unsolved.sum())} such points); extend the map "
+                             "or use [driveline] map_extrapolation = 'clamp'")
+        tau_in = np.where(np.isfinite(tau_in), tau_in, 0.0)  # the points no machine turns (not relevant)
+        several &= relevant
+        if several.any():
+            notes.append(f"Data: the gearbox efficiency map gives more than one input torque for {int(several.sum())} of "
+                         f"{int(relevant.sum())} operating points (its efficiency changes so steeply with torque that eq. 2.3 "
+                         "has several roots there, first at " + where(tuple(np.argwhere(several)[0])) + "): traction takes "
+                         "the least input torque, braking the largest received torque.")
+        notes += vehicle.efficiency_map.check(omega_in, tau_in, relevant, where)
     # eq. 2.4: the paper prints omega_wh^2 i_n J_en, which has the unit N m s^-2 * ... (not a torque);
     # the inertial torque of the engine side is J_en times its angular acceleration i_n alpha_wh.
     # The paper adds the engine's inertia always ("assuming it is always revolving"); here it counts
