@@ -248,7 +248,9 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
     result.resolution_study = rows[:3]
     _set_estimate(result)
     if say:
-        say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
+        say("error estimate: " + ", ".join(f"{r['soc_levels']} levels"
+                                           + (f" x {r['torque_points']} torque points" if "torque_points" in r else "")
+                                           + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
             + f" g/km -> the converged optimum lies at most {result.error_estimate_g_per_km:.4f} g/km below")
     return problem, result
 
