@@ -214,7 +214,7 @@ def test_a_share_of_a_gap_within_the_error_estimate_is_not_printed(tmp_path, cap
     out = capsys.readouterr().out
     df = pd.read_csv(table)
     dp, none = df["corrected_g_per_km"].iloc[0], df.loc[df["horizon_s"] == 0, "corrected_g_per_km"].iloc[0]
-    estimate = float(re.search(r"\+- ([0-9.]+) g/km\): no share", out).group(1))
+    estimate = float(re.search(r"\(\+0/-([0-9.]+)\) g/km\): no share", out).group(1))
     assert abs(none - dp) <= estimate                 # the case: no preview is within the DP's error bar
     assert df["preview_gain_percent"].isna().all()
     assert re.search(r"preview gain %: not given: the controller without preview \(0 s\), [0-9.]+ g/km, is within the "

@@ -180,11 +180,12 @@ def test_the_pareto_figure_shows_the_default_optimum_its_band_and_the_offset_it_
     bands = [s for s in fig.layout.shapes if s.type == "rect"]
     assert lines and all(s.y0 == pytest.approx(a["default_co2_g_per_km"]) for s in lines)
     est = a["default_error_estimate_g_per_km"]
-    assert bands and all(s.y0 == pytest.approx(a["default_co2_g_per_km"] - est) and s.y1 == pytest.approx(a["default_co2_g_per_km"] + est)
+    # the band is the one-sided error bar: the converged optimum lies in [J - est, J]
+    assert bands and all(s.y0 == pytest.approx(a["default_co2_g_per_km"] - est) and s.y1 == pytest.approx(a["default_co2_g_per_km"])
                          for s in bands)
     words = " ".join(x.text.replace("<br>", " ") for x in fig.layout.annotations)
     assert f"{a['offset_g_per_km']:+.2f} g/km ({a['offset_percent']:+.1f} %)" in words
-    assert f"default optimum {a['default_co2_g_per_km']:.2f} ± {est:.2f}" in words
+    assert f"default optimum {a['default_co2_g_per_km']:.2f} (+0/&minus;{est:.2f})" in words
     assert f"starts at {a['zero_penalty_co2_g_per_km']:.2f} g/km" in words and "200 levels (21.60 A per level" in words
     stars = [t for t in fig.data if t.name.endswith("zero penalty")]
     assert stars and all(t.y[0] == pytest.approx(a["zero_penalty_co2_g_per_km"]) for t in stars)
