@@ -8,7 +8,9 @@ available") where neither is writable. Here the cache goes to, in this order:
 2. the user cache folder ``$XDG_CACHE_HOME/workbench/numba`` (``~/.cache/workbench/numba``);
 3. nowhere: the kernels compile in every process, with one warning.
 
-Import this module before any kernel is decorated.
+Import this module before any kernel is decorated. :func:`kernel` is the decorator of every
+kernel; :func:`missing` tells which kernels a call would compile (neither compiled in this process
+nor in the cache), so that a caller can say so before the wait.
 """
 
 from __future__ import annotations
@@ -49,3 +51,52 @@ else:
     warnings.warn("workbench: no writable folder for numba's cache (set NUMBA_CACHE_DIR to one); the kernels are "
                   "compiled in every process, which adds a few seconds to the first optimisation", RuntimeWarning,
                   stacklevel=2)
+
+
+def kernel(function=None, *, inline: bool = False):
+    """numba's ``njit`` with the options every kernel of :mod:`.kernels` takes.
+
+    * ``cache``: compiled once per installation (see :data:`CACHE_DIR`);
+    * ``nogil``: a kernel releases the GIL, so that solves can run side by side in threads;
+    * ``error_model="numpy"``: division follows IEEE (inf or NaN on a zero divisor, which the
+      solvers' validation excludes) instead of a test and a ZeroDivisionError around every
+      division: the mixed method's backward recursion runs 30-45 % faster, with the same numbers;
+    * no ``parallel``: compiling numba's parallel loops took more than half of the first call's
+      compile time, and its OpenMP threads spin on a busy machine (benchmarks/README.md);
+    * ``inline=True``: numba inlines the function into every caller. Only for helpers that take
+      the large groups of arrays (KernelWindows, MotorRows, ...) inside the hot loops: called,
+      they make those loops 3-7 times slower. Helpers of a few numbers and arrays are called
+      (as fast, measured), which compiles each once instead of once per call site.
+
+    Use as ``@kernel`` or ``@kernel(inline=True)``.
+    """
+    from numba import njit
+
+    options = dict(cache=CACHE, nogil=True, error_model="numpy")
+    if inline:
+        options["inline"] = "always"
+    decorate = njit(**options)
+    return decorate if function is None else decorate(function)
+
+
+def is_ready(dispatcher) -> bool:
+    """True if calling ``dispatcher`` (a kernel) needs no compilation: it has a specialisation in
+    this process, or numba's cache holds one made from the same source, by the same numba and
+    Python, for this CPU (the entries numba itself would load). Reads the kernel's cache index
+    only; False where the cache cannot be read."""
+    if dispatcher.signatures:
+        return True
+    cache = getattr(dispatcher, "_cache", None)
+    index_file = getattr(cache, "_cache_file", None)
+    if index_file is None:  # no cache (numba's NullCache)
+        return False
+    try:
+        codegen = dispatcher.targetctx.codegen()
+        return any(key == cache._index_key(key[0], codegen) for key in index_file._load_index())
+    except Exception:  # numba's private cache layout changed: assume a compilation (at worst said needlessly)
+        return False
+
+
+def missing(dispatchers) -> list:
+    """The dispatchers of ``dispatchers`` that a call would compile (see :func:`is_ready`)."""
+    return [d for d in dispatchers if not is_ready(d)]

@@ -7,20 +7,17 @@ unseen; the windows of every step, column and mode come from :mod:`workbench.mod
 
 from __future__ import annotations
 
-import os
 from typing import NamedTuple
 
 import numpy as np
-from numba import njit, prange
 
 from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
-from .jit import CACHE
+from .jit import kernel
 
 INF = np.inf
 ELECTRIC = int(Mode.ELECTRIC)
 NO_COLUMN = -1          # an empty entry of a stage table
 NO_STEP = -32768        # an infeasible entry of a policy table
-PARALLEL_PARTS = max(1, min(os.cpu_count() or 1, 8))  # the states of a step are split into this many ranges
 
 
 class BatteryBlocks(NamedTuple):
@@ -100,7 +97,7 @@ class BatteryLimits(NamedTuple):
     max_discharge_curve_a: np.ndarray
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
 def _interp_row(x, y, n, xq):
     """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside."""
     if xq < x[0] or xq > x[n - 1]:
@@ -111,7 +108,41 @@ def _interp_row(x, y, n, xq):
     return y[n - 1]
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
+def _interp(x, xp, fp):
+    """np.interp at one point, with numba's arithmetic for it (numpy's ``arr_interp``): the
+    interval xp[j] <= x < xp[j+1] (the last such j), slope times the distance from xp[j] plus
+    fp[j]; fp at the ends outside; NaN for NaN; a table of one point gives its value. Bit for bit
+    np.interp in a kernel (tested), in a tenth of its compile time (numba's takes 2-3 s)."""
+    n = xp.shape[0]
+    if n == 1:
+        return fp[0]
+    if np.isnan(x):
+        return x
+    if x > xp[n - 1]:
+        return fp[n - 1]
+    if x < xp[0]:
+        return fp[0]
+    lo, hi = 0, n  # bisection for the last j with xp[j] <= x
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if x >= xp[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    j = lo - 1
+    if j == n - 1 or xp[j] == x:
+        return fp[j]
+    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
+    y = slope * (x - xp[j]) + fp[j]
+    if np.isnan(y):  # NaN from one side (an infinite fp): try the other
+        y = slope * (x - xp[j + 1]) + fp[j + 1]
+        if np.isnan(y) and fp[j] == fp[j + 1]:
+            y = fp[j]
+    return y
+
+
+@kernel
 def _battery_current(u, r_chg, r_dis, p):
     """Eq. 2.10 for terminal power p (positive charges); NaN beyond the maximum discharge power."""
     r = r_chg if p >= 0.0 else r_dis
@@ -121,23 +152,23 @@ def _battery_current(u, r_chg, r_dis, p):
     return (-u + np.sqrt(disc)) / (2.0 * r)
 
 
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _limits_at(limits, soc):
     """(charging, discharging) current limits at a SoC (positive)."""
     chg = limits.max_charge_current_a
     dis = limits.max_discharge_current_a
     if limits.soc_dependent:
-        chg = min(chg, np.interp(soc, limits.limit_soc, limits.max_charge_curve_a))
-        dis = min(dis, np.interp(soc, limits.limit_soc, limits.max_discharge_curve_a))
+        chg = min(chg, _interp(soc, limits.limit_soc, limits.max_charge_curve_a))
+        dis = min(dis, _interp(soc, limits.limit_soc, limits.max_discharge_curve_a))
     return chg, dis
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
 def _current_within(ib, chg, dis):
     return not np.isnan(ib) and ib <= chg + 1e-9 and -ib <= dis + 1e-9
 
 
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _current_ok(ib, limits, soc):
     """The pack's current limits at the SoC a step starts from (the same rule as
     workbench.models.powertrain.battery_within_limits)."""
@@ -145,18 +176,18 @@ def _current_ok(ib, limits, soc):
     return _current_within(ib, chg, dis)
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
 def _level_current(k, levels):
     return k * levels.charge_current_a if k > 0 else k * levels.discharge_current_a
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
 def _level_of_current(i, levels):
     """Real-valued level step whose current is i (eq. 4.1 solved for the SoC change)."""
     return i / levels.charge_current_a if i > 0 else i / levels.discharge_current_a
 
 
-@njit(cache=CACHE)
+@kernel
 def _keep(out, t, b, kk, cost, column, te, mode, rounded):
     """Keep the cheapest decision per (step, block, level step) and slot. With one slot (the plain
     DP) that is the cheapest over columns and modes; with (G+1) x 2 slots (the DP augmented by the
@@ -172,7 +203,7 @@ def _keep(out, t, b, kk, cost, column, te, mode, rounded):
         out.rounded[t, b, kk, slot] = rounded
 
 
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _window_currents(t, c, m, u, rc, rd, win, motor, elec):
     """Battery currents at the two ends of a mode's motor-torque window: (at the upper torque, at
     the lower torque); the lower torque charges more. NaN where the pack cannot deliver."""
@@ -186,7 +217,7 @@ def _window_currents(t, c, m, u, rc, rd, win, motor, elec):
     return i_hi, i_lo
 
 
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
     """CO2 [g] and motor torque of an energised mode whose battery current is exactly ik (eqs.
     2.7, 2.9: the terminal power; 2.6 inverted: the motor torque; the engine gives the rest, within
@@ -213,7 +244,7 @@ def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
     return _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, min(tce, engine.torque_nm[ne - 1])) * dt, te
 
 
-@njit(cache=CACHE, parallel=True)
+@kernel
 def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_levels, out, t_start, t_end):
     """Stage cost of every (step, voltage block, level step) for the level methods (ch. 4).
 
@@ -238,7 +269,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
     ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
     n_eval = 0
-    for t in prange(t_start, t_end):
+    for t in range(t_start, t_end):
         for b in range(n_blk):
             u = blocks.u_internal_v[b]
             rc = blocks.r_charge_ohm[b]
@@ -286,7 +317,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
     return n_eval
 
 
-@njit(cache=CACHE)
+@kernel
 def reachable_levels(cost, block_of_level, k_lo, start, reach):
     """Forward reachability from level ``start``: reach (n+1, X) bool; cost (n, B, K)."""
     n, _, kn = cost.shape
@@ -304,16 +335,7 @@ def reachable_levels(cost, block_of_level, k_lo, start, reach):
                         reach[t + 1, j] = True
 
 
-@njit(cache=CACHE)
-def _backward_states(t, i_first, i_end, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k):
-    """States i_first..i_end-1 of :func:`backward`: V_t(i, p, tau) for every previous slot p and timer tau."""
-    evaluated = 0
-    for i in range(i_first, i_end):
-        evaluated += _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k)
-    return evaluated
-
-
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k):
     """One state of :func:`backward`: V_t(i, p, tau) for every previous slot p and timer tau."""
     _, _, kn, ns = cost.shape
@@ -367,7 +389,7 @@ def _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, b
     return evaluated
 
 
-@njit(cache=CACHE, parallel=True)
+@kernel
 def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_start, t_end):
     """Backward recursion of the exact method on (SoC level, previous slot, steps since the last shift).
 
@@ -390,14 +412,15 @@ def backward(cost, block_of_level, k_lo, v_next, drive, best_slot, best_k, t_sta
     x = v_next.shape[0]
     nt = drive.min_gap + 1
     v = np.empty((x, ns, nt))
-    parts = PARALLEL_PARTS if x >= 64 * PARALLEL_PARTS else 1
-    inner = np.empty((parts, ns, nt))  # scratch per part: the parts of a step run in parallel
+    inner = np.empty((ns, nt))  # scratch: the inner minimum of one state
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        for part in prange(parts):  # a few contiguous ranges of states, one per core
-            evaluated += _backward_states(t, part * x // parts, (part + 1) * x // parts, cost, block_of_level, k_lo,
-                                          v_next, drive, inner[part], v, best_slot, best_k)
-        v_next[:, :, :] = v
+        for i in range(x):
+            evaluated += _backward_state(t, i, cost, block_of_level, k_lo, v_next, drive, inner, v, best_slot, best_k)
+        for i in range(x):  # element by element: a slice assignment compiles numba's shape-error formatting (5 s)
+            for s in range(ns):
+                for tau in range(nt):
+                    v_next[i, s, tau] = v[i, s, tau]
     return evaluated
 
 
@@ -415,7 +438,7 @@ class Boundary(NamedTuple):
     control: np.ndarray
 
 
-@njit(cache=CACHE)
+@kernel
 def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
     """V at s_next: linear between grid nodes (:func:`_interp_value`); inf below the boundary line
     b_soc; in the cell the boundary cuts, linear between the boundary point (b_soc, b_value) and
@@ -437,7 +460,7 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
     return b_value + (s_next - b_soc) / (s_node - b_soc) * (v_next[j + 1] - b_value)
 
 
-@njit(cache=CACHE)
+@kernel
 def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b_value):
     nc = controls.cost_g.shape[1]
     best = INF
@@ -461,13 +484,13 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b
     return best, best_c, n_eval
 
 
-@njit(cache=CACHE)
+@kernel
 def _most_charge(t, soc, controls, curve, limits, dt):
     """The largest SoC change any control of step t makes from soc, and the cheapest control
     that makes it: (dsoc, control); (-inf, -1) if none is feasible."""
-    u = np.interp(soc, curve.soc, curve.u_internal_v)
-    rc = np.interp(soc, curve.soc, curve.r_charge_ohm)
-    rd = np.interp(soc, curve.soc, curve.r_discharge_ohm)
+    u = _interp(soc, curve.soc, curve.u_internal_v)
+    rc = _interp(soc, curve.soc, curve.r_charge_ohm)
+    rd = _interp(soc, curve.soc, curve.r_discharge_ohm)
     best = -INF
     best_c = -1
     for c in range(controls.cost_g.shape[1]):
@@ -483,7 +506,7 @@ def _most_charge(t, soc, controls, curve, limits, dt):
     return best, best_c
 
 
-@njit(cache=CACHE)
+@kernel
 def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
     """The boundary line's SoC at step t (see grid_backward): the lowest SoC from which the most
     charging decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C))
@@ -513,14 +536,14 @@ def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
         boundary.control[t] = c_max
 
 
-@njit(cache=CACHE)
+@kernel
 def boundary_line(controls, curve, limits, dt, boundary, s0, s_top):
     """The boundary line's SoC for every step, from the end backwards (it needs no cost-to-go)."""
     for t in range(controls.cost_g.shape[0] - 1, -1, -1):
         _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top)
 
 
-@njit(cache=CACHE)
+@kernel
 def _boundary_value(t, controls, curve, limits, dt, v_next, boundary, s0, ds):
     """The cost-to-go on the boundary line at step t: the deciding control's cost and V_{t+1} where
     it lands (NaN where the boundary is the window's lower edge, a grid node)."""
@@ -529,16 +552,16 @@ def _boundary_value(t, controls, curve, limits, dt, v_next, boundary, s0, ds):
         boundary.value_lo[t] = np.nan
         return
     s_b = boundary.soc_lo[t]
-    u = np.interp(s_b, curve.soc, curve.u_internal_v)
-    rc = np.interp(s_b, curve.soc, curve.r_charge_ohm)
-    rd = np.interp(s_b, curve.soc, curve.r_discharge_ohm)
+    u = _interp(s_b, curve.soc, curve.u_internal_v)
+    rc = _interp(s_b, curve.soc, curve.r_charge_ohm)
+    rd = _interp(s_b, curve.soc, curve.r_discharge_ohm)
     ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
     s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
     boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, s0, ds, max(s_land, boundary.soc_lo[t + 1]),
                                                                   boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
 
 
-@njit(cache=CACHE)
+@kernel
 def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, dt, values, boundary, t_start, t_end):
     """DPM-style backward recursion with the control on a grid and linear interpolation of V,
     with the boundary line of the feasible region.
@@ -570,7 +593,7 @@ def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, 
     return evaluated
 
 
-@njit(cache=CACHE)
+@kernel
 def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, curve_rd, limits, dt, values, boundary,
                  choice, soc_path):
     """Forward pass at the actual (off-grid) SoC: the best control against the stored V_{t+1}."""
@@ -580,9 +603,9 @@ def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, cu
     soc = soc_start
     soc_path[0] = soc
     for t in range(n):
-        u = np.interp(soc, curve_soc, curve_u)
-        rc = np.interp(soc, curve_soc, curve_rc)
-        rd = np.interp(soc, curve_soc, curve_rd)
+        u = _interp(soc, curve_soc, curve_u)
+        rc = _interp(soc, curve_soc, curve_rc)
+        rd = _interp(soc, curve_soc, curve_rd)
         best, best_c, ne = _grid_best(t, soc, controls, u, rc, rd, limits, dt, values[t + 1], s0, ds,
                                       boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
         choice[t] = best_c
@@ -620,7 +643,7 @@ class Choice(NamedTuple):
     soc: np.ndarray
 
 
-@njit(cache=CACHE, inline="always")
+@kernel
 def _interp_value(v, y):
     """V at the real-valued level index y (linear); inf outside the grid or next to an inf node."""
     x = v.shape[0]
@@ -641,7 +664,7 @@ def _interp_value(v, y):
     return v[j] + a * (v[j + 1] - v[j])
 
 
-@njit(cache=CACHE)
+@kernel
 def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_power_w, max_discharge_power_w, soc_min,
                    soc_max, kind, v_row, s0, ds, b_soc, b_value, price, target, end_lo, end_hi):
     """A causal controller's decision against a cost-to-go: the index of the candidate (CO2 rate
@@ -651,9 +674,9 @@ def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_powe
     grid values v_row (with their boundary point), 1 the price line price (target - SoC), 2 the
     end window [end_lo, end_hi] (0 inside, inf outside). The same numbers, in the same order of
     operations, as workbench.control.strategies.feasible_candidates and CostToGo.at."""
-    u = np.interp(soc, curve.soc, curve.u_internal_v)
-    rc = np.interp(soc, curve.soc, curve.r_charge_ohm)
-    rd = np.interp(soc, curve.soc, curve.r_discharge_ohm)
+    u = _interp(soc, curve.soc, curve.u_internal_v)
+    rc = _interp(soc, curve.soc, curve.r_charge_ohm)
+    rd = _interp(soc, curve.soc, curve.r_discharge_ohm)
     chg, dis = _limits_at(limits, soc)
     q = limits.capacity_as
     eta = limits.coulombic_efficiency
@@ -680,7 +703,7 @@ def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_powe
     return k_best
 
 
-@njit(cache=CACHE)
+@kernel
 def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now, s0, ds,
                   boundary):
     nf = fixed.count[t]
@@ -720,7 +743,7 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
     return evaluated
 
 
-@njit(cache=CACHE, parallel=True)
+@kernel
 def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, extremes, curve, limits, dt, s0, ds,
                    boundary, t_start, t_end, level_first, level_end):
     """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
@@ -738,19 +761,17 @@ def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, 
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
         i0, i1 = level_first[t], level_end[t]
-        values[t, :i0] = INF
-        values[t, i1:] = INF
-        parts = PARALLEL_PARTS if i1 - i0 >= 64 * PARALLEL_PARTS else 1
-        for part in prange(parts):  # the boundary's SoC is known (boundary_line); part 0 adds its value
-            if part == 0:
-                _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)
-            evaluated += _mixed_states(t, i0 + part * (i1 - i0) // parts, i0 + (part + 1) * (i1 - i0) // parts, cost,
-                                       k_span, block_of_level, k_lo, substeps, fixed, values[t + 1], values[t], s0, ds,
-                                       boundary)
+        for i in range(i0):  # element by element: a slice assignment compiles more code
+            values[t, i] = INF
+        for i in range(i1, values.shape[1]):
+            values[t, i] = INF
+        _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)  # its SoC: boundary_line
+        evaluated += _mixed_states(t, i0, i1, cost, k_span, block_of_level, k_lo, substeps, fixed, values[t + 1], values[t],
+                                   s0, ds, boundary)
     return evaluated
 
 
-@njit(cache=CACHE, inline="always")
+@kernel(inline=True)
 def _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta, i_hi, i_lo, win, motor, engine, elec, dt):
     """A continuous decision from SoC s that lands on the real-valued level index y: its current
     (eq. 2.8 solved for I), cost and motor torque; (total cost with V, te, current, cost)."""
@@ -763,7 +784,7 @@ def _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta, i_hi,
     return cost + v_land, te, ik, cost
 
 
-@njit(cache=CACHE)
+@kernel
 def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, elec, fixed, fixed_column, fixed_mode,
                   fixed_torque, curve, limits, dt, sublevels, boundary, out):
     """Forward pass of the mixed method at the actual SoC with the tabulated U_i(SoC), R_i(SoC):
@@ -783,9 +804,9 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
     s = soc_start
     out.soc[0] = s
     for t in range(n):
-        u = np.interp(s, curve.soc, curve.u_internal_v)
-        rc = np.interp(s, curve.soc, curve.r_charge_ohm)
-        rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
+        u = _interp(s, curve.soc, curve.u_internal_v)
+        rc = _interp(s, curve.soc, curve.r_charge_ohm)
+        rd = _interp(s, curve.soc, curve.r_discharge_ohm)
         chg, dis = _limits_at(limits, s)
         v_next = values[t + 1]
         best = INF
@@ -874,7 +895,7 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
     return n
 
 
-@njit(cache=CACHE)
+@kernel
 def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
     """The SoC a sequence of battery terminal powers gives in the continuous model: eq. 2.10 at
     the SoC reached so far (U_i(SoC), R_i(SoC) as tabulated), eq. 2.8 with the coulombic
@@ -885,9 +906,9 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
     soc[0] = s
     first_bad = n
     for t in range(n):
-        u = np.interp(s, curve.soc, curve.u_internal_v)
-        rc = np.interp(s, curve.soc, curve.r_charge_ohm)
-        rd = np.interp(s, curve.soc, curve.r_discharge_ohm)
+        u = _interp(s, curve.soc, curve.u_internal_v)
+        rc = _interp(s, curve.soc, curve.r_charge_ohm)
+        rd = _interp(s, curve.soc, curve.r_discharge_ohm)
         ib = _battery_current(u, rc, rd, battery_power_w[t])
         if not _current_ok(ib, limits, s):
             if first_bad == n:
@@ -900,12 +921,12 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
     return first_bad
 
 
-@njit(cache=CACHE, parallel=True)
+@kernel
 def fixed_level_steps(count, battery_power_w, blocks, levels, limits, out):
     """The real-valued level step of every fixed decision from every voltage block: eq. 2.10 with
     the block's U_i and R_i, eq. 4.1 inverted; NaN beyond the pack's limits. out (n, B, F)."""
     n, n_blk, nf = out.shape
-    for t in prange(n):
+    for t in range(n):
         for b in range(n_blk):
             for f in range(nf):
                 if f >= count[t]:
