@@ -36,3 +36,65 @@ def test_the_kernels_interpolation_gives_np_interp_bit_for_bit():
                 assert np.array_equal(ours, reference, equal_nan=True), (x, xp, fp, ours, reference)
             checked += 1
     assert checked > 1500
+
+
+DRIVER = r"""
+import json, sys
+lines = []
+if sys.argv[1] == "python":  # the Python API, then the command line, in one process
+    from workbench import optimize
+    optimize(progress=lines.append, with_reference=False)
+    from workbench.solvers import kernels
+    lines.append("AFTER_PYTHON " + json.dumps(sorted(n for n, d in vars(kernels).items() if getattr(d, "signatures", None))))
+    print("\n".join(lines), flush=True)
+from workbench.cli import main
+rc = main(["optimize"])
+from workbench.solvers import kernels
+print("KERNELS " + json.dumps({n: [len(d.signatures), sum(d.stats.cache_misses.values())]
+                               for n, d in vars(kernels).items() if getattr(d, "signatures", None)}), flush=True)
+sys.exit(rc)
+"""
+MESSAGE = "compiling the solver kernels (once per installation, about "
+
+
+def _kernels_line(text):
+    import json
+
+    return json.loads(next(line for line in text.splitlines() if line.startswith("KERNELS "))[len("KERNELS "):])
+
+
+def test_the_first_call_says_it_compiles_the_kernels_once_and_a_second_process_compiles_nothing(tmp_path):
+    """With an empty numba cache `workbench optimize` says, before the wait, that it compiles the
+    kernels; it compiles each kernel once (one specialisation) and only those its two methods
+    (the default and the paper's grid) need. A second process on that cache says nothing of it
+    and compiles nothing; the mixed method alone loads none of the exact method's kernels."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "numba"), WORKBENCH_PROGRESS="0")
+    env.pop("NUMBA_DISABLE_JIT", None)
+    cold = subprocess.run([sys.executable, "-c", DRIVER, "cli"], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    assert cold.returncode == 0, cold.stdout
+    out = cold.stdout
+    assert out.count(MESSAGE) == 1, out
+    said = out.index(MESSAGE)
+    seconds = float(out[said + len(MESSAGE):].split(" s)")[0])
+    assert 1 <= seconds <= 60
+    assert said < out.index("NEDC: 2360 steps") < out.index("Optimal operation")  # before the wait, not after
+    compiled = _kernels_line(out)
+    assert all(n_sigs == 1 for n_sigs, _ in compiled.values()), compiled  # no second specialisation of any kernel
+    needed = set(kernels.SOLVE_KERNELS["mixed"]) | set(kernels.SOLVE_KERNELS["exact"])
+    assert needed <= set(compiled)
+    assert not {"grid_backward", "grid_forward", "best_candidate", "reachable_levels"} & set(compiled)
+
+    warm = subprocess.run([sys.executable, "-c", DRIVER, "python"], env=env, stdout=subprocess.PIPE,
+                          stderr=subprocess.STDOUT, text=True)
+    assert warm.returncode == 0, warm.stdout
+    assert MESSAGE not in warm.stdout and "compiling" not in warm.stdout
+    after_python = next(line for line in warm.stdout.splitlines() if line.startswith("AFTER_PYTHON "))
+    assert "mixed_forward" in after_python and '"backward"' not in after_python  # the mixed method alone
+    assert all(misses == 0 for _, misses in _kernels_line(warm.stdout).values())  # everything from the cache
+    assert [line for line in warm.stdout.splitlines() if line.startswith("  CO2 ")] == \
+           [line for line in out.splitlines() if line.startswith("  CO2 ")]

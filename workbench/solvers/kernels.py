@@ -766,8 +766,8 @@ def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, 
         for i in range(i1, values.shape[1]):
             values[t, i] = INF
         _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)  # its SoC: boundary_line
-        evaluated += _mixed_states(t, i0, i1, cost, k_span, block_of_level, k_lo, substeps, fixed, values[t + 1], values[t],
-                                   s0, ds, boundary)
+        evaluated += _mixed_states(t, i0, i1, cost, k_span, block_of_level, k_lo, substeps, fixed, values[t + 1],
+                                   values[t], s0, ds, boundary)
     return evaluated
 
 
@@ -936,3 +936,43 @@ def fixed_level_steps(count, battery_power_w, blocks, levels, limits, out):
                                       battery_power_w[t, f])
                 ok = _current_within(ib, blocks.max_charge_current_a[b], blocks.max_discharge_current_a[b])
                 out[t, b, f] = _level_of_current(ib, levels) if ok else np.nan
+
+
+# =============================================================================================
+# What a solve compiles, and saying so before the wait
+# =============================================================================================
+# The kernels each method's solve calls (optimize() with its replay), and the compile time of
+# each on the reference machine (2 cores, numba 0.68; the CPU seconds of its first call on an
+# empty cache, callees included where it compiles them first: benchmarks/bench_compile.py).
+SOLVE_KERNELS = {
+    "mixed": ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward", "_grid_value",
+              "replay_soc"),
+    "exact": ("exact_stage_costs", "backward", "replay_soc"),
+    "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
+}
+COMPILE_S = {"exact_stage_costs": 2.0, "fixed_level_steps": 0.3, "boundary_line": 1.2, "mixed_backward": 1.5,
+             "mixed_forward": 3.0, "_grid_value": 0.4, "replay_soc": 0.3, "backward": 1.0, "grid_backward": 1.5,
+             "grid_forward": 1.0}
+_announced: set[str] = set()
+
+
+def announce_compilation(methods, say) -> float:
+    """Say "compiling the solver kernels (once per installation, about N s)" through ``say`` (a
+    callable taking a line; None: nothing is said) if the solves of ``methods`` (names of
+    workbench.solvers.METHODS) need a kernel that is neither compiled in this process nor held
+    by numba's cache (workbench.solvers.jit.is_ready). N is the reference machine's compile time
+    of the missing kernels. Said once per process for each kernel. Returns N (0.0: nothing to
+    compile, or already said)."""
+    from . import jit
+
+    if say is None:
+        return 0.0
+    names = sorted({k for m in methods for k in SOLVE_KERNELS.get(m, ())} - _announced)
+    todo = [n for n in names if not jit.is_ready(globals()[n])]
+    _announced.update(names)
+    if not todo:
+        return 0.0
+    seconds = sum(COMPILE_S.get(n, 1.0) for n in todo)
+    where = "once per installation" if jit.CACHE else "in every process: no folder for numba's cache"
+    say(f"compiling the solver kernels ({where}, about {max(1, round(seconds))} s)")
+    return seconds

@@ -121,6 +121,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     s = problem.settings
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
+    kernels.announce_compilation((s.method,), progress)
     result = _solve(problem, say, started)
     if s.error_estimate or converge_g_per_km is not None:
         estimate_error(problem, result, say)
