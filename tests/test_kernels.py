@@ -98,3 +98,55 @@ def test_the_first_call_says_it_compiles_the_kernels_once_and_a_second_process_c
     assert all(misses == 0 for _, misses in _kernels_line(warm.stdout).values())  # everything from the cache
     assert [line for line in warm.stdout.splitlines() if line.startswith("  CO2 ")] == \
            [line for line in out.splitlines() if line.startswith("  CO2 ")]
+
+
+def test_an_optimisation_starts_no_thread_pool_so_no_thread_spins_beside_other_work():
+    """The kernels run on one thread each (no numba parallel loops): an optimisation never starts
+    numba's thread pool, whose OpenMP threads spun while they waited and made the default 2-9
+    times slower than one thread on a busy machine."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("from workbench import optimize; r = optimize(with_reference=False); "
+            "import numba.np.ufunc.parallel as p; print(p._is_initialized, round(r.co2_g_per_km, 3))")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.split() == ["False", "80.245"]
+
+
+def test_the_coarser_solves_run_beside_the_main_one_only_where_a_core_is_free(monkeypatch):
+    """Side by side or one after the other, the error estimate is the same to the last bit; the
+    coarser solves get a second thread only where the process may use two cores that other work
+    leaves free (a busy machine: one thread), and NUMBA_NUM_THREADS=1 keeps them in the caller's."""
+    import importlib
+
+    from workbench import optimize
+    from workbench.solvers import jit
+
+    entry = importlib.import_module("workbench.solvers.optimize")  # the module (the package exports the function)
+
+    monkeypatch.setattr(jit.os, "sched_getaffinity", lambda pid: {0, 1}, raising=False)
+    monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
+    monkeypatch.setattr(jit, "_other_runnable", lambda: 0.0)
+    assert jit.threads() == 2
+    monkeypatch.setattr(jit, "_other_runnable", lambda: 1.0)  # one core taken by other work
+    assert jit.threads() == 1
+    monkeypatch.setattr(jit, "_other_runnable", lambda: 7.0)  # a busy machine
+    assert jit.threads() == 1
+    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
+    assert jit.threads() == 1
+
+    started = []
+    real = entry.coarse_solves_beside
+    monkeypatch.setattr(entry, "coarse_solves_beside", lambda problem: started.append(real(problem)) or started[-1])
+    results = {}
+    for n_threads in (2, 1):
+        monkeypatch.setattr(jit, "threads", lambda: n_threads)
+        results[n_threads] = optimize(with_reference=False)
+    assert started[0] is not None and started[1] is None  # a thread for the coarser solves, then none
+    side, serial = results[2], results[1]
+    assert side.resolution_study == serial.resolution_study
+    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.1527, abs=1e-4)
+    assert np.array_equal(side.soc, serial.soc) and side.co2_g == serial.co2_g

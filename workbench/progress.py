@@ -4,18 +4,35 @@ nobody watches.
 A bar is drawn on stderr when stderr is a terminal; ``WORKBENCH_PROGRESS=1`` forces bars (for a
 terminal that does not say it is one), ``WORKBENCH_PROGRESS=0`` silences them. In notebooks and
 papermill reports stderr is no terminal, so they stay clean. Lines said while a bar is drawn go
-through :func:`say`, so that they do not tear the bar.
+through :func:`say`, so that they do not tear the bar. Work run in a thread beside other work that
+draws its own bars runs :func:`silenced` (one bar at a time on a line).
 """
 
 from __future__ import annotations
 
 import os
 import sys
+import threading
+from contextlib import contextmanager
 
 ENV = "WORKBENCH_PROGRESS"
+_thread = threading.local()
+
+
+@contextmanager
+def silenced():
+    """Inside the block, the calling thread draws no bars (:func:`enabled` is False for it)."""
+    before = getattr(_thread, "silenced", False)
+    _thread.silenced = True
+    try:
+        yield
+    finally:
+        _thread.silenced = before
 
 
 def enabled() -> bool:
+    if getattr(_thread, "silenced", False):
+        return False
     flag = os.environ.get(ENV, "").strip().lower()
     if flag in ("1", "true", "yes", "on"):
         return True

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import os
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -100,3 +101,40 @@ def is_ready(dispatcher) -> bool:
 def missing(dispatchers) -> list:
     """The dispatchers of ``dispatchers`` that a call would compile (see :func:`is_ready`)."""
     return [d for d in dispatchers if not is_ready(d)]
+
+
+def _other_runnable() -> float:
+    """The tasks other than the caller that want a core now: the runnable tasks of /proc/loadavg
+    (the median of three looks 1 ms apart) less the caller; where there is no such file, the
+    1-minute load average."""
+    try:
+        counts = []
+        for look in range(3):
+            if look:
+                time.sleep(0.001)
+            with open("/proc/loadavg") as f:
+                counts.append(int(f.read().split()[3].split("/")[0]))
+        return float(sorted(counts)[1] - 1)
+    except (OSError, ValueError, IndexError):
+        try:
+            return os.getloadavg()[0]
+        except (AttributeError, OSError):  # no load figure at all (Windows)
+            return 0.0
+
+
+def threads() -> int:
+    """How many solves may run side by side in this process now (threads, the kernels releasing
+    the GIL). NUMBA_NUM_THREADS if set (1, as the workers of a study set it, runs everything in
+    the calling thread); else the cores this process may run on that other work leaves free at
+    this moment, at least 1. A busy machine so gets one thread: two threads of one process that
+    hand the GIL to each other are slower there than one, as each waits for the other to be
+    scheduled (benchmarks/bench_threads.py). The kernels themselves run on one thread each."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cores = os.cpu_count() or 1
+    if os.environ.get("NUMBA_NUM_THREADS", "").strip():
+        from numba import config
+
+        return max(1, min(int(config.NUMBA_NUM_THREADS), cores))
+    return max(1, min(cores, int(cores - _other_runnable() + 1e-9)))

@@ -4,7 +4,9 @@ with its discretisation error estimate and checked by a forward replay of its de
 from __future__ import annotations
 
 import os
+import threading
 import time
+from concurrent.futures import Future
 from dataclasses import replace
 
 import numpy as np
@@ -122,9 +124,11 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
     kernels.announce_compilation((s.method,), progress)
+    estimating = s.error_estimate or converge_g_per_km is not None
+    coarse = coarse_solves_beside(problem) if estimating else None  # in a second thread where cores allow
     result = _solve(problem, say, started)
-    if s.error_estimate or converge_g_per_km is not None:
-        estimate_error(problem, result, say)
+    if estimating:
+        estimate_error(problem, result, say, coarse)
         while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
                and result.error_estimate_g_per_km > converge_g_per_km):
             finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
@@ -154,7 +158,7 @@ def _set_estimate(result):
     result.error_estimate_g_per_km = max(abs(a - b) for a, b in zip(j, j[1:])) if len(j) >= 3 else None
 
 
-def estimate_error(problem: Problem, result: OptimizationResult, say=None):
+def estimate_error(problem: Problem, result: OptimizationResult, say=None, coarse: Future | None = None):
     """The discretisation error estimate of a result: the same method at half and at a quarter of
     the resolution (``Solver.coarser``), and the larger of the two changes of g CO2/km,
 
@@ -163,30 +167,70 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None):
     The optimum is flat and not convex (different gear and mode sequences cost nearly the same),
     so J changes unevenly with the resolution; the larger of two changes covers that (tested
     against fine solves in tests/test_trust.py). The coarser solves share the problem and cost
-    about a third of the main one. Writes ``result.resolution_study`` and
+    about a third of the main one; ``coarse`` (from :func:`coarse_solves_beside`) holds them
+    solved beside the main one. Writes ``result.resolution_study`` and
     ``result.error_estimate_g_per_km`` (None if a coarser resolution is infeasible)."""
-    cls = solver(problem.settings.method)
-    rows = [_study_row(result)]
-    settings = problem.settings
-    km = problem.required.distance_m * KM_PER_M
-    for _ in range(2):
-        settings = cls.coarser(settings)
-        try:
-            coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
-        except (InfeasibleError, InputError) as e:
-            result.resolution_study = rows
-            result.error_estimate_g_per_km = None
-            result.counts["error_estimate_note"] = f"{settings.soc_levels} levels: {e}"
-            return result
-        rows.append({"soc_levels": settings.soc_levels,
-                     "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km})
+    coarser, note = coarse.result() if coarse is not None else coarse_solves(problem)
+    rows = [_study_row(result), *coarser]
     result.resolution_study = rows
+    if note is not None:
+        result.error_estimate_g_per_km = None
+        result.counts["error_estimate_note"] = note
+        return result
     _set_estimate(result)
     if say:
         say("error estimate: " + ", ".join(f"{r['soc_levels']} levels {r['co2_g_per_km']:.4f}" for r in rows)
             + f" g/km -> +- {result.error_estimate_g_per_km:.4f} g/km")
     return result
+
+
+def coarse_solves(problem: Problem) -> tuple[list, str | None]:
+    """The coarser rows of the resolution study (see :func:`estimate_error`): the problem's method
+    at half and at a quarter of its resolution. (rows, None), or (the rows so far, why not) where
+    a coarser resolution cannot be solved."""
+    cls = solver(problem.settings.method)
+    settings = problem.settings
+    km = problem.required.distance_m * KM_PER_M
+    rows = []
+    for _ in range(2):
+        settings = cls.coarser(settings)
+        try:
+            coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
+        except (InfeasibleError, InputError) as e:
+            return rows, f"{settings.soc_levels} levels: {e}"
+        rows.append({"soc_levels": settings.soc_levels,
+                     "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
+                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km})
+    return rows, None
+
+
+SIDE_BY_SIDE_MAX_STATES = 5e7  # steps x levels: a larger problem solves its coarser ones after it (memory)
+
+
+def coarse_solves_beside(problem: Problem) -> Future | None:
+    """:func:`coarse_solves` started in a second thread, to run beside the main solve (the kernels
+    release the GIL), where this process may use more than one core (workbench.solvers.jit.threads)
+    and the problem is not so large that the tables of both at once matter; None otherwise (they
+    are then solved after it). The numbers are those of the solves one after the other; the
+    thread draws no progress bars and is not waited for at exit (an interrupted run ends at
+    once). Returns a Future of (rows, note)."""
+    from .. import progress
+    from .jit import threads
+
+    if threads() < 2 or problem.required.n_steps * (problem.settings.soc_levels + 1) > SIDE_BY_SIDE_MAX_STATES:
+        return None
+    problem.windows.extreme_decisions  # computed once, here, not by both threads at a time
+    future = Future()
+
+    def run():
+        try:
+            with progress.silenced():
+                future.set_result(coarse_solves(problem))
+        except BaseException as e:  # handed to the caller, which raises it as the solves in turn would
+            future.set_exception(e)
+
+    threading.Thread(target=run, name="workbench: coarser solves of the error estimate", daemon=True).start()
+    return future
 
 
 def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
