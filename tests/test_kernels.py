@@ -1,10 +1,11 @@
-"""The kernels' compilation: what they compute does not depend on how they are compiled."""
+"""The kernels: compiled once, quickly, and only those a call needs, said before the wait; the same numbers
+however they are compiled and however many threads solve."""
 
 import numpy as np
 import pytest
 from numba import njit
 
-from workbench.solvers import kernels
+from workbench.solvers import jit, kernels
 
 
 @njit
@@ -85,7 +86,7 @@ def test_the_first_call_says_it_compiles_the_kernels_once_and_a_second_process_c
     assert said < out.index("NEDC: 2360 steps") < out.index("Optimal operation")  # before the wait, not after
     compiled = _kernels_line(out)
     assert all(n_sigs == 1 for n_sigs, _ in compiled.values()), compiled  # no second specialisation of any kernel
-    needed = set(kernels.SOLVE_KERNELS["mixed"]) | set(kernels.SOLVE_KERNELS["exact"])
+    needed = set(jit.SOLVE_KERNELS["mixed"]) | set(jit.SOLVE_KERNELS["exact"])
     assert needed <= set(compiled)
     assert not {"grid_backward", "grid_forward", "best_candidate", "reachable_levels"} & set(compiled)
 

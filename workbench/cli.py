@@ -208,7 +208,7 @@ def cmd_optimize(a) -> int:
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
                         prescribed_gears=a.prescribed_gears, kinematics=a.kinematics)
     say = None if a.quiet else say_line
-    from .solvers.kernels import announce_compilation
+    from .solvers.jit import announce_compilation
 
     paper_grid = not a.no_paper_grid and settings.chosen_method != "exact" and not settings.is_augmented
     announce_compilation((settings.chosen_method, "exact") if paper_grid else (settings.chosen_method,), say)

@@ -138,3 +138,45 @@ def threads() -> int:
 
         return max(1, min(int(config.NUMBA_NUM_THREADS), cores))
     return max(1, min(cores, int(cores - _other_runnable() + 1e-9)))
+
+
+# =============================================================================================
+# What a solve compiles, and saying so before the wait
+# =============================================================================================
+# The kernels (in workbench.solvers.kernels) each method's solve calls, optimize()'s replay
+# included, and the compile time of each: CPU seconds of its first call on an empty cache, its
+# callees included where it compiles them first, on the reference machine (2 cores at load 5,
+# numba 0.68; benchmarks/bench_compile.py). Kept here, not in kernels.py: any change to that file
+# makes numba compile every kernel again.
+SOLVE_KERNELS = {
+    "mixed": ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward", "_grid_value",
+              "replay_soc"),
+    "exact": ("exact_stage_costs", "backward", "replay_soc"),
+    "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
+}
+COMPILE_S = {"exact_stage_costs": 3.4, "fixed_level_steps": 0.45, "boundary_line": 2.0, "mixed_backward": 2.6,
+             "mixed_forward": 4.7, "_grid_value": 0.3, "replay_soc": 0.4, "backward": 1.6, "grid_backward": 4.0,
+             "grid_forward": 0.6}
+_announced: set[str] = set()
+
+
+def announce_compilation(methods, say) -> float:
+    """Say "compiling the solver kernels (once per installation, about N s)" through ``say`` (a
+    callable taking a line; None: nothing is said) if the solves of ``methods`` (names of
+    workbench.solvers.METHODS) need a kernel that is neither compiled in this process nor held
+    by numba's cache (:func:`is_ready`). N is the reference machine's compile time of the missing
+    kernels (COMPILE_S). Said once per process for each kernel. Returns N (0.0: nothing to compile,
+    already said, or ``say`` None)."""
+    from . import kernels
+
+    if say is None:
+        return 0.0
+    names = sorted({k for m in methods for k in SOLVE_KERNELS.get(m, ())} - _announced)
+    todo = [n for n in names if not is_ready(getattr(kernels, n))]
+    _announced.update(names)
+    if not todo:
+        return 0.0
+    seconds = sum(COMPILE_S.get(n, 1.0) for n in todo)
+    where = "once per installation" if CACHE else "in every process: no folder for numba's cache"
+    say(f"compiling the solver kernels ({where}, about {max(1, round(seconds))} s)")
+    return seconds

@@ -18,7 +18,7 @@ from ..models.longitudinal import check_driveable, required_torques
 from ..models.powertrain import prescribe_gears, windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle
 from ..units import KM_PER_M
-from . import kernels, resolution
+from . import jit, kernels, resolution
 from .base import Problem, final_ceiling, final_target
 from .grid import battery_limits
 from .registry import solver
@@ -123,7 +123,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     s = problem.settings
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
-    kernels.announce_compilation((s.method,), progress)
+    jit.announce_compilation((s.method,), progress)
     estimating = s.error_estimate or converge_g_per_km is not None
     coarse = coarse_solves_beside(problem) if estimating else None  # in a second thread where cores allow
     result = _solve(problem, say, started)
