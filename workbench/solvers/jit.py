@@ -1,4 +1,5 @@
-"""numba's cache, placed where it can be written.
+"""numba for the kernels: the cache placed where it can be written, the one decorator, what a call
+would compile (said before the wait), and how many threads may solve side by side.
 
 numba caches compiled kernels next to the source file (inside ``site-packages`` for an installed
 package) or in a user-wide folder, and fails at import ("cannot cache function ... no locator
@@ -9,8 +10,9 @@ available") where neither is writable. Here the cache goes to, in this order:
 3. nowhere: the kernels compile in every process, with one warning.
 
 Import this module before any kernel is decorated. :func:`kernel` is the decorator of every
-kernel; :func:`missing` tells which kernels a call would compile (neither compiled in this process
-nor in the cache), so that a caller can say so before the wait.
+kernel; :func:`announce_compilation` says "compiling the solver kernels ..." where a call needs a
+kernel neither compiled in this process nor in the cache (:func:`is_ready`); :func:`threads` is
+the number of solves that may run side by side now.
 """
 
 from __future__ import annotations
@@ -98,11 +100,6 @@ def is_ready(dispatcher) -> bool:
         return False
 
 
-def missing(dispatchers) -> list:
-    """The dispatchers of ``dispatchers`` that a call would compile (see :func:`is_ready`)."""
-    return [d for d in dispatchers if not is_ready(d)]
-
-
 def _other_runnable() -> float:
     """The tasks other than the caller that want a core now: the runnable tasks of /proc/loadavg
     (the median of three looks 1 ms apart) less the caller; where there is no such file, the
@@ -133,10 +130,15 @@ def threads() -> int:
         cores = len(os.sched_getaffinity(0))
     except (AttributeError, OSError):  # not on Linux
         cores = os.cpu_count() or 1
-    if os.environ.get("NUMBA_NUM_THREADS", "").strip():
-        from numba import config
+    given = os.environ.get("NUMBA_NUM_THREADS", "").strip()
+    if given:
+        try:
+            n = int(given)
+        except ValueError:  # numba refuses it at import; here: numba's own count
+            from numba import config
 
-        return max(1, min(int(config.NUMBA_NUM_THREADS), cores))
+            n = int(config.NUMBA_NUM_THREADS)
+        return max(1, min(n, cores))
     return max(1, min(cores, int(cores - _other_runnable() + 1e-9)))
 
 
