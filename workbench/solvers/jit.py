@@ -1,4 +1,5 @@
-"""numba's cache, placed where it can be written.
+"""numba for the kernels: the cache placed where it can be written, the one decorator, what a call
+would compile (said before the wait), and how many threads may solve side by side.
 
 numba caches compiled kernels next to the source file (inside ``site-packages`` for an installed
 package) or in a user-wide folder, and fails at import ("cannot cache function ... no locator
@@ -8,13 +9,17 @@ available") where neither is writable. Here the cache goes to, in this order:
 2. the user cache folder ``$XDG_CACHE_HOME/workbench/numba`` (``~/.cache/workbench/numba``);
 3. nowhere: the kernels compile in every process, with one warning.
 
-Import this module before any kernel is decorated.
+Import this module before any kernel is decorated. :func:`kernel` is the decorator of every
+kernel; :func:`announce_compilation` says "compiling the solver kernels ..." where a call needs a
+kernel neither compiled in this process nor in the cache (:func:`is_ready`); :func:`threads` is
+the number of solves that may run side by side now.
 """
 
 from __future__ import annotations
 
 import os
 import tempfile
+import time
 import warnings
 from pathlib import Path
 
@@ -49,3 +54,131 @@ else:
     warnings.warn("workbench: no writable folder for numba's cache (set NUMBA_CACHE_DIR to one); the kernels are "
                   "compiled in every process, which adds a few seconds to the first optimisation", RuntimeWarning,
                   stacklevel=2)
+
+
+def kernel(function=None, *, inline: bool = False):
+    """numba's ``njit`` with the options every kernel of :mod:`.kernels` takes.
+
+    * ``cache``: compiled once per installation (see :data:`CACHE_DIR`);
+    * ``nogil``: a kernel releases the GIL, so that solves can run side by side in threads;
+    * ``error_model="numpy"``: division follows IEEE (inf or NaN on a zero divisor, which the
+      solvers' validation excludes) instead of a test and a ZeroDivisionError around every
+      division: the mixed method's backward recursion runs 30-45 % faster, with the same numbers;
+    * no ``parallel``: compiling numba's parallel loops took more than half of the first call's
+      compile time, and its OpenMP threads spin on a busy machine (benchmarks/README.md);
+    * ``inline=True``: numba inlines the function into every caller. Only for helpers that take
+      the large groups of arrays (KernelWindows, MotorRows, ...) inside the hot loops: called,
+      they make those loops 3-7 times slower. Helpers of a few numbers and arrays are called
+      (as fast, measured), which compiles each once instead of once per call site.
+
+    Use as ``@kernel`` or ``@kernel(inline=True)``.
+    """
+    from numba import njit
+
+    options = dict(cache=CACHE, nogil=True, error_model="numpy")
+    if inline:
+        options["inline"] = "always"
+    decorate = njit(**options)
+    return decorate if function is None else decorate(function)
+
+
+def is_ready(dispatcher) -> bool:
+    """True if calling ``dispatcher`` (a kernel) needs no compilation: it has a specialisation in
+    this process, or numba's cache holds one made from the same source, by the same numba and
+    Python, for this CPU (the entries numba itself would load). Reads the kernel's cache index
+    only; False where the cache cannot be read."""
+    if dispatcher.signatures:
+        return True
+    cache = getattr(dispatcher, "_cache", None)
+    index_file = getattr(cache, "_cache_file", None)
+    if index_file is None:  # no cache (numba's NullCache)
+        return False
+    try:
+        codegen = dispatcher.targetctx.codegen()
+        return any(key == cache._index_key(key[0], codegen) for key in index_file._load_index())
+    except Exception:  # numba's private cache layout changed: assume a compilation (at worst said needlessly)
+        return False
+
+
+def _other_runnable() -> float:
+    """The tasks other than the caller that want a core now: the runnable tasks of /proc/loadavg
+    (the median of three looks 1 ms apart) less the caller; where there is no such file, the
+    1-minute load average."""
+    try:
+        counts = []
+        for look in range(3):
+            if look:
+                time.sleep(0.001)
+            with open("/proc/loadavg") as f:
+                counts.append(int(f.read().split()[3].split("/")[0]))
+        return float(sorted(counts)[1] - 1)
+    except (OSError, ValueError, IndexError):
+        try:
+            return os.getloadavg()[0]
+        except (AttributeError, OSError):  # no load figure at all (Windows)
+            return 0.0
+
+
+def threads() -> int:
+    """How many solves may run side by side in this process now (threads, the kernels releasing
+    the GIL). NUMBA_NUM_THREADS if set (1, as the workers of a study set it, runs everything in
+    the calling thread); else the cores this process may run on that other work leaves free at
+    this moment, at least 1. A busy machine so gets one thread: two threads of one process that
+    hand the GIL to each other are slower there than one, as each waits for the other to be
+    scheduled (benchmarks/bench_threads.py). The kernels themselves run on one thread each."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except (AttributeError, OSError):  # not on Linux
+        cores = os.cpu_count() or 1
+    given = os.environ.get("NUMBA_NUM_THREADS", "").strip()
+    if given:
+        try:
+            n = int(given)
+        except ValueError:  # numba refuses it at import; here: numba's own count
+            from numba import config
+
+            n = int(config.NUMBA_NUM_THREADS)
+        return max(1, min(n, cores))
+    return max(1, min(cores, int(cores - _other_runnable() + 1e-9)))
+
+
+# =============================================================================================
+# What a solve compiles, and saying so before the wait
+# =============================================================================================
+# The kernels (in workbench.solvers.kernels) each method's solve calls, optimize()'s replay
+# included, and the compile time of each: CPU seconds of its first call on an empty cache, its
+# callees included where it compiles them first, on the reference machine (2 cores at load 5,
+# numba 0.68; benchmarks/bench_compile.py). Kept here, not in kernels.py: any change to that file
+# makes numba compile every kernel again.
+SOLVE_KERNELS = {
+    "mixed": ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward", "_grid_value",
+              "replay_soc"),
+    "exact": ("exact_stage_costs", "backward", "replay_soc"),
+    "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
+}
+COMPILE_S = {"exact_stage_costs": 3.4, "fixed_level_steps": 0.45, "boundary_line": 2.0, "mixed_backward": 2.6,
+             "mixed_forward": 4.7, "_grid_value": 0.3, "replay_soc": 0.4, "backward": 1.6, "grid_backward": 4.0,
+             "grid_forward": 0.6}
+_announced: set[str] = set()
+
+
+def announce_compilation(methods, say) -> float:
+    """Say "compiling the solver kernels (once per installation, about N s)" through ``say`` (a
+    callable taking a line; None: nothing is said) if the solves of ``methods`` (names of
+    workbench.solvers.METHODS) need a kernel that is neither compiled in this process nor held
+    by numba's cache (:func:`is_ready`). N is the reference machine's compile time of the missing
+    kernels (COMPILE_S). Said once per process for each kernel. Returns N (0.0: nothing to compile,
+    already said, or ``say`` None)."""
+    from . import kernels
+
+    if say is None:
+        return 0.0
+    names = sorted({k for m in methods for k in SOLVE_KERNELS.get(m, ())} - _announced)
+    todo = [n for n in names if not is_ready(getattr(kernels, n))]
+    _announced.update(names)
+    if not todo:
+        return 0.0
+    seconds = sum(COMPILE_S.get(n, 1.0) for n in todo)
+    where = "once per installation" if CACHE else "in every process: no folder for numba's cache"
+    say(f"compiling the solver kernels ({where}, about {max(1, round(seconds))} s)")
+    return seconds

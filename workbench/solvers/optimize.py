@@ -4,7 +4,9 @@ with its discretisation error estimate and checked by a forward replay of its de
 from __future__ import annotations
 
 import os
+import threading
 import time
+from concurrent.futures import Future
 from dataclasses import replace
 
 import numpy as np
@@ -16,7 +18,7 @@ from ..models.longitudinal import check_driveable, required_torques
 from ..models.powertrain import prescribe_gears, windows
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle, ensure_valid
 from ..units import KM_PER_M
-from . import kernels, resolution
+from . import jit, kernels, resolution
 from .base import Problem, final_ceiling, final_target
 from .grid import battery_curve, battery_limits
 from .registry import solver
@@ -123,9 +125,12 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     s = problem.settings
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
+    jit.announce_compilation((s.method,), progress)
+    estimating = s.error_estimate or converge_g_per_km is not None
+    coarse = coarse_solves_beside(problem) if estimating else None  # in a second thread where cores allow
     result = _solve(problem, say, started)
-    if s.error_estimate or converge_g_per_km is not None:
-        problem, result = estimate_error(problem, result, say, started)
+    if estimating:
+        problem, result = estimate_error(problem, result, say, started, coarse)
         while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
                and result.error_estimate_g_per_km > converge_g_per_km):
             finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
@@ -195,7 +200,8 @@ def error_bound(j) -> float:
     return ERROR_BAR_FACTOR * max(abs(a - b) for a, b in zip(j, j[1:3]))
 
 
-def estimate_error(problem: Problem, result: OptimizationResult, say=None, started: float | None = None):
+def estimate_error(problem: Problem, result: OptimizationResult, say=None, started: float | None = None,
+                   coarse: Future | None = None):
     """The discretisation error estimate of a result: the same method at half and at a quarter of
     the resolution (``Solver.coarser``) and :func:`error_bound` of the three optima. The coarser
     solves share the problem and cost about a third of the main one.
@@ -213,21 +219,8 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
         The problem and the result the estimate belongs to (the refined ones after a refinement),
         with ``resolution_study`` and ``error_estimate_g_per_km`` set.
     """
-    cls = solver(problem.settings.method)
-    rows = [_study_row(result)]
-    settings = problem.settings
-    km = problem.required.distance_m * KM_PER_M
-    refused = None
-    for _ in range(2):
-        settings = cls.coarser(settings)
-        try:
-            coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
-        except (InfeasibleError, InputError) as e:
-            refused = f"{settings.soc_levels} levels: {e}"
-            break
-        rows.append({"soc_levels": settings.soc_levels,
-                     "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km, **_torque_points(settings)})
+    coarser, refused = coarse.result() if coarse is not None else coarse_solves(problem)
+    rows = [_study_row(result), *coarser]
     while refused is not None and len(rows) < 3:  # refine instead: the finer result replaces this one
         finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
         if finer.soc_levels > MAX_LEVELS:
@@ -253,6 +246,55 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
                                            + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
             + f" g/km -> the converged optimum lies at most {result.error_estimate_g_per_km:.4f} g/km below")
     return problem, result
+
+
+def coarse_solves(problem: Problem) -> tuple[list, str | None]:
+    """The coarser rows of the resolution study (see :func:`estimate_error`): the problem's method
+    at half and at a quarter of its resolution. (rows, None), or (the rows so far, why not) where
+    a coarser resolution cannot be solved."""
+    cls = solver(problem.settings.method)
+    settings = problem.settings
+    km = problem.required.distance_m * KM_PER_M
+    rows = []
+    for _ in range(2):
+        settings = cls.coarser(settings)
+        try:
+            coarse = cls().solve(replace(problem, settings=settings), lambda line: None)
+        except (InfeasibleError, InputError) as e:
+            return rows, f"{settings.soc_levels} levels: {e}"
+        rows.append({"soc_levels": settings.soc_levels,
+                     "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
+                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km, **_torque_points(settings)})
+    return rows, None
+
+
+SIDE_BY_SIDE_MAX_STATES = 5e7  # steps x levels: a larger problem solves its coarser ones after it (memory)
+
+
+def coarse_solves_beside(problem: Problem) -> Future | None:
+    """:func:`coarse_solves` started in a second thread, to run beside the main solve (the kernels
+    release the GIL), where this process may use more than one core (workbench.solvers.jit.threads)
+    and the problem is not so large that the tables of both at once matter; None otherwise (they
+    are then solved after it). The numbers are those of the solves one after the other; the
+    thread draws no progress bars and is not waited for at exit (an interrupted run ends at
+    once). Returns a Future of (rows, note)."""
+    from .. import progress
+    from .jit import threads
+
+    if threads() < 2 or problem.required.n_steps * (problem.settings.soc_levels + 1) > SIDE_BY_SIDE_MAX_STATES:
+        return None
+    problem.windows.extreme_decisions  # computed once, here, not by both threads at a time
+    future = Future()
+
+    def run():
+        try:
+            with progress.silenced():
+                future.set_result(coarse_solves(problem))
+        except BaseException as e:  # handed to the caller, which raises it as the solves in turn would
+            future.set_exception(e)
+
+    threading.Thread(target=run, name="workbench: coarser solves of the error estimate", daemon=True).start()
+    return future
 
 
 def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
