@@ -147,7 +147,7 @@ def threads() -> int:
 # =============================================================================================
 # The kernels (in workbench.solvers.kernels) each method's solve calls, optimize()'s replay
 # included, and the compile time of each: CPU seconds of its first call on an empty cache, its
-# callees included where it compiles them first, on the reference machine (2 cores at load 5,
+# callees included where it compiles them first, on the reference machine (2 cores, quiet,
 # numba 0.68; benchmarks/bench_compile.py). Kept here, not in kernels.py: any change to that file
 # makes numba compile every kernel again.
 SOLVE_KERNELS = {
@@ -156,9 +156,9 @@ SOLVE_KERNELS = {
     "exact": ("exact_stage_costs", "backward", "replay_soc"),
     "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
 }
-COMPILE_S = {"exact_stage_costs": 3.4, "fixed_level_steps": 0.45, "boundary_line": 2.0, "mixed_backward": 2.6,
-             "mixed_forward": 4.7, "_grid_value": 0.3, "replay_soc": 0.4, "backward": 1.6, "grid_backward": 4.0,
-             "grid_forward": 0.6}
+COMPILE_S = {"exact_stage_costs": 1.6, "fixed_level_steps": 0.27, "boundary_line": 1.1, "mixed_backward": 1.4,
+             "mixed_forward": 2.3, "_grid_value": 0.15, "replay_soc": 0.27, "backward": 0.8, "grid_backward": 2.0,
+             "grid_forward": 0.3}  # quiet machine, 2026-12-20 (the grid's scaled from a run at load 5: x 0.5)
 _announced: set[str] = set()
 
 
