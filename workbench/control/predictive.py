@@ -298,16 +298,9 @@ class Predictive(Strategy):
                 return
         window = dict(tables=tables, start=start - offset, end=end - offset)
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
-        import numba
-
-        threads = numba.get_num_threads()
-        if end - start < 1000:  # a short horizon: threads cost more than they give (and spin beside other work)
-            numba.set_num_threads(1)
-        try:
-            # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one
-            self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
-        finally:
-            numba.set_num_threads(threads)
+        # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one (the kernels are
+        # single-threaded: nothing to switch off for a short horizon)
+        self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
         if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
             if not to_end:  # the price decides this step, and the next step plans again
