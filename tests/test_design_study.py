@@ -539,9 +539,10 @@ def test_the_estimate_of_a_study_follows_the_size_of_its_problems(hybrid, short_
 
     nedc = DriveCycle.load("NEDC")
     base = solve_seconds(hybrid, nedc, Settings())
-    assert solve_seconds(hybrid, nedc, Settings(step_s=1.0)) == pytest.approx(base / 4, rel=0.02)  # half the steps, levels
+    # half the steps and half the levels: the recursion a quarter, the tables half
+    assert base / 4 < solve_seconds(hybrid, nedc, Settings(step_s=1.0)) < base / 2
     three = solve_seconds(variant(hybrid, {"battery.strings_in_parallel": 3}), nedc, Settings())
-    assert 3 < three / base < 10
+    assert 1.5 < three / base < 3  # three times the levels for the recursion, the same tables
     one_key = {"battery.strings_in_parallel": [1, 2, 3]}
     e = estimate_sweep(hybrid, [nedc], value_lists(hybrid, one_key), Settings(), workers=2)
     direct = sum(solve_seconds(variant(hybrid, {"battery.strings_in_parallel": k}), nedc, Settings()) for k in (1, 2, 3))

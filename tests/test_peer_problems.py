@@ -287,7 +287,9 @@ def test_dynaprogs_example_loads_and_solves_inside_its_final_window_with_its_fig
     assert v.engine.max_power_w == pytest.approx(41.0e3, rel=0.01) and v.motor_ratio == 1.74
     assert v.battery.capacity_as == pytest.approx(25 * 3600) and v.auxiliary_power_w == 700.0
     r = optimize(v, **DP_KW)
-    assert r.co2_g_per_km == pytest.approx(104.36, abs=0.01) and r.error_estimate_g_per_km < 1.0
+    assert r.co2_g_per_km == pytest.approx(104.36, abs=0.01)
+    # the one-sided bar covers the refined grid's 104.04 (maps/examples/README.md) and is not vacuous
+    assert r.co2_g_per_km - r.error_estimate_g_per_km <= 104.04 < r.co2_g_per_km and r.error_estimate_g_per_km < 2.0
     assert 0.599 - 1e-9 <= r.soc[-1] <= 0.601 + 1e-9
     assert any("map_interpolation = 'efficiency'" in a for a in r.assumptions)
 

@@ -408,6 +408,15 @@ def _workers_for_estimate(scheduler, workers, cluster, n_tasks: int) -> int:
 #: error estimate's two coarser solves add a quarter and a sixteenth
 WORK_FACTOR = {"mixed": 1.5, "exact": 2.0, "grid": 1.0}
 ERROR_ESTIMATE_WORK = 1.0 + 0.25 + 0.0625
+#: the default method's recursion, timed rather than counted: the level steps a (step, level)
+#: takes are on average those of the motor's largest battery current (half the range from full
+#: charge to full discharge; measured 20-29 on the NEDC at 0.2-1.5 of the motor and 1-4 strings),
+#: at MIXED_RATE_PER_S transitions a second, plus its tables, MIXED_S_PER_STEP a step. Measured with
+#: the test suite running beside it on 2 cores (NEDC, 1-4 strings, 0.2-1.5 of the motor): the
+#: figure was 1.1-2.9 times the time taken. A solve's own check (solvers.base.WORK_RATE_PER_S) keeps
+#: its busier machine's rate: it refuses, where this one plans.
+MIXED_RATE_PER_S = 100e6
+MIXED_S_PER_STEP = 2e-4
 #: building one variant and keying it in this process (measured 7 ms on a busy 2-core machine)
 BUILD_S_PER_VARIANT = 0.015
 KEY_S_PER_TASK = 0.003
@@ -418,8 +427,9 @@ MEMORY_PER_TASK_BYTES = 8 * 1024
 
 def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> float:
     """An upper figure of the time one optimum of ``vehicle`` on ``cycle`` takes [s], from the size
-    of its problem (steps, SoC levels, level steps or torque points) at the work rates of the
-    solvers' own time check (WORK_RATE_PER_S: a busy machine's), without solving it."""
+    of its problem (steps, SoC levels, level steps or torque points), without solving it: the
+    default method at its measured rate (MIXED_RATE_PER_S), the others at the work rates of the
+    solvers' own time check (WORK_RATE_PER_S: a busy machine's)."""
     from ..solvers import resolution
     from ..solvers.base import WORK_RATE_PER_S
     from ..solvers.registry import solver
@@ -428,6 +438,13 @@ def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> fl
     s = resolution.resolve(dataclasses.replace(settings, method=method), vehicle, solver(method))
     n = cycle.duration_s / s.step_s
     x = s.soc_levels + 1
+    estimate_work = ERROR_ESTIMATE_WORK if s.error_estimate else 1.0
+    if method == "mixed":
+        bat = vehicle.battery
+        i_motor = resolution.motor_battery_current_a(vehicle)
+        span = (min(bat.peak_discharge_current_a, i_motor) + min(bat.peak_charge_current_a, i_motor)) / (
+            2 * resolution.level_current_a(s, bat)) + 1
+        return float((n * x * span * WORK_FACTOR["mixed"] / MIXED_RATE_PER_S + n * MIXED_S_PER_STEP) * estimate_work)
     if method == "grid":
         per_state = s.torque_points * (vehicle.n_gears + 1)
     else:
@@ -435,7 +452,7 @@ def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> fl
         di = resolution.level_current_a(s, bat)
         i_motor = resolution.motor_battery_current_a(vehicle)
         per_state = (min(bat.peak_discharge_current_a, 2 * i_motor) + min(bat.peak_charge_current_a, 2 * i_motor)) / di + 1
-    work = n * x * per_state * WORK_FACTOR.get(method, 2.0) * (ERROR_ESTIMATE_WORK if s.error_estimate else 1.0)
+    work = n * x * per_state * WORK_FACTOR.get(method, 2.0) * estimate_work
     return float(work / WORK_RATE_PER_S.get(method, min(WORK_RATE_PER_S.values())))
 
 
