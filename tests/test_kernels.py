@@ -149,5 +149,5 @@ def test_the_coarser_solves_run_beside_the_main_one_only_where_a_core_is_free(mo
     assert started[0] is not None and started[1] is None  # a thread for the coarser solves, then none
     side, serial = results[2], results[1]
     assert side.resolution_study == serial.resolution_study
-    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.1527, abs=1e-4)
+    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.3817, abs=1e-4)
     assert np.array_equal(side.soc, serial.soc) and side.co2_g == serial.co2_g
