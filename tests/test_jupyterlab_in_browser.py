@@ -1,5 +1,6 @@
-"""The explorers of notebooks 04 and 07 draw and redraw their figures in JupyterLab 4, in a real
-browser: JupyterLab from this environment on a free local port, headless Chromium driven by
+"""The explorers of notebooks 04 and 07 draw and redraw their figures in JupyterLab 4 (and in
+Notebook 7, the notebook package's page on the same server, where it is installed), in a
+real browser: JupyterLab from this environment on a free local port, headless Chromium driven by
 Playwright (Debian's chromium, no browser download), Run All, one control moved.
 
 Every wait is for a condition in the page (a kernel idle, every cell run, a figure with traces,
@@ -9,6 +10,7 @@ where Chromium or playwright is missing outside CI; in CI (.ci/run installs both
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import shutil
@@ -80,6 +82,10 @@ def lab(tmp_path_factory):
     for name, params in PARAMETERS.items():
         nb = load_notebook_node(str(NOTEBOOK_DIR / f"{name}.ipynb"))
         nbformat.write(parameterize_notebook(nb, params), str(work / f"{name}.ipynb"))
+    plain = nbformat.v4.new_notebook(metadata={"kernelspec": {"name": "python3", "display_name": "Python 3",
+                                                              "language": "python"}})
+    plain.cells = [nbformat.v4.new_code_cell("1 + 1")]
+    nbformat.write(plain, str(work / f"{PLAIN}.ipynb"))
     for sub in ("settings", "workspaces", "runtime", "config"):
         (root / sub).mkdir()
     port, token = _free_port(), "workbench-browser-test"
@@ -87,7 +93,8 @@ def lab(tmp_path_factory):
                NUMBA_NUM_THREADS="1", WORKBENCH_PROGRESS="0")
     args = [sys.executable, "-m", "jupyterlab", "--no-browser", "--ServerApp.ip=127.0.0.1", f"--ServerApp.port={port}",
             "--ServerApp.port_retries=0", f"--IdentityProvider.token={token}", f"--ServerApp.root_dir={work}",
-            "--LabApp.expose_app_in_browser=True", f"--LabApp.user_settings_dir={root / 'settings'}",
+            "--LabApp.expose_app_in_browser=True", "--JupyterNotebookApp.expose_app_in_browser=True",
+            f"--LabApp.user_settings_dir={root / 'settings'}",
             f"--LabApp.workspaces_dir={root / 'workspaces'}", "--LabApp.news_url=None"]
     if hasattr(os, "geteuid") and os.geteuid() == 0:
         args.append("--allow-root")
@@ -175,18 +182,67 @@ def _arrays(figure) -> list[list]:
     return [[decode(x), decode(y)] for x, y in json.loads(figure["data"])]
 
 
-def _run_explorer(browser, lab, name, move):
-    """Open ``name`` in JupyterLab, Run All, wait for the explorer's figure; ``move(page)`` moves a
-    control; returns the figure before and after, the cells' errors and the console's errors."""
+def _console_error(message) -> str:
+    """A console error as text, with the address it came from (a failed resource names none in its text)."""
+    url = (message.location or {}).get("url", "")
+    return f"console {message.type}: {message.text[:500]}" + (f" ({url.split('?')[0]})" if url else "")
+
+
+#: the page of a notebook in each interface the explorers are used in. Notebook 7 (the classic
+#: interface's successor, the ``notebook`` package) is not a dependency: with Notebook 7.7.0 beside
+#: JupyterLab 4.7.0 every page, an empty notebook's too, throws "Cannot read properties of undefined
+#: (reading 'schema')" and the server answers 403 for the interfaces' own icon fonts ("not in root
+#: static directory"); installed, it is tested here (measured 2026-12-20: both explorers draw and
+#: redraw in it), its own errors left out (a plain notebook's, and failed font loads).
+FRONTENDS = {"jupyterlab": "/lab/workspaces/test-{name}/tree/{name}.ipynb", "notebook7": "/notebooks/{name}.ipynb"}
+FRONTEND_PARAMS = [pytest.param("jupyterlab"),
+                   pytest.param("notebook7", marks=pytest.mark.skipif(
+                       importlib.util.find_spec("notebook") is None, reason="the notebook package (Notebook 7) is not installed"))]
+
+
+def _interface_font(problem: str) -> bool:
+    """A failed load of one of the interface's own static fonts (see FRONTENDS)."""
+    return "Failed to load resource" in problem and "/static/" in problem and problem.rstrip(")").endswith((".woff2", ".woff"))
+PLAIN = "plain"  # a notebook of one cell, '1 + 1': what the interface itself logs, without the workbench
+_OWN_ERRORS: dict[str, list[str]] = {}
+
+
+def _interface_errors(browser, lab, frontend) -> list[str]:
+    """The console errors and uncaught exceptions that ``frontend`` gives on a plain notebook run
+    whole (Notebook 7.7 with JupyterLab 4.7 throws "Cannot read properties of undefined (reading
+    'schema')" on every page): not the explorers', so not counted against them."""
+    if frontend not in _OWN_ERRORS:
+        base, token, _ = lab
+        context = browser.new_context()
+        page = context.new_page()
+        seen: list[str] = []
+        page.on("console", lambda m: seen.append(_console_error(m)) if m.type == "error" else None)
+        page.on("pageerror", lambda e: seen.append(f"uncaught exception: {e}"))
+        try:
+            page.goto(base + FRONTENDS[frontend].format(name=PLAIN) + f"?token={token}", timeout=5 * MINUTES)
+            page.wait_for_function(KERNEL_IDLE, timeout=10 * MINUTES, polling=500)
+            page.evaluate("() => window.jupyterapp.commands.execute('notebook:run-all-cells')")
+            page.wait_for_function(ALL_RUN, timeout=10 * MINUTES, polling=1000)
+        finally:
+            context.close()
+        _OWN_ERRORS[frontend] = seen
+    return _OWN_ERRORS[frontend]
+
+
+def _run_explorer(browser, lab, name, move, frontend="jupyterlab"):
+    """Open ``name`` in ``frontend`` (FRONTENDS), Run All, wait for the explorer's figure;
+    ``move(page)`` moves a control; returns the figure before and after, the cells' errors and the
+    console's errors (those the interface gives on a plain notebook too left out)."""
+    own = _interface_errors(browser, lab, frontend)
     base, token, _ = lab
     context = browser.new_context(viewport={"width": 1400, "height": 1000})
     page = context.new_page()
     problems: list[str] = []
-    page.on("console", lambda m: problems.append(f"console {m.type}: {m.text[:500]}") if m.type == "error" else None)
+    page.on("console", lambda m: problems.append(_console_error(m)) if m.type == "error" else None)
     page.on("pageerror", lambda e: problems.append(f"uncaught exception: {e}"))
     step = "opening the notebook"
     try:
-        page.goto(f"{base}/lab/workspaces/test-{name}/tree/{name}.ipynb?token={token}", timeout=5 * MINUTES)
+        page.goto(base + FRONTENDS[frontend].format(name=name) + f"?token={token}", timeout=5 * MINUTES)
         step = "waiting for the notebook's kernel"
         page.wait_for_function(KERNEL_IDLE, timeout=10 * MINUTES, polling=500)
         step = "running all cells"
@@ -206,11 +262,11 @@ def _run_explorer(browser, lab, name, move):
         after = handle.json_value()
         page.wait_for_function(KERNEL_IDLE, timeout=10 * MINUTES, polling=500)
         errors = page.evaluate(CELL_ERRORS)
-        return before, after, errors, problems
+        return before, after, errors, [p for p in problems if p not in own and not _interface_font(p)]
     except Exception as e:
-        shot = Path(lab[2]).parent / f"{name}-failed.png"
+        shot = Path(lab[2]).parent / f"{name}-{frontend}-failed.png"
         page.screenshot(path=str(shot), full_page=True)
-        raise AssertionError(f"{name}: {step}: {type(e).__name__}: {str(e).splitlines()[0]} (screenshot {shot}; "
+        raise AssertionError(f"{name} in {frontend}: {step}: {type(e).__name__}: {str(e).splitlines()[0]} (screenshot {shot}; "
                              f"console: {problems[:5]})") from None
     finally:
         context.close()
@@ -228,8 +284,9 @@ def _choose_noisy_preview(page):
     _explorer(page).locator(".jp-OutputArea .widget-toggle-button", has_text="noisy").click()
 
 
-def test_the_optimum_explorer_draws_and_redraws_its_figure_in_jupyterlab(browser, lab):
-    before, after, errors, problems = _run_explorer(browser, lab, "04_optimal_operation", _choose_cycle)
+@pytest.mark.parametrize("frontend", FRONTEND_PARAMS)
+def test_the_optimum_explorer_draws_and_redraws_its_figure(browser, lab, frontend):
+    before, after, errors, problems = _run_explorer(browser, lab, "04_optimal_operation", _choose_cycle, frontend)
     # the figure of Fig. 6-1: speed, torques, gear, SoC, modes, drawn before the control moves ...
     assert before["traces"] >= 5 and before["drawn"] >= 5
     # ... and the optimum of the other cycle drawn after it (another speed trace, other data)
@@ -239,8 +296,9 @@ def test_the_optimum_explorer_draws_and_redraws_its_figure_in_jupyterlab(browser
     assert not errors and not problems, errors + problems
 
 
-def test_the_preview_explorer_draws_and_redraws_its_figure_in_jupyterlab(browser, lab):
-    before, after, errors, problems = _run_explorer(browser, lab, "07_preview", _choose_noisy_preview)
+@pytest.mark.parametrize("frontend", FRONTEND_PARAMS)
+def test_the_preview_explorer_draws_and_redraws_its_figure(browser, lab, frontend):
+    before, after, errors, problems = _run_explorer(browser, lab, "07_preview", _choose_noisy_preview, frontend)
     # the DP's SoC and the predictive controller's; with a noisy preview the controller's changes
     assert before["traces"] == 2 and after["traces"] == 2
     dp_before, ctrl_before = _arrays(before)
