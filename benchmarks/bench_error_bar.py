@@ -241,7 +241,7 @@ def coverage_of_finer_default(ok, errors):
     """The same for a default at twice the levels: the result J(h/2), its bar from J(h/2), J(h), J(2h)."""
     import numpy as np
 
-    print(f"\nIf the default were h/2 (its bar from J(h/2), J(h), J(2h)); time: the h/2 solve against the default's 3 solves")
+    print("\nIf the default were h/2 (its bar from J(h/2), J(h), J(2h)); time: the h/2 solve against the default's 3 solves")
     print(f"{'estimator':<26}{'covered (J*)':>13}{'share':>8}{'worst ratio':>12}{'median bar/err':>15}{'mean error':>11}")
     cases = [(r, err - (r["j"]["1"] - r["j"]["1/2"])) for r, err in zip(ok, errors) if "1/2" in r["j"]]
     if not cases:

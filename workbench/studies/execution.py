@@ -415,7 +415,6 @@ def run_tasks(fn, tasks, store: ResultStore | None = None, scheduler=None, worke
     info = {"tasks": n_tasks, "from_store": 0, "computed": 0, "workers": 0, "scheduler": "synchronous", "dashboard": None,
             "store": store is not None}
     say_ = say if progress else (lambda line: None)
-    shown = None
     tenths = [0]
 
     def tick(n=1):
