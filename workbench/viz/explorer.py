@@ -50,6 +50,19 @@ class FigureArea:
         self.widget.outputs = ()
 
 
+def _computed(owner, doing: str, compute):
+    """``compute()``, or None with its error in red on ``owner``'s status line and its figure cleared
+    (the explorer stays usable); ``doing`` is shown while it runs."""
+    owner.status.value = f"<i>{doing} ...</i>"
+    try:
+        return compute()
+    except Exception as e:  # shown to the user, the explorer stays usable
+        owner.result = None
+        owner.area.clear()
+        owner.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
+        return None
+
+
 class Explorer:
     """``Explorer().widget`` shows it; ``update()`` re-runs with the controls' values."""
 
@@ -98,13 +111,8 @@ class Explorer:
         vehicle cannot drive, an infeasible window) is shown instead of the figure, which is hidden
         so that no result is left on screen that the controls do not describe."""
         vehicle = self.vehicle.with_battery_strings(float(self.battery.value))
-        self.status.value = "<i>optimising ...</i>"
-        try:
-            r = optimize(vehicle, self.cycle.value, self.settings())
-        except Exception as e:  # shown to the user, the explorer stays usable
-            self.result = None
-            self.area.clear()
-            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
+        r = _computed(self, "optimising", lambda: optimize(vehicle, self.cycle.value, self.settings()))
+        if r is None:
             return None
         self.result = r
         ref = r.reference["conventional_best_gear_co2_g_per_km"]
@@ -158,16 +166,15 @@ class PreviewExplorer:
 
         from ..control import Predictive, simulate, soc_corrected_g_per_km
 
-        self.status.value = "<i>simulating ...</i>"
-        try:
+        def run():
             st = Predictive(horizon_s=float(self.horizon.value), preview=self.preview.value, noise_mps=self.noise_mps,
                             seed=self.seed, price_g_per_soc=self.price_g_per_soc)
-            r = simulate(self.vehicle, self.cycle, st, with_reference=False)
-        except Exception as e:  # shown to the user, the explorer stays usable
-            self.result = None
-            self.area.clear()
-            self.status.value = f"<b style='color:#b00'>{type(e).__name__}: {escape(str(e))}</b>"
+            return st, simulate(self.vehicle, self.cycle, st, with_reference=False)
+
+        done = _computed(self, "simulating", run)
+        if done is None:
             return None
+        st, r = done
         self.result = r
         fig = go.Figure(layout=dict(title="SoC: the DP and the predictive controller", height=420,
                                     xaxis_title="time [s]", yaxis_title="SoC", template="plotly_white"))
