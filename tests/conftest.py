@@ -36,6 +36,23 @@ def nedc_paper(hybrid, nedc):
     return optimize(hybrid, nedc, **PAPER)
 
 
+def every_method(**resolution):
+    """The registry's methods (workbench.solvers.registry: the built-in ones and any registered
+    through the ``workbench.solvers`` entry points) as pytest parameters ``(method, settings)``:
+    ``resolution`` gives the settings a test uses for a method to keep it fast (a dict per name);
+    every other method runs at its defaults. No test lists the methods itself."""
+    from workbench.solvers.registry import methods
+
+    return [pytest.param(m, dict(resolution.get(m, {})), id=m) for m in methods()]
+
+
+def method_names():
+    """The registry's method names, for tests that take no settings per method."""
+    from workbench.solvers.registry import methods
+
+    return methods()
+
+
 def constant_cycle(speeds_mps, step_s=0.5, grade=0.0, name="test"):
     t = step_s * np.arange(len(speeds_mps))
     return DriveCycle(t, np.asarray(speeds_mps, float), np.full(len(t), grade), name=name)

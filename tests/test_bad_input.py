@@ -7,7 +7,7 @@ import numpy as np
 
 import pytest
 
-from conftest import constant_cycle
+from conftest import constant_cycle, method_names
 from workbench import DriveCycle, InputError, Vehicle, optimize, required_torques
 from workbench.models.components import Engine, Motor
 from workbench.shipped import MAPS_DIR
@@ -368,7 +368,7 @@ def test_a_step_that_smooths_the_cycle_away_is_refused_with_the_coarsest_that_ke
     ("HORIZONS=[0,-5]", r"parameter HORIZONS\[1\]: -5 is not a horizon >= 0"),
     ("VEHICLE=nope", r"parameter VEHICLE: nope: vehicle name: no such vehicle"),
     ("STEP_S=100", r"parameter STEP_S: NEDC: step 100 s: resampled at this step the cycle asks 53.8% less traction work"),
-    ("METHOD=bogus", r"parameter METHOD: 'bogus' is not one of mixed, exact, grid"),
+    ("METHOD=bogus", r"parameter METHOD: 'bogus' is not one of exact, grid, mixed"),
     ("LEVELS=100000000", r"parameter LEVELS: 100000000 is not a number of SoC levels in \[2, 200000\]"),
     ("VEHICLE=conventional_wagon_gasoline", r"parameter VEHICLE: conventional_wagon_gasoline has no motor and battery, and "
                                             r"\['04_optimal_operation', '07_preview'\] need a hybrid"),  # was an AttributeError in 02
@@ -397,7 +397,7 @@ def test_an_option_argparse_refuses_is_one_line_exit_2_without_the_usage_block(c
     assert e.value.code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err
 
 
-@pytest.mark.parametrize("method", ["mixed", "exact", "grid"])
+@pytest.mark.parametrize("method", method_names())
 def test_a_solve_estimated_beyond_the_time_limit_is_refused_with_the_estimate_and_the_option(monkeypatch, method):
     monkeypatch.setenv("WORKBENCH_TIME_LIMIT_MIN", "0.0001")  # 6 ms: every recursion is estimated longer
     with pytest.raises(InputError, match=r"settings: resolution: NEDC: the backward recursion: about [\d.e+]+ state transitions "

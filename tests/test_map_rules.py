@@ -12,6 +12,7 @@ from workbench.models.components import Battery, bilinear, cover_grid
 from workbench.models.conventional import conventional_co2
 from workbench.models.design import variant
 from workbench.shipped import MAPS_DIR
+from conftest import every_method
 
 RPM = 2 * np.pi / 60
 
@@ -285,7 +286,7 @@ def _limits_kept(r, battery) -> np.ndarray:
     return (i <= battery.max_charge_current_at(soc) + 1e-6) & (-i <= battery.max_discharge_current_at(soc) + 1e-6)
 
 
-@pytest.mark.parametrize("method, extra", [("mixed", {}), ("exact", {"soc_levels": 1000}), ("grid", {"soc_levels": 200})])
+@pytest.mark.parametrize("method, extra", every_method(exact={"soc_levels": 1000}, grid={"soc_levels": 200}))
 def test_soc_dependent_current_limits_hold_at_the_soc_of_every_step_in_every_method(hybrid, tmp_path, method, extra):
     path = _battery_with_limits(tmp_path, _low_soc_limit, _low_soc_limit)
     v = variant(hybrid, {"battery.file": str(path)})

@@ -94,7 +94,9 @@ def test_sensitivity_notebook_records_sweeps_and_the_undriveable_cycle(executed)
     assert r["battery"]["co2_g_per_km"][1] <= r["battery"]["co2_g_per_km"][0]
     assert r["recuperation"]["co2_g_per_km"][0] > r["recuperation"]["co2_g_per_km"][1]
     assert r["cycles"]["co2_g_per_km"][1] is None and "battery allows 100 A" in r["cycles"]["error"][1]
-    assert set(r["convergence"]["method"]) == {"exact", "grid", "mixed"}
+    from workbench.solvers.registry import BUILT_IN
+
+    assert set(r["convergence"]["method"]) == set(BUILT_IN)  # the convergence study compares the shipped methods
 
 
 def test_strategies_notebook_records_the_comparison_and_the_pareto_front(executed):

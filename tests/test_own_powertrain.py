@@ -11,6 +11,7 @@ import pytest
 
 from workbench import DriveCycle, InfeasibleError, InputError, Mode, Vehicle, optimize, required_torques
 from workbench.models.design import fingerprint, variant
+from conftest import every_method
 
 
 # --- prescribed gears -----------------------------------------------------------------------------
@@ -141,7 +142,7 @@ def test_a_vehicle_and_a_variant_saved_with_to_toml_load_back_as_the_same_vehicl
 
 
 # --- a terminal SoC window ----------------------------------------------------------------------------
-@pytest.mark.parametrize("method, extra", [("mixed", {}), ("exact", {"soc_levels": 1000}), ("grid", {"soc_levels": 200})])
+@pytest.mark.parametrize("method, extra", every_method(exact={"soc_levels": 1000}, grid={"soc_levels": 200}))
 def test_every_method_ends_inside_a_terminal_soc_window(hybrid, method, extra):
     kw = dict(method=method, error_estimate=False, with_reference=False, **extra)
     r = optimize(hybrid, "NEDC", final_soc=(0.599, 0.601), **kw)
@@ -283,7 +284,7 @@ def test_to_toml_refuses_a_vehicle_changed_in_python(hybrid):
 
 
 def test_a_final_window_between_two_levels_is_named_in_every_method(hybrid):
-    for method, extra in (("mixed", {}), ("exact", {"soc_levels": 200}), ("grid", {"soc_levels": 100})):
+    for method, extra in (p.values for p in every_method(exact={"soc_levels": 200}, grid={"soc_levels": 100})):
         with pytest.raises((InputError, InfeasibleError), match="final"):
             optimize(hybrid, DriveCycle.load("NEDC").part(0, 100), method=method, final_soc=(0.60002, 0.60008),
                      error_estimate=False, with_reference=False, **extra)

@@ -12,6 +12,7 @@ from workbench.models.components import Motor, bilinear
 from workbench.models.design import variant
 from workbench.models.tables import read_grid
 from workbench.shipped import MAPS_DIR
+from conftest import method_names
 
 EXAMPLES = MAPS_DIR / "examples"
 RPM = 2 * np.pi / 60
@@ -91,7 +92,7 @@ def test_a_step_from_rest_under_forward_kinematics_moves_at_its_mean_speed_and_p
     assert np.all(fwd.speed_radps[0] > 0) and np.all(fwd.torque_nm[0] > 0)  # the machines turn and drive
 
 
-@pytest.mark.parametrize("method", ["exact", "mixed", "grid"])
+@pytest.mark.parametrize("method", method_names())
 def test_zero_no_load_losses_solve_a_standing_start_under_forward_kinematics(hybrid, method):
     """[motor] no_load_losses = 'zero' (no current at 0 rpm) with the forward kinematics was
     refused on any cycle with a standing start ("step 20 ... starts from rest"); the step from rest

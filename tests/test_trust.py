@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import constant_cycle
+from conftest import constant_cycle, method_names
 from workbench import DriveCycle, InfeasibleError, InputError, Mode, Settings, optimize, replay, required_torques
 from workbench.errors import ReplayError
 from workbench.solvers.optimize import prepare
@@ -345,7 +345,7 @@ def test_refining_the_grid_method_never_turns_a_feasible_problem_infeasible(hybr
         assert 0.55 - 1e-12 <= r.soc[-1] <= 0.55 + 0.3 / levels  # the issue: 0.5845 at 61 levels, infeasible at 300
 
 
-@pytest.mark.parametrize("method", ["mixed", "grid", "exact"])
+@pytest.mark.parametrize("method", method_names())
 def test_every_method_names_the_real_first_infeasible_step_of_us06(hybrid, method):
     with pytest.raises(InfeasibleError, match=r"US06: step 598 \(t = 299 s.*104.3 A from the battery.*allows 100 A") as e:
         optimize(hybrid, "US06", method=method, **QUIET)

@@ -107,6 +107,14 @@ class Predictive(Strategy):
         (when the drive starts, before any work).
     """
 
+    sees_route_ahead = True  # its preview is its prediction of the route (sim.cycle); it decides on the present step
+
+    @classmethod
+    def examples(cls, vehicle, cycle, settings):
+        """For the contract suite: a short horizon at a fixed price, the perfect and the smoothed preview."""
+        return [cls(horizon_s=2.0, price_g_per_soc=1000.0, points=9),
+                cls(horizon_s=2.0, price_g_per_soc=1000.0, points=9, preview="smoothed", smoothing_s=1.0)]
+
     def __init__(self, horizon_s: float | None = None, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
                  smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,

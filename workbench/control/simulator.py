@@ -5,16 +5,26 @@ A strategy sees only the current step (:class:`StepView`) and returns a :class:`
 ``mode`` a motor torque of exactly 0 means the motor is not energised. :func:`simulate` runs the
 commands through the same windows (:mod:`workbench.models.powertrain`) and the same result
 builder as the DP; a command that breaks a rule is an error naming the step and the rule.
+
+Causality is enforced, not a convention: the second argument of ``Strategy.reset`` and
+``Strategy.control`` is a :class:`CausalSimulator`, a view of the simulator through which the
+power train's windows and the required torques of the present step and the past can be read, and
+nothing later (a read of a later step raises :class:`CausalityError`). A strategy with a declared
+preview of the road (``sees_route_ahead = True``, the predictive controller) is also given the
+route (``sim.cycle``) and, in ``reset`` only, the whole simulator's tables (to size its plans);
+what it decides in ``control`` it decides from the present step and its own prediction.
 """
 
 from __future__ import annotations
 
+import inspect
 import time
 from dataclasses import dataclass
+from enum import Enum
 
 import numpy as np
 
-from ..errors import InfeasibleError
+from ..errors import InfeasibleError, WorkbenchError
 from ..models.cycle import DriveCycle
 from ..models.powertrain import Mode, battery_step
 from ..models.vehicle import Vehicle
@@ -59,13 +69,230 @@ class Command:
 
 
 class Strategy:
-    name = "strategy"
+    """A causal strategy: :meth:`control` gives the command of each step.
 
-    def reset(self, sim: "Simulator"):
+    Class attributes
+    ----------------
+    name : str
+        What results and tables call it.
+    sees_route_ahead : bool
+        The strategy declares a preview of the road: it is given ``sim.cycle`` (the route) and, in
+        :meth:`reset`, the whole cycle's tables; without it, a read of a later step raises.
+    """
+
+    name = "strategy"
+    sees_route_ahead = False
+
+    def reset(self, sim: "CausalSimulator"):
         """Called once before the first step."""
 
-    def control(self, view: StepView, sim: "Simulator") -> Command:
+    def control(self, view: StepView, sim: "CausalSimulator") -> Command:
         raise NotImplementedError
+
+    @classmethod
+    def examples(cls, vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> list:
+        """Instances the contract suite (:func:`workbench.contracts.check_strategy`) checks on
+        ``vehicle`` and ``cycle``: by default the strategy built without arguments.
+
+        Returns
+        -------
+        list of Strategy
+        """
+        return [cls()]
+
+
+class CausalityError(WorkbenchError):
+    """A strategy read a step after the present one (or the route without declaring a preview)."""
+
+
+class _Clock:
+    """The present step of a simulation, as the causal views check it."""
+
+    def __init__(self, strategy_name: str, n_steps: int):
+        self.name, self.n = strategy_name, n_steps
+        self.present = -1      # before the first step: nothing of the cycle is known yet
+        self.whole = False     # a strategy with a preview, in its reset: the whole cycle
+
+    def check(self, step: int, what: str):
+        if not self.whole and step > self.present:
+            now = "before the first step" if self.present < 0 else f"at step {self.present}"
+            raise CausalityError(f"strategy '{self.name}' read {what} of step {step} {now}: a causal strategy sees the "
+                                 "present step and the past only (a strategy with a preview declares sees_route_ahead "
+                                 "= True and reads the route from sim.cycle)")
+
+
+def _last_step(key, n: int) -> int:
+    """The latest step an index into the first axis of an (n, ...) array reads (-1: none)."""
+    if key is Ellipsis or key is None:
+        return n - 1
+    if isinstance(key, (bool, np.bool_)):
+        return n - 1
+    if isinstance(key, (int, np.integer)):
+        k = int(key)
+        return k + n if k < 0 else k
+    if isinstance(key, slice):
+        steps = range(*key.indices(n))
+        return max(steps) if len(steps) else -1
+    a = np.asarray(key)
+    if a.dtype == bool:
+        hits = np.flatnonzero(a)
+        return int(hits.max()) if hits.size else -1
+    if a.size == 0:
+        return -1
+    a = a.astype(np.int64)
+    return int(np.max(np.where(a < 0, a + n, a)))
+
+
+class _PastRows:
+    """An array over the cycle's steps (first axis) of which the present and past rows may be read."""
+
+    __slots__ = ("_array", "_clock", "_what")
+
+    def __init__(self, array: np.ndarray, clock: _Clock, what: str):
+        self._array, self._clock, self._what = array, clock, what
+
+    shape = property(lambda self: self._array.shape)
+    ndim = property(lambda self: self._array.ndim)
+    dtype = property(lambda self: self._array.dtype)
+
+    def __len__(self):
+        return len(self._array)
+
+    def __getitem__(self, key):
+        first = key[0] if isinstance(key, tuple) and key else key
+        self._clock.check(_last_step(first, len(self._array)), self._what)
+        return self._array[key]
+
+    def __iter__(self):
+        self._clock.check(len(self._array) - 1, f"{self._what} (all of it)")
+        return iter(self._array)
+
+    def __array__(self, dtype=None, copy=None):
+        self._clock.check(len(self._array) - 1, f"{self._what} (all of it)")
+        return np.asarray(self._array, dtype=dtype)
+
+    def __repr__(self):
+        return f"<{self._what}: the rows up to the present step of an array of shape {self._array.shape}>"
+
+
+# the attributes that say nothing of the road ahead: the clock's schedule, the vehicle, the sizes
+_TIMELESS = frozenset({"time_s", "step_s", "n_steps", "n_gears", "neutral", "vehicle", "notes"})
+# the parameter names by which a model method takes the step(s) it is asked about
+_STEP_PARAMETERS = ("step", "steps", "rows", "t")
+# the classes whose arrays run over the cycle's steps (a result of theirs is wrapped as well)
+_STEP_TABLE_MODULES = ("workbench.models.powertrain", "workbench.models.longitudinal")
+
+
+def _causal(value, clock: _Clock, n: int, what: str):
+    """``value`` as a strategy may see it: per-step arrays as :class:`_PastRows`, the step tables
+    of the models as :class:`_CausalTable`, their methods checking the step they are asked about."""
+    if isinstance(value, np.ndarray):
+        return _PastRows(value, clock, what) if value.ndim >= 1 and value.shape[0] in (n, n + 1) else value
+    if isinstance(value, Enum) or isinstance(value, type):
+        return value
+    if type(value).__module__ in _STEP_TABLE_MODULES:  # its own methods read its arrays whole
+        return _CausalTable(value, clock, n, what)
+    if isinstance(value, tuple):
+        return tuple(_causal(x, clock, n, f"{what}[{k}]") for k, x in enumerate(value))
+    if inspect.ismethod(value):
+        return _causal_method(value, clock, n, what)
+    return value
+
+
+def _causal_method(method, clock: _Clock, n: int, what: str):
+    try:
+        signature = inspect.signature(method)
+    except (TypeError, ValueError):
+        signature = None
+    asks = [p for p in _STEP_PARAMETERS if signature is not None and p in signature.parameters]
+
+    def call(*args, **kwargs):
+        if asks:
+            bound = signature.bind(*args, **kwargs)
+            for p in asks:
+                if p in bound.arguments:
+                    clock.check(_last_step(bound.arguments[p], n), f"{what}()")
+            return method(*args, **kwargs)  # about the steps it was asked: the present or the past
+        return _causal(method(*args, **kwargs), clock, n, f"{what}()")
+
+    call.__doc__ = method.__doc__
+    return call
+
+
+class _CausalTable:
+    """A step table of the models (the windows, the required torques, a candidate table) with the
+    rows of the present step and the past readable, and nothing later."""
+
+    def __init__(self, table, clock: _Clock, n: int, what: str):
+        self._table, self._clock, self._n, self._what = table, clock, n, what
+
+    def __getattr__(self, name):
+        if name.startswith("_"):
+            raise AttributeError(name)
+        value = getattr(self._table, name)
+        if name in _TIMELESS:
+            return value
+        if name == "distance_m":  # the whole cycle's length: a statement about its end
+            self._clock.check(self._n - 1, f"{self._what}.distance_m")
+        return _causal(value, self._clock, self._n, f"{self._what}.{name}")
+
+    def __repr__(self):
+        return f"<{self._what}, causal view at step {self._clock.present}>"
+
+
+class CausalSimulator:
+    """What a strategy is given of the :class:`Simulator`: the vehicle, the settings, and the
+    power train's windows (``windows``), the required torques (``req``) and the driveable gears
+    (``driveable``) of the present step and the past; :meth:`decode` and :meth:`evaluate` of the
+    present step. A read of a later step raises :class:`CausalityError`.
+
+    Parameters
+    ----------
+    sim : Simulator
+    strategy : Strategy
+        The strategy it is built for (its name in messages; its ``sees_route_ahead``).
+    """
+
+    def __init__(self, sim: "Simulator", strategy: Strategy):
+        n = sim.req.n_steps
+        self._sim = sim
+        self._clock = _Clock(getattr(strategy, "name", type(strategy).__name__), n)
+        self._preview = bool(getattr(strategy, "sees_route_ahead", False))
+        self.vehicle, self.settings = sim.vehicle, sim.settings
+        self.req = _CausalTable(sim.req, self._clock, n, "the required torques")
+        self.windows = _CausalTable(sim.windows, self._clock, n, "the power train's windows")
+        self.driveable = _PastRows(sim.driveable, self._clock, "the driveable gears")
+
+    @property
+    def present_step(self) -> int:
+        """The step being decided (-1 before the first)."""
+        return self._clock.present
+
+    @property
+    def cycle(self) -> DriveCycle:
+        """The route, for a strategy that declares a preview of it (``sees_route_ahead``)."""
+        if not self._preview:
+            raise CausalityError(f"strategy '{self._clock.name}' read the route (sim.cycle) without declaring a preview "
+                                 "of it (sees_route_ahead = True): a causal strategy sees the present step and the past only")
+        return self._sim.cycle
+
+    @property
+    def problem(self):
+        raise CausalityError(f"strategy '{self._clock.name}' asked for the whole problem (sim.problem), which holds every "
+                             "step of the cycle: a causal strategy reads sim.windows and sim.req of the present step")
+
+    def where(self, t: int) -> str:
+        return self._sim.where(t)
+
+    def decode(self, t: int, cmd: Command) -> tuple[int, Mode]:
+        """:meth:`Simulator.decode` of the present step (or a past one)."""
+        self._clock.check(int(t), "a command's decoding")
+        return self._sim.decode(t, cmd)
+
+    def evaluate(self, t: int, cmd: Command, soc: float) -> dict:
+        """:meth:`Simulator.evaluate` of the present step (or a past one)."""
+        self._clock.check(int(t), "a command's evaluation")
+        return self._sim.evaluate(t, cmd, soc)
 
 
 class Simulator:
@@ -139,10 +366,16 @@ class Simulator:
         soc = np.empty(n + 1)
         soc[0] = s.initial_soc
         rows = []
-        strategy.reset(self)
+        present = CausalSimulator(self, strategy)
+        present._clock.whole = present._preview  # a declared preview sizes its plans on the whole route
+        try:
+            strategy.reset(present)
+        finally:
+            present._clock.whole = False
         prev = 0
         for t in range(n):
-            cmd = strategy.control(self.view(t, soc[t], prev), self)
+            present._clock.present = t
+            cmd = strategy.control(self.view(t, soc[t], prev), present)
             e = self.evaluate(t, cmd, soc[t])
             soc[t + 1] = e["soc_next"]
             if enforce_window and not s.soc_min - SOC_TOL <= soc[t + 1] <= s.soc_max + SOC_TOL:

@@ -56,6 +56,11 @@ class ECMS(Strategy):
         self.exponent = penalty_exponent
         self.name = name or ("A-ECMS" if adaptive else f"ECMS (s = {s:.3f})")
 
+    @classmethod
+    def examples(cls, vehicle, cycle, settings):
+        """For the contract suite: ECMS at a fixed factor, and adaptive ECMS."""
+        return [cls(2.5, points=9), cls(adaptive=True, points=9)]
+
     def reset(self, sim):
         e = sim.vehicle.engine
         if e.co2_g_per_mj is None:
@@ -239,6 +244,15 @@ class Recorded(Strategy):
         self.on = None if engine_on is None else np.asarray(engine_on, bool)
         self.mode = None if mode is None else np.asarray(mode, int)
         self.name = name
+
+    @classmethod
+    def examples(cls, vehicle, cycle, settings):
+        """For the contract suite: the rule-based strategy's drive of ``cycle``, recorded (gear,
+        motor torque, engine on and mode of every step)."""
+        from .simulator import simulate
+
+        r = simulate(vehicle, cycle, RuleBased(), settings, with_reference=False)
+        return [cls(r.gear, r.motor_torque_nm, r.engine_on, name="recorded (rule-based)", mode=r.mode)]
 
     @classmethod
     def from_csv(cls, path) -> "Recorded":

@@ -156,6 +156,13 @@ def _non_negative(x):
     return x >= 0
 
 
+def _methods() -> list[str]:
+    """The solver methods a run may name: the registry's (workbench.solvers.registry), third-party ones included."""
+    from ..solvers.registry import methods
+
+    return methods()
+
+
 # what the shipped notebooks' parameters must be, beyond their type: checked for every run before
 # the first notebook starts (a report of 50 runs must not fail in run 37 on a value it was given)
 VALUE_RULES = {
@@ -171,7 +178,7 @@ VALUE_RULES = {
     "STATES": (lambda x: x >= 1, "at least 1 state"),
     "PREVIEW": (lambda x: x in ("perfect", "smoothed", "noisy"), "one of perfect, smoothed, noisy"),
     "COST": (lambda x: x in ("added_cost_eur", "added_mass_kg"), "added_cost_eur or added_mass_kg"),
-    "METHOD": (lambda x: x in ("mixed", "exact", "grid"), "one of mixed, exact, grid (or None: the default)"),
+    "METHOD": (lambda x: x in _methods(), lambda: f"one of {', '.join(_methods())} (or None: the default)"),
 }
 VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in [2, 200000]")
 VALUE_RULES["PARETO_LEVELS"] = VALUE_RULES["LEVELS"]
@@ -238,7 +245,7 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
             except TypeError:
                 ok = False
             if not ok:
-                raise bad(label, v, r[1])
+                raise bad(label, v, r[1]() if callable(r[1]) else r[1])
     from ..models.cycle import DriveCycle
     from ..models.vehicle import Vehicle
 

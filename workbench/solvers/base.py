@@ -73,6 +73,18 @@ class Solver:
     label = "solver"
     supports_driveability = False
     assumptions: tuple = ()
+    #: state transitions a second the time guard (:func:`check_work`) assumes, low on purpose (a
+    #: third to a tenth of what a 2-core machine does), so that its estimate is an upper figure;
+    #: a method without its own figure gets the slowest built-in's
+    work_rate_per_s: float = 6e6
+    #: how far below its target the method's final SoC may lie, in SoC levels (the exact method
+    #: rounds to levels: half a level); the replay check and the contract suite allow this much
+    final_soc_tolerance_levels: float = 0.0
+    #: what to tell the user when a result of the method does not replay (empty: nothing)
+    replay_hint: str = ""
+    #: the settings besides the SoC levels that the method coarsens in its resolution study
+    #: (shown in every row of the study)
+    study_settings: tuple = ()
 
     @classmethod
     def default_levels(cls, settings: Settings, vehicle) -> int:
@@ -186,10 +198,6 @@ def table_memory_limit_bytes() -> float:
 
 TIME_LIMIT_ENV = "WORKBENCH_TIME_LIMIT_MIN"
 TIME_LIMIT_MIN = 60.0  # the longest a solve may be estimated to take before it is refused
-# transitions per second of each method's recursion, low on purpose (a third to a tenth of what
-# this 2-core machine does: mixed 55-150 M/s, exact 300-900 M/s, grid 18-24 M/s), so that an
-# estimate from them is an upper figure on a slower machine
-WORK_RATE_PER_S = {"mixed": 20e6, "exact": 100e6, "grid": 6e6}
 SAY_ESTIMATE_ABOVE_S = 30.0
 
 
@@ -214,9 +222,12 @@ def check_work(problem: Problem, transitions: float, what: str, say=None, method
     """The time a solve of about ``transitions`` state transitions is estimated to take at most:
     refused with the estimate and the option that lifts it beyond WORKBENCH_TIME_LIMIT_MIN
     (default TIME_LIMIT_MIN, 60 min; inf: no limit), said beforehand when it is longer than
-    SAY_ESTIMATE_ABOVE_S. Returns it [s]."""
+    SAY_ESTIMATE_ABOVE_S. Returns it [s]. The work rate is the method's
+    (``Solver.work_rate_per_s`` of the registry's class)."""
+    from .registry import solver
+
     limit_min = time_limit_min()
-    estimate_s = float(transitions) / WORK_RATE_PER_S[method]
+    estimate_s = float(transitions) / solver(method).work_rate_per_s
     s = problem.settings
     if estimate_s > 60 * limit_min:
         from ..errors import InputError

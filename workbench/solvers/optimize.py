@@ -156,9 +156,10 @@ def _study_row(result) -> dict:
 
 
 def _torque_points(settings) -> dict:
-    """The motor-torque points of a study row, where the method has them (the grid method halves
-    them with the levels, GridSolver.coarser)."""
-    return {"torque_points": settings.torque_points} if settings.method == "grid" else {}
+    """The settings a study row shows besides the levels, where the method coarsens them too
+    (``Solver.study_settings``: the grid method halves its motor-torque points with the levels,
+    GridSolver.coarser)."""
+    return {key: getattr(settings, key) for key in solver(settings.method).study_settings}
 
 
 def _set_estimate(result):
@@ -349,11 +350,8 @@ def check_replay(problem: Problem, result: OptimizationResult):
         if problem.vehicle.auxiliary_power_w > 0 and result.counts.get("rounded_to_level_steps"):
             hint = (f"; the exact-level method rounded {result.counts['rounded_to_level_steps']} fixed currents to a level "
                     "(with auxiliaries drawing, its levels cannot hold the SoC): use method 'mixed'")
-        elif result.method == "exact":
-            hint = ("; the exact-level method takes U_i and R_i at the centre of each voltage block: use more voltage_blocks "
-                    "(as many as levels is exact) or method 'mixed'")
         else:
-            hint = ""
+            hint = f"; {solver(result.method).replay_hint}" if solver(result.method).replay_hint else ""
         raise ReplayError(f"{where}: the result does not replay: its SoC {result.soc[-1]:.5f} at the end, replayed "
                           f"{rp['soc'][-1]:.5f} (first apart by more than {SOC_REPLAY_TOLERANCE:g} at step {t}); CO2 "
                           f"{result.co2_g:.2f} g, replayed {rp['co2_g']:.2f} g{hint}")
@@ -364,7 +362,7 @@ def check_replay(problem: Problem, result: OptimizationResult):
         raise ReplayError(f"{where}: replayed forward, the SoC leaves the window [{s.soc_min}, {s.soc_max}] after step "
                           f"{t - 1}: {soc[t]:.5f}")
     target = final_target(problem)
-    tol = max(SOC_REPLAY_TOLERANCE, 0.5 * s.delta_soc if result.method == "exact" else 0.0)
+    tol = max(SOC_REPLAY_TOLERANCE, solver(result.method).final_soc_tolerance_levels * s.delta_soc)
     if target is not None and soc[-1] < target - tol:
         raise ReplayError(f"{where}: replayed forward, the final SoC {soc[-1]:.5f} misses the target {target:.5f}")
     if isinstance(s.final_soc, (tuple, list)) and soc[-1] > final_ceiling(problem) + tol:

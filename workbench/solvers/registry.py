@@ -1,18 +1,179 @@
-"""The solvers by method name. A new method is one module with a :class:`~workbench.solvers.base.Solver`
-subclass and one line here; the entry point, the result builder and the CLI take it from here."""
+"""The solvers by method name: the one list of methods. A new method is one module with a
+:class:`~workbench.solvers.base.Solver` subclass and one line here, or, from another package, one
+entry point in the group ``workbench.solvers`` (``my_method = "my_package.module:MySolver"``); the
+entry point, the result builder, the CLI, the report runner and the time guard take it from here,
+and what they need to know of a method is an attribute of its class (see
+:class:`~workbench.solvers.base.Solver`)."""
 
 from __future__ import annotations
 
+from collections.abc import MutableMapping
 from importlib import import_module
 
-METHODS = {
+from ..errors import InputError
+
+SOLVER_GROUP = "workbench.solvers"
+
+BUILT_IN = {
     "exact": "workbench.solvers.exact:ExactSolver",      # the paper's SoC-level method (ch. 4)
     "grid": "workbench.solvers.grid:GridSolver",         # DPM / DynaProg: control grid, interpolated cost-to-go
     "mixed": "workbench.solvers.mixed:MixedSolver",      # exact levels where continuous, interpolated where fixed
 }
 
+# What the built-in classes do not carry in their own bodies yet (their modules are being
+# rewritten in another branch of issue 21): set on the class when it is first looked up, and only
+# where the class does not define the attribute itself. Their meaning: workbench.solvers.base.Solver.
+# The work rates are low on purpose (a third to a tenth of what a 2-core machine does: mixed
+# 55-150 M/s, exact 300-900 M/s, grid 18-24 M/s), so that an estimate from them is an upper figure.
+BUILT_IN_ATTRIBUTES = {
+    "exact": {"work_rate_per_s": 100e6, "final_soc_tolerance_levels": 0.5,
+              "replay_hint": "the exact-level method takes U_i and R_i at the centre of each voltage block: use more "
+                             "voltage_blocks (as many as levels is exact) or method 'mixed'"},
+    "grid": {"work_rate_per_s": 6e6, "study_settings": ("torque_points",)},
+    "mixed": {"work_rate_per_s": 20e6},
+}
+
+
+class Registry(MutableMapping):
+    """Names to ``"module:attribute"`` targets: the built-ins, then the entry points of ``group``
+    (read once, when the registry is first used: a package installed later in the same process is
+    not seen). A mapping, so that a test may add a name for its duration.
+
+    Parameters
+    ----------
+    group : str
+        The entry-point group of third-party additions (importlib.metadata).
+    built_in : dict
+        The shipped names and targets; an entry point may not take one of these names.
+    what : str
+        What is registered, for messages ('method', 'strategy').
+    """
+
+    def __init__(self, group: str, built_in: dict, what: str):
+        self.group, self.what = group, what
+        self._names = dict(built_in)
+        self._built_in = frozenset(built_in)
+        self._origin = {name: "workbench" for name in built_in}
+        self._loaded = False
+
+    def _load(self):
+        if self._loaded:
+            return
+        self._loaded = True
+        from importlib.metadata import entry_points
+
+        for ep in entry_points(group=self.group):
+            dist = getattr(ep, "dist", None)
+            origin = f"{dist.name} {dist.version}" if dist is not None else "an installed package"
+            if ep.name in self._names:
+                self._loaded = False
+                raise InputError(f"entry point group {self.group}", ep.name,
+                                 f"{origin} registers a {self.what} under a name that {self._origin[ep.name]} already "
+                                 f"uses ({self._names[ep.name]}); the package must choose another name")
+            self._names[ep.name] = ep.value
+            self._origin[ep.name] = origin
+
+    def origin(self, name: str) -> str:
+        """Who registered ``name``: 'workbench' for a built-in, else the distribution and its version."""
+        self._load()
+        return self._origin.get(name, "a test or a session")
+
+    def __getitem__(self, name):
+        self._load()
+        return self._names[name]
+
+    def __setitem__(self, name, target):
+        self._load()
+        self._names[name] = target
+
+    def __delitem__(self, name):
+        self._load()
+        del self._names[name]
+
+    def __iter__(self):
+        self._load()
+        return iter(list(self._names))
+
+    def __len__(self):
+        self._load()
+        return len(self._names)
+
+    def __repr__(self):
+        self._load()
+        return f"Registry({self.group!r}, {self._names!r})"
+
+    def load(self, name: str):
+        """The object a name stands for (imported on first use).
+
+        Raises
+        ------
+        InputError
+            The name is not registered, or its target cannot be imported or does not exist.
+        """
+        if not isinstance(name, str) or name not in self:
+            raise InputError("settings" if self.what == "method" else self.what, self.what,
+                             f"{name!r} is not one of {sorted(self)}")
+        target = self[name]
+        module, _, attribute = target.partition(":")
+        try:
+            obj = import_module(module)
+            for part in attribute.split(".") if attribute else ():
+                obj = getattr(obj, part)
+        except (ImportError, AttributeError) as e:
+            raise InputError(f"entry point group {self.group}", name,
+                             f"{self.origin(name)} registers {target!r}, which cannot be loaded: {e}") from None
+        return obj
+
+
+METHODS = Registry(SOLVER_GROUP, BUILT_IN, "method")
+
 
 def solver(method: str):
-    """The solver class of a method name."""
-    module, _, name = METHODS[method].partition(":")
-    return getattr(import_module(module), name)
+    """The solver class of a method name.
+
+    Parameters
+    ----------
+    method : str
+        A name in :data:`METHODS` (built-in or registered through the ``workbench.solvers`` entry points).
+
+    Returns
+    -------
+    type
+        A subclass of :class:`~workbench.solvers.base.Solver`.
+
+    Raises
+    ------
+    InputError
+        An unknown name, a target that cannot be loaded, or one that is not a Solver subclass.
+    """
+    from .base import Solver
+
+    cls = METHODS.load(method)
+    if not (isinstance(cls, type) and issubclass(cls, Solver)):
+        raise InputError(f"entry point group {SOLVER_GROUP}", method, f"{METHODS[method]!r} is not a subclass of "
+                         "workbench.solvers.base.Solver")
+    _equip_built_ins()
+    return cls
+
+
+_equipped = False
+
+
+def _equip_built_ins():
+    """BUILT_IN_ATTRIBUTES set on the built-in classes, once, before any solver is used (a
+    third-party class derived from one inherits them)."""
+    global _equipped
+    if _equipped:
+        return
+    _equipped = True
+    for method, attributes in BUILT_IN_ATTRIBUTES.items():
+        module, _, name = BUILT_IN[method].partition(":")
+        cls = getattr(import_module(module), name)
+        for key, value in attributes.items():
+            if key not in vars(cls):
+                setattr(cls, key, value)
+
+
+def methods() -> list[str]:
+    """Every registered method name, sorted (the CLI's choices, the contract suite's parameters)."""
+    return sorted(METHODS)

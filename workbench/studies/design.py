@@ -413,7 +413,7 @@ ERROR_ESTIMATE_WORK = 1.0 + 0.25 + 0.0625
 #: charge to full discharge; measured 20-29 on the NEDC at 0.2-1.5 of the motor and 1-4 strings),
 #: at MIXED_RATE_PER_S transitions a second, plus its tables, MIXED_S_PER_STEP a step. Measured with
 #: the test suite running beside it on 2 cores (NEDC, 1-4 strings, 0.2-1.5 of the motor): the
-#: figure was 1.1-2.9 times the time taken. A solve's own check (solvers.base.WORK_RATE_PER_S) keeps
+#: figure was 1.1-2.9 times the time taken. A solve's own check (Solver.work_rate_per_s) keeps
 #: its busier machine's rate: it refuses, where this one plans.
 MIXED_RATE_PER_S = 100e6
 MIXED_S_PER_STEP = 2e-4
@@ -429,9 +429,8 @@ def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> fl
     """An upper figure of the time one optimum of ``vehicle`` on ``cycle`` takes [s], from the size
     of its problem (steps, SoC levels, level steps or torque points), without solving it: the
     default method at its measured rate (MIXED_RATE_PER_S), the others at the work rates of the
-    solvers' own time check (WORK_RATE_PER_S: a busy machine's)."""
+    solvers' own time check (Solver.work_rate_per_s: a busy machine's)."""
     from ..solvers import resolution
-    from ..solvers.base import WORK_RATE_PER_S
     from ..solvers.registry import solver
 
     method = settings.chosen_method
@@ -453,7 +452,7 @@ def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> fl
         i_motor = resolution.motor_battery_current_a(vehicle)
         per_state = (min(bat.peak_discharge_current_a, 2 * i_motor) + min(bat.peak_charge_current_a, 2 * i_motor)) / di + 1
     work = n * x * per_state * WORK_FACTOR.get(method, 2.0) * estimate_work
-    return float(work / WORK_RATE_PER_S.get(method, min(WORK_RATE_PER_S.values())))
+    return float(work / solver(method).work_rate_per_s)
 
 
 @dataclasses.dataclass(frozen=True)
