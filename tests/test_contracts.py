@@ -1,0 +1,223 @@
+"""The contract suites (workbench.contracts) on every registered method and strategy, and that
+they find what they are for: planted bugs in the power train's rules, strategies that read the
+future, break a limit or are not deterministic."""
+
+import dataclasses
+import importlib
+
+import numpy as np
+import pytest
+
+from workbench import contracts as C
+from workbench.control import Command, RuleBased, Strategy
+from workbench.control.registry import strategies, strategy
+from workbench.control.strategies import ECMS, within_limits
+from workbench.models import powertrain as pt
+from workbench.models.longitudinal import required_torques
+from workbench.solvers.registry import methods
+
+# Contract failures found by the suite in the shipped methods and not fixed in this branch (the
+# solvers are being rewritten in another one): the test of that method is an expected failure
+# while these, and only these, checks fail; a failure of any other check fails the test.
+KNOWN_FAILURES = {
+    # the mixed method refuses problems that the exact and the grid method solve and the brute
+    # force solves: charge-sustaining on "motorway" (10.727 g; its reachability ends about 1e-4 of
+    # SoC short where the charge current limit binds) and a final window above the initial SoC on
+    # "launch" (SoC >= 0.6002 from 0.6000 in 2 s: 1.605 g; it refuses even 0.6001)
+    "mixed": ("motorway: the tiny problem with every rule active is refused",
+              "launch, final window: the tiny problem with every rule active is refused"),
+    # the grid method's error bar is 0 on these (its coarser solves, with fewer torque points, give
+    # the same optimum) while its optimum is 0.025-0.30 g (2-3 %) above the brute force's: the
+    # control grid's error is not in the bar
+    "grid": ("launch: agreement", "town: agreement", "motorway: agreement"),
+}
+
+
+def unexpected(method, error: C.ContractError) -> list[str]:
+    known = KNOWN_FAILURES.get(method, ())
+    return [f for f in error.failures if not f.startswith(known)]
+
+
+@pytest.mark.parametrize("method", methods())
+def test_every_registered_method_keeps_the_solver_contract(method):
+    try:
+        figures = C.check_solver(method)
+    except C.ContractError as e:
+        assert not unexpected(method, e), str(e)
+        pytest.xfail(f"known contract failures of '{method}': {e.failures}")
+    assert method not in KNOWN_FAILURES, f"'{method}' keeps its contract now: drop it from KNOWN_FAILURES"
+    for label in C.TINY_CYCLES:
+        f = figures[label]
+        assert f["co2_g"] - f["error_bar_g"] <= f["brute_force_co2_g"] * (1 + C.BRUTE_FORCE_TOLERANCE)
+
+
+@pytest.mark.parametrize("name", strategies())
+def test_every_registered_strategy_keeps_the_strategy_contract(name):
+    figures = C.check_strategy(strategy(name))
+    assert figures  # every example was driven
+    lo, hi = C.TINY_SOC_WINDOW
+    for f in figures.values():
+        assert lo <= f["soc_final"] <= hi and f["co2_g"] > 0
+
+
+# --- the independent physics is the model's ---------------------------------------------------------
+@pytest.mark.parametrize("label", list(C.TINY_CYCLES))
+def test_the_brute_forces_physics_is_the_power_trains_on_every_decision_it_tries(label):
+    """Two codings of one model: the brute force's (workbench.contracts.decision_physics, from the
+    component models) and the power train's windows (models.powertrain), decision by decision."""
+    v = C.tiny_vehicle()
+    cycle = C.tiny_cycle(C.TINY_CYCLES[label])
+    req = required_torques(v, cycle, C.TINY_STEP_S)
+    win = pt.windows(v, req)
+    tried = 0
+    for t in range(req.n_steps):
+        for d in C.step_decisions(v, req, t):
+            column = d.gear - 1 if d.gear > 0 else win.neutral
+            assert win.within_rules(t, column, d.mode, d.motor_torque_nm), (t, d)
+            assert float(win.battery_power_w(t, column, d.mode, d.motor_torque_nm)) == pytest.approx(d.battery_power_w, rel=1e-9, abs=1e-6)
+            assert float(win.co2_rate_g_per_s(t, column, d.mode, d.motor_torque_nm)) == pytest.approx(d.co2_g_per_s, rel=1e-9, abs=1e-12)
+            tried += 1
+        # and every window the power train allows has its decisions in the enumeration
+        modes = {(d.gear, d.mode) for d in C.step_decisions(v, req, t)}
+        for c, m in zip(*np.nonzero(win.allowed[t])):
+            assert (int(c) + 1 if c < win.n_gears else 0, int(m)) in modes, (t, c, pt.Mode(m).name)
+    assert tried > 30
+
+
+def test_the_brute_force_is_not_above_any_solver_on_the_tiny_problems_and_lands_on_the_target():
+    v, s = C.tiny_vehicle(), C.tiny_settings()
+    from workbench import optimize
+
+    for label, speeds in C.TINY_CYCLES.items():
+        cycle = C.tiny_cycle(speeds)
+        bf = C.brute_force(v, cycle, s, (s.initial_soc, s.soc_max))
+        coarse = C.brute_force(v, cycle, s, (s.initial_soc, s.soc_max), landing=False)
+        assert bf.soc_final == pytest.approx(s.initial_soc, abs=1e-9)  # it lands: the end condition binds
+        assert bf.co2_g <= coarse.co2_g
+        r = optimize(v, cycle, s, method="exact", error_estimate=False, with_reference=False)
+        assert bf.co2_g <= r.co2_g * (1 + C.BRUTE_FORCE_TOLERANCE), label
+
+
+# --- planted bugs ----------------------------------------------------------------------------------
+def _planted(bug):
+    real = pt.windows
+
+    def windows(vehicle, req):
+        w = real(vehicle, req)
+        allowed, lo, hi = w.allowed.copy(), w.motor_lo_nm.copy(), w.motor_hi_nm.copy()
+        R = pt.Mode.RECUPERATION
+        if bug.startswith("skip gear "):
+            allowed[:, int(bug.split()[-1]) - 1, :] = False
+        elif bug == "recuperation with the wrong sign":
+            lo[..., R], hi[..., R] = 0.0, -w.motor_lo_nm[..., R]
+        elif bug == "recuperation beyond its share":
+            lo[..., R] = np.where(allowed[..., R], w.motor_min_torque_nm, 0.0)
+        elif bug == "no standstill charging":
+            allowed[:, :, pt.Mode.STANDSTILL_CHARGING] = False
+        elif bug == "hybrid window one motor-torque step narrower":
+            H = pt.Mode.HYBRID
+            hi[..., H] = np.where(allowed[..., H], np.maximum(lo[..., H], hi[..., H] - 5.0), 0.0)
+        return dataclasses.replace(w, allowed=allowed, motor_lo_nm=lo, motor_hi_nm=hi)
+
+    return windows
+
+
+# where a planted bug hides behind a known failure of the method (the same check fails with and without it)
+NOT_FOUND = {("grid", "skip gear 3"): "gear 3 is the best only on 'road' and 'motorway': on 'motorway' the grid method "
+                                     "already fails the agreement, on 'road' its error bar (0.42 g) is wider than what "
+                                     "gear 3 is worth there"}
+
+
+@pytest.mark.parametrize("bug", ["skip gear 1", "skip gear 2", "skip gear 3", "recuperation with the wrong sign",
+                                 "recuperation beyond its share", "no standstill charging"])
+@pytest.mark.parametrize("method", methods())
+def test_the_solver_contract_finds_a_planted_bug_in_the_power_train_rules(monkeypatch, method, bug):
+    if (method, bug) in NOT_FOUND:
+        pytest.xfail(NOT_FOUND[method, bug])
+    monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "windows", _planted(bug))
+    with pytest.raises(C.ContractError) as e:
+        C.check_solver(method)
+    assert unexpected(method, e.value), f"only the known failures: {e.value}"
+
+
+# --- strategies that break the contract ------------------------------------------------------------
+class ReadsTheNextStep(RuleBased):
+    name = "reads the next step"
+
+    def control(self, view, sim):
+        if view.step + 1 < sim.req.n_steps and sim.windows.allowed[view.step + 1].any():
+            pass
+        return super().control(view, sim)
+
+
+class ReachesAroundTheView(ECMS):
+    """Equivalence factor from the mean speed of the rest of the cycle, read past the causal view."""
+
+    def __init__(self):
+        super().__init__(2.5, points=9, name="reaches around the view")
+
+    @classmethod
+    def examples(cls, vehicle, cycle, settings):
+        return [cls()]
+
+    def control(self, view, sim):
+        ahead = sim._sim.req.speed_mps[view.step:]  # noqa: SLF001 - the cheat under test
+        self.s0 = 1.0 + 0.5 * float(np.mean(ahead))
+        return super().control(view, sim)
+
+
+class ReadsTheRoute(RuleBased):
+    name = "reads the route"
+
+    def reset(self, sim):
+        self.top_speed_mps = float(np.max(sim.cycle.speed_mps))
+
+
+class Random(RuleBased):
+    name = "random"
+
+    def control(self, view, sim):
+        cmd = super().control(view, sim)
+        rng = np.random.default_rng()
+        if view.standstill or rng.random() < 0.5:
+            return cmd
+        return within_limits(sim, view, Command(cmd.gear, cmd.motor_torque_nm * rng.uniform(0.5, 1.0), cmd.engine_on,
+                                                cmd.mode))
+
+
+class OverTheLimit(Strategy):
+    name = "over the limit"
+
+    def control(self, view, sim):
+        if view.standstill:
+            return Command(0, 0.0, False)
+        g = int(np.nonzero(view.driveable)[0][0])
+        return Command(g + 1, float(sim.windows.motor_hi_nm[view.step, g, pt.Mode.HYBRID]) + 50.0, True, pt.Mode.HYBRID)
+
+
+@pytest.mark.parametrize("cls, check", [(ReadsTheNextStep, "causality: strategy 'reads the next step' read the power "
+                                                           "train's windows.allowed of step"),
+                                        (ReachesAroundTheView, "causality: it decides step"),
+                                        (ReadsTheRoute, "causality: strategy 'reads the route' read the route"),
+                                        (Random, "determinism"),
+                                        (OverTheLimit, "limits: the drive fails")])
+def test_a_strategy_that_breaks_a_rule_fails_the_strategy_contract_on_it(cls, check):
+    with pytest.raises(C.ContractError) as e:
+        C.check_strategy(cls)
+    assert any(check in f for f in e.value.failures), str(e.value)
+
+
+def test_the_causal_view_gives_the_present_and_the_past(hybrid):
+    from workbench.control.simulator import CausalityError, CausalSimulator, Simulator
+
+    sim = Simulator(hybrid, C.tiny_cycle((0.0, 1.0, 2.0, 3.0)))
+    view = CausalSimulator(sim, RuleBased())
+    view._clock.present = 1
+    np.testing.assert_array_equal(view.windows.allowed[:2], sim.windows.allowed[:2])
+    assert view.req.speed_mps[1] == sim.req.speed_mps[1] and view.req.n_steps == 3
+    assert view.windows.candidate_table(5).at(1)[0].size == sim.windows.candidate_table(5).at(1)[0].size
+    for read in (lambda: view.windows.allowed[2], lambda: view.req.speed_mps[-1], lambda: np.asarray(view.windows.motor_lo_nm),
+                 lambda: view.windows.battery_power_w(2, 0, pt.Mode.HYBRID, 0.0), lambda: view.windows.candidate_table(5).at(2),
+                 lambda: view.evaluate(2, Command(1, 0.0, True), 0.6), lambda: view.req.distance_m, lambda: view.problem):
+        with pytest.raises(CausalityError, match="a causal strategy"):
+            read()
