@@ -21,15 +21,15 @@ from workbench.solvers.registry import methods
 # while these, and only these, checks fail; a failure of any other check fails the test.
 KNOWN_FAILURES = {
     # the mixed method refuses problems that the exact and the grid method solve and the brute
-    # force solves: charge-sustaining on "motorway" (10.727 g; its reachability ends about 1e-4 of
-    # SoC short where the charge current limit binds) and a final window above the initial SoC on
-    # "launch" (SoC >= 0.6002 from 0.6000 in 2 s: 1.605 g; it refuses even 0.6001)
+    # force solves: charge-sustaining on "motorway" (the brute force: 10.765 g; mixed says the
+    # start would have to be 1e-4 of SoC higher) and a final window above the initial SoC on
+    # "launch" (SoC >= 0.6002 from 0.6000 in 2 s: 1.684 g; it refuses even 0.6001)
     "mixed": ("motorway: the tiny problem with every rule active is refused",
               "launch, final window: the tiny problem with every rule active is refused"),
     # the grid method's error bar is 0 on these (its coarser solves, with fewer torque points, give
-    # the same optimum) while its optimum is 0.025-0.30 g (2-3 %) above the brute force's: the
+    # the same optimum) while its optimum is 0.04 g and 0.26 g (2 %) above the brute force's: the
     # control grid's error is not in the bar
-    "grid": ("launch: agreement", "town: agreement", "motorway: agreement"),
+    "grid": ("town: agreement", "motorway: agreement"),
 }
 
 

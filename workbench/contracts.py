@@ -53,6 +53,7 @@ TINY_GEARS = 3                     # the first three gears of the vehicle
 TINY_SOC_WINDOW = (0.59, 0.61)
 TINY_LEVELS = 1000                 # SoC levels over the window: 2e-5 of SoC, 0.86 A at the shipped battery
 TINY_RECUPERATION_SHARE = 0.5      # the motor may take half of the decelerating torque
+TINY_COULOMBIC_EFFICIENCY = 0.95   # a charge stores 95 % of its current (eq. 2.8)
 TINY_CHARGE_CURRENT_A = 20.0       # binds in standstill charging (the optimum would take 23 A)
 TINY_DISCHARGE_CURRENT_A = 60.0
 TINY_CHARGE_POWER_W = 16_000.0
@@ -83,8 +84,8 @@ class ContractError(AssertionError):
 
 def tiny_vehicle(vehicle: Vehicle | str | None = None, strings: float = 1.0, levels: int = TINY_LEVELS) -> Vehicle:
     """The vehicle of the tiny problems: ``vehicle`` (default: the shipped hybrid) with its first
-    TINY_GEARS gears, the motor allowed TINY_RECUPERATION_SHARE of the decelerating torque,
-    standstill charging on, the battery's charge current limited to TINY_CHARGE_CURRENT_A, its
+    TINY_GEARS gears, a coulombic efficiency TINY_COULOMBIC_EFFICIENCY, the motor allowed
+    TINY_RECUPERATION_SHARE of the decelerating torque, standstill charging on, the battery's charge current limited to TINY_CHARGE_CURRENT_A, its
     discharge current to TINY_DISCHARGE_CURRENT_A and its power to TINY_CHARGE_POWER_W and
     TINY_DISCHARGE_POWER_W (times the strings), and auxiliaries that draw exactly one SoC level
     per step at the initial SoC (with ``levels`` levels over TINY_SOC_WINDOW): the exact method
@@ -110,7 +111,8 @@ def tiny_vehicle(vehicle: Vehicle | str | None = None, strings: float = 1.0, lev
     if strings != 1.0:
         v = v.with_battery_strings(strings)
     g = min(TINY_GEARS, v.n_gears)
-    bat = dataclasses.replace(v.battery, max_charge_current_a=TINY_CHARGE_CURRENT_A * strings,
+    bat = dataclasses.replace(v.battery, coulombic_efficiency=TINY_COULOMBIC_EFFICIENCY,
+                              max_charge_current_a=TINY_CHARGE_CURRENT_A * strings,
                               max_discharge_current_a=TINY_DISCHARGE_CURRENT_A * strings,
                               max_charge_power_w=TINY_CHARGE_POWER_W * strings,
                               max_discharge_power_w=TINY_DISCHARGE_POWER_W * strings)
