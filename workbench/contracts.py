@@ -85,12 +85,13 @@ class ContractError(AssertionError):
 def tiny_vehicle(vehicle: Vehicle | str | None = None, strings: float = 1.0, levels: int = TINY_LEVELS) -> Vehicle:
     """The vehicle of the tiny problems: ``vehicle`` (default: the shipped hybrid) with its first
     TINY_GEARS gears, a coulombic efficiency TINY_COULOMBIC_EFFICIENCY, the motor allowed
-    TINY_RECUPERATION_SHARE of the decelerating torque, standstill charging on, the battery's charge current limited to TINY_CHARGE_CURRENT_A, its
-    discharge current to TINY_DISCHARGE_CURRENT_A and its power to TINY_CHARGE_POWER_W and
-    TINY_DISCHARGE_POWER_W (times the strings), and auxiliaries that draw exactly one SoC level
-    per step at the initial SoC (with ``levels`` levels over TINY_SOC_WINDOW): the exact method
-    holds a fixed current only where it is a whole number of levels (its documented limit), so
-    every method can take the same problem with the auxiliaries drawing.
+    TINY_RECUPERATION_SHARE of the decelerating torque, standstill charging on, the battery's
+    charge current limited to TINY_CHARGE_CURRENT_A, its discharge current to
+    TINY_DISCHARGE_CURRENT_A, its power to TINY_CHARGE_POWER_W and TINY_DISCHARGE_POWER_W (times
+    the strings), and auxiliaries that draw exactly one SoC level per step at the initial SoC
+    (with ``levels`` levels over TINY_SOC_WINDOW): the exact method holds a fixed current only
+    where it is a whole number of levels (its documented limit), so every method can take the
+    same problem with the auxiliaries drawing.
 
     Parameters
     ----------

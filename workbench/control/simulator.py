@@ -225,16 +225,17 @@ class _CausalTable:
 
     def __init__(self, table, clock: _Clock, n: int, what: str):
         self._table, self._clock, self._n, self._what = table, clock, n, what
+        self._views = {}  # the view of each attribute, made once (they check the clock when read)
 
     def __getattr__(self, name):
         if name.startswith("_"):
             raise AttributeError(name)
-        value = getattr(self._table, name)
-        if name in _TIMELESS:
-            return value
         if name == "distance_m":  # the whole cycle's length: a statement about its end
             self._clock.check(self._n - 1, f"{self._what}.distance_m")
-        return _causal(value, self._clock, self._n, f"{self._what}.{name}")
+        if name not in self._views:
+            value = getattr(self._table, name)
+            self._views[name] = value if name in _TIMELESS else _causal(value, self._clock, self._n, f"{self._what}.{name}")
+        return self._views[name]
 
     def __repr__(self):
         return f"<{self._what}, causal view at step {self._clock.present}>"
