@@ -207,6 +207,17 @@ def test_a_strategy_that_breaks_a_rule_fails_the_strategy_contract_on_it(cls, ch
     assert any(check in f for f in e.value.failures), str(e.value)
 
 
+class NeedsArguments(RuleBased):
+    def __init__(self, threshold_kmh):
+        super().__init__(ev_speed_kmh=threshold_kmh)
+
+
+def test_a_strategy_that_cannot_be_built_without_arguments_is_told_to_give_examples():
+    with pytest.raises(C.ContractError, match=r"examples: NeedsArguments.examples\(vehicle, cycle, settings\) builds no "
+                                              r"instance \(TypeError"):
+        C.check_strategy(NeedsArguments)
+
+
 def test_the_causal_view_gives_the_present_and_the_past(hybrid):
     from workbench.control.simulator import CausalityError, CausalSimulator, Simulator
 

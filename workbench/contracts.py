@@ -818,7 +818,12 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
     dp = optimize(v, road, s, with_reference=False)
     e_dp = _error_bar_g(dp) or 0.0
     price = None
-    examples = cls.examples(v, road, s)
+    try:
+        examples = cls.examples(v, road, s)
+    except Exception as e:  # noqa: BLE001 - a strategy that needs arguments says how through examples()
+        raise ContractError(f"strategy {cls.__name__}", [f"examples: {cls.__name__}.examples(vehicle, cycle, settings) "
+                                                         f"builds no instance ({type(e).__name__}: {e}); a strategy "
+                                                         "that needs arguments gives its instances there"]) from None
     if not examples:
         failures.append("examples: the class gives no instance to check")
     for k, st in enumerate(examples):
@@ -833,7 +838,9 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
         except WorkbenchError as e:
             failures.append(f"{label}: limits: the drive fails: {e}")
             continue
-        # 1b: the same decisions on another future
+        # 1b: the same decisions on another future (a declared preview knows the road ahead: the view's guard only)
+        fig["causality"] = "declared preview: the view's guard" if getattr(st, "sees_route_ahead", False) else \
+            f"the view's guard, and the same decisions on another future after step {CAUSALITY_PREFIX_STEPS}"
         if not getattr(st, "sees_route_ahead", False):
             try:
                 fresh = cls.examples(v, other_road, s)[k]
