@@ -210,12 +210,16 @@ def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physi
 # ------------------------------------------------------------------------------------------
 # Every method replays to its own SoC and CO2, auxiliaries included
 # ------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("method", ["mixed", "grid"])
+@pytest.mark.parametrize("method", method_names())
 def test_every_method_replays_with_auxiliaries_and_coulombic_losses(hybrid, nedc, method):
     v = dataclasses.replace(hybrid, auxiliary_power_w=500.0,
                             battery=dataclasses.replace(hybrid.battery, coulombic_efficiency=0.95))
     ece = nedc.slice(0, 390)
-    r = optimize(v, ece, method=method, **QUIET)
+    try:
+        r = optimize(v, ece, method=method, **QUIET)
+    except InputError as e:  # the exact-level method: its levels cannot take this problem, and it says so
+        assert f"{method} method" in str(e) or f"method '{method}'" in str(e), e
+        pytest.skip(f"method {method} refuses this problem, naming itself: {e}")
     rp = replay(v, ece, r)
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
     assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
