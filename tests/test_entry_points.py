@@ -45,11 +45,11 @@ PLUGIN = textwrap.dedent('''
 
 
     class Gentle(RuleBased):
-        """The rule-based strategy with electric driving up to 20 km/h only."""
+        """The rule-based strategy without electric driving."""
         name = "gentle"
 
         def __init__(self):
-            super().__init__(ev_speed_kmh=20.0)
+            super().__init__(ev_speed_kmh=0.0)
 ''')
 
 ENTRY_POINTS = textwrap.dedent('''
@@ -98,7 +98,7 @@ def test_a_package_on_the_path_adds_its_solver_and_strategy_to_the_registries(si
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert out["methods"] == sorted([*methods(), "wrapped-exact"]) and out["strategies"] == sorted([*strategies(), "gentle"])
     assert out["origin"] == out["strategy_origin"] == "wb-plugin 0.1"
-    assert out["rate"] == 123e6 and out["gentle"] == 20.0
+    assert out["rate"] == 123e6 and out["gentle"] == 0.0
     assert "wrapped-exact" not in methods() and "gentle" not in strategies()  # this process never saw the package
 
 
@@ -119,6 +119,23 @@ def test_the_cli_solves_with_a_registered_method(site, tmp_path):
     assert json.dumps(mine).count(key) >= 1
     # the wrapper gives the exact method's optimum
     assert _numbers(mine, key) == _numbers(exact, key)
+
+
+def test_the_cli_compares_a_registered_strategy(site, tmp_path):
+    from workbench import DriveCycle
+
+    csv = tmp_path / "ece.csv"
+    DriveCycle.load("NEDC").slice(0, 120).to_dataframe()[["time_s", "speed_mps"]].to_csv(csv, index=False)
+    args = ["compare", "--cycle", str(csv), "--strategy", "gentle", "--quiet", "--csv", str(tmp_path / "t.csv")]
+    p = _run(site, f"import sys; from workbench.cli import main; sys.exit(main({args!r}))", tmp_path)
+    assert p.returncode == 0, p.stderr
+    import pandas as pd
+
+    table = pd.read_csv(tmp_path / "t.csv")
+    row = table[table["strategy"] == "gentle"].iloc[0]
+    rule = table[table["strategy"] == "rule-based"].iloc[0]
+    assert row["co2_g_per_km"] > 0 and pd.isna(row["failure"])
+    assert row["co2_g_per_km"] != rule["co2_g_per_km"]  # its own rules: no electric driving
 
 
 def _numbers(tree, key):

@@ -120,8 +120,11 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("--recorded", help="also evaluate a recorded trajectory (CSV: gear, motor_torque_nm[, engine_on, "
                       "control_mode, time_s])")
     cmp_.add_argument("--csv", help="write the table to this CSV file")
-    cmp_.add_argument("--strategy", action="append", choices=["predictive"], default=[],
-                      help="also a strategy that is not in the shipped set: 'predictive' (receding-horizon DP with a preview)")
+    from .control.registry import strategies
+    cmp_.add_argument("--strategy", action="append", default=[],
+                      choices=[n for n in strategies() if n not in COMPARED_ALWAYS],
+                      help="also a strategy that is not in the shipped set: 'predictive' (receding-horizon DP with a preview), "
+                           "or one another package registers (entry points workbench.strategies), built without arguments")
     cmp_.add_argument("--horizon", type=float, default=None, help="the predictive strategy's horizon [s] (default 20)")
     cmp_.add_argument("--horizon-m", type=float, default=None,
                       help="the predictive strategy's horizon in metres of road ahead instead [m]")
@@ -412,6 +415,23 @@ def cmd_vehicles(a) -> int:
     return 0
 
 
+# the registered strategies compare() runs anyway (ECMS tuned, A-ECMS, rule-based) or that need data
+# of their own (a recorded trajectory: --recorded)
+COMPARED_ALWAYS = ("ecms", "rule-based", "recorded")
+
+
+def _registered_strategy(name: str):
+    """An instance of a registered strategy built without arguments, or InputError saying so."""
+    from .control.registry import STRATEGIES, strategy
+
+    cls = strategy(name)
+    try:
+        return cls()
+    except TypeError as e:
+        raise InputError("--strategy", name, f"{STRATEGIES.origin(name)} registers {STRATEGIES[name]!r}, which cannot be "
+                         f"built without arguments ({e})") from None
+
+
 def cmd_compare(a) -> int:
     import pandas as pd
 
@@ -435,10 +455,13 @@ def cmd_compare(a) -> int:
     tables = []
     for cycle in a.cycle or ["NEDC"]:
         extra = [recorded] if recorded else []
-        if "predictive" in a.strategy:
-            from .control import Predictive
+        for name in dict.fromkeys(a.strategy):  # in the order given, each once
+            if name == "predictive":
+                from .control import Predictive
 
-            extra.append(Predictive(horizon_s=a.horizon, horizon_m=a.horizon_m, preview=a.preview))
+                extra.append(Predictive(horizon_s=a.horizon, horizon_m=a.horizon_m, preview=a.preview))
+            else:
+                extra.append(_registered_strategy(name))
         table, _ = compare(a.vehicle, cycle, settings, progress=say, extra=extra)
         table.insert(0, "cycle", cycle)
         tables.append(table)
