@@ -9,7 +9,7 @@ import math
 import numpy as np
 import pytest
 
-from conftest import constant_cycle
+from conftest import constant_cycle, method_names
 from workbench import DriveCycle, InfeasibleError, InputError, Mode, Settings, optimize, replay, required_torques
 from workbench.errors import ReplayError
 from workbench.solvers.optimize import prepare
@@ -210,12 +210,16 @@ def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physi
 # ------------------------------------------------------------------------------------------
 # Every method replays to its own SoC and CO2, auxiliaries included
 # ------------------------------------------------------------------------------------------
-@pytest.mark.parametrize("method", ["mixed", "grid"])
+@pytest.mark.parametrize("method", method_names())
 def test_every_method_replays_with_auxiliaries_and_coulombic_losses(hybrid, nedc, method):
     v = dataclasses.replace(hybrid, auxiliary_power_w=500.0,
                             battery=dataclasses.replace(hybrid.battery, coulombic_efficiency=0.95))
     ece = nedc.slice(0, 390)
-    r = optimize(v, ece, method=method, **QUIET)
+    try:
+        r = optimize(v, ece, method=method, **QUIET)
+    except InputError as e:  # the exact-level method: its levels cannot take this problem, and it says so
+        assert f"{method} method" in str(e) or f"method '{method}'" in str(e), e
+        pytest.skip(f"method {method} refuses this problem, naming itself: {e}")
     rp = replay(v, ece, r)
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
     assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
@@ -345,7 +349,7 @@ def test_refining_the_grid_method_never_turns_a_feasible_problem_infeasible(hybr
         assert 0.55 - 1e-12 <= r.soc[-1] <= 0.55 + 0.3 / levels  # the issue: 0.5845 at 61 levels, infeasible at 300
 
 
-@pytest.mark.parametrize("method", ["mixed", "grid", "exact"])
+@pytest.mark.parametrize("method", method_names())
 def test_every_method_names_the_real_first_infeasible_step_of_us06(hybrid, method):
     with pytest.raises(InfeasibleError, match=r"US06: step 598 \(t = 299 s.*104.3 A from the battery.*allows 100 A") as e:
         optimize(hybrid, "US06", method=method, **QUIET)
