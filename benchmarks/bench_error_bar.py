@@ -40,8 +40,8 @@ VARIANTS = {
     "step_0.25s": (None, {"step_s": 0.25}),
     "step_1s": (None, {"step_s": 1.0}),
     "forward_kinematics": (None, {"kinematics": "forward"}),
-    "recuperation_0.95": (None, {"recuperation_share": 0.95}),
-    "recuperation_0.1": (None, {"recuperation_share": 0.1}),
+    "recuperation_0.95": ("recuperation:0.95", {}),
+    "recuperation_0.1": ("recuperation:0.1", {}),
     "battery_x0.5": ("battery:0.5", {}),
     "battery_x2": ("battery:2", {}),
     "motor_x0.5": ("motor:0.5", {}),
@@ -68,6 +68,8 @@ def build_vehicle(change):
         return v.with_battery_strings(float(value))
     if kind == "motor":
         return dataclasses.replace(v, motor=v.motor.scaled(float(value)))
+    if kind == "recuperation":  # the vehicle's physics, not a setting
+        return dataclasses.replace(v, recuperation_share=float(value))
     if kind == "aux":
         return dataclasses.replace(v, auxiliary_power_w=float(value))
     raise ValueError(change)

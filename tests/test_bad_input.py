@@ -119,7 +119,9 @@ def test_settings_out_of_range_are_rejected(hybrid, nedc):
     (dict(min_shift_interval_s=float("nan")), r"settings: min_shift_interval_s: nan is not a finite number"),
     (dict(final_soc=float("nan")), r"settings: final_soc: nan is not a finite number"),
     (dict(error_estimate="yes"), r"settings: error_estimate: 'yes' is not True or False"),
-    (dict(recuperation_share=True), r"settings: recuperation_share: True is not a number"),
+    # the vehicle's physics is no solver option (issue 21): refused with where it is set
+    (dict(recuperation_share=0.5), r"settings: recuperation_share: is the vehicle's, not a solver option: change the vehicle "
+                                   r"\(\[hybrid\] recuperation_share in its file, variant"),
     (dict(step_s=1e-4), r"settings: step_s: 0.0001 s makes 11,800,000 steps of NEDC"),
 ])
 def test_bad_settings_are_refused_before_any_computation(hybrid, overrides, message):

@@ -43,6 +43,29 @@ def test_optimize_prints_the_saving_decomposition_so_the_fuel_switch_is_not_take
     assert "Where the saving comes from" in out and "natural gas" in out and "battery use (optimum)" in out
 
 
+def test_recuperation_from_the_command_line_is_a_vehicle_variant_whose_result_and_breakdown_follow_it(tmp_path, capsys):
+    """--recuperation changes the vehicle (its physics), not a solver option: the optimum is that of
+    the variant, and the saving breakdown's last step ends at that optimum, not at the file's."""
+    import json
+    import re
+
+    from workbench import DriveCycle, Vehicle, optimize
+    from workbench.models.design import variant
+
+    path = tmp_path / "ece.csv"
+    DriveCycle.load("NEDC").slice(0, 195).to_dataframe()[["time_s", "speed_mps"]].to_csv(path, index=False)
+    out_json = tmp_path / "r.json"
+    assert main(["optimize", "--cycle", str(path), "--quiet", "--no-paper-grid", "--recuperation", "1",
+                 "--json", str(out_json)]) == 0
+    out = capsys.readouterr().out
+    full = optimize(variant(Vehicle.load(), {"hybrid.recuperation_share": 1.0}), str(path), with_reference=False)
+    third = optimize(Vehicle.load(), str(path), with_reference=False)
+    got = json.loads(out_json.read_text())["summary"]["co2_g_per_km"]
+    assert got == pytest.approx(full.co2_g_per_km, abs=1e-9) and got < third.co2_g_per_km - 0.5
+    last = re.search(r"battery use \(optimum\)\s+([\d.]+)", out)
+    assert last and float(last.group(1)) == pytest.approx(full.co2_g_per_km, abs=0.006)
+
+
 def test_progress_bars_are_drawn_only_in_a_terminal_or_when_asked(monkeypatch, capsys, hybrid):
     """In a notebook, a report or a pipe stderr is no terminal: no bar. WORKBENCH_PROGRESS=1 draws
     one (a sweep's bar counts its runs); =0 silences it even in a terminal."""

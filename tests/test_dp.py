@@ -416,7 +416,7 @@ def test_a_battery_power_limit_is_respected(hybrid, nedc):
 
 def test_a_lower_recuperation_share_recuperates_less_and_costs_more(hybrid, nedc):
     full = optimize(hybrid, nedc, **ECE)
-    low = optimize(hybrid, nedc, recuperation_share=0.1, **ECE)
+    low = optimize(dataclasses.replace(hybrid, recuperation_share=0.1), nedc, **ECE)
     assert low.co2_g > full.co2_g
     assert low.counts["friction_brake_energy_j"] > full.counts["friction_brake_energy_j"]
 

@@ -206,7 +206,7 @@ def cmd_optimize(a) -> int:
         DriveCycle.load(a.cycle).check_moves()  # g CO2/km needs a distance: refused before the computation
     settings = Settings(step_s=a.step, soc_min=a.soc_min, soc_max=a.soc_max, soc_levels=a.levels,
                         level_current_a=a.level_current, soc_initial=a.soc_initial, final_soc=a.final_soc, method=a.method,
-                        voltage_blocks=a.voltage_blocks, torque_points=a.torque_points, recuperation_share=a.recuperation,
+                        voltage_blocks=a.voltage_blocks, torque_points=a.torque_points,
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
                         prescribed_gears=a.prescribed_gears, kinematics=a.kinematics)
@@ -215,7 +215,13 @@ def cmd_optimize(a) -> int:
 
     paper_grid = not a.no_paper_grid and settings.chosen_method != "exact" and not settings.is_augmented
     announce_compilation((settings.chosen_method, "exact") if paper_grid else (settings.chosen_method,), say)
-    r = optimize(a.vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
+    vehicle = a.vehicle
+    if a.recuperation is not None:  # the vehicle's physics, not a solver option: a variant of its file
+        from .models.design import variant
+        from .solvers.optimize import load_vehicle
+
+        vehicle = variant(load_vehicle(a.vehicle), {"hybrid.recuperation_share": a.recuperation})
+    r = optimize(vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()
     ref = r.reference
     paper = None
@@ -223,7 +229,7 @@ def cmd_optimize(a) -> int:
         from dataclasses import replace
 
         try:
-            paper = optimize(a.vehicle, a.cycle, replace(settings, method="exact", soc_levels=1000, level_current_a=None,
+            paper = optimize(vehicle, a.cycle, replace(settings, method="exact", soc_levels=1000, level_current_a=None,
                                                          error_estimate=False), with_reference=False)
         except WorkbenchError as e:
             paper = e
@@ -279,8 +285,10 @@ def cmd_optimize(a) -> int:
         try:
             from .studies.analysis import saving_breakdown
 
-            vehicle = a.vehicle if not isinstance(a.vehicle, str) else _load_vehicle(a.vehicle)
-            steps = saving_breakdown(r, vehicle, _load_cycle(a.cycle), conventional=vehicle.reference)
+            from .models import Vehicle
+
+            hybrid = vehicle if isinstance(vehicle, Vehicle) else _load_vehicle(a.vehicle)  # the variant, if one
+            steps = saving_breakdown(r, hybrid, _load_cycle(a.cycle), conventional=hybrid.reference)
         except WorkbenchError as e:
             print(f"  (no saving decomposition: {e})")
     if steps:

@@ -73,8 +73,6 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
                          f"the battery table ({bat.name}) covers SoC {bat.soc[0]:g}-{bat.soc[-1]:g}, not the SoC window "
                          f"{settings.soc_min:g}-{settings.soc_max:g}: extend the table, narrow the window, or set "
                          "[battery] table_extrapolation = 'clamp' or 'linear'")
-    if settings.recuperation_share is not None:
-        vehicle = replace(vehicle, recuperation_share=settings.recuperation_share)
     settings = resolution.resolve(settings, vehicle, solver(settings.method))
     if settings.soc_levels > MAX_LEVELS:
         raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels are more than {MAX_LEVELS}; use a larger "

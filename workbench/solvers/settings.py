@@ -1,4 +1,7 @@
-"""The settings of an optimisation: everything that defines the problem besides vehicle and cycle."""
+"""The settings of an optimisation: the solver's options and the problem posed (the step, the SoC
+window and its ends, the method and its resolution, driveability terms, the kinematics), besides
+vehicle and cycle. The vehicle's physics (its recuperation share, standstill charging, limits) is
+the vehicle's: a variant changes it (``workbench.models.design.variant``), never a setting."""
 
 from __future__ import annotations
 
@@ -14,7 +17,7 @@ MAX_GEARS = 1000  # the stage tables store columns as int16 and slots as 2 * col
 # the kind of every field: checked before any other rule, so that a string, a NaN or a boolean
 # never reaches a comparison (or passes one silently: NaN > 0 is False, NaN < 0 too)
 _REALS = {"step_s", "soc_min", "soc_max", "shift_penalty_g", "start_penalty_g", "min_shift_interval_s"}
-_OPTIONAL_REALS = {"level_current_a", "soc_initial", "recuperation_share"}
+_OPTIONAL_REALS = {"level_current_a", "soc_initial"}
 _OPTIONAL_COUNTS = {"soc_levels", "voltage_blocks"}
 _COUNTS = {"torque_points"}
 _FLAGS = {"no_shift_when_braking", "augmented", "error_estimate", "prescribed_gears"}
@@ -45,7 +48,6 @@ class Settings:
     method: str | None = None       # a name in workbench.solvers.registry.METHODS; None: 'mixed' ('exact' with driveability)
     voltage_blocks: int | None = None  # level methods: SoC blocks for U_i and R_i; None: one per 0.01 of SoC
     torque_points: int = 21         # grid method: motor-torque control points per gear
-    recuperation_share: float | None = None  # None: the vehicle's
     shift_penalty_g: float = 0.0    # driveability (exact method): CO2-equivalent cost of a gear shift
     start_penalty_g: float = 0.0    # ... of an engine start
     no_shift_when_braking: bool = False
@@ -118,8 +120,6 @@ class Settings:
             raise InputError(where, "final_soc", f"target {self.final_soc} lies outside the window [{self.soc_min}, {self.soc_max}]")
         if (self.voltage_blocks is not None and self.voltage_blocks < 1) or self.torque_points < 2:
             raise InputError(where, "voltage_blocks/torque_points", "must be >= 1 and >= 2")
-        if self.recuperation_share is not None and not 0 <= self.recuperation_share <= 1:
-            raise InputError(where, "recuperation_share", f"{self.recuperation_share} is not in [0, 1]")
         if self.min_shift_interval_s < 0:
             raise InputError(where, "min_shift_interval_s", f"{self.min_shift_interval_s} must not be negative")
         if self.shift_penalty_g < 0 or self.start_penalty_g < 0:
@@ -152,11 +152,19 @@ class Settings:
         return (self.soc_max - self.soc_min) / self.soc_levels
 
 
+#: keys that were settings once and are the vehicle's physics now, with where they are set
+VEHICLE_KEYS = {"recuperation_share": "[hybrid] recuperation_share in its file, variant(vehicle, "
+                                      "{'hybrid.recuperation_share': x}), --vary hybrid.recuperation_share=x, or "
+                                      "dataclasses.replace(vehicle, recuperation_share=x) in Python"}
+
+
 def with_overrides(settings: "Settings | None", overrides: dict) -> Settings:
     """``settings`` (or the defaults) with the keyword overrides of ``optimize(..., soc_levels=500)``;
     a key that is no setting is an error with the nearest name, never a TypeError or ignored."""
     names = [f.name for f in fields(Settings)]
     for key in overrides:
+        if key in VEHICLE_KEYS:
+            raise InputError("settings", key, f"is the vehicle's, not a solver option: change the vehicle ({VEHICLE_KEYS[key]})")
         if key not in names:
             close = difflib.get_close_matches(key, names, n=1, cutoff=0.6)
             hint = f"; did you mean '{close[0]}'?" if close else f"; the settings are {names}"

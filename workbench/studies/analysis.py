@@ -390,8 +390,8 @@ def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
         if levels is not None:
             levels = max(int(round(levels * value / (settings.soc_max - settings.soc_min))), 10)
         s = dataclasses.replace(settings, soc_min=centre - value / 2, soc_max=centre + value / 2, soc_levels=levels)
-    elif parameter == "recuperation_share":
-        s = dataclasses.replace(settings, recuperation_share=value)
+    elif parameter == "recuperation_share":  # the vehicle's physics (Settings holds solver options only)
+        v = dataclasses.replace(vehicle, recuperation_share=value)
     elif parameter == "cycle":
         c = value
     else:

@@ -10,6 +10,8 @@ busy page or machine its figure stays an empty grid."""
 
 from __future__ import annotations
 
+import dataclasses
+
 from html import escape
 
 import ipywidgets as W
@@ -103,14 +105,14 @@ class Explorer:
 
     def settings(self) -> Settings:
         lo, hi = self.window.value
-        return Settings(step_s=self.step_s, soc_min=lo, soc_max=hi, level_current_a=float(self.levels.value),
-                        recuperation_share=float(self.recuperation.value))
+        return Settings(step_s=self.step_s, soc_min=lo, soc_max=hi, level_current_a=float(self.levels.value))
 
     def update(self):
         """Optimise with the controls' values and redraw the figure in place; an error (a cycle the
         vehicle cannot drive, an infeasible window) is shown instead of the figure, which is hidden
         so that no result is left on screen that the controls do not describe."""
-        vehicle = self.vehicle.with_battery_strings(float(self.battery.value))
+        vehicle = dataclasses.replace(self.vehicle.with_battery_strings(float(self.battery.value)),
+                                      recuperation_share=float(self.recuperation.value))  # the vehicle's physics
         r = _computed(self, "optimising", lambda: optimize(vehicle, self.cycle.value, self.settings()))
         if r is None:
             return None
