@@ -149,5 +149,61 @@ def test_the_coarser_solves_run_beside_the_main_one_only_where_a_core_is_free(mo
     assert started[0] is not None and started[1] is None  # a thread for the coarser solves, then none
     side, serial = results[2], results[1]
     assert side.resolution_study == serial.resolution_study
-    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.1527, abs=1e-4)
+    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.3817, abs=1e-4)  # 2.5 x 0.1527: the one-sided bar
     assert np.array_equal(side.soc, serial.soc) and side.co2_g == serial.co2_g
+
+
+MAX_KERNEL_ARGUMENTS = 13
+
+
+def _compiled_functions():
+    """Every numba-compiled function the package defines: the dispatchers found by importing every
+    module of workbench.models and workbench.solvers (where the compiled code lives) and of the
+    layers above, each once, under the module that defines it."""
+    import importlib
+    import pkgutil
+
+    from numba.core.registry import CPUDispatcher
+
+    import workbench
+
+    found = {}
+    for info in pkgutil.walk_packages(workbench.__path__, "workbench."):
+        try:
+            module = importlib.import_module(info.name)
+        except ImportError:  # an optional extra (a screen library) that is not installed
+            continue
+        for value in vars(module).values():
+            if isinstance(value, CPUDispatcher) and value.py_func.__module__.startswith("workbench."):
+                found[f"{value.py_func.__module__}.{value.py_func.__name__}"] = value
+    return found
+
+
+def test_no_compiled_function_takes_more_than_13_arguments():
+    """Every kernel and every compiled rule of the physics takes at most 13 arguments: inputs come
+    in bundles (the battery, the power train, the SoC axis, ...), never as loose arrays switched by
+    a kind flag with dummy values (best_candidate and _landing took 20)."""
+    import inspect
+
+    found = _compiled_functions()
+    assert {"workbench.solvers.kernels.mixed_forward", "workbench.solvers.kernels.exact_stage_costs",
+            "workbench.models.battery_model.current_from_power_a"} <= set(found)  # the walk finds them
+    assert len(found) >= 40
+    too_many = {name: len(inspect.signature(d.py_func).parameters) for name, d in found.items()
+                if len(inspect.signature(d.py_func).parameters) > MAX_KERNEL_ARGUMENTS}
+    assert not too_many, too_many
+
+
+def test_no_kernel_reads_the_battery_s_voltage_or_resistance():
+    """The kernels ask the pack at a SoC for a current, a power, a SoC step or a limit
+    (workbench.models.battery_model); none reads its internal voltage or resistance, so a second
+    battery model needs no solver edit."""
+    import ast
+    from pathlib import Path
+
+    import workbench.solvers.kernels as kernels
+
+    tree = ast.parse(Path(kernels.__file__).read_text())
+    read = sorted({node.attr for node in ast.walk(tree) if isinstance(node, ast.Attribute)
+                   and node.attr in ("u_internal_v", "r_charge_ohm", "r_discharge_ohm", "capacity_as", "coulombic_efficiency")})
+    assert not read, read

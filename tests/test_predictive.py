@@ -340,7 +340,7 @@ def test_a_plan_reduced_to_the_reachable_band_has_the_full_plans_values_where_th
         full = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end)
         band = MixedSolver().backward(problem, terminal_value_g=terminal, tables=tables, start=start, end=end,
                                       reachable_from=(soc, 1))
-        first, last = reach_band(tables.limits, dt, len(grid), end - start, grid, ds, (soc, 1))
+        first, last = reach_band(tables.battery, dt, len(grid), end - start, grid, ds, (soc, 1))
         assert last[0] - first[0] < 40 and (last - first < len(grid)).sum() >= 5  # narrower than the grid
         for j in range(end - start):
             inside = slice(first[j], last[j])
@@ -348,7 +348,7 @@ def test_a_plan_reduced_to_the_reachable_band_has_the_full_plans_values_where_th
             assert not np.isfinite(band.values[j, :first[j]]).any() and not np.isfinite(band.values[j, last[j]:]).any()
     # the band's growth per step against the largest SoC move of any candidate decision, from any SoC
     sim = Simulator(hybrid, eudc, settings)
-    first, last = reach_band(tables.limits, dt, len(grid), 3, grid, ds, (0.6, 0))
+    first, last = reach_band(tables.battery, dt, len(grid), 3, grid, ds, (0.6, 0))
     per_step = (last[2] - first[2] - 2) / 4  # levels per step: the band's half width after two steps, over two
     largest = 0.0
     for t in range(0, sim.req.n_steps, 3):
@@ -466,7 +466,7 @@ def test_a_boundary_point_of_infinite_value_gives_inf_not_nan_in_both_interpolat
 
     row = np.array([np.inf, np.inf, 5.0, 4.0])
     boundary = kernels.Boundary(np.array([0.515]), np.array([np.inf]), np.array([0]))
-    ahead = CostToGo(row[None, :], boundary, 0.5, 0.01, *([None] * 8), 0, 0)
+    ahead = CostToGo(row[None, :], boundary, 0.5, 0.01, *([None] * 7), 0, 0)
     for s in (0.517, 0.5199):
         assert kernels._grid_value(row, 0.5, 0.01, s, 0.515, np.inf) == np.inf
         assert ahead.at(0, [s])[0] == np.inf

@@ -57,7 +57,6 @@ from ..solvers.mixed import MixedSolver, undriveable_steps
 from ..solvers.optimize import load_cycle, prepare
 from .simulator import Strategy
 from ..solvers import kernels
-from ..solvers.grid import battery_curve, battery_limits
 from .strategies import candidates, command, feasible_candidates
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
@@ -163,11 +162,7 @@ class Predictive(Strategy):
             max(sim.settings.initial_soc, self.end_lo), self.end_hi)  # where the horizon's terminal cost points
         self._check_sizes(sim)
         self.price = self._price(sim)
-        bat = sim.vehicle.battery
-        self.curve = battery_curve(bat)
-        self.limits = battery_limits(bat)
-        self.max_power_w = (float(bat.max_charge_power_w), float(bat.max_discharge_power_w))
-        self._no_row = np.full(2, np.inf)
+        self.battery = sim.vehicle.battery.model
         base = sim.cycle
         if not (base.is_regular and abs(base.step_s - self.dt) < 1e-12):
             base = base.resample(self.dt)
@@ -330,22 +325,26 @@ class Predictive(Strategy):
             self._replan(t, view.soc)
         if not self.reference_decisions:
             cols, modes, te, co2, p_b = candidates(sim, t, self.points)
-            k = kernels.best_candidate(co2, p_b, view.soc, self.dt, self.curve, self.limits, self.max_power_w[0],
-                                       self.max_power_w[1], view.soc_min, view.soc_max, *self._value_kind(t))
+            k = self._best_candidate(t, co2, p_b, view)
             if k >= 0:
                 return command(sim, cols[k], modes[k], te[k])
         return self._decide(view, sim)  # also where nothing reaches a finite cost-to-go
 
-    def _value_kind(self, t: int):
-        """V_{t+1} for kernels.best_candidate: the plan's row, the price line, or the end window."""
+    def _best_candidate(self, t: int, co2, p_b, view) -> int:
+        """The candidate of step t (CO2 rate [g/s], battery power [W]) with the least CO2 dt +
+        V_{t+1}, compiled: V the plan's row, the price line, or the end window (kernels.best_candidate_*);
+        -1 if none is finite."""
+        window = kernels.SocWindow(view.soc_min, view.soc_max)
+        args = (co2, p_b, view.soc, self.dt, self.battery, window)
         if self.plan is not None and t + 1 < self.plan_end + 1:
             j = t - self.plan_t
             b = self.plan.boundary
-            return 0, self.plan.values[j], self.plan.soc0, self.plan.delta_soc, b.soc_lo[j], b.value_lo[j], 0.0, 0.0, 0.0, 0.0
-        no_row = self._no_row
+            plan = kernels.PlanValues(self.plan.values[j], kernels.SocAxis(self.plan.soc0, self.plan.delta_soc),
+                                      b.soc_lo[j], b.value_lo[j])
+            return kernels.best_candidate_on_plan(*args, plan)
         if t + 1 >= self.n:
-            return 2, no_row, 0.0, 1.0, -np.inf, np.nan, 0.0, 0.0, self.end_lo, self.end_hi
-        return 1, no_row, 0.0, 1.0, -np.inf, np.nan, self.price, self.target, 0.0, 0.0
+            return kernels.best_candidate_in_end_window(*args, kernels.SocWindow(self.end_lo, self.end_hi))
+        return kernels.best_candidate_priced(*args, self.price, self.target)
 
     def _decide(self, view, sim):
         t = view.step

@@ -1141,36 +1141,81 @@ class Battery:
     def resistance(self, soc, charging):
         return np.where(charging, np.interp(soc, self.soc, self.r_charge_ohm), np.interp(soc, self.soc, self.r_discharge_ohm))
 
+    @property
+    def model(self) -> "BatteryModel":
+        """The pack as the compiled rules take it (:class:`workbench.models.battery_model.BatteryModel`:
+        writable copies of its table and its limits), built once per battery."""
+        cached = self.__dict__.get("_model")
+        if cached is None:
+            from .battery_model import BatteryModel
+
+            soc = np.array(self.soc, float)
+            cached = BatteryModel(soc, np.array(self.u_internal_v, float), np.array(self.r_charge_ohm, float),
+                                  np.array(self.r_discharge_ohm, float), float(self.capacity_as),
+                                  float(self.coulombic_efficiency), float(self.max_charge_current_a),
+                                  float(self.max_discharge_current_a), bool(self.soc_dependent_limits),
+                                  np.asarray(self.max_charge_current_at(soc), float),
+                                  np.asarray(self.max_discharge_current_at(soc), float), float(self.max_charge_power_w),
+                                  float(self.max_discharge_power_w))
+            self.__dict__["_model"] = cached  # a frozen dataclass: set past __setattr__ (not a field: replace() drops it)
+        return cached
+
     def current_from_power_a(self, soc, power_w):
-        """Eq. 2.10: battery current for terminal power ``power_w`` (positive charges).
+        """Eq. 2.10: battery current [A] for terminal power ``power_w`` [W] (positive charges) at ``soc``.
 
         From I = P / U_term (2.9) with U_term = U_i + I R_i (2.7): R_i I^2 + U_i I - P = 0, whose
         physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i). R_i is the charge or the
         discharge resistance according to the sign of P. NaN where the discharge power exceeds the
-        maximum U_i^2 / (4 R_i) that the pack can deliver.
+        maximum U_i^2 / (4 R_i) that the pack can deliver. Vectorised: the compiled rule
+        (:func:`workbench.models.battery_model.current_from_power_a`) element by element.
         """
-        p = np.asarray(power_w, float)
-        u = self.u_internal(soc)
-        r = self.resistance(soc, p >= 0)
-        disc = u * u + 4.0 * p * r
-        with np.errstate(invalid="ignore"):
-            return np.where(disc >= 0, (-u + np.sqrt(np.maximum(disc, 0))) / (2 * r), np.nan)
+        from .battery_model import currents_from_powers_a, elementwise
+
+        return elementwise(currents_from_powers_a, self.model, soc, power_w)
 
     def power_from_current_w(self, soc, current_a):
-        """Terminal power for a battery current: P = U_term * I = (U_i + R_i I) I (eqs. 2.7, 2.9)."""
-        i = np.asarray(current_a, float)
-        return (self.u_internal(soc) + self.resistance(soc, i >= 0) * i) * i
+        """Terminal power [W] for a battery current [A]: P = U_term * I = (U_i + R_i I) I (eqs. 2.7,
+        2.9), the compiled rule (:func:`workbench.models.battery_model.power_from_current_w`)."""
+        from .battery_model import elementwise, powers_from_currents_w
+
+        return elementwise(powers_from_currents_w, self.model, soc, current_a)
+
+    def current_within(self, soc, current_a):
+        """True where a current [A] of a step from ``soc`` is a number within the pack's current
+        limits there (:func:`workbench.models.battery_model.current_within`). Vectorised."""
+        from .battery_model import currents_within, elementwise
+
+        return elementwise(currents_within, self.model, soc, current_a, dtype=bool)
+
+    def within_limits(self, soc, current_a, power_w):
+        """True where a step from ``soc`` with this current [A] and terminal power [W] keeps the
+        pack's current and power limits (:func:`workbench.models.battery_model.within_limits`)."""
+        from .battery_model import elementwise, steps_within_limits
+
+        return elementwise(steps_within_limits, self.model, soc, current_a, power_w, dtype=bool)
+
+    def power_within(self, power_w):
+        """True where a terminal power [W] is within the pack's power limits
+        (:func:`workbench.models.battery_model.power_within`; they do not depend on SoC)."""
+        from .battery_model import elementwise, powers_within
+
+        return elementwise(powers_within, self.model, power_w, dtype=bool)
 
     def soc_rate_per_s(self, current_a):
-        """dSoC/dt = I / capacity (eq. 2.8), charging current times the coulombic efficiency."""
-        i = np.asarray(current_a, float)
-        return np.where(i > 0, self.coulombic_efficiency * i, i) / self.capacity_as
+        """dSoC/dt [1/s] = I / capacity (eq. 2.8), charging current times the coulombic efficiency
+        (the compiled rule :func:`workbench.models.battery_model.soc_rate_per_s`)."""
+        from .battery_model import elementwise, soc_rates_per_s
+
+        return elementwise(soc_rates_per_s, self.model, current_a)
 
     def current_for_soc_step_a(self, delta_soc, step_s):
-        """Eq. 4.1 (solved for I): the current that changes SoC by ``delta_soc`` in ``step_s``."""
+        """Eq. 4.1 (eq. 2.8 solved for I): the current [A] that changes SoC by ``delta_soc`` in
+        ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`)."""
+        from .battery_model import current_for_soc_change_a
+
         d = np.asarray(delta_soc, float)
-        i = d * self.capacity_as / step_s
-        return np.where(d > 0, i / self.coulombic_efficiency, i)
+        out = np.array([current_for_soc_change_a(self.model, float(x), float(step_s)) for x in d.ravel()])
+        return out.reshape(d.shape)
 
     def scaled(self, strings_factor: float) -> "Battery":
         """The same pack with ``strings_factor`` times the strings in parallel: capacity and current

@@ -190,8 +190,7 @@ class PowertrainWindows:
         steps = np.broadcast_to(np.arange(n)[:, None], (n, F))
         power = np.where(valid, self.battery_power_w(steps, column, mode, torque), 0.0)
         cost = np.where(valid, self.co2_rate_g_per_s(steps, column, mode, torque), 0.0) * self.step_s
-        bat = self.vehicle.battery
-        valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
+        valid &= self.vehicle.battery.power_within(power)
         order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
         width = max(int(valid.sum(axis=1).max()), 1)       # and no more columns than a step needs
         return tuple(np.take_along_axis(a, order, axis=1)[:, :width] for a in (valid, column, mode, torque, power, cost))
@@ -549,31 +548,48 @@ def _engine_rows(engine, w_ce):
 def battery_current_within(battery, current_a, soc):
     """The pack's current limits (vectorised): True where the current of a step from ``soc`` is
     finite and within them. SoC-dependent limits (the battery table's columns) apply at the SoC
-    the step starts from, in every solver, strategy and diagnosis (the kernels' _current_ok is
-    the same rule, written for numba)."""
-    i = np.asarray(current_a, float)
-    return np.isfinite(i) & (i <= battery.max_charge_current_at(soc) + 1e-9) & (-i <= battery.max_discharge_current_at(soc) + 1e-9)
+    the step starts from, in every solver, strategy and diagnosis: the one compiled rule
+    :func:`workbench.models.battery_model.current_within`."""
+    return battery.current_within(soc, current_a)
 
 
 def battery_within_limits(battery, current_a, power_w, soc):
-    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects them."""
-    p = np.asarray(power_w, float)
-    return (battery_current_within(battery, current_a, soc)
-            & (p <= battery.max_charge_power_w + 1e-6) & (-p <= battery.max_discharge_power_w + 1e-6))
+    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects
+    them (:func:`workbench.models.battery_model.within_limits`)."""
+    return battery.within_limits(soc, current_a, power_w)
 
 
 def battery_step(battery, soc: float, power_w: float, step_s: float) -> tuple[float, float, str | None]:
     """Battery current for a terminal power at this SoC (eq. 2.10), the SoC after the step
     (eq. 2.8), and the reason if the pack cannot take it (beyond its maximum power, its current or
-    power limits), else None."""
-    i_b = float(battery.current_from_power_a(soc, power_w))
+    power limits), else None. The compiled rules of :mod:`.battery_model`, one step.
+
+    Parameters
+    ----------
+    battery : Battery
+    soc : float
+        The SoC the step starts from.
+    power_w : float
+        The battery's terminal power [W], positive charging.
+    step_s : float
+        The step [s].
+
+    Returns
+    -------
+    (current [A], SoC after the step, reason or None)
+    """
+    from . import battery_model as bm
+
+    model = battery.model
+    at = bm.battery_at(model, float(soc))
+    i_b = float(bm.current_from_power_a(at, float(power_w)))
     if not np.isfinite(i_b):
         return i_b, soc, f"the battery cannot deliver {-power_w / 1000:.1f} kW at SoC {soc:.4f}"
-    soc_next = soc + float(battery.soc_rate_per_s(i_b)) * step_s
-    if battery_within_limits(battery, i_b, power_w, soc):
+    soc_next = float(bm.soc_after(model, float(soc), i_b, float(step_s)))
+    if bm.within_limits(at, i_b, float(power_w)):
         return i_b, soc_next, None
-    chg, dis = float(battery.max_charge_current_at(soc)), float(battery.max_discharge_current_at(soc))
-    if i_b > chg + 1e-9 or -i_b > dis + 1e-9:
+    chg, dis = at.max_charge_current_a, at.max_discharge_current_a
+    if not bm.current_within(at, i_b):
         return i_b, soc_next, (f"battery current {i_b:.1f} A beyond the limits [-{dis:g}, {chg:g}] A"
                                f"{f' at SoC {soc:.4f}' if battery.soc_dependent_limits else ''}")
     return i_b, soc_next, f"battery power {power_w / 1000:.1f} kW beyond its limits"

@@ -18,6 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
+from ..models.battery_model import (block_currents_from_powers_a, block_powers_from_currents_w,
+                                    current_for_soc_change_a)
 from . import kernels
 from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values,
                    table_memory_limit_bytes)
@@ -90,7 +92,10 @@ class DecisionTables:
 
 
 def battery_blocks(battery, soc_grid, blocks):
-    """The levels' voltage blocks: U_i and R_i at each block's centre (kernels.BatteryBlocks)."""
+    """The levels' voltage blocks: U_i and R_i at each block's centre, and the current limits that
+    hold at every level of a block (the least over them), as the battery's BatteryBlocks."""
+    from ..models.battery_model import BatteryBlocks
+
     x = len(soc_grid)
     blocks = min(blocks, x)
     block_of_level = np.minimum((np.arange(x) * blocks) // x, blocks - 1).astype(np.int64)
@@ -98,8 +103,9 @@ def battery_blocks(battery, soc_grid, blocks):
     # the current limits that hold at every level of a block (SoC-dependent limits: the least)
     chg = np.array([battery.max_charge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
     dis = np.array([battery.max_discharge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
-    return block_of_level, kernels.BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
-                                                 np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis)
+    return block_of_level, BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
+                                         np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis,
+                                         float(battery.max_charge_power_w), float(battery.max_discharge_power_w))
 
 
 def level_steps(problem: Problem) -> kernels.LevelSteps:
@@ -107,9 +113,8 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     the largest current the motor can draw or give (eq. 4.1)."""
     vehicle, settings, dt = problem.vehicle, problem.settings, problem.required.step_s
     bat, motor = vehicle.battery, vehicle.motor
-    dq = settings.delta_soc * bat.capacity_as
-    di_dis = dq / dt
-    di_chg = dq / (dt * bat.coulombic_efficiency)
+    di_dis = -current_for_soc_change_a(bat.model, -settings.delta_soc, dt)  # eq. 4.1: one level down
+    di_chg = current_for_soc_change_a(bat.model, settings.delta_soc, dt)    # one level up (the coulombic efficiency)
     u_min = bat.u_internal_v.min()
     currents = problem.windows.motor_rows.current_a
     i_motor_max = np.nanmax(currents) * motor.u_meas_v / u_min + vehicle.auxiliary_power_w / u_min
@@ -139,9 +144,9 @@ def stage_tables(problem: Problem, blocks, levels, slots: int, fixed_on_levels: 
                                 np.zeros(shape, np.int8), np.zeros(shape, bool))
     size = max(16, int(STAGE_WORK_PER_RANGE // max(1, B * K * (req.n_gears + 1))))
     n_eval = 0
-    kw, mr, er, el = win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle)
+    drive = kernel_drive(problem)
     for t_start in range(0, n, size):
-        n_eval += kernels.exact_stage_costs(kw, mr, er, blocks, levels, el, req.step_s, fixed_on_levels, stage, t_start,
+        n_eval += kernels.exact_stage_costs(drive, blocks, levels, req.step_s, fixed_on_levels, stage, t_start,
                                             min(n, t_start + size))
     return stage, n_eval
 
@@ -150,9 +155,13 @@ STAGE_WORK_PER_RANGE = 2e7  # (block x level step x column) evaluations per kern
 
 
 def electrics(vehicle) -> kernels.Electrics:
-    bat = vehicle.battery
-    return kernels.Electrics(vehicle.motor.u_meas_v, vehicle.auxiliary_power_w, bat.max_charge_power_w,
-                             bat.max_discharge_power_w, vehicle.motor_ratio)
+    return kernels.Electrics(vehicle.motor.u_meas_v, vehicle.auxiliary_power_w, vehicle.motor_ratio)
+
+
+def kernel_drive(problem: Problem) -> kernels.Drive:
+    """The power train of the problem's every step as the kernels take it (kernels.Drive)."""
+    win = problem.windows
+    return kernels.Drive(win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle))
 
 
 def check_fixed_current_rounding(problem, rounded, mode, level_steps_taken, block, blocks, levels) -> None:
@@ -181,8 +190,9 @@ def check_fixed_current_rounding(problem, rounded, mode, level_steps_taken, bloc
     off = np.asarray(rounded, bool) & ~MOTOR_ENERGISED[np.asarray(mode)]
     if aux <= 0 or not off.any():
         return
-    u, r = blocks.u_internal_v[block], blocks.r_discharge_ohm[block]
-    i_aux = (-u + np.sqrt(np.maximum(u * u - 4.0 * aux * r, 0.0))) / (2.0 * r)  # eq. 2.10, negative: discharging
+    block = np.asarray(block, np.int64)
+    i_aux = np.empty(block.shape[0])  # eq. 2.10, negative: discharging
+    block_currents_from_powers_a(blocks, block, np.full(block.shape[0], -float(aux)), i_aux)
     x_aux = i_aux / levels.discharge_current_a
     delta_soc = problem.settings.delta_soc
     drift = np.cumsum(np.where(off, (level_steps_taken - x_aux) * delta_soc, 0.0))
@@ -296,8 +306,8 @@ class ExactSolver(Solver):
                                     stage.motor_torque_nm[..., 0], stage.mode[..., 0], stage.cost_g[..., 0], soc_grid,
                                     req.n_gears, v_final)
         current = np.where(ks > 0, ks * levels.charge_current_a, ks * levels.discharge_current_a)
-        r_blk = np.where(current >= 0, blocks.r_charge_ohm[blk], blocks.r_discharge_ohm[blk])
-        power = (blocks.u_internal_v[blk] + r_blk * current) * current  # the DP's battery model: the block's U_i, R_i
+        power = np.empty(n)  # the DP's battery model: the pack in the source level's block (eqs. 2.7, 2.9)
+        block_powers_from_currents_w(blocks, np.ascontiguousarray(blk, np.int64), np.ascontiguousarray(current, float), power)
         counts = {"stage_evaluations": int(n_eval), "transitions_evaluated": int(evaluated),
                   "level_steps_per_time_step": K, "voltage_blocks": B}
         if settings.is_augmented:

@@ -61,26 +61,8 @@ def grid_controls(problem: Problem):
     steps = np.broadcast_to(np.arange(n)[:, None], (n, C))
     p_batt = np.where(valid, win.battery_power_w(steps, column, mode, te), 0.0)
     co2 = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, te), 0.0) * dt
-    bat = problem.vehicle.battery
-    valid &= (p_batt <= bat.max_charge_power_w) & (p_batt >= -bat.max_discharge_power_w)
+    valid &= problem.vehicle.battery.power_within(p_batt)
     return kernels.GridControls(co2, p_batt, valid), column, mode, te
-
-
-def battery_curve(battery) -> kernels.BatteryCurve:
-    """The pack's U_i(SoC), R_i(SoC) table as the kernels take it: writable copies of the
-    battery's read-only arrays (numba compiles read-only arrays as another type)."""
-    return kernels.BatteryCurve(*(np.array(a, float) for a in (battery.soc, battery.u_internal_v, battery.r_charge_ohm,
-                                                                battery.r_discharge_ohm)))
-
-
-def battery_limits(battery) -> kernels.BatteryLimits:
-    """The pack's capacity and current limits as the kernels take them (constants, and the
-    SoC-dependent limits of the battery table where it gives them)."""
-    soc = np.array(battery.soc, float)  # a writable copy (see battery_curve)
-    return kernels.BatteryLimits(battery.capacity_as, battery.coulombic_efficiency, battery.max_charge_current_a,
-                                 battery.max_discharge_current_a, bool(battery.soc_dependent_limits), soc,
-                                 np.asarray(battery.max_charge_current_at(soc), float),
-                                 np.asarray(battery.max_discharge_current_at(soc), float))
 
 
 class GridSolver(Solver):
@@ -112,7 +94,6 @@ class GridSolver(Solver):
         dt = req.step_s
         soc_grid = problem.soc_grid
         controls, column, mode, te = grid_controls(problem)
-        limits = battery_limits(bat)
         n, C = controls.cost_g.shape
         check_table_memory(problem, (n + 1) * len(soc_grid) * 8, "the stored cost-to-go")
         check_work(problem, float(controls.valid.sum()) * len(soc_grid), f"{problem.cycle.name}: the backward recursion", say, "grid")
@@ -123,15 +104,11 @@ class GridSolver(Solver):
         boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
-        curve = battery_curve(bat)
+        model = bat.model
         t0 = time.perf_counter()
         evaluated = 0
-        u_soc = bat.u_internal(soc_grid)
-        rc_soc = np.interp(soc_grid, bat.soc, bat.r_charge_ohm)
-        rd_soc = np.interp(soc_grid, bat.soc, bat.r_discharge_ohm)
         for t_start, t_end in backward_chunks(problem, say):
-            evaluated += kernels.grid_backward(controls, soc_grid, u_soc, rc_soc, rd_soc, curve, limits, dt, values, boundary,
-                                               t_start, t_end)
+            evaluated += kernels.grid_backward(controls, soc_grid, model, dt, values, boundary, t_start, t_end)
         say(f"backward recursion: {evaluated:,} state x control evaluations in {time.perf_counter() - t0:.2f} s")
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
@@ -141,8 +118,7 @@ class GridSolver(Solver):
             diagnose_grid(problem, boundary, s_start, target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
-        done = kernels.grid_forward(s_start, controls, soc_grid, curve.soc, curve.u_internal_v, curve.r_charge_ohm,
-                                    curve.r_discharge_ohm, limits, dt, values, boundary, choice, soc_path)
+        done = kernels.grid_forward(s_start, controls, soc_grid, model, dt, values, boundary, choice, soc_path)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)

@@ -1,16 +1,8 @@
-"""numba for the kernels: the cache placed where it can be written, the one decorator, what a call
-would compile (said before the wait), and how many threads may solve side by side.
+"""numba for the kernels: what a call would compile (said before the wait), and how many threads may
+solve side by side; the cache folder and the one decorator (:func:`kernel`) come from
+:mod:`workbench.models.compiled` (the models compile their physics too) and are re-exported here.
 
-numba caches compiled kernels next to the source file (inside ``site-packages`` for an installed
-package) or in a user-wide folder, and fails at import ("cannot cache function ... no locator
-available") where neither is writable. Here the cache goes to, in this order:
-
-1. ``NUMBA_CACHE_DIR`` if the user set it (numba's own setting);
-2. the user cache folder ``$XDG_CACHE_HOME/workbench/numba`` (``~/.cache/workbench/numba``);
-3. nowhere: the kernels compile in every process, with one warning.
-
-Import this module before any kernel is decorated. :func:`kernel` is the decorator of every
-kernel; :func:`announce_compilation` says "compiling the solver kernels ..." where a call needs a
+:func:`kernel` is the decorator of every kernel; :func:`announce_compilation` says "compiling the solver kernels ..." where a call needs a
 kernel neither compiled in this process nor in the cache (:func:`is_ready`); :func:`threads` is
 the number of solves that may run side by side now.
 """
@@ -18,68 +10,9 @@ the number of solves that may run side by side now.
 from __future__ import annotations
 
 import os
-import tempfile
 import time
-import warnings
-from pathlib import Path
 
-
-def _writable(folder: Path) -> bool:
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryFile(dir=folder):
-            pass
-        return True
-    except OSError:
-        return False
-
-
-def _choose_cache_dir() -> str | None:
-    user = os.environ.get("NUMBA_CACHE_DIR")
-    if user:
-        return user if _writable(Path(user)) else None
-    base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    folder = Path(base) / "workbench" / "numba"
-    return str(folder) if _writable(folder) else None
-
-
-CACHE_DIR = _choose_cache_dir()
-CACHE = CACHE_DIR is not None
-
-if CACHE:
-    from numba.core import config as _numba_config
-
-    _numba_config.CACHE_DIR = CACHE_DIR
-else:
-    warnings.warn("workbench: no writable folder for numba's cache (set NUMBA_CACHE_DIR to one); the kernels are "
-                  "compiled in every process, which adds a few seconds to the first optimisation", RuntimeWarning,
-                  stacklevel=2)
-
-
-def kernel(function=None, *, inline: bool = False):
-    """numba's ``njit`` with the options every kernel of :mod:`.kernels` takes.
-
-    * ``cache``: compiled once per installation (see :data:`CACHE_DIR`);
-    * ``nogil``: a kernel releases the GIL, so that solves can run side by side in threads;
-    * ``error_model="numpy"``: division follows IEEE (inf or NaN on a zero divisor, which the
-      solvers' validation excludes) instead of a test and a ZeroDivisionError around every
-      division: the mixed method's backward recursion runs 30-45 % faster, with the same numbers;
-    * no ``parallel``: compiling numba's parallel loops took more than half of the first call's
-      compile time, and its OpenMP threads spin on a busy machine (benchmarks/README.md);
-    * ``inline=True``: numba inlines the function into every caller. Only for helpers that take
-      the large groups of arrays (KernelWindows, MotorRows, ...) inside the hot loops: called,
-      they make those loops 3-7 times slower. Helpers of a few numbers and arrays are called
-      (as fast, measured), which compiles each once instead of once per call site.
-
-    Use as ``@kernel`` or ``@kernel(inline=True)``.
-    """
-    from numba import njit
-
-    options = dict(cache=CACHE, nogil=True, error_model="numpy")
-    if inline:
-        options["inline"] = "always"
-    decorate = njit(**options)
-    return decorate if function is None else decorate(function)
+from ..models.compiled import CACHE, CACHE_DIR, kernel  # noqa: F401 (re-exported: the one decorator)
 
 
 def is_ready(dispatcher) -> bool:

@@ -2,7 +2,11 @@
 
 No validation happens here: the solver modules prepare and check every input. Inputs come in
 named groups (NamedTuples) so that two arrays or two numbers of the same type cannot be swapped
-unseen; the windows of every step, column and mode come from :mod:`workbench.models.powertrain`.
+unseen, and no kernel takes more than 13 arguments (tests/test_kernels.py); the windows of every
+step, column and mode come from :mod:`workbench.models.powertrain`. No rule of the physics is
+written here: a battery current, a SoC step or a limit comes from
+:mod:`workbench.models.battery_model`, asked of the pack at a SoC (``BatteryAt``: the kernels never
+read its voltage or resistance).
 """
 
 from __future__ import annotations
@@ -11,24 +15,20 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current_for_soc_change_a, current_from_power_a,
+                                    current_within, most_discharge_current_a, power_from_current_w, power_within,
+                                    soc_after, soc_rate_per_s, within_limits)
+from ..models.compiled import interp as _interp
+from ..models.compiled import interp_row as _interp_row
 from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
 from .jit import kernel
+
+__all__ = ["BatteryBlocks"]  # re-exported: the level methods' voltage blocks are the battery's
 
 INF = np.inf
 ELECTRIC = int(Mode.ELECTRIC)
 NO_COLUMN = -1          # an empty entry of a stage table
 NO_STEP = -32768        # an infeasible entry of a policy table
-
-
-class BatteryBlocks(NamedTuple):
-    """Internal voltage and resistances per SoC block (exact method), and the current limits that
-    hold at every level of the block (the least over them), shape (B,)."""
-
-    u_internal_v: np.ndarray
-    r_charge_ohm: np.ndarray
-    r_discharge_ohm: np.ndarray
-    max_charge_current_a: np.ndarray
-    max_discharge_current_a: np.ndarray
 
 
 class LevelSteps(NamedTuple):
@@ -43,9 +43,25 @@ class LevelSteps(NamedTuple):
 class Electrics(NamedTuple):
     u_meas_v: float
     auxiliary_power_w: float
-    max_charge_power_w: float
-    max_discharge_power_w: float
     motor_ratio: float
+
+
+class Drive(NamedTuple):
+    """The power train of every step as the kernels take it: the windows (KernelWindows), the
+    motor's current map along each step's speed (MotorRows), the engine's CO2 map along each
+    step's engine speed (EngineRows) and the electrics (Electrics)."""
+
+    win: object
+    motor: object
+    engine: object
+    elec: Electrics
+
+
+class SocAxis(NamedTuple):
+    """The SoC levels: the first and the step between two (the cost-to-go is stored on them)."""
+
+    first: float
+    step: float
 
 
 class StageTables(NamedTuple):
@@ -72,108 +88,6 @@ class GridControls(NamedTuple):
     cost_g: np.ndarray
     battery_power_w: np.ndarray
     valid: np.ndarray
-
-
-class BatteryCurve(NamedTuple):
-    """U_i(SoC), R_i(SoC) of the pack as tabulated (exact, for the forward pass)."""
-
-    soc: np.ndarray
-    u_internal_v: np.ndarray
-    r_charge_ohm: np.ndarray
-    r_discharge_ohm: np.ndarray
-
-
-class BatteryLimits(NamedTuple):
-    """Capacity, coulombic efficiency and current limits of the pack: the constants, and where
-    ``soc_dependent`` the limits over ``limit_soc`` as well (the smaller applies)."""
-
-    capacity_as: float
-    coulombic_efficiency: float
-    max_charge_current_a: float
-    max_discharge_current_a: float
-    soc_dependent: bool
-    limit_soc: np.ndarray
-    max_charge_curve_a: np.ndarray
-    max_discharge_curve_a: np.ndarray
-
-
-@kernel
-def _interp_row(x, y, n, xq):
-    """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside."""
-    if xq < x[0] or xq > x[n - 1]:
-        return np.nan
-    for j in range(n - 1):
-        if xq <= x[j + 1] and x[j + 1] > x[j]:
-            return y[j] + (xq - x[j]) * (y[j + 1] - y[j]) / (x[j + 1] - x[j])
-    return y[n - 1]
-
-
-@kernel
-def _interp(x, xp, fp):
-    """np.interp at one point, with numba's arithmetic for it (numpy's ``arr_interp``): the
-    interval xp[j] <= x < xp[j+1] (the last such j), slope times the distance from xp[j] plus
-    fp[j]; fp at the ends outside; NaN for NaN; a table of one point gives its value. Bit for bit
-    np.interp in a kernel (tested), in a tenth of its compile time (numba's takes 2-3 s)."""
-    n = xp.shape[0]
-    if n == 1:
-        return fp[0]
-    if np.isnan(x):
-        return x
-    if x > xp[n - 1]:
-        return fp[n - 1]
-    if x < xp[0]:
-        return fp[0]
-    lo, hi = 0, n  # bisection for the last j with xp[j] <= x
-    while lo < hi:
-        mid = (lo + hi) >> 1
-        if x >= xp[mid]:
-            lo = mid + 1
-        else:
-            hi = mid
-    j = lo - 1
-    if j == n - 1 or xp[j] == x:
-        return fp[j]
-    slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j])
-    y = slope * (x - xp[j]) + fp[j]
-    if np.isnan(y):  # NaN from one side (an infinite fp): try the other
-        y = slope * (x - xp[j + 1]) + fp[j + 1]
-        if np.isnan(y) and fp[j] == fp[j + 1]:
-            y = fp[j]
-    return y
-
-
-@kernel
-def _battery_current(u, r_chg, r_dis, p):
-    """Eq. 2.10 for terminal power p (positive charges); NaN beyond the maximum discharge power."""
-    r = r_chg if p >= 0.0 else r_dis
-    disc = u * u + 4.0 * p * r
-    if disc < 0.0:
-        return np.nan
-    return (-u + np.sqrt(disc)) / (2.0 * r)
-
-
-@kernel(inline=True)
-def _limits_at(limits, soc):
-    """(charging, discharging) current limits at a SoC (positive)."""
-    chg = limits.max_charge_current_a
-    dis = limits.max_discharge_current_a
-    if limits.soc_dependent:
-        chg = min(chg, _interp(soc, limits.limit_soc, limits.max_charge_curve_a))
-        dis = min(dis, _interp(soc, limits.limit_soc, limits.max_discharge_curve_a))
-    return chg, dis
-
-
-@kernel
-def _current_within(ib, chg, dis):
-    return not np.isnan(ib) and ib <= chg + 1e-9 and -ib <= dis + 1e-9
-
-
-@kernel(inline=True)
-def _current_ok(ib, limits, soc):
-    """The pack's current limits at the SoC a step starts from (the same rule as
-    workbench.models.powertrain.battery_within_limits)."""
-    chg, dis = _limits_at(limits, soc)
-    return _current_within(ib, chg, dis)
 
 
 @kernel
@@ -204,28 +118,30 @@ def _keep(out, t, b, kk, cost, column, te, mode, rounded):
 
 
 @kernel(inline=True)
-def _window_currents(t, c, m, u, rc, rd, win, motor, elec):
+def _window_currents(t, c, m, at, drive):
     """Battery currents at the two ends of a mode's motor-torque window: (at the upper torque, at
     the lower torque); the lower torque charges more. NaN where the pack cannot deliver."""
+    win, motor, elec = drive.win, drive.motor, drive.elec
     np_ = motor.count[t, c]
     tq = motor.torque_nm[t, c]
     cu = motor.current_a[t, c]
-    i_hi = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m]) * elec.u_meas_v
-                            - elec.auxiliary_power_w)
-    i_lo = _battery_current(u, rc, rd, -_interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m]) * elec.u_meas_v
-                            - elec.auxiliary_power_w)
+    i_hi = current_from_power_a(at, -_interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m]) * elec.u_meas_v
+                                - elec.auxiliary_power_w)
+    i_lo = current_from_power_a(at, -_interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m]) * elec.u_meas_v
+                                - elec.auxiliary_power_w)
     return i_hi, i_lo
 
 
 @kernel(inline=True)
-def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
+def _transition(t, c, m, at, ik, drive, dt):
     """CO2 [g] and motor torque of an energised mode whose battery current is exactly ik (eqs.
     2.7, 2.9: the terminal power; 2.6 inverted: the motor torque; the engine gives the rest, within
     its window). (inf, nan) where the decision breaks a limit."""
-    if ik < -u / (2.0 * rd):
+    win, motor, engine, elec = drive.win, drive.motor, drive.engine, drive.elec
+    if ik < most_discharge_current_a(at):
         return INF, np.nan  # beyond the pack's maximum power: eq. 2.10 has no such root
-    pb = (u + (rc if ik >= 0 else rd) * ik) * ik
-    if pb > elec.max_charge_power_w or pb < -elec.max_discharge_power_w:
+    pb = power_from_current_w(at, ik)
+    if not power_within(at, pb):
         return INF, np.nan
     te = _interp_row(motor.current_a[t, c], motor.torque_nm[t, c], motor.count[t, c],
                      (-pb - elec.auxiliary_power_w) / elec.u_meas_v)
@@ -245,15 +161,15 @@ def _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt):
 
 
 @kernel
-def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_levels, out, t_start, t_end):
+def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, t_end):
     """Stage cost of every (step, voltage block, level step) for the level methods (ch. 4).
 
-    ``win`` (KernelWindows): the allowed modes and motor-torque windows of every step, column and
-    mode; ``motor`` (MotorRows) the current map along each step's speed, ``engine`` (EngineRows)
-    the CO2 map along each step's engine speed. A level step k has the exact battery current of
-    eq. 4.1; its terminal power (eqs. 2.7, 2.9) less the auxiliaries is the motor's electrical
-    power, the motor torque follows from the current map inverted (eq. 2.6), the engine gives the
-    rest, within the window.
+    ``drive`` (Drive): the allowed modes and motor-torque windows of every step, column and mode,
+    the current map along each step's speed, the CO2 map along each step's engine speed;
+    ``blocks`` (BatteryBlocks) the pack in each voltage block. A level step k has the exact
+    battery current of eq. 4.1; its terminal power (eqs. 2.7, 2.9) less the auxiliaries is the
+    motor's electrical power, the motor torque follows from the current map inverted (eq. 2.6),
+    the engine gives the rest, within the window.
 
     Modes whose battery current is fixed (the motor without current: the battery feeds only the
     auxiliaries; electric driving at the required torque) go into the level table only if
@@ -264,24 +180,23 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
     ranges, so that Ctrl-C is seen between them). Returns the number of (column, mode, level step)
     evaluations.
     """
+    win, engine, elec = drive.win, drive.engine, drive.elec
     n, n_cols, n_modes = win.allowed.shape
-    n_blk = blocks.u_internal_v.shape[0]
+    n_blk = blocks.max_charge_current_a.shape[0]
     ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
     n_eval = 0
     for t in range(t_start, t_end):
         for b in range(n_blk):
-            u = blocks.u_internal_v[b]
-            rc = blocks.r_charge_ohm[b]
-            rd = blocks.r_discharge_ohm[b]
+            at = block_at(blocks, b)
             # the level steps the block's current limits allow (eq. 4.1), within the global range
             kb_lo, kb_hi = k_lo, k_hi
-            if blocks.max_discharge_current_a[b] < -k_lo * levels.discharge_current_a:
-                kb_lo = -int(np.floor(blocks.max_discharge_current_a[b] / levels.discharge_current_a + 1e-9))
-            if blocks.max_charge_current_a[b] < k_hi * levels.charge_current_a:
-                kb_hi = int(np.floor(blocks.max_charge_current_a[b] / levels.charge_current_a + 1e-9))
+            if at.max_discharge_current_a < -k_lo * levels.discharge_current_a:
+                kb_lo = -int(np.floor(at.max_discharge_current_a / levels.discharge_current_a + 1e-9))
+            if at.max_charge_current_a < k_hi * levels.charge_current_a:
+                kb_hi = int(np.floor(at.max_charge_current_a / levels.charge_current_a + 1e-9))
             # the motor without current: the battery feeds the auxiliaries only
-            x_off = _level_of_current(_battery_current(u, rc, rd, -elec.auxiliary_power_w), levels)
+            x_off = _level_of_current(current_from_power_a(at, -elec.auxiliary_power_w), levels)
             k_off = int(np.round(x_off))
             off_rounded = abs(x_off - k_off) >= 1e-9
             for c in range(n_cols):
@@ -299,7 +214,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
                             n_eval += 1
                             _keep(out, t, b, k_off - k_lo, cost, c, 0.0, m, off_rounded)
                         continue
-                    i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
+                    i_hi, i_lo = _window_currents(t, c, m, at, drive)
                     if np.isnan(i_lo):
                         continue
                     x_hi = _level_of_current(i_hi, levels) if not np.isnan(i_hi) else k_lo - 1.0
@@ -309,7 +224,7 @@ def exact_stage_costs(win, motor, engine, blocks, levels, elec, dt, fixed_on_lev
                     if m == ELECTRIC:
                         ka = max(ka, kb)  # more discharge than the least would only feed the friction brakes
                     for k in range(ka, kb + 1):
-                        cost, te = _transition(t, c, m, u, rc, rd, _level_current(k, levels), win, motor, engine, elec, dt)
+                        cost, te = _transition(t, c, m, at, _level_current(k, levels), drive, dt)
                         if np.isnan(te):
                             continue
                         n_eval += 1
@@ -461,7 +376,10 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
 
 
 @kernel
-def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b_value):
+def _grid_best(t, soc, controls, model, dt, v_next, axis, b_soc, b_value):
+    """The cheapest control of step t from ``soc`` against V_{t+1} (with the boundary point):
+    (total, control, evaluations); (inf, -1, n) if none is feasible."""
+    at = battery_at(model, soc)
     nc = controls.cost_g.shape[1]
     best = INF
     best_c = -1
@@ -469,12 +387,11 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b
     for c in range(nc):
         if not controls.valid[t, c]:
             continue
-        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if not _current_ok(ib, limits, soc):
+        ib = current_from_power_a(at, controls.battery_power_w[t, c])
+        if not current_within(at, ib):
             continue
-        rate = ib * limits.coulombic_efficiency if ib > 0 else ib
         n_eval += 1
-        vv = _grid_value(v_next, s0, ds, soc + rate * dt / limits.capacity_as, b_soc, b_value)
+        vv = _grid_value(v_next, axis.first, axis.step, soc_after(model, soc, ib, dt), b_soc, b_value)
         if vv == INF:
             continue
         total = controls.cost_g[t, c] + vv
@@ -485,21 +402,19 @@ def _grid_best(t, soc, controls, u, rc, rd, limits, dt, v_next, s0, ds, b_soc, b
 
 
 @kernel
-def _most_charge(t, soc, controls, curve, limits, dt):
+def _most_charge(t, soc, controls, model, dt):
     """The largest SoC change any control of step t makes from soc, and the cheapest control
     that makes it: (dsoc, control); (-inf, -1) if none is feasible."""
-    u = _interp(soc, curve.soc, curve.u_internal_v)
-    rc = _interp(soc, curve.soc, curve.r_charge_ohm)
-    rd = _interp(soc, curve.soc, curve.r_discharge_ohm)
+    at = battery_at(model, soc)
     best = -INF
     best_c = -1
     for c in range(controls.cost_g.shape[1]):
         if not controls.valid[t, c]:
             continue
-        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c])
-        if not _current_ok(ib, limits, soc):
+        ib = current_from_power_a(at, controls.battery_power_w[t, c])
+        if not current_within(at, ib):
             continue
-        d = (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        d = soc_rate_per_s(model, ib) * dt
         if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
             best = d
             best_c = c
@@ -507,7 +422,7 @@ def _most_charge(t, soc, controls, curve, limits, dt):
 
 
 @kernel
-def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
+def _boundary_soc(t, controls, model, dt, boundary, s0, s_top):
     """The boundary line's SoC at step t (see grid_backward): the lowest SoC from which the most
     charging decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C))
     still reaches the boundary of step t+1, s + ds_max(s) = soc_lo[t+1], by fixed-point
@@ -515,7 +430,7 @@ def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
     Writes soc_lo[t] and the deciding control (-1: none needed or none possible)."""
     target = boundary.soc_lo[t + 1]
     s_b = target
-    d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+    d_max, c_max = _most_charge(t, s_b, controls, model, dt)
     for _ in range(8):  # fixed point of s_b = target - ds_max(s_b); ds_max changes slowly with s
         if c_max < 0:
             break
@@ -524,7 +439,7 @@ def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
             s_b = s_new
             break
         s_b = s_new
-        d_max, c_max = _most_charge(t, s_b, controls, curve, limits, dt)
+        d_max, c_max = _most_charge(t, s_b, controls, model, dt)
     if c_max < 0 or s_b > s_top + 1e-12:
         boundary.soc_lo[t] = INF
         boundary.control[t] = -1
@@ -537,14 +452,14 @@ def _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top):
 
 
 @kernel
-def boundary_line(controls, curve, limits, dt, boundary, s0, s_top):
+def boundary_line(controls, model, dt, boundary, s0, s_top):
     """The boundary line's SoC for every step, from the end backwards (it needs no cost-to-go)."""
     for t in range(controls.cost_g.shape[0] - 1, -1, -1):
-        _boundary_soc(t, controls, curve, limits, dt, boundary, s0, s_top)
+        _boundary_soc(t, controls, model, dt, boundary, s0, s_top)
 
 
 @kernel
-def _boundary_value(t, controls, curve, limits, dt, v_next, boundary, s0, ds):
+def _boundary_value(t, controls, model, dt, v_next, boundary, axis):
     """The cost-to-go on the boundary line at step t: the deciding control's cost and V_{t+1} where
     it lands (NaN where the boundary is the window's lower edge, a grid node)."""
     c_max = boundary.control[t]
@@ -552,67 +467,59 @@ def _boundary_value(t, controls, curve, limits, dt, v_next, boundary, s0, ds):
         boundary.value_lo[t] = np.nan
         return
     s_b = boundary.soc_lo[t]
-    u = _interp(s_b, curve.soc, curve.u_internal_v)
-    rc = _interp(s_b, curve.soc, curve.r_charge_ohm)
-    rd = _interp(s_b, curve.soc, curve.r_discharge_ohm)
-    ib = _battery_current(u, rc, rd, controls.battery_power_w[t, c_max])
-    s_land = s_b + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
-    boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, s0, ds, max(s_land, boundary.soc_lo[t + 1]),
+    ib = current_from_power_a(battery_at(model, s_b), controls.battery_power_w[t, c_max])
+    s_land = soc_after(model, s_b, ib, dt)
+    boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, axis.first, axis.step,
+                                                                  max(s_land, boundary.soc_lo[t + 1]),
                                                                   boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
 
 
 @kernel
-def grid_backward(controls, soc_grid, u_soc, rchg_soc, rdis_soc, curve, limits, dt, values, boundary, t_start, t_end):
+def grid_backward(controls, soc_grid, model, dt, values, boundary, t_start, t_end):
     """DPM-style backward recursion with the control on a grid and linear interpolation of V,
     with the boundary line of the feasible region.
 
     ``controls`` (GridControls): CO2 [g], battery terminal power [W] and validity of every
     control of a step, state independent (the 'split model'). Per state the battery current
-    follows eq. 2.10 with U_i(SoC), R_i(SoC) on the grid, the next SoC eq. 2.8. The boundary
-    (Boundary, filled from t_end down) is the lowest SoC from which the most charging control
-    still reaches the boundary of the next step: s_lo(t) + ds_max(s_lo(t)) = s_lo(t+1) (solved by
-    fixed-point iteration); nodes below it are infeasible, the cell it cuts is interpolated to
-    the boundary point. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
-    t_start <= t < t_end on return. Returns the evaluation count.
+    follows eq. 2.10 from the pack at the state's SoC (``model``, a BatteryModel), the next SoC
+    eq. 2.8. The boundary (Boundary, filled from t_end down) is the lowest SoC from which the most
+    charging control still reaches the boundary of the next step: s_lo(t) + ds_max(s_lo(t)) =
+    s_lo(t+1) (solved by fixed-point iteration); nodes below it are infeasible, the cell it cuts
+    is interpolated to the boundary point. ``values`` (n+1, X) holds V_{t_end} on entry and V_t
+    for t_start <= t < t_end on return. Returns the evaluation count.
     """
     x = soc_grid.shape[0]
-    s0 = soc_grid[0]
-    ds = soc_grid[1] - soc_grid[0]
+    axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_soc(t, controls, curve, limits, dt, boundary, s0, soc_grid[x - 1])
-        _boundary_value(t, controls, curve, limits, dt, values[t + 1], boundary, s0, ds)
+        _boundary_soc(t, controls, model, dt, boundary, axis.first, soc_grid[x - 1])
+        _boundary_value(t, controls, model, dt, values[t + 1], boundary, axis)
         for i in range(x):
             if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
                 values[t, i] = INF
                 continue
-            best, best_c, ne = _grid_best(t, soc_grid[i], controls, u_soc[i], rchg_soc[i], rdis_soc[i], limits, dt,
-                                          values[t + 1], s0, ds, boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
+            best, best_c, ne = _grid_best(t, soc_grid[i], controls, model, dt, values[t + 1], axis,
+                                          boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
             evaluated += ne
             values[t, i] = best
     return evaluated
 
 
 @kernel
-def grid_forward(soc_start, controls, soc_grid, curve_soc, curve_u, curve_rc, curve_rd, limits, dt, values, boundary,
-                 choice, soc_path):
+def grid_forward(soc_start, controls, soc_grid, model, dt, values, boundary, choice, soc_path):
     """Forward pass at the actual (off-grid) SoC: the best control against the stored V_{t+1}."""
     n = controls.cost_g.shape[0]
-    s0 = soc_grid[0]
-    ds = soc_grid[1] - soc_grid[0]
+    axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
     soc = soc_start
     soc_path[0] = soc
     for t in range(n):
-        u = _interp(soc, curve_soc, curve_u)
-        rc = _interp(soc, curve_soc, curve_rc)
-        rd = _interp(soc, curve_soc, curve_rd)
-        best, best_c, ne = _grid_best(t, soc, controls, u, rc, rd, limits, dt, values[t + 1], s0, ds,
-                                      boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
+        best, best_c, ne = _grid_best(t, soc, controls, model, dt, values[t + 1], axis, boundary.soc_lo[t + 1],
+                                      boundary.value_lo[t + 1])
         choice[t] = best_c
         if best_c < 0:
             return t
-        ib = _battery_current(u, rc, rd, controls.battery_power_w[t, best_c])
-        soc += (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        ib = current_from_power_a(battery_at(model, soc), controls.battery_power_w[t, best_c])
+        soc = soc_after(model, soc, ib, dt)
         soc_path[t + 1] = soc
     return n
 
@@ -643,6 +550,49 @@ class Choice(NamedTuple):
     soc: np.ndarray
 
 
+class FixedChoices(NamedTuple):
+    """What each fixed decision of FixedDecisions is, each (n, F): its column, mode and motor torque."""
+
+    column: np.ndarray
+    mode: np.ndarray
+    motor_torque_nm: np.ndarray
+
+
+class ContinuousSteps(NamedTuple):
+    """The mixed method's continuous decisions: cost (n, B, K) in level steps of 1/substeps of a
+    level from k_lo, the range of its finite entries k_span (n, B, 2), and the voltage block of
+    every level (X,)."""
+
+    cost: np.ndarray
+    k_span: np.ndarray
+    block_of_level: np.ndarray
+    k_lo: int
+    substeps: int
+
+
+class Band(NamedTuple):
+    """The levels first[t] <= i < end[t] a backward pass computes at each of its steps, (m,)."""
+
+    first: np.ndarray
+    end: np.ndarray
+
+
+class PlanValues(NamedTuple):
+    """A cost-to-go row V_{t+1} on the SoC levels with its boundary point (Boundary)."""
+
+    values: np.ndarray
+    axis: SocAxis
+    boundary_soc: float
+    boundary_value: float
+
+
+class SocWindow(NamedTuple):
+    """The SoC window a step must stay in."""
+
+    lo: float
+    hi: float
+
+
 @kernel
 def _interp_value(v, y):
     """V at the real-valued level index y (linear); inf outside the grid or next to an inf node."""
@@ -665,37 +615,74 @@ def _interp_value(v, y):
 
 
 @kernel
-def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_power_w, max_discharge_power_w, soc_min,
-                   soc_max, kind, v_row, s0, ds, b_soc, b_value, price, target, end_lo, end_hi):
-    """A causal controller's decision against a cost-to-go: the index of the candidate (CO2 rate
-    and battery power of each decision of the step) with the least CO2 dt + V(SoC after it) among
-    those within the pack's current and power limits (eq. 2.10 at the SoC now, the limits at that
-    SoC) whose next SoC (eq. 2.8) stays in the window; -1 if none is finite. V: ``kind`` 0 the
-    grid values v_row (with their boundary point), 1 the price line price (target - SoC), 2 the
-    end window [end_lo, end_hi] (0 inside, inf outside). The same numbers, in the same order of
-    operations, as workbench.control.strategies.feasible_candidates and CostToGo.at."""
-    u = _interp(soc, curve.soc, curve.u_internal_v)
-    rc = _interp(soc, curve.soc, curve.r_charge_ohm)
-    rd = _interp(soc, curve.soc, curve.r_discharge_ohm)
-    chg, dis = _limits_at(limits, soc)
-    q = limits.capacity_as
-    eta = limits.coulombic_efficiency
+def _candidate_soc_next(power_w, soc, dt, model, window, out):
+    """The SoC after each candidate of a causal controller's step (its battery terminal power):
+    eq. 2.10 from the pack at the SoC now, eq. 2.8; NaN where the pack's current or power limits
+    at that SoC are broken or the next SoC leaves the window."""
+    at = battery_at(model, soc)
+    for k in range(power_w.shape[0]):
+        p = power_w[k]
+        ib = current_from_power_a(at, p)
+        out[k] = np.nan
+        if not within_limits(at, ib, p):
+            continue
+        s_next = soc_after(model, soc, ib, dt)
+        if s_next < window.lo or s_next > window.hi:
+            continue
+        out[k] = s_next
+
+
+@kernel
+def best_candidate_on_plan(co2_g_per_s, power_w, soc, dt, model, window, plan):
+    """A causal controller's decision against a plan's cost-to-go: the index of the candidate (CO2
+    rate and battery power of each decision of the step) with the least CO2 dt + V(SoC after it)
+    among those :func:`_candidate_soc_next` allows, V the plan's row (PlanValues: linear between
+    levels, with its boundary point); -1 if none is finite. The same numbers, in the same order
+    of operations, as workbench.control.strategies.feasible_candidates and CostToGo.at."""
+    s_next = np.empty(power_w.shape[0])
+    _candidate_soc_next(power_w, soc, dt, model, window, s_next)
     best = INF
     k_best = -1
     for k in range(co2_g_per_s.shape[0]):
-        p = power_w[k]
-        ib = _battery_current(u, rc, rd, p)
-        if not _current_within(ib, chg, dis) or p > max_charge_power_w + 1e-6 or -p > max_discharge_power_w + 1e-6:
+        if np.isnan(s_next[k]):
             continue
-        s_next = soc + ((eta * ib if ib > 0 else ib) / q) * dt
-        if s_next < soc_min or s_next > soc_max:
+        j = co2_g_per_s[k] * dt + _grid_value(plan.values, plan.axis.first, plan.axis.step, s_next[k], plan.boundary_soc,
+                                              plan.boundary_value)
+        if j < best:
+            best = j
+            k_best = k
+    return k_best
+
+
+@kernel
+def best_candidate_priced(co2_g_per_s, power_w, soc, dt, model, window, price_g, target_soc):
+    """As :func:`best_candidate_on_plan`, V the price line price_g (target_soc - SoC)."""
+    s_next = np.empty(power_w.shape[0])
+    _candidate_soc_next(power_w, soc, dt, model, window, s_next)
+    best = INF
+    k_best = -1
+    for k in range(co2_g_per_s.shape[0]):
+        if np.isnan(s_next[k]):
             continue
-        if kind == 0:
-            v = _grid_value(v_row, s0, ds, s_next, b_soc, b_value)
-        elif kind == 1:
-            v = price * (target - s_next)
-        else:
-            v = 0.0 if end_lo - 1e-9 <= s_next <= end_hi + 1e-9 else INF
+        j = co2_g_per_s[k] * dt + price_g * (target_soc - s_next[k])
+        if j < best:
+            best = j
+            k_best = k
+    return k_best
+
+
+@kernel
+def best_candidate_in_end_window(co2_g_per_s, power_w, soc, dt, model, window, end):
+    """As :func:`best_candidate_on_plan`, V 0 inside the end window ``end`` (SocWindow) and inf
+    outside (the last step)."""
+    s_next = np.empty(power_w.shape[0])
+    _candidate_soc_next(power_w, soc, dt, model, window, s_next)
+    best = INF
+    k_best = -1
+    for k in range(co2_g_per_s.shape[0]):
+        if np.isnan(s_next[k]):
+            continue
+        v = 0.0 if end.lo - 1e-9 <= s_next[k] <= end.hi + 1e-9 else INF
         j = co2_g_per_s[k] * dt + v
         if j < best:
             best = j
@@ -704,10 +691,11 @@ def best_candidate(co2_g_per_s, power_w, soc, dt, curve, limits, max_charge_powe
 
 
 @kernel
-def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substeps, fixed, v_next, v_now, s0, ds,
-                  boundary):
+def _mixed_states(t, i_first, i_end, steps, fixed, v_next, v_now, axis, boundary):
     nf = fixed.count[t]
     x = v_next.shape[0]
+    cost, k_span, block_of_level, k_lo, substeps = steps.cost, steps.k_span, steps.block_of_level, steps.k_lo, steps.substeps
+    s0, ds = axis.first, axis.step
     b_soc, b_value = boundary.soc_lo[t + 1], boundary.value_lo[t + 1]
     evaluated = 0
     for i in range(i_first, i_end):
@@ -744,58 +732,55 @@ def _mixed_states(t, i_first, i_end, cost, k_span, block_of_level, k_lo, substep
 
 
 @kernel
-def mixed_backward(cost, k_span, block_of_level, k_lo, substeps, fixed, values, extremes, curve, limits, dt, s0, ds,
-                   boundary, t_start, t_end, level_first, level_end):
+def mixed_backward(steps, fixed, values, extremes, model, dt, axis, boundary, band, t_start, t_end):
     """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
     min_f c_t(f) + V_{t+1}(i + x_f(b(i))) ), the second term interpolated linearly in the level
-    index (x_f real: a fixed battery power moves the SoC by a fraction of levels). cost (n, B, K)
-    holds only the continuous modes, in level steps of 1/substeps of a level from k_lo (those
-    between levels land on an interpolated V as well); k_span (n, B, 2) the range of its finite
-    entries. As in the grid method, the boundary line of the feasible SoC (Boundary, from the
-    most charging of the ``extremes``, GridControls of the window ends) bounds the infeasible
-    region, and the cell it cuts is interpolated to the boundary point. ``values`` (n+1, X) holds
-    V_{t_end} on entry and V_t for t_start <= t < t_end on return. Only the levels
-    level_first[t] <= i < level_end[t] of step t are computed (a band the caller knows to hold
-    every SoC it will ask for: a receding-horizon plan needs only the levels its start can reach);
-    the others are set to inf. Returns the transitions evaluated."""
+    index (x_f real: a fixed battery power moves the SoC by a fraction of levels). ``steps``
+    (ContinuousSteps) holds only the continuous modes, in level steps of 1/substeps of a level
+    (those between levels land on an interpolated V as well). As in the grid method, the boundary
+    line of the feasible SoC (Boundary, from the most charging of the ``extremes``, GridControls
+    of the window ends, the pack ``model``) bounds the infeasible region, and the cell it cuts is
+    interpolated to the boundary point. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
+    t_start <= t < t_end on return. Only the levels band.first[t] <= i < band.end[t] of step t
+    are computed (a band the caller knows to hold every SoC it will ask for: a receding-horizon
+    plan needs only the levels its start can reach); the others are set to inf. Returns the
+    transitions evaluated."""
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        i0, i1 = level_first[t], level_end[t]
+        i0, i1 = band.first[t], band.end[t]
         for i in range(i0):  # element by element: a slice assignment compiles more code
             values[t, i] = INF
         for i in range(i1, values.shape[1]):
             values[t, i] = INF
-        _boundary_value(t, extremes, curve, limits, dt, values[t + 1], boundary, s0, ds)  # its SoC: boundary_line
-        evaluated += _mixed_states(t, i0, i1, cost, k_span, block_of_level, k_lo, substeps, fixed, values[t + 1],
-                                   values[t], s0, ds, boundary)
+        _boundary_value(t, extremes, model, dt, values[t + 1], boundary, axis)  # its SoC: boundary_line
+        evaluated += _mixed_states(t, i0, i1, steps, fixed, values[t + 1], values[t], axis, boundary)
     return evaluated
 
 
 @kernel(inline=True)
-def _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta, i_hi, i_lo, win, motor, engine, elec, dt):
+def _landing(t, c, m, at, y, v_land, s, axis, model, current_range, drive, dt):
     """A continuous decision from SoC s that lands on the real-valued level index y: its current
-    (eq. 2.8 solved for I), cost and motor torque; (total cost with V, te, current, cost)."""
-    ds = soc_min + y * delta_soc - s
-    ik = ds * q / dt if ds <= 0 else ds * q / (dt * eta)
-    ik = min(max(ik, i_hi), i_lo)
-    cost, te = _transition(t, c, m, u, rc, rd, ik, win, motor, engine, elec, dt)
+    (eq. 2.8 solved for I, within current_range = (i_hi, i_lo)), cost and motor torque; (total
+    cost with V, te, current, cost)."""
+    ik = current_for_soc_change_a(model, axis.first + y * axis.step - s, dt)
+    ik = min(max(ik, current_range[0]), current_range[1])
+    cost, te = _transition(t, c, m, at, ik, drive, dt)
     if np.isnan(te):
         return INF, te, ik, cost
     return cost + v_land, te, ik, cost
 
 
 @kernel
-def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, elec, fixed, fixed_column, fixed_mode,
-                  fixed_torque, curve, limits, dt, sublevels, boundary, out):
-    """Forward pass of the mixed method at the actual SoC with the tabulated U_i(SoC), R_i(SoC):
+def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt, sublevels, boundary, out):
+    """Forward pass of the mixed method at the actual SoC, the pack as tabulated (``model``):
     in every step the best of (a) every continuous decision that lands exactly on a level j, its
     battery current (s_j - s) Q / dt solved back to a motor torque (eq. 2.6 inverted), against
     V_{t+1}(j); (b) every fixed decision, its exact current (eq. 2.10), against V_{t+1} interpolated.
     Writes ``out`` (Choice); returns the number of steps done (< n: no feasible decision)."""
+    win = drive.win
+    soc_min, delta_soc = axis.first, axis.step
     n, n_cols, n_modes = win.allowed.shape
     x = values.shape[1]
-    q = limits.capacity_as
-    eta = limits.coulombic_efficiency
     w_total = np.empty(n_cols * n_modes)       # per continuous window of the step: its best landing on a level
     w_col = np.empty(n_cols * n_modes, np.int64)
     w_mode = np.empty(n_cols * n_modes, np.int64)
@@ -804,40 +789,39 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
     s = soc_start
     out.soc[0] = s
     for t in range(n):
-        u = _interp(s, curve.soc, curve.u_internal_v)
-        rc = _interp(s, curve.soc, curve.r_charge_ohm)
-        rd = _interp(s, curve.soc, curve.r_discharge_ohm)
-        chg, dis = _limits_at(limits, s)
+        at = battery_at(model, s)
+        chg, dis = at.max_charge_current_a, at.max_discharge_current_a
         v_next = values[t + 1]
         best = INF
         b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
         for f in range(fixed.count[t]):
-            ib = _battery_current(u, rc, rd, fixed.battery_power_w[t, f])
-            if not _current_within(ib, chg, dis):
+            ib = current_from_power_a(at, fixed.battery_power_w[t, f])
+            if not current_within(at, ib):
                 continue
-            s_next = s + (ib * eta if ib > 0 else ib) * dt / q
+            s_next = soc_after(model, s, ib, dt)
             total = fixed.cost_g[t, f] + _grid_value(v_next, soc_min, delta_soc, s_next, boundary.soc_lo[t + 1],
                                                      boundary.value_lo[t + 1])
             if total < best:
                 best = total
-                b_col, b_mode, b_te, b_i, b_cost = fixed_column[t, f], fixed_mode[t, f], fixed_torque[t, f], ib, fixed.cost_g[t, f]
+                b_col, b_mode, b_te, b_i, b_cost = (fixed_choice.column[t, f], fixed_choice.mode[t, f],
+                                                    fixed_choice.motor_torque_nm[t, f], ib, fixed.cost_g[t, f])
         n_win = 0
         for c in range(n_cols):
             for m in range(n_modes):
                 if not win.allowed[t, c, m] or not MOTOR_ENERGISED[m] or m == ELECTRIC:
                     continue
-                i_hi, i_lo = _window_currents(t, c, m, u, rc, rd, win, motor, elec)
+                i_hi, i_lo = _window_currents(t, c, m, at, drive)
                 if np.isnan(i_lo):
                     continue
                 if np.isnan(i_hi) or i_hi < -dis:  # bounded by the pack's maximum power
-                    i_hi = max(-dis, -u / (2.0 * rd))
+                    i_hi = max(-dis, most_discharge_current_a(at))
                 if i_lo > chg:
                     i_lo = chg
                 if i_hi > i_lo:
                     continue
                 # every level the window can land on (exact V)
-                y_lo = (s + (i_hi * eta if i_hi > 0 else i_hi) * dt / q - soc_min) / delta_soc
-                y_hi = (s + (i_lo * eta if i_lo > 0 else i_lo) * dt / q - soc_min) / delta_soc
+                y_lo = (soc_after(model, s, i_hi, dt) - soc_min) / delta_soc
+                y_hi = (soc_after(model, s, i_lo, dt) - soc_min) / delta_soc
                 j_first = max(int(np.ceil(y_lo - 1e-9)), 0)
                 j_last = min(int(np.floor(y_hi + 1e-9)), x - 1)
                 best_here = INF
@@ -845,8 +829,7 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                 for j in range(j_first, j_last + 1):
                     if v_next[j] == INF:
                         continue
-                    total, te, ik, cost = _landing(t, c, m, u, rc, rd, float(j), v_next[j], s, soc_min, delta_soc, q, eta,
-                                                   i_hi, i_lo, win, motor, engine, elec, dt)
+                    total, te, ik, cost = _landing(t, c, m, at, float(j), v_next[j], s, axis, model, (i_hi, i_lo), drive, dt)
                     if total < best_here:
                         best_here = total
                         j_best = j
@@ -877,8 +860,7 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
                                      boundary.value_lo[t + 1])
                 if v_land == INF:
                     continue
-                total, te, ik, cost = _landing(t, c, m, u, rc, rd, y, v_land, s, soc_min, delta_soc, q, eta,
-                                               i_hi, i_lo, win, motor, engine, elec, dt)
+                total, te, ik, cost = _landing(t, c, m, at, y, v_land, s, axis, model, (i_hi, i_lo), drive, dt)
                 if total < best:
                     best = total
                     b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
@@ -888,17 +870,17 @@ def mixed_forward(soc_start, soc_min, delta_soc, values, win, motor, engine, ele
         out.mode[t] = b_mode
         out.motor_torque_nm[t] = b_te
         out.battery_current_a[t] = b_i
-        out.battery_power_w[t] = (u + (rc if b_i >= 0 else rd) * b_i) * b_i
+        out.battery_power_w[t] = power_from_current_w(at, b_i)
         out.cost_g[t] = b_cost
-        s = s + (b_i * eta if b_i > 0 else b_i) * dt / q
+        s = soc_after(model, s, b_i, dt)
         out.soc[t + 1] = s
     return n
 
 
 @kernel
-def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
-    """The SoC a sequence of battery terminal powers gives in the continuous model: eq. 2.10 at
-    the SoC reached so far (U_i(SoC), R_i(SoC) as tabulated), eq. 2.8 with the coulombic
+def replay_soc(soc_start, battery_power_w, model, dt, soc, current):
+    """The SoC a sequence of battery terminal powers gives in the continuous model: eq. 2.10 from
+    the pack at the SoC reached so far (``model``, as tabulated), eq. 2.8 with the coulombic
     efficiency on charge. Writes soc (n+1,) and current (n,); returns the first step that breaks
     a current limit or the pack's maximum power (n if none)."""
     n = battery_power_w.shape[0]
@@ -906,34 +888,30 @@ def replay_soc(soc_start, battery_power_w, curve, limits, dt, soc, current):
     soc[0] = s
     first_bad = n
     for t in range(n):
-        u = _interp(s, curve.soc, curve.u_internal_v)
-        rc = _interp(s, curve.soc, curve.r_charge_ohm)
-        rd = _interp(s, curve.soc, curve.r_discharge_ohm)
-        ib = _battery_current(u, rc, rd, battery_power_w[t])
-        if not _current_ok(ib, limits, s):
+        at = battery_at(model, s)
+        ib = current_from_power_a(at, battery_power_w[t])
+        if not current_within(at, ib):
             if first_bad == n:
                 first_bad = t
             if np.isnan(ib):
                 ib = 0.0
         current[t] = ib
-        s = s + (ib * limits.coulombic_efficiency if ib > 0 else ib) * dt / limits.capacity_as
+        s = soc_after(model, s, ib, dt)
         soc[t + 1] = s
     return first_bad
 
 
 @kernel
-def fixed_level_steps(count, battery_power_w, blocks, levels, limits, out):
-    """The real-valued level step of every fixed decision from every voltage block: eq. 2.10 with
-    the block's U_i and R_i, eq. 4.1 inverted; NaN beyond the pack's limits. out (n, B, F)."""
+def fixed_level_steps(count, battery_power_w, blocks, levels, out):
+    """The real-valued level step of every fixed decision from every voltage block: eq. 2.10 from
+    the pack in the block, eq. 4.1 inverted; NaN beyond the pack's limits. out (n, B, F)."""
     n, n_blk, nf = out.shape
     for t in range(n):
         for b in range(n_blk):
+            at = block_at(blocks, b)
             for f in range(nf):
                 if f >= count[t]:
                     out[t, b, f] = np.nan
                     continue
-                ib = _battery_current(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],
-                                      battery_power_w[t, f])
-                ok = _current_within(ib, blocks.max_charge_current_a[b], blocks.max_discharge_current_a[b])
-                out[t, b, f] = _level_of_current(ib, levels) if ok else np.nan
-
+                ib = current_from_power_a(at, battery_power_w[t, f])
+                out[t, b, f] = _level_of_current(ib, levels) if current_within(at, ib) else np.nan

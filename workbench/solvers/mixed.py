@@ -28,11 +28,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError
+from ..models.battery_model import soc_rate_per_s
 from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
-from .exact import battery_blocks, electrics, level_steps, stage_tables
-from .grid import battery_curve, battery_limits
+from .exact import battery_blocks, kernel_drive, level_steps, stage_tables
 
 @dataclass
 class CostToGo:
@@ -48,8 +48,7 @@ class CostToGo:
     fixed_column: np.ndarray
     fixed_mode: np.ndarray
     fixed_torque: np.ndarray
-    curve: object
-    limits: object
+    battery: object           # the pack (workbench.models.battery_model.BatteryModel)
     target: float | None
     evaluated: int
     stage_evaluations: int
@@ -101,8 +100,7 @@ class StageTablesOfProblem:
     f_mode: np.ndarray
     f_torque: np.ndarray
     extremes: object          # kernels.GridControls of the window ends (the boundary line)
-    curve: object
-    limits: object
+    battery: object           # the pack (BatteryModel)
     stage_evaluations: int
 
 
@@ -113,7 +111,7 @@ def fixed_decisions(problem: Problem, blocks, levels):
     valid, column, mode, torque, power, cost = problem.windows.extreme_decisions  # resolution independent
     count = valid.sum(axis=1)
     step = np.empty((valid.shape[0], len(blocks.u_internal_v), valid.shape[1]))
-    kernels.fixed_level_steps(count, power, blocks, levels, battery_limits(problem.vehicle.battery), step)
+    kernels.fixed_level_steps(count, power, blocks, levels, step)
     return kernels.FixedDecisions(count, cost, power, step), column, mode, torque
 
 
@@ -132,7 +130,7 @@ def undriveable_steps(cost, fixed) -> np.ndarray:
     return ~np.isfinite(cost).any(axis=(1, 2)) & ~np.isfinite(fixed.level_step).any(axis=(1, 2))
 
 
-def reach_band(limits, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
+def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
     """The levels first[j] <= i < last[j] the recursion computes at each of its m steps: all of
     them, or (``reachable_from = (soc, lead)``) those a SoC can be at after j + lead steps from
     ``soc``, the pack's largest current flowing in every step (eq. 2.8), with the cell around it."""
@@ -140,8 +138,8 @@ def reach_band(limits, step_s: float, x: int, m: int, soc_grid, delta_soc: float
     if reachable_from is None:
         return first, last
     soc, lead = reachable_from
-    fastest_a = max(limits.max_charge_current_a * limits.coulombic_efficiency, limits.max_discharge_current_a)
-    per_step = fastest_a * step_s / (limits.capacity_as * delta_soc)  # levels per step, at most
+    per_step = max(soc_rate_per_s(battery, battery.max_charge_current_a),
+                   -soc_rate_per_s(battery, -battery.max_discharge_current_a)) * step_s / delta_soc  # levels per step, at most
     if not np.isfinite(per_step) or per_step > x:
         return first, last
     # the band grows by whole levels: a decision moving up to per_step (a real number of levels)
@@ -183,7 +181,7 @@ class MixedSolver(Solver):
         levels = level_steps(problem)
         R = self.substeps  # continuous decisions every 1/R of a level in the backward pass
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
-        B, K = len(blocks.u_internal_v), sub.k_hi - sub.k_lo + 1
+        B, K = int(block_of_level[-1]) + 1, sub.k_hi - sub.k_lo + 1
         check_table_memory(problem, n * B * K * 20 + (n + 1) * x * 8, "the stage costs and the stored cost-to-go")
         t0 = time.perf_counter()
         stage, n_eval = stage_tables(problem, blocks, sub, 1, False)
@@ -193,9 +191,7 @@ class MixedSolver(Solver):
         valid, _, _, _, power, fixed_cost = win.extreme_decisions
         cost = stage.cost_g[..., 0]
         return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
-                                    kernels.GridControls(fixed_cost, power, valid),
-                                    battery_curve(bat),
-                                    battery_limits(bat), int(n_eval))
+                                    kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval))
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
                  start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
@@ -241,17 +237,19 @@ class MixedSolver(Solver):
             target, end_soc = None, soc_grid[0]
             values[m] = np.asarray(terminal_value_g, float)
         boundary.soc_lo[m] = end_soc
-        kernels.boundary_line(extremes, tb.curve, tb.limits, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
-        first, last = reach_band(tb.limits, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
+        kernels.boundary_line(extremes, tb.battery, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
+        first, last = reach_band(tb.battery, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
+        steps = kernels.ContinuousSteps(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps)
+        axis = kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc))
+        band = kernels.Band(first, last)
         evaluated = 0
         ranges = backward_chunks(problem, say) if m == n else [(0, m)]
         for t_start, t_end in ranges:
-            evaluated += kernels.mixed_backward(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps, fixed, values,
-                                                extremes, tb.curve, tb.limits, req.step_s, float(soc_grid[0]),
-                                                float(settings.delta_soc), boundary, t_start, t_end, first, last)
+            evaluated += kernels.mixed_backward(steps, fixed, values, extremes, tb.battery, req.step_s, axis, boundary,
+                                                band, t_start, t_end)
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, tb.f_column[part],
-                        tb.f_mode[part], tb.f_torque[part], tb.curve, tb.limits, target, evaluated, tb.stage_evaluations)
+                        tb.f_mode[part], tb.f_torque[part], tb.battery, target, evaluated, tb.stage_evaluations)
 
     def solve(self, problem: Problem, say) -> Trajectory:
         settings, req, win = problem.settings, problem.required, problem.windows
@@ -260,7 +258,7 @@ class MixedSolver(Solver):
         ahead = self.backward(problem, say)
         values, boundary, cost, fixed = ahead.values, ahead.boundary, ahead.cost, ahead.fixed
         f_column, f_mode, f_torque = ahead.fixed_column, ahead.fixed_mode, ahead.fixed_torque
-        curve, limits, target, evaluated, n_eval = ahead.curve, ahead.limits, ahead.target, ahead.evaluated, ahead.stage_evaluations
+        battery, target, evaluated, n_eval = ahead.battery, ahead.target, ahead.evaluated, ahead.stage_evaluations
         K, B = cost.shape[2], cost.shape[1]
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
@@ -270,10 +268,9 @@ class MixedSolver(Solver):
             raise_unreachable_end(problem, np.isfinite(values), s_start, target)
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                              np.empty(n + 1))
-        done = kernels.mixed_forward(s_start, float(soc_grid[0]), float(settings.delta_soc), values,
-                                     win.kernel_windows(), win.motor_rows, win.engine_rows, electrics(problem.vehicle),
-                                     fixed, f_column, f_mode, f_torque, curve, limits, req.step_s,
-                                     self.sublevels, boundary, out)
+        done = kernels.mixed_forward(s_start, kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc)), values,
+                                     kernel_drive(problem), fixed, kernels.FixedChoices(f_column, f_mode, f_torque), battery,
+                                     req.step_s, self.sublevels, boundary, out)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible decision at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {out.soc[done]:.5f}) although the backward pass "

@@ -20,7 +20,6 @@ from ..models.vehicle import DEFAULT_VEHICLE, Vehicle, ensure_valid
 from ..units import KM_PER_M
 from . import jit, kernels, resolution
 from .base import Problem, final_ceiling, final_target
-from .grid import battery_curve, battery_limits
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings, with_overrides
@@ -310,7 +309,7 @@ def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
     bat = problem.vehicle.battery
     soc = np.empty(n + 1)
     current = np.empty(n)
-    first_bad = kernels.replay_soc(float(result.soc[0]), power, battery_curve(bat), battery_limits(bat), dt, soc, current)
+    first_bad = kernels.replay_soc(float(result.soc[0]), power, bat.model, dt, soc, current)
     co2 = win.co2_rate_g_per_s(rows, column, result.mode, result.motor_torque_nm)
     return {"soc": soc, "battery_current_a": current, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt),
             "distance_m": problem.required.distance_m, "first_limit_broken": None if first_bad == n else int(first_bad)}
@@ -340,7 +339,7 @@ def check_replay(problem: Problem, result: OptimizationResult):
                           f"current limits at SoC {rp['soc'][t]:.5f}")
     bat = problem.vehicle.battery
     power = win.battery_power_w(rows, column, result.mode, result.motor_torque_nm)
-    over = np.nonzero((power > bat.max_charge_power_w + 1e-6) | (-power > bat.max_discharge_power_w + 1e-6))[0]
+    over = np.nonzero(~bat.power_within(power))[0]
     if over.size:
         t = int(over[0])
         raise ReplayError(f"{where}: step {t} (t = {req.time_s[t]:g} s): battery power {power[t] / 1000:.1f} kW beyond its limits")

@@ -54,7 +54,7 @@ def levels_for_current(settings, battery, level_current_a: float) -> int:
 
 def level_current_a(settings, battery) -> float:
     """The discharge current of one level per step at these settings (eq. 4.1)."""
-    return settings.delta_soc * battery.capacity_as / settings.step_s
+    return -float(battery.current_for_soc_step_a(-settings.delta_soc, settings.step_s))
 
 
 def resolve(settings, vehicle, solver_cls):

@@ -290,7 +290,7 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
     import pandas as pd
 
     bat, mot = vehicle.battery, vehicle.motor
-    current = soc_window / levels * bat.capacity_as / step_s                       # eq. 4.1
+    current = -float(bat.current_for_soc_step_a(-soc_window / levels, step_s))  # eq. 4.1: one level down
     u_mean = float(np.mean(bat.u_internal(np.linspace(soc_centre - soc_window / 2, soc_centre + soc_window / 2, 11))))
     speeds_rpm = np.linspace(250, 6000, 24) if speeds_rpm is None else np.asarray(speeds_rpm, float)
     w = speeds_rpm / RPM_PER_RAD_PER_S

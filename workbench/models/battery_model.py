@@ -1,0 +1,263 @@
+"""The battery's rules, written once and compiled (paper eqs. 2.7-2.10 and 4.1).
+
+Every solver kernel, the Python :class:`~workbench.models.components.Battery` methods, the
+simulator and the strategies take a battery current, a SoC step or a limit from the functions
+here; nothing else computes one. A kernel never reads the internal voltage or resistance: it asks
+the pack *at a SoC* (:func:`battery_at`, or :func:`block_at` for a voltage block of the level
+methods) for a :class:`BatteryAt`, and hands that to the rules:
+
+* :func:`current_from_power_a` - the current for a terminal power (eq. 2.10);
+* :func:`power_from_current_w` - the terminal power of a current (eqs. 2.7, 2.9);
+* :func:`most_discharge_current_a` - the current of the pack's maximum power (the root of eq. 2.10);
+* :func:`current_within`, :func:`power_within`, :func:`within_limits` - the limits, each with its
+  one tolerance (:data:`CURRENT_TOLERANCE_A`, :data:`POWER_TOLERANCE_W`);
+* :func:`soc_rate_per_s`, :func:`soc_after` - the SoC step with the coulombic efficiency (eq. 2.8);
+* :func:`current_for_soc_change_a` - eq. 2.8 solved for the current (eq. 4.1 for one level).
+
+The pack reaches a kernel as one :class:`BatteryModel` (its table over SoC, capacity, efficiency
+and limits), built by :meth:`Battery.model`; the voltage blocks of the level methods as one
+:class:`BatteryBlocks`. The Python methods call the same compiled functions through the
+vectorised wrappers at the end of this module.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .compiled import interp, kernel
+
+#: a current within this of a limit is within it [A]
+CURRENT_TOLERANCE_A = 1e-9
+#: a terminal power within this of a limit is within it [W]
+POWER_TOLERANCE_W = 1e-6
+
+
+class BatteryModel(NamedTuple):
+    """The pack as the compiled rules take it: the internal-resistance model of eq. 2.7 over its
+    SoC table, eq. 2.8's capacity and coulombic efficiency, and its limits. Writable arrays
+    (numba compiles read-only arrays as another type); build it with :meth:`Battery.model`."""
+
+    soc: np.ndarray                      # (P,) the table's SoC points, increasing
+    u_internal_v: np.ndarray             # (P,) U_i(SoC)
+    r_charge_ohm: np.ndarray             # (P,) R_i(SoC) while charging
+    r_discharge_ohm: np.ndarray          # (P,) R_i(SoC) while discharging
+    capacity_as: float                   # 1 / C_bat of eq. 2.8
+    coulombic_efficiency: float          # applies to charging current
+    max_charge_current_a: float          # the constant limits (positive)
+    max_discharge_current_a: float
+    soc_dependent_limits: bool           # the table gives current limits over SoC as well
+    max_charge_curve_a: np.ndarray       # (P,) the smaller of the constant and the table's column
+    max_discharge_curve_a: np.ndarray    # (P,)
+    max_charge_power_w: float            # terminal power limits (positive)
+    max_discharge_power_w: float
+
+
+class BatteryAt(NamedTuple):
+    """The pack at one SoC (or one voltage block): what eq. 2.10 and the limits need. Built by
+    :func:`battery_at` or :func:`block_at` only; a kernel passes it on and never reads it."""
+
+    u_internal_v: float
+    r_charge_ohm: float
+    r_discharge_ohm: float
+    max_charge_current_a: float
+    max_discharge_current_a: float
+    max_charge_power_w: float
+    max_discharge_power_w: float
+
+
+class BatteryBlocks(NamedTuple):
+    """The pack in each SoC block of the level methods (ch. 4: U_i and R_i at the block's centre,
+    the current limits that hold at every level of the block, the least over them), each (B,)."""
+
+    u_internal_v: np.ndarray
+    r_charge_ohm: np.ndarray
+    r_discharge_ohm: np.ndarray
+    max_charge_current_a: np.ndarray
+    max_discharge_current_a: np.ndarray
+    max_charge_power_w: float
+    max_discharge_power_w: float
+
+
+# =============================================================================================
+# The pack at a SoC
+# =============================================================================================
+@kernel
+def battery_at(model, soc):
+    """The pack at ``soc``: U_i(SoC), R_i(SoC) of eq. 2.7 as tabulated (linear between the table's
+    points, its end values beyond) and the current limits there (the SoC-dependent ones where the
+    table gives them: the smaller applies)."""
+    chg = model.max_charge_current_a
+    dis = model.max_discharge_current_a
+    if model.soc_dependent_limits:
+        chg = min(chg, interp(soc, model.soc, model.max_charge_curve_a))
+        dis = min(dis, interp(soc, model.soc, model.max_discharge_curve_a))
+    return BatteryAt(interp(soc, model.soc, model.u_internal_v), interp(soc, model.soc, model.r_charge_ohm),
+                     interp(soc, model.soc, model.r_discharge_ohm), chg, dis, model.max_charge_power_w,
+                     model.max_discharge_power_w)
+
+
+@kernel
+def block_at(blocks, b):
+    """The pack in voltage block ``b`` of the level methods."""
+    return BatteryAt(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],
+                     blocks.max_charge_current_a[b], blocks.max_discharge_current_a[b], blocks.max_charge_power_w,
+                     blocks.max_discharge_power_w)
+
+
+# =============================================================================================
+# Current and power (eqs. 2.7, 2.9, 2.10)
+# =============================================================================================
+@kernel
+def current_from_power_a(at, power_w):
+    """Eq. 2.10: the battery current [A] for terminal power ``power_w`` (positive charges).
+
+    From I = P / U_term (2.9) with U_term = U_i + I R_i (2.7): R_i I^2 + U_i I - P = 0, whose
+    physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i), R_i the charge or the discharge
+    resistance by the sign of P. NaN where the discharge power exceeds the pack's maximum
+    U_i^2 / (4 R_i)."""
+    r = at.r_charge_ohm if power_w >= 0.0 else at.r_discharge_ohm
+    disc = at.u_internal_v * at.u_internal_v + 4.0 * power_w * r
+    if disc < 0.0:
+        return np.nan
+    return (-at.u_internal_v + np.sqrt(disc)) / (2.0 * r)
+
+
+@kernel
+def power_from_current_w(at, current_a):
+    """The terminal power [W] of a battery current: P = U_term I = (U_i + R_i I) I (eqs. 2.7, 2.9)."""
+    r = at.r_charge_ohm if current_a >= 0 else at.r_discharge_ohm
+    return (at.u_internal_v + r * current_a) * current_a
+
+
+@kernel
+def most_discharge_current_a(at):
+    """The current [A, negative] at the pack's maximum discharge power U_i^2 / (4 R_i), where the
+    root of eq. 2.10 ends: a larger discharge current gives less power."""
+    return -at.u_internal_v / (2.0 * at.r_discharge_ohm)
+
+
+# =============================================================================================
+# The limits: one rule each, one tolerance each
+# =============================================================================================
+@kernel
+def current_within(at, current_a):
+    """The current is a number and within the pack's charge and discharge limits at this SoC."""
+    return (not np.isnan(current_a) and current_a <= at.max_charge_current_a + CURRENT_TOLERANCE_A
+            and -current_a <= at.max_discharge_current_a + CURRENT_TOLERANCE_A)
+
+
+@kernel
+def power_within(at, power_w):
+    """The terminal power is within the pack's charge and discharge power limits."""
+    return power_w <= at.max_charge_power_w + POWER_TOLERANCE_W and -power_w <= at.max_discharge_power_w + POWER_TOLERANCE_W
+
+
+@kernel
+def within_limits(at, current_a, power_w):
+    """Both: the current and the power of a step within the pack's limits at the SoC it starts from."""
+    return current_within(at, current_a) and power_within(at, power_w)
+
+
+# =============================================================================================
+# The SoC (eq. 2.8, 4.1)
+# =============================================================================================
+@kernel
+def soc_rate_per_s(model, current_a):
+    """dSoC/dt [1/s] = I / capacity (eq. 2.8), the charging current times the coulombic efficiency."""
+    return (model.coulombic_efficiency * current_a if current_a > 0 else current_a) / model.capacity_as
+
+
+@kernel
+def soc_after(model, soc, current_a, step_s):
+    """The SoC after a step of ``step_s`` at a constant current (eq. 2.8)."""
+    return soc + soc_rate_per_s(model, current_a) * step_s
+
+
+@kernel
+def current_for_soc_change_a(model, delta_soc, step_s):
+    """Eq. 2.8 solved for the current that changes the SoC by ``delta_soc`` in ``step_s`` (eq. 4.1
+    for one level): delta_soc Q / dt, divided by the coulombic efficiency on charge."""
+    if delta_soc <= 0:
+        return delta_soc * model.capacity_as / step_s
+    return delta_soc * model.capacity_as / (step_s * model.coulombic_efficiency)
+
+
+# =============================================================================================
+# Vectorised, for the Python side (the same compiled rules, element by element)
+# =============================================================================================
+@kernel
+def currents_from_powers_a(model, soc, power_w, out):
+    """:func:`current_from_power_a` at ``battery_at(model, soc[k])`` for every k (1-D arrays)."""
+    for k in range(out.shape[0]):
+        out[k] = current_from_power_a(battery_at(model, soc[k]), power_w[k])
+
+
+@kernel
+def powers_from_currents_w(model, soc, current_a, out):
+    """:func:`power_from_current_w` at ``battery_at(model, soc[k])`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = power_from_current_w(battery_at(model, soc[k]), current_a[k])
+
+
+@kernel
+def currents_within(model, soc, current_a, out):
+    """:func:`current_within` at ``battery_at(model, soc[k])`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = current_within(battery_at(model, soc[k]), current_a[k])
+
+
+@kernel
+def steps_within_limits(model, soc, current_a, power_w, out):
+    """:func:`within_limits` at ``battery_at(model, soc[k])`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = within_limits(battery_at(model, soc[k]), current_a[k], power_w[k])
+
+
+@kernel
+def powers_within(model, power_w, out):
+    """:func:`power_within` for every terminal power (the power limits do not depend on SoC)."""
+    at = battery_at(model, model.soc[0])
+    for k in range(out.shape[0]):
+        out[k] = power_within(at, power_w[k])
+
+
+@kernel
+def soc_rates_per_s(model, current_a, out):
+    """:func:`soc_rate_per_s` for every current."""
+    for k in range(out.shape[0]):
+        out[k] = soc_rate_per_s(model, current_a[k])
+
+
+@kernel
+def currents_for_soc_changes_a(model, delta_soc, step_s, out):
+    """:func:`current_for_soc_change_a` for every SoC change."""
+    for k in range(out.shape[0]):
+        out[k] = current_for_soc_change_a(model, delta_soc[k], step_s)
+
+
+@kernel
+def block_currents_from_powers_a(blocks, block, power_w, out):
+    """:func:`current_from_power_a` in voltage block ``block[k]`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = current_from_power_a(block_at(blocks, block[k]), power_w[k])
+
+
+@kernel
+def block_powers_from_currents_w(blocks, block, current_a, out):
+    """:func:`power_from_current_w` in voltage block ``block[k]`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = power_from_current_w(block_at(blocks, block[k]), current_a[k])
+
+
+def elementwise(rule, model, *arrays, dtype=float):
+    """Call one of the vectorised rules above on arrays that broadcast together; the result has
+    their shape (a 0-d array for scalars)."""
+    shaped = np.broadcast_arrays(*(np.asarray(a) for a in arrays))
+    shape = shaped[0].shape if shaped else ()
+    flat = [np.ascontiguousarray(a, dtype=np.int64 if np.issubdtype(a.dtype, np.integer) else float).ravel()
+            for a in shaped]
+    out = np.empty(int(np.prod(shape)), dtype)
+    rule(model, *flat, out)
+    return out.reshape(shape)
