@@ -208,15 +208,28 @@ class PowertrainWindows:
         return np.where(MOTOR_ENERGISED[mode], motor.current_a_at(w, te), 0.0)
 
     def battery_power_w(self, step, column, mode, motor_torque_nm):
-        """Battery terminal power, positive charging: the motor's electrical power and the auxiliaries."""
+        """Battery terminal power [W], positive charging: the motor's electrical power and the
+        auxiliaries (the compiled rule :func:`workbench.models.drive_model.battery_power_from_motor_w`)."""
+        from .battery_model import elementwise
+        from .drive_model import battery_powers_from_motor_w
+
         i_m = self.motor_current_a(step, column, mode, motor_torque_nm)
-        return -i_m * self.vehicle.motor.u_meas_v - self.vehicle.auxiliary_power_w
+        return elementwise(battery_powers_from_motor_w, electrics_of(self.vehicle), i_m)
 
     def engine_torque_nm(self, step, column, mode, motor_torque_nm):
-        """The fuelled engine's torque: what the machines must give minus the motor's share."""
+        """The fuelled engine's torque [N m]: what the machines must give minus the motor's share,
+        within the engine's window (0 for a round-off below it, NaN beyond it: the compiled rules
+        :func:`workbench.models.drive_model.engine_torque_from_split_nm` and
+        :func:`~workbench.models.drive_model.engine_torque_within_nm`); 0 where the engine is off."""
+        from .battery_model import elementwise
+        from .drive_model import engine_torques_nm
+
         step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
-        t_req = self.required_torque_nm[step, column, mode]
-        return np.where(ENGINE_FUELLED[mode], np.maximum(t_req - self.vehicle.motor_ratio * te, 0.0), 0.0)
+        fuelled = ENGINE_FUELLED[mode]
+        t_req = np.where(fuelled, self.required_torque_nm[step, column, mode], 0.0)
+        t_max = np.where(fuelled, self.engine_max_torque_nm[step, column], np.inf)
+        tce = elementwise(engine_torques_nm, electrics_of(self.vehicle), t_req, np.where(fuelled, te, 0.0), t_max)
+        return np.where(fuelled, tce, 0.0)
 
     def co2_rate_g_per_s(self, step, column, mode, motor_torque_nm):
         """CO2 flow of the engine from its map; 0 where it is off."""
@@ -545,6 +558,14 @@ def _engine_rows(engine, w_ce):
 # =============================================================================================
 # The battery side of a decision (eqs. 2.7-2.10, 2.8): one step forward
 # =============================================================================================
+def electrics_of(vehicle) -> "Electrics":
+    """The vehicle's motor voltage, auxiliaries and coupling as the compiled rules take them
+    (:class:`workbench.models.drive_model.Electrics`)."""
+    from .drive_model import Electrics
+
+    return Electrics(float(vehicle.motor.u_meas_v), float(vehicle.auxiliary_power_w), float(vehicle.motor_ratio))
+
+
 def battery_current_within(battery, current_a, soc):
     """The pack's current limits (vectorised): True where the current of a step from ``soc`` is
     finite and within them. SoC-dependent limits (the battery table's columns) apply at the SoC

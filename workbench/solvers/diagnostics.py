@@ -18,22 +18,22 @@ def place(problem, t: int, detail: bool = True) -> str:
 
 
 def boost_reason(problem, t: int) -> str:
-    """Why a traction step fails: the motor's share of the torque and the battery current it takes."""
-    vehicle, req, settings = problem.vehicle, problem.required, problem.settings
-    eng, mot, bat = vehicle.engine, vehicle.motor, vehicle.battery
+    """Why a traction step fails: the motor's share of the torque and the battery current it takes
+    (the windows' speeds and limits, the power train's and the battery's rules)."""
+    req, settings, win = problem.required, problem.settings, problem.windows
+    mot, bat = problem.vehicle.motor, problem.vehicle.battery
     best = None
-    ratio = vehicle.motor_ratio
+    ratio = problem.vehicle.motor_ratio
     for g in range(req.n_gears):
-        w, treq = req.speed_radps[t, g], req.torque_nm[t, g]
-        w_m = w * ratio
-        if treq <= 0 or w_m > mot.max_speed_radps:
+        treq = win.required_torque_nm[t, g, Mode.HYBRID]
+        if treq <= 0 or not win.motor_turns[t, g]:
             continue
-        ce = eng.max_torque_nm(max(w, eng.idle_speed_radps)) if w <= eng.max_speed_radps else 0.0
-        t_em = max(treq - ce, 0.0) / ratio
-        if t_em > mot.max_torque_nm(w_m):
+        ce = win.engine_max_torque_nm[t, g]  # the coupled engine's full load (0 where it cannot run)
+        t_em = max(treq - ce, 0.0) / ratio   # the motor's share with the engine at full load (eq. 4.2)
+        if t_em > win.motor_max_torque_nm[t, g]:
             continue
-        i_m = float(mot.current_a_at(w_m, t_em))
-        i_b = float(bat.current_from_power_a(settings.soc_max, -i_m * mot.u_meas_v - vehicle.auxiliary_power_w))
+        i_m = float(win.motor_current_a(t, g, Mode.HYBRID, t_em))
+        i_b = float(bat.current_from_power_a(settings.soc_max, win.battery_power_w(t, g, Mode.HYBRID, t_em)))
         if best is None or (np.isfinite(i_b) and -i_b < best[3]):
             best = (g, t_em, i_m, -i_b if np.isfinite(i_b) else np.inf)
     if best is None:

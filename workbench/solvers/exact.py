@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
+from ..models.powertrain import electrics_of
 from ..models.battery_model import (block_currents_from_powers_a, block_powers_from_currents_w,
                                     current_for_soc_change_a)
 from . import kernels
@@ -155,7 +156,8 @@ STAGE_WORK_PER_RANGE = 2e7  # (block x level step x column) evaluations per kern
 
 
 def electrics(vehicle) -> kernels.Electrics:
-    return kernels.Electrics(vehicle.motor.u_meas_v, vehicle.auxiliary_power_w, vehicle.motor_ratio)
+    """The vehicle's motor, inverter, auxiliaries and coupling as the kernels take them."""
+    return electrics_of(vehicle)
 
 
 def kernel_drive(problem: Problem) -> kernels.Drive:

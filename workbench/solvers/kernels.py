@@ -19,11 +19,13 @@ from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current
                                     current_within, most_discharge_current_a, power_from_current_w, power_within,
                                     soc_after, soc_rate_per_s, within_limits)
 from ..models.compiled import interp as _interp
+from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
+                                  engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.compiled import interp_row as _interp_row
 from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
 from .jit import kernel
 
-__all__ = ["BatteryBlocks"]  # re-exported: the level methods' voltage blocks are the battery's
+__all__ = ["BatteryBlocks", "Electrics"]  # re-exported: the battery's voltage blocks, the drive's electrics
 
 INF = np.inf
 ELECTRIC = int(Mode.ELECTRIC)
@@ -38,12 +40,6 @@ class LevelSteps(NamedTuple):
     k_hi: int
     discharge_current_a: float   # current of one level down
     charge_current_a: float      # current of one level up (more, by the coulombic efficiency)
-
-
-class Electrics(NamedTuple):
-    u_meas_v: float
-    auxiliary_power_w: float
-    motor_ratio: float
 
 
 class Drive(NamedTuple):
@@ -125,10 +121,8 @@ def _window_currents(t, c, m, at, drive):
     np_ = motor.count[t, c]
     tq = motor.torque_nm[t, c]
     cu = motor.current_a[t, c]
-    i_hi = current_from_power_a(at, -_interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m]) * elec.u_meas_v
-                                - elec.auxiliary_power_w)
-    i_lo = current_from_power_a(at, -_interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m]) * elec.u_meas_v
-                                - elec.auxiliary_power_w)
+    i_hi = current_from_power_a(at, battery_power_from_motor_w(elec, _interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m])))
+    i_lo = current_from_power_a(at, battery_power_from_motor_w(elec, _interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m])))
     return i_hi, i_lo
 
 
@@ -144,18 +138,14 @@ def _transition(t, c, m, at, ik, drive, dt):
     if not power_within(at, pb):
         return INF, np.nan
     te = _interp_row(motor.current_a[t, c], motor.torque_nm[t, c], motor.count[t, c],
-                     (-pb - elec.auxiliary_power_w) / elec.u_meas_v)
+                     motor_current_from_battery_a(elec, pb))
     if np.isnan(te):
         return INF, np.nan
     if not ENGINE_FUELLED[m]:
         return 0.0, te
-    tce = win.required_nm[t, c, m] - elec.motor_ratio * te
-    if tce < -1e-9:
-        return INF, np.nan  # beyond the window: the engine would have to absorb torque
-    if tce < 0.0:
-        tce = 0.0  # round-off at the window's end
-    if tce > win.engine_max_nm[t, c] + 1e-9:
-        return INF, np.nan
+    tce = engine_torque_within_nm(engine_torque_from_split_nm(elec, win.required_nm[t, c, m], te), win.engine_max_nm[t, c])
+    if np.isnan(tce):
+        return INF, np.nan  # beyond the window: the engine would have to absorb torque, or give more than full load
     ne = engine.torque_nm.shape[0]
     return _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, min(tce, engine.torque_nm[ne - 1])) * dt, te
 
@@ -196,7 +186,7 @@ def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, 
             if at.max_charge_current_a < k_hi * levels.charge_current_a:
                 kb_hi = int(np.floor(at.max_charge_current_a / levels.charge_current_a + 1e-9))
             # the motor without current: the battery feeds the auxiliaries only
-            x_off = _level_of_current(current_from_power_a(at, -elec.auxiliary_power_w), levels)
+            x_off = _level_of_current(current_from_power_a(at, battery_power_from_motor_w(elec, 0.0)), levels)
             k_off = int(np.round(x_off))
             off_rounded = abs(x_off - k_off) >= 1e-9
             for c in range(n_cols):

@@ -251,7 +251,8 @@ def build_result(problem: Problem, trajectory: Trajectory, method: str, assumpti
     })
     if tr.rounded is not None:
         rounded = tr.rounded & (tr.mode != Mode.STANDSTILL_OFF)
-        braked = np.maximum(win.vehicle.motor_ratio * tr.motor_torque_nm - np.maximum(op["required_torque_nm"], 0.0), 0.0)
+        # the brakes take the motor's excess torque where electric driving was rounded to a level
+        braked = np.where(tr.mode == Mode.ELECTRIC, op["friction_brake_torque_nm"], 0.0)
         counts["rounded_to_level_steps"] = int(np.sum(tr.rounded))
         counts["rounded_to_level_friction_energy_j"] = float(np.sum(np.where(rounded, braked, 0.0) * op["gearbox_speed_radps"]) * dt)
     return OptimizationResult(

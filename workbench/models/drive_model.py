@@ -1,0 +1,87 @@
+"""The motor, the inverter and the engine in one step: their rules, written once and compiled.
+
+Beside the battery's (:mod:`.battery_model`), the rules a decision of a step needs:
+
+* :func:`battery_power_from_motor_w` - the battery's terminal power for a motor current: the motor
+  (with its inverter) takes ``I_m U_meas`` (eq. 2.6: the current map is measured at U_meas), the
+  auxiliaries ``P_aux``, both from the battery;
+* :func:`motor_current_from_battery_a` - the same solved for the motor current;
+* :func:`engine_torque_from_split_nm` - the engine's torque when the motor gives ``T_em``: the
+  required torque at the gearbox input less the motor's share through its ratio (eq. 4.2);
+* :func:`engine_torque_within_nm` - the engine's torque window [0, T_max,ce(omega)], with the
+  round-off at its lower end taken as 0 and NaN outside.
+
+The solver kernels call them with the one :class:`Electrics` bundle; the Python
+:class:`~workbench.models.powertrain.PowertrainWindows` calls the same functions through the
+vectorised wrappers at the end.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .compiled import kernel
+
+#: an engine torque within this of its window's ends is at the end [N m]
+ENGINE_TORQUE_TOLERANCE_NM = 1e-9
+
+
+class Electrics(NamedTuple):
+    """The coupling of motor, inverter, auxiliaries and engine as the compiled rules take it."""
+
+    u_meas_v: float            # the voltage the motor's current map is given at (eq. 2.6)
+    auxiliary_power_w: float   # drawn from the battery in every step
+    motor_ratio: float         # motor speed / gearbox input speed
+
+
+@kernel
+def battery_power_from_motor_w(elec, motor_current_a):
+    """The battery's terminal power [W, positive charging] when the motor draws ``motor_current_a``
+    at U_meas (eq. 2.6, the inverter's losses in the map) and the auxiliaries draw theirs."""
+    return -motor_current_a * elec.u_meas_v - elec.auxiliary_power_w
+
+
+@kernel
+def motor_current_from_battery_a(elec, battery_power_w):
+    """The motor current [A at U_meas] a battery terminal power leaves for the motor, after the
+    auxiliaries (:func:`battery_power_from_motor_w` solved for the current)."""
+    return (-battery_power_w - elec.auxiliary_power_w) / elec.u_meas_v
+
+
+@kernel
+def engine_torque_from_split_nm(elec, required_nm, motor_torque_nm):
+    """The engine's torque [N m] when the motor gives ``motor_torque_nm``: the torque the machines
+    must give at the gearbox input less the motor's through its ratio (eq. 4.2)."""
+    return required_nm - elec.motor_ratio * motor_torque_nm
+
+
+@kernel
+def engine_torque_within_nm(torque_nm, max_torque_nm):
+    """The engine's torque inside its window [0, max_torque_nm]: the torque itself, 0 for a
+    round-off below 0, NaN beyond the window (the engine would have to absorb torque, or give more
+    than its full load)."""
+    if torque_nm < -ENGINE_TORQUE_TOLERANCE_NM or torque_nm > max_torque_nm + ENGINE_TORQUE_TOLERANCE_NM:
+        return np.nan
+    if torque_nm < 0.0:
+        return 0.0
+    return torque_nm
+
+
+# =============================================================================================
+# Vectorised, for the Python side
+# =============================================================================================
+@kernel
+def battery_powers_from_motor_w(elec, motor_current_a, out):
+    """:func:`battery_power_from_motor_w` for every motor current (1-D arrays)."""
+    for k in range(out.shape[0]):
+        out[k] = battery_power_from_motor_w(elec, motor_current_a[k])
+
+
+@kernel
+def engine_torques_nm(elec, required_nm, motor_torque_nm, max_torque_nm, out):
+    """:func:`engine_torque_within_nm` of :func:`engine_torque_from_split_nm` for every decision."""
+    for k in range(out.shape[0]):
+        out[k] = engine_torque_within_nm(engine_torque_from_split_nm(elec, required_nm[k], motor_torque_nm[k]),
+                                         max_torque_nm[k])
