@@ -14,6 +14,13 @@ methods) for a :class:`BatteryAt`, and hands that to the rules:
 * :func:`soc_rate_per_s`, :func:`soc_after` - the SoC step with the coulombic efficiency (eq. 2.8);
 * :func:`current_for_soc_change_a` - eq. 2.8 solved for the current (eq. 4.1 for one level).
 
+Two resistance models stand behind the same functions (:data:`RESISTANCE_MODELS`, the vehicle
+file's ``[battery] model``): ``"rint"``, the paper's internal resistance R_i(SoC) (eq. 2.7, the
+closed root of eq. 2.10), and ``"rint_current"``, a resistance that rises with the current,
+R(SoC, I) = R_i(SoC) (1 + |I| / I_2) with I_2 the pack's current at which it doubles (eq. 2.10
+then has no closed root: :func:`current_from_power_a` solves U_i I + R(SoC, I) I^2 = P by Newton's
+method). No kernel knows which one it runs.
+
 The pack reaches a kernel as one :class:`BatteryModel` (its table over SoC, capacity, efficiency
 and limits), built by :meth:`Battery.model`; the voltage blocks of the level methods as one
 :class:`BatteryBlocks`. The Python methods call the same compiled functions through the
@@ -32,6 +39,11 @@ from .compiled import interp, kernel
 CURRENT_TOLERANCE_A = 1e-9
 #: a terminal power within this of a limit is within it [W]
 POWER_TOLERANCE_W = 1e-6
+#: the resistance models of ``[battery] model``: the paper's R_i(SoC), and R_i(SoC) (1 + |I| / I_2)
+RESISTANCE_MODELS = ("rint", "rint_current")
+#: Newton's method on eq. 2.10 with a current-dependent resistance stops at this relative change
+NEWTON_TOLERANCE = 1e-13
+NEWTON_ITERATIONS = 60
 
 
 class BatteryModel(NamedTuple):
@@ -52,6 +64,7 @@ class BatteryModel(NamedTuple):
     max_discharge_curve_a: np.ndarray    # (P,)
     max_charge_power_w: float            # terminal power limits (positive)
     max_discharge_power_w: float
+    resistance_doubling_current_a: float  # I_2 of the "rint_current" model; inf: the paper's R_i(SoC)
 
 
 class BatteryAt(NamedTuple):
@@ -65,6 +78,7 @@ class BatteryAt(NamedTuple):
     max_discharge_current_a: float
     max_charge_power_w: float
     max_discharge_power_w: float
+    resistance_doubling_current_a: float
 
 
 class BatteryBlocks(NamedTuple):
@@ -78,6 +92,24 @@ class BatteryBlocks(NamedTuple):
     max_discharge_current_a: np.ndarray
     max_charge_power_w: float
     max_discharge_power_w: float
+    resistance_doubling_current_a: float
+
+
+def voltage_blocks(battery, soc_grid, blocks: int):
+    """The SoC levels ``soc_grid`` in ``blocks`` blocks of neighbouring levels, and the pack in each
+    (BatteryBlocks): U_i and R_i at the block's centre, the current limits that hold at every level
+    of the block (SoC-dependent limits: the least over them), the power limits and the resistance
+    model. Returns (block of every level (X,) int64, BatteryBlocks)."""
+    x = len(soc_grid)
+    blocks = min(blocks, x)
+    block_of_level = np.minimum((np.arange(x) * blocks) // x, blocks - 1).astype(np.int64)
+    centres = np.array([soc_grid[block_of_level == b].mean() for b in range(blocks)])
+    chg = np.array([battery.max_charge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
+    dis = np.array([battery.max_discharge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
+    return block_of_level, BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
+                                         np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis,
+                                         float(battery.max_charge_power_w), float(battery.max_discharge_power_w),
+                                         float(battery.resistance_doubling_current_a))
 
 
 # =============================================================================================
@@ -95,7 +127,7 @@ def battery_at(model, soc):
         dis = min(dis, interp(soc, model.soc, model.max_discharge_curve_a))
     return BatteryAt(interp(soc, model.soc, model.u_internal_v), interp(soc, model.soc, model.r_charge_ohm),
                      interp(soc, model.soc, model.r_discharge_ohm), chg, dis, model.max_charge_power_w,
-                     model.max_discharge_power_w)
+                     model.max_discharge_power_w, model.resistance_doubling_current_a)
 
 
 @kernel
@@ -103,39 +135,89 @@ def block_at(blocks, b):
     """The pack in voltage block ``b`` of the level methods."""
     return BatteryAt(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],
                      blocks.max_charge_current_a[b], blocks.max_discharge_current_a[b], blocks.max_charge_power_w,
-                     blocks.max_discharge_power_w)
+                     blocks.max_discharge_power_w, blocks.resistance_doubling_current_a)
 
 
 # =============================================================================================
 # Current and power (eqs. 2.7, 2.9, 2.10)
 # =============================================================================================
 @kernel
-def current_from_power_a(at, power_w):
-    """Eq. 2.10: the battery current [A] for terminal power ``power_w`` (positive charges).
-
-    From I = P / U_term (2.9) with U_term = U_i + I R_i (2.7): R_i I^2 + U_i I - P = 0, whose
-    physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i), R_i the charge or the discharge
-    resistance by the sign of P. NaN where the discharge power exceeds the pack's maximum
-    U_i^2 / (4 R_i)."""
-    r = at.r_charge_ohm if power_w >= 0.0 else at.r_discharge_ohm
-    disc = at.u_internal_v * at.u_internal_v + 4.0 * power_w * r
-    if disc < 0.0:
-        return np.nan
-    return (-at.u_internal_v + np.sqrt(disc)) / (2.0 * r)
-
-
-@kernel
-def power_from_current_w(at, current_a):
-    """The terminal power [W] of a battery current: P = U_term I = (U_i + R_i I) I (eqs. 2.7, 2.9)."""
-    r = at.r_charge_ohm if current_a >= 0 else at.r_discharge_ohm
-    return (at.u_internal_v + r * current_a) * current_a
+def _rising_discharge_root(u, r, i2):
+    """"rint_current" on discharge, x = -I > 0: the discharge power U x - r (1 + x / I_2) x^2
+    is greatest where its slope U - 2 r x - 3 (r / I_2) x^2 is 0."""
+    a = 3.0 * r / i2
+    return (-2.0 * r + np.sqrt(4.0 * r * r + 4.0 * a * u)) / (2.0 * a)
 
 
 @kernel
 def most_discharge_current_a(at):
-    """The current [A, negative] at the pack's maximum discharge power U_i^2 / (4 R_i), where the
-    root of eq. 2.10 ends: a larger discharge current gives less power."""
-    return -at.u_internal_v / (2.0 * at.r_discharge_ohm)
+    """The current [A, negative] at the pack's maximum discharge power (U_i^2 / (4 R_i) for the
+    paper's resistance), where the root of eq. 2.10 ends: a larger discharge current gives less
+    power."""
+    if np.isinf(at.resistance_doubling_current_a):
+        return -at.u_internal_v / (2.0 * at.r_discharge_ohm)
+    return -_rising_discharge_root(at.u_internal_v, at.r_discharge_ohm, at.resistance_doubling_current_a)
+
+
+@kernel
+def current_from_power_a(at, power_w):
+    """Eq. 2.10: the battery current [A] for terminal power ``power_w`` (positive charges).
+
+    From I = P / U_term (2.9) with U_term = U_i + I R (2.7): R I^2 + U_i I - P = 0. For the
+    paper's R_i(SoC) its physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i), R_i the
+    charge or the discharge resistance by the sign of P. For R_i (1 + |I| / I_2) ("rint_current")
+    the equation is cubic and increasing in I up to the maximum discharge power: Newton's method
+    from the paper's root (charging: it lies above the root, the function is convex) or from 0
+    (discharging: below it, concave), both converging monotonically. NaN where the discharge
+    power exceeds the pack's maximum."""
+    u = at.u_internal_v
+    r = at.r_charge_ohm if power_w >= 0.0 else at.r_discharge_ohm
+    disc = u * u + 4.0 * power_w * r
+    i2 = at.resistance_doubling_current_a
+    if np.isinf(i2):  # the paper's internal resistance: the closed root
+        if disc < 0.0:
+            return np.nan
+        return (-u + np.sqrt(disc)) / (2.0 * r)
+    if power_w >= 0.0:
+        i = (-u + np.sqrt(disc)) / (2.0 * r)  # the constant resistance's root: above the root
+        for _ in range(NEWTON_ITERATIONS):
+            g = (u + r * (1.0 + i / i2) * i) * i - power_w
+            step = g / (u + 2.0 * r * i + 3.0 * r * i * i / i2)
+            i -= step
+            if abs(step) <= NEWTON_TOLERANCE * (1.0 + abs(i)):
+                break
+        return i
+    x_max = _rising_discharge_root(u, r, i2)
+    target = -power_w
+    if u * x_max - r * (1.0 + x_max / i2) * x_max * x_max < target:
+        return np.nan
+    x = 0.0
+    for _ in range(NEWTON_ITERATIONS):
+        h = u * x - r * (1.0 + x / i2) * x * x - target
+        slope = u - 2.0 * r * x - 3.0 * r * x * x / i2
+        if slope <= 0.0:
+            break
+        step = h / slope
+        x -= step
+        if abs(step) <= NEWTON_TOLERANCE * (1.0 + x):
+            break
+    return -min(x, x_max)
+
+
+@kernel
+def resistance_ohm(at, current_a):
+    """The internal resistance [Ohm] a current meets: R_i(SoC) of charge or discharge (eq. 2.7),
+    times (1 + |I| / I_2) in the "rint_current" model."""
+    r = at.r_charge_ohm if current_a >= 0 else at.r_discharge_ohm
+    if np.isinf(at.resistance_doubling_current_a):
+        return r
+    return r * (1.0 + abs(current_a) / at.resistance_doubling_current_a)
+
+
+@kernel
+def power_from_current_w(at, current_a):
+    """The terminal power [W] of a battery current: P = U_term I = (U_i + R I) I (eqs. 2.7, 2.9)."""
+    return (at.u_internal_v + resistance_ohm(at, current_a) * current_a) * current_a
 
 
 # =============================================================================================

@@ -1036,6 +1036,11 @@ class Battery:
     # resistance and capacity is checked per cell (check_battery)
     cells_in_series: int | None = None
     cells_in_parallel: float | None = None
+    # the resistance model ([battery] model, workbench.models.battery_model.RESISTANCE_MODELS):
+    # "rint" the table's R_i(SoC) (eq. 2.7); "rint_current" R_i(SoC) (1 + |I| / I_2), I_2 the
+    # pack's current at which the resistance doubles
+    resistance_model: str = "rint"
+    resistance_doubling_current_a: float = np.inf
 
     ARRAYS = ("soc", "u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a")
 
@@ -1156,7 +1161,7 @@ class Battery:
                                   float(self.max_discharge_current_a), bool(self.soc_dependent_limits),
                                   np.asarray(self.max_charge_current_at(soc), float),
                                   np.asarray(self.max_discharge_current_at(soc), float), float(self.max_charge_power_w),
-                                  float(self.max_discharge_power_w))
+                                  float(self.max_discharge_power_w), float(self.resistance_doubling_current_a))
             self.__dict__["_model"] = cached  # a frozen dataclass: set past __setattr__ (not a field: replace() drops it)
         return cached
 
@@ -1229,7 +1234,8 @@ class Battery:
         return replace(self, capacity_as=self.capacity_as * f, r_charge_ohm=self.r_charge_ohm / f, **curves, **cells,
                        r_discharge_ohm=self.r_discharge_ohm / f, max_charge_current_a=self.max_charge_current_a * f,
                        max_discharge_current_a=self.max_discharge_current_a * f,
-                       max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f)
+                       max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f,
+                       resistance_doubling_current_a=self.resistance_doubling_current_a * f)
 
     def integrate_soc(self, soc0, current_a, step_s):
         """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
@@ -1300,6 +1306,18 @@ def check_battery(battery: Battery, source, module: tuple | None = None) -> None
         if isinstance(v, bool) or not isinstance(v, (int, float, np.floating)) or np.isnan(v) or v <= 0 \
                 or (hi is not None and v > hi) or (hi is None and not np.isfinite(v)):
             raise InputError(source, name, f"{v!r} must be a positive number{'' if hi is None else f' at most {hi:g}'}")
+    from .battery_model import RESISTANCE_MODELS
+
+    if b.resistance_model not in RESISTANCE_MODELS:
+        raise InputError(source, "[battery] model", f"{b.resistance_model!r} is not one of {list(RESISTANCE_MODELS)}")
+    i2 = b.resistance_doubling_current_a
+    if b.resistance_model == "rint" and not (isinstance(i2, (int, float, np.floating)) and np.isinf(i2) and i2 > 0):
+        raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r} is given, but the model is 'rint' "
+                         "(a constant resistance at each SoC): set [battery] model = 'rint_current' to use it")
+    if b.resistance_model == "rint_current" and (isinstance(i2, bool) or not isinstance(i2, (int, float, np.floating))
+                                                 or not np.isfinite(i2) or i2 <= 0):
+        raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r}: the model 'rint_current' needs the "
+                         "current at which the resistance doubles, a positive number of A (of one string)")
     s_cells, p_cells = b.cells_in_series, b.cells_in_parallel
     for name, v in (("cells_in_series", s_cells), ("cells_in_parallel", p_cells)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (np.isfinite(v) and v > 0):

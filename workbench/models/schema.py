@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from ..errors import InputError
+from .battery_model import RESISTANCE_MODELS
 from .components import (EXTRAPOLATION_RULES, FUEL_CUT_OFF_RULES, INVERTER_EFFICIENCY_RANGE, INVERTER_EFFICIENCY_WHY,
                          MOTOR_INTERPOLATION_RULES, NO_LOAD_LOSS_RULES)
 
@@ -126,6 +127,11 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "max_charge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
         "auxiliary_power_w": Key("number", unit="W", hi=1e7, **NON_NEGATIVE),
         "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
+        # the resistance model: 'rint' (the default: the table's R_i(SoC), eq. 2.7) or 'rint_current'
+        # (R_i(SoC) (1 + |I| / I_2), I_2 = resistance_doubling_current_a of one string)
+        "model": Key("choice", choices=RESISTANCE_MODELS),
+        "resistance_doubling_current_a": Key("number", unit="A", hi=1e6, **POSITIVE,
+                                             why="the current of one string at which the resistance doubles"),
         # beyond the table's SoC range: 'error' (the default: the SoC window must lie inside), 'clamp', 'linear'
         "table_extrapolation": Key("choice", choices=EXTRAPOLATION),
         "module_mass_kg": Key("number", unit="kg", hi=1e4, **NON_NEGATIVE),

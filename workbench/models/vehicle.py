@@ -526,6 +526,11 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                               extrapolation=b.get("table_extrapolation", "error"), **limits)
         if "coulombic_efficiency" in b:
             battery = dataclasses.replace(battery, coulombic_efficiency=_get(data, path, "battery", "coulombic_efficiency"))
+        if "model" in b or "resistance_doubling_current_a" in b:  # the resistance model (models.battery_model)
+            doubling = b.get("resistance_doubling_current_a")
+            battery = dataclasses.replace(battery, resistance_model=b.get("model", "rint"),
+                                          resistance_doubling_current_a=np.inf if doubling is None else float(doubling) * strings)
+            check_battery(battery, path)
     if (motor is None) != (battery is None):
         raise InputError(path, "[motor]/[battery]", "a hybrid needs both a motor and a battery")
     road_load = None

@@ -93,20 +93,10 @@ class DecisionTables:
 
 
 def battery_blocks(battery, soc_grid, blocks):
-    """The levels' voltage blocks: U_i and R_i at each block's centre, and the current limits that
-    hold at every level of a block (the least over them), as the battery's BatteryBlocks."""
-    from ..models.battery_model import BatteryBlocks
+    """The levels' voltage blocks (workbench.models.battery_model.voltage_blocks)."""
+    from ..models.battery_model import voltage_blocks
 
-    x = len(soc_grid)
-    blocks = min(blocks, x)
-    block_of_level = np.minimum((np.arange(x) * blocks) // x, blocks - 1).astype(np.int64)
-    centres = np.array([soc_grid[block_of_level == b].mean() for b in range(blocks)])
-    # the current limits that hold at every level of a block (SoC-dependent limits: the least)
-    chg = np.array([battery.max_charge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
-    dis = np.array([battery.max_discharge_current_at(soc_grid[block_of_level == b]).min() for b in range(blocks)])
-    return block_of_level, BatteryBlocks(battery.u_internal(centres), np.interp(centres, battery.soc, battery.r_charge_ohm),
-                                         np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis,
-                                         float(battery.max_charge_power_w), float(battery.max_discharge_power_w))
+    return voltage_blocks(battery, soc_grid, blocks)
 
 
 def level_steps(problem: Problem) -> kernels.LevelSteps:

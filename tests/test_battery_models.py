@@ -1,0 +1,135 @@
+"""The battery's rules are one compiled set that every solver and strategy asks (models/battery_model.py),
+and a second resistance model stands behind them without a solver edit."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from workbench import DriveCycle, InputError, Vehicle, optimize
+from workbench.models import battery_model as bm
+
+RISING = 150.0  # A: the pack's resistance doubles at 150 A (the pack's limit is 100 A: at most x 1.67)
+
+
+@pytest.fixture(scope="module")
+def rising(hybrid):
+    bat = dataclasses.replace(hybrid.battery, resistance_model="rint_current", resistance_doubling_current_a=RISING)
+    return dataclasses.replace(hybrid, battery=bat)
+
+
+@pytest.fixture(scope="module")
+def urban(nedc):
+    return nedc.slice(0, 195)  # the first urban cycle of the NEDC
+
+
+def test_the_compiled_current_is_the_root_of_eq_2_10_in_both_models(hybrid, rising):
+    """Eq. 2.10: the current a terminal power gives, put back through U_term I = (U_i + R I) I
+    (eqs. 2.7, 2.9), gives that power, for the paper's resistance (closed root) and the rising one
+    (Newton's method); the rising resistance takes more current to discharge and gives less to
+    charge at the same power, and none beyond its lower maximum power."""
+    soc = np.linspace(0.5, 0.7, 9)[:, None]
+    power = np.array([-40e3, -10e3, -2e3, -1.0, 0.0, 1.0, 3e3, 20e3, 60e3])[None, :]
+    for vehicle in (hybrid, rising):
+        bat = vehicle.battery
+        i = bat.current_from_power_a(soc, power)
+        ok = np.isfinite(i)
+        assert ok[:, 1:].all()  # up to 10 kW of discharge both packs deliver
+        back = bat.power_from_current_w(np.broadcast_to(soc, i.shape)[ok], i[ok])
+        np.testing.assert_allclose(back, np.broadcast_to(power, i.shape)[ok], rtol=1e-12, atol=1e-6)
+    i_rint = hybrid.battery.current_from_power_a(soc, power)
+    i_rise = rising.battery.current_from_power_a(soc, power)
+    dis, chg = power[0] < -1.0, power[0] > 1.0
+    assert (i_rise[:, dis & np.isfinite(i_rint[0])] < i_rint[:, dis & np.isfinite(i_rint[0])]).all()  # more discharge current
+    assert (i_rise[:, chg] < i_rint[:, chg]).all()  # less charge for the same power
+    at = bm.battery_at(rising.battery.model, 0.6)
+    i_max = bm.most_discharge_current_a(at)
+    p_max = -bm.power_from_current_w(at, i_max)
+    assert p_max < -bm.power_from_current_w(bm.battery_at(hybrid.battery.model, 0.6),
+                                           bm.most_discharge_current_a(bm.battery_at(hybrid.battery.model, 0.6)))
+    for x in (0.97, 0.999):  # the discharge power falls on both sides of the maximum-power current
+        assert -bm.power_from_current_w(at, i_max * x) < p_max and -bm.power_from_current_w(at, i_max / x) < p_max
+    assert np.isnan(bm.current_from_power_a(at, -p_max * 1.001))
+
+
+def test_a_resistance_that_rises_with_current_costs_co2_in_every_solver_and_replays(hybrid, rising, urban):
+    """The rising resistance, declared on the battery alone, runs through the mixed, exact and
+    grid methods (no solver knows it: tests/test_kernels.py), each result replays through the
+    model (optimize checks it), and its optimum needs more CO2 than the paper's resistance (more
+    loss for every ampere-second): the right direction, and a small effect (the pack's currents
+    stay below 100 A, the resistance at most 1.67 times)."""
+    for method, extra in (("mixed", {}), ("exact", {"soc_levels": 540}), ("grid", {"soc_levels": 100})):
+        base = optimize(vehicle=hybrid, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
+        more = optimize(vehicle=rising, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
+        assert more.co2_g_per_km > base.co2_g_per_km + 1e-3, method
+        assert more.co2_g_per_km < base.co2_g_per_km * 1.05, method
+        assert abs(more.counts["soc_final_replayed"] - more.soc[-1]) < 1e-5, method
+        # the recorded currents and powers are the rising model's: U_term I with R (1 + |I| / I_2)
+        soc = more.soc[:-1]
+        r = np.where(more.battery_current_a >= 0, np.interp(soc, rising.battery.soc, rising.battery.r_charge_ohm),
+                     np.interp(soc, rising.battery.soc, rising.battery.r_discharge_ohm))
+        if method != "exact":  # the exact method takes U_i, R_i at its voltage blocks' centres
+            expected = (rising.battery.u_internal(soc) + r * (1 + np.abs(more.battery_current_a) / RISING)
+                        * more.battery_current_a) * more.battery_current_a
+            np.testing.assert_allclose(more.battery_power_w, expected, rtol=1e-9, atol=1e-6)
+
+
+def test_the_simulator_and_the_strategies_run_the_second_model_unchanged(hybrid, rising, urban):
+    """The causal simulator (battery_step) and a strategy's feasible candidates use the same
+    compiled rules: a rule-based drive on the rising resistance keeps the pack's limits and its
+    SoC integrates the model's own current (eq. 2.8)."""
+    from workbench.control.simulator import simulate
+    from workbench.control.strategies import RuleBased
+
+    runs = {name: simulate(v, urban, RuleBased(), with_reference=False) for name, v in (("rint", hybrid), ("rising", rising))}
+    r = runs["rising"]
+    bat = rising.battery
+    np.testing.assert_allclose(r.battery_current_a, bat.current_from_power_a(r.soc[:-1], r.battery_power_w), rtol=1e-12,
+                               atol=1e-9)
+    np.testing.assert_allclose(np.diff(r.soc), bat.soc_rate_per_s(r.battery_current_a) * 0.5, rtol=1e-12, atol=1e-15)
+    assert np.all(np.abs(r.battery_current_a) <= 100.0 + 1e-6)
+    assert not np.array_equal(runs["rint"].soc, r.soc)  # the model changed the drive
+
+
+def test_the_vehicle_file_declares_the_model_and_its_keys_are_checked(tmp_path):
+    """`[battery] model = "rint_current"` with `resistance_doubling_current_a` (of one string)
+    loads the second model; a doubling current without the model, the model without it, or an
+    unknown model is refused naming the key."""
+    import shutil
+
+    from workbench.shipped import MAPS_DIR
+
+    for f in MAPS_DIR.iterdir():
+        if f.suffix == ".csv":
+            shutil.copy(f, tmp_path / f.name)
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text()
+    assert "[battery]\n" in text
+
+    def write(extra: str):
+        path = tmp_path / "v.toml"
+        path.write_text(text.replace("[battery]\n", "[battery]\n" + extra + "\n"))
+        return path
+
+    v = Vehicle.load(write('model = "rint_current"\nresistance_doubling_current_a = 150.0'))
+    assert v.battery.resistance_model == "rint_current" and v.battery.resistance_doubling_current_a == 150.0
+    assert Vehicle.load(write('model = "rint"')).battery.resistance_model == "rint"
+    for extra, key in (('resistance_doubling_current_a = 150.0', "resistance_doubling_current_a"),
+                       ('model = "rint_current"', "resistance_doubling_current_a"),
+                       ('model = "rc"', "model"), ('model = "rint_current"\nresistance_doubling_current_a = -3.0', "resistance_doubling_current_a")):
+        with pytest.raises(InputError, match=key):
+            Vehicle.load(write(extra))
+
+
+def test_one_power_limit_rule_with_one_tolerance_everywhere(hybrid):
+    """The power limits are one compiled rule with one tolerance (POWER_TOLERANCE_W): the
+    Python battery, the simulator's battery step and the kernels' BatteryAt agree at the limit."""
+    from workbench.models.powertrain import battery_step
+
+    bat = dataclasses.replace(hybrid.battery, max_charge_power_w=6000.0, max_discharge_power_w=5000.0)
+    tol = bm.POWER_TOLERANCE_W
+    p = np.array([6000.0, 6000.0 + 0.5 * tol, 6000.0 + 2 * tol, -5000.0, -5000.0 - 0.5 * tol, -5000.0 - 2 * tol])
+    expected = [True, True, False, True, True, False]
+    assert bat.power_within(p).tolist() == expected
+    at = bm.battery_at(bat.model, 0.6)
+    assert [bool(bm.power_within(at, float(x))) for x in p] == expected
+    assert [battery_step(bat, 0.6, float(x), 0.5)[2] is None for x in p] == expected
