@@ -52,12 +52,15 @@ import numpy as np
 
 from ..errors import InputError
 from ..models.cycle import DriveCycle
+from ..solvers import solver
 from ..solvers.base import end_window
-from ..solvers.mixed import MixedSolver, undriveable_steps
 from ..solvers.optimize import load_cycle, prepare
+from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
-from ..solvers import kernels
 from .strategies import candidates, command, feasible_candidates
+
+#: the method whose backward pass over a window of steps, with a terminal value, plans ahead
+PLANNING_METHOD = "mixed"
 
 PREVIEWS = ("perfect", "smoothed", "noisy")
 MIN_POINTS, MAX_POINTS = 2, 1000   # motor torques per window: both ends at least; 1000 is 0.1 % of a window
@@ -191,8 +194,8 @@ class Predictive(Strategy):
         if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
             t0 = time.perf_counter()
             self.problem = prepare(sim.vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
-            self.tables = MixedSolver().tables(self.problem)
-            self.undriveable = undriveable_steps(self.tables.cost, self.tables.fixed)
+            self.tables = solver(PLANNING_METHOD)().tables(self.problem)
+            self.undriveable = self.tables.undriveable_steps()
             self.planning_s += time.perf_counter() - t0
 
     def _check_sizes(self, sim) -> None:
@@ -219,7 +222,7 @@ class Predictive(Strategy):
                              f"{MAX_PRICE_G_PER_KWH * energy_kwh:,.0f} g per unit of SoC here")
 
     def _plan_settings(self):
-        return dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc, method="mixed",
+        return dataclasses.replace(self.sim.settings, soc_initial=None, final_soc=self.final_soc, method=PLANNING_METHOD,
                                    error_estimate=False)
 
     def _price(self, sim) -> float:
@@ -280,8 +283,8 @@ class Predictive(Strategy):
         else:
             settings = dataclasses.replace(self._plan_settings(), final_soc=self.final_soc if to_end else "free")
             problem, offset = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False), start
-            tables = MixedSolver().tables(problem)
-            undriveable = np.concatenate([np.zeros(start, bool), undriveable_steps(tables.cost, tables.fixed)])
+            tables = solver(PLANNING_METHOD)().tables(problem)
+            undriveable = np.concatenate([np.zeros(start, bool), tables.undriveable_steps()])
         dead = np.flatnonzero(undriveable[start:end])
         if dead.size:  # the prediction cannot be driven from this step on: plan up to it, price the charge there
             self.cut_plans += 1
@@ -295,7 +298,7 @@ class Predictive(Strategy):
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
         # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one (the kernels are
         # single-threaded: nothing to switch off for a short horizon)
-        self.plan = MixedSolver().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
+        self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
         if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
             if not to_end:  # the price decides this step, and the next step plans again
@@ -307,13 +310,19 @@ class Predictive(Strategy):
         if self.plans > 1:  # the first plan also loads the compiled kernels, which a controller does before it drives
             self.longest_plan_s = max(self.longest_plan_s, took)
 
+    def _value(self, t: int):
+        """V_{t+1} (workbench.solvers.values: a plan's cost-to-go, the cycle's end window on the
+        last step, else the price line) and its row for step t."""
+        if self.plan is not None and t + 1 < self.plan_end + 1:
+            return self.plan, t - self.plan_t
+        if t + 1 >= self.n:  # the last step: the cycle's end condition
+            return EndWindow(self.end_lo, self.end_hi), 0
+        return PriceLine(self.price, self.target), 0
+
     def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
         """V_{t+1} at the SoC each candidate reaches."""
-        if self.plan is not None and t + 1 < self.plan_end + 1:
-            return self.plan.at(t - self.plan_t, soc_next)
-        if t + 1 >= self.n:  # the last step: the cycle's end condition
-            return np.where((soc_next >= self.end_lo - 1e-9) & (soc_next <= self.end_hi + 1e-9), 0.0, np.inf)
-        return self.price * (self.target - soc_next)
+        value, row = self._value(t)
+        return value.at(row, soc_next)
 
     # --------------------------------------------------------------------------------------
     reference_decisions = False  # True: decide in Python (feasible_candidates), what the kernel is tested against
@@ -332,19 +341,9 @@ class Predictive(Strategy):
 
     def _best_candidate(self, t: int, co2, p_b, view) -> int:
         """The candidate of step t (CO2 rate [g/s], battery power [W]) with the least CO2 dt +
-        V_{t+1}, compiled: V the plan's row, the price line, or the end window (kernels.best_candidate_*);
-        -1 if none is finite."""
-        window = kernels.SocWindow(view.soc_min, view.soc_max)
-        args = (co2, p_b, view.soc, self.dt, self.battery, window)
-        if self.plan is not None and t + 1 < self.plan_end + 1:
-            j = t - self.plan_t
-            b = self.plan.boundary
-            plan = kernels.PlanValues(self.plan.values[j], kernels.SocAxis(self.plan.soc0, self.plan.delta_soc),
-                                      b.soc_lo[j], b.value_lo[j])
-            return kernels.best_candidate_on_plan(*args, plan)
-        if t + 1 >= self.n:
-            return kernels.best_candidate_in_end_window(*args, kernels.SocWindow(self.end_lo, self.end_hi))
-        return kernels.best_candidate_priced(*args, self.price, self.target)
+        V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite."""
+        value, row = self._value(t)
+        return value.best_decision(row, co2, p_b, view.soc, self.dt, self.battery, (view.soc_min, view.soc_max))
 
     def _decide(self, view, sim):
         t = view.step

@@ -129,7 +129,7 @@ def stage_tables(problem: Problem, blocks, levels, slots: int, fixed_on_levels: 
     kernels.exact_stage_costs in ranges of steps of about a tenth of a second each, so that Ctrl-C
     is seen between them; returns (tables, evaluations)."""
     req, win = problem.required, problem.windows
-    n, B, K = req.n_steps, len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
+    n, B, K = req.n_steps, len(blocks.max_charge_current_a), levels.k_hi - levels.k_lo + 1
     shape = (n, B, K, slots)
     stage = kernels.StageTables(np.full(shape, np.inf), np.full(shape, kernels.NO_COLUMN, np.int16), np.zeros(shape),
                                 np.zeros(shape, np.int8), np.zeros(shape, bool))
@@ -231,7 +231,7 @@ class ExactSolver(Solver):
         i0 = problem.initial_level
         block_of_level, blocks = battery_blocks(problem.vehicle.battery, soc_grid, settings.blocks)
         levels = level_steps(problem)
-        B, K = len(blocks.u_internal_v), levels.k_hi - levels.k_lo + 1
+        B, K = int(block_of_level[-1]) + 1, levels.k_hi - levels.k_lo + 1
         S = 2 * (req.n_gears + 1) if settings.is_augmented else 1
         check_table_memory(problem, n * B * K * S * 20, "the stage tables")
         t0 = time.perf_counter()

@@ -79,6 +79,18 @@ class CostToGo:
             v = np.where(cut, inside, v)
         return np.where(s < b_soc - 1e-12, np.inf, v)
 
+    def best_decision(self, t: int, co2_g_per_s, battery_power_w, soc: float, step_s: float, battery, window) -> int:
+        """The candidate of a step (CO2 rate [g/s] and battery terminal power [W] of each decision)
+        with the least CO2 dt + V_t(SoC after it) among those the pack (``battery``, a
+        BatteryModel) allows from ``soc`` whose next SoC stays in ``window`` (lo, hi): the compiled
+        kernels.best_candidate_on_plan, the same numbers as :meth:`at`; -1 if none is finite. Row
+        ``t`` of this cost-to-go is the V of the SoC after the decision (the terminal-value
+        interface of workbench.solvers.values)."""
+        plan = kernels.PlanValues(self.values[t], kernels.SocAxis(self.soc0, self.delta_soc), float(self.boundary.soc_lo[t]),
+                                  float(self.boundary.value_lo[t]))
+        return int(kernels.best_candidate_on_plan(co2_g_per_s, battery_power_w, float(soc), float(step_s), battery,
+                                                  kernels.SocWindow(*map(float, window)), plan))
+
     def at_reference(self, t: int, soc) -> np.ndarray:
         """The same, one kernel call per SoC (what :meth:`at` is tested against)."""
         b_soc, b_value = float(self.boundary.soc_lo[t]), float(self.boundary.value_lo[t])
@@ -103,6 +115,10 @@ class StageTablesOfProblem:
     battery: object           # the pack (BatteryModel)
     stage_evaluations: int
 
+    def undriveable_steps(self) -> np.ndarray:
+        """(n,) True where no decision of the step is feasible from any SoC level."""
+        return undriveable_steps(self.cost, self.fixed)
+
 
 def fixed_decisions(problem: Problem, blocks, levels):
     """kernels.FixedDecisions at this resolution (the level step of each decision from each
@@ -110,7 +126,7 @@ def fixed_decisions(problem: Problem, blocks, levels):
     column, mode and motor torque (n, F)."""
     valid, column, mode, torque, power, cost = problem.windows.extreme_decisions  # resolution independent
     count = valid.sum(axis=1)
-    step = np.empty((valid.shape[0], len(blocks.u_internal_v), valid.shape[1]))
+    step = np.empty((valid.shape[0], len(blocks.max_charge_current_a), valid.shape[1]))
     kernels.fixed_level_steps(count, power, blocks, levels, step)
     return kernels.FixedDecisions(count, cost, power, step), column, mode, torque
 
