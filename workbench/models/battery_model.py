@@ -335,11 +335,19 @@ def block_powers_from_currents_w(blocks, block, current_a, out):
 
 def elementwise(rule, model, *arrays, dtype=float):
     """Call one of the vectorised rules above on arrays that broadcast together; the result has
-    their shape (a 0-d array for scalars)."""
-    shaped = np.broadcast_arrays(*(np.asarray(a) for a in arrays))
-    shape = shaped[0].shape if shaped else ()
-    flat = [np.ascontiguousarray(a, dtype=np.int64 if np.issubdtype(a.dtype, np.integer) else float).ravel()
-            for a in shaped]
-    out = np.empty(int(np.prod(shape)), dtype)
+    their shape (a 0-d array for scalars). Kept lean: a strategy calls it in every step."""
+    given = [np.asarray(a) for a in arrays]
+    shape = given[0].shape
+    for a in given[1:]:
+        if a.shape != shape:
+            shape = np.broadcast_shapes(*(a.shape for a in given))
+            break
+    flat = []
+    for a in given:
+        kind = np.int64 if a.dtype.kind in "iu" else np.float64
+        if a.shape != shape:
+            a = np.full(shape, a, kind) if a.ndim == 0 else np.broadcast_to(a, shape)
+        flat.append(np.ascontiguousarray(a, dtype=kind).reshape(-1))
+    out = np.empty(flat[0].shape[0], dtype)
     rule(model, *flat, out)
     return out.reshape(shape)
