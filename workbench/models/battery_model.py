@@ -160,24 +160,9 @@ def most_discharge_current_a(at):
 
 
 @kernel
-def current_from_power_a(at, power_w):
-    """Eq. 2.10: the battery current [A] for terminal power ``power_w`` (positive charges).
-
-    From I = P / U_term (2.9) with U_term = U_i + I R (2.7): R I^2 + U_i I - P = 0. For the
-    paper's R_i(SoC) its physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i), R_i the
-    charge or the discharge resistance by the sign of P. For R_i (1 + |I| / I_2) ("rint_current")
-    the equation is cubic and increasing in I up to the maximum discharge power: Newton's method
-    from the paper's root (charging: it lies above the root, the function is convex) or from 0
-    (discharging: below it, concave), both converging monotonically. NaN where the discharge
-    power exceeds the pack's maximum."""
-    u = at.u_internal_v
-    r = at.r_charge_ohm if power_w >= 0.0 else at.r_discharge_ohm
-    disc = u * u + 4.0 * power_w * r
-    i2 = at.resistance_doubling_current_a
-    if np.isinf(i2):  # the paper's internal resistance: the closed root
-        if disc < 0.0:
-            return np.nan
-        return (-u + np.sqrt(disc)) / (2.0 * r)
+def _rising_current_a(u, r, i2, power_w, disc):
+    """Eq. 2.10 for R (1 + |I| / I_2) by Newton's method (see current_from_power_a); ``disc`` the
+    constant resistance's discriminant U_i^2 + 4 P R."""
     if power_w >= 0.0:
         i = (-u + np.sqrt(disc)) / (2.0 * r)  # the constant resistance's root: above the root
         for _ in range(NEWTON_ITERATIONS):
@@ -202,6 +187,28 @@ def current_from_power_a(at, power_w):
         if abs(step) <= NEWTON_TOLERANCE * (1.0 + x):
             break
     return -min(x, x_max)
+
+
+@kernel
+def current_from_power_a(at, power_w):
+    """Eq. 2.10: the battery current [A] for terminal power ``power_w`` (positive charges).
+
+    From I = P / U_term (2.9) with U_term = U_i + I R (2.7): R I^2 + U_i I - P = 0. For the
+    paper's R_i(SoC) its physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i), R_i the
+    charge or the discharge resistance by the sign of P. For R_i (1 + |I| / I_2) ("rint_current")
+    the equation is cubic and increasing in I up to the maximum discharge power: Newton's method
+    from the paper's root (charging: it lies above the root, the function is convex) or from 0
+    (discharging: below it, concave), both converging monotonically. NaN where the discharge
+    power exceeds the pack's maximum."""
+    u = at.u_internal_v
+    r = at.r_charge_ohm if power_w >= 0.0 else at.r_discharge_ohm
+    disc = u * u + 4.0 * power_w * r
+    i2 = at.resistance_doubling_current_a
+    if np.isinf(i2):  # the paper's internal resistance: the closed root
+        if disc < 0.0:
+            return np.nan
+        return (-u + np.sqrt(disc)) / (2.0 * r)
+    return _rising_current_a(u, r, i2, power_w, disc)
 
 
 @kernel
