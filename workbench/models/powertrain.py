@@ -43,6 +43,9 @@ ENGINE_FUELLED = np.array([False, True, False, True, True, False, False])
 MOTOR_ENERGISED = np.array([False, True, True, False, True, False, True])
 #: the mode belongs to standstill steps (column G, clutch2 open)
 STANDSTILL_MODES = np.array([True, True, False, False, False, False, False])
+#: the motor torque is a choice within the mode's window (the battery current continuous); the
+#: other modes fix it: the motor without current, electric driving at the required torque
+CONTINUOUS_MODES = MOTOR_ENERGISED & (np.arange(len(MOTOR_ENERGISED)) != Mode.ELECTRIC)
 
 
 class Operation(IntEnum):
@@ -174,7 +177,7 @@ class PowertrainWindows:
             used = np.zeros(n, np.int64)
             for m in Mode:
                 lo, hi = self.motor_lo_nm[:, c, m], self.motor_hi_nm[:, c, m]
-                continuous = MOTOR_ENERGISED[m] and m != Mode.ELECTRIC
+                continuous = CONTINUOUS_MODES[m]
                 ends = (lo, hi) if continuous else ((lo if m == Mode.ELECTRIC else np.zeros(n)),)
                 for k, te in enumerate(ends):
                     rows = np.nonzero(self.allowed[:, c, m] & ((k == 0) | (hi > lo)))[0]
@@ -369,7 +372,7 @@ class PowertrainWindows:
                 if rows.size == 0:
                     continue
                 lo, hi = self.motor_lo_nm[rows, c, m], self.motor_hi_nm[rows, c, m]
-                one = ~MOTOR_ENERGISED[m] or m == Mode.ELECTRIC
+                one = not CONTINUOUS_MODES[m]
                 wide = np.zeros(rows.size, bool) if one else hi > lo  # rows sampled at `points` torques
                 for sel in (~wide, wide):
                     if sel.any():

@@ -13,17 +13,13 @@ import time
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.powertrain import MOTOR_ENERGISED, Mode
+from ..models.powertrain import CONTINUOUS_MODES, Mode
 from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
 GEAR_MODES = (Mode.HYBRID, Mode.RECUPERATION, Mode.ELECTRIC, Mode.ENGINE_ALONE, Mode.FRICTION_BRAKING)
 NEUTRAL_MODES = (Mode.STANDSTILL_CHARGING, Mode.STANDSTILL_OFF)
-
-
-def _is_continuous(m) -> bool:
-    return bool(MOTOR_ENERGISED[m]) and m != Mode.ELECTRIC
 
 
 def grid_controls(problem: Problem):
@@ -38,7 +34,7 @@ def grid_controls(problem: Problem):
     layout = []  # (column, mode, slots)
     for c in range(win.n_gears + 1):
         for m in (NEUTRAL_MODES if c == win.neutral else GEAR_MODES):
-            layout.append((c, m, nu if _is_continuous(m) else 1))
+            layout.append((c, m, nu if CONTINUOUS_MODES[m] else 1))
     C = sum(k for _, _, k in layout)
     te = np.zeros((n, C))
     column = np.zeros((n, C), np.int64)

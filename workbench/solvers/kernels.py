@@ -22,7 +22,7 @@ from ..models.compiled import interp as _interp
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.compiled import interp_row as _interp_row
-from ..models.powertrain import ENGINE_FUELLED, MOTOR_ENERGISED, Mode
+from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED, MOTOR_ENERGISED, Mode
 from .jit import kernel
 
 __all__ = ["BatteryBlocks", "Electrics"]  # re-exported: the battery's voltage blocks, the drive's electrics
@@ -193,7 +193,7 @@ def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, 
                 for m in range(n_modes):
                     if not win.allowed[t, c, m]:
                         continue
-                    fixed = (not MOTOR_ENERGISED[m]) or m == ELECTRIC
+                    fixed = not CONTINUOUS_MODES[m]
                     if fixed and not fixed_on_levels:
                         continue
                     if not MOTOR_ENERGISED[m]:
@@ -798,7 +798,7 @@ def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt
         n_win = 0
         for c in range(n_cols):
             for m in range(n_modes):
-                if not win.allowed[t, c, m] or not MOTOR_ENERGISED[m] or m == ELECTRIC:
+                if not win.allowed[t, c, m] or not CONTINUOUS_MODES[m]:
                     continue
                 i_hi, i_lo = _window_currents(t, c, m, at, drive)
                 if np.isnan(i_lo):
