@@ -133,3 +133,14 @@ def test_one_power_limit_rule_with_one_tolerance_everywhere(hybrid):
     at = bm.battery_at(bat.model, 0.6)
     assert [bool(bm.power_within(at, float(x))) for x in p] == expected
     assert [battery_step(bat, 0.6, float(x), 0.5)[2] is None for x in p] == expected
+
+
+def test_the_second_model_has_its_own_fingerprint_and_the_paper_s_keeps_its_old_one(hybrid, rising):
+    """A study's cache keys (models.design.fingerprint) tell the two models apart; the paper's
+    resistance leaves the fingerprint of every existing vehicle as it was (the shipped design
+    study's stored fingerprint still matches: tests/test_design_study.py)."""
+    from workbench.models.design import fingerprint
+
+    assert fingerprint(rising) != fingerprint(hybrid)
+    other = dataclasses.replace(rising, battery=dataclasses.replace(rising.battery, resistance_doubling_current_a=2 * RISING))
+    assert fingerprint(other) != fingerprint(rising)

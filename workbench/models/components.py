@@ -1043,6 +1043,8 @@ class Battery:
     resistance_doubling_current_a: float = np.inf
 
     ARRAYS = ("soc", "u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a")
+    # the paper's resistance model leaves a pack's fingerprint (models.design) what it was before the second model
+    FINGERPRINT_UNLESS = {"resistance_model": "rint", "resistance_doubling_current_a": np.inf}
 
     def __post_init__(self):
         freeze_arrays(self, self.ARRAYS)

@@ -155,8 +155,11 @@ NOT_FINGERPRINTED = ("path", "sources", "source_data", "source", "cells_in_serie
 def _feed(h, obj, with_name: bool):
     if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
         h.update(type(obj).__name__.encode())
+        unchanged = getattr(type(obj), "FINGERPRINT_UNLESS", {})  # fields added later: skipped at the old behaviour's value
         for f in dataclasses.fields(obj):
             if f.name in NOT_FINGERPRINTED or (f.name == "name" and not with_name):
+                continue
+            if f.name in unchanged and getattr(obj, f.name) == unchanged[f.name]:
                 continue
             h.update(f.name.encode())
             _feed(h, getattr(obj, f.name), with_name)
