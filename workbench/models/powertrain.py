@@ -43,6 +43,9 @@ ENGINE_FUELLED = np.array([False, True, False, True, True, False, False])
 MOTOR_ENERGISED = np.array([False, True, True, False, True, False, True])
 #: the mode belongs to standstill steps (column G, clutch2 open)
 STANDSTILL_MODES = np.array([True, True, False, False, False, False, False])
+#: the motor torque is a choice within the mode's window (the battery current continuous); the
+#: other modes fix it: the motor without current, electric driving at the required torque
+CONTINUOUS_MODES = MOTOR_ENERGISED & (np.arange(len(MOTOR_ENERGISED)) != Mode.ELECTRIC)
 
 
 class Operation(IntEnum):
@@ -174,7 +177,7 @@ class PowertrainWindows:
             used = np.zeros(n, np.int64)
             for m in Mode:
                 lo, hi = self.motor_lo_nm[:, c, m], self.motor_hi_nm[:, c, m]
-                continuous = MOTOR_ENERGISED[m] and m != Mode.ELECTRIC
+                continuous = CONTINUOUS_MODES[m]
                 ends = (lo, hi) if continuous else ((lo if m == Mode.ELECTRIC else np.zeros(n)),)
                 for k, te in enumerate(ends):
                     rows = np.nonzero(self.allowed[:, c, m] & ((k == 0) | (hi > lo)))[0]
@@ -190,8 +193,7 @@ class PowertrainWindows:
         steps = np.broadcast_to(np.arange(n)[:, None], (n, F))
         power = np.where(valid, self.battery_power_w(steps, column, mode, torque), 0.0)
         cost = np.where(valid, self.co2_rate_g_per_s(steps, column, mode, torque), 0.0) * self.step_s
-        bat = self.vehicle.battery
-        valid &= (power <= bat.max_charge_power_w) & (power >= -bat.max_discharge_power_w)
+        valid &= self.vehicle.battery.power_within(power)
         order = np.argsort(~valid, axis=1, kind="stable")  # the valid decisions of a step first
         width = max(int(valid.sum(axis=1).max()), 1)       # and no more columns than a step needs
         return tuple(np.take_along_axis(a, order, axis=1)[:, :width] for a in (valid, column, mode, torque, power, cost))
@@ -209,15 +211,28 @@ class PowertrainWindows:
         return np.where(MOTOR_ENERGISED[mode], motor.current_a_at(w, te), 0.0)
 
     def battery_power_w(self, step, column, mode, motor_torque_nm):
-        """Battery terminal power, positive charging: the motor's electrical power and the auxiliaries."""
+        """Battery terminal power [W], positive charging: the motor's electrical power and the
+        auxiliaries (the compiled rule :func:`workbench.models.drive_model.battery_power_from_motor_w`)."""
+        from .battery_model import elementwise
+        from .drive_model import battery_powers_from_motor_w
+
         i_m = self.motor_current_a(step, column, mode, motor_torque_nm)
-        return -i_m * self.vehicle.motor.u_meas_v - self.vehicle.auxiliary_power_w
+        return elementwise(battery_powers_from_motor_w, electrics_of(self.vehicle), i_m)
 
     def engine_torque_nm(self, step, column, mode, motor_torque_nm):
-        """The fuelled engine's torque: what the machines must give minus the motor's share."""
+        """The fuelled engine's torque [N m]: what the machines must give minus the motor's share,
+        within the engine's window (0 for a round-off below it, NaN beyond it: the compiled rules
+        :func:`workbench.models.drive_model.engine_torque_from_split_nm` and
+        :func:`~workbench.models.drive_model.engine_torque_within_nm`); 0 where the engine is off."""
+        from .battery_model import elementwise
+        from .drive_model import engine_torques_nm
+
         step, column, mode, te = np.broadcast_arrays(*(np.asarray(a) for a in (step, column, mode, motor_torque_nm)))
-        t_req = self.required_torque_nm[step, column, mode]
-        return np.where(ENGINE_FUELLED[mode], np.maximum(t_req - self.vehicle.motor_ratio * te, 0.0), 0.0)
+        fuelled = ENGINE_FUELLED[mode]
+        t_req = np.where(fuelled, self.required_torque_nm[step, column, mode], 0.0)
+        t_max = np.where(fuelled, self.engine_max_torque_nm[step, column], np.inf)
+        tce = elementwise(engine_torques_nm, electrics_of(self.vehicle), t_req, np.where(fuelled, te, 0.0), t_max)
+        return np.where(fuelled, tce, 0.0)
 
     def co2_rate_g_per_s(self, step, column, mode, motor_torque_nm):
         """CO2 flow of the engine from its map; 0 where it is off."""
@@ -357,7 +372,7 @@ class PowertrainWindows:
                 if rows.size == 0:
                     continue
                 lo, hi = self.motor_lo_nm[rows, c, m], self.motor_hi_nm[rows, c, m]
-                one = ~MOTOR_ENERGISED[m] or m == Mode.ELECTRIC
+                one = not CONTINUOUS_MODES[m]
                 wide = np.zeros(rows.size, bool) if one else hi > lo  # rows sampled at `points` torques
                 for sel in (~wide, wide):
                     if sel.any():
@@ -546,34 +561,59 @@ def _engine_rows(engine, w_ce):
 # =============================================================================================
 # The battery side of a decision (eqs. 2.7-2.10, 2.8): one step forward
 # =============================================================================================
+def electrics_of(vehicle) -> "Electrics":
+    """The vehicle's motor voltage, auxiliaries and coupling as the compiled rules take them
+    (:class:`workbench.models.drive_model.Electrics`)."""
+    from .drive_model import Electrics
+
+    return Electrics(float(vehicle.motor.u_meas_v), float(vehicle.auxiliary_power_w), float(vehicle.motor_ratio))
+
+
 def battery_current_within(battery, current_a, soc):
     """The pack's current limits (vectorised): True where the current of a step from ``soc`` is
     finite and within them. SoC-dependent limits (the battery table's columns) apply at the SoC
-    the step starts from, in every solver, strategy and diagnosis (the kernels' _current_ok is
-    the same rule, written for numba)."""
-    i = np.asarray(current_a, float)
-    return np.isfinite(i) & (i <= battery.max_charge_current_at(soc) + 1e-9) & (-i <= battery.max_discharge_current_at(soc) + 1e-9)
+    the step starts from, in every solver, strategy and diagnosis: the one compiled rule
+    :func:`workbench.models.battery_model.current_within`."""
+    return battery.current_within(soc, current_a)
 
 
 def battery_within_limits(battery, current_a, power_w, soc):
-    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects them."""
-    p = np.asarray(power_w, float)
-    return (battery_current_within(battery, current_a, soc)
-            & (p <= battery.max_charge_power_w + 1e-6) & (-p <= battery.max_discharge_power_w + 1e-6))
+    """The pack's current and power limits (vectorised): True where a step from ``soc`` respects
+    them (:func:`workbench.models.battery_model.within_limits`)."""
+    return battery.within_limits(soc, current_a, power_w)
 
 
 def battery_step(battery, soc: float, power_w: float, step_s: float) -> tuple[float, float, str | None]:
     """Battery current for a terminal power at this SoC (eq. 2.10), the SoC after the step
     (eq. 2.8), and the reason if the pack cannot take it (beyond its maximum power, its current or
-    power limits), else None."""
-    i_b = float(battery.current_from_power_a(soc, power_w))
+    power limits), else None. The compiled rules of :mod:`.battery_model`, one step.
+
+    Parameters
+    ----------
+    battery : Battery
+    soc : float
+        The SoC the step starts from.
+    power_w : float
+        The battery's terminal power [W], positive charging.
+    step_s : float
+        The step [s].
+
+    Returns
+    -------
+    (current [A], SoC after the step, reason or None)
+    """
+    from . import battery_model as bm
+
+    model = battery.model
+    at = bm.battery_at(model, float(soc))
+    i_b = float(bm.current_from_power_a(at, float(power_w)))
     if not np.isfinite(i_b):
         return i_b, soc, f"the battery cannot deliver {-power_w / 1000:.1f} kW at SoC {soc:.4f}"
-    soc_next = soc + float(battery.soc_rate_per_s(i_b)) * step_s
-    if battery_within_limits(battery, i_b, power_w, soc):
+    soc_next = float(bm.soc_after(model, float(soc), i_b, float(step_s)))
+    if bm.within_limits(at, i_b, float(power_w)):
         return i_b, soc_next, None
-    chg, dis = float(battery.max_charge_current_at(soc)), float(battery.max_discharge_current_at(soc))
-    if i_b > chg + 1e-9 or -i_b > dis + 1e-9:
+    chg, dis = at.max_charge_current_a, at.max_discharge_current_a
+    if not bm.current_within(at, i_b):
         return i_b, soc_next, (f"battery current {i_b:.1f} A beyond the limits [-{dis:g}, {chg:g}] A"
                                f"{f' at SoC {soc:.4f}' if battery.soc_dependent_limits else ''}")
     return i_b, soc_next, f"battery power {power_w / 1000:.1f} kW beyond its limits"
