@@ -161,32 +161,25 @@ def most_discharge_current_a(at):
 
 @kernel
 def _rising_current_a(u, r, i2, power_w, disc):
-    """Eq. 2.10 for R (1 + |I| / I_2) by Newton's method (see current_from_power_a); ``disc`` the
-    constant resistance's discriminant U_i^2 + 4 P R."""
+    """Eq. 2.10 for R (1 + |I| / I_2) by Newton's method: P(I) = U_i I + R (1 + |I| / I_2) I^2 is
+    convex and increasing from the maximum-power current on, so Newton's method from a current
+    above the root converges monotonically: from the constant resistance's root on charge
+    (``disc`` its discriminant U_i^2 + 4 P R; the rising resistance needs less current), from 0
+    on discharge. NaN beyond the maximum discharge power."""
     if power_w >= 0.0:
-        i = (-u + np.sqrt(disc)) / (2.0 * r)  # the constant resistance's root: above the root
-        for _ in range(NEWTON_ITERATIONS):
-            g = (u + r * (1.0 + i / i2) * i) * i - power_w
-            step = g / (u + 2.0 * r * i + 3.0 * r * i * i / i2)
-            i -= step
-            if abs(step) <= NEWTON_TOLERANCE * (1.0 + abs(i)):
-                break
-        return i
-    x_max = _rising_discharge_root(u, r, i2)
-    target = -power_w
-    if u * x_max - r * (1.0 + x_max / i2) * x_max * x_max < target:
-        return np.nan
-    x = 0.0
+        i = (-u + np.sqrt(disc)) / (2.0 * r)
+    else:
+        x_max = _rising_discharge_root(u, r, i2)
+        if u * x_max - r * (1.0 + x_max / i2) * x_max * x_max < -power_w:
+            return np.nan
+        i = 0.0
     for _ in range(NEWTON_ITERATIONS):
-        h = u * x - r * (1.0 + x / i2) * x * x - target
-        slope = u - 2.0 * r * x - 3.0 * r * x * x / i2
-        if slope <= 0.0:
+        a = abs(i) / i2
+        step = ((u + r * (1.0 + a) * i) * i - power_w) / (u + r * i * (2.0 + 3.0 * a))
+        i -= step
+        if abs(step) <= NEWTON_TOLERANCE * (1.0 + abs(i)):
             break
-        step = h / slope
-        x -= step
-        if abs(step) <= NEWTON_TOLERANCE * (1.0 + x):
-            break
-    return -min(x, x_max)
+    return i
 
 
 @kernel
