@@ -6,7 +6,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from workbench import DriveCycle, InputError, Vehicle, optimize
+from workbench import InputError, Vehicle, optimize
 from workbench.models import battery_model as bm
 
 RISING = 150.0  # A: the pack's resistance doubles at 150 A (the pack's limit is 100 A: at most x 1.67)

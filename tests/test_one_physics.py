@@ -5,7 +5,6 @@ import ast
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 import workbench
 

@@ -14,12 +14,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from ..errors import InputError
 from ..units import AS_PER_AH, J_PER_MJ, RAD_PER_S_PER_RPM, S_PER_H, W_PER_KW
 from .tables import read_grid, read_table
+
+if TYPE_CHECKING:  # annotations only: the compiled rules are imported where they are used
+    from .battery_model import BatteryModel
 
 U_MEAS_RANGE_V = (6.0, 2000.0)  # a DC bus: from a 12 V starter to the largest traction inverters
 #: an inverter's efficiency ([motor] inverter_efficiency, Motor.with_inverter): below this a share

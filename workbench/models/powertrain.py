@@ -14,13 +14,16 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 from functools import cached_property
 from enum import IntEnum
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numpy as np
 
 from ..units import RPM_PER_RAD_PER_S
 from .longitudinal import RequiredTorques
 from .vehicle import Vehicle
+
+if TYPE_CHECKING:  # annotations only
+    from .drive_model import Electrics
 
 
 class Mode(IntEnum):

@@ -128,7 +128,7 @@ def stage_tables(problem: Problem, blocks, levels, slots: int, fixed_on_levels: 
     """kernels.StageTables of every step, voltage block and level step (and slot), filled by
     kernels.exact_stage_costs in ranges of steps of about a tenth of a second each, so that Ctrl-C
     is seen between them; returns (tables, evaluations)."""
-    req, win = problem.required, problem.windows
+    req = problem.required
     n, B, K = req.n_steps, len(blocks.max_charge_current_a), levels.k_hi - levels.k_lo + 1
     shape = (n, B, K, slots)
     stage = kernels.StageTables(np.full(shape, np.inf), np.full(shape, kernels.NO_COLUMN, np.int16), np.zeros(shape),
@@ -211,6 +211,10 @@ class ExactSolver(Solver):
     name = "exact"
     label = "exact levels (the paper's method)"
     supports_driveability = True
+    work_rate_per_s = 100e6
+    final_soc_tolerance_levels = 0.5  # it rounds to levels: half a level
+    replay_hint = ("the exact-level method takes U_i and R_i at the centre of each voltage block: use more "
+                   "voltage_blocks (as many as levels is exact) or method 'mixed'")
     assumptions = (
         "Level-rounding rule (exact method): the exact current of electric driving lies between two levels (its torque "
         "is fixed), so the next level on the discharge side is used and the friction brakes absorb the motor's excess "

@@ -64,6 +64,8 @@ def grid_controls(problem: Problem):
 class GridSolver(Solver):
     name = "grid"
     label = "grid (DPM-style, interpolated cost-to-go)"
+    work_rate_per_s = 6e6
+    study_settings = ("torque_points",)  # its resolution study halves the torque points too
     assumptions = (
         "Grid method: the motor torque takes torque_points values across each mode's window; the cost-to-go is "
         "interpolated linearly in SoC; the lowest feasible SoC of every step (the boundary line: the most charging "

@@ -18,7 +18,6 @@ import numpy as np
 from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current_for_soc_change_a, current_from_power_a,
                                     current_within, most_discharge_current_a, power_from_current_w, power_within,
                                     soc_after, soc_rate_per_s, within_limits)
-from ..models.compiled import interp as _interp
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.compiled import interp_row as _interp_row

@@ -173,6 +173,7 @@ class MixedSolver(Solver):
     substeps = 1    # continuous decisions every 1/substeps of a level in the backward pass (V interpolated between)
     sublevels = 16  # the forward pass also tries landings 1/16 of a level apart around the best level (V interpolated)
     label = "mixed (exact levels for continuous decisions, interpolated for fixed ones)"
+    work_rate_per_s = 20e6
     assumptions = (
         "Mixed method: continuous decisions take exact level steps (eq. 4.1); decisions with a fixed battery power "
         "(electric driving at the required torque, the motor without current) keep their exact current and the "
@@ -268,7 +269,7 @@ class MixedSolver(Solver):
                         tb.f_mode[part], tb.f_torque[part], tb.battery, target, evaluated, tb.stage_evaluations)
 
     def solve(self, problem: Problem, say) -> Trajectory:
-        settings, req, win = problem.settings, problem.required, problem.windows
+        settings, req = problem.settings, problem.required
         n = req.n_steps
         soc_grid = problem.soc_grid
         ahead = self.backward(problem, say)

@@ -20,19 +20,6 @@ BUILT_IN = {
     "mixed": "workbench.solvers.mixed:MixedSolver",      # exact levels where continuous, interpolated where fixed
 }
 
-# What the built-in classes do not carry in their own bodies yet (their modules are being
-# rewritten in another branch of issue 21): set on the class when it is first looked up, and only
-# where the class does not define the attribute itself. Their meaning: workbench.solvers.base.Solver.
-# The work rates are low on purpose (a third to a tenth of what a 2-core machine does: mixed
-# 55-150 M/s, exact 300-900 M/s, grid 18-24 M/s), so that an estimate from them is an upper figure.
-BUILT_IN_ATTRIBUTES = {
-    "exact": {"work_rate_per_s": 100e6, "final_soc_tolerance_levels": 0.5,
-              "replay_hint": "the exact-level method takes U_i and R_i at the centre of each voltage block: use more "
-                             "voltage_blocks (as many as levels is exact) or method 'mixed'"},
-    "grid": {"work_rate_per_s": 6e6, "study_settings": ("torque_points",)},
-    "mixed": {"work_rate_per_s": 20e6},
-}
-
 
 class Registry(MutableMapping):
     """Names to ``"module:attribute"`` targets: the built-ins, then the entry points of ``group``
@@ -152,26 +139,7 @@ def solver(method: str):
     if not (isinstance(cls, type) and issubclass(cls, Solver)):
         raise InputError(f"entry point group {SOLVER_GROUP}", method, f"{METHODS[method]!r} is not a subclass of "
                          "workbench.solvers.base.Solver")
-    _equip_built_ins()
     return cls
-
-
-_equipped = False
-
-
-def _equip_built_ins():
-    """BUILT_IN_ATTRIBUTES set on the built-in classes, once, before any solver is used (a
-    third-party class derived from one inherits them)."""
-    global _equipped
-    if _equipped:
-        return
-    _equipped = True
-    for method, attributes in BUILT_IN_ATTRIBUTES.items():
-        module, _, name = BUILT_IN[method].partition(":")
-        cls = getattr(import_module(module), name)
-        for key, value in attributes.items():
-            if key not in vars(cls):
-                setattr(cls, key, value)
 
 
 def methods() -> list[str]:
