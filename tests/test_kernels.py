@@ -5,7 +5,8 @@ import numpy as np
 import pytest
 from numba import njit
 
-from workbench.solvers import jit, kernels
+from workbench.models import compiled
+from workbench.solvers import jit
 
 
 @njit
@@ -14,7 +15,7 @@ def _numba_interp(x, xp, fp):
 
 
 def test_the_kernels_interpolation_gives_np_interp_bit_for_bit():
-    """kernels._interp replaces np.interp in the kernels (a tenth of its compile time): the same
+    """models.compiled.interp replaces np.interp in the kernels (a tenth of its compile time): the same
     numbers to the last bit, at nodes, between them, outside, on repeated nodes, with infinite
     values and NaN, against numba's np.interp and numpy's."""
     rng = np.random.default_rng(7)
@@ -32,7 +33,7 @@ def test_the_kernels_interpolation_gives_np_interp_bit_for_bit():
         queries = np.concatenate([xp, rng.uniform(-0.2, 1.2, 200), [np.nan, -np.inf, np.inf, xp[0] - 1e-17,
                                                                     xp[-1] + 1e-17, np.nextafter(xp[-1], -1)]])
         for x in queries:
-            ours = kernels._interp(float(x), xp, fp)
+            ours = compiled.interp(float(x), xp, fp)
             for reference in (_numba_interp(float(x), xp, fp), float(np.interp(x, xp, fp))):
                 assert np.array_equal(ours, reference, equal_nan=True), (x, xp, fp, ours, reference)
             checked += 1

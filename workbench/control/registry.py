@@ -6,7 +6,6 @@ register through the entry-point group ``workbench.strategies``
 
 from __future__ import annotations
 
-from ..errors import InputError
 from ..solvers.registry import Registry
 
 STRATEGY_GROUP = "workbench.strategies"
@@ -41,11 +40,7 @@ def strategy(name: str):
     """
     from .simulator import Strategy
 
-    cls = STRATEGIES.load(name)
-    if not (isinstance(cls, type) and issubclass(cls, Strategy)):
-        raise InputError(f"entry point group {STRATEGY_GROUP}", name, f"{STRATEGIES[name]!r} is not a subclass of "
-                         "workbench.control.simulator.Strategy")
-    return cls
+    return STRATEGIES.load_subclass(name, Strategy)
 
 
 def strategies() -> list[str]:

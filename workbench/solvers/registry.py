@@ -111,6 +111,20 @@ class Registry(MutableMapping):
                              f"{self.origin(name)} registers {target!r}, which cannot be loaded: {e}") from None
         return obj
 
+    def load_subclass(self, name: str, base: type) -> type:
+        """The class a name stands for, checked to be a subclass of ``base``.
+
+        Raises
+        ------
+        InputError
+            As :meth:`load`, or the target is not a subclass of ``base``.
+        """
+        cls = self.load(name)
+        if not (isinstance(cls, type) and issubclass(cls, base)):
+            raise InputError(f"entry point group {self.group}", name, f"{self[name]!r} is not a subclass of "
+                             f"{base.__module__}.{base.__qualname__}")
+        return cls
+
 
 METHODS = Registry(SOLVER_GROUP, BUILT_IN, "method")
 
@@ -135,11 +149,7 @@ def solver(method: str):
     """
     from .base import Solver
 
-    cls = METHODS.load(method)
-    if not (isinstance(cls, type) and issubclass(cls, Solver)):
-        raise InputError(f"entry point group {SOLVER_GROUP}", method, f"{METHODS[method]!r} is not a subclass of "
-                         "workbench.solvers.base.Solver")
-    return cls
+    return METHODS.load_subclass(method, Solver)
 
 
 def methods() -> list[str]:
