@@ -135,7 +135,29 @@ def test_the_numba_cache_goes_to_the_user_cache_folder_not_into_the_package(tmp_
     env["XDG_CACHE_HOME"] = str(tmp_path / "cache")
     out = _run("import workbench.solvers.jit as j; print(j.CACHE_DIR)", env=env)
     assert out.returncode == 0, out.stderr
-    assert Path(out.stdout.strip()) == tmp_path / "cache" / "workbench" / "numba"
+    folder = Path(out.stdout.strip())
+    assert folder.parent == tmp_path / "cache" / "workbench" / "numba" and len(folder.name) == 16  # a folder per source
+
+
+def test_a_stale_cache_of_changed_kernels_is_never_loaded(tmp_path):
+    """The user-wide cache has a folder per content of the package's sources: a kernel whose source
+    changed (after an upgrade, or in another checkout) compiles into a new folder, and an index
+    left by another version, whose pickled types may no longer exist, is never read (numba
+    unpickles an index before it compares its time stamp: AttributeError on a removed bundle)."""
+    from workbench.models import compiled
+
+    key = compiled.source_key()
+    assert len(key) == 16 and key == compiled.source_key()  # deterministic
+    copy = tmp_path / "workbench"
+    shutil.copytree(Path(compiled.__file__).resolve().parent.parent, copy,
+                    ignore=shutil.ignore_patterns("__pycache__", "_shipped"))
+    kernels = copy / "solvers" / "kernels.py"
+    kernels.write_text(kernels.read_text() + "\n# a change\n")
+    env = {k: v for k, v in os.environ.items() if k != "NUMBA_CACHE_DIR"}
+    out = subprocess.run([sys.executable, "-c", "from workbench.models import compiled; print(compiled.source_key())"],
+                         cwd=tmp_path, env=dict(env, PYTHONPATH=str(tmp_path)), capture_output=True, text=True)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() != key
 
 
 # ------------------------------------------------------------------------------------------

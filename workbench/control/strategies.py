@@ -8,7 +8,8 @@ import numpy as np
 
 from ..errors import InfeasibleError, InputError
 from ..models.cycle import DriveCycle
-from ..models.powertrain import Mode, battery_within_limits
+from ..models.drive_model import engine_torque_from_split_nm
+from ..models.powertrain import ENGINE_FUELLED, Mode, battery_within_limits, electrics_of
 from ..models.vehicle import Vehicle
 from ..solvers.settings import Settings
 from ..units import J_PER_MJ, KMH_PER_MPS, RPM_PER_RAD_PER_S
@@ -29,15 +30,15 @@ def feasible_candidates(sim: Simulator, view, points: int = 25):
     cols, modes, te, co2, p_b = candidates(sim, view.step, points)
     bat = sim.vehicle.battery
     i_b = bat.current_from_power_a(view.soc, p_b)
-    soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
+    soc_next = bat.soc_after(view.soc, np.nan_to_num(i_b), view.step_s)
     ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     return cols, modes, te, co2, i_b, soc_next, ok
 
 
 def command(sim: Simulator, column: int, mode: int, motor_torque_nm: float) -> Command:
     G = sim.req.n_gears
-    return Command(int(column) + 1 if column < G else 0, float(motor_torque_nm), bool(mode in (Mode.HYBRID, Mode.ENGINE_ALONE,
-                   Mode.STANDSTILL_CHARGING)), Mode(int(mode)))
+    return Command(int(column) + 1 if column < G else 0, float(motor_torque_nm), bool(ENGINE_FUELLED[int(mode)]),
+                   Mode(int(mode)))
 
 
 class ECMS(Strategy):
@@ -80,7 +81,7 @@ class ECMS(Strategy):
             s += self.kp * error + self.ki * self.integral
         half = 0.5 * (view.soc_max - view.soc_min)
         s *= 1.0 - ((view.soc - view.soc_target) / half) ** self.exponent
-        e_batt = -bat.u_internal(view.soc) * np.nan_to_num(i_b) * dt
+        e_batt = -bat.internal_power_w(view.soc, np.nan_to_num(i_b)) * dt
         j = co2 * dt + s * self.c_f_g_per_j * e_batt
         j = np.where(ok, j, np.inf)
         if not np.isfinite(j).any():
@@ -97,7 +98,7 @@ def equivalence_factor_of_price(vehicle: Vehicle, price_g_per_soc: float, soc: f
     bat, e = vehicle.battery, vehicle.engine
     if e.co2_g_per_mj is None:
         return float("nan")
-    return float(price_g_per_soc / (bat.capacity_as * float(bat.u_internal(soc)) * e.co2_g_per_mj / J_PER_MJ))
+    return float(price_g_per_soc / (float(bat.charge_per_soc_j(soc)) * e.co2_g_per_mj / J_PER_MJ))
 
 
 def tune_ecms(vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None, s_range=(1.0, 6.0),
@@ -223,7 +224,7 @@ def within_limits(sim: Simulator, view, cmd: Command, points: int = 25) -> Comma
             wanted_power = 0.0
     cols, modes, te, co2, p_b = candidates(sim, t, points)
     i_b = bat.current_from_power_a(view.soc, p_b)
-    soc_next = view.soc + bat.soc_rate_per_s(np.nan_to_num(i_b)) * view.step_s
+    soc_next = bat.soc_after(view.soc, np.nan_to_num(i_b), view.step_s)
     ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     if not ok.any():
         ok = battery_within_limits(bat, i_b, p_b, view.soc)  # the window cannot be kept: at least the pack's limits
@@ -326,7 +327,7 @@ class Recorded(Strategy):
         else:  # the engine runs where the motor alone (the engine decoupled) does not give the required torque
             g = int(self.gear[t])
             need = sim.windows.required_torque_nm[t, g - 1, Mode.ELECTRIC] if 1 <= g <= sim.req.n_gears else 0.0
-            on = (need - sim.vehicle.motor_ratio * te) > TOL_NM
+            on = float(engine_torque_from_split_nm(electrics_of(sim.vehicle), float(need), te)) > TOL_NM  # eq. 4.2
         return Command(int(self.gear[t]), te, on, None if self.mode is None else Mode(int(self.mode[t])))
 
 

@@ -10,7 +10,8 @@ package) or in a user-wide folder, and fails at import ("cannot cache function .
 available") where neither is writable. Here the cache goes to, in this order:
 
 1. ``NUMBA_CACHE_DIR`` if the user set it (numba's own setting);
-2. the user cache folder ``$XDG_CACHE_HOME/workbench/numba`` (``~/.cache/workbench/numba``);
+2. the user cache folder ``$XDG_CACHE_HOME/workbench/numba/<source key>`` (``~/.cache/workbench/numba/...``,
+   a folder per content of the package's sources: :func:`source_key`);
 3. nowhere: the kernels compile in every process, with one warning.
 
 Import this module before any kernel is decorated (every module that decorates one imports it).
@@ -41,8 +42,26 @@ def _choose_cache_dir() -> str | None:
     if user:
         return user if _writable(Path(user)) else None
     base = os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache")
-    folder = Path(base) / "workbench" / "numba"
+    folder = Path(base) / "workbench" / "numba" / source_key()
     return str(folder) if _writable(folder) else None
+
+
+def source_key() -> str:
+    """16 hex digits of the SHA-256 of the package's Python sources and numba's version: the
+    user-wide cache's subfolder. numba keys its cache by a source file's path and time stamp, and
+    unpickles an index before it compares them: after an upgrade that removed a type a cached
+    kernel took (a NamedTuple bundle), loading the old index raised AttributeError instead of
+    compiling again. A folder per content never holds another version's index."""
+    import hashlib
+
+    import numba
+
+    digest = hashlib.sha256(numba.__version__.encode())
+    package = Path(__file__).resolve().parent.parent
+    for path in sorted(package.rglob("*.py")):
+        digest.update(str(path.relative_to(package)).encode())
+        digest.update(path.read_bytes())
+    return digest.hexdigest()[:16]
 
 
 CACHE_DIR = _choose_cache_dir()

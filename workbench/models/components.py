@@ -1219,6 +1219,29 @@ class Battery:
 
         return elementwise(soc_rates_per_s, self.model, current_a)
 
+    def soc_after(self, soc, current_a, step_s):
+        """The SoC after a step of ``step_s`` [s] at a constant current [A] (eq. 2.8), as the
+        compiled rule :func:`workbench.models.battery_model.soc_after` gives it."""
+        return soc + self.soc_rate_per_s(current_a) * step_s
+
+    def internal_power_w(self, soc, current_a):
+        """The chemical power U_i(SoC) I [W] behind a current (eq. 2.9 without the resistive loss;
+        positive charging): what an equivalence factor prices (ECMS)."""
+        return self.u_internal(soc) * current_a
+
+    def charge_per_soc_j(self, soc):
+        """The internal energy of one unit of SoC at a SoC, Q U_i(SoC) [J] (a discharge; a charge
+        adds the coulombic efficiency)."""
+        return self.capacity_as * self.u_internal(soc)
+
+    def terminal_voltage_v(self, soc, current_a):
+        """The terminal voltage [V] at a current (eqs. 2.7, 2.9): the terminal power over the
+        current, U_i at no current; with the battery's own resistance model."""
+        i = np.asarray(current_a, float)
+        p = np.asarray(self.power_from_current_w(soc, i), float)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(i != 0.0, p / np.where(i != 0.0, i, 1.0), self.u_internal(soc))
+
     def current_for_soc_step_a(self, delta_soc, step_s):
         """Eq. 4.1 (eq. 2.8 solved for I): the current [A] that changes SoC by ``delta_soc`` in
         ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`)."""

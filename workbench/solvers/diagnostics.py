@@ -151,7 +151,7 @@ def raise_unreachable_window(problem, soc_start: float):
         for soc in (lo, hi):
             i = bat.current_from_power_a(soc, p)
             ok = battery_current_within(bat, i, soc)
-            moves.append(soc + bat.soc_rate_per_s(i[ok]) * req.step_s)
+            moves.append(bat.soc_after(soc, i[ok], req.step_s))
         nxt = np.concatenate(moves)
         inside = nxt[(nxt >= settings.soc_min - 1e-12) & (nxt <= settings.soc_max + 1e-12)]
         if inside.size == 0:

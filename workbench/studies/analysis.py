@@ -111,7 +111,7 @@ def battery_power_table(battery, soc: float = 0.6, powers_w=(-20e3, -5e3, 0.0, 5
 
     p = np.asarray(powers_w, float)
     i = battery.current_from_power_a(soc, p)
-    u_term = battery.u_internal(soc) + battery.resistance(soc, i >= 0) * i
+    u_term = battery.terminal_voltage_v(soc, i)
     return pd.DataFrame({"terminal_power_w": p, "current_a": i, "terminal_voltage_v": u_term, "u_term_times_i_w": u_term * i})
 
 
@@ -345,7 +345,7 @@ def value_of_charge(result, battery):
         slope = np.where(np.isfinite(lo) & np.isfinite(hi), (lo - hi) / (2 * d_soc),
                          np.where(np.isfinite(lo), (lo - here) / d_soc, np.where(np.isfinite(hi), (here - hi) / d_soc, np.nan)))
     slope[~np.isfinite(slope)] = np.nan
-    energy_j_per_soc = battery.capacity_as * battery.u_internal(result.soc)
+    energy_j_per_soc = battery.charge_per_soc_j(result.soc)
     time_s = np.append(result.time_s, result.time_s[-1] + result.settings.step_s)
     return pd.DataFrame({"time_s": time_s, "soc": result.soc, "cost_to_go_g": here,
                          "value_g_per_percent_soc": slope / 100.0,
