@@ -89,9 +89,16 @@ SOLVE_KERNELS = {
     "exact": ("exact_stage_costs", "backward", "replay_soc"),
     "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
 }
-COMPILE_S = {"exact_stage_costs": 1.6, "fixed_level_steps": 0.27, "boundary_line": 1.1, "mixed_backward": 1.4,
-             "mixed_forward": 2.3, "_grid_value": 0.15, "replay_soc": 0.27, "backward": 0.8, "grid_backward": 2.0,
-             "grid_forward": 0.3}  # quiet machine, 2026-12-20 (the grid's scaled from a run at load 5: x 0.5)
+#: the compiled rules of the physics that the Python side calls (the power-train windows, the
+#: levels): every method's problem needs them (workbench.models.battery_model, drive_model)
+RULE_KERNELS = ("powers_within", "engine_torques_nm", "current_for_soc_change_a", "battery_powers_from_motor_w",
+                "block_powers_from_currents_w")
+COMPILE_S = {"exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line": 1.4, "mixed_backward": 2.1,
+             "mixed_forward": 2.9, "_grid_value": 0.15, "replay_soc": 0.33, "backward": 1.3, "grid_backward": 3.0,
+             "grid_forward": 0.45, "powers_within": 0.86, "engine_torques_nm": 0.22, "current_for_soc_change_a": 0.16,
+             "battery_powers_from_motor_w": 0.15, "block_powers_from_currents_w": 0.13}
+# quiet machine (load 0.3-0.7), 2026-12-20 after the compiled physics of issue 21 (the least of 3
+# runs; the grid's scaled from the kernels' ratio to the run before it: x 1.5)
 _announced: set[str] = set()
 
 
@@ -102,12 +109,14 @@ def announce_compilation(methods, say) -> float:
     by numba's cache (:func:`is_ready`). N is the reference machine's compile time of the missing
     kernels (COMPILE_S). Said once per process for each kernel. Returns N (0.0: nothing to compile,
     already said, or ``say`` None)."""
+    from ..models import battery_model, drive_model
     from . import kernels
 
     if say is None:
         return 0.0
-    names = sorted({k for m in methods for k in SOLVE_KERNELS.get(m, ())} - _announced)
-    todo = [n for n in names if not is_ready(getattr(kernels, n))]
+    names = sorted(({k for m in methods for k in SOLVE_KERNELS.get(m, ())} | set(RULE_KERNELS)) - _announced)
+    modules = (kernels, battery_model, drive_model)
+    todo = [n for n in names if not is_ready(next(getattr(m, n) for m in modules if hasattr(m, n)))]
     _announced.update(names)
     if not todo:
         return 0.0
