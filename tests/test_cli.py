@@ -66,6 +66,13 @@ def test_recuperation_from_the_command_line_is_a_vehicle_variant_whose_result_an
     assert last and float(last.group(1)) == pytest.approx(full.co2_g_per_km, abs=0.006)
 
 
+@pytest.mark.parametrize("value", ["2", "nan", "-0.1"])
+def test_a_recuperation_share_outside_0_1_is_refused_naming_the_option_not_the_vehicle_file(value, capsys):
+    assert main(["optimize", "--recuperation", value, "--quiet", "--no-paper-grid"]) != 0
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("workbench: error: --recuperation: ") and ".toml" not in err[0]
+
+
 def test_progress_bars_are_drawn_only_in_a_terminal_or_when_asked(monkeypatch, capsys, hybrid):
     """In a notebook, a report or a pipe stderr is no terminal: no bar. WORKBENCH_PROGRESS=1 draws
     one (a sweep's bar counts its runs); =0 silences it even in a terminal."""

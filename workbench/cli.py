@@ -220,6 +220,8 @@ def cmd_optimize(a) -> int:
         from .models.design import variant
         from .solvers.optimize import load_vehicle
 
+        if not 0.0 <= a.recuperation <= 1.0:  # named as the option the user gave, not as the file's key (NaN too)
+            raise InputError("--recuperation", f"{a.recuperation:g}", "is not a share in [0, 1] of the braking torque")
         vehicle = variant(load_vehicle(a.vehicle), {"hybrid.recuperation_share": a.recuperation})
     r = optimize(vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()

@@ -622,6 +622,22 @@ def _candidate_soc_next(power_w, soc, dt, model, window, out):
 
 
 @kernel
+def _least_stage_cost(co2_g_per_s, dt, s_next, v_next):
+    """The index of the candidate with the least CO2 dt + V(SoC after it) among those whose next
+    SoC is not NaN (:func:`_candidate_soc_next`), ``v_next`` V at those SoCs; -1 if none is finite."""
+    best = INF
+    k_best = -1
+    for k in range(co2_g_per_s.shape[0]):
+        if np.isnan(s_next[k]):
+            continue
+        j = co2_g_per_s[k] * dt + v_next[k]
+        if j < best:
+            best = j
+            k_best = k
+    return k_best
+
+
+@kernel
 def best_candidate_on_plan(co2_g_per_s, power_w, soc, dt, model, window, plan):
     """A causal controller's decision against a plan's cost-to-go: the index of the candidate (CO2
     rate and battery power of each decision of the step) with the least CO2 dt + V(SoC after it)
@@ -630,17 +646,12 @@ def best_candidate_on_plan(co2_g_per_s, power_w, soc, dt, model, window, plan):
     of operations, as workbench.control.strategies.feasible_candidates and CostToGo.at."""
     s_next = np.empty(power_w.shape[0])
     _candidate_soc_next(power_w, soc, dt, model, window, s_next)
-    best = INF
-    k_best = -1
-    for k in range(co2_g_per_s.shape[0]):
-        if np.isnan(s_next[k]):
-            continue
-        j = co2_g_per_s[k] * dt + _grid_value(plan.values, plan.axis.first, plan.axis.step, s_next[k], plan.boundary_soc,
-                                              plan.boundary_value)
-        if j < best:
-            best = j
-            k_best = k
-    return k_best
+    v = np.full(power_w.shape[0], INF)
+    for k in range(power_w.shape[0]):
+        if not np.isnan(s_next[k]):
+            v[k] = _grid_value(plan.values, plan.axis.first, plan.axis.step, s_next[k], plan.boundary_soc,
+                               plan.boundary_value)
+    return _least_stage_cost(co2_g_per_s, dt, s_next, v)
 
 
 @kernel
@@ -648,16 +659,10 @@ def best_candidate_priced(co2_g_per_s, power_w, soc, dt, model, window, price_g,
     """As :func:`best_candidate_on_plan`, V the price line price_g (target_soc - SoC)."""
     s_next = np.empty(power_w.shape[0])
     _candidate_soc_next(power_w, soc, dt, model, window, s_next)
-    best = INF
-    k_best = -1
-    for k in range(co2_g_per_s.shape[0]):
-        if np.isnan(s_next[k]):
-            continue
-        j = co2_g_per_s[k] * dt + price_g * (target_soc - s_next[k])
-        if j < best:
-            best = j
-            k_best = k
-    return k_best
+    v = np.empty(power_w.shape[0])
+    for k in range(power_w.shape[0]):
+        v[k] = price_g * (target_soc - s_next[k])
+    return _least_stage_cost(co2_g_per_s, dt, s_next, v)
 
 
 @kernel
@@ -666,17 +671,10 @@ def best_candidate_in_end_window(co2_g_per_s, power_w, soc, dt, model, window, e
     outside (the last step)."""
     s_next = np.empty(power_w.shape[0])
     _candidate_soc_next(power_w, soc, dt, model, window, s_next)
-    best = INF
-    k_best = -1
-    for k in range(co2_g_per_s.shape[0]):
-        if np.isnan(s_next[k]):
-            continue
-        v = 0.0 if end.lo - 1e-9 <= s_next[k] <= end.hi + 1e-9 else INF
-        j = co2_g_per_s[k] * dt + v
-        if j < best:
-            best = j
-            k_best = k
-    return k_best
+    v = np.empty(power_w.shape[0])
+    for k in range(power_w.shape[0]):
+        v[k] = 0.0 if end.lo - 1e-9 <= s_next[k] <= end.hi + 1e-9 else INF
+    return _least_stage_cost(co2_g_per_s, dt, s_next, v)
 
 
 @kernel
