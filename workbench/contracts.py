@@ -74,7 +74,15 @@ BRUTE_FORCE_TOLERANCE = 1e-6
 
 
 class ContractError(AssertionError):
-    """A solver or a strategy breaks its contract: ``failures`` lists each broken check, with figures."""
+    """A solver or a strategy breaks its contract: ``failures`` lists each broken check, with figures.
+
+    Parameters
+    ----------
+    what : str
+        What broke it ("method 'mixed'", "strategy ECMS"): the start of the message.
+    failures : list of str
+        One line per broken check, with its figures.
+    """
 
     def __init__(self, what: str, failures: list[str]):
         self.failures = list(failures)
@@ -137,14 +145,44 @@ def _more_strings(vehicle: Vehicle, factor: float) -> Vehicle:
 
 
 def tiny_cycle(speeds_mps=TINY_SPEEDS_MPS, name: str = "contract") -> DriveCycle:
-    """The cycle of the tiny problems: ``speeds_mps`` every TINY_STEP_S on a TINY_GRADE climb."""
+    """The cycle of the tiny problems: ``speeds_mps`` every TINY_STEP_S on a TINY_GRADE climb.
+
+    Parameters
+    ----------
+    speeds_mps : sequence of float
+        The vehicle speed at each sample [m/s] (default: the "launch" road of TINY_CYCLES).
+    name : str
+        The cycle's name in results and messages.
+
+    Returns
+    -------
+    DriveCycle
+        ``len(speeds_mps)`` samples, TINY_STEP_S apart, grade TINY_GRADE [m/m] throughout.
+    """
     t = TINY_STEP_S * np.arange(len(speeds_mps))
     return DriveCycle(t, np.asarray(speeds_mps, float), np.full(len(t), TINY_GRADE), name=name)
 
 
 def tiny_settings(**changes):
     """The settings of the tiny problems: the SoC window TINY_SOC_WINDOW with TINY_LEVELS levels,
-    charge-sustaining, one voltage block per level (the exact method's U_i and R_i exact)."""
+    charge-sustaining, one voltage block per level (the exact method's U_i and R_i exact).
+
+    Parameters
+    ----------
+    **changes
+        Settings fields that replace these (``method="grid"``, ``final_soc=(lo, hi)``).
+
+    Returns
+    -------
+    Settings
+        Step TINY_STEP_S [s], the window TINY_SOC_WINDOW, TINY_LEVELS intervals and
+        TINY_LEVELS + 1 voltage blocks, with ``changes`` applied.
+
+    Raises
+    ------
+    TypeError
+        A name in ``changes`` that is not a Settings field (the dataclass's own check).
+    """
     from .solvers.settings import Settings
 
     lo, hi = TINY_SOC_WINDOW
@@ -158,7 +196,22 @@ def tiny_settings(**changes):
 # ---------------------------------------------------------------------------------------------
 @dataclass(frozen=True)
 class StepPhysics:
-    """The physics of one decision of one step, from the component models alone."""
+    """The physics of one decision of one step, from the component models alone.
+
+    Parameters
+    ----------
+    gear : int
+        1..n_gears, or 0 (neutral) at standstill.
+    mode : int
+        A :class:`~workbench.models.powertrain.Mode`.
+    motor_torque_nm : float
+        The motor's torque [N m].
+    battery_power_w : float
+        The battery terminal power of the motor's current (eq. 2.6) and the auxiliaries [W],
+        positive charging.
+    co2_g_per_s : float
+        The engine's CO2 flow [g/s] (0 with the engine off).
+    """
 
     gear: int                 # 1..G, 0 neutral at standstill
     mode: int                 # workbench.models.powertrain.Mode
@@ -283,7 +336,24 @@ def decision_physics(vehicle: Vehicle, req, t: int, gear: int, mode: int, motor_
 def step_decisions(vehicle: Vehicle, req, t: int, points: int = BRUTE_FORCE_POINTS) -> list[StepPhysics]:
     """Every decision of step ``t`` the brute force tries: each gear (neutral at standstill) and
     mode, the motor torque at ``points`` points over its window (ends included); electric driving
-    at exactly the required torque (more is braked away by the friction brakes)."""
+    at exactly the required torque (more is braked away by the friction brakes).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    req : RequiredTorques
+        The required torques of the cycle (eqs. 2.1-2.5).
+    t : int
+        The step.
+    points : int
+        Motor torques per continuous window (hybrid, recuperation, standstill charging).
+
+    Returns
+    -------
+    list of StepPhysics
+        The decisions that keep the rules (:func:`decision_physics`), with their physics; the
+        battery's limits are not applied here (:func:`battery_step` does, per SoC).
+    """
     ratio = vehicle.motor_ratio
     out = []
 
@@ -320,7 +390,32 @@ def step_decisions(vehicle: Vehicle, req, t: int, points: int = BRUTE_FORCE_POIN
 
 def battery_step(battery, soc, power_w, step_s):
     """The battery's current (eq. 2.10) and the SoC after the step (eq. 2.8) for a terminal power
-    at each SoC of ``soc`` (arrays), and whether the pack's current and power limits hold."""
+    at each SoC of ``soc`` (arrays), and whether the pack's current and power limits hold.
+
+    The limits are taken with LIMIT_TOLERANCE_A and LIMIT_TOLERANCE_W.
+
+    Parameters
+    ----------
+    battery : Battery
+        The vehicle's battery (its Python methods, not the kernels).
+    soc : array_like
+        The SoCs before the step, shape (k,).
+    power_w : float
+        The terminal power [W], positive charging.
+    step_s : float
+        The step's duration [s].
+
+    Returns
+    -------
+    current_a : numpy.ndarray
+        The battery current at each SoC [A], positive charging; NaN where the power cannot be
+        drawn at that SoC (beyond the maximum-power point).
+    soc_next : numpy.ndarray
+        The SoC after the step (the current taken as 0 where it is NaN).
+    ok : numpy.ndarray of bool
+        Whether the current is finite and within the current limits at that SoC and the power
+        within the power limits.
+    """
     soc = np.asarray(soc, float)
     i_b = np.asarray(battery.current_from_power_a(soc, np.full_like(soc, power_w)), float)
     finite = np.isfinite(i_b)
@@ -333,7 +428,19 @@ def battery_step(battery, soc, power_w, step_s):
 
 @dataclass
 class BruteForce:
-    """The best sequence of decisions the enumeration found, in a final SoC window."""
+    """The best sequence of decisions the enumeration found, in a final SoC window.
+
+    Parameters
+    ----------
+    co2_g : float
+        Its CO2 [g]; inf where no sequence ends in the window.
+    soc_final : float
+        Its final SoC; NaN where no sequence ends in the window.
+    sequences : int
+        Distinct (SoC) states enumerated at the end, before the window is applied.
+    decisions_per_step : list of int
+        The decisions tried in each step (:func:`step_decisions`).
+    """
 
     co2_g: float
     soc_final: float
@@ -375,6 +482,11 @@ def brute_force(vehicle: Vehicle, cycle: DriveCycle, settings, final_window: tup
     -------
     BruteForce
         co2_g is inf where no sequence ends in the window.
+
+    Raises
+    ------
+    InputError
+        A step would hold more than MAX_SEQUENCES states (too many steps or torque points).
     """
     req = required_torques(vehicle, cycle, settings.step_s, settings.kinematics)
     bat = vehicle.battery
@@ -500,7 +612,31 @@ def _on_the_limits(vehicle, req, t, soc, co2, settings, iterations: int = 60):
 
 
 def battery_step_at(battery, soc, power_w, current_a, step_s):
-    """As :func:`battery_step` with the current known, for per-state powers (arrays)."""
+    """As :func:`battery_step` with the current known, for per-state powers (arrays).
+
+    Parameters
+    ----------
+    battery : Battery
+        The vehicle's battery.
+    soc : numpy.ndarray
+        The SoCs before the step.
+    power_w : numpy.ndarray
+        The terminal power of each state [W], positive charging.
+    current_a : numpy.ndarray
+        The battery current of that power at that SoC (eq. 2.10) [A], positive charging; NaN
+        where there is none.
+    step_s : float
+        The step's duration [s].
+
+    Returns
+    -------
+    current_a : numpy.ndarray
+        ``current_a`` itself [A].
+    soc_next : numpy.ndarray
+        The SoC after the step (eq. 2.8; a NaN current taken as 0).
+    ok : numpy.ndarray of bool
+        Whether the current is finite and the current and power limits hold.
+    """
     i_ok = np.nan_to_num(current_a)
     ok = (np.isfinite(current_a) & (i_ok <= battery.max_charge_current_at(soc) + LIMIT_TOLERANCE_A)
           & (-i_ok <= battery.max_discharge_current_at(soc) + LIMIT_TOLERANCE_A)
@@ -564,7 +700,26 @@ def _landings(vehicle, req, t_land, soc0, co2_0, suffix, target, settings, itera
 
 def replay_independently(vehicle: Vehicle, cycle: DriveCycle, settings, result) -> tuple[np.ndarray, float, list[str]]:
     """A result's decisions (gear, mode, motor torque of every step) through the independent
-    physics: (SoC of every sample, CO2 [g], the broken rules with their steps)."""
+    physics: (SoC of every sample, CO2 [g], the broken rules with their steps).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    cycle : DriveCycle
+    settings : Settings
+        Their step_s and kinematics give the required torques.
+    result : OptimizationResult
+        Its ``gear``, ``mode``, ``motor_torque_nm`` and initial SoC are replayed.
+
+    Returns
+    -------
+    soc : numpy.ndarray
+        The SoC at every sample, shape (n + 1,); a step that breaks a rule keeps the SoC.
+    co2_g : float
+        The CO2 of the steps that keep the rules [g].
+    broken : list of str
+        One line per step that breaks a rule of the model or the battery's limits.
+    """
     req = required_torques(vehicle, cycle, settings.step_s, settings.kinematics)
     n = req.n_steps
     soc = np.empty(n + 1)

@@ -11,6 +11,15 @@ class InputError(WorkbenchError, ValueError):
     """Bad input data: a malformed map, a cycle with negative speed, a missing file.
 
     The message always has the form ``<source>: <place>: <reason>``.
+
+    Parameters
+    ----------
+    source : object
+        Where the input came from: a file path, or a name such as ``"settings"`` (kept as its text).
+    place : str
+        Where in it: a key, a column, a line, an option.
+    reason : str
+        What is wrong with it, and where possible what to do.
     """
 
     def __init__(self, source: object, place: str, reason: str):
@@ -21,7 +30,17 @@ class InputError(WorkbenchError, ValueError):
 
 
 class InfeasibleError(WorkbenchError):
-    """The problem has no feasible solution; the message says which step and which constraint."""
+    """The problem has no feasible solution; the message says which step and which constraint.
+
+    Parameters
+    ----------
+    message : str
+        The whole message: the step and the rule or limit that cannot be met.
+    step : int, optional
+        The index of the time step that cannot be driven, where there is one.
+    time_s : float, optional
+        The time of that step in the cycle [s], where known.
+    """
 
     def __init__(self, message: str, step: int | None = None, time_s: float | None = None):
         self.step = step

@@ -44,5 +44,11 @@ def strategy(name: str):
 
 
 def strategies() -> list[str]:
-    """Every registered strategy name, sorted."""
+    """Every registered strategy name, sorted.
+
+    Returns
+    -------
+    list of str
+        The shipped names and those of the ``workbench.strategies`` entry points.
+    """
     return sorted(STRATEGIES)

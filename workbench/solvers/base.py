@@ -67,7 +67,31 @@ class Trajectory:
 
 class Solver:
     """A method of solving the problem. Subclasses set ``name``, their ``assumptions`` and
-    implement :meth:`solve`; they may change the default resolution and what 'coarser' means."""
+    implement :meth:`solve`; they may change the default resolution and what 'coarser' means.
+
+    A new method is a subclass registered in :data:`workbench.solvers.registry.METHODS` (one line
+    there, or an entry point of the group ``workbench.solvers``); it is built without arguments
+    and must pass :func:`workbench.contracts.check_solver`.
+
+    Class attributes
+    ----------------
+    name : str
+        The method's name in results and messages.
+    label : str
+        A longer name for tables and figures.
+    supports_driveability : bool
+        Whether the method takes the driveability terms (shift and start penalties).
+    assumptions : tuple of str
+        What the method assumes, written into every result it gives.
+    work_rate_per_s : float
+        State transitions a second the time guard assumes [1/s] (low on purpose).
+    final_soc_tolerance_levels : float
+        How far below its target the final SoC may lie, in SoC levels.
+    replay_hint : str
+        What to tell the user when a result of the method does not replay.
+    study_settings : tuple of str
+        The settings besides the SoC levels that :meth:`coarser` coarsens too.
+    """
 
     name = "solver"
     label = "solver"
@@ -88,26 +112,90 @@ class Solver:
 
     @classmethod
     def default_levels(cls, settings: Settings, vehicle) -> int:
-        """The SoC levels when the user fixes none: the default level current (see resolution)."""
+        """The SoC levels when the user fixes none: the default level current (see resolution).
+
+        The default level current is 1/24 of the motor's largest battery current, at most a
+        quarter of the pack's current limit
+        (:func:`workbench.solvers.resolution.default_level_current_a`); the levels are the
+        window's charge over the charge of that current in one step (eq. 4.1), rounded up, at least 2.
+
+        Parameters
+        ----------
+        settings : Settings
+            The settings (their SoC window and step).
+        vehicle : Vehicle
+            The vehicle (its motor's largest current and its battery's capacity).
+
+        Returns
+        -------
+        int
+            SoC intervals over the window (``soc_levels``; there are ``soc_levels + 1`` levels).
+        """
         from .resolution import default_level_current_a, levels_for_current
 
         return levels_for_current(settings, vehicle.battery, default_level_current_a(vehicle))
 
     @classmethod
     def coarser(cls, settings: Settings) -> Settings:
-        """The same problem at half the resolution (for the error estimate)."""
+        """The same problem at half the resolution (for the error estimate).
+
+        Parameters
+        ----------
+        settings : Settings
+            The settings of the result whose error is estimated.
+
+        Returns
+        -------
+        Settings
+            The same settings with half the SoC levels (at least 2); a subclass may coarsen more
+            (the grid method halves its motor-torque points too).
+        """
         from dataclasses import replace
 
         return replace(settings, soc_levels=max(settings.soc_levels // 2, 2))
 
     def solve(self, problem: Problem, say) -> Trajectory:
+        """The least-CO2 decisions of the problem: the method itself, implemented by each subclass.
+
+        Parameters
+        ----------
+        problem : Problem
+            The vehicle, cycle, settings (with the SoC resolution fixed), the required torques and
+            the power train's windows (:func:`workbench.solvers.optimize.prepare`).
+        say : callable
+            Takes a line of text: progress of long runs.
+
+        Returns
+        -------
+        Trajectory
+            The decisions of every step, the SoC at every sample and the CO2 of every step [g]; the
+            result builder and the replay check take it from there.
+
+        Raises
+        ------
+        NotImplementedError
+            Always, in the base class.
+        """
         raise NotImplementedError
 
 
 def end_window(settings) -> tuple[float | None, float]:
     """The end condition of the settings as (lowest, highest) final SoC, read once for every
     solver and controller: 'sustain' is (the initial SoC, soc_max), 'free' (None, soc_max), a
-    target x (x, soc_max), a window (lo, hi) itself."""
+    target x (x, soc_max), a window (lo, hi) itself.
+
+    Parameters
+    ----------
+    settings : Settings
+        Its ``final_soc``, ``initial_soc`` and ``soc_max`` are read.
+
+    Returns
+    -------
+    lowest : float or None
+        The least final SoC (a fraction of the capacity); None for a free end.
+    highest : float
+        The largest final SoC.
+    """
     f = settings.final_soc
     if isinstance(f, (tuple, list)):
         return float(f[0]), float(f[1])
@@ -128,7 +216,27 @@ def final_ceiling(problem: Problem) -> float:
 
 def final_values(problem: Problem, soc_grid) -> np.ndarray:
     """The terminal condition V_n on a SoC grid, written once for the level solvers: 0 where the
-    end may lie (at or above the target, and at most the ceiling), infinity elsewhere."""
+    end may lie (at or above the target, and at most the ceiling), infinity elsewhere.
+
+    Both ends are taken with a margin of 1e-12 of SoC; a free end starts at the grid's first level.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its settings give the end window (:func:`end_window`).
+    soc_grid : numpy.ndarray
+        The SoC levels, ascending, shape (levels,).
+
+    Returns
+    -------
+    numpy.ndarray
+        V_n [g CO2] at each level, shape (levels,): 0.0 or inf.
+
+    Raises
+    ------
+    InputError
+        No level of the grid lies in the end window (too few levels for a narrow final window).
+    """
     target = final_target(problem)
     end = soc_grid[0] if target is None else max(target, soc_grid[0])
     ok = (soc_grid >= end - 1e-12) & (soc_grid <= final_ceiling(problem) + 1e-12)

@@ -61,7 +61,24 @@ class Registry(MutableMapping):
             self._origin[ep.name] = origin
 
     def origin(self, name: str) -> str:
-        """Who registered ``name``: 'workbench' for a built-in, else the distribution and its version."""
+        """Who registered ``name``: 'workbench' for a built-in, else the distribution and its version.
+
+        Parameters
+        ----------
+        name : str
+            A registered name.
+
+        Returns
+        -------
+        str
+            'workbench', '<distribution> <version>' of an entry point, or 'a test or a session'
+            for a name set in Python (or not registered at all).
+
+        Raises
+        ------
+        InputError
+            On first use, an entry point takes a name already registered.
+        """
         self._load()
         return self._origin.get(name, "a test or a session")
 
@@ -92,6 +109,16 @@ class Registry(MutableMapping):
     def load(self, name: str):
         """The object a name stands for (imported on first use).
 
+        Parameters
+        ----------
+        name : str
+            A registered name.
+
+        Returns
+        -------
+        object
+            The attribute its ``"module:attribute"`` target names (the module itself without one).
+
         Raises
         ------
         InputError
@@ -113,6 +140,19 @@ class Registry(MutableMapping):
 
     def load_subclass(self, name: str, base: type) -> type:
         """The class a name stands for, checked to be a subclass of ``base``.
+
+        Parameters
+        ----------
+        name : str
+            A registered name.
+        base : type
+            The class it must derive from (:class:`~workbench.solvers.base.Solver`,
+            :class:`~workbench.control.simulator.Strategy`).
+
+        Returns
+        -------
+        type
+            The registered class.
 
         Raises
         ------
@@ -153,5 +193,11 @@ def solver(method: str):
 
 
 def methods() -> list[str]:
-    """Every registered method name, sorted (the CLI's choices, the contract suite's parameters)."""
+    """Every registered method name, sorted (the CLI's choices, the contract suite's parameters).
+
+    Returns
+    -------
+    list of str
+        The built-in names and those of the ``workbench.solvers`` entry points.
+    """
     return sorted(METHODS)

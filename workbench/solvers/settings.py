@@ -38,6 +38,60 @@ def _count(name, value):
 
 @dataclass(frozen=True)
 class Settings:
+    """The solver's options and the problem posed, besides the vehicle and the cycle (frozen;
+    :func:`dataclasses.replace` or ``optimize(..., field=value)`` changes a field).
+
+    Parameters
+    ----------
+    step_s : float
+        The time step of the DP [s]; the cycle is resampled to it.
+    soc_min : float
+        The lowest SoC allowed in every step (a fraction of the capacity, 0..1).
+    soc_max : float
+        The highest SoC allowed in every step.
+    soc_levels : int, optional
+        Intervals of the SoC window (``soc_levels + 1`` levels); None: from ``level_current_a``
+        or the method's default (:meth:`~workbench.solvers.base.Solver.default_levels`).
+    level_current_a : float, optional
+        The discharge current of one SoC level per step (eq. 4.1) [A], instead of ``soc_levels``;
+        None: the method's default.
+    soc_initial : float, optional
+        The SoC at the start; None: the window's centre.
+    final_soc : str or float or tuple of float
+        The end condition: "sustain" (at least the initial SoC), "free", a target SoC (at least
+        it), or a window (lo, hi) the final SoC must lie in.
+    method : str, optional
+        A name in :data:`workbench.solvers.registry.METHODS`; None: 'mixed' ('exact' where the
+        driveability terms need the augmented DP).
+    voltage_blocks : int, optional
+        The level methods' SoC blocks in which the battery's U_i and R_i are held (eq. 2.10);
+        None: one per 0.01 of SoC.
+    torque_points : int
+        The grid method's motor-torque control points per gear.
+    shift_penalty_g : float
+        Driveability (exact method): the CO2-equivalent cost of a gear shift [g].
+    start_penalty_g : float
+        Driveability: the CO2-equivalent cost of an engine start [g].
+    no_shift_when_braking : bool
+        Driveability: no gear shift in a step whose wheel torque is negative.
+    min_shift_interval_s : float
+        Driveability: at least this long between two gear shifts [s].
+    augmented : bool
+        Force the DP augmented by the previous gear and engine state (also without penalties).
+    error_estimate : bool
+        Solve at half and a quarter of the resolution too: the discretisation error estimate.
+    kinematics : str
+        The stage kinematics of the required torques
+        (:data:`workbench.models.longitudinal.KINEMATICS`): "mean" or "forward".
+    prescribed_gears : bool
+        Hold the cycle's gear column: the DP chooses only the mode and the motor torque.
+
+    Notes
+    -----
+    The fields are checked by :meth:`validate` (called by
+    :func:`~workbench.solvers.optimize.prepare`), not when the object is made.
+    """
+
     step_s: float = 0.5
     soc_min: float = 0.55
     soc_max: float = 0.65
@@ -59,11 +113,21 @@ class Settings:
 
     @property
     def is_augmented(self) -> bool:
+        """Whether the DP must be augmented by the previous gear and engine state: ``augmented``,
+        or any driveability penalty or constraint set."""
         return (self.augmented or self.shift_penalty_g > 0 or self.start_penalty_g > 0 or self.no_shift_when_braking
                 or self.min_shift_interval_s > 0)
 
     def check_types(self):
-        """Every field of the right kind and finite: the first check of :meth:`validate`."""
+        """Every field of the right kind and finite: the first check of :meth:`validate`.
+
+        Raises
+        ------
+        InputError
+            A number that is not one (a string, a boolean, NaN, inf), a count that is not whole,
+            a flag that is not True or False, a method that is not a name, a final window that is
+            not two numbers, or a kinematics that is not one of KINEMATICS; naming the field.
+        """
         for name in _REALS:
             _real(name, getattr(self, name))
         for name in _OPTIONAL_REALS:
@@ -92,6 +156,17 @@ class Settings:
             raise InputError("settings", "kinematics", f"{self.kinematics!r} is not one of {list(KINEMATICS)}")
 
     def validate(self):
+        """Check the settings as a whole (after :meth:`check_types`): a positive step, a SoC window
+        0 <= soc_min < soc_max <= 1 with the initial SoC and the end condition inside it, at least 2
+        levels, a positive level current, a registered method, at least one voltage block and two
+        torque points, no negative penalty or shift interval, and a method that supports the
+        driveability terms where they are set.
+
+        Raises
+        ------
+        InputError
+            The first rule broken, naming the field and the reason.
+        """
         from .registry import METHODS, solver
 
         self.check_types()
@@ -138,6 +213,7 @@ class Settings:
 
     @property
     def initial_soc(self) -> float:
+        """The SoC at the start: ``soc_initial``, or the window's centre (rounded to 1e-12)."""
         return round(0.5 * (self.soc_min + self.soc_max), 12) if self.soc_initial is None else float(self.soc_initial)
 
     @property
@@ -147,6 +223,13 @@ class Settings:
 
     @property
     def delta_soc(self) -> float:
+        """The SoC between two levels: (soc_max - soc_min) / soc_levels.
+
+        Raises
+        ------
+        ValueError
+            The levels are not fixed yet (``soc_levels`` None: :func:`~workbench.solvers.prepare` fixes them).
+        """
         if self.soc_levels is None:
             raise ValueError("the settings' resolution is not resolved yet (workbench.solvers.prepare does that)")
         return (self.soc_max - self.soc_min) / self.soc_levels
