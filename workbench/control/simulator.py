@@ -41,7 +41,43 @@ SOC_TOL = 1e-5  # the window's numerical tolerance: a tenth of a level at the pa
 
 @dataclass(frozen=True)
 class StepView:
-    """What a causal controller knows at step ``step``: shapes (n_gears,) for per-gear values."""
+    """What a causal controller knows at step ``step``: shapes (n_gears,) for per-gear values.
+
+    Parameters
+    ----------
+    step : int
+        The index of the step being decided.
+    time_s : float
+        The time at the step's start [s].
+    step_s : float
+        The step's duration [s].
+    speed_mps : float
+        The vehicle speed of the step [m/s] (by ``Settings.kinematics``: the mean of its ends,
+        or the start's).
+    acceleration_mps2 : float
+        The step's acceleration [m/s^2].
+    grade_m_per_m : float
+        The road's grade [m/m] (rise over run).
+    standstill : bool
+        The vehicle stands still the whole step (gear 0, neutral, expected).
+    required_torque_nm : numpy.ndarray
+        The torque required at the gearbox input in each gear with the engine coupled
+        (eq. 2.4) [N m], shape (n_gears,).
+    speed_radps : numpy.ndarray
+        The gearbox input speed in each gear (eq. 2.5) [rad/s], shape (n_gears,).
+    driveable : numpy.ndarray of bool
+        Whether some mode of the power train can drive the step in each gear, shape (n_gears,).
+    soc : float
+        The battery's SoC at the step's start (a fraction of the capacity).
+    previous_gear : int
+        The gear of the previous step's command (0: neutral, or before the first step).
+    soc_min : float
+        The lowest SoC allowed (the settings' window).
+    soc_max : float
+        The highest SoC allowed.
+    soc_target : float
+        The SoC to sustain: the settings' initial SoC.
+    """
 
     step: int
     time_s: float
@@ -62,6 +98,21 @@ class StepView:
 
 @dataclass(frozen=True)
 class Command:
+    """A strategy's decision of one step.
+
+    Parameters
+    ----------
+    gear : int
+        1..n_gears, or 0 (neutral), which is expected at standstill.
+    motor_torque_nm : float
+        The motor's torque at its shaft [N m], positive driving; without ``mode``, exactly 0 means
+        the motor is not energised.
+    engine_on : bool
+        Whether the engine runs (fuelled).
+    mode : Mode, optional
+        The power train's mode; None: it follows from the three above (:meth:`Simulator.decode`).
+    """
+
     gear: int                  # 1..n_gears, or 0 (neutral)
     motor_torque_nm: float
     engine_on: bool
@@ -84,15 +135,50 @@ class Strategy:
     sees_route_ahead = False
 
     def reset(self, sim: "CausalSimulator"):
-        """Called once before the first step."""
+        """Called once before the first step: prepare the run (the base class does nothing).
+
+        Parameters
+        ----------
+        sim : CausalSimulator
+            The vehicle, the settings and the causal view of the cycle's tables (nothing of a
+            step is readable yet, unless the strategy declares ``sees_route_ahead``).
+        """
 
     def control(self, view: StepView, sim: "CausalSimulator") -> Command:
+        """The command of the present step: implemented by each strategy.
+
+        Parameters
+        ----------
+        view : StepView
+            What is known of the present step (its speed, torques, the SoC now).
+        sim : CausalSimulator
+            The power train's windows and the required torques of the present step and the past.
+
+        Returns
+        -------
+        Command
+            The decision; the simulator judges it by the power train's rules and the battery's limits.
+
+        Raises
+        ------
+        NotImplementedError
+            Always, in the base class.
+        """
         raise NotImplementedError
 
     @classmethod
     def examples(cls, vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> list:
         """Instances the contract suite (:func:`workbench.contracts.check_strategy`) checks on
         ``vehicle`` and ``cycle``: by default the strategy built without arguments.
+
+        Parameters
+        ----------
+        vehicle : Vehicle
+            The vehicle of the contract's road.
+        cycle : DriveCycle
+            The contract's road.
+        settings : Settings
+            The contract's settings.
 
         Returns
         -------
@@ -250,6 +336,7 @@ class CausalSimulator:
     Parameters
     ----------
     sim : Simulator
+        The simulator it gives a view of.
     strategy : Strategy
         The strategy it is built for (its name in messages; its ``sees_route_ahead``).
     """
@@ -271,7 +358,13 @@ class CausalSimulator:
 
     @property
     def cycle(self) -> DriveCycle:
-        """The route, for a strategy that declares a preview of it (``sees_route_ahead``)."""
+        """The route, for a strategy that declares a preview of it (``sees_route_ahead``).
+
+        Raises
+        ------
+        CausalityError
+            The strategy declares no preview.
+        """
         if not self._preview:
             raise CausalityError(f"strategy '{self._clock.name}' read the route (sim.cycle) without declaring a preview "
                                  "of it (sees_route_ahead = True): a causal strategy sees the present step and the past only")
@@ -279,25 +372,108 @@ class CausalSimulator:
 
     @property
     def problem(self):
+        """Never given: the whole problem holds every step of the cycle.
+
+        Raises
+        ------
+        CausalityError
+            Always; a strategy reads ``sim.windows`` and ``sim.req`` of the present step.
+        """
         raise CausalityError(f"strategy '{self._clock.name}' asked for the whole problem (sim.problem), which holds every "
                              "step of the cycle: a causal strategy reads sim.windows and sim.req of the present step")
 
     def where(self, t: int) -> str:
+        """A step's place in words, for messages: its index, time and speed.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+
+        Returns
+        -------
+        str
+            "step <t> (t = <time> s, <speed> km/h)".
+        """
         return self._sim.where(t)
 
     def decode(self, t: int, cmd: Command) -> tuple[int, Mode]:
-        """:meth:`Simulator.decode` of the present step (or a past one)."""
+        """:meth:`Simulator.decode` of the present step (or a past one).
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+
+        Returns
+        -------
+        column : int
+            The gear index (gear - 1), or the neutral column n_gears at standstill.
+        mode : Mode
+            The command's mode, or the one its gear, torque and engine state give.
+
+        Raises
+        ------
+        CausalityError
+            ``t`` is a later step.
+        InfeasibleError
+            As :meth:`Simulator.decode`.
+        """
         self._clock.check(int(t), "a command's decoding")
         return self._sim.decode(t, cmd)
 
     def evaluate(self, t: int, cmd: Command, soc: float) -> dict:
-        """:meth:`Simulator.evaluate` of the present step (or a past one)."""
+        """:meth:`Simulator.evaluate` of the present step (or a past one).
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+        soc : float
+            The SoC at the step's start.
+
+        Returns
+        -------
+        dict
+            ``column``, ``mode`` (int), ``motor_torque_nm`` [N m], ``battery_current_a`` [A] and
+            ``battery_power_w`` [W] (positive charging; eqs. 2.6, 2.10), ``co2_g`` of the step [g]
+            and ``soc_next`` (eq. 2.8).
+
+        Raises
+        ------
+        CausalityError
+            ``t`` is a later step.
+        InfeasibleError
+            As :meth:`Simulator.evaluate`.
+        """
         self._clock.check(int(t), "a command's evaluation")
         return self._sim.evaluate(t, cmd, soc)
 
 
 class Simulator:
-    """Steps a strategy through the cycle with the models and limits the DP uses."""
+    """Steps a strategy through the cycle with the models and limits the DP uses.
+
+    The problem is prepared as the DP's (:func:`~workbench.solvers.optimize.prepare`, without the
+    check that every step is driveable: a strategy meets an undriveable step as an error there).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The hybrid.
+    cycle : DriveCycle
+        The cycle or route.
+    settings : Settings, optional
+        The step, the SoC window and the initial SoC (default: ``Settings()``).
+
+    Raises
+    ------
+    InputError
+        Settings or a vehicle the DP would refuse too (:func:`~workbench.solvers.optimize.prepare`).
+    """
 
     def __init__(self, vehicle: Vehicle, cycle: DriveCycle, settings: Settings | None = None):
         self.problem = prepare(vehicle, cycle, settings, check=False)
@@ -307,10 +483,48 @@ class Simulator:
         self.driveable = self.windows.allowed[:, :-1].any(axis=2)  # (n, G): some mode can drive the step in this gear
 
     def where(self, t: int) -> str:
+        """A step's place in words, for messages: its index, time and speed.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+
+        Returns
+        -------
+        str
+            "step <t> (t = <time> s, <speed> km/h)".
+        """
         return f"step {t} (t = {self.req.time_s[t]:g} s, {self.req.speed_mps[t] * KMH_PER_MPS:.1f} km/h)"
 
     def decode(self, t: int, cmd: Command) -> tuple[int, Mode]:
-        """The column and mode of a command, or InfeasibleError."""
+        """The column and mode of a command, or InfeasibleError.
+
+        Without ``cmd.mode``: at standstill the engine on is standstill charging and off the machines
+        off; while moving the engine on is the engine alone (motor torque exactly 0) or hybrid, the
+        engine off electric driving where the step needs traction, else friction braking (motor
+        torque exactly 0) or recuperation.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+
+        Returns
+        -------
+        column : int
+            The gear index (gear - 1), or the neutral column n_gears at standstill.
+        mode : Mode
+            The command's mode, or the one its gear, torque and engine state give.
+
+        Raises
+        ------
+        InfeasibleError
+            A gear other than 0 at standstill, a motor torque with the engine off at standstill,
+            or a gear that does not exist.
+        """
         G = self.req.n_gears
         te = float(cmd.motor_torque_nm)
         if self.req.standstill[t]:
@@ -337,7 +551,31 @@ class Simulator:
 
     def evaluate(self, t: int, cmd: Command, soc: float) -> dict:
         """Column, mode, battery current and power, CO2 and the next SoC of a command;
-        InfeasibleError if it breaks a rule of the power train or a battery limit."""
+        InfeasibleError if it breaks a rule of the power train or a battery limit.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+        soc : float
+            The SoC at the step's start.
+
+        Returns
+        -------
+        dict
+            ``column``, ``mode`` (int), ``motor_torque_nm`` [N m], ``battery_current_a`` [A] and
+            ``battery_power_w`` [W] (positive charging; eqs. 2.6, 2.10), ``co2_g`` of the step [g]
+            and ``soc_next`` (eq. 2.8).
+
+        Raises
+        ------
+        InfeasibleError
+            The command cannot be decoded, breaks a rule of the power train's windows (by more
+            than TOL_NM), or the pack cannot take its battery power at this SoC (beyond its maximum
+            power, its current or power limits).
+        """
         c, m = self.decode(t, cmd)
         te = float(cmd.motor_torque_nm)
         win = self.windows
@@ -353,6 +591,21 @@ class Simulator:
                 "co2_g": co2_rate * self.req.step_s, "soc_next": soc_next}
 
     def view(self, t: int, soc: float, previous_gear: int) -> StepView:
+        """What a causal strategy is shown of step ``t``.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        soc : float
+            The SoC at its start.
+        previous_gear : int
+            The gear of the previous command (0: neutral, or before the first step).
+
+        Returns
+        -------
+        StepView
+        """
         req, s = self.req, self.settings
         return StepView(step=t, time_s=float(req.time_s[t]), step_s=req.step_s, speed_mps=float(req.speed_mps[t]),
                         acceleration_mps2=float(req.acceleration_mps2[t]), grade_m_per_m=float(req.grade_m_per_m[t]),
@@ -361,6 +614,31 @@ class Simulator:
                         soc_max=s.soc_max, soc_target=s.initial_soc)
 
     def run(self, strategy: Strategy, with_reference: bool = True, enforce_window: bool = True) -> OptimizationResult:
+        """Run a strategy through the cycle: ``reset`` once, then ``control`` in every step through
+        the causal view, each command judged by :meth:`evaluate` and the SoC carried forward
+        (eqs. 2.10, 2.8); the decisions become a result as the DP's do.
+
+        Parameters
+        ----------
+        strategy : Strategy
+            The strategy instance (its ``name`` names the result's method).
+        with_reference : bool
+            Attach the conventional reference car's CO2 (``result.reference``).
+        enforce_window : bool
+            Refuse a step whose SoC leaves the settings' window (by more than SOC_TOL).
+
+        Returns
+        -------
+        OptimizationResult
+            The strategy's operation, its CO2 and SoC, as an optimisation's result.
+
+        Raises
+        ------
+        InfeasibleError
+            A command breaks a rule or a limit (:meth:`evaluate`), or the SoC leaves the window.
+        CausalityError
+            The strategy reads a later step, or the route without a declared preview.
+        """
         started = time.perf_counter()
         n = self.req.n_steps
         s = self.settings
@@ -401,4 +679,33 @@ class Simulator:
 
 def simulate(vehicle: Vehicle | str, cycle: DriveCycle | str, strategy: Strategy, settings: Settings | None = None,
              **kw) -> OptimizationResult:
+    """Run a causal strategy forward through the vehicle on a cycle (:meth:`Simulator.run`).
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str
+        The hybrid, or the name or path of its vehicle file.
+    cycle : DriveCycle or str
+        The cycle, or the name or path of a cycle file.
+    strategy : Strategy
+        The strategy instance.
+    settings : Settings, optional
+        The step, the SoC window and the initial SoC (default: ``Settings()``).
+    **kw
+        ``with_reference`` and ``enforce_window`` of :meth:`Simulator.run`.
+
+    Returns
+    -------
+    OptimizationResult
+        The strategy's operation.
+
+    Raises
+    ------
+    InputError
+        A vehicle or cycle that cannot be loaded, or bad settings.
+    InfeasibleError
+        A command breaks a rule or a limit, or the SoC leaves the window.
+    CausalityError
+        The strategy reads a later step.
+    """
     return Simulator(load_vehicle(vehicle), load_cycle(cycle), settings).run(strategy, **kw)
