@@ -42,16 +42,36 @@ def _available() -> dict[str, Path]:
 
 @dataclass(frozen=True, repr=False)
 class DriveCycle:
-    """A speed trace over time.
+    """A speed trace over time (frozen; its arrays are read-only), read as piecewise linear
+    between the samples.
 
-    Attributes
+    Parameters
     ----------
-    time_s, speed_mps, grade_m_per_m : (n,) arrays
+    time_s : array_like
+        The sample times [s], increasing, shape (n,), n >= 2.
+    speed_mps : array_like
+        The vehicle speed at each sample [m/s], not negative, shape (n,).
+    grade_m_per_m : array_like, optional
+        The road's grade at each sample [m/m] (rise over run, the tangent of the slope angle);
+        None: from ``elevation_m``, else a flat road.
     name : str
-    gear : (n,) int array or None. Prescribed gear holding from this sample to the next.
-    elevation_m : (n,) array or None
-    phases : dict name -> (start_s, end_s)
+        The cycle's name in results and messages.
+    gear : array_like of int, optional
+        The prescribed gear holding from each sample to the next (0 = neutral), 0..MAX_GEAR.
+    elevation_m : array_like, optional
+        The road's elevation at each sample [m]: gives the grade where none is given (see
+        :func:`grade_from_elevation`), else must agree with it.
+    phases : dict
+        Named parts of the cycle: name -> (start [s], end [s]).
     source : str
+        Where the trace comes from.
+
+    Raises
+    ------
+    InputError
+        An array that is not numbers, of another length than ``time_s``, with NaN or infinity;
+        fewer than two samples; times that do not increase; a negative speed; a gear that is not
+        a whole number in [0, MAX_GEAR]; an elevation that contradicts the grade.
     """
 
     time_s: np.ndarray
@@ -119,17 +139,51 @@ class DriveCycle:
     # ----- loading ---------------------------------------------------------------------------
     @classmethod
     def names(cls) -> list[str]:
+        """The names of the shipped cycles (the files of ``cycles/``).
+
+        Returns
+        -------
+        list of str
+            Their file names without the suffix, sorted by file name.
+        """
         return [p.stem for p in _available().values()]
 
     def check_moves(self) -> None:
         """A cycle for g CO2/km must cover a distance (a standstill-only trace is a valid cycle for
-        the required torques, not for a figure per km)."""
+        the required torques, not for a figure per km).
+
+        Raises
+        ------
+        InputError
+            No sample has a positive speed.
+        """
         if not np.any(self.speed_mps > 0):
             raise InputError(self.name, "speed_mps", "the vehicle never moves: no distance, so no g CO2/km")
 
     @classmethod
     def load(cls, name_or_path: str | Path) -> "DriveCycle":
-        """Load a shipped cycle by name (case-insensitive, ``"NEDC"``) or a cycle file by path."""
+        """Load a shipped cycle by name (case-insensitive, ``"NEDC"``) or a cycle file by path.
+
+        A file is read once per content (an edited file is read again); later loads share the
+        frozen object.
+
+        Parameters
+        ----------
+        name_or_path : str or pathlib.Path
+            A shipped cycle's name (no suffix), or the path of a cycle CSV (columns ``time_s``,
+            ``speed_mps``, optionally ``grade_m_per_m``, ``elevation_m``, ``gear``; phases as
+            ``# phase_<name>: <start_s>-<end_s>``).
+
+        Returns
+        -------
+        DriveCycle
+
+        Raises
+        ------
+        InputError
+            Neither a name nor a path, a folder, an unknown name (the message lists the shipped
+            ones), or a file that breaks a rule of a cycle, naming the line and column.
+        """
         if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
             raise InputError(repr(name_or_path), "cycle", "is neither a cycle name nor a cycle file")
         path = Path(name_or_path)
@@ -177,39 +231,67 @@ class DriveCycle:
     # ----- derived values --------------------------------------------------------------------
     @property
     def duration_s(self) -> float:
+        """The time from the first to the last sample [s]."""
         return float(self.time_s[-1] - self.time_s[0])
 
     @property
     def distance_m(self) -> float:
-        """Distance of the piecewise-linear trace (trapezoidal integration is exact for it)."""
+        """Distance of the piecewise-linear trace [m] (trapezoidal integration is exact for it)."""
         return float(np.sum(np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])))
 
     @property
     def cumulative_distance_m(self) -> np.ndarray:
+        """The distance driven up to each sample [m], shape (n,), starting at 0."""
         d = np.diff(self.time_s) * 0.5 * (self.speed_mps[1:] + self.speed_mps[:-1])
         return np.concatenate([[0.0], np.cumsum(d)])
 
     @property
     def acceleration_mps2(self) -> np.ndarray:
-        """Acceleration of each interval between samples, shape (n-1,)."""
+        """Acceleration of each interval between samples [m/s^2], shape (n-1,)."""
         return np.diff(self.speed_mps) / np.diff(self.time_s)
 
     @property
     def max_speed_kmh(self) -> float:
+        """The highest speed of the trace [km/h]."""
         return float(np.max(self.speed_mps) * KMH_PER_MPS)
 
     @property
     def is_regular(self) -> bool:
+        """Whether the samples are evenly spaced (to 1e-9 s)."""
         dt = np.diff(self.time_s)
         return bool(np.allclose(dt, dt[0], rtol=0, atol=1e-9))
 
     @property
     def step_s(self) -> float:
+        """The time between two samples of a regularly sampled cycle [s].
+
+        Raises
+        ------
+        ValueError
+            The cycle is not regularly sampled (:meth:`resample` it first).
+        """
         if not self.is_regular:
             raise ValueError(f"cycle '{self.name}' is not regularly sampled; resample it first")
         return float(self.time_s[1] - self.time_s[0])
 
     def phase_distance_m(self, phase: str) -> float:
+        """The distance of a named phase (:meth:`slice` between its times).
+
+        Parameters
+        ----------
+        phase : str
+            A key of ``phases``.
+
+        Returns
+        -------
+        float
+            The phase's distance [m].
+
+        Raises
+        ------
+        KeyError
+            The cycle has no such phase.
+        """
         a, b = self.phases[phase]
         part = self.slice(a, b)
         return part.distance_m
@@ -221,6 +303,21 @@ class DriveCycle:
         Speed, grade and elevation are interpolated linearly; the prescribed gear is held from
         the last sample at or before each new time. The end time is kept when it is a multiple of
         the step; otherwise the grid ends at the last multiple before it.
+
+        Parameters
+        ----------
+        step_s : float
+            The new time step [s].
+
+        Returns
+        -------
+        DriveCycle
+            The resampled cycle, with the same name, phases and source.
+
+        Raises
+        ------
+        InputError
+            A step that is not a positive finite number, or longer than the cycle.
         """
         step_s = check_step_s(self.name, step_s)
         t0, t1 = self.time_s[0], self.time_s[-1]
@@ -238,13 +335,47 @@ class DriveCycle:
         return out._with_elevation(None if self.elevation_m is None else np.interp(t, self.time_s, self.elevation_m))
 
     def part(self, start_s: float | None = None, end_s: float | None = None) -> "DriveCycle":
-        """The cycle between two times, either of which may be None (the start, the end)."""
+        """The cycle between two times, either of which may be None (the start, the end).
+
+        Parameters
+        ----------
+        start_s : float, optional
+            The first time kept [s]; None: the cycle's start.
+        end_s : float, optional
+            The last time kept [s]; None: the cycle's end.
+
+        Returns
+        -------
+        DriveCycle
+            This cycle itself where both are None, else :meth:`slice`.
+        """
         if start_s is None and end_s is None:
             return self
         return self.slice(self.time_s[0] if start_s is None else start_s, self.time_s[-1] if end_s is None else end_s)
 
     def slice(self, start_s: float, end_s: float) -> "DriveCycle":
-        """The part between two times (inclusive), time kept as in the full cycle."""
+        """The part between two times (inclusive), time kept as in the full cycle.
+
+        The samples within 1e-9 s of the range are kept (no sample is interpolated at its ends);
+        the phases are not carried over.
+
+        Parameters
+        ----------
+        start_s : float
+            The first time kept [s].
+        end_s : float
+            The last time kept [s].
+
+        Returns
+        -------
+        DriveCycle
+            Named ``<name>[<start>-<end>]``.
+
+        Raises
+        ------
+        InputError
+            Fewer than two samples lie in the range.
+        """
         m = (self.time_s >= start_s - 1e-9) & (self.time_s <= end_s + 1e-9)
         sel = lambda a: None if a is None else a[m]  # noqa: E731
         out = DriveCycle(self.time_s[m], self.speed_mps[m], self.grade_m_per_m[m],
@@ -263,6 +394,14 @@ class DriveCycle:
         return self
 
     def to_dataframe(self):
+        """The trace as a table, one row per sample.
+
+        Returns
+        -------
+        pandas.DataFrame
+            Columns ``time_s`` [s], ``speed_mps`` [m/s], ``grade_m_per_m`` [m/m], ``distance_m``
+            (cumulative) [m], and ``gear`` and ``elevation_m`` [m] where the cycle has them.
+        """
         import pandas as pd
 
         data = {"time_s": self.time_s, "speed_mps": self.speed_mps, "grade_m_per_m": self.grade_m_per_m,
