@@ -22,6 +22,38 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     when the required torque is not positive above idle speed. A launch that the engine cannot pull
     at idle speed slips the clutch at 1500 rpm instead. ``gears="prescribed"`` uses the
     cycle's gear column (0 = neutral: idling); a step the prescribed gear cannot drive is an error.
+
+    The engine's torque follows from the required torques (eqs. 2.1-2.5) and its CO2 flow from
+    its map; a car built or changed in Python is checked by the rules of a vehicle file first.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The car: its engine alone drives (a hybrid's motor gives no torque and its battery no
+        power; their mass and the motor's inertia count as the vehicle's).
+    cycle : DriveCycle
+        The cycle (resampled to ``step_s`` where needed).
+    step_s : float
+        The time step [s].
+    gears : str
+        "best" (the least CO2 gear in every step) or "prescribed" (the cycle's gear column).
+    kinematics : str
+        The stage kinematics, "mean" or "forward" (:data:`~workbench.models.longitudinal.KINEMATICS`).
+
+    Returns
+    -------
+    dict or None
+        None with ``gears="prescribed"`` on a cycle without a gear column. Else ``co2_g`` [g],
+        ``co2_g_per_km`` [g/km], ``distance_m`` [m], and per step (shape (n,)): ``gear`` (0 at
+        standstill), ``co2_g_per_s`` [g/s], ``time_s`` [s], ``engine_speed_radps`` [rad/s],
+        ``engine_torque_nm`` [N m], ``fuel_cut`` and ``engine_burning`` (bool).
+
+    Raises
+    ------
+    InputError
+        ``gears`` not 'best' or 'prescribed', a vehicle that breaks a rule of a vehicle file, a
+        step no gear can drive (or the prescribed gear cannot drive, does not exist, or is
+        neutral while the car moves), naming the step.
     """
     if gears not in ("best", "prescribed"):
         raise InputError("conventional_co2", "gears", f"{gears!r} is not 'best' or 'prescribed'")
@@ -99,7 +131,32 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
 
 def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None, kinematics: str = "mean") -> dict:
     """g CO2/km of the conventional car with prescribed gears (if the cycle has them) and in the
-    best gear per step; a reference that cannot be computed is None with the reason in ``notes``."""
+    best gear per step; a reference that cannot be computed is None with the reason in ``notes``.
+
+    Parameters
+    ----------
+    cycle : DriveCycle
+        The cycle.
+    step_s : float
+        The time step [s].
+    vehicle : Vehicle or str, optional
+        The conventional car, or the name or path of its vehicle file (default: the shipped
+        conventional wagon).
+    kinematics : str
+        The stage kinematics, "mean" or "forward".
+
+    Returns
+    -------
+    dict
+        ``vehicle`` (the car's name), ``conventional_prescribed_gears_co2_g_per_km`` and
+        ``conventional_best_gear_co2_g_per_km`` [g/km] (each None where it cannot be computed),
+        and ``notes`` (list of str: why).
+
+    Raises
+    ------
+    InputError
+        The vehicle file cannot be loaded or breaks a rule (an undriveable cycle is a note, not an error).
+    """
     conv = ensure_valid(vehicle) if isinstance(vehicle, Vehicle) else reference_vehicle(vehicle or CONVENTIONAL_VEHICLE)
     out = {"vehicle": conv.name, "conventional_prescribed_gears_co2_g_per_km": None,
            "conventional_best_gear_co2_g_per_km": None, "notes": []}

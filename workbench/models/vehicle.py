@@ -28,6 +28,75 @@ class Vehicle:
 
     Road load is either physical (``rolling_resistance``, ``drag_coefficient``,
     ``frontal_area_m2``) or coast-down coefficients F = f0 + f1 v + f2 v^2 (``road_load_n``).
+
+    Usually loaded from a vehicle file (:meth:`load`); one built or changed in Python is checked
+    by the same rules when it is optimised (:func:`workbench.models.vehicle.ensure_valid`).
+    Frozen, its arrays read-only; variants are made with ``dataclasses.replace`` or
+    :func:`workbench.models.design.variant`.
+
+    Parameters
+    ----------
+    name : str
+        The vehicle's name in results and figures.
+    mass_kg : float
+        The vehicle's mass m of eq. 2.1 [kg].
+    wheel_radius_m : float
+        The wheel's rolling radius r_wh of eq. 2.2 [m].
+    wheel_inertia_kg_m2 : float
+        The inertia of one wheel J_wh [kg m^2]; eq. 2.2 counts four.
+    gear_ratios : numpy.ndarray
+        The overall ratio i_n of each gear (gearbox x final drive), shape (n_gears,).
+    driveline_efficiency : numpy.ndarray
+        The driveline efficiency of each gear (eq. 2.3), shape (n_gears,).
+    engine : Engine
+        The combustion engine (its CO2 map).
+    motor : Motor, optional
+        The electric motor (its current map, eq. 2.6); None: a conventional car.
+    battery : Battery, optional
+        The battery (eqs. 2.7-2.10); None: a conventional car.
+    motor_ratio : float
+        The motor's speed over the gearbox-input shaft's speed.
+    rolling_resistance : float
+        The rolling-resistance coefficient of eq. 2.1.
+    drag_coefficient : float
+        The aerodynamic drag coefficient c_w of eq. 2.1.
+    frontal_area_m2 : float
+        The frontal area A of eq. 2.1 [m^2].
+    road_load_n : tuple of float, optional
+        Coast-down coefficients (f0 [N], f1 [N s/m], f2 [N s^2/m^2]) that replace rolling and
+        wind resistance: F = f0 + f1 v + f2 v^2 [N].
+    extra_inertia_kg_m2 : float
+        Further inertia on the gearbox-input shaft (clutches etc.) [kg m^2].
+    efficiency_map : GearboxEfficiencyMap or PerGearEfficiencyMaps, optional
+        A driveline efficiency over input speed and torque that replaces ``driveline_efficiency``.
+    braking_losses : bool
+        Whether the driveline efficiency applies when power flows back from the wheels
+        ([driveline] braking_rule 'losses'); False: braking is lossless.
+    recuperation_share : float
+        The largest share of the decelerating torque the motor may take (ch. 4); the friction
+        brakes take the rest.
+    standstill_charging_speed_radps : float
+        The speed at which engine and motor turn when the engine charges the battery at
+        standstill [rad/s].
+    standstill_charging : bool
+        Whether the engine may charge the battery at standstill (paper, ch. 4).
+    engine_min_speed_radps : float, optional
+        The lowest speed at which the engine may run coupled [rad/s]; None: clutch1 slips below idle.
+    auxiliary_power_w : float
+        The electrical power the auxiliaries draw from the battery in every step [W].
+    air_density_kg_per_m3 : float
+        The air density of eq. 2.1 [kg/m^3].
+    gravity_mps2 : float
+        The gravitational acceleration g of eq. 2.1 [m/s^2].
+    path : pathlib.Path, optional
+        The vehicle file it was loaded from.
+    sources : dict
+        Where its numbers come from (the file's ``[sources]``).
+    reference : str, optional
+        The conventional car the saving is measured against (a shipped name or a vehicle file);
+        None: no saving is stated.
+    source_data : dict, optional
+        The checked vehicle-file contents it was built from (None when built in Python).
     """
 
     name: str
@@ -76,7 +145,13 @@ class Vehicle:
         (their ``map_extrapolation`` or ``table_extrapolation`` rule), the engine map's tolerated
         dips of CO2 with rising torque (:func:`~workbench.models.components.co2_dips`), and the gearbox maps' rule
         (where it was used over a cycle, :class:`~workbench.models.longitudinal.RequiredTorques`
-        ``notes`` say)."""
+        ``notes`` say).
+
+        Returns
+        -------
+        list of str
+            One line per extension, dip or interpolation note (empty: the maps are used within their data).
+        """
         out = []
         for label, part in (("engine map", self.engine), ("motor map", self.motor), ("battery table", self.battery)):
             if part is not None and part.extrapolated:
@@ -111,21 +186,23 @@ class Vehicle:
 
     @property
     def is_hybrid(self) -> bool:
+        """Whether the vehicle has a motor and a battery."""
         return self.motor is not None and self.battery is not None
 
     @property
     def n_gears(self) -> int:
+        """The number of gears."""
         return len(self.gear_ratios)
 
     @property
     def engine_side_inertia_kg_m2(self) -> float:
-        """J_en of eq. 2.4: 'engines + clutches', on the gearbox input shaft, clutch1 closed."""
+        """J_en of eq. 2.4 [kg m^2]: 'engines + clutches', on the gearbox input shaft, clutch1 closed."""
         return self.engine.inertia_kg_m2 + self.decoupled_inertia_kg_m2
 
     @property
     def decoupled_inertia_kg_m2(self) -> float:
-        """What stays on the gearbox input shaft with clutch1 open: the clutches and the motor
-        (its inertia times the square of its ratio)."""
+        """What stays on the gearbox input shaft with clutch1 open [kg m^2]: the clutches and the
+        motor (its inertia times the square of its ratio)."""
         j = self.extra_inertia_kg_m2
         if self.motor is not None:
             j += self.motor.inertia_kg_m2 * self.motor_ratio ** 2
@@ -133,7 +210,22 @@ class Vehicle:
 
     def with_battery_strings(self, factor: float) -> "Vehicle":
         """The same vehicle with ``factor`` times the battery strings in parallel (see Battery.scaled).
-        Its name tells the new capacity: "..., 6 Ah NiMH" becomes "..., 12 Ah NiMH (battery x2)"."""
+        Its name tells the new capacity: "..., 6 Ah NiMH" becomes "..., 12 Ah NiMH (battery x2)".
+
+        Parameters
+        ----------
+        factor : float
+            The strings in parallel relative to now (2: twice the capacity and current limits).
+
+        Returns
+        -------
+        Vehicle
+
+        Raises
+        ------
+        InputError
+            The vehicle has no battery, or ``factor`` is not a positive finite number.
+        """
         if self.battery is None:
             raise InputError(self.name, "battery", "a vehicle without a battery cannot scale it")
         import numbers
@@ -151,7 +243,26 @@ class Vehicle:
         """The vehicle file of this vehicle (as loaded, or as a design variant made it), as text;
         written to ``path`` too if given (never over an existing file unless ``overwrite``).
         Component files are named so that the new file finds them: by name where they are
-        shipped, else by their absolute path."""
+        shipped, else by their absolute path.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path, optional
+            Where to write the file (atomically); None: only return the text.
+        overwrite : bool
+            Write over an existing file at ``path``.
+
+        Returns
+        -------
+        str
+            The TOML text.
+
+        Raises
+        ------
+        InputError
+            The vehicle was built, or changed after loading, in Python (its file would describe
+            another vehicle), or ``path`` exists and ``overwrite`` is False.
+        """
         import json
 
         from .schema import FREE_SECTIONS, VEHICLE_SCHEMA
@@ -204,11 +315,36 @@ class Vehicle:
 
     @staticmethod
     def names() -> list[str]:
-        """The shipped vehicles."""
+        """The shipped vehicles.
+
+        Returns
+        -------
+        list of str
+            The names of the vehicle files of ``maps/`` (without ``.toml``), sorted.
+        """
         return sorted(p.stem for p in MAPS_DIR.glob("*.toml"))
 
     @classmethod
     def load(cls, name_or_path: str | Path = DEFAULT_VEHICLE) -> "Vehicle":
+        """Load a shipped vehicle by name or a vehicle file (TOML) by path, with its component files.
+
+        Parameters
+        ----------
+        name_or_path : str or pathlib.Path
+            A shipped vehicle's name (:meth:`names`; default: the natural-gas hybrid wagon), or
+            the path of a vehicle file.
+
+        Returns
+        -------
+        Vehicle
+
+        Raises
+        ------
+        InputError
+            Neither a name nor a path, a folder, an unknown name (the message lists the shipped
+            ones), a missing file, a file that is not UTF-8 TOML, or a file or component file
+            that breaks a rule, naming the file, the key and the reason.
+        """
         if not isinstance(name_or_path, (str, Path)) or not str(name_or_path).strip():
             raise InputError(repr(name_or_path), "vehicle", "is neither a vehicle name nor a vehicle file")
         path = Path(name_or_path)
