@@ -51,7 +51,75 @@ class OptimizationResult:
     """Trajectories (per step, shape (n,) unless stated), summary and settings.
 
     ``summary()`` gives the figures, ``to_dataframe()`` the time series, ``plot()`` the figure of
-    the paper's Fig. 6-1 (needs the notebooks extra)."""
+    the paper's Fig. 6-1 (needs the notebooks extra).
+
+    Built by :func:`build_result` from a solver's or a strategy's decisions; torques at the
+    gearbox input unless they are a machine's own.
+
+    Parameters
+    ----------
+    vehicle_name : str
+        The vehicle's name.
+    cycle_name : str
+        The cycle's name.
+    method : str
+        The solver or the strategy that made it.
+    settings : Settings
+        The settings it was solved at (the SoC resolution fixed).
+    time_s : numpy.ndarray
+        The start time of each step [s].
+    speed_mps : numpy.ndarray
+        The vehicle speed of each step [m/s].
+    gear : numpy.ndarray of int
+        The gear of each step, 0 in neutral (standstill).
+    mode : numpy.ndarray of int
+        :class:`~workbench.models.powertrain.Mode` of each step: what the clutches and machines do.
+    operation : numpy.ndarray of int
+        :class:`~workbench.models.powertrain.Operation` of each step: what the result shows.
+    required_torque_nm : numpy.ndarray
+        The torque required at the gearbox input in the step's gear and mode (eq. 2.4) [N m];
+        0 at standstill.
+    motor_torque_nm : numpy.ndarray
+        The motor's torque at its shaft [N m], positive driving.
+    engine_torque_nm : numpy.ndarray
+        The engine's torque [N m].
+    engine_speed_radps : numpy.ndarray
+        The engine's speed where it is fuelled, else 0 [rad/s].
+    engine_on : numpy.ndarray of bool
+        The engine is fuelled.
+    battery_current_a : numpy.ndarray
+        The battery current [A], positive charging (eq. 2.10).
+    battery_power_w : numpy.ndarray
+        The battery terminal power [W], positive charging.
+    soc : numpy.ndarray
+        The SoC at every sample, shape (n + 1,).
+    co2_g_per_s : numpy.ndarray
+        The CO2 flow of each step [g/s].
+    friction_brake_torque_nm : numpy.ndarray
+        The torque the friction brakes take, at the gearbox input [N m] (not negative).
+    gearbox_speed_radps : numpy.ndarray
+        The gearbox-input speed of the chosen gear (0 in neutral) [rad/s].
+    motor_speed_radps : numpy.ndarray
+        The motor's speed [rad/s] (0 with the machines off at standstill).
+    motor_off : numpy.ndarray of bool
+        The motor without current (standstill off, friction braking, engine alone).
+    distance_m : float
+        The distance driven [m].
+    runtime_s : float
+        The wall time the result took [s].
+    counts : dict
+        Figures of the solve (steps, states, replayed final SoC, level current, ...).
+    assumptions : list of str
+        The model's and the method's assumptions and the data notes.
+    reference : dict
+        The conventional reference car's CO2 (:func:`~workbench.models.conventional.reference_co2`).
+    decision_tables : object
+        The exact method's DecisionTables for continuations (None otherwise).
+    error_estimate_g_per_km : float, optional
+        The one-sided discretisation error bound [g/km] (:func:`workbench.solvers.optimize.estimate_error`).
+    resolution_study : list of dict
+        The study behind it: ``soc_levels``, ``level_current_a``, ``co2_g_per_km`` per row, finest first.
+    """
 
     vehicle_name: str
     cycle_name: str
@@ -138,10 +206,18 @@ class OptimizationResult:
 
     @property
     def co2_g(self) -> float:
+        """The CO2 of the whole cycle [g]."""
         return float(np.sum(self.co2_g_per_s) * self.settings.step_s)
 
     @property
     def co2_g_per_km(self) -> float:
+        """The CO2 per distance [g/km].
+
+        Raises
+        ------
+        InputError
+            The vehicle never moves (no distance).
+        """
         if not self.distance_m > 0:  # a standstill-only trace: the grams are a result, a figure per km is not
             raise InputError(self.cycle_name, "distance", "the vehicle never moves: no distance, so no g CO2/km "
                              f"(the CO2 is {self.co2_g:.3f} g)")
@@ -149,9 +225,18 @@ class OptimizationResult:
 
     @property
     def cumulative_co2_g(self) -> np.ndarray:
+        """The CO2 up to the end of each step [g], shape (n,)."""
         return np.cumsum(self.co2_g_per_s) * self.settings.step_s
 
     def mode_shares(self) -> dict:
+        """The share of time and of gearbox-input energy of each operation.
+
+        Returns
+        -------
+        dict
+            Operation label -> {"time_share", "energy_share"} (fractions; the energy is
+            |required torque x gearbox speed| dt, the steps in neutral counting none).
+        """
         dt = self.settings.step_s
         energy = np.abs(self.required_torque_nm * np.where(self.gear > 0, self.gearbox_speed_radps, 0.0)) * dt
         total_e = energy.sum() or 1.0
@@ -169,14 +254,35 @@ class OptimizationResult:
 
     @property
     def engine_starts(self) -> int:
+        """Steps whose engine is fuelled after a step where it was not."""
         return int(np.sum(self.engine_on[1:] & ~self.engine_on[:-1]))
 
     def engine_points(self) -> tuple[np.ndarray, np.ndarray]:
-        """Speed and torque of the running engine in every step it runs."""
+        """Speed and torque of the running engine in every step it runs.
+
+        Returns
+        -------
+        speed_radps : numpy.ndarray
+            The engine's speed [rad/s].
+        torque_nm : numpy.ndarray
+            The engine's torque [N m].
+        """
         on = self.engine_on
         return self.engine_speed_radps[on], self.engine_torque_nm[on]
 
     def summary(self) -> dict:
+        """The result's figures, as the CLI and the JSON export show them.
+
+        Returns
+        -------
+        dict
+            Vehicle, cycle and method; ``co2_g_per_km`` [g/km] (None without distance), ``co2_g``
+            [g], ``distance_km`` [km]; the SoC at the start and end, its least and largest, the
+            replayed final SoC; the runtime [s], the resolution (``soc_levels``,
+            ``level_current_a`` [A], ``step_s`` [s]), the window and end rule; gear shifts (and per
+            minute), engine starts, :meth:`mode_shares`, the counts, the error estimate [g/km] and
+            what it means, the resolution study, the kinematics and whether the gears were prescribed.
+        """
         s = self.settings
         minutes = len(self.time_s) * s.step_s / 60.0
         return {
@@ -195,6 +301,16 @@ class OptimizationResult:
         }
 
     def to_dataframe(self):
+        """The time series, one row per step.
+
+        Returns
+        -------
+        pandas.DataFrame
+            ``time_s`` [s], ``speed_kmh`` [km/h], gear, operation (``mode``) and Mode
+            (``control_mode``) names, the torques [N m], the engine and motor speeds [rpm],
+            ``engine_on``, ``motor_off``, ``battery_current_a`` [A], ``battery_power_w`` [W], the SoC
+            at the start and end of the step, ``co2_g_per_s`` [g/s] and ``cumulative_co2_g`` [g].
+        """
         import pandas as pd
 
         return pd.DataFrame({
@@ -211,10 +327,39 @@ class OptimizationResult:
         })
 
     def to_json_dict(self) -> dict:
+        """The result as plain data: what :meth:`to_json` writes.
+
+        Returns
+        -------
+        dict
+            ``summary`` (:meth:`summary`), ``reference``, ``settings`` (the fields), ``assumptions``
+            and ``time_series`` (:meth:`to_dataframe`, column -> list).
+        """
         return {"summary": self.summary(), "reference": self.reference, "settings": asdict(self.settings),
                 "assumptions": self.assumptions, "time_series": self.to_dataframe().to_dict(orient="list")}
 
     def to_json(self, path=None, indent=1) -> str:
+        """The result as JSON text (no NaN: strict JSON), written to ``path`` too if given.
+
+        Parameters
+        ----------
+        path : str or pathlib.Path, optional
+            A file to write, atomically (a complete file or none; an existing file is replaced).
+        indent : int
+            The JSON indentation.
+
+        Returns
+        -------
+        str
+            The JSON text of :meth:`to_json_dict`.
+
+        Raises
+        ------
+        ValueError
+            A figure is NaN or infinite (strict JSON has none).
+        OSError
+            ``path`` is a folder or cannot be written (the message names it; nothing is left half-written).
+        """
         text = json.dumps(self.to_json_dict(), indent=indent, default=_json_default, allow_nan=False)
         if path is not None:
             write_text_atomically(path, text)
