@@ -18,7 +18,28 @@ from .solvers import METHODS, OptimizationResult, Settings, optimize, replay
 
 
 def sweep(*args, **kwargs):
-    """A design study: see :func:`workbench.studies.design.sweep` (imported on first use)."""
+    """A design study: see :func:`workbench.studies.design.sweep` (imported on first use).
+
+    The ``studies`` layer is imported only when this is called, so that ``import workbench``
+    stays models and solvers.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        The arguments of :func:`workbench.studies.design.sweep` (vehicle, cycles, vary, settings,
+        scheduler, workers, out, store, progress and Settings fields).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (variant, cycle), as :func:`workbench.studies.design.sweep`.
+
+    Raises
+    ------
+    InputError
+        As :func:`workbench.studies.design.sweep`: bad arguments, a value that makes no valid
+        vehicle, a study estimated beyond the limits.
+    """
     from .studies.design import sweep as _sweep
 
     return _sweep(*args, **kwargs)

@@ -141,7 +141,41 @@ def check_resampling(vehicle: Vehicle, cycle: DriveCycle, resampled: DriveCycle,
 
 
 def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None = None, kinematics: str = "mean") -> RequiredTorques:
-    """Eqs. 2.1-2.5 on every step of the cycle, in every gear; ``kinematics``: see the module."""
+    """Eqs. 2.1-2.5 on every step of the cycle, in every gear; ``kinematics``: see the module.
+
+    The driving force (eq. 2.1) gives the wheel torque (eq. 2.2), the driveline the gearbox-input
+    torque (eq. 2.3, or the vehicle's efficiency map), the engine side's inertia the required
+    torque (eq. 2.4, with clutch1 closed and open) and the ratios the speeds (eq. 2.5).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (its mass, road load, wheels, gears and inertias).
+    cycle : DriveCycle
+        The cycle.
+    step_s : float, optional
+        The time step [s]; None: the cycle's own samples (evenly spaced). Otherwise the cycle is
+        resampled to it.
+    kinematics : str
+        "mean" (the mean speed and grade of each step) or "forward" (those at its start);
+        :data:`KINEMATICS`.
+
+    Returns
+    -------
+    RequiredTorques
+        Per step (n = samples - 1) and per gear: the required torque [N m] and speed [rad/s] at
+        the gearbox input, with the step's speed [m/s], acceleration [m/s^2], grade [m/m], force
+        [N], wheel torque [N m] and speed [rad/s], standstill, and the distance [m].
+
+    Raises
+    ------
+    InputError
+        An unknown ``kinematics``, a step that is not a positive finite number, a step so coarse
+        that it smooths the cycle's accelerations away, or a gearbox efficiency map that cannot
+        give an input torque a step needs.
+    ValueError
+        ``step_s`` None on a cycle that is not evenly sampled.
+    """
     if kinematics not in KINEMATICS:
         raise InputError("required_torques", "kinematics", f"{kinematics!r} is not one of {list(KINEMATICS)}")
     if step_s is not None:
@@ -268,7 +302,25 @@ def max_gearbox_torque_nm(vehicle: Vehicle, gearbox_speed_radps):
 
 
 def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
-    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque."""
+    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque.
+
+    Below idle speed the engine gives its idle-speed torque (clutch1 slipping); a step that
+    needs no traction is driveable in every gear a machine can turn, a standstill step in every gear.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle (hybrid or conventional).
+    req : RequiredTorques
+        The required torques of the cycle (:func:`required_torques`).
+
+    Returns
+    -------
+    Driveability
+        Per step and gear, shape (n, n_gears): ``engine_ok`` and ``motor_ok`` (the machine can
+        turn at that speed), ``driveable``, and ``max_torque_nm``, the largest torque at the
+        gearbox input [N m].
+    """
     t_max, engine_ok, motor_ok = max_gearbox_torque_nm(vehicle, req.speed_radps)
     traction = req.torque_nm > 0
     can_spin = engine_ok | motor_ok
@@ -294,7 +346,22 @@ def check_driveable(vehicle: Vehicle, req: RequiredTorques, cycle_name: str, bad
 
 
 def torque_summary(vehicle: Vehicle, req: RequiredTorques):
-    """Per gear: share of moving time driveable, peak required torque, peak speed (a DataFrame)."""
+    """Per gear: share of moving time driveable, peak required torque, peak speed (a DataFrame).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle.
+    req : RequiredTorques
+        The required torques of the cycle (:func:`required_torques`).
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per gear: ``gear``, ``overall_ratio``, ``driveable_share_of_moving_time``,
+        ``peak_required_torque_nm`` and ``min_required_torque_nm`` [N m] over the moving steps,
+        and ``peak_speed_rpm`` [rpm] at the gearbox input.
+    """
     import pandas as pd
 
     d = driveability(vehicle, req)

@@ -65,6 +65,7 @@ class Operation(IntEnum):
 
     @property
     def label(self) -> str:
+        """The operation's name in lower case ("load_point_shift"), as tables and figures show it."""
         return self.name.lower()
 
 

@@ -110,6 +110,42 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     the resolution is halved twice (see :func:`estimate_error`); its SoC and CO2 are checked by a
     forward replay of its decisions (``soc_final_replayed``), and a result that does not replay is
     an error, never a result.
+
+    Parameters
+    ----------
+    vehicle : Vehicle or str, optional
+        The hybrid, or the name or path of its vehicle file (default: the shipped natural-gas
+        hybrid wagon).
+    cycle : DriveCycle or str
+        The cycle, or the name or path of a cycle file.
+    settings : Settings, optional
+        The solver's options and the problem posed (default: ``Settings()``).
+    progress : callable, optional
+        Takes a line of text: what the run does, for long runs.
+    with_reference : bool
+        Attach the CO2 of the conventional car the vehicle file names (``result.reference``).
+    converge_g_per_km : float, optional
+        Refine (double the levels) until the error estimate is at most this [g/km] (or the level
+        limit MAX_LEVELS is reached).
+    **overrides
+        Settings fields that replace those of ``settings``.
+
+    Returns
+    -------
+    OptimizationResult
+        The least-CO2 operation, its CO2 [g/km] with the error estimate, and the replayed final SoC.
+
+    Raises
+    ------
+    InputError
+        A vehicle or cycle that cannot be loaded, a conventional vehicle, bad settings or an
+        unknown override, a problem beyond the time, memory, step or level limits, a cycle no gear
+        can drive, or a non-positive ``converge_g_per_km`` or a ``progress`` that is not callable.
+    InfeasibleError
+        No operation keeps the battery's limits, the SoC window and the end condition (the
+        message names the step and the constraint).
+    ReplayError
+        The result's decisions do not replay through the model (never returned as a result).
     """
     started = time.perf_counter()
     if converge_g_per_km is not None and (isinstance(converge_g_per_km, bool) or not isinstance(converge_g_per_km, (int, float))
@@ -369,5 +405,25 @@ def check_replay(problem: Problem, result: OptimizationResult):
 
 
 def replay(vehicle: Vehicle, cycle: DriveCycle, result: OptimizationResult) -> dict:
-    """Run the result's decisions forward through the models (see :func:`replay_decisions`)."""
+    """Run the result's decisions forward through the models (see :func:`replay_decisions`).
+
+    Battery power from the power train (eq. 2.6 and the auxiliaries), the current and SoC from
+    eqs. 2.10 and 2.8 at the SoC reached so far, the CO2 from the engine map.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The vehicle the result was computed for.
+    cycle : DriveCycle
+        Its cycle.
+    result : OptimizationResult
+        Its gear, mode and motor torque of every step, its settings and initial SoC are used.
+
+    Returns
+    -------
+    dict
+        ``soc`` (every sample, shape (n + 1,)), ``battery_current_a`` [A] and ``co2_g_per_s``
+        [g/s] per step, ``co2_g`` [g], ``distance_m`` [m], and ``first_limit_broken`` (the first
+        step whose current breaks the battery's limits, or None).
+    """
     return replay_decisions(prepare(vehicle, cycle, result.settings, check=False), result)

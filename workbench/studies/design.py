@@ -233,6 +233,9 @@ def sweep(vehicle: Vehicle | str | None = None, cycles=("NEDC",), vary: dict | N
         Another result store folder (default ``<out>/tasks``; none without ``out``).
     progress : bool
         The estimate and a progress bar on stderr.
+    **overrides
+        Settings fields that replace those of ``settings`` (``soc_levels=500``); an unknown name
+        is an InputError with the nearest one.
 
     Returns
     -------
