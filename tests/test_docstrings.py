@@ -3,7 +3,8 @@
 The API is what a user imports from ``workbench`` (its ``__all__``, with the public methods and
 properties of its classes) and the extension points a maintainer works with: the contract suites
 (:mod:`workbench.contracts`), the two registries, the :class:`~workbench.solvers.base.Solver`
-base class with :func:`~workbench.solvers.base.end_window` and
+base class with what it takes and gives (``Problem``, ``Trajectory``),
+:func:`~workbench.solvers.base.end_window` and
 :func:`~workbench.solvers.base.final_values`, the terminal values
 (:mod:`workbench.solvers.values`), the strategy base class and the simulator
 (:mod:`workbench.control.simulator`) and the design study
@@ -30,22 +31,24 @@ import pytest
 
 import workbench
 
-# The objects in components.py are being rewritten by another part of issue 21 at the same
-# time; their docstrings follow after the merge (strict: the test says when they are complete).
+# Battery, Engine and Motor live in workbench/models/components.py, which the compiled-physics and
+# second-battery-model parts of issue 21 (points 1-2) rewrite at the same time as this test was
+# written: their docstrings are added after those branches are merged. Strict: once an object's
+# docstrings are complete its test XPASSes and fails, so the entry here must go.
+_AFTER_MERGE = ("docstrings added after the merge of the compiled-physics and battery-model parts of issue 21 "
+                "(components.py is edited there); remove this entry when they are complete")
 KNOWN_GAPS = {
-    "workbench.models.components.Battery": "docstrings added after the merge of the battery-model part of issue 21 "
-                                           "(components.py is edited there)",
-    "workbench.models.components.Engine": "docstrings added after the merge of the compiled-physics part of issue 21 "
-                                          "(components.py is edited there)",
-    "workbench.models.components.Motor": "docstrings added after the merge of the compiled-physics part of issue 21 "
-                                         "(components.py is edited there)",
+    "workbench.models.components.Battery": _AFTER_MERGE,
+    "workbench.models.components.Engine": _AFTER_MERGE,
+    "workbench.models.components.Motor": _AFTER_MERGE,
 }
 
 #: modules whose every public function and class (defined there) is API
 WHOLE_MODULES = ("workbench.contracts", "workbench.solvers.registry", "workbench.control.registry",
                  "workbench.solvers.values", "workbench.control.simulator")
 #: single objects of other modules ("module:name")
-SINGLE_OBJECTS = ("workbench.solvers.base:Solver", "workbench.solvers.base:end_window",
+SINGLE_OBJECTS = ("workbench.solvers.base:Solver", "workbench.solvers.base:Problem", "workbench.solvers.base:Trajectory",
+                  "workbench.solvers.base:end_window",
                   "workbench.solvers.base:final_values", "workbench.control.strategies:Strategy",
                   "workbench.studies.design:sweep")
 

@@ -19,6 +19,28 @@ from .settings import Settings
 
 @dataclass(frozen=True)
 class Problem:
+    """What every solver and the simulator work on, prepared once by
+    :func:`workbench.solvers.optimize.prepare` (frozen; a coarser solve is
+    ``dataclasses.replace(problem, settings=...)``).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The hybrid, checked by the rules of a vehicle file.
+    cycle : DriveCycle
+        The cycle or route.
+    settings : Settings
+        Validated, with the SoC resolution fixed (``soc_levels`` set) and the method chosen.
+    required : RequiredTorques
+        The required torques and speeds of every step in every gear (eqs. 2.1-2.5).
+    windows : PowertrainWindows
+        The power train's rules for every step, column and mode (ch. 4): torque windows,
+        battery power and CO2 flow of a decision.
+    shared : dict
+        A place for tables that do not depend on the resolution (not compared, not shown; no
+        built-in solver fills it at present).
+    """
+
     vehicle: Vehicle
     cycle: DriveCycle
     settings: Settings
@@ -28,6 +50,7 @@ class Problem:
 
     @property
     def soc_grid(self) -> np.ndarray:
+        """The SoC levels soc_min + k delta_soc, k = 0..soc_levels, shape (soc_levels + 1,)."""
         s = self.settings
         return s.soc_min + s.delta_soc * np.arange(s.soc_levels + 1)
 
@@ -38,7 +61,13 @@ class Problem:
         return int(round((s.initial_soc - s.soc_min) / s.delta_soc))
 
     def check_initial_on_a_level(self):
-        """InputError unless the initial SoC is a level (the exact method's transitions land on levels)."""
+        """InputError unless the initial SoC is a level (the exact method's transitions land on levels).
+
+        Raises
+        ------
+        InputError
+            The initial SoC lies more than 1e-9 from every level.
+        """
         s = self.settings
         if abs(self.soc_grid[self.initial_level] - s.initial_soc) > 1e-9:
             from ..errors import InputError
@@ -50,7 +79,35 @@ class Problem:
 
 @dataclass
 class Trajectory:
-    """The decisions of every step (shape (n,), SoC (n+1,)) and what they cost."""
+    """The decisions of every step (shape (n,), SoC (n+1,)) and what they cost: what
+    :meth:`Solver.solve` returns; :func:`workbench.solvers.result.build_result` makes the result.
+
+    Parameters
+    ----------
+    column : numpy.ndarray of int
+        The gear index of each step (gear - 1), or the neutral column n_gears at standstill.
+    mode : numpy.ndarray of int
+        The :class:`~workbench.models.powertrain.Mode` of each step.
+    motor_torque_nm : numpy.ndarray
+        The motor's torque at its shaft [N m].
+    battery_current_a : numpy.ndarray
+        The battery current [A], positive charging (eq. 2.10).
+    battery_power_w : numpy.ndarray
+        The battery terminal power [W], positive charging.
+    soc : numpy.ndarray
+        The SoC at every sample, shape (n + 1,).
+    co2_g : numpy.ndarray
+        The CO2 of each step [g].
+    objective_g : float
+        What the solver minimised [g]: the CO2, plus the driveability penalties where there are any.
+    counts : dict
+        The solver's own figures (levels, transitions, ...), copied into the result's counts.
+    rounded : numpy.ndarray of bool, optional
+        The steps where the solver used its rounding rule (the exact method's fixed currents
+        rounded to a level); None: none.
+    decision_tables : object
+        The exact method's DecisionTables for continuations (None otherwise).
+    """
 
     column: np.ndarray            # gear index, or the neutral column G at standstill
     mode: np.ndarray              # workbench.models.powertrain.Mode
