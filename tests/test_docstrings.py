@@ -25,6 +25,7 @@ import enum
 import importlib
 import inspect
 import re
+import sys
 import textwrap
 
 import pytest
@@ -294,6 +295,7 @@ def _params():
     return params
 
 
+@pytest.mark.skipif(sys.flags.optimize >= 2, reason="python -OO strips the docstrings")
 @pytest.mark.parametrize("obj", _params())
 def test_every_public_object_has_a_numpy_style_docstring_with_units(obj):
     problems = problems_of(obj)
