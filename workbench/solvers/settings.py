@@ -64,8 +64,8 @@ class Settings:
         A name in :data:`workbench.solvers.registry.METHODS`; None: 'mixed' ('exact' where the
         driveability terms need the augmented DP).
     voltage_blocks : int, optional
-        The level methods' SoC blocks in which the battery's U_i and R_i are held (eq. 2.10);
-        None: one per 0.01 of SoC.
+        The level methods' blocks of neighbouring SoC levels, in each of which the battery's U_i
+        and R_i (eq. 2.10) are those at the block's centre; None: one per 0.01 of SoC.
     torque_points : int
         The grid method's motor-torque control points per gear.
     shift_penalty_g : float
