@@ -447,15 +447,28 @@ class Engine:
         """CO2 flow of the engine at its shaft torque. Vectorised. At negative torque: 0 (fuel
         cut-off), or with ``fuel_cut_off = 'drag_torque'`` the flow at 0 N m times (1 + T / T_drag)
         down to -T_drag, 0 below: a Willans line, the fuel falling linearly with the torque until
-        the engine absorbs its own drag unfuelled (no map has points below 0 N m)."""
+        the engine absorbs its own drag unfuelled (no map has points below 0 N m).
+
+        The compiled rule :func:`workbench.models.machine_model.co2_rate_g_per_s` (the kernels'),
+        point by point."""
+        from .machine_model import co2_rates_g_per_s, vectorised
+
         s = np.asarray(speed_radps, float)
-        t = np.asarray(torque_nm, float)
-        fuelled = bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, np.maximum(t, 0))
-        if self.fuel_cut_off != "drag_torque":
-            return np.where(t < 0, 0.0, fuelled)
-        drag = self.drag_nm(s)
-        share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)  # no fuel at -T_drag
-        return np.where(t < 0, fuelled * share, fuelled)
+        drag_cut = self.fuel_cut_off == "drag_torque"
+        drag = self.drag_nm(s) if drag_cut else np.zeros_like(s)
+        return vectorised(co2_rates_g_per_s, self.map_model, s, torque_nm, drag, flag=drag_cut)
+
+    @property
+    def map_model(self):
+        """The CO2 map as the compiled rules take it (:class:`workbench.models.machine_model.MachineMap`),
+        built once per engine."""
+        cached = self.__dict__.get("_map_model")
+        if cached is None:
+            from .machine_model import machine_map
+
+            cached = machine_map(self.speed_radps, self.torque_nm, self.co2_g_per_s)
+            self.__dict__["_map_model"] = cached  # a frozen dataclass: set past __setattr__ (replace() drops it)
+        return cached
 
     @property
     def idle_co2_g_per_s(self) -> float:
@@ -740,8 +753,23 @@ class Motor:
         return (1 - a) * self.current_a[i] + a * self.current_a[i + 1]
 
     def current_a_at(self, speed_radps, torque_nm):
-        """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised."""
-        return bilinear(self.speed_radps, self.torque_nm, self.current_a, speed_radps, torque_nm)
+        """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised: the compiled rule
+        :func:`workbench.models.machine_model.motor_current_a` (the kernels') point by point."""
+        from .machine_model import motor_currents_a, vectorised
+
+        return vectorised(motor_currents_a, self.map_model, speed_radps, torque_nm)
+
+    @property
+    def map_model(self):
+        """The current map as the compiled rules take it (:class:`workbench.models.machine_model.MachineMap`),
+        built once per motor."""
+        cached = self.__dict__.get("_map_model")
+        if cached is None:
+            from .machine_model import machine_map
+
+            cached = machine_map(self.speed_radps, self.torque_nm, self.current_a)
+            self.__dict__["_map_model"] = cached  # a frozen dataclass: set past __setattr__ (replace() drops it)
+        return cached
 
     def efficiency(self, speed_radps, torque_nm):
         """Mechanical over electrical power when motoring (0 where no mechanical power is given)."""
@@ -769,15 +797,22 @@ class Motor:
 
         Exact on the bilinear map: at a fixed speed the map is piecewise linear in torque and
         strictly rising, so the inverse is piecewise linear too. NaN where the current lies outside
-        what the motor can draw or give back at that speed.
+        what the motor can draw or give back at that speed. The compiled rules of the kernels:
+        the row of :func:`workbench.models.machine_model.fill_motor_row` between the limits,
+        inverted by :func:`~workbench.models.machine_model.motor_torque_from_current_nm`.
         """
+        from .machine_model import fill_motor_row, motor_torque_from_current_nm, speed_cell
+
         s = np.atleast_1d(np.asarray(speed_radps, float))
         cur = np.atleast_1d(np.asarray(current_a, float))
         s, cur = np.broadcast_arrays(s, cur)
         out = np.empty(s.shape)
+        m = self.map_model
+        tq, cu = np.empty(len(self.torque_nm) + 2), np.empty(len(self.torque_nm) + 2)
         for idx, (speed, c) in enumerate(zip(s.ravel(), cur.ravel())):
-            t, i = self.inversion_points(speed)
-            out.flat[idx] = np.interp(c, i, t) if i[0] <= c <= i[-1] else np.nan
+            i, a = speed_cell(m, float(speed))
+            count = fill_motor_row(m, i, a, float(self.min_torque_nm(speed)), float(self.max_torque_nm(speed)), tq, cu)
+            out.flat[idx] = motor_torque_from_current_nm(tq, cu, count, float(c))
         return out
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from ..units import RPM_PER_RAD_PER_S
 from .longitudinal import RequiredTorques
+from .machine_model import EngineRows, MotorRows
 from .vehicle import Vehicle
 
 if TYPE_CHECKING:  # annotations only
@@ -107,21 +108,6 @@ class KernelWindows(NamedTuple):
     required_nm: np.ndarray          # (n, C, M) torque the machines deliver at the gearbox input
     engine_max_nm: np.ndarray        # (n, C) full-load torque of the coupled engine (0 where it cannot run)
     standstill: np.ndarray           # (n,) bool
-
-
-class MotorRows(NamedTuple):
-    """The current map at each step's motor speed: piecewise linear in torque between the limits."""
-
-    torque_nm: np.ndarray            # (n, C, P) increasing torque points
-    current_a: np.ndarray            # (n, C, P) current at those points (strictly increasing)
-    count: np.ndarray                # (n, C) valid points
-
-
-class EngineRows(NamedTuple):
-    """The CO2 map at each step's engine speed, over the map's torque axis."""
-
-    torque_nm: np.ndarray            # (E,)
-    co2_g_per_s: np.ndarray          # (n, C, E)
 
 
 @dataclass(frozen=True)
@@ -502,7 +488,7 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
         motor_speed_radps=w_m, engine_speed_radps=w_ce, motor_turns=motor_turns, engine_turns=engine_turns,
         engine_max_torque_nm=tce_max, motor_min_torque_nm=t_gen, motor_max_torque_nm=t_mot, required_torque_nm=t_req,
         allowed=allowed, motor_lo_nm=lo, motor_hi_nm=hi, motor_rows=_motor_rows(motor, w_m_c, t_gen, t_mot),
-        engine_rows=EngineRows(engine.torque_nm.copy(), _engine_rows(engine, np.minimum(w_ce, engine.max_speed_radps))))
+        engine_rows=_engine_rows(engine, np.minimum(w_ce, engine.max_speed_radps)))
 
 
 def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, time_s) -> PowertrainWindows:
@@ -538,27 +524,29 @@ def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, t
 
 
 def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:
-    """The current map's row at each motor speed, restricted to the torque limits."""
-    grid = motor.torque_nm
-    P = len(grid) + 2
-    tq = np.empty(w_m.shape + (P,))
-    tq[..., 0] = t_gen
-    tq[..., 1:-1] = np.clip(grid, t_gen[..., None], t_mot[..., None])
-    tq[..., -1] = t_mot
-    tq = np.sort(tq, axis=-1)
-    rows = motor.current_row_a(w_m)
-    j = np.clip(np.searchsorted(grid, tq, side="right") - 1, 0, len(grid) - 2)
-    a = (tq - grid[j]) / (grid[j + 1] - grid[j])
-    r0 = np.take_along_axis(rows, j, axis=-1)
-    r1 = np.take_along_axis(rows, j + 1, axis=-1)
-    return MotorRows(tq, r0 + a * (r1 - r0), np.full(w_m.shape, P, np.int64))
+    """The current map with the speed cell of each motor speed, and its row there between the
+    torque limits (the compiled rules of :mod:`.machine_model`)."""
+    from .machine_model import cells_of, motor_rows_fill
+
+    m = motor.map_model
+    cell, weight = cells_of(m, w_m)
+    P = len(m.torque_nm) + 2
+    tq = np.empty((cell.size, P))
+    cu = np.empty((cell.size, P))
+    count = np.empty(cell.size, np.int64)
+    motor_rows_fill(m, cell.reshape(-1), weight.reshape(-1), np.ascontiguousarray(t_gen, float).reshape(-1),
+                    np.ascontiguousarray(t_mot, float).reshape(-1), tq, cu, count)
+    shape = w_m.shape
+    return MotorRows(m, cell, weight, tq.reshape(shape + (P,)), cu.reshape(shape + (P,)), count.reshape(shape))
 
 
-def _engine_rows(engine, w_ce):
-    s = engine.speed_radps
-    i = np.clip(np.searchsorted(s, w_ce, side="right") - 1, 0, len(s) - 2)
-    a = ((w_ce - s[i]) / (s[i + 1] - s[i]))[..., None]
-    return (1 - a) * engine.co2_g_per_s[i] + a * engine.co2_g_per_s[i + 1]
+def _engine_rows(engine, w_ce) -> EngineRows:
+    """The CO2 map with the speed cell of each engine speed (:func:`.machine_model.speed_cell`)."""
+    from .machine_model import cells_of
+
+    m = engine.map_model
+    cell, weight = cells_of(m, w_ce)
+    return EngineRows(m, cell, weight)
 
 
 # =============================================================================================

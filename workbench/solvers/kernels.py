@@ -6,7 +6,9 @@ unseen, and no kernel takes more than 13 arguments (tests/test_kernels.py); the 
 step, column and mode come from :mod:`workbench.models.powertrain`. No rule of the physics is
 written here: a battery current, a SoC step or a limit comes from
 :mod:`workbench.models.battery_model`, asked of the pack at a SoC (``BatteryAt``: the kernels never
-read its voltage or resistance).
+read its voltage or resistance); a motor current, its inverse and a CO2 flow from
+:mod:`workbench.models.machine_model` (the maps' lookups the Python ``Motor`` and ``Engine`` call),
+the split and the inverter from :mod:`workbench.models.drive_model`.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current
                                     soc_after, soc_rate_per_s, within_limits)
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
-from ..models.compiled import interp_row as _interp_row
+from ..models.machine_model import co2_fuelled_g_per_s, motor_current_a, motor_torque_from_current_nm
 from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED, MOTOR_ENERGISED, Mode
 from .jit import kernel
 
@@ -117,11 +119,9 @@ def _window_currents(t, c, m, at, drive):
     """Battery currents at the two ends of a mode's motor-torque window: (at the upper torque, at
     the lower torque); the lower torque charges more. NaN where the pack cannot deliver."""
     win, motor, elec = drive.win, drive.motor, drive.elec
-    np_ = motor.count[t, c]
-    tq = motor.torque_nm[t, c]
-    cu = motor.current_a[t, c]
-    i_hi = current_from_power_a(at, battery_power_from_motor_w(elec, _interp_row(tq, cu, np_, win.motor_hi_nm[t, c, m])))
-    i_lo = current_from_power_a(at, battery_power_from_motor_w(elec, _interp_row(tq, cu, np_, win.motor_lo_nm[t, c, m])))
+    i, a = motor.cell[t, c], motor.weight[t, c]
+    i_hi = current_from_power_a(at, battery_power_from_motor_w(elec, motor_current_a(motor.map, i, a, win.motor_hi_nm[t, c, m])))
+    i_lo = current_from_power_a(at, battery_power_from_motor_w(elec, motor_current_a(motor.map, i, a, win.motor_lo_nm[t, c, m])))
     return i_hi, i_lo
 
 
@@ -136,8 +136,8 @@ def _transition(t, c, m, at, ik, drive, dt):
     pb = power_from_current_w(at, ik)
     if not power_within(at, pb):
         return INF, np.nan
-    te = _interp_row(motor.current_a[t, c], motor.torque_nm[t, c], motor.count[t, c],
-                     motor_current_from_battery_a(elec, pb))
+    te = motor_torque_from_current_nm(motor.torque_nm[t, c], motor.current_a[t, c], motor.count[t, c],
+                                      motor_current_from_battery_a(elec, pb))
     if np.isnan(te):
         return INF, np.nan
     if not ENGINE_FUELLED[m]:
@@ -145,8 +145,7 @@ def _transition(t, c, m, at, ik, drive, dt):
     tce = engine_torque_within_nm(engine_torque_from_split_nm(elec, win.required_nm[t, c, m], te), win.engine_max_nm[t, c])
     if np.isnan(tce):
         return INF, np.nan  # beyond the window: the engine would have to absorb torque, or give more than full load
-    ne = engine.torque_nm.shape[0]
-    return _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, min(tce, engine.torque_nm[ne - 1])) * dt, te
+    return co2_fuelled_g_per_s(engine.map, engine.cell[t, c], engine.weight[t, c], tce) * dt, te
 
 
 @kernel
@@ -172,7 +171,6 @@ def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, 
     win, engine, elec = drive.win, drive.engine, drive.elec
     n, n_cols, n_modes = win.allowed.shape
     n_blk = blocks.max_charge_current_a.shape[0]
-    ne = engine.torque_nm.shape[0]
     k_lo, k_hi = levels.k_lo, levels.k_hi
     n_eval = 0
     for t in range(t_start, t_end):
@@ -199,7 +197,8 @@ def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, 
                         if kb_lo <= k_off <= kb_hi:
                             cost = 0.0
                             if ENGINE_FUELLED[m]:
-                                cost = _interp_row(engine.torque_nm, engine.co2_g_per_s[t, c], ne, win.required_nm[t, c, m]) * dt
+                                cost = co2_fuelled_g_per_s(engine.map, engine.cell[t, c], engine.weight[t, c],
+                                                           win.required_nm[t, c, m]) * dt
                             n_eval += 1
                             _keep(out, t, b, k_off - k_lo, cost, c, 0.0, m, off_rounded)
                         continue

@@ -1,0 +1,223 @@
+"""The engine's CO2 map and the motor's current map: their lookups, written once and compiled.
+
+Both maps are tables over speed x torque, bilinear in between (the engine's CO2 flow from its
+map; the motor's current at U_meas, paper eq. 2.6). The rules here are what every user of a map
+calls: the Python :class:`~workbench.models.components.Engine` and
+:class:`~workbench.models.components.Motor` methods (through the vectorised wrappers at the end)
+and the solver kernels (through :class:`EngineRows` and :class:`MotorRows`, which hold a map with
+the speed cell of every step and column, found once by the same rule):
+
+* :func:`speed_cell` - the map's speed cell of a speed and the weight within it (the first step
+  of the bilinear lookup, done once per step and column for the kernels);
+* :func:`map_value` - the bilinear value of a map in a speed cell at a torque;
+* :func:`co2_fuelled_g_per_s` - the fuelled engine's CO2 flow at a torque >= 0 (the CO2 map);
+* :func:`co2_rate_g_per_s` - the CO2 flow at any torque: below 0 the fuel cut-off rule of
+  ``[engine] fuel_cut_off`` (none, or a Willans line down to minus the drag torque);
+* :func:`motor_current_a` - the motor's current I(T, n) at U_meas (eq. 2.6);
+* :func:`motor_torque_from_current_nm` - eq. 2.6 inverted at one speed: the torque of a current
+  on the map's row between the torque limits (piecewise linear and strictly rising, so exact and
+  unique), NaN outside.
+
+Both lookups clamp the speed and the torque to the map's axes (the vehicle's loader makes the maps
+cover what is asked: :func:`~workbench.models.components.cover_grid`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+
+from .compiled import interp_row, kernel
+
+
+class MachineMap(NamedTuple):
+    """A map over speed x torque as the compiled rules take it (writable float arrays)."""
+
+    speed_radps: np.ndarray   # (S,) increasing
+    torque_nm: np.ndarray     # (T,) increasing
+    values: np.ndarray        # (S, T): CO2 [g/s] of an engine, DC current [A at U_meas] of a motor
+
+
+class EngineRows(NamedTuple):
+    """The engine's CO2 map with the speed cell of every step's engine speed, (n, C)."""
+
+    map: MachineMap
+    cell: np.ndarray          # (n, C) int64: the speed cell (speed_cell)
+    weight: np.ndarray        # (n, C) the weight within it
+
+
+class MotorRows(NamedTuple):
+    """The motor's current map with the speed cell of every step's motor speed, and its row there
+    between the torque limits (for eq. 2.6 inverted): torque points and their currents."""
+
+    map: MachineMap
+    cell: np.ndarray          # (n, C) int64
+    weight: np.ndarray        # (n, C)
+    torque_nm: np.ndarray     # (n, C, P) increasing torque points: the limits and the map's torques between
+    current_a: np.ndarray     # (n, C, P) the current there (motor_current_a; strictly increasing)
+    count: np.ndarray         # (n, C) valid points
+
+
+def machine_map(speed_radps, torque_nm, values) -> MachineMap:
+    """A :class:`MachineMap` of writable float copies (numba compiles read-only arrays as another type)."""
+    return MachineMap(np.array(speed_radps, float), np.array(torque_nm, float), np.array(values, float))
+
+
+# =============================================================================================
+# The bilinear lookup
+# =============================================================================================
+@kernel
+def _last_at_or_below(x, xq):
+    """The last j with x[j] <= xq, within 0..len(x)-2 (numpy's searchsorted(side='right') - 1, clipped)."""
+    lo, hi = 0, x.shape[0]
+    while lo < hi:
+        mid = (lo + hi) >> 1
+        if xq >= x[mid]:
+            lo = mid + 1
+        else:
+            hi = mid
+    return min(max(lo - 1, 0), x.shape[0] - 2)
+
+
+@kernel
+def speed_cell(m, speed_radps):
+    """The map's speed cell i (speed_radps[i] <= speed < speed_radps[i+1]) of a speed clamped to the
+    map's axis, and the weight a in it: (i, a)."""
+    x = m.speed_radps
+    if np.isnan(speed_radps):  # NaN in, NaN out (as the numpy lookup)
+        return x.shape[0] - 2, np.nan
+    s = min(max(speed_radps, x[0]), x[x.shape[0] - 1])
+    i = _last_at_or_below(x, s)
+    return i, (s - x[i]) / (x[i + 1] - x[i])
+
+
+@kernel
+def map_value(m, i, a, torque_nm):
+    """The map bilinear in speed cell (i, a) at ``torque_nm`` (clamped to the torque axis):
+    (1-a)(1-b) z[i,j] + a(1-b) z[i+1,j] + (1-a) b z[i,j+1] + a b z[i+1,j+1]."""
+    if np.isnan(torque_nm):
+        return np.nan
+    y = m.torque_nm
+    t = min(max(torque_nm, y[0]), y[y.shape[0] - 1])
+    j = _last_at_or_below(y, t)
+    b = (t - y[j]) / (y[j + 1] - y[j])
+    z = m.values
+    return ((1 - a) * (1 - b) * z[i, j] + a * (1 - b) * z[i + 1, j]
+            + (1 - a) * b * z[i, j + 1] + a * b * z[i + 1, j + 1])
+
+
+# =============================================================================================
+# The engine (the CO2 map)
+# =============================================================================================
+@kernel
+def co2_fuelled_g_per_s(m, i, a, torque_nm):
+    """The fuelled engine's CO2 flow [g/s] from its map at a shaft torque >= 0 in speed cell (i, a)."""
+    return map_value(m, i, a, torque_nm if torque_nm > 0.0 or np.isnan(torque_nm) else 0.0)
+
+
+@kernel
+def co2_rate_g_per_s(m, i, a, torque_nm, drag_nm, drag_cut_off):
+    """The engine's CO2 flow [g/s] at any shaft torque: the map's at a torque >= 0; below 0 nothing
+    (fuel cut-off at 0 N m) or, with ``drag_cut_off`` (``[engine] fuel_cut_off = 'drag_torque'``),
+    the flow at 0 N m times (1 + T / T_drag) down to -T_drag and 0 below (a Willans line: the fuel
+    falls linearly with the torque until the engine absorbs its own drag unfuelled)."""
+    fuelled = co2_fuelled_g_per_s(m, i, a, torque_nm)
+    if not torque_nm < 0:  # NaN as well: NaN out
+        return fuelled
+    if not drag_cut_off or not drag_nm > 0:
+        return 0.0
+    return fuelled * min(max(1.0 + torque_nm / drag_nm, 0.0), 1.0)
+
+
+# =============================================================================================
+# The motor (the current map, eq. 2.6)
+# =============================================================================================
+@kernel
+def motor_current_a(m, i, a, torque_nm):
+    """The motor's DC current [A] at U_meas, I(T, n) of eq. 2.6, in speed cell (i, a)."""
+    return map_value(m, i, a, torque_nm)
+
+
+@kernel
+def motor_torque_from_current_nm(torque_nm, current_a, count, target_a):
+    """Eq. 2.6 inverted at one speed: the torque [N m] whose current is ``target_a`` on the row
+    ``torque_nm[:count]``, ``current_a[:count]`` (the limits and the map's torques between them,
+    the current strictly rising: exact and unique); NaN outside the row."""
+    return interp_row(current_a, torque_nm, count, target_a)
+
+
+@kernel
+def fill_motor_row(m, i, a, lo_nm, hi_nm, torque_out, current_out):
+    """The row of eq. 2.6 at one speed between the torque limits lo_nm <= hi_nm: the torque points
+    (the limits and the map's torques clipped between them, sorted) and their currents
+    (:func:`motor_current_a`). Returns the number of points."""
+    y = m.torque_nm
+    k = 0
+    torque_out[k] = lo_nm
+    k += 1
+    for j in range(y.shape[0]):
+        torque_out[k] = min(max(y[j], lo_nm), hi_nm)
+        k += 1
+    torque_out[k] = hi_nm
+    k += 1
+    for q in range(k):
+        current_out[q] = motor_current_a(m, i, a, torque_out[q])
+    return k
+
+
+# =============================================================================================
+# Vectorised, for the Python side and the rows of the kernels
+# =============================================================================================
+@kernel
+def speed_cells(m, speed_radps, cell, weight):
+    """:func:`speed_cell` of every speed (1-D arrays)."""
+    for k in range(speed_radps.shape[0]):
+        cell[k], weight[k] = speed_cell(m, speed_radps[k])
+
+
+@kernel
+def co2_rates_g_per_s(m, speed_radps, torque_nm, drag_nm, drag_cut_off, out):
+    """:func:`co2_rate_g_per_s` at every (speed, torque) (1-D arrays)."""
+    for k in range(out.shape[0]):
+        i, a = speed_cell(m, speed_radps[k])
+        out[k] = co2_rate_g_per_s(m, i, a, torque_nm[k], drag_nm[k], drag_cut_off)
+
+
+@kernel
+def motor_currents_a(m, speed_radps, torque_nm, out):
+    """:func:`motor_current_a` at every (speed, torque) (1-D arrays)."""
+    for k in range(out.shape[0]):
+        i, a = speed_cell(m, speed_radps[k])
+        out[k] = motor_current_a(m, i, a, torque_nm[k])
+
+
+@kernel
+def motor_rows_fill(m, cell, weight, lo_nm, hi_nm, torque_out, current_out, count_out):
+    """:func:`fill_motor_row` for every k: cell, weight, lo_nm, hi_nm (K,), torque_out and
+    current_out (K, T + 2), count_out (K,)."""
+    for k in range(cell.shape[0]):
+        count_out[k] = fill_motor_row(m, cell[k], weight[k], lo_nm[k], hi_nm[k], torque_out[k], current_out[k])
+
+
+def vectorised(rule, m, *arrays, flag=None):
+    """Call one of the vectorised rules above on arrays that broadcast together (``flag``: a
+    trailing scalar argument of the rule); the result has their shape (0-d for scalars)."""
+    given = np.broadcast_arrays(*(np.asarray(a, float) for a in arrays))
+    shape = given[0].shape
+    flat = [np.ascontiguousarray(a, dtype=np.float64).reshape(-1) for a in given]
+    out = np.empty(flat[0].shape[0])
+    if flag is None:
+        rule(m, *flat, out)
+    else:
+        rule(m, *flat, flag, out)
+    return out.reshape(shape)
+
+
+def cells_of(m: MachineMap, speed_radps):
+    """The speed cell and weight of every speed (any shape): (cell int64, weight), each of its shape."""
+    s = np.ascontiguousarray(speed_radps, dtype=np.float64)
+    cell = np.empty(s.size, np.int64)
+    weight = np.empty(s.size)
+    speed_cells(m, s.reshape(-1), cell, weight)
+    return cell.reshape(s.shape), weight.reshape(s.shape)
