@@ -8,6 +8,7 @@ import pytest
 
 from workbench import InputError, Vehicle, optimize
 from workbench.models import battery_model as bm
+from conftest import method_names
 
 RISING = 150.0  # A: the pack's resistance doubles at 150 A (the pack's limit is 100 A: at most x 1.67)
 
@@ -58,7 +59,9 @@ def test_a_resistance_that_rises_with_current_costs_co2_in_every_solver_and_repl
     model (optimize checks it), and its optimum needs more CO2 than the paper's resistance (more
     loss for every ampere-second): the right direction, and a small effect (the pack's currents
     stay below 100 A, the resistance at most 1.67 times)."""
-    for method, extra in (("mixed", {}), ("exact", {"soc_levels": 540}), ("grid", {"soc_levels": 100})):
+    fast = {"exact": {"soc_levels": 540}, "grid": {"soc_levels": 100}}  # every other method at its defaults
+    for method in method_names():
+        extra = fast.get(method, {})
         base = optimize(vehicle=hybrid, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
         more = optimize(vehicle=rising, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
         assert more.co2_g_per_km > base.co2_g_per_km + 1e-3, method

@@ -87,7 +87,10 @@ def test_the_first_call_says_it_compiles_the_kernels_once_and_a_second_process_c
     assert said < out.index("NEDC: 2360 steps") < out.index("Optimal operation")  # before the wait, not after
     compiled = _kernels_line(out)
     assert all(n_sigs == 1 for n_sigs, _ in compiled.values()), compiled  # no second specialisation of any kernel
-    needed = set(jit.SOLVE_KERNELS["mixed"]) | set(jit.SOLVE_KERNELS["exact"])
+    from workbench.solvers.registry import default_method
+
+    # the default method's kernels and the paper's method's (the driveability default), which the CLI solves beside it
+    needed = set(jit.solve_kernels(default_method())) | set(jit.solve_kernels(default_method(driveability=True)))
     assert needed <= set(compiled)
     assert not {"grid_backward", "grid_forward", "best_candidate", "reachable_levels"} & set(compiled)
 

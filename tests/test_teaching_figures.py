@@ -10,6 +10,7 @@ import pytest
 
 from workbench import DriveCycle, Settings, optimize
 from workbench.errors import InputError
+from workbench.solvers.registry import METHODS
 from workbench.studies import analysis
 from workbench.viz import plots
 
@@ -123,22 +124,28 @@ def test_grid_convergence_times_warm_runs_only(monkeypatch, hybrid):
         return Solved(100.0 if [m for m, _ in calls].count(method) == 1 else 1.0)
 
     monkeypatch.setattr(analysis, "optimize", stub)
-    df = analysis.grid_convergence(hybrid, "NEDC", levels=(100, 200), grid_levels=(50,), mixed_levels=(135, 270))
-    assert list(df["runtime_s"]) == [1.0] * 5
-    assert calls[:2] == [("exact", 100), ("exact", 100)] and len(calls) == 5 + 3       # one untimed warm-up per method
+    names = list(METHODS)
+    given = {m: (100, 200) if k == 0 else (50 + k,) for k, m in enumerate(names)}
+    df = analysis.grid_convergence(hybrid, "NEDC", method_levels=given)
+    timed = sum(len(v) for v in given.values())
+    assert list(df["runtime_s"]) == [1.0] * timed
+    assert list(dict.fromkeys(df["method"])) == names                                 # every registered method, in order
+    assert calls[:2] == [(names[0], 100), (names[0], 100)] and len(calls) == timed + len(names)  # one warm-up per method
     assert "warm" in df.attrs["runtime"]
     fig = plots.convergence_figure(df)
     assert "warm" in fig.layout.annotations[1].text      # the runtime panel says its runtimes are warm
 
 
 def test_the_convergence_figure_gives_each_method_one_colour_in_both_panels():
-    df = pd.DataFrame({"method": ["exact", "exact", "mixed", "mixed"], "soc_levels": [250, 500, 135, 270],
+    a, b = list(METHODS)[:2]
+    df = pd.DataFrame({"method": [a, a, b, b], "soc_levels": [250, 500, 135, 270],
                        "co2_g_per_km": [90.0, 86.0, 80.4, 80.3], "runtime_s": [0.1, 0.2, 0.1, 0.2]})
     fig = plots.convergence_figure(df)
     colours = {}
     for t in fig.data:
         colours.setdefault(t.legendgroup, set()).add(t.line.color)
-    assert colours.keys() == {"exact", "mixed"} and all(len(c) == 1 for c in colours.values())
+    assert colours.keys() == {a, b} and all(len(c) == 1 for c in colours.values())
+    assert colours[a] != colours[b]
     assert "both" not in fig.layout.title.text
 
 

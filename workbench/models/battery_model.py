@@ -11,7 +11,8 @@ methods) for a :class:`BatteryAt`, and hands that to the rules:
 * :func:`most_discharge_current_a` - the current of the pack's maximum power (the root of eq. 2.10);
 * :func:`current_within`, :func:`power_within`, :func:`within_limits` - the limits, each with its
   one tolerance (:data:`CURRENT_TOLERANCE_A`, :data:`POWER_TOLERANCE_W`);
-* :func:`soc_rate_per_s`, :func:`soc_after` - the SoC step with the coulombic efficiency (eq. 2.8);
+* :func:`soc_rate_per_s`, :func:`soc_after` - the SoC step with the coulombic efficiency (eq. 2.8),
+  :func:`most_soc_rate_per_s` its fastest at the pack's current limits;
 * :func:`current_for_soc_change_a` - eq. 2.8 solved for the current (eq. 4.1 for one level).
 
 Two resistance models stand behind the same functions (:data:`RESISTANCE_MODELS`, the vehicle
@@ -255,6 +256,13 @@ def soc_rate_per_s(model, current_a):
 def soc_after(model, soc, current_a, step_s):
     """The SoC after a step of ``step_s`` at a constant current (eq. 2.8)."""
     return soc + soc_rate_per_s(model, current_a) * step_s
+
+
+@kernel
+def most_soc_rate_per_s(model):
+    """The fastest the SoC can change [1/s], up or down: the larger of :func:`soc_rate_per_s` at the
+    pack's constant charge limit and (its magnitude) at its constant discharge limit (eq. 2.8)."""
+    return max(soc_rate_per_s(model, model.max_charge_current_a), -soc_rate_per_s(model, -model.max_discharge_current_a))
 
 
 @kernel

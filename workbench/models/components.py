@@ -1157,6 +1157,27 @@ class Battery:
         return np.interp(soc, self.soc, self.u_internal_v)
 
     @property
+    def lowest_internal_voltage_v(self) -> float:
+        """The least U_i(SoC) of the table [V] (eq. 2.7): the voltage at which a power draws the most
+        current, R_i left out."""
+        return float(np.min(self.u_internal_v))
+
+    def mean_internal_voltage_v(self, soc_lo: float, soc_hi: float, points: int = 11) -> float:
+        """The mean U_i [V] (eq. 2.7) over ``points`` SoCs evenly spread over [soc_lo, soc_hi]."""
+        return float(np.mean(self.u_internal(np.linspace(soc_lo, soc_hi, points))))
+
+    @property
+    def capacity_ah(self) -> float:
+        """The pack's capacity [Ah] (C_bat of eq. 2.8)."""
+        return self.capacity_as / AS_PER_AH
+
+    def levels_for_soc_window(self, soc_window: float, step_s: float, level_current_a: float) -> float:
+        """How many SoC levels a window of ``soc_window`` holds when one level per step of ``step_s``
+        is a discharge current of ``level_current_a`` [A] (eq. 4.1: dSoC = I dt / C_bat): a real
+        number, the caller rounds."""
+        return soc_window * self.capacity_as / (step_s * level_current_a)
+
+    @property
     def soc_dependent_limits(self) -> bool:
         return self.charge_current_curve_a is not None or self.discharge_current_curve_a is not None
 

@@ -8,6 +8,9 @@ Beside the battery's (:mod:`.battery_model`), the rules a decision of a step nee
 * :func:`motor_current_from_battery_a` - the same solved for the motor current;
 * :func:`engine_torque_from_split_nm` - the engine's torque when the motor gives ``T_em``: the
   required torque at the gearbox input less the motor's share through its ratio (eq. 4.2);
+* :func:`motor_torque_from_split_nm` - the same solved for the motor's torque;
+* :func:`battery_current_scale_a` - the battery current a motor current takes at the pack's lowest
+  internal voltage (the scale of the level currents and the level steps' bounds);
 * :func:`engine_torque_within_nm` - the engine's torque window [0, T_max,ce(omega)], with the
   round-off at its lower end taken as 0 and NaN outside.
 
@@ -58,6 +61,13 @@ def engine_torque_from_split_nm(elec, required_nm, motor_torque_nm):
 
 
 @kernel
+def motor_torque_from_split_nm(elec, required_nm, engine_torque_nm):
+    """The motor's torque [N m] when the engine gives ``engine_torque_nm``: eq. 4.2 solved for the
+    motor (:func:`engine_torque_from_split_nm` inverted)."""
+    return (required_nm - engine_torque_nm) / elec.motor_ratio
+
+
+@kernel
 def engine_torque_within_nm(torque_nm, max_torque_nm):
     """The engine's torque inside its window [0, max_torque_nm]: the torque itself, 0 for a
     round-off below 0, NaN beyond the window (the engine would have to absorb torque, or give more
@@ -67,6 +77,29 @@ def engine_torque_within_nm(torque_nm, max_torque_nm):
     if torque_nm < 0.0:
         return 0.0
     return torque_nm
+
+
+def battery_current_scale_a(battery, elec, motor_current_a):
+    """The battery current [A, positive discharging] that the motor drawing ``motor_current_a`` at
+    U_meas (eq. 2.6) and the auxiliaries take at the pack's lowest internal voltage, R_i left out:
+    -P_b / min U_i (eq. 2.9 with U_term = U_i; :func:`battery_power_from_motor_w`). The scale of the
+    currents that matter: charging, the true current is at most this (U_term >= U_i); discharging,
+    at most twice it (U_term >= U_i / 2 up to the pack's maximum power, eq. 2.10).
+
+    Parameters
+    ----------
+    battery : Battery
+        The pack (its lowest internal voltage over its table).
+    elec : Electrics
+        U_meas, the auxiliaries, the coupling.
+    motor_current_a : float
+        The motor's current [A at U_meas], positive motoring.
+
+    Returns
+    -------
+    float
+    """
+    return -float(battery_power_from_motor_w(elec, float(motor_current_a))) / battery.lowest_internal_voltage_v
 
 
 # =============================================================================================

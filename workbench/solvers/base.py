@@ -85,6 +85,44 @@ class Solver:
     #: the settings besides the SoC levels that the method coarsens in its resolution study
     #: (shown in every row of the study)
     study_settings: tuple = ()
+    #: the names of the kernels (workbench.solvers.kernels) a solve compiles, for the "compiling"
+    #: message (workbench.solvers.jit.announce_compilation); none: the message counts only the rules
+    compiled_kernels: tuple = ()
+    #: the method's colour in the figures (a CSS colour); None: one of workbench.viz.plots' palette
+    colour: str | None = None
+    #: the SoC level counts of the grid-convergence study (workbench.studies.analysis.grid_convergence);
+    #: empty: a quarter, a half, once and twice the method's default levels on the study's vehicle
+    convergence_levels: tuple = ()
+    #: the design-study planner's (workbench.studies.design.solve_seconds) measured work over the
+    #: counted transitions (:meth:`planned_transitions_per_state`), the reference cars, the stage
+    #: costs and the replay included; a method without its own figure gets the largest built-in's
+    study_work_factor: float = 2.0
+    #: the rate [transitions/s] the planner assumes (None: :attr:`work_rate_per_s`, the time
+    #: guard's) and the seconds it adds per time step (tables, forward pass)
+    planning_rate_per_s: float | None = None
+    planning_s_per_step: float = 0.0
+
+    @classmethod
+    def planned_transitions_per_state(cls, settings: Settings, vehicle) -> float:
+        """The transitions the design-study planner counts per (time step, SoC level) at
+        ``settings`` (SoC levels fixed): for a level method, the level steps the battery can make
+        in a step, up to twice the motor's largest battery current each way (eq. 4.1)."""
+        from . import resolution
+
+        bat = vehicle.battery
+        di = resolution.level_current_a(settings, bat)
+        i_motor = resolution.motor_battery_current_a(vehicle)
+        return (min(bat.peak_discharge_current_a, 2 * i_motor) + min(bat.peak_charge_current_a, 2 * i_motor)) / di + 1
+
+    @classmethod
+    def planned_seconds(cls, settings: Settings, vehicle, n_steps: float) -> float:
+        """An upper figure of one solve's time [s] at ``settings`` (SoC levels fixed) over
+        ``n_steps`` time steps, without the error estimate: the counted transitions times
+        :attr:`study_work_factor` at the planner's rate, and :attr:`planning_s_per_step` a step."""
+        rate = cls.planning_rate_per_s if cls.planning_rate_per_s is not None else cls.work_rate_per_s
+        x = settings.soc_levels + 1
+        return n_steps * x * cls.planned_transitions_per_state(settings, vehicle) * cls.study_work_factor / rate + (
+            n_steps * cls.planning_s_per_step)
 
     @classmethod
     def default_levels(cls, settings: Settings, vehicle) -> int:

@@ -20,16 +20,19 @@ def place(problem, t: int, detail: bool = True) -> str:
 def boost_reason(problem, t: int) -> str:
     """Why a traction step fails: the motor's share of the torque and the battery current it takes
     (the windows' speeds and limits, the power train's and the battery's rules)."""
+    from ..models.drive_model import motor_torque_from_split_nm
+    from ..models.powertrain import electrics_of
+
     req, settings, win = problem.required, problem.settings, problem.windows
     mot, bat = problem.vehicle.motor, problem.vehicle.battery
     best = None
-    ratio = problem.vehicle.motor_ratio
+    elec = electrics_of(problem.vehicle)
     for g in range(req.n_gears):
         treq = win.required_torque_nm[t, g, Mode.HYBRID]
         if treq <= 0 or not win.motor_turns[t, g]:
             continue
         ce = win.engine_max_torque_nm[t, g]  # the coupled engine's full load (0 where it cannot run)
-        t_em = max(treq - ce, 0.0) / ratio   # the motor's share with the engine at full load (eq. 4.2)
+        t_em = max(float(motor_torque_from_split_nm(elec, treq, ce)), 0.0)  # the motor's share, the engine at full load (eq. 4.2)
         if t_em > win.motor_max_torque_nm[t, g]:
             continue
         i_m = float(win.motor_current_a(t, g, Mode.HYBRID, t_em))
@@ -84,10 +87,10 @@ def level_rounding_reason(problem, t: int, count: int = 1) -> str | None:
     more = f" and {len(spans) - 3} more" if len(spans) > 3 else ""
     aux = problem.vehicle.auxiliary_power_w
     finer = (f", or levels of at most {width:.2f} A (soc_levels >= "
-             f"{int(np.ceil((s.soc_max - s.soc_min) * bat.capacity_as / (s.step_s * width)))})" if width > 1e-9 else "")
+             f"{int(np.ceil(bat.levels_for_soc_window(s.soc_max - s.soc_min, s.step_s, width)))})" if width > 1e-9 else "")
     steps = f" (one of {count} steps the exact method cannot take)" if count > 1 else ""
     return (f"the power train can take this step{steps}, but the exact method takes battery currents in whole SoC levels of "
-            f"{di:.2f} A (eq. 4.1: {s.soc_levels} levels over [{s.soc_min}, {s.soc_max}] of {bat.capacity_as / 3600:.1f} Ah "
+            f"{di:.2f} A (eq. 4.1: {s.soc_levels} levels over [{s.soc_min}, {s.soc_max}] of {bat.capacity_ah:.1f} Ah "
             f"in {s.step_s:g} s), and no whole level lies in the currents its decisions can take ({shown}{more}; positive "
             f"charges{f', the {aux:g} W of auxiliaries included' if aux > 0 else ''}); the widest is {width:.2f} A. Use "
             f"method 'mixed', which takes such fixed currents exactly{finer}")

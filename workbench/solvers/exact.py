@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError, InputError
+from ..models.drive_model import battery_current_scale_a
 from ..models.powertrain import electrics_of
 from ..models.battery_model import (block_currents_from_powers_a, block_powers_from_currents_w,
                                     current_for_soc_change_a)
@@ -103,13 +104,13 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     """The level steps a time step can make: bounded by the battery's current limits and by twice
     the largest current the motor can draw or give (eq. 4.1)."""
     vehicle, settings, dt = problem.vehicle, problem.settings, problem.required.step_s
-    bat, motor = vehicle.battery, vehicle.motor
+    bat = vehicle.battery
     di_dis = -current_for_soc_change_a(bat.model, -settings.delta_soc, dt)  # eq. 4.1: one level down
     di_chg = current_for_soc_change_a(bat.model, settings.delta_soc, dt)    # one level up (the coulombic efficiency)
-    u_min = bat.u_internal_v.min()
     currents = problem.windows.motor_rows.current_a
-    i_motor_max = np.nanmax(currents) * motor.u_meas_v / u_min + vehicle.auxiliary_power_w / u_min
-    i_motor_min = np.nanmin(currents) * motor.u_meas_v / u_min
+    elec = electrics_of(vehicle)
+    i_motor_max = battery_current_scale_a(bat, elec, np.nanmax(currents))   # at the lowest U_i, with the auxiliaries
+    i_motor_min = battery_current_scale_a(bat, elec, np.nanmin(currents))   # (negative: charging)
     i_dis = min(bat.peak_discharge_current_a, 2.0 * i_motor_max)  # SoC-dependent limits: each block's own in the kernel
     i_chg = min(bat.peak_charge_current_a, 2.0 * max(-i_motor_min, 1.0))
     k_lo = -int(math.floor(i_dis / di_dis + 1e-9))
@@ -117,7 +118,7 @@ def level_steps(problem: Problem) -> kernels.LevelSteps:
     if k_lo == 0 or k_hi == 0:
         raise InputError("settings", "soc_levels", f"one SoC level per step is a current of {di_dis:.1f} A (eq. 4.1: "
                          f"{settings.soc_levels} levels over [{settings.soc_min}, {settings.soc_max}] of "
-                         f"{bat.capacity_as / 3600:.1f} Ah in {dt:g} s), more than the {min(i_dis, i_chg):.1f} A the motor and "
+                         f"{bat.capacity_ah:.1f} Ah in {dt:g} s), more than the {min(i_dis, i_chg):.1f} A the motor and "
                          "the battery can exchange: the battery could not be used. Use more levels or a smaller level_current_a")
     if k_hi - k_lo > 30000:
         raise InputError("settings", "soc_levels", f"{settings.soc_levels} levels give {k_hi - k_lo} level steps per time step; use fewer")
@@ -199,7 +200,7 @@ def check_fixed_current_rounding(problem, rounded, mode, level_steps_taken, bloc
     raise InputError("settings", "method 'exact'", (
         f"the {aux:g} W of auxiliaries draw {-i_aux[j]:.2f} A from the battery where the machines are off, "
         f"{-x_aux[j]:.3f} of a SoC level per step ({levels.discharge_current_a:.2f} A, eq. 4.1: {s.soc_levels} levels over "
-        f"[{s.soc_min}, {s.soc_max}] of {bat.capacity_as / 3600:.1f} Ah in {s.step_s:g} s); the exact method takes such a "
+        f"[{s.soc_min}, {s.soc_max}] of {bat.capacity_ah:.1f} Ah in {s.step_s:g} s); the exact method takes such a "
         f"fixed current as the nearest whole level ({taken} level{'s' if abs(taken) != 1 else ''}, "
         f"{-taken * levels.discharge_current_a:.2f} A), which its optimal path does in {k.size} steps ({standstill} at "
         f"standstill, first step {j}), so the SoC it tracks is {drift[worst]:+.5f} off the battery's by step {worst} "
@@ -213,6 +214,10 @@ class ExactSolver(Solver):
     supports_driveability = True
     work_rate_per_s = 100e6
     final_soc_tolerance_levels = 0.5  # it rounds to levels: half a level
+    compiled_kernels = ("exact_stage_costs", "backward", "replay_soc")
+    colour = "#d62728"
+    convergence_levels = (250, 500, 1000, 2000)
+    study_work_factor = 2.0
     replay_hint = ("the exact-level method takes U_i and R_i at the centre of each voltage block: use more "
                    "voltage_blocks (as many as levels is exact) or method 'mixed'")
     assumptions = (

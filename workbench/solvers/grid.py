@@ -66,6 +66,10 @@ class GridSolver(Solver):
     label = "grid (DPM-style, interpolated cost-to-go)"
     work_rate_per_s = 6e6
     study_settings = ("torque_points",)  # its resolution study halves the torque points too
+    compiled_kernels = ("grid_backward", "grid_forward", "_grid_value", "replay_soc")
+    colour = "#2ca02c"
+    convergence_levels = (100, 200, 400)
+    study_work_factor = 1.0
     assumptions = (
         "Grid method: the motor torque takes torque_points values across each mode's window; the cost-to-go is "
         "interpolated linearly in SoC; the lowest feasible SoC of every step (the boundary line: the most charging "
@@ -73,6 +77,11 @@ class GridSolver(Solver):
         "the boundary point (DPM's boundary-line method); the forward pass re-optimises at the actual SoC with "
         "U_i(SoC) and R_i(SoC).",
     )
+
+    @classmethod
+    def planned_transitions_per_state(cls, settings, vehicle) -> float:
+        """Every torque point of every gear and neutral."""
+        return settings.torque_points * (vehicle.n_gears + 1)
 
     @classmethod
     def default_levels(cls, settings, vehicle) -> int:

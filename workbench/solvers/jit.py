@@ -79,20 +79,15 @@ def threads() -> int:
 # What a solve compiles, and saying so before the wait
 # =============================================================================================
 # The kernels (in workbench.solvers.kernels) each method's solve calls, optimize()'s replay
-# included, and the compile time of each: CPU seconds of its first call on an empty cache, its
-# callees included where it compiles them first, on the reference machine (2 cores, quiet,
-# numba 0.68; benchmarks/bench_compile.py). Kept here, not in kernels.py: any change to that file
-# makes numba compile every kernel again.
-SOLVE_KERNELS = {
-    "mixed": ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward", "_grid_value",
-              "replay_soc"),
-    "exact": ("exact_stage_costs", "backward", "replay_soc"),
-    "grid": ("grid_backward", "grid_forward", "_grid_value", "replay_soc"),
-}
+# included, are its solver class's ``compiled_kernels`` (solve_kernels); here the compile time of
+# each: CPU seconds of its first call on an empty cache, its callees included where it compiles
+# them first, on the reference machine (2 cores, quiet, numba 0.68; benchmarks/bench_compile.py).
+# Kept here, not in kernels.py: any change to that file makes numba compile every kernel again.
 #: the compiled rules of the physics that the Python side calls (the power-train windows, the
-#: levels): every method's problem needs them (workbench.models.battery_model, drive_model)
+#: levels, the maps): every method's problem needs them (workbench.models.battery_model,
+#: drive_model, machine_model)
 RULE_KERNELS = ("powers_within", "engine_torques_nm", "current_for_soc_change_a", "battery_powers_from_motor_w",
-                "block_powers_from_currents_w")
+                "block_powers_from_currents_w", "co2_rates_g_per_s", "motor_currents_a", "speed_cells", "motor_rows_fill")
 COMPILE_S = {"exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line": 1.4, "mixed_backward": 2.1,
              "mixed_forward": 2.9, "_grid_value": 0.15, "replay_soc": 0.33, "backward": 1.3, "grid_backward": 3.0,
              "grid_forward": 0.45, "powers_within": 0.86, "engine_torques_nm": 0.22, "current_for_soc_change_a": 0.16,
@@ -102,6 +97,18 @@ COMPILE_S = {"exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line
 _announced: set[str] = set()
 
 
+def solve_kernels(method: str) -> tuple:
+    """The kernels a solve of ``method`` compiles: its class's ``compiled_kernels`` (the registry's;
+    an unknown or unloadable name: none, its own solve says why)."""
+    from ..errors import InputError
+    from .registry import solver
+
+    try:
+        return tuple(solver(method).compiled_kernels)
+    except InputError:
+        return ()
+
+
 def announce_compilation(methods, say) -> float:
     """Say "compiling the solver kernels (once per installation, about N s)" through ``say`` (a
     callable taking a line; None: nothing is said) if the solves of ``methods`` (names of
@@ -109,13 +116,13 @@ def announce_compilation(methods, say) -> float:
     by numba's cache (:func:`is_ready`). N is the reference machine's compile time of the missing
     kernels (COMPILE_S). Said once per process for each kernel. Returns N (0.0: nothing to compile,
     already said, or ``say`` None)."""
-    from ..models import battery_model, drive_model
+    from ..models import battery_model, drive_model, machine_model
     from . import kernels
 
     if say is None:
         return 0.0
-    names = sorted(({k for m in methods for k in SOLVE_KERNELS.get(m, ())} | set(RULE_KERNELS)) - _announced)
-    modules = (kernels, battery_model, drive_model)
+    names = sorted(({k for m in methods for k in solve_kernels(m)} | set(RULE_KERNELS)) - _announced)
+    modules = (kernels, battery_model, drive_model, machine_model)
     todo = [n for n in names if not is_ready(next(getattr(m, n) for m in modules if hasattr(m, n)))]
     _announced.update(names)
     if not todo:

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.battery_model import soc_rate_per_s
+from ..models.battery_model import most_soc_rate_per_s
 from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
@@ -154,8 +154,7 @@ def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: floa
     if reachable_from is None:
         return first, last
     soc, lead = reachable_from
-    per_step = max(soc_rate_per_s(battery, battery.max_charge_current_a),
-                   -soc_rate_per_s(battery, -battery.max_discharge_current_a)) * step_s / delta_soc  # levels per step, at most
+    per_step = most_soc_rate_per_s(battery) * step_s / delta_soc  # levels per step, at most (eq. 2.8)
     if not np.isfinite(per_step) or per_step > x:
         return first, last
     # the band grows by whole levels: a decision moving up to per_step (a real number of levels)
@@ -174,6 +173,30 @@ class MixedSolver(Solver):
     sublevels = 16  # the forward pass also tries landings 1/16 of a level apart around the best level (V interpolated)
     label = "mixed (exact levels for continuous decisions, interpolated for fixed ones)"
     work_rate_per_s = 20e6
+    compiled_kernels = ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward",
+                        "_grid_value", "replay_soc")
+    colour = "#1f77b4"
+    convergence_levels = (135, 270, 540, 1080)
+    # the planner times this method rather than counting it: the level steps a (step, level) takes
+    # are on average those of the motor's largest battery current (half the range from full charge
+    # to full discharge; measured 20-29 on the NEDC at 0.2-1.5 of the motor and 1-4 strings), at
+    # 100e6 transitions a second, plus its tables, 2e-4 s a step. Measured with the test suite
+    # running beside it on 2 cores (NEDC, 1-4 strings, 0.2-1.5 of the motor): the figure was 1.1-2.9
+    # times the time taken. Its time guard (work_rate_per_s) keeps a busier machine's rate: it
+    # refuses, where the planner plans.
+    study_work_factor = 1.5
+    planning_rate_per_s = 100e6
+    planning_s_per_step = 2e-4
+
+    @classmethod
+    def planned_transitions_per_state(cls, settings, vehicle) -> float:
+        """Half the level steps from the motor's largest battery current on charge to it on discharge (eq. 4.1)."""
+        from . import resolution
+
+        bat = vehicle.battery
+        i_motor = resolution.motor_battery_current_a(vehicle)
+        return (min(bat.peak_discharge_current_a, i_motor) + min(bat.peak_charge_current_a, i_motor)) / (
+            2 * resolution.level_current_a(settings, bat)) + 1
     assumptions = (
         "Mixed method: continuous decisions take exact level steps (eq. 4.1); decisions with a fixed battery power "
         "(electric driving at the required torque, the motor without current) keep their exact current and the "

@@ -127,6 +127,31 @@ class Registry(MutableMapping):
 
 
 METHODS = Registry(SOLVER_GROUP, BUILT_IN, "method")
+#: the method a solve takes when none is given
+DEFAULT_METHOD = "mixed"
+
+
+def default_method(driveability: bool = False) -> str:
+    """The method a solve takes when none is given: :data:`DEFAULT_METHOD`, or, where driveability
+    penalties or constraints are set and it does not support them, the first method of
+    the built-in methods whose class does (``supports_driveability``: the paper's exact method).
+
+    Parameters
+    ----------
+    driveability : bool
+        Whether the settings ask for driveability penalties or constraints.
+
+    Returns
+    -------
+    str
+        A name in :data:`METHODS`.
+    """
+    if not driveability or solver(DEFAULT_METHOD).supports_driveability:
+        return DEFAULT_METHOD
+    for name in BUILT_IN:  # the shipped ones, in their order: an installed package does not change a default
+        if solver(name).supports_driveability:
+            return name
+    return DEFAULT_METHOD  # none does: Settings' validation names the problem
 
 
 def solver(method: str):

@@ -18,6 +18,8 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import InputError
+from ..models.drive_model import battery_current_scale_a
+from ..models.powertrain import electrics_of
 
 LEVELS_PER_MOTOR_CURRENT = 24   # the default level current is 1/24 of the motor's largest battery current
 GRID_LEVELS_PER_UNIT_SOC = 2000  # the grid method's default: 200 grid points over a window of 0.1
@@ -26,12 +28,11 @@ GRID_LEVELS_PER_UNIT_SOC = 2000  # the grid method's default: 200 grid points ov
 def motor_battery_current_a(vehicle) -> float:
     """The largest battery current the motor draws or gives (at the pack's lowest internal
     voltage), with the auxiliaries: the scale of the currents that matter."""
-    motor, bat = vehicle.motor, vehicle.battery
-    u_min = float(np.min(bat.u_internal_v))
+    motor = vehicle.motor
     w = np.linspace(0.0, motor.max_speed_radps, 200)
     i_map = max(float(np.max(motor.current_a_at(w, motor.max_torque_nm(w)))),
                 float(np.max(-motor.current_a_at(w, motor.min_torque_nm(w)))))
-    return (i_map * motor.u_meas_v + max(vehicle.auxiliary_power_w, 0.0)) / u_min
+    return battery_current_scale_a(vehicle.battery, electrics_of(vehicle), i_map)  # at the lowest U_i, with the auxiliaries
 
 
 LEVELS_PER_BATTERY_LIMIT = 4   # ... and at most a quarter of the pack's current limit (a motor far larger than the pack)
@@ -48,8 +49,8 @@ def default_level_current_a(vehicle) -> float:
 
 def levels_for_current(settings, battery, level_current_a: float) -> int:
     """Levels over the window whose level step is ``level_current_a`` on discharge (eq. 4.1)."""
-    charge = (settings.soc_max - settings.soc_min) * battery.capacity_as
-    return max(2, int(math.ceil(charge / (settings.step_s * level_current_a) - 1e-9)))
+    levels = battery.levels_for_soc_window(settings.soc_max - settings.soc_min, settings.step_s, level_current_a)
+    return max(2, int(math.ceil(levels - 1e-9)))
 
 
 def level_current_a(settings, battery) -> float:

@@ -130,11 +130,14 @@ class Settings:
 
     @property
     def chosen_method(self) -> str:
-        """The method: the one given, or the default, 'mixed' ('exact' where driveability penalties
-        or constraints need the DP augmented by the previous gear and engine state)."""
+        """The method: the one given, or the registry's default (workbench.solvers.registry.default_method:
+        'mixed', or 'exact' where driveability penalties or constraints need the DP augmented by the
+        previous gear and engine state)."""
         if self.method is not None:
             return self.method
-        return "exact" if self.is_augmented else "mixed"
+        from .registry import default_method
+
+        return default_method(self.is_augmented)
 
     @property
     def initial_soc(self) -> float:

@@ -291,7 +291,7 @@ def level_resolution(vehicle: Vehicle, soc_window: float, levels: int, step_s: f
 
     bat, mot = vehicle.battery, vehicle.motor
     current = -float(bat.current_for_soc_step_a(-soc_window / levels, step_s))  # eq. 4.1: one level down
-    u_mean = float(np.mean(bat.u_internal(np.linspace(soc_centre - soc_window / 2, soc_centre + soc_window / 2, 11))))
+    u_mean = bat.mean_internal_voltage_v(soc_centre - soc_window / 2, soc_centre + soc_window / 2)
     speeds_rpm = np.linspace(250, 6000, 24) if speeds_rpm is None else np.asarray(speeds_rpm, float)
     w = speeds_rpm / RPM_PER_RAD_PER_S
     d_torque_nm = 1.0
@@ -417,10 +417,16 @@ def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
     return row
 
 
-def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), grid_levels=(100, 200, 400),
-                     step_s: float = 0.5, progress=None, mixed_levels=(135, 270, 540, 1080)):
-    """g CO2/km of the three methods as the SoC grid is refined: the paper's exact levels, the
-    grid method and the default mixed method, with the runtime of each solve.
+def grid_convergence(vehicle: Vehicle, cycle, levels=None, grid_levels=None, step_s: float = 0.5, progress=None,
+                     mixed_levels=None, method_levels=None):
+    """g CO2/km of every registered method (workbench.solvers.METHODS, in its order: the paper's
+    exact levels, the grid method, the default mixed method, then any third-party one) as the SoC
+    grid is refined, with the runtime of each solve.
+
+    The level counts of a method are those of ``method_levels`` (a dict: name -> counts; an empty
+    tuple leaves the method out), else its solver class's ``convergence_levels``, else a quarter, a
+    half, once and twice its default levels on ``vehicle``. ``levels``, ``grid_levels`` and
+    ``mixed_levels`` are the built-in methods' counts under their former names (for existing callers).
 
     The runtimes are warm: before its timed runs, each method solves its first level count once,
     untimed, so that compiling (or loading from numba's cache) its kernels is not counted in the
@@ -433,9 +439,24 @@ def grid_convergence(vehicle: Vehicle, cycle, levels=(250, 500, 1000, 2000), gri
     """
     import pandas as pd
 
+    from ..solvers.registry import METHODS, solver
+
+    given = dict(method_levels or {})
+    for name, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels)):  # the former keywords
+        if values is not None:
+            given.setdefault(name, values)
+
+    def counts(method):
+        if method in given:
+            return tuple(given[method])
+        cls = solver(method)
+        if cls.convergence_levels:
+            return tuple(cls.convergence_levels)
+        d = cls.default_levels(Settings(method=method, step_s=step_s), vehicle)
+        return tuple(sorted({max(2, d // 4), max(2, d // 2), d, 2 * d}))
+
     rows = []
-    runs = [(method, n) for method, values in (("exact", levels), ("grid", grid_levels), ("mixed", mixed_levels))
-            for n in values]
+    runs = [(method, n) for method in METHODS for n in counts(method)]
     first = {}
     for method, n in runs:
         first.setdefault(method, n)

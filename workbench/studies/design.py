@@ -400,23 +400,10 @@ def _workers_for_estimate(scheduler, workers, cluster, n_tasks: int) -> int:
     return n
 
 
-#: the estimate of one optimum, as a solver's own check_work counts it (workbench.solvers.base):
-#: state transitions of its recursion per (step, SoC level) are the level steps the battery can
-#: make in a step (mixed, exact) or the torque points of every gear (grid), times a factor measured
-#: on the shipped hybrid (NEDC and WLTC, 1-3 strings, 0.6-1.2 of the motor: the measured work was
-#: at most these factors, the reference cars, the stage costs and the replay included); the
-#: error estimate's two coarser solves add a quarter and a sixteenth
-WORK_FACTOR = {"mixed": 1.5, "exact": 2.0, "grid": 1.0}
+#: the estimate of one optimum: each method's own count of its transitions, work factor and rate
+#: (Solver.planned_seconds, its class's attributes); the error estimate's two coarser solves add a
+#: quarter and a sixteenth
 ERROR_ESTIMATE_WORK = 1.0 + 0.25 + 0.0625
-#: the default method's recursion, timed rather than counted: the level steps a (step, level)
-#: takes are on average those of the motor's largest battery current (half the range from full
-#: charge to full discharge; measured 20-29 on the NEDC at 0.2-1.5 of the motor and 1-4 strings),
-#: at MIXED_RATE_PER_S transitions a second, plus its tables, MIXED_S_PER_STEP a step. Measured with
-#: the test suite running beside it on 2 cores (NEDC, 1-4 strings, 0.2-1.5 of the motor): the
-#: figure was 1.1-2.9 times the time taken. A solve's own check (Solver.work_rate_per_s) keeps
-#: its busier machine's rate: it refuses, where this one plans.
-MIXED_RATE_PER_S = 100e6
-MIXED_S_PER_STEP = 2e-4
 #: building one variant and keying it in this process (measured 7 ms on a busy 2-core machine)
 BUILD_S_PER_VARIANT = 0.015
 KEY_S_PER_TASK = 0.003
@@ -428,31 +415,17 @@ MEMORY_PER_TASK_BYTES = 8 * 1024
 def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> float:
     """An upper figure of the time one optimum of ``vehicle`` on ``cycle`` takes [s], from the size
     of its problem (steps, SoC levels, level steps or torque points), without solving it: the
-    default method at its measured rate (MIXED_RATE_PER_S), the others at the work rates of the
-    solvers' own time check (Solver.work_rate_per_s: a busy machine's)."""
+    method's own figure (:meth:`workbench.solvers.base.Solver.planned_seconds`, from its class's
+    attributes: a third-party method gets the base class's)."""
     from ..solvers import resolution
     from ..solvers.registry import solver
 
     method = settings.chosen_method
-    s = resolution.resolve(dataclasses.replace(settings, method=method), vehicle, solver(method))
+    cls = solver(method)
+    s = resolution.resolve(dataclasses.replace(settings, method=method), vehicle, cls)
     n = cycle.duration_s / s.step_s
-    x = s.soc_levels + 1
     estimate_work = ERROR_ESTIMATE_WORK if s.error_estimate else 1.0
-    if method == "mixed":
-        bat = vehicle.battery
-        i_motor = resolution.motor_battery_current_a(vehicle)
-        span = (min(bat.peak_discharge_current_a, i_motor) + min(bat.peak_charge_current_a, i_motor)) / (
-            2 * resolution.level_current_a(s, bat)) + 1
-        return float((n * x * span * WORK_FACTOR["mixed"] / MIXED_RATE_PER_S + n * MIXED_S_PER_STEP) * estimate_work)
-    if method == "grid":
-        per_state = s.torque_points * (vehicle.n_gears + 1)
-    else:
-        bat = vehicle.battery
-        di = resolution.level_current_a(s, bat)
-        i_motor = resolution.motor_battery_current_a(vehicle)
-        per_state = (min(bat.peak_discharge_current_a, 2 * i_motor) + min(bat.peak_charge_current_a, 2 * i_motor)) / di + 1
-    work = n * x * per_state * WORK_FACTOR.get(method, 2.0) * estimate_work
-    return float(work / solver(method).work_rate_per_s)
+    return float(cls.planned_seconds(s, vehicle, n) * estimate_work)
 
 
 @dataclasses.dataclass(frozen=True)

@@ -569,7 +569,40 @@ def nice_axis(values, include_zero: bool = True, intervals: int = 5, headroom: f
     return dict(range=[float(first) + 0.0, float(last) + 0.0], tickmode="array", tickvals=[float(t) for t in ticks], ticktext=text)
 
 
-METHOD_COLOURS = {"exact": "#d62728", "grid": "#2ca02c", "mixed": "#1f77b4"}
+def method_colour(method: str, k: int = 0) -> str:
+    """A method's colour in the figures: its solver class's ``colour`` (the registry's), or for a
+    method without one (or a name not registered), the ``k``-th of the gear palette's colours that
+    no registered method has as its own.
+
+    Parameters
+    ----------
+    method : str
+        A name of workbench.solvers.METHODS.
+    k : int
+        The method's place in the figure, for the palette.
+
+    Returns
+    -------
+    str
+        A CSS colour.
+    """
+    from ..errors import InputError
+    from ..solvers.registry import solver
+
+    from ..solvers.registry import METHODS
+
+    def own(name):
+        try:
+            return solver(name).colour
+        except InputError:
+            return None
+
+    colour = own(method)
+    if colour:
+        return colour
+    taken = {own(m) for m in METHODS}
+    free = [c for c in GEAR_COLOURS if c not in taken] or GEAR_COLOURS
+    return free[k % len(free)]
 
 
 def convergence_figure(df):
@@ -579,7 +612,7 @@ def convergence_figure(df):
     timing = df.attrs.get("runtime", "")
     fig = make_subplots(rows=1, cols=2, subplot_titles=("g CO2/km", f"runtime of one solve ({timing})" if timing else "runtime of one solve"))
     for k, (method, d) in enumerate(df.groupby("method", sort=False)):
-        colour = METHOD_COLOURS.get(method, GEAR_COLOURS[k % len(GEAR_COLOURS)])
+        colour = method_colour(method, k)
         fig.add_scatter(x=d["soc_levels"], y=d["co2_g_per_km"], name=f"{method}", mode="lines+markers", row=1, col=1,
                         line=dict(color=colour), legendgroup=method, hovertemplate="%{x} levels: %{y:.3f} g/km")
         fig.add_scatter(x=d["soc_levels"], y=d["runtime_s"], name=f"{method} runtime", mode="lines+markers", row=1, col=2,
