@@ -222,27 +222,83 @@ def test_a_gearbox_map_short_of_the_speeds_driven_follows_its_rule(tmp_path):
 
 
 # --- the dragged engine's fuel cut-off --------------------------------------------------------------------------------
-def test_with_fuel_cut_off_at_the_drag_torque_the_fuel_falls_linearly_to_zero_there(conventional):
-    drag = variant(conventional, {"engine.fuel_cut_off": "drag_torque"}).engine
-    w = np.array([1000.0, 2500.0, 4000.0]) * RPM
-    td = drag.drag_nm(w)
-    assert np.all(td > 0)
-    idle = drag.co2_rate_g_per_s(w, 0.0)
-    assert np.allclose(drag.co2_rate_g_per_s(w, -0.5 * td), 0.5 * idle)
-    assert np.all(drag.co2_rate_g_per_s(w, -td) == 0) and np.all(drag.co2_rate_g_per_s(w, -2 * td) == 0)
-    assert np.all(conventional.engine.co2_rate_g_per_s(w, -0.5 * td) == 0)  # the default cuts at 0 N m
+def _dragged(vehicle):
+    return variant(vehicle, {"engine.fuel_cut_off": "drag_torque"}).engine
+
+
+@pytest.mark.parametrize("name", ["conventional_wagon_gasoline", "hybrid_wagon_cng"])
+def test_the_dragged_engines_fuel_continues_the_maps_low_load_line_without_a_kink_at_0_nm(name):
+    # issue 26: the straight line from the 0 N m flow to zero at -T_drag left the map's own slope
+    # by 0.41-1.81 times at 0 N m. Now the slope left of 0 N m is the map's right of it: one-sided
+    # differences over h = 1e-3 N m differ by the parabola's curvature, |a| h / s = h |T_drag - T0|
+    # / T_drag^2 <= 5e-5 on these maps (the map's side is exactly linear in its first cell), so
+    # 1e-4; the map itself changes its slope by more than that at its first interior column.
+    engine = _dragged(Vehicle.load(name))
+    w = np.linspace(engine.idle_speed_radps, engine.max_speed_radps, 301)
+    h = 1e-3
+    m0 = engine.co2_rate_g_per_s(w, 0.0)
+    right = (engine.co2_rate_g_per_s(w, h) - m0) / h
+    left = (m0 - engine.co2_rate_g_per_s(w, -h)) / h
+    jump = np.abs(left / right - 1)
+    assert jump.max() < 1e-4
+    t1, t2 = engine.torque_nm[1], engine.torque_nm[2]
+    own = np.abs((engine.co2_rate_g_per_s(w, t2) - engine.co2_rate_g_per_s(w, t1)) / (t2 - t1) / right - 1)
+    assert own.max() > 1e-2 > jump.max()  # the map's own kinks between its cells are larger
+    assert np.all(engine.co2_rate_g_per_s(w, 0.0) == Vehicle.load(name).engine.co2_rate_g_per_s(w, 0.0))
+
+
+@pytest.mark.parametrize("name", ["conventional_wagon_gasoline", "hybrid_wagon_cng"])
+def test_the_dragged_engine_burns_nothing_at_its_drag_torque_and_less_the_more_it_is_dragged(name):
+    engine = _dragged(Vehicle.load(name))
+    w = np.linspace(engine.idle_speed_radps, engine.max_speed_radps, 301)
+    drag = engine.drag_nm(w)
+    assert np.all(drag > 0)
+    assert np.all(engine.co2_rate_g_per_s(w, -drag) == 0) and np.all(engine.co2_rate_g_per_s(w, -2 * drag) == 0)
+    assert np.all(engine.co2_rate_g_per_s(w, -0.999 * drag) > 0)
+    torque = np.linspace(-1.0, 0.0, 201)[None, :] * drag[:, None]
+    flow = engine.co2_rate_g_per_s(np.broadcast_to(w[:, None], torque.shape), torque)
+    assert np.all(np.diff(flow, axis=1) > 0)  # monotone: dragging harder never costs fuel
+    assert np.all(Vehicle.load(name).engine.co2_rate_g_per_s(w, -0.5 * drag) == 0)  # the default cuts at 0 N m
+
+
+def test_the_dragged_engines_flow_is_the_willans_parabola_of_the_public_map_at_1000_rpm(conventional):
+    # maps/engine_gasoline_1600_co2.csv (ADVISOR FC_SI95 at 1.6 l) at 1000 rpm: 0.496429 g/s at
+    # 0 N m, 0.73813 g/s at 13.1368 N m; maps/engine_gasoline_1600_full_load.csv: drag 14.8969 N m.
+    # The map's own line reaches zero at -27.0 N m, beyond the drag torque: its losses T0 = 27.0 N m
+    # fall to the drag torque quadratically, m(T) = m0 + s T + (s D - m0) (T / D)^2.
+    m0, s, d = 0.496429, (0.73813 - 0.496429) / 13.1368, 14.8969
+    assert m0 / s == pytest.approx(26.98, abs=0.01)
+    engine = _dragged(conventional)
+    w = 1000 * RPM
+    for t in (-0.25 * d, -0.5 * d, -0.75 * d):
+        assert engine.co2_rate_g_per_s(w, t) == pytest.approx(m0 + s * t + (s * d - m0) * (t / d) ** 2, rel=1e-12)
+    assert engine.co2_rate_g_per_s(w, -0.5 * d) == pytest.approx(0.75 * m0 - s * d / 4, rel=1e-12)  # 0.30380 g/s
+    assert engine.co2_rate_g_per_s(w, -0.5 * d) == pytest.approx(0.30380, abs=1e-5)  # the straight line gave 0.24821
+
+
+def test_with_fuel_cut_off_at_the_drag_torque_a_gentle_coast_is_fuelled_along_the_willans_parabola(conventional):
     # a gentle deceleration in 4th gear (-0.2 m/s^2 from 72 km/h): the road load leaves the engine
     # less to absorb than its drag. The NEDC's decelerations in its own gears are all steeper.
+    drag = _dragged(conventional)
     coast = DriveCycle(np.arange(21.0), np.linspace(20.0, 16.0, 21), gear=np.full(21, 4), name="coast")
     base = conventional_co2(conventional, coast, 1.0, "prescribed")
     dragged = conventional_co2(variant(conventional, {"engine.fuel_cut_off": "drag_torque"}), coast, 1.0, "prescribed")
     t, s = dragged["engine_torque_nm"], dragged["engine_speed_radps"]
     assert base["co2_g"] == 0 and base["fuel_cut"].all()
     assert np.all((t < 0) & (t > -drag.drag_nm(s))) and dragged["engine_burning"].all()
-    assert dragged["co2_g"] == pytest.approx(np.sum(drag.co2_rate_g_per_s(s, 0.0) * (1 + t / drag.drag_nm(s))))
+    assert dragged["co2_g"] == pytest.approx(np.sum(drag.dragged_co2_g_per_s(s, t)))
+    assert 0 < dragged["co2_g"] < np.sum(drag.co2_rate_g_per_s(s, 0.0))
     nedc = DriveCycle.load("NEDC")
     assert conventional_co2(variant(conventional, {"engine.fuel_cut_off": "drag_torque"}), nedc, 0.5, "prescribed")[
         "co2_g"] == pytest.approx(conventional_co2(conventional, nedc, 0.5, "prescribed")["co2_g"], rel=1e-12)
+
+
+@pytest.mark.parametrize("cycle, g_per_km", [("UDDS", 132.490), ("WLTC_3b", 136.223)])
+def test_the_conventional_car_dragged_to_its_drag_torque_burns_the_measured_figures(conventional, cycle, g_per_km):
+    # best gear per step, 0.5 s: 130.231 (UDDS) and 134.470 (WLTC 3b) g/km with the fuel cut at
+    # 0 N m; the straight line gave 132.267 and 136.071 (maps/README.md, fuel_cut_off)
+    r = conventional_co2(variant(conventional, {"engine.fuel_cut_off": "drag_torque"}), DriveCycle.load(cycle), 0.5, "best")
+    assert r["co2_g_per_km"] == pytest.approx(g_per_km, abs=5e-4)
 
 
 def test_the_hybrid_never_drags_its_engine_so_the_fuel_cut_off_rule_leaves_its_optimum(hybrid, nedc_result):

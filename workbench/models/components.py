@@ -319,7 +319,8 @@ class Engine:
     co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
     extrapolated: tuple = ()  # the grid lines [engine] map_extrapolation added to the map's own
     # [engine] fuel_cut_off: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut off only
-    # at or below minus the drag torque, the fuel flow falling linearly to 0 between 0 N m and there)
+    # at or below minus the drag torque, the fuel flow falling to 0 between 0 N m and there along
+    # the map's own low-load line, see dragged_co2_g_per_s)
     fuel_cut_off: str = "zero_torque"
 
     ARRAYS = ("speed_radps", "torque_nm", "co2_g_per_s", "full_load_speed_radps", "full_load_torque_nm", "drag_torque_nm")
@@ -445,17 +446,62 @@ class Engine:
 
     def co2_rate_g_per_s(self, speed_radps, torque_nm):
         """CO2 flow of the engine at its shaft torque. Vectorised. At negative torque: 0 (fuel
-        cut-off), or with ``fuel_cut_off = 'drag_torque'`` the flow at 0 N m times (1 + T / T_drag)
-        down to -T_drag, 0 below: a Willans line, the fuel falling linearly with the torque until
-        the engine absorbs its own drag unfuelled (no map has points below 0 N m)."""
+        cut-off), or with ``fuel_cut_off = 'drag_torque'`` the dragged engine's flow of
+        :meth:`dragged_co2_g_per_s` (no map has points below 0 N m)."""
         s = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         fuelled = bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, np.maximum(t, 0))
         if self.fuel_cut_off != "drag_torque":
             return np.where(t < 0, 0.0, fuelled)
+        return np.where(t < 0, self.dragged_co2_g_per_s(s, np.minimum(t, 0.0)), fuelled)
+
+    def dragged_co2_g_per_s(self, speed_radps, torque_nm):
+        """CO2 flow [g/s] of the fuelled engine between 0 N m and minus its drag torque
+        (``fuel_cut_off = 'drag_torque'``), continuous in value and slope with the map at 0 N m and
+        zero at -T_drag. Vectorised; ``torque_nm`` <= 0.
+
+        Willans: the fuel flow is m = s (T + T_loss), s the map's own low-load slope (its first
+        cell at this speed: the indicated efficiency) and T_loss the friction and pumping torque.
+        The map fixes m0 = m(0) and s, so its losses at 0 N m are T0 = m0 / s (14-28 N m for the
+        shipped engines); the unfuelled engine absorbs T_drag (13-47 N m, the full-load file), so
+        m(-T_drag) = 0. T_loss goes from T0 to T_drag without a step in slope at 0 N m (where the
+        map's straight line has it constant): T_loss = T0 + (T_drag - T0) (T / T_drag)^2, i.e.
+
+            m(T) = m0 + s T + (s T_drag - m0) (T / T_drag)^2,    -T_drag <= T <= 0.
+
+        Its slope at -T_drag is 2 m0 / T_drag - s; where that is negative (T_drag > 2 T0, the
+        shipped maps near 4500 rpm: 2.4 T0) the parabola would dip below zero before -T_drag, and
+        the cubic with the same value and slope at 0 N m that reaches zero fuel with zero slope is
+        taken instead (monotone up to T_drag = 3 T0; beyond that it is held at zero where it dips).
+        A straight line from m0 at 0 N m to zero at -T_drag (the rule before) has a kink at 0 N m of
+        0.41-1.81 times the map's slope on the shipped engines (maps/README.md).
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m], at most 0.
+
+        Returns
+        -------
+        numpy.ndarray
+            CO2 flow [g/s]: 0 at and below -T_drag, and at every torque where the drag torque is 0.
+        """
+        s = np.asarray(speed_radps, float)
+        t = np.asarray(torque_nm, float)
         drag = self.drag_nm(s)
-        share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)  # no fuel at -T_drag
-        return np.where(t < 0, fuelled * share, fuelled)
+        has_drag = drag > 0
+        d = np.where(has_drag, drag, 1.0)
+        first = float(self.torque_nm[self.torque_nm > 0][0])  # the map's first cell above 0 N m
+        m0 = bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, 0.0)
+        slope = (bilinear(self.speed_radps, self.torque_nm, self.co2_g_per_s, s, first) - m0) / first  # g/s per N m
+        end_slope = np.maximum(2.0 * m0 / d - slope, 0.0)  # at -T_drag: the parabola's, or 0
+        # cubic Hermite in u = 1 + T / T_drag (0 at -T_drag, 1 at 0 N m): value 0 and slope T_drag
+        # end_slope at u = 0, value m0 and slope T_drag s at u = 1 (the parabola where end_slope > 0)
+        u = np.clip(1.0 + t / d, 0.0, 1.0)
+        m = (u ** 3 - 2 * u ** 2 + u) * d * end_slope + (3 * u ** 2 - 2 * u ** 3) * m0 + (u ** 3 - u ** 2) * d * slope
+        return np.where(has_drag & (t > -d), np.maximum(m, 0.0), 0.0)
 
     @property
     def idle_co2_g_per_s(self) -> float:

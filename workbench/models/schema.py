@@ -97,7 +97,8 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         # where the map does not cover idle to top speed, 0 N m to full load: 'error' (the default), 'clamp', 'linear'
         "map_extrapolation": Key("choice", choices=EXTRAPOLATION),
         # the dragged engine's fuel cut-off: 'zero_torque' (the default, no fuel below 0 N m) or
-        # 'drag_torque' (fuel cut off only at or below the drag torque, fuel falling to 0 there)
+        # 'drag_torque' (fuel cut off only at or below minus the drag torque, the fuel falling to 0 there
+        # along the map's own low-load line: Engine.dragged_co2_g_per_s)
         "fuel_cut_off": Key("choice", choices=FUEL_CUT_OFF_RULES),
     },
     "motor": {
