@@ -79,11 +79,9 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
         chosen = np.where(st, idle, rate[np.arange(n), best])
         if not np.all(np.isfinite(chosen)):
             k = int(np.nonzero(~np.isfinite(chosen))[0][0])
-            g = int(np.argmax(t_max[k] - tq[k]))
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
                              f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {100 * req.grade_m_per_m[k]:.1f} %)",
-                             f"no gear of the conventional car can drive it: gear {g + 1} needs {tq[k, g]:.1f} N m, "
-                             f"the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * RPM_PER_RAD_PER_S:.0f} rpm")
+                             f"no gear of the conventional car can drive it: {_gear_limits(eng, req, k, ok, tq, t_max, w_ce)}")
         gear = np.where(st, 0, best + 1)
     co2 = float(np.sum(chosen) * step_s)
     gi = np.clip(gear - 1, 0, G - 1)
@@ -95,6 +93,23 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     return {"co2_g": co2, "co2_g_per_km": co2 / (req.distance_m * KM_PER_M), "gear": gear, "co2_g_per_s": chosen,
             "distance_m": req.distance_m, "time_s": req.time_s, "engine_speed_radps": eng_speed,
             "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen, "engine_burning": driving & ~fuel_cut_chosen}
+
+
+def _gear_limits(eng, req, k, ok, tq, t_max, w_ce) -> str:
+    """'gear 1: <limit>; ...': the binding limit of every gear of the conventional car at step k, the
+    engine's speed or its full-load torque at the speed it runs (the launch rule's included)."""
+    rpm = RPM_PER_RAD_PER_S
+    out = []
+    for g in range(tq.shape[1]):
+        if not ok[k, g]:
+            why = (f"the engine would turn at {req.speed_radps[k, g] * rpm:.0f} rpm, above its "
+                   f"{eng.max_speed_radps * rpm:.0f} rpm")
+        elif tq[k, g] > t_max[k, g]:
+            why = f"needs {tq[k, g]:.1f} N m, the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * rpm:.0f} rpm"
+        else:
+            why = "within the engine's limits"
+        out.append(f"gear {g + 1}: {why}")
+    return "; ".join(out)
 
 
 def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None, kinematics: str = "mean") -> dict:

@@ -277,19 +277,92 @@ def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
     return Driveability(engine_ok, motor_ok, driveable, t_max)
 
 
+def gear_limits(vehicle: Vehicle, req: RequiredTorques, k: int) -> list:
+    """Per gear, the speed or torque limit of the machines that keeps it from driving step ``k``
+    (eq. 4.2), or None where they can together deliver its torque at its speed.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+    req : RequiredTorques
+        The cycle's required torques and speeds at the gearbox input, one column per gear.
+    k : int
+        The step.
+
+    Returns
+    -------
+    list of str or None
+        One entry per gear: the binding limit with its numbers (the engine or motor speed above
+        its maximum, the engine below its minimum coupled speed, the torque needed against what
+        the engine and the motor give at that speed), None where no speed or torque limit binds.
+        A hybrid whose motor cannot turn has no mode at all: the motor turns with the gearbox
+        input in every moving mode (ENGINE_ALONE and the braking modes included).
+    """
+    eng = vehicle.engine
+    rpm = RPM_PER_RAD_PER_S
+    decoupled = req.decoupled_torque_nm if req.decoupled_torque_nm is not None else req.torque_nm
+    out = []
+    for g in range(req.n_gears):
+        w = float(req.speed_radps[k, g])
+        t_coupled, t_alone = float(req.torque_nm[k, g]), float(decoupled[k, g])
+        if req.standstill[k]:
+            out.append(None)
+            continue
+        engine_why = None
+        if w > eng.max_speed_radps:
+            engine_why = f"the engine would turn at {w * rpm:.0f} rpm, above its {eng.max_speed_radps * rpm:.0f} rpm"
+        elif vehicle.engine_min_speed_radps is not None and w < vehicle.engine_min_speed_radps:
+            engine_why = (f"the engine would turn at {w * rpm:.0f} rpm, below its minimum coupled speed "
+                          f"{vehicle.engine_min_speed_radps * rpm:.0f} rpm")
+        t_engine = 0.0 if engine_why else float(eng.max_torque_nm(max(w, eng.idle_speed_radps)))
+        motor_why, t_motor = None, 0.0
+        if vehicle.is_hybrid:
+            w_m = w * vehicle.motor_ratio
+            if w_m > vehicle.motor.max_speed_radps:
+                motor_why = (f"the motor would turn at {w_m * rpm:.0f} rpm, above its "
+                             f"{vehicle.motor.max_speed_radps * rpm:.0f} rpm")
+            else:
+                t_motor = vehicle.motor_ratio * float(vehicle.motor.max_torque_nm(w_m))
+        if motor_why:  # no mode of the hybrid runs with the motor above its speed
+            out.append(motor_why + (f", and the engine above its {eng.max_speed_radps * rpm:.0f} rpm"
+                                    if w > eng.max_speed_radps else ""))
+        elif t_coupled <= 0 and t_alone <= 0:  # braking: the brakes take what the machines do not
+            out.append(engine_why if not vehicle.is_hybrid else None)
+        elif t_alone > 0 >= t_coupled and vehicle.is_hybrid:  # the decoupled side alone needs traction
+            out.append(None if t_alone <= t_motor else f"needs {t_alone:.1f} N m from the motor alone at {w * rpm:.0f} rpm, "
+                       f"where it gives {t_motor:.1f} N m")
+        elif engine_why:
+            if vehicle.is_hybrid and t_alone <= t_motor:
+                out.append(None)  # electric driving
+            elif vehicle.is_hybrid:
+                out.append(f"{engine_why}, and the motor alone gives {t_motor:.1f} of the {t_alone:.1f} N m needed")
+            else:
+                out.append(engine_why)
+        elif t_coupled > t_engine + t_motor:
+            both = (f" and the motor {t_motor:.1f} N m, {t_engine + t_motor:.1f} N m together" if vehicle.is_hybrid else "")
+            out.append(f"needs {t_coupled:.1f} N m at {w * rpm:.0f} rpm, where the engine gives {t_engine:.1f} N m{both}")
+        else:
+            out.append(None)
+    return out
+
+
+def gear_limits_text(limits, within: str = "within the machines' speed and torque limits") -> str:
+    """'gear 1: <limit>; gear 2: ...' from :func:`gear_limits` (``within`` for a gear without one)."""
+    return "; ".join(f"gear {g + 1}: {why if why else within}" for g, why in enumerate(limits))
+
+
 def check_driveable(vehicle: Vehicle, req: RequiredTorques, cycle_name: str, bad=None) -> Driveability:
     """Raise :class:`InputError` naming the first step that no gear can drive (``bad``: the
-    undriveable steps if the caller knows them better, from the power train's windows)."""
+    undriveable steps if the caller knows them better, from the power train's windows), with the
+    binding speed or torque limit of every gear (:func:`gear_limits`)."""
     d = driveability(vehicle, req)
     bad = d.undriveable_steps() if bad is None else np.asarray(bad)
     if bad.size:
         k = int(bad[0])
-        g = int(np.argmax(d.max_torque_nm[k] - req.torque_nm[k]))
         raise InputError(cycle_name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
                          f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {req.grade_m_per_m[k] * 100:.1f} %)",
-                         f"no gear can drive it: best is gear {g + 1} needing {req.torque_nm[k, g]:.1f} N m at "
-                         f"{req.speed_radps[k, g] * RPM_PER_RAD_PER_S:.0f} rpm where {d.max_torque_nm[k, g]:.1f} N m "
-                         f"are available ({bad.size} such steps in all)")
+                         f"no gear can drive it ({bad.size} such steps in all): "
+                         f"{gear_limits_text(gear_limits(vehicle, req, k))}")
     return d
 
 

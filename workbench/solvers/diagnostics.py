@@ -5,7 +5,8 @@ from __future__ import annotations
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.powertrain import Mode, battery_current_within
+from ..models.longitudinal import gear_limits, gear_limits_text
+from ..models.powertrain import MOTOR_ENERGISED, Mode, battery_current_within
 from ..units import KMH_PER_MPS
 from . import kernels
 
@@ -44,6 +45,90 @@ def boost_reason(problem, t: int) -> str:
     taken = f"{i_b:.1f} A" if np.isfinite(i_b) else "more than the pack's maximum power"
     return (f": at best gear {g + 1} needs {t_em:.1f} N m from the motor ({i_m:.1f} A at {mot.u_meas_v:g} V), which takes "
             f"{taken} from the battery even at SoC {settings.soc_max}; the battery allows {limit}")
+
+
+def window_socs(problem) -> list:
+    """The SoCs at which a step's battery limits are tried: the window's ends and, with
+    SoC-dependent limits, every battery-table point inside it (the limits may be widest there)."""
+    bat, s = problem.vehicle.battery, problem.settings
+    socs = [s.soc_min, s.soc_max]
+    if bat.soc_dependent_limits:
+        socs += [float(x) for x in bat.soc if s.soc_min < x < s.soc_max]
+    return socs
+
+
+def battery_limit_of_column(problem, t: int, c: int) -> str | None:
+    """Why the battery forbids every decision of column ``c`` (a gear, or neutral) at step ``t``
+    at every SoC of the window, with the numbers of the decision it forbids least: the motor torque
+    and mode, the battery current (eq. 2.10) and the limit at the SoC where it comes closest, or the
+    power beyond what the pack can deliver. None where some decision keeps the battery's limits,
+    and where the power train allows no mode in the column (:func:`gear_limits` says why)."""
+    win, bat = problem.windows, problem.vehicle.battery
+    modes = np.nonzero(win.allowed[t, c])[0]
+    if not modes.size:
+        return None
+    best = None  # ((finite, margin [A] or power [W]), why) of the decision closest to the limits
+    for m in modes:
+        ends = [float(win.motor_lo_nm[t, c, m]), float(win.motor_hi_nm[t, c, m])] if MOTOR_ENERGISED[m] else [0.0]
+        for te in ends:
+            power = float(win.battery_power_w(t, c, m, te))
+            for soc in reversed(window_socs(problem)):  # the top first: the least discharge current
+                i = float(bat.current_from_power_a(soc, power))
+                if np.isfinite(i) and bool(bat.within_limits(soc, i, power)):
+                    return None
+                what = f"{Mode(int(m)).name.lower()} with {te:.1f} N m from the motor"
+                if not np.isfinite(i):  # beyond the pack's maximum power: the least power needed is closest
+                    key = (0, power)
+                    why = (f"{what} needs {-power / 1e3:.1f} kW from the battery, more than it can deliver at SoC {soc:g} "
+                           f"({-deliverable_power_w(bat, soc, power) / 1e3:.1f} kW, eq. 2.10)")
+                elif i < 0:
+                    limit = float(bat.max_discharge_current_at(soc))
+                    key = (1, limit + i)
+                    why = (f"{what} takes {-i:.1f} A from the battery at SoC {soc:g}, where it allows {limit:g} A" if limit + i < 0
+                           else f"{what} takes {-power / 1e3:.1f} kW from the battery, above its power limit "
+                                f"{bat.max_discharge_power_w / 1e3:g} kW")
+                else:
+                    limit = float(bat.max_charge_current_at(soc))
+                    key = (1, limit - i)
+                    why = (f"{what} charges the battery with {i:.1f} A at SoC {soc:g}, where it allows {limit:g} A" if limit - i < 0
+                           else f"{what} gives the battery {power / 1e3:.1f} kW, above its power limit "
+                                f"{bat.max_charge_power_w / 1e3:g} kW")
+                if best is None or key > best[0]:
+                    best = (key, why)
+    return best[1]
+
+
+def deliverable_power_w(battery, soc: float, beyond_w: float) -> float:
+    """The largest discharge power [W] (negative) the pack delivers at ``soc``: the terminal power
+    where eq. 2.10 stops having a real root, found by bisection between 0 W and ``beyond_w`` (a
+    discharge power it cannot deliver) to 1 W."""
+    lo, hi = 0.0, float(beyond_w)  # lo deliverable, hi not
+    while lo - hi > 1.0:
+        mid = 0.5 * (lo + hi)
+        if np.isfinite(float(battery.current_from_power_a(soc, mid))):
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+def gear_limits_reason(problem, t: int) -> str:
+    """'; by gear: gear 1: <limit>; ...': for every gear, the binding limit that keeps it from
+    taking step ``t``: the machines' speeds and torques (:func:`gear_limits`), else the battery's
+    current or power at every SoC of the window (:func:`battery_limit_of_column`). A gear where
+    neither binds is said to keep them (the step then fails elsewhere: the SoC levels, the grid's
+    torque points); at standstill, neutral's battery limit."""
+    req, win = problem.required, problem.windows
+    if req.standstill[t]:
+        why = battery_limit_of_column(problem, t, win.n_gears)
+        return f"; at standstill: {why}" if why else ""
+    limits = gear_limits(problem.vehicle, req, t)
+    for g, why in enumerate(limits):
+        if why is None:
+            limits[g] = battery_limit_of_column(problem, t, g)
+            if limits[g] is None and not win.allowed[t, g].any():
+                limits[g] = "no mode of the power train is allowed"
+    return "; by gear: " + gear_limits_text(limits, "within the power train's and the battery's limits")
 
 
 def step_currents_a(problem, t: int):
@@ -134,7 +219,8 @@ def raise_dead_step(problem, dead: np.ndarray):
         return
     t = int(dead[0])
     raise InfeasibleError(f"{place(problem, t)}: no gear and mode can take this step at any SoC ({dead.size} such steps "
-                          f"in all){boost_reason(problem, t)}", step=t, time_s=float(problem.required.time_s[t]))
+                          f"in all){boost_reason(problem, t)}{gear_limits_reason(problem, t)}", step=t,
+                          time_s=float(problem.required.time_s[t]))
 
 
 def raise_unreachable_window(problem, soc_start: float):
@@ -212,7 +298,7 @@ def diagnose_grid(problem, boundary, soc_start: float, target, controls=None):
         t = int(bad[-1])  # from here on the boundary is finite: at t nothing in the window reaches it
         win = problem.windows
         if not win.allowed[t].any() or not np.isfinite(lo[t + 1]):
-            reason = f"no gear and mode can take this step at any SoC{boost_reason(problem, t)}"
+            reason = f"no gear and mode can take this step at any SoC{boost_reason(problem, t)}{gear_limits_reason(problem, t)}"
         else:
             reason = (f"even the most charging decision from the top of the window [{settings.soc_min}, {settings.soc_max}] "
                       f"cannot reach SoC {lo[t + 1]:.4f}, the lowest from which the end condition "
