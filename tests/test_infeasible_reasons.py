@@ -123,3 +123,12 @@ def test_the_conventional_car_on_us06_names_every_gears_torque_at_its_speed(conv
     clauses = gear_clauses(message, 5)
     assert [assert_binding(clauses[g]) for g in range(1, 6)] == ["torque"] * 5
     assert "gear 1: needs 146.8 N m, the engine gives 125.3 N m at 1593 rpm" in message
+
+
+def test_a_prescribed_gear_the_conventional_car_cannot_hold_names_the_torque_it_needs_and_the_engine_gives(conventional):
+    steep = DriveCycle(np.arange(4.0), np.array([10.0, 15.0, 20.0, 20.0]), gear=np.full(4, 5), name="steep")
+    with pytest.raises(InputError) as caught:
+        conventional_co2(conventional, steep, 1.0, "prescribed")
+    message = str(caught.value)
+    assert message.startswith("steep: step 0 (t = 0 s): the prescribed gear 5 cannot drive it: gear 5: needs ")
+    assert assert_binding(message.split("gear 5: ")[-1]) == "torque"

@@ -71,8 +71,8 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
         if bad.size:
             k = bad[0]
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
-                             f"the prescribed gear {g[k]} cannot drive {tq[k, g[k] - 1]:.1f} N m at "
-                             f"{w[k, g[k] - 1] * RPM_PER_RAD_PER_S:.0f} rpm")
+                             f"the prescribed gear {g[k]} cannot drive it: "
+                             f"{_gear_limits(eng, req, k, ok, tq, t_max, w_ce)[g[k] - 1]}")
         gear = np.where(st, 0, g)
     else:
         best = np.argmin(rate, axis=1)
@@ -81,7 +81,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             k = int(np.nonzero(~np.isfinite(chosen))[0][0])
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
                              f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {100 * req.grade_m_per_m[k]:.1f} %)",
-                             f"no gear of the conventional car can drive it: {_gear_limits(eng, req, k, ok, tq, t_max, w_ce)}")
+                             f"no gear of the conventional car can drive it: {'; '.join(_gear_limits(eng, req, k, ok, tq, t_max, w_ce))}")
         gear = np.where(st, 0, best + 1)
     co2 = float(np.sum(chosen) * step_s)
     gi = np.clip(gear - 1, 0, G - 1)
@@ -95,9 +95,9 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen, "engine_burning": driving & ~fuel_cut_chosen}
 
 
-def _gear_limits(eng, req, k, ok, tq, t_max, w_ce) -> str:
-    """'gear 1: <limit>; ...': the binding limit of every gear of the conventional car at step k, the
-    engine's speed or its full-load torque at the speed it runs (the launch rule's included)."""
+def _gear_limits(eng, req, k, ok, tq, t_max, w_ce) -> list:
+    """['gear 1: <limit>', ...]: the binding limit of every gear of the conventional car at step k,
+    the engine's speed or its full-load torque at the speed it runs (the launch rule's included)."""
     rpm = RPM_PER_RAD_PER_S
     out = []
     for g in range(tq.shape[1]):
@@ -109,7 +109,7 @@ def _gear_limits(eng, req, k, ok, tq, t_max, w_ce) -> str:
         else:
             why = "within the engine's limits"
         out.append(f"gear {g + 1}: {why}")
-    return "; ".join(out)
+    return out
 
 
 def reference_co2(cycle: DriveCycle, step_s: float, vehicle: Vehicle | str | None = None, kinematics: str = "mean") -> dict:
