@@ -347,7 +347,19 @@ def gear_limits(vehicle: Vehicle, req: RequiredTorques, k: int) -> list:
 
 
 def gear_limits_text(limits, within: str = "within the machines' speed and torque limits") -> str:
-    """'gear 1: <limit>; gear 2: ...' from :func:`gear_limits` (``within`` for a gear without one)."""
+    """'gear 1: <limit>; gear 2: ...' from :func:`gear_limits` (``within`` for a gear without one).
+
+    Parameters
+    ----------
+    limits : list of str or None
+        One entry per gear, as :func:`gear_limits` returns them.
+    within : str
+        What a gear without a binding limit is said to keep.
+
+    Returns
+    -------
+    str
+    """
     return "; ".join(f"gear {g + 1}: {why if why else within}" for g, why in enumerate(limits))
 
 

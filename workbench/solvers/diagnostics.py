@@ -49,7 +49,18 @@ def boost_reason(problem, t: int) -> str:
 
 def window_socs(problem) -> list:
     """The SoCs at which a step's battery limits are tried: the window's ends and, with
-    SoC-dependent limits, every battery-table point inside it (the limits may be widest there)."""
+    SoC-dependent limits, every battery-table point inside it (the limits may be widest there).
+
+    Parameters
+    ----------
+    problem : Problem
+        The posed problem (its vehicle's battery and its settings' SoC window).
+
+    Returns
+    -------
+    list of float
+        The SoCs [-], the window's ends first.
+    """
     bat, s = problem.vehicle.battery, problem.settings
     socs = [s.soc_min, s.soc_max]
     if bat.soc_dependent_limits:
@@ -62,7 +73,23 @@ def battery_limit_of_column(problem, t: int, c: int) -> str | None:
     at every SoC of the window, with the numbers of the decision it forbids least: the motor torque
     and mode, the battery current (eq. 2.10) and the limit at the SoC where it comes closest, or the
     power beyond what the pack can deliver. None where some decision keeps the battery's limits,
-    and where the power train allows no mode in the column (:func:`gear_limits` says why)."""
+    and where the power train allows no mode in the column (:func:`gear_limits` says why).
+
+    Parameters
+    ----------
+    problem : Problem
+    t : int
+        The step.
+    c : int
+        The column: gear ``c + 1``, or neutral (``problem.windows.n_gears``).
+
+    Returns
+    -------
+    str or None
+        The mode and motor torque [N m] of the decision closest to the limits, with its battery
+        current [A] and the limit [A] at the SoC where it comes closest, or its power [kW] and the
+        most the pack delivers there [kW], or the power limit it exceeds.
+    """
     win, bat = problem.windows, problem.vehicle.battery
     modes = np.nonzero(win.allowed[t, c])[0]
     if not modes.size:
@@ -101,7 +128,21 @@ def battery_limit_of_column(problem, t: int, c: int) -> str | None:
 def deliverable_power_w(battery, soc: float, beyond_w: float) -> float:
     """The largest discharge power [W] (negative) the pack delivers at ``soc``: the terminal power
     where eq. 2.10 stops having a real root, found by bisection between 0 W and ``beyond_w`` (a
-    discharge power it cannot deliver) to 1 W."""
+    discharge power it cannot deliver) to 1 W.
+
+    Parameters
+    ----------
+    battery : Battery
+    soc : float
+        The SoC [-].
+    beyond_w : float
+        A terminal power [W] (negative: discharging) at which eq. 2.10 has no real root.
+
+    Returns
+    -------
+    float
+        The deliverable terminal power [W], negative, within 1 W of the largest.
+    """
     lo, hi = 0.0, float(beyond_w)  # lo deliverable, hi not
     while lo - hi > 1.0:
         mid = 0.5 * (lo + hi)
@@ -117,7 +158,19 @@ def gear_limits_reason(problem, t: int) -> str:
     taking step ``t``: the machines' speeds and torques (:func:`gear_limits`), else the battery's
     current or power at every SoC of the window (:func:`battery_limit_of_column`). A gear where
     neither binds is said to keep them (the step then fails elsewhere: the SoC levels, the grid's
-    torque points); at standstill, neutral's battery limit."""
+    torque points); at standstill, neutral's battery limit.
+
+    Parameters
+    ----------
+    problem : Problem
+    t : int
+        The step no decision can take.
+
+    Returns
+    -------
+    str
+        The clause to append to the message ('' at standstill where the battery allows neutral).
+    """
     req, win = problem.required, problem.windows
     if req.standstill[t]:
         why = battery_limit_of_column(problem, t, win.n_gears)
