@@ -132,3 +132,13 @@ def test_a_prescribed_gear_the_conventional_car_cannot_hold_names_the_torque_it_
     message = str(caught.value)
     assert message.startswith("steep: step 0 (t = 0 s): the prescribed gear 5 cannot drive it: gear 5: needs ")
     assert assert_binding(message.split("gear 5: ")[-1]) == "torque"
+
+
+def test_a_prescribed_gear_the_hybrid_cannot_hold_names_the_torque_both_machines_give(hybrid):
+    speeds = [0, 3, 6, 9, 12, 15, 18, 21, 21, 21, 15, 8, 0]  # 3 m/s^2 in 5th gear from rest
+    cycle = DriveCycle(np.arange(len(speeds), dtype=float), np.array(speeds, float), gear=np.full(len(speeds), 5), name="geared")
+    with pytest.raises(InfeasibleError) as caught:
+        optimize(hybrid, cycle, step_s=1.0, prescribed_gears=True, with_reference=False, error_estimate=False)
+    message = str(caught.value)
+    assert re.match(r"geared: step \d+ \(t = \d+ s\): the prescribed gear 5 cannot drive it: needs ", message), message
+    assert assert_binding(message.split("cannot drive it: ")[1]) == "torque"

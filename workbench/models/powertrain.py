@@ -530,11 +530,27 @@ def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, t
     if dead.size:
         k = int(dead[0])
         raise InfeasibleError(f"{cycle_name}: step {k} (t = {time_s[k]:g} s): the prescribed gear {int(g[k])} cannot "
-                              f"drive it ({win.required_torque_nm[k, int(g[k]) - 1, Mode.HYBRID]:.1f} N m at "
-                              f"{win.gearbox_speed_radps[k, int(g[k]) - 1] * 60 / (2 * np.pi):.0f} rpm); "
-                              f"{dead.size} such steps in all", step=k, time_s=float(time_s[k]))
+                              f"drive it: {_prescribed_gear_limit(win, k, int(g[k]) - 1)}; {dead.size} such steps in all",
+                              step=k, time_s=float(time_s[k]))
     return replace(win, allowed=allowed, motor_lo_nm=np.where(allowed, win.motor_lo_nm, 0.0),
                    motor_hi_nm=np.where(allowed, win.motor_hi_nm, 0.0))
+
+
+def _prescribed_gear_limit(win: PowertrainWindows, k: int, c: int) -> str:
+    """The speed or torque limit that keeps column ``c`` from driving step ``k`` (the windows'
+    numbers: the machines' speeds and what both give together, eq. 4.2)."""
+    rpm = RPM_PER_RAD_PER_S
+    w = float(win.gearbox_speed_radps[k, c])
+    need = float(win.required_torque_nm[k, c, Mode.HYBRID])
+    vehicle = win.vehicle
+    if not win.motor_turns[k, c]:
+        return (f"the motor would turn at {win.motor_speed_radps[k, c] * rpm:.0f} rpm, above its "
+                f"{vehicle.motor.max_speed_radps * rpm:.0f} rpm")
+    engine = float(win.engine_max_torque_nm[k, c])
+    motor = vehicle.motor_ratio * float(win.motor_max_torque_nm[k, c])
+    why = "" if win.engine_turns[k, c] else " (the engine cannot run coupled at this speed)"
+    return (f"needs {need:.1f} N m at {w * rpm:.0f} rpm, where the engine gives {engine:.1f} N m{why} and the motor "
+            f"{motor:.1f} N m, {engine + motor:.1f} N m together")
 
 
 def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:
