@@ -319,7 +319,8 @@ class Engine:
     co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
     extrapolated: tuple = ()  # the grid lines [engine] map_extrapolation added to the map's own
     # [engine] fuel_cut_off: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut off only
-    # at or below minus the drag torque, the fuel flow falling linearly to 0 between 0 N m and there)
+    # at or below minus the drag torque, the fuel flow falling to 0 between 0 N m and there along
+    # the map's own low-load line, see dragged_co2_g_per_s)
     fuel_cut_off: str = "zero_torque"
 
     ARRAYS = ("speed_radps", "torque_nm", "co2_g_per_s", "full_load_speed_radps", "full_load_torque_nm", "drag_torque_nm")
@@ -445,9 +446,8 @@ class Engine:
 
     def co2_rate_g_per_s(self, speed_radps, torque_nm):
         """CO2 flow of the engine at its shaft torque. Vectorised. At negative torque: 0 (fuel
-        cut-off), or with ``fuel_cut_off = 'drag_torque'`` the flow at 0 N m times (1 + T / T_drag)
-        down to -T_drag, 0 below: a Willans line, the fuel falling linearly with the torque until
-        the engine absorbs its own drag unfuelled (no map has points below 0 N m).
+        cut-off), or with ``fuel_cut_off = 'drag_torque'`` the dragged engine's flow of
+        :meth:`dragged_co2_g_per_s` (no map has points below 0 N m).
 
         The compiled rule :func:`workbench.models.machine_model.co2_rate_g_per_s` (the kernels'),
         point by point."""
@@ -457,6 +457,31 @@ class Engine:
         drag_cut = self.fuel_cut_off == "drag_torque"
         drag = self.drag_nm(s) if drag_cut else np.zeros_like(s)
         return vectorised(co2_rates_g_per_s, self.map_model, s, torque_nm, drag, flag=drag_cut)
+
+    def dragged_co2_g_per_s(self, speed_radps, torque_nm):
+        """CO2 flow [g/s] of the fuelled engine between 0 N m and minus its drag torque
+        (``fuel_cut_off = 'drag_torque'``), continuous in value and slope with the map at 0 N m and
+        zero at -T_drag: the compiled rule :func:`workbench.models.machine_model.dragged_co2_g_per_s`
+        (a Willans line with losses rising quadratically from the map's to the drag torque; its
+        docstring derives it). Vectorised; whatever the engine's own ``fuel_cut_off``.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m], at most 0 (a positive torque is taken as 0 N m).
+
+        Returns
+        -------
+        numpy.ndarray
+            CO2 flow [g/s]: 0 at and below -T_drag, and at every torque where the drag torque is 0.
+        """
+        from .machine_model import co2_rates_g_per_s, vectorised
+
+        s = np.asarray(speed_radps, float)
+        t = np.minimum(np.asarray(torque_nm, float), 0.0)
+        return vectorised(co2_rates_g_per_s, self.map_model, s, t, self.drag_nm(s), flag=True)
 
     @property
     def map_model(self):

@@ -12,7 +12,8 @@ the speed cell of every step and column, found once by the same rule):
 * :func:`map_value` - the bilinear value of a map in a speed cell at a torque;
 * :func:`co2_fuelled_g_per_s` - the fuelled engine's CO2 flow at a torque >= 0 (the CO2 map);
 * :func:`co2_rate_g_per_s` - the CO2 flow at any torque: below 0 the fuel cut-off rule of
-  ``[engine] fuel_cut_off`` (none, or a Willans line down to minus the drag torque);
+  ``[engine] fuel_cut_off`` (none, or :func:`dragged_co2_g_per_s`, the map's low-load line
+  continued down to minus the drag torque);
 * :func:`motor_current_a` - the motor's current I(T, n) at U_meas (eq. 2.6);
 * :func:`motor_torque_from_current_nm` - eq. 2.6 inverted at one speed: the torque of a current
   on the map's row between the torque limits (piecewise linear and strictly rising, so exact and
@@ -117,17 +118,55 @@ def co2_fuelled_g_per_s(m, i, a, torque_nm):
 
 
 @kernel
+def dragged_co2_g_per_s(m, i, a, torque_nm, drag_nm):
+    """The fuelled engine's CO2 flow [g/s] between 0 N m and minus its drag torque
+    (``[engine] fuel_cut_off = 'drag_torque'``) in speed cell (i, a): continuous in value and slope
+    with the map at 0 N m, zero at and below -T_drag (and wherever the drag torque is 0).
+
+    Willans: the fuel flow is m = s (T + T_loss), s the map's own low-load slope (its first cell
+    above 0 N m at this speed: the indicated efficiency) and T_loss the friction and pumping
+    torque. The map fixes m0 = m(0) and s, so its losses at 0 N m are T0 = m0 / s (14-28 N m for
+    the shipped engines); the unfuelled engine absorbs T_drag (13-47 N m, the full-load file), so
+    m(-T_drag) = 0. T_loss goes from T0 to T_drag without a step in slope at 0 N m:
+    T_loss = T0 + (T_drag - T0) (T / T_drag)^2, i.e.
+
+        m(T) = m0 + s T + (s T_drag - m0) (T / T_drag)^2,    -T_drag <= T <= 0.
+
+    Its slope at -T_drag is 2 m0 / T_drag - s; where that is negative (T_drag > 2 T0, the shipped
+    maps at 4210-4630 rpm) the parabola would dip below zero before -T_drag, and the cubic with the
+    same value and slope at 0 N m that reaches zero fuel with zero slope is taken instead (monotone
+    up to T_drag = 3 T0; held at zero beyond where it dips). Both are the cubic Hermite in
+    u = 1 + T / T_drag below. A straight line from m0 to zero at -T_drag (the rule before) has a
+    kink at 0 N m of 0.41-1.81 times the map's slope on the shipped engines (maps/README.md)."""
+    if not drag_nm > 0 or not torque_nm > -drag_nm:
+        return 0.0
+    y = m.torque_nm
+    first = y[y.shape[0] - 1]
+    for j in range(y.shape[0]):  # the map's first torque above 0 N m
+        if y[j] > 0.0:
+            first = y[j]
+            break
+    m0 = map_value(m, i, a, 0.0)
+    slope = (map_value(m, i, a, first) - m0) / first  # g/s per N m
+    end_slope = max(2.0 * m0 / drag_nm - slope, 0.0)  # at -T_drag: the parabola's, or 0 (the cubic)
+    u = min(max(1.0 + torque_nm / drag_nm, 0.0), 1.0)
+    d = drag_nm
+    v = (u ** 3 - 2 * u ** 2 + u) * d * end_slope + (3 * u ** 2 - 2 * u ** 3) * m0 + (u ** 3 - u ** 2) * d * slope
+    return max(v, 0.0)
+
+
+@kernel
 def co2_rate_g_per_s(m, i, a, torque_nm, drag_nm, drag_cut_off):
     """The engine's CO2 flow [g/s] at any shaft torque: the map's at a torque >= 0; below 0 nothing
     (fuel cut-off at 0 N m) or, with ``drag_cut_off`` (``[engine] fuel_cut_off = 'drag_torque'``),
-    the flow at 0 N m times (1 + T / T_drag) down to -T_drag and 0 below (a Willans line: the fuel
-    falls linearly with the torque until the engine absorbs its own drag unfuelled)."""
+    the dragged engine's flow down to -T_drag along the map's own low-load line
+    (:func:`dragged_co2_g_per_s`) and 0 below."""
     fuelled = co2_fuelled_g_per_s(m, i, a, torque_nm)
     if not torque_nm < 0:  # NaN as well: NaN out
         return fuelled
-    if not drag_cut_off or not drag_nm > 0:
+    if not drag_cut_off:
         return 0.0
-    return fuelled * min(max(1.0 + torque_nm / drag_nm, 0.0), 1.0)
+    return dragged_co2_g_per_s(m, i, a, torque_nm, drag_nm)
 
 
 # =============================================================================================
