@@ -120,8 +120,8 @@ def test_the_compiled_motor_lookup_is_numpy_s_bilinear_bit_for_bit(hybrid, point
 @pytest.mark.parametrize("cut_off", components.FUEL_CUT_OFF_RULES)
 def test_the_compiled_co2_lookup_is_numpy_s_bilinear_bit_for_bit(hybrid, points, cut_off):
     """Engine.co2_rate_g_per_s (the kernels' rule) gives the numpy bilinear map's numbers exactly
-    at a torque >= 0; below 0 nothing, or with fuel_cut_off = 'drag_torque' the flow at 0 N m
-    times (1 + T / T_drag) down to -T_drag; NaN for NaN."""
+    at a torque >= 0; below 0 nothing, or with fuel_cut_off = 'drag_torque' the map's low-load
+    line continued to zero at -T_drag (to 1e-12: the order of operations differs); NaN for NaN."""
     import dataclasses
 
     rng, n = points
@@ -129,13 +129,21 @@ def test_the_compiled_co2_lookup_is_numpy_s_bilinear_bit_for_bit(hybrid, points,
     w = rng.uniform(e.speed_radps[0], e.speed_radps[-1], n)
     t = rng.uniform(-1.2 * e.drag_torque_nm.max() - 1, e.torque_nm[-1], n)
     fuelled = components.bilinear(e.speed_radps, e.torque_nm, e.co2_g_per_s, w, np.maximum(t, 0))
-    if cut_off == "drag_torque":
-        drag = e.drag_nm(w)
-        share = np.where(drag > 0, np.clip(1.0 + t / np.where(drag > 0, drag, 1.0), 0.0, 1.0), 0.0)
-        expected = np.where(t < 0, fuelled * share, fuelled)
+    if cut_off == "drag_torque":  # the map's low-load line continued to zero at -T_drag (the cubic Hermite in
+        drag = e.drag_nm(w)       # u = 1 + T / T_drag of machine_model.dragged_co2_g_per_s), written again in numpy
+        d = np.where(drag > 0, drag, 1.0)
+        first = float(e.torque_nm[e.torque_nm > 0][0])
+        m0 = components.bilinear(e.speed_radps, e.torque_nm, e.co2_g_per_s, w, 0.0)
+        slope = (components.bilinear(e.speed_radps, e.torque_nm, e.co2_g_per_s, w, first) - m0) / first
+        end_slope = np.maximum(2.0 * m0 / d - slope, 0.0)
+        u = np.clip(1.0 + t / d, 0.0, 1.0)
+        m = (u ** 3 - 2 * u ** 2 + u) * d * end_slope + (3 * u ** 2 - 2 * u ** 3) * m0 + (u ** 3 - u ** 2) * d * slope
+        dragged = np.where((drag > 0) & (t > -d), np.maximum(m, 0.0), 0.0)
+        expected = np.where(t < 0, dragged, fuelled)
+        assert np.allclose(e.co2_rate_g_per_s(w, t), expected, rtol=1e-12, atol=1e-15)
     else:
         expected = np.where(t < 0, 0.0, fuelled)
-    assert np.array_equal(e.co2_rate_g_per_s(w, t), expected)
+        assert np.array_equal(e.co2_rate_g_per_s(w, t), expected)
     assert np.isnan(e.co2_rate_g_per_s(200.0, np.nan))
 
 

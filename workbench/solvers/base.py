@@ -187,7 +187,20 @@ class Solver:
     def planned_transitions_per_state(cls, settings: Settings, vehicle) -> float:
         """The transitions the design-study planner counts per (time step, SoC level) at
         ``settings`` (SoC levels fixed): for a level method, the level steps the battery can make
-        in a step, up to twice the motor's largest battery current each way (eq. 4.1)."""
+        in a step, up to twice the motor's largest battery current each way (eq. 4.1).
+
+        Parameters
+        ----------
+        settings : Settings
+            The solver options, with the SoC levels fixed.
+        vehicle : Vehicle
+            The vehicle (its battery's peak currents and its motor's largest battery current).
+
+        Returns
+        -------
+        float
+            Transitions per time step and SoC level (a method with other decisions overrides it).
+        """
         from . import resolution
 
         bat = vehicle.battery
@@ -199,7 +212,22 @@ class Solver:
     def planned_seconds(cls, settings: Settings, vehicle, n_steps: float) -> float:
         """An upper figure of one solve's time [s] at ``settings`` (SoC levels fixed) over
         ``n_steps`` time steps, without the error estimate: the counted transitions times
-        :attr:`study_work_factor` at the planner's rate, and :attr:`planning_s_per_step` a step."""
+        :attr:`study_work_factor` at the planner's rate, and :attr:`planning_s_per_step` a step.
+
+        Parameters
+        ----------
+        settings : Settings
+            The solver options, with the SoC levels fixed.
+        vehicle : Vehicle
+            The vehicle (see :meth:`planned_transitions_per_state`).
+        n_steps : float
+            Time steps of the cycle.
+
+        Returns
+        -------
+        float
+            The planned time of one solve [s].
+        """
         rate = cls.planning_rate_per_s if cls.planning_rate_per_s is not None else cls.work_rate_per_s
         x = settings.soc_levels + 1
         return n_steps * x * cls.planned_transitions_per_state(settings, vehicle) * cls.study_work_factor / rate + (
