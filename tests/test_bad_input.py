@@ -151,6 +151,9 @@ def test_bad_options_exit_2_at_once_with_one_line(tmp_path, capsys, monkeypatch,
     import importlib
 
     monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
+    jit = importlib.import_module("workbench.solvers.jit")  # as on a fresh machine: every kernel still to compile
+    monkeypatch.setattr(jit, "is_ready", lambda kernel: False)
+    monkeypatch.setattr(jit, "_announced", set())
     code = main([a.format(tmp=tmp_path) for a in args])
     err = capsys.readouterr().err.strip()
     assert code == 2 and len(err.splitlines()) == 1 and re.search(message, err), err

@@ -211,10 +211,7 @@ def cmd_optimize(a) -> int:
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
                         prescribed_gears=a.prescribed_gears, kinematics=a.kinematics)
     say = None if a.quiet else say_line
-    from .solvers.jit import announce_compilation
-
-    paper_grid = not a.no_paper_grid and settings.chosen_method != "exact" and not settings.is_augmented
-    announce_compilation((settings.chosen_method, "exact") if paper_grid else (settings.chosen_method,), say)
+    settings.validate()  # bad options refused at once, before the compile message (optimize checks again)
     vehicle = a.vehicle
     if a.recuperation is not None:  # the vehicle's physics, not a solver option: a variant of its file
         from .models.design import variant
@@ -223,6 +220,10 @@ def cmd_optimize(a) -> int:
         if not 0.0 <= a.recuperation <= 1.0:  # named as the option the user gave, not as the file's key (NaN too)
             raise InputError("--recuperation", f"{a.recuperation:g}", "is not a share in [0, 1] of the braking torque")
         vehicle = variant(load_vehicle(a.vehicle), {"hybrid.recuperation_share": a.recuperation})
+    from .solvers.jit import announce_compilation
+
+    paper_grid = not a.no_paper_grid and settings.chosen_method != "exact" and not settings.is_augmented
+    announce_compilation((settings.chosen_method, "exact") if paper_grid else (settings.chosen_method,), say)
     r = optimize(vehicle, a.cycle, settings, progress=say, converge_g_per_km=a.converge)
     s = r.summary()
     ref = r.reference
