@@ -798,21 +798,18 @@ class Motor:
         Exact on the bilinear map: at a fixed speed the map is piecewise linear in torque and
         strictly rising, so the inverse is piecewise linear too. NaN where the current lies outside
         what the motor can draw or give back at that speed. The compiled rules of the kernels:
-        the row of :func:`workbench.models.machine_model.fill_motor_row` between the limits,
-        inverted by :func:`~workbench.models.machine_model.motor_torque_from_current_nm`.
+        the row of :func:`workbench.models.machine_model.motor_row` between the limits, inverted
+        by :func:`~workbench.models.machine_model.motor_torque_from_current_nm`.
         """
-        from .machine_model import fill_motor_row, motor_torque_from_current_nm, speed_cell
+        from .machine_model import motor_row, motor_torque_from_current_nm
 
         s = np.atleast_1d(np.asarray(speed_radps, float))
         cur = np.atleast_1d(np.asarray(current_a, float))
         s, cur = np.broadcast_arrays(s, cur)
+        tq, cu = motor_row(self.map_model, s, self.min_torque_nm(s), self.max_torque_nm(s))
         out = np.empty(s.shape)
-        m = self.map_model
-        tq, cu = np.empty(len(self.torque_nm) + 2), np.empty(len(self.torque_nm) + 2)
-        for idx, (speed, c) in enumerate(zip(s.ravel(), cur.ravel())):
-            i, a = speed_cell(m, float(speed))
-            count = fill_motor_row(m, i, a, float(self.min_torque_nm(speed)), float(self.max_torque_nm(speed)), tq, cu)
-            out.flat[idx] = motor_torque_from_current_nm(tq, cu, count, float(c))
+        for idx in np.ndindex(s.shape):
+            out[idx] = motor_torque_from_current_nm(tq[idx], cu[idx], tq.shape[-1], float(cur[idx]))
         return out
 
 

@@ -15,8 +15,8 @@ the speed cell of every step and column, found once by the same rule):
   ``[engine] fuel_cut_off`` (none, or a Willans line down to minus the drag torque);
 * :func:`motor_current_a` - the motor's current I(T, n) at U_meas (eq. 2.6);
 * :func:`motor_torque_from_current_nm` - eq. 2.6 inverted at one speed: the torque of a current
-  on the map's row between the torque limits (piecewise linear and strictly rising, so exact and
-  unique), NaN outside.
+  on the map's row between the torque limits (:func:`motor_row`: piecewise linear and strictly
+  rising, so exact and unique), NaN outside.
 
 Both lookups clamp the speed and the torque to the map's axes (the vehicle's loader makes the maps
 cover what is asked: :func:`~workbench.models.components.cover_grid`).
@@ -49,7 +49,7 @@ class EngineRows(NamedTuple):
 
 class MotorRows(NamedTuple):
     """The motor's current map with the speed cell of every step's motor speed, and its row there
-    between the torque limits (for eq. 2.6 inverted): torque points and their currents."""
+    between the torque limits (for eq. 2.6 inverted: :func:`motor_row`)."""
 
     map: MachineMap
     cell: np.ndarray          # (n, C) int64
@@ -147,25 +147,6 @@ def motor_torque_from_current_nm(torque_nm, current_a, count, target_a):
     return interp_row(current_a, torque_nm, count, target_a)
 
 
-@kernel
-def fill_motor_row(m, i, a, lo_nm, hi_nm, torque_out, current_out):
-    """The row of eq. 2.6 at one speed between the torque limits lo_nm <= hi_nm: the torque points
-    (the limits and the map's torques clipped between them, sorted) and their currents
-    (:func:`motor_current_a`). Returns the number of points."""
-    y = m.torque_nm
-    k = 0
-    torque_out[k] = lo_nm
-    k += 1
-    for j in range(y.shape[0]):
-        torque_out[k] = min(max(y[j], lo_nm), hi_nm)
-        k += 1
-    torque_out[k] = hi_nm
-    k += 1
-    for q in range(k):
-        current_out[q] = motor_current_a(m, i, a, torque_out[q])
-    return k
-
-
 # =============================================================================================
 # Vectorised, for the Python side and the rows of the kernels
 # =============================================================================================
@@ -192,14 +173,6 @@ def motor_currents_a(m, speed_radps, torque_nm, out):
         out[k] = motor_current_a(m, i, a, torque_nm[k])
 
 
-@kernel
-def motor_rows_fill(m, cell, weight, lo_nm, hi_nm, torque_out, current_out, count_out):
-    """:func:`fill_motor_row` for every k: cell, weight, lo_nm, hi_nm (K,), torque_out and
-    current_out (K, T + 2), count_out (K,)."""
-    for k in range(cell.shape[0]):
-        count_out[k] = fill_motor_row(m, cell[k], weight[k], lo_nm[k], hi_nm[k], torque_out[k], current_out[k])
-
-
 def vectorised(rule, m, *arrays, flag=None):
     """Call one of the vectorised rules above on arrays that broadcast together (``flag``: a
     trailing scalar argument of the rule); the result has their shape (0-d for scalars)."""
@@ -212,6 +185,19 @@ def vectorised(rule, m, *arrays, flag=None):
     else:
         rule(m, *flat, flag, out)
     return out.reshape(shape)
+
+
+def motor_row(m: MachineMap, speed_radps, lo_nm, hi_nm):
+    """The row of eq. 2.6 at each speed between the torque limits lo_nm <= hi_nm (arrays of one
+    shape): the torque points (the limits and the map's torques clipped between them, increasing)
+    and their currents (:func:`motor_current_a`, in the speed's cell), each of that shape + (T + 2,)."""
+    speed = np.asarray(speed_radps, float)
+    lo, hi = np.asarray(lo_nm, float), np.asarray(hi_nm, float)
+    tq = np.empty(speed.shape + (len(m.torque_nm) + 2,))
+    tq[..., 0] = lo
+    tq[..., 1:-1] = np.clip(m.torque_nm, lo[..., None], hi[..., None])
+    tq[..., -1] = hi
+    return tq, vectorised(motor_currents_a, m, np.broadcast_to(speed[..., None], tq.shape), tq)
 
 
 def cells_of(m: MachineMap, speed_radps):

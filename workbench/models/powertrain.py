@@ -526,18 +526,12 @@ def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, t
 def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:
     """The current map with the speed cell of each motor speed, and its row there between the
     torque limits (the compiled rules of :mod:`.machine_model`)."""
-    from .machine_model import cells_of, motor_rows_fill
+    from .machine_model import cells_of, motor_row
 
     m = motor.map_model
     cell, weight = cells_of(m, w_m)
-    P = len(m.torque_nm) + 2
-    tq = np.empty((cell.size, P))
-    cu = np.empty((cell.size, P))
-    count = np.empty(cell.size, np.int64)
-    motor_rows_fill(m, cell.reshape(-1), weight.reshape(-1), np.ascontiguousarray(t_gen, float).reshape(-1),
-                    np.ascontiguousarray(t_mot, float).reshape(-1), tq, cu, count)
-    shape = w_m.shape
-    return MotorRows(m, cell, weight, tq.reshape(shape + (P,)), cu.reshape(shape + (P,)), count.reshape(shape))
+    tq, cu = motor_row(m, w_m, t_gen, t_mot)
+    return MotorRows(m, cell, weight, tq, cu, np.full(w_m.shape, tq.shape[-1], np.int64))
 
 
 def _engine_rows(engine, w_ce) -> EngineRows:

@@ -87,7 +87,7 @@ def threads() -> int:
 #: levels, the maps): every method's problem needs them (workbench.models.battery_model,
 #: drive_model, machine_model)
 RULE_KERNELS = ("powers_within", "engine_torques_nm", "current_for_soc_change_a", "battery_powers_from_motor_w",
-                "block_powers_from_currents_w", "co2_rates_g_per_s", "motor_currents_a", "speed_cells", "motor_rows_fill")
+                "block_powers_from_currents_w", "co2_rates_g_per_s", "motor_currents_a", "speed_cells")
 COMPILE_S = {"exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line": 1.4, "mixed_backward": 2.1,
              "mixed_forward": 2.9, "_grid_value": 0.15, "replay_soc": 0.33, "backward": 1.3, "grid_backward": 3.0,
              "grid_forward": 0.45, "powers_within": 0.86, "engine_torques_nm": 0.22, "current_for_soc_change_a": 0.16,
