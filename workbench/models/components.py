@@ -1269,6 +1269,27 @@ class Battery:
 
         return elementwise(powers_from_currents_w, self.model, soc, current_a)
 
+    def deliverable_power_w(self, soc) -> float:
+        """The largest discharge power [W] (negative) the pack delivers at ``soc``: the terminal
+        power of the current where the root of eq. 2.10 ends
+        (:func:`workbench.models.battery_model.most_discharge_current_a`; U_i^2 / (4 R_i) with the
+        paper's resistance).
+
+        Parameters
+        ----------
+        soc : float
+            State of charge [-].
+
+        Returns
+        -------
+        float
+            Terminal power [W], negative (discharging).
+        """
+        from .battery_model import battery_at, most_discharge_current_a, power_from_current_w
+
+        at = battery_at(self.model, float(soc))
+        return float(power_from_current_w(at, most_discharge_current_a(at)))
+
     def current_within(self, soc, current_a):
         """True where a current [A] of a step from ``soc`` is a number within the pack's current
         limits there (:func:`workbench.models.battery_model.current_within`). Vectorised."""

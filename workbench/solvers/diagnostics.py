@@ -110,7 +110,7 @@ def battery_limit_of_column(problem, t: int, c: int) -> str | None:
                 if not np.isfinite(i):  # beyond the pack's maximum power: the least power needed is closest
                     key = (0, power)
                     why = (f"{what} needs {-power / 1e3:.1f} kW from the battery, more than it can deliver at SoC {soc:g} "
-                           f"({-deliverable_power_w(bat, soc, power) / 1e3:.1f} kW, eq. 2.10)")
+                           f"({-bat.deliverable_power_w(soc) / 1e3:.1f} kW, eq. 2.10)")
                 elif i < 0:
                     limit = float(bat.max_discharge_current_at(soc))
                     key = (1, limit + i)
@@ -126,34 +126,6 @@ def battery_limit_of_column(problem, t: int, c: int) -> str | None:
                 if best is None or key > best[0]:
                     best = (key, why)
     return best[1]
-
-
-def deliverable_power_w(battery, soc: float, beyond_w: float) -> float:
-    """The largest discharge power [W] (negative) the pack delivers at ``soc``: the terminal power
-    where eq. 2.10 stops having a real root, found by bisection between 0 W and ``beyond_w`` (a
-    discharge power it cannot deliver) to 1 W.
-
-    Parameters
-    ----------
-    battery : Battery
-    soc : float
-        The SoC [-].
-    beyond_w : float
-        A terminal power [W] (negative: discharging) at which eq. 2.10 has no real root.
-
-    Returns
-    -------
-    float
-        The deliverable terminal power [W], negative, within 1 W of the largest.
-    """
-    lo, hi = 0.0, float(beyond_w)  # lo deliverable, hi not
-    while lo - hi > 1.0:
-        mid = 0.5 * (lo + hi)
-        if np.isfinite(float(battery.current_from_power_a(soc, mid))):
-            lo = mid
-        else:
-            hi = mid
-    return lo
 
 
 def gear_limits_reason(problem, t: int) -> str:
