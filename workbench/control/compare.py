@@ -23,7 +23,9 @@ def soc_corrected_g_per_km(result, price_g_per_soc: float) -> float:
 
 def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delta: float = 0.005) -> float:
     """g CO2 per unit of SoC on this cycle: the DP optimum's marginal cost of the final SoC,
-    (CO2(final = s0 - d) - CO2(final = s0 + d)) / (2 d)."""
+    (CO2(final = s0 - d) - CO2(final = s0 + d)) / (2 d). For an RC pack, whose second state the DP
+    does not hold, the optimum of its steady-state reduction (:meth:`Vehicle.with_steady_state_battery`)."""
+    vehicle = load_vehicle(vehicle).with_steady_state_battery()
     s = dataclasses.replace(settings or Settings(), error_estimate=False)
     s0 = s.initial_soc
     lo = optimize(vehicle, cycle, dataclasses.replace(s, final_soc=s0 - delta), with_reference=False)
@@ -50,19 +52,27 @@ def compare(vehicle, cycle, settings: Settings | None = None, strategies=None, p
 def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
     import pandas as pd
 
-    dp = optimize(vehicle, cycle, settings)
+    # the DP holds one state (the SoC): an RC pack's optima are those of its steady-state Rint
+    # reduction (R_0 + R_1), and say so; the strategies drive the RC pack itself
+    solved = vehicle.with_steady_state_battery()
+    on = "" if solved is vehicle else ", on the steady-state Rint reduction R_0 + R_1"
+    if on:
+        say(f"the DP columns are computed on the RC pack's steady-state Rint reduction (R_0 + R_1 = R_i(SoC) + "
+            f"{vehicle.battery.polarisation_resistance_ohm:.4g} Ohm): the DP holds one state, the SoC, not the "
+            "polarisation voltage; the strategies drive the RC pack")
+    dp = optimize(solved, cycle, settings)
     shown.update()
-    paper = optimize(vehicle, cycle, dataclasses.replace(settings, method="exact", soc_levels=1000, error_estimate=False),
+    paper = optimize(solved, cycle, dataclasses.replace(settings, method="exact", soc_levels=1000, error_estimate=False),
                      with_reference=False)
     shown.update()
-    grid = optimize(vehicle, cycle, dataclasses.replace(settings, method="grid", soc_levels=200, torque_points=21,
-                                                        error_estimate=False), with_reference=False)
+    grid = optimize(solved, cycle, dataclasses.replace(settings, method="grid", soc_levels=200, torque_points=21,
+                                                       error_estimate=False), with_reference=False)
     shown.update()
-    lam = soc_correction_factor(vehicle, cycle, settings)
-    say(f"DP optimum {with_error_bar(dp.co2_g_per_km, dp.error_estimate_g_per_km)} ({dp.method}, {dp.settings.soc_levels} levels); the paper's exact "
+    lam = soc_correction_factor(solved, cycle, settings)
+    say(f"DP optimum {with_error_bar(dp.co2_g_per_km, dp.error_estimate_g_per_km)} ({dp.method}, {dp.settings.soc_levels} levels{on}); the paper's exact "
         f"levels {paper.co2_g_per_km:.2f}, the grid method {grid.co2_g_per_km:.2f}; SoC correction {lam:.1f} g per unit SoC")
-    results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels)": dp, "DP, the paper's exact levels (1000)": paper,
-               "DP, grid method (200 levels, 21 torques)": grid}
+    results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels){on}": dp, f"DP, the paper's exact levels (1000){on}": paper,
+               f"DP, grid method (200 levels, 21 torques){on}": grid}
     if strategies is None:
         s_star, ecms = tune_ecms(vehicle, cycle, settings, price_g_per_soc=lam)
         ecms.method = f"ECMS (s = {s_star:.3f}, tuned)"
@@ -99,6 +109,8 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
                      "engine_starts": float("nan"), "runtime_s": float("nan"), "failure": reason})
     table = pd.DataFrame(rows)
     table.attrs["soc_correction_g_per_unit_soc"] = lam
+    table.attrs["optimum_battery"] = (f"the RC pack's steady-state Rint reduction ({solved.name}): the DP holds one state"
+                                      if on else "the vehicle's own battery model")
     table.attrs["soc_correction_method"] = ("CO2 equivalent of the final SoC difference at the DP optimum's marginal cost of "
                                             "charge on this cycle: central difference of the optimum over final SoC +-0.005")
     return table, results

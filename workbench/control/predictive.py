@@ -36,6 +36,12 @@ the next step plans again; a plan to the cycle's end that cannot meet its end co
 closest to the target. ``plans`` counts the backward recursions, ``cut_plans`` the plans so
 shortened, ``dead_plans`` the re-planning instants left without a finite plan.
 
+An RC battery (``[battery] model = "rc"``) has a second state, its polarisation voltage U_1,
+which the DP does not hold: the plans (and the default price) are solved on its steady-state
+reduction, the Rint pack with R_0 + R_1 (:meth:`Vehicle.with_steady_state_battery`), while the
+drive runs the RC pack: every step's candidates take the current, SoC and limits of the pack over
+that step (:meth:`Battery.over_step`), and the plan's cost-to-go is read at the SoC they reach.
+
 A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
 under the noisy preview by the route's speeds without the noise (the error is on the speeds the
 plan optimises over, not on where it ends).
@@ -57,7 +63,7 @@ from ..solvers.base import end_window
 from ..solvers.optimize import load_cycle, prepare
 from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
-from .strategies import candidates, command, feasible_candidates
+from .strategies import candidates, command, feasible_candidates, pack_of
 
 #: the method whose backward pass over a window of steps, with a terminal value, plans ahead
 PLANNING_METHOD = "mixed"
@@ -174,6 +180,11 @@ class Predictive(Strategy):
         self._check_sizes(sim)
         self.price = self._price(sim)
         self.battery = sim.vehicle.battery.model
+        # what the plans are solved on: the DP holds one state (the SoC), so an RC pack is planned as
+        # its steady-state Rint reduction (R_0 + R_1, Vehicle.with_steady_state_battery); the drive
+        # itself runs the RC pack (each step's candidates through the pack over that step)
+        self.plan_vehicle = sim.vehicle.with_steady_state_battery()
+        self.plan_battery = None if self.plan_vehicle is sim.vehicle else self.plan_vehicle.battery
         base = sim.cycle
         if not (base.is_regular and abs(base.step_s - self.dt) < 1e-12):
             base = base.resample(self.dt)
@@ -201,7 +212,7 @@ class Predictive(Strategy):
         self.problem = self.tables = None
         if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
             t0 = time.perf_counter()
-            self.problem = prepare(sim.vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
+            self.problem = prepare(self.plan_vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
             self.tables = solver(PLANNING_METHOD)().tables(self.problem)
             self.undriveable = self.tables.undriveable_steps()
             self.planning_s += time.perf_counter() - t0
@@ -239,7 +250,7 @@ class Predictive(Strategy):
         from .compare import soc_correction_factor
 
         cycle = sim.cycle if self.price_from is None else load_cycle(self.price_from)
-        price = float(soc_correction_factor(sim.vehicle, cycle, sim.settings))
+        price = float(soc_correction_factor(sim.vehicle, cycle, sim.settings))  # an RC pack: on its reduction
         if not (math.isfinite(price) and price > 0):
             raise InputError("Predictive", "price", f"the DP's marginal cost of charge on {cycle.name} is {price:g} g per unit "
                              "of SoC, no price for the charge left at the horizon: give price_g_per_soc")
@@ -290,7 +301,7 @@ class Predictive(Strategy):
             undriveable = self.undriveable
         else:
             settings = dataclasses.replace(self._plan_settings(), final_soc=self.final_soc if to_end else "free")
-            problem, offset = prepare(self.sim.vehicle, self._predicted_part(start, end), settings, check=False), start
+            problem, offset = prepare(self.plan_vehicle, self._predicted_part(start, end), settings, check=False), start
             tables = solver(PLANNING_METHOD)().tables(problem)
             undriveable = np.concatenate([np.zeros(start, bool), tables.undriveable_steps()])
         dead = np.flatnonzero(undriveable[start:end])
@@ -351,7 +362,8 @@ class Predictive(Strategy):
         """The candidate of step t (CO2 rate [g/s], battery power [W]) with the least CO2 dt +
         V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite."""
         value, row = self._value(t)
-        return value.best_decision(row, co2, p_b, view.soc, self.dt, self.battery, (view.soc_min, view.soc_max))
+        battery = self.battery if self.plan_battery is None else pack_of(self.sim, view).model  # RC: the pack over this step
+        return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, (view.soc_min, view.soc_max))
 
     def _decide(self, view, sim):
         t = view.step

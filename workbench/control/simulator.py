@@ -58,6 +58,12 @@ class StepView:
     soc_min: float
     soc_max: float
     soc_target: float
+    # the battery's state besides the SoC: an RC pack's polarisation voltage U_1 [V] at the step's
+    # start (0 for a pack without one), and the pack as this step meets it (Battery.over_step: its
+    # current for a power, SoC step and limits are those of this step; the vehicle's own pack for
+    # a Rint pack). A strategy asks ``view.battery`` for currents and limits.
+    polarisation_v: float = 0.0
+    battery: object = None
 
 
 @dataclass(frozen=True)
@@ -290,10 +296,10 @@ class CausalSimulator:
         self._clock.check(int(t), "a command's decoding")
         return self._sim.decode(t, cmd)
 
-    def evaluate(self, t: int, cmd: Command, soc: float) -> dict:
+    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
         """:meth:`Simulator.evaluate` of the present step (or a past one)."""
         self._clock.check(int(t), "a command's evaluation")
-        return self._sim.evaluate(t, cmd, soc)
+        return self._sim.evaluate(t, cmd, soc, polarisation_v)
 
 
 class Simulator:
@@ -305,6 +311,24 @@ class Simulator:
         self.req = self.problem.required
         self.windows = self.problem.windows
         self.driveable = self.windows.allowed[:, :-1].any(axis=2)  # (n, G): some mode can drive the step in this gear
+        # the battery's second state (an RC pack's U_1, eq. RC.2) of every step's start, as far as
+        # the drive has come; 0 (a rested pack) at the start
+        self.polarisation_v = np.zeros(self.req.n_steps + 1)
+        self._pack = (-1, None)  # the pack over the present step (Battery.over_step), made once a step
+
+    def pack_over_step(self, t: int, polarisation_v: float | None = None):
+        """The battery as step ``t`` meets it (:meth:`Battery.over_step`) from ``polarisation_v``
+        [V] (default: the U_1 the drive reached at step t); the vehicle's pack for a Rint pack."""
+        battery = self.vehicle.battery
+        if not battery.has_polarisation_state:
+            return battery
+        if polarisation_v is None:
+            if self._pack[0] == t:
+                return self._pack[1]
+            pack = battery.over_step(float(self.polarisation_v[t]), self.req.step_s)
+            self._pack = (t, pack)
+            return pack
+        return battery.over_step(float(polarisation_v), self.req.step_s)
 
     def where(self, t: int) -> str:
         return f"step {t} (t = {self.req.time_s[t]:g} s, {self.req.speed_mps[t] * KMH_PER_MPS:.1f} km/h)"
@@ -335,9 +359,11 @@ class Simulator:
             return c, Mode.ELECTRIC
         return c, (Mode.FRICTION_BRAKING if te == 0.0 else Mode.RECUPERATION)
 
-    def evaluate(self, t: int, cmd: Command, soc: float) -> dict:
-        """Column, mode, battery current and power, CO2 and the next SoC of a command;
-        InfeasibleError if it breaks a rule of the power train or a battery limit."""
+    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
+        """Column, mode, battery current and power, CO2, the next SoC (and, for an RC pack, the
+        next polarisation voltage U_1, eq. RC.2) of a command in step ``t`` from ``soc`` (and U_1
+        = ``polarisation_v`` [V]; default the one the drive reached there); InfeasibleError if it
+        breaks a rule of the power train or a battery limit (with the RC pack's current of eq. RC.3)."""
         c, m = self.decode(t, cmd)
         te = float(cmd.motor_torque_nm)
         win = self.windows
@@ -346,11 +372,14 @@ class Simulator:
             raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
         known = win.tabulated(t, c, m, te)  # a candidate's numbers, computed once for the cycle
         p_b, co2_rate = known or (float(win.battery_power_w(t, c, m, te)), float(win.co2_rate_g_per_s(t, c, m, te)))
-        i_b, soc_next, reason = battery_step(self.vehicle.battery, soc, p_b, self.req.step_s)
+        pack = self.pack_over_step(t, polarisation_v)
+        i_b, soc_next, reason = battery_step(pack, soc, p_b, self.req.step_s)
         if reason:
             raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
+        u1 = self.polarisation_v[t] if polarisation_v is None else polarisation_v
         return {"column": c, "mode": int(m), "motor_torque_nm": te, "battery_current_a": i_b, "battery_power_w": p_b,
-                "co2_g": co2_rate * self.req.step_s, "soc_next": soc_next}
+                "co2_g": co2_rate * self.req.step_s, "soc_next": soc_next,
+                "polarisation_next_v": self.vehicle.battery.polarisation_after_v(u1, i_b, self.req.step_s)}
 
     def view(self, t: int, soc: float, previous_gear: int) -> StepView:
         req, s = self.req, self.settings
@@ -358,7 +387,8 @@ class Simulator:
                         acceleration_mps2=float(req.acceleration_mps2[t]), grade_m_per_m=float(req.grade_m_per_m[t]),
                         standstill=bool(req.standstill[t]), required_torque_nm=req.torque_nm[t], speed_radps=req.speed_radps[t],
                         driveable=self.driveable[t], soc=soc, previous_gear=previous_gear, soc_min=s.soc_min,
-                        soc_max=s.soc_max, soc_target=s.initial_soc)
+                        soc_max=s.soc_max, soc_target=s.initial_soc, polarisation_v=float(self.polarisation_v[t]),
+                        battery=self.pack_over_step(t))
 
     def run(self, strategy: Strategy, with_reference: bool = True, enforce_window: bool = True) -> OptimizationResult:
         started = time.perf_counter()
@@ -366,6 +396,8 @@ class Simulator:
         s = self.settings
         soc = np.empty(n + 1)
         soc[0] = s.initial_soc
+        self.polarisation_v = u1 = np.zeros(n + 1)  # an RC pack starts rested (U_1 = 0)
+        self._pack = (-1, None)
         rows = []
         present = CausalSimulator(self, strategy)
         present._clock.whole = present._preview  # a declared preview sizes its plans on the whole route
@@ -379,6 +411,7 @@ class Simulator:
             cmd = strategy.control(self.view(t, soc[t], prev), present)
             e = self.evaluate(t, cmd, soc[t])
             soc[t + 1] = e["soc_next"]
+            u1[t + 1] = e["polarisation_next_v"]
             if enforce_window and not s.soc_min - SOC_TOL <= soc[t + 1] <= s.soc_max + SOC_TOL:
                 raise InfeasibleError(f"{strategy.name}: step {t} (t = {self.req.time_s[t]:g} s): SoC {soc[t + 1]:.4f} leaves the "
                                       f"window [{s.soc_min}, {s.soc_max}]", step=t)
@@ -389,9 +422,15 @@ class Simulator:
         tr = Trajectory(column=col("column", np.int64), mode=col("mode", np.int64), motor_torque_nm=col("motor_torque_nm"),
                         battery_current_a=col("battery_current_a"), battery_power_w=col("battery_power_w"), soc=soc,
                         co2_g=co2, objective_g=float(co2.sum()))
-        res = build_result(self.problem, tr, strategy.name,
-                           [f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"],
-                           time.perf_counter() - started)
+        notes = [f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"]
+        bat = self.vehicle.battery
+        if bat.has_polarisation_state:
+            notes.append(f"first-order RC battery (R_1 = {bat.polarisation_resistance_ohm:.4g} Ohm, tau = "
+                         f"{bat.polarisation_time_constant_s:g} s, eqs. RC.1-RC.3 of workbench.models.battery_model): its "
+                         "polarisation voltage carried from step to step, from 0 (a rested pack)")
+        res = build_result(self.problem, tr, strategy.name, notes, time.perf_counter() - started)
+        if bat.has_polarisation_state:
+            res.counts.update(polarisation_final_v=float(u1[-1]), polarisation_max_abs_v=float(np.max(np.abs(u1))))
         if with_reference:
             from ..models.conventional import vehicle_reference
 

@@ -23,12 +23,19 @@ def candidates(sim: Simulator, t: int, points: int = 25):
     return sim.windows.candidate_table(points).at(t)
 
 
+def pack_of(sim: Simulator, view):
+    """The battery as the present step meets it: ``view.battery`` (for an RC pack the pack over
+    this step from its polarisation voltage, :meth:`Battery.over_step`), the vehicle's otherwise."""
+    return sim.vehicle.battery if getattr(view, "battery", None) is None else view.battery
+
+
 def feasible_candidates(sim: Simulator, view, points: int = 25):
     """:func:`candidates` of ``view.step`` with, for each, the battery current at the present SoC
-    (eq. 2.10), the SoC it leads to (eq. 2.8) and whether it keeps the battery's limits and the SoC
-    window: (cols, modes, te, co2 [g/s], battery current [A], soc_next, ok)."""
+    (eq. 2.10; an RC pack's eq. RC.3 at its present polarisation voltage), the SoC it leads to
+    (eq. 2.8) and whether it keeps the battery's limits and the SoC window: (cols, modes, te,
+    co2 [g/s], battery current [A], soc_next, ok)."""
     cols, modes, te, co2, p_b = candidates(sim, view.step, points)
-    bat = sim.vehicle.battery
+    bat = pack_of(sim, view)
     i_b = bat.current_from_power_a(view.soc, p_b)
     soc_next = bat.soc_after(view.soc, np.nan_to_num(i_b), view.step_s)
     ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
@@ -210,7 +217,7 @@ def within_limits(sim: Simulator, view, cmd: Command, points: int = 25) -> Comma
     so that a causal strategy stays inside the limits by construction. The window's SoC bounds
     count as limits too."""
     t = view.step
-    bat = sim.vehicle.battery
+    bat = pack_of(sim, view)
     try:
         e = sim.evaluate(t, cmd, view.soc)
         if view.soc_min <= e["soc_next"] <= view.soc_max or not view.soc_min <= view.soc <= view.soc_max:

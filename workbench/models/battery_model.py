@@ -21,6 +21,13 @@ R(SoC, I) = R_i(SoC) (1 + |I| / I_2) with I_2 the pack's current at which it dou
 then has no closed root: :func:`current_from_power_a` solves U_i I + R(SoC, I) I^2 = P by Newton's
 method). No kernel knows which one it runs.
 
+A third model, ``"rc"``, adds a state: a first-order RC branch (R_1, C_1 = tau / R_1) in series with
+R_0 = R_i(SoC), whose polarisation voltage U_1 a causal drive carries from step to step (the
+simulator, :meth:`Battery.over_step`); see "The first-order RC pack" below. The DP methods hold
+one state (the SoC) and do not take it (:func:`workbench.solvers.optimize.optimize` refuses it);
+without a state, an RC pack answers as its steady-state reduction, the Rint pack with
+R_0 + R_1 (:meth:`Battery.steady_state`).
+
 The pack reaches a kernel as one :class:`BatteryModel` (its table over SoC, capacity, efficiency
 and limits), built by :meth:`Battery.model`; the voltage blocks of the level methods as one
 :class:`BatteryBlocks`. The Python methods call the same compiled functions through the
@@ -39,8 +46,10 @@ from .compiled import interp, kernel
 CURRENT_TOLERANCE_A = 1e-9
 #: a terminal power within this of a limit is within it [W]
 POWER_TOLERANCE_W = 1e-6
-#: the resistance models of ``[battery] model``: the paper's R_i(SoC), and R_i(SoC) (1 + |I| / I_2)
-RESISTANCE_MODELS = ("rint", "rint_current")
+#: the models of ``[battery] model``: the paper's R_i(SoC); R_i(SoC) (1 + |I| / I_2); R_i(SoC) and an RC branch
+RESISTANCE_MODELS = ("rint", "rint_current", "rc")
+#: the models whose rules need a state besides the SoC (the polarisation voltage U_1)
+MODELS_WITH_A_STATE = ("rc",)
 #: Newton's method on eq. 2.10 with a current-dependent resistance stops at this relative change
 NEWTON_TOLERANCE = 1e-13
 NEWTON_ITERATIONS = 60
@@ -264,6 +273,92 @@ def current_for_soc_change_a(model, delta_soc, step_s):
     if delta_soc <= 0:
         return delta_soc * model.capacity_as / step_s
     return delta_soc * model.capacity_as / (step_s * model.coulombic_efficiency)
+
+
+# =============================================================================================
+# The first-order RC pack ("rc"): a second state, the polarisation voltage U_1
+# =============================================================================================
+# The pack (signs as everywhere here: a positive current charges): the internal voltage U_i(SoC),
+# R_0 = R_i(SoC) of eq. 2.7 in series, and one RC branch (R_1, C_1, tau = R_1 C_1) whose voltage
+# U_1 is positive while charging,
+#
+#     U_t = U_i(SoC) + R_0 I + U_1,      dU_1/dt = I / C_1 - U_1 / (R_1 C_1)             (RC.1)
+#
+# (with a discharge-positive current I_d = -I and U_1,d = -U_1 this is the usual
+# U_t = U_i - R_0 I_d - U_1,d). At a constant current over a step of dt, exactly,
+#
+#     U_1(t0 + s) = U_1 e^{-s/tau} + R_1 I (1 - e^{-s/tau})                              (RC.2)
+#
+# and its mean over the step is phi U_1 + (1 - phi) R_1 I with phi = (tau/dt)(1 - e^{-dt/tau}).
+# The terminal power P of a step is its mean power (the energy the power train exchanges with
+# the pack, over dt), so eq. 2.9 averaged over the step gives, with U_i held at the SoC the step
+# starts from as in the paper,
+#
+#     P = (U_i + phi U_1) I + (R_0 + (1 - phi) R_1) I^2                                   (RC.3)
+#
+# This is eq. 2.10 with U_i + phi U_1 in place of U_i and R_0 + (1 - phi) R_1 in place of R_i:
+# the paper's quadratic and its root, extended by the branch's memory of the steps before
+# (phi U_1) and the part of R_1 the step's own current charges up ((1 - phi) R_1). So the pack
+# over one step is a Rint pack (:func:`rc_over_step`), and every rule above (the current of a
+# power, the power of a current, the maximum power, the current and power limits) holds for it
+# unchanged. Limits: tau -> 0 (phi -> 0) gives R_0 + R_1, the steady-state reduction; R_1 = 0
+# gives R_0 with U_1 = 0 for ever, the Rint pack itself, to the last bit. Energy: over a step
+# P dt = U_i I dt + R_0 I^2 dt + integral(U_1^2 / R_1) dt + (C_1 / 2)(U_1'^2 - U_1^2) exactly.
+@kernel
+def polarisation_share(tau_s, step_s):
+    """phi = (tau/dt)(1 - e^{-dt/tau}) of eq. RC.3: the share of the branch's voltage at the
+    step's start in its mean over a step of ``step_s`` [s] at a constant current (1 for tau >> dt,
+    0 for tau = 0: the branch settles at once)."""
+    if tau_s <= 0.0:
+        return 0.0
+    x = step_s / tau_s
+    return -np.expm1(-x) / x
+
+
+@kernel
+def polarisation_after_v(u1_v, r1_ohm, tau_s, current_a, step_s):
+    """Eq. RC.2: the polarisation voltage U_1 [V] after a step of ``step_s`` [s] at a constant
+    current [A] (positive charging), integrated exactly from ``u1_v``; R_1 I at once for tau = 0."""
+    if tau_s <= 0.0:
+        return r1_ohm * current_a
+    settled = -np.expm1(-step_s / tau_s)  # 1 - e^{-dt/tau}
+    return u1_v * (1.0 - settled) + r1_ohm * current_a * settled
+
+
+@kernel
+def rc_over_step(at, u1_v, r1_ohm, tau_s, step_s):
+    """The RC pack over one step from polarisation voltage ``u1_v`` [V]: the Rint pack of eq.
+    RC.3 (U_i + phi U_1, R_0 + (1 - phi) R_1; the limits of ``at``), for the rules above."""
+    phi = polarisation_share(tau_s, step_s)
+    r_step = (1.0 - phi) * r1_ohm
+    return BatteryAt(at.u_internal_v + phi * u1_v, at.r_charge_ohm + r_step, at.r_discharge_ohm + r_step,
+                     at.max_charge_current_a, at.max_discharge_current_a, at.max_charge_power_w,
+                     at.max_discharge_power_w, at.resistance_doubling_current_a)
+
+
+@kernel
+def rc_replay(model, r1_ohm, tau_s, soc_start, u1_start_v, battery_power_w, step_s, soc, u1_v, current):
+    """A sequence of terminal powers [W] through the RC pack: the current of eq. RC.3 at the SoC
+    and U_1 reached so far (``model`` holds R_0 = R_i(SoC), the table's), the SoC of eq. 2.8 and
+    U_1 of eq. RC.2. Writes soc (n+1,), u1_v (n+1,), current (n,); returns the first step beyond
+    the pack's maximum power or its current or power limits (n if none)."""
+    n = battery_power_w.shape[0]
+    s, u = soc_start, u1_start_v
+    soc[0], u1_v[0] = s, u
+    first_bad = n
+    for t in range(n):
+        at = rc_over_step(battery_at(model, s), u, r1_ohm, tau_s, step_s)
+        ib = current_from_power_a(at, battery_power_w[t])
+        if not within_limits(at, ib, battery_power_w[t]):
+            if first_bad == n:
+                first_bad = t
+            if np.isnan(ib):
+                ib = 0.0
+        current[t] = ib
+        s = soc_after(model, s, ib, step_s)
+        u = polarisation_after_v(u, r1_ohm, tau_s, ib, step_s)
+        soc[t + 1], u1_v[t + 1] = s, u
+    return first_bad
 
 
 # =============================================================================================

@@ -1045,10 +1045,15 @@ class Battery:
     # pack's current at which the resistance doubles
     resistance_model: str = "rint"
     resistance_doubling_current_a: float = np.inf
+    # "rc" (workbench.models.battery_model, eqs. RC.1-RC.3): the table's R_i(SoC) is R_0, in series
+    # with one RC branch of the pack's resistance R_1 [Ohm] and time constant tau = R_1 C_1 [s]
+    polarisation_resistance_ohm: float = 0.0
+    polarisation_time_constant_s: float = 0.0
 
     ARRAYS = ("soc", "u_internal_v", "r_discharge_ohm", "r_charge_ohm", "discharge_current_curve_a", "charge_current_curve_a")
     # the paper's resistance model leaves a pack's fingerprint (models.design) what it was before the second model
-    FINGERPRINT_UNLESS = {"resistance_model": "rint", "resistance_doubling_current_a": np.inf}
+    FINGERPRINT_UNLESS = {"resistance_model": "rint", "resistance_doubling_current_a": np.inf,
+                          "polarisation_resistance_ohm": 0.0, "polarisation_time_constant_s": 0.0}
 
     def __post_init__(self):
         freeze_arrays(self, self.ARRAYS)
@@ -1161,8 +1166,10 @@ class Battery:
             from .battery_model import BatteryModel
 
             soc = np.array(self.soc, float)
-            cached = BatteryModel(soc, np.array(self.u_internal_v, float), np.array(self.r_charge_ohm, float),
-                                  np.array(self.r_discharge_ohm, float), float(self.capacity_as),
+            # an RC pack without its state answers as its steady-state reduction, R_0 + R_1 (steady_state)
+            r1 = float(self.polarisation_resistance_ohm) if self.has_polarisation_state else 0.0
+            cached = BatteryModel(soc, np.array(self.u_internal_v, float), np.array(self.r_charge_ohm, float) + r1,
+                                  np.array(self.r_discharge_ohm, float) + r1, float(self.capacity_as),
                                   float(self.coulombic_efficiency), float(self.max_charge_current_a),
                                   float(self.max_discharge_current_a), bool(self.soc_dependent_limits),
                                   np.asarray(self.max_charge_current_at(soc), float),
@@ -1170,6 +1177,65 @@ class Battery:
                                   float(self.max_discharge_power_w), float(self.resistance_doubling_current_a))
             self.__dict__["_model"] = cached  # a frozen dataclass: set past __setattr__ (not a field: replace() drops it)
         return cached
+
+    @property
+    def has_polarisation_state(self) -> bool:
+        """The model carries a state besides the SoC (``"rc"``: the polarisation voltage U_1)."""
+        from .battery_model import MODELS_WITH_A_STATE
+
+        return self.resistance_model in MODELS_WITH_A_STATE
+
+    def steady_state(self) -> "Battery":
+        """The pack with one state: an RC pack's steady-state reduction, the Rint pack with
+        R_i(SoC) = R_0(SoC) + R_1 (what eq. RC.1 gives at a constant current once U_1 has settled
+        at R_1 I; what the DP can solve); any other pack itself."""
+        if not self.has_polarisation_state:
+            return self
+        r1 = float(self.polarisation_resistance_ohm)
+        return replace(self, r_charge_ohm=np.asarray(self.r_charge_ohm, float) + r1,
+                       r_discharge_ohm=np.asarray(self.r_discharge_ohm, float) + r1, resistance_model="rint",
+                       polarisation_resistance_ohm=0.0, polarisation_time_constant_s=0.0)
+
+    def over_step(self, polarisation_v: float, step_s: float) -> "Battery":
+        """The pack as one step of a causal drive meets it: for an RC pack at polarisation voltage
+        U_1 = ``polarisation_v`` [V] (positive after charging) and a step of ``step_s`` [s], the
+        Rint pack of eq. RC.3 (U_i + phi U_1, R_0 + (1 - phi) R_1,
+        :func:`workbench.models.battery_model.rc_over_step`), whose current for a power, SoC step
+        and limits are the RC pack's over that step; any other pack itself. Its internal voltage
+        includes phi U_1: price chemical energy (:meth:`internal_power_w`) on the vehicle's pack.
+
+        Parameters
+        ----------
+        polarisation_v : float
+            U_1 at the step's start [V].
+        step_s : float
+            The step [s].
+
+        Returns
+        -------
+        Battery
+        """
+        if not self.has_polarisation_state:
+            return self
+        from .battery_model import polarisation_share
+
+        phi = float(polarisation_share(float(self.polarisation_time_constant_s), float(step_s)))
+        r_step = (1.0 - phi) * float(self.polarisation_resistance_ohm)
+        return replace(self, u_internal_v=np.asarray(self.u_internal_v, float) + phi * float(polarisation_v),
+                       r_charge_ohm=np.asarray(self.r_charge_ohm, float) + r_step,
+                       r_discharge_ohm=np.asarray(self.r_discharge_ohm, float) + r_step, resistance_model="rint",
+                       polarisation_resistance_ohm=0.0, polarisation_time_constant_s=0.0)
+
+    def polarisation_after_v(self, polarisation_v: float, current_a: float, step_s: float) -> float:
+        """Eq. RC.2: U_1 [V] after a step of ``step_s`` [s] at a constant current [A] (positive
+        charging) from ``polarisation_v`` (:func:`workbench.models.battery_model.polarisation_after_v`);
+        0 for a pack without the branch."""
+        if not self.has_polarisation_state:
+            return 0.0
+        from .battery_model import polarisation_after_v
+
+        return float(polarisation_after_v(float(polarisation_v), float(self.polarisation_resistance_ohm),
+                                          float(self.polarisation_time_constant_s), float(current_a), float(step_s)))
 
     def current_from_power_a(self, soc, power_w):
         """Eq. 2.10: battery current [A] for terminal power ``power_w`` [W] (positive charges) at ``soc``.
@@ -1264,7 +1330,8 @@ class Battery:
                        r_discharge_ohm=self.r_discharge_ohm / f, max_charge_current_a=self.max_charge_current_a * f,
                        max_discharge_current_a=self.max_discharge_current_a * f,
                        max_charge_power_w=self.max_charge_power_w * f, max_discharge_power_w=self.max_discharge_power_w * f,
-                       resistance_doubling_current_a=self.resistance_doubling_current_a * f)
+                       resistance_doubling_current_a=self.resistance_doubling_current_a * f,
+                       polarisation_resistance_ohm=self.polarisation_resistance_ohm / f)  # tau = R_1 C_1 stays
 
     def integrate_soc(self, soc0, current_a, step_s):
         """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
@@ -1347,6 +1414,15 @@ def check_battery(battery: Battery, source, module: tuple | None = None) -> None
                                                  or not np.isfinite(i2) or i2 <= 0):
         raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r}: the model 'rint_current' needs the "
                          "current at which the resistance doubles, a positive number of A (of one string)")
+    r1, tau = b.polarisation_resistance_ohm, b.polarisation_time_constant_s
+    for key, v, unit in (("polarisation_resistance_ohm", r1, "Ohm"), ("polarisation_time_constant_s", tau, "s")):
+        number = not isinstance(v, bool) and isinstance(v, (int, float, np.floating))
+        if b.resistance_model == "rc" and not (number and np.isfinite(v) and v >= 0):
+            raise InputError(source, f"[battery] {key}", f"{v!r}: the model 'rc' needs the RC branch's resistance "
+                             "(Ohm, of one string) and time constant (s), each a finite number >= 0")
+        if b.resistance_model != "rc" and not (number and v == 0):
+            raise InputError(source, f"[battery] {key}", f"{v!r} is given, but the model is {b.resistance_model!r}: "
+                             "set [battery] model = 'rc' to use the RC branch")
     s_cells, p_cells = b.cells_in_series, b.cells_in_parallel
     for name, v in (("cells_in_series", s_cells), ("cells_in_parallel", p_cells)):
         if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not (np.isfinite(v) and v > 0):

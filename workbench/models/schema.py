@@ -127,11 +127,19 @@ VEHICLE_SCHEMA: dict[str, dict[str, Key]] = {
         "max_charge_power_w": Key("number", unit="W", hi=1e9, **POSITIVE),
         "auxiliary_power_w": Key("number", unit="W", hi=1e7, **NON_NEGATIVE),
         "coulombic_efficiency": Key("number", unit="-", **EFFICIENCY),
-        # the resistance model: 'rint' (the default: the table's R_i(SoC), eq. 2.7) or 'rint_current'
-        # (R_i(SoC) (1 + |I| / I_2), I_2 = resistance_doubling_current_a of one string)
+        # the battery model: 'rint' (the default: the table's R_i(SoC), eq. 2.7), 'rint_current'
+        # (R_i(SoC) (1 + |I| / I_2), I_2 = resistance_doubling_current_a of one string) or 'rc'
+        # (R_i(SoC) and an RC branch: a second state, the polarisation voltage)
         "model": Key("choice", choices=RESISTANCE_MODELS),
         "resistance_doubling_current_a": Key("number", unit="A", hi=1e6, **POSITIVE,
                                              why="the current of one string at which the resistance doubles"),
+        # the model 'rc': the RC branch in series with the table's R_i(SoC) (eqs. RC.1-RC.3 of
+        # models/battery_model.py): its resistance R_1 (of one string: strings in parallel divide
+        # it) and its time constant tau = R_1 C_1 (the pack's, whatever the strings)
+        "polarisation_resistance_ohm": Key("number", unit="Ohm", hi=1e3, **NON_NEGATIVE,
+                                           why="the RC branch's resistance R_1 of one string"),
+        "polarisation_time_constant_s": Key("number", unit="s", hi=1e6, **NON_NEGATIVE,
+                                            why="the RC branch's time constant tau = R_1 C_1"),
         # beyond the table's SoC range: 'error' (the default: the SoC window must lie inside), 'clamp', 'linear'
         "table_extrapolation": Key("choice", choices=EXTRAPOLATION),
         "module_mass_kg": Key("number", unit="kg", hi=1e4, **NON_NEGATIVE),

@@ -147,6 +147,22 @@ class Vehicle:
         name = self.name.replace(old_ah, new_ah) if old_ah in self.name else f"{self.name}, {new_ah}"
         return dataclasses.replace(self, battery=battery, name=f"{name} (battery x{float(factor):g})")
 
+    def with_steady_state_battery(self) -> "Vehicle":
+        """The vehicle the DP can solve: with an RC pack (``[battery] model = "rc"``), its
+        steady-state reduction, the Rint pack with R_0(SoC) + R_1 (:meth:`Battery.steady_state`),
+        named so; any other vehicle itself.
+
+        Returns
+        -------
+        Vehicle
+        """
+        if self.battery is None or not self.battery.has_polarisation_state:
+            return self
+        b = self.battery
+        return dataclasses.replace(self, battery=b.steady_state(),
+                                   name=f"{self.name} (RC pack as its steady-state Rint reduction R_0 + "
+                                        f"{b.polarisation_resistance_ohm * 1e3:.4g} mOhm)")
+
     def to_toml(self, path: str | Path | None = None, overwrite: bool = False) -> str:
         """The vehicle file of this vehicle (as loaded, or as a design variant made it), as text;
         written to ``path`` too if given (never over an existing file unless ``overwrite``).
@@ -526,9 +542,18 @@ def vehicle_from_dict(data: dict, path: Path) -> Vehicle:
                               extrapolation=b.get("table_extrapolation", "error"), **limits)
         if "coulombic_efficiency" in b:
             battery = dataclasses.replace(battery, coulombic_efficiency=_get(data, path, "battery", "coulombic_efficiency"))
-        if "model" in b or "resistance_doubling_current_a" in b:  # the resistance model (models.battery_model)
+        rc_keys = ("polarisation_resistance_ohm", "polarisation_time_constant_s")
+        if "model" in b or "resistance_doubling_current_a" in b or any(k in b for k in rc_keys):  # models.battery_model
             doubling = b.get("resistance_doubling_current_a")
-            battery = dataclasses.replace(battery, resistance_model=b.get("model", "rint"),
+            model = b.get("model", "rint")
+            if model == "rc":
+                missing = [k for k in rc_keys if k not in b]
+                if missing:
+                    raise InputError(path, f"[battery] {missing[0]}", "missing: the model 'rc' needs the RC branch's "
+                                     "polarisation_resistance_ohm (of one string) and polarisation_time_constant_s")
+            # R_1 of one string: n strings in parallel have R_1 / n (tau = R_1 C_1 is the pack's as well)
+            rc = {k: float(b[k]) / (strings if k == rc_keys[0] else 1) for k in rc_keys if k in b}
+            battery = dataclasses.replace(battery, resistance_model=model, **rc,
                                           resistance_doubling_current_a=np.inf if doubling is None else float(doubling) * strings)
             check_battery(battery, path)
     if (motor is None) != (battery is None):

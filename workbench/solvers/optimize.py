@@ -88,6 +88,21 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     return Problem(vehicle, cycle, settings, req, win)
 
 
+def refuse_a_second_state(vehicle: Vehicle) -> None:
+    """InputError for a battery with a state besides the SoC (``[battery] model = "rc"``: the
+    polarisation voltage U_1): the DP methods hold one state, and a result of its steady-state
+    reduction would be another pack's optimum under this vehicle's name (docs/architecture.md: what
+    a second state costs the DP). The message names the two ways on."""
+    bat = vehicle.battery
+    if bat is not None and bat.has_polarisation_state:
+        raise InputError(vehicle.path or vehicle.name, "[battery] model",
+                         f"{bat.resistance_model!r} adds a second state, the polarisation voltage U_1 (eqs. RC.1-RC.3), "
+                         "which the DP methods (one state: the SoC) cannot hold: solve its steady-state reduction, the "
+                         "Rint pack with R_0 + R_1 (in Python optimize(vehicle.with_steady_state_battery(), ...)), or "
+                         "drive the RC pack with a strategy (workbench compare: the strategies on the RC pack, the DP "
+                         "columns on its reduction, said so)")
+
+
 def _solve(problem: Problem, say, started: float) -> OptimizationResult:
     method = solver(problem.settings.method)()
     trajectory = method.solve(problem, say)
@@ -118,6 +133,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     if progress is not None and not callable(progress):
         raise InputError("settings", "progress", f"{progress!r} is not a callable taking a line of text")
     problem = prepare(vehicle, cycle, settings, **overrides)
+    refuse_a_second_state(problem.vehicle)
     say = progress or (lambda line: None)
     s = problem.settings
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
