@@ -115,7 +115,7 @@ def test_the_vehicle_file_declares_the_model_and_its_keys_are_checked(tmp_path):
     assert Vehicle.load(write('model = "rint"')).battery.resistance_model == "rint"
     for extra, key in (('resistance_doubling_current_a = 150.0', "resistance_doubling_current_a"),
                        ('model = "rint_current"', "resistance_doubling_current_a"),
-                       ('model = "rc"', "model"), ('model = "rint_current"\nresistance_doubling_current_a = -3.0', "resistance_doubling_current_a")):
+                       ('model = "rc2"', "model"), ('model = "rint_current"\nresistance_doubling_current_a = -3.0', "resistance_doubling_current_a")):
         with pytest.raises(InputError, match=key):
             Vehicle.load(write(extra))
 
