@@ -61,6 +61,37 @@ def test_every_registered_strategy_keeps_the_strategy_contract(name):
 
 
 # --- the independent physics is the model's ---------------------------------------------------------
+def rc_hybrid():
+    """The shipped hybrid with a first-order RC pack (R_1 = 0.5 Ohm, tau = 20 s, eqs. RC.1-RC.3)."""
+    from workbench import Vehicle
+
+    v = Vehicle.load()
+    return dataclasses.replace(v, battery=dataclasses.replace(v.battery, resistance_model="rc",
+                                                              polarisation_resistance_ohm=0.5,
+                                                              polarisation_time_constant_s=20.0))
+
+
+@pytest.mark.parametrize("name", strategies())
+def test_every_registered_strategy_keeps_the_strategy_contract_on_an_rc_pack(name):
+    """The strategy contract with an RC pack: causality, limits (the drive replayed through the
+    RC pack integrated a second time, contracts.rc_battery_step) and determinism hold; the SoC
+    correction is not checked (no DP optimum of the RC pack) and says so."""
+    figures = C.check_strategy(strategy(name), vehicle=rc_hybrid())
+    assert figures
+    for f in figures.values():
+        assert f["soc_correction"].startswith("not checked: an RC pack has no DP optimum")
+
+
+def test_the_strategy_contract_on_an_rc_pack_finds_a_simulator_that_forgets_the_polarisation(monkeypatch):
+    """A planted bug: the pack over a step taken as the steady-state reduction (U_1 forgotten);
+    the independent RC replay disagrees with the drive and the contract names it."""
+    from workbench.models.components import Battery
+
+    monkeypatch.setattr(Battery, "over_step", lambda self, polarisation_v, step_s: self.steady_state())
+    with pytest.raises(C.ContractError, match="are not the independent replay's"):
+        C.check_strategy(RuleBased, vehicle=rc_hybrid())
+
+
 @pytest.mark.parametrize("label", list(C.TINY_CYCLES))
 def test_the_brute_forces_physics_is_the_power_trains_on_every_decision_it_tries(label):
     """Two codings of one model: the brute force's (workbench.contracts.decision_physics, from the

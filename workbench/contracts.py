@@ -571,18 +571,45 @@ def replay_independently(vehicle: Vehicle, cycle: DriveCycle, settings, result) 
     soc[0] = float(result.soc[0])
     co2 = 0.0
     broken = []
+    rc = vehicle.battery.has_polarisation_state
+    u1 = 0.0  # an RC pack's polarisation voltage, from a rested pack as the simulator starts
     for t in range(n):
         p = decision_physics(vehicle, req, t, int(result.gear[t]), int(result.mode[t]), float(result.motor_torque_nm[t]))
         if isinstance(p, str):
             broken.append(f"step {t}: {p}")
             soc[t + 1] = soc[t]
             continue
-        _, nxt, ok = battery_step(vehicle.battery, np.array([soc[t]]), p.battery_power_w, req.step_s)
+        if rc:
+            nxt, u1, ok = rc_battery_step(vehicle.battery, soc[t], u1, p.battery_power_w, req.step_s)
+        else:
+            _, nxt, ok = battery_step(vehicle.battery, np.array([soc[t]]), p.battery_power_w, req.step_s)
         if not ok[0]:
             broken.append(f"step {t}: battery limits broken ({p.battery_power_w / 1000:.2f} kW at SoC {soc[t]:.5f})")
         soc[t + 1] = float(nxt[0])
         co2 += p.co2_g_per_s * req.step_s
     return soc, co2, broken
+
+
+def rc_battery_step(battery, soc: float, u1_v: float, power_w: float, step_s: float):
+    """The RC pack's step written a second time, apart from workbench.models.battery_model: the
+    terminal power is the step's mean of (U_i + R_0 I + U_1(s)) I at a constant current, U_1(s)
+    relaxing exponentially towards R_1 I with tau, so P = (U_i + phi U_1) I + (R_0 + (1 - phi) R_1) I^2
+    with phi = (tau/dt)(1 - e^{-dt/tau}), solved in closed form; returns ((SoC after,), U_1 after,
+    (limits held,))."""
+    r1, tau = float(battery.polarisation_resistance_ohm), float(battery.polarisation_time_constant_s)
+    phi = 0.0 if tau == 0 else tau / step_s * (1.0 - math.exp(-step_s / tau))
+    u = float(np.interp(soc, battery.soc, battery.u_internal_v)) + phi * u1_v
+    r0 = np.interp(soc, battery.soc, battery.r_charge_ohm if power_w >= 0 else battery.r_discharge_ohm)
+    r = float(r0) + (1.0 - phi) * r1
+    disc = u * u + 4.0 * power_w * r
+    i = (-u + math.sqrt(disc)) / (2.0 * r) if disc >= 0 else float("nan")
+    ok = (math.isfinite(i) and i <= float(battery.max_charge_current_at(soc)) + LIMIT_TOLERANCE_A
+          and -i <= float(battery.max_discharge_current_at(soc)) + LIMIT_TOLERANCE_A
+          and power_w <= battery.max_charge_power_w + LIMIT_TOLERANCE_W and -power_w <= battery.max_discharge_power_w + LIMIT_TOLERANCE_W)
+    i = i if math.isfinite(i) else 0.0
+    rate = (battery.coulombic_efficiency * i if i > 0 else i) / battery.capacity_as
+    decay = 1.0 if tau == 0 else 1.0 - math.exp(-step_s / tau)
+    return (soc + rate * step_s,), u1_v * (1.0 - decay) + r1 * i * decay, (ok,)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -781,6 +808,10 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
        (J >= J*(final >= its final SoC) - e), and its SoC-corrected figure (at the optimum's
        marginal cost of charge) is not below the optimum's corrected figure less the error bar.
 
+    A ``vehicle`` with an RC pack (``[battery] model = "rc"``) is driven with its polarisation
+    voltage: its replay integrates the RC pack a second time (:func:`rc_battery_step`), and check
+    4 is left out (the DP holds one state; its steady-state reduction is no bound on the RC pack).
+
     Parameters
     ----------
     cls : type
@@ -806,6 +837,9 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
     failures: list[str] = []
     figures: dict = {}
     v = tiny_vehicle(vehicle)
+    # the DP holds one state: an RC pack's optima are those of its steady-state reduction (R_0 + R_1)
+    solved = v.with_steady_state_battery()
+    rc = solved is not v
     road = tiny_cycle(STRATEGY_SPEEDS_MPS, name="contract road")
     speeds = np.array(STRATEGY_SPEEDS_MPS)
     other = speeds.copy()
@@ -815,7 +849,7 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
     # the optima the strategies are held against: the paper's exact-level method (it keeps its own
     # contract on the tiny problems), on the tiny problems' levels
     s = tiny_settings(method="exact")
-    dp = optimize(v, road, s, with_reference=False)
+    dp = optimize(solved, road, s, with_reference=False)
     e_dp = _error_bar_g(dp) or 0.0
     price = None
     try:
@@ -878,12 +912,16 @@ def check_strategy(cls, vehicle: Vehicle | str | None = None) -> dict:
         # 4: SoC correction: no better than the optimum that ends as high, raw and corrected
         end = float(r.soc[-1])
         fig.update(co2_g=float(r.co2_g), soc_final=end)
+        if rc:  # the optimum of the RC pack itself is not known (the DP holds one state): no bound
+            fig["soc_correction"] = ("not checked: an RC pack has no DP optimum (its steady-state reduction loses more "
+                                     "in R_1 than the RC pack, whose branch filters the current)")
+            continue
         if price is None:
             from .control.compare import soc_correction_factor
 
             price = float(soc_correction_factor(v, road, s, delta=STRATEGY_PRICE_DELTA_SOC))
         try:
-            best = optimize(v, road, dataclasses.replace(s, final_soc=min(max(end, s.soc_min), s.soc_max) - 1e-9),
+            best = optimize(solved, road, dataclasses.replace(s, final_soc=min(max(end, s.soc_min), s.soc_max) - 1e-9),
                             with_reference=False)
         except WorkbenchError as e:
             failures.append(f"{label}: SoC correction: the optimum ending at its final SoC {end:.5f} is not solved: {e}")
