@@ -594,8 +594,25 @@ def rc_battery_step(battery, soc: float, u1_v: float, power_w: float, step_s: fl
     """The RC pack's step written a second time, apart from workbench.models.battery_model: the
     terminal power is the step's mean of (U_i + R_0 I + U_1(s)) I at a constant current, U_1(s)
     relaxing exponentially towards R_1 I with tau, so P = (U_i + phi U_1) I + (R_0 + (1 - phi) R_1) I^2
-    with phi = (tau/dt)(1 - e^{-dt/tau}), solved in closed form; returns ((SoC after,), U_1 after,
-    (limits held,))."""
+    with phi = (tau/dt)(1 - e^{-dt/tau}), solved in closed form.
+
+    Parameters
+    ----------
+    battery : Battery
+        An RC pack (``resistance_model == "rc"``).
+    soc : float
+        The SoC at the step's start.
+    u1_v : float
+        The polarisation voltage at the step's start [V].
+    power_w : float
+        The step's terminal power [W], positive charging.
+    step_s : float
+        The step [s].
+
+    Returns
+    -------
+    ((SoC after,), U_1 after [V], (whether the current and power limits hold,))
+    """
     r1, tau = float(battery.polarisation_resistance_ohm), float(battery.polarisation_time_constant_s)
     phi = 0.0 if tau == 0 else tau / step_s * (1.0 - math.exp(-step_s / tau))
     u = float(np.interp(soc, battery.soc, battery.u_internal_v)) + phi * u1_v

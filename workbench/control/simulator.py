@@ -317,8 +317,21 @@ class Simulator:
         self._pack = (-1, None)  # the pack over the present step (Battery.over_step), made once a step
 
     def pack_over_step(self, t: int, polarisation_v: float | None = None):
-        """The battery as step ``t`` meets it (:meth:`Battery.over_step`) from ``polarisation_v``
-        [V] (default: the U_1 the drive reached at step t); the vehicle's pack for a Rint pack."""
+        """The battery as step ``t`` meets it (:meth:`Battery.over_step`); the vehicle's pack for
+        a pack without a second state.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        polarisation_v : float, optional
+            An RC pack's U_1 at the step's start [V]; default the one the drive reached there.
+
+        Returns
+        -------
+        Battery
+            Its current for a power, SoC step and limits are the pack's over this step (eq. RC.3).
+        """
         battery = self.vehicle.battery
         if not battery.has_polarisation_state:
             return battery

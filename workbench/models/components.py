@@ -1188,7 +1188,13 @@ class Battery:
     def steady_state(self) -> "Battery":
         """The pack with one state: an RC pack's steady-state reduction, the Rint pack with
         R_i(SoC) = R_0(SoC) + R_1 (what eq. RC.1 gives at a constant current once U_1 has settled
-        at R_1 I; what the DP can solve); any other pack itself."""
+        at R_1 I; what the DP can solve); any other pack itself.
+
+        Returns
+        -------
+        Battery
+            Model ``"rint"``, its charge and discharge resistances [Ohm] R_0(SoC) + R_1.
+        """
         if not self.has_polarisation_state:
             return self
         r1 = float(self.polarisation_resistance_ohm)
@@ -1227,9 +1233,23 @@ class Battery:
                        polarisation_resistance_ohm=0.0, polarisation_time_constant_s=0.0)
 
     def polarisation_after_v(self, polarisation_v: float, current_a: float, step_s: float) -> float:
-        """Eq. RC.2: U_1 [V] after a step of ``step_s`` [s] at a constant current [A] (positive
-        charging) from ``polarisation_v`` (:func:`workbench.models.battery_model.polarisation_after_v`);
-        0 for a pack without the branch."""
+        """Eq. RC.2: U_1 after a step at a constant current, integrated exactly
+        (:func:`workbench.models.battery_model.polarisation_after_v`); 0 for a pack without the branch.
+
+        Parameters
+        ----------
+        polarisation_v : float
+            U_1 at the step's start [V].
+        current_a : float
+            The step's battery current [A], positive charging.
+        step_s : float
+            The step [s].
+
+        Returns
+        -------
+        float
+            U_1 at the step's end [V].
+        """
         if not self.has_polarisation_state:
             return 0.0
         from .battery_model import polarisation_after_v

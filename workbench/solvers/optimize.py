@@ -92,7 +92,17 @@ def refuse_a_second_state(vehicle: Vehicle) -> None:
     """InputError for a battery with a state besides the SoC (``[battery] model = "rc"``: the
     polarisation voltage U_1): the DP methods hold one state, and a result of its steady-state
     reduction would be another pack's optimum under this vehicle's name (docs/architecture.md: what
-    a second state costs the DP). The message names the two ways on."""
+    a second state costs the DP). The message names the two ways on.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+
+    Raises
+    ------
+    InputError
+        The vehicle's battery has a second state.
+    """
     bat = vehicle.battery
     if bat is not None and bat.has_polarisation_state:
         raise InputError(vehicle.path or vehicle.name, "[battery] model",
