@@ -3,6 +3,7 @@ its physics in the compiled rules, in the simulator and every shipped strategy; 
 and solves its steady-state reduction only when asked."""
 
 import dataclasses
+import re
 import shutil
 
 import numpy as np
@@ -225,6 +226,31 @@ def test_every_dp_method_refuses_the_rc_pack_and_names_what_to_do(rc, urban):
                                                                     polarisation_resistance_ohm=0.0,
                                                                     polarisation_time_constant_s=0.0))
     assert r.co2_g_per_km > optimize(r0_alone, urban, with_reference=False, error_estimate=False).co2_g_per_km  # R_0 + R_1 loses more
+
+
+def test_workbench_optimize_refuses_an_rc_vehicle_file_in_one_line_before_any_work(tmp_path, capsys, monkeypatch):
+    """The CLI: `workbench optimize --vehicle <RC file>` exits 2 with the refusal naming the file and
+    the key, before the cycle's torques are computed."""
+    import importlib
+
+    from workbench.cli import main
+    from workbench.shipped import MAPS_DIR
+
+    for f in MAPS_DIR.iterdir():
+        if f.suffix == ".csv":
+            shutil.copy(f, tmp_path / f.name)
+    text = (MAPS_DIR / "hybrid_wagon_cng.toml").read_text().replace(
+        "[battery]\n", '[battery]\nmodel = "rc"\npolarisation_resistance_ohm = 0.4\npolarisation_time_constant_s = 25.0\n')
+    (tmp_path / "rc.toml").write_text(text)
+
+    def never(*a, **k):
+        raise AssertionError("the computation began before the RC pack was refused")
+
+    monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
+    code = main(["optimize", "--vehicle", str(tmp_path / "rc.toml")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2
+    assert re.search(r"rc\.toml: \[battery\] model: 'rc' adds a second state.*workbench compare", err[-1]), err
 
 
 def test_compare_on_an_rc_vehicle_says_the_optimum_columns_are_the_steady_state_reduction_s(rc, urban):
