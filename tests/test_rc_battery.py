@@ -275,7 +275,8 @@ def test_compare_on_an_rc_vehicle_says_the_optimum_columns_are_the_steady_state_
 def test_the_vehicle_file_declares_the_rc_branch_per_string_and_refuses_bad_values(tmp_path):
     """`[battery] model = "rc"` with polarisation_resistance_ohm (of one string: two strings
     halve it) and polarisation_time_constant_s loads; a negative, NaN, infinite or missing value,
-    an RC key without the model and an unknown key are refused naming the file and the key."""
+    an RC key without the model, the other model's doubling current with it and an unknown key are
+    refused naming the file and the key."""
     from workbench.shipped import MAPS_DIR
 
     for f in MAPS_DIR.iterdir():
@@ -302,6 +303,7 @@ def test_the_vehicle_file_declares_the_rc_branch_per_string_and_refuses_bad_valu
                        ('polarisation_resistance_ohm = 0.4\npolarisation_time_constant_s = 25.0', "polarisation_resistance_ohm"),
                        ('model = "rc"\npolarisation_resistance_ohm = 0.4\npolarisation_time_constant_s = 25.0\n'
                         'polarisation_capacitance_f = 60.0', "polarisation_capacitance_f"),
+                       (rc_keys + "\nresistance_doubling_current_a = 150.0", "resistance_doubling_current_a"),
                        ('model = "rcc"', "model")):
         with pytest.raises(InputError, match=rf"v\.toml: \[battery\] {key}") as e:
             Vehicle.load(write(extra))

@@ -1427,9 +1427,10 @@ def check_battery(battery: Battery, source, module: tuple | None = None) -> None
     if b.resistance_model not in RESISTANCE_MODELS:
         raise InputError(source, "[battery] model", f"{b.resistance_model!r} is not one of {list(RESISTANCE_MODELS)}")
     i2 = b.resistance_doubling_current_a
-    if b.resistance_model == "rint" and not (isinstance(i2, (int, float, np.floating)) and np.isinf(i2) and i2 > 0):
-        raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r} is given, but the model is 'rint' "
-                         "(a constant resistance at each SoC): set [battery] model = 'rint_current' to use it")
+    if b.resistance_model != "rint_current" and not (isinstance(i2, (int, float, np.floating)) and np.isinf(i2) and i2 > 0):
+        raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r} is given, but the model is "
+                         f"{b.resistance_model!r} (a resistance that does not depend on the current): set [battery] "
+                         "model = 'rint_current' to use it")
     if b.resistance_model == "rint_current" and (isinstance(i2, bool) or not isinstance(i2, (int, float, np.floating))
                                                  or not np.isfinite(i2) or i2 <= 0):
         raise InputError(source, "[battery] resistance_doubling_current_a", f"{i2!r}: the model 'rint_current' needs the "
