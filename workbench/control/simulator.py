@@ -41,7 +41,50 @@ SOC_TOL = 1e-5  # the window's numerical tolerance: a tenth of a level at the pa
 
 @dataclass(frozen=True)
 class StepView:
-    """What a causal controller knows at step ``step``: shapes (n_gears,) for per-gear values."""
+    """What a causal controller knows at step ``step``: shapes (n_gears,) for per-gear values.
+
+    Parameters
+    ----------
+    step : int
+        The index of the step being decided.
+    time_s : float
+        The time at the step's start [s].
+    step_s : float
+        The step's duration [s].
+    speed_mps : float
+        The vehicle speed of the step [m/s] (by ``Settings.kinematics``: the mean of its ends,
+        or the start's).
+    acceleration_mps2 : float
+        The step's acceleration [m/s^2].
+    grade_m_per_m : float
+        The road's grade [m/m] (rise over run).
+    standstill : bool
+        The vehicle stands still the whole step (gear 0, neutral, expected).
+    required_torque_nm : numpy.ndarray
+        The torque required at the gearbox input in each gear with the engine coupled
+        (eq. 2.4) [N m], shape (n_gears,).
+    speed_radps : numpy.ndarray
+        The gearbox input speed in each gear (eq. 2.5) [rad/s], shape (n_gears,).
+    driveable : numpy.ndarray of bool
+        Whether some mode of the power train can drive the step in each gear, shape (n_gears,).
+    soc : float
+        The battery's SoC at the step's start (a fraction of the capacity).
+    previous_gear : int
+        The gear of the previous step's command (0: neutral, or before the first step).
+    soc_min : float
+        The lowest SoC allowed (the settings' window).
+    soc_max : float
+        The highest SoC allowed.
+    soc_target : float
+        The SoC to sustain: the settings' initial SoC.
+    polarisation_v : float
+        The battery's state besides the SoC: an RC pack's polarisation voltage U_1 at the step's
+        start [V] (eq. RC.2; 0 for a pack without one).
+    battery : Battery
+        The pack as this step meets it (:meth:`Battery.over_step`: its current for a power, SoC
+        step and limits are those of this step, eq. RC.3); the vehicle's own pack for a Rint pack.
+        A strategy asks it for currents and limits (``strategies.pack_of``).
+    """
 
     step: int
     time_s: float
@@ -297,7 +340,32 @@ class CausalSimulator:
         return self._sim.decode(t, cmd)
 
     def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
-        """:meth:`Simulator.evaluate` of the present step (or a past one)."""
+        """:meth:`Simulator.evaluate` of the present step (or a past one).
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+        soc : float
+            The SoC at the step's start.
+        polarisation_v : float, optional
+            An RC pack's polarisation voltage U_1 at the step's start [V]; default the one the
+            drive reached there.
+
+        Returns
+        -------
+        dict
+            As :meth:`Simulator.evaluate`.
+
+        Raises
+        ------
+        CausalityError
+            ``t`` is a later step.
+        InfeasibleError
+            As :meth:`Simulator.evaluate`.
+        """
         self._clock.check(int(t), "a command's evaluation")
         return self._sim.evaluate(t, cmd, soc, polarisation_v)
 
@@ -373,10 +441,36 @@ class Simulator:
         return c, (Mode.FRICTION_BRAKING if te == 0.0 else Mode.RECUPERATION)
 
     def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
-        """Column, mode, battery current and power, CO2, the next SoC (and, for an RC pack, the
-        next polarisation voltage U_1, eq. RC.2) of a command in step ``t`` from ``soc`` (and U_1
-        = ``polarisation_v`` [V]; default the one the drive reached there); InfeasibleError if it
-        breaks a rule of the power train or a battery limit (with the RC pack's current of eq. RC.3)."""
+        """Column, mode, battery current and power, CO2 and the next SoC of a command;
+        InfeasibleError if it breaks a rule of the power train or a battery limit.
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+        soc : float
+            The SoC at the step's start.
+        polarisation_v : float, optional
+            An RC pack's polarisation voltage U_1 at the step's start [V]; default the one the
+            drive reached there (:attr:`polarisation_v`).
+
+        Returns
+        -------
+        dict
+            ``column``, ``mode`` (int), ``motor_torque_nm`` [N m], ``battery_current_a`` [A] and
+            ``battery_power_w`` [W] (positive charging; eqs. 2.6, 2.10; an RC pack's eq. RC.3 at
+            its U_1), ``co2_g`` of the step [g], ``soc_next`` (eq. 2.8) and
+            ``polarisation_next_v`` [V] (eq. RC.2; 0 for a pack without the branch).
+
+        Raises
+        ------
+        InfeasibleError
+            The command cannot be decoded, breaks a rule of the power train's windows (by more
+            than TOL_NM), or the pack cannot take its battery power at this SoC (beyond its maximum
+            power, its current or power limits; an RC pack's with its current over this step).
+        """
         c, m = self.decode(t, cmd)
         te = float(cmd.motor_torque_nm)
         win = self.windows
