@@ -247,9 +247,12 @@ def test_workbench_optimize_refuses_an_rc_vehicle_file_in_one_line_before_any_wo
         raise AssertionError("the computation began before the RC pack was refused")
 
     monkeypatch.setattr(importlib.import_module("workbench.solvers.optimize"), "required_torques", never)
+    jit = importlib.import_module("workbench.solvers.jit")  # as on a fresh machine: every kernel still to compile
+    monkeypatch.setattr(jit, "is_ready", lambda kernel: False)
+    monkeypatch.setattr(jit, "_announced", set())
     code = main(["optimize", "--vehicle", str(tmp_path / "rc.toml")])
     err = capsys.readouterr().err.strip().splitlines()
-    assert code == 2
+    assert code == 2 and len(err) == 1, err  # one line: the refusal, no compile message before it
     assert re.search(r"rc\.toml: \[battery\] model: 'rc' adds a second state.*workbench compare", err[-1]), err
 
 

@@ -220,6 +220,10 @@ def cmd_optimize(a) -> int:
         if not 0.0 <= a.recuperation <= 1.0:  # named as the option the user gave, not as the file's key (NaN too)
             raise InputError("--recuperation", f"{a.recuperation:g}", "is not a share in [0, 1] of the braking torque")
         vehicle = variant(load_vehicle(a.vehicle), {"hybrid.recuperation_share": a.recuperation})
+    from .solvers.optimize import load_vehicle, refuse_a_second_state
+
+    vehicle = load_vehicle(vehicle)  # a vehicle the DP cannot take is refused before the compile message too
+    refuse_a_second_state(vehicle)
     from .solvers.jit import announce_compilation
 
     paper_grid = not a.no_paper_grid and settings.chosen_method != "exact" and not settings.is_augmented
