@@ -20,12 +20,6 @@ from workbench.solvers.registry import methods
 # solvers are being rewritten in another one): the test of that method is an expected failure
 # while these, and only these, checks fail; a failure of any other check fails the test.
 KNOWN_FAILURES = {
-    # the mixed method refuses problems that the exact and the grid method solve and the brute
-    # force solves: charge-sustaining on "motorway" (the brute force: 10.765 g; mixed says the
-    # start would have to be 1e-4 of SoC higher) and a final window above the initial SoC on
-    # "launch" (SoC >= 0.6002 from 0.6000 in 2 s: 1.684 g; it refuses even 0.6001)
-    "mixed": ("motorway: the tiny problem with every rule active is refused",
-              "launch, final window: the tiny problem with every rule active is refused"),
     # the grid method's error bar is 0 on these (its coarser solves, with fewer torque points, give
     # the same optimum) while its optimum is 0.04 g and 0.26 g (2 %) above the brute force's: the
     # control grid's error is not in the bar
@@ -49,6 +43,32 @@ def test_every_registered_method_keeps_the_solver_contract(method):
     for label in C.TINY_CYCLES:
         f = figures[label]
         assert f["co2_g"] - f["error_bar_g"] <= f["brute_force_co2_g"] * (1 + C.BRUTE_FORCE_TOLERANCE)
+
+
+def test_a_charge_limit_below_a_windows_charging_end_clips_the_mixed_methods_boundary_line_instead_of_refusing(hybrid):
+    """The shipped hybrid from SoC 0.6000 to >= 0.6002 in 2 s, its only charging at standstill,
+    whose window ends at 85.8 A: with a charge limit of 30 A or 80 A the mixed method's boundary
+    line skipped that end (beyond the limit) instead of clipping the window to the limit, found no
+    charging at standstill and refused the problem that the exact and the grid method solve. The
+    clipped decision is one of the mixed method's own (its level steps go up to the limit), and
+    its optimum needs less than 30 A: the same result as at 90 A, where the end is within."""
+    from workbench import optimize
+    from workbench.solvers.settings import Settings
+
+    cycle = C.tiny_cycle((0, 0, 1.0, 0.5, 1.0))
+
+    def solve(method, limit_a):
+        v = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, max_charge_current_a=limit_a))
+        s = Settings(method=method, step_s=C.TINY_STEP_S, soc_min=0.59, soc_max=0.61, soc_levels=1000, final_soc=0.6002)
+        return optimize(v, cycle, s, error_estimate=False, with_reference=False)
+
+    free = solve("mixed", 90.0)
+    assert free.soc[-1] >= 0.6002 - 1e-9 and free.battery_current_a.max() < 30.0
+    for limit_a in (30.0, 80.0):
+        r = solve("mixed", limit_a)
+        assert r.co2_g == pytest.approx(free.co2_g, rel=1e-12) and r.soc[-1] >= 0.6002 - 1e-9
+        exact, grid = solve("exact", limit_a), solve("grid", limit_a)
+        assert r.co2_g <= grid.co2_g and r.co2_g == pytest.approx(exact.co2_g, abs=1e-3)  # 1.1404, 1.1421, 1.1402 g
 
 
 @pytest.mark.parametrize("name", strategies())

@@ -335,7 +335,7 @@ class Boundary(NamedTuple):
     """The lower boundary line of the feasible SoC (DPM's boundary-line method for one state):
     soc_lo[t] is the lowest SoC from which the end condition can still be met, value_lo[t] the
     cost-to-go there (NaN where the boundary is the window's lower edge, a grid node), control[t]
-    the decision that keeps to it (-1: none). (n+1,)."""
+    the decision that keeps to it (-1: none; see _most_charge_of for the mixed method's). (n+1,)."""
 
     soc_lo: np.ndarray
     value_lo: np.ndarray
@@ -410,16 +410,80 @@ def _most_charge(t, soc, controls, model, dt):
     return best, best_c
 
 
+@kernel(inline=True)
+def _clipped_charging_end(t, c, m, at, drive, dt):
+    """The mixed method's most charging decision of the continuous window (column c, mode m) of
+    step t where the window's charging end is beyond the pack's charge limits (current or power)
+    at ``at``: the window clipped to the limit. It is a decision of the mixed method (its level
+    steps and its forward pass go up to the limit; the grid method's discrete controls have no
+    such point, so :func:`_most_charge` skips the end). Its current is the limit's, its motor
+    torque the current map inverted (eq. 2.6), its CO2 that of the engine giving the rest
+    (:func:`_transition`). (current [A], CO2 [g]); (nan, inf) where the end is within the limits
+    (then it is one of the extreme decisions itself) or no current of the window is."""
+    i_hi, i_lo = _window_currents(t, c, m, at, drive)
+    if np.isnan(i_lo) or within_limits(at, i_lo, power_from_current_w(at, i_lo)):
+        return np.nan, INF
+    ik = at.max_charge_current_a
+    if power_from_current_w(at, ik) > at.max_charge_power_w:
+        ik = current_from_power_a(at, at.max_charge_power_w)
+    if ik > i_lo or (not np.isnan(i_hi) and ik < i_hi):
+        return np.nan, INF  # beyond the end on the other side (a discharge limit), or the whole window beyond the limit
+    cost, te = _transition(t, c, m, at, ik, drive, dt)
+    if np.isnan(te):
+        return np.nan, INF
+    return ik, cost
+
+
 @kernel
-def _boundary_soc(t, controls, model, dt, boundary, s0, s_top):
+def _most_charge_of(t, soc, controls, drive, model, dt):
+    """:func:`_most_charge`; with ``drive`` (a Drive, the mixed method) also every continuous
+    window clipped to the charge limits at ``soc`` (:func:`_clipped_charging_end`), numbered
+    C + c M + m after the C controls (M modes); with ``drive`` None (the grid method) the
+    controls alone."""
+    best, best_c = _most_charge(t, soc, controls, model, dt)
+    if drive is not None:
+        nc = controls.cost_g.shape[1]
+        _, n_cols, n_modes = drive.win.allowed.shape
+        best_cost = controls.cost_g[t, best_c] if best_c >= 0 else INF
+        at = battery_at(model, soc)
+        for c in range(n_cols):
+            for m in range(n_modes):
+                if not drive.win.allowed[t, c, m] or not CONTINUOUS_MODES[m]:
+                    continue
+                ik, cost = _clipped_charging_end(t, c, m, at, drive, dt)
+                if np.isnan(ik):
+                    continue
+                d = soc_rate_per_s(model, ik) * dt
+                if d > best + 1e-15 or (abs(d - best) <= 1e-15 and cost < best_cost):
+                    best, best_c, best_cost = d, nc + c * n_modes + m, cost
+    return best, best_c
+
+
+@kernel
+def _boundary_decision(t, soc, decision, controls, drive, model, dt):
+    """The battery current [A] and CO2 [g] of the boundary line's ``decision`` from ``soc``: a
+    control of ``controls``, or (the mixed method, ``drive`` given) a window clipped to the
+    charge limit (:func:`_most_charge_of`)."""
+    if drive is not None:
+        nc = controls.cost_g.shape[1]
+        if decision >= nc:
+            n_modes = drive.win.allowed.shape[2]
+            return _clipped_charging_end(t, (decision - nc) // n_modes, (decision - nc) % n_modes, battery_at(model, soc),
+                                         drive, dt)
+    return current_from_power_a(battery_at(model, soc), controls.battery_power_w[t, decision]), controls.cost_g[t, decision]
+
+
+@kernel
+def _boundary_soc(t, controls, drive, model, dt, boundary, s0, s_top):
     """The boundary line's SoC at step t (see grid_backward): the lowest SoC from which the most
-    charging decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C))
+    charging decision of ``controls`` (GridControls: costs, battery powers, validity, (n, C); for
+    the mixed method, ``drive`` given, also its windows clipped to the limits: _most_charge_of)
     still reaches the boundary of step t+1, s + ds_max(s) = soc_lo[t+1], by fixed-point
     iteration; inf where no SoC of the window gets there, the window's lower edge where all do.
     Writes soc_lo[t] and the deciding control (-1: none needed or none possible)."""
     target = boundary.soc_lo[t + 1]
     s_b = target
-    d_max, c_max = _most_charge(t, s_b, controls, model, dt)
+    d_max, c_max = _most_charge_of(t, s_b, controls, drive, model, dt)
     for _ in range(8):  # fixed point of s_b = target - ds_max(s_b); ds_max changes slowly with s
         if c_max < 0:
             break
@@ -428,7 +492,7 @@ def _boundary_soc(t, controls, model, dt, boundary, s0, s_top):
             s_b = s_new
             break
         s_b = s_new
-        d_max, c_max = _most_charge(t, s_b, controls, model, dt)
+        d_max, c_max = _most_charge_of(t, s_b, controls, drive, model, dt)
     if c_max < 0 or s_b > s_top + 1e-12:
         boundary.soc_lo[t] = INF
         boundary.control[t] = -1
@@ -441,24 +505,25 @@ def _boundary_soc(t, controls, model, dt, boundary, s0, s_top):
 
 
 @kernel
-def boundary_line(controls, model, dt, boundary, s0, s_top):
-    """The boundary line's SoC for every step, from the end backwards (it needs no cost-to-go)."""
+def boundary_line(controls, drive, model, dt, boundary, s0, s_top):
+    """The boundary line's SoC for every step, from the end backwards (it needs no cost-to-go);
+    ``drive``: see :func:`_most_charge_of`."""
     for t in range(controls.cost_g.shape[0] - 1, -1, -1):
-        _boundary_soc(t, controls, model, dt, boundary, s0, s_top)
+        _boundary_soc(t, controls, drive, model, dt, boundary, s0, s_top)
 
 
 @kernel
-def _boundary_value(t, controls, model, dt, v_next, boundary, axis):
-    """The cost-to-go on the boundary line at step t: the deciding control's cost and V_{t+1} where
+def _boundary_value(t, controls, drive, model, dt, v_next, boundary, axis):
+    """The cost-to-go on the boundary line at step t: the deciding decision's cost and V_{t+1} where
     it lands (NaN where the boundary is the window's lower edge, a grid node)."""
     c_max = boundary.control[t]
     if c_max < 0:
         boundary.value_lo[t] = np.nan
         return
     s_b = boundary.soc_lo[t]
-    ib = current_from_power_a(battery_at(model, s_b), controls.battery_power_w[t, c_max])
+    ib, cost = _boundary_decision(t, s_b, c_max, controls, drive, model, dt)
     s_land = soc_after(model, s_b, ib, dt)
-    boundary.value_lo[t] = controls.cost_g[t, c_max] + _grid_value(v_next, axis.first, axis.step,
+    boundary.value_lo[t] = cost + _grid_value(v_next, axis.first, axis.step,
                                                                   max(s_land, boundary.soc_lo[t + 1]),
                                                                   boundary.soc_lo[t + 1], boundary.value_lo[t + 1])
 
@@ -481,8 +546,8 @@ def grid_backward(controls, soc_grid, model, dt, values, boundary, t_start, t_en
     axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_soc(t, controls, model, dt, boundary, axis.first, soc_grid[x - 1])
-        _boundary_value(t, controls, model, dt, values[t + 1], boundary, axis)
+        _boundary_soc(t, controls, None, model, dt, boundary, axis.first, soc_grid[x - 1])
+        _boundary_value(t, controls, None, model, dt, values[t + 1], boundary, axis)
         for i in range(x):
             if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
                 values[t, i] = INF
@@ -719,14 +784,15 @@ def _mixed_states(t, i_first, i_end, steps, fixed, v_next, v_now, axis, boundary
 
 
 @kernel
-def mixed_backward(steps, fixed, values, extremes, model, dt, axis, boundary, band, t_start, t_end):
+def mixed_backward(steps, fixed, values, extremes, drive, model, dt, axis, boundary, band, t_start, t_end):
     """Backward recursion of the mixed method: V_t(i) = min( min_k c_t(b(i), k) + V_{t+1}(i + k),
     min_f c_t(f) + V_{t+1}(i + x_f(b(i))) ), the second term interpolated linearly in the level
     index (x_f real: a fixed battery power moves the SoC by a fraction of levels). ``steps``
     (ContinuousSteps) holds only the continuous modes, in level steps of 1/substeps of a level
     (those between levels land on an interpolated V as well). As in the grid method, the boundary
     line of the feasible SoC (Boundary, from the most charging of the ``extremes``, GridControls
-    of the window ends, the pack ``model``) bounds the infeasible region, and the cell it cuts is
+    of the window ends, and of the windows clipped to the charge limits, ``drive``, the pack
+    ``model``: boundary_line) bounds the infeasible region, and the cell it cuts is
     interpolated to the boundary point. ``values`` (n+1, X) holds V_{t_end} on entry and V_t for
     t_start <= t < t_end on return. Only the levels band.first[t] <= i < band.end[t] of step t
     are computed (a band the caller knows to hold every SoC it will ask for: a receding-horizon
@@ -739,7 +805,7 @@ def mixed_backward(steps, fixed, values, extremes, model, dt, axis, boundary, ba
             values[t, i] = INF
         for i in range(i1, values.shape[1]):
             values[t, i] = INF
-        _boundary_value(t, extremes, model, dt, values[t + 1], boundary, axis)  # its SoC: boundary_line
+        _boundary_value(t, extremes, drive, model, dt, values[t + 1], boundary, axis)  # its SoC: boundary_line
         evaluated += _mixed_states(t, i0, i1, steps, fixed, values[t + 1], values[t], axis, boundary)
     return evaluated
 

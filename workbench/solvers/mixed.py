@@ -114,6 +114,7 @@ class StageTablesOfProblem:
     extremes: object          # kernels.GridControls of the window ends (the boundary line)
     battery: object           # the pack (BatteryModel)
     stage_evaluations: int
+    drive: object             # kernels.Drive: the windows (clipped to the charge limits on the boundary line)
 
     def undriveable_steps(self) -> np.ndarray:
         """(n,) True where no decision of the step is feasible from any SoC level."""
@@ -144,6 +145,14 @@ def undriveable_steps(cost, fixed) -> np.ndarray:
     """(n,) True where no decision of the step is feasible from any SoC level: no finite
     continuous cost and no fixed decision within the pack's limits."""
     return ~np.isfinite(cost).any(axis=(1, 2)) & ~np.isfinite(fixed.level_step).any(axis=(1, 2))
+
+
+def drive_steps(drive, part: slice):
+    """kernels.Drive of the steps ``part`` only (views: every array but the CO2 map's torque axis
+    and the electrics is over the steps)."""
+    win, motor, engine = drive.win, drive.motor, drive.engine
+    return kernels.Drive(type(win)(*(a[part] for a in win)), type(motor)(*(a[part] for a in motor)),
+                         type(engine)(engine.torque_nm, engine.co2_g_per_s[part]), drive.elec)
 
 
 def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
@@ -208,7 +217,8 @@ class MixedSolver(Solver):
         valid, _, _, _, power, fixed_cost = win.extreme_decisions
         cost = stage.cost_g[..., 0]
         return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
-                                    kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval))
+                                    kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval),
+                                    kernel_drive(problem))
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
                  start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
@@ -243,6 +253,7 @@ class MixedSolver(Solver):
         fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
                                        tb.fixed.level_step[part])
         extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
+        drive = drive_steps(tb.drive, part)
         values = np.empty((m + 1, x))
         boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
         if terminal_value_g is None:
@@ -254,7 +265,7 @@ class MixedSolver(Solver):
             target, end_soc = None, soc_grid[0]
             values[m] = np.asarray(terminal_value_g, float)
         boundary.soc_lo[m] = end_soc
-        kernels.boundary_line(extremes, tb.battery, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
+        kernels.boundary_line(extremes, drive, tb.battery, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
         first, last = reach_band(tb.battery, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
         steps = kernels.ContinuousSteps(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps)
         axis = kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc))
@@ -262,8 +273,8 @@ class MixedSolver(Solver):
         evaluated = 0
         ranges = backward_chunks(problem, say) if m == n else [(0, m)]
         for t_start, t_end in ranges:
-            evaluated += kernels.mixed_backward(steps, fixed, values, extremes, tb.battery, req.step_s, axis, boundary,
-                                                band, t_start, t_end)
+            evaluated += kernels.mixed_backward(steps, fixed, values, extremes, drive, tb.battery, req.step_s, axis,
+                                                boundary, band, t_start, t_end)
         say(f"backward recursion: {evaluated:,} transitions in {time.perf_counter() - t1:.2f} s")
         return CostToGo(values, boundary, float(soc_grid[0]), float(settings.delta_soc), cost, fixed, tb.f_column[part],
                         tb.f_mode[part], tb.f_torque[part], tb.battery, target, evaluated, tb.stage_evaluations)
