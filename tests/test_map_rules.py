@@ -376,3 +376,49 @@ def test_a_measured_motor_map_that_gives_free_energy_is_refused_as_data(hybrid, 
     with pytest.raises(InputError, match=r"motor.csv: speed 3000 rpm, torque [\d.]+ N m: the motor would give [\d.e+]+ W more "
                                          r"than it takes in \(electrical [\d.e+]+ W against mechanical [\d.e+]+ W\)$"):
         variant(hybrid, {"motor.map": str(path)})
+
+
+def _steep_limit(soc):  # 3 A up to SoC 0.5, 12 A at 0.6, 40 A from 0.7: 7.5-26 A over the window 0.55-0.65
+    return 3.0 if soc <= 0.5 + 1e-9 else (12.0 if soc <= 0.6 + 1e-9 else 40.0)
+
+
+def _steeply_limited(hybrid, tmp_path):
+    """Discharge limited at low SoC, charge at high SoC (12 A each at 0.6): both bind on the ECE."""
+    return variant(hybrid, {"battery.file": str(_battery_with_limits(tmp_path, _steep_limit, lambda soc: _steep_limit(1.2 - soc)))})
+
+
+def test_mixed_grid_and_exact_agree_within_their_error_estimates_under_soc_dependent_limits_that_bind_hard(hybrid, tmp_path):
+    """Issue 26: each result J with its one-sided estimate e puts the converged optimum in
+    [J - e, J], so every method's interval must meet every other's. The ECE from SoC 0.60 to at
+    least 0.61 under limits of 7.5-26 A that the free optimum breaks: before, the mixed method's
+    boundary line skipped the window ends beyond the limits (and its blocks took the least limit
+    over their levels), 87.65 +- 0.35 g/km above the grid's feasible 87.19."""
+    v = _steeply_limited(hybrid, tmp_path)
+    ece = DriveCycle.load("NEDC").slice(0, 195)
+    kw = dict(final_soc=0.61, with_reference=False)
+    free = optimize(hybrid, ece, method="mixed", soc_levels=4320, error_estimate=False, **kw)
+    assert not _limits_kept(free, v.battery).all()  # the limits bind
+    results = {m: optimize(v, ece, method=m, **kw, **extra)
+               for m, extra in (("mixed", {"soc_levels": 4320}), ("grid", {"soc_levels": 1000, "torque_points": 101}),
+                                ("exact", {"soc_levels": 4320}))}
+    for m, r in results.items():
+        assert _limits_kept(r, v.battery).all(), m
+        assert r.error_estimate_g_per_km is not None, m
+    lowest = {m: r.co2_g_per_km - r.error_estimate_g_per_km for m, r in results.items()}
+    for m, r in results.items():
+        for other, lo in lowest.items():
+            assert lo <= r.co2_g_per_km + 1e-9, (other, lo, m, r.co2_g_per_km)
+
+
+def test_the_mixed_method_keeps_every_levels_own_limit_so_coarse_voltage_blocks_leave_the_limits_alone(hybrid, tmp_path):
+    """A voltage block of the level methods used the least limit over its levels: with one block
+    over SoC 0.55-0.65 the mixed method kept 7.5 A everywhere against the 7.5-26 A the pack allows
+    (75.67 against 74.63 g/km at 4320 levels on the ECE, a bias no level refinement removes). Each
+    level now keeps its own limits; the block gives U_i and R_i only (0.01 g/km here)."""
+    v = _steeply_limited(hybrid, tmp_path)
+    ece = DriveCycle.load("NEDC").slice(0, 195)
+    kw = dict(soc_levels=4320, error_estimate=False, with_reference=False)
+    fine, one = optimize(v, ece, **kw), optimize(v, ece, voltage_blocks=1, **kw)
+    assert one.counts["voltage_blocks"] == 1 and fine.counts["voltage_blocks"] == 10
+    assert _limits_kept(one, v.battery).all()
+    assert one.co2_g_per_km == pytest.approx(fine.co2_g_per_km, abs=0.02)

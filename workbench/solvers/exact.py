@@ -223,8 +223,9 @@ class ExactSolver(Solver):
         "current, the nearest level is used and the result counts it; a path on which that moves the SoC by more than the "
         "replay tolerance is refused, naming the currents (no whole level balances the energy there).",
         "Battery SoC-dependence: the internal voltage and resistance of a transition are taken at the centre of the "
-        "source level's voltage block (voltage_blocks blocks over the window; as many blocks as levels is exact per "
-        "level).",
+        "source level's voltage block, and SoC-dependent current limits as the least over the block's levels, a "
+        "conservative rule the error estimate does not see (voltage_blocks blocks over the window; as many blocks as "
+        "levels is exact per level).",
     )
 
     def solve(self, problem: Problem, say) -> Trajectory:

@@ -612,16 +612,29 @@ class FixedChoices(NamedTuple):
     motor_torque_nm: np.ndarray
 
 
+class LevelLimits(NamedTuple):
+    """The pack's current limits at every SoC level (X,), for the mixed method: the level steps
+    (in 1/substeps of a level) a continuous decision may take, k_min..k_max, and the real-valued
+    level steps x_min..x_max a fixed decision may take (eq. 4.1 for the limit currents)."""
+
+    k_min: np.ndarray          # int64
+    k_max: np.ndarray          # int64
+    x_min: np.ndarray
+    x_max: np.ndarray
+
+
 class ContinuousSteps(NamedTuple):
     """The mixed method's continuous decisions: cost (n, B, K) in level steps of 1/substeps of a
-    level from k_lo, the range of its finite entries k_span (n, B, 2), and the voltage block of
-    every level (X,)."""
+    level from k_lo, the range of its finite entries k_span (n, B, 2), the voltage block of
+    every level (X,) and the current limits of every level (LevelLimits: the table of a block
+    holds every step a level of the block allows, each level keeps to its own)."""
 
     cost: np.ndarray
     k_span: np.ndarray
     block_of_level: np.ndarray
     k_lo: int
     substeps: int
+    limits: LevelLimits
 
 
 class Band(NamedTuple):
@@ -747,6 +760,7 @@ def _mixed_states(t, i_first, i_end, steps, fixed, v_next, v_now, axis, boundary
     nf = fixed.count[t]
     x = v_next.shape[0]
     cost, k_span, block_of_level, k_lo, substeps = steps.cost, steps.k_span, steps.block_of_level, steps.k_lo, steps.substeps
+    limits = steps.limits
     s0, ds = axis.first, axis.step
     b_soc, b_value = boundary.soc_lo[t + 1], boundary.value_lo[t + 1]
     evaluated = 0
@@ -757,8 +771,8 @@ def _mixed_states(t, i_first, i_end, steps, fixed, v_next, v_now, axis, boundary
         b = block_of_level[i]
         best = INF
         base = i * substeps + k_lo  # the landing of level step kk, in 1/substeps of a level
-        kk_first = max(k_span[t, b, 0], -base)
-        kk_end = min(k_span[t, b, 1], (x - 1) * substeps - base + 1)
+        kk_first = max(k_span[t, b, 0], -base, limits.k_min[i] - k_lo)  # within the grid and this level's limits
+        kk_end = min(k_span[t, b, 1], (x - 1) * substeps - base + 1, limits.k_max[i] - k_lo + 1)
         for kk in range(kk_first, kk_end):
             c = cost[t, b, kk]
             if c == INF:
@@ -773,7 +787,7 @@ def _mixed_states(t, i_first, i_end, steps, fixed, v_next, v_now, axis, boundary
                 best = total
         for f in range(nf):
             dx = fixed.level_step[t, b, f]
-            if np.isnan(dx):
+            if np.isnan(dx) or dx < limits.x_min[i] or dx > limits.x_max[i]:
                 continue
             evaluated += 1
             total = fixed.cost_g[t, f] + _grid_value(v_next, s0, ds, s0 + (i + dx) * ds, b_soc, b_value)

@@ -115,6 +115,7 @@ class StageTablesOfProblem:
     battery: object           # the pack (BatteryModel)
     stage_evaluations: int
     drive: object             # kernels.Drive: the windows (clipped to the charge limits on the boundary line)
+    limits: object            # kernels.LevelLimits: the current limits of every level
 
     def undriveable_steps(self) -> np.ndarray:
         """(n,) True where no decision of the step is feasible from any SoC level."""
@@ -130,6 +131,40 @@ def fixed_decisions(problem: Problem, blocks, levels):
     step = np.empty((valid.shape[0], len(blocks.max_charge_current_a), valid.shape[1]))
     kernels.fixed_level_steps(count, power, blocks, levels, step)
     return kernels.FixedDecisions(count, cost, power, step), column, mode, torque
+
+
+def level_limits(battery, soc_grid, block_of_level, blocks, sub, levels):
+    """The current limits of every SoC level for the mixed recursion, and the voltage blocks
+    whose tables hold every decision a level of the block allows.
+
+    SoC-dependent limits (the battery table's current columns) hold at the SoC a step starts from
+    (the forward pass, the grid method, the replay). The level methods' blocks take one limit per
+    block, the least over its levels (battery_model.voltage_blocks): conservative, and a bias no
+    level refinement removes (issue 26: 0.02 g/km on the NEDC with limits 8-40 A over SoC 0.5-0.7,
+    twice the converged error estimate). Here the blocks' stage tables go up to the *largest*
+    limit over the block's levels, and each level keeps to its own limits in the recursion
+    (kernels.LevelLimits: eq. 4.1 for the limit currents, the level steps of
+    kernels.exact_stage_costs' rule). Constant limits: the blocks as they are, no level bound.
+
+    Returns
+    -------
+    (BatteryBlocks, kernels.LevelLimits)
+    """
+    from ..models.battery_model import CURRENT_TOLERANCE_A
+
+    x = len(soc_grid)
+    if not battery.soc_dependent_limits:
+        wide = np.full(x, np.iinfo(np.int32).max, np.int64)
+        return blocks, kernels.LevelLimits(-wide, wide, np.full(x, -np.inf), np.full(x, np.inf))
+    chg, dis = battery.max_charge_current_at(soc_grid), battery.max_discharge_current_at(soc_grid)
+    n_blk = len(blocks.max_charge_current_a)
+    widest = blocks._replace(max_charge_current_a=np.array([chg[block_of_level == b].max() for b in range(n_blk)]),
+                             max_discharge_current_a=np.array([dis[block_of_level == b].max() for b in range(n_blk)]))
+    limits = kernels.LevelLimits(-np.floor(dis / sub.discharge_current_a + 1e-9).astype(np.int64),
+                                 np.floor(chg / sub.charge_current_a + 1e-9).astype(np.int64),
+                                 -(dis + CURRENT_TOLERANCE_A) / levels.discharge_current_a,
+                                 (chg + CURRENT_TOLERANCE_A) / levels.charge_current_a)
+    return widest, limits
 
 
 def finite_span(cost):
@@ -187,7 +222,7 @@ class MixedSolver(Solver):
         "Mixed method: continuous decisions take exact level steps (eq. 4.1); decisions with a fixed battery power "
         "(electric driving at the required torque, the motor without current) keep their exact current and the "
         "cost-to-go is interpolated linearly between levels; in the backward pass U_i and R_i are those of the "
-        "source level's voltage block, the forward pass re-optimises at the actual SoC with the tabulated U_i(SoC), "
+        "source level's voltage block (the current limits those of the source level), the forward pass re-optimises at the actual SoC with the tabulated U_i(SoC), "
         "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
     )
 
@@ -207,6 +242,7 @@ class MixedSolver(Solver):
         levels = level_steps(problem)
         R = self.substeps  # continuous decisions every 1/R of a level in the backward pass
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
+        blocks, limits = level_limits(bat, soc_grid, block_of_level, blocks, sub, levels)
         B, K = int(block_of_level[-1]) + 1, sub.k_hi - sub.k_lo + 1
         check_table_memory(problem, n * B * K * 20 + (n + 1) * x * 8, "the stage costs and the stored cost-to-go")
         t0 = time.perf_counter()
@@ -218,7 +254,7 @@ class MixedSolver(Solver):
         cost = stage.cost_g[..., 0]
         return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
                                     kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval),
-                                    kernel_drive(problem))
+                                    kernel_drive(problem), limits)
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
                  start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
@@ -267,7 +303,7 @@ class MixedSolver(Solver):
         boundary.soc_lo[m] = end_soc
         kernels.boundary_line(extremes, drive, tb.battery, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
         first, last = reach_band(tb.battery, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
-        steps = kernels.ContinuousSteps(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps)
+        steps = kernels.ContinuousSteps(cost, span, tb.block_of_level, tb.sub.k_lo, self.substeps, tb.limits)
         axis = kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc))
         band = kernels.Band(first, last)
         evaluated = 0
