@@ -19,12 +19,7 @@ from workbench.solvers.registry import methods
 # Contract failures found by the suite in the shipped methods and not fixed in this branch (the
 # solvers are being rewritten in another one): the test of that method is an expected failure
 # while these, and only these, checks fail; a failure of any other check fails the test.
-KNOWN_FAILURES = {
-    # the grid method's error bar is 0 on these (its coarser solves, with fewer torque points, give
-    # the same optimum) while its optimum is 0.04 g and 0.26 g (2 %) above the brute force's: the
-    # control grid's error is not in the bar
-    "grid": ("town: agreement", "motorway: agreement"),
-}
+KNOWN_FAILURES: dict[str, tuple[str, ...]] = {}
 
 
 def unexpected(method, error: C.ContractError) -> list[str]:
@@ -69,6 +64,23 @@ def test_a_charge_limit_below_a_windows_charging_end_clips_the_mixed_methods_bou
         assert r.co2_g == pytest.approx(free.co2_g, rel=1e-12) and r.soc[-1] >= 0.6002 - 1e-9
         exact, grid = solve("exact", limit_a), solve("grid", limit_a)
         assert r.co2_g <= grid.co2_g and r.co2_g == pytest.approx(exact.co2_g, abs=1e-3)  # 1.1404, 1.1421, 1.1402 g
+
+
+def test_the_grid_methods_error_bar_sees_its_control_grid_where_its_coarser_solves_agree():
+    """On the tiny "town" problem the grid method's study (1000 x 21, 500 x 11, 250 x 6) gives one
+    optimum three times, 1.903 g, an error bar of 0 while the brute force finds 1.864 g: the
+    coarser solves keep every fifth, ... torque point of the window, where the optimum sits. A solve
+    with twice the torque intervals at the same levels (41 points, 1.877 g) is now in the bar."""
+    from workbench import optimize
+
+    v, s, cycle = C.tiny_vehicle(), C.tiny_settings(method="grid"), C.tiny_cycle(C.TINY_CYCLES["town"])
+    r = optimize(v, cycle, s, with_reference=False)
+    j = [row["co2_g_per_km"] for row in r.resolution_study]
+    assert [row["torque_points"] for row in r.resolution_study] == [21, 11, 6] and j[0] == j[1] == j[2]
+    bf = C.brute_force(v, cycle, s, (s.initial_soc, s.soc_max))
+    assert r.co2_g - C._error_bar_g(r) <= bf.co2_g < r.co2_g
+    assert r.counts["finer_control_grid"]["torque_points"] == 41
+    assert r.counts["finer_control_grid"]["co2_g_per_km"] < r.co2_g_per_km
 
 
 @pytest.mark.parametrize("name", strategies())
@@ -143,9 +155,7 @@ def _planted(bug):
 
 
 # where a planted bug hides behind a known failure of the method (the same check fails with and without it)
-NOT_FOUND = {("grid", "skip gear 3"): "gear 3 is the best only on 'road' and 'motorway': on 'motorway' the grid method "
-                                     "already fails the agreement, on 'road' its error bar (0.42 g) is wider than what "
-                                     "gear 3 is worth there"}
+NOT_FOUND: dict[tuple[str, str], str] = {}  # (grid, skip gear 3) is found since its bar sees its control grid
 
 
 @pytest.mark.parametrize("bug", ["skip gear 1", "skip gear 2", "skip gear 3", "recuperation with the wrong sign",

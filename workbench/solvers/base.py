@@ -100,6 +100,14 @@ class Solver:
 
         return replace(settings, soc_levels=max(settings.soc_levels // 2, 2))
 
+    @classmethod
+    def finer_controls(cls, settings: Settings) -> Settings | None:
+        """The same problem with a finer control grid and the same SoC levels, for a method whose
+        decisions lie on a grid of its own (the error estimate solves it too: a coarser study can
+        agree with itself while the control grid's error is large); None for a method whose
+        decisions are continuous."""
+        return None
+
     def solve(self, problem: Problem, say) -> Trajectory:
         raise NotImplementedError
 

@@ -86,6 +86,17 @@ class GridSolver(Solver):
 
         return replace(settings, soc_levels=max(settings.soc_levels // 2, 2), torque_points=max(settings.torque_points // 2 + 1, 2))
 
+    @classmethod
+    def finer_controls(cls, settings):
+        """Twice the torque intervals (2 n - 1 points: the old ones and one between each two), the
+        same levels. The coarser solves of the study keep every fifth, ... point of the window
+        (0.2 of it at 21, 11 and 6 points), so where the optimum sits on one of those they agree
+        while the control grid is far from the continuous decision: on the contract's tiny
+        problems 0.04 g (2 %) above the brute force with an error bar of 0."""
+        from dataclasses import replace
+
+        return replace(settings, torque_points=2 * settings.torque_points - 1)
+
     def solve(self, problem: Problem, say) -> Trajectory:
         bat = problem.vehicle.battery
         req, settings = problem.required, problem.settings

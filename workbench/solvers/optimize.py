@@ -131,6 +131,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
         while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
                and result.error_estimate_g_per_km > converge_g_per_km):
             finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
+            finer = solver(finer.method).finer_controls(finer) or finer  # a control grid is refined with the levels
             if finer.soc_levels > MAX_LEVELS:
                 say(f"stopped refining at {problem.settings.soc_levels} levels (the limit is {MAX_LEVELS})")
                 break
@@ -140,7 +141,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
                 f"{converge_g_per_km:g})")
             result = _solve(problem, say, started)
             result.resolution_study = [_study_row(result), *previous.resolution_study[:2]]
-            _set_estimate(result)
+            _set_estimate(result, control_grid_rows(problem))
     result.runtime_s = time.perf_counter() - started
     if with_reference:
         result.reference = vehicle_reference(problem.vehicle, problem.cycle, s.step_s, s.kinematics)
@@ -159,9 +160,18 @@ def _torque_points(settings) -> dict:
     return {key: getattr(settings, key) for key in solver(settings.method).study_settings}
 
 
-def _set_estimate(result):
+def _set_estimate(result, control=()):
+    """The error estimate from the resolution study (:func:`error_bound`) and, for a method with a
+    control grid of its own, the same factor on the change a finer control grid makes at the same
+    levels (``control``: its row, from :func:`control_grid_rows`), the larger of the two; the
+    control row goes into ``counts['finer_control_grid']``."""
     j = [row["co2_g_per_km"] for row in result.resolution_study]
     result.error_estimate_g_per_km = error_bound(j) if len(j) >= 3 else None
+    for row in control:
+        result.counts["finer_control_grid"] = {k: v for k, v in row.items() if k != "finer_controls"}
+        if result.error_estimate_g_per_km is not None:
+            result.error_estimate_g_per_km = max(result.error_estimate_g_per_km,
+                                                 ERROR_BAR_FACTOR * abs(result.co2_g_per_km - row["co2_g_per_km"]))
 
 
 # the factor on the larger change of the resolution study, calibrated on the corpus of
@@ -218,6 +228,8 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
         with ``resolution_study`` and ``error_estimate_g_per_km`` set.
     """
     coarser, refused = coarse.result() if coarse is not None else coarse_solves(problem)
+    control = [row for row in coarser if row.get("finer_controls")]  # at the result's levels (control_grid_rows)
+    coarser = [row for row in coarser if not row.get("finer_controls")]
     rows = [_study_row(result), *coarser]
     while refused is not None and len(rows) < 3:  # refine instead: the finer result replaces this one
         finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
@@ -236,12 +248,13 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
         rows = [_study_row(result), *rows]
         result.counts["error_estimate_note"] = (f"estimated from finer resolutions: a coarser one is refused ({refused}); "
                                                 f"the result is the finest solve")
+        control = control_grid_rows(problem)  # the control grid at the levels of the result it now is
     result.resolution_study = rows[:3]
-    _set_estimate(result)
+    _set_estimate(result, control)
     if say:
         say("error estimate: " + ", ".join(f"{r['soc_levels']} levels"
                                            + (f" x {r['torque_points']} torque points" if "torque_points" in r else "")
-                                           + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study)
+                                           + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study + control)
             + f" g/km -> the converged optimum lies at most {result.error_estimate_g_per_km:.4f} g/km below")
     return problem, result
 
@@ -263,7 +276,24 @@ def coarse_solves(problem: Problem) -> tuple[list, str | None]:
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
                      "co2_g_per_km": float(np.sum(coarse.co2_g)) / km, **_torque_points(settings)})
-    return rows, None
+    return rows + control_grid_rows(problem), None
+
+
+def control_grid_rows(problem: Problem) -> list:
+    """For a method with a control grid of its own (``Solver.finer_controls``), the row of the
+    same problem at the same levels with the finer control grid, marked ``finer_controls``
+    (:func:`_set_estimate`); [] for the others, or where that solve is refused."""
+    cls = solver(problem.settings.method)
+    settings = cls.finer_controls(problem.settings)
+    if settings is None:
+        return []
+    try:
+        finer = cls().solve(replace(problem, settings=settings), lambda line: None)
+    except (InfeasibleError, InputError):
+        return []
+    return [{"soc_levels": settings.soc_levels, "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
+             "co2_g_per_km": float(np.sum(finer.co2_g)) / (problem.required.distance_m * KM_PER_M),
+             **_torque_points(settings), "finer_controls": True}]
 
 
 SIDE_BY_SIDE_MAX_STATES = 5e7  # steps x levels: a larger problem solves its coarser ones after it (memory)
