@@ -68,8 +68,9 @@ def test_a_charge_limit_below_a_windows_charging_end_clips_the_mixed_methods_bou
 
 def test_the_grid_methods_error_bar_sees_its_control_grid_where_its_coarser_solves_agree():
     """On the tiny "town" problem the grid method's study (1000 x 21, 500 x 11, 250 x 6) gives one
-    optimum three times, 1.903 g, an error bar of 0 while the brute force finds 1.864 g: the
-    coarser solves keep every fifth, ... torque point of the window, where the optimum sits. A solve
+    optimum three times, 1.903 g, an error bar of 0 while the brute force finds 1.864 g: each
+    coarser solve keeps every second torque point of the one before, and the optimum sits on a
+    point all three share. A solve
     with twice the torque intervals at the same levels (41 points, 1.877 g) is now in the bar."""
     from workbench import optimize
 

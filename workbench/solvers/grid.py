@@ -89,10 +89,10 @@ class GridSolver(Solver):
     @classmethod
     def finer_controls(cls, settings):
         """Twice the torque intervals (2 n - 1 points: the old ones and one between each two), the
-        same levels. The coarser solves of the study keep every fifth, ... point of the window
-        (0.2 of it at 21, 11 and 6 points), so where the optimum sits on one of those they agree
-        while the control grid is far from the continuous decision: on the contract's tiny
-        problems 0.04 g (2 %) above the brute force with an error bar of 0."""
+        same levels. Each coarser solve of the study keeps every second torque point of the one
+        before (21, 11, 6 points: every 0.05, 0.1, 0.2 of the window), so where the optimum sits
+        on a point all three share they agree while the control grid is far from the continuous
+        decision: on the contract's tiny problems 2 % above the brute force with an error bar of 0."""
         from dataclasses import replace
 
         return replace(settings, torque_points=2 * settings.torque_points - 1)
