@@ -19,18 +19,7 @@ from workbench.solvers.registry import methods
 # Contract failures found by the suite in the shipped methods and not fixed in this branch (the
 # solvers are being rewritten in another one): the test of that method is an expected failure
 # while these, and only these, checks fail; a failure of any other check fails the test.
-KNOWN_FAILURES = {
-    # the mixed method refuses problems that the exact and the grid method solve and the brute
-    # force solves: charge-sustaining on "motorway" (the brute force: 10.765 g; mixed says the
-    # start would have to be 1e-4 of SoC higher) and a final window above the initial SoC on
-    # "launch" (SoC >= 0.6002 from 0.6000 in 2 s: 1.684 g; it refuses even 0.6001)
-    "mixed": ("motorway: the tiny problem with every rule active is refused",
-              "launch, final window: the tiny problem with every rule active is refused"),
-    # the grid method's error bar is 0 on these (its coarser solves, with fewer torque points, give
-    # the same optimum) while its optimum is 0.04 g and 0.26 g (2 %) above the brute force's: the
-    # control grid's error is not in the bar
-    "grid": ("town: agreement", "motorway: agreement"),
-}
+KNOWN_FAILURES: dict[str, tuple[str, ...]] = {}
 
 
 def unexpected(method, error: C.ContractError) -> list[str]:
@@ -49,6 +38,50 @@ def test_every_registered_method_keeps_the_solver_contract(method):
     for label in C.TINY_CYCLES:
         f = figures[label]
         assert f["co2_g"] - f["error_bar_g"] <= f["brute_force_co2_g"] * (1 + C.BRUTE_FORCE_TOLERANCE)
+
+
+def test_a_charge_limit_below_a_windows_charging_end_clips_the_mixed_methods_boundary_line_instead_of_refusing(hybrid):
+    """The shipped hybrid from SoC 0.6000 to >= 0.6002 in 2 s, its only charging at standstill,
+    whose window ends at 85.8 A: with a charge limit of 30 A or 80 A the mixed method's boundary
+    line skipped that end (beyond the limit) instead of clipping the window to the limit, found no
+    charging at standstill and refused the problem that the exact and the grid method solve. The
+    clipped decision is one of the mixed method's own (its level steps go up to the limit), and
+    its optimum needs less than 30 A: the same result as at 90 A, where the end is within."""
+    from workbench import optimize
+    from workbench.solvers.settings import Settings
+
+    cycle = C.tiny_cycle((0, 0, 1.0, 0.5, 1.0))
+
+    def solve(method, limit_a):
+        v = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, max_charge_current_a=limit_a))
+        s = Settings(method=method, step_s=C.TINY_STEP_S, soc_min=0.59, soc_max=0.61, soc_levels=1000, final_soc=0.6002)
+        return optimize(v, cycle, s, error_estimate=False, with_reference=False)
+
+    free = solve("mixed", 90.0)
+    assert free.soc[-1] >= 0.6002 - 1e-9 and free.battery_current_a.max() < 30.0
+    for limit_a in (30.0, 80.0):
+        r = solve("mixed", limit_a)
+        assert r.co2_g == pytest.approx(free.co2_g, rel=1e-12) and r.soc[-1] >= 0.6002 - 1e-9
+        exact, grid = solve("exact", limit_a), solve("grid", limit_a)
+        assert r.co2_g <= grid.co2_g and r.co2_g == pytest.approx(exact.co2_g, abs=1e-3)  # 1.1404, 1.1421, 1.1402 g
+
+
+def test_the_grid_methods_error_bar_sees_its_control_grid_where_its_coarser_solves_agree():
+    """On the tiny "town" problem the grid method's study (1000 x 21, 500 x 11, 250 x 6) gives one
+    optimum three times, 1.903 g, an error bar of 0 while the brute force finds 1.864 g: each
+    coarser solve keeps every second torque point of the one before, and the optimum sits on a
+    point all three share. A solve
+    with twice the torque intervals at the same levels (41 points, 1.877 g) is now in the bar."""
+    from workbench import optimize
+
+    v, s, cycle = C.tiny_vehicle(), C.tiny_settings(method="grid"), C.tiny_cycle(C.TINY_CYCLES["town"])
+    r = optimize(v, cycle, s, with_reference=False)
+    j = [row["co2_g_per_km"] for row in r.resolution_study]
+    assert [row["torque_points"] for row in r.resolution_study] == [21, 11, 6] and j[0] == j[1] == j[2]
+    bf = C.brute_force(v, cycle, s, (s.initial_soc, s.soc_max))
+    assert r.co2_g - C._error_bar_g(r) <= bf.co2_g < r.co2_g
+    assert r.counts["finer_control_grid"]["torque_points"] == 41
+    assert r.counts["finer_control_grid"]["co2_g_per_km"] < r.co2_g_per_km
 
 
 @pytest.mark.parametrize("name", strategies())
@@ -154,9 +187,7 @@ def _planted(bug):
 
 
 # where a planted bug hides behind a known failure of the method (the same check fails with and without it)
-NOT_FOUND = {("grid", "skip gear 3"): "gear 3 is the best only on 'road' and 'motorway': on 'motorway' the grid method "
-                                     "already fails the agreement, on 'road' its error bar (0.42 g) is wider than what "
-                                     "gear 3 is worth there"}
+NOT_FOUND: dict[tuple[str, str], str] = {}  # (grid, skip gear 3) is found since its bar sees its control grid
 
 
 @pytest.mark.parametrize("bug", ["skip gear 1", "skip gear 2", "skip gear 3", "recuperation with the wrong sign",

@@ -95,6 +95,17 @@ class GridSolver(Solver):
 
         return replace(settings, soc_levels=max(settings.soc_levels // 2, 2), torque_points=max(settings.torque_points // 2 + 1, 2))
 
+    @classmethod
+    def finer_controls(cls, settings):
+        """Twice the torque intervals (2 n - 1 points: the old ones and one between each two), the
+        same levels. Each coarser solve of the study keeps every second torque point of the one
+        before (21, 11, 6 points: every 0.05, 0.1, 0.2 of the window), so where the optimum sits
+        on a point all three share they agree while the control grid is far from the continuous
+        decision: on the contract's tiny problems 2 % above the brute force with an error bar of 0."""
+        from dataclasses import replace
+
+        return replace(settings, torque_points=2 * settings.torque_points - 1)
+
     def solve(self, problem: Problem, say) -> Trajectory:
         bat = problem.vehicle.battery
         req, settings = problem.required, problem.settings
