@@ -302,7 +302,48 @@ class Engine:
     """CO2 mass flow over speed x torque, with full-load curve, idle speed and drag torque.
 
     ``co2_g_per_s[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
-    Negative engine torque (dragged engine) burns no fuel (fuel cut-off).
+    Negative engine torque (dragged engine) burns no fuel (fuel cut-off), or with
+    ``fuel_cut_off = 'drag_torque'`` the fuel falls to 0 between 0 N m and minus the drag torque
+    (:meth:`dragged_co2_g_per_s`). The paper's emissions map (chapter 2, "Combustion engine"); the
+    engine's torque and speed come from the wheels by eqs. 2.3-2.5.
+
+    Usually loaded from files (:meth:`from_files`), which checks it (:func:`check_engine`); frozen,
+    its arrays read-only; variants with ``dataclasses.replace`` or :meth:`scaled`.
+
+    Parameters
+    ----------
+    name : str
+        The engine's name in results and figures (the map's ``# component`` line, or its file name).
+    speed_radps : numpy.ndarray
+        The map's speed axis [rad/s], strictly increasing, shape (S,).
+    torque_nm : numpy.ndarray
+        The map's torque axis [N m], strictly increasing, shape (T,).
+    co2_g_per_s : numpy.ndarray
+        The CO2 mass flow of the fuelled engine at each map point [g/s], shape (S, T).
+    full_load_speed_radps : numpy.ndarray
+        The speeds of the full-load curve [rad/s], strictly increasing, shape (F,).
+    full_load_torque_nm : numpy.ndarray
+        The full-load (largest) torque at those speeds [N m], >= 0, shape (F,).
+    drag_torque_nm : numpy.ndarray
+        The torque the unfuelled engine absorbs when dragged, at the full-load speeds [N m], given
+        >= 0, shape (F,).
+    idle_speed_radps : float
+        The idle speed [rad/s].
+    max_speed_radps : float
+        The highest speed at which the engine turns [rad/s] (loaded: the lower of the full-load
+        curve's and the map's last speed).
+    inertia_kg_m2 : float
+        The engine's inertia J_en of eq. 2.4 [kg m^2].
+    source : str
+        Where the map comes from (the map's ``# source`` line).
+    co2_g_per_mj : float, optional
+        The fuel's CO2 per MJ of its energy [g/MJ] (the map's ``# co2_g_per_mj`` line); the brake
+        efficiency is checked with it and ECMS prices the fuel by it.
+    extrapolated : tuple of str
+        The grid lines ``[engine] map_extrapolation`` added to the map's own (:func:`cover_grid`).
+    fuel_cut_off : str
+        ``[engine] fuel_cut_off``: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut
+        off only at or below minus the drag torque).
     """
 
     name: str
@@ -342,7 +383,42 @@ class Engine:
         last speed, torques from 0 (the engine idling or running without load) to the full-load
         torque. ``extrapolation`` (``[engine] map_extrapolation``) says what happens where it
         does not: ``error`` (the default) refuses the map, ``clamp`` and ``linear`` extend it
-        (:func:`cover_grid`), for example down to 0 N m from a map whose first column is 10 N m."""
+        (:func:`cover_grid`), for example down to 0 N m from a map whose first column is 10 N m.
+
+        Parameters
+        ----------
+        map_path : pathlib.Path
+            The CO2 or fuel map (speed_rpm x torque_nm, with the metadata lines ``# values``,
+            ``# co2_g_per_mj`` or, for a fuel map, ``# fuel_lhv_mj_per_kg``, and optionally
+            ``# component`` and ``# source``).
+        full_load_path : pathlib.Path
+            The full-load curve (columns ``speed_rpm``, ``max_torque_nm`` and optionally
+            ``drag_torque_nm``; metadata ``# idle_speed_rpm`` and ``# inertia_kg_m2``).
+        co2_g_per_g_fuel : float, optional
+            The fuel's CO2 per gram of fuel burnt [g/g], for a fuel map (``# values: fuel_g_per_s``)
+            only; the map's fuel flow times this is the CO2 flow.
+        extrapolation : str
+            'error', 'clamp' or 'linear': the rule where the map does not cover what the engine is
+            asked for.
+
+        Returns
+        -------
+        Engine
+            The engine, checked by :func:`check_engine`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a grid or a
+            table (missing, not numbers, missing columns); a map that is neither a CO2 map nor a
+            fuel map with its factor (or a factor given for a CO2 map), a factor that disagrees
+            with the map's own heating value and CO2 per MJ, no ``# co2_g_per_mj`` (nor a heating
+            value to derive it); a full-load speed column not strictly increasing, a negative
+            full-load or drag torque, a drag torque above the largest full-load torque, an idle
+            speed outside (0, the last full-load speed] or an inertia outside [0, 1000] kg m^2; a
+            map short of the needed ranges with ``extrapolation = 'error'`` (or an unknown rule); or
+            an engine that breaks a rule of :func:`check_engine`.
+        """
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values")
         if co2_g_per_g_fuel is not None and kind != "fuel_g_per_s":
@@ -411,7 +487,7 @@ class Engine:
 
     @property
     def max_power_w(self) -> float:
-        """The full-load curve's highest power (on its own points, where the maximum of a
+        """The full-load curve's highest power [W] (on its own points, where the maximum of a
         piecewise-linear torque times speed lies or is within a fraction of a per cent)."""
         return float(np.max(self.full_load_speed_radps * self.full_load_torque_nm))
 
@@ -421,7 +497,23 @@ class Engine:
         efficiency, so does the fuel (CO2) flow at the scaled torque:
         ``co2'(w, k T) = k co2(w, T)``; full-load and drag torque and the inertia times k, speeds
         and the specific CO2 map [g/kWh] unchanged. The rule ADVISOR uses (fc_trq_scale) and the
-        one that made the shipped 1.6 l maps from the 1.9 l engine (tools/convert_source_data.py)."""
+        one that made the shipped 1.6 l maps from the 1.9 l engine (tools/convert_source_data.py).
+
+        Parameters
+        ----------
+        displacement_scale : float
+            The factor k on the displacement [-], positive and finite.
+
+        Returns
+        -------
+        Engine
+            The scaled engine (named with its factor); this engine itself for k = 1.
+
+        Raises
+        ------
+        InputError
+            A factor that is not a positive finite number.
+        """
         k = float(displacement_scale)
         if not (np.isfinite(k) and k > 0):
             raise InputError(self.name, "displacement_scale", f"{displacement_scale!r} is not a positive finite number")
@@ -432,15 +524,51 @@ class Engine:
                        drag_torque_nm=self.drag_torque_nm * k, inertia_kg_m2=self.inertia_kg_m2 * k)
 
     def max_torque_nm(self, speed_radps):
+        """The full-load torque at a speed, linear between the full-load curve's points (its end
+        values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        max_torque_nm : float or numpy.ndarray
+            The largest torque the engine gives there [N m].
+        """
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
 
     def drag_nm(self, speed_radps):
-        """The torque the unfuelled engine absorbs when dragged (>= 0), from the full-load file."""
+        """The torque the unfuelled engine absorbs when dragged (>= 0), from the full-load file:
+        linear between the full-load curve's speeds (its end values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        drag_nm : float or numpy.ndarray
+            The drag torque T_drag there, as a positive number [N m].
+        """
         return np.interp(speed_radps, self.full_load_speed_radps, self.drag_torque_nm)
 
     def fuel_cut_below_nm(self, speed_radps):
         """The engine torque at or below which the fuel is cut off: 0, or minus the drag torque
-        (``fuel_cut_off = 'drag_torque'``)."""
+        (``fuel_cut_off = 'drag_torque'``). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        fuel_cut_below_nm : float or numpy.ndarray
+            The torque of the fuel cut-off [N m], of the speed's shape: 0, or -T_drag at that speed.
+        """
         s = np.asarray(speed_radps, float)
         return -self.drag_nm(s) if self.fuel_cut_off == "drag_torque" else np.zeros_like(s)
 
@@ -450,7 +578,20 @@ class Engine:
         :meth:`dragged_co2_g_per_s` (no map has points below 0 N m).
 
         The compiled rule :func:`workbench.models.machine_model.co2_rate_g_per_s` (the kernels'),
-        point by point."""
+        point by point; the map is read with speed and torque clamped to its axes.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m] (broadcast with the speed).
+
+        Returns
+        -------
+        co2_rate_g_per_s : numpy.ndarray
+            The CO2 mass flow [g/s], of the broadcast shape (0-d for scalars).
+        """
         from .machine_model import co2_rates_g_per_s, vectorised
 
         s = np.asarray(speed_radps, float)
@@ -497,10 +638,25 @@ class Engine:
 
     @property
     def idle_co2_g_per_s(self) -> float:
+        """The CO2 flow of the engine idling: at its idle speed and 0 N m [g/s]."""
         return float(self.co2_rate_g_per_s(self.idle_speed_radps, 0.0))
 
     def specific_co2_g_per_kwh(self, speed_radps, torque_nm):
-        """CO2 per unit of mechanical work [g/kWh]; NaN where the engine gives no power."""
+        """CO2 per unit of mechanical work [g/kWh]; NaN where the engine gives no power.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m].
+
+        Returns
+        -------
+        numpy.ndarray
+            The CO2 flow over the mechanical power, :meth:`co2_rate_g_per_s` x 3600 / (omega T [kW])
+            [g/kWh], of the broadcast shape; NaN where omega T <= 0.
+        """
         w = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         power_kw = w * t / W_PER_KW
@@ -508,7 +664,14 @@ class Engine:
             return np.where(power_kw > 0, self.co2_rate_g_per_s(w, t) * S_PER_H / power_kw, np.nan)
 
     def specific_co2_map_g_per_kwh(self):
-        """Specific CO2 on the map's own grid, shape (speeds, torques); NaN at zero torque."""
+        """Specific CO2 on the map's own grid, shape (speeds, torques); NaN at zero torque.
+
+        Returns
+        -------
+        numpy.ndarray
+            :meth:`specific_co2_g_per_kwh` at every map point [g/kWh], shape (S, T); NaN where the
+            point gives no power (zero or negative torque, zero speed).
+        """
         w, t = np.meshgrid(self.speed_radps, self.torque_nm, indexing="ij")
         return self.specific_co2_g_per_kwh(w, t)
 
