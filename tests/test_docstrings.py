@@ -40,8 +40,6 @@ _AFTER_MERGE = ("docstrings added after the merge of the compiled-physics and ba
                 "(components.py is edited there); remove this entry when they are complete")
 KNOWN_GAPS = {
     "workbench.models.components.Battery": _AFTER_MERGE,
-    "workbench.models.components.Engine": _AFTER_MERGE,
-    "workbench.models.components.Motor": _AFTER_MERGE,
 }
 
 #: modules whose every public function and class (defined there) is API

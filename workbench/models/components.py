@@ -781,7 +781,44 @@ class Motor:
 
     ``current_a[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
     At every speed the current rises strictly with torque, so torque from current at a given speed
-    is exact and unique (:meth:`torque_from_current_nm`).
+    is exact and unique (:meth:`torque_from_current_nm`). The electrical power is
+    P_em = I(tau, n) U_meas (eq. 2.6).
+
+    Usually loaded from files (:meth:`from_files`), which checks it (:func:`check_motor`); frozen,
+    its arrays read-only; variants with ``dataclasses.replace``, :meth:`scaled` or
+    :meth:`with_inverter`.
+
+    Parameters
+    ----------
+    name : str
+        The motor's name in results and figures (the map's ``# component`` line, or its file name).
+    speed_radps : numpy.ndarray
+        The map's speed axis [rad/s], strictly increasing, shape (S,).
+    torque_nm : numpy.ndarray
+        The map's torque axis [N m], strictly increasing, shape (T,).
+    current_a : numpy.ndarray
+        The DC current the motor (with its inverter) draws at ``u_meas_v`` at each map point
+        [A], shape (S, T): positive when motoring, negative when generating.
+    u_meas_v : float
+        The voltage the map was measured at, U_meas of eq. 2.6 [V].
+    limit_speed_radps : numpy.ndarray
+        The speeds of the torque-limit curves [rad/s], strictly increasing, shape (L,); the last
+        is the motor's highest speed.
+    max_torque_nm_curve : numpy.ndarray
+        The motoring limit at those speeds [N m], >= 0, shape (L,).
+    min_torque_nm_curve : numpy.ndarray
+        The published generating limit at those speeds [N m], <= 0, shape (L,) (the models use
+        :meth:`min_torque_nm`).
+    inertia_kg_m2 : float
+        The motor's inertia on its own shaft [kg m^2] (the vehicle counts it times motor_ratio^2
+        on the gearbox-input shaft).
+    source : str
+        Where the map comes from (the map's ``# source`` line).
+    extrapolated : tuple of str
+        The grid lines ``[motor] map_extrapolation`` added to the map's own (:func:`cover_grid`).
+    interpolation_note : str
+        How ``[motor] map_interpolation = 'efficiency'`` resampled the map, and its error
+        (:func:`efficiency_interpolated_map`); empty otherwise.
     """
 
     name: str
@@ -818,7 +855,45 @@ class Motor:
         map cannot give (see :func:`current_map_from_efficiency`). ``interpolation`` (``[motor]
         map_interpolation``) of an efficiency map: ``current`` (the current derived on the map's
         own grid, bilinear in current) or ``efficiency`` (bilinear in efficiency, as DPM and
-        DynaProg read it: :func:`efficiency_interpolated_map`)."""
+        DynaProg read it: :func:`efficiency_interpolated_map`).
+
+        Parameters
+        ----------
+        map_path : pathlib.Path
+            The current or efficiency map (speed_rpm x torque_nm, with the metadata lines
+            ``# values`` and ``# u_meas_v``, and optionally ``# component`` and ``# source``).
+        limits_path : pathlib.Path
+            The torque limits (columns ``speed_rpm``, ``max_torque_nm``, ``min_torque_nm``;
+            metadata ``# inertia_kg_m2``).
+        extrapolation : str
+            'error', 'clamp' or 'linear': the rule where the map does not cover what the motor is
+            asked for.
+        no_load_losses : str
+            'nearest' or 'zero', for an efficiency map (:func:`current_map_from_efficiency`); a
+            current map takes the default.
+        interpolation : str
+            'current' or 'efficiency', for an efficiency map; a current map takes 'current'.
+
+        Returns
+        -------
+        Motor
+            The motor, checked by :func:`check_motor`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a grid or a
+            table (missing, not numbers, missing columns); a limit speed column not strictly
+            increasing; no ``# u_meas_v`` line, or one that is no number or no DC-bus voltage in
+            U_MEAS_RANGE_V; an unknown ``interpolation`` or ``no_load_losses`` rule, or one given
+            for a current map; a map whose ``# values`` is neither ``current_a`` nor
+            ``efficiency``; an efficiency outside (0, 1], a map without a positive speed after 0
+            for the standstill losses (``nearest``), ``interpolation = 'efficiency'`` without
+            ``no_load_losses = 'zero'``; a motoring limit below 0 or a generating limit above 0;
+            an inertia outside [0, 1000] kg m^2; a map short of the needed ranges with
+            ``extrapolation = 'error'`` (or an unknown rule); or a motor that breaks a rule of
+            :func:`check_motor`.
+        """
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
@@ -874,14 +949,30 @@ class Motor:
 
     @property
     def max_power_w(self) -> float:
-        """The motoring limit's highest mechanical power, on the limit curve's points."""
+        """The motoring limit's highest mechanical power [W], on the limit curve's points."""
         return float(np.max(self.limit_speed_radps * self.max_torque_nm_curve))
 
     def scaled(self, power_scale: float) -> "Motor":
         """The same machine design at ``power_scale`` times the power, at the same speeds and DC
         voltage (ADVISOR's mc_trq_scale): torque axis and limits times k, the current at the
         scaled torque times k (``I'(w, k T) = k I(w, T)``, so the efficiency map over relative
-        torque is unchanged), inertia times k."""
+        torque is unchanged), inertia times k.
+
+        Parameters
+        ----------
+        power_scale : float
+            The factor k on the power [-], positive and finite.
+
+        Returns
+        -------
+        Motor
+            The scaled motor (named with its factor); this motor itself for k = 1.
+
+        Raises
+        ------
+        InputError
+            A factor that is not a positive finite number.
+        """
         k = float(power_scale)
         if not (np.isfinite(k) and k > 0):
             raise InputError(self.name, "power_scale", f"{power_scale!r} is not a positive finite number")
@@ -895,7 +986,25 @@ class Motor:
         """The machine behind an inverter of constant ``efficiency``, for a map measured on the
         machine's own (AC) side: the DC current is I / eta when motoring and I * eta when
         generating (eq. 2.6 at the same U_meas). The current still rises with torque, so torque
-        from current stays exact. 1 (the default): the map is already the DC side's."""
+        from current stays exact. 1 (the default): the map is already the DC side's.
+
+        Parameters
+        ----------
+        efficiency : float
+            The inverter's efficiency eta [-], in INVERTER_EFFICIENCY_RANGE ([0.5, 1]).
+
+        Returns
+        -------
+        Motor
+            The motor with the DC current map (named with the efficiency); this motor itself for
+            eta = 1.
+
+        Raises
+        ------
+        InputError
+            An efficiency that is no number or lies outside INVERTER_EFFICIENCY_RANGE (a
+            percentage, say).
+        """
         try:
             eta = float(efficiency)
         except (TypeError, ValueError):
@@ -910,19 +1019,59 @@ class Motor:
 
     @property
     def max_speed_radps(self) -> float:
+        """The motor's highest speed, the limit curves' last speed [rad/s]."""
         return float(self.limit_speed_radps[-1])
 
     def max_torque_nm(self, speed_radps):
+        """The motoring limit at a speed, linear between the limit curve's points (its end values
+        beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        max_torque_nm : float or numpy.ndarray
+            The largest motoring torque there [N m], >= 0.
+        """
         return np.interp(speed_radps, self.limit_speed_radps, self.max_torque_nm_curve)
 
     def published_min_torque_nm(self, speed_radps):
+        """The generating limit of the limits file at a speed, linear between its points (its end
+        values beyond them); the models use :meth:`min_torque_nm`. Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        published_min_torque_nm : float or numpy.ndarray
+            The published generating limit there [N m], <= 0.
+        """
         return np.interp(speed_radps, self.limit_speed_radps, self.min_torque_nm_curve)
 
     def min_torque_nm(self, speed_radps):
         """Generating limit used by the models: the published one or, at low speed, the torque of
         least current. Near standstill the losses exceed the mechanical power, so a stronger
         generating torque would draw *more* current; the friction brakes do that better, and the
-        current map stays invertible (torque from current unique) down to this limit."""
+        current map stays invertible (torque from current unique) down to this limit.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        min_torque_nm : numpy.ndarray
+            The generating limit [N m], <= 0, of the speed's shape: the published limit, or the
+            map torque between it and 0 N m of least current where that current is below the
+            current at the published limit.
+        """
         s = np.asarray(speed_radps, float)
         lo = self.published_min_torque_nm(s)
         rows = self.current_row_a(s)  # (..., n_torque)
@@ -934,7 +1083,20 @@ class Motor:
         return np.where(i_min < i_lo, self.torque_nm[j], lo)
 
     def current_row_a(self, speed_radps):
-        """The current over the torque axis at the given speeds, shape (..., n_torque)."""
+        """The current over the torque axis at the given speeds, linear between the map's speeds
+        (the speed clamped to the map's axis).
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        current_row_a : numpy.ndarray
+            The DC current at U_meas at each of the map's torques [A], shape (..., n_torque)
+            (the speed's shape, then the torque axis).
+        """
         s = np.clip(np.asarray(speed_radps, float), self.speed_radps[0], self.speed_radps[-1])
         i = np.clip(np.searchsorted(self.speed_radps, s, side="right") - 1, 0, len(self.speed_radps) - 2)
         a = ((s - self.speed_radps[i]) / (self.speed_radps[i + 1] - self.speed_radps[i]))[..., None]
@@ -942,7 +1104,22 @@ class Motor:
 
     def current_a_at(self, speed_radps, torque_nm):
         """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised: the compiled rule
-        :func:`workbench.models.machine_model.motor_current_a` (the kernels') point by point."""
+        :func:`workbench.models.machine_model.motor_current_a` (the kernels') point by point; the
+        map is read with speed and torque clamped to its axes.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m] (broadcast with the speed).
+
+        Returns
+        -------
+        current_a_at : numpy.ndarray
+            The DC current drawn at U_meas [A], positive when motoring, of the broadcast shape
+            (0-d for scalars).
+        """
         from .machine_model import motor_currents_a, vectorised
 
         return vectorised(motor_currents_a, self.map_model, speed_radps, torque_nm)
@@ -960,7 +1137,21 @@ class Motor:
         return cached
 
     def efficiency(self, speed_radps, torque_nm):
-        """Mechanical over electrical power when motoring (0 where no mechanical power is given)."""
+        """Mechanical over electrical power when motoring (0 where no mechanical power is given).
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m].
+
+        Returns
+        -------
+        numpy.ndarray
+            max(omega T, 0) / P_em [-] where the motor draws electrical power (P_em > 0,
+            :meth:`electric_power_w`), 0 where it draws none or gives power back; of the broadcast shape.
+        """
         w = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         p_el = self.electric_power_w(w, t)
@@ -968,12 +1159,39 @@ class Motor:
             return np.where(p_el > 0, np.maximum(w * t, 0.0) / p_el, 0.0)
 
     def electric_power_w(self, speed_radps, torque_nm):
-        """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring."""
+        """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m].
+
+        Returns
+        -------
+        electric_power_w : numpy.ndarray
+            The electrical power P_em [W], of the broadcast shape (negative when generating).
+        """
         return self.current_a_at(speed_radps, torque_nm) * self.u_meas_v
 
     def inversion_points(self, speed_radps):
         """Torque and current points of the piecewise-linear map row at one speed, restricted to
-        the torque limits there; the current rises strictly along them (checked on load)."""
+        the torque limits there; the current rises strictly along them (checked on load).
+
+        Parameters
+        ----------
+        speed_radps : float
+            Motor speed [rad/s] (one speed).
+
+        Returns
+        -------
+        torque_nm : numpy.ndarray
+            The generating limit (:meth:`min_torque_nm`), the map's torques strictly between the
+            limits, and the motoring limit [N m], increasing.
+        current_a : numpy.ndarray
+            The DC current at U_meas at those torques [A] (:meth:`current_a_at`).
+        """
         lo, hi = float(self.min_torque_nm(speed_radps)), float(self.max_torque_nm(speed_radps))
         tol = same_torque_tolerance_nm(self.torque_nm)  # a map point at a limit up to round-off is the limit
         inner = self.torque_nm[(self.torque_nm > lo + tol) & (self.torque_nm < hi - tol)]
@@ -988,6 +1206,19 @@ class Motor:
         what the motor can draw or give back at that speed. The compiled rules of the kernels:
         the row of :func:`workbench.models.machine_model.motor_row` between the limits, inverted
         by :func:`~workbench.models.machine_model.motor_torque_from_current_nm`.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        current_a : array_like
+            The DC current drawn at U_meas [A] (broadcast with the speed).
+
+        Returns
+        -------
+        torque_from_current_nm : numpy.ndarray
+            The motor torque of that current [N m], of the broadcast shape (at least 1-D); NaN
+            where the current lies outside the row between the torque limits.
         """
         from .machine_model import motor_row, motor_torque_from_current_nm
 
