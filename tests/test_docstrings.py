@@ -32,15 +32,11 @@ import pytest
 
 import workbench
 
-# Battery, Engine and Motor live in workbench/models/components.py, which the compiled-physics and
-# second-battery-model parts of issue 21 (points 1-2) rewrite at the same time as this test was
-# written: their docstrings are added after those branches are merged. Strict: once an object's
-# docstrings are complete its test XPASSes and fails, so the entry here must go.
-_AFTER_MERGE = ("docstrings added after the merge of the compiled-physics and battery-model parts of issue 21 "
-                "(components.py is edited there); remove this entry when they are complete")
-KNOWN_GAPS = {
-    "workbench.models.components.Battery": _AFTER_MERGE,
-}
+# Objects of the API whose docstrings are known to be incomplete (qualified name -> why), each test
+# marked as a strict xfail: once an object's docstrings are complete its test XPASSes and fails, so
+# the entry must go. Empty: every object of the API is documented (Battery, Engine and Motor, the
+# last entries, were documented after the compiled-physics and RC-battery parts of issue 21 merged).
+KNOWN_GAPS: dict[str, str] = {}
 
 #: modules whose every public function and class (defined there) is API
 WHOLE_MODULES = ("workbench.contracts", "workbench.solvers.registry", "workbench.control.registry",

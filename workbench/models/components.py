@@ -1467,6 +1467,66 @@ class Battery:
     SoC integrates the current (eq. 2.8). The paper writes ``SoC = C_bat * integral(I dt) + SoC_0``
     and calls ``C_bat`` an equivalent capacity; dimensionally it is the inverse of the charge
     capacity, ``C_bat = 1 / capacity_as``. A coulombic efficiency applies to charging current.
+
+    The resistance model (``resistance_model``, the vehicle file's ``[battery] model``,
+    :data:`workbench.models.battery_model.RESISTANCE_MODELS`): ``"rint"`` the table's R_i(SoC)
+    (eq. 2.7); ``"rint_current"`` R_i(SoC) (1 + |I| / I_2); ``"rc"`` the table's R_i(SoC) as R_0
+    in series with one RC branch (eqs. RC.1-RC.3 of :mod:`workbench.models.battery_model`), whose
+    polarisation voltage is a second state. The methods answer through the compiled rules of
+    :mod:`workbench.models.battery_model` (:attr:`model`), the limits with their tolerances.
+
+    Usually loaded from a module file (:meth:`from_file`), which checks it (:func:`check_battery`);
+    frozen, its arrays read-only; variants with ``dataclasses.replace`` or :meth:`scaled`.
+
+    Parameters
+    ----------
+    name : str
+        The pack's name in results and figures (the module file's ``# component`` line, or its
+        file name).
+    soc : numpy.ndarray
+        The table's SoC points [-], strictly increasing in [0, 1], shape (P,).
+    u_internal_v : numpy.ndarray
+        The pack's internal voltage U_i(SoC) of eq. 2.7 at those points [V], shape (P,).
+    r_discharge_ohm : numpy.ndarray
+        The pack's internal resistance R_i(SoC) while discharging [Ohm], shape (P,) (R_0 of an
+        RC pack).
+    r_charge_ohm : numpy.ndarray
+        The pack's internal resistance R_i(SoC) while charging [Ohm], shape (P,).
+    capacity_as : float
+        The pack's charge capacity Q [A s], 1 / C_bat of eq. 2.8.
+    coulombic_efficiency : float
+        The share of a charging current that raises the SoC [-], in (0, 1].
+    max_discharge_current_a : float
+        The pack's constant discharge current limit, positive [A] (inf: none).
+    max_charge_current_a : float
+        The pack's constant charge current limit, positive [A] (inf: none).
+    max_discharge_power_w : float
+        The pack's discharge limit on the terminal power, positive [W] (inf: none).
+    max_charge_power_w : float
+        The pack's charge limit on the terminal power, positive [W] (inf: none).
+    source : str
+        Where the table comes from (the module file's ``# source`` line).
+    discharge_current_curve_a : numpy.ndarray, optional
+        The pack's SoC-dependent discharge current limit at the table's SoC points [A], positive,
+        shape (P,); None: only the constant applies (the smaller of the two applies).
+    charge_current_curve_a : numpy.ndarray, optional
+        The same for the charge current [A].
+    extrapolated : tuple of str
+        The SoC points ``[battery] table_extrapolation`` added to the table's own.
+    cells_in_series : int, optional
+        The pack's cells in series (the module's times the modules in series), by which its
+        voltage and resistance are checked per cell.
+    cells_in_parallel : float, optional
+        The pack's cells in parallel (the module's times the strings).
+    resistance_model : str
+        'rint', 'rint_current' or 'rc' (above).
+    resistance_doubling_current_a : float
+        I_2 of the 'rint_current' model, the pack's current at which its resistance doubles [A];
+        inf with every other model.
+    polarisation_resistance_ohm : float
+        R_1 of the 'rc' model's RC branch, the pack's [Ohm]; 0 with every other model.
+    polarisation_time_constant_s : float
+        tau = R_1 C_1 of the 'rc' model's RC branch [s]; 0 with every other model.
     """
 
     name: str
@@ -1523,7 +1583,45 @@ class Battery:
         ``extrapolation`` (``[battery] table_extrapolation``): ``error`` (the default) keeps the
         table as it is, and a SoC window beyond it is refused when a problem is posed;
         ``clamp`` or ``linear`` extend the table to SoC 0 and 1 by its end values or its end
-        segments continued."""
+        segments continued.
+
+        Parameters
+        ----------
+        path : pathlib.Path
+            The module's table: columns ``soc``, ``u_internal_v``, ``r_discharge_ohm`` and
+            optionally ``r_charge_ohm`` (default: the discharge resistance),
+            ``max_discharge_current_a``, ``max_charge_current_a`` (of one string); metadata
+            ``# capacity_ah``, ``# cells_in_series``, and optionally ``# cells_in_parallel``,
+            ``# coulombic_efficiency``, ``# component`` and ``# source``.
+        modules_in_series : int
+            The modules in series in one string: the voltage and the resistance times this.
+        strings_in_parallel : int
+            The strings in parallel: the capacity and the current limits of the table times this,
+            the resistance divided by it.
+        extrapolation : str
+            'error', 'clamp' or 'linear' (above).
+        **limits : float
+            Further fields of the pack, as given (not multiplied by the strings): the constant
+            limits ``max_discharge_current_a``, ``max_charge_current_a`` [A] and
+            ``max_discharge_power_w``, ``max_charge_power_w`` [W].
+
+        Returns
+        -------
+        Battery
+            The pack, model 'rint', checked by :func:`check_battery`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a table
+            (missing, not numbers, missing columns); a SoC column with one row, not strictly
+            increasing or outside [0, 1]; a voltage, resistance or current limit that is not
+            positive (also after the extrapolation); an unknown ``extrapolation`` rule; no
+            ``# cells_in_series`` line, or cells that are no whole number in [1, 10000]; a
+            capacity outside (0, 100000] Ah or a coulombic efficiency outside (0, 1]; or a pack
+            that breaks a rule of :func:`check_battery` (a cell's voltage, resistance or capacity
+            out of its range, a limit that is not positive).
+        """
         f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"],
                           ["r_charge_ohm", "max_discharge_current_a", "max_charge_current_a"])
         _check_increasing(path, "soc", c["soc"])
@@ -1575,6 +1673,19 @@ class Battery:
         return float(self.capacity_as * np.mean(self.u_internal_v) / (S_PER_H * W_PER_KW))
 
     def u_internal(self, soc):
+        """The internal voltage U_i(SoC) of eq. 2.7, linear between the table's points (its end
+        values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        u_internal_v : float or numpy.ndarray
+            U_i [V], of the SoC's shape.
+        """
         return np.interp(soc, self.soc, self.u_internal_v)
 
     @property
@@ -1584,7 +1695,20 @@ class Battery:
         return float(np.min(self.u_internal_v))
 
     def mean_internal_voltage_v(self, soc_lo: float, soc_hi: float, points: int = 11) -> float:
-        """The mean U_i [V] (eq. 2.7) over ``points`` SoCs evenly spread over [soc_lo, soc_hi]."""
+        """The mean U_i [V] (eq. 2.7) over ``points`` SoCs evenly spread over [soc_lo, soc_hi].
+
+        Parameters
+        ----------
+        soc_lo, soc_hi : float
+            The SoC window's ends [-].
+        points : int
+            How many SoCs, both ends included.
+
+        Returns
+        -------
+        mean_internal_voltage_v : float
+            The mean of :meth:`u_internal` there [V].
+        """
         return float(np.mean(self.u_internal(np.linspace(soc_lo, soc_hi, points))))
 
     @property
@@ -1595,23 +1719,63 @@ class Battery:
     def levels_for_soc_window(self, soc_window: float, step_s: float, level_current_a: float) -> float:
         """How many SoC levels a window of ``soc_window`` holds when one level per step of ``step_s``
         is a discharge current of ``level_current_a`` [A] (eq. 4.1: dSoC = I dt / C_bat): a real
-        number, the caller rounds."""
+        number, the caller rounds.
+
+        Parameters
+        ----------
+        soc_window : float
+            The SoC window, its highest minus its lowest SoC [-].
+        step_s : float
+            The time step [s].
+        level_current_a : float
+            The current of one level per step [A], positive.
+
+        Returns
+        -------
+        float
+            soc_window Q / (step_s level_current_a) [-], not rounded.
+        """
         return soc_window * self.capacity_as / (step_s * level_current_a)
 
     @property
     def soc_dependent_limits(self) -> bool:
+        """Whether the table gives a current limit over SoC (``charge_current_curve_a`` or
+        ``discharge_current_curve_a``), besides the constants."""
         return self.charge_current_curve_a is not None or self.discharge_current_curve_a is not None
 
     def max_charge_current_at(self, soc):
         """The charging current limit at a SoC: the constant, and the table's column if given
-        (linear between its points, its end values beyond). Vectorised."""
+        (linear between its points, its end values beyond). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        max_charge_current_at : numpy.ndarray
+            The smaller of the two limits [A], positive (inf: no limit), of the SoC's shape.
+        """
         s = np.asarray(soc, float)
         if self.charge_current_curve_a is None:
             return np.full(s.shape, self.max_charge_current_a)
         return np.minimum(self.max_charge_current_a, np.interp(s, self.soc, self.charge_current_curve_a))
 
     def max_discharge_current_at(self, soc):
-        """The discharging current limit (positive) at a SoC, as :meth:`max_charge_current_at`."""
+        """The discharging current limit (positive) at a SoC, as :meth:`max_charge_current_at`.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        max_discharge_current_at : numpy.ndarray
+            The smaller of the constant and the table's limit [A], positive (inf: no limit), of
+            the SoC's shape.
+        """
         s = np.asarray(soc, float)
         if self.discharge_current_curve_a is None:
             return np.full(s.shape, self.max_discharge_current_a)
@@ -1619,14 +1783,32 @@ class Battery:
 
     @property
     def peak_charge_current_a(self) -> float:
-        """The highest charging current the pack allows at any SoC."""
+        """The highest charging current the pack allows at any SoC [A] (inf: no limit)."""
         return float(np.max(self.max_charge_current_at(self.soc)))
 
     @property
     def peak_discharge_current_a(self) -> float:
+        """The highest discharging current the pack allows at any SoC, positive [A] (inf: no limit)."""
         return float(np.max(self.max_discharge_current_at(self.soc)))
 
     def resistance(self, soc, charging):
+        """The table's internal resistance R_i(SoC) of eq. 2.7 for charge or discharge, linear
+        between the table's points (its end values beyond them): R_0 of an RC pack, without the
+        current's factor of 'rint_current' (:func:`workbench.models.battery_model.resistance_ohm`
+        has both). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        charging : array_like of bool
+            True: the charge resistance; False: the discharge resistance (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray
+            R_i [Ohm], of the broadcast shape.
+        """
         return np.where(charging, np.interp(soc, self.soc, self.r_charge_ohm), np.interp(soc, self.soc, self.r_discharge_ohm))
 
     @property
@@ -1736,7 +1918,23 @@ class Battery:
         physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i). R_i is the charge or the
         discharge resistance according to the sign of P. NaN where the discharge power exceeds the
         maximum U_i^2 / (4 R_i) that the pack can deliver. Vectorised: the compiled rule
-        (:func:`workbench.models.battery_model.current_from_power_a`) element by element.
+        (:func:`workbench.models.battery_model.current_from_power_a`) element by element, which
+        solves the equation by Newton's method with the 'rint_current' model. An RC pack
+        (``resistance_model = 'rc'``) answers as its steady-state reduction (R_0 + R_1,
+        :meth:`steady_state`); over one step of a causal drive, ask :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        power_w : array_like
+            Terminal power P_em of eq. 2.10 [W], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        current_from_power_a : numpy.ndarray
+            Battery current [A], positive charging, of the broadcast shape (0-d for scalars); NaN
+            beyond the maximum discharge power.
         """
         from .battery_model import currents_from_powers_a, elementwise
 
@@ -1744,7 +1942,23 @@ class Battery:
 
     def power_from_current_w(self, soc, current_a):
         """Terminal power [W] for a battery current [A]: P = U_term * I = (U_i + R_i I) I (eqs. 2.7,
-        2.9), the compiled rule (:func:`workbench.models.battery_model.power_from_current_w`)."""
+        2.9), the compiled rule (:func:`workbench.models.battery_model.power_from_current_w`),
+        with the battery's resistance model. Vectorised. An RC pack (``resistance_model = 'rc'``)
+        answers as its steady-state reduction (R_0 + R_1, :meth:`steady_state`); over one step of a
+        causal drive, ask :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        power_from_current_w : numpy.ndarray
+            Terminal power [W], positive charging, of the broadcast shape (0-d for scalars).
+        """
         from .battery_model import elementwise, powers_from_currents_w
 
         return elementwise(powers_from_currents_w, self.model, soc, current_a)
@@ -1772,50 +1986,159 @@ class Battery:
 
     def current_within(self, soc, current_a):
         """True where a current [A] of a step from ``soc`` is a number within the pack's current
-        limits there (:func:`workbench.models.battery_model.current_within`). Vectorised."""
+        limits there (:func:`workbench.models.battery_model.current_within`). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Within :meth:`max_charge_current_at` and :meth:`max_discharge_current_at` up to
+            CURRENT_TOLERANCE_A, and not NaN; of the broadcast shape.
+        """
         from .battery_model import currents_within, elementwise
 
         return elementwise(currents_within, self.model, soc, current_a, dtype=bool)
 
     def within_limits(self, soc, current_a, power_w):
         """True where a step from ``soc`` with this current [A] and terminal power [W] keeps the
-        pack's current and power limits (:func:`workbench.models.battery_model.within_limits`)."""
+        pack's current and power limits (:func:`workbench.models.battery_model.within_limits`).
+        Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+        power_w : array_like
+            Terminal power [W], positive charging.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            :meth:`current_within` and :meth:`power_within` both, of the broadcast shape.
+        """
         from .battery_model import elementwise, steps_within_limits
 
         return elementwise(steps_within_limits, self.model, soc, current_a, power_w, dtype=bool)
 
     def power_within(self, power_w):
         """True where a terminal power [W] is within the pack's power limits
-        (:func:`workbench.models.battery_model.power_within`; they do not depend on SoC)."""
+        (:func:`workbench.models.battery_model.power_within`; they do not depend on SoC).
+        Vectorised.
+
+        Parameters
+        ----------
+        power_w : array_like
+            Terminal power [W], positive charging.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Within ``max_charge_power_w`` and ``max_discharge_power_w`` up to POWER_TOLERANCE_W,
+            of the power's shape.
+        """
         from .battery_model import elementwise, powers_within
 
         return elementwise(powers_within, self.model, power_w, dtype=bool)
 
     def soc_rate_per_s(self, current_a):
         """dSoC/dt [1/s] = I / capacity (eq. 2.8), charging current times the coulombic efficiency
-        (the compiled rule :func:`workbench.models.battery_model.soc_rate_per_s`)."""
+        (the compiled rule :func:`workbench.models.battery_model.soc_rate_per_s`). Vectorised.
+
+        Parameters
+        ----------
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        soc_rate_per_s : numpy.ndarray
+            The rate of change of the SoC [1/s], of the current's shape.
+        """
         from .battery_model import elementwise, soc_rates_per_s
 
         return elementwise(soc_rates_per_s, self.model, current_a)
 
     def soc_after(self, soc, current_a, step_s):
         """The SoC after a step of ``step_s`` [s] at a constant current [A] (eq. 2.8), as the
-        compiled rule :func:`workbench.models.battery_model.soc_after` gives it."""
+        compiled rule :func:`workbench.models.battery_model.soc_after` gives it. Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge at the step's start [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+        step_s : float or array_like
+            The step [s].
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The SoC at the step's end [-], of the broadcast shape (not held within [0, 1]).
+        """
         return soc + self.soc_rate_per_s(current_a) * step_s
 
     def internal_power_w(self, soc, current_a):
         """The chemical power U_i(SoC) I [W] behind a current (eq. 2.9 without the resistive loss;
-        positive charging): what an equivalence factor prices (ECMS)."""
+        positive charging): what an equivalence factor prices (ECMS). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        internal_power_w : numpy.ndarray
+            :meth:`u_internal` times the current [W], positive charging.
+        """
         return self.u_internal(soc) * current_a
 
     def charge_per_soc_j(self, soc):
         """The internal energy of one unit of SoC at a SoC, Q U_i(SoC) [J] (a discharge; a charge
-        adds the coulombic efficiency)."""
+        adds the coulombic efficiency).
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        charge_per_soc_j : float or numpy.ndarray
+            ``capacity_as`` times :meth:`u_internal` [J], of the SoC's shape.
+        """
         return self.capacity_as * self.u_internal(soc)
 
     def terminal_voltage_v(self, soc, current_a):
         """The terminal voltage [V] at a current (eqs. 2.7, 2.9): the terminal power over the
-        current, U_i at no current; with the battery's own resistance model."""
+        current, U_i at no current; with the battery's own resistance model. Vectorised.
+        An RC pack (``resistance_model = 'rc'``) answers as its steady-state
+        reduction (R_0 + R_1, :meth:`steady_state`); over one step of a causal drive, ask
+        :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        terminal_voltage_v : numpy.ndarray
+            U_term [V], of the broadcast shape.
+        """
         i = np.asarray(current_a, float)
         p = np.asarray(self.power_from_current_w(soc, i), float)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -1823,7 +2146,21 @@ class Battery:
 
     def current_for_soc_step_a(self, delta_soc, step_s):
         """Eq. 4.1 (eq. 2.8 solved for I): the current [A] that changes SoC by ``delta_soc`` in
-        ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`)."""
+        ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`):
+        delta_soc Q / dt, divided by the coulombic efficiency on charge.
+
+        Parameters
+        ----------
+        delta_soc : array_like
+            The SoC change over the step [-], positive charging.
+        step_s : float
+            The step [s].
+
+        Returns
+        -------
+        current_for_soc_step_a : numpy.ndarray
+            Battery current [A], positive charging, of ``delta_soc``'s shape.
+        """
         from .battery_model import current_for_soc_change_a
 
         d = np.asarray(delta_soc, float)
@@ -1832,7 +2169,25 @@ class Battery:
 
     def scaled(self, strings_factor: float) -> "Battery":
         """The same pack with ``strings_factor`` times the strings in parallel: capacity and current
-        limits times the factor, resistance divided by it, power limits times it."""
+        limits times the factor, resistance divided by it, power limits times it; so are the
+        cells in parallel and I_2 of 'rint_current' (times it) and R_1 of 'rc' (divided by it),
+        tau = R_1 C_1 unchanged; the voltage, the SoC table and the coulombic efficiency unchanged.
+
+        Parameters
+        ----------
+        strings_factor : float
+            The factor on the strings in parallel [-], positive.
+
+        Returns
+        -------
+        Battery
+            The scaled pack (its name unchanged).
+
+        Raises
+        ------
+        InputError
+            A factor that is not greater than 0 (NaN included).
+        """
         f = float(strings_factor)
         if not f > 0:
             raise InputError(self.name, "strings factor", f"{strings_factor} must be positive")
@@ -1847,7 +2202,22 @@ class Battery:
                        polarisation_resistance_ohm=self.polarisation_resistance_ohm / f)  # tau = R_1 C_1 stays
 
     def integrate_soc(self, soc0, current_a, step_s):
-        """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
+        """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,).
+
+        Parameters
+        ----------
+        soc0 : float
+            The SoC at the start [-].
+        current_a : array_like
+            The battery current of each step [A], positive charging, shape (n,).
+        step_s : float or array_like
+            The step(s) [s] (a scalar or shape (n,)).
+
+        Returns
+        -------
+        numpy.ndarray
+            The SoC at the start and after each step [-], shape (n+1,) (not held within [0, 1]).
+        """
         return soc0 + np.concatenate([[0.0], np.cumsum(self.soc_rate_per_s(current_a) * step_s)])
 
 
