@@ -302,7 +302,48 @@ class Engine:
     """CO2 mass flow over speed x torque, with full-load curve, idle speed and drag torque.
 
     ``co2_g_per_s[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
-    Negative engine torque (dragged engine) burns no fuel (fuel cut-off).
+    Negative engine torque (dragged engine) burns no fuel (fuel cut-off), or with
+    ``fuel_cut_off = 'drag_torque'`` the fuel falls to 0 between 0 N m and minus the drag torque
+    (:meth:`dragged_co2_g_per_s`). The paper's emissions map (chapter 2, "Combustion engine"); the
+    engine's torque and speed come from the wheels by eqs. 2.3-2.5.
+
+    Usually loaded from files (:meth:`from_files`), which checks it (:func:`check_engine`); frozen,
+    its arrays read-only; variants with ``dataclasses.replace`` or :meth:`scaled`.
+
+    Parameters
+    ----------
+    name : str
+        The engine's name in results and figures (the map's ``# component`` line, or its file name).
+    speed_radps : numpy.ndarray
+        The map's speed axis [rad/s], strictly increasing, shape (S,).
+    torque_nm : numpy.ndarray
+        The map's torque axis [N m], strictly increasing, shape (T,).
+    co2_g_per_s : numpy.ndarray
+        The CO2 mass flow of the fuelled engine at each map point [g/s], shape (S, T).
+    full_load_speed_radps : numpy.ndarray
+        The speeds of the full-load curve [rad/s], strictly increasing, shape (F,).
+    full_load_torque_nm : numpy.ndarray
+        The full-load (largest) torque at those speeds [N m], >= 0, shape (F,).
+    drag_torque_nm : numpy.ndarray
+        The torque the unfuelled engine absorbs when dragged, at the full-load speeds [N m], given
+        >= 0, shape (F,).
+    idle_speed_radps : float
+        The idle speed [rad/s].
+    max_speed_radps : float
+        The highest speed at which the engine turns [rad/s] (loaded: the lower of the full-load
+        curve's and the map's last speed).
+    inertia_kg_m2 : float
+        The engine's inertia J_en of eq. 2.4 [kg m^2].
+    source : str
+        Where the map comes from (the map's ``# source`` line).
+    co2_g_per_mj : float, optional
+        The fuel's CO2 per MJ of its energy [g/MJ] (the map's ``# co2_g_per_mj`` line); the brake
+        efficiency is checked with it and ECMS prices the fuel by it.
+    extrapolated : tuple of str
+        The grid lines ``[engine] map_extrapolation`` added to the map's own (:func:`cover_grid`).
+    fuel_cut_off : str
+        ``[engine] fuel_cut_off``: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut
+        off only at or below minus the drag torque).
     """
 
     name: str
@@ -342,7 +383,42 @@ class Engine:
         last speed, torques from 0 (the engine idling or running without load) to the full-load
         torque. ``extrapolation`` (``[engine] map_extrapolation``) says what happens where it
         does not: ``error`` (the default) refuses the map, ``clamp`` and ``linear`` extend it
-        (:func:`cover_grid`), for example down to 0 N m from a map whose first column is 10 N m."""
+        (:func:`cover_grid`), for example down to 0 N m from a map whose first column is 10 N m.
+
+        Parameters
+        ----------
+        map_path : pathlib.Path
+            The CO2 or fuel map (speed_rpm x torque_nm, with the metadata lines ``# values``,
+            ``# co2_g_per_mj`` or, for a fuel map, ``# fuel_lhv_mj_per_kg``, and optionally
+            ``# component`` and ``# source``).
+        full_load_path : pathlib.Path
+            The full-load curve (columns ``speed_rpm``, ``max_torque_nm`` and optionally
+            ``drag_torque_nm``; metadata ``# idle_speed_rpm`` and ``# inertia_kg_m2``).
+        co2_g_per_g_fuel : float, optional
+            The fuel's CO2 per gram of fuel burnt [g/g], for a fuel map (``# values: fuel_g_per_s``)
+            only; the map's fuel flow times this is the CO2 flow.
+        extrapolation : str
+            'error', 'clamp' or 'linear': the rule where the map does not cover what the engine is
+            asked for.
+
+        Returns
+        -------
+        Engine
+            The engine, checked by :func:`check_engine`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a grid or a
+            table (missing, not numbers, missing columns); a map that is neither a CO2 map nor a
+            fuel map with its factor (or a factor given for a CO2 map), a factor that disagrees
+            with the map's own heating value and CO2 per MJ, no ``# co2_g_per_mj`` (nor a heating
+            value to derive it); a full-load speed column not strictly increasing, a negative
+            full-load or drag torque, a drag torque above the largest full-load torque, an idle
+            speed outside (0, the last full-load speed] or an inertia outside [0, 1000] kg m^2; a
+            map short of the needed ranges with ``extrapolation = 'error'`` (or an unknown rule); or
+            an engine that breaks a rule of :func:`check_engine`.
+        """
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values")
         if co2_g_per_g_fuel is not None and kind != "fuel_g_per_s":
@@ -411,7 +487,7 @@ class Engine:
 
     @property
     def max_power_w(self) -> float:
-        """The full-load curve's highest power (on its own points, where the maximum of a
+        """The full-load curve's highest power [W] (on its own points, where the maximum of a
         piecewise-linear torque times speed lies or is within a fraction of a per cent)."""
         return float(np.max(self.full_load_speed_radps * self.full_load_torque_nm))
 
@@ -421,7 +497,23 @@ class Engine:
         efficiency, so does the fuel (CO2) flow at the scaled torque:
         ``co2'(w, k T) = k co2(w, T)``; full-load and drag torque and the inertia times k, speeds
         and the specific CO2 map [g/kWh] unchanged. The rule ADVISOR uses (fc_trq_scale) and the
-        one that made the shipped 1.6 l maps from the 1.9 l engine (tools/convert_source_data.py)."""
+        one that made the shipped 1.6 l maps from the 1.9 l engine (tools/convert_source_data.py).
+
+        Parameters
+        ----------
+        displacement_scale : float
+            The factor k on the displacement [-], positive and finite.
+
+        Returns
+        -------
+        Engine
+            The scaled engine (named with its factor); this engine itself for k = 1.
+
+        Raises
+        ------
+        InputError
+            A factor that is not a positive finite number.
+        """
         k = float(displacement_scale)
         if not (np.isfinite(k) and k > 0):
             raise InputError(self.name, "displacement_scale", f"{displacement_scale!r} is not a positive finite number")
@@ -432,15 +524,51 @@ class Engine:
                        drag_torque_nm=self.drag_torque_nm * k, inertia_kg_m2=self.inertia_kg_m2 * k)
 
     def max_torque_nm(self, speed_radps):
+        """The full-load torque at a speed, linear between the full-load curve's points (its end
+        values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        max_torque_nm : float or numpy.ndarray
+            The largest torque the engine gives there [N m].
+        """
         return np.interp(speed_radps, self.full_load_speed_radps, self.full_load_torque_nm)
 
     def drag_nm(self, speed_radps):
-        """The torque the unfuelled engine absorbs when dragged (>= 0), from the full-load file."""
+        """The torque the unfuelled engine absorbs when dragged (>= 0), from the full-load file:
+        linear between the full-load curve's speeds (its end values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        drag_nm : float or numpy.ndarray
+            The drag torque T_drag there, as a positive number [N m].
+        """
         return np.interp(speed_radps, self.full_load_speed_radps, self.drag_torque_nm)
 
     def fuel_cut_below_nm(self, speed_radps):
         """The engine torque at or below which the fuel is cut off: 0, or minus the drag torque
-        (``fuel_cut_off = 'drag_torque'``)."""
+        (``fuel_cut_off = 'drag_torque'``). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+
+        Returns
+        -------
+        fuel_cut_below_nm : float or numpy.ndarray
+            The torque of the fuel cut-off [N m], of the speed's shape: 0, or -T_drag at that speed.
+        """
         s = np.asarray(speed_radps, float)
         return -self.drag_nm(s) if self.fuel_cut_off == "drag_torque" else np.zeros_like(s)
 
@@ -450,7 +578,20 @@ class Engine:
         :meth:`dragged_co2_g_per_s` (no map has points below 0 N m).
 
         The compiled rule :func:`workbench.models.machine_model.co2_rate_g_per_s` (the kernels'),
-        point by point."""
+        point by point; the map is read with speed and torque clamped to its axes.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m] (broadcast with the speed).
+
+        Returns
+        -------
+        co2_rate_g_per_s : numpy.ndarray
+            The CO2 mass flow [g/s], of the broadcast shape (0-d for scalars).
+        """
         from .machine_model import co2_rates_g_per_s, vectorised
 
         s = np.asarray(speed_radps, float)
@@ -497,10 +638,25 @@ class Engine:
 
     @property
     def idle_co2_g_per_s(self) -> float:
+        """The CO2 flow of the engine idling: at its idle speed and 0 N m [g/s]."""
         return float(self.co2_rate_g_per_s(self.idle_speed_radps, 0.0))
 
     def specific_co2_g_per_kwh(self, speed_radps, torque_nm):
-        """CO2 per unit of mechanical work [g/kWh]; NaN where the engine gives no power."""
+        """CO2 per unit of mechanical work [g/kWh]; NaN where the engine gives no power.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Engine speed [rad/s].
+        torque_nm : array_like
+            Engine shaft torque [N m].
+
+        Returns
+        -------
+        numpy.ndarray
+            The CO2 flow over the mechanical power, :meth:`co2_rate_g_per_s` x 3600 / (omega T [kW])
+            [g/kWh], of the broadcast shape; NaN where omega T <= 0.
+        """
         w = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         power_kw = w * t / W_PER_KW
@@ -508,7 +664,14 @@ class Engine:
             return np.where(power_kw > 0, self.co2_rate_g_per_s(w, t) * S_PER_H / power_kw, np.nan)
 
     def specific_co2_map_g_per_kwh(self):
-        """Specific CO2 on the map's own grid, shape (speeds, torques); NaN at zero torque."""
+        """Specific CO2 on the map's own grid, shape (speeds, torques); NaN at zero torque.
+
+        Returns
+        -------
+        numpy.ndarray
+            :meth:`specific_co2_g_per_kwh` at every map point [g/kWh], shape (S, T); NaN where the
+            point gives no power (zero or negative torque, zero speed).
+        """
         w, t = np.meshgrid(self.speed_radps, self.torque_nm, indexing="ij")
         return self.specific_co2_g_per_kwh(w, t)
 
@@ -618,7 +781,44 @@ class Motor:
 
     ``current_a[i, j]`` belongs to ``speed_radps[i]`` and ``torque_nm[j]``; bilinear in between.
     At every speed the current rises strictly with torque, so torque from current at a given speed
-    is exact and unique (:meth:`torque_from_current_nm`).
+    is exact and unique (:meth:`torque_from_current_nm`). The electrical power is
+    P_em = I(tau, n) U_meas (eq. 2.6).
+
+    Usually loaded from files (:meth:`from_files`), which checks it (:func:`check_motor`); frozen,
+    its arrays read-only; variants with ``dataclasses.replace``, :meth:`scaled` or
+    :meth:`with_inverter`.
+
+    Parameters
+    ----------
+    name : str
+        The motor's name in results and figures (the map's ``# component`` line, or its file name).
+    speed_radps : numpy.ndarray
+        The map's speed axis [rad/s], strictly increasing, shape (S,).
+    torque_nm : numpy.ndarray
+        The map's torque axis [N m], strictly increasing, shape (T,).
+    current_a : numpy.ndarray
+        The DC current the motor (with its inverter) draws at ``u_meas_v`` at each map point
+        [A], shape (S, T): positive when motoring, negative when generating.
+    u_meas_v : float
+        The voltage the map was measured at, U_meas of eq. 2.6 [V].
+    limit_speed_radps : numpy.ndarray
+        The speeds of the torque-limit curves [rad/s], strictly increasing, shape (L,); the last
+        is the motor's highest speed.
+    max_torque_nm_curve : numpy.ndarray
+        The motoring limit at those speeds [N m], >= 0, shape (L,).
+    min_torque_nm_curve : numpy.ndarray
+        The published generating limit at those speeds [N m], <= 0, shape (L,) (the models use
+        :meth:`min_torque_nm`).
+    inertia_kg_m2 : float
+        The motor's inertia on its own shaft [kg m^2] (the vehicle counts it times motor_ratio^2
+        on the gearbox-input shaft).
+    source : str
+        Where the map comes from (the map's ``# source`` line).
+    extrapolated : tuple of str
+        The grid lines ``[motor] map_extrapolation`` added to the map's own (:func:`cover_grid`).
+    interpolation_note : str
+        How ``[motor] map_interpolation = 'efficiency'`` resampled the map, and its error
+        (:func:`efficiency_interpolated_map`); empty otherwise.
     """
 
     name: str
@@ -655,7 +855,45 @@ class Motor:
         map cannot give (see :func:`current_map_from_efficiency`). ``interpolation`` (``[motor]
         map_interpolation``) of an efficiency map: ``current`` (the current derived on the map's
         own grid, bilinear in current) or ``efficiency`` (bilinear in efficiency, as DPM and
-        DynaProg read it: :func:`efficiency_interpolated_map`)."""
+        DynaProg read it: :func:`efficiency_interpolated_map`).
+
+        Parameters
+        ----------
+        map_path : pathlib.Path
+            The current or efficiency map (speed_rpm x torque_nm, with the metadata lines
+            ``# values`` and ``# u_meas_v``, and optionally ``# component`` and ``# source``).
+        limits_path : pathlib.Path
+            The torque limits (columns ``speed_rpm``, ``max_torque_nm``, ``min_torque_nm``;
+            metadata ``# inertia_kg_m2``).
+        extrapolation : str
+            'error', 'clamp' or 'linear': the rule where the map does not cover what the motor is
+            asked for.
+        no_load_losses : str
+            'nearest' or 'zero', for an efficiency map (:func:`current_map_from_efficiency`); a
+            current map takes the default.
+        interpolation : str
+            'current' or 'efficiency', for an efficiency map; a current map takes 'current'.
+
+        Returns
+        -------
+        Motor
+            The motor, checked by :func:`check_motor`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a grid or a
+            table (missing, not numbers, missing columns); a limit speed column not strictly
+            increasing; no ``# u_meas_v`` line, or one that is no number or no DC-bus voltage in
+            U_MEAS_RANGE_V; an unknown ``interpolation`` or ``no_load_losses`` rule, or one given
+            for a current map; a map whose ``# values`` is neither ``current_a`` nor
+            ``efficiency``; an efficiency outside (0, 1], a map without a positive speed after 0
+            for the standstill losses (``nearest``), ``interpolation = 'efficiency'`` without
+            ``no_load_losses = 'zero'``; a motoring limit below 0 or a generating limit above 0;
+            an inertia outside [0, 1000] kg m^2; a map short of the needed ranges with
+            ``extrapolation = 'error'`` (or an unknown rule); or a motor that breaks a rule of
+            :func:`check_motor`.
+        """
         g = read_grid(map_path, "speed_rpm", "torque_nm")
         kind = g.metadata.get("values", "")
         f, c = read_table(limits_path, ["speed_rpm", "max_torque_nm", "min_torque_nm"])
@@ -711,14 +949,30 @@ class Motor:
 
     @property
     def max_power_w(self) -> float:
-        """The motoring limit's highest mechanical power, on the limit curve's points."""
+        """The motoring limit's highest mechanical power [W], on the limit curve's points."""
         return float(np.max(self.limit_speed_radps * self.max_torque_nm_curve))
 
     def scaled(self, power_scale: float) -> "Motor":
         """The same machine design at ``power_scale`` times the power, at the same speeds and DC
         voltage (ADVISOR's mc_trq_scale): torque axis and limits times k, the current at the
         scaled torque times k (``I'(w, k T) = k I(w, T)``, so the efficiency map over relative
-        torque is unchanged), inertia times k."""
+        torque is unchanged), inertia times k.
+
+        Parameters
+        ----------
+        power_scale : float
+            The factor k on the power [-], positive and finite.
+
+        Returns
+        -------
+        Motor
+            The scaled motor (named with its factor); this motor itself for k = 1.
+
+        Raises
+        ------
+        InputError
+            A factor that is not a positive finite number.
+        """
         k = float(power_scale)
         if not (np.isfinite(k) and k > 0):
             raise InputError(self.name, "power_scale", f"{power_scale!r} is not a positive finite number")
@@ -732,7 +986,25 @@ class Motor:
         """The machine behind an inverter of constant ``efficiency``, for a map measured on the
         machine's own (AC) side: the DC current is I / eta when motoring and I * eta when
         generating (eq. 2.6 at the same U_meas). The current still rises with torque, so torque
-        from current stays exact. 1 (the default): the map is already the DC side's."""
+        from current stays exact. 1 (the default): the map is already the DC side's.
+
+        Parameters
+        ----------
+        efficiency : float
+            The inverter's efficiency eta [-], in INVERTER_EFFICIENCY_RANGE ([0.5, 1]).
+
+        Returns
+        -------
+        Motor
+            The motor with the DC current map (named with the efficiency); this motor itself for
+            eta = 1.
+
+        Raises
+        ------
+        InputError
+            An efficiency that is no number or lies outside INVERTER_EFFICIENCY_RANGE (a
+            percentage, say).
+        """
         try:
             eta = float(efficiency)
         except (TypeError, ValueError):
@@ -747,19 +1019,59 @@ class Motor:
 
     @property
     def max_speed_radps(self) -> float:
+        """The motor's highest speed, the limit curves' last speed [rad/s]."""
         return float(self.limit_speed_radps[-1])
 
     def max_torque_nm(self, speed_radps):
+        """The motoring limit at a speed, linear between the limit curve's points (its end values
+        beyond them). Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        max_torque_nm : float or numpy.ndarray
+            The largest motoring torque there [N m], >= 0.
+        """
         return np.interp(speed_radps, self.limit_speed_radps, self.max_torque_nm_curve)
 
     def published_min_torque_nm(self, speed_radps):
+        """The generating limit of the limits file at a speed, linear between its points (its end
+        values beyond them); the models use :meth:`min_torque_nm`. Vectorised.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        published_min_torque_nm : float or numpy.ndarray
+            The published generating limit there [N m], <= 0.
+        """
         return np.interp(speed_radps, self.limit_speed_radps, self.min_torque_nm_curve)
 
     def min_torque_nm(self, speed_radps):
         """Generating limit used by the models: the published one or, at low speed, the torque of
         least current. Near standstill the losses exceed the mechanical power, so a stronger
         generating torque would draw *more* current; the friction brakes do that better, and the
-        current map stays invertible (torque from current unique) down to this limit."""
+        current map stays invertible (torque from current unique) down to this limit.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        min_torque_nm : numpy.ndarray
+            The generating limit [N m], <= 0, of the speed's shape: the published limit, or the
+            map torque between it and 0 N m of least current where that current is below the
+            current at the published limit.
+        """
         s = np.asarray(speed_radps, float)
         lo = self.published_min_torque_nm(s)
         rows = self.current_row_a(s)  # (..., n_torque)
@@ -771,7 +1083,20 @@ class Motor:
         return np.where(i_min < i_lo, self.torque_nm[j], lo)
 
     def current_row_a(self, speed_radps):
-        """The current over the torque axis at the given speeds, shape (..., n_torque)."""
+        """The current over the torque axis at the given speeds, linear between the map's speeds
+        (the speed clamped to the map's axis).
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+
+        Returns
+        -------
+        current_row_a : numpy.ndarray
+            The DC current at U_meas at each of the map's torques [A], shape (..., n_torque)
+            (the speed's shape, then the torque axis).
+        """
         s = np.clip(np.asarray(speed_radps, float), self.speed_radps[0], self.speed_radps[-1])
         i = np.clip(np.searchsorted(self.speed_radps, s, side="right") - 1, 0, len(self.speed_radps) - 2)
         a = ((s - self.speed_radps[i]) / (self.speed_radps[i + 1] - self.speed_radps[i]))[..., None]
@@ -779,7 +1104,22 @@ class Motor:
 
     def current_a_at(self, speed_radps, torque_nm):
         """Motor current I(tau, n), eq. 2.6 divided by U_meas. Vectorised: the compiled rule
-        :func:`workbench.models.machine_model.motor_current_a` (the kernels') point by point."""
+        :func:`workbench.models.machine_model.motor_current_a` (the kernels') point by point; the
+        map is read with speed and torque clamped to its axes.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m] (broadcast with the speed).
+
+        Returns
+        -------
+        current_a_at : numpy.ndarray
+            The DC current drawn at U_meas [A], positive when motoring, of the broadcast shape
+            (0-d for scalars).
+        """
         from .machine_model import motor_currents_a, vectorised
 
         return vectorised(motor_currents_a, self.map_model, speed_radps, torque_nm)
@@ -797,7 +1137,21 @@ class Motor:
         return cached
 
     def efficiency(self, speed_radps, torque_nm):
-        """Mechanical over electrical power when motoring (0 where no mechanical power is given)."""
+        """Mechanical over electrical power when motoring (0 where no mechanical power is given).
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m].
+
+        Returns
+        -------
+        numpy.ndarray
+            max(omega T, 0) / P_em [-] where the motor draws electrical power (P_em > 0,
+            :meth:`electric_power_w`), 0 where it draws none or gives power back; of the broadcast shape.
+        """
         w = np.asarray(speed_radps, float)
         t = np.asarray(torque_nm, float)
         p_el = self.electric_power_w(w, t)
@@ -805,12 +1159,39 @@ class Motor:
             return np.where(p_el > 0, np.maximum(w * t, 0.0) / p_el, 0.0)
 
     def electric_power_w(self, speed_radps, torque_nm):
-        """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring."""
+        """P_em = I(tau, n) * U_meas (eq. 2.6): electrical power drawn, positive when motoring.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        torque_nm : array_like
+            Motor shaft torque [N m].
+
+        Returns
+        -------
+        electric_power_w : numpy.ndarray
+            The electrical power P_em [W], of the broadcast shape (negative when generating).
+        """
         return self.current_a_at(speed_radps, torque_nm) * self.u_meas_v
 
     def inversion_points(self, speed_radps):
         """Torque and current points of the piecewise-linear map row at one speed, restricted to
-        the torque limits there; the current rises strictly along them (checked on load)."""
+        the torque limits there; the current rises strictly along them (checked on load).
+
+        Parameters
+        ----------
+        speed_radps : float
+            Motor speed [rad/s] (one speed).
+
+        Returns
+        -------
+        torque_nm : numpy.ndarray
+            The generating limit (:meth:`min_torque_nm`), the map's torques strictly between the
+            limits, and the motoring limit [N m], increasing.
+        current_a : numpy.ndarray
+            The DC current at U_meas at those torques [A] (:meth:`current_a_at`).
+        """
         lo, hi = float(self.min_torque_nm(speed_radps)), float(self.max_torque_nm(speed_radps))
         tol = same_torque_tolerance_nm(self.torque_nm)  # a map point at a limit up to round-off is the limit
         inner = self.torque_nm[(self.torque_nm > lo + tol) & (self.torque_nm < hi - tol)]
@@ -825,6 +1206,19 @@ class Motor:
         what the motor can draw or give back at that speed. The compiled rules of the kernels:
         the row of :func:`workbench.models.machine_model.motor_row` between the limits, inverted
         by :func:`~workbench.models.machine_model.motor_torque_from_current_nm`.
+
+        Parameters
+        ----------
+        speed_radps : array_like
+            Motor speed [rad/s].
+        current_a : array_like
+            The DC current drawn at U_meas [A] (broadcast with the speed).
+
+        Returns
+        -------
+        torque_from_current_nm : numpy.ndarray
+            The motor torque of that current [N m], of the broadcast shape (at least 1-D); NaN
+            where the current lies outside the row between the torque limits.
         """
         from .machine_model import motor_row, motor_torque_from_current_nm
 
@@ -1073,6 +1467,66 @@ class Battery:
     SoC integrates the current (eq. 2.8). The paper writes ``SoC = C_bat * integral(I dt) + SoC_0``
     and calls ``C_bat`` an equivalent capacity; dimensionally it is the inverse of the charge
     capacity, ``C_bat = 1 / capacity_as``. A coulombic efficiency applies to charging current.
+
+    The resistance model (``resistance_model``, the vehicle file's ``[battery] model``,
+    :data:`workbench.models.battery_model.RESISTANCE_MODELS`): ``"rint"`` the table's R_i(SoC)
+    (eq. 2.7); ``"rint_current"`` R_i(SoC) (1 + |I| / I_2); ``"rc"`` the table's R_i(SoC) as R_0
+    in series with one RC branch (eqs. RC.1-RC.3 of :mod:`workbench.models.battery_model`), whose
+    polarisation voltage is a second state. The methods answer through the compiled rules of
+    :mod:`workbench.models.battery_model` (:attr:`model`), the limits with their tolerances.
+
+    Usually loaded from a module file (:meth:`from_file`), which checks it (:func:`check_battery`);
+    frozen, its arrays read-only; variants with ``dataclasses.replace`` or :meth:`scaled`.
+
+    Parameters
+    ----------
+    name : str
+        The pack's name in results and figures (the module file's ``# component`` line, or its
+        file name).
+    soc : numpy.ndarray
+        The table's SoC points [-], strictly increasing in [0, 1], shape (P,).
+    u_internal_v : numpy.ndarray
+        The pack's internal voltage U_i(SoC) of eq. 2.7 at those points [V], shape (P,).
+    r_discharge_ohm : numpy.ndarray
+        The pack's internal resistance R_i(SoC) while discharging [Ohm], shape (P,) (R_0 of an
+        RC pack).
+    r_charge_ohm : numpy.ndarray
+        The pack's internal resistance R_i(SoC) while charging [Ohm], shape (P,).
+    capacity_as : float
+        The pack's charge capacity Q [A s], 1 / C_bat of eq. 2.8.
+    coulombic_efficiency : float
+        The share of a charging current that raises the SoC [-], in (0, 1].
+    max_discharge_current_a : float
+        The pack's constant discharge current limit, positive [A] (inf: none).
+    max_charge_current_a : float
+        The pack's constant charge current limit, positive [A] (inf: none).
+    max_discharge_power_w : float
+        The pack's discharge limit on the terminal power, positive [W] (inf: none).
+    max_charge_power_w : float
+        The pack's charge limit on the terminal power, positive [W] (inf: none).
+    source : str
+        Where the table comes from (the module file's ``# source`` line).
+    discharge_current_curve_a : numpy.ndarray, optional
+        The pack's SoC-dependent discharge current limit at the table's SoC points [A], positive,
+        shape (P,); None: only the constant applies (the smaller of the two applies).
+    charge_current_curve_a : numpy.ndarray, optional
+        The same for the charge current [A].
+    extrapolated : tuple of str
+        The SoC points ``[battery] table_extrapolation`` added to the table's own.
+    cells_in_series : int, optional
+        The pack's cells in series (the module's times the modules in series), by which its
+        voltage and resistance are checked per cell.
+    cells_in_parallel : float, optional
+        The pack's cells in parallel (the module's times the strings).
+    resistance_model : str
+        'rint', 'rint_current' or 'rc' (above).
+    resistance_doubling_current_a : float
+        I_2 of the 'rint_current' model, the pack's current at which its resistance doubles [A];
+        inf with every other model.
+    polarisation_resistance_ohm : float
+        R_1 of the 'rc' model's RC branch, the pack's [Ohm]; 0 with every other model.
+    polarisation_time_constant_s : float
+        tau = R_1 C_1 of the 'rc' model's RC branch [s]; 0 with every other model.
     """
 
     name: str
@@ -1129,7 +1583,45 @@ class Battery:
         ``extrapolation`` (``[battery] table_extrapolation``): ``error`` (the default) keeps the
         table as it is, and a SoC window beyond it is refused when a problem is posed;
         ``clamp`` or ``linear`` extend the table to SoC 0 and 1 by its end values or its end
-        segments continued."""
+        segments continued.
+
+        Parameters
+        ----------
+        path : pathlib.Path
+            The module's table: columns ``soc``, ``u_internal_v``, ``r_discharge_ohm`` and
+            optionally ``r_charge_ohm`` (default: the discharge resistance),
+            ``max_discharge_current_a``, ``max_charge_current_a`` (of one string); metadata
+            ``# capacity_ah``, ``# cells_in_series``, and optionally ``# cells_in_parallel``,
+            ``# coulombic_efficiency``, ``# component`` and ``# source``.
+        modules_in_series : int
+            The modules in series in one string: the voltage and the resistance times this.
+        strings_in_parallel : int
+            The strings in parallel: the capacity and the current limits of the table times this,
+            the resistance divided by it.
+        extrapolation : str
+            'error', 'clamp' or 'linear' (above).
+        **limits : float
+            Further fields of the pack, as given (not multiplied by the strings): the constant
+            limits ``max_discharge_current_a``, ``max_charge_current_a`` [A] and
+            ``max_discharge_power_w``, ``max_charge_power_w`` [W].
+
+        Returns
+        -------
+        Battery
+            The pack, model 'rint', checked by :func:`check_battery`.
+
+        Raises
+        ------
+        InputError
+            Naming the file, the place and the reason: a file that cannot be read as a table
+            (missing, not numbers, missing columns); a SoC column with one row, not strictly
+            increasing or outside [0, 1]; a voltage, resistance or current limit that is not
+            positive (also after the extrapolation); an unknown ``extrapolation`` rule; no
+            ``# cells_in_series`` line, or cells that are no whole number in [1, 10000]; a
+            capacity outside (0, 100000] Ah or a coulombic efficiency outside (0, 1]; or a pack
+            that breaks a rule of :func:`check_battery` (a cell's voltage, resistance or capacity
+            out of its range, a limit that is not positive).
+        """
         f, c = read_table(path, ["soc", "u_internal_v", "r_discharge_ohm"],
                           ["r_charge_ohm", "max_discharge_current_a", "max_charge_current_a"])
         _check_increasing(path, "soc", c["soc"])
@@ -1181,6 +1673,19 @@ class Battery:
         return float(self.capacity_as * np.mean(self.u_internal_v) / (S_PER_H * W_PER_KW))
 
     def u_internal(self, soc):
+        """The internal voltage U_i(SoC) of eq. 2.7, linear between the table's points (its end
+        values beyond them). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        u_internal_v : float or numpy.ndarray
+            U_i [V], of the SoC's shape.
+        """
         return np.interp(soc, self.soc, self.u_internal_v)
 
     @property
@@ -1190,7 +1695,20 @@ class Battery:
         return float(np.min(self.u_internal_v))
 
     def mean_internal_voltage_v(self, soc_lo: float, soc_hi: float, points: int = 11) -> float:
-        """The mean U_i [V] (eq. 2.7) over ``points`` SoCs evenly spread over [soc_lo, soc_hi]."""
+        """The mean U_i [V] (eq. 2.7) over ``points`` SoCs evenly spread over [soc_lo, soc_hi].
+
+        Parameters
+        ----------
+        soc_lo, soc_hi : float
+            The SoC window's ends [-].
+        points : int
+            How many SoCs, both ends included.
+
+        Returns
+        -------
+        mean_internal_voltage_v : float
+            The mean of :meth:`u_internal` there [V].
+        """
         return float(np.mean(self.u_internal(np.linspace(soc_lo, soc_hi, points))))
 
     @property
@@ -1201,23 +1719,63 @@ class Battery:
     def levels_for_soc_window(self, soc_window: float, step_s: float, level_current_a: float) -> float:
         """How many SoC levels a window of ``soc_window`` holds when one level per step of ``step_s``
         is a discharge current of ``level_current_a`` [A] (eq. 4.1: dSoC = I dt / C_bat): a real
-        number, the caller rounds."""
+        number, the caller rounds.
+
+        Parameters
+        ----------
+        soc_window : float
+            The SoC window, its highest minus its lowest SoC [-].
+        step_s : float
+            The time step [s].
+        level_current_a : float
+            The current of one level per step [A], positive.
+
+        Returns
+        -------
+        float
+            soc_window Q / (step_s level_current_a) [-], not rounded.
+        """
         return soc_window * self.capacity_as / (step_s * level_current_a)
 
     @property
     def soc_dependent_limits(self) -> bool:
+        """Whether the table gives a current limit over SoC (``charge_current_curve_a`` or
+        ``discharge_current_curve_a``), besides the constants."""
         return self.charge_current_curve_a is not None or self.discharge_current_curve_a is not None
 
     def max_charge_current_at(self, soc):
         """The charging current limit at a SoC: the constant, and the table's column if given
-        (linear between its points, its end values beyond). Vectorised."""
+        (linear between its points, its end values beyond). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        max_charge_current_at : numpy.ndarray
+            The smaller of the two limits [A], positive (inf: no limit), of the SoC's shape.
+        """
         s = np.asarray(soc, float)
         if self.charge_current_curve_a is None:
             return np.full(s.shape, self.max_charge_current_a)
         return np.minimum(self.max_charge_current_a, np.interp(s, self.soc, self.charge_current_curve_a))
 
     def max_discharge_current_at(self, soc):
-        """The discharging current limit (positive) at a SoC, as :meth:`max_charge_current_at`."""
+        """The discharging current limit (positive) at a SoC, as :meth:`max_charge_current_at`.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        max_discharge_current_at : numpy.ndarray
+            The smaller of the constant and the table's limit [A], positive (inf: no limit), of
+            the SoC's shape.
+        """
         s = np.asarray(soc, float)
         if self.discharge_current_curve_a is None:
             return np.full(s.shape, self.max_discharge_current_a)
@@ -1225,14 +1783,32 @@ class Battery:
 
     @property
     def peak_charge_current_a(self) -> float:
-        """The highest charging current the pack allows at any SoC."""
+        """The highest charging current the pack allows at any SoC [A] (inf: no limit)."""
         return float(np.max(self.max_charge_current_at(self.soc)))
 
     @property
     def peak_discharge_current_a(self) -> float:
+        """The highest discharging current the pack allows at any SoC, positive [A] (inf: no limit)."""
         return float(np.max(self.max_discharge_current_at(self.soc)))
 
     def resistance(self, soc, charging):
+        """The table's internal resistance R_i(SoC) of eq. 2.7 for charge or discharge, linear
+        between the table's points (its end values beyond them): R_0 of an RC pack, without the
+        current's factor of 'rint_current' (:func:`workbench.models.battery_model.resistance_ohm`
+        has both). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        charging : array_like of bool
+            True: the charge resistance; False: the discharge resistance (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray
+            R_i [Ohm], of the broadcast shape.
+        """
         return np.where(charging, np.interp(soc, self.soc, self.r_charge_ohm), np.interp(soc, self.soc, self.r_discharge_ohm))
 
     @property
@@ -1342,7 +1918,23 @@ class Battery:
         physical root is I = (-U_i + sqrt(U_i^2 + 4 P R_i)) / (2 R_i). R_i is the charge or the
         discharge resistance according to the sign of P. NaN where the discharge power exceeds the
         maximum U_i^2 / (4 R_i) that the pack can deliver. Vectorised: the compiled rule
-        (:func:`workbench.models.battery_model.current_from_power_a`) element by element.
+        (:func:`workbench.models.battery_model.current_from_power_a`) element by element, which
+        solves the equation by Newton's method with the 'rint_current' model. An RC pack
+        (``resistance_model = 'rc'``) answers as its steady-state reduction (R_0 + R_1,
+        :meth:`steady_state`); over one step of a causal drive, ask :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        power_w : array_like
+            Terminal power P_em of eq. 2.10 [W], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        current_from_power_a : numpy.ndarray
+            Battery current [A], positive charging, of the broadcast shape (0-d for scalars); NaN
+            beyond the maximum discharge power.
         """
         from .battery_model import currents_from_powers_a, elementwise
 
@@ -1350,7 +1942,23 @@ class Battery:
 
     def power_from_current_w(self, soc, current_a):
         """Terminal power [W] for a battery current [A]: P = U_term * I = (U_i + R_i I) I (eqs. 2.7,
-        2.9), the compiled rule (:func:`workbench.models.battery_model.power_from_current_w`)."""
+        2.9), the compiled rule (:func:`workbench.models.battery_model.power_from_current_w`),
+        with the battery's resistance model. Vectorised. An RC pack (``resistance_model = 'rc'``)
+        answers as its steady-state reduction (R_0 + R_1, :meth:`steady_state`); over one step of a
+        causal drive, ask :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        power_from_current_w : numpy.ndarray
+            Terminal power [W], positive charging, of the broadcast shape (0-d for scalars).
+        """
         from .battery_model import elementwise, powers_from_currents_w
 
         return elementwise(powers_from_currents_w, self.model, soc, current_a)
@@ -1378,50 +1986,159 @@ class Battery:
 
     def current_within(self, soc, current_a):
         """True where a current [A] of a step from ``soc`` is a number within the pack's current
-        limits there (:func:`workbench.models.battery_model.current_within`). Vectorised."""
+        limits there (:func:`workbench.models.battery_model.current_within`). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Within :meth:`max_charge_current_at` and :meth:`max_discharge_current_at` up to
+            CURRENT_TOLERANCE_A, and not NaN; of the broadcast shape.
+        """
         from .battery_model import currents_within, elementwise
 
         return elementwise(currents_within, self.model, soc, current_a, dtype=bool)
 
     def within_limits(self, soc, current_a, power_w):
         """True where a step from ``soc`` with this current [A] and terminal power [W] keeps the
-        pack's current and power limits (:func:`workbench.models.battery_model.within_limits`)."""
+        pack's current and power limits (:func:`workbench.models.battery_model.within_limits`).
+        Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+        power_w : array_like
+            Terminal power [W], positive charging.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            :meth:`current_within` and :meth:`power_within` both, of the broadcast shape.
+        """
         from .battery_model import elementwise, steps_within_limits
 
         return elementwise(steps_within_limits, self.model, soc, current_a, power_w, dtype=bool)
 
     def power_within(self, power_w):
         """True where a terminal power [W] is within the pack's power limits
-        (:func:`workbench.models.battery_model.power_within`; they do not depend on SoC)."""
+        (:func:`workbench.models.battery_model.power_within`; they do not depend on SoC).
+        Vectorised.
+
+        Parameters
+        ----------
+        power_w : array_like
+            Terminal power [W], positive charging.
+
+        Returns
+        -------
+        numpy.ndarray of bool
+            Within ``max_charge_power_w`` and ``max_discharge_power_w`` up to POWER_TOLERANCE_W,
+            of the power's shape.
+        """
         from .battery_model import elementwise, powers_within
 
         return elementwise(powers_within, self.model, power_w, dtype=bool)
 
     def soc_rate_per_s(self, current_a):
         """dSoC/dt [1/s] = I / capacity (eq. 2.8), charging current times the coulombic efficiency
-        (the compiled rule :func:`workbench.models.battery_model.soc_rate_per_s`)."""
+        (the compiled rule :func:`workbench.models.battery_model.soc_rate_per_s`). Vectorised.
+
+        Parameters
+        ----------
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        soc_rate_per_s : numpy.ndarray
+            The rate of change of the SoC [1/s], of the current's shape.
+        """
         from .battery_model import elementwise, soc_rates_per_s
 
         return elementwise(soc_rates_per_s, self.model, current_a)
 
     def soc_after(self, soc, current_a, step_s):
         """The SoC after a step of ``step_s`` [s] at a constant current [A] (eq. 2.8), as the
-        compiled rule :func:`workbench.models.battery_model.soc_after` gives it."""
+        compiled rule :func:`workbench.models.battery_model.soc_after` gives it. Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge at the step's start [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+        step_s : float or array_like
+            The step [s].
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The SoC at the step's end [-], of the broadcast shape (not held within [0, 1]).
+        """
         return soc + self.soc_rate_per_s(current_a) * step_s
 
     def internal_power_w(self, soc, current_a):
         """The chemical power U_i(SoC) I [W] behind a current (eq. 2.9 without the resistive loss;
-        positive charging): what an equivalence factor prices (ECMS)."""
+        positive charging): what an equivalence factor prices (ECMS). Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        internal_power_w : numpy.ndarray
+            :meth:`u_internal` times the current [W], positive charging.
+        """
         return self.u_internal(soc) * current_a
 
     def charge_per_soc_j(self, soc):
         """The internal energy of one unit of SoC at a SoC, Q U_i(SoC) [J] (a discharge; a charge
-        adds the coulombic efficiency)."""
+        adds the coulombic efficiency).
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+
+        Returns
+        -------
+        charge_per_soc_j : float or numpy.ndarray
+            ``capacity_as`` times :meth:`u_internal` [J], of the SoC's shape.
+        """
         return self.capacity_as * self.u_internal(soc)
 
     def terminal_voltage_v(self, soc, current_a):
         """The terminal voltage [V] at a current (eqs. 2.7, 2.9): the terminal power over the
-        current, U_i at no current; with the battery's own resistance model."""
+        current, U_i at no current; with the battery's own resistance model. Vectorised.
+        An RC pack (``resistance_model = 'rc'``) answers as its steady-state
+        reduction (R_0 + R_1, :meth:`steady_state`); over one step of a causal drive, ask
+        :meth:`over_step`'s pack.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge [-].
+        current_a : array_like
+            Battery current [A], positive charging.
+
+        Returns
+        -------
+        terminal_voltage_v : numpy.ndarray
+            U_term [V], of the broadcast shape.
+        """
         i = np.asarray(current_a, float)
         p = np.asarray(self.power_from_current_w(soc, i), float)
         with np.errstate(invalid="ignore", divide="ignore"):
@@ -1429,7 +2146,21 @@ class Battery:
 
     def current_for_soc_step_a(self, delta_soc, step_s):
         """Eq. 4.1 (eq. 2.8 solved for I): the current [A] that changes SoC by ``delta_soc`` in
-        ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`)."""
+        ``step_s`` [s] (:func:`workbench.models.battery_model.current_for_soc_change_a`):
+        delta_soc Q / dt, divided by the coulombic efficiency on charge.
+
+        Parameters
+        ----------
+        delta_soc : array_like
+            The SoC change over the step [-], positive charging.
+        step_s : float
+            The step [s].
+
+        Returns
+        -------
+        current_for_soc_step_a : numpy.ndarray
+            Battery current [A], positive charging, of ``delta_soc``'s shape.
+        """
         from .battery_model import current_for_soc_change_a
 
         d = np.asarray(delta_soc, float)
@@ -1438,7 +2169,25 @@ class Battery:
 
     def scaled(self, strings_factor: float) -> "Battery":
         """The same pack with ``strings_factor`` times the strings in parallel: capacity and current
-        limits times the factor, resistance divided by it, power limits times it."""
+        limits times the factor, resistance divided by it, power limits times it; so are the
+        cells in parallel and I_2 of 'rint_current' (times it) and R_1 of 'rc' (divided by it),
+        tau = R_1 C_1 unchanged; the voltage, the SoC table and the coulombic efficiency unchanged.
+
+        Parameters
+        ----------
+        strings_factor : float
+            The factor on the strings in parallel [-], positive.
+
+        Returns
+        -------
+        Battery
+            The scaled pack (its name unchanged).
+
+        Raises
+        ------
+        InputError
+            A factor that is not greater than 0 (NaN included).
+        """
         f = float(strings_factor)
         if not f > 0:
             raise InputError(self.name, "strings factor", f"{strings_factor} must be positive")
@@ -1453,7 +2202,22 @@ class Battery:
                        polarisation_resistance_ohm=self.polarisation_resistance_ohm / f)  # tau = R_1 C_1 stays
 
     def integrate_soc(self, soc0, current_a, step_s):
-        """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,)."""
+        """SoC trajectory for a piecewise-constant current (eq. 2.8), shape (n+1,).
+
+        Parameters
+        ----------
+        soc0 : float
+            The SoC at the start [-].
+        current_a : array_like
+            The battery current of each step [A], positive charging, shape (n,).
+        step_s : float or array_like
+            The step(s) [s] (a scalar or shape (n,)).
+
+        Returns
+        -------
+        numpy.ndarray
+            The SoC at the start and after each step [-], shape (n+1,) (not held within [0, 1]).
+        """
         return soc0 + np.concatenate([[0.0], np.cumsum(self.soc_rate_per_s(current_a) * step_s)])
 
 
