@@ -29,8 +29,6 @@ ALLOWED = {
     ("contracts.py", None): "the contract suite's independent brute force: the physics coded a second time on purpose",
     ("viz/plots.py", "battery_figure"): "draws the battery's U_i(SoC) curve from the model (Battery.u_internal)",
     ("control/predictive.py", "_predicted_part"): "the preview's noise grows with the square root of the look-ahead: no physics",
-    ("solvers/kernels.py", "_most_charge"): "the mixed method's extremes, another part of issue 21 (it calls the "
-                                            "compiled SoC rule; the SoC change of a current sits in the solver)",
 }
 
 
@@ -174,3 +172,16 @@ def test_the_current_scale_is_the_motor_s_power_over_the_pack_s_lowest_internal_
     w = np.linspace(0.0, v.motor.max_speed_radps, 200)
     i_map = max(np.max(v.motor.current_a_at(w, v.motor.max_torque_nm(w))), np.max(-v.motor.current_a_at(w, v.motor.min_torque_nm(w))))
     assert motor_battery_current_a(v) == pytest.approx((i_map * v.motor.u_meas_v + v.auxiliary_power_w) / u_min, rel=1e-14)
+
+
+def test_a_nan_in_the_compiled_map_rules_gives_nan_not_a_limit_or_zero(hybrid):
+    """NaN in, NaN out: the motor's torque for a NaN current was the row's last torque (its
+    motoring limit, 164.3 N m at 300 rad/s: every comparison with NaN is false), and the dragged
+    engine's CO2 at a NaN speed was 0 g/s."""
+    import dataclasses
+
+    assert np.isnan(hybrid.motor.torque_from_current_nm(300.0, np.nan)).all()
+    e = dataclasses.replace(hybrid.engine, fuel_cut_off="drag_torque")
+    assert np.isnan(e.co2_rate_g_per_s(np.nan, -5.0))
+    assert np.isnan(e.dragged_co2_g_per_s(np.nan, -5.0))
+    assert e.co2_rate_g_per_s(200.0, -5.0) > 0  # a number where the inputs are numbers

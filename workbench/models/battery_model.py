@@ -262,6 +262,12 @@ def soc_rate_per_s(model, current_a):
 
 
 @kernel
+def soc_change(model, current_a, step_s):
+    """The SoC change of a step of ``step_s`` [s] at a constant current [A] (eq. 2.8)."""
+    return soc_rate_per_s(model, current_a) * step_s
+
+
+@kernel
 def soc_after(model, soc, current_a, step_s):
     """The SoC after a step of ``step_s`` at a constant current (eq. 2.8)."""
     return soc + soc_rate_per_s(model, current_a) * step_s

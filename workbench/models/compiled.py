@@ -139,8 +139,8 @@ def interp(x, xp, fp):
 
 @kernel
 def interp_row(x, y, n, xq):
-    """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside."""
-    if xq < x[0] or xq > x[n - 1]:
+    """Linear interpolation on increasing x[0:n] (duplicates allowed); NaN outside and for NaN."""
+    if not (x[0] <= xq <= x[n - 1]):  # NaN as well (every comparison with it is false)
         return np.nan
     for j in range(n - 1):
         if xq <= x[j + 1] and x[j + 1] > x[j]:

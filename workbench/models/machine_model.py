@@ -138,6 +138,8 @@ def dragged_co2_g_per_s(m, i, a, torque_nm, drag_nm):
     up to T_drag = 3 T0; held at zero beyond where it dips). Both are the cubic Hermite in
     u = 1 + T / T_drag below. A straight line from m0 to zero at -T_drag (the rule before) has a
     kink at 0 N m of 0.41-1.81 times the map's slope on the shipped engines (maps/README.md)."""
+    if np.isnan(a) or np.isnan(drag_nm):  # a NaN speed (its cell's weight) or drag torque: NaN out
+        return np.nan
     if not drag_nm > 0 or not torque_nm > -drag_nm:
         return 0.0
     y = m.torque_nm

@@ -282,7 +282,18 @@ class Solver:
         """The same problem with a finer control grid and the same SoC levels, for a method whose
         decisions lie on a grid of its own (the error estimate solves it too: a coarser study can
         agree with itself while the control grid's error is large); None for a method whose
-        decisions are continuous."""
+        decisions are continuous.
+
+        Parameters
+        ----------
+        settings : Settings
+            The solver options of the solve to refine.
+
+        Returns
+        -------
+        Settings or None
+            The settings of the finer control grid, or None (the base class: no control grid).
+        """
         return None
 
     def solve(self, problem: Problem, say) -> Trajectory:

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current_for_soc_change_a, current_from_power_a,
                                     current_within, most_discharge_current_a, power_from_current_w, power_within,
-                                    soc_after, soc_rate_per_s, within_limits)
+                                    soc_after, soc_change, soc_rate_per_s, within_limits)
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.machine_model import co2_fuelled_g_per_s, motor_current_a, motor_torque_from_current_nm
@@ -402,7 +402,7 @@ def _most_charge(t, soc, controls, model, dt):
         ib = current_from_power_a(at, controls.battery_power_w[t, c])
         if not current_within(at, ib):
             continue
-        d = soc_rate_per_s(model, ib) * dt
+        d = soc_change(model, ib, dt)
         if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
             best = d
             best_c = c
@@ -452,7 +452,7 @@ def _most_charge_of(t, soc, controls, drive, model, dt):
                 ik, cost = _clipped_charging_end(t, c, m, at, drive, dt)
                 if np.isnan(ik):
                     continue
-                d = soc_rate_per_s(model, ik) * dt
+                d = soc_change(model, ik, dt)
                 if d > best + 1e-15 or (abs(d - best) <= 1e-15 and cost < best_cost):
                     best, best_c, best_cost = d, nc + c * n_modes + m, cost
     return best, best_c

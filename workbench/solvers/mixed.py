@@ -183,11 +183,12 @@ def undriveable_steps(cost, fixed) -> np.ndarray:
 
 
 def drive_steps(drive, part: slice):
-    """kernels.Drive of the steps ``part`` only (views: every array but the CO2 map's torque axis
-    and the electrics is over the steps)."""
+    """kernels.Drive of the steps ``part`` only (views: every array of the windows and of the maps'
+    rows is over the steps; the maps themselves and the electrics are not)."""
     win, motor, engine = drive.win, drive.motor, drive.engine
-    return kernels.Drive(type(win)(*(a[part] for a in win)), type(motor)(*(a[part] for a in motor)),
-                         type(engine)(engine.torque_nm, engine.co2_g_per_s[part]), drive.elec)
+    return kernels.Drive(type(win)(*(a[part] for a in win)),
+                         motor._replace(**{f: getattr(motor, f)[part] for f in motor._fields if f != "map"}),
+                         engine._replace(**{f: getattr(engine, f)[part] for f in engine._fields if f != "map"}), drive.elec)
 
 
 def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: float, reachable_from):
