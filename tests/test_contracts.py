@@ -3,6 +3,7 @@ they find what they are for: planted bugs in the power train's rules, strategies
 future, break a limit or are not deterministic."""
 
 import dataclasses
+import re
 import importlib
 
 import numpy as np
@@ -82,6 +83,41 @@ def test_the_grid_methods_error_bar_sees_its_control_grid_where_its_coarser_solv
     assert r.co2_g - C._error_bar_g(r) <= bf.co2_g < r.co2_g
     assert r.counts["finer_control_grid"]["torque_points"] == 41
     assert r.counts["finer_control_grid"]["co2_g_per_km"] < r.co2_g_per_km
+
+
+def test_a_refused_finer_control_grid_solve_is_said_in_the_result_not_dropped(monkeypatch):
+    """Where the grid method's solve at the finer control grid is refused (here: its tables beyond
+    the memory guard), the bound is the resolution study's alone, which can be 0 while the result
+    is 2 % high (the town case above): the result says so in its error-estimate note."""
+    import dataclasses as dc
+
+    from workbench import optimize
+    from workbench.solvers.registry import solver
+
+    grid = solver("grid")
+    monkeypatch.setattr(grid, "finer_controls", classmethod(lambda cls, settings: dc.replace(settings, torque_points=10**7)))
+    v, s, cycle = C.tiny_vehicle(), C.tiny_settings(method="grid"), C.tiny_cycle(C.TINY_CYCLES["town"])
+    r = optimize(v, cycle, s, with_reference=False)
+    assert "finer_control_grid" not in r.counts
+    assert re.search(r"leaves out the control grid's error.*refused \(1000 levels x 10000000 torque points", r.counts["error_estimate_note"])
+
+
+def test_converge_refines_the_grid_methods_control_grid_only_where_its_change_sets_the_bound():
+    """--converge on the grid method: the torque points double with the levels only where the
+    finer control grid's change is what sets the bound (each such refinement is about 4 times the
+    work); where the resolution study sets it, the levels alone are refined."""
+    from workbench.solvers.optimize import control_sets_bound
+
+    class R:  # a result as _set_estimate leaves it
+        def __init__(self, j, j_finer):
+            self.co2_g_per_km, self.resolution_study = j[0], [{"co2_g_per_km": x} for x in j]
+            self.counts = {"finer_control_grid": {"co2_g_per_km": j_finer}}
+
+    assert control_sets_bound(R([1.903, 1.903, 1.903], 1.877))      # the town case: the study agrees with itself
+    assert not control_sets_bound(R([80.24, 80.28, 80.43], 80.23))  # the study's change is the larger
+    r = R([80.24, 80.28, 80.43], 80.23)
+    r.counts = {}
+    assert not control_sets_bound(r)                                # no control grid (a level method)
 
 
 @pytest.mark.parametrize("name", strategies())

@@ -11,7 +11,7 @@ from workbench import DriveCycle, InfeasibleError, InputError, optimize, require
 from workbench.models.conventional import conventional_co2
 from workbench.models.design import variant
 from workbench.shipped import MAPS_DIR
-from conftest import constant_cycle
+from conftest import constant_cycle, method_names
 
 RPM = 60 / (2 * np.pi)
 NUMBER = r"(-?\d+(?:\.\d+)?)"
@@ -87,7 +87,7 @@ def test_a_constructed_too_steep_acceleration_names_every_gears_speed_or_torque_
         assert assert_binding(clauses[g]) == "torque"
 
 
-@pytest.mark.parametrize("method", ["exact", "grid", "mixed"])
+@pytest.mark.parametrize("method", method_names())
 def test_us06_names_its_step_at_299_s_and_the_limit_of_every_gear_speed_current_power_and_torque(hybrid, method):
     us06 = DriveCycle.load("US06").part(280.0, 320.0)  # the shipped car's first step no gear takes, 299 s
     with pytest.raises(InfeasibleError) as caught:

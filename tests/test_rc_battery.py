@@ -216,9 +216,14 @@ def test_every_dp_method_refuses_the_rc_pack_and_names_what_to_do(rc, urban):
     """The DP holds one state: an RC vehicle is refused by every registered method, naming the
     key and the ways on (the steady-state reduction, a strategy); the reduction is solved, and
     its result names it."""
+    from workbench.solvers.optimize import prepare
+    from workbench.solvers.registry import solver
+
     for method in method_names():
         with pytest.raises(InputError, match=r"\[battery\] model: 'rc' adds a second state.*with_steady_state_battery"):
             optimize(rc, urban, method=method, with_reference=False, error_estimate=False)
+        with pytest.raises(InputError, match=r"\[battery\] model: 'rc' adds a second state"):  # the public Solver API too
+            solver(method)().solve(prepare(rc, urban, method=method), lambda line: None)
     reduced = rc.with_steady_state_battery()
     r = optimize(reduced, urban, with_reference=False, error_estimate=False)
     assert "steady-state Rint reduction" in r.vehicle_name
@@ -323,3 +328,24 @@ def test_a_battery_built_in_python_is_checked_for_the_rc_branch(hybrid):
                                   resistance_doubling_current_a=150.0 if model == "rint_current" else np.inf)
         with pytest.raises(InputError, match="polarisation"):
             check_battery(bat, "python")
+
+
+def test_the_python_pack_over_a_step_is_the_compiled_rc_over_step_point_by_point(rc):
+    """Battery.over_step (the simulator's and the strategies' pack of a step, a shifted table) and
+    battery_model.rc_over_step (the compiled rule of eq. RC.3 that rc_replay uses) give the same
+    current for a power and the same limits at random SoC, U_1 and powers: the rule is coded in
+    both, so they are held together here."""
+    bat = rc.battery
+    rng = np.random.default_rng(7)
+    for _ in range(200):
+        soc = rng.uniform(0.5, 0.7)
+        u1 = rng.uniform(-8.0, 8.0)
+        power = rng.uniform(-20e3, 15e3)
+        step = rng.choice([0.5, 1.0, 2.0])
+        py = bat.over_step(u1, step)
+        at = bm.rc_over_step(bm.battery_at(r0_model(bat), soc), u1, float(bat.polarisation_resistance_ohm),
+                             float(bat.polarisation_time_constant_s), step)
+        i_py, i_c = float(py.current_from_power_a(soc, power)), float(bm.current_from_power_a(at, power))
+        assert i_py == pytest.approx(i_c, rel=1e-12, abs=1e-12) or (np.isnan(i_py) and np.isnan(i_c))
+        if np.isfinite(i_c):
+            assert bool(py.within_limits(soc, i_py, power)) == bool(bm.within_limits(at, i_c, power))

@@ -269,6 +269,12 @@ def cmd_optimize(a) -> int:
         rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels"
                                                    f"{' x %d torque points' % x['torque_points'] if 'torque_points' in x else ''}"
                                                    f" {x['co2_g_per_km']:.3f}" for x in s["resolution_study"]) + " g/km"))
+    finer = s["counts"].get("finer_control_grid")
+    if finer:  # the grid method's bound also takes the change a finer control grid makes
+        from .solvers.optimize import ERROR_BAR_FACTOR
+
+        rows.append(("finer control grid", f"{finer['soc_levels']} levels x {finer['torque_points']} torque points "
+                     f"{finer['co2_g_per_km']:.3f} g/km (the error estimate is {ERROR_BAR_FACTOR:g} times the larger change)"))
     c = s["counts"]
     if "rounded_to_level_steps" in c:
         rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))

@@ -50,8 +50,12 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
             check: bool = True, **overrides) -> Problem:
     """The problem every solver and the simulator work on: validated settings with the SoC
     resolution fixed (see :mod:`.resolution`), the required torques (eqs. 2.1-2.5) and the power
-    train's windows (ch. 4)."""
+    train's windows (ch. 4). With ``check`` (a problem for a DP solver) a vehicle whose battery has
+    a second state is refused (:func:`refuse_a_second_state`) and every step must be drivable; the
+    simulator prepares without ``check``."""
     vehicle = load_vehicle(vehicle)
+    if check:
+        refuse_a_second_state(vehicle)  # Solver.solve(prepare(...)) as well as optimize()
     cycle = load_cycle(cycle)
     if settings is not None and not isinstance(settings, Settings):
         raise InputError("settings", "settings", f"{type(settings).__name__} is not a workbench.Settings")
@@ -194,7 +198,8 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
         while (converge_g_per_km is not None and result.error_estimate_g_per_km is not None
                and result.error_estimate_g_per_km > converge_g_per_km):
             finer = replace(problem.settings, soc_levels=2 * problem.settings.soc_levels)
-            finer = solver(finer.method).finer_controls(finer) or finer  # a control grid is refined with the levels
+            if control_sets_bound(result):  # a control grid is refined with the levels where its error is the larger
+                finer = solver(finer.method).finer_controls(finer) or finer
             if finer.soc_levels > MAX_LEVELS:
                 say(f"stopped refining at {problem.settings.soc_levels} levels (the limit is {MAX_LEVELS})")
                 break
@@ -231,10 +236,39 @@ def _set_estimate(result, control=()):
     j = [row["co2_g_per_km"] for row in result.resolution_study]
     result.error_estimate_g_per_km = error_bound(j) if len(j) >= 3 else None
     for row in control:
+        if "refused" in row:
+            earlier = result.counts.get("error_estimate_note")
+            result.counts["error_estimate_note"] = (f"{earlier}; " if earlier else "") + (
+                "the error estimate leaves out the control grid's error: the solve with the finer control grid was "
+                f"refused ({row['refused']}); the bound is the resolution study's alone, which can be 0 while the "
+                "control grid is far from the continuous decision")
+            continue
         result.counts["finer_control_grid"] = {k: v for k, v in row.items() if k != "finer_controls"}
         if result.error_estimate_g_per_km is not None:
             result.error_estimate_g_per_km = max(result.error_estimate_g_per_km,
                                                  ERROR_BAR_FACTOR * abs(result.co2_g_per_km - row["co2_g_per_km"]))
+
+
+def control_sets_bound(result) -> bool:
+    """Whether the change a finer control grid makes (``counts['finer_control_grid']``) sets the
+    result's error bound, rather than its resolution study: ``--converge`` then refines the control
+    grid with the levels (each refinement about 4 times the work), else the levels alone.
+
+    Parameters
+    ----------
+    result : OptimizationResult
+        A result with its error estimate.
+
+    Returns
+    -------
+    bool
+        True where ERROR_BAR_FACTOR |J - J_finer controls| exceeds the resolution study's bound.
+    """
+    row = result.counts.get("finer_control_grid")
+    j = [r["co2_g_per_km"] for r in result.resolution_study]
+    if row is None or len(j) < 3:
+        return False
+    return ERROR_BAR_FACTOR * abs(result.co2_g_per_km - row["co2_g_per_km"]) > error_bound(j)
 
 
 # the factor on the larger change of the resolution study, calibrated on the corpus of
@@ -317,7 +351,8 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
     if say:
         say("error estimate: " + ", ".join(f"{r['soc_levels']} levels"
                                            + (f" x {r['torque_points']} torque points" if "torque_points" in r else "")
-                                           + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study + control)
+                                           + f" {r['co2_g_per_km']:.4f}" for r in result.resolution_study
+                                           + [r for r in control if "refused" not in r])
             + f" g/km -> the converged optimum lies at most {result.error_estimate_g_per_km:.4f} g/km below")
     return problem, result
 
@@ -352,8 +387,9 @@ def control_grid_rows(problem: Problem) -> list:
         return []
     try:
         finer = cls().solve(replace(problem, settings=settings), lambda line: None)
-    except (InfeasibleError, InputError):
-        return []
+    except (InfeasibleError, InputError) as e:  # the bound then lacks the control grid's error: said, not dropped
+        return [{"finer_controls": True, "refused": f"{settings.soc_levels} levels x {settings.torque_points} torque "
+                                                     f"points: {e}"}]
     return [{"soc_levels": settings.soc_levels, "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
              "co2_g_per_km": float(np.sum(finer.co2_g)) / (problem.required.distance_m * KM_PER_M),
              **_torque_points(settings), "finer_controls": True}]

@@ -405,7 +405,7 @@ def _workers_for_estimate(scheduler, workers, cluster, n_tasks: int) -> int:
 
 #: the estimate of one optimum: each method's own count of its transitions, work factor and rate
 #: (Solver.planned_seconds, its class's attributes); the error estimate's two coarser solves add a
-#: quarter and a sixteenth
+#: quarter and a sixteenth, and a method with a control grid its solve at the finer control grid
 ERROR_ESTIMATE_WORK = 1.0 + 0.25 + 0.0625
 #: building one variant and keying it in this process (measured 7 ms on a busy 2-core machine)
 BUILD_S_PER_VARIANT = 0.015
@@ -427,8 +427,11 @@ def solve_seconds(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> fl
     cls = solver(method)
     s = resolution.resolve(dataclasses.replace(settings, method=method), vehicle, cls)
     n = cycle.duration_s / s.step_s
-    estimate_work = ERROR_ESTIMATE_WORK if s.error_estimate else 1.0
-    return float(cls.planned_seconds(s, vehicle, n) * estimate_work)
+    seconds = cls.planned_seconds(s, vehicle, n) * (ERROR_ESTIMATE_WORK if s.error_estimate else 1.0)
+    finer = cls.finer_controls(s) if s.error_estimate else None
+    if finer is not None:  # a method with a control grid also solves it finer for its estimate (Solver.finer_controls)
+        seconds += cls.planned_seconds(finer, vehicle, n)
+    return float(seconds)
 
 
 @dataclasses.dataclass(frozen=True)
