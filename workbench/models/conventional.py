@@ -62,20 +62,13 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
     eng = vehicle.engine
     n, G = req.torque_nm.shape
     w = req.speed_radps
-    w_ce = np.maximum(w, eng.idle_speed_radps)
-    ok = w <= eng.max_speed_radps
-    t_max = eng.max_torque_nm(w_ce)
+    ok, t_max, w_ce = engine_limits(vehicle, req)
     tq = req.torque_nm
     idle = eng.idle_co2_g_per_s
     # the fuel is cut above idle speed where the engine is dragged: at or below 0 N m, or at or
     # below minus its drag torque ([engine] fuel_cut_off = 'drag_torque'; in between it is fuelled)
-    fuel_cut = (tq <= eng.fuel_cut_below_nm(np.minimum(w_ce, eng.max_speed_radps))) & (w >= eng.idle_speed_radps)
-    # a launch the idling engine cannot pull (steep real routes): the clutch slips with the engine
-    # at LAUNCH_SLIP_SPEED_RPM, where the full-load torque is higher
-    w_launch = LAUNCH_SLIP_SPEED_RPM / RPM_PER_RAD_PER_S
-    launch = (tq > t_max) & (w < w_launch) & (eng.max_torque_nm(w_launch) >= tq)
-    w_ce = np.where(launch, w_launch, w_ce)
-    t_max = np.where(launch, eng.max_torque_nm(w_launch), t_max)
+    w_idle = np.maximum(w, eng.idle_speed_radps)
+    fuel_cut = (tq <= eng.fuel_cut_below_nm(np.minimum(w_idle, eng.max_speed_radps))) & (w >= eng.idle_speed_radps)
     # below idle speed the slipping clutch passes no negative torque: the engine idles at 0 N m
     t_engine = np.where(w >= eng.idle_speed_radps, tq, np.maximum(tq, 0.0))
     rate = np.where(fuel_cut, 0.0, eng.co2_rate_g_per_s(np.minimum(w_ce, eng.max_speed_radps), t_engine))
@@ -104,7 +97,7 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             k = bad[0]
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s)",
                              f"the prescribed gear {g[k]} cannot drive it: "
-                             f"{_gear_limits(eng, req, k, ok, tq, t_max, w_ce)[g[k] - 1]}")
+                             f"gear {g[k]}: {engine_limit_reasons(eng, req, k, ok, t_max, w_ce)[g[k] - 1]}")
         gear = np.where(st, 0, g)
     else:
         best = np.argmin(rate, axis=1)
@@ -113,7 +106,8 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             k = int(np.nonzero(~np.isfinite(chosen))[0][0])
             raise InputError(cycle.name, f"step {k} (t = {req.time_s[k]:g} s, {req.speed_mps[k] * KMH_PER_MPS:.1f} km/h, "
                              f"{req.acceleration_mps2[k]:.2f} m/s^2, grade {100 * req.grade_m_per_m[k]:.1f} %)",
-                             f"no gear of the conventional car can drive it: {'; '.join(_gear_limits(eng, req, k, ok, tq, t_max, w_ce))}")
+                             f"no gear of the conventional car can drive it: "
+                             f"{'; '.join(f'gear {i + 1}: {why or WITHIN}' for i, why in enumerate(engine_limit_reasons(eng, req, k, ok, t_max, w_ce)))}")
         gear = np.where(st, 0, best + 1)
     co2 = float(np.sum(chosen) * step_s)
     gi = np.clip(gear - 1, 0, G - 1)
@@ -127,20 +121,57 @@ def conventional_co2(vehicle: Vehicle, cycle: DriveCycle, step_s: float, gears: 
             "engine_torque_nm": eng_torque, "fuel_cut": fuel_cut_chosen, "engine_burning": driving & ~fuel_cut_chosen}
 
 
-def _gear_limits(eng, req, k, ok, tq, t_max, w_ce) -> list:
-    """['gear 1: <limit>', ...]: the binding limit of every gear of the conventional car at step k,
-    the engine's speed or its full-load torque at the speed it runs (the launch rule's included)."""
+WITHIN = "within the engine's limits"
+
+
+def engine_limits(vehicle: Vehicle, req) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The conventional car's rule of which gear can drive which step (eq. 4.2 without a motor):
+    the engine turns at most at its maximum speed, below idle speed at idle with the clutch
+    slipping; a launch the idling engine cannot pull slips the clutch with the engine at
+    :data:`LAUNCH_SLIP_SPEED_RPM`, where the full-load torque is higher.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        The conventional car.
+    req : RequiredTorques
+        Its required torques (:func:`workbench.models.longitudinal.required_torques`).
+
+    Returns
+    -------
+    (ok, full-load torque [N m], engine speed [rad/s])
+        Per step and gear, shape (n, G): whether the engine may turn at the gearbox speed, its
+        full-load torque at the speed it runs, and that speed; a gear drives a step where ``ok``
+        and the required torque is at most the full-load torque.
+    """
+    eng = vehicle.engine
+    w, tq = req.speed_radps, req.torque_nm
+    w_ce = np.maximum(w, eng.idle_speed_radps)
+    ok = w <= eng.max_speed_radps
+    t_max = eng.max_torque_nm(w_ce)
+    w_launch = LAUNCH_SLIP_SPEED_RPM / RPM_PER_RAD_PER_S
+    launch = (tq > t_max) & (w < w_launch) & (eng.max_torque_nm(w_launch) >= tq)
+    return ok, np.where(launch, eng.max_torque_nm(w_launch), t_max), np.where(launch, w_launch, w_ce)
+
+
+def engine_limit_reasons(eng, req, k, ok, t_max, w_ce) -> list:
+    """Per gear, the binding limit of the conventional car at step k (the engine's speed or its
+    full-load torque at the speed it runs, the launch rule's included, :func:`engine_limits`), or
+    None where the gear drives the step (and at standstill)."""
     rpm = RPM_PER_RAD_PER_S
+    tq = req.torque_nm
     out = []
     for g in range(tq.shape[1]):
-        if not ok[k, g]:
+        if req.standstill[k]:
+            why = None
+        elif not ok[k, g]:
             why = (f"the engine would turn at {req.speed_radps[k, g] * rpm:.0f} rpm, above its "
                    f"{eng.max_speed_radps * rpm:.0f} rpm")
         elif tq[k, g] > t_max[k, g]:
             why = f"needs {tq[k, g]:.1f} N m, the engine gives {t_max[k, g]:.1f} N m at {w_ce[k, g] * rpm:.0f} rpm"
         else:
-            why = "within the engine's limits"
-        out.append(f"gear {g + 1}: {why}")
+            why = None
+        out.append(why)
     return out
 
 

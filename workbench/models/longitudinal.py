@@ -19,7 +19,7 @@ use (``Settings.kinematics``, :data:`KINEMATICS`):
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -271,12 +271,14 @@ def required_torques(vehicle: Vehicle, cycle: DriveCycle, step_s: float | None =
 
 @dataclass(frozen=True)
 class Driveability:
-    """Which gear can drive which step (eq. 4.2), for a hybrid or a conventional car."""
+    """Which gear can drive which step (eq. 4.2), for a hybrid or a conventional car: the power
+    train's own rule (:func:`workbench.models.powertrain.mode_rules` for a hybrid, the rule of
+    :func:`workbench.models.conventional.conventional_co2` for a conventional car)."""
 
-    engine_ok: np.ndarray     # engine can run coupled at this speed (<= max speed)
-    motor_ok: np.ndarray      # motor can spin at this speed
-    driveable: np.ndarray     # some mode of the vehicle can deliver the torque in this gear
-    max_torque_nm: np.ndarray  # largest torque available at the gearbox input in that gear
+    engine_ok: np.ndarray     # the engine can run coupled at this speed
+    motor_ok: np.ndarray      # the motor can turn at this speed (False for a conventional car)
+    driveable: np.ndarray     # some mode of the vehicle can drive the step in this gear
+    max_torque_nm: np.ndarray  # largest torque available at the gearbox input in that gear (0 where no mode runs)
 
     def undriveable_steps(self) -> np.ndarray:
         return np.nonzero(~self.driveable.any(axis=1))[0]
@@ -286,26 +288,43 @@ def max_gearbox_torque_nm(vehicle: Vehicle, gearbox_speed_radps):
     """The largest torque both machines together give at the gearbox input (eq. 4.2), and whether
     the engine and the motor can turn at that speed: (torque, engine_ok, motor_ok).
 
-    Below idle speed the engine runs at idle with a slipping clutch1 and gives its idle-speed
-    torque (the paper neglects clutch slip; launching from standstill needs it).
+    The limits are the power train's own (:func:`workbench.models.powertrain.machine_limits` for a
+    hybrid): below idle speed the engine runs at idle with a slipping clutch1 and gives its
+    idle-speed torque; in a hybrid the motor turns with the gearbox input in every moving mode,
+    so where it cannot turn no mode runs and the torque is 0.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        A hybrid or a conventional car.
+    gearbox_speed_radps : array_like
+        Gearbox-input speeds [rad/s].
+
+    Returns
+    -------
+    (torque [N m], engine_ok, motor_ok)
+        Arrays of the speeds' shape (``motor_ok`` all False for a conventional car).
     """
     w = np.asarray(gearbox_speed_radps, float)
+    if vehicle.is_hybrid:
+        from .powertrain import machine_limits
+
+        lim = machine_limits(vehicle, w)
+        t_max = np.where(lim.motor_turns, lim.engine_max_torque_nm + vehicle.motor_ratio * lim.motor_max_torque_nm, 0.0)
+        return t_max, lim.engine_turns, lim.motor_turns
     eng = vehicle.engine
     engine_ok = w <= eng.max_speed_radps
-    t_max = np.where(engine_ok, eng.max_torque_nm(np.maximum(w, eng.idle_speed_radps)), 0.0)
-    motor_ok = np.zeros_like(engine_ok)
-    if vehicle.is_hybrid:
-        w_m = w * vehicle.motor_ratio
-        motor_ok = w_m <= vehicle.motor.max_speed_radps
-        t_max = t_max + np.where(motor_ok, vehicle.motor_ratio * vehicle.motor.max_torque_nm(np.minimum(w_m, vehicle.motor.max_speed_radps)), 0.0)
-    return t_max, engine_ok, motor_ok
+    return np.where(engine_ok, eng.max_torque_nm(np.maximum(w, eng.idle_speed_radps)), 0.0), engine_ok, np.zeros_like(engine_ok)
 
 
 def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
-    """Eq. 4.2: a gear is driveable if both machines together exceed the required torque.
+    """Eq. 4.2: which gear can drive which step, by the rule the solvers use.
 
-    Below idle speed the engine gives its idle-speed torque (clutch1 slipping); a step that
-    needs no traction is driveable in every gear a machine can turn, a standstill step in every gear.
+    For a hybrid, a gear drives a moving step where the power train's windows allow a mode in
+    it (:func:`workbench.models.powertrain.mode_rules`, the windows every solver and strategy
+    takes); for a conventional car, where the engine can turn and give the torque
+    (:func:`workbench.models.conventional.engine_limits`, the launch rule included). A standstill
+    step is driveable in every gear.
 
     Parameters
     ----------
@@ -321,17 +340,24 @@ def driveability(vehicle: Vehicle, req: RequiredTorques) -> Driveability:
         turn at that speed), ``driveable``, and ``max_torque_nm``, the largest torque at the
         gearbox input [N m].
     """
-    t_max, engine_ok, motor_ok = max_gearbox_torque_nm(vehicle, req.speed_radps)
-    traction = req.torque_nm > 0
-    can_spin = engine_ok | motor_ok
-    driveable = np.where(traction, (req.torque_nm <= t_max) & can_spin, can_spin)
-    driveable |= req.standstill[:, None]
-    return Driveability(engine_ok, motor_ok, driveable, t_max)
+    G = req.n_gears
+    if vehicle.is_hybrid:
+        from .powertrain import mode_rules
+
+        rules = mode_rules(vehicle, req)
+        lim = rules.limits
+        t_max = np.where(lim.motor_turns, lim.engine_max_torque_nm + vehicle.motor_ratio * lim.motor_max_torque_nm, 0.0)
+        return Driveability(lim.engine_turns[:, :G], lim.motor_turns[:, :G], rules.driveable(), t_max[:, :G])
+    from .conventional import engine_limits
+
+    ok, t_max, _ = engine_limits(vehicle, req)
+    driveable = (ok & (req.torque_nm <= t_max)) | req.standstill[:, None]
+    return Driveability(ok, np.zeros_like(ok), driveable, np.where(ok, t_max, 0.0))
 
 
 def gear_limits(vehicle: Vehicle, req: RequiredTorques, k: int) -> list:
     """Per gear, the speed or torque limit of the machines that keeps it from driving step ``k``
-    (eq. 4.2), or None where they can together deliver its torque at its speed.
+    (eq. 4.2), or None where it can: exactly the gears :func:`driveability` says cannot.
 
     Parameters
     ----------
@@ -346,56 +372,31 @@ def gear_limits(vehicle: Vehicle, req: RequiredTorques, k: int) -> list:
     list of str or None
         One entry per gear: the binding limit with its numbers (the engine or motor speed above
         its maximum, the engine below its minimum coupled speed, the torque needed against what
-        the engine and the motor give at that speed), None where no speed or torque limit binds.
-        A hybrid whose motor cannot turn has no mode at all: the motor turns with the gearbox
-        input in every moving mode (ENGINE_ALONE and the braking modes included).
+        the engine and the motor give at that speed), None where a mode can drive the step. For a
+        hybrid, read from the power train's windows (:func:`workbench.models.powertrain.gear_limit`):
+        a hybrid whose motor cannot turn has no mode at all, since the motor turns with the
+        gearbox input in every moving mode (ENGINE_ALONE and the braking modes included).
     """
-    eng = vehicle.engine
-    rpm = RPM_PER_RAD_PER_S
-    decoupled = req.decoupled_torque_nm if req.decoupled_torque_nm is not None else req.torque_nm
-    out = []
-    for g in range(req.n_gears):
-        w = float(req.speed_radps[k, g])
-        t_coupled, t_alone = float(req.torque_nm[k, g]), float(decoupled[k, g])
-        if req.standstill[k]:
-            out.append(None)
-            continue
-        engine_why = None
-        if w > eng.max_speed_radps:
-            engine_why = f"the engine would turn at {w * rpm:.0f} rpm, above its {eng.max_speed_radps * rpm:.0f} rpm"
-        elif vehicle.engine_min_speed_radps is not None and w < vehicle.engine_min_speed_radps:
-            engine_why = (f"the engine would turn at {w * rpm:.0f} rpm, below its minimum coupled speed "
-                          f"{vehicle.engine_min_speed_radps * rpm:.0f} rpm")
-        t_engine = 0.0 if engine_why else float(eng.max_torque_nm(max(w, eng.idle_speed_radps)))
-        motor_why, t_motor = None, 0.0
-        if vehicle.is_hybrid:
-            w_m = w * vehicle.motor_ratio
-            if w_m > vehicle.motor.max_speed_radps:
-                motor_why = (f"the motor would turn at {w_m * rpm:.0f} rpm, above its "
-                             f"{vehicle.motor.max_speed_radps * rpm:.0f} rpm")
-            else:
-                t_motor = vehicle.motor_ratio * float(vehicle.motor.max_torque_nm(w_m))
-        if motor_why:  # no mode of the hybrid runs with the motor above its speed
-            out.append(motor_why + (f", and the engine above its {eng.max_speed_radps * rpm:.0f} rpm"
-                                    if w > eng.max_speed_radps else ""))
-        elif t_coupled <= 0 and t_alone <= 0:  # braking: the brakes take what the machines do not
-            out.append(engine_why if not vehicle.is_hybrid else None)
-        elif t_alone > 0 >= t_coupled and vehicle.is_hybrid:  # the decoupled side alone needs traction
-            out.append(None if t_alone <= t_motor else f"needs {t_alone:.1f} N m from the motor alone at {w * rpm:.0f} rpm, "
-                       f"where it gives {t_motor:.1f} N m")
-        elif engine_why:
-            if vehicle.is_hybrid and t_alone <= t_motor:
-                out.append(None)  # electric driving
-            elif vehicle.is_hybrid:
-                out.append(f"{engine_why}, and the motor alone gives {t_motor:.1f} of the {t_alone:.1f} N m needed")
-            else:
-                out.append(engine_why)
-        elif t_coupled > t_engine + t_motor:
-            both = (f" and the motor {t_motor:.1f} N m, {t_engine + t_motor:.1f} N m together" if vehicle.is_hybrid else "")
-            out.append(f"needs {t_coupled:.1f} N m at {w * rpm:.0f} rpm, where the engine gives {t_engine:.1f} N m{both}")
-        else:
-            out.append(None)
-    return out
+    one = _one_step(req, k)  # the same rule on step k alone (the rules are per step)
+    if vehicle.is_hybrid:
+        from .powertrain import gear_limit, mode_rules
+
+        rules = mode_rules(vehicle, one)
+        return [gear_limit(rules, 0, g) for g in range(req.n_gears)]
+    from .conventional import engine_limits, engine_limit_reasons
+
+    ok, t_max, w_ce = engine_limits(vehicle, one)
+    return engine_limit_reasons(vehicle.engine, one, 0, ok, t_max, w_ce)
+
+
+def _one_step(req: RequiredTorques, k: int) -> RequiredTorques:
+    """Step ``k`` of the required torques as a cycle of one step."""
+    s = slice(k, k + 1)
+    return replace(req, time_s=req.time_s[s], speed_mps=req.speed_mps[s], acceleration_mps2=req.acceleration_mps2[s],
+                   grade_m_per_m=req.grade_m_per_m[s], force_n=req.force_n[s], wheel_torque_nm=req.wheel_torque_nm[s],
+                   wheel_speed_radps=req.wheel_speed_radps[s], torque_nm=req.torque_nm[s], speed_radps=req.speed_radps[s],
+                   standstill=req.standstill[s], distance_m=float(req.speed_mps[k] * req.step_s),
+                   decoupled_torque_nm=None if req.decoupled_torque_nm is None else req.decoupled_torque_nm[s])
 
 
 def gear_limits_text(limits, within: str = "within the machines' speed and torque limits") -> str:

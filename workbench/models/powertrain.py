@@ -418,35 +418,100 @@ def classify(mode, motor_torque_nm, battery_current_a):
     return out.astype(np.int64)
 
 
-def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
-    """The rules of the power train on every step, column and mode (see the module docstring)."""
+class MachineLimits(NamedTuple):
+    """What the machines can do at a gearbox-input speed (the rule every solver, strategy,
+    report and diagnosis reads: :func:`machine_limits`). Arrays of the speeds' shape."""
+
+    gearbox_speed_radps: np.ndarray    # the gearbox input (eq. 2.5)
+    motor_speed_radps: np.ndarray      # the motor on the gearbox input, through its ratio
+    engine_speed_radps: np.ndarray     # at least idle speed (clutch1 slips below)
+    motor_turns: np.ndarray            # the motor may turn at this speed (<= its maximum speed)
+    engine_turns: np.ndarray           # the engine may run coupled (<= its maximum, >= a hard minimum speed)
+    engine_max_torque_nm: np.ndarray   # full-load torque of the coupled engine (0 where it cannot run)
+    motor_min_torque_nm: np.ndarray    # generating limit (<= 0), at the motor's speed capped at its maximum
+    motor_max_torque_nm: np.ndarray    # motoring limit (>= 0), at the motor's speed capped at its maximum
+
+
+def machine_limits(vehicle: Vehicle, gearbox_speed_radps) -> MachineLimits:
+    """The machines' speed windows and torque limits at a gearbox-input speed (eqs. 2.5, 4.2).
+
+    The motor sits on the gearbox input (P2): it turns in every moving mode, the engine-alone and
+    braking modes included, so a speed the motor cannot turn leaves no mode at all. Below idle
+    speed a running engine turns at idle speed, clutch1 slipping (unless the file gives a hard
+    minimum coupled speed, below which the engine cannot run coupled).
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        A hybrid (a motor and a battery).
+    gearbox_speed_radps : array_like
+        Gearbox-input speeds [rad/s], any shape.
+
+    Returns
+    -------
+    MachineLimits
+        Speeds [rad/s], whether each machine may turn, and the torque limits [N m] (the motor's on
+        its own shaft; times ``vehicle.motor_ratio`` at the gearbox input).
+    """
     motor, engine = vehicle.motor, vehicle.engine
-    n, G = req.torque_nm.shape
-    ratio = vehicle.motor_ratio
-    w = np.concatenate([req.speed_radps, np.full((n, 1), vehicle.standstill_charging_speed_radps)], axis=1)
-    zero_column = np.zeros((n, 1))
-    t_coupled = np.concatenate([req.torque_nm, zero_column], axis=1)          # clutch1 closed (eq. 2.4)
-    decoupled = req.decoupled_torque_nm if req.decoupled_torque_nm is not None else req.torque_nm
-    t_decoupled = np.concatenate([decoupled, zero_column], axis=1)            # clutch1 open
-    w_m = w * ratio
+    w = np.asarray(gearbox_speed_radps, float)
+    w_m = w * vehicle.motor_ratio
     w_ce = np.maximum(w, engine.idle_speed_radps)             # below idle, clutch1 slips
     engine_turns = w <= engine.max_speed_radps
     if vehicle.engine_min_speed_radps is not None:            # ... unless the file gives a hard minimum speed
         engine_turns &= w >= vehicle.engine_min_speed_radps
     motor_turns = w_m <= motor.max_speed_radps
-    at_rest = np.nonzero(~req.standstill & (req.speed_radps == 0).any(axis=1))[0]
-    if at_rest.size and not np.any(motor.current_row_a(0.0)):
-        from ..errors import InputError
-
-        k = int(at_rest[0])
-        raise InputError(motor.name, f"step {k} (t = {req.time_s[k]:g} s)", "the step starts from rest, so the motor turns at "
-                         "0 rpm, where its map draws no current whatever the torque ([motor] no_load_losses = 'zero'): "
-                         "torque cannot be found from current there. Use the mean-speed kinematics or no_load_losses = "
-                         "'nearest'")
     w_m_c = np.minimum(w_m, motor.max_speed_radps)
-    t_gen = motor.min_torque_nm(w_m_c)
-    t_mot = motor.max_torque_nm(w_m_c)
-    tce_max = np.where(engine_turns, engine.max_torque_nm(w_ce), 0.0)
+    return MachineLimits(w, w_m, w_ce, motor_turns, engine_turns, np.where(engine_turns, engine.max_torque_nm(w_ce), 0.0),
+                         motor.min_torque_nm(w_m_c), motor.max_torque_nm(w_m_c))
+
+
+class ModeRules(NamedTuple):
+    """The windows of every step, column and mode without the maps' rows (:func:`mode_rules`):
+    the fields of :class:`PowertrainWindows` of the same names."""
+
+    vehicle: Vehicle
+    n_gears: int
+    standstill: np.ndarray             # (n,)
+    limits: MachineLimits              # (n, C) each
+    required_torque_nm: np.ndarray     # (n, C, M)
+    allowed: np.ndarray                # (n, C, M)
+    motor_lo_nm: np.ndarray            # (n, C, M)
+    motor_hi_nm: np.ndarray            # (n, C, M)
+
+    def driveable(self) -> np.ndarray:
+        """(n, G): some mode of the power train can drive the step in this gear (every gear at
+        standstill, where clutch2 is open)."""
+        return self.allowed[:, :self.n_gears].any(axis=-1) | self.standstill[:, None]
+
+
+def mode_rules(vehicle: Vehicle, req: RequiredTorques) -> ModeRules:
+    """The rules of the power train on every step, column and mode (see the module docstring):
+    which modes are allowed and their windows of motor torque, from :func:`machine_limits`.
+    :func:`windows` adds the maps' rows; :func:`workbench.models.longitudinal.driveability` and
+    :func:`gear_limit` read these same arrays.
+
+    Parameters
+    ----------
+    vehicle : Vehicle
+        A hybrid.
+    req : RequiredTorques
+        The cycle's required torques (:func:`workbench.models.longitudinal.required_torques`).
+
+    Returns
+    -------
+    ModeRules
+    """
+    n, G = req.torque_nm.shape
+    ratio = vehicle.motor_ratio
+    lim = machine_limits(vehicle, np.concatenate([req.speed_radps, np.full((n, 1), vehicle.standstill_charging_speed_radps)],
+                                                 axis=1))
+    zero_column = np.zeros((n, 1))
+    t_coupled = np.concatenate([req.torque_nm, zero_column], axis=1)          # clutch1 closed (eq. 2.4)
+    decoupled = req.decoupled_torque_nm if req.decoupled_torque_nm is not None else req.torque_nm
+    t_decoupled = np.concatenate([decoupled, zero_column], axis=1)            # clutch1 open
+    engine_turns, motor_turns = lim.engine_turns, lim.motor_turns
+    t_gen, t_mot, tce_max = lim.motor_min_torque_nm, lim.motor_max_torque_nm, lim.engine_max_torque_nm
 
     t_req = np.where(ENGINE_FUELLED[None, None, :], t_coupled[:, :, None], t_decoupled[:, :, None])
     allowed = np.zeros((n, G + 1, N_MODES), bool)
@@ -483,13 +548,34 @@ def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
     # the motor takes at most recuperation_share of the decelerating torque (ch. 4)
     recup_lo = np.maximum(t_gen, vehicle.recuperation_share * t_decoupled / ratio)
     rule(Mode.RECUPERATION, braking & motor_turns & (recup_lo <= 0.0), recup_lo, zero)
+    return ModeRules(vehicle, G, req.standstill, lim, t_req, allowed, lo, hi)
 
+
+def windows(vehicle: Vehicle, req: RequiredTorques) -> PowertrainWindows:
+    """The rules of the power train on every step, column and mode (see the module docstring):
+    :func:`mode_rules` with the maps' rows of every step and column."""
+    motor, engine = vehicle.motor, vehicle.engine
+    at_rest = np.nonzero(~req.standstill & (req.speed_radps == 0).any(axis=1))[0]
+    if at_rest.size and not np.any(motor.current_row_a(0.0)):
+        from ..errors import InputError
+
+        k = int(at_rest[0])
+        raise InputError(motor.name, f"step {k} (t = {req.time_s[k]:g} s)", "the step starts from rest, so the motor turns at "
+                         "0 rpm, where its map draws no current whatever the torque ([motor] no_load_losses = 'zero'): "
+                         "torque cannot be found from current there. Use the mean-speed kinematics or no_load_losses = "
+                         "'nearest'")
+    r = mode_rules(vehicle, req)
+    lim = r.limits
+    w_m_c = np.minimum(lim.motor_speed_radps, motor.max_speed_radps)
     return PowertrainWindows(
-        vehicle=vehicle, step_s=req.step_s, n_gears=G, standstill=req.standstill, gearbox_speed_radps=w,
-        motor_speed_radps=w_m, engine_speed_radps=w_ce, motor_turns=motor_turns, engine_turns=engine_turns,
-        engine_max_torque_nm=tce_max, motor_min_torque_nm=t_gen, motor_max_torque_nm=t_mot, required_torque_nm=t_req,
-        allowed=allowed, motor_lo_nm=lo, motor_hi_nm=hi, motor_rows=_motor_rows(motor, w_m_c, t_gen, t_mot),
-        engine_rows=_engine_rows(engine, np.minimum(w_ce, engine.max_speed_radps)))
+        vehicle=vehicle, step_s=req.step_s, n_gears=r.n_gears, standstill=req.standstill,
+        gearbox_speed_radps=lim.gearbox_speed_radps, motor_speed_radps=lim.motor_speed_radps,
+        engine_speed_radps=lim.engine_speed_radps, motor_turns=lim.motor_turns, engine_turns=lim.engine_turns,
+        engine_max_torque_nm=lim.engine_max_torque_nm, motor_min_torque_nm=lim.motor_min_torque_nm,
+        motor_max_torque_nm=lim.motor_max_torque_nm, required_torque_nm=r.required_torque_nm,
+        allowed=r.allowed, motor_lo_nm=r.motor_lo_nm, motor_hi_nm=r.motor_hi_nm,
+        motor_rows=_motor_rows(motor, w_m_c, lim.motor_min_torque_nm, lim.motor_max_torque_nm),
+        engine_rows=_engine_rows(engine, np.minimum(lim.engine_speed_radps, engine.max_speed_radps)))
 
 
 def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, time_s) -> PowertrainWindows:
@@ -524,20 +610,56 @@ def prescribe_gears(win: PowertrainWindows, gear: np.ndarray, cycle_name: str, t
 
 
 def _prescribed_gear_limit(win: PowertrainWindows, k: int, c: int) -> str:
-    """The speed or torque limit that keeps column ``c`` from driving step ``k`` (the windows'
-    numbers: the machines' speeds and what both give together, eq. 4.2)."""
-    rpm = RPM_PER_RAD_PER_S
-    w = float(win.gearbox_speed_radps[k, c])
-    need = float(win.required_torque_nm[k, c, Mode.HYBRID])
+    """The speed or torque limit that keeps column ``c`` from driving step ``k`` (:func:`gear_limit`)."""
+    return gear_limit(win, k, c) or "no mode of the power train is allowed in this gear"
+
+
+def gear_limit(win, k: int, c: int) -> str | None:
+    """The speed or torque limit that keeps gear column ``c`` from driving step ``k``, read from
+    the windows' own arrays (eq. 4.2), or None where a mode of the power train is allowed.
+
+    Parameters
+    ----------
+    win : PowertrainWindows or ModeRules
+        The windows (:func:`windows`) or the rules without the maps' rows (:func:`mode_rules`).
+    k : int
+        The step.
+    c : int
+        The column (a gear, 0..G-1).
+
+    Returns
+    -------
+    str or None
+        None exactly where ``win.allowed[k, c]`` allows a mode (or at standstill, where clutch2 is
+        open); else the binding limit with its numbers: the motor's speed above its maximum (no
+        mode of a P2 hybrid runs then: the motor turns with the gearbox input in every moving
+        mode), the engine's speed outside its coupled window, the torque needed against what the
+        motor alone or both machines give.
+    """
+    lim = win.limits if isinstance(win, ModeRules) else win
+    if win.allowed[k, c].any() or win.standstill[k]:
+        return None
     vehicle = win.vehicle
-    if not win.motor_turns[k, c]:
-        return (f"the motor would turn at {win.motor_speed_radps[k, c] * rpm:.0f} rpm, above its "
-                f"{vehicle.motor.max_speed_radps * rpm:.0f} rpm")
-    engine = float(win.engine_max_torque_nm[k, c])
-    motor = vehicle.motor_ratio * float(win.motor_max_torque_nm[k, c])
-    why = "" if win.engine_turns[k, c] else " (the engine cannot run coupled at this speed)"
-    return (f"needs {need:.1f} N m at {w * rpm:.0f} rpm, where the engine gives {engine:.1f} N m{why} and the motor "
-            f"{motor:.1f} N m, {engine + motor:.1f} N m together")
+    eng, rpm = vehicle.engine, RPM_PER_RAD_PER_S
+    w = float(lim.gearbox_speed_radps[k, c])
+    if not lim.motor_turns[k, c]:
+        return (f"the motor would turn at {lim.motor_speed_radps[k, c] * rpm:.0f} rpm, above its "
+                f"{vehicle.motor.max_speed_radps * rpm:.0f} rpm"
+                + (f", and the engine above its {eng.max_speed_radps * rpm:.0f} rpm" if w > eng.max_speed_radps else ""))
+    t_coupled = float(win.required_torque_nm[k, c, Mode.HYBRID])     # clutch1 closed
+    t_alone = float(win.required_torque_nm[k, c, Mode.ELECTRIC])     # clutch1 open
+    t_motor = vehicle.motor_ratio * float(lim.motor_max_torque_nm[k, c])
+    if t_alone > 0 >= t_coupled:  # only the decoupled side needs traction: electric driving alone
+        return f"needs {t_alone:.1f} N m from the motor alone at {w * rpm:.0f} rpm, where it gives {t_motor:.1f} N m"
+    if t_coupled > 0 and not lim.engine_turns[k, c]:
+        why = (f"above its {eng.max_speed_radps * rpm:.0f} rpm" if w > eng.max_speed_radps else
+               f"below its minimum coupled speed {vehicle.engine_min_speed_radps * rpm:.0f} rpm")
+        return f"the engine would turn at {w * rpm:.0f} rpm, {why}, and the motor alone gives {t_motor:.1f} of the {t_alone:.1f} N m needed"
+    if t_coupled > 0:
+        t_engine = float(lim.engine_max_torque_nm[k, c])
+        return (f"needs {t_coupled:.1f} N m at {w * rpm:.0f} rpm, where the engine gives {t_engine:.1f} N m and the motor "
+                f"{t_motor:.1f} N m, {t_engine + t_motor:.1f} N m together")
+    return "no mode of the power train is allowed in this gear"
 
 
 def _motor_rows(motor, w_m, t_gen, t_mot) -> MotorRows:

@@ -181,7 +181,7 @@ def required_torque_figure(vehicle, req, drive):
                             hovertemplate="not driveable<br>%{x:.1f} km/h<br>%{y:.1f} N m")
         vs = np.linspace(0.5, max(v.max(), 1), 200)
         t_max, engine_ok, motor_ok = max_gearbox_torque_nm(vehicle, vs / KMH_PER_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[g])
-        t_max = np.where(engine_ok | motor_ok, t_max, np.nan)
+        t_max = np.where(motor_ok if vehicle.is_hybrid else engine_ok, t_max, np.nan)  # a P2 hybrid needs its motor turning
         fig.add_scatter(x=vs, y=t_max, mode="lines", line=dict(color=c, dash="dot"), legendgroup=str(g), showlegend=False,
                         name=f"max torque gear {g + 1}", hovertemplate="max %{y:.0f} N m")
     fig.update_layout(title="Required engine torque in every gear (Fig. 2-1); dotted: what the machines can give",
