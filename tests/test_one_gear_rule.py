@@ -45,10 +45,10 @@ def test_a_gear_that_overspeeds_the_motor_is_undriveable_even_where_the_engine_a
     assert list(summary["driveable_share_of_moving_time"]) == [0.0, 0.0, 1.0, 1.0, 1.0]
 
 
-@pytest.mark.parametrize("ratio", [1.0, 2.0])
+@pytest.mark.parametrize("changes", [{}, {"motor.ratio": 2.0}, {"engine.min_speed_rpm": 1200.0}])
 @pytest.mark.parametrize("cycle", ["NEDC", "WLTC_3b", "US06"])
-def test_driveability_and_the_gear_limits_are_the_windows_on_whole_cycles(hybrid, cycle, ratio):
-    vehicle = hybrid if ratio == 1.0 else variant(hybrid, {"motor.ratio": ratio})
+def test_driveability_and_the_gear_limits_are_the_windows_on_whole_cycles(hybrid, cycle, changes):
+    vehicle = variant(hybrid, changes)
     req = required_torques(vehicle, DriveCycle.load(cycle), 0.5)
     win, d = _agree(vehicle, req)
     # gear_limits names a limit exactly where the windows allow no mode (moving steps)
@@ -58,8 +58,8 @@ def test_driveability_and_the_gear_limits_are_the_windows_on_whole_cycles(hybrid
         assert [why is not None for why in gear_limits(vehicle, req, int(k))] == list(forbidden[k]), k
     for k in moving[~forbidden[moving].any(axis=1)][::97]:  # a sample of the steps every gear drives
         assert gear_limits(vehicle, req, int(k)) == [None] * req.n_gears
-    if ratio == 2.0:
-        assert forbidden[moving].any()  # the variant has gears the motor cannot turn
+    if changes:
+        assert forbidden[moving].any()  # the variants have gears the motor or the engine cannot turn
 
 
 def test_a_prescribed_gear_that_overspeeds_the_motor_names_the_motor_speed(hybrid):
