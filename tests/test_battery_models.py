@@ -147,3 +147,49 @@ def test_the_second_model_has_its_own_fingerprint_and_the_paper_s_keeps_its_old_
     assert fingerprint(rising) != fingerprint(hybrid)
     other = dataclasses.replace(rising, battery=dataclasses.replace(rising.battery, resistance_doubling_current_a=2 * RISING))
     assert fingerprint(other) != fingerprint(rising)
+
+
+@pytest.mark.parametrize("step_a", [8.0, 7.3, 0.61])
+def test_a_level_step_is_within_the_current_limits_exactly_when_its_current_is(hybrid, step_a):
+    """The level methods' rule (level_steps_within, eq. 4.1) and the current limit (current_within)
+    are one rule with one tolerance (CURRENT_TOLERANCE_A): a limit a few tolerances either side
+    of a level's current allows that level step exactly when current_within allows its current.
+    (Before, the kernels took floor(I / dI + 1e-9), a tolerance of 1e-9 levels: 8e-9 A at 8 A per
+    level, where current_within allows 1e-9 A, so a limit 5e-9 A below a level's current let the
+    level methods take a current every other rule refuses.)"""
+    tol = bm.CURRENT_TOLERANCE_A
+    charge_step_a = step_a / hybrid.battery.coulombic_efficiency
+    for k in (1, 3, 7):
+        for off in (-5.0, -2.0, -0.5, 0.5, 2.0, 5.0):
+            chg, dis = k * charge_step_a + off * tol, k * step_a + off * tol
+            bat = dataclasses.replace(hybrid.battery, max_charge_current_a=chg, max_discharge_current_a=dis)
+            at = bm.battery_at(bat.model, 0.6)
+            first, last = bm.level_steps_within(at, step_a, charge_step_a, -20, 20)
+            assert (last >= k) == bool(bm.current_within(at, k * charge_step_a)), (k, off)
+            assert (first <= -k) == bool(bm.current_within(at, -k * step_a)), (k, off)
+            assert last in (k - 1, k) and first in (-k, -k + 1)
+            x_min, x_max = bm.level_step_bounds(at, step_a, charge_step_a)
+            assert np.floor(x_max) == last and np.ceil(x_min) == first  # the real-valued steps: the same bounds
+    no_limit = bm.battery_at(dataclasses.replace(hybrid.battery, max_charge_current_a=np.inf,
+                                                 max_discharge_current_a=np.inf).model, 0.6)
+    assert bm.level_steps_within(no_limit, step_a, charge_step_a, -20, 20) == (-20, 20)
+
+
+def test_the_largest_currents_the_limits_allow_are_the_current_limit_or_the_power_limit_s_current(hybrid):
+    """most_charge_current_a and most_discharge_within_limits_a: the current limit where the power
+    limit allows it, else the current whose terminal power is the power limit (eq. 2.10); on
+    discharge never beyond the current of the pack's maximum power."""
+    b = hybrid.battery
+    at = bm.battery_at(b.model, 0.6)
+    assert bm.most_charge_current_a(at) == b.max_charge_current_a
+    assert bm.most_discharge_within_limits_a(at) == -b.max_discharge_current_a
+    tight = bm.battery_at(dataclasses.replace(b, max_charge_power_w=3000.0, max_discharge_power_w=4000.0).model, 0.6)
+    i_c, i_d = bm.most_charge_current_a(tight), bm.most_discharge_within_limits_a(tight)
+    assert 0 < i_c < b.max_charge_current_a and -b.max_discharge_current_a < i_d < 0
+    assert bm.power_from_current_w(tight, i_c) == pytest.approx(3000.0, abs=1e-9)
+    assert bm.power_from_current_w(tight, i_d) == pytest.approx(-4000.0, abs=1e-9)
+    free = bm.battery_at(dataclasses.replace(b, max_charge_current_a=np.inf, max_discharge_current_a=np.inf,
+                                             max_charge_power_w=np.inf, max_discharge_power_w=np.inf).model, 0.6)
+    assert bm.most_charge_current_a(free) == np.inf
+    assert bm.most_discharge_within_limits_a(free) == bm.most_discharge_current_a(free)  # the maximum power's current
+    assert b.current_margin_a(0.6, [10.0, -30.0]).tolist() == [b.max_charge_current_a - 10.0, b.max_discharge_current_a - 30.0]

@@ -23,12 +23,18 @@ SIGNS = {
     "a root of eq. 2.10": r"sqrt",
     "the torque split through the motor's ratio (eq. 4.2)": r"motor_ratio \*|/ ratio\b",
     "a lookup in the CO2 or the current map": r"interp_row|bilinear\(|current_row_a\(|\.co2_g_per_s\[|np\.interp\([^)]*(co2|current_a)",
+    "the battery's current or power limits": r"\bat\.max_|max_(dis)?charge_(current|power)",
 }
 #: (file, function) where a sign is no second coding, and why; a whole file: function None
 ALLOWED = {
     ("contracts.py", None): "the contract suite's independent brute force: the physics coded a second time on purpose",
     ("viz/plots.py", "battery_figure"): "draws the battery's U_i(SoC) curve from the model (Battery.u_internal)",
     ("control/predictive.py", "_predicted_part"): "the preview's noise grows with the square root of the look-ahead: no physics",
+    ("solvers/diagnostics.py", "boost_reason"): "prints the pack's discharge limit at the top of the window "
+                                                "(Battery.max_discharge_current_at) in the message: no limit computed",
+    ("solvers/diagnostics.py", "battery_limit_of_column"): "prints the limit a decision breaks (Battery.max_*_current_at, "
+                                                           "max_*_power_w); whether it breaks one, and which, is "
+                                                           "Battery.within_limits / current_within, its margin Battery.current_margin_a",
 }
 
 
@@ -63,7 +69,7 @@ def second_codings():
 
 def test_no_module_outside_the_models_codes_a_rule_of_the_physics_again():
     """The searches of issue 21 (SoC step, U_i/R_i, capacity and efficiency, the root of eq. 2.10,
-    the split through the ratio, the maps' lookups) find nothing outside models/ but the contract
+    the split through the ratio, the maps' lookups, the current and power limits) find nothing outside models/ but the contract
     suite's deliberate second coding and the named exceptions."""
     found = second_codings()
     assert not found, "\n".join(found)

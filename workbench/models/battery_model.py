@@ -11,6 +11,10 @@ methods) for a :class:`BatteryAt`, and hands that to the rules:
 * :func:`most_discharge_current_a` - the current of the pack's maximum power (the root of eq. 2.10);
 * :func:`current_within`, :func:`power_within`, :func:`within_limits` - the limits, each with its
   one tolerance (:data:`CURRENT_TOLERANCE_A`, :data:`POWER_TOLERANCE_W`);
+* :func:`most_charge_current_a`, :func:`most_discharge_within_limits_a` - the largest charging and
+  discharging current the limits allow (current, power, maximum power);
+* :func:`level_step_bounds`, :func:`level_steps_within` - the current limits in level steps of
+  eq. 4.1 (the same tolerance);
 * :func:`soc_rate_per_s`, :func:`soc_after` - the SoC step with the coulombic efficiency (eq. 2.8),
   :func:`most_soc_rate_per_s` its fastest at the pack's current limits;
 * :func:`current_for_soc_change_a` - eq. 2.8 solved for the current (eq. 4.1 for one level).
@@ -120,6 +124,23 @@ def voltage_blocks(battery, soc_grid, blocks: int):
                                          np.interp(centres, battery.soc, battery.r_discharge_ohm), chg, dis,
                                          float(battery.max_charge_power_w), float(battery.max_discharge_power_w),
                                          float(battery.resistance_doubling_current_a))
+
+
+def widest_blocks(battery, soc_grid, block_of_level, blocks):
+    """The voltage blocks ``blocks`` (BatteryBlocks of :func:`voltage_blocks`) with the *largest*
+    current limits over each block's levels in place of the least: tables that hold every
+    decision some level of the block allows (the mixed method keeps each level to its own limits
+    with :func:`level_step_limits`)."""
+    chg, dis = battery.max_charge_current_at(soc_grid), battery.max_discharge_current_at(soc_grid)
+    n_blk = block_count(blocks)
+    return blocks._replace(max_charge_current_a=np.array([chg[block_of_level == b].max() for b in range(n_blk)]),
+                           max_discharge_current_a=np.array([dis[block_of_level == b].max() for b in range(n_blk)]))
+
+
+@kernel
+def block_count(blocks):
+    """The number of voltage blocks of a BatteryBlocks."""
+    return blocks.u_internal_v.shape[0]
 
 
 # =============================================================================================
@@ -250,6 +271,61 @@ def power_within(at, power_w):
 def within_limits(at, current_a, power_w):
     """Both: the current and the power of a step within the pack's limits at the SoC it starts from."""
     return current_within(at, current_a) and power_within(at, power_w)
+
+
+@kernel
+def current_margin_a(at, current_a):
+    """How far a current [A] stays inside the pack's current limit at this SoC: the charge limit
+    less a charging current, the discharge limit less a discharging current's magnitude; negative
+    beyond the limit, by that much (the limit is kept to :data:`CURRENT_TOLERANCE_A`:
+    :func:`current_within`). NaN for NaN."""
+    if current_a >= 0.0:
+        return at.max_charge_current_a - current_a
+    return at.max_discharge_current_a + current_a
+
+
+@kernel
+def most_charge_current_a(at):
+    """The largest charging current [A, positive] the pack's limits allow at this SoC: its current
+    limit, or the current of its charge power limit (eq. 2.10) where that is less (inf: neither
+    limits it). The counterpart of :func:`most_discharge_within_limits_a`."""
+    i = at.max_charge_current_a
+    if power_from_current_w(at, i) > at.max_charge_power_w:
+        i = current_from_power_a(at, at.max_charge_power_w)
+    return i
+
+
+@kernel
+def most_discharge_within_limits_a(at):
+    """The largest discharging current [A, negative] the pack allows at this SoC: its current
+    limit, or the current of its discharge power limit (eq. 2.10) where that is less, and never
+    beyond the current of its maximum power (:func:`most_discharge_current_a`, where the root of
+    eq. 2.10 ends; a power limit above the maximum power does not bind)."""
+    i = current_from_power_a(at, -at.max_discharge_power_w)
+    if np.isnan(i):
+        i = most_discharge_current_a(at)
+    return max(-at.max_discharge_current_a, i)
+
+
+@kernel
+def level_step_bounds(at, discharge_step_a, charge_step_a):
+    """The real-valued level steps (x_min <= 0 <= x_max) whose current the pack's current limits
+    allow at this SoC, ``discharge_step_a`` [A] the current of one level down and ``charge_step_a``
+    of one level up (eq. 4.1): the limits in levels, with the current's one tolerance
+    (:data:`CURRENT_TOLERANCE_A`, as :func:`current_within`); -inf, inf where no limit is set."""
+    return (-(at.max_discharge_current_a + CURRENT_TOLERANCE_A) / discharge_step_a,
+            (at.max_charge_current_a + CURRENT_TOLERANCE_A) / charge_step_a)
+
+
+@kernel
+def level_steps_within(at, discharge_step_a, charge_step_a, k_lo, k_hi):
+    """The whole level steps k of k_lo..k_hi (k_lo <= 0 <= k_hi) whose current the pack's current
+    limits allow at this SoC: (first, last), the steps between :func:`level_step_bounds`, so a
+    level step and a real-valued one are judged by the same rule and tolerance."""
+    x_min, x_max = level_step_bounds(at, discharge_step_a, charge_step_a)
+    first = k_lo if x_min <= k_lo else int(np.ceil(x_min))
+    last = k_hi if x_max >= k_hi else int(np.floor(x_max))
+    return first, last
 
 
 # =============================================================================================
@@ -400,6 +476,13 @@ def currents_within(model, soc, current_a, out):
 
 
 @kernel
+def current_margins_a(model, soc, current_a, out):
+    """:func:`current_margin_a` at ``battery_at(model, soc[k])`` for every k."""
+    for k in range(out.shape[0]):
+        out[k] = current_margin_a(battery_at(model, soc[k]), current_a[k])
+
+
+@kernel
 def steps_within_limits(model, soc, current_a, power_w, out):
     """:func:`within_limits` at ``battery_at(model, soc[k])`` for every k."""
     for k in range(out.shape[0]):
@@ -412,6 +495,16 @@ def powers_within(model, power_w, out):
     at = battery_at(model, model.soc[0])
     for k in range(out.shape[0]):
         out[k] = power_within(at, power_w[k])
+
+
+@kernel
+def level_step_limits(model, soc, discharge_step_a, charge_step_a, k_lo, k_hi, k_first, k_last, x_min, x_max):
+    """:func:`level_steps_within` (into k_first, k_last) and :func:`level_step_bounds` (into x_min,
+    x_max) at ``battery_at(model, soc[k])`` for every k."""
+    for k in range(soc.shape[0]):
+        at = battery_at(model, soc[k])
+        k_first[k], k_last[k] = level_steps_within(at, discharge_step_a, charge_step_a, k_lo, k_hi)
+        x_min[k], x_max[k] = level_step_bounds(at, discharge_step_a, charge_step_a)
 
 
 @kernel

@@ -2005,6 +2005,28 @@ class Battery:
 
         return elementwise(currents_within, self.model, soc, current_a, dtype=bool)
 
+    def current_margin_a(self, soc, current_a):
+        """How far a current [A] of a step from ``soc`` stays inside the pack's current limit there
+        (:func:`workbench.models.battery_model.current_margin_a`): the charge limit less a charging
+        current, the discharge limit less a discharging current's magnitude. Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray
+            The margin [A], negative beyond the limit (inf: no limit; NaN for a NaN current), of
+            the broadcast shape.
+        """
+        from .battery_model import current_margins_a, elementwise
+
+        return elementwise(current_margins_a, self.model, soc, current_a)
+
     def within_limits(self, soc, current_a, power_w):
         """True where a step from ``soc`` with this current [A] and terminal power [W] keeps the
         pack's current and power limits (:func:`workbench.models.battery_model.within_limits`).

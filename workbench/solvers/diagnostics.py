@@ -111,18 +111,19 @@ def battery_limit_of_column(problem, t: int, c: int) -> str | None:
                     key = (0, power)
                     why = (f"{what} needs {-power / 1e3:.1f} kW from the battery, more than it can deliver at SoC {soc:g} "
                            f"({-bat.deliverable_power_w(soc) / 1e3:.1f} kW, eq. 2.10)")
-                elif i < 0:
-                    limit = float(bat.max_discharge_current_at(soc))
-                    key = (1, limit + i)
-                    why = (f"{what} takes {-i:.1f} A from the battery at SoC {soc:g}, where it allows {limit:g} A" if limit + i < 0
-                           else f"{what} takes {-power / 1e3:.1f} kW from the battery, above its power limit "
-                                f"{bat.max_discharge_power_w / 1e3:g} kW")
-                else:
-                    limit = float(bat.max_charge_current_at(soc))
-                    key = (1, limit - i)
-                    why = (f"{what} charges the battery with {i:.1f} A at SoC {soc:g}, where it allows {limit:g} A" if limit - i < 0
-                           else f"{what} gives the battery {power / 1e3:.1f} kW, above its power limit "
-                                f"{bat.max_charge_power_w / 1e3:g} kW")
+                else:  # the current limit it breaks (the battery's rule judges), else the power limit
+                    key = (1, float(bat.current_margin_a(soc, i)))
+                    beyond_current = not bool(bat.current_within(soc, i))
+                    if i < 0:
+                        why = (f"{what} takes {-i:.1f} A from the battery at SoC {soc:g}, where it allows "
+                               f"{float(bat.max_discharge_current_at(soc)):g} A" if beyond_current
+                               else f"{what} takes {-power / 1e3:.1f} kW from the battery, above its power limit "
+                                    f"{bat.max_discharge_power_w / 1e3:g} kW")
+                    else:
+                        why = (f"{what} charges the battery with {i:.1f} A at SoC {soc:g}, where it allows "
+                               f"{float(bat.max_charge_current_at(soc)):g} A" if beyond_current
+                               else f"{what} gives the battery {power / 1e3:.1f} kW, above its power limit "
+                                    f"{bat.max_charge_power_w / 1e3:g} kW")
                 if best is None or key > best[0]:
                     best = (key, why)
     return best[1]

@@ -20,7 +20,7 @@ import numpy as np
 from ..errors import InfeasibleError, InputError
 from ..models.drive_model import battery_current_scale_a
 from ..models.powertrain import electrics_of
-from ..models.battery_model import (block_currents_from_powers_a, block_powers_from_currents_w,
+from ..models.battery_model import (block_count, block_currents_from_powers_a, block_powers_from_currents_w,
                                     current_for_soc_change_a)
 from . import kernels
 from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values,
@@ -130,7 +130,7 @@ def stage_tables(problem: Problem, blocks, levels, slots: int, fixed_on_levels: 
     kernels.exact_stage_costs in ranges of steps of about a tenth of a second each, so that Ctrl-C
     is seen between them; returns (tables, evaluations)."""
     req = problem.required
-    n, B, K = req.n_steps, len(blocks.max_charge_current_a), levels.k_hi - levels.k_lo + 1
+    n, B, K = req.n_steps, block_count(blocks), levels.k_hi - levels.k_lo + 1
     shape = (n, B, K, slots)
     stage = kernels.StageTables(np.full(shape, np.inf), np.full(shape, kernels.NO_COLUMN, np.int16), np.zeros(shape),
                                 np.zeros(shape, np.int8), np.zeros(shape, bool))

@@ -17,9 +17,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..models.battery_model import (BatteryBlocks, battery_at, block_at, current_for_soc_change_a, current_from_power_a,
-                                    current_within, most_discharge_current_a, power_from_current_w, power_within,
-                                    soc_after, soc_change, soc_rate_per_s, within_limits)
+from ..models.battery_model import (BatteryBlocks, battery_at, block_at, block_count, current_for_soc_change_a,
+                                    current_from_power_a, current_within, level_steps_within, most_charge_current_a,
+                                    most_discharge_current_a, most_discharge_within_limits_a, power_from_current_w,
+                                    power_within, soc_after, soc_change, soc_rate_per_s, within_limits)
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.machine_model import co2_fuelled_g_per_s, motor_current_a, motor_torque_from_current_nm
@@ -170,18 +171,14 @@ def exact_stage_costs(drive, blocks, levels, dt, fixed_on_levels, out, t_start, 
     """
     win, engine, elec = drive.win, drive.engine, drive.elec
     n, n_cols, n_modes = win.allowed.shape
-    n_blk = blocks.max_charge_current_a.shape[0]
+    n_blk = block_count(blocks)
     k_lo, k_hi = levels.k_lo, levels.k_hi
     n_eval = 0
     for t in range(t_start, t_end):
         for b in range(n_blk):
             at = block_at(blocks, b)
             # the level steps the block's current limits allow (eq. 4.1), within the global range
-            kb_lo, kb_hi = k_lo, k_hi
-            if at.max_discharge_current_a < -k_lo * levels.discharge_current_a:
-                kb_lo = -int(np.floor(at.max_discharge_current_a / levels.discharge_current_a + 1e-9))
-            if at.max_charge_current_a < k_hi * levels.charge_current_a:
-                kb_hi = int(np.floor(at.max_charge_current_a / levels.charge_current_a + 1e-9))
+            kb_lo, kb_hi = level_steps_within(at, levels.discharge_current_a, levels.charge_current_a, k_lo, k_hi)
             # the motor without current: the battery feeds the auxiliaries only
             x_off = _level_of_current(current_from_power_a(at, battery_power_from_motor_w(elec, 0.0)), levels)
             k_off = int(np.round(x_off))
@@ -422,9 +419,7 @@ def _clipped_charging_end(t, c, m, at, drive, dt):
     i_hi, i_lo = _window_currents(t, c, m, at, drive)
     if np.isnan(i_lo) or within_limits(at, i_lo, power_from_current_w(at, i_lo)):
         return np.nan, INF
-    ik = at.max_charge_current_a
-    if power_from_current_w(at, ik) > at.max_charge_power_w:
-        ik = current_from_power_a(at, at.max_charge_power_w)
+    ik = most_charge_current_a(at)  # the charging current the limits allow at this SoC
     if ik > i_lo or (not np.isnan(i_hi) and ik < i_hi):
         return np.nan, INF  # beyond the end on the other side (a discharge limit), or the whole window beyond the limit
     cost, te = _transition(t, c, m, at, ik, drive, dt)
@@ -856,7 +851,7 @@ def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt
     out.soc[0] = s
     for t in range(n):
         at = battery_at(model, s)
-        chg, dis = at.max_charge_current_a, at.max_discharge_current_a
+        i_most_charge, i_most_discharge = most_charge_current_a(at), most_discharge_within_limits_a(at)
         v_next = values[t + 1]
         best = INF
         b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
@@ -879,10 +874,10 @@ def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt
                 i_hi, i_lo = _window_currents(t, c, m, at, drive)
                 if np.isnan(i_lo):
                     continue
-                if np.isnan(i_hi) or i_hi < -dis:  # bounded by the pack's maximum power
-                    i_hi = max(-dis, most_discharge_current_a(at))
-                if i_lo > chg:
-                    i_lo = chg
+                if np.isnan(i_hi) or i_hi < i_most_discharge:  # the window clipped to the pack's limits
+                    i_hi = i_most_discharge
+                if i_lo > i_most_charge:
+                    i_lo = i_most_charge
                 if i_hi > i_lo:
                     continue
                 # every level the window can land on (exact V)

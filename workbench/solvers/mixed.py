@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import InfeasibleError
-from ..models.battery_model import most_soc_rate_per_s
+from ..models.battery_model import block_count, level_step_limits, most_soc_rate_per_s, widest_blocks
 from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
@@ -128,7 +128,7 @@ def fixed_decisions(problem: Problem, blocks, levels):
     column, mode and motor torque (n, F)."""
     valid, column, mode, torque, power, cost = problem.windows.extreme_decisions  # resolution independent
     count = valid.sum(axis=1)
-    step = np.empty((valid.shape[0], len(blocks.max_charge_current_a), valid.shape[1]))
+    step = np.empty((valid.shape[0], block_count(blocks), valid.shape[1]))
     kernels.fixed_level_steps(count, power, blocks, levels, step)
     return kernels.FixedDecisions(count, cost, power, step), column, mode, torque
 
@@ -143,28 +143,27 @@ def level_limits(battery, soc_grid, block_of_level, blocks, sub, levels):
     level refinement removes (issue 26: 0.02 g/km on the NEDC with limits 8-40 A over SoC 0.5-0.7,
     twice the converged error estimate). Here the blocks' stage tables go up to the *largest*
     limit over the block's levels, and each level keeps to its own limits in the recursion
-    (kernels.LevelLimits: eq. 4.1 for the limit currents, the level steps of
-    kernels.exact_stage_costs' rule). Constant limits: the blocks as they are, no level bound.
+    (kernels.LevelLimits: the battery's rule battery_model.level_steps_within, the one
+    kernels.exact_stage_costs applies per block, and battery_model.level_step_bounds for the fixed
+    decisions). Constant limits: the blocks as they are, no level bound.
 
     Returns
     -------
     (BatteryBlocks, kernels.LevelLimits)
     """
-    from ..models.battery_model import CURRENT_TOLERANCE_A
-
     x = len(soc_grid)
     if not battery.soc_dependent_limits:
         wide = np.full(x, np.iinfo(np.int32).max, np.int64)
         return blocks, kernels.LevelLimits(-wide, wide, np.full(x, -np.inf), np.full(x, np.inf))
-    chg, dis = battery.max_charge_current_at(soc_grid), battery.max_discharge_current_at(soc_grid)
-    n_blk = len(blocks.max_charge_current_a)
-    widest = blocks._replace(max_charge_current_a=np.array([chg[block_of_level == b].max() for b in range(n_blk)]),
-                             max_discharge_current_a=np.array([dis[block_of_level == b].max() for b in range(n_blk)]))
-    limits = kernels.LevelLimits(-np.floor(dis / sub.discharge_current_a + 1e-9).astype(np.int64),
-                                 np.floor(chg / sub.charge_current_a + 1e-9).astype(np.int64),
-                                 -(dis + CURRENT_TOLERANCE_A) / levels.discharge_current_a,
-                                 (chg + CURRENT_TOLERANCE_A) / levels.charge_current_a)
-    return widest, limits
+    soc = np.ascontiguousarray(soc_grid, dtype=float)
+    k_min, k_max, x_min, x_max = np.empty(x, np.int64), np.empty(x, np.int64), np.empty(x), np.empty(x)
+    # the continuous decisions' level steps (1/substeps of a level) and the fixed decisions' real-valued
+    # ones (whole levels) within each level's own current limits: one rule, one tolerance
+    level_step_limits(battery.model, soc, sub.discharge_current_a, sub.charge_current_a, sub.k_lo, sub.k_hi,
+                      k_min, k_max, np.empty(x), np.empty(x))
+    level_step_limits(battery.model, soc, levels.discharge_current_a, levels.charge_current_a, levels.k_lo, levels.k_hi,
+                      np.empty(x, np.int64), np.empty(x, np.int64), x_min, x_max)
+    return widest_blocks(battery, soc_grid, block_of_level, blocks), kernels.LevelLimits(k_min, k_max, x_min, x_max)
 
 
 def finite_span(cost):
