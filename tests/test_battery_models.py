@@ -193,3 +193,20 @@ def test_the_largest_currents_the_limits_allow_are_the_current_limit_or_the_powe
     assert bm.most_charge_current_a(free) == np.inf
     assert bm.most_discharge_within_limits_a(free) == bm.most_discharge_current_a(free)  # the maximum power's current
     assert b.current_margin_a(0.6, [10.0, -30.0]).tolist() == [b.max_charge_current_a - 10.0, b.max_discharge_current_a - 30.0]
+
+
+def test_the_kernels_limit_at_a_soc_is_the_python_battery_s_where_the_column_crosses_the_constant(hybrid):
+    """A current-limit column that crosses the constant limit between two table points: the limit
+    is the smaller of the constant and the column interpolated linearly (Battery.max_*_current_at),
+    in the kernels' battery_at as well. (Before, the kernels interpolated the column already cut
+    at the constant: 30 A at SoC 0.55 for 10 A at 0.5, 100 A at 0.6 under a 50 A constant, where
+    the Python battery, the mixed method's level limits and the contract suite allowed 50 A.)"""
+    b = hybrid.battery
+    curve = np.where(np.asarray(b.soc) <= 0.5 + 1e-9, 10.0, 100.0)
+    bat = dataclasses.replace(b, max_charge_current_a=50.0, max_discharge_current_a=50.0,
+                              charge_current_curve_a=curve, discharge_current_curve_a=curve[::-1].copy())
+    soc = np.linspace(0.0, 1.0, 201)
+    at = [bm.battery_at(bat.model, float(s)) for s in soc]
+    assert [a.max_charge_current_a for a in at] == bat.max_charge_current_at(soc).tolist()
+    assert [a.max_discharge_current_a for a in at] == bat.max_discharge_current_at(soc).tolist()
+    assert bat.max_charge_current_at(0.55) == 50.0

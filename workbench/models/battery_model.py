@@ -74,8 +74,8 @@ class BatteryModel(NamedTuple):
     max_charge_current_a: float          # the constant limits (positive)
     max_discharge_current_a: float
     soc_dependent_limits: bool           # the table gives current limits over SoC as well
-    max_charge_curve_a: np.ndarray       # (P,) the smaller of the constant and the table's column
-    max_discharge_curve_a: np.ndarray    # (P,)
+    max_charge_curve_a: np.ndarray       # (P,) the table's column (the constant where it has none); battery_at
+    max_discharge_curve_a: np.ndarray    # (P,)  takes the smaller of the constant and the column interpolated
     max_charge_power_w: float            # terminal power limits (positive)
     max_discharge_power_w: float
     resistance_doubling_current_a: float  # I_2 of the "rint_current" model; inf: the paper's R_i(SoC)

@@ -1460,6 +1460,13 @@ def efficiency_interpolated_map(path, speed_radps, torque_nm, efficiency, u_meas
 # =============================================================================================
 # Battery
 # =============================================================================================
+def _limit_column(curve, constant, soc):
+    """The current-limit column of the battery table as BatteryModel takes it: the column itself
+    (battery_model.battery_at takes the smaller of the constant and the column interpolated, as
+    Battery.max_*_current_at do), the constant where the table has none."""
+    return np.full(len(soc), float(constant)) if curve is None else np.array(curve, float)
+
+
 @dataclass(frozen=True)
 class Battery:
     """Internal voltage U_i(SoC) and internal resistance R_i(SoC) of the pack (eq. 2.7).
@@ -1826,8 +1833,9 @@ class Battery:
                                   np.array(self.r_discharge_ohm, float) + r1, float(self.capacity_as),
                                   float(self.coulombic_efficiency), float(self.max_charge_current_a),
                                   float(self.max_discharge_current_a), bool(self.soc_dependent_limits),
-                                  np.asarray(self.max_charge_current_at(soc), float),
-                                  np.asarray(self.max_discharge_current_at(soc), float), float(self.max_charge_power_w),
+                                  _limit_column(self.charge_current_curve_a, self.max_charge_current_a, soc),
+                                  _limit_column(self.discharge_current_curve_a, self.max_discharge_current_a, soc),
+                                  float(self.max_charge_power_w),
                                   float(self.max_discharge_power_w), float(self.resistance_doubling_current_a))
             self.__dict__["_model"] = cached  # a frozen dataclass: set past __setattr__ (not a field: replace() drops it)
         return cached
