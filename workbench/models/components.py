@@ -1460,6 +1460,13 @@ def efficiency_interpolated_map(path, speed_radps, torque_nm, efficiency, u_meas
 # =============================================================================================
 # Battery
 # =============================================================================================
+def _limit_column(curve, constant, soc):
+    """The current-limit column of the battery table as BatteryModel takes it: the column itself
+    (battery_model.battery_at takes the smaller of the constant and the column interpolated, as
+    Battery.max_*_current_at do), the constant where the table has none."""
+    return np.full(len(soc), float(constant)) if curve is None else np.array(curve, float)
+
+
 @dataclass(frozen=True)
 class Battery:
     """Internal voltage U_i(SoC) and internal resistance R_i(SoC) of the pack (eq. 2.7).
@@ -1826,8 +1833,9 @@ class Battery:
                                   np.array(self.r_discharge_ohm, float) + r1, float(self.capacity_as),
                                   float(self.coulombic_efficiency), float(self.max_charge_current_a),
                                   float(self.max_discharge_current_a), bool(self.soc_dependent_limits),
-                                  np.asarray(self.max_charge_current_at(soc), float),
-                                  np.asarray(self.max_discharge_current_at(soc), float), float(self.max_charge_power_w),
+                                  _limit_column(self.charge_current_curve_a, self.max_charge_current_a, soc),
+                                  _limit_column(self.discharge_current_curve_a, self.max_discharge_current_a, soc),
+                                  float(self.max_charge_power_w),
                                   float(self.max_discharge_power_w), float(self.resistance_doubling_current_a))
             self.__dict__["_model"] = cached  # a frozen dataclass: set past __setattr__ (not a field: replace() drops it)
         return cached
@@ -2004,6 +2012,28 @@ class Battery:
         from .battery_model import currents_within, elementwise
 
         return elementwise(currents_within, self.model, soc, current_a, dtype=bool)
+
+    def current_margin_a(self, soc, current_a):
+        """How far a current [A] of a step from ``soc`` stays inside the pack's current limit there
+        (:func:`workbench.models.battery_model.current_margin_a`): the charge limit less a charging
+        current, the discharge limit less a discharging current's magnitude. Vectorised.
+
+        Parameters
+        ----------
+        soc : array_like
+            State of charge the step starts from [-].
+        current_a : array_like
+            Battery current [A], positive charging (broadcast with the SoC).
+
+        Returns
+        -------
+        numpy.ndarray
+            The margin [A], negative beyond the limit (inf: no limit; NaN for a NaN current), of
+            the broadcast shape.
+        """
+        from .battery_model import current_margins_a, elementwise
+
+        return elementwise(current_margins_a, self.model, soc, current_a)
 
     def within_limits(self, soc, current_a, power_w):
         """True where a step from ``soc`` with this current [A] and terminal power [W] keeps the
