@@ -120,6 +120,23 @@ def test_converge_refines_the_grid_methods_control_grid_only_where_its_change_se
     assert not control_sets_bound(r)                                # no control grid (a level method)
 
 
+def test_converge_on_the_town_case_refines_the_torque_grid_there_and_only_the_levels_where_told_the_study_binds(monkeypatch):
+    """The loop of --converge takes control_sets_bound's answer: on the tiny town case (the study
+    agrees with itself, the finer control grid does not) the torque points grow beyond 21; with
+    the answer forced to "the study binds" they stay 21 while the levels double."""
+    from workbench import optimize
+
+    opt = importlib.import_module("workbench.solvers.optimize")
+    v, s, cycle = C.tiny_vehicle(), C.tiny_settings(method="grid"), C.tiny_cycle(C.TINY_CYCLES["town"])
+    first = optimize(v, cycle, s, with_reference=False)
+    tol = 0.9 * first.error_estimate_g_per_km
+    refined = optimize(v, cycle, s, with_reference=False, converge_g_per_km=tol)
+    assert refined.settings.torque_points > 21 and refined.settings.soc_levels > 1000
+    monkeypatch.setattr(opt, "control_sets_bound", lambda result: False)
+    levels_only = optimize(v, cycle, s, with_reference=False, converge_g_per_km=tol)
+    assert levels_only.settings.torque_points == 21 and levels_only.settings.soc_levels > 1000
+
+
 @pytest.mark.parametrize("name", strategies())
 def test_every_registered_strategy_keeps_the_strategy_contract(name):
     figures = C.check_strategy(strategy(name))

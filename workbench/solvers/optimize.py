@@ -182,9 +182,7 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
         raise InputError("settings", "converge_g_per_km", f"{converge_g_per_km!r} is not a positive finite tolerance [g/km]")
     if progress is not None and not callable(progress):
         raise InputError("settings", "progress", f"{progress!r} is not a callable taking a line of text")
-    vehicle = load_vehicle(vehicle)
-    refuse_a_second_state(vehicle)  # before any work
-    problem = prepare(vehicle, cycle, settings, **overrides)
+    problem = prepare(vehicle, cycle, settings, **overrides)  # refuses a battery with a second state first
     say = progress or (lambda line: None)
     s = problem.settings
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
