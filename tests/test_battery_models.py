@@ -210,3 +210,15 @@ def test_the_kernels_limit_at_a_soc_is_the_python_battery_s_where_the_column_cro
     assert [a.max_charge_current_a for a in at] == bat.max_charge_current_at(soc).tolist()
     assert [a.max_discharge_current_a for a in at] == bat.max_discharge_current_at(soc).tolist()
     assert bat.max_charge_current_at(0.55) == 50.0
+
+
+def test_the_deliverable_power_is_u_i_squared_over_four_r_i_and_nothing_more_is_delivered(hybrid):
+    """Battery.deliverable_power_w (the 'no gear' messages' figure): with the paper's resistance
+    the largest discharge power of eq. 2.10 is U_i^2 / (4 R_i) at the SoC; a little less has a
+    current, a little more has none."""
+    bat = hybrid.battery
+    for soc in (0.55, 0.6, 0.65):
+        u, r = float(bat.u_internal(soc)), float(bat.resistance(soc, False))
+        p = bat.deliverable_power_w(soc)
+        assert p == pytest.approx(-u * u / (4 * r), rel=1e-9)
+        assert np.isfinite(bat.current_from_power_a(soc, 0.999 * p)) and np.isnan(bat.current_from_power_a(soc, 1.001 * p))
