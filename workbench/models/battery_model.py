@@ -350,6 +350,17 @@ def soc_after(model, soc, current_a, step_s):
 
 
 @kernel
+def soc_after_pulse(at, model, soc, energy_j):
+    """The SoC after the pack gives ``energy_j`` [J] (negative: takes it) from its internal voltage
+    U_i of ``at`` (BatteryAt): a start's or a shift's pulse (workbench.models.transitions, TR.5),
+    the charge E / U_i through eq. 2.8 (the coulombic efficiency where it charges), the pulse's
+    own R_i losses neglected."""
+    if energy_j == 0.0:
+        return soc
+    return soc_after(model, soc, -energy_j / at.u_internal_v, 1.0)
+
+
+@kernel
 def most_soc_rate_per_s(model):
     """The fastest the SoC can change [1/s], up or down: the larger of :func:`soc_rate_per_s` at the
     pack's constant charge limit and (its magnitude) at its constant discharge limit (eq. 2.8)."""

@@ -49,6 +49,18 @@ class Problem:
     shared: dict = field(default_factory=dict, compare=False, repr=False)  # tables that do not depend on the resolution
 
     @property
+    def transitions(self):
+        """What a start or a shift costs at every step (workbench.models.transitions.TransitionEnergies):
+        zero with ``settings.transitions == "free"`` (the paper's assumption); computed once (kept in
+        ``shared``, which a coarser solve's ``dataclasses.replace`` carries along)."""
+        from ..models.transitions import slot_energies
+
+        key = ("transitions", self.settings.transitions)
+        if key not in self.shared:
+            self.shared[key] = slot_energies(self.windows, free=self.settings.transitions == "free")
+        return self.shared[key]
+
+    @property
     def soc_grid(self) -> np.ndarray:
         """The SoC levels soc_min + k delta_soc, k = 0..soc_levels, shape (soc_levels + 1,)."""
         s = self.settings

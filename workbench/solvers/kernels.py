@@ -20,7 +20,7 @@ import numpy as np
 from ..models.battery_model import (BatteryBlocks, battery_at, block_at, block_count, current_for_soc_change_a,
                                     current_from_power_a, current_within, level_steps_within, most_charge_current_a,
                                     most_discharge_current_a, most_discharge_within_limits_a, power_from_current_w,
-                                    power_within, soc_after, soc_change, soc_rate_per_s, within_limits)
+                                    power_within, soc_after, soc_after_pulse, soc_change, soc_rate_per_s, within_limits)
 from ..models.drive_model import (Electrics, battery_power_from_motor_w, engine_torque_from_split_nm,
                                   engine_torque_within_nm, motor_current_from_battery_a)
 from ..models.machine_model import co2_fuelled_g_per_s, motor_current_a, motor_torque_from_current_nm
@@ -831,124 +831,345 @@ def _landing(t, c, m, at, y, v_land, s, axis, model, current_range, drive, dt):
     return cost + v_land, te, ik, cost
 
 
+@kernel(inline=True)
+def _forward_candidates(t, s, at, slot, v_next, b_soc, b_value, axis, drive, fixed, fixed_choice, fixed_slot, model, dt,
+                        sublevels, scratch):
+    """The best decision of step t from SoC ``s`` (the pack ``at`` there) against V_{t+1} =
+    ``v_next`` with its boundary point (b_soc, b_value): (a) every continuous decision that lands
+    exactly on a level j, its battery current (s_j - s) Q / dt solved back to a motor torque
+    (eq. 2.6 inverted), against V_{t+1}(j); (b) every fixed decision, its exact current (eq.
+    2.10), against V_{t+1} interpolated; (c) landings 1/sublevels of a level apart around the best
+    level of the two best windows. Only the decisions of ``slot`` (2 column + engine running;
+    -1: all; ``fixed_slot`` (n, F) the fixed decisions'). ``scratch`` = (w_total, w_col, w_mode,
+    w_j, w_range). Returns (total, column, mode, motor torque, current, CO2); column -1: none."""
+    win = drive.win
+    soc_min, delta_soc = axis.first, axis.step
+    _, n_cols, n_modes = win.allowed.shape
+    x = v_next.shape[0]
+    w_total, w_col, w_mode, w_j, w_range = scratch
+    i_most_charge, i_most_discharge = most_charge_current_a(at), most_discharge_within_limits_a(at)
+    best = INF
+    b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
+    for f in range(fixed.count[t]):
+        if slot >= 0 and fixed_slot[t, f] != slot:
+            continue
+        ib = current_from_power_a(at, fixed.battery_power_w[t, f])
+        if not current_within(at, ib):
+            continue
+        s_next = soc_after(model, s, ib, dt)
+        total = fixed.cost_g[t, f] + _grid_value(v_next, soc_min, delta_soc, s_next, b_soc, b_value)
+        if total < best:
+            best = total
+            b_col, b_mode, b_te, b_i, b_cost = (fixed_choice.column[t, f], fixed_choice.mode[t, f],
+                                                fixed_choice.motor_torque_nm[t, f], ib, fixed.cost_g[t, f])
+    n_win = 0
+    for c in range(n_cols):
+        for m in range(n_modes):
+            if not win.allowed[t, c, m] or not CONTINUOUS_MODES[m]:
+                continue
+            if slot >= 0 and 2 * c + (1 if ENGINE_FUELLED[m] else 0) != slot:
+                continue
+            i_hi, i_lo = _window_currents(t, c, m, at, drive)
+            if np.isnan(i_lo):
+                continue
+            if np.isnan(i_hi) or i_hi < i_most_discharge:  # the window clipped to the pack's limits
+                i_hi = i_most_discharge
+            if i_lo > i_most_charge:
+                i_lo = i_most_charge
+            if i_hi > i_lo:
+                continue
+            # every level the window can land on (exact V)
+            y_lo = (soc_after(model, s, i_hi, dt) - soc_min) / delta_soc
+            y_hi = (soc_after(model, s, i_lo, dt) - soc_min) / delta_soc
+            j_first = max(int(np.ceil(y_lo - 1e-9)), 0)
+            j_last = min(int(np.floor(y_hi + 1e-9)), x - 1)
+            best_here = INF
+            j_best = -1
+            for j in range(j_first, j_last + 1):
+                if v_next[j] == INF:
+                    continue
+                total, te, ik, cost = _landing(t, c, m, at, float(j), v_next[j], s, axis, model, (i_hi, i_lo), drive, dt)
+                if total < best_here:
+                    best_here = total
+                    j_best = j
+                if total < best:
+                    best = total
+                    b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+            if j_best >= 0:
+                w_total[n_win], w_col[n_win], w_mode[n_win], w_j[n_win] = best_here, c, m, j_best
+                w_range[n_win, 0], w_range[n_win, 1], w_range[n_win, 2], w_range[n_win, 3] = i_hi, i_lo, y_lo, y_hi
+                n_win += 1
+    # between levels (V interpolated): every 1/sublevels of a level around the best level of
+    # the two best windows, the continuous optimum the levels alone cannot reach
+    for rank in range(min(2, n_win) if sublevels > 1 else 0):
+        k_win = 0
+        for w in range(1, n_win):
+            if w_total[w] < w_total[k_win]:
+                k_win = w
+        c, m, j_best = w_col[k_win], w_mode[k_win], w_j[k_win]
+        i_hi, i_lo, y_lo, y_hi = w_range[k_win, 0], w_range[k_win, 1], w_range[k_win, 2], w_range[k_win, 3]
+        w_total[k_win] = INF
+        for q_sub in range(-sublevels + 1, sublevels):
+            if q_sub == 0:
+                continue
+            y = j_best + q_sub / sublevels
+            if y < y_lo or y > y_hi:
+                continue
+            v_land = _grid_value(v_next, soc_min, delta_soc, soc_min + y * delta_soc, b_soc, b_value)
+            if v_land == INF:
+                continue
+            total, te, ik, cost = _landing(t, c, m, at, y, v_land, s, axis, model, (i_hi, i_lo), drive, dt)
+            if total < best:
+                best = total
+                b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+    return best, b_col, b_mode, b_te, b_i, b_cost
+
+
+@kernel
+def _forward_scratch(n_cols, n_modes):
+    """The scratch arrays of :func:`_forward_candidates` (per continuous window of a step)."""
+    return (np.empty(n_cols * n_modes), np.empty(n_cols * n_modes, np.int64), np.empty(n_cols * n_modes, np.int64),
+            np.empty(n_cols * n_modes, np.int64), np.empty((n_cols * n_modes, 4)))
+
+
+@kernel
+def _keep_choice(out, t, at, col, mode, te, ib, cost):
+    out.column[t] = col
+    out.mode[t] = mode
+    out.motor_torque_nm[t] = te
+    out.battery_current_a[t] = ib
+    out.battery_power_w[t] = power_from_current_w(at, ib)
+    out.cost_g[t] = cost
+
+
 @kernel
 def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt, sublevels, boundary, out):
     """Forward pass of the mixed method at the actual SoC, the pack as tabulated (``model``):
-    in every step the best of (a) every continuous decision that lands exactly on a level j, its
-    battery current (s_j - s) Q / dt solved back to a motor torque (eq. 2.6 inverted), against
-    V_{t+1}(j); (b) every fixed decision, its exact current (eq. 2.10), against V_{t+1} interpolated.
-    Writes ``out`` (Choice); returns the number of steps done (< n: no feasible decision)."""
-    win = drive.win
-    soc_min, delta_soc = axis.first, axis.step
-    n, n_cols, n_modes = win.allowed.shape
-    x = values.shape[1]
-    w_total = np.empty(n_cols * n_modes)       # per continuous window of the step: its best landing on a level
-    w_col = np.empty(n_cols * n_modes, np.int64)
-    w_mode = np.empty(n_cols * n_modes, np.int64)
-    w_j = np.empty(n_cols * n_modes, np.int64)
-    w_range = np.empty((n_cols * n_modes, 4))  # current and level-index range of the window
+    in every step the best decision of :func:`_forward_candidates` against V_{t+1}. Writes
+    ``out`` (Choice); returns the number of steps done (< n: no feasible decision)."""
+    n, n_cols, n_modes = drive.win.allowed.shape
+    scratch = _forward_scratch(n_cols, n_modes)
+    no_slot = np.zeros((1, 1), np.int64)
     s = soc_start
     out.soc[0] = s
     for t in range(n):
         at = battery_at(model, s)
-        i_most_charge, i_most_discharge = most_charge_current_a(at), most_discharge_within_limits_a(at)
-        v_next = values[t + 1]
-        best = INF
-        b_col, b_mode, b_te, b_i, b_cost = -1, -1, 0.0, 0.0, 0.0
-        for f in range(fixed.count[t]):
-            ib = current_from_power_a(at, fixed.battery_power_w[t, f])
-            if not current_within(at, ib):
-                continue
-            s_next = soc_after(model, s, ib, dt)
-            total = fixed.cost_g[t, f] + _grid_value(v_next, soc_min, delta_soc, s_next, boundary.soc_lo[t + 1],
-                                                     boundary.value_lo[t + 1])
-            if total < best:
-                best = total
-                b_col, b_mode, b_te, b_i, b_cost = (fixed_choice.column[t, f], fixed_choice.mode[t, f],
-                                                    fixed_choice.motor_torque_nm[t, f], ib, fixed.cost_g[t, f])
-        n_win = 0
-        for c in range(n_cols):
-            for m in range(n_modes):
-                if not win.allowed[t, c, m] or not CONTINUOUS_MODES[m]:
-                    continue
-                i_hi, i_lo = _window_currents(t, c, m, at, drive)
-                if np.isnan(i_lo):
-                    continue
-                if np.isnan(i_hi) or i_hi < i_most_discharge:  # the window clipped to the pack's limits
-                    i_hi = i_most_discharge
-                if i_lo > i_most_charge:
-                    i_lo = i_most_charge
-                if i_hi > i_lo:
-                    continue
-                # every level the window can land on (exact V)
-                y_lo = (soc_after(model, s, i_hi, dt) - soc_min) / delta_soc
-                y_hi = (soc_after(model, s, i_lo, dt) - soc_min) / delta_soc
-                j_first = max(int(np.ceil(y_lo - 1e-9)), 0)
-                j_last = min(int(np.floor(y_hi + 1e-9)), x - 1)
-                best_here = INF
-                j_best = -1
-                for j in range(j_first, j_last + 1):
-                    if v_next[j] == INF:
-                        continue
-                    total, te, ik, cost = _landing(t, c, m, at, float(j), v_next[j], s, axis, model, (i_hi, i_lo), drive, dt)
-                    if total < best_here:
-                        best_here = total
-                        j_best = j
-                    if total < best:
-                        best = total
-                        b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
-                if j_best >= 0:
-                    w_total[n_win], w_col[n_win], w_mode[n_win], w_j[n_win] = best_here, c, m, j_best
-                    w_range[n_win, 0], w_range[n_win, 1], w_range[n_win, 2], w_range[n_win, 3] = i_hi, i_lo, y_lo, y_hi
-                    n_win += 1
-        # between levels (V interpolated): every 1/sublevels of a level around the best level of
-        # the two best windows, the continuous optimum the levels alone cannot reach
-        for rank in range(min(2, n_win) if sublevels > 1 else 0):
-            k_win = 0
-            for w in range(1, n_win):
-                if w_total[w] < w_total[k_win]:
-                    k_win = w
-            c, m, j_best = w_col[k_win], w_mode[k_win], w_j[k_win]
-            i_hi, i_lo, y_lo, y_hi = w_range[k_win, 0], w_range[k_win, 1], w_range[k_win, 2], w_range[k_win, 3]
-            w_total[k_win] = INF
-            for q_sub in range(-sublevels + 1, sublevels):
-                if q_sub == 0:
-                    continue
-                y = j_best + q_sub / sublevels
-                if y < y_lo or y > y_hi:
-                    continue
-                v_land = _grid_value(v_next, soc_min, delta_soc, soc_min + y * delta_soc, boundary.soc_lo[t + 1],
-                                     boundary.value_lo[t + 1])
-                if v_land == INF:
-                    continue
-                total, te, ik, cost = _landing(t, c, m, at, y, v_land, s, axis, model, (i_hi, i_lo), drive, dt)
-                if total < best:
-                    best = total
-                    b_col, b_mode, b_te, b_i, b_cost = c, m, te, ik, cost
+        best, b_col, b_mode, b_te, b_i, b_cost = _forward_candidates(
+            t, s, at, -1, values[t + 1], boundary.soc_lo[t + 1], boundary.value_lo[t + 1], axis, drive, fixed,
+            fixed_choice, no_slot, model, dt, sublevels, scratch)
         if b_col < 0:
             return t
-        out.column[t] = b_col
-        out.mode[t] = b_mode
-        out.motor_torque_nm[t] = b_te
-        out.battery_current_a[t] = b_i
-        out.battery_power_w[t] = power_from_current_w(at, b_i)
-        out.cost_g[t] = b_cost
+        _keep_choice(out, t, at, b_col, b_mode, b_te, b_i, b_cost)
         s = soc_after(model, s, b_i, dt)
         out.soc[t + 1] = s
     return n
 
 
+# =============================================================================================
+# The mixed method with the previous slot as a state: starts and shifts priced (issue 26)
+# =============================================================================================
+class Slots(NamedTuple):
+    """The mixed method's decisions by slot (2 column + engine running; S = 2 (G + 1)) and what a
+    change of slot costs (workbench.models.transitions)."""
+
+    pulse_j: np.ndarray          # (n, S, S) the battery's energy from slot p (step t-1) to s (step t), TR.4
+    allowed: np.ndarray          # (n, S) bool: some decision of step t is in the slot
+    fixed_slot: np.ndarray       # (n, F) int64: the slot of each fixed (and extreme) decision
+    boundary_value: np.ndarray   # (n+1, S): V on the boundary line for each slot (NaN: no boundary point)
+    initial: int                 # the slot before the first step
+
+
 @kernel
-def replay_soc(soc_start, battery_power_w, model, dt, soc, current):
-    """The SoC a sequence of battery terminal powers gives in the continuous model: eq. 2.10 from
-    the pack at the SoC reached so far (``model``, as tabulated), eq. 2.8 with the coulombic
-    efficiency on charge. Writes soc (n+1,) and current (n,); returns the first step that breaks
-    a current limit or the pack's maximum power (n if none)."""
+def _slot_of_boundary(t, controls, drive, boundary, fixed_slot):
+    """The slot of the boundary line's deciding decision of step t (-1: none)."""
+    c_max = boundary.control[t]
+    if c_max < 0:
+        return -1
+    nc = controls.cost_g.shape[1]
+    if c_max >= nc:
+        n_modes = drive.win.allowed.shape[2]
+        c, m = (c_max - nc) // n_modes, (c_max - nc) % n_modes
+        return 2 * c + (1 if ENGINE_FUELLED[m] else 0)
+    return fixed_slot[t, c_max]
+
+
+@kernel
+def _slot_boundary_values(t, controls, drive, model, dt, v_next, slots, boundary, axis):
+    """The boundary point's value of step t for every slot: the deciding decision's cost and
+    V_{t+1} of its slot where it lands, for the slots that move into it without a pulse (the
+    others start lower than the boundary: no boundary point, NaN). Returns the deciding slot."""
+    ns = slots.allowed.shape[1]
+    for p in range(ns):
+        slots.boundary_value[t, p] = np.nan
+    sb = _slot_of_boundary(t, controls, drive, boundary, slots.fixed_slot)
+    if sb < 0:
+        return -1
+    s_b = boundary.soc_lo[t]
+    ib, cost = _boundary_decision(t, s_b, boundary.control[t], controls, drive, model, dt)
+    s_land = soc_after(model, s_b, ib, dt)
+    value = cost + _grid_value(v_next[sb], axis.first, axis.step, max(s_land, boundary.soc_lo[t + 1]),
+                               boundary.soc_lo[t + 1], slots.boundary_value[t + 1, sb])
+    for p in range(ns):
+        if slots.pulse_j[t, p, sb] == 0.0:
+            slots.boundary_value[t, p] = value
+    return sb
+
+
+@kernel
+def _slot_values(t, i_first, i_end, steps, fixed, slots, v_next, q, axis, boundary):
+    """Q_t(s, i): the least cost of step t from level i over the decisions in slot s, with V_{t+1}
+    of slot s where each lands (the mixed recursion of :func:`_mixed_states`, one minimum per
+    slot). q (S, X) is written for the levels i_first..i_end-1."""
+    nf = fixed.count[t]
+    ns, x = q.shape
+    cost, k_span, block_of_level, k_lo, substeps = steps.cost, steps.k_span, steps.block_of_level, steps.k_lo, steps.substeps
+    limits = steps.limits
+    s0, ds = axis.first, axis.step
+    b_soc = boundary.soc_lo[t + 1]
+    evaluated = 0
+    for i in range(i_first, i_end):
+        for sp in range(ns):
+            q[sp, i] = INF
+        if s0 + i * ds < boundary.soc_lo[t] - 1e-12:  # below the boundary line: the end cannot be met
+            continue
+        b = block_of_level[i]
+        base = i * substeps + k_lo
+        kk_first = max(k_span[t, b, 0], -base, limits.k_min[i] - k_lo)
+        kk_end = min(k_span[t, b, 1], (x - 1) * substeps - base + 1, limits.k_max[i] - k_lo + 1)
+        for kk in range(kk_first, kk_end):
+            y = base + kk
+            for sp in range(ns):
+                c = cost[t, b, kk, sp]
+                if c == INF:
+                    continue
+                evaluated += 1
+                if y % substeps == 0:
+                    total = c + v_next[sp, y // substeps]
+                else:
+                    total = c + _grid_value(v_next[sp], s0, ds, s0 + y / substeps * ds, b_soc,
+                                            slots.boundary_value[t + 1, sp])
+                if total < q[sp, i]:
+                    q[sp, i] = total
+        for f in range(nf):
+            dx = fixed.level_step[t, b, f]
+            if np.isnan(dx) or dx < limits.x_min[i] or dx > limits.x_max[i]:
+                continue
+            sp = slots.fixed_slot[t, f]
+            evaluated += 1
+            total = fixed.cost_g[t, f] + _grid_value(v_next[sp], s0, ds, s0 + (i + dx) * ds, b_soc,
+                                                     slots.boundary_value[t + 1, sp])
+            if total < q[sp, i]:
+                q[sp, i] = total
+    return evaluated
+
+
+@kernel
+def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, blocks, dt, axis, boundary, band, t_start,
+                         t_end):
+    """Backward recursion of the mixed method on (slot of the step before, SoC level):
+    V_t(p, i) = min_s Q_t(s, SoC_i after the pulse of p -> s), Q_t(s, .) the least cost over the
+    decisions of slot s (:func:`_slot_values`), the pulse (TR.5: the battery gives the start's or
+    shift's energy at the start of the step, at the block's U_i) moving the SoC off the level, where
+    Q is interpolated (with the boundary point where the deciding slot is reached without one).
+    ``values`` (n+1, S, X) holds V_{t_end} on entry and V_t for t_start <= t < t_end on return;
+    only the slots allowed at step t-1 are computed (the others are inf: no decision leads there).
+    Returns the transitions evaluated."""
+    ns, x = values.shape[1], values.shape[2]
+    n_blk = block_count(blocks)
+    q = np.empty((ns, x))
+    now = np.empty(ns, np.int64)
+    dy = np.empty((ns, n_blk))
+    s0, ds = axis.first, axis.step
+    evaluated = 0
+    for t in range(t_end - 1, t_start - 1, -1):
+        i0, i1 = band.first[t], band.end[t]
+        for sp in range(ns):
+            for i in range(x):
+                q[sp, i] = INF
+        sb = _slot_boundary_values(t, extremes, drive, model, dt, values[t + 1], slots, boundary, axis)
+        q_boundary = np.nan if sb < 0 else slots.boundary_value[t, sb]
+        evaluated += _slot_values(t, i0, i1, steps, fixed, slots, values[t + 1], q, axis, boundary)
+        # the slots of step t and the pulse of every change into them in levels, per voltage block (TR.5)
+        n_now = 0
+        for sp in range(ns):
+            if slots.allowed[t, sp]:
+                now[n_now] = sp
+                n_now += 1
+        for p in range(ns):
+            for i in range(x):
+                values[t, p, i] = INF
+            if (t > 0 and not slots.allowed[t - 1, p]) or (t == 0 and p != slots.initial):
+                continue
+            for r in range(n_now):
+                e = slots.pulse_j[t, p, now[r]]
+                for b in range(n_blk):
+                    dy[r, b] = 0.0 if e == 0.0 else (soc_after_pulse(block_at(blocks, b), model, s0, e) - s0) / ds
+            for i in range(i0, i1):
+                b = steps.block_of_level[i]
+                best = INF
+                for r in range(n_now):
+                    sp = now[r]
+                    if dy[r, b] == 0.0:
+                        v = q[sp, i]
+                    else:
+                        v = _grid_value(q[sp], s0, ds, s0 + (i + dy[r, b]) * ds, boundary.soc_lo[t],
+                                        q_boundary if sp == sb else np.nan)
+                    if v < best:
+                        best = v
+                values[t, p, i] = best
+    return evaluated
+
+
+@kernel
+def mixed_forward_slots(soc_start, axis, values, drive, fixed, fixed_choice, slots, model, dt, sublevels, boundary, out):
+    """Forward pass of the mixed method with the previous slot (:func:`mixed_backward_slots`): in
+    every step, for every slot s the step allows, the pack first gives the pulse of the change
+    from the slot before (TR.5, at the actual SoC), then the best decision of slot s
+    (:func:`_forward_candidates`) against V_{t+1}(s, .). Writes ``out``; returns the steps done."""
+    n, n_cols, n_modes = drive.win.allowed.shape
+    ns = values.shape[1]
+    scratch = _forward_scratch(n_cols, n_modes)
+    s = soc_start
+    p = slots.initial
+    out.soc[0] = s
+    for t in range(n):
+        best = INF
+        b_col, b_mode, b_te, b_i, b_cost, b_from = -1, -1, 0.0, 0.0, 0.0, s
+        at_now = battery_at(model, s)
+        for sp in range(ns):
+            if not slots.allowed[t, sp]:
+                continue
+            s_e = soc_after_pulse(at_now, model, s, slots.pulse_j[t, p, sp])
+            at = battery_at(model, s_e)
+            total, col, mode, te, ib, cost = _forward_candidates(
+                t, s_e, at, sp, values[t + 1, sp], boundary.soc_lo[t + 1], slots.boundary_value[t + 1, sp], axis, drive,
+                fixed, fixed_choice, slots.fixed_slot, model, dt, sublevels, scratch)
+            if col >= 0 and total < best:
+                best = total
+                b_col, b_mode, b_te, b_i, b_cost, b_from = col, mode, te, ib, cost, s_e
+        if b_col < 0:
+            return t
+        _keep_choice(out, t, battery_at(model, b_from), b_col, b_mode, b_te, b_i, b_cost)
+        s = soc_after(model, b_from, b_i, dt)
+        p = 2 * b_col + (1 if ENGINE_FUELLED[b_mode] else 0)
+        out.soc[t + 1] = s
+    return n
+
+
+@kernel
+def replay_soc(soc_start, battery_power_w, pulse_j, model, dt, soc, current):
+    """The SoC a sequence of battery terminal powers gives in the continuous model: at the start
+    of each step the pack first gives the step's start or shift pulse ``pulse_j`` [J]
+    (workbench.models.transitions, TR.5: :func:`soc_after_pulse`; zeros for free transitions),
+    then eq. 2.10 from the pack at the SoC reached so far (``model``, as tabulated), eq. 2.8 with
+    the coulombic efficiency on charge. Writes soc (n+1,) and current (n,); returns the first step
+    that breaks a current limit or the pack's maximum power (n if none)."""
     n = battery_power_w.shape[0]
     s = soc_start
     soc[0] = s
     first_bad = n
     for t in range(n):
+        s = soc_after_pulse(battery_at(model, s), model, s, pulse_j[t])
         at = battery_at(model, s)
         ib = current_from_power_a(at, battery_power_w[t])
         if not current_within(at, ib):

@@ -33,6 +33,7 @@ from . import kernels
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, kernel_drive, level_steps, stage_tables
+from ..models.transitions import slot_of
 
 @dataclass
 class CostToGo:
@@ -116,6 +117,8 @@ class StageTablesOfProblem:
     stage_evaluations: int
     drive: object             # kernels.Drive: the windows (clipped to the charge limits on the boundary line)
     limits: object            # kernels.LevelLimits: the current limits of every level
+    blocks: object = None     # BatteryBlocks: the pack in each voltage block
+    slots: int = 1            # 1: the cheapest decision per level step; S: the cheapest per slot (cost (n, B, K, S))
 
     def undriveable_steps(self) -> np.ndarray:
         """(n,) True where no decision of the step is feasible from any SoC level."""
@@ -249,7 +252,7 @@ class MixedSolver(Solver):
         "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
     )
 
-    def tables(self, problem: Problem, say=None) -> "StageTablesOfProblem":
+    def tables(self, problem: Problem, say=None, slots: int = 1) -> "StageTablesOfProblem":
         """Everything the backward recursion reads that does not depend on the end condition: the
         stage costs of the continuous decisions and the fixed decisions of every step, per voltage
         block (and the extreme decisions the boundary line follows). Computed once per problem; a
@@ -267,17 +270,18 @@ class MixedSolver(Solver):
         sub = kernels.LevelSteps(R * levels.k_lo, R * levels.k_hi, levels.discharge_current_a / R, levels.charge_current_a / R)
         blocks, limits = level_limits(bat, soc_grid, block_of_level, blocks, sub, levels)
         B, K = int(block_of_level[-1]) + 1, sub.k_hi - sub.k_lo + 1
-        check_table_memory(problem, n * B * K * 20 + (n + 1) * x * 8, "the stage costs and the stored cost-to-go")
+        check_table_memory(problem, (n * B * K * 20 + (n + 1) * x * 8) * slots, "the stage costs and the stored cost-to-go")
         t0 = time.perf_counter()
-        stage, n_eval = stage_tables(problem, blocks, sub, 1, False)
+        stage, n_eval = stage_tables(problem, blocks, sub, slots, False)
         fixed, f_column, f_mode, f_torque = fixed_decisions(problem, blocks, levels)
         say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in "
             f"{time.perf_counter() - t0:.2f} s")
         valid, _, _, _, power, fixed_cost = win.extreme_decisions
-        cost = stage.cost_g[..., 0]
-        return StageTablesOfProblem(block_of_level, sub, cost, finite_span(cost), fixed, f_column, f_mode, f_torque,
+        cost = stage.cost_g[..., 0] if slots == 1 else stage.cost_g
+        span = finite_span(cost if slots == 1 else cost.min(axis=3))
+        return StageTablesOfProblem(block_of_level, sub, cost, span, fixed, f_column, f_mode, f_torque,
                                     kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval),
-                                    kernel_drive(problem), limits)
+                                    kernel_drive(problem), limits, blocks, slots)
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
                  start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
@@ -339,6 +343,8 @@ class MixedSolver(Solver):
                         tb.f_mode[part], tb.f_torque[part], tb.battery, target, evaluated, tb.stage_evaluations)
 
     def solve(self, problem: Problem, say) -> Trajectory:
+        if problem.settings.transitions != "free":
+            return self.solve_with_slots(problem, say)
         settings, req = problem.settings, problem.required
         n = req.n_steps
         soc_grid = problem.soc_grid
@@ -366,6 +372,83 @@ class MixedSolver(Solver):
                   "level_steps_per_time_step": K, "voltage_blocks": B, "fixed_decisions": int(fixed.count.sum()),
                   "backward_value_g": float(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc),
                                                                 s_start, boundary.soc_lo[0], boundary.value_lo[0]))}
+        return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
+                          battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
+                          co2_g=out.cost_g, objective_g=float(out.cost_g.sum()), counts=counts)
+
+    # ---- starts and shifts priced by physics (issue 26): the slot of the step before as a state ----
+    def backward_with_slots(self, problem: Problem, say=None):
+        """The backward pass on (slot of the step before, SoC level): kernels.mixed_backward_slots.
+        Returns (values (n+1, S, X), boundary, slots (kernels.Slots), tables)."""
+        say = say or (lambda line: None)
+        req = problem.required
+        n = req.n_steps
+        soc_grid = problem.soc_grid
+        x = len(soc_grid)
+        energies = problem.transitions
+        S = energies.n_slots
+        tb = self.tables(problem, say, slots=S)
+        levels_of_block = np.bincount(tb.block_of_level, minlength=tb.cost.shape[1])
+        transitions = float(((tb.span[..., 1] - tb.span[..., 0]) * levels_of_block).sum() * S / 2
+                            + tb.fixed.count.sum() * x + n * x * S * S / 4)
+        check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion (with starts and shifts)", say)
+        t1 = time.perf_counter()
+        valid, column, mode = problem.windows.extreme_decisions[:3]
+        fixed_slot = np.ascontiguousarray(slot_of(column, mode), dtype=np.int64)
+        allowed = np.zeros((n, S), bool)
+        for f in range(valid.shape[1]):
+            allowed[np.arange(n)[valid[:, f]], fixed_slot[valid[:, f], f]] = True
+        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j), allowed, fixed_slot, np.full((n + 1, S), np.nan),
+                              int(energies.initial_slot))
+        values = np.empty((n + 1, S, x))
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
+        target = final_target(problem)
+        end_soc = soc_grid[0] if target is None else max(target, soc_grid[0])
+        values[n] = final_values(problem, soc_grid)[None, :]
+        boundary.value_lo[n] = 0.0 if end_soc > soc_grid[0] else np.nan
+        slots.boundary_value[n] = boundary.value_lo[n]
+        boundary.soc_lo[n] = end_soc
+        kernels.boundary_line(tb.extremes, tb.drive, tb.battery, req.step_s, boundary, float(soc_grid[0]),
+                              float(soc_grid[-1]))
+        first, last = reach_band(tb.battery, req.step_s, x, n, soc_grid, float(problem.settings.delta_soc), None)
+        steps = kernels.ContinuousSteps(tb.cost, tb.span, tb.block_of_level, tb.sub.k_lo, self.substeps, tb.limits)
+        axis = kernels.SocAxis(float(soc_grid[0]), float(problem.settings.delta_soc))
+        evaluated = 0
+        for t_start, t_end in backward_chunks(problem, say):
+            evaluated += kernels.mixed_backward_slots(steps, tb.fixed, slots, values, tb.extremes, tb.drive, tb.battery,
+                                                      tb.blocks, req.step_s, axis, boundary, kernels.Band(first, last),
+                                                      t_start, t_end)
+        say(f"backward recursion (the slot of the step before as a state: {S} slots): {evaluated:,} transitions in "
+            f"{time.perf_counter() - t1:.2f} s")
+        return values, boundary, slots, tb, evaluated
+
+    def solve_with_slots(self, problem: Problem, say) -> Trajectory:
+        """:meth:`solve` with starts and shifts priced (settings.transitions "physics")."""
+        settings, req = problem.settings, problem.required
+        n = req.n_steps
+        soc_grid = problem.soc_grid
+        values, boundary, slots, tb, evaluated = self.backward_with_slots(problem, say)
+        s_start = float(settings.initial_soc)
+        axis = kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc))
+        v0 = kernels._grid_value(values[0, slots.initial], axis.first, axis.step, s_start, boundary.soc_lo[0],
+                                 slots.boundary_value[0, slots.initial])
+        if not np.isfinite(v0):
+            raise_dead_step(problem, np.nonzero(undriveable_steps(tb.cost.min(axis=3), tb.fixed))[0])
+            raise_unreachable_window(problem, s_start)
+            raise_unreachable_end(problem, np.isfinite(values.min(axis=1)), s_start, final_target(problem))
+        out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
+                             np.empty(n + 1))
+        done = kernels.mixed_forward_slots(s_start, axis, values, tb.drive, tb.fixed,
+                                           kernels.FixedChoices(tb.f_column, tb.f_mode, tb.f_torque), slots, tb.battery,
+                                           req.step_s, self.sublevels, boundary, out)
+        if done < n:
+            raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible decision at step {done} "
+                                  f"(t = {req.time_s[done]:g} s, SoC {out.soc[done]:.5f}) although the backward pass "
+                                  f"did; refine the SoC levels", step=done)
+        counts = {"stage_evaluations": int(tb.stage_evaluations), "transitions_evaluated": int(evaluated),
+                  "level_steps_per_time_step": tb.cost.shape[2], "voltage_blocks": tb.cost.shape[1],
+                  "fixed_decisions": int(tb.fixed.count.sum()), "slots": int(slots.allowed.shape[1]),
+                  "backward_value_g": float(v0)}
         return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
                           battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
                           co2_g=out.cost_g, objective_g=float(out.cost_g.sum()), counts=counts)

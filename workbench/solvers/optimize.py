@@ -16,6 +16,7 @@ from ..models.conventional import vehicle_reference
 from ..models.cycle import DriveCycle
 from ..models.longitudinal import check_driveable, required_torques
 from ..models.powertrain import prescribe_gears, windows
+from ..models.transitions import count_transitions
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle, ensure_valid
 from ..units import KM_PER_M
 from . import jit, kernels, resolution
@@ -435,7 +436,8 @@ def replay_decisions(problem: Problem, result: OptimizationResult) -> dict:
     bat = problem.vehicle.battery
     soc = np.empty(n + 1)
     current = np.empty(n)
-    first_bad = kernels.replay_soc(float(result.soc[0]), power, bat.model, dt, soc, current)
+    pulse = count_transitions(problem.transitions, column, result.mode).battery_j  # TR.4, TR.5
+    first_bad = kernels.replay_soc(float(result.soc[0]), power, pulse, bat.model, dt, soc, current)
     co2 = win.co2_rate_g_per_s(rows, column, result.mode, result.motor_torque_nm)
     return {"soc": soc, "battery_current_a": current, "co2_g_per_s": co2, "co2_g": float(co2.sum() * dt),
             "distance_m": problem.required.distance_m, "first_limit_broken": None if first_bad == n else int(first_bad)}

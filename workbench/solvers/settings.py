@@ -85,6 +85,10 @@ class Settings:
         (:data:`workbench.models.longitudinal.KINEMATICS`): "mean" or "forward".
     prescribed_gears : bool
         Hold the cycle's gear column: the DP chooses only the mode and the motor torque.
+    transitions : str
+        What engine starts and gear shifts cost (:mod:`workbench.models.transitions`): "physics"
+        (the energy to spin the engine up and to bring the gearbox input to its new speed, given
+        by the motor from the battery) or "free" (the paper's assumption).
 
     Notes
     -----
@@ -110,6 +114,7 @@ class Settings:
     error_estimate: bool = True     # solve twice and four times coarser too: the discretisation error estimate
     kinematics: str = "mean"        # stage kinematics (models.longitudinal.KINEMATICS): "mean" or "forward"
     prescribed_gears: bool = False  # hold the cycle's gear column: the DP chooses only mode and motor torque
+    transitions: str = "physics"    # starts and shifts: "physics" (models.transitions) or "free" (the paper)
 
     @property
     def is_augmented(self) -> bool:
@@ -154,6 +159,10 @@ class Settings:
 
         if self.kinematics not in KINEMATICS:
             raise InputError("settings", "kinematics", f"{self.kinematics!r} is not one of {list(KINEMATICS)}")
+        from ..models.transitions import TRANSITIONS
+
+        if not isinstance(self.transitions, str) or self.transitions not in TRANSITIONS:
+            raise InputError("settings", "transitions", f"{self.transitions!r} is not one of {list(TRANSITIONS)}")
 
     def validate(self):
         """Check the settings as a whole (after :meth:`check_types`): a positive step, a SoC window
