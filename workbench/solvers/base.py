@@ -165,6 +165,8 @@ class Solver:
     name = "solver"
     label = "solver"
     supports_driveability = False
+    #: what its model can price of starts and shifts (workbench.models.transitions), the first its default
+    transitions = ("physics", "free")
     assumptions: tuple = ()
     #: state transitions a second the time guard (:func:`check_work`) assumes, low on purpose (a
     #: third to a tenth of what a 2-core machine does), so that its estimate is an upper figure;

@@ -212,6 +212,9 @@ class ExactSolver(Solver):
     name = "exact"
     label = "exact levels (the paper's method)"
     supports_driveability = True
+    # the paper's method lands every transition on a level; a start's or a shift's pulse moves the
+    # SoC by a fraction of levels (TR.5), which its levels cannot hold: starts and shifts free, as in the paper
+    transitions = ("free",)
     work_rate_per_s = 100e6
     final_soc_tolerance_levels = 0.5  # it rounds to levels: half a level
     compiled_kernels = ("exact_stage_costs", "backward", "replay_soc")

@@ -15,6 +15,8 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import CONTINUOUS_MODES, Mode
 from . import kernels
+from ..models.battery_model import battery_at, soc_after_pulse
+from ..models.transitions import count_transitions, slot_of
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
 
@@ -107,6 +109,8 @@ class GridSolver(Solver):
         return replace(settings, torque_points=2 * settings.torque_points - 1)
 
     def solve(self, problem: Problem, say) -> Trajectory:
+        if problem.settings.transitions != "free":
+            return self.solve_with_slots(problem, say)
         bat = problem.vehicle.battery
         req, settings = problem.required, problem.settings
         dt = req.step_s
@@ -147,3 +151,75 @@ class GridSolver(Solver):
                           battery_current_a=bat.current_from_power_a(soc_path[:-1], p), battery_power_w=p, soc=soc_path,
                           co2_g=co2, objective_g=float(co2.sum()),
                           counts={"state_control_evaluations": int(evaluated), "controls_per_step": C})
+
+    def solve_with_slots(self, problem: Problem, say) -> Trajectory:
+        """:meth:`solve` with starts and shifts priced (settings.transitions "physics"): the slot of
+        the step before as a state (kernels.grid_backward_slots, grid_forward_slots)."""
+        bat = problem.vehicle.battery
+        req, settings = problem.required, problem.settings
+        dt = req.step_s
+        soc_grid = problem.soc_grid
+        x = len(soc_grid)
+        controls, column, mode, te = grid_controls(problem)
+        n, C = controls.cost_g.shape
+        slots = control_slots(problem, controls, column, mode)
+        S = slots.allowed.shape[1]
+        check_table_memory(problem, (n + 1) * x * S * 8, "the stored cost-to-go")
+        check_work(problem, float(controls.valid.sum()) * x + n * x * S * S / 4,
+                   f"{problem.cycle.name}: the backward recursion (with starts and shifts)", say, "grid")
+        values = np.empty((n + 1, S, x))
+        target = final_target(problem)
+        end = soc_grid[0] if target is None else max(target, soc_grid[0])
+        values[n] = final_values(problem, soc_grid)[None, :]
+        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
+        boundary.soc_lo[n] = end
+        boundary.value_lo[n] = 0.0 if end > soc_grid[0] else np.nan
+        slots.boundary_value[n] = boundary.value_lo[n]
+        model = bat.model
+        t0 = time.perf_counter()
+        evaluated = 0
+        for t_start, t_end in backward_chunks(problem, say):
+            evaluated += kernels.grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, t_start, t_end)
+        say(f"backward recursion (the slot of the step before as a state: {S} slots): {evaluated:,} state x control "
+            f"evaluations in {time.perf_counter() - t0:.2f} s")
+        s_start = float(settings.initial_soc)
+        if not np.isfinite(kernels._grid_value(values[0, slots.initial], float(soc_grid[0]), float(settings.delta_soc),
+                                               s_start, boundary.soc_lo[0], slots.boundary_value[0, slots.initial])):
+            raise_dead_step(problem, dead_grid_steps(problem, controls))
+            raise_unreachable_window(problem, s_start)
+            diagnose_grid(problem, boundary, s_start, target)
+        choice = np.empty(n, np.int64)
+        soc_path = np.empty(n + 1)
+        done = kernels.grid_forward_slots(s_start, controls, slots, soc_grid, model, dt, values, boundary, choice, soc_path)
+        if done < n:
+            raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
+                                  f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)
+        rows = np.arange(n)
+        p = controls.battery_power_w[rows, choice]
+        co2 = controls.cost_g[rows, choice]
+        col, mo = column[rows, choice], mode[rows, choice]
+        pulse = count_transitions(problem.transitions, col, mo).battery_j
+        soc_from = np.array([soc_after_pulse_at(bat, soc_path[t], pulse[t]) for t in range(n)])
+        return Trajectory(column=col, mode=mo, motor_torque_nm=te[rows, choice],
+                          battery_current_a=bat.current_from_power_a(soc_from, p), battery_power_w=p, soc=soc_path,
+                          co2_g=co2, objective_g=float(co2.sum()),
+                          counts={"state_control_evaluations": int(evaluated), "controls_per_step": C, "slots": S})
+
+
+def control_slots(problem: Problem, controls, column, mode) -> "kernels.Slots":
+    """kernels.Slots of the grid's controls: each control's slot (workbench.models.transitions),
+    the slots each step allows, the pulses of the problem's transitions."""
+    energies = problem.transitions
+    n, S = controls.cost_g.shape[0], energies.n_slots
+    slot = np.ascontiguousarray(slot_of(column, mode), dtype=np.int64)
+    allowed = np.zeros((n, S), bool)
+    rows, cols = np.nonzero(controls.valid)
+    allowed[rows, slot[rows, cols]] = True
+    return kernels.Slots(np.ascontiguousarray(energies.battery_j), allowed, slot, np.full((n + 1, S), np.nan),
+                         int(energies.initial_slot))
+
+
+def soc_after_pulse_at(battery, soc: float, energy_j: float) -> float:
+    """The SoC after a start's or shift's pulse from ``soc`` (TR.5: battery_model.soc_after_pulse)."""
+    model = battery.model
+    return float(soc_after_pulse(battery_at(model, float(soc)), model, float(soc), float(energy_j)))

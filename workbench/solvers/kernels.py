@@ -361,9 +361,10 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
 
 
 @kernel
-def _grid_best(t, soc, controls, model, dt, v_next, axis, b_soc, b_value):
+def _grid_best(t, soc, controls, model, dt, v_next, axis, b_soc, b_value, slot=-1, control_slot=None):
     """The cheapest control of step t from ``soc`` against V_{t+1} (with the boundary point):
-    (total, control, evaluations); (inf, -1, n) if none is feasible."""
+    (total, control, evaluations); (inf, -1, n) if none is feasible. ``slot`` >= 0: only the
+    controls of that slot (``control_slot`` (n, C) int64, workbench.models.transitions; None: all)."""
     at = battery_at(model, soc)
     nc = controls.cost_g.shape[1]
     best = INF
@@ -372,6 +373,9 @@ def _grid_best(t, soc, controls, model, dt, v_next, axis, b_soc, b_value):
     for c in range(nc):
         if not controls.valid[t, c]:
             continue
+        if control_slot is not None:
+            if control_slot[t, c] != slot:
+                continue
         ib = current_from_power_a(at, controls.battery_power_w[t, c])
         if not current_within(at, ib):
             continue
@@ -569,6 +573,110 @@ def grid_forward(soc_start, controls, soc_grid, model, dt, values, boundary, cho
         ib = current_from_power_a(battery_at(model, soc), controls.battery_power_w[t, best_c])
         soc = soc_after(model, soc, ib, dt)
         soc_path[t + 1] = soc
+    return n
+
+
+@kernel
+def _grid_slot_values(t, soc, controls, control_slot, model, dt, v_next, axis, b_soc, b_values, q, i):
+    """Q_t(s, i) of the grid method for every slot s at once: the cheapest control of each slot
+    from ``soc`` against V_{t+1} of its slot (v_next (S, X), b_values (S,) the boundary points).
+    Writes q[:, i]; returns the evaluations."""
+    at = battery_at(model, soc)
+    nc = controls.cost_g.shape[1]
+    for sp in range(q.shape[0]):
+        q[sp, i] = INF
+    n_eval = 0
+    for c in range(nc):
+        if not controls.valid[t, c]:
+            continue
+        ib = current_from_power_a(at, controls.battery_power_w[t, c])
+        if not current_within(at, ib):
+            continue
+        n_eval += 1
+        sp = control_slot[t, c]
+        vv = _grid_value(v_next[sp], axis.first, axis.step, soc_after(model, soc, ib, dt), b_soc, b_values[sp])
+        if vv == INF:
+            continue
+        total = controls.cost_g[t, c] + vv
+        if total < q[sp, i]:
+            q[sp, i] = total
+    return n_eval
+
+
+@kernel
+def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, t_start, t_end):
+    """:func:`grid_backward` on (slot of the step before, SoC): V_t(p, i) = min_s Q_t(s, SoC_i
+    after the pulse of p -> s) (TR.5 at the node's U_i), Q of each slot from
+    :func:`_grid_slot_values`, interpolated off the nodes (with the boundary point for the slots
+    the boundary's deciding control is reached without a pulse: :func:`_slot_boundary_values`).
+    ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
+    ns, x = values.shape[1], values.shape[2]
+    axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
+    q = np.empty((ns, x))
+    evaluated = 0
+    for t in range(t_end - 1, t_start - 1, -1):
+        _boundary_soc(t, controls, None, model, dt, boundary, axis.first, soc_grid[x - 1])
+        sb = _slot_boundary_values(t, controls, None, model, dt, values[t + 1], slots, boundary, axis)
+        q_boundary = np.nan if sb < 0 else slots.boundary_value[t, sb]
+        for i in range(x):
+            if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
+                for sp in range(ns):
+                    q[sp, i] = INF
+                continue
+            evaluated += _grid_slot_values(t, soc_grid[i], controls, slots.fixed_slot, model, dt, values[t + 1], axis,
+                                           boundary.soc_lo[t + 1], slots.boundary_value[t + 1], q, i)
+        for p in range(ns):
+            for i in range(x):
+                values[t, p, i] = INF
+            if (t > 0 and not slots.allowed[t - 1, p]) or (t == 0 and p != slots.initial):
+                continue
+            for i in range(x):
+                best = INF
+                at = battery_at(model, soc_grid[i])
+                for sp in range(ns):
+                    if not slots.allowed[t, sp]:
+                        continue
+                    e = slots.pulse_j[t, p, sp]
+                    if e == 0.0:
+                        v = q[sp, i]
+                    else:
+                        v = _grid_value(q[sp], axis.first, axis.step, soc_after_pulse(at, model, soc_grid[i], e),
+                                        boundary.soc_lo[t], q_boundary if sp == sb else np.nan)
+                    if v < best:
+                        best = v
+                values[t, p, i] = best
+    return evaluated
+
+
+@kernel
+def grid_forward_slots(soc_start, controls, slots, soc_grid, model, dt, values, boundary, choice, soc_path):
+    """:func:`grid_forward` with the previous slot: for every slot the step allows, the pulse of
+    the change first (TR.5), then the slot's cheapest control against V_{t+1} of that slot.
+    soc_path[t + 1] is the SoC after the pulse and the step."""
+    n = controls.cost_g.shape[0]
+    ns = values.shape[1]
+    axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
+    soc = soc_start
+    soc_path[0] = soc
+    p = slots.initial
+    for t in range(n):
+        best, best_c, b_from = INF, -1, soc
+        at_now = battery_at(model, soc)
+        for sp in range(ns):
+            if not slots.allowed[t, sp]:
+                continue
+            s_e = soc_after_pulse(at_now, model, soc, slots.pulse_j[t, p, sp])
+            total, c, ne = _grid_best(t, s_e, controls, model, dt, values[t + 1, sp], axis, boundary.soc_lo[t + 1],
+                                      slots.boundary_value[t + 1, sp], sp, slots.fixed_slot)
+            if c >= 0 and total < best:
+                best, best_c, b_from = total, c, s_e
+        choice[t] = best_c
+        if best_c < 0:
+            return t
+        ib = current_from_power_a(battery_at(model, b_from), controls.battery_power_w[t, best_c])
+        soc = soc_after(model, b_from, ib, dt)
+        soc_path[t + 1] = soc
+        p = slots.fixed_slot[t, best_c]
     return n
 
 
@@ -985,11 +1093,12 @@ def _slot_of_boundary(t, controls, drive, boundary, fixed_slot):
     c_max = boundary.control[t]
     if c_max < 0:
         return -1
-    nc = controls.cost_g.shape[1]
-    if c_max >= nc:
-        n_modes = drive.win.allowed.shape[2]
-        c, m = (c_max - nc) // n_modes, (c_max - nc) % n_modes
-        return 2 * c + (1 if ENGINE_FUELLED[m] else 0)
+    if drive is not None:
+        nc = controls.cost_g.shape[1]
+        if c_max >= nc:  # a window clipped to the charge limit (_most_charge_of)
+            n_modes = drive.win.allowed.shape[2]
+            c, m = (c_max - nc) // n_modes, (c_max - nc) % n_modes
+            return 2 * c + (1 if ENGINE_FUELLED[m] else 0)
     return fixed_slot[t, c_max]
 
 

@@ -67,6 +67,7 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
         raise InputError("settings", "step_s", f"{settings.step_s:g} s makes {steps:,.0f} steps of {cycle.name} "
                          f"({cycle.duration_s:g} s); at most {MAX_STEPS:,} (use a longer step or a part of the cycle)")
     settings = replace(settings, method=settings.chosen_method)
+    settings = replace(settings, transitions=method_transitions(settings))
     if not vehicle.is_hybrid:
         raise InputError(vehicle.path or vehicle.name, "vehicle", "has no motor and battery, so there is nothing to optimise: "
                          "name it as the [reference] vehicle of a hybrid (its CO2 is then printed beside the hybrid's), or "
@@ -91,6 +92,25 @@ def prepare(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NED
     if check:  # a step where no column allows any mode cannot be driven
         check_driveable(vehicle, req, cycle.name, bad=np.nonzero(~win.allowed.any(axis=(1, 2)))[0])
     return Problem(vehicle, cycle, settings, req, win)
+
+
+def method_transitions(settings: Settings) -> str:
+    """The transitions a problem's method prices: the settings' (checked against what the method
+    can take: ``Solver.transitions``), or the method's default.
+
+    Raises
+    ------
+    InputError
+        The method cannot price them so (the exact method lands every transition on a level, and
+        a start's or a shift's pulse moves the SoC by a fraction of one)."""
+    known = solver(settings.method).transitions
+    if settings.transitions is None:
+        return known[0]
+    if settings.transitions not in known:
+        raise InputError("settings", "transitions", f"{settings.transitions!r}: the {settings.method} method can take only "
+                         f"{list(known)} (its levels cannot hold the fraction of a level a start's or a shift's energy moves "
+                         "the SoC by); use method 'mixed' or 'grid' for starts and shifts priced by physics")
+    return settings.transitions
 
 
 def refuse_a_second_state(vehicle: Vehicle) -> None:

@@ -85,10 +85,11 @@ class Settings:
         (:data:`workbench.models.longitudinal.KINEMATICS`): "mean" or "forward".
     prescribed_gears : bool
         Hold the cycle's gear column: the DP chooses only the mode and the motor torque.
-    transitions : str
+    transitions : str, optional
         What engine starts and gear shifts cost (:mod:`workbench.models.transitions`): "physics"
         (the energy to spin the engine up and to bring the gearbox input to its new speed, given
-        by the motor from the battery) or "free" (the paper's assumption).
+        by the motor from the battery) or "free" (the paper's assumption); None: the method's
+        default ("physics"; the exact method, the paper's, can only take "free").
 
     Notes
     -----
@@ -114,7 +115,7 @@ class Settings:
     error_estimate: bool = True     # solve twice and four times coarser too: the discretisation error estimate
     kinematics: str = "mean"        # stage kinematics (models.longitudinal.KINEMATICS): "mean" or "forward"
     prescribed_gears: bool = False  # hold the cycle's gear column: the DP chooses only mode and motor torque
-    transitions: str = "physics"    # starts and shifts: "physics" (models.transitions) or "free" (the paper)
+    transitions: str | None = None  # starts and shifts: "physics" (models.transitions), "free" (the paper); None: the method's
 
     @property
     def is_augmented(self) -> bool:
@@ -161,7 +162,7 @@ class Settings:
             raise InputError("settings", "kinematics", f"{self.kinematics!r} is not one of {list(KINEMATICS)}")
         from ..models.transitions import TRANSITIONS
 
-        if not isinstance(self.transitions, str) or self.transitions not in TRANSITIONS:
+        if self.transitions is not None and (not isinstance(self.transitions, str) or self.transitions not in TRANSITIONS):
             raise InputError("settings", "transitions", f"{self.transitions!r} is not one of {list(TRANSITIONS)}")
 
     def validate(self):
