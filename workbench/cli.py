@@ -95,6 +95,11 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--no-shift-braking", action="store_true", help="no gear shift while braking")
     o.add_argument("--prescribed-gears", action="store_true",
                    help="hold the cycle's gear column (its 'gear' values); the DP chooses only mode and motor torque")
+    o.add_argument("--transitions", choices=["physics", "free"], default=None,
+                   help="engine starts and gear shifts: 'physics' (the motor pays the energy to spin the engine up and "
+                        "to bring the gearbox input to its new speed; the default of the mixed and grid methods) or "
+                        "'free' (the paper's assumption; the exact method's only one). With physics the free optimum "
+                        "is shown beside it")
     o.add_argument("--kinematics", choices=["mean", "forward"], default="mean",
                    help="stage kinematics: mean speed over the step (default) or the speed at its start with the "
                         "forward-difference acceleration (as in DPM and DynaProg examples)")
@@ -196,6 +201,14 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+def transitions_line(summary: dict) -> str:
+    """What a result's starts and shifts take by physics (workbench.models.transitions), paid or not."""
+    paid = summary["transitions"] == "physics"
+    return (f"{summary['start_energy_j'] / 1e3:.1f} kJ to start the engine, {summary['shift_energy_j'] / 1e3:+.1f} kJ at "
+            f"the shifts, {summary['transition_battery_energy_j'] / 1e3:+.1f} kJ from the battery"
+            + ("" if paid else " (not paid)"))
+
+
 def cmd_optimize(a) -> int:
     from .solvers import Settings, optimize
 
@@ -209,7 +222,7 @@ def cmd_optimize(a) -> int:
                         voltage_blocks=a.voltage_blocks, torque_points=a.torque_points,
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
-                        prescribed_gears=a.prescribed_gears, kinematics=a.kinematics)
+                        prescribed_gears=a.prescribed_gears, kinematics=a.kinematics, transitions=a.transitions)
     say = None if a.quiet else say_line
     settings.validate()  # bad options refused at once, before the compile message (optimize checks again)
     vehicle = a.vehicle
@@ -240,6 +253,14 @@ def cmd_optimize(a) -> int:
                                                          error_estimate=False), with_reference=False)
         except WorkbenchError as e:
             paper = e
+    free = None
+    if s["transitions"] == "physics" and not a.no_paper_grid:  # the paper's free starts and shifts, beside
+        from dataclasses import replace
+
+        try:
+            free = optimize(vehicle, a.cycle, replace(settings, transitions="free", error_estimate=False), with_reference=False)
+        except WorkbenchError as e:
+            free = e
     extra = "".join([", the cycle's gears" if settings.prescribed_gears else "",
                      ", forward-difference kinematics" if settings.kinematics == "forward" else ""])
     print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
@@ -264,7 +285,15 @@ def cmd_optimize(a) -> int:
             ("SoC range used", f"{s['soc_min_reached']:.4f} - {s['soc_max_reached']:.4f}"),
             ("SoC final, replayed", f"{s['soc_final_replayed']:.6f} (the decisions run forward through the model)"),
             ("gear shifts / engine starts", f"{s['gear_shifts']} / {s['engine_starts']}"),
+            ("starts and shifts", transitions_line(s)),
             ("runtime", f"{s['runtime_s']:.2f} s (with the error estimate; the first call also compiles the kernels)")]
+    if isinstance(free, WorkbenchError):
+        rows.append(("starts and shifts free", f"not solvable: {free}"))
+    elif free is not None:
+        fs = free.summary()
+        rows.append(("starts and shifts free", f"{fs['co2_g_per_km']:.2f} g/km (the paper's assumption: "
+                     f"{fs['co2_g_per_km'] - s['co2_g_per_km']:+.2f} g/km), {fs['gear_shifts']} shifts / "
+                     f"{fs['engine_starts']} starts, {transitions_line(fs)}"))
     if s["resolution_study"]:
         rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels"
                                                    f"{' x %d torque points' % x['torque_points'] if 'torque_points' in x else ''}"

@@ -12,10 +12,12 @@ e = 1 where the engine runs (``ENGINE_FUELLED``: clutch1 closed, the engine turn
 slot between step t-1 (p) and step t (s) costs the mechanical energy E [J]:
 
 * (TR.1) an engine start in a gear (e_p = 0, e_s = 1, c_s < G): clutch1 closes, slipping, against
-  the input shaft turning at the engine speed w_e of the new gear; its friction torque T
-  accelerates the engine from rest, and the driveline gives the integral of T w_e dt =
-  J_e w_e^2 (J_e w_e (w_e - 0) with the angular impulse J_e w_e): half is the engine's kinetic
-  energy, half is lost in the slip;
+  the input shaft turning at w_in; its friction torque T accelerates the engine from rest to
+  w_in, and the driveline gives the integral of T w_in dt = J_e w_in^2 (the angular impulse
+  J_e w_in at the speed w_in): half is the engine's kinetic energy, half is lost in the slip.
+  Below idle speed (the engine then runs at idle, clutch1 slipping) the engine runs itself up
+  from w_in to idle on its own fuel, which is not priced (at most 1/2 J_e w_idle^2, 0.35 kJ for
+  the shipped engine);
 * (TR.2) an engine start at standstill (c_s = G, standstill charging): clutch2 open, clutch1
   closed, the motor spins itself, the input shaft and the engine from rest to the charging speed
   w_ch: 1/2 (J_e + J_in) w_ch^2, no slip;
@@ -29,9 +31,10 @@ slot between step t-1 (p) and step t (s) costs the mechanical energy E [J]:
 
 (TR.4) The motor delivers E within one step: its torque T = E / (w_m dt), clipped to its limits
 at that speed (a start beyond them takes longer, at the same energy), and the battery gives the
-extra terminal energy E_b = E dP_b / (T w_m), dP_b the extra battery power of T from the current
-map (eq. 2.6) and the inverter (the ratio at T = 0 is that at the clipped torque; below 1 W of
-mechanical power, the ratio is 1). (TR.5) The battery delivers E_b from its internal voltage at
+extra terminal energy E_b = E dP_b / (T w_m), dP_b the battery power of the motor energised at T
+(current map, eq. 2.6, its no-load losses included, and the inverter) against the motor without
+current (where the motor turns too slowly to give 1 W, the ratio is 1; a generating motor whose
+losses exceed its power makes E_b positive: the battery pays for the recovery too). (TR.5) The battery delivers E_b from its internal voltage at
 the start of the step, SoC - E_b / (U_i Q) (eq. 2.8; :func:`workbench.models.battery_model.soc_after_pulse`),
 the pulse's own R_i losses neglected (at most 1 % of E_b for the shipped packs).
 
@@ -127,7 +130,7 @@ def slot_energies(windows, free: bool = False) -> TransitionEnergies:
     ws_e, wp_e = w_e[:, cs_full], w_e[:, cp_full]
     standstill_start = start & (cs == G)
     moving_start = start & (cs < G)
-    start_j = np.where(moving_start, j_e * ws_e ** 2, 0.0)                                  # TR.1
+    start_j = np.where(moving_start, j_e * ws_in ** 2, 0.0)                                 # TR.1
     start_j += np.where(standstill_start, 0.5 * (j_e + j_in) * ws_in ** 2, 0.0)             # TR.2
     mech += np.where(shift, 0.5 * j_in * (ws_in ** 2 - wp_in ** 2), 0.0)                    # TR.3
     mech += np.where(shift & both, 0.5 * j_e * (ws_e ** 2 - wp_e ** 2), 0.0)
@@ -141,7 +144,8 @@ def battery_energy_j(windows, mechanical_j, column) -> np.ndarray:
 
     The motor torque T = E / (w_m dt), clipped to the motor's limits at its speed; the ratio of
     the battery's extra power to the mechanical power at that torque (current map, eq. 2.6,
-    inverter and auxiliaries as every decision: PowertrainWindows.battery_power_w) times E."""
+    inverter as every decision: PowertrainWindows.battery_power_w, against the motor without
+    current) times E."""
     n = windows.n_steps
     dt = windows.step_s
     col = np.broadcast_to(column, mechanical_j.shape)
@@ -153,7 +157,10 @@ def battery_energy_j(windows, mechanical_j, column) -> np.ndarray:
     moved = np.abs(mechanical_j) > 0
     energised = np.full(mechanical_j.shape, int(Mode.HYBRID))
     p_t = windows.battery_power_w(rows[moved], col[moved], energised[moved], torque[moved])
-    p_0 = windows.battery_power_w(rows[moved], col[moved], energised[moved], np.zeros(int(moved.sum())))
+    # against the motor without current (its losses at no load belong to the pulse: the motor is
+    # energised for it)
+    p_0 = windows.battery_power_w(rows[moved], col[moved], np.full(int(moved.sum()), int(Mode.ENGINE_ALONE)),
+                                  np.zeros(int(moved.sum())))
     mech_power_w = torque[moved] * np.minimum(w_m[moved], windows.vehicle.motor.max_speed_radps)
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(np.abs(mech_power_w) >= 1.0, (p_0 - p_t) / mech_power_w, 1.0)
@@ -197,3 +204,15 @@ def count_transitions(energies: TransitionEnergies, column, mode) -> TransitionC
     start_j = energies.start_j[rows, prev, slot]
     return TransitionCount(int(start.sum()), int(shift.sum()), float(start_j.sum()), float((mech - start_j).sum()),
                            energies.battery_j[rows, prev, slot].copy())
+
+
+def transitions_assumption(paid: bool, moved: TransitionCount) -> str:
+    """The line a result's assumptions give about its starts and shifts."""
+    figures = (f"{moved.starts} engine starts ({moved.start_energy_j / 1e3:.1f} kJ), shifts {moved.shift_energy_j / 1e3:+.1f} kJ "
+               f"at the input shaft, {moved.battery_j.sum() / 1e3:+.1f} kJ from the battery")
+    if paid:
+        return ("Starts and shifts priced by physics (workbench.models.transitions, TR.1-TR.5): the motor spins the engine "
+                "up through the slipping clutch1 (J_e w^2) and brings the gearbox input to its new speed at a shift; the "
+                f"battery gives that energy at the start of the step: {figures}.")
+    return ("Starts and shifts free (the paper's assumption, transitions = 'free'); by physics they would take: "
+            f"{figures} (not paid).")

@@ -51,13 +51,17 @@ class Problem:
     @property
     def transitions(self):
         """What a start or a shift costs at every step (workbench.models.transitions.TransitionEnergies):
-        zero with ``settings.transitions == "free"`` (the paper's assumption); computed once (kept in
+        zero with ``settings.transitions == "free"`` (the paper's assumption); :meth:`transitions_of`."""
+        return self.transitions_of(self.settings.transitions or "physics")
+
+    def transitions_of(self, kind: str):
+        """The TransitionEnergies of ``kind`` ("physics" or "free"), computed once (kept in
         ``shared``, which a coarser solve's ``dataclasses.replace`` carries along)."""
         from ..models.transitions import slot_energies
 
-        key = ("transitions", self.settings.transitions)
+        key = ("transitions", kind)
         if key not in self.shared:
-            self.shared[key] = slot_energies(self.windows, free=self.settings.transitions == "free")
+            self.shared[key] = slot_energies(self.windows, free=kind == "free")
         return self.shared[key]
 
     @property

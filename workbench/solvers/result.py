@@ -9,6 +9,7 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 
 from ..models.powertrain import ASSUMPTIONS, OPERATION_NAMES, Mode, Operation
+from ..models.transitions import count_transitions, transitions_assumption
 from ..errors import InputError
 from ..files import write_text_atomically
 from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
@@ -298,6 +299,9 @@ class OptimizationResult:
             "soc_final_replayed": self.counts.get("soc_final_replayed"),
             "level_current_a": self.counts.get("level_current_a"),
             "kinematics": s.kinematics, "prescribed_gears": s.prescribed_gears,
+            "transitions": self.counts.get("transitions", s.transitions),
+            "start_energy_j": self.counts.get("start_energy_j"), "shift_energy_j": self.counts.get("shift_energy_j"),
+            "transition_battery_energy_j": self.counts.get("transition_battery_energy_j"),
         }
 
     def to_dataframe(self):
@@ -394,6 +398,12 @@ def build_result(problem: Problem, trajectory: Trajectory, method: str, assumpti
         "log10_combinations_eq_3_2": float((n - 2) * math.log10(n_x)) if n > 2 else None,
         "friction_brake_energy_j": float(np.sum(op["friction_brake_torque_nm"] * op["gearbox_speed_radps"]) * dt),
     })
+    # starts and shifts (workbench.models.transitions): their energy by physics, paid or (free) not
+    moved = count_transitions(problem.transitions_of("physics"), tr.column, tr.mode)
+    paid = problem.transitions.battery_j.any()
+    counts.update({"transitions": settings.transitions or "physics", "engine_starts_from_rest": moved.starts,
+                   "start_energy_j": moved.start_energy_j, "shift_energy_j": moved.shift_energy_j,
+                   "transition_battery_energy_j": float(moved.battery_j.sum()), "transitions_paid": bool(paid)})
     if tr.rounded is not None:
         rounded = tr.rounded & (tr.mode != Mode.STANDSTILL_OFF)
         # the brakes take the motor's excess torque where electric driving was rounded to a level
@@ -408,5 +418,5 @@ def build_result(problem: Problem, trajectory: Trajectory, method: str, assumpti
         battery_current_a=tr.battery_current_a, battery_power_w=tr.battery_power_w, soc=tr.soc,
         co2_g_per_s=tr.co2_g / dt, friction_brake_torque_nm=op["friction_brake_torque_nm"],
         gearbox_speed_radps=op["gearbox_speed_radps"], motor_speed_radps=op["motor_speed_radps"], motor_off=op["motor_off"],
-        distance_m=req.distance_m, runtime_s=runtime_s, counts=counts, assumptions=list(ASSUMPTIONS) + list(assumptions) + list(req.notes),
+        distance_m=req.distance_m, runtime_s=runtime_s, counts=counts, assumptions=list(ASSUMPTIONS) + list(assumptions) + list(req.notes) + [transitions_assumption(paid, moved)],
         decision_tables=tr.decision_tables)
