@@ -1128,7 +1128,8 @@ def _slot_boundary_values(t, controls, drive, model, dt, v_next, slots, boundary
 def _slot_values(t, i_first, i_end, steps, fixed, slots, v_next, q, axis, boundary):
     """Q_t(s, i): the least cost of step t from level i over the decisions in slot s, with V_{t+1}
     of slot s where each lands (the mixed recursion of :func:`_mixed_states`, one minimum per
-    slot). q (S, X) is written for the levels i_first..i_end-1."""
+    slot). ``steps.cost`` is (n, B, S, K) and ``steps.k_span`` (n, B, S, 2) here. q (S, X) is
+    written for the levels i_first..i_end-1."""
     nf = fixed.count[t]
     ns, x = q.shape
     cost, k_span, block_of_level, k_lo, substeps = steps.cost, steps.k_span, steps.block_of_level, steps.k_lo, steps.substeps
@@ -1143,22 +1144,26 @@ def _slot_values(t, i_first, i_end, steps, fixed, slots, v_next, q, axis, bounda
             continue
         b = block_of_level[i]
         base = i * substeps + k_lo
-        kk_first = max(k_span[t, b, 0], -base, limits.k_min[i] - k_lo)
-        kk_end = min(k_span[t, b, 1], (x - 1) * substeps - base + 1, limits.k_max[i] - k_lo + 1)
-        for kk in range(kk_first, kk_end):
-            y = base + kk
-            for sp in range(ns):
-                c = cost[t, b, kk, sp]
+        for sp in range(ns):
+            if not slots.allowed[t, sp]:
+                continue
+            kk_first = max(k_span[t, b, sp, 0], -base, limits.k_min[i] - k_lo)
+            kk_end = min(k_span[t, b, sp, 1], (x - 1) * substeps - base + 1, limits.k_max[i] - k_lo + 1)
+            best = INF
+            v_row = v_next[sp]
+            for kk in range(kk_first, kk_end):
+                c = cost[t, b, sp, kk]
                 if c == INF:
                     continue
                 evaluated += 1
+                y = base + kk
                 if y % substeps == 0:
-                    total = c + v_next[sp, y // substeps]
+                    total = c + v_row[y // substeps]
                 else:
-                    total = c + _grid_value(v_next[sp], s0, ds, s0 + y / substeps * ds, b_soc,
-                                            slots.boundary_value[t + 1, sp])
-                if total < q[sp, i]:
-                    q[sp, i] = total
+                    total = c + _grid_value(v_row, s0, ds, s0 + y / substeps * ds, b_soc, slots.boundary_value[t + 1, sp])
+                if total < best:
+                    best = total
+            q[sp, i] = best
         for f in range(nf):
             dx = fixed.level_step[t, b, f]
             if np.isnan(dx) or dx < limits.x_min[i] or dx > limits.x_max[i]:
@@ -1170,6 +1175,36 @@ def _slot_values(t, i_first, i_end, steps, fixed, slots, v_next, q, axis, bounda
             if total < q[sp, i]:
                 q[sp, i] = total
     return evaluated
+
+
+@kernel(inline=True)
+def _shifted_min(q_row, dy, i_lo, i_hi, s0, ds, b_soc, b_value, best):
+    """best[i] = min(best[i], Q at level i + dy) for i_lo <= i < i_hi: the row ``q_row``
+    interpolated linearly at a constant offset dy (a pulse's SoC change in levels), the cell the
+    boundary cuts through :func:`_grid_value`."""
+    x = q_row.shape[0]
+    k = int(np.floor(dy))
+    a = dy - k
+    if a > 1.0 - 1e-9:
+        k += 1
+        a = 0.0
+    for i in range(i_lo, i_hi):
+        j = i + k
+        if j < 0 or j > x - 1:
+            continue  # off the grid: inf
+        lo = q_row[j]
+        if a < 1e-9:
+            v = lo
+        elif j + 1 > x - 1:
+            continue
+        else:
+            hi = q_row[j + 1]
+            if lo < INF and hi < INF:
+                v = lo + a * (hi - lo)
+            else:
+                v = _grid_value(q_row, s0, ds, s0 + (i + dy) * ds, b_soc, b_value)
+        if v < best[i]:
+            best[i] = v
 
 
 @kernel
@@ -1186,9 +1221,15 @@ def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, bl
     ns, x = values.shape[1], values.shape[2]
     n_blk = block_count(blocks)
     q = np.empty((ns, x))
+    best = np.empty(x)
     now = np.empty(ns, np.int64)
-    dy = np.empty((ns, n_blk))
     s0, ds = axis.first, axis.step
+    # the levels of each voltage block: a run i_lo..i_hi-1 (block_of_level is non-decreasing)
+    blk_lo, blk_hi = np.zeros(n_blk, np.int64), np.zeros(n_blk, np.int64)
+    for i in range(x - 1, -1, -1):
+        blk_lo[steps.block_of_level[i]] = i
+    for i in range(x):
+        blk_hi[steps.block_of_level[i]] = i + 1
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
         i0, i1 = band.first[t], band.end[t]
@@ -1198,7 +1239,6 @@ def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, bl
         sb = _slot_boundary_values(t, extremes, drive, model, dt, values[t + 1], slots, boundary, axis)
         q_boundary = np.nan if sb < 0 else slots.boundary_value[t, sb]
         evaluated += _slot_values(t, i0, i1, steps, fixed, slots, values[t + 1], q, axis, boundary)
-        # the slots of step t and the pulse of every change into them in levels, per voltage block (TR.5)
         n_now = 0
         for sp in range(ns):
             if slots.allowed[t, sp]:
@@ -1206,26 +1246,25 @@ def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, bl
                 n_now += 1
         for p in range(ns):
             for i in range(x):
-                values[t, p, i] = INF
-            if (t > 0 and not slots.allowed[t - 1, p]) or (t == 0 and p != slots.initial):
-                continue
-            for r in range(n_now):
-                e = slots.pulse_j[t, p, now[r]]
-                for b in range(n_blk):
-                    dy[r, b] = 0.0 if e == 0.0 else (soc_after_pulse(block_at(blocks, b), model, s0, e) - s0) / ds
-            for i in range(i0, i1):
-                b = steps.block_of_level[i]
-                best = INF
+                best[i] = INF
+            if (t == 0 and p == slots.initial) or (t > 0 and slots.allowed[t - 1, p]):
                 for r in range(n_now):
                     sp = now[r]
-                    if dy[r, b] == 0.0:
-                        v = q[sp, i]
-                    else:
-                        v = _grid_value(q[sp], s0, ds, s0 + (i + dy[r, b]) * ds, boundary.soc_lo[t],
-                                        q_boundary if sp == sb else np.nan)
-                    if v < best:
-                        best = v
-                values[t, p, i] = best
+                    e = slots.pulse_j[t, p, sp]
+                    for b in range(n_blk):
+                        lo, hi = max(blk_lo[b], i0), min(blk_hi[b], i1)
+                        if lo >= hi:
+                            continue
+                        if e == 0.0:
+                            for i in range(lo, hi):
+                                if q[sp, i] < best[i]:
+                                    best[i] = q[sp, i]
+                        else:  # TR.5 at the block's U_i: the same offset in levels for all its levels
+                            dy = (soc_after_pulse(block_at(blocks, b), model, s0, e) - s0) / ds
+                            _shifted_min(q[sp], dy, lo, hi, s0, ds, boundary.soc_lo[t],
+                                         q_boundary if sp == sb else np.nan, best)
+            for i in range(x):
+                values[t, p, i] = best[i]
     return evaluated
 
 

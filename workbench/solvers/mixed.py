@@ -277,8 +277,14 @@ class MixedSolver(Solver):
         say(f"stage costs: {n_eval:,} continuous decisions and {int(fixed.count.sum()):,} fixed ones in "
             f"{time.perf_counter() - t0:.2f} s")
         valid, _, _, _, power, fixed_cost = win.extreme_decisions
-        cost = stage.cost_g[..., 0] if slots == 1 else stage.cost_g
-        span = finite_span(cost if slots == 1 else cost.min(axis=3))
+        if slots == 1:
+            cost = stage.cost_g[..., 0]
+            span = finite_span(cost)
+        else:  # (n, B, S, K): each slot's level steps in a row, and each slot's span
+            cost = np.ascontiguousarray(stage.cost_g.transpose(0, 1, 3, 2))
+            n_, b_, s_, k_ = cost.shape
+            span = finite_span(cost.reshape(n_, b_ * s_, k_)).reshape(n_, b_, s_, 2)
+        del stage
         return StageTablesOfProblem(block_of_level, sub, cost, span, fixed, f_column, f_mode, f_torque,
                                     kernels.GridControls(fixed_cost, power, valid), bat.model, int(n_eval),
                                     kernel_drive(problem), limits, blocks, slots)
@@ -389,7 +395,7 @@ class MixedSolver(Solver):
         S = energies.n_slots
         tb = self.tables(problem, say, slots=S)
         levels_of_block = np.bincount(tb.block_of_level, minlength=tb.cost.shape[1])
-        transitions = float(((tb.span[..., 1] - tb.span[..., 0]) * levels_of_block).sum() * S / 2
+        transitions = float(((tb.span[..., 1] - tb.span[..., 0]) * levels_of_block[None, :, None]).sum()
                             + tb.fixed.count.sum() * x + n * x * S * S / 4)
         check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion (with starts and shifts)", say)
         t1 = time.perf_counter()
@@ -433,7 +439,7 @@ class MixedSolver(Solver):
         v0 = kernels._grid_value(values[0, slots.initial], axis.first, axis.step, s_start, boundary.soc_lo[0],
                                  slots.boundary_value[0, slots.initial])
         if not np.isfinite(v0):
-            raise_dead_step(problem, np.nonzero(undriveable_steps(tb.cost.min(axis=3), tb.fixed))[0])
+            raise_dead_step(problem, np.nonzero(undriveable_steps(tb.cost.min(axis=2), tb.fixed))[0])
             raise_unreachable_window(problem, s_start)
             raise_unreachable_end(problem, np.isfinite(values.min(axis=1)), s_start, final_target(problem))
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
@@ -446,7 +452,7 @@ class MixedSolver(Solver):
                                   f"(t = {req.time_s[done]:g} s, SoC {out.soc[done]:.5f}) although the backward pass "
                                   f"did; refine the SoC levels", step=done)
         counts = {"stage_evaluations": int(tb.stage_evaluations), "transitions_evaluated": int(evaluated),
-                  "level_steps_per_time_step": tb.cost.shape[2], "voltage_blocks": tb.cost.shape[1],
+                  "level_steps_per_time_step": tb.cost.shape[3], "voltage_blocks": tb.cost.shape[1],
                   "fixed_decisions": int(tb.fixed.count.sum()), "slots": int(slots.allowed.shape[1]),
                   "backward_value_g": float(v0)}
         return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
