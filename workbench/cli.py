@@ -251,6 +251,11 @@ def cmd_optimize(a) -> int:
     co2 = with_error_bar(s["co2_g_per_km"], est) + ("" if est is None else
                                                      f": the converged optimum lies at most {est:.2f} below")
     rows = [("CO2", co2)]
+    if s["end_price_g_per_soc"] is not None:  # the mixed method's soft charge-sustaining end: the headline is corrected
+        rows = [("CO2, SoC-corrected", co2),
+                ("CO2 of the decisions", f"{s['co2_g_per_km_uncorrected']:.2f} g/km, the final SoC {s['soc_deficit']:.2e} below "
+                 f"the target, priced at {s['end_price_g_per_soc']:.0f} g per unit SoC (+{s['end_correction_g']:.3f} g; "
+                 "the marginal price of charge at the start)")]
     note = s["counts"].get("error_estimate_note")
     if note:  # why there is none, or why it came from finer resolutions
         rows.append(("error estimate", note))

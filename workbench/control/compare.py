@@ -7,6 +7,7 @@ import time
 
 from ..errors import WorkbenchError
 from ..progress import bar
+from ..solvers.base import soc_corrected_co2_g
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.result import with_error_bar
 from ..solvers.settings import Settings
@@ -18,7 +19,7 @@ from .strategies import ECMS, RuleBased, tune_ecms
 def soc_corrected_g_per_km(result, price_g_per_soc: float) -> float:
     """g CO2/km with the final SoC difference charged (or credited) at ``price_g_per_soc``, so that
     results that end at different SoC compare: (CO2 - price (SoC_end - SoC_start)) / distance."""
-    return (result.co2_g - price_g_per_soc * (result.soc[-1] - result.soc[0])) / (result.distance_m * KM_PER_M)
+    return soc_corrected_co2_g(result.co2_g, price_g_per_soc, result.soc[-1], result.soc[0]) / (result.distance_m * KM_PER_M)
 
 
 def soc_correction_factor(vehicle, cycle, settings: Settings | None = None, delta: float = 0.005) -> float:

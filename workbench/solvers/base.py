@@ -107,6 +107,10 @@ class Trajectory:
         rounded to a level); None: none.
     decision_tables : object
         The exact method's DecisionTables for continuations (None otherwise).
+    end_correction_g : float
+        The CO2 equivalent of the charge the final SoC lacks against its target [g]: the mixed
+        method's soft charge-sustaining end (:func:`soft_final_values`) prices it at the marginal
+        price of charge; 0 where the end is met.
     """
 
     column: np.ndarray            # gear index, or the neutral column G at standstill
@@ -120,6 +124,12 @@ class Trajectory:
     counts: dict = field(default_factory=dict)
     rounded: np.ndarray | None = None   # the step used a solver's rounding rule
     decision_tables: object = None
+    end_correction_g: float = 0.0  # the price of the charge the end lacks (the mixed method's soft end)
+
+    @property
+    def corrected_co2_g(self) -> float:
+        """The CO2 of the decisions [g] with the end correction: what a result's headline shows."""
+        return float(np.sum(self.co2_g)) + self.end_correction_g
 
 
 class Solver:
@@ -388,6 +398,81 @@ def final_values(problem: Problem, soc_grid) -> np.ndarray:
         raise InputError("settings", "final_soc", f"no SoC level lies in the final window {list(problem.settings.final_soc)} "
                          f"(levels every {soc_grid[1] - soc_grid[0]:.2g}); use more levels or a wider window")
     return np.where(ok, 0.0, np.inf)
+
+
+def soft_end_applies(settings) -> bool:
+    """Whether the end condition of ``settings`` is the default charge-sustaining one, which the
+    mixed method prices softly (:func:`soft_final_values`); a target, a window or a free end the
+    user gives stays as given (hard).
+
+    Parameters
+    ----------
+    settings : Settings
+        Its ``final_soc`` is read.
+
+    Returns
+    -------
+    bool
+        True for ``final_soc == "sustain"``.
+    """
+    return isinstance(settings.final_soc, str) and settings.final_soc == "sustain"
+
+
+def soft_final_values(problem: Problem, soc_grid, price_g_per_soc: float, band_levels: float) -> np.ndarray:
+    """The soft charge-sustaining terminal value on a SoC grid: V_n = 0 at or above the target (as
+    :func:`final_values`), price (target - SoC) over a band of ``band_levels`` SoC levels below it,
+    infinity below the band.
+
+    The hard end (0 or inf) makes V near the end a step function of the SoC, which the mixed
+    method's interpolation between levels smooths; its forward pass then finds itself a fraction
+    of a level short of the target and buys it with a burst of standstill charging (issue 26).
+    Priced at the marginal price of charge, a fraction of a level left short costs what it is worth.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its settings give the target (:func:`end_window`) and the level spacing.
+    soc_grid : numpy.ndarray
+        The SoC levels, ascending, shape (levels,).
+    price_g_per_soc : float
+        The price of charge [g CO2 per unit of SoC], positive.
+    band_levels : float
+        The width of the band below the target [SoC levels], positive.
+
+    Returns
+    -------
+    numpy.ndarray
+        V_n [g CO2] at each level, shape (levels,).
+    """
+    target = final_target(problem)
+    v = final_values(problem, soc_grid)
+    if target is None:
+        return v
+    band = band_levels * float(problem.settings.delta_soc)
+    inside = (soc_grid < target - 1e-12) & (soc_grid >= target - band - 1e-12)
+    return np.where(inside, price_g_per_soc * (target - soc_grid), v)
+
+
+def soc_corrected_co2_g(co2_g: float, price_g_per_soc: float, soc_final: float, soc_reference: float) -> float:
+    """CO2 with the difference of the final SoC from a reference SoC charged (below it) or
+    credited (above it) at a price of charge: co2 - price (SoC_final - SoC_reference) [g]. The one
+    rule of every SoC correction (workbench.control.compare, the mixed method's soft end).
+
+    Parameters
+    ----------
+    co2_g : float
+        The CO2 of the operation [g].
+    price_g_per_soc : float
+        The price of charge [g CO2 per unit of SoC].
+    soc_final, soc_reference : float
+        The final SoC and the SoC it is compared with (fractions of the capacity).
+
+    Returns
+    -------
+    float
+        The corrected CO2 [g].
+    """
+    return co2_g - price_g_per_soc * (soc_final - soc_reference)
 
 
 PROGRESS_STEPS = 4000  # routes longer than this report the backward recursion in chunks

@@ -16,8 +16,17 @@ friction brakes and makes the answer depend on the grid by several per cent. Her
   fixed decisions move the SoC by their exact current. The trajectory is therefore a forward
   simulation of the continuous model: its SoC and CO2 replay exactly.
 
-The end condition is one-sided: the final SoC at or above the target (a fraction of a level of
-extra charge may remain, which the result shows).
+The charge-sustaining end (the default, ``final_soc = "sustain"``) is soft: a first backward pass
+with the hard end (V_n = 0 at or above the target, inf below) gives the marginal price of charge,
+lambda = -dV_0/dSoC at the initial SoC; a second pass ends on V_n = lambda (target - SoC) over
+SOFT_END_LEVELS levels below the target (0 above it, inf below the band). The hard end made V near
+the end a step function of the SoC; interpolated between levels, it let the forward pass arrive a
+fraction of a level short and buy the rest with a burst of standstill charging (issue 26: the
+last step on 6 of 10 cycles, up to +0.12 g/km). The result may end up to the band below the
+target; its headline g/km is the CO2 with the charge it lacks priced at lambda (the rule of
+workbench.solvers.base.soc_corrected_co2_g), the raw CO2 and the deficit are shown beside it. A
+target, a window or a free end the user gives stays hard: the final SoC at or above the target (a
+fraction of a level of extra charge may remain, which the result shows).
 """
 
 from __future__ import annotations
@@ -30,7 +39,8 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.battery_model import block_count, level_step_limits, most_soc_rate_per_s, widest_blocks
 from . import kernels
-from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values
+from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values,
+                   soc_corrected_co2_g, soft_end_applies, soft_final_values)
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, kernel_drive, level_steps, stage_tables
 
@@ -211,6 +221,43 @@ def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: floa
     return first, last
 
 
+#: the band below the charge-sustaining target the soft end prices [SoC levels] (see the module's
+#: docstring; chosen by measurement on the shipped cycles, docs in tests/test_end_condition.py)
+SOFT_END_LEVELS = 6.0
+#: the half-width of the central difference of V_0 that gives the price of charge [SoC levels]
+PRICE_SPAN_LEVELS = 5
+
+
+def marginal_price_g_per_soc(ahead: "CostToGo", soc: float, span_levels: float) -> float | None:
+    """The marginal price of charge at the start, lambda = -dV_0/dSoC at ``soc`` [g CO2 per unit of
+    SoC]: the central difference of the cost-to-go V_0 over +-``span_levels`` levels, one-sided
+    where one side is infeasible or outside the grid.
+
+    Parameters
+    ----------
+    ahead : CostToGo
+        A backward pass (with the hard end).
+    soc : float
+        The initial SoC.
+    span_levels : float
+        The half-width of the difference [SoC levels].
+
+    Returns
+    -------
+    float or None
+        lambda [g/unit SoC]; None where V_0 is finite on neither side.
+    """
+    h = span_levels * ahead.delta_soc
+    lo, mid, hi = ahead.at(0, np.array([soc - h, soc, soc + h]))
+    if np.isfinite(lo) and np.isfinite(hi):
+        return float((lo - hi) / (2 * h))
+    if np.isfinite(mid) and np.isfinite(hi):
+        return float((mid - hi) / h)
+    if np.isfinite(lo) and np.isfinite(mid):
+        return float((lo - mid) / h)
+    return None
+
+
 class MixedSolver(Solver):
     name = "mixed"
     substeps = 1    # continuous decisions every 1/substeps of a level in the backward pass (V interpolated between)
@@ -220,6 +267,8 @@ class MixedSolver(Solver):
     compiled_kernels = ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward",
                         "_grid_value", "replay_soc")
     colour = "#1f77b4"
+    # the soft charge-sustaining end may leave the final SoC up to its band below the target (priced)
+    final_soc_tolerance_levels = SOFT_END_LEVELS
     convergence_levels = (135, 270, 540, 1080)
     # the planner times this method rather than counting it: the level steps a (step, level) takes
     # are on average those of the motor's largest battery current (half the range from full charge
@@ -246,7 +295,11 @@ class MixedSolver(Solver):
         "(electric driving at the required torque, the motor without current) keep their exact current and the "
         "cost-to-go is interpolated linearly between levels; in the backward pass U_i and R_i are those of the "
         "source level's voltage block (the current limits those of the source level), the forward pass re-optimises at the actual SoC with the tabulated U_i(SoC), "
-        "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target.",
+        "R_i(SoC), so the trajectory is a forward simulation of the model. The final SoC ends at or above the target "
+        "where the user gives a target, a window or a free end. Charge-sustaining (the default), the end is soft: up to "
+        f"{SOFT_END_LEVELS:g} SoC levels below the initial SoC, the charge the end lacks priced at the marginal price of "
+        "charge (the slope of the cost-to-go at the initial SoC, from a first pass with the hard end); the g/km shown "
+        "is the CO2 with that price added (SoC-corrected), the raw CO2 and the deficit beside it.",
     )
 
     def tables(self, problem: Problem, say=None) -> "StageTablesOfProblem":
@@ -342,17 +395,21 @@ class MixedSolver(Solver):
         settings, req = problem.settings, problem.required
         n = req.n_steps
         soc_grid = problem.soc_grid
-        ahead = self.backward(problem, say)
-        values, boundary, cost, fixed = ahead.values, ahead.boundary, ahead.cost, ahead.fixed
-        f_column, f_mode, f_torque = ahead.fixed_column, ahead.fixed_mode, ahead.fixed_torque
-        battery, target, evaluated, n_eval = ahead.battery, ahead.target, ahead.evaluated, ahead.stage_evaluations
-        K, B = cost.shape[2], cost.shape[1]
+        tb = self.tables(problem, say)  # once: both passes read them
+        hard = self.backward(problem, say, tables=tb)
+        values, boundary, cost, fixed = hard.values, hard.boundary, hard.cost, hard.fixed
+        target = hard.target
         s_start = float(settings.initial_soc)  # the forward pass starts at the initial SoC, on a level or not
         if not np.isfinite(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc), s_start,
                                                boundary.soc_lo[0], boundary.value_lo[0])):
             raise_dead_step(problem, np.nonzero(undriveable_steps(cost, fixed))[0])
             raise_unreachable_window(problem, s_start)
             raise_unreachable_end(problem, np.isfinite(values), s_start, target)
+        ahead, price, evaluated = self._soft_end(problem, hard, tb, s_start, say)
+        values, boundary = ahead.values, ahead.boundary
+        f_column, f_mode, f_torque = ahead.fixed_column, ahead.fixed_mode, ahead.fixed_torque
+        battery, n_eval = ahead.battery, ahead.stage_evaluations
+        K, B = cost.shape[2], cost.shape[1]
         out = kernels.Choice(np.empty(n, np.int64), np.empty(n, np.int64), np.empty(n), np.empty(n), np.empty(n), np.empty(n),
                              np.empty(n + 1))
         done = kernels.mixed_forward(s_start, kernels.SocAxis(float(soc_grid[0]), float(settings.delta_soc)), values,
@@ -366,6 +423,33 @@ class MixedSolver(Solver):
                   "level_steps_per_time_step": K, "voltage_blocks": B, "fixed_decisions": int(fixed.count.sum()),
                   "backward_value_g": float(kernels._grid_value(values[0], float(soc_grid[0]), float(settings.delta_soc),
                                                                 s_start, boundary.soc_lo[0], boundary.value_lo[0]))}
+        correction = 0.0
+        if price is not None:
+            final = float(out.soc[-1])
+            # the charge the end lacks, priced (the surplus above the target, as with the hard end, is not credited)
+            correction = soc_corrected_co2_g(0.0, price, min(final, target), target)
+            counts.update({"end_price_g_per_soc": price, "end_band_levels": SOFT_END_LEVELS,
+                           "soc_deficit": max(target - final, 0.0), "end_correction_g": correction})
+        raw = float(out.cost_g.sum())
         return Trajectory(column=out.column, mode=out.mode, motor_torque_nm=out.motor_torque_nm,
                           battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
-                          co2_g=out.cost_g, objective_g=float(out.cost_g.sum()), counts=counts)
+                          co2_g=out.cost_g, objective_g=raw + correction, counts=counts, end_correction_g=correction)
+
+    def _soft_end(self, problem: Problem, hard: "CostToGo", tb: "StageTablesOfProblem", s_start: float, say):
+        """The cost-to-go the forward pass follows: for the charge-sustaining end, a second backward
+        pass on the soft terminal value (base.soft_final_values) at the marginal price of charge of
+        the hard pass ``hard`` at ``s_start``; else (a target, window or free end the user gives,
+        or no positive price) ``hard`` itself. Returns (CostToGo, price [g/unit SoC] or None,
+        transitions evaluated by both passes)."""
+        if not soft_end_applies(problem.settings) or hard.target is None:
+            return hard, None, hard.evaluated
+        price = marginal_price_g_per_soc(hard, s_start, PRICE_SPAN_LEVELS)
+        if price is None or not price > 0:  # charge worth nothing here: the hard end
+            say("soft end: no positive price of charge at the initial SoC; the end stays hard")
+            return hard, None, hard.evaluated
+        terminal = soft_final_values(problem, problem.soc_grid, price, SOFT_END_LEVELS)
+        soft = self.backward(problem, say, terminal_value_g=terminal, tables=tb)
+        if not np.isfinite(soft.at(0, s_start)[0]):  # cannot be (the soft end is the looser), but never a worse end
+            return hard, None, hard.evaluated
+        say(f"soft end: charge priced at {price:.4g} g per unit SoC over {SOFT_END_LEVELS:g} levels below the target")
+        return soft, price, hard.evaluated + soft.evaluated

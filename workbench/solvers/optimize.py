@@ -371,7 +371,7 @@ def coarse_solves(problem: Problem) -> tuple[list, str | None]:
             return rows, f"{settings.soc_levels} levels: {e}"
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-                     "co2_g_per_km": float(np.sum(coarse.co2_g)) / km, **_torque_points(settings)})
+                     "co2_g_per_km": coarse.corrected_co2_g / km, **_torque_points(settings)})
     return rows + control_grid_rows(problem), None
 
 
@@ -389,7 +389,7 @@ def control_grid_rows(problem: Problem) -> list:
         return [{"finer_controls": True, "refused": f"{settings.soc_levels} levels x {settings.torque_points} torque "
                                                      f"points: {e}"}]
     return [{"soc_levels": settings.soc_levels, "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-             "co2_g_per_km": float(np.sum(finer.co2_g)) / (problem.required.distance_m * KM_PER_M),
+             "co2_g_per_km": finer.corrected_co2_g / (problem.required.distance_m * KM_PER_M),
              **_torque_points(settings), "finer_controls": True}]
 
 

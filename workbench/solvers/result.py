@@ -210,18 +210,41 @@ class OptimizationResult:
         return float(np.sum(self.co2_g_per_s) * self.settings.step_s)
 
     @property
+    def end_correction_g(self) -> float:
+        """The CO2 equivalent of the charge the final SoC lacks against its target [g]: the mixed
+        method's soft charge-sustaining end prices it at the marginal price of charge
+        (``counts['end_price_g_per_soc']`` times ``counts['soc_deficit']``); 0 for every other result."""
+        return float(self.counts.get("end_correction_g", 0.0))
+
+    @property
     def co2_g_per_km(self) -> float:
-        """The CO2 per distance [g/km].
+        """The CO2 per distance [g/km], the headline figure: the CO2 of the decisions (:attr:`co2_g`)
+        plus :attr:`end_correction_g` (SoC-corrected where the soft end leaves the final SoC below
+        the target; :attr:`co2_g_per_km_uncorrected` without it).
 
         Raises
         ------
         InputError
             The vehicle never moves (no distance).
         """
+        return (self.co2_g + self.end_correction_g) / self._distance_km()
+
+    @property
+    def co2_g_per_km_uncorrected(self) -> float:
+        """The CO2 of the decisions alone per distance [g/km] (what the replay reproduces).
+
+        Raises
+        ------
+        InputError
+            The vehicle never moves (no distance).
+        """
+        return self.co2_g / self._distance_km()
+
+    def _distance_km(self) -> float:
         if not self.distance_m > 0:  # a standstill-only trace: the grams are a result, a figure per km is not
             raise InputError(self.cycle_name, "distance", "the vehicle never moves: no distance, so no g CO2/km "
                              f"(the CO2 is {self.co2_g:.3f} g)")
-        return self.co2_g / (self.distance_m * KM_PER_M)
+        return self.distance_m * KM_PER_M
 
     @property
     def cumulative_co2_g(self) -> np.ndarray:
@@ -276,8 +299,11 @@ class OptimizationResult:
         Returns
         -------
         dict
-            Vehicle, cycle and method; ``co2_g_per_km`` [g/km] (None without distance), ``co2_g``
-            [g], ``distance_km`` [km]; the SoC at the start and end, its least and largest, the
+            Vehicle, cycle and method; ``co2_g_per_km`` [g/km] (None without distance; the
+            headline, SoC-corrected where the soft end leaves the final SoC below the target:
+            ``co2_g_per_km_kind`` says which), ``co2_g_per_km_uncorrected`` [g/km], ``co2_g`` [g]
+            (the decisions' own), ``soc_deficit``, ``end_price_g_per_soc`` [g/unit SoC] and
+            ``end_correction_g`` [g] (None, None, 0 without a soft end), ``distance_km`` [km]; the SoC at the start and end, its least and largest, the
             replayed final SoC; the runtime [s], the resolution (``soc_levels``,
             ``level_current_a`` [A], ``step_s`` [s]), the window and end rule; gear shifts (and per
             minute), engine starts, :meth:`mode_shares`, the counts, the error estimate [g/km] and
@@ -288,6 +314,10 @@ class OptimizationResult:
         return {
             "vehicle": self.vehicle_name, "cycle": self.cycle_name, "method": self.method,
             "co2_g_per_km": self.co2_g_per_km if self.distance_m > 0 else None, "co2_g": self.co2_g, "distance_km": self.distance_m * KM_PER_M,
+            "co2_g_per_km_uncorrected": self.co2_g_per_km_uncorrected if self.distance_m > 0 else None,
+            "co2_g_per_km_kind": self._headline_kind(),
+            "soc_deficit": self.counts.get("soc_deficit"), "end_price_g_per_soc": self.counts.get("end_price_g_per_soc"),
+            "end_correction_g": self.end_correction_g,
             "soc_initial": float(self.soc[0]), "soc_final": float(self.soc[-1]), "soc_min_reached": float(self.soc.min()),
             "soc_max_reached": float(self.soc.max()), "runtime_s": self.runtime_s, "soc_levels": s.soc_levels,
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
@@ -299,6 +329,14 @@ class OptimizationResult:
             "level_current_a": self.counts.get("level_current_a"),
             "kinematics": s.kinematics, "prescribed_gears": s.prescribed_gears,
         }
+
+    def _headline_kind(self) -> str:
+        """What the headline g/km is, in words."""
+        if "end_price_g_per_soc" not in self.counts:
+            return "the CO2 of the decisions"
+        return (f"SoC-corrected: the CO2 of the decisions plus the charge the final SoC lacks against the target "
+                f"({self.counts['soc_deficit']:.3g} of SoC) at the marginal price of charge "
+                f"({self.counts['end_price_g_per_soc']:.4g} g per unit SoC; the mixed method's soft charge-sustaining end)")
 
     def to_dataframe(self):
         """The time series, one row per step.
