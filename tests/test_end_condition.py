@@ -128,3 +128,24 @@ def test_the_resolution_study_compares_corrected_figures(nedc_result, hybrid):
     coarse = optimize(hybrid, "NEDC", soc_levels=study[1]["soc_levels"], **QUIET)
     assert coarse.co2_g_per_km == pytest.approx(study[1]["co2_g_per_km"], rel=1e-12)
     assert "end_price_g_per_soc" in coarse.counts
+
+
+@pytest.mark.parametrize("cycle, levels", [("HWFET", 135), ("NEDC", 540)])
+def test_the_soft_end_never_costs_more_than_the_hard_one_at_any_soc(hybrid, cycle, levels):
+    """The soft end is the looser (V_n at most the hard end's at every SoC), so its cost-to-go is at
+    most the hard one's wherever that is finite. Its boundary line starts from the band's lowest
+    SoC: without it (from the grid's first level) the feasible region shrank by interpolation near
+    the end, and on the HWFET at 135 levels V_0 at the start was 0.08 g/km above the hard end's."""
+    problem = prepare(hybrid, cycle, soc_levels=levels, error_estimate=False)
+    solver = mixed.MixedSolver()
+    tb = solver.tables(problem)
+    hard = solver.backward(problem, tables=tb)
+    s0 = problem.settings.initial_soc
+    price = mixed.marginal_price_g_per_soc(hard, s0, mixed.PRICE_SPAN_LEVELS)
+    soft, used_price, _ = solver._soft_end(problem, hard, tb, s0, lambda line: None)
+    assert used_price == price
+    finite = np.isfinite(hard.values)
+    assert np.all(soft.values[finite] <= hard.values[finite] + 1e-9)
+    grid = problem.soc_grid
+    start = np.abs(grid - s0) < 20 * problem.settings.delta_soc
+    assert np.all(np.isfinite(soft.values[0][start]))

@@ -448,9 +448,28 @@ def soft_final_values(problem: Problem, soc_grid, price_g_per_soc: float, band_l
     v = final_values(problem, soc_grid)
     if target is None:
         return v
-    band = band_levels * float(problem.settings.delta_soc)
-    inside = (soc_grid < target - 1e-12) & (soc_grid >= target - band - 1e-12)
+    inside = (soc_grid < target - 1e-12) & (soc_grid >= soft_end_lowest_soc(problem, band_levels) - 1e-12)
     return np.where(inside, price_g_per_soc * (target - soc_grid), v)
+
+
+def soft_end_lowest_soc(problem: Problem, band_levels: float) -> float:
+    """The lowest final SoC of the soft end (:func:`soft_final_values`): ``band_levels`` levels below
+    the target, at least the grid's first level.
+
+    Parameters
+    ----------
+    problem : Problem
+        Its settings give the target and the level spacing (a charge-sustaining end).
+    band_levels : float
+        The band [SoC levels].
+
+    Returns
+    -------
+    float
+        The SoC (a fraction of the capacity).
+    """
+    s = problem.settings
+    return max(float(final_target(problem)) - band_levels * float(s.delta_soc), float(s.soc_min))
 
 
 def soc_corrected_co2_g(co2_g: float, price_g_per_soc: float, soc_final: float, soc_reference: float) -> float:

@@ -40,7 +40,7 @@ from ..errors import InfeasibleError
 from ..models.battery_model import block_count, level_step_limits, most_soc_rate_per_s, widest_blocks
 from . import kernels
 from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values,
-                   soc_corrected_co2_g, soft_end_applies, soft_final_values)
+                   soc_corrected_co2_g, soft_end_applies, soft_end_lowest_soc, soft_final_values)
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import battery_blocks, kernel_drive, level_steps, stage_tables
 
@@ -333,7 +333,8 @@ class MixedSolver(Solver):
                                     kernel_drive(problem), limits)
 
     def backward(self, problem: Problem, say=None, terminal_value_g=None, tables: "StageTablesOfProblem | None" = None,
-                 start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None) -> "CostToGo":
+                 start: int = 0, end: int | None = None, reachable_from: tuple[float, int] | None = None,
+                 terminal_boundary: tuple[float, float] | None = None) -> "CostToGo":
         """The backward pass alone: the cost-to-go V_t on the SoC grid of every step (and the
         boundary line of the lowest SoC that can still reach the end). ``terminal_value_g`` (one
         value per SoC level) replaces the end condition: a receding-horizon controller prices the
@@ -344,7 +345,9 @@ class MixedSolver(Solver):
         ``lead`` steps (and one more per step of the window) from ``soc``; the recursion computes
         those levels alone and leaves inf elsewhere. A level of the band needs the next step's
         values only within one step's reach of it, which the next band holds, so every value of
-        the band is that of the full recursion."""
+        the band is that of the full recursion. ``terminal_boundary=(soc, value)`` with
+        ``terminal_value_g``: the lowest SoC the end allows and V_n there (the boundary line starts
+        from it, as from the target of the hard end; without it, from the grid's first level)."""
         say = say or (lambda line: None)
         settings, req = problem.settings, problem.required
         n = req.n_steps
@@ -376,6 +379,8 @@ class MixedSolver(Solver):
         else:
             target, end_soc = None, soc_grid[0]
             values[m] = np.asarray(terminal_value_g, float)
+            if terminal_boundary is not None:
+                end_soc, boundary.value_lo[m] = float(terminal_boundary[0]), float(terminal_boundary[1])
         boundary.soc_lo[m] = end_soc
         kernels.boundary_line(extremes, drive, tb.battery, req.step_s, boundary, float(soc_grid[0]), float(soc_grid[-1]))
         first, last = reach_band(tb.battery, req.step_s, x, m, soc_grid, float(settings.delta_soc), reachable_from)
@@ -448,7 +453,9 @@ class MixedSolver(Solver):
             say("soft end: no positive price of charge at the initial SoC; the end stays hard")
             return hard, None, hard.evaluated
         terminal = soft_final_values(problem, problem.soc_grid, price, SOFT_END_LEVELS)
-        soft = self.backward(problem, say, terminal_value_g=terminal, tables=tb)
+        lowest = soft_end_lowest_soc(problem, SOFT_END_LEVELS)  # the boundary line starts there (as from the hard target)
+        soft = self.backward(problem, say, terminal_value_g=terminal, tables=tb,
+                             terminal_boundary=(lowest, price * (hard.target - lowest)))
         if not np.isfinite(soft.at(0, s_start)[0]):  # cannot be (the soft end is the looser), but never a worse end
             return hard, None, hard.evaluated
         say(f"soft end: charge priced at {price:.4g} g per unit SoC over {SOFT_END_LEVELS:g} levels below the target")
