@@ -225,7 +225,7 @@ def reach_band(battery, step_s: float, x: int, m: int, soc_grid, delta_soc: floa
 #: docstring). Measured on the 9 drivable shipped cycles at the default levels, bands of 1, 2, 3, 4, 6
 #: and 10 levels: 6 is the least with no standstill charging in the last step on any of them (4
 #: leaves it on the WLTC 3a, 3 on the WLTC 3b, 2 on the HWFET); the optima end 1.5-4.6 levels short,
-#: inside the band, and the corrected g/km moves by at most 0.005 between 3 and 10 levels
+#: inside the band, and the corrected g/km moves by at most 0.003 between 6 and 10 levels
 SOFT_END_LEVELS = 6.0
 #: the half-width of the central difference of V_0 that gives the price of charge [SoC levels]
 PRICE_SPAN_LEVELS = 5
