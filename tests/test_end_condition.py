@@ -30,8 +30,9 @@ def test_the_last_step_of_the_default_optimum_is_no_standstill_charging(default_
     assert not r.engine_on[-1], cycle
 
 
-def test_the_corrected_figure_is_below_the_hard_ends_by_what_the_burst_cost(default_optimum):
-    cycle, r = default_optimum
+def test_the_corrected_figure_is_below_the_hard_ends_by_what_the_burst_cost(default_optimum, hybrid):
+    cycle, _ = default_optimum
+    r = optimize(hybrid, cycle, transitions="free", **QUIET)  # the figures above had free starts and shifts
     # the burst bought a level at about three times its price (NEDC: 0.63 g against 0.22 g)
     assert HARD_END_G_PER_KM[cycle] - 0.12 < r.co2_g_per_km < HARD_END_G_PER_KM[cycle] - 0.01, cycle
 
@@ -73,8 +74,9 @@ def test_the_soft_terminal_value_is_the_price_times_the_charge_lacking_over_the_
 
 def test_the_soft_end_prices_the_final_soc_exactly_at_the_dps_own_terminal_value(hybrid):
     """The charge the optimum lacks at the end costs what the second pass's V_n says: lambda per
-    unit SoC, linear over the band, so its interpolation between levels is exact."""
-    problem = prepare(hybrid, "NEDC", error_estimate=False)
+    unit SoC, linear over the band, so its interpolation between levels is exact (the free
+    transitions' path: :meth:`MixedSolver.backward`; the slots' takes the same rule)."""
+    problem = prepare(hybrid, "NEDC", error_estimate=False, transitions="free")
     solver = mixed.MixedSolver()
     trajectory = solver.solve(problem, lambda line: None)
     price = trajectory.counts["end_price_g_per_soc"]
@@ -115,6 +117,7 @@ def test_an_end_the_user_gives_stays_hard(hybrid, final_soc):
     lo = final_soc if isinstance(final_soc, float) else final_soc[0]
     assert r.soc[-1] >= lo - 1e-9
     if final_soc == 0.6:  # the same end as the hard sustain: the figure of before, the burst included
+        r = optimize(hybrid, "NEDC", final_soc=final_soc, transitions="free", **QUIET)
         assert r.co2_g_per_km == pytest.approx(HARD_END_G_PER_KM["NEDC"], abs=1e-9)
         assert r.mode[-1] == Mode.STANDSTILL_CHARGING
 
