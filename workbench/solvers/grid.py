@@ -166,7 +166,7 @@ class GridSolver(Solver):
         S = slots.allowed.shape[1]
         check_table_memory(problem, (n + 1) * x * S * 8, "the stored cost-to-go")
         check_work(problem, float(controls.valid.sum()) * x + n * x * S * S / 4,
-                   f"{problem.cycle.name}: the backward recursion (with starts and shifts)", say, "grid")
+                   f"{problem.cycle.name}: the backward recursion", say, "grid")
         values = np.empty((n + 1, S, x))
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])

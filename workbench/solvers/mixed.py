@@ -494,7 +494,7 @@ class MixedSolver(Solver):
         levels_of_block = np.bincount(tb.block_of_level, minlength=tb.cost.shape[1])
         transitions = float(((tb.span[..., 1] - tb.span[..., 0]) * levels_of_block[None, :, None]).sum()
                             + tb.fixed.count.sum() * x + n * x * S * S / 4)
-        check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion (with starts and shifts)", say)
+        check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion", say)
         t1 = time.perf_counter()
         valid, column, mode = problem.windows.extreme_decisions[:3]
         fixed_slot = np.ascontiguousarray(slot_of(column, mode), dtype=np.int64)
