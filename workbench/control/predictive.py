@@ -42,6 +42,17 @@ reduction, the Rint pack with R_0 + R_1 (:meth:`Vehicle.with_steady_state_batter
 drive runs the RC pack: every step's candidates take the current, SoC and limits of the pack over
 that step (:meth:`Battery.over_step`), and the plan's cost-to-go is read at the SoC they reach.
 
+Engine starts and gear shifts (``Settings.transitions = "physics"``, the default;
+:mod:`workbench.models.transitions`): the simulation pays each one's pulse from the battery at the
+start of its step, and the controller prices it there: every candidate's SoC after the step (and
+so V_{t+1} at it) is reached from the SoC after the pulse of the change from the previous step's
+slot to the candidate's (TR.5). The plans themselves are the mixed method's backward pass without
+the slot of the step before as a state (``MixedSolver.backward``): they ignore the pulses, so the
+cost-to-go does not know that a start made now saves the next one, nor that the stop after a short
+run wastes it; only the step being decided pays. (A plan with the slot as a state costs
+2 (n_gears + 1) times the stage tables and the recursion of a plan; not done.) The default price
+of charge is the global DP's (with its transitions as the settings say).
+
 A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
 under the noisy preview by the route's speeds without the noise (the error is on the speeds the
 plan optimises over, not on where it ends).
@@ -63,7 +74,9 @@ from ..solvers.base import end_window
 from ..solvers.optimize import load_cycle, prepare
 from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
-from .strategies import candidates, command, feasible_candidates, pack_of
+from ..models import battery_model as bm
+from ..models.transitions import slot_of
+from .strategies import candidates, command, feasible_candidates, pack_of, transition_pulses
 
 #: the method whose backward pass over a window of steps, with a terminal value, plans ahead
 PLANNING_METHOD = "mixed"
@@ -204,6 +217,7 @@ class Predictive(Strategy):
             self.H = 0 if self.horizon_m == 0 else self.n
         self.plan, self.plan_t, self.plan_end = None, -1, -1
         self.plans, self.planning_s, self.longest_plan_s = 0, 0.0, 0.0
+        self.reach_lead = 1 + self._pulse_steps(sim)
         self.cut_plans = self.dead_plans = 0
         # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
         # for every plan: its stage costs are computed once for the whole predicted cycle and every
@@ -216,6 +230,31 @@ class Predictive(Strategy):
             self.tables = solver(PLANNING_METHOD)().tables(self.problem)
             self.undriveable = self.tables.undriveable_steps()
             self.planning_s += time.perf_counter() - t0
+
+    def _pulse_steps(self, sim) -> int:
+        """How many steps of the pack's fastest SoC change (eq. 2.8) the largest start's or shift's
+        pulse of the drive can move the SoC (TR.5: E / (U_i Q), at the least U_i; 0 for free
+        transitions): a plan's band of levels (``reachable_from``) is widened by as many steps, so
+        that every SoC a candidate reaches after its pulse has a cost-to-go. Only the changes between
+        slots the windows allow in consecutive steps count."""
+        from ..models.battery_model import most_soc_rate_per_s
+        from ..models.powertrain import ENGINE_FUELLED
+
+        if sim.settings.transitions == "free":
+            return 0
+        allowed = np.asarray(sim.windows.allowed)                 # in reset: a preview reads the whole route
+        battery_j = np.asarray(sim.transition_battery_j)         # (n, S, S)
+        n, n_cols, n_modes = allowed.shape
+        slot_allowed = np.zeros((n, 2 * n_cols), bool)
+        for m in range(n_modes):
+            slot_allowed[:, 2 * np.arange(n_cols) + int(ENGINE_FUELLED[m])] |= allowed[:, :, m]
+        before = np.concatenate([np.zeros((1, 2 * n_cols), bool), slot_allowed[:-1]])
+        before[0, 2 * (n_cols - 1)] = True  # the trip starts in neutral, the engine at rest
+        pulse_j = np.abs(np.where(before[:, :, None] & slot_allowed[:, None, :], battery_j, 0.0)).max()
+        bat = sim.vehicle.battery
+        pulse_soc = pulse_j / (float(np.min(bat.u_internal_v)) * float(bat.capacity_as))
+        per_step = float(most_soc_rate_per_s(bat.model)) * self.dt
+        return int(np.ceil(pulse_soc / per_step)) if per_step > 0 and np.isfinite(pulse_soc) else 0
 
     def _check_sizes(self, sim) -> None:
         """What only the cycle and the vehicle bound, refused before any work: the smoothing window
@@ -315,9 +354,11 @@ class Predictive(Strategy):
                 return
         window = dict(tables=tables, start=start - offset, end=end - offset)
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
-        # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one (the kernels are
-        # single-threaded: nothing to switch off for a short horizon)
-        self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
+        # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one, and the largest
+        # pulse of a start or a shift (reach_lead; the kernels are single-threaded: nothing to switch
+        # off for a short horizon)
+        self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal,
+                                                       reachable_from=(soc, self.reach_lead), **window)
         if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
             if not to_end:  # the price decides this step, and the next step plans again
@@ -353,17 +394,38 @@ class Predictive(Strategy):
             self._replan(t, view.soc)
         if not self.reference_decisions:
             cols, modes, te, co2, p_b = candidates(sim, t, self.points)
-            k = self._best_candidate(t, co2, p_b, view)
+            k = self._best_candidate(t, co2, p_b, view, cols, modes)
             if k >= 0:
                 return command(sim, cols[k], modes[k], te[k])
         return self._decide(view, sim)  # also where nothing reaches a finite cost-to-go
 
-    def _best_candidate(self, t: int, co2, p_b, view) -> int:
+    def _best_candidate(self, t: int, co2, p_b, view, cols=None, modes=None) -> int:
         """The candidate of step t (CO2 rate [g/s], battery power [W]) with the least CO2 dt +
-        V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite."""
+        V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite. With physics
+        transitions the candidates of each slot (``cols``, ``modes``) start from the SoC after that
+        slot's pulse (:func:`transition_pulses`): the best of each slot, compiled, from its SoC, then
+        the least of those (CO2 dt + V_{t+1} as :meth:`_value_next` gives it; the lower index on a tie)."""
         value, row = self._value(t)
         battery = self.battery if self.plan_battery is None else pack_of(self.sim, view).model  # RC: the pack over this step
-        return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, (view.soc_min, view.soc_max))
+        window = (view.soc_min, view.soc_max)
+        pulse = None if cols is None else transition_pulses(self.sim, view, cols, modes)[0]
+        if pulse is None:
+            return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, window)
+        slots = slot_of(cols, modes)
+        best, k_best = np.inf, -1
+        for slot in np.unique(slots):
+            members = np.flatnonzero(slots == slot)
+            soc_start = self.sim.soc_after_transition(view.soc, float(pulse[members[0]]))  # TR.5
+            k = value.best_decision(row, co2[members], p_b[members], soc_start, self.dt, battery, window)
+            if k < 0:
+                continue
+            k = int(members[k])
+            at = bm.battery_at(battery, soc_start)
+            soc_next = bm.soc_after(battery, soc_start, bm.current_from_power_a(at, float(p_b[k])), self.dt)
+            total = float(co2[k] * self.dt + self._value_next(t, np.array([soc_next]))[0])
+            if total < best or (total == best and k < k_best):
+                best, k_best = total, k
+        return k_best
 
     def _decide(self, view, sim):
         t = view.step

@@ -13,6 +13,17 @@ nothing later (a read of a later step raises :class:`CausalityError`). A strateg
 preview of the road (``sees_route_ahead = True``, the predictive controller) is also given the
 route (``sim.cycle``) and, in ``reset`` only, the whole simulator's tables (to size its plans);
 what it decides in ``control`` it decides from the present step and its own prediction.
+
+Engine starts and gear shifts (``Settings.transitions``, :mod:`workbench.models.transitions`):
+with "physics" (the default) every step first pays the pulse of the change from the previous
+step's slot (2 column + engine running) to its command's, the battery's extra energy E_b for the
+motor to start the engine or to bring the gearbox input to its new speed (TR.1-TR.4), taken from
+the pack's internal voltage at the SoC the step starts from (TR.5,
+:func:`workbench.models.battery_model.soc_after_pulse`); the command's battery current then flows
+from the SoC after the pulse. That is the rule of the DP's forward pass and of its replay
+(``kernels.replay_soc``), so a simulated result replays (``check_replay``). The pulse leaves an RC
+pack's polarisation voltage as it is (its charge into C_1 is neglected as its R_i losses are).
+With "free" (the paper's assumption) every change costs nothing and nothing of this applies.
 """
 
 from __future__ import annotations
@@ -25,8 +36,10 @@ from enum import Enum
 import numpy as np
 
 from ..errors import InfeasibleError, WorkbenchError
+from ..models import battery_model as bm
 from ..models.cycle import DriveCycle
-from ..models.powertrain import Mode, battery_step
+from ..models.powertrain import ENGINE_FUELLED, Mode, battery_step
+from ..models.transitions import count_transitions, slot_energies, slot_of
 from ..models.vehicle import Vehicle
 from ..solvers.base import Trajectory
 from ..solvers.optimize import load_cycle, load_vehicle, prepare
@@ -84,6 +97,16 @@ class StepView:
         The pack as this step meets it (:meth:`Battery.over_step`: its current for a power, SoC
         step and limits are those of this step, eq. RC.3); the vehicle's own pack for a Rint pack.
         A strategy asks it for currents and limits (``strategies.pack_of``).
+    previous_slot : int, optional
+        The slot of the previous step's command, 2 column + e (e = 1 where the engine ran; the
+        neutral column n_gears; before the first step 2 n_gears, neutral with the engine at rest;
+        :mod:`workbench.models.transitions`).
+    transition_battery_j : numpy.ndarray, optional
+        The battery's extra energy [J] of the change from ``previous_slot`` to each slot of this
+        step, shape (2 (n_gears + 1),) (TR.1-TR.4: an engine start, a shift; negative where the
+        motor takes energy back); zeros with ``Settings.transitions == "free"``. A command whose
+        slot is s first takes ``transition_battery_j[s]`` from the pack at ``soc`` (TR.5,
+        :meth:`Simulator.soc_after_transition`), then its own current.
     """
 
     step: int
@@ -107,6 +130,10 @@ class StepView:
     # a Rint pack). A strategy asks ``view.battery`` for currents and limits.
     polarisation_v: float = 0.0
     battery: object = None
+    # the slot of the previous command and the pulse of a change from it to each slot of this step
+    # (workbench.models.transitions, TR.1-TR.5): what a start or a shift costs the battery now
+    previous_slot: int | None = None
+    transition_battery_j: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -343,8 +370,9 @@ class _CausalTable:
 class CausalSimulator:
     """What a strategy is given of the :class:`Simulator`: the vehicle, the settings, and the
     power train's windows (``windows``), the required torques (``req``) and the driveable gears
-    (``driveable``) of the present step and the past; :meth:`decode` and :meth:`evaluate` of the
-    present step. A read of a later step raises :class:`CausalityError`.
+    (``driveable``) and the battery energies of starts and shifts (``transition_battery_j``, (n, S, S):
+    [t, slot before, slot now], TR.1-TR.4) of the present step and the past; :meth:`decode` and
+    :meth:`evaluate` of the present step. A read of a later step raises :class:`CausalityError`.
 
     Parameters
     ----------
@@ -363,6 +391,9 @@ class CausalSimulator:
         self.req = _CausalTable(sim.req, self._clock, n, "the required torques")
         self.windows = _CausalTable(sim.windows, self._clock, n, "the power train's windows")
         self.driveable = _PastRows(sim.driveable, self._clock, "the driveable gears")
+        # (n, S, S): the battery's extra energy of a change of slot [t, before, now] (TR.1-TR.4)
+        self.transition_battery_j = _PastRows(sim.transitions.battery_j, self._clock,
+                                              "the battery energies of starts and shifts")
 
     @property
     def present_step(self) -> int:
@@ -437,7 +468,8 @@ class CausalSimulator:
         self._clock.check(int(t), "a command's decoding")
         return self._sim.decode(t, cmd)
 
-    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
+    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None,
+                 previous_slot: int | None = None) -> dict:
         """:meth:`Simulator.evaluate` of the present step (or a past one).
 
         Parameters
@@ -447,10 +479,13 @@ class CausalSimulator:
         cmd : Command
             The command.
         soc : float
-            The SoC at the step's start.
+            The SoC at the step's start (before the pulse of a start or a shift).
         polarisation_v : float, optional
             An RC pack's polarisation voltage U_1 at the step's start [V]; default the one the
             drive reached there.
+        previous_slot : int, optional
+            The slot of the step before (:attr:`StepView.previous_slot`); default the one the
+            drive came from.
 
         Returns
         -------
@@ -465,7 +500,24 @@ class CausalSimulator:
             As :meth:`Simulator.evaluate`.
         """
         self._clock.check(int(t), "a command's evaluation")
-        return self._sim.evaluate(t, cmd, soc, polarisation_v)
+        return self._sim.evaluate(t, cmd, soc, polarisation_v, previous_slot)
+
+    def soc_after_transition(self, soc, pulse_j):
+        """:meth:`Simulator.soc_after_transition` (no step's data: the pack's own rule).
+
+        Parameters
+        ----------
+        soc : float
+            The SoC at the step's start.
+        pulse_j : float or array_like
+            The battery's extra energy of a start or a shift [J] (:attr:`StepView.transition_battery_j`).
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The SoC after the pulse, the shape of ``pulse_j``.
+        """
+        return self._sim.soc_after_transition(soc, pulse_j)
 
 
 class Simulator:
@@ -499,6 +551,63 @@ class Simulator:
         # the drive has come; 0 (a rested pack) at the start
         self.polarisation_v = np.zeros(self.req.n_steps + 1)
         self._pack = (-1, None)  # the pack over the present step (Battery.over_step), made once a step
+        # what a start or a shift costs (TR.1-TR.4; zeros for free transitions), and the slot of the
+        # step before each step as far as the drive has come (neutral, the engine at rest, before it)
+        self.transitions = self.problem.transitions
+        self.slot_before = np.full(self.req.n_steps, self.transitions.initial_slot, np.int64)
+
+    def soc_after_transition(self, soc, pulse_j):
+        """TR.5: the SoC after the pack gives a start's or a shift's pulse ``pulse_j`` [J]
+        (negative: takes it) from its internal voltage at ``soc``, the compiled rule
+        :func:`workbench.models.battery_model.soc_after_pulse` of the DP's forward pass and replay;
+        ``soc`` itself for a pulse of 0. The chemical U_i(SoC) for an RC pack too (the pulse's charge
+        into its RC branch neglected, as its R_i losses).
+
+        Parameters
+        ----------
+        soc : float
+            The SoC at the step's start.
+        pulse_j : float or array_like
+            The battery's extra terminal energy [J], positive discharging.
+
+        Returns
+        -------
+        float or numpy.ndarray
+            The SoC after the pulse (a float for a float ``pulse_j``, else an array of its shape).
+        """
+        model = self.vehicle.battery.model
+        soc = float(soc)
+        if np.ndim(pulse_j) == 0:
+            e = float(pulse_j)
+            return soc if e == 0.0 else float(bm.soc_after_pulse(bm.battery_at(model, soc), model, soc, e))
+        e = np.asarray(pulse_j, float)
+        out = np.full(e.shape, soc)
+        at = bm.battery_at(model, soc)
+        for value in np.unique(e[e != 0.0]):  # one SoC per distinct pulse (one per slot of the step)
+            out[e == value] = bm.soc_after_pulse(at, model, soc, float(value))
+        return out
+
+    def slot(self, t: int, cmd: Command) -> int:
+        """The slot of a command (2 column + 1 where the engine runs; :mod:`workbench.models.transitions`).
+
+        Parameters
+        ----------
+        t : int
+            The step.
+        cmd : Command
+            The command.
+
+        Returns
+        -------
+        int
+
+        Raises
+        ------
+        InfeasibleError
+            As :meth:`decode`.
+        """
+        c, m = self.decode(t, cmd)
+        return int(slot_of(c, int(m)))
 
     def pack_over_step(self, t: int, polarisation_v: float | None = None):
         """The battery as step ``t`` meets it (:meth:`Battery.over_step`); the vehicle's pack for
@@ -594,9 +703,14 @@ class Simulator:
             return c, Mode.ELECTRIC
         return c, (Mode.FRICTION_BRAKING if te == 0.0 else Mode.RECUPERATION)
 
-    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None) -> dict:
+    def evaluate(self, t: int, cmd: Command, soc: float, polarisation_v: float | None = None,
+                 previous_slot: int | None = None) -> dict:
         """Column, mode, battery current and power, CO2 and the next SoC of a command;
         InfeasibleError if it breaks a rule of the power train or a battery limit.
+
+        With ``Settings.transitions == "physics"`` the pack first gives the pulse of the change
+        from ``previous_slot`` to the command's slot (TR.1-TR.4) at ``soc`` (TR.5,
+        :meth:`soc_after_transition`), and the command's current flows from the SoC after it.
 
         Parameters
         ----------
@@ -605,18 +719,21 @@ class Simulator:
         cmd : Command
             The command.
         soc : float
-            The SoC at the step's start.
+            The SoC at the step's start (before the pulse).
         polarisation_v : float, optional
             An RC pack's polarisation voltage U_1 at the step's start [V]; default the one the
             drive reached there (:attr:`polarisation_v`).
+        previous_slot : int, optional
+            The slot of the step before; default the one the drive came from (:attr:`slot_before`).
 
         Returns
         -------
         dict
             ``column``, ``mode`` (int), ``motor_torque_nm`` [N m], ``battery_current_a`` [A] and
-            ``battery_power_w`` [W] (positive charging; eqs. 2.6, 2.10; an RC pack's eq. RC.3 at
-            its U_1), ``co2_g`` of the step [g], ``soc_next`` (eq. 2.8) and
-            ``polarisation_next_v`` [V] (eq. RC.2; 0 for a pack without the branch).
+            ``battery_power_w`` [W] (positive charging; eqs. 2.6, 2.10 at the SoC after the pulse;
+            an RC pack's eq. RC.3 at its U_1), ``co2_g`` of the step [g], ``soc_next`` (eq. 2.8) and
+            ``polarisation_next_v`` [V] (eq. RC.2; 0 for a pack without the branch); ``slot``,
+            ``transition_battery_j`` [J] (the pulse, 0 for none) and ``soc_after_transition``.
 
         Raises
         ------
@@ -633,16 +750,32 @@ class Simulator:
             raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
         known = win.tabulated(t, c, m, te)  # a candidate's numbers, computed once for the cycle
         p_b, co2_rate = known or (float(win.battery_power_w(t, c, m, te)), float(win.co2_rate_g_per_s(t, c, m, te)))
+        slot = 2 * c + int(ENGINE_FUELLED[int(m)])
+        before = int(self.slot_before[t] if previous_slot is None else previous_slot)
+        pulse_j = float(self.transitions.battery_j[t, before, slot])  # TR.1-TR.4
+        soc_start = self.soc_after_transition(soc, pulse_j)            # TR.5
         pack = self.pack_over_step(t, polarisation_v)
-        i_b, soc_next, reason = battery_step(pack, soc, p_b, self.req.step_s)
+        i_b, soc_next, reason = battery_step(pack, soc_start, p_b, self.req.step_s)
         if reason:
-            raise InfeasibleError(f"{self.where(t)}: {reason}", step=t)
+            after = f" (after the {pulse_j / 1000:.2f} kJ of a {self._change(before, slot)})" if pulse_j else ""
+            raise InfeasibleError(f"{self.where(t)}: {reason}{after}", step=t)
         u1 = self.polarisation_v[t] if polarisation_v is None else polarisation_v
         return {"column": c, "mode": int(m), "motor_torque_nm": te, "battery_current_a": i_b, "battery_power_w": p_b,
                 "co2_g": co2_rate * self.req.step_s, "soc_next": soc_next,
-                "polarisation_next_v": self.vehicle.battery.polarisation_after_v(u1, i_b, self.req.step_s)}
+                "polarisation_next_v": self.vehicle.battery.polarisation_after_v(u1, i_b, self.req.step_s),
+                "slot": slot, "transition_battery_j": pulse_j, "soc_after_transition": soc_start}
 
-    def view(self, t: int, soc: float, previous_gear: int) -> StepView:
+    def _change(self, before: int, slot: int) -> str:
+        """A change of slot in words, for messages: an engine start and/or a shift."""
+        G = self.req.n_gears
+        what = []
+        if before % 2 == 0 and slot % 2 == 1:
+            what.append("engine start")
+        if before // 2 < G and slot // 2 < G and before // 2 != slot // 2:
+            what.append(f"shift {before // 2 + 1} -> {slot // 2 + 1}")
+        return " and ".join(what) or "change of slot"
+
+    def view(self, t: int, soc: float, previous_gear: int, previous_slot: int | None = None) -> StepView:
         """What a causal strategy is shown of step ``t``.
 
         Parameters
@@ -653,18 +786,22 @@ class Simulator:
             The SoC at its start.
         previous_gear : int
             The gear of the previous command (0: neutral, or before the first step).
+        previous_slot : int, optional
+            The slot of the previous command; default the one the drive came from (:attr:`slot_before`).
 
         Returns
         -------
         StepView
         """
         req, s = self.req, self.settings
+        before = int(self.slot_before[t] if previous_slot is None else previous_slot)
+        pulses = self.transitions.battery_j[t, before].copy()  # (S,): this step's row only
         return StepView(step=t, time_s=float(req.time_s[t]), step_s=req.step_s, speed_mps=float(req.speed_mps[t]),
                         acceleration_mps2=float(req.acceleration_mps2[t]), grade_m_per_m=float(req.grade_m_per_m[t]),
                         standstill=bool(req.standstill[t]), required_torque_nm=req.torque_nm[t], speed_radps=req.speed_radps[t],
                         driveable=self.driveable[t], soc=soc, previous_gear=previous_gear, soc_min=s.soc_min,
                         soc_max=s.soc_max, soc_target=s.initial_soc, polarisation_v=float(self.polarisation_v[t]),
-                        battery=self.pack_over_step(t))
+                        battery=self.pack_over_step(t), previous_slot=before, transition_battery_j=pulses)
 
     def run(self, strategy: Strategy, with_reference: bool = True, enforce_window: bool = True) -> OptimizationResult:
         """Run a strategy through the cycle: ``reset`` once, then ``control`` in every step through
@@ -707,10 +844,13 @@ class Simulator:
         finally:
             present._clock.whole = False
         prev = 0
+        self.slot_before = np.full(n, self.transitions.initial_slot, np.int64)
         for t in range(n):
             present._clock.present = t
+            if t > 0:
+                self.slot_before[t] = rows[-1]["slot"]
             cmd = strategy.control(self.view(t, soc[t], prev), present)
-            e = self.evaluate(t, cmd, soc[t])
+            e = self.evaluate(t, cmd, soc[t])  # the pulse of a start or a shift first (TR.5), then the step
             soc[t + 1] = e["soc_next"]
             u1[t + 1] = e["polarisation_next_v"]
             if enforce_window and not s.soc_min - SOC_TOL <= soc[t + 1] <= s.soc_max + SOC_TOL:
@@ -720,10 +860,15 @@ class Simulator:
             prev = cmd.gear
         col = lambda k, dtype=float: np.array([row[k] for row in rows], dtype=dtype)  # noqa: E731
         co2 = col("co2_g")
-        tr = Trajectory(column=col("column", np.int64), mode=col("mode", np.int64), motor_torque_nm=col("motor_torque_nm"),
+        column, mode = col("column", np.int64), col("mode", np.int64)
+        tr = Trajectory(column=column, mode=mode, motor_torque_nm=col("motor_torque_nm"),
                         battery_current_a=col("battery_current_a"), battery_power_w=col("battery_power_w"), soc=soc,
-                        co2_g=co2, objective_g=float(co2.sum()))
+                        co2_g=co2, objective_g=float(co2.sum()), counts=transition_counts(self.problem, column, mode))
         notes = [f"causal strategy '{strategy.name}' simulated forward through the DP's models and limits"]
+        if s.transitions == "physics":
+            notes.append("engine starts and gear shifts paid by the battery at the start of their step (the motor spins "
+                         "the engine up and brings the gearbox input to its new speed: workbench.models.transitions, "
+                         "TR.1-TR.5)")
         bat = self.vehicle.battery
         if bat.has_polarisation_state:
             notes.append(f"first-order RC battery (R_1 = {bat.polarisation_resistance_ohm:.4g} Ohm, tau = "
@@ -737,6 +882,44 @@ class Simulator:
 
             res.reference = vehicle_reference(self.vehicle, self.cycle, s.step_s, s.kinematics)
         return res
+
+
+def transition_counts(problem, column, mode) -> dict:
+    """The engine starts and gear shifts of a drive and what they cost by physics (TR.1-TR.4 of
+    :mod:`workbench.models.transitions`), whether the run paid them or not: the counts a result
+    shows beside its figures.
+
+    Parameters
+    ----------
+    problem : workbench.solvers.base.Problem
+        The prepared problem (its windows, settings and cached transition energies).
+    column, mode : array_like
+        (n,) the column and mode of every step.
+
+    Returns
+    -------
+    dict
+        ``transitions`` ("physics": paid; "free": the paper's assumption, not paid),
+        ``transition_starts`` and ``transition_shifts`` (the trip starting in neutral with the
+        engine at rest, so an engine running in the first step is a start), ``start_energy_j`` and
+        ``shift_energy_j`` [J] (the mechanical energy: spinning the engine up with the clutch's slip;
+        the change of the gearbox input's kinetic energy, upshifts negative), ``transition_battery_j``
+        [J] (the battery's extra energy for them) and ``transition_battery_paid_j`` [J] (what the run
+        took from the battery for them: 0 with free transitions).
+    """
+    paid = problem.settings.transitions == "physics"
+    if paid:
+        energies = problem.transitions
+    else:  # what they would cost: the energies of "physics", kept with the problem's shared tables as Problem.transitions keeps them
+        energies = problem.shared.get(("transitions", "physics"))
+        if energies is None:
+            energies = problem.shared[("transitions", "physics")] = slot_energies(problem.windows, free=False)
+    count = count_transitions(energies, np.asarray(column, np.int64), np.asarray(mode, np.int64))
+    battery_j = float(count.battery_j.sum())
+    return {"transitions": problem.settings.transitions, "transition_starts": count.starts,
+            "transition_shifts": count.shifts, "start_energy_j": count.start_energy_j,
+            "shift_energy_j": count.shift_energy_j, "transition_battery_j": battery_j,
+            "transition_battery_paid_j": battery_j if paid else 0.0}
 
 
 def simulate(vehicle: Vehicle | str, cycle: DriveCycle | str, strategy: Strategy, settings: Settings | None = None,

@@ -10,6 +10,7 @@ from ..errors import InfeasibleError, InputError
 from ..models.cycle import DriveCycle
 from ..models.drive_model import engine_torque_from_split_nm
 from ..models.powertrain import ENGINE_FUELLED, Mode, battery_within_limits, electrics_of
+from ..models.transitions import slot_of
 from ..models.vehicle import Vehicle
 from ..solvers.settings import Settings
 from ..units import J_PER_MJ, KMH_PER_MPS, RPM_PER_RAD_PER_S
@@ -29,16 +30,34 @@ def pack_of(sim: Simulator, view):
     return sim.vehicle.battery if getattr(view, "battery", None) is None else view.battery
 
 
+def transition_pulses(sim: Simulator, view, cols, modes):
+    """What a start or a shift costs each candidate of ``view.step`` (``Settings.transitions``,
+    :mod:`workbench.models.transitions`): the battery's extra energy of the change from the
+    previous step's slot to the candidate's (TR.1-TR.4, :attr:`StepView.transition_battery_j`) and
+    the SoC after the pack gave it (TR.5, the simulator's rule): (pulse [J] (k,) or None, SoC the
+    step's current flows from: an array (k,), or ``view.soc`` itself where no candidate pays one)."""
+    row = getattr(view, "transition_battery_j", None)
+    if row is None or not np.any(row):
+        return None, view.soc
+    pulse = np.asarray(row, float)[slot_of(cols, modes)]
+    if not pulse.any():
+        return None, view.soc
+    return pulse, sim.soc_after_transition(view.soc, pulse)
+
+
 def feasible_candidates(sim: Simulator, view, points: int = 25):
     """:func:`candidates` of ``view.step`` with, for each, the battery current at the present SoC
     (eq. 2.10; an RC pack's eq. RC.3 at its present polarisation voltage), the SoC it leads to
     (eq. 2.8) and whether it keeps the battery's limits and the SoC window: (cols, modes, te,
-    co2 [g/s], battery current [A], soc_next, ok)."""
+    co2 [g/s], battery current [A], soc_next, ok). A candidate that starts the engine or shifts
+    (physics transitions) takes its current, limits and next SoC from the SoC after the pack gave
+    that pulse (:func:`transition_pulses`), as the simulator does."""
     cols, modes, te, co2, p_b = candidates(sim, view.step, points)
+    _, soc_start = transition_pulses(sim, view, cols, modes)
     bat = pack_of(sim, view)
-    i_b = bat.current_from_power_a(view.soc, p_b)
-    soc_next = bat.soc_after(view.soc, np.nan_to_num(i_b), view.step_s)
-    ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    i_b = bat.current_from_power_a(soc_start, p_b)
+    soc_next = bat.soc_after(soc_start, np.nan_to_num(i_b), view.step_s)
+    ok = battery_within_limits(bat, i_b, p_b, soc_start) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     return cols, modes, te, co2, i_b, soc_next, ok
 
 
@@ -54,6 +73,12 @@ class ECMS(Strategy):
     battery, c_f the engine fuel's CO2 per joule and s the equivalence factor. The usual penalty
     p(SoC) = 1 - ((SoC - SoC_target) / (window / 2))^3 makes charge dearer near the top of the
     window and cheaper near the bottom, so the SoC does not ride on its limits.
+
+    With physics transitions (``Settings.transitions``) a candidate that starts the engine or
+    shifts pays its pulse E_p (TR.1-TR.4, :func:`transition_pulses`): E_batt = E_p - U_i I dt, U_i
+    and I at the SoC after the pulse (the pulse is drawn from U_i: its chemical energy is E_p).
+    The price sees only this step: a start is paid when it happens, the stop that ends the run is
+    free, and what the engine run saves later is not weighed against it.
 
     ``adaptive=True`` needs no cycle knowledge: a PI controller on the SoC error moves the
     factor, s = s0 + kp e + ki integral(e dt), e = SoC_target - SoC (A-ECMS)."""
@@ -78,7 +103,12 @@ class ECMS(Strategy):
         self.integral = 0.0
 
     def control(self, view, sim):
-        cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
+        cols, modes, te, co2, p_b = candidates(sim, view.step, self.points)
+        pulse, soc_start = transition_pulses(sim, view, cols, modes)
+        pack = pack_of(sim, view)
+        i_b = pack.current_from_power_a(soc_start, p_b)
+        soc_next = pack.soc_after(soc_start, np.nan_to_num(i_b), view.step_s)
+        ok = battery_within_limits(pack, i_b, p_b, soc_start) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
         bat = sim.vehicle.battery
         dt = view.step_s
         error = view.soc_target - view.soc
@@ -88,7 +118,9 @@ class ECMS(Strategy):
             s += self.kp * error + self.ki * self.integral
         half = 0.5 * (view.soc_max - view.soc_min)
         s *= 1.0 - ((view.soc - view.soc_target) / half) ** self.exponent
-        e_batt = -bat.internal_power_w(view.soc, np.nan_to_num(i_b)) * dt
+        e_batt = -bat.internal_power_w(soc_start, np.nan_to_num(i_b)) * dt
+        if pulse is not None:  # a start's or a shift's pulse, drawn from U_i (TR.5)
+            e_batt = e_batt + pulse
         j = co2 * dt + s * self.c_f_g_per_j * e_batt
         j = np.where(ok, j, np.inf)
         if not np.isfinite(j).any():
@@ -230,11 +262,12 @@ def within_limits(sim: Simulator, view, cmd: Command, points: int = 25) -> Comma
         except InfeasibleError:
             wanted_power = 0.0
     cols, modes, te, co2, p_b = candidates(sim, t, points)
-    i_b = bat.current_from_power_a(view.soc, p_b)
-    soc_next = bat.soc_after(view.soc, np.nan_to_num(i_b), view.step_s)
-    ok = battery_within_limits(bat, i_b, p_b, view.soc) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
+    _, soc_start = transition_pulses(sim, view, cols, modes)  # each from the SoC after its start's or shift's pulse
+    i_b = bat.current_from_power_a(soc_start, p_b)
+    soc_next = bat.soc_after(soc_start, np.nan_to_num(i_b), view.step_s)
+    ok = battery_within_limits(bat, i_b, p_b, soc_start) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
     if not ok.any():
-        ok = battery_within_limits(bat, i_b, p_b, view.soc)  # the window cannot be kept: at least the pack's limits
+        ok = battery_within_limits(bat, i_b, p_b, soc_start)  # the window cannot be kept: at least the pack's limits
     if not ok.any():
         return cmd  # nothing is possible: the simulator says why
     score = np.where(ok, np.abs(p_b - wanted_power), np.inf)
