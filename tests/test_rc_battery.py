@@ -36,13 +36,24 @@ def urban(nedc):
     return nedc.slice(0, 195)  # the first urban cycle of the NEDC
 
 
-def replay_rc(battery, soc0, power_w, step_s=STEP_S):
-    """The RC pack's SoC, U_1 and current for a sequence of terminal powers (the compiled replay)."""
+def replay_rc(battery, soc0, power_w, step_s=STEP_S, pulse_j=None):
+    """The RC pack's SoC, U_1 and current for a sequence of terminal powers (the compiled replay),
+    each step after the pulse of its start or shift (``pulse_j`` [J], none by default)."""
     n = len(power_w)
     soc, u1, current = np.empty(n + 1), np.empty(n + 1), np.empty(n)
+    pulse_j = np.zeros(n) if pulse_j is None else np.ascontiguousarray(pulse_j, float)
     first_bad = bm.rc_replay(r0_model(battery), float(battery.polarisation_resistance_ohm), float(battery.polarisation_time_constant_s),
-                             float(soc0), 0.0, np.ascontiguousarray(power_w, float), float(step_s), soc, u1, current)
+                             float(soc0), 0.0, np.ascontiguousarray(power_w, float), pulse_j, float(step_s), soc, u1, current)
     return soc, u1, current, int(first_bad)
+
+
+def pulses_of(vehicle, cycle, r):
+    """The battery's pulse of every step's start or shift in a drive (TR.1-TR.4), as the simulator paid them."""
+    from workbench.models.transitions import count_transitions
+    from workbench.solvers.optimize import prepare
+
+    problem = prepare(vehicle, cycle, r.settings, check=False)
+    return count_transitions(problem.transitions, np.where(r.gear > 0, r.gear - 1, problem.windows.neutral), r.mode).battery_j
 
 
 def r0_model(battery):
@@ -128,7 +139,8 @@ def test_the_rc_pack_s_energy_balances_its_losses_in_every_step_of_a_drive(rc, u
     sim, r = _drive(rc, urban, RuleBased())
     bat = rc.battery
     u1 = sim.polarisation_v
-    i, p, soc = r.battery_current_a, r.battery_power_w, r.soc[:-1]
+    i, p = r.battery_current_a, r.battery_power_w
+    soc = np.array([sim.soc_after_transition(s, e) for s, e in zip(r.soc[:-1], pulses_of(rc, urban, r))])  # TR.5 first
     assert np.max(np.abs(u1)) > 1.0  # the branch matters on this drive
     c1 = TAU_S / R1_OHM
     a, b = R1_OHM * i, u1[:-1] - R1_OHM * i  # U_1(s) = a + b e^{-s/tau} in a step
@@ -151,7 +163,7 @@ def test_every_causal_strategy_drives_the_rc_pack_within_its_limits_and_replays(
     v = rc_of(hybrid, max_charge_current_a=20.0, max_discharge_current_a=60.0)
     r = simulate(v, urban, strategy, with_reference=False)
     assert np.all(r.battery_current_a <= 20.0 + 1e-9) and np.all(r.battery_current_a >= -60.0 - 1e-9)
-    soc, u1, current, first_bad = replay_rc(v.battery, r.soc[0], r.battery_power_w)
+    soc, u1, current, first_bad = replay_rc(v.battery, r.soc[0], r.battery_power_w, pulse_j=pulses_of(v, urban, r))
     assert first_bad == len(current)
     np.testing.assert_allclose(soc, r.soc, rtol=0, atol=1e-12)
     np.testing.assert_allclose(current, r.battery_current_a, rtol=1e-12, atol=1e-9)
@@ -199,7 +211,7 @@ def test_the_predictive_controller_plans_on_the_steady_state_reduction_and_drive
     r = simulate(rc, urban, p, with_reference=False)
     assert p.plan_battery is not None and "steady-state Rint reduction" in p.plan_vehicle.name
     np.testing.assert_allclose(p.plan_vehicle.battery.r_discharge_ohm, rc.battery.r_discharge_ohm + R1_OHM, rtol=1e-15)
-    soc, u1, current, first_bad = replay_rc(rc.battery, r.soc[0], r.battery_power_w)
+    soc, u1, current, first_bad = replay_rc(rc.battery, r.soc[0], r.battery_power_w, pulse_j=pulses_of(rc, urban, r))
     assert first_bad == len(current)
     np.testing.assert_allclose(soc, r.soc, rtol=0, atol=1e-12)
     reference = Predictive(horizon_s=10.0, price_g_per_soc=1000.0, points=9)

@@ -55,10 +55,23 @@ def test_an_undriveable_gear_or_engine_torque_is_reported(hybrid):
 
 
 def test_the_simulator_conserves_charge_and_energy_bookkeeping(hybrid, nedc):
-    r = simulate(hybrid, nedc, RuleBased(), with_reference=False)
-    dsoc = np.diff(r.soc)
+    """Each step's SoC change is the charge of its start's or shift's pulse E / U_i (TR.5, from the
+    SoC the step starts from) and eq. 2.8 of its current, and the current gives the battery power
+    by eqs. 2.7 and 2.9 at the SoC after the pulse."""
+    from workbench.control.simulator import Simulator
+    from workbench.models.transitions import count_transitions
+
+    sim = Simulator(hybrid, nedc)
+    r = sim.run(RuleBased(), with_reference=False)
+    column = np.where(r.gear > 0, r.gear - 1, hybrid.n_gears)
+    pulse_j = count_transitions(sim.transitions, column, r.mode).battery_j
+    assert np.count_nonzero(pulse_j) > 20  # its starts and shifts
+    u_i = hybrid.battery.u_internal(r.soc[:-1])
+    pulse_charge = np.where(pulse_j > 0, 1.0, hybrid.battery.coulombic_efficiency) * -pulse_j / u_i
+    soc = r.soc[:-1] + pulse_charge / hybrid.battery.capacity_as  # the SoC the step's current flows from
+    dsoc = r.soc[1:] - soc
     np.testing.assert_allclose(dsoc, hybrid.battery.soc_rate_per_s(r.battery_current_a) * 0.5, atol=1e-15)
-    u_term = hybrid.battery.u_internal(r.soc[:-1]) + hybrid.battery.resistance(r.soc[:-1], r.battery_current_a >= 0) * r.battery_current_a
+    u_term = hybrid.battery.u_internal(soc) + hybrid.battery.resistance(soc, r.battery_current_a >= 0) * r.battery_current_a
     np.testing.assert_allclose(u_term * r.battery_current_a, r.battery_power_w, atol=1e-6)
 
 

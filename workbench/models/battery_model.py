@@ -438,16 +438,20 @@ def rc_over_step(at, u1_v, r1_ohm, tau_s, step_s):
 
 
 @kernel
-def rc_replay(model, r1_ohm, tau_s, soc_start, u1_start_v, battery_power_w, step_s, soc, u1_v, current):
-    """A sequence of terminal powers [W] through the RC pack: the current of eq. RC.3 at the SoC
-    and U_1 reached so far (``model`` holds R_0 = R_i(SoC), the table's), the SoC of eq. 2.8 and
-    U_1 of eq. RC.2. Writes soc (n+1,), u1_v (n+1,), current (n,); returns the first step beyond
-    the pack's maximum power or its current or power limits (n if none)."""
+def rc_replay(model, r1_ohm, tau_s, soc_start, u1_start_v, battery_power_w, pulse_j, step_s, soc, u1_v, current):
+    """A sequence of terminal powers [W] through the RC pack: at the start of each step the pack
+    first gives the step's start or shift pulse ``pulse_j`` [J] from U_i (workbench.models.transitions,
+    TR.5: :func:`soc_after_pulse`, as kernels.replay_soc; U_1 left as it is; zeros for free
+    transitions), then the current of eq. RC.3 at the SoC and U_1 reached so far (``model`` holds
+    R_0 = R_i(SoC), the table's), the SoC of eq. 2.8 and U_1 of eq. RC.2. Writes soc (n+1,), u1_v
+    (n+1,), current (n,); returns the first step beyond the pack's maximum power or its current or
+    power limits (n if none)."""
     n = battery_power_w.shape[0]
     s, u = soc_start, u1_start_v
     soc[0], u1_v[0] = s, u
     first_bad = n
     for t in range(n):
+        s = soc_after_pulse(battery_at(model, s), model, s, pulse_j[t])
         at = rc_over_step(battery_at(model, s), u, r1_ohm, tau_s, step_s)
         ib = current_from_power_a(at, battery_power_w[t])
         if not within_limits(at, ib, battery_power_w[t]):
