@@ -1,15 +1,22 @@
 """The predictive (receding-horizon DP) controller: the whole cycle known recovers the DP, more
-preview never costs CO2, a noisy preview without noise is the perfect one, limits hold."""
+preview never costs CO2, a noisy preview without noise is the perfect one, limits hold.
+
+What it gains by its preview is measured with the paper's free starts and shifts (FREE): its plans
+are the mixed method's backward pass without the slot of the step before, so only there are the
+plans and the drive one model (with physics transitions the drive pays pulses the plans do not
+see: tests/test_simulated_transitions.py)."""
 
 import re
 
 import numpy as np
 import pytest
 
-from workbench import InputError, optimize
+from workbench import InputError, Settings, optimize
 from workbench.control import Predictive, simulate, soc_correction_factor
 
 QUIET = dict(with_reference=False)
+FREE = Settings(transitions="free")           # the plans' own model: starts and shifts free
+QUIET_FREE = dict(with_reference=False, settings=FREE)
 
 
 @pytest.fixture(scope="module")
@@ -19,27 +26,28 @@ def eudc(nedc):
 
 @pytest.fixture(scope="module")
 def eudc_dp(hybrid, eudc):
-    return optimize(hybrid, eudc)
+    return optimize(hybrid, eudc, FREE)
 
 
 @pytest.fixture(scope="module")
 def eudc_price(hybrid, eudc):
-    return soc_correction_factor(hybrid, eudc)
+    return soc_correction_factor(hybrid, eudc, FREE)
 
 
 def _corrected(r, price):
     return (r.co2_g - price * (r.soc[-1] - r.soc[0])) / (r.distance_m / 1000)
 
 
-def test_the_whole_cycle_with_a_perfect_preview_recovers_the_dp_within_its_error_estimate(hybrid, nedc, nedc_result):
-    price = soc_correction_factor(hybrid, nedc)
-    r = simulate(hybrid, nedc, Predictive(horizon_s=1e9, price_g_per_soc=price), **QUIET)
-    assert abs(_corrected(r, price) - nedc_result.co2_g_per_km) <= nedc_result.error_estimate_g_per_km
+def test_the_whole_cycle_with_a_perfect_preview_recovers_the_dp_within_its_error_estimate(hybrid, nedc):
+    price = soc_correction_factor(hybrid, nedc, FREE)
+    dp = optimize(hybrid, nedc, FREE)
+    r = simulate(hybrid, nedc, Predictive(horizon_s=1e9, price_g_per_soc=price), **QUIET_FREE)
+    assert abs(_corrected(r, price) - dp.co2_g_per_km) <= dp.error_estimate_g_per_km
     assert abs(r.soc[-1] - r.soc[0]) < 1e-3
 
 
 def test_more_preview_never_costs_co2_and_always_beats_no_preview(hybrid, eudc, eudc_dp, eudc_price):
-    j = [_corrected(simulate(hybrid, eudc, Predictive(horizon_s=h, price_g_per_soc=eudc_price), **QUIET), eudc_price)
+    j = [_corrected(simulate(hybrid, eudc, Predictive(horizon_s=h, price_g_per_soc=eudc_price), **QUIET_FREE), eudc_price)
          for h in (0, 10, 60, 1e9)]
     assert all(b <= a + 0.02 for a, b in zip(j, j[1:])), j      # 0.02 g/km: the candidates' torque sampling
     assert j[1] < j[0] - 0.2 and j[-1] <= eudc_dp.co2_g_per_km + eudc_dp.error_estimate_g_per_km
@@ -48,13 +56,14 @@ def test_more_preview_never_costs_co2_and_always_beats_no_preview(hybrid, eudc, 
 
 
 def test_a_noisy_preview_without_noise_is_the_perfect_one_and_noise_costs(hybrid, eudc, eudc_price):
-    perfect = simulate(hybrid, eudc, Predictive(horizon_s=20, price_g_per_soc=eudc_price), **QUIET)
-    silent = simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=0.0, price_g_per_soc=eudc_price), **QUIET)
+    perfect = simulate(hybrid, eudc, Predictive(horizon_s=20, price_g_per_soc=eudc_price), **QUIET_FREE)
+    silent = simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=0.0, price_g_per_soc=eudc_price),
+                      **QUIET_FREE)
     np.testing.assert_array_equal(perfect.gear, silent.gear)
     np.testing.assert_allclose(perfect.soc, silent.soc, rtol=0, atol=0)
     noisy = [simulate(hybrid, eudc, Predictive(horizon_s=20, preview="noisy", noise_mps=1.0, seed=s, price_g_per_soc=eudc_price),
-                      **QUIET) for s in (1, 2)]
-    none = simulate(hybrid, eudc, Predictive(horizon_s=0, price_g_per_soc=eudc_price), **QUIET)
+                      **QUIET_FREE) for s in (1, 2)]
+    none = simulate(hybrid, eudc, Predictive(horizon_s=0, price_g_per_soc=eudc_price), **QUIET_FREE)
     j_noisy = np.mean([_corrected(r, eudc_price) for r in noisy])
     # noise costs, but a preview that errs by 1 m/s at 10 s ahead is still worth most of a perfect one
     # (an independent error per sample had made half the plans undriveable: 134 g/km on the NEDC)
@@ -145,7 +154,7 @@ def test_a_candidate_table_beyond_the_memory_limit_is_refused_before_it_is_built
 def test_two_points_per_window_is_the_fewest_and_keeps_the_battery_in_use(hybrid, eudc, eudc_price):
     """points=0 gave windows of no torque: the controller could only drive electric or without the
     motor, and drained the battery. Two points (both ends of each window) is the fewest allowed."""
-    r = simulate(hybrid, eudc, Predictive(horizon_s=20, points=2, price_g_per_soc=eudc_price), **QUIET)
+    r = simulate(hybrid, eudc, Predictive(horizon_s=20, points=2, price_g_per_soc=eudc_price), **QUIET_FREE)
     assert r.soc[-1] >= r.soc[0] - 1e-6 and r.co2_g_per_km > 0
 
 
@@ -347,7 +356,8 @@ def test_a_plan_reduced_to_the_reachable_band_has_the_full_plans_values_where_th
             np.testing.assert_array_equal(band.values[j, inside], full.values[j, inside])
             assert not np.isfinite(band.values[j, :first[j]]).any() and not np.isfinite(band.values[j, last[j]:]).any()
     # the band's growth per step against the largest SoC move of any candidate decision, from any SoC
-    sim = Simulator(hybrid, eudc, settings)
+    # (without a start's or a shift's pulse: the controller widens the band by those, reach_lead)
+    sim = Simulator(hybrid, eudc, dataclasses.replace(settings, transitions="free"))
     first, last = reach_band(tables.battery, dt, len(grid), 3, grid, ds, (0.6, 0))
     per_step = (last[2] - first[2] - 2) / 4  # levels per step: the band's half width after two steps, over two
     largest = 0.0
@@ -390,7 +400,7 @@ def test_the_default_replanning_interval_costs_little_against_replanning_every_s
         default = Predictive(horizon_s=h, price_g_per_soc=eudc_price)
         assert default.replan_every_s == h / 5
         every = Predictive(horizon_s=h, replan_every_s=0.5, price_g_per_soc=eudc_price)
-        a, b = (_corrected(simulate(hybrid, eudc, st, **QUIET), eudc_price) for st in (default, every))
+        a, b = (_corrected(simulate(hybrid, eudc, st, **QUIET_FREE), eudc_price) for st in (default, every))
         assert abs(a - b) < 0.05, (h, a, b)
         assert every.plans > 4 * default.plans
 

@@ -195,3 +195,33 @@ def test_the_predictive_controller_s_compiled_decisions_with_pulses_are_its_refe
     np.testing.assert_array_equal(compiled.gear, python.gear)
     np.testing.assert_array_equal(compiled.mode, python.mode)
     np.testing.assert_allclose(compiled.motor_torque_nm, python.motor_torque_nm, rtol=0, atol=1e-9)
+
+
+def test_the_predictive_plans_reach_every_soc_a_candidate_reaches_after_its_pulse(hybrid, nedc):
+    """A plan is computed only on the levels the SoC can reach (reachable_from): with physics
+    transitions the controller widens that band by as many steps of the pack's fastest SoC change as
+    the largest pulse moves the SoC (reach_lead). On the EUDC, from every slot the step before
+    allows and SoCs across the window, some candidate's pulse and step move the SoC beyond one
+    step's band (so the widening is needed) and none beyond the widened band."""
+    from workbench.control.strategies import feasible_candidates
+    from workbench.models.battery_model import most_soc_rate_per_s
+    from workbench.models.powertrain import ENGINE_FUELLED
+
+    eudc = nedc.part(780, 1180)
+    sim = Simulator(hybrid, eudc, PHYSICS)
+    st = Predictive(horizon_s=20.0, price_g_per_soc=1000.0)
+    st.reset(sim)
+    free = Predictive(horizon_s=20.0, price_g_per_soc=1000.0)
+    free.reset(Simulator(hybrid, eudc, FREE))
+    assert free.reach_lead == 1 and st.reach_lead > 1
+    ds = sim.settings.delta_soc
+    band_per_step = (np.floor(float(most_soc_rate_per_s(hybrid.battery.model)) * STEP_S / ds) + 1) * ds  # reach_band's growth
+    largest = 0.0
+    for t in range(1, sim.req.n_steps, 4):
+        slots = {2 * c + int(ENGINE_FUELLED[m]) for c, m in zip(*np.nonzero(sim.windows.allowed[t - 1]))}
+        for before in slots:
+            for soc in (0.56, 0.6, 0.64):
+                *_, soc_next, ok = feasible_candidates(sim, sim.view(t, soc, 0, previous_slot=before), 41)
+                if ok.any():
+                    largest = max(largest, float(np.abs(soc_next[ok] - soc).max()))
+    assert band_per_step < largest <= st.reach_lead * band_per_step, (largest, band_per_step, st.reach_lead)

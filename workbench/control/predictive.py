@@ -242,8 +242,9 @@ class Predictive(Strategy):
 
         if sim.settings.transitions == "free":
             return 0
-        allowed = np.asarray(sim.windows.allowed)                 # in reset: a preview reads the whole route
-        battery_j = np.asarray(sim.transition_battery_j)         # (n, S, S)
+        allowed = np.asarray(sim.windows.allowed)  # in reset: a preview reads the whole route
+        battery_j = np.asarray(sim.transition_battery_j if hasattr(sim, "transition_battery_j")
+                               else sim.transitions.battery_j)  # (n, S, S): the causal view's, or the simulator's own
         n, n_cols, n_modes = allowed.shape
         slot_allowed = np.zeros((n, 2 * n_cols), bool)
         for m in range(n_modes):
