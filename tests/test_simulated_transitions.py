@@ -225,3 +225,20 @@ def test_the_predictive_plans_reach_every_soc_a_candidate_reaches_after_its_puls
                 if ok.any():
                     largest = max(largest, float(np.abs(soc_next[ok] - soc).max()))
     assert band_per_step < largest <= st.reach_lead * band_per_step, (largest, band_per_step, st.reach_lead)
+
+
+def test_the_whole_nedc_known_recovers_the_dp_with_its_starts_and_shifts(hybrid, nedc):
+    """A perfect preview of the whole cycle with physics transitions plans once with the slot of
+    the step before as a state (the DP's backward pass) and prices each candidate against its
+    slot's cost-to-go from the SoC after its pulse: within the DP's error estimate of its optimum
+    (80.447 against 80.425 +0/-0.48 g/km, measured), with as many starts. A plan without the slot
+    (what a finite horizon still uses) drives 83.79 g/km."""
+    from workbench import optimize
+    from workbench.control import soc_correction_factor
+
+    dp = optimize(hybrid, nedc, PHYSICS)
+    price = soc_correction_factor(hybrid, nedc, PHYSICS)
+    r = simulate(hybrid, nedc, Predictive(horizon_s=1e9, price_g_per_soc=price), PHYSICS, with_reference=False)
+    corrected = (r.co2_g - price * (r.soc[-1] - r.soc[0])) / (r.distance_m / 1000)
+    assert abs(corrected - dp.co2_g_per_km) <= dp.error_estimate_g_per_km
+    assert abs(r.soc[-1] - r.soc[0]) < 1e-3 and abs(r.engine_starts - dp.engine_starts) <= 2

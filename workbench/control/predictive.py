@@ -46,12 +46,15 @@ Engine starts and gear shifts (``Settings.transitions = "physics"``, the default
 :mod:`workbench.models.transitions`): the simulation pays each one's pulse from the battery at the
 start of its step, and the controller prices it there: every candidate's SoC after the step (and
 so V_{t+1} at it) is reached from the SoC after the pulse of the change from the previous step's
-slot to the candidate's (TR.5). The plans themselves are the mixed method's backward pass without
-the slot of the step before as a state (``MixedSolver.backward``): they ignore the pulses, so the
+slot to the candidate's (TR.5). A plan over a horizon is the mixed method's backward pass without
+the slot of the step before as a state (``MixedSolver.backward``): it ignores the pulses, so its
 cost-to-go does not know that a start made now saves the next one, nor that the stop after a short
-run wastes it; only the step being decided pays. (A plan with the slot as a state costs
-2 (n_gears + 1) times the stage tables and the recursion of a plan; not done.) The default price
-of charge is the global DP's (with its transitions as the settings say).
+run wastes it; only the step being decided pays. (A windowed plan with the slot as a state would
+cost 2 (n_gears + 1) times the stage tables and the recursion; not done.) A deterministic preview
+of the whole cycle plans once with the slot as a state (``MixedSolver.backward_with_slots``, the
+DP's own pass) and prices each candidate against the cost-to-go of its slot: the global DP with
+its starts and shifts, applied step by step. The default price of charge is the global DP's (with
+its transitions as the settings say).
 
 A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
 under the noisy preview by the route's speeds without the noise (the error is on the speeds the
@@ -224,12 +227,36 @@ class Predictive(Strategy):
         # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
         # its backward recursion
         self.problem = self.tables = None
+        self.slot_plans = None
         if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
             t0 = time.perf_counter()
             self.problem = prepare(self.plan_vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
-            self.tables = solver(PLANNING_METHOD)().tables(self.problem)
-            self.undriveable = self.tables.undriveable_steps()
+            if self.problem.settings.transitions == "physics" and self._horizon_end(1) >= self.n:
+                self._plan_whole_cycle_with_slots()  # one plan from the first step to the end, the slot a state
+            else:
+                self.tables = solver(PLANNING_METHOD)().tables(self.problem)
+                self.undriveable = self.tables.undriveable_steps()
             self.planning_s += time.perf_counter() - t0
+
+    def _plan_whole_cycle_with_slots(self):
+        """A deterministic preview of the whole cycle with physics transitions: the mixed method's
+        backward pass with the slot of the step before as a state (``MixedSolver.backward_with_slots``,
+        the DP's own), once: V_{t+1}(s, SoC) for every slot s of step t, one cost-to-go per slot
+        (``slot_plans[s]``). A candidate of slot s is then priced against ``slot_plans[s]`` from
+        the SoC after its pulse: the DP's forward pass, step by step."""
+        from ..solvers import kernels
+        from ..solvers.mixed import CostToGo
+
+        values, boundary, slots, tb, evaluated = solver(PLANNING_METHOD)().backward_with_slots(self.problem)
+        grid = self.problem.soc_grid
+        self.slot_plans = [CostToGo(np.ascontiguousarray(values[:, sp]),
+                                    kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(slots.boundary_value[:, sp]),
+                                                     boundary.control),
+                                    float(grid[0]), float(self.problem.settings.delta_soc), None, None, None, None, None,
+                                    tb.battery, None, int(evaluated), int(tb.stage_evaluations))
+                           for sp in range(values.shape[1])]
+        self.undriveable = tb.undriveable_steps() if tb.slots == 1 else np.zeros(self.n, bool)
+        self.plans += 1
 
     def _pulse_steps(self, sim) -> int:
         """How many steps of the pack's fastest SoC change (eq. 2.8) the largest start's or shift's
@@ -371,26 +398,38 @@ class Predictive(Strategy):
         if self.plans > 1:  # the first plan also loads the compiled kernels, which a controller does before it drives
             self.longest_plan_s = max(self.longest_plan_s, took)
 
-    def _value(self, t: int):
+    def _value(self, t: int, slot: int | None = None):
         """V_{t+1} (workbench.solvers.values: a plan's cost-to-go, the cycle's end window on the
-        last step, else the price line) and its row for step t."""
+        last step, else the price line) and its row for step t; with the whole cycle's plans per
+        slot (:meth:`_plan_whole_cycle_with_slots`), that of a candidate of ``slot``."""
+        if self.slot_plans is not None and slot is not None and t + 1 < self.n:
+            return self.slot_plans[int(slot)], t + 1
         if self.plan is not None and t + 1 < self.plan_end + 1:
             return self.plan, t - self.plan_t
         if t + 1 >= self.n:  # the last step: the cycle's end condition
             return EndWindow(self.end_lo, self.end_hi), 0
         return PriceLine(self.price, self.target), 0
 
-    def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
-        """V_{t+1} at the SoC each candidate reaches."""
-        value, row = self._value(t)
-        return value.at(row, soc_next)
+    def _value_next(self, t: int, soc_next: np.ndarray, slots=None) -> np.ndarray:
+        """V_{t+1} at the SoC each candidate reaches (of each candidate's slot, ``slots``, where the
+        plans are per slot)."""
+        if self.slot_plans is None or slots is None:
+            value, row = self._value(t)
+            return value.at(row, soc_next)
+        out = np.empty(len(soc_next))
+        for slot in np.unique(slots):
+            members = slots == slot
+            value, row = self._value(t, slot)
+            out[members] = value.at(row, soc_next[members])
+        return out
 
     # --------------------------------------------------------------------------------------
     reference_decisions = False  # True: decide in Python (feasible_candidates), what the kernel is tested against
 
     def control(self, view, sim):
         t = view.step
-        whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
+        whole_known = (self.plan is not None and self.plan_end == self.n and self.preview != "noisy") or \
+            self.slot_plans is not None
         if self.H > 0 and t + 1 < self.n and not whole_known and self._due(t):
             self._replan(t, view.soc)
         if not self.reference_decisions:
@@ -410,20 +449,22 @@ class Predictive(Strategy):
         battery = self.battery if self.plan_battery is None else pack_of(self.sim, view).model  # RC: the pack over this step
         window = (view.soc_min, view.soc_max)
         pulse = None if cols is None else transition_pulses(self.sim, view, cols, modes)[0]
-        if pulse is None:
+        if pulse is None and self.slot_plans is None:
             return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, window)
         slots = slot_of(cols, modes)
         best, k_best = np.inf, -1
         for slot in np.unique(slots):
             members = np.flatnonzero(slots == slot)
-            soc_start = self.sim.soc_after_transition(view.soc, float(pulse[members[0]]))  # TR.5
+            e = 0.0 if pulse is None else float(pulse[members[0]])
+            soc_start = self.sim.soc_after_transition(view.soc, e)  # TR.5
+            value, row = self._value(t, slot)
             k = value.best_decision(row, co2[members], p_b[members], soc_start, self.dt, battery, window)
             if k < 0:
                 continue
             k = int(members[k])
             at = bm.battery_at(battery, soc_start)
             soc_next = bm.soc_after(battery, soc_start, bm.current_from_power_a(at, float(p_b[k])), self.dt)
-            total = float(co2[k] * self.dt + self._value_next(t, np.array([soc_next]))[0])
+            total = float(co2[k] * self.dt + value.at(row, np.array([soc_next]))[0])
             if total < best or (total == best and k < k_best):
                 best, k_best = total, k
         return k_best
@@ -433,7 +474,7 @@ class Predictive(Strategy):
         cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
         if ok.any():
-            j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok])
+            j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok], slot_of(cols, modes)[ok])
         if not np.isfinite(j).any():  # nothing reaches a finite cost-to-go: the closest to the target that is allowed
             j = np.where(ok, np.abs(soc_next - self.target), np.inf)
             if not np.isfinite(j).any():
