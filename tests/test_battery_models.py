@@ -84,12 +84,15 @@ def test_the_simulator_and_the_strategies_run_the_second_model_unchanged(hybrid,
     from workbench.control.simulator import simulate
     from workbench.control.strategies import RuleBased
 
+    from workbench.control.simulator import Simulator
+
     runs = {name: simulate(v, urban, RuleBased(), with_reference=False) for name, v in (("rint", hybrid), ("rising", rising))}
     r = runs["rising"]
     bat = rising.battery
-    np.testing.assert_allclose(r.battery_current_a, bat.current_from_power_a(r.soc[:-1], r.battery_power_w), rtol=1e-12,
+    soc = Simulator(rising, urban).soc_after_transitions(r)  # each step's current flows after its start's or shift's pulse
+    np.testing.assert_allclose(r.battery_current_a, bat.current_from_power_a(soc, r.battery_power_w), rtol=1e-12,
                                atol=1e-9)
-    np.testing.assert_allclose(np.diff(r.soc), bat.soc_rate_per_s(r.battery_current_a) * 0.5, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(r.soc[1:] - soc, bat.soc_rate_per_s(r.battery_current_a) * 0.5, rtol=1e-12, atol=1e-15)
     assert np.all(np.abs(r.battery_current_a) <= 100.0 + 1e-6)
     assert not np.array_equal(runs["rint"].soc, r.soc)  # the model changed the drive
 

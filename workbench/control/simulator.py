@@ -587,6 +587,25 @@ class Simulator:
             out[e == value] = bm.soc_after_pulse(at, model, soc, float(value))
         return out
 
+    def soc_after_transitions(self, result) -> np.ndarray:
+        """The SoC each step of a drive's result starts its current from: its SoC at the step's
+        start after the pulse of its start or shift (TR.1-TR.5; the SoC itself with free
+        transitions).
+
+        Parameters
+        ----------
+        result : OptimizationResult
+            A result on this simulator's cycle and settings (its gear and mode of every step).
+
+        Returns
+        -------
+        numpy.ndarray
+            (n,) the SoC after each step's pulse.
+        """
+        column = np.where(result.gear > 0, result.gear - 1, self.req.n_gears)
+        pulse_j = count_transitions(self.transitions, column, np.asarray(result.mode, np.int64)).battery_j
+        return np.array([self.soc_after_transition(s, e) for s, e in zip(result.soc[:-1], pulse_j)])
+
     def slot(self, t: int, cmd: Command) -> int:
         """The slot of a command (2 column + 1 where the engine runs; :mod:`workbench.models.transitions`).
 
