@@ -242,3 +242,19 @@ def test_the_whole_nedc_known_recovers_the_dp_with_its_starts_and_shifts(hybrid,
     corrected = (r.co2_g - price * (r.soc[-1] - r.soc[0])) / (r.distance_m / 1000)
     assert abs(corrected - dp.co2_g_per_km) <= dp.error_estimate_g_per_km
     assert abs(r.soc[-1] - r.soc[0]) < 1e-3 and abs(r.engine_starts - dp.engine_starts) <= 2
+
+
+def test_a_20_s_preview_plans_with_its_starts_and_shifts_and_drives_closer_to_the_dp(hybrid, nedc):
+    """With physics transitions the predictive controller's windowed plans hold the slot of the
+    step before as a state (the DP's recursion over the horizon, plan_with_slots): on the EUDC at
+    20 s, 86.18 g/km SoC-corrected with 10 starts against 89.55 with 54 for plans that ignore the
+    pulses (measured; the DP 85.28 with 5). Asserted: a gain of 2 g/km and half the starts."""
+    eudc = nedc.part(780, 1180)
+
+    def corrected(r):
+        return (r.co2_g - 1070.0 * (r.soc[-1] - r.soc[0])) / (r.distance_m / 1000)
+
+    with_slots, without = (simulate(hybrid, eudc, Predictive(horizon_s=20.0, price_g_per_soc=1070.0, plan_with_slots=k),
+                                    PHYSICS, with_reference=False) for k in (True, False))
+    assert corrected(with_slots) < corrected(without) - 2.0
+    assert with_slots.engine_starts <= without.engine_starts / 2

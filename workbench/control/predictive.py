@@ -123,6 +123,9 @@ class Predictive(Strategy):
     points : int
         Motor torques tried per torque window, MIN_POINTS-MAX_POINTS; its candidate table must fit
         the solvers' table memory limit (WORKBENCH_MEMORY_LIMIT_GIB).
+    plan_with_slots : bool
+        With physics transitions and a deterministic preview: plan with the slot of the step before
+        as a state (default), or without it (the plans then ignore the pulses the drive pays).
 
     Raises
     ------
@@ -142,7 +145,7 @@ class Predictive(Strategy):
     def __init__(self, horizon_s: float | None = None, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
                  smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,
-                 name: str | None = None, horizon_m: float | None = None):
+                 name: str | None = None, horizon_m: float | None = None, plan_with_slots: bool = True):
         if preview not in PREVIEWS:
             raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
         if horizon_s is not None and horizon_m is not None:
@@ -169,6 +172,7 @@ class Predictive(Strategy):
         if isinstance(points, bool) or not isinstance(points, numbers.Integral) or not MIN_POINTS <= points <= MAX_POINTS:
             raise InputError("Predictive", "points", f"{points!r} is not a whole number in {MIN_POINTS}-{MAX_POINTS} (motor "
                              "torques tried in each torque window; fewer than 2 leave only one end of every window)")
+        self.plan_with_slots = bool(plan_with_slots)
         self.replan_every_s, self.preview = float(replan_every_s), preview
         self.price_given, self.price_from = (None if price_g_per_soc is None else float(price_g_per_soc)), price_from
         self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), int(points)
@@ -227,12 +231,18 @@ class Predictive(Strategy):
         # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
         # its backward recursion
         self.problem = self.tables = None
-        self.slot_plans = None
+        self.slot_plans, self.slot_tables, self.slot_whole = None, None, False
         if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
             t0 = time.perf_counter()
             self.problem = prepare(self.plan_vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
             if self.problem.settings.transitions == "physics" and self._horizon_end(1) >= self.n:
                 self._plan_whole_cycle_with_slots()  # one plan from the first step to the end, the slot a state
+            elif self.problem.settings.transitions == "physics" and self.plan_with_slots:
+                from ..solvers.mixed import undriveable_steps
+
+                self.slot_tables = solver(PLANNING_METHOD)().tables(self.problem, slots=self.problem.transitions.n_slots)
+                self.tables = self.slot_tables
+                self.undriveable = undriveable_steps(self.slot_tables.cost.min(axis=3), self.slot_tables.fixed)
             else:
                 self.tables = solver(PLANNING_METHOD)().tables(self.problem)
                 self.undriveable = self.tables.undriveable_steps()
@@ -244,19 +254,65 @@ class Predictive(Strategy):
         the DP's own), once: V_{t+1}(s, SoC) for every slot s of step t, one cost-to-go per slot
         (``slot_plans[s]``). A candidate of slot s is then priced against ``slot_plans[s]`` from
         the SoC after its pulse: the DP's forward pass, step by step."""
-        from ..solvers import kernels
-        from ..solvers.mixed import CostToGo
-
         values, boundary, slots, tb, evaluated = solver(PLANNING_METHOD)().backward_with_slots(self.problem)
-        grid = self.problem.soc_grid
-        self.slot_plans = [CostToGo(np.ascontiguousarray(values[:, sp]),
-                                    kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(slots.boundary_value[:, sp]),
-                                                     boundary.control),
-                                    float(grid[0]), float(self.problem.settings.delta_soc), None, None, None, None, None,
-                                    tb.battery, None, int(evaluated), int(tb.stage_evaluations))
-                           for sp in range(values.shape[1])]
-        self.undriveable = tb.undriveable_steps() if tb.slots == 1 else np.zeros(self.n, bool)
+        self.slot_plans = _plans_of_slots(values, boundary, slots.boundary_value, self.problem, tb, evaluated)
+        self.slot_whole, self.plan_t, self.plan_end = True, -1, self.n  # row t + 1 of each is V_{t+1}
         self.plans += 1
+
+    def _plan_with_slots(self, problem, tables, start: int, end: int, terminal, soc: float):
+        """A windowed plan with the slot of the step before as a state: the mixed method's
+        backward recursion on (slot, SoC level) (``kernels.mixed_backward_slots``, as
+        ``MixedSolver.backward_with_slots`` runs it on a whole problem) over steps start..end-1 of
+        the stage tables by slot (``tables``, computed once for the predicted cycle), with the
+        terminal value ``terminal`` (None: the problem's end condition) at ``end``. The recursion
+        runs from step start - 1 (its slots are those of the step being decided) without computing
+        that step. Returns one CostToGo per slot s (the slot of step start - 1), row j = V_{start+j}."""
+        from ..models.transitions import slot_of as slots_of
+        from ..solvers import kernels
+        from ..solvers.base import final_target, final_values
+        from ..solvers.mixed import drive_steps, reach_band
+
+        a = start - 1  # the step being decided: its slot is the state of V_start
+        part = slice(a, end)
+        m = end - a
+        grid = problem.soc_grid
+        x = len(grid)
+        tb = tables
+        energies = problem.transitions
+        S = energies.n_slots
+        dt = problem.required.step_s
+        valid, column, mode = problem.windows.extreme_decisions[:3]
+        fixed_slot = np.ascontiguousarray(slots_of(column[part], mode[part]), dtype=np.int64)
+        allowed = np.zeros((m, S), bool)
+        for f in range(valid.shape[1]):
+            rows = np.flatnonzero(valid[part, f])
+            allowed[rows, fixed_slot[rows, f]] = True
+        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
+                              np.full((m + 1, S), np.nan), int(energies.initial_slot))
+        fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
+                                       tb.fixed.level_step[part])
+        extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
+        drive = drive_steps(tb.drive, part)
+        values = np.empty((m + 1, S, x))
+        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
+        if terminal is None:
+            target = final_target(problem)
+            end_soc = grid[0] if target is None else max(target, grid[0])
+            values[m] = final_values(problem, grid)[None, :]
+            boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
+        else:
+            end_soc = grid[0]
+            values[m] = np.asarray(terminal, float)[None, :]
+        slots.boundary_value[m] = boundary.value_lo[m]
+        boundary.soc_lo[m] = end_soc
+        kernels.boundary_line(extremes, drive, tb.battery, dt, boundary, float(grid[0]), float(grid[-1]))
+        first, last = reach_band(tb.battery, dt, x, m, grid, float(problem.settings.delta_soc), (soc, self.reach_lead - 1))
+        steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
+        axis = kernels.SocAxis(float(grid[0]), float(problem.settings.delta_soc))
+        evaluated = kernels.mixed_backward_slots(steps, fixed, slots, values, extremes, drive, tb.battery, tb.blocks, dt,
+                                                 axis, boundary, kernels.Band(first, last), 1, m)
+        below = kernels.Boundary(boundary.soc_lo[1:], boundary.value_lo[1:], boundary.control[1:])
+        return _plans_of_slots(values[1:], below, slots.boundary_value[1:], problem, tb, evaluated)
 
     def _pulse_steps(self, sim) -> int:
         """How many steps of the pack's fastest SoC change (eq. 2.8) the largest start's or shift's
@@ -385,12 +441,19 @@ class Predictive(Strategy):
         # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one, and the largest
         # pulse of a start or a shift (reach_lead; the kernels are single-threaded: nothing to switch
         # off for a short horizon)
-        self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal,
-                                                       reachable_from=(soc, self.reach_lead), **window)
-        if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
+        if self.slot_tables is not None and problem is self.problem:  # the slot of the step before a state too
+            self.slot_plans = self._plan_with_slots(problem, tables, start, end, terminal, soc)
+            self.plan = self.slot_plans[0]  # where the plan ends and whether it lives; V by the candidate's slot
+            finite = any(np.isfinite(p.values[0]).any() for p in self.slot_plans)
+        else:
+            self.slot_plans = None
+            self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal,
+                                                           reachable_from=(soc, self.reach_lead), **window)
+            finite = np.isfinite(self.plan.values[0]).any()
+        if not finite:  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
             if not to_end:  # the price decides this step, and the next step plans again
-                self.plan, self.plan_end = None, start
+                self.plan, self.plan_end, self.slot_plans = None, start, None
             # to the cycle's end: the inf plan stays, and the step goes closest to the target (_decide)
         took = time.perf_counter() - t0
         self.plans += 1
@@ -402,8 +465,8 @@ class Predictive(Strategy):
         """V_{t+1} (workbench.solvers.values: a plan's cost-to-go, the cycle's end window on the
         last step, else the price line) and its row for step t; with the whole cycle's plans per
         slot (:meth:`_plan_whole_cycle_with_slots`), that of a candidate of ``slot``."""
-        if self.slot_plans is not None and slot is not None and t + 1 < self.n:
-            return self.slot_plans[int(slot)], t + 1
+        if self.slot_plans is not None and slot is not None and t + 1 < self.n and t + 1 < self.plan_end + 1:
+            return self.slot_plans[int(slot)], t - self.plan_t
         if self.plan is not None and t + 1 < self.plan_end + 1:
             return self.plan, t - self.plan_t
         if t + 1 >= self.n:  # the last step: the cycle's end condition
@@ -428,8 +491,7 @@ class Predictive(Strategy):
 
     def control(self, view, sim):
         t = view.step
-        whole_known = (self.plan is not None and self.plan_end == self.n and self.preview != "noisy") or \
-            self.slot_plans is not None
+        whole_known = (self.plan is not None and self.plan_end == self.n and self.preview != "noisy") or self.slot_whole
         if self.H > 0 and t + 1 < self.n and not whole_known and self._due(t):
             self._replan(t, view.soc)
         if not self.reference_decisions:
@@ -481,6 +543,20 @@ class Predictive(Strategy):
                 j = np.where(np.isfinite(i_b), np.abs(soc_next - self.target), np.inf)
         k = int(np.argmin(j))
         return command(sim, cols[k], modes[k], te[k])
+
+
+def _plans_of_slots(values, boundary, boundary_value, problem, tables, evaluated) -> list:
+    """One CostToGo per slot of a backward pass on (slot of the step before, SoC level): values
+    (m+1, S, X), the boundary line (m+1,) and its value per slot (m+1, S)."""
+    from ..solvers import kernels
+    from ..solvers.mixed import CostToGo
+
+    grid = problem.soc_grid
+    return [CostToGo(np.ascontiguousarray(values[:, sp]),
+                     kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(boundary_value[:, sp]), boundary.control),
+                     float(grid[0]), float(problem.settings.delta_soc), None, None, None, None, None, tables.battery,
+                     None, int(evaluated), int(tables.stage_evaluations))
+            for sp in range(values.shape[1])]
 
 
 def _non_negative(key: str, value) -> float:
