@@ -46,15 +46,19 @@ Engine starts and gear shifts (``Settings.transitions = "physics"``, the default
 :mod:`workbench.models.transitions`): the simulation pays each one's pulse from the battery at the
 start of its step, and the controller prices it there: every candidate's SoC after the step (and
 so V_{t+1} at it) is reached from the SoC after the pulse of the change from the previous step's
-slot to the candidate's (TR.5). A plan over a horizon is the mixed method's backward pass without
-the slot of the step before as a state (``MixedSolver.backward``): it ignores the pulses, so its
-cost-to-go does not know that a start made now saves the next one, nor that the stop after a short
-run wastes it; only the step being decided pays. (A windowed plan with the slot as a state would
-cost 2 (n_gears + 1) times the stage tables and the recursion; not done.) A deterministic preview
-of the whole cycle plans once with the slot as a state (``MixedSolver.backward_with_slots``, the
-DP's own pass) and prices each candidate against the cost-to-go of its slot: the global DP with
-its starts and shifts, applied step by step. The default price of charge is the global DP's (with
-its transitions as the settings say).
+slot to the candidate's (TR.5). With a deterministic preview the plans hold the slot of the step
+before as a state too (``plan_with_slots``, the default): the mixed method's recursion on (slot,
+SoC level) over the horizon (``kernels.mixed_backward_slots`` on the stage tables by slot, computed
+once; the whole cycle's by ``MixedSolver.backward_with_slots``), one cost-to-go per slot, and each
+candidate is priced against its slot's from the SoC after its pulse: the whole cycle known is the
+global DP with its starts and shifts, applied step by step. The stage tables by slot cost
+2 (n_gears + 1) times the memory, a plan about 4 times the time. A noisy preview (a new road for
+every plan), or ``plan_with_slots=False``, plans without the slot (``MixedSolver.backward``): those
+plans ignore the pulses, their cost-to-go does not know that a start made now saves the next one
+nor that the stop after a short run wastes it, and only the step being decided pays (NEDC, 20 s:
+86.76 g/km and 161 starts against 81.42 and 33 with the slot; the SoC drifts to the window's floor
+and chatters there). The default price of charge is the global DP's (with its transitions as the
+settings say).
 
 A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
 under the noisy preview by the route's speeds without the noise (the error is on the speeds the
