@@ -42,6 +42,24 @@ reduction, the Rint pack with R_0 + R_1 (:meth:`Vehicle.with_steady_state_batter
 drive runs the RC pack: every step's candidates take the current, SoC and limits of the pack over
 that step (:meth:`Battery.over_step`), and the plan's cost-to-go is read at the SoC they reach.
 
+Engine starts and gear shifts (``Settings.transitions = "physics"``, the default;
+:mod:`workbench.models.transitions`): the simulation pays each one's pulse from the battery at the
+start of its step, and the controller prices it there: every candidate's SoC after the step (and
+so V_{t+1} at it) is reached from the SoC after the pulse of the change from the previous step's
+slot to the candidate's (TR.5). With a deterministic preview the plans hold the slot of the step
+before as a state too (``plan_with_slots``, the default): the mixed method's recursion on (slot,
+SoC level) over the horizon (``kernels.mixed_backward_slots`` on the stage tables by slot, computed
+once; the whole cycle's by ``MixedSolver.backward_with_slots``), one cost-to-go per slot, and each
+candidate is priced against its slot's from the SoC after its pulse: the whole cycle known is the
+global DP with its starts and shifts, applied step by step. The stage tables by slot cost
+2 (n_gears + 1) times the memory, a plan about 4 times the time. A noisy preview (a new road for
+every plan), or ``plan_with_slots=False``, plans without the slot (``MixedSolver.backward``): those
+plans ignore the pulses, their cost-to-go does not know that a start made now saves the next one
+nor that the stop after a short run wastes it, and only the step being decided pays (NEDC, 20 s:
+86.76 g/km and 161 starts against 81.42 and 33 with the slot; the SoC drifts to the window's floor
+and chatters there). The default price of charge is the global DP's (with its transitions as the
+settings say).
+
 A horizon in metres is placed on the samples by the predicted speeds of a deterministic preview;
 under the noisy preview by the route's speeds without the noise (the error is on the speeds the
 plan optimises over, not on where it ends).
@@ -63,7 +81,9 @@ from ..solvers.base import end_window
 from ..solvers.optimize import load_cycle, prepare
 from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
-from .strategies import candidates, command, feasible_candidates, pack_of
+from ..models import battery_model as bm
+from ..models.transitions import slot_of
+from .strategies import candidates, command, feasible_candidates, pack_of, transition_pulses
 
 #: the method whose backward pass over a window of steps, with a terminal value, plans ahead
 PLANNING_METHOD = "mixed"
@@ -107,6 +127,9 @@ class Predictive(Strategy):
     points : int
         Motor torques tried per torque window, MIN_POINTS-MAX_POINTS; its candidate table must fit
         the solvers' table memory limit (WORKBENCH_MEMORY_LIMIT_GIB).
+    plan_with_slots : bool
+        With physics transitions and a deterministic preview: plan with the slot of the step before
+        as a state (default), or without it (the plans then ignore the pulses the drive pays).
 
     Raises
     ------
@@ -126,7 +149,7 @@ class Predictive(Strategy):
     def __init__(self, horizon_s: float | None = None, replan_every_s: float | None = None, preview: str = "perfect",
                  price_g_per_soc: float | None = None, price_from: str | DriveCycle | None = None,
                  smoothing_s: float = 20.0, noise_mps: float = 1.0, seed: int = 0, points: int = 41,
-                 name: str | None = None, horizon_m: float | None = None):
+                 name: str | None = None, horizon_m: float | None = None, plan_with_slots: bool = True):
         if preview not in PREVIEWS:
             raise InputError("Predictive", "preview", f"{preview!r} is not one of {PREVIEWS}")
         if horizon_s is not None and horizon_m is not None:
@@ -153,6 +176,7 @@ class Predictive(Strategy):
         if isinstance(points, bool) or not isinstance(points, numbers.Integral) or not MIN_POINTS <= points <= MAX_POINTS:
             raise InputError("Predictive", "points", f"{points!r} is not a whole number in {MIN_POINTS}-{MAX_POINTS} (motor "
                              "torques tried in each torque window; fewer than 2 leave only one end of every window)")
+        self.plan_with_slots = bool(plan_with_slots)
         self.replan_every_s, self.preview = float(replan_every_s), preview
         self.price_given, self.price_from = (None if price_g_per_soc is None else float(price_g_per_soc)), price_from
         self.smoothing_s, self.noise_mps, self.seed, self.points = float(smoothing_s), float(noise_mps), int(seed), int(points)
@@ -204,18 +228,121 @@ class Predictive(Strategy):
             self.H = 0 if self.horizon_m == 0 else self.n
         self.plan, self.plan_t, self.plan_end = None, -1, -1
         self.plans, self.planning_s, self.longest_plan_s = 0, 0.0, 0.0
+        self.reach_lead = 1 + self._pulse_steps(sim)
         self.cut_plans = self.dead_plans = 0
         # a deterministic preview (perfect, smoothed, or noisy without noise) predicts the same road
         # for every plan: its stage costs are computed once for the whole predicted cycle and every
         # plan slices them (the same numbers a plan's own problem would give), so a plan costs only
         # its backward recursion
         self.problem = self.tables = None
+        self.slot_plans, self.slot_tables, self.slot_whole = None, None, False
         if self.H > 0 and (self.preview != "noisy" or self.noise_mps == 0):
             t0 = time.perf_counter()
             self.problem = prepare(self.plan_vehicle, self._predicted_part(0, self.n), self._plan_settings(), check=False)
-            self.tables = solver(PLANNING_METHOD)().tables(self.problem)
-            self.undriveable = self.tables.undriveable_steps()
+            if self.problem.settings.transitions == "physics" and self._horizon_end(1) >= self.n:
+                self._plan_whole_cycle_with_slots()  # one plan from the first step to the end, the slot a state
+            elif self.problem.settings.transitions == "physics" and self.plan_with_slots:
+                from ..solvers.mixed import undriveable_steps
+
+                self.slot_tables = solver(PLANNING_METHOD)().tables(self.problem, slots=self.problem.transitions.n_slots)
+                self.tables = self.slot_tables
+                self.undriveable = undriveable_steps(self.slot_tables.cost.min(axis=3), self.slot_tables.fixed)
+            else:
+                self.tables = solver(PLANNING_METHOD)().tables(self.problem)
+                self.undriveable = self.tables.undriveable_steps()
             self.planning_s += time.perf_counter() - t0
+
+    def _plan_whole_cycle_with_slots(self):
+        """A deterministic preview of the whole cycle with physics transitions: the mixed method's
+        backward pass with the slot of the step before as a state (``MixedSolver.backward_with_slots``,
+        the DP's own), once: V_{t+1}(s, SoC) for every slot s of step t, one cost-to-go per slot
+        (``slot_plans[s]``). A candidate of slot s is then priced against ``slot_plans[s]`` from
+        the SoC after its pulse: the DP's forward pass, step by step."""
+        values, boundary, slots, tb, evaluated = solver(PLANNING_METHOD)().backward_with_slots(self.problem)
+        self.slot_plans = _plans_of_slots(values, boundary, slots.boundary_value, self.problem, tb, evaluated)
+        self.slot_whole, self.plan_t, self.plan_end = True, -1, self.n  # row t + 1 of each is V_{t+1}
+        self.plans += 1
+
+    def _plan_with_slots(self, problem, tables, start: int, end: int, terminal, soc: float):
+        """A windowed plan with the slot of the step before as a state: the mixed method's
+        backward recursion on (slot, SoC level) (``kernels.mixed_backward_slots``, as
+        ``MixedSolver.backward_with_slots`` runs it on a whole problem) over steps start..end-1 of
+        the stage tables by slot (``tables``, computed once for the predicted cycle), with the
+        terminal value ``terminal`` (None: the problem's end condition) at ``end``. The recursion
+        runs from step start - 1 (its slots are those of the step being decided) without computing
+        that step. Returns one CostToGo per slot s (the slot of step start - 1), row j = V_{start+j}."""
+        from ..models.transitions import slot_of as slots_of
+        from ..solvers import kernels
+        from ..solvers.base import final_target, final_values
+        from ..solvers.mixed import drive_steps, reach_band
+
+        a = start - 1  # the step being decided: its slot is the state of V_start
+        part = slice(a, end)
+        m = end - a
+        grid = problem.soc_grid
+        x = len(grid)
+        tb = tables
+        energies = problem.transitions
+        S = energies.n_slots
+        dt = problem.required.step_s
+        valid, column, mode = problem.windows.extreme_decisions[:3]
+        fixed_slot = np.ascontiguousarray(slots_of(column[part], mode[part]), dtype=np.int64)
+        allowed = np.zeros((m, S), bool)
+        for f in range(valid.shape[1]):
+            rows = np.flatnonzero(valid[part, f])
+            allowed[rows, fixed_slot[rows, f]] = True
+        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
+                              np.full((m + 1, S), np.nan), int(energies.initial_slot))
+        fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
+                                       tb.fixed.level_step[part])
+        extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
+        drive = drive_steps(tb.drive, part)
+        values = np.empty((m + 1, S, x))
+        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
+        if terminal is None:
+            target = final_target(problem)
+            end_soc = grid[0] if target is None else max(target, grid[0])
+            values[m] = final_values(problem, grid)[None, :]
+            boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
+        else:
+            end_soc = grid[0]
+            values[m] = np.asarray(terminal, float)[None, :]
+        slots.boundary_value[m] = boundary.value_lo[m]
+        boundary.soc_lo[m] = end_soc
+        kernels.boundary_line(extremes, drive, tb.battery, dt, boundary, float(grid[0]), float(grid[-1]))
+        first, last = reach_band(tb.battery, dt, x, m, grid, float(problem.settings.delta_soc), (soc, self.reach_lead - 1))
+        steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
+        axis = kernels.SocAxis(float(grid[0]), float(problem.settings.delta_soc))
+        evaluated = kernels.mixed_backward_slots(steps, fixed, slots, values, extremes, drive, tb.battery, tb.blocks, dt,
+                                                 axis, boundary, kernels.Band(first, last), 1, m)
+        below = kernels.Boundary(boundary.soc_lo[1:], boundary.value_lo[1:], boundary.control[1:])
+        return _plans_of_slots(values[1:], below, slots.boundary_value[1:], problem, tb, evaluated)
+
+    def _pulse_steps(self, sim) -> int:
+        """How many steps of the pack's fastest SoC change (eq. 2.8) the largest start's or shift's
+        pulse of the drive can move the SoC (TR.5: E / (U_i Q), at the least U_i; 0 for free
+        transitions): a plan's band of levels (``reachable_from``) is widened by as many steps, so
+        that every SoC a candidate reaches after its pulse has a cost-to-go. Only the changes between
+        slots the windows allow in consecutive steps count."""
+        from ..models.battery_model import most_soc_rate_per_s
+        from ..models.powertrain import ENGINE_FUELLED
+
+        if sim.settings.transitions == "free":
+            return 0
+        allowed = np.asarray(sim.windows.allowed)  # in reset: a preview reads the whole route
+        battery_j = np.asarray(sim.transition_battery_j if hasattr(sim, "transition_battery_j")
+                               else sim.transitions.battery_j)  # (n, S, S): the causal view's, or the simulator's own
+        n, n_cols, n_modes = allowed.shape
+        slot_allowed = np.zeros((n, 2 * n_cols), bool)
+        for m in range(n_modes):
+            slot_allowed[:, 2 * np.arange(n_cols) + int(ENGINE_FUELLED[m])] |= allowed[:, :, m]
+        before = np.concatenate([np.zeros((1, 2 * n_cols), bool), slot_allowed[:-1]])
+        before[0, 2 * (n_cols - 1)] = True  # the trip starts in neutral, the engine at rest
+        pulse_j = np.abs(np.where(before[:, :, None] & slot_allowed[:, None, :], battery_j, 0.0)).max()
+        bat = sim.vehicle.battery
+        pulse_soc = pulse_j / (float(np.min(bat.u_internal_v)) * float(bat.capacity_as))
+        per_step = float(most_soc_rate_per_s(bat.model)) * self.dt
+        return int(np.ceil(pulse_soc / per_step)) if per_step > 0 and np.isfinite(pulse_soc) else 0
 
     def _check_sizes(self, sim) -> None:
         """What only the cycle and the vehicle bound, refused before any work: the smoothing window
@@ -315,13 +442,22 @@ class Predictive(Strategy):
                 return
         window = dict(tables=tables, start=start - offset, end=end - offset)
         terminal = None if to_end else self.price * (self.target - problem.soc_grid)
-        # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one (the kernels are
-        # single-threaded: nothing to switch off for a short horizon)
-        self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal, reachable_from=(soc, 1), **window)
-        if not np.isfinite(self.plan.values[0]).any():  # no SoC of the plan's start can follow the prediction
+        # V_{t+1+j} is asked only at SoCs that j + 1 steps can reach from this one, and the largest
+        # pulse of a start or a shift (reach_lead; the kernels are single-threaded: nothing to switch
+        # off for a short horizon)
+        if self.slot_tables is not None and problem is self.problem:  # the slot of the step before a state too
+            self.slot_plans = self._plan_with_slots(problem, tables, start, end, terminal, soc)
+            self.plan = self.slot_plans[0]  # where the plan ends and whether it lives; V by the candidate's slot
+            finite = any(np.isfinite(p.values[0]).any() for p in self.slot_plans)
+        else:
+            self.slot_plans = None
+            self.plan = solver(PLANNING_METHOD)().backward(problem, terminal_value_g=terminal,
+                                                           reachable_from=(soc, self.reach_lead), **window)
+            finite = np.isfinite(self.plan.values[0]).any()
+        if not finite:  # no SoC of the plan's start can follow the prediction
             self.dead_plans += 1
             if not to_end:  # the price decides this step, and the next step plans again
-                self.plan, self.plan_end = None, start
+                self.plan, self.plan_end, self.slot_plans = None, start, None
             # to the cycle's end: the inf plan stays, and the step goes closest to the target (_decide)
         took = time.perf_counter() - t0
         self.plans += 1
@@ -329,54 +465,102 @@ class Predictive(Strategy):
         if self.plans > 1:  # the first plan also loads the compiled kernels, which a controller does before it drives
             self.longest_plan_s = max(self.longest_plan_s, took)
 
-    def _value(self, t: int):
+    def _value(self, t: int, slot: int | None = None):
         """V_{t+1} (workbench.solvers.values: a plan's cost-to-go, the cycle's end window on the
-        last step, else the price line) and its row for step t."""
+        last step, else the price line) and its row for step t; with the whole cycle's plans per
+        slot (:meth:`_plan_whole_cycle_with_slots`), that of a candidate of ``slot``."""
+        if self.slot_plans is not None and slot is not None and t + 1 < self.n and t + 1 < self.plan_end + 1:
+            return self.slot_plans[int(slot)], t - self.plan_t
         if self.plan is not None and t + 1 < self.plan_end + 1:
             return self.plan, t - self.plan_t
         if t + 1 >= self.n:  # the last step: the cycle's end condition
             return EndWindow(self.end_lo, self.end_hi), 0
         return PriceLine(self.price, self.target), 0
 
-    def _value_next(self, t: int, soc_next: np.ndarray) -> np.ndarray:
-        """V_{t+1} at the SoC each candidate reaches."""
-        value, row = self._value(t)
-        return value.at(row, soc_next)
+    def _value_next(self, t: int, soc_next: np.ndarray, slots=None) -> np.ndarray:
+        """V_{t+1} at the SoC each candidate reaches (of each candidate's slot, ``slots``, where the
+        plans are per slot)."""
+        if self.slot_plans is None or slots is None:
+            value, row = self._value(t)
+            return value.at(row, soc_next)
+        out = np.empty(len(soc_next))
+        for slot in np.unique(slots):
+            members = slots == slot
+            value, row = self._value(t, slot)
+            out[members] = value.at(row, soc_next[members])
+        return out
 
     # --------------------------------------------------------------------------------------
     reference_decisions = False  # True: decide in Python (feasible_candidates), what the kernel is tested against
 
     def control(self, view, sim):
         t = view.step
-        whole_known = self.plan is not None and self.plan_end == self.n and self.preview != "noisy"
+        whole_known = (self.plan is not None and self.plan_end == self.n and self.preview != "noisy") or self.slot_whole
         if self.H > 0 and t + 1 < self.n and not whole_known and self._due(t):
             self._replan(t, view.soc)
         if not self.reference_decisions:
             cols, modes, te, co2, p_b = candidates(sim, t, self.points)
-            k = self._best_candidate(t, co2, p_b, view)
+            k = self._best_candidate(t, co2, p_b, view, cols, modes)
             if k >= 0:
                 return command(sim, cols[k], modes[k], te[k])
         return self._decide(view, sim)  # also where nothing reaches a finite cost-to-go
 
-    def _best_candidate(self, t: int, co2, p_b, view) -> int:
+    def _best_candidate(self, t: int, co2, p_b, view, cols=None, modes=None) -> int:
         """The candidate of step t (CO2 rate [g/s], battery power [W]) with the least CO2 dt +
-        V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite."""
+        V_{t+1}, compiled (the terminal value's best_decision); -1 if none is finite. With physics
+        transitions the candidates of each slot (``cols``, ``modes``) start from the SoC after that
+        slot's pulse (:func:`transition_pulses`): the best of each slot, compiled, from its SoC, then
+        the least of those (CO2 dt + V_{t+1} as :meth:`_value_next` gives it; the lower index on a tie)."""
         value, row = self._value(t)
         battery = self.battery if self.plan_battery is None else pack_of(self.sim, view).model  # RC: the pack over this step
-        return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, (view.soc_min, view.soc_max))
+        window = (view.soc_min, view.soc_max)
+        pulse = None if cols is None else transition_pulses(self.sim, view, cols, modes)[0]
+        if pulse is None and self.slot_plans is None:
+            return value.best_decision(row, co2, p_b, view.soc, self.dt, battery, window)
+        slots = slot_of(cols, modes)
+        best, k_best = np.inf, -1
+        for slot in np.unique(slots):
+            members = np.flatnonzero(slots == slot)
+            e = 0.0 if pulse is None else float(pulse[members[0]])
+            soc_start = self.sim.soc_after_transition(view.soc, e)  # TR.5
+            value, row = self._value(t, slot)
+            k = value.best_decision(row, co2[members], p_b[members], soc_start, self.dt, battery, window)
+            if k < 0:
+                continue
+            k = int(members[k])
+            at = bm.battery_at(battery, soc_start)
+            soc_next = bm.soc_after(battery, soc_start, bm.current_from_power_a(at, float(p_b[k])), self.dt)
+            total = float(co2[k] * self.dt + value.at(row, np.array([soc_next]))[0])
+            if total < best or (total == best and k < k_best):
+                best, k_best = total, k
+        return k_best
 
     def _decide(self, view, sim):
         t = view.step
         cols, modes, te, co2, i_b, soc_next, ok = feasible_candidates(sim, view, self.points)
         j = np.full(len(co2), np.inf)
         if ok.any():
-            j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok])
+            j[ok] = co2[ok] * self.dt + self._value_next(t, soc_next[ok], slot_of(cols, modes)[ok])
         if not np.isfinite(j).any():  # nothing reaches a finite cost-to-go: the closest to the target that is allowed
             j = np.where(ok, np.abs(soc_next - self.target), np.inf)
             if not np.isfinite(j).any():
                 j = np.where(np.isfinite(i_b), np.abs(soc_next - self.target), np.inf)
         k = int(np.argmin(j))
         return command(sim, cols[k], modes[k], te[k])
+
+
+def _plans_of_slots(values, boundary, boundary_value, problem, tables, evaluated) -> list:
+    """One CostToGo per slot of a backward pass on (slot of the step before, SoC level): values
+    (m+1, S, X), the boundary line (m+1,) and its value per slot (m+1, S)."""
+    from ..solvers import kernels
+    from ..solvers.mixed import CostToGo
+
+    grid = problem.soc_grid
+    return [CostToGo(np.ascontiguousarray(values[:, sp]),
+                     kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(boundary_value[:, sp]), boundary.control),
+                     float(grid[0]), float(problem.settings.delta_soc), None, None, None, None, None, tables.battery,
+                     None, int(evaluated), int(tables.stage_evaluations))
+            for sp in range(values.shape[1])]
 
 
 def _non_negative(key: str, value) -> float:
