@@ -314,7 +314,7 @@ class Predictive(Strategy):
         steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
         axis = kernels.SocAxis(float(grid[0]), float(problem.settings.delta_soc))
         evaluated = kernels.mixed_backward_slots(steps, fixed, slots, values, extremes, drive, tb.battery, tb.blocks, dt,
-                                                 axis, boundary, kernels.Band(first, last), 1, m)
+                                                 axis, boundary, kernels.Band(first, last), (1, m))
         below = kernels.Boundary(boundary.soc_lo[1:], boundary.value_lo[1:], boundary.control[1:])
         return _plans_of_slots(values[1:], below, slots.boundary_value[1:], problem, tb, evaluated)
 

@@ -34,7 +34,9 @@ at that speed (a start beyond them takes longer, at the same energy), and the ba
 extra terminal energy E_b = E dP_b / (T w_m), dP_b the battery power of the motor energised at T
 (current map, eq. 2.6, its no-load losses included, and the inverter) against the motor without
 current (where the motor turns too slowly to give 1 W, the ratio is 1; a generating motor whose
-losses exceed its power makes E_b positive: the battery pays for the recovery too). (TR.5) The battery delivers E_b from its internal voltage at
+losses exceed its power makes E_b positive: the battery pays for the recovery too). The ratio is
+bounded to [-1, 2]: near standstill the motor's stall losses over a step would price a start of a
+few joules at hundreds of kJ (the engine would run itself up instead). (TR.5) The battery delivers E_b from its internal voltage at
 the start of the step, SoC - E_b / (U_i Q) (eq. 2.8; :func:`workbench.models.battery_model.soc_after_pulse`),
 the pulse's own R_i losses neglected (at most 1 % of E_b for the shipped packs).
 
@@ -49,6 +51,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .powertrain import ENGINE_FUELLED, Mode
+
+#: TR.4's bound: the battery gives at most this much per joule the motor delivers (near standstill
+#: the motor's stall losses would make it hundreds)
+MOST_BATTERY_PER_MECHANICAL = 2.0
 
 #: the choices of Settings.transitions
 TRANSITIONS = ("physics", "free")
@@ -165,6 +171,10 @@ def battery_energy_j(windows, mechanical_j, column) -> np.ndarray:
     with np.errstate(divide="ignore", invalid="ignore"):
         ratio = np.where(np.abs(mech_power_w) >= 1.0, (p_0 - p_t) / mech_power_w, 1.0)
     ratio = np.where(np.isfinite(ratio), ratio, 1.0)
+    # near standstill the motor's stall losses over the step would price a start of a few joules at
+    # hundreds of kJ: at most twice the mechanical energy (the engine runs itself up instead), and
+    # a recovery no worse than giving the energy back (TR.4's bounds)
+    ratio = np.clip(ratio, -1.0, MOST_BATTERY_PER_MECHANICAL)
     out = np.zeros_like(mechanical_j)
     out[moved] = mechanical_j[moved] * ratio
     return out

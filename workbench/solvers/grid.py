@@ -68,7 +68,8 @@ class GridSolver(Solver):
     label = "grid (DPM-style, interpolated cost-to-go)"
     work_rate_per_s = 6e6
     study_settings = ("torque_points",)  # its resolution study halves the torque points too
-    compiled_kernels = ("grid_backward", "grid_forward", "_grid_value", "replay_soc")
+    compiled_kernels = ("grid_backward", "grid_forward", "grid_backward_slots", "grid_forward_slots", "_grid_value",
+                        "replay_soc")
     colour = "#2ca02c"
     convergence_levels = (100, 200, 400)
     study_work_factor = 1.0

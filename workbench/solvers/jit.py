@@ -88,14 +88,16 @@ def threads() -> int:
 #: drive_model, machine_model)
 RULE_KERNELS = ("powers_within", "engine_torques_nm", "current_for_soc_change_a", "battery_powers_from_motor_w",
                 "block_powers_from_currents_w", "co2_rates_g_per_s", "motor_currents_a", "speed_cells")
-COMPILE_S = {"exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line": 1.4, "mixed_backward": 2.1,
+COMPILE_S = {"mixed_backward_slots": 2.5, "mixed_forward_slots": 3.0, "grid_backward_slots": 3.0, "grid_forward_slots": 0.6,
+             "exact_stage_costs": 3.3, "fixed_level_steps": 0.46, "boundary_line": 1.4, "mixed_backward": 2.1,
              "mixed_forward": 2.9, "_grid_value": 0.15, "replay_soc": 0.33, "backward": 1.3, "grid_backward": 3.0,
              "grid_forward": 0.45, "powers_within": 0.86, "engine_torques_nm": 0.22, "current_for_soc_change_a": 0.16,
              "battery_powers_from_motor_w": 0.15, "block_powers_from_currents_w": 0.13, "motor_currents_a": 0.85,
              "co2_rates_g_per_s": 0.25, "speed_cells": 0.12}
 # quiet machine (load 0.3-0.7), 2026-12-20 after the compiled physics of issue 21 (the least of 3
 # runs; the grid's scaled from the kernels' ratio to the run before it: x 1.5); the maps' rules
-# (machine_model) measured 2026-12-21 at load 2.3 and scaled by exact_stage_costs' ratio (x 0.69)
+# (machine_model) measured 2026-12-21 at load 2.3 and scaled by exact_stage_costs' ratio (x 0.69); the
+# slots' kernels (issue 26) estimated from their size beside mixed_backward/mixed_forward, not measured
 _announced: set[str] = set()
 
 

@@ -940,10 +940,9 @@ def _landing(t, c, m, at, y, v_land, s, axis, model, current_range, drive, dt):
 
 
 @kernel(inline=True)
-def _forward_candidates(t, s, at, slot, v_next, b_soc, b_value, axis, drive, fixed, fixed_choice, fixed_slot, model, dt,
-                        sublevels, scratch):
-    """The best decision of step t from SoC ``s`` (the pack ``at`` there) against V_{t+1} =
-    ``v_next`` with its boundary point (b_soc, b_value): (a) every continuous decision that lands
+def _forward_candidates(t, s, at, slot, plan, drive, fixed, fixed_choice, fixed_slot, model, dt, sublevels, scratch):
+    """The best decision of step t from SoC ``s`` (the pack ``at`` there) against V_{t+1} = the
+    ``plan`` (PlanValues: its row, axis and boundary point): (a) every continuous decision that lands
     exactly on a level j, its battery current (s_j - s) Q / dt solved back to a motor torque
     (eq. 2.6 inverted), against V_{t+1}(j); (b) every fixed decision, its exact current (eq.
     2.10), against V_{t+1} interpolated; (c) landings 1/sublevels of a level apart around the best
@@ -951,6 +950,7 @@ def _forward_candidates(t, s, at, slot, v_next, b_soc, b_value, axis, drive, fix
     -1: all; ``fixed_slot`` (n, F) the fixed decisions'). ``scratch`` = (w_total, w_col, w_mode,
     w_j, w_range). Returns (total, column, mode, motor torque, current, CO2); column -1: none."""
     win = drive.win
+    v_next, axis, b_soc, b_value = plan.values, plan.axis, plan.boundary_soc, plan.boundary_value
     soc_min, delta_soc = axis.first, axis.step
     _, n_cols, n_modes = win.allowed.shape
     x = v_next.shape[0]
@@ -1040,8 +1040,9 @@ def _forward_scratch(n_cols, n_modes):
             np.empty(n_cols * n_modes, np.int64), np.empty((n_cols * n_modes, 4)))
 
 
-@kernel
+@kernel(inline=True)
 def _keep_choice(out, t, at, col, mode, te, ib, cost):
+    """Write the decision of step t into ``out`` (Choice), its battery power from its current at ``at``."""
     out.column[t] = col
     out.mode[t] = mode
     out.motor_torque_nm[t] = te
@@ -1063,7 +1064,7 @@ def mixed_forward(soc_start, axis, values, drive, fixed, fixed_choice, model, dt
     for t in range(n):
         at = battery_at(model, s)
         best, b_col, b_mode, b_te, b_i, b_cost = _forward_candidates(
-            t, s, at, -1, values[t + 1], boundary.soc_lo[t + 1], boundary.value_lo[t + 1], axis, drive, fixed,
+            t, s, at, -1, PlanValues(values[t + 1], axis, boundary.soc_lo[t + 1], boundary.value_lo[t + 1]), drive, fixed,
             fixed_choice, no_slot, model, dt, sublevels, scratch)
         if b_col < 0:
             return t
@@ -1208,8 +1209,7 @@ def _shifted_min(q_row, dy, i_lo, i_hi, s0, ds, b_soc, b_value, best):
 
 
 @kernel
-def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, blocks, dt, axis, boundary, band, t_start,
-                         t_end):
+def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, blocks, dt, axis, boundary, band, steps_range):
     """Backward recursion of the mixed method on (slot of the step before, SoC level):
     V_t(p, i) = min_s Q_t(s, SoC_i after the pulse of p -> s), Q_t(s, .) the least cost over the
     decisions of slot s (:func:`_slot_values`), the pulse (TR.5: the battery gives the start's or
@@ -1217,7 +1217,9 @@ def mixed_backward_slots(steps, fixed, slots, values, extremes, drive, model, bl
     Q is interpolated (with the boundary point where the deciding slot is reached without one).
     ``values`` (n+1, S, X) holds V_{t_end} on entry and V_t for t_start <= t < t_end on return;
     only the slots allowed at step t-1 are computed (the others are inf: no decision leads there).
-    Returns the transitions evaluated."""
+    ``steps_range`` = (t_start, t_end): the steps t_end-1 down to t_start. Returns the
+    transitions evaluated."""
+    t_start, t_end = steps_range
     ns, x = values.shape[1], values.shape[2]
     n_blk = block_count(blocks)
     q = np.empty((ns, x))
@@ -1290,8 +1292,8 @@ def mixed_forward_slots(soc_start, axis, values, drive, fixed, fixed_choice, slo
             s_e = soc_after_pulse(at_now, model, s, slots.pulse_j[t, p, sp])
             at = battery_at(model, s_e)
             total, col, mode, te, ib, cost = _forward_candidates(
-                t, s_e, at, sp, values[t + 1, sp], boundary.soc_lo[t + 1], slots.boundary_value[t + 1, sp], axis, drive,
-                fixed, fixed_choice, slots.fixed_slot, model, dt, sublevels, scratch)
+                t, s_e, at, sp, PlanValues(values[t + 1, sp], axis, boundary.soc_lo[t + 1], slots.boundary_value[t + 1, sp]),
+                drive, fixed, fixed_choice, slots.fixed_slot, model, dt, sublevels, scratch)
             if col >= 0 and total < best:
                 best = total
                 b_col, b_mode, b_te, b_i, b_cost, b_from = col, mode, te, ib, cost, s_e

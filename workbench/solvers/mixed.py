@@ -271,6 +271,7 @@ class MixedSolver(Solver):
     label = "mixed (exact levels for continuous decisions, interpolated for fixed ones)"
     work_rate_per_s = 20e6
     compiled_kernels = ("exact_stage_costs", "fixed_level_steps", "boundary_line", "mixed_backward", "mixed_forward",
+                        "mixed_backward_slots", "mixed_forward_slots",
                         "_grid_value", "replay_soc")
     colour = "#1f77b4"
     # the soft charge-sustaining end may leave the final SoC up to its band below the target (priced)
@@ -526,7 +527,7 @@ class MixedSolver(Solver):
         for t_start, t_end in backward_chunks(problem, say):
             evaluated += kernels.mixed_backward_slots(steps, tb.fixed, slots, values, tb.extremes, tb.drive, tb.battery,
                                                       tb.blocks, req.step_s, axis, boundary, kernels.Band(first, last),
-                                                      t_start, t_end)
+                                                      (t_start, t_end))
         say(f"backward recursion (the slot of the step before as a state: {S} slots): {evaluated:,} transitions in "
             f"{time.perf_counter() - t1:.2f} s")
         return values, boundary, slots, tb, evaluated
