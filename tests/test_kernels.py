@@ -118,7 +118,7 @@ def test_an_optimisation_starts_no_thread_pool_so_no_thread_spins_beside_other_w
     env = {k: v for k, v in os.environ.items() if k != "NUMBA_NUM_THREADS"}
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True)
     assert out.returncode == 0, out.stderr
-    assert out.stdout.split() == ["False", "80.245"]
+    assert out.stdout.split() == ["False", "80.693"]
 
 
 def test_the_coarser_solves_run_beside_the_main_one_only_where_a_core_is_free(monkeypatch):
@@ -153,7 +153,7 @@ def test_the_coarser_solves_run_beside_the_main_one_only_where_a_core_is_free(mo
     assert started[0] is not None and started[1] is None  # a thread for the coarser solves, then none
     side, serial = results[2], results[1]
     assert side.resolution_study == serial.resolution_study
-    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.3817, abs=1e-4)  # 2.5 x 0.1527: the one-sided bar
+    assert side.error_estimate_g_per_km == serial.error_estimate_g_per_km == pytest.approx(0.2016, abs=1e-4)  # 2.5 x 0.0806: the one-sided bar
     assert np.array_equal(side.soc, serial.soc) and side.co2_g == serial.co2_g
 
 

@@ -188,3 +188,29 @@ def test_slots_are_column_and_engine_state():
     G = 5
     assert slot_of(np.array([0, 4, G]), np.array([Mode.ELECTRIC, Mode.HYBRID, Mode.STANDSTILL_CHARGING])).tolist() == [0, 9, 11]
     assert slot_of(np.array([2]), np.array([Mode.RECUPERATION])).tolist() == [4]
+
+
+@pytest.mark.parametrize("method", ["mixed", "grid"])
+def test_the_recursion_with_slots_and_no_pulses_is_the_free_one(method):
+    """The slots' recursion (the previous slot a state, the pulses between) with every pulse zero
+    is the plain DP: the same cost-to-go at the start on the NEDC (the contract suites check the
+    free recursion against a brute force; this ties the slots' to it). The mixed method's forward
+    pass with slots tries the landings between levels of the two best windows of every slot, not
+    of the step: its decisions may be a little cheaper (0.003 % here), never dearer."""
+    from workbench.models.transitions import TransitionEnergies
+
+    from workbench.solvers.registry import solver
+
+    plain = prepare(None, "NEDC", method=method, transitions="free", error_estimate=False, soc_levels=200)
+    free = solver(method)().solve(plain, lambda line: None)
+    problem = prepare(None, "NEDC", method=method, transitions="physics", error_estimate=False, soc_levels=200)
+    zero = np.zeros_like(problem.transitions.battery_j)
+    problem.shared[("transitions", "physics")] = TransitionEnergies(zero, zero, problem.windows.n_gears, False, zero)
+    trajectory = solver(method)().solve(problem, lambda line: None)
+    assert trajectory.counts["slots"] == 2 * (problem.windows.n_gears + 1)
+    if method == "mixed":
+        assert trajectory.counts["backward_value_g"] == pytest.approx(free.counts["backward_value_g"], rel=1e-13)
+        assert trajectory.counts["end_price_g_per_soc"] == pytest.approx(free.counts["end_price_g_per_soc"], rel=1e-13)
+        assert free.objective_g * (1 - 1e-4) < trajectory.objective_g <= free.objective_g + 1e-9
+    else:
+        assert trajectory.objective_g == pytest.approx(free.objective_g, rel=1e-12)

@@ -165,7 +165,10 @@ def tiny_cycle(speeds_mps=TINY_SPEEDS_MPS, name: str = "contract") -> DriveCycle
 
 def tiny_settings(**changes):
     """The settings of the tiny problems: the SoC window TINY_SOC_WINDOW with TINY_LEVELS levels,
-    charge-sustaining, one voltage block per level (the exact method's U_i and R_i exact).
+    charge-sustaining, one voltage block per level (the exact method's U_i and R_i exact), starts
+    and shifts free (``transitions="free"``: the brute force enumerates the paper's model; it does
+    not price the pulses of workbench.models.transitions, whose recursion
+    tests/test_transitions.py checks against the free one with the pulses set to zero).
 
     Parameters
     ----------
@@ -175,8 +178,8 @@ def tiny_settings(**changes):
     Returns
     -------
     Settings
-        Step TINY_STEP_S [s], the window TINY_SOC_WINDOW, TINY_LEVELS intervals and
-        TINY_LEVELS + 1 voltage blocks, with ``changes`` applied.
+        Step TINY_STEP_S [s], the window TINY_SOC_WINDOW, TINY_LEVELS intervals,
+        TINY_LEVELS + 1 voltage blocks and free transitions, with ``changes`` applied.
 
     Raises
     ------
@@ -186,7 +189,8 @@ def tiny_settings(**changes):
     from .solvers.settings import Settings
 
     lo, hi = TINY_SOC_WINDOW
-    base = dict(step_s=TINY_STEP_S, soc_min=lo, soc_max=hi, soc_levels=TINY_LEVELS, voltage_blocks=TINY_LEVELS + 1)
+    base = dict(step_s=TINY_STEP_S, soc_min=lo, soc_max=hi, soc_levels=TINY_LEVELS, voltage_blocks=TINY_LEVELS + 1,
+                transitions="free")
     base.update(changes)
     return Settings(**base)
 
