@@ -62,8 +62,9 @@ def test_a_resistance_that_rises_with_current_costs_co2_in_every_solver_and_repl
     fast = {"exact": {"soc_levels": 540}, "grid": {"soc_levels": 100}}  # every other method at its defaults
     for method in method_names():
         extra = fast.get(method, {})
-        base = optimize(vehicle=hybrid, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
-        more = optimize(vehicle=rising, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra)
+        free = dict(transitions="free")  # the recorded powers at the SoC each step starts from (no start's pulse before)
+        base = optimize(vehicle=hybrid, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra, **free)
+        more = optimize(vehicle=rising, cycle=urban, method=method, with_reference=False, error_estimate=False, **extra, **free)
         assert more.co2_g_per_km > base.co2_g_per_km + 1e-3, method
         assert more.co2_g_per_km < base.co2_g_per_km * 1.05, method
         assert abs(more.counts["soc_final_replayed"] - more.soc[-1]) < 1e-5, method

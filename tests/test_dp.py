@@ -106,7 +106,7 @@ def test_grid_method_equals_brute_force_over_its_control_grid(two_gear_hybrid):
     v = two_gear_hybrid
     cycle = constant_cycle([10.0, 10.5, 11.0, 10.8])
     s = Settings(soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3, final_soc="free",
-                 error_estimate=False)
+                 error_estimate=False, transitions="free")  # the brute force's model
     r = optimize(v, cycle, s, with_reference=False)
     req = required_torques(v, cycle, s.step_s)
     controls, *_ = grid_controls(prepare(v, cycle, s))
@@ -527,7 +527,8 @@ def test_the_paper_grid_figures_are_reproduced(hybrid, nedc, nedc_paper):
     ref = nedc_paper.reference
     assert ref["conventional_prescribed_gears_co2_g_per_km"] == pytest.approx(147.64011529053502, rel=1e-6)
     assert ref["conventional_best_gear_co2_g_per_km"] == pytest.approx(131.5960772904709, rel=1e-6)
-    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False)
+    grid = optimize(hybrid, nedc, method="grid", soc_levels=200, with_reference=False, error_estimate=False,
+                    transitions="free")  # the accuracy table's: starts and shifts free
     assert grid.co2_g_per_km == pytest.approx(80.34442408609335, rel=1e-6)
 
 

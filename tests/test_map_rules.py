@@ -349,7 +349,10 @@ def test_soc_dependent_current_limits_hold_at_the_soc_of_every_step_in_every_met
     assert v.battery.soc_dependent_limits
     assert v.battery.max_discharge_current_at(0.45) == pytest.approx(10.0) and v.battery.max_charge_current_at(0.55) == pytest.approx(55.0)
     assert v.battery.max_discharge_current_at(0.7) == 100.0  # the file's constant (100 A) caps the column
-    kw = dict(soc_initial=0.5, soc_min=0.4, soc_max=0.8, error_estimate=False, with_reference=False, **extra)
+    # the limits at the SoC each step starts from: with free transitions (a start's pulse moves the SoC
+    # its current flows from; tests/test_transitions.py)
+    kw = dict(soc_initial=0.5, soc_min=0.4, soc_max=0.8, error_estimate=False, with_reference=False, transitions="free",
+              **extra)
     free = optimize(hybrid, "NEDC", method=method, **kw)
     assert not _limits_kept(free, v.battery).all()  # the rule binds: the free optimum breaks it
     r = optimize(v, "NEDC", method=method, **kw)
@@ -451,7 +454,7 @@ def test_mixed_grid_and_exact_agree_within_their_error_estimates_under_soc_depen
     over their levels), 87.65 +- 0.35 g/km above the grid's feasible 87.19."""
     v = _steeply_limited(hybrid, tmp_path)
     ece = DriveCycle.load("NEDC").slice(0, 195)
-    kw = dict(final_soc=0.61, with_reference=False)
+    kw = dict(final_soc=0.61, with_reference=False, transitions="free")  # the exact method's model
     free = optimize(hybrid, ece, method="mixed", soc_levels=4320, error_estimate=False, **kw)
     assert not _limits_kept(free, v.battery).all()  # the limits bind
     results = {m: optimize(v, ece, method=m, **kw, **extra)

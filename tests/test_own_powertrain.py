@@ -82,7 +82,7 @@ def test_standstill_charging_switched_off_never_charges_at_standstill(hybrid):
     off = variant(hybrid, {"hybrid.standstill_charging": False})
     assert not off.standstill_charging and hybrid.standstill_charging
     # from a low start to a high target the optimum charges at standstill when it may
-    kw = dict(soc_initial=0.552, final_soc=0.648, step_s=1.0, with_reference=False)
+    kw = dict(soc_initial=0.552, final_soc=0.648, step_s=1.0, with_reference=False, transitions="free")
     on_r = optimize(hybrid, DriveCycle.load("NEDC").part(0, 200), **kw)
     off_r = optimize(off, DriveCycle.load("NEDC").part(0, 200), **kw)
     assert (on_r.mode == Mode.STANDSTILL_CHARGING).any()
@@ -307,7 +307,7 @@ def test_the_worked_example_is_reproduced_by_an_independent_method():
     v = Vehicle.load(MAPS_DIR / "examples" / "saturn_p2.toml")
     assert v.engine.max_power_w == pytest.approx(95.1e3, rel=0.01)  # the Saturn's 1.9 l, from the 1.6 l map
     kw = dict(cycle="UDDS", step_s=1.0, kinematics="forward", soc_min=0.4, soc_max=0.7, soc_initial=0.6,
-              final_soc=(0.595, 0.605))
+              final_soc=(0.595, 0.605), transitions="free")  # the README's figures: starts and shifts free
     mixed = optimize(v, **kw)
     assert mixed.co2_g_per_km == pytest.approx(100.35, abs=0.01) and 0.595 - 1e-5 <= mixed.soc[-1] <= 0.605 + 1e-5
     fine = optimize(v, method="grid", soc_levels=1200, torque_points=81, error_estimate=False, with_reference=False, **kw)

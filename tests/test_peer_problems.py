@@ -238,7 +238,7 @@ def test_the_efficiency_reading_is_named_in_the_results_assumptions_and_needs_th
 
 # --- 2. the exact method's whole levels and a fixed current ---------------------------------------------------------
 DP_KW = dict(cycle="UDDS", step_s=1.0, kinematics="forward", soc_min=0.4, soc_max=0.7, soc_initial=0.6,
-             final_soc=(0.599, 0.601), with_reference=False)
+             final_soc=(0.599, 0.601), with_reference=False, transitions="free")  # DynaProg's model: starts and shifts free
 
 
 def test_the_exact_method_names_the_level_rounding_of_a_fixed_current_where_the_power_train_can_take_the_step():

@@ -343,6 +343,10 @@ def cmd_optimize(a) -> int:
         for st in steps:
             change = "" if st is steps[0] else f"{st['change_g_per_km']:+8.2f}"
             print(f"  {st['step']:<32} {st['co2_g_per_km']:8.2f} {change}")
+        if s["transitions"] == "physics":
+            print("  (the steps before the optimum take engine starts and gear shifts free; the optimum pays them"
+                  + (f": {s['co2_g_per_km'] - free.summary()['co2_g_per_km']:+.2f} g/km of its battery-use step)"
+                     if free is not None and not isinstance(free, WorkbenchError) else ")"))
     if a.csv:
         write_atomically(a.csv, lambda tmp: r.to_dataframe().to_csv(tmp, index=False))
         print(f"time series written to {a.csv}")

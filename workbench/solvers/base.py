@@ -55,8 +55,19 @@ class Problem:
         return self.transitions_of(self.settings.transitions or "physics")
 
     def transitions_of(self, kind: str):
-        """The TransitionEnergies of ``kind`` ("physics" or "free"), computed once (kept in
-        ``shared``, which a coarser solve's ``dataclasses.replace`` carries along)."""
+        """The TransitionEnergies of ``kind``, computed once (kept in ``shared``, which a coarser
+        solve's ``dataclasses.replace`` carries along).
+
+        Parameters
+        ----------
+        kind : str
+            "physics" (workbench.models.transitions, TR.1-TR.4) or "free" (zeros).
+
+        Returns
+        -------
+        workbench.models.transitions.TransitionEnergies
+            Shapes (n, S, S) [J].
+        """
         from ..models.transitions import slot_energies
 
         key = ("transitions", kind)
@@ -179,8 +190,9 @@ class Solver:
     name = "solver"
     label = "solver"
     supports_driveability = False
-    #: what its model can price of starts and shifts (workbench.models.transitions), the first its default
-    transitions = ("physics", "free")
+    #: what its model can price of starts and shifts (workbench.models.transitions), the first its
+    #: default: a method that does not hold the previous slot as a state takes them free (the paper's)
+    transitions = ("free",)
     assumptions: tuple = ()
     #: state transitions a second the time guard (:func:`check_work`) assumes, low on purpose (a
     #: third to a tenth of what a 2-core machine does), so that its estimate is an upper figure;

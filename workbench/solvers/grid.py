@@ -71,6 +71,7 @@ class GridSolver(Solver):
     compiled_kernels = ("grid_backward", "grid_forward", "grid_backward_slots", "grid_forward_slots", "_grid_value",
                         "replay_soc")
     colour = "#2ca02c"
+    transitions = ("physics", "free")  # the slot of the step before as a state: solve_with_slots
     convergence_levels = (100, 200, 400)
     study_work_factor = 1.0
     assumptions = (

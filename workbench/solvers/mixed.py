@@ -274,6 +274,7 @@ class MixedSolver(Solver):
                         "mixed_backward_slots", "mixed_forward_slots",
                         "_grid_value", "replay_soc")
     colour = "#1f77b4"
+    transitions = ("physics", "free")  # the slot of the step before as a state: solve_with_slots
     # the soft charge-sustaining end may leave the final SoC up to its band below the target (priced)
     final_soc_tolerance_levels = SOFT_END_LEVELS
     convergence_levels = (135, 270, 540, 1080)
