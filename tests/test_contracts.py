@@ -55,7 +55,8 @@ def test_a_charge_limit_below_a_windows_charging_end_clips_the_mixed_methods_bou
 
     def solve(method, limit_a):
         v = dataclasses.replace(hybrid, battery=dataclasses.replace(hybrid.battery, max_charge_current_a=limit_a))
-        s = Settings(method=method, step_s=C.TINY_STEP_S, soc_min=0.59, soc_max=0.61, soc_levels=1000, final_soc=0.6002)
+        s = Settings(method=method, step_s=C.TINY_STEP_S, soc_min=0.59, soc_max=0.61, soc_levels=1000, final_soc=0.6002,
+                     transitions="free")  # the exact method's model (a start's pulse would need more than 30 A)
         return optimize(v, cycle, s, error_estimate=False, with_reference=False)
 
     free = solve("mixed", 90.0)

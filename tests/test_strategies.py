@@ -75,11 +75,13 @@ def test_the_simulator_conserves_charge_and_energy_bookkeeping(hybrid, nedc):
     np.testing.assert_allclose(u_term * r.battery_current_a, r.battery_power_w, atol=1e-6)
 
 
-def test_tuned_ecms_is_charge_sustaining_and_within_two_percent_of_the_optimum(comparison):
+def test_tuned_ecms_is_charge_sustaining_and_within_six_percent_of_the_optimum(comparison):
     table, results = comparison
     row = table[table.strategy.str.startswith("ECMS")].iloc[0]
     assert abs(row.soc_final - 0.6) <= 5e-4
-    assert 0 <= row.gap_to_optimum_percent < 2.0  # measured 1.44 % above the grid-method optimum
+    # measured 5.39 % with starts and shifts priced (the DP plans them, ECMS sees one step; 1.44 %
+    # with them free)
+    assert 0 <= row.gap_to_optimum_percent < 6.0
 
 
 def test_no_strategy_beats_the_dp_after_soc_correction(comparison):
@@ -112,10 +114,10 @@ def test_ecms_refuses_an_engine_map_without_its_fuels_co2_per_energy(hybrid, ned
 
 def test_the_readme_strategy_table_is_reproduced(comparison):
     table, _ = comparison
-    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1049.6518977896237, rel=1e-6)
-    pinned = {"DP, mixed": (80.24545498766525, 80.24545498766525), "DP, the paper's": (84.69590476005474, 84.69590476005474),
-              "DP, grid": (80.34442408609335, 80.3435814681932), "ECMS": (81.48598089136999, 81.51203298196275),
-              "rule-based": (104.5045215609216, 102.04731872361474), "A-ECMS": (84.97563865031125, 81.8068289375909)}
+    assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1071.6114866798973, rel=1e-6)
+    pinned = {"DP, mixed": (80.69316637239451, 80.69134106952907), "DP, the paper's": (84.69590476005474, 84.69590476005474),
+              "DP, grid": (80.90858025777257, 80.90743944991411), "ECMS": (85.0024874019862, 85.03765579843298),
+              "rule-based": (105.40920020339804, 102.98388009370666), "A-ECMS": (89.07953444700799, 85.51032584081305)}
     for prefix, (raw, corrected) in pinned.items():
         row = table[table.strategy.str.startswith(prefix)].iloc[0]
         assert row.co2_g_per_km == pytest.approx(raw, rel=1e-6), prefix
