@@ -23,9 +23,16 @@ sys.path.insert(0, str(ROOT))
 CONVERGED_NEDC_0_25_A = 80.1864  # the mixed method at 0.25 A per level (17 280 levels), 27 s; still falling ~0.004 per halving
 
 
+#: the methods compared on the paper's model: starts and shifts free (the exact method takes only
+#: those; with them priced the mixed method's reference at 4320 levels would need 12 times the
+#: cost-to-go's memory, about 1 GB on the NEDC)
+TRANSITIONS = "free"
+
+
 def run(vehicle, cycle, **settings):
     from workbench import optimize
 
+    settings.setdefault("transitions", TRANSITIONS)
     tracemalloc.start()  # the first run warms up (compiled, files cached) and measures the memory
     r = optimize(vehicle, cycle, with_reference=False, **settings)
     peak = tracemalloc.get_traced_memory()[1] / 2**20
@@ -51,7 +58,8 @@ def main():
           f"{'time s':>7} {'peak MB':>8}")
     for name in cycles:
         cycle = DriveCycle.load(name)
-        ref = optimize(vehicle, cycle, level_current_a=1.0, with_reference=False, error_estimate=False).co2_g_per_km
+        ref = optimize(vehicle, cycle, level_current_a=1.0, with_reference=False, error_estimate=False,
+                       transitions=TRANSITIONS).co2_g_per_km
         if name == "NEDC":
             ref = min(ref, CONVERGED_NEDC_0_25_A)
         cases = [("mixed", dict(soc_levels=n)) for n in ((270, 540, 1080) if a.quick else (135, 270, 540, 1080, 2160))]

@@ -309,7 +309,7 @@ def test_the_shipped_design_study_table_is_what_the_code_computes_now(hybrid):
         assert row["co2_g_per_km"] == pytest.approx(r.co2_g_per_km, rel=1e-12)
         assert row["error_estimate_g_per_km"] == pytest.approx(r.error_estimate_g_per_km, rel=1e-9)
     default = table[(table["added_mass_kg"] == 0) & np.isclose(table["hybrid.recuperation_share"], 1 / 3) & (table["cycle"] == "NEDC")]
-    assert default["co2_g_per_km"].iloc[0] == pytest.approx(80.245, abs=0.001)  # the default optimum
+    assert default["co2_g_per_km"].iloc[0] == pytest.approx(80.693, abs=0.001)  # the default optimum
 
 
 def test_report_runs_as_dask_tasks_and_resumes(tmp_path):
