@@ -633,6 +633,10 @@ def check_table_memory(problem: Problem, nbytes: float, what: str):
         from ..errors import InputError
 
         s = problem.settings
+        slots = ""
+        if s.transitions == "physics":  # the slot of the step before as a state: S times the tables
+            slots = (f" (with starts and shifts priced the tables hold the {problem.transitions.n_slots} slots of the step "
+                     f"before: transitions='free' needs 1/{problem.transitions.n_slots} of it)")
         raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.3g} GiB ({problem.required.n_steps} "
-                         f"steps x {s.soc_levels + 1} SoC levels); use a larger level_current_a, a coarser step or a "
+                         f"steps x {s.soc_levels + 1} SoC levels){slots}; use a larger level_current_a, a coarser step or a "
                          f"narrower window (the limit is {limit / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it)")
