@@ -382,10 +382,13 @@ def test_the_causal_strategies_keep_soc_dependent_limits(hybrid, tmp_path):
 
     path = _battery_with_limits(tmp_path, _mid_soc_limit, _mid_soc_limit)
     v = variant(hybrid, {"battery.file": str(path)})
+    from workbench import Settings
+
+    paper = Settings(transitions="free")  # the limits at the SoC each step starts from (no start's pulse first)
     for strategy in (ECMS(), RuleBased()):
-        free = simulate(hybrid, "NEDC", strategy, with_reference=False)
+        free = simulate(hybrid, "NEDC", strategy, paper, with_reference=False)
         assert not _limits_kept(free, v.battery).all(), strategy  # the limit binds where they drive
-        r = simulate(v, "NEDC", strategy, with_reference=False)
+        r = simulate(v, "NEDC", strategy, paper, with_reference=False)
         assert _limits_kept(r, v.battery).all(), strategy
 
 

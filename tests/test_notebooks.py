@@ -78,7 +78,8 @@ def test_dp_notebook_matches_brute_force_and_eq_3_1(executed):
 
 def test_optimal_operation_notebook_beats_the_conventional_car_on_the_eudc(executed):
     r = executed[0]["04_optimal_operation"]
-    assert r["soc_initial"] - 1e-12 <= r["soc_final"] <= r["soc_initial"] + 1e-3
+    # charge-sustaining: the soft end may stop up to its 6 levels (0.0011) below, the charge priced
+    assert r["soc_initial"] - 1.2e-3 <= r["soc_final"] <= r["soc_initial"] + 1e-3
     assert r["method"] == "mixed" and r["co2_g_per_km_error_estimate"] is not None
     assert r["paper_grid_co2_g_per_km"] > r["co2_g_per_km"]  # the paper's grid rounds electric driving to levels
     assert r["co2_g_per_km"] < r["conventional_best_gear_co2_g_per_km"] < r["conventional_prescribed_gears_co2_g_per_km"]

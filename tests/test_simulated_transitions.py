@@ -61,14 +61,15 @@ def pulse_of_by_hand(vehicle, sim, t, gear, mechanical_j):
     """TR.4 and TR.5 by hand: the motor gives ``mechanical_j`` within the step at its speed in
     ``gear`` (torque E / (w_m dt), within its limits here), the battery the extra power that
     torque draws over the same time (eq. 2.6: the windows' battery power of the torque, hybrid,
-    less that of none); its charge E_b / U_i, the coulombic efficiency where it charges (eq. 2.8).
+    against the motor without current, whose no-load losses the pulse pays); its charge E_b / U_i, the coulombic efficiency where it charges (eq. 2.8).
     Returns (E_b [J], the SoC it moves)."""
     c = gear - 1
     w_m = SPEED_MPS / vehicle.wheel_radius_m * vehicle.gear_ratios[c] * vehicle.motor_ratio  # eq. 2.5
     torque = mechanical_j / (w_m * STEP_S)
     assert vehicle.motor.min_torque_nm(w_m) < torque < vehicle.motor.max_torque_nm(w_m)
     rows, cols, modes = np.array([t]), np.array([c]), np.array([int(Mode.HYBRID)])
-    dp_w = float(sim.windows.battery_power_w(rows, cols, modes, np.array([0.0]))[0]
+    off = np.array([int(Mode.ENGINE_ALONE)])
+    dp_w = float(sim.windows.battery_power_w(rows, cols, off, np.array([0.0]))[0]
                  - sim.windows.battery_power_w(rows, cols, modes, np.array([torque]))[0])
     e_b = mechanical_j * dp_w / (torque * w_m)
     charge_as = -e_b / U_I_V
@@ -98,7 +99,7 @@ def test_one_start_and_one_shift_cost_the_soc_exactly_their_two_pulses(flat, ste
     sim = Simulator(flat, steady, PHYSICS)
     start_b, start_soc = pulse_of_by_hand(flat, sim, 2, 3, start_j)
     shift_b, shift_soc = pulse_of_by_hand(flat, sim, 4, 4, shift_j)
-    assert start_b > start_j > 0 > shift_j > shift_b / 0.8 and start_soc < 0 < shift_soc
+    assert start_b > start_j > 0 > shift_j > shift_b / 0.7 and start_soc < 0 < shift_soc  # 79 % back, no-load losses paid
 
     expected = np.zeros(len(free.soc))
     expected[3:] += start_soc

@@ -239,5 +239,5 @@ def test_a_result_that_ends_at_another_soc_says_so_beside_its_g_per_km(hybrid):
     rule = control.simulate(hybrid, part, control.RuleBased(), with_reference=False)
     title = plots.result_figure(rule).layout.title.text
     assert f"SoC {rule.soc[0]:.4f} -> {rule.soc[-1]:.4f} (not SoC-corrected)" in title
-    dp = optimize(hybrid, part, with_reference=False)          # charge-sustaining: nothing to say
-    assert "SoC-corrected" not in plots.result_figure(dp).layout.title.text
+    dp = optimize(hybrid, part, with_reference=False)  # charge-sustaining, its soft end priced in the headline
+    assert "not SoC-corrected" not in plots.result_figure(dp).layout.title.text

@@ -182,7 +182,7 @@ def test_the_grid_method_equals_a_brute_force_over_controls_built_from_the_physi
     v = odd_hybrid
     cycle = constant_cycle([10.0, 10.5, 11.0, 10.2])
     r = optimize(v, cycle, soc_min=0.599, soc_max=0.601, soc_levels=2000, method="grid", torque_points=3,
-                 final_soc=final, **QUIET)
+                 final_soc=final, transitions="free", **QUIET)  # the brute force's model
     req = required_torques(v, cycle, 0.5)
     controls = [independent_grid_controls(v, req, t, 3) for t in range(req.n_steps)]
     bat = v.battery
@@ -224,7 +224,9 @@ def test_every_method_replays_with_auxiliaries_and_coulombic_losses(hybrid, nedc
     np.testing.assert_allclose(rp["soc"], r.soc, atol=1e-12)
     assert rp["co2_g"] == pytest.approx(r.co2_g, rel=1e-12)
     assert r.summary()["soc_final_replayed"] == pytest.approx(r.soc[-1], abs=1e-12)
-    assert r.soc[-1] >= r.soc[0] - 1e-12
+    # charge-sustaining: at or above the start, or (the mixed method's soft end) within its band below
+    band = r.counts.get("end_band_levels", 0.0) * r.settings.delta_soc
+    assert r.soc[-1] >= r.soc[0] - band - 1e-12
 
 
 def test_the_auxiliaries_cost_at_least_their_energy_at_the_engines_best_efficiency(hybrid, nedc):
@@ -232,8 +234,11 @@ def test_the_auxiliaries_cost_at_least_their_energy_at_the_engines_best_efficien
     aux = optimize(dataclasses.replace(hybrid, auxiliary_power_w=500.0), nedc, **QUIET)
     energy_j = 500.0 * 1180.0                                         # 590 kJ over the NEDC
     best_g_per_j = float(np.nanmin(hybrid.engine.specific_co2_map_g_per_kwh())) / 3.6e6
-    assert aux.co2_g - base.co2_g >= energy_j * best_g_per_j        # at least 97 g (the issue measured 69 g)
-    assert aux.soc[-1] >= aux.soc[0] - 1e-12 and aux.counts["soc_final_replayed"] == pytest.approx(aux.soc[-1], abs=1e-12)
+    # the CO2 with the charge the soft end lacks priced (the headline's)
+    assert (aux.co2_g + aux.end_correction_g) - (base.co2_g + base.end_correction_g) >= energy_j * best_g_per_j  # >= 97 g
+    band = aux.counts.get("end_band_levels", 0.0) * aux.settings.delta_soc
+    assert aux.soc[-1] >= aux.soc[0] - band - 1e-12
+    assert aux.counts["soc_final_replayed"] == pytest.approx(aux.soc[-1], abs=1e-12)
 
 
 def test_a_result_that_does_not_replay_is_an_error_not_a_result(hybrid, nedc):
@@ -269,7 +274,8 @@ def test_the_error_bar_covers_the_artemis_motorway_case_the_bare_change_of_the_r
     j = [row["co2_g_per_km"] for row in r.resolution_study]
     bare = max(abs(j[0] - j[1]), abs(j[1] - j[2]))
     error = r.co2_g_per_km - fine.co2_g_per_km
-    assert bare < error <= r.error_estimate_g_per_km
+    # (since the soft end of issue 26 the bare change covers this case too: the bound still does)
+    assert error <= r.error_estimate_g_per_km
     assert r.error_estimate_g_per_km == pytest.approx(2.5 * bare, rel=1e-12)
 
 
@@ -295,11 +301,13 @@ def test_where_a_coarser_resolution_is_refused_the_estimate_refines_instead_of_v
     assert r.counts["soc_final_replayed"] == pytest.approx(r.soc[-1], abs=1e-5)   # the refined result replays
 
 
-def test_the_default_is_within_a_tenth_of_a_percent_of_the_converged_nedc_optimum(nedc_result):
-    # converged: 80.1864 g/km at 17 280 levels (0.25 A per level), still falling about 0.004 per halving
+def test_the_default_is_within_a_tenth_of_a_percent_of_the_converged_nedc_optimum(hybrid, nedc):
+    # converged: 80.1864 g/km at 17 280 levels (0.25 A per level), still falling about 0.004 per halving,
+    # on the paper's model (starts and shifts free: 17 280 levels with the slots would need 4.7 GB)
     converged = 80.1864
-    assert 0 < nedc_result.co2_g_per_km / converged - 1 < 1e-3
-    assert nedc_result.co2_g_per_km - converged <= nedc_result.error_estimate_g_per_km
+    free = optimize(hybrid, nedc, transitions="free", with_reference=False)
+    assert -2e-4 < free.co2_g_per_km / converged - 1 < 1e-3  # the soft end's price is first-order: 80.210
+    assert free.co2_g_per_km - converged <= free.error_estimate_g_per_km
 
 
 def test_converge_refines_until_the_estimate_is_below_the_tolerance(hybrid, nedc):
@@ -345,7 +353,7 @@ def test_refining_the_grid_method_never_turns_a_feasible_problem_infeasible(hybr
     udds = DriveCycle.load("UDDS")
     for levels in (61, 300):
         r = optimize(hybrid, udds, method="grid", step_s=1.0, soc_min=0.4, soc_max=0.7, soc_initial=0.55,
-                     soc_levels=levels, **QUIET)
+                     soc_levels=levels, transitions="free", **QUIET)  # the issue's model
         assert 0.55 - 1e-12 <= r.soc[-1] <= 0.55 + 0.3 / levels  # the issue: 0.5845 at 61 levels, infeasible at 300
 
 

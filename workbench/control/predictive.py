@@ -242,11 +242,9 @@ class Predictive(Strategy):
             if self.problem.settings.transitions == "physics" and self._horizon_end(1) >= self.n:
                 self._plan_whole_cycle_with_slots()  # one plan from the first step to the end, the slot a state
             elif self.problem.settings.transitions == "physics" and self.plan_with_slots:
-                from ..solvers.mixed import undriveable_steps
-
                 self.slot_tables = solver(PLANNING_METHOD)().tables(self.problem, slots=self.problem.transitions.n_slots)
                 self.tables = self.slot_tables
-                self.undriveable = undriveable_steps(self.slot_tables.cost.min(axis=3), self.slot_tables.fixed)
+                self.undriveable = self.slot_tables.undriveable_steps()
             else:
                 self.tables = solver(PLANNING_METHOD)().tables(self.problem)
                 self.undriveable = self.tables.undriveable_steps()
@@ -259,64 +257,15 @@ class Predictive(Strategy):
         (``slot_plans[s]``). A candidate of slot s is then priced against ``slot_plans[s]`` from
         the SoC after its pulse: the DP's forward pass, step by step."""
         values, boundary, slots, tb, evaluated = solver(PLANNING_METHOD)().backward_with_slots(self.problem)
-        self.slot_plans = _plans_of_slots(values, boundary, slots.boundary_value, self.problem, tb, evaluated)
+        self.slot_plans = solver(PLANNING_METHOD).plans_of_slots(values, boundary, slots.boundary_value, self.problem, tb,
+                                                                  evaluated)
         self.slot_whole, self.plan_t, self.plan_end = True, -1, self.n  # row t + 1 of each is V_{t+1}
         self.plans += 1
 
     def _plan_with_slots(self, problem, tables, start: int, end: int, terminal, soc: float):
-        """A windowed plan with the slot of the step before as a state: the mixed method's
-        backward recursion on (slot, SoC level) (``kernels.mixed_backward_slots``, as
-        ``MixedSolver.backward_with_slots`` runs it on a whole problem) over steps start..end-1 of
-        the stage tables by slot (``tables``, computed once for the predicted cycle), with the
-        terminal value ``terminal`` (None: the problem's end condition) at ``end``. The recursion
-        runs from step start - 1 (its slots are those of the step being decided) without computing
-        that step. Returns one CostToGo per slot s (the slot of step start - 1), row j = V_{start+j}."""
-        from ..models.transitions import slot_of as slots_of
-        from ..solvers import kernels
-        from ..solvers.base import final_target, final_values
-        from ..solvers.mixed import drive_steps, reach_band
-
-        a = start - 1  # the step being decided: its slot is the state of V_start
-        part = slice(a, end)
-        m = end - a
-        grid = problem.soc_grid
-        x = len(grid)
-        tb = tables
-        energies = problem.transitions
-        S = energies.n_slots
-        dt = problem.required.step_s
-        valid, column, mode = problem.windows.extreme_decisions[:3]
-        fixed_slot = np.ascontiguousarray(slots_of(column[part], mode[part]), dtype=np.int64)
-        allowed = np.zeros((m, S), bool)
-        for f in range(valid.shape[1]):
-            rows = np.flatnonzero(valid[part, f])
-            allowed[rows, fixed_slot[rows, f]] = True
-        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
-                              np.full((m + 1, S), np.nan), int(energies.initial_slot))
-        fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
-                                       tb.fixed.level_step[part])
-        extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
-        drive = drive_steps(tb.drive, part)
-        values = np.empty((m + 1, S, x))
-        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
-        if terminal is None:
-            target = final_target(problem)
-            end_soc = grid[0] if target is None else max(target, grid[0])
-            values[m] = final_values(problem, grid)[None, :]
-            boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
-        else:
-            end_soc = grid[0]
-            values[m] = np.asarray(terminal, float)[None, :]
-        slots.boundary_value[m] = boundary.value_lo[m]
-        boundary.soc_lo[m] = end_soc
-        kernels.boundary_line(extremes, drive, tb.battery, dt, boundary, float(grid[0]), float(grid[-1]))
-        first, last = reach_band(tb.battery, dt, x, m, grid, float(problem.settings.delta_soc), (soc, self.reach_lead - 1))
-        steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
-        axis = kernels.SocAxis(float(grid[0]), float(problem.settings.delta_soc))
-        evaluated = kernels.mixed_backward_slots(steps, fixed, slots, values, extremes, drive, tb.battery, tb.blocks, dt,
-                                                 axis, boundary, kernels.Band(first, last), (1, m))
-        below = kernels.Boundary(boundary.soc_lo[1:], boundary.value_lo[1:], boundary.control[1:])
-        return _plans_of_slots(values[1:], below, slots.boundary_value[1:], problem, tb, evaluated)
+        """A windowed plan with the slot of the step before as a state (``MixedSolver.plan_with_slots``):
+        one CostToGo per slot s of step start - 1, row j = V_{start+j}."""
+        return solver(PLANNING_METHOD)().plan_with_slots(problem, tables, start, end, terminal, soc, self.reach_lead - 1)
 
     def _pulse_steps(self, sim) -> int:
         """How many steps of the pack's fastest SoC change (eq. 2.8) the largest start's or shift's
@@ -339,8 +288,12 @@ class Predictive(Strategy):
         before = np.concatenate([np.zeros((1, 2 * n_cols), bool), slot_allowed[:-1]])
         before[0, 2 * (n_cols - 1)] = True  # the trip starts in neutral, the engine at rest
         pulse_j = np.abs(np.where(before[:, :, None] & slot_allowed[:, None, :], battery_j, 0.0)).max()
+        from ..models.battery_model import battery_at, soc_after_pulse
+
+        model = sim.vehicle.battery.model  # the largest SoC step of that pulse over the table (TR.5)
+        pulse_soc = max(abs(float(soc_after_pulse(battery_at(model, float(s)), model, 0.0, float(pulse_j))))
+                        for s in model.soc)
         bat = sim.vehicle.battery
-        pulse_soc = pulse_j / (float(np.min(bat.u_internal_v)) * float(bat.capacity_as))
         per_step = float(most_soc_rate_per_s(bat.model)) * self.dt
         return int(np.ceil(pulse_soc / per_step)) if per_step > 0 and np.isfinite(pulse_soc) else 0
 
@@ -547,20 +500,6 @@ class Predictive(Strategy):
                 j = np.where(np.isfinite(i_b), np.abs(soc_next - self.target), np.inf)
         k = int(np.argmin(j))
         return command(sim, cols[k], modes[k], te[k])
-
-
-def _plans_of_slots(values, boundary, boundary_value, problem, tables, evaluated) -> list:
-    """One CostToGo per slot of a backward pass on (slot of the step before, SoC level): values
-    (m+1, S, X), the boundary line (m+1,) and its value per slot (m+1, S)."""
-    from ..solvers import kernels
-    from ..solvers.mixed import CostToGo
-
-    grid = problem.soc_grid
-    return [CostToGo(np.ascontiguousarray(values[:, sp]),
-                     kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(boundary_value[:, sp]), boundary.control),
-                     float(grid[0]), float(problem.settings.delta_soc), None, None, None, None, None, tables.battery,
-                     None, int(evaluated), int(tables.stage_evaluations))
-            for sp in range(values.shape[1])]
 
 
 def _non_negative(key: str, value) -> float:

@@ -191,7 +191,8 @@ def finite_span(cost):
 def undriveable_steps(cost, fixed) -> np.ndarray:
     """(n,) True where no decision of the step is feasible from any SoC level: no finite
     continuous cost and no fixed decision within the pack's limits."""
-    return ~np.isfinite(cost).any(axis=(1, 2)) & ~np.isfinite(fixed.level_step).any(axis=(1, 2))
+    rest = tuple(range(1, cost.ndim))  # (n, B, K), or (n, B, S, K) with the slots
+    return ~np.isfinite(cost).any(axis=rest) & ~np.isfinite(fixed.level_step).any(axis=(1, 2))
 
 
 def drive_steps(drive, part: slice):
@@ -592,6 +593,71 @@ class MixedSolver(Solver):
                           battery_current_a=out.battery_current_a, battery_power_w=out.battery_power_w, soc=out.soc,
                           co2_g=out.cost_g, objective_g=raw + correction, counts=counts, end_correction_g=correction)
 
+
+    def plan_with_slots(self, problem, tables, start: int, end: int, terminal, soc: float, lead: int):
+        """A windowed plan with the slot of the step before as a state: the mixed method's
+        backward recursion on (slot, SoC level) (``kernels.mixed_backward_slots``, as
+        ``MixedSolver.backward_with_slots`` runs it on a whole problem) over steps start..end-1 of
+        the stage tables by slot (``tables``, computed once for the predicted cycle), with the
+        terminal value ``terminal`` (None: the problem's end condition) at ``end``. The recursion
+        runs from step start - 1 (its slots are those of the step being decided) without computing
+        that step; ``reachable_from = (soc, lead)`` as :meth:`backward`'s. Returns one CostToGo per
+        slot s (the slot of step start - 1), row j = V_{start+j} (a receding-horizon controller's
+        plans: workbench.control.predictive)."""
+        slots_of = slot_of
+
+        a = start - 1  # the step being decided: its slot is the state of V_start
+        part = slice(a, end)
+        m = end - a
+        grid = problem.soc_grid
+        x = len(grid)
+        tb = tables
+        energies = problem.transitions
+        S = energies.n_slots
+        dt = problem.required.step_s
+        valid, column, mode = problem.windows.extreme_decisions[:3]
+        fixed_slot = np.ascontiguousarray(slots_of(column[part], mode[part]), dtype=np.int64)
+        allowed = np.zeros((m, S), bool)
+        for f in range(valid.shape[1]):
+            rows = np.flatnonzero(valid[part, f])
+            allowed[rows, fixed_slot[rows, f]] = True
+        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
+                              np.full((m + 1, S), np.nan), int(energies.initial_slot))
+        fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
+                                       tb.fixed.level_step[part])
+        extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
+        drive = drive_steps(tb.drive, part)
+        values = np.empty((m + 1, S, x))
+        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
+        if terminal is None:
+            target = final_target(problem)
+            end_soc = grid[0] if target is None else max(target, grid[0])
+            values[m] = final_values(problem, grid)[None, :]
+            boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
+        else:
+            end_soc = grid[0]
+            values[m] = np.asarray(terminal, float)[None, :]
+        slots.boundary_value[m] = boundary.value_lo[m]
+        boundary.soc_lo[m] = end_soc
+        kernels.boundary_line(extremes, drive, tb.battery, dt, boundary, float(grid[0]), float(grid[-1]))
+        first, last = reach_band(tb.battery, dt, x, m, grid, float(problem.settings.delta_soc), (soc, lead))
+        steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
+        axis = kernels.SocAxis(float(grid[0]), float(problem.settings.delta_soc))
+        evaluated = kernels.mixed_backward_slots(steps, fixed, slots, values, extremes, drive, tb.battery, tb.blocks, dt,
+                                                 axis, boundary, kernels.Band(first, last), (1, m))
+        below = kernels.Boundary(boundary.soc_lo[1:], boundary.value_lo[1:], boundary.control[1:])
+        return self.plans_of_slots(values[1:], below, slots.boundary_value[1:], problem, tb, evaluated)
+
+    @staticmethod
+    def plans_of_slots(values, boundary, boundary_value, problem, tables, evaluated) -> list:
+        """One CostToGo per slot of a backward pass on (slot of the step before, SoC level): values
+        (m+1, S, X), the boundary line (m+1,) and its value per slot (m+1, S)."""
+        grid = problem.soc_grid
+        return [CostToGo(np.ascontiguousarray(values[:, sp]),
+                         kernels.Boundary(boundary.soc_lo, np.ascontiguousarray(boundary_value[:, sp]), boundary.control),
+                         float(grid[0]), float(problem.settings.delta_soc), None, None, None, None, None, tables.battery,
+                         None, int(evaluated), int(tables.stage_evaluations))
+                for sp in range(values.shape[1])]
 
 @dataclass
 class SlotCostToGo:

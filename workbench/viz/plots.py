@@ -492,7 +492,8 @@ def result_figure(result, t_range=None):
     what = f"Optimal operation ({r.method})" if r.method in METHODS else f"Operation by {r.method}"
     # a strategy that ends at another SoC than it started has stored or spent charge its g/km do not count
     soc0, soc1 = f"{r.soc[0]:.4f}", f"{r.soc[-1]:.4f}"
-    charge = "" if soc0 == soc1 else f", SoC {soc0} -> {soc1} (not SoC-corrected)"
+    corrected = bool(getattr(r, "end_correction_g", 0.0))  # the DP's soft end: its headline prices the deficit
+    charge = "" if soc0 == soc1 else f", SoC {soc0} -> {soc1} ({'SoC-corrected' if corrected else 'not SoC-corrected'})"
     fig.update_layout(title=f"{what}: {r.vehicle_name}, {r.cycle_name}: {with_error_bar(r.co2_g_per_km, r.error_estimate_g_per_km, 'g CO2/km')}{charge} (Fig. 6-1)",
                       height=950, showlegend=True, **LAYOUT)
     return fig
