@@ -499,27 +499,9 @@ class MixedSolver(Solver):
                             + tb.fixed.count.sum() * x + n * x * S * S / 4)
         check_work(problem, transitions, f"{problem.cycle.name}: the backward recursion", say)
         t1 = time.perf_counter()
-        valid, column, mode = problem.windows.extreme_decisions[:3]
-        fixed_slot = np.ascontiguousarray(slot_of(column, mode), dtype=np.int64)
-        allowed = np.zeros((n, S), bool)
-        for f in range(valid.shape[1]):
-            allowed[np.arange(n)[valid[:, f]], fixed_slot[valid[:, f], f]] = True
-        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j), allowed, fixed_slot, np.full((n + 1, S), np.nan),
-                              int(energies.initial_slot))
+        slots = slots_of_steps(problem, slice(0, n))
         values = np.empty((n + 1, S, x))
-        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
-        if terminal_value_g is None:
-            target = final_target(problem)
-            end_soc = soc_grid[0] if target is None else max(target, soc_grid[0])
-            values[n] = final_values(problem, soc_grid)[None, :]
-            boundary.value_lo[n] = 0.0 if end_soc > soc_grid[0] else np.nan
-        else:
-            end_soc = soc_grid[0]
-            values[n] = np.asarray(terminal_value_g, float)[None, :]
-            if terminal_boundary is not None:
-                end_soc, boundary.value_lo[n] = float(terminal_boundary[0]), float(terminal_boundary[1])
-        slots.boundary_value[n] = boundary.value_lo[n]
-        boundary.soc_lo[n] = end_soc
+        boundary = slot_terminal(problem, values, slots, terminal_value_g, terminal_boundary)
         kernels.boundary_line(tb.extremes, tb.drive, tb.battery, req.step_s, boundary, float(soc_grid[0]),
                               float(soc_grid[-1]))
         first, last = reach_band(tb.battery, req.step_s, x, n, soc_grid, float(problem.settings.delta_soc), None)
@@ -604,8 +586,6 @@ class MixedSolver(Solver):
         that step; ``reachable_from = (soc, lead)`` as :meth:`backward`'s. Returns one CostToGo per
         slot s (the slot of step start - 1), row j = V_{start+j} (a receding-horizon controller's
         plans: workbench.control.predictive)."""
-        slots_of = slot_of
-
         a = start - 1  # the step being decided: its slot is the state of V_start
         part = slice(a, end)
         m = end - a
@@ -615,30 +595,13 @@ class MixedSolver(Solver):
         energies = problem.transitions
         S = energies.n_slots
         dt = problem.required.step_s
-        valid, column, mode = problem.windows.extreme_decisions[:3]
-        fixed_slot = np.ascontiguousarray(slots_of(column[part], mode[part]), dtype=np.int64)
-        allowed = np.zeros((m, S), bool)
-        for f in range(valid.shape[1]):
-            rows = np.flatnonzero(valid[part, f])
-            allowed[rows, fixed_slot[rows, f]] = True
-        slots = kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
-                              np.full((m + 1, S), np.nan), int(energies.initial_slot))
+        slots = slots_of_steps(problem, part)
         fixed = kernels.FixedDecisions(tb.fixed.count[part], tb.fixed.cost_g[part], tb.fixed.battery_power_w[part],
                                        tb.fixed.level_step[part])
         extremes = kernels.GridControls(tb.extremes.cost_g[part], tb.extremes.battery_power_w[part], tb.extremes.valid[part])
         drive = drive_steps(tb.drive, part)
         values = np.empty((m + 1, S, x))
-        boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
-        if terminal is None:
-            target = final_target(problem)
-            end_soc = grid[0] if target is None else max(target, grid[0])
-            values[m] = final_values(problem, grid)[None, :]
-            boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
-        else:
-            end_soc = grid[0]
-            values[m] = np.asarray(terminal, float)[None, :]
-        slots.boundary_value[m] = boundary.value_lo[m]
-        boundary.soc_lo[m] = end_soc
+        boundary = slot_terminal(problem, values, slots, terminal, None)
         kernels.boundary_line(extremes, drive, tb.battery, dt, boundary, float(grid[0]), float(grid[-1]))
         first, last = reach_band(tb.battery, dt, x, m, grid, float(problem.settings.delta_soc), (soc, lead))
         steps = kernels.ContinuousSteps(tb.cost[part], tb.span[part], tb.block_of_level, tb.sub.k_lo, 1, tb.limits)
@@ -658,6 +621,44 @@ class MixedSolver(Solver):
                          float(grid[0]), float(problem.settings.delta_soc), None, None, None, None, None, tables.battery,
                          None, int(evaluated), int(tables.stage_evaluations))
                 for sp in range(values.shape[1])]
+
+
+def slots_of_steps(problem: Problem, part: slice) -> "kernels.Slots":
+    """kernels.Slots of the steps ``part`` of a problem: the slot of each fixed (and extreme)
+    decision, the slots each step allows, the pulses of its transitions
+    (workbench.models.transitions); boundary values to be filled (NaN)."""
+    energies = problem.transitions
+    valid, column, mode = problem.windows.extreme_decisions[:3]
+    valid = valid[part]
+    fixed_slot = np.ascontiguousarray(slot_of(column[part], mode[part]), dtype=np.int64)
+    allowed = np.zeros((valid.shape[0], energies.n_slots), bool)
+    rows, cols = np.nonzero(valid)
+    allowed[rows, fixed_slot[rows, cols]] = True
+    return kernels.Slots(np.ascontiguousarray(energies.battery_j[part]), allowed, fixed_slot,
+                         np.full((valid.shape[0] + 1, energies.n_slots), np.nan), int(energies.initial_slot))
+
+
+def slot_terminal(problem: Problem, values, slots, terminal_value_g=None, terminal_boundary=None) -> "kernels.Boundary":
+    """The end of a backward pass with slots: the last row of ``values`` (m+1, S, X) is the
+    problem's end condition (final_values) or ``terminal_value_g`` (one value per level, every
+    slot alike), and a Boundary whose last point is the target (or ``terminal_boundary``, or the
+    grid's first level) with its value, for every slot (``slots.boundary_value``)."""
+    m = values.shape[0] - 1
+    grid = problem.soc_grid
+    boundary = kernels.Boundary(np.full(m + 1, np.nan), np.full(m + 1, np.nan), np.full(m + 1, -1, np.int64))
+    if terminal_value_g is None:
+        target = final_target(problem)
+        end_soc = grid[0] if target is None else max(target, grid[0])
+        values[m] = final_values(problem, grid)[None, :]
+        boundary.value_lo[m] = 0.0 if end_soc > grid[0] else np.nan
+    else:
+        end_soc = grid[0]
+        values[m] = np.asarray(terminal_value_g, float)[None, :]
+        if terminal_boundary is not None:
+            end_soc, boundary.value_lo[m] = float(terminal_boundary[0]), float(terminal_boundary[1])
+    slots.boundary_value[m] = boundary.value_lo[m]
+    boundary.soc_lo[m] = end_soc
+    return boundary
 
 @dataclass
 class SlotCostToGo:
