@@ -16,8 +16,12 @@ run: $(STAMP)        ## the main job: the optimum of the default vehicle on the 
 	$(BIN)/workbench optimize
 	$(BIN)/workbench report
 
+# the suite's worker processes (pytest-xdist, whole files to a worker): one a core, at most 4 (a
+# few tests take 2 GB each)
+TEST_WORKERS ?= $(shell $(PYTHON) -c "import os; print(max(1, min(4, len(os.sched_getaffinity(0)))))")
+
 test: $(STAMP)       ## the test suite
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 bench: $(STAMP)      ## accuracy per second and speed figures of the DP (prints, does not assert)
 	$(BIN)/python benchmarks/bench_accuracy.py

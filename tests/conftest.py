@@ -67,16 +67,19 @@ def constant_cycle(speeds_mps, step_s=0.5, grade=0.0, name="test"):
 # process, so they start together (the first time a test asks for one) and run beside the rest
 # of the suite where there are cores for it; each test then asserts on its own job's result, as it
 # did on a subprocess.run of its own. Registered with @in_background("test name") in the test's
-# module; only the jobs of the tests selected to run are started. Only jobs that compile into a
-# cache of their own (or none) belong here: one on this process's cache would, on a cold cache,
-# compile the same kernels beside this process instead of loading them after it.
+# module; only the jobs of the tests selected to run are started, at the first request of a test of
+# that module (module by module, so that pytest-xdist's workers, which take whole files
+# (--dist loadfile), each start the jobs of their own files and no other). Only jobs that compile
+# into a cache of their own (or none) belong here: one on this process's cache would, on a cold
+# cache, compile the same kernels beside this process instead of loading them after it.
 BACKGROUND = {}
 
 
 def in_background(test_name):
     """Register ``job(folder) -> result`` as the subprocess work of the test ``test_name`` (its
-    function name): started in a thread of the ``background`` fixture, its result (or its
-    exception) given by ``background[test_name].result()``. ``folder`` is a fresh temporary folder."""
+    function name, in the module that registers it): started in a thread of the ``background``
+    fixture, its result (or its exception) given by ``background[test_name].result()``. ``folder``
+    is a fresh temporary folder."""
     def register(job):
         assert test_name not in BACKGROUND, f"two background jobs for {test_name}"
         BACKGROUND[test_name] = job
@@ -85,17 +88,19 @@ def in_background(test_name):
     return register
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def background(request, tmp_path_factory):
-    """{test name: Future} of the registered jobs (:func:`in_background`) of the selected tests,
-    all started at the first request, two at a time (where there are two cores: the rest of the
-    suite runs beside them), in the order of the tests that wait for them."""
+    """{test name: Future} of the registered jobs (:func:`in_background`) of this module's selected
+    tests, all started at the module's first request, two at a time (where there are two cores:
+    the rest of the suite runs beside them), in the order of the tests that wait for them."""
     import os
     from concurrent.futures import ThreadPoolExecutor
 
-    order = [getattr(item, "originalname", item.name) for item in request.session.items]
-    names = sorted({n for n in order if n in BACKGROUND}, key=order.index)
+    module = request.module.__name__
+    order = [getattr(item, "originalname", item.name) for item in request.session.items
+             if getattr(item, "module", None) is not None and item.module.__name__ == module]
+    names = sorted({n for n in order if n in BACKGROUND and BACKGROUND[n].__module__ == module}, key=order.index)
     pool = ThreadPoolExecutor(max(1, min(2, len(os.sched_getaffinity(0)))), thread_name_prefix="background")
     futures = {name: pool.submit(BACKGROUND[name], tmp_path_factory.mktemp(name[5:35])) for name in names}
     yield futures
-    pool.shutdown(wait=True, cancel_futures=True)  # none outlives the session (a job no test waited for is cancelled)
+    pool.shutdown(wait=True, cancel_futures=True)  # none outlives its module (a job no test waited for is cancelled)

@@ -120,8 +120,8 @@ def test_converge_refines_the_grid_methods_control_grid_only_where_its_change_se
 
     class R:  # a result as _set_estimate leaves it
         def __init__(self, j, j_finer):
-            self.co2_g_per_km, self.resolution_study = j[0], [{"co2_g_per_km": x} for x in j]
-            self.counts = {"finer_control_grid": {"co2_g_per_km": j_finer}}
+            self.objective_g_per_km, self.resolution_study = j[0], [{"objective_g_per_km": x} for x in j]
+            self.counts = {"finer_control_grid": {"objective_g_per_km": j_finer}}
 
     assert control_sets_bound(R([1.903, 1.903, 1.903], 1.877))      # the town case: the study agrees with itself
     assert not control_sets_bound(R([80.24, 80.28, 80.43], 80.23))  # the study's change is the larger

@@ -49,6 +49,10 @@ SINGLE_OBJECTS = ("workbench.solvers.base:Solver", "workbench.solvers.base:Probl
 
 #: name suffixes that carry a unit, and the spellings of that unit a description may use
 UNIT_SUFFIXES = {
+    "_eur_per_kg": ("[EUR/kg]",),
+    "_eur_per_kwh": ("[EUR/kWh]",),
+    "_eur_per_100km": ("[EUR/100 km]",),
+    "_g_per_kwh": ("[g/kWh]", "[g CO2/kWh]"),
     "_mps2": ("[m/s^2]", "[m/s2]", "[m s^-2]"),
     "_mps": ("[m/s]",),
     "_kmh": ("[km/h]",),

@@ -92,7 +92,14 @@ def build_parser() -> argparse.ArgumentParser:
                    help="a plug-in's charge-depleting problem (with --final-soc free, a target or a window): count the "
                         "grid's CO2 of recharging the pack to its initial SoC after the trip, at this intensity [g/kWh]")
     o.add_argument("--charging-efficiency", type=float, default=0.9,
-                   help="with --grid-co2: the share of the grid's electricity that reaches the pack (default %(default)s)")
+                   help="with --grid-co2 or the prices: the share of the grid's electricity that reaches the pack "
+                        "(default %(default)s)")
+    o.add_argument("--fuel-price", type=float, default=None, metavar="EUR_PER_KG",
+                   help="with --electricity-price: the objective is money, the fuel's cost [EUR/kg of fuel; gasoline: "
+                        "EUR/l / 0.745] plus the grid's electricity that recharges the pack (--grid-co2 is then reported, "
+                        "not minimised)")
+    o.add_argument("--electricity-price", type=float, default=None, metavar="EUR_PER_KWH",
+                   help="with --fuel-price: the grid's electricity price at the socket [EUR/kWh]")
     o.add_argument("--corridor", type=float, default=None, metavar="SOC",
                    help="mixed method, for large packs: solve a quarter of the levels, then only within SOC of that "
                         "optimum (widened until twice the width gives the same optimum)")
@@ -241,7 +248,8 @@ def cmd_optimize(a) -> int:
                         shift_penalty_g=a.shift_penalty, start_penalty_g=a.start_penalty,
                         min_shift_interval_s=a.min_shift_interval, no_shift_when_braking=a.no_shift_braking,
                         prescribed_gears=a.prescribed_gears, kinematics=a.kinematics, transitions=a.transitions,
-                        grid_co2_g_per_kwh=a.grid_co2, charging_efficiency=a.charging_efficiency, corridor_soc=a.corridor)
+                        grid_co2_g_per_kwh=a.grid_co2, charging_efficiency=a.charging_efficiency, corridor_soc=a.corridor,
+                        fuel_price_eur_per_kg=a.fuel_price, electricity_price_eur_per_kwh=a.electricity_price)
     say = None if a.quiet else say_line
     settings.validate()  # bad options refused at once, before the compile message (optimize checks again)
     vehicle = a.vehicle
@@ -269,7 +277,7 @@ def cmd_optimize(a) -> int:
 
         try:
             paper = optimize(vehicle, a.cycle, replace(settings, method="exact", soc_levels=1000, level_current_a=None,
-                                                         error_estimate=False), with_reference=False)
+                                                         error_estimate=False, corridor_soc=None), with_reference=False)
         except WorkbenchError as e:
             paper = e
     free = None
@@ -303,14 +311,30 @@ def cmd_optimize(a) -> int:
                  f"recharge to SoC {s['soc_initial']:.4f} at {s['grid_co2_g_per_kwh']:g} g/kWh (charging efficiency "
                  f"{s['charging_efficiency']:g})"),
                 ("electric distance", f"{s['electric_distance_km']:.3f} of {s['distance_km']:.3f} km")]
+    if s["objective"] == "money":  # the DP minimised the cost: it has the error bar, the CO2 figures are its results
+        cost_est = s["cost_eur_per_100km_error_estimate"]
+        cost = with_error_bar(s["cost_eur_per_100km"], cost_est, "EUR/100 km") + (
+            "" if cost_est is None else f": the converged optimum lies at most {cost_est:.2f} below")
+        grid = (f"{s['grid_co2_g_per_km']:.2f} g/km at {s['grid_co2_g_per_kwh']:g} g/kWh" if s["grid_co2_g_per_kwh"] is not None
+                else "not counted (no --grid-co2)")
+        rows = [("cost, fuel and electricity", cost),
+                ("prices", f"{s['fuel_price_eur_per_kg']:g} EUR/kg of fuel, {s['electricity_price_eur_per_kwh']:g} EUR/kWh "
+                 f"(one kWh costs what the fuel of {s['electricity_weight_g_per_kwh']:.0f} g of CO2 costs)"),
+                ("electricity from the grid", f"{s['grid_electricity_kwh']:.3f} kWh to recharge to SoC {s['soc_initial']:.4f} "
+                 f"(charging efficiency {s['charging_efficiency']:g}; negative: a credit)"),
+                ("CO2 of the engine", f"{s['fuel_co2_g_per_km']:.2f} g/km (tank to wheel; of the money optimum)"),
+                ("CO2 of the grid", grid),
+                ("electric distance", f"{s['electric_distance_km']:.3f} of {s['distance_km']:.3f} km")]
     note = s["counts"].get("error_estimate_note")
     if note:  # why there is none, or why it came from finer resolutions
         rows.append(("error estimate", note))
     if isinstance(paper, WorkbenchError):
         rows.append(("the paper's method, its grid", f"not solvable: {paper}"))
     elif paper is not None:
-        rows.append(("the paper's method, its grid", f"{paper.co2_g_per_km:.2f} g/km (exact levels, 1000 levels: "
-                     f"{100 * (paper.co2_g_per_km / s['co2_g_per_km'] - 1):+.1f} %, electric driving rounded to levels)"))
+        key, unit = ("cost_eur_per_100km", "EUR/100 km") if s["objective"] == "money" else ("co2_g_per_km", "g/km")
+        ps = paper.summary()
+        rows.append(("the paper's method, its grid", f"{ps[key]:.2f} {unit} (exact levels, 1000 levels: "
+                     f"{100 * (ps[key] / s[key] - 1):+.1f} %, electric driving rounded to levels)"))
     total = f"{s['co2_g']:.1f} g" + ("" if s["grid_co2_g_per_kwh"] is None else
                                       f" from the engine, {s['grid_co2_g_per_km'] * s['distance_km']:.1f} g from the grid")
     rows += [("CO2 total", total),
@@ -324,13 +348,16 @@ def cmd_optimize(a) -> int:
         rows.append(("starts and shifts free", f"not solvable: {free}"))
     elif free is not None:
         fs = free.summary()
-        rows.append(("starts and shifts free", f"{fs['co2_g_per_km']:.2f} g/km (the paper's assumption: "
-                     f"{fs['co2_g_per_km'] - s['co2_g_per_km']:+.2f} g/km), {fs['gear_shifts']} shifts / "
+        key, unit = ("cost_eur_per_100km", "EUR/100 km") if s["objective"] == "money" else ("co2_g_per_km", "g/km")
+        rows.append(("starts and shifts free", f"{fs[key]:.2f} {unit} (the paper's assumption: "
+                     f"{fs[key] - s[key]:+.2f} {unit}), {fs['gear_shifts']} shifts / "
                      f"{fs['engine_starts']} starts, {transitions_line(fs)}"))
     if s["resolution_study"]:
         rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels"
                                                    f"{' x %d torque points' % x['torque_points'] if 'torque_points' in x else ''}"
-                                                   f" {x['co2_g_per_km']:.3f}" for x in s["resolution_study"]) + " g/km"))
+                                                   + (f" {x['cost_eur_per_100km']:.4f}" if s["objective"] == "money"
+                                                      else f" {x['co2_g_per_km']:.3f}") for x in s["resolution_study"])
+                     + (" EUR/100 km" if s["objective"] == "money" else " g/km")))
     finer = s["counts"].get("finer_control_grid")
     if finer:  # the grid method's bound also takes the change a finer control grid makes
         from .solvers.optimize import ERROR_BAR_FACTOR

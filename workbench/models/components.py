@@ -339,6 +339,10 @@ class Engine:
     co2_g_per_mj : float, optional
         The fuel's CO2 per MJ of its energy [g/MJ] (the map's ``# co2_g_per_mj`` line); the brake
         efficiency is checked with it and ECMS prices the fuel by it.
+    co2_g_per_g_fuel : float, optional
+        The fuel's CO2 per gram of fuel burnt [g/g]: a fuel map's ``[engine] co2_g_per_g_fuel``, or
+        a CO2 map's ``# fuel_lhv_mj_per_kg`` times its ``# co2_g_per_mj``; a fuel price per kg
+        (``Settings.fuel_price_eur_per_kg``) is converted by it. None: not known.
     extrapolated : tuple of str
         The grid lines ``[engine] map_extrapolation`` added to the map's own (:func:`cover_grid`).
     fuel_cut_off : str
@@ -358,6 +362,7 @@ class Engine:
     inertia_kg_m2: float
     source: str = ""
     co2_g_per_mj: float | None = None  # of the fuel, from the map's '# co2_g_per_mj' line (ECMS needs it)
+    co2_g_per_g_fuel: float | None = None  # of the fuel burnt (a fuel price per kg is converted by it); None: not known
     extrapolated: tuple = ()  # the grid lines [engine] map_extrapolation added to the map's own
     # [engine] fuel_cut_off: 'zero_torque' (no fuel below 0 N m) or 'drag_torque' (fuel cut off only
     # at or below minus the drag torque, the fuel flow falling to 0 between 0 N m and there along
@@ -426,6 +431,7 @@ class Engine:
                              "not a fuel map ('# values: fuel_g_per_s'); remove the factor or give the fuel map")
         co2_per_mj = _optional_float(map_path, g.metadata, "co2_g_per_mj", lo=0.0, hi=MAX_CO2_G_PER_MJ)
         lhv = _optional_float(map_path, g.metadata, "fuel_lhv_mj_per_kg", lo=0.0, hi=200.0)
+        per_g_fuel = lhv * co2_per_mj / 1000.0 if lhv is not None and co2_per_mj is not None else None  # MJ/kg x g/MJ
         if kind == "fuel_g_per_s" and co2_g_per_g_fuel is not None:
             if lhv is not None and co2_per_mj is not None:  # ECMS prices fuel by the map's g/MJ
                 own = lhv * co2_per_mj / 1000.0
@@ -437,6 +443,7 @@ class Engine:
                 co2_per_mj = float(co2_g_per_g_fuel) * 1000.0 / lhv
             g = replace(g, values=g.values * float(co2_g_per_g_fuel))  # the CO2 of burning the fuel completely
             kind = "co2_g_per_s"
+            per_g_fuel = float(co2_g_per_g_fuel)
         elif kind == "fuel_g_per_s":
             meta = g.metadata
             known = (f" (this map's own metadata give {meta['fuel_lhv_mj_per_kg']} MJ/kg x {meta['co2_g_per_mj']} g/MJ = "
@@ -480,7 +487,7 @@ class Engine:
                      full_load_torque_nm=c["max_torque_nm"], drag_torque_nm=drag, idle_speed_radps=idle,
                      max_speed_radps=min(spd.max(), rows.max()), extrapolated=tuple(extended),
                      inertia_kg_m2=f.meta_float("inertia_kg_m2", lo=0.0, hi=1e3, unit="kg m^2"),
-                     source=g.metadata.get("source", ""), co2_g_per_mj=co2_per_mj)
+                     source=g.metadata.get("source", ""), co2_g_per_mj=co2_per_mj, co2_g_per_g_fuel=per_g_fuel)
         own = (g.row_values * RAD_PER_S_PER_RPM, g.column_values)
         check_engine(engine, map_path, full_load_path, own_grid=own, rule=extrapolation)
         return engine

@@ -423,35 +423,92 @@ def grid_electricity_j(battery, settings, soc_final):
 
 def grid_co2_g(battery, settings, soc_final):
     """The grid's CO2 [g] of :func:`grid_electricity_j` at ``settings.grid_co2_g_per_kwh`` (0
-    where it is None: the electricity not counted). Vectorised over ``soc_final``."""
+    where it is None: the electricity not counted). Vectorised over ``soc_final``. What the result
+    reports; what the DP minimises is :func:`grid_term_g` (the same, unless the objective is money)."""
     if settings.grid_co2_g_per_kwh is None:
         return np.zeros_like(np.asarray(soc_final, float)) if np.ndim(soc_final) else 0.0
     return grid_electricity_j(battery, settings, soc_final) * (settings.grid_co2_g_per_kwh / J_PER_KWH)
 
 
-def headline_co2_g(problem: Problem, trajectory: "Trajectory") -> float:
-    """What a result of ``trajectory`` shows as its headline CO2 [g] (the objective every row of the
-    resolution study compares): the decisions' CO2 with the soft end's correction
-    (:attr:`Trajectory.corrected_co2_g`) and the grid's CO2 of recharging where it is counted
-    (:func:`grid_co2_g`); :attr:`~workbench.solvers.result.OptimizationResult.co2_g_per_km` times
-    the distance."""
+def fuel_price_eur_per_g_co2(vehicle, settings) -> float | None:
+    """The money objective's exchange rate: what one gram of the engine's CO2 costs in fuel
+    [EUR/g] (``settings.fuel_price_eur_per_kg`` over 1000 g and the fuel's CO2 per gram burnt,
+    :attr:`~workbench.models.components.Engine.co2_g_per_g_fuel`); None where the objective is CO2.
+
+    Raises
+    ------
+    InputError
+        The objective is money and the engine does not know its fuel's CO2 per gram.
+    """
+    if settings.objective != "money":
+        return None
+    per_g_fuel = getattr(vehicle.engine, "co2_g_per_g_fuel", None)
+    if per_g_fuel is None or not per_g_fuel > 0:
+        from ..errors import InputError
+
+        raise InputError(f"the engine {vehicle.engine.name!r}", "co2_g_per_g_fuel", "the objective in money "
+                         "(fuel_price_eur_per_kg) needs the fuel's CO2 per gram burnt, and this engine does not know it: "
+                         "give its map the lines '# fuel_lhv_mj_per_kg' and '# co2_g_per_mj', or a fuel map with [engine] "
+                         "co2_g_per_g_fuel")
+    return settings.fuel_price_eur_per_kg / (1000.0 * per_g_fuel)
+
+
+def electricity_weight_g_per_kwh(vehicle, settings) -> float | None:
+    """What one kWh from the grid adds to the objective, in the objective's grams: the grid's CO2
+    intensity ``grid_co2_g_per_kwh`` where the objective is CO2; where it is money, the grams of
+    the engine's CO2 whose fuel costs what one kWh costs,
+
+        w = electricity price / fuel price per g CO2 = 1000 c_fuel p_el / p_fuel  [g/kWh],
+
+    so that minimising CO2_fuel + w E_grid minimises p_fuel m_fuel + p_el E_grid (the two differ by
+    the positive factor :func:`fuel_price_eur_per_g_co2`). None: the grid's electricity is not
+    counted (a charge-sustaining problem)."""
+    if settings.objective == "money":
+        return settings.electricity_price_eur_per_kwh / fuel_price_eur_per_g_co2(vehicle, settings)
+    return settings.grid_co2_g_per_kwh
+
+
+def grid_term_g(vehicle, settings, soc_final):
+    """The objective's term for the grid's electricity that recharges the pack from ``soc_final``
+    to the initial SoC after the trip [g, the objective's grams]: :func:`grid_electricity_j` times
+    :func:`electricity_weight_g_per_kwh`; 0 where it is not counted. Vectorised over
+    ``soc_final``; every solver's terminal value and every result's objective use it."""
+    w = electricity_weight_g_per_kwh(vehicle, settings)
+    if w is None:
+        return np.zeros_like(np.asarray(soc_final, float)) if np.ndim(soc_final) else 0.0
+    return grid_electricity_j(vehicle.battery, settings, soc_final) * (w / J_PER_KWH)
+
+
+def study_objective_g(problem: Problem, trajectory: "Trajectory") -> float:
+    """What the DP minimised for ``trajectory``, the value every row of the resolution study
+    compares [g]: the decisions' CO2 with the soft end's correction
+    (:attr:`Trajectory.corrected_co2_g`) and the grid's electricity where it is counted
+    (:func:`grid_term_g`: its CO2, or its cost in grams of fuel CO2 where the objective is money);
+    :attr:`~workbench.solvers.result.OptimizationResult.objective_g_per_km` times the distance."""
+    return trajectory.corrected_co2_g + float(grid_term_g(problem.vehicle, problem.settings, float(trajectory.soc[-1])))
+
+
+def trajectory_co2_g(problem: Problem, trajectory: "Trajectory") -> float:
+    """The CO2 a result of ``trajectory`` shows as its headline [g]: the decisions' CO2 with the
+    soft end's correction and the grid's CO2 of recharging where a grid intensity is given
+    (:func:`grid_co2_g`); equal to :func:`study_objective_g` unless the objective is money."""
     return trajectory.corrected_co2_g + float(grid_co2_g(problem.vehicle.battery, problem.settings, float(trajectory.soc[-1])))
 
 
 def final_boundary_value(problem: Problem, end_soc: float, first_level: float) -> float:
     """The terminal value at the lowest end SoC ``end_soc`` where it lies above the grid's first
-    level (the boundary line's last point): the grid's CO2 of recharging from there (0 without a
-    grid intensity); NaN where the end is the grid's first level (a node of the grid)."""
+    level (the boundary line's last point): the grid's electricity of recharging from there in the
+    objective's grams (:func:`grid_term_g`; 0 where it is not counted); NaN where the end is the grid's first level (a node of the grid)."""
     if not end_soc > first_level:
         return np.nan
-    return float(grid_co2_g(problem.vehicle.battery, problem.settings, end_soc))
+    return float(grid_term_g(problem.vehicle, problem.settings, end_soc))
 
 
 def final_values(problem: Problem, soc_grid) -> np.ndarray:
     """The terminal condition V_n on a SoC grid, written once for the level solvers: 0 where the
     end may lie (at or above the target, and at most the ceiling), infinity elsewhere; with a grid
-    intensity (a charge-depleting problem) the grid's CO2 of recharging from each level to the
-    initial SoC (:func:`grid_co2_g`) where the end may lie.
+    intensity or prices (a charge-depleting problem) the grid's electricity of recharging from each
+    level to the initial SoC (:func:`grid_term_g`) where the end may lie.
 
     Both ends are taken with a margin of 1e-12 of SoC; a free end starts at the grid's first level.
 
@@ -465,7 +522,7 @@ def final_values(problem: Problem, soc_grid) -> np.ndarray:
     Returns
     -------
     numpy.ndarray
-        V_n [g CO2] at each level, shape (levels,): 0.0 (or the grid's CO2) or inf.
+        V_n [g CO2] at each level, shape (levels,): 0.0 (or the grid's term) or inf.
 
     Raises
     ------
@@ -480,7 +537,7 @@ def final_values(problem: Problem, soc_grid) -> np.ndarray:
 
         raise InputError("settings", "final_soc", f"no SoC level lies in the final window {list(problem.settings.final_soc)} "
                          f"(levels every {soc_grid[1] - soc_grid[0]:.2g}); use more levels or a wider window")
-    return np.where(ok, grid_co2_g(problem.vehicle.battery, problem.settings, soc_grid), np.inf)
+    return np.where(ok, grid_term_g(problem.vehicle, problem.settings, soc_grid), np.inf)
 
 
 def soft_end_applies(settings) -> bool:

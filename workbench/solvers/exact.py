@@ -23,7 +23,7 @@ from ..models.powertrain import electrics_of
 from ..models.battery_model import (block_count, blocks_between, block_currents_from_powers_a, block_powers_from_currents_w,
                                     current_for_soc_change_a)
 from . import kernels
-from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values, grid_co2_g,
+from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_target, final_values, grid_term_g,
                    table_memory_limit_bytes)
 from .diagnostics import diagnose_exact
 
@@ -301,7 +301,7 @@ class ExactSolver(Solver):
             v_final[:] = final_values(problem, soc_grid)
         else:  # the final level: the first at or above the target ('sustain': the initial level)
             k = int(np.argmax(soc_grid >= target - 1e-9))
-            v_final[k] = grid_co2_g(problem.vehicle.battery, settings, soc_grid[k])
+            v_final[k] = grid_term_g(problem.vehicle, settings, soc_grid[k])
         # one backward recursion for both: the plain DP has one slot (S = 1) and no shift timer; the
         # augmented DP carries the previous gear and engine state (and the steps since a shift)
         min_gap = int(math.ceil(settings.min_shift_interval_s / req.step_s - 1e-9))

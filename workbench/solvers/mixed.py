@@ -41,7 +41,7 @@ from ..models.battery_model import block_count, blocks_between, level_step_limit
 from . import kernels
 from ..units import KM_PER_M
 from .base import (Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_boundary_value, final_target, final_values,
-                   headline_co2_g, soc_corrected_co2_g, soft_end_applies, soft_end_lowest_soc, soft_final_values)
+                   study_objective_g, soc_corrected_co2_g, soft_end_applies, soft_end_lowest_soc, soft_final_values)
 from .diagnostics import raise_dead_step, raise_unreachable_end, raise_unreachable_window
 from .exact import STAGE_RANGE_BYTES, battery_blocks, kernel_drive, level_steps, stage_costs
 from ..models.transitions import slot_of
@@ -555,7 +555,7 @@ class MixedSolver(Solver):
             if held:
                 before = None
             else:
-                j = headline_co2_g(problem, tr)
+                j = study_objective_g(problem, tr)
                 if before is not None and before[2] - j <= self.CORRIDOR_TOLERANCE * max(1.0, abs(j)):
                     gap = max(before[2] - j, 0.0) / (problem.required.distance_m * KM_PER_M)
                     tr.counts.update({"corridor_soc": before[0], "corridor_widened": widened - 1,

@@ -20,7 +20,7 @@ from ..models.transitions import count_transitions
 from ..models.vehicle import DEFAULT_VEHICLE, Vehicle, ensure_valid
 from ..units import KM_PER_M
 from . import jit, kernels, resolution
-from .base import Problem, final_ceiling, final_target, headline_co2_g
+from .base import Problem, final_ceiling, final_target, fuel_price_eur_per_g_co2, study_objective_g, trajectory_co2_g
 from .registry import solver
 from .result import OptimizationResult, build_result
 from .settings import Settings, with_overrides
@@ -236,8 +236,29 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
 
 
 def _study_row(result) -> dict:
-    return {"soc_levels": result.settings.soc_levels, "level_current_a": result.counts["level_current_a"],
-            "co2_g_per_km": result.co2_g_per_km, **_torque_points(result.settings)}
+    row = {"soc_levels": result.settings.soc_levels, "level_current_a": result.counts["level_current_a"],
+           "co2_g_per_km": result.co2_g_per_km, "objective_g_per_km": result.objective_g_per_km}
+    if result.cost_eur_per_100km is not None:
+        row["cost_eur_per_100km"] = result.cost_eur_per_100km
+    return {**row, **_torque_points(result.settings)}
+
+
+def row_objective(row: dict) -> float:
+    """What a resolution-study row says the DP minimised [g/km]: its ``objective_g_per_km`` (its
+    ``co2_g_per_km`` in a row stored before the objective could be money, where they were one)."""
+    return row["objective_g_per_km"] if "objective_g_per_km" in row else row["co2_g_per_km"]
+
+
+def _objective_columns(problem: Problem, trajectory) -> dict:
+    """A study row's figures of ``trajectory``: its headline CO2 [g/km], the objective the rows
+    compare [g/km] (equal unless the objective is money) and, where it is, the cost [EUR/100 km]."""
+    km = problem.required.distance_m * KM_PER_M
+    row = {"co2_g_per_km": trajectory_co2_g(problem, trajectory) / km,
+           "objective_g_per_km": study_objective_g(problem, trajectory) / km}
+    rate = fuel_price_eur_per_g_co2(problem.vehicle, problem.settings)
+    if rate is not None:
+        row["cost_eur_per_100km"] = row["objective_g_per_km"] * rate * 100.0
+    return row
 
 
 def _torque_points(settings) -> dict:
@@ -253,7 +274,7 @@ def _set_estimate(result, control=()):
     levels (``control``: its row, from :func:`control_grid_rows`), the larger of the two; the
     control row goes into ``counts['finer_control_grid']``. A corridor's optimum (the mixed
     method's ``corridor_soc``) adds the change its last doubling made (``corridor_gap_g_per_km``)."""
-    j = [row["co2_g_per_km"] for row in result.resolution_study]
+    j = [row_objective(row) for row in result.resolution_study]
     result.error_estimate_g_per_km = error_bound(j) if len(j) >= 3 else None
     gap = result.counts.get("corridor_gap_g_per_km")  # a corridor accepted to a tolerance: its last change
     if gap and result.error_estimate_g_per_km is not None:
@@ -269,7 +290,7 @@ def _set_estimate(result, control=()):
         result.counts["finer_control_grid"] = {k: v for k, v in row.items() if k != "finer_controls"}
         if result.error_estimate_g_per_km is not None:
             result.error_estimate_g_per_km = max(result.error_estimate_g_per_km,
-                                                 ERROR_BAR_FACTOR * abs(result.co2_g_per_km - row["co2_g_per_km"]))
+                                                 ERROR_BAR_FACTOR * abs(result.objective_g_per_km - row_objective(row)))
 
 
 def control_sets_bound(result) -> bool:
@@ -288,10 +309,10 @@ def control_sets_bound(result) -> bool:
         True where ERROR_BAR_FACTOR |J - J_finer controls| exceeds the resolution study's bound.
     """
     row = result.counts.get("finer_control_grid")
-    j = [r["co2_g_per_km"] for r in result.resolution_study]
+    j = [row_objective(r) for r in result.resolution_study]
     if row is None or len(j) < 3:
         return False
-    return ERROR_BAR_FACTOR * abs(result.co2_g_per_km - row["co2_g_per_km"]) > error_bound(j)
+    return ERROR_BAR_FACTOR * abs(result.objective_g_per_km - row_objective(row)) > error_bound(j)
 
 
 # the factor on the larger change of the resolution study, calibrated on the corpus of
@@ -396,7 +417,7 @@ def coarse_solves(problem: Problem) -> tuple[list, str | None]:
             return rows, f"{settings.soc_levels} levels: {e}"
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-                     "co2_g_per_km": headline_co2_g(problem, coarse) / km, **_torque_points(settings)})
+                     **_objective_columns(problem, coarse), **_torque_points(settings)})
     return rows + control_grid_rows(problem), None
 
 
@@ -414,8 +435,7 @@ def control_grid_rows(problem: Problem) -> list:
         return [{"finer_controls": True, "refused": f"{settings.soc_levels} levels x {settings.torque_points} torque "
                                                      f"points: {e}"}]
     return [{"soc_levels": settings.soc_levels, "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
-             "co2_g_per_km": headline_co2_g(problem, finer) / (problem.required.distance_m * KM_PER_M),
-             **_torque_points(settings), "finer_controls": True}]
+             **_objective_columns(problem, finer), **_torque_points(settings), "finer_controls": True}]
 
 
 SIDE_BY_SIDE_MAX_STATES = 5e7  # steps x levels: a larger problem solves its coarser ones after it (memory)

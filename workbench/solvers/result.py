@@ -13,7 +13,8 @@ from ..models.transitions import count_transitions, transitions_assumption
 from ..errors import InputError
 from ..files import write_text_atomically
 from ..units import KM_PER_M, KMH_PER_MPS, RPM_PER_RAD_PER_S
-from .base import J_PER_KWH, Problem, Trajectory, grid_co2_g, grid_electricity_j
+from .base import (J_PER_KWH, Problem, Trajectory, electricity_weight_g_per_kwh, fuel_price_eur_per_g_co2, grid_co2_g,
+                   grid_electricity_j, grid_term_g)
 from .settings import Settings
 
 
@@ -118,9 +119,13 @@ class OptimizationResult:
     decision_tables : object
         The exact method's DecisionTables for continuations (None otherwise).
     error_estimate_g_per_km : float, optional
-        The one-sided discretisation error bound [g/km] (:func:`workbench.solvers.optimize.estimate_error`).
+        The one-sided discretisation error bound [g/km] (:func:`workbench.solvers.optimize.estimate_error`)
+        of :attr:`objective_g_per_km` (the CO2 per km, unless the objective is money:
+        :attr:`cost_error_estimate_eur_per_100km`).
     resolution_study : list of dict
-        The study behind it: ``soc_levels``, ``level_current_a``, ``co2_g_per_km`` per row, finest first.
+        The study behind it: ``soc_levels``, ``level_current_a``, ``co2_g_per_km``,
+        ``objective_g_per_km`` (and ``cost_eur_per_100km`` where the objective is money) per row,
+        finest first.
     coupling_speed_radps : numpy.ndarray, optional
         The speed of the point the required and the friction brakes' torque act at [rad/s]: the
         gearbox input in a gear, the wheels where a P3 or P4 drives or brakes in neutral, 0 at
@@ -156,7 +161,7 @@ class OptimizationResult:
     reference: dict = field(default_factory=dict)
     decision_tables: object = None  # exact method: DecisionTables for continuations
     error_estimate_g_per_km: float | None = None  # discretisation error estimate (workbench.solvers.optimize.estimate_error)
-    resolution_study: list = field(default_factory=list)  # [{soc_levels, level_current_a, co2_g_per_km}], finest first
+    resolution_study: list = field(default_factory=list)  # [{soc_levels, level_current_a, co2_g_per_km, objective_g_per_km}], finest first
     # the speed of the point the required and the brake torque act at: the gearbox input in a gear,
     # the wheels where a P3 or P4 drives or brakes in neutral, 0 at standstill [rad/s]
     coupling_speed_radps: np.ndarray | None = None
@@ -164,6 +169,9 @@ class OptimizationResult:
     def _headline(self) -> str:
         if not self.distance_m > 0:
             return f"{self.co2_g:.2f} g CO2 (no distance)"
+        if self.cost_eur_per_100km is not None:  # the money objective: the cost has the error bar
+            return (with_error_bar(self.cost_eur_per_100km, self.cost_error_estimate_eur_per_100km, "EUR/100 km")
+                    + f", {self.co2_g_per_km:.2f} g CO2/km")
         return with_error_bar(self.co2_g_per_km, self.error_estimate_g_per_km, "g CO2/km")
 
     def __repr__(self) -> str:
@@ -261,6 +269,48 @@ class OptimizationResult:
         return (self.co2_g + self.end_correction_g + self.grid_co2_g) / self._distance_km()
 
     @property
+    def objective_g_per_km(self) -> float:
+        """What the DP minimised, per distance [g/km]: :attr:`co2_g_per_km` where the objective is
+        CO2; where it is money (``settings.fuel_price_eur_per_kg``), the cost in grams of the
+        engine's CO2 whose fuel costs as much: the decisions' CO2 plus the grid's electricity at
+        ``counts['electricity_weight_g_per_kwh']`` (:func:`workbench.solvers.base.grid_term_g`). The
+        resolution study's rows compare it, and :attr:`error_estimate_g_per_km` is its error bar.
+
+        Raises
+        ------
+        InputError
+            The vehicle never moves (no distance).
+        """
+        return (self.co2_g + self.end_correction_g + float(self.counts.get("grid_term_g", self.grid_co2_g))) / self._distance_km()
+
+    @property
+    def cost_eur(self) -> float | None:
+        """The money objective's cost of the trip [EUR]: the fuel the engine burnt at
+        ``settings.fuel_price_eur_per_kg`` plus the grid's electricity that recharges the pack at
+        ``settings.electricity_price_eur_per_kwh`` (a credit where the trip ends higher); None where
+        the objective is CO2."""
+        rate = self.counts.get("fuel_price_eur_per_g_co2")
+        if rate is None:
+            return None
+        return (self.co2_g + self.end_correction_g + float(self.counts["grid_term_g"])) * float(rate)
+
+    @property
+    def cost_eur_per_100km(self) -> float | None:
+        """:attr:`cost_eur` per 100 km [EUR/100 km], the money objective's headline; None where the
+        objective is CO2 or the vehicle never moves."""
+        cost = self.cost_eur
+        return None if cost is None or not self.distance_m > 0 else cost / (self.distance_m * KM_PER_M) * 100.0
+
+    @property
+    def cost_error_estimate_eur_per_100km(self) -> float | None:
+        """The error bar of :attr:`cost_eur_per_100km` [EUR/100 km]: :attr:`error_estimate_g_per_km`
+        (the objective's) at the fuel's price per gram of CO2; None where there is none."""
+        rate = self.counts.get("fuel_price_eur_per_g_co2")
+        if rate is None or self.error_estimate_g_per_km is None:
+            return None
+        return self.error_estimate_g_per_km * float(rate) * 100.0
+
+    @property
     def co2_g_per_km_uncorrected(self) -> float:
         """The CO2 of the decisions alone per distance [g/km] (what the replay reproduces).
 
@@ -356,7 +406,14 @@ class OptimizationResult:
             "step_s": s.step_s, "soc_window": [s.soc_min, s.soc_max], "final_soc_rule": s.final_soc,
             "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
             "engine_starts": self.engine_starts, "modes": self.mode_shares(), "counts": self.counts,
-            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km, "error_estimate_kind": ERROR_BAR_TEXT,
+            # the error bar is the objective's: of the CO2 where that is the objective, of the cost where it is money
+            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km if s.objective == "co2" else None,
+            "error_estimate_kind": ERROR_BAR_TEXT,
+            "objective": s.objective, "objective_g_per_km": self.objective_g_per_km if self.distance_m > 0 else None,
+            "cost_eur": self.cost_eur, "cost_eur_per_100km": self.cost_eur_per_100km,
+            "cost_eur_per_100km_error_estimate": self.cost_error_estimate_eur_per_100km,
+            "fuel_price_eur_per_kg": s.fuel_price_eur_per_kg, "electricity_price_eur_per_kwh": s.electricity_price_eur_per_kwh,
+            "electricity_weight_g_per_kwh": self.counts.get("electricity_weight_g_per_kwh"),
             "resolution_study": self.resolution_study,
             "soc_final_replayed": self.counts.get("soc_final_replayed"),
             "level_current_a": self.counts.get("level_current_a"),
@@ -365,7 +422,7 @@ class OptimizationResult:
             "start_energy_j": self.counts.get("start_energy_j"), "shift_energy_j": self.counts.get("shift_energy_j"),
             "transition_battery_energy_j": self.counts.get("transition_battery_energy_j"),
             "electric_distance_km": self.electric_distance_km,
-            "grid_co2_g_per_kwh": s.grid_co2_g_per_kwh, "charging_efficiency": s.charging_efficiency if s.grid_co2_g_per_kwh is not None else None,
+            "grid_co2_g_per_kwh": s.grid_co2_g_per_kwh, "charging_efficiency": s.charging_efficiency if s.counts_grid else None,
             "grid_electricity_kwh": self.grid_electricity_kwh,
             "grid_co2_g_per_km": self.grid_co2_g / (self.distance_m * KM_PER_M) if self.distance_m > 0 and s.grid_co2_g_per_kwh is not None else None,
             "fuel_co2_g_per_km": self.co2_g_per_km_uncorrected if self.distance_m > 0 else None,
@@ -373,6 +430,12 @@ class OptimizationResult:
 
     def _headline_kind(self) -> str:
         """What the headline g/km is, in words."""
+        if self.settings.objective == "money":
+            grid = (f" plus the grid's CO2 of the electricity that recharges the pack ({self.settings.grid_co2_g_per_kwh:g} "
+                    "g/kWh)" if "grid_co2_g" in self.counts else " (the grid's electricity not counted as CO2: no grid intensity)")
+            return (f"the CO2 of the money optimum: the engine's (tank to wheel){grid}; the DP minimised the cost "
+                    f"({self.settings.fuel_price_eur_per_kg:g} EUR/kg of fuel, {self.settings.electricity_price_eur_per_kwh:g} "
+                    "EUR/kWh at the socket), and the error bar is the cost's (cost_eur_per_100km_error_estimate)")
         if "grid_co2_g" in self.counts:
             return (f"the engine's CO2 (tank to wheel) plus the grid's CO2 of the electricity that recharges the pack from "
                     f"the final SoC to the initial one ({self.settings.grid_co2_g_per_kwh:g} g/kWh, charging efficiency "
@@ -483,9 +546,15 @@ def build_result(problem: Problem, trajectory: Trajectory, method: str, assumpti
     counts.update({"transitions": settings.transitions or "physics", "engine_starts_from_rest": moved.starts,
                    "start_energy_j": moved.start_energy_j, "shift_energy_j": moved.shift_energy_j,
                    "transition_battery_energy_j": float(moved.battery_j.sum()), "transitions_paid": bool(paid)})
-    if settings.grid_co2_g_per_kwh is not None:  # a charge-depleting problem: the grid recharges the pack after the trip
-        counts["grid_electricity_j"] = float(grid_electricity_j(problem.vehicle.battery, settings, float(tr.soc[-1])))
-        counts["grid_co2_g"] = float(grid_co2_g(problem.vehicle.battery, settings, float(tr.soc[-1])))
+    if settings.counts_grid:  # a charge-depleting problem: the grid recharges the pack after the trip
+        soc_end = float(tr.soc[-1])
+        counts["grid_electricity_j"] = float(grid_electricity_j(problem.vehicle.battery, settings, soc_end))
+        counts["electricity_weight_g_per_kwh"] = float(electricity_weight_g_per_kwh(problem.vehicle, settings))
+        counts["grid_term_g"] = float(grid_term_g(problem.vehicle, settings, soc_end))
+        if settings.grid_co2_g_per_kwh is not None:
+            counts["grid_co2_g"] = float(grid_co2_g(problem.vehicle.battery, settings, soc_end))
+    if settings.objective == "money":
+        counts["fuel_price_eur_per_g_co2"] = float(fuel_price_eur_per_g_co2(problem.vehicle, settings))
     if tr.rounded is not None:
         rounded = tr.rounded & (tr.mode != Mode.STANDSTILL_OFF)
         # the brakes take the motor's excess torque where electric driving was rounded to a level

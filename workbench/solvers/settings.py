@@ -18,7 +18,8 @@ MAX_GEARS = 1000  # the stage tables store columns as int16 and slots as 2 * col
 # never reaches a comparison (or passes one silently: NaN > 0 is False, NaN < 0 too)
 _REALS = {"step_s", "soc_min", "soc_max", "shift_penalty_g", "start_penalty_g", "min_shift_interval_s",
           "charging_efficiency"}
-_OPTIONAL_REALS = {"level_current_a", "soc_initial", "grid_co2_g_per_kwh", "corridor_soc"}
+_OPTIONAL_REALS = {"level_current_a", "soc_initial", "grid_co2_g_per_kwh", "corridor_soc", "fuel_price_eur_per_kg",
+                   "electricity_price_eur_per_kwh"}
 _OPTIONAL_COUNTS = {"soc_levels", "voltage_blocks"}
 _COUNTS = {"torque_points"}
 _FLAGS = {"no_shift_when_braking", "augmented", "error_estimate", "prescribed_gears"}
@@ -100,7 +101,19 @@ class Settings:
     charging_efficiency : float
         The share of the grid's electricity that reaches the pack's internal voltage when it is
         recharged (charger and the pack's resistance at a slow charge), in (0, 1]; read only with
-        ``grid_co2_g_per_kwh``. Default 0.9, a usual on-board AC charger.
+        ``grid_co2_g_per_kwh`` or ``electricity_price_eur_per_kwh``. Default 0.9, a usual on-board
+        AC charger.
+    fuel_price_eur_per_kg : float, optional
+        With ``electricity_price_eur_per_kwh``: the fuel's price [EUR/kg] (CNG is sold by the kg;
+        gasoline at 1.80 EUR/l is 1.80 / 0.745 = 2.42 EUR/kg).
+    electricity_price_eur_per_kwh : float, optional
+        With ``fuel_price_eur_per_kg``: the grid's electricity price at the socket [EUR/kWh].
+        Together they make a charge-depleting problem's objective money: the DP then minimises
+        the fuel's cost plus the cost of the electricity that recharges the pack from its final
+        SoC to its initial one (:func:`workbench.solvers.base.electricity_weight_g_per_kwh`); the
+        engine must know its fuel's CO2 per gram (:attr:`Engine.co2_g_per_g_fuel`). With
+        ``grid_co2_g_per_kwh`` too, the grid's CO2 is reported but not minimised. Needs an end
+        that is not 'sustain'. None: the objective is CO2.
     corridor_soc : float, optional
         The mixed method coarse to fine: solve at a quarter of the levels, then at the levels
         only within this much SoC of the coarse optimum, widened where the fine optimum meets the
@@ -136,6 +149,24 @@ class Settings:
     grid_co2_g_per_kwh: float | None = None  # charge depletion: the grid's CO2 of the electricity that recharges the pack; None: not counted
     charging_efficiency: float = 0.9  # the grid's electricity reaching the pack's internal voltage (with grid_co2_g_per_kwh)
     corridor_soc: float | None = None  # mixed method, coarse to fine: the fine pass within this SoC of the coarse optimum
+    fuel_price_eur_per_kg: float | None = None  # with electricity_price_eur_per_kwh: the objective is money
+    electricity_price_eur_per_kwh: float | None = None  # at the socket, with the charging efficiency
+
+    # fields added later, left out of the fingerprint at their old behaviour's value (a stored study stays valid)
+    FINGERPRINT_UNLESS = {"fuel_price_eur_per_kg": None, "electricity_price_eur_per_kwh": None}
+
+    @property
+    def objective(self) -> str:
+        """What the DP minimises: 'money' (the fuel's and the grid's electricity's cost, with
+        ``fuel_price_eur_per_kg`` and ``electricity_price_eur_per_kwh``) or 'co2' (the engine's CO2,
+        plus the grid's with ``grid_co2_g_per_kwh``)."""
+        return "co2" if self.fuel_price_eur_per_kg is None else "money"
+
+    @property
+    def counts_grid(self) -> bool:
+        """Whether the objective counts the grid's electricity that recharges the pack after the
+        trip (a charge-depleting problem: a grid intensity or an electricity price given)."""
+        return self.grid_co2_g_per_kwh is not None or self.electricity_price_eur_per_kwh is not None
 
     @property
     def is_augmented(self) -> bool:
@@ -191,7 +222,8 @@ class Settings:
         levels, a positive level current, a registered method, at least one voltage block and two
         torque points, no negative penalty or shift interval, a method that supports the
         driveability terms where they are set, a grid intensity that is not negative and only with
-        an end that is not 'sustain', and a charging efficiency in (0, 1].
+        an end that is not 'sustain', both prices or none (a positive fuel price, an electricity
+        price that is not negative, an end that is not 'sustain'), and a charging efficiency in (0, 1].
 
         Raises
         ------
@@ -236,6 +268,21 @@ class Settings:
             if isinstance(self.final_soc, str) and self.final_soc == "sustain":
                 raise InputError(where, "grid_co2_g_per_kwh", "a charge-sustaining end ('sustain') draws nothing from the "
                                  "grid: give final_soc 'free', a target or a window for a charge-depleting problem")
+        prices = (self.fuel_price_eur_per_kg, self.electricity_price_eur_per_kwh)
+        if (prices[0] is None) != (prices[1] is None):
+            given, missing = (("fuel_price_eur_per_kg", "electricity_price_eur_per_kwh") if prices[1] is None
+                              else ("electricity_price_eur_per_kwh", "fuel_price_eur_per_kg"))
+            raise InputError(where, missing, f"the objective in money needs both prices: {given} is given, {missing} is not")
+        if prices[0] is not None:
+            if not self.fuel_price_eur_per_kg > 0:
+                raise InputError(where, "fuel_price_eur_per_kg", f"{self.fuel_price_eur_per_kg} must be positive [EUR/kg] "
+                                 "(free fuel leaves nothing to minimise but the electricity)")
+            if self.electricity_price_eur_per_kwh < 0:
+                raise InputError(where, "electricity_price_eur_per_kwh", f"{self.electricity_price_eur_per_kwh} must not "
+                                 "be negative [EUR/kWh]")
+            if isinstance(self.final_soc, str) and self.final_soc == "sustain":
+                raise InputError(where, "electricity_price_eur_per_kwh", "a charge-sustaining end ('sustain') draws nothing "
+                                 "from the grid: give final_soc 'free', a target or a window for a charge-depleting problem")
         if self.corridor_soc is not None:
             if not 0 < self.corridor_soc <= 1:
                 raise InputError(where, "corridor_soc", f"{self.corridor_soc} must lie in (0, 1] (a half-width of SoC)")
