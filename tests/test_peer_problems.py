@@ -287,10 +287,12 @@ def test_dynaprogs_example_loads_and_solves_inside_its_final_window_with_its_fig
     v = Vehicle.load(EXAMPLES / "dynaprog_hev.toml")
     assert v.engine.max_power_w == pytest.approx(41.0e3, rel=0.01) and v.motor_ratio == 1.74
     assert v.battery.capacity_as == pytest.approx(25 * 3600) and v.auxiliary_power_w == 700.0
+    # ADVISOR's MC_AC75 is a 75 kW motor up to 10000 rpm (its speed axis once read as rad/s made it 713 kW)
+    assert v.motor.max_power_w == pytest.approx(75e3, rel=0.01) and v.motor.limit_speed_radps[-1] * 60 / (2 * np.pi) == pytest.approx(1e4)
     r = optimize(v, **DP_KW)
-    assert r.co2_g_per_km == pytest.approx(104.36, abs=0.01)
-    # the one-sided bar covers the refined grid's 104.04 (maps/examples/README.md) and is not vacuous
-    assert r.co2_g_per_km - r.error_estimate_g_per_km <= 104.04 < r.co2_g_per_km and r.error_estimate_g_per_km < 2.0
+    assert r.co2_g_per_km == pytest.approx(99.12, abs=0.01)
+    # the one-sided bar covers the refined grid's 98.96 (maps/examples/README.md) and is not vacuous
+    assert r.co2_g_per_km - r.error_estimate_g_per_km <= 98.96 < r.co2_g_per_km and r.error_estimate_g_per_km < 2.0
     assert 0.599 - 1e-9 <= r.soc[-1] <= 0.601 + 1e-9
     assert any("map_interpolation = 'efficiency'" in a for a in r.assumptions)
 
