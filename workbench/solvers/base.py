@@ -14,6 +14,7 @@ from ..models.cycle import DriveCycle
 from ..models.longitudinal import RequiredTorques
 from ..models.powertrain import PowertrainWindows
 from ..models.vehicle import Vehicle
+from ..units import J_PER_KWH  # re-exported here: the grid's electricity in kWh
 from .settings import Settings
 
 
@@ -394,9 +395,6 @@ def final_target(problem: Problem) -> float | None:
 def final_ceiling(problem: Problem) -> float:
     """The SoC the end of the cycle must not exceed: the window's upper end, else the SoC window's."""
     return end_window(problem.settings)[1]
-
-
-J_PER_KWH = 3.6e6
 
 
 def grid_electricity_j(battery, settings, soc_final):

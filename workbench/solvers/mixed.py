@@ -536,7 +536,7 @@ class MixedSolver(Solver):
         n = problem.required.n_steps
         grid = problem.soc_grid
         x, s0, ds = len(grid), float(grid[0]), float(s.delta_soc)
-        self._tables_memo = (None, None, None)  # the fine solves below share the tables
+        self._tables_memo = (None, None, None, None)  # the fine solves below share the tables (problem, slots, corridor, tables)
         w, widened = float(s.corridor_soc), 0
         path = np.asarray(coarse.soc, float)  # (n+1,): the corridor of every stored row, the end's too
         before = None  # (w, trajectory, objective, mean levels) of the last corridor that held no optimum at its edge
