@@ -88,6 +88,15 @@ def in_background(test_name):
     return register
 
 
+@pytest.hookimpl(tryfirst=True)
+def pytest_configure(config):
+    """Under pytest-xdist, whole files to a worker (``--dist loadfile``, as ``make test`` asks):
+    xdist's default ``load`` would split a module, and each of its workers would start all of the
+    module's background jobs (:func:`background`) and make its module fixtures again."""
+    if getattr(config.option, "numprocesses", None) and getattr(config.option, "dist", "no") in ("load", "no"):
+        config.option.dist = "loadfile"
+
+
 @pytest.fixture(scope="module")
 def background(request, tmp_path_factory):
     """{test name: Future} of the registered jobs (:func:`in_background`) of this module's selected

@@ -15,6 +15,7 @@ from workbench.control.simulator import simulate
 from workbench.control.strategies import PlugInECMS
 from workbench.models.cycle import DriveCycle
 from workbench.solvers.base import electricity_weight_g_per_kwh, fuel_price_eur_per_g_co2
+from workbench.solvers.optimize import error_bound
 from workbench.solvers.settings import Settings
 
 # the shipped 6 Ah pack over a wide window, from nearly full, on the NEDC's first urban part
@@ -106,6 +107,11 @@ def test_the_error_bar_is_the_costs(hybrid, urban):
         assert row["cost_eur_per_100km"] == pytest.approx(row["objective_g_per_km"] * rate * 100.0, rel=1e-12)
     assert rows[0]["cost_eur_per_100km"] == pytest.approx(r.cost_eur_per_100km, rel=1e-12)
     assert r.cost_error_estimate_eur_per_100km == pytest.approx(r.error_estimate_g_per_km * rate * 100.0, rel=1e-12)
+    # the bar is the bound of the objective's rows, not of the CO2's: at 400 g/kWh of CO2 against the
+    # electricity's 672 g/kWh of cost the two rows differ
+    assert r.error_estimate_g_per_km == pytest.approx(error_bound([row["objective_g_per_km"] for row in rows]), rel=1e-12)
+    assert abs(error_bound([row["co2_g_per_km"] for row in rows]) - r.error_estimate_g_per_km) > 0.5  # 3.63 against 0.75
+    assert r.co2_error_estimate_g_per_km is None
     s = r.summary()
     assert s["co2_g_per_km_error_estimate"] is None  # the bar is not the CO2's: the CO2 is not what was minimised
     assert s["cost_eur_per_100km_error_estimate"] == r.cost_error_estimate_eur_per_100km
@@ -138,6 +144,40 @@ def test_the_cli_shows_the_cost_with_its_error_bar(tmp_path, capsys, urban):
     line = next(x for x in text.splitlines() if "cost, fuel and electricity" in x)
     assert "EUR/100 km" in line and "(+0/-" in line
     assert "672 g of CO2" in text  # the exchange rate, said
+
+
+def test_free_electricity_costs_only_the_fuel_and_the_cli_says_so(tmp_path, capsys, urban):
+    from workbench.cli import main
+
+    path = tmp_path / "ece.csv"
+    urban.to_dataframe()[["time_s", "speed_mps"]].to_csv(path, index=False)
+    # the ECE part from 0.9 drives on the pack alone: the cost is 0, and no ratio divides by it
+    assert main(["optimize", "--cycle", str(path), "--soc-min", "0.3", "--soc-max", "0.9", "--soc-initial", "0.9",
+                 "--final-soc", "free", "--level-current", "8", "--fuel-price", "1.6", "--electricity-price", "0",
+                 "--quiet"]) == 0
+    text = capsys.readouterr().out
+    assert "cost, fuel and electricity" in text and "the paper's method, its grid" in text
+
+
+def test_a_stored_study_keeps_its_key_when_the_prices_are_not_given(hybrid, urban):
+    from workbench.studies.design import settings_record, task_key
+
+    s = Settings()
+    assert "fuel_price_eur_per_kg" not in settings_record(s) and "electricity_price_eur_per_kwh" not in settings_record(s)
+    priced = replace(s, final_soc="free", fuel_price_eur_per_kg=1.6, electricity_price_eur_per_kwh=0.4)
+    assert settings_record(priced)["fuel_price_eur_per_kg"] == 1.6
+    assert task_key(hybrid, urban, priced) != task_key(hybrid, urban, replace(priced, electricity_price_eur_per_kwh=0.5))
+
+
+def test_converge_in_g_per_km_is_refused_for_the_money_objective(hybrid, urban):
+    with pytest.raises(InputError, match="converge_g_per_km"):
+        optimize(hybrid, urban, fuel_price_eur_per_kg=1.6, electricity_price_eur_per_kwh=0.4, converge_g_per_km=0.1,
+                 with_reference=False, **DEPLETING)
+
+
+def test_tables_beside_the_cost_show_no_co2_bar(by_price):
+    r = by_price[0.40]
+    assert r.co2_error_estimate_g_per_km is None and r.summary()["co2_g_per_km_error_estimate"] is None
 
 
 # ---- bad input ------------------------------------------------------------------------------------

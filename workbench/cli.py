@@ -333,8 +333,9 @@ def cmd_optimize(a) -> int:
     elif paper is not None:
         key, unit = ("cost_eur_per_100km", "EUR/100 km") if s["objective"] == "money" else ("co2_g_per_km", "g/km")
         ps = paper.summary()
+        change = f"{100 * (ps[key] / s[key] - 1):+.1f} %" if s[key] > 0 else f"{ps[key] - s[key]:+.2f} {unit}"
         rows.append(("the paper's method, its grid", f"{ps[key]:.2f} {unit} (exact levels, 1000 levels: "
-                     f"{100 * (ps[key] / s[key] - 1):+.1f} %, electric driving rounded to levels)"))
+                     f"{change}, electric driving rounded to levels)"))
     total = f"{s['co2_g']:.1f} g" + ("" if s["grid_co2_g_per_kwh"] is None else
                                       f" from the engine, {s['grid_co2_g_per_km'] * s['distance_km']:.1f} g from the grid")
     rows += [("CO2 total", total),

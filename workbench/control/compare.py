@@ -70,7 +70,7 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
                                                        error_estimate=False), with_reference=False)
     shown.update()
     lam = soc_correction_factor(solved, cycle, settings)
-    say(f"DP optimum {with_error_bar(dp.co2_g_per_km, dp.error_estimate_g_per_km)} ({dp.method}, {dp.settings.soc_levels} levels{on}); the paper's exact "
+    say(f"DP optimum {with_error_bar(dp.co2_g_per_km, dp.co2_error_estimate_g_per_km)} ({dp.method}, {dp.settings.soc_levels} levels{on}); the paper's exact "
         f"levels {paper.co2_g_per_km:.2f}, the grid method {grid.co2_g_per_km:.2f}; SoC correction {lam:.1f} g per unit SoC")
     results = {f"DP, {dp.method} ({dp.settings.soc_levels} levels){on}": dp, f"DP, the paper's exact levels (1000){on}": paper,
                f"DP, grid method (200 levels, 21 torques){on}": grid}
@@ -98,7 +98,7 @@ def _compare(vehicle, cycle, settings, strategies, extra, say, shown):
     for name, r in results.items():
         corrected = soc_corrected_g_per_km(r, lam)
         summary = r.summary()
-        rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
+        rows.append({"strategy": name, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.co2_error_estimate_g_per_km,
                      "soc_final": float(r.soc[-1]),
                      "soc_corrected_co2_g_per_km": corrected, "gap_to_optimum_percent": 100 * (corrected / best - 1),
                      "gear_shifts_per_min": summary["gear_shifts_per_min"], "engine_starts": summary["engine_starts"],

@@ -209,6 +209,10 @@ def optimize(vehicle: Vehicle | str | None = None, cycle: DriveCycle | str = "NE
     say(f"{problem.cycle.name}: {problem.required.n_steps} steps of {problem.required.step_s:g} s, {s.soc_levels + 1} SoC "
         f"levels ({resolution.level_current_a(s, problem.vehicle.battery):.2f} A per level), method {s.method}")
     jit.announce_compilation((s.method,), progress)
+    if converge_g_per_km is not None and s.objective == "money":
+        raise InputError("settings", "converge_g_per_km", "a tolerance in g CO2/km has no meaning where the objective is "
+                         "money (fuel_price_eur_per_kg): refine with soc_levels or level_current_a, and read the cost's "
+                         "error bar (cost_error_estimate_eur_per_100km)")
     estimating = s.error_estimate or converge_g_per_km is not None
     coarse = coarse_solves_beside(problem) if estimating else None  # in a second thread where cores allow
     result = _solve(problem, say, started)

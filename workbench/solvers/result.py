@@ -284,6 +284,13 @@ class OptimizationResult:
         return (self.co2_g + self.end_correction_g + float(self.counts.get("grid_term_g", self.grid_co2_g))) / self._distance_km()
 
     @property
+    def co2_error_estimate_g_per_km(self) -> float | None:
+        """The error bar of :attr:`co2_g_per_km` [g/km]: :attr:`error_estimate_g_per_km` where the
+        CO2 is the objective; None where the objective is money (the bar is the cost's,
+        :attr:`cost_error_estimate_eur_per_100km`: the money optimum's CO2 has none of its own)."""
+        return self.error_estimate_g_per_km if self.settings.objective == "co2" else None
+
+    @property
     def cost_eur(self) -> float | None:
         """The money objective's cost of the trip [EUR]: the fuel the engine burnt at
         ``settings.fuel_price_eur_per_kg`` plus the grid's electricity that recharges the pack at
@@ -407,7 +414,7 @@ class OptimizationResult:
             "gear_shifts": self.gear_shifts, "gear_shifts_per_min": self.gear_shifts / minutes,
             "engine_starts": self.engine_starts, "modes": self.mode_shares(), "counts": self.counts,
             # the error bar is the objective's: of the CO2 where that is the objective, of the cost where it is money
-            "co2_g_per_km_error_estimate": self.error_estimate_g_per_km if s.objective == "co2" else None,
+            "co2_g_per_km_error_estimate": self.co2_error_estimate_g_per_km,
             "error_estimate_kind": ERROR_BAR_TEXT,
             "objective": s.objective, "objective_g_per_km": self.objective_g_per_km if self.distance_m > 0 else None,
             "cost_eur": self.cost_eur, "cost_eur_per_100km": self.cost_eur_per_100km,

@@ -113,7 +113,11 @@ class Settings:
         SoC to its initial one (:func:`workbench.solvers.base.electricity_weight_g_per_kwh`); the
         engine must know its fuel's CO2 per gram (:attr:`Engine.co2_g_per_g_fuel`). With
         ``grid_co2_g_per_kwh`` too, the grid's CO2 is reported but not minimised. Needs an end
-        that is not 'sustain'. None: the objective is CO2.
+        that is not 'sustain'. None: the objective is CO2. A trip that ends above its initial SoC
+        is credited the electricity it saves the next charge, at the same price (as the grid's
+        CO2 is): where the engine's electricity is cheaper than the socket's, the optimum charges
+        from the engine, and a trip that starts low can cost less than nothing. To forbid ending
+        higher, give ``final_soc`` a window whose top is the initial SoC.
     corridor_soc : float, optional
         The mixed method coarse to fine: solve at a quarter of the levels, then at the levels
         only within this much SoC of the coarse optimum, widened where the fine optimum meets the

@@ -407,7 +407,7 @@ def _sweep_point(vehicle, cycle, parameter, value, settings, progress) -> dict:
         return {parameter: label, "co2_g_per_km": None, "error": str(e), "runtime_s": time.perf_counter() - t0}
     ref = r.reference
     base = ref["conventional_best_gear_co2_g_per_km"]
-    row = {parameter: label, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.error_estimate_g_per_km,
+    row = {parameter: label, "co2_g_per_km": r.co2_g_per_km, "error_estimate_g_per_km": r.co2_error_estimate_g_per_km,
            "soc_levels": r.settings.soc_levels,
            "conventional_best_gear_co2_g_per_km": base,
            "conventional_prescribed_gears_co2_g_per_km": ref["conventional_prescribed_gears_co2_g_per_km"],

@@ -103,6 +103,14 @@ def variants(vehicle: Vehicle, vary: dict) -> list[dict]:
     return [dict(zip(lists, combo)) for combo in itertools.product(*lists.values())]
 
 
+def settings_record(settings: Settings) -> dict:
+    """The settings as a task key and a stored study record them: every field, less those added
+    later that are at their old behaviour's value (``Settings.FINGERPRINT_UNLESS``), so that a study
+    stored before a field existed resumes and finds its results."""
+    unless = getattr(type(settings), "FINGERPRINT_UNLESS", {})
+    return {k: v for k, v in asdict(settings).items() if not (k in unless and v == unless[k])}
+
+
 def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
     """What a result depends on: the vehicle's and the cycle's numbers, the settings, the
     workbench version and the store format (names and file paths do not count)."""
@@ -110,7 +118,7 @@ def task_key(vehicle: Vehicle, cycle: DriveCycle, settings: Settings) -> str:
 
     reference = "" if vehicle.reference is None else fingerprint(_reference_vehicle(vehicle.reference), with_name=False)
     parts = [fingerprint(vehicle, with_name=False), fingerprint(cycle, with_name=False), reference,
-             json.dumps(asdict(settings), sort_keys=True, default=repr), __version__, code_fingerprint(), str(STORE_FORMAT)]
+             json.dumps(settings_record(settings), sort_keys=True, default=repr), __version__, code_fingerprint(), str(STORE_FORMAT)]
     return hashlib.sha256("|".join(parts).encode()).hexdigest()
 
 
@@ -163,7 +171,7 @@ def solve_task(payload) -> dict:
         return {"status": "failed", "reason": f"{type(e).__name__}: {e}", "runtime_s": time.perf_counter() - t0}
     ref = r.reference or {}
     return {"status": "ok", "reason": None, "co2_g_per_km": r.co2_g_per_km, "co2_g": r.co2_g,
-            "error_estimate_g_per_km": r.error_estimate_g_per_km, "distance_km": r.distance_m * KM_PER_M,
+            "error_estimate_g_per_km": r.co2_error_estimate_g_per_km, "distance_km": r.distance_m * KM_PER_M,
             "soc_final": float(r.soc[-1]), "soc_levels": r.settings.soc_levels, "method": r.settings.method,
             "conventional_best_gear_co2_g_per_km": ref.get("conventional_best_gear_co2_g_per_km"),
             "conventional_prescribed_gears_co2_g_per_km": ref.get("conventional_prescribed_gears_co2_g_per_km"),
@@ -179,7 +187,7 @@ def _stored(record: dict) -> bool:
 def _study_description(vehicle, cycles, vary, settings) -> dict:
     return {"vehicle": vehicle.name, "vehicle_fingerprint": fingerprint(vehicle, with_name=False),
             "cycles": [c.name for c in cycles], "cycle_fingerprints": [fingerprint(c, with_name=False) for c in cycles],
-            "vary": {k: list(v) for k, v in vary.items()}, "settings": asdict(settings), "workbench": __version__}
+            "vary": {k: list(v) for k, v in vary.items()}, "settings": settings_record(settings), "workbench": __version__}
 
 
 def _check_out(out: Path, description: dict) -> None:
