@@ -50,3 +50,17 @@ def test_where_the_bottom_binds_the_trip_needs_a_price_above_the_grids(plugin, t
     assert above[1.0] > 1.5, above                       # at the grid's price the pack is spent too early
     assert above[1.1] < 0.5 < above[1.0], above          # 10 % above it comes within half a per cent
     assert runs[1.0].soc[500] < runs[1.1].soc[500]       # half way, the grid's price has spent more
+
+
+def test_by_default_a_plug_ins_charge_is_priced_at_the_grids_price(plugin, trip):
+    # the charge-sustaining DP's marginal cost (about 2450 g per unit of SoC here) kept the pack
+    # full: +16 % against the DP; the grid's price (1572) spends it as the DP does
+    s = Settings(soc_min=0.6, soc_max=0.95, soc_initial=0.9, final_soc="free", step_s=1.0, level_current_a=10.0,
+                 grid_co2_g_per_kwh=400.0)
+    grid_price = float(grid_term_g(plugin, s, s.soc_min)) / (s.initial_soc - s.soc_min)
+    p = Predictive(horizon_s=10.0)
+    r = simulate(plugin, trip, p, s)
+    assert p.price == pytest.approx(grid_price, rel=1e-12)
+    dp = optimize(plugin, trip, s, with_reference=False, error_estimate=False)
+    assert 100 * (r.co2_g_per_km / dp.co2_g_per_km - 1) < 0.5
+    assert r.soc[-1] < 0.65

@@ -19,7 +19,11 @@ limits and the SoC window). So it is causal: only the preview is knowledge of th
 * The price: by default the marginal cost of charge of the global DP on the same cycle (the
   slope of the optimum over final SoC, the number the SoC correction of every comparison uses);
   a number, or another cycle's DP (``price_from="WLTC_3b"``) for a controller that does not know
-  the cycle it drives.
+  the cycle it drives. A plug-in's charge-depleting problem (the grid's electricity counted:
+  ``grid_co2_g_per_kwh`` or the prices) defaults to the grid's price of putting a unit of SoC back,
+  over the window below the initial SoC: the free end's co-state while the window's bottom does
+  not bind (on a trip that outlasts the pack the charge is worth more: give the trip's price,
+  ``benchmarks/bench_plugin_predictive.py``).
 
 Previews (``preview=``): "perfect" (the cycle ahead as it will be driven: the upper bound of
 what preview is worth), "smoothed" (route data only: the speeds ahead averaged over
@@ -77,7 +81,7 @@ import numpy as np
 from ..errors import InputError
 from ..models.cycle import DriveCycle
 from ..solvers import solver
-from ..solvers.base import end_window
+from ..solvers.base import end_window, grid_term_g
 from ..solvers.optimize import load_cycle, prepare
 from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
@@ -117,7 +121,8 @@ class Predictive(Strategy):
     price_g_per_soc : float, optional
         The price of the charge left at the horizon [g CO2 per unit of SoC], finite and > 0, at most
         MAX_PRICE_G_PER_KWH per kWh of the battery (default: the DP's marginal cost on the cycle,
-        or on ``price_from``).
+        or on ``price_from``; where the grid's electricity is counted, the grid's price of a unit
+        of SoC over the window below the initial SoC).
     smoothing_s : float
         The smoothed preview's averaging window [s], 0 to the cycle's duration.
     noise_mps : float
@@ -327,6 +332,13 @@ class Predictive(Strategy):
     def _price(self, sim) -> float:
         if self.price_given is not None:
             return float(self.price_given)
+        s = sim.settings
+        if self.price_from is None and s.counts_grid and s.initial_soc > s.soc_min:
+            # a plug-in's charge-depleting trip: the charge is worth what the grid's electricity that
+            # puts it back costs (the free end's co-state while the window's bottom does not bind),
+            # per unit of SoC over the window below the start; the charge-sustaining DP's marginal
+            # cost would keep the pack full (+16 % on WLTC 3b's first 1022 s, tests/test_plugin_predictive.py)
+            return float(grid_term_g(sim.vehicle, s, s.soc_min)) / (s.initial_soc - s.soc_min)
         from .compare import soc_correction_factor
 
         cycle = sim.cycle if self.price_from is None else load_cycle(self.price_from)
