@@ -37,15 +37,14 @@ def main() -> None:
     from workbench.control.predictive import Predictive
     from workbench.control.simulator import simulate
     from workbench.models.design import variant
-    from workbench.solvers.base import grid_term_g
+    from workbench.solvers.base import grid_price_g_per_soc
     from workbench.solvers.settings import Settings
 
     vehicle = variant(wb.Vehicle.load("plugin_wagon_cng"), {"battery.strings_in_parallel": 1})
     base = dict(soc_min=0.2, soc_max=0.95, soc_initial=0.9, final_soc="free", step_s=1.0,
                 level_current_a=a.level_current, grid_co2_g_per_kwh=a.grid)
     settings = Settings(**base)
-    # the grid's price of a unit of SoC, over the window: the CO2 of recharging from its bottom
-    grid_price = float(grid_term_g(vehicle, settings, settings.soc_min)) / (settings.initial_soc - settings.soc_min)
+    grid_price = grid_price_g_per_soc(vehicle, settings)  # g per unit of SoC: recharging from the bottom
     print(f"{vehicle.name}, {vehicle.battery.energy_kwh:.2f} kWh; the grid's price {grid_price:.0f} g per unit of SoC "
           f"({a.grid:g} g/kWh)")
     rows = []

@@ -14,7 +14,7 @@ from workbench.control.simulator import simulate
 from workbench.models.cycle import DriveCycle
 from workbench.models.design import variant
 from workbench.models.vehicle import Vehicle
-from workbench.solvers.base import grid_term_g
+from workbench.solvers.base import J_PER_KWH, grid_electricity_j, grid_price_g_per_soc
 from workbench.solvers.settings import Settings
 
 
@@ -31,7 +31,7 @@ def trip():
 def drive(plugin, trip, soc_min, factors):
     s = Settings(soc_min=soc_min, soc_max=0.95, soc_initial=0.9, final_soc="free", step_s=1.0, level_current_a=10.0,
                  grid_co2_g_per_kwh=400.0)
-    grid_price = float(grid_term_g(plugin, s, s.soc_min)) / (s.initial_soc - s.soc_min)  # g per unit of SoC
+    grid_price = grid_price_g_per_soc(plugin, s)  # g per unit of SoC
     dp = optimize(plugin, trip, s, with_reference=False, error_estimate=False)
     runs = {f: simulate(plugin, trip, Predictive(horizon_s=10.0, price_g_per_soc=f * grid_price), s) for f in factors}
     return dp, {f: 100 * (r.co2_g_per_km / dp.co2_g_per_km - 1) for f, r in runs.items()}, runs
@@ -57,7 +57,9 @@ def test_by_default_a_plug_ins_charge_is_priced_at_the_grids_price(plugin, trip)
     # full: +16 % against the DP; the grid's price (1572) spends it as the DP does
     s = Settings(soc_min=0.6, soc_max=0.95, soc_initial=0.9, final_soc="free", step_s=1.0, level_current_a=10.0,
                  grid_co2_g_per_kwh=400.0)
-    grid_price = float(grid_term_g(plugin, s, s.soc_min)) / (s.initial_soc - s.soc_min)
+    # the grid's CO2 of recharging from the bottom 0.6 to the initial 0.9, over those 0.3 of SoC
+    grid_price = float(grid_electricity_j(plugin.battery, s, 0.6)) * 400.0 / J_PER_KWH / 0.3
+    assert grid_price_g_per_soc(plugin, s) == pytest.approx(grid_price, rel=1e-12)
     p = Predictive(horizon_s=10.0)
     r = simulate(plugin, trip, p, s)
     assert p.price == pytest.approx(grid_price, rel=1e-12)

@@ -311,6 +311,8 @@ def cmd_optimize(a) -> int:
                  f"recharge to SoC {s['soc_initial']:.4f} at {s['grid_co2_g_per_kwh']:g} g/kWh (charging efficiency "
                  f"{s['charging_efficiency']:g})"),
                 ("electric distance", f"{s['electric_distance_km']:.3f} of {s['distance_km']:.3f} km")]
+    # what the comparisons below compare: the cost where the DP minimised it, else the CO2
+    key, unit, digits = ("cost_eur_per_100km", "EUR/100 km", 4) if s["objective"] == "money" else ("co2_g_per_km", "g/km", 3)
     if s["objective"] == "money":  # the DP minimised the cost: it has the error bar, the CO2 figures are its results
         cost_est = s["cost_eur_per_100km_error_estimate"]
         cost = with_error_bar(s["cost_eur_per_100km"], cost_est, "EUR/100 km") + (
@@ -331,7 +333,6 @@ def cmd_optimize(a) -> int:
     if isinstance(paper, WorkbenchError):
         rows.append(("the paper's method, its grid", f"not solvable: {paper}"))
     elif paper is not None:
-        key, unit = ("cost_eur_per_100km", "EUR/100 km") if s["objective"] == "money" else ("co2_g_per_km", "g/km")
         ps = paper.summary()
         change = f"{100 * (ps[key] / s[key] - 1):+.1f} %" if s[key] > 0 else f"{ps[key] - s[key]:+.2f} {unit}"
         rows.append(("the paper's method, its grid", f"{ps[key]:.2f} {unit} (exact levels, 1000 levels: "
@@ -349,22 +350,19 @@ def cmd_optimize(a) -> int:
         rows.append(("starts and shifts free", f"not solvable: {free}"))
     elif free is not None:
         fs = free.summary()
-        key, unit = ("cost_eur_per_100km", "EUR/100 km") if s["objective"] == "money" else ("co2_g_per_km", "g/km")
         rows.append(("starts and shifts free", f"{fs[key]:.2f} {unit} (the paper's assumption: "
                      f"{fs[key] - s[key]:+.2f} {unit}), {fs['gear_shifts']} shifts / "
                      f"{fs['engine_starts']} starts, {transitions_line(fs)}"))
     if s["resolution_study"]:
         rows.append(("resolution study", ", ".join(f"{x['soc_levels']} levels"
                                                    f"{' x %d torque points' % x['torque_points'] if 'torque_points' in x else ''}"
-                                                   + (f" {x['cost_eur_per_100km']:.4f}" if s["objective"] == "money"
-                                                      else f" {x['co2_g_per_km']:.3f}") for x in s["resolution_study"])
-                     + (" EUR/100 km" if s["objective"] == "money" else " g/km")))
+                                                   f" {x[key]:.{digits}f}" for x in s["resolution_study"]) + f" {unit}"))
     finer = s["counts"].get("finer_control_grid")
     if finer:  # the grid method's bound also takes the change a finer control grid makes
         from .solvers.optimize import ERROR_BAR_FACTOR
 
         rows.append(("finer control grid", f"{finer['soc_levels']} levels x {finer['torque_points']} torque points "
-                     f"{finer['co2_g_per_km']:.3f} g/km (the error estimate is {ERROR_BAR_FACTOR:g} times the larger change)"))
+                     f"{finer[key]:.{digits}f} {unit} (the error estimate is {ERROR_BAR_FACTOR:g} times the larger change)"))
     c = s["counts"]
     if "rounded_to_level_steps" in c:
         rows.append(("steps rounded to a level", f"{c['rounded_to_level_steps']} ({c['rounded_to_level_friction_energy_j'] / 1000:.1f} kJ to the brakes)"))

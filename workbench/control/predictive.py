@@ -81,7 +81,7 @@ import numpy as np
 from ..errors import InputError
 from ..models.cycle import DriveCycle
 from ..solvers import solver
-from ..solvers.base import end_window, grid_term_g
+from ..solvers.base import end_window, grid_price_g_per_soc
 from ..solvers.optimize import load_cycle, prepare
 from ..solvers.values import EndWindow, PriceLine
 from .simulator import Strategy
@@ -332,13 +332,12 @@ class Predictive(Strategy):
     def _price(self, sim) -> float:
         if self.price_given is not None:
             return float(self.price_given)
-        s = sim.settings
-        if self.price_from is None and s.counts_grid and s.initial_soc > s.soc_min:
+        grid = grid_price_g_per_soc(sim.vehicle, sim.settings)
+        if self.price_from is None and grid is not None:
             # a plug-in's charge-depleting trip: the charge is worth what the grid's electricity that
-            # puts it back costs (the free end's co-state while the window's bottom does not bind),
-            # per unit of SoC over the window below the start; the charge-sustaining DP's marginal
-            # cost would keep the pack full (+16 % on WLTC 3b's first 1022 s, tests/test_plugin_predictive.py)
-            return float(grid_term_g(sim.vehicle, s, s.soc_min)) / (s.initial_soc - s.soc_min)
+            # puts it back costs; the charge-sustaining DP's marginal cost would keep the pack full
+            # (+16 % on WLTC 3b's first 1022 s, tests/test_plugin_predictive.py)
+            return grid
         from .compare import soc_correction_factor
 
         cycle = sim.cycle if self.price_from is None else load_cycle(self.price_from)

@@ -12,9 +12,9 @@ from ..models.drive_model import engine_torque_from_split_nm
 from ..models.powertrain import ENGINE_FUELLED, Mode, battery_within_limits
 from ..models.transitions import slot_of
 from ..models.vehicle import Vehicle
-from ..solvers.base import electricity_weight_g_per_kwh
+from ..solvers.base import grid_price_g_per_soc
 from ..solvers.settings import Settings
-from ..units import J_PER_KWH, J_PER_MJ, KMH_PER_MPS, RPM_PER_RAD_PER_S
+from ..units import J_PER_MJ, KMH_PER_MPS, RPM_PER_RAD_PER_S
 from .simulator import TOL_NM, Command, Simulator, Strategy
 
 
@@ -209,7 +209,7 @@ class PlugInECMS(ECMS):
     efficiency (Battery.grid_energy_j), so s0 c_f = that price and s0 = price / c_f (0 where the
     grid's CO2 is not counted: electricity free, the engine's CO2 alone). Where the objective is
     money, the price is the electricity's in grams of fuel CO2 of the same cost
-    (:func:`workbench.solvers.base.electricity_weight_g_per_kwh`). Around it a PI controller
+    (:func:`workbench.solvers.base.grid_price_g_per_soc`). Around it a PI controller
     on the SoC error follows the reference (as A-ECMS), with the usual penalty around the reference.
 
     - ``plan="blended"``: the reference falls linearly with the distance driven, from the initial
@@ -260,11 +260,9 @@ class PlugInECMS(ECMS):
                              f"initial SoC {s.initial_soc:g}: the plan spends the battery from one to the other")
         self.end_soc = end
         self.s_grid = 0.0
-        weight = electricity_weight_g_per_kwh(sim.vehicle, s)  # the grid's CO2 per kWh, or its price in grams of fuel CO2
-        if weight is not None and s.initial_soc > s.soc_min:
-            per_stored_j = (bat.grid_energy_j(s.soc_min, s.initial_soc, s.charging_efficiency)
-                            / bat.stored_energy_j(s.soc_min, s.initial_soc))  # grid J per J put back into the cells
-            self.s_grid = weight / J_PER_KWH * per_stored_j / self.c_f_g_per_j
+        price = grid_price_g_per_soc(sim.vehicle, s)  # g per unit of SoC: the grid's CO2, or its cost in grams of fuel CO2
+        if price is not None:  # over the J that unit of SoC stores in the cells
+            self.s_grid = price * (s.initial_soc - s.soc_min) / bat.stored_energy_j(s.soc_min, s.initial_soc) / self.c_f_g_per_j
         self.trip_m = float(sim.cycle.distance_m) if self.plan == "blended" else None
         self.driven_m = 0.0
         self.sustaining = False

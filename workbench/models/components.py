@@ -433,8 +433,8 @@ class Engine:
         lhv = _optional_float(map_path, g.metadata, "fuel_lhv_mj_per_kg", lo=0.0, hi=200.0)
         per_g_fuel = lhv * co2_per_mj / 1000.0 if lhv is not None and co2_per_mj is not None else None  # MJ/kg x g/MJ
         if kind == "fuel_g_per_s" and co2_g_per_g_fuel is not None:
-            if lhv is not None and co2_per_mj is not None:  # ECMS prices fuel by the map's g/MJ
-                own = lhv * co2_per_mj / 1000.0
+            if per_g_fuel is not None:  # ECMS prices fuel by the map's g/MJ
+                own = per_g_fuel
                 if abs(own / float(co2_g_per_g_fuel) - 1) > 0.01:
                     raise InputError(map_path, "metadata 'co2_g_per_mj'", f"{g.metadata['fuel_lhv_mj_per_kg']} MJ/kg x "
                                      f"{g.metadata['co2_g_per_mj']} g/MJ = {own:.4g} g CO2 per g fuel, but the vehicle file's "

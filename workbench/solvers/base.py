@@ -440,7 +440,7 @@ def fuel_price_eur_per_g_co2(vehicle, settings) -> float | None:
     """
     if settings.objective != "money":
         return None
-    per_g_fuel = getattr(vehicle.engine, "co2_g_per_g_fuel", None)
+    per_g_fuel = vehicle.engine.co2_g_per_g_fuel
     if per_g_fuel is None or not per_g_fuel > 0:
         from ..errors import InputError
 
@@ -475,6 +475,17 @@ def grid_term_g(vehicle, settings, soc_final):
     if w is None:
         return np.zeros_like(np.asarray(soc_final, float)) if np.ndim(soc_final) else 0.0
     return grid_electricity_j(vehicle.battery, settings, soc_final) * (w / J_PER_KWH)
+
+
+def grid_price_g_per_soc(vehicle, settings) -> float | None:
+    """The grid's price of a unit of SoC [g per unit of SoC, the objective's grams]: the term
+    (:func:`grid_term_g`) of recharging from the window's bottom to the initial SoC, over that
+    SoC. A plug-in's charge is worth this while the bottom does not bind (the free end's
+    co-state); the strategies take it as their price of charge. None where the grid's
+    electricity is not counted or the initial SoC is the bottom."""
+    if electricity_weight_g_per_kwh(vehicle, settings) is None or not settings.initial_soc > settings.soc_min:
+        return None
+    return float(grid_term_g(vehicle, settings, settings.soc_min)) / (settings.initial_soc - settings.soc_min)
 
 
 def study_objective_g(problem: Problem, trajectory: "Trajectory") -> float:
