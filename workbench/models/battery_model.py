@@ -169,6 +169,24 @@ def battery_at(model, soc):
 
 
 @kernel
+def pack_at_levels(model, soc_grid):
+    """The pack at each SoC of ``soc_grid`` (:func:`battery_at`: the same numbers), as
+    BatteryBlocks of one level each: a kernel that visits the same levels at every step asks
+    :func:`block_at` for them instead of interpolating the pack's tables again (the grid method:
+    its battery_at calls were half of its backward recursion's time)."""
+    x = soc_grid.shape[0]
+    u, r_chg, r_dis = np.empty(x), np.empty(x), np.empty(x)
+    i_chg, i_dis = np.empty(x), np.empty(x)
+    at = battery_at(model, soc_grid[0])
+    for i in range(x):
+        at = battery_at(model, soc_grid[i])
+        u[i], r_chg[i], r_dis[i] = at.u_internal_v, at.r_charge_ohm, at.r_discharge_ohm
+        i_chg[i], i_dis[i] = at.max_charge_current_a, at.max_discharge_current_a
+    return BatteryBlocks(u, r_chg, r_dis, i_chg, i_dis, at.max_charge_power_w, at.max_discharge_power_w,
+                         at.resistance_doubling_current_a)
+
+
+@kernel
 def block_at(blocks, b):
     """The pack in voltage block ``b`` of the level methods."""
     return BatteryAt(blocks.u_internal_v[b], blocks.r_charge_ohm[b], blocks.r_discharge_ohm[b],

@@ -9,6 +9,7 @@ every mode come from :mod:`workbench.models.powertrain`.
 from __future__ import annotations
 
 import time
+from typing import NamedTuple
 
 import numpy as np
 
@@ -157,11 +158,12 @@ class GridSolver(Solver):
                           co2_g=co2, objective_g=float(co2.sum()),
                           counts={"state_control_evaluations": int(evaluated), "controls_per_step": C})
 
-    def solve_with_slots(self, problem: Problem, say) -> Trajectory:
-        """:meth:`solve` with starts and shifts priced (settings.transitions "physics"): the slot of
-        the step before as a state (kernels.grid_backward_slots, grid_forward_slots)."""
+    def backward_with_slots(self, problem: Problem, say) -> "SlotRecursion":
+        """The backward recursion of :meth:`solve_with_slots` (kernels.grid_backward_slots), with the
+        controls it was taken over and its boundary lines: one for all slots (the diagnostics') and
+        one for each slot (kernels.SlotBoundary, the recursion's)."""
         bat = problem.vehicle.battery
-        req, settings = problem.required, problem.settings
+        req = problem.required
         dt = req.step_s
         soc_grid = problem.soc_grid
         x = len(soc_grid)
@@ -179,23 +181,38 @@ class GridSolver(Solver):
         boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
         boundary.soc_lo[n] = end
         boundary.value_lo[n] = final_boundary_value(problem, end, soc_grid[0])
-        slots.boundary_value[n] = boundary.value_lo[n]
+        lines = kernels.SlotBoundary(np.full((n + 1, S), np.nan), np.full((n + 1, S), np.nan))  # one line per slot
+        lines.soc[n], lines.value[n] = end, boundary.value_lo[n]
         model = bat.model
         t0 = time.perf_counter()
         evaluated = 0
         for t_start, t_end in backward_chunks(problem, say):
-            evaluated += kernels.grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, t_start, t_end)
+            evaluated += kernels.grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, lines, t_start, t_end)
         say(f"backward recursion (the slot of the step before as a state: {S} slots): {evaluated:,} state x control "
             f"evaluations in {time.perf_counter() - t0:.2f} s")
+        return SlotRecursion(controls, column, mode, te, slots, values, boundary, lines, evaluated)
+
+    def solve_with_slots(self, problem: Problem, say) -> Trajectory:
+        """:meth:`solve` with starts and shifts priced (settings.transitions "physics"): the slot of
+        the step before as a state (kernels.grid_backward_slots, grid_forward_slots)."""
+        bat = problem.vehicle.battery
+        req, settings = problem.required, problem.settings
+        dt = req.step_s
+        soc_grid = problem.soc_grid
+        model = bat.model
+        target = final_target(problem)
+        controls, column, mode, te, slots, values, boundary, lines, evaluated = self.backward_with_slots(problem, say)
+        n, C = controls.cost_g.shape
+        S = slots.allowed.shape[1]
         s_start = float(settings.initial_soc)
         if not np.isfinite(kernels._grid_value(values[0, slots.initial], float(soc_grid[0]), float(settings.delta_soc),
-                                               s_start, boundary.soc_lo[0], slots.boundary_value[0, slots.initial])):
+                                               s_start, lines.soc[0, slots.initial], lines.value[0, slots.initial])):
             raise_dead_step(problem, dead_grid_steps(problem, controls))
             raise_unreachable_window(problem, s_start)
             diagnose_grid(problem, boundary, s_start, target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
-        done = kernels.grid_forward_slots(s_start, controls, slots, soc_grid, model, dt, values, boundary, choice, soc_path)
+        done = kernels.grid_forward_slots(s_start, controls, slots, soc_grid, model, dt, values, lines, choice, soc_path)
         if done < n:
             raise InfeasibleError(f"{problem.cycle.name}: the forward pass found no feasible control at step {done} "
                                   f"(t = {req.time_s[done]:g} s, SoC {soc_path[done]:.5f}): refine the SoC grid", step=done)
@@ -209,6 +226,20 @@ class GridSolver(Solver):
                           battery_current_a=bat.current_from_power_a(soc_from, p), battery_power_w=p, soc=soc_path,
                           co2_g=co2, objective_g=float(co2.sum()),
                           counts={"state_control_evaluations": int(evaluated), "controls_per_step": C, "slots": S})
+
+
+class SlotRecursion(NamedTuple):
+    """What the grid method's backward recursion with slots leaves (:meth:`GridSolver.backward_with_slots`)."""
+
+    controls: "kernels.GridControls"
+    column: np.ndarray           # (n, C) each control's column
+    mode: np.ndarray             # (n, C) each control's mode
+    motor_torque_nm: np.ndarray  # (n, C) each control's motor torque
+    slots: "kernels.Slots"
+    values: np.ndarray           # (n+1, S, X) the cost-to-go by the slot of the step before
+    boundary: "kernels.Boundary"  # one line for all slots, pulses aside (the diagnostics')
+    lines: "kernels.SlotBoundary"  # one line for each slot (the recursion's)
+    evaluated: int
 
 
 def control_slots(problem: Problem, controls, column, mode) -> "kernels.Slots":

@@ -17,7 +17,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from ..models.battery_model import (BatteryBlocks, battery_at, block_at, block_count, current_for_soc_change_a,
+from ..models.battery_model import (BatteryBlocks, battery_at, block_at, block_count, pack_at_levels, current_for_soc_change_a,
                                     current_from_power_a, current_within, level_steps_within, most_charge_current_a,
                                     most_discharge_current_a, most_discharge_within_limits_a, power_from_current_w,
                                     power_within, soc_after, soc_after_pulse, soc_change, soc_rate_per_s, within_limits)
@@ -363,6 +363,21 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
     return b_value + (s_next - b_soc) / (s_node - b_soc) * (v_next[j + 1] - b_value)
 
 
+@kernel(inline=True)
+def _grid_value_fast(v_next, s0, ds, s_next, b_soc, b_value):
+    """:func:`_grid_value`, inlined into the grid method's loops, with the common case first: inside
+    the grid, above the boundary, between two finite nodes (the same formula as
+    :func:`_interp_value`)."""
+    f = (s_next - s0) / ds
+    if f >= 0.0 and s_next >= b_soc - 1e-12:
+        j = int(f)
+        if j < v_next.shape[0] - 1:
+            lo, hi = v_next[j], v_next[j + 1]
+            if lo < INF and hi < INF:
+                return lo + (f - j) * (hi - lo)
+    return _grid_value(v_next, s0, ds, s_next, b_soc, b_value)
+
+
 @kernel
 def _grid_best(t, soc, controls, model, dt, v_next, axis, b_soc, b_value, slot=-1, control_slot=None):
     """The cheapest control of step t from ``soc`` against V_{t+1} (with the boundary point):
@@ -579,80 +594,185 @@ def grid_forward(soc_start, controls, soc_grid, model, dt, values, boundary, cho
     return n
 
 
+class SlotBoundary(NamedTuple):
+    """The grid method's boundary line for each slot (DPM's boundary-line method, one line per
+    slot of the step before): soc[t, p] is the lowest SoC from which the end condition can still be
+    met at step t coming from slot p, value[t, p] the cost-to-go there (NaN where the line is on the
+    window's lower edge, a grid node). One line for all slots (:class:`Boundary`) would let the
+    feasible region of each slot shrink by a cell wherever a start's or a shift's pulse (TR.5)
+    moves the SoC into the cell below a slot's lowest feasible node: on a long charge-depleting
+    trip that ends at the window's bottom (the Vail route, 150 levels) the region shrank by a node
+    every few dozen steps until no SoC was feasible. (n+1, S)."""
+
+    soc: np.ndarray
+    value: np.ndarray
+
+
 @kernel
-def _grid_slot_values(t, soc, controls, control_slot, model, dt, v_next, axis, b_soc, b_values, q, i):
-    """Q_t(s, i) of the grid method for every slot s at once: the cheapest control of each slot
-    from ``soc`` against V_{t+1} of its slot (v_next (S, X), b_values (S,) the boundary points).
-    Writes q[:, i]; returns the evaluations."""
+def _most_charge_in_slot(t, soc, controls, control_slot, slot, model, dt):
+    """:func:`_most_charge` among the controls of one slot: (dsoc, control); (-inf, -1) if none."""
     at = battery_at(model, soc)
-    nc = controls.cost_g.shape[1]
-    for sp in range(q.shape[0]):
-        q[sp, i] = INF
-    n_eval = 0
-    for c in range(nc):
-        if not controls.valid[t, c]:
+    best = -INF
+    best_c = -1
+    for c in range(controls.cost_g.shape[1]):
+        if not controls.valid[t, c] or control_slot[t, c] != slot:
             continue
         ib = current_from_power_a(at, controls.battery_power_w[t, c])
         if not current_within(at, ib):
             continue
-        n_eval += 1
-        sp = control_slot[t, c]
-        vv = _grid_value(v_next[sp], axis.first, axis.step, soc_after(model, soc, ib, dt), b_soc, b_values[sp])
-        if vv == INF:
-            continue
-        total = controls.cost_g[t, c] + vv
-        if total < q[sp, i]:
-            q[sp, i] = total
-    return n_eval
+        d = soc_change(model, ib, dt)
+        if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
+            best = d
+            best_c = c
+    return best, best_c
 
 
 @kernel
-def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, t_start, t_end):
+def _slot_q_boundary(t, controls, control_slot, slot, model, dt, v_next, target, target_value, axis, q_row):
+    """The boundary point of Q_t(slot, .) (the step taken in ``slot``; ``q_row`` its values on the
+    nodes): inside the cell below its lowest finite node, the SoC from which the slot's most
+    charging control still reaches ``target`` = the boundary of V_{t+1}(slot), by fixed-point
+    iteration as in :func:`_boundary_soc`, and the cost there. (soc, value); (inf, nan) where no
+    node is feasible; (the lowest feasible node, nan) where the line is on it (the window's edge,
+    or the cell below cannot be reached: the pack's limits change with SoC, so a control the node
+    allows may be refused lower down)."""
+    s0, ds = axis.first, axis.step
+    j = -1
+    for i in range(q_row.shape[0]):
+        if q_row[i] < INF:
+            j = i
+            break
+    if j < 0:
+        return INF, np.nan
+    s_j = s0 + j * ds
+    if j == 0 or target == INF:
+        return s_j, np.nan
+    d, c = _most_charge_in_slot(t, s_j, controls, control_slot, slot, model, dt)
+    if c < 0:
+        return s_j, np.nan
+    s_b = target - d
+    for _ in range(8):
+        if s_b >= s_j - 1e-12 or s_b <= s_j - ds + 1e-12:
+            return s_j, np.nan
+        d, c = _most_charge_in_slot(t, s_b, controls, control_slot, slot, model, dt)
+        if c < 0:
+            return s_j, np.nan
+        s_new = target - d
+        if abs(s_new - s_b) < 1e-13:
+            break
+        s_b = s_new
+    if s_b >= s_j - 1e-12 or s_b <= s_j - ds + 1e-12:
+        return s_j, np.nan
+    ib = current_from_power_a(battery_at(model, s_b), controls.battery_power_w[t, c])
+    land = soc_after(model, s_b, ib, dt)
+    value = controls.cost_g[t, c] + _grid_value(v_next, s0, ds, max(land, target), target, target_value)
+    if value == INF:
+        return s_j, np.nan
+    return s_b, value
+
+
+@kernel
+def _soc_before_pulse(model, soc_after_it, energy_j):
+    """The SoC from which a pulse of ``energy_j`` (TR.5: :func:`soc_after_pulse`) ends at
+    ``soc_after_it``, by fixed-point iteration (the pulse's SoC change varies with U_i slowly)."""
+    if energy_j == 0.0:
+        return soc_after_it
+    x = soc_after_it
+    for _ in range(6):
+        x_new = soc_after_it + (x - soc_after_pulse(battery_at(model, x), model, x, energy_j))
+        if abs(x_new - x) < 1e-14:
+            return x_new
+        x = x_new
+    return x
+
+
+@kernel
+def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, lines, t_start, t_end):
     """:func:`grid_backward` on (slot of the step before, SoC): V_t(p, i) = min_s Q_t(s, SoC_i
-    after the pulse of p -> s) (TR.5 at the node's U_i), Q of each slot from
-    :func:`_grid_slot_values`, interpolated off the nodes (with the boundary point for the slots
-    the boundary's deciding control is reached without a pulse: :func:`_slot_boundary_values`).
-    ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
+    after the pulse of p -> s) (TR.5 at the node's U_i), Q_t(s, i) the cheapest control of slot s
+    from node i against V_{t+1} of slot s, interpolated off the nodes, with a boundary line for each slot
+    (``lines``, :class:`SlotBoundary`: the lowest SoC of V_t(p, .) is the least over the slots s
+    of the SoC whose pulse p -> s ends on the boundary of Q_t(s, .), :func:`_slot_q_boundary`).
+    ``boundary`` (one line for all slots, pulses aside: a lower bound of every slot's) is kept for
+    the diagnostics. ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
     ns, x = values.shape[1], values.shape[2]
     axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
+    s0, s_top = soc_grid[0], soc_grid[x - 1]
     q = np.empty((ns, x))
+    qb_soc = np.empty(ns)
+    qb_val = np.empty(ns)
+    active = np.empty(ns, np.bool_)
+    nodes = pack_at_levels(model, soc_grid)  # the pack at every node, once
+    nc = controls.cost_g.shape[1]
+    c_cost, c_power, c_slot = np.empty(nc), np.empty(nc), np.empty(nc, np.int64)  # the step's valid controls
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_soc(t, controls, None, model, dt, boundary, axis.first, soc_grid[x - 1])
-        sb = _slot_boundary_values(t, controls, None, model, dt, values[t + 1], slots, boundary, axis)
-        q_boundary = np.nan if sb < 0 else slots.boundary_value[t, sb]
-        for i in range(x):
+        _boundary_soc(t, controls, None, model, dt, boundary, s0, s_top)
+        m = 0
+        for c in range(nc):
+            if controls.valid[t, c]:
+                c_cost[m], c_power[m], c_slot[m] = controls.cost_g[t, c], controls.battery_power_w[t, c], slots.fixed_slot[t, c]
+                m += 1
+        for i in range(x):  # Q_t(s, i): the cheapest control of each slot s against V_{t+1} of its slot
+            for sp in range(ns):
+                q[sp, i] = INF
             if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
-                for sp in range(ns):
-                    q[sp, i] = INF
                 continue
-            evaluated += _grid_slot_values(t, soc_grid[i], controls, slots.fixed_slot, model, dt, values[t + 1], axis,
-                                           boundary.soc_lo[t + 1], slots.boundary_value[t + 1], q, i)
+            at = block_at(nodes, i)
+            for k in range(m):
+                ib = current_from_power_a(at, c_power[k])
+                if not current_within(at, ib):
+                    continue
+                evaluated += 1
+                sp = c_slot[k]
+                vv = _grid_value_fast(values[t + 1, sp], s0, axis.step, soc_after(model, soc_grid[i], ib, dt),
+                                      lines.soc[t + 1, sp], lines.value[t + 1, sp])
+                if vv < INF and c_cost[k] + vv < q[sp, i]:
+                    q[sp, i] = c_cost[k] + vv
+        for sp in range(ns):
+            qb_soc[sp], qb_val[sp] = INF, np.nan
+            if slots.allowed[t, sp]:
+                qb_soc[sp], qb_val[sp] = _slot_q_boundary(t, controls, slots.fixed_slot, sp, model, dt, values[t + 1, sp],
+                                                          lines.soc[t + 1, sp], lines.value[t + 1, sp], axis, q[sp])
         for p in range(ns):
-            for i in range(x):
-                values[t, p, i] = INF
-            if (t > 0 and not slots.allowed[t - 1, p]) or (t == 0 and p != slots.initial):
+            lines.soc[t, p], lines.value[t, p] = INF, np.nan
+            active[p] = not ((t > 0 and not slots.allowed[t - 1, p]) or (t == 0 and p != slots.initial))
+            if not active[p]:
                 continue
-            for i in range(x):
+            for sp in range(ns):  # the lowest SoC from which some slot's boundary is reached after the pulse
+                if qb_soc[sp] == INF:
+                    continue
+                e = slots.pulse_j[t, p, sp]
+                xb = _soc_before_pulse(model, qb_soc[sp], e)
+                if xb > s_top + 1e-12 or xb >= lines.soc[t, p]:
+                    continue
+                if xb <= s0 + 1e-12:
+                    lines.soc[t, p], lines.value[t, p] = s0, np.nan
+                else:
+                    lines.soc[t, p] = xb
+                    lines.value[t, p] = _grid_value(q[sp], s0, axis.step, qb_soc[sp], qb_soc[sp], qb_val[sp])
+        for i in range(x):
+            at = block_at(nodes, i)
+            for p in range(ns):
                 best = INF
-                at = battery_at(model, soc_grid[i])
-                for sp in range(ns):
-                    if not slots.allowed[t, sp]:
-                        continue
-                    e = slots.pulse_j[t, p, sp]
-                    if e == 0.0:
-                        v = q[sp, i]
-                    else:
-                        v = _grid_value(q[sp], axis.first, axis.step, soc_after_pulse(at, model, soc_grid[i], e),
-                                        boundary.soc_lo[t], q_boundary if sp == sb else np.nan)
-                    if v < best:
-                        best = v
+                if active[p]:
+                    for sp in range(ns):
+                        if not slots.allowed[t, sp]:
+                            continue
+                        e = slots.pulse_j[t, p, sp]
+                        if e == 0.0:
+                            v = q[sp, i]
+                        else:
+                            v = _grid_value_fast(q[sp], s0, axis.step, soc_after_pulse(at, model, soc_grid[i], e),
+                                                 qb_soc[sp], qb_val[sp])
+                        if v < best:
+                            best = v
                 values[t, p, i] = best
     return evaluated
 
 
 @kernel
-def grid_forward_slots(soc_start, controls, slots, soc_grid, model, dt, values, boundary, choice, soc_path):
+def grid_forward_slots(soc_start, controls, slots, soc_grid, model, dt, values, lines, choice, soc_path):
     """:func:`grid_forward` with the previous slot: for every slot the step allows, the pulse of
     the change first (TR.5), then the slot's cheapest control against V_{t+1} of that slot.
     soc_path[t + 1] is the SoC after the pulse and the step."""
@@ -669,8 +789,8 @@ def grid_forward_slots(soc_start, controls, slots, soc_grid, model, dt, values, 
             if not slots.allowed[t, sp]:
                 continue
             s_e = soc_after_pulse(at_now, model, soc, slots.pulse_j[t, p, sp])
-            total, c, ne = _grid_best(t, s_e, controls, model, dt, values[t + 1, sp], axis, boundary.soc_lo[t + 1],
-                                      slots.boundary_value[t + 1, sp], sp, slots.fixed_slot)
+            total, c, ne = _grid_best(t, s_e, controls, model, dt, values[t + 1, sp], axis, lines.soc[t + 1, sp],
+                                      lines.value[t + 1, sp], sp, slots.fixed_slot)
             if c >= 0 and total < best:
                 best, best_c, b_from = total, c, s_e
         choice[t] = best_c
