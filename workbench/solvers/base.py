@@ -756,6 +756,11 @@ def check_table_memory(problem: Problem, nbytes: float, what: str):
         if s.transitions == "physics":  # the slot of the step before as a state: S times the tables
             slots = (f" (with starts and shifts priced the tables hold the {problem.transitions.n_slots} slots of the step "
                      f"before: transitions='free' needs 1/{problem.transitions.n_slots} of it)")
+        depleting = ""
+        if s.method != "grid" and (s.grid_co2_g_per_kwh is not None or s.fuel_price_eur_per_kg is not None):
+            depleting = ("; for a charge-depleting trip, method='grid' with soc_levels=100 and torque_points=21: its levels "
+                         "span the window, not the charge, so its cost does not grow with the pack (the 10.5 kWh plug-in "
+                         "over the Vail route: 8 s and 1.1 GB, benchmarks/bench_plugin.py)")
         raise InputError("settings", "resolution", f"{what} would take {nbytes / 2**30:.3g} GiB ({problem.required.n_steps} "
                          f"steps x {s.soc_levels + 1} SoC levels){slots}; use a larger level_current_a, a coarser step or a "
-                         f"narrower window (the limit is {limit / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it)")
+                         f"narrower window (the limit is {limit / 2**30:.3g} GiB; {MEMORY_LIMIT_ENV} lifts it){depleting}")

@@ -375,7 +375,12 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
         The problem and the result the estimate belongs to (the refined ones after a refinement),
         with ``resolution_study`` and ``error_estimate_g_per_km`` set.
     """
-    coarser, refused = coarse.result() if coarse is not None else coarse_solves(problem)
+    if coarse is not None and getattr(coarse, "control_grid_only", False):  # the coarser rows are this thread's
+        coarser, refused = coarse_solves(problem, control_grid=False)
+        control_rows = coarse.result()
+        coarser = coarser + (control_rows if refused is None else [])
+    else:
+        coarser, refused = coarse.result() if coarse is not None else coarse_solves(problem)
     control = [row for row in coarser if row.get("finer_controls")]  # at the result's levels (control_grid_rows)
     coarser = [row for row in coarser if not row.get("finer_controls")]
     rows = [_study_row(result), *coarser]
@@ -408,10 +413,11 @@ def estimate_error(problem: Problem, result: OptimizationResult, say=None, start
     return problem, result
 
 
-def coarse_solves(problem: Problem) -> tuple[list, str | None]:
+def coarse_solves(problem: Problem, control_grid: bool = True) -> tuple[list, str | None]:
     """The coarser rows of the resolution study (see :func:`estimate_error`): the problem's method
-    at half and at a quarter of its resolution. (rows, None), or (the rows so far, why not) where
-    a coarser resolution cannot be solved."""
+    at half and at a quarter of its resolution, and (``control_grid``) its finer control grid's
+    row (:func:`control_grid_rows`). (rows, None), or (the rows so far, why not) where a coarser
+    resolution cannot be solved."""
     cls = solver(problem.settings.method)
     settings = problem.settings
     km = problem.required.distance_m * KM_PER_M
@@ -425,7 +431,7 @@ def coarse_solves(problem: Problem) -> tuple[list, str | None]:
         rows.append({"soc_levels": settings.soc_levels,
                      "level_current_a": resolution.level_current_a(settings, problem.vehicle.battery),
                      **_objective_columns(problem, coarse), **_torque_points(settings)})
-    return rows + control_grid_rows(problem), None
+    return rows + (control_grid_rows(problem) if control_grid else []), None
 
 
 def control_grid_rows(problem: Problem) -> list:
@@ -454,7 +460,10 @@ def coarse_solves_beside(problem: Problem) -> Future | None:
     and the problem is not so large that the tables of both at once matter; None otherwise (they
     are then solved after it). The numbers are those of the solves one after the other; the
     thread draws no progress bars and is not waited for at exit (an interrupted run ends at
-    once). Returns a Future of (rows, note)."""
+    once). Returns a Future of (rows, note); for a method with a control grid of its own (the grid
+    method), a Future of its finer control grid's row alone (``future.control_grid_only``): that
+    solve takes twice the main one's work, the coarser ones a third of it, so they are solved
+    after the main solve in the caller's thread (Vail route, 150 levels x 21 points: 13.7 -> 10.7 s)."""
     from .. import progress
     from .jit import threads
 
@@ -462,11 +471,12 @@ def coarse_solves_beside(problem: Problem) -> Future | None:
         return None
     problem.windows.extreme_decisions  # computed once, here, not by both threads at a time
     future = Future()
+    future.control_grid_only = solver(problem.settings.method).finer_controls(problem.settings) is not None
 
     def run():
         try:
             with progress.silenced():
-                future.set_result(coarse_solves(problem))
+                future.set_result(control_grid_rows(problem) if future.control_grid_only else coarse_solves(problem))
         except BaseException as e:  # handed to the caller, which raises it as the solves in turn would
             future.set_exception(e)
 
