@@ -16,7 +16,6 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import CONTINUOUS_MODES, Mode
 from . import kernels
-from ..models.battery_model import battery_at, soc_after_pulse
 from ..models.transitions import count_transitions, slot_of
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_boundary_value, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
@@ -60,9 +59,11 @@ def grid_controls(problem: Problem):
         else:  # electric driving at the required torque, or the motor without current
             te[:, base] = lo if m == Mode.ELECTRIC else 0.0
         base += k
-    steps = np.broadcast_to(np.arange(n)[:, None], (n, C))
-    p_batt = np.where(valid, win.battery_power_w(steps, column, mode, te), 0.0)
-    co2 = np.where(valid, win.co2_rate_g_per_s(steps, column, mode, te), 0.0) * dt
+    rows, cols = np.nonzero(valid)  # the power train evaluated where a mode is allowed only (a third of the entries)
+    at = (rows, column[rows, cols], mode[rows, cols], te[rows, cols])
+    p_batt, co2 = np.zeros((n, C)), np.zeros((n, C))
+    p_batt[rows, cols] = win.battery_power_w(*at)
+    co2[rows, cols] = win.co2_rate_g_per_s(*at) * dt
     valid &= problem.vehicle.battery.power_within(p_batt)
     return kernels.GridControls(co2, p_batt, valid), column, mode, te
 
@@ -73,7 +74,7 @@ class GridSolver(Solver):
     work_rate_per_s = 6e6
     study_settings = ("torque_points",)  # its resolution study halves the torque points too
     compiled_kernels = ("grid_backward", "grid_forward", "grid_backward_slots", "grid_forward_slots", "_grid_value",
-                        "replay_soc")
+                        "socs_after_pulses", "replay_soc")
     colour = "#2ca02c"
     transitions = ("physics", "free")  # the slot of the step before as a state: solve_with_slots
     convergence_levels = (100, 200, 400)
@@ -221,7 +222,8 @@ class GridSolver(Solver):
         co2 = controls.cost_g[rows, choice]
         col, mo = column[rows, choice], mode[rows, choice]
         pulse = count_transitions(problem.transitions, col, mo).battery_j
-        soc_from = np.array([soc_after_pulse_at(bat, soc_path[t], pulse[t]) for t in range(n)])
+        soc_from = np.empty(n)
+        kernels.socs_after_pulses(model, soc_path, np.ascontiguousarray(pulse, dtype=float), soc_from)
         return Trajectory(column=col, mode=mo, motor_torque_nm=te[rows, choice],
                           battery_current_a=bat.current_from_power_a(soc_from, p), battery_power_w=p, soc=soc_path,
                           co2_g=co2, objective_g=float(co2.sum()),
@@ -253,9 +255,3 @@ def control_slots(problem: Problem, controls, column, mode) -> "kernels.Slots":
     allowed[rows, slot[rows, cols]] = True
     return kernels.Slots(np.ascontiguousarray(energies.battery_j), allowed, slot, np.full((n + 1, S), np.nan),
                          int(energies.initial_slot))
-
-
-def soc_after_pulse_at(battery, soc: float, energy_j: float) -> float:
-    """The SoC after a start's or shift's pulse from ``soc`` (TR.5: battery_model.soc_after_pulse)."""
-    model = battery.model
-    return float(soc_after_pulse(battery_at(model, float(soc)), model, float(soc), float(energy_j)))

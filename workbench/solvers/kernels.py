@@ -609,33 +609,35 @@ class SlotBoundary(NamedTuple):
 
 
 @kernel
-def _most_charge_in_slot(t, soc, controls, control_slot, slot, model, dt):
-    """:func:`_most_charge` among the controls of one slot: (dsoc, control); (-inf, -1) if none."""
+def _most_charge_in_slot(c_cost, c_power, c_slot, m, slot, soc, model, dt):
+    """:func:`_most_charge` among the step's valid controls (c_cost, c_power, c_slot: the first m,
+    gathered by :func:`grid_backward_slots`) of one slot: (dsoc, index k); (-inf, -1) if none."""
     at = battery_at(model, soc)
     best = -INF
-    best_c = -1
-    for c in range(controls.cost_g.shape[1]):
-        if not controls.valid[t, c] or control_slot[t, c] != slot:
+    best_k = -1
+    for k in range(m):
+        if c_slot[k] != slot:
             continue
-        ib = current_from_power_a(at, controls.battery_power_w[t, c])
+        ib = current_from_power_a(at, c_power[k])
         if not current_within(at, ib):
             continue
         d = soc_change(model, ib, dt)
-        if d > best + 1e-15 or (abs(d - best) <= 1e-15 and controls.cost_g[t, c] < controls.cost_g[t, best_c]):
+        if d > best + 1e-15 or (abs(d - best) <= 1e-15 and c_cost[k] < c_cost[best_k]):
             best = d
-            best_c = c
-    return best, best_c
+            best_k = k
+    return best, best_k
 
 
 @kernel
-def _slot_q_boundary(t, controls, control_slot, slot, model, dt, v_next, target, target_value, axis, q_row):
+def _slot_q_boundary(c_cost, c_power, c_slot, m, slot, model, dt, v_next, target, target_value, axis, q_row):
     """The boundary point of Q_t(slot, .) (the step taken in ``slot``; ``q_row`` its values on the
-    nodes): inside the cell below its lowest finite node, the SoC from which the slot's most
-    charging control still reaches ``target`` = the boundary of V_{t+1}(slot), by fixed-point
-    iteration as in :func:`_boundary_soc`, and the cost there. (soc, value); (inf, nan) where no
-    node is feasible; (the lowest feasible node, nan) where the line is on it (the window's edge,
-    or the cell below cannot be reached: the pack's limits change with SoC, so a control the node
-    allows may be refused lower down)."""
+    nodes; the step's valid controls the first m of c_cost, c_power, c_slot): inside the cell
+    below its lowest finite node, the SoC from which the slot's most charging control still
+    reaches ``target`` = the boundary of V_{t+1}(slot), by fixed-point iteration as in
+    :func:`_boundary_soc`, and the cost there. (soc, value); (inf, nan) where no node is feasible;
+    (the lowest feasible node, nan) where the line is on it (the window's edge, or the cell below
+    cannot be reached: the pack's limits change with SoC, so a control the node allows may be
+    refused lower down)."""
     s0, ds = axis.first, axis.step
     j = -1
     for i in range(q_row.shape[0]):
@@ -647,15 +649,15 @@ def _slot_q_boundary(t, controls, control_slot, slot, model, dt, v_next, target,
     s_j = s0 + j * ds
     if j == 0 or target == INF:
         return s_j, np.nan
-    d, c = _most_charge_in_slot(t, s_j, controls, control_slot, slot, model, dt)
-    if c < 0:
+    d, k = _most_charge_in_slot(c_cost, c_power, c_slot, m, slot, s_j, model, dt)
+    if k < 0:
         return s_j, np.nan
     s_b = target - d
     for _ in range(8):
         if s_b >= s_j - 1e-12 or s_b <= s_j - ds + 1e-12:
             return s_j, np.nan
-        d, c = _most_charge_in_slot(t, s_b, controls, control_slot, slot, model, dt)
-        if c < 0:
+        d, k = _most_charge_in_slot(c_cost, c_power, c_slot, m, slot, s_b, model, dt)
+        if k < 0:
             return s_j, np.nan
         s_new = target - d
         if abs(s_new - s_b) < 1e-13:
@@ -663,9 +665,9 @@ def _slot_q_boundary(t, controls, control_slot, slot, model, dt, v_next, target,
         s_b = s_new
     if s_b >= s_j - 1e-12 or s_b <= s_j - ds + 1e-12:
         return s_j, np.nan
-    ib = current_from_power_a(battery_at(model, s_b), controls.battery_power_w[t, c])
+    ib = current_from_power_a(battery_at(model, s_b), c_power[k])
     land = soc_after(model, s_b, ib, dt)
-    value = controls.cost_g[t, c] + _grid_value(v_next, s0, ds, max(land, target), target, target_value)
+    value = c_cost[k] + _grid_value(v_next, s0, ds, max(land, target), target, target_value)
     if value == INF:
         return s_j, np.nan
     return s_b, value
@@ -713,6 +715,7 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
             if controls.valid[t, c]:
                 c_cost[m], c_power[m], c_slot[m] = controls.cost_g[t, c], controls.battery_power_w[t, c], slots.fixed_slot[t, c]
                 m += 1
+        v_next, b_soc, b_value = values[t + 1], lines.soc[t + 1], lines.value[t + 1]
         for i in range(x):  # Q_t(s, i): the cheapest control of each slot s against V_{t+1} of its slot
             for sp in range(ns):
                 q[sp, i] = INF
@@ -725,14 +728,19 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
                     continue
                 evaluated += 1
                 sp = c_slot[k]
-                vv = _grid_value_fast(values[t + 1, sp], s0, axis.step, soc_after(model, soc_grid[i], ib, dt),
-                                      lines.soc[t + 1, sp], lines.value[t + 1, sp])
+                s_next = soc_after(model, soc_grid[i], ib, dt)
+                f = (s_next - s0) / axis.step  # the common case inline (:func:`_grid_value_fast`): between finite nodes
+                j = int(f)
+                if f >= 0.0 and j < x - 1 and s_next >= b_soc[sp] - 1e-12 and v_next[sp, j] < INF and v_next[sp, j + 1] < INF:
+                    vv = v_next[sp, j] + (f - j) * (v_next[sp, j + 1] - v_next[sp, j])
+                else:
+                    vv = _grid_value(v_next[sp], s0, axis.step, s_next, b_soc[sp], b_value[sp])
                 if vv < INF and c_cost[k] + vv < q[sp, i]:
                     q[sp, i] = c_cost[k] + vv
         for sp in range(ns):
             qb_soc[sp], qb_val[sp] = INF, np.nan
             if slots.allowed[t, sp]:
-                qb_soc[sp], qb_val[sp] = _slot_q_boundary(t, controls, slots.fixed_slot, sp, model, dt, values[t + 1, sp],
+                qb_soc[sp], qb_val[sp] = _slot_q_boundary(c_cost, c_power, c_slot, m, sp, model, dt, values[t + 1, sp],
                                                           lines.soc[t + 1, sp], lines.value[t + 1, sp], axis, q[sp])
         for p in range(ns):
             lines.soc[t, p], lines.value[t, p] = INF, np.nan
@@ -769,6 +777,14 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
                             best = v
                 values[t, p, i] = best
     return evaluated
+
+
+@kernel
+def socs_after_pulses(model, soc, energy_j, out):
+    """out[t]: the SoC after the pulse energy_j[t] from soc[t] (TR.5, :func:`soc_after_pulse` at the
+    pack there): where each step of a path with starts and shifts begins."""
+    for t in range(out.shape[0]):
+        out[t] = soc_after_pulse(battery_at(model, soc[t]), model, soc[t], energy_j[t])
 
 
 @kernel
