@@ -41,6 +41,15 @@ def test_each_slots_line_keeps_the_feasible_region_of_a_free_end(pack):
     ds = float(problem.settings.delta_soc)
     lowest = np.nanmin(np.where(np.isfinite(rec.lines.soc), rec.lines.soc, np.nan), axis=1)
     assert np.all(lowest <= rec.boundary.soc_lo + ds + 1e-12), np.max(lowest - rec.boundary.soc_lo)
+    # and every slot's line (every slot the step before allows) stays within a cell and the SoC of
+    # its largest pulse of that line: from any slot the engine can start or the gear change
+    bat = pack.battery
+    n1 = rec.values.shape[0] - 1
+    drop = np.max(rec.slots.pulse_j, axis=2) / (bat.lowest_internal_voltage_v * bat.model.capacity_as)  # (n, S)
+    active = np.zeros((n1, rec.values.shape[1]), bool)
+    active[1:] = rec.slots.allowed[:-1]
+    line, bound = rec.lines.soc[:-1], rec.boundary.soc_lo[:-1, None] + ds + np.maximum(drop, 0.0) + 1e-9
+    assert np.all(line[active] <= np.broadcast_to(bound, line.shape)[active]), np.max((line - bound)[active])
     # the nodes agree with the lines: below a slot's line inf, at its first node above it finite
     n, S, x = rec.values.shape
     grid = problem.soc_grid
@@ -91,3 +100,30 @@ def test_the_grids_cost_does_not_grow_with_the_pack():
         counts[strings] = (r.settings.soc_levels, r.counts["state_control_evaluations"])
     assert counts[1][0] == counts[6][0] == 40
     assert counts[1][1] < counts[6][1] < 1.35 * counts[1][1]
+
+
+def test_the_error_estimate_is_the_same_beside_the_solve_and_after_it(pack, monkeypatch):
+    """With two cores the grid method's finer control grid is solved beside the main solve and the
+    coarser rows after it (optimize.coarse_solves_beside); with one, all after it: the same rows,
+    in the same order, and the same bar."""
+    from workbench.solvers import jit
+
+    import importlib
+
+    opt = importlib.import_module("workbench.solvers.optimize")  # the module (the package exports its function)
+
+    kw = dict(DEPLETING, method="grid", soc_levels=40, torque_points=6)
+    futures = []
+    beside_of = opt.coarse_solves_beside
+    monkeypatch.setattr(opt, "coarse_solves_beside", lambda problem: futures.append(beside_of(problem)) or futures[-1])
+    monkeypatch.setattr(jit, "threads", lambda: 2)
+    beside = optimize(pack, "WLTC_3b", **kw)
+    monkeypatch.setattr(jit, "threads", lambda: 1)
+    in_turn = optimize(pack, "WLTC_3b", **kw)
+    assert futures[0] is not None and futures[0].control_grid_only and futures[1] is None  # beside, then in turn
+    rows = lambda r: [(row.get("soc_levels"), row.get("torque_points"), row["co2_g_per_km"])  # noqa: E731
+                      for row in r.resolution_study]
+    assert rows(beside) == rows(in_turn) and len(rows(beside)) == 3
+    assert beside.error_estimate_g_per_km == in_turn.error_estimate_g_per_km > 0
+    assert beside.counts.get("error_estimate_note") == in_turn.counts.get("error_estimate_note")
+    assert beside.counts["finer_control_grid"] == in_turn.counts["finer_control_grid"]

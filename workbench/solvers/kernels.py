@@ -665,6 +665,9 @@ def _slot_q_boundary(c_cost, c_power, c_slot, m, slot, model, dt, v_next, target
         s_b = s_new
     if s_b >= s_j - 1e-12 or s_b <= s_j - ds + 1e-12:
         return s_j, np.nan
+    d, k = _most_charge_in_slot(c_cost, c_power, c_slot, m, slot, s_b, model, dt)  # the control at the point itself
+    if k < 0:
+        return s_j, np.nan
     ib = current_from_power_a(battery_at(model, s_b), c_power[k])
     land = soc_after(model, s_b, ib, dt)
     value = c_cost[k] + _grid_value(v_next, s0, ds, max(land, target), target, target_value)
@@ -695,8 +698,9 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
     from node i against V_{t+1} of slot s, interpolated off the nodes, with a boundary line for each slot
     (``lines``, :class:`SlotBoundary`: the lowest SoC of V_t(p, .) is the least over the slots s
     of the SoC whose pulse p -> s ends on the boundary of Q_t(s, .), :func:`_slot_q_boundary`).
-    ``boundary`` (one line for all slots, pulses aside: a lower bound of every slot's) is kept for
-    the diagnostics. ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
+    ``boundary`` (one line for all slots, pulses aside) is kept for the diagnostics only: it is
+    not a lower bound of the slots' lines where a pulse charges the pack (an upshift's, TR.4), so
+    no node is skipped by it. ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
     ns, x = values.shape[1], values.shape[2]
     axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
     s0, s_top = soc_grid[0], soc_grid[x - 1]
@@ -719,8 +723,6 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
         for i in range(x):  # Q_t(s, i): the cheapest control of each slot s against V_{t+1} of its slot
             for sp in range(ns):
                 q[sp, i] = INF
-            if soc_grid[i] < boundary.soc_lo[t] - 1e-12:
-                continue
             at = block_at(nodes, i)
             for k in range(m):
                 ib = current_from_power_a(at, c_power[k])
