@@ -127,3 +127,17 @@ def test_the_error_estimate_is_the_same_beside_the_solve_and_after_it(pack, monk
     assert beside.error_estimate_g_per_km == in_turn.error_estimate_g_per_km > 0
     assert beside.counts.get("error_estimate_note") == in_turn.counts.get("error_estimate_note")
     assert beside.counts["finer_control_grid"] == in_turn.counts["finer_control_grid"]
+
+
+def test_the_cli_names_the_grids_torque_points_not_a_level_current(tmp_path, capsys):
+    """A grid level is not a control step (its controls are the torque points): the headline says
+    the points, where a level method's says its current of one level per step."""
+    from workbench.cli import main
+
+    code = main(["optimize", "--vehicle", str(MAPS_DIR / "plugin_wagon_cng.toml"), "--cycle", "WLTC_3b", "--soc-min", "0.2",
+                 "--soc-max", "0.95", "--soc-initial", "0.9", "--final-soc", "free", "--grid-co2", "400", "--method", "grid",
+                 "--levels", "40", "--torque-points", "6", "--no-paper-grid", "--quiet"])
+    out = capsys.readouterr().out
+    assert code == 0, out
+    assert "40 SoC levels in [0.2, 0.95], 6 torque points, the cost-to-go interpolated" in out, out
+    assert "A per level" not in out.split("Optimal operation")[1].splitlines()[0]

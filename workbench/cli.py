@@ -295,7 +295,8 @@ def cmd_optimize(a) -> int:
                      ", forward-difference kinematics" if settings.kinematics == "forward" else ""])
     print(f"\nOptimal operation: {s['vehicle']} on {s['cycle']}  (method {s['method']}, {s['step_s']:g} s, "
           f"{s['soc_levels']} SoC levels in [{settings.soc_min}, {settings.soc_max}], "
-          f"{s['level_current_a']:.2f} A per level{extra})")
+          + (f"{settings.torque_points} torque points, the cost-to-go interpolated" if s["method"] == "grid"
+             else f"{s['level_current_a']:.2f} A per level") + f"{extra})")
     from .solvers.result import with_error_bar
 
     est = s["co2_g_per_km_error_estimate"]
