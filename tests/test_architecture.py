@@ -20,7 +20,7 @@ PACKAGE = Path(workbench.__file__).resolve().parent
 ROOT = PACKAGE.parent
 # models <- solvers <- control <- studies (and the contract suites) <- viz / report <- cli
 LAYERS = {"errors": 0, "units": 0, "shipped": 0, "progress": 0, "files": 0, "models": 1, "solvers": 2, "control": 3, "studies": 4,
-          "contracts": 4, "viz": 5, "report": 5, "cli": 6}
+          "contracts": 4, "learn": 4, "viz": 5, "report": 5, "cli": 6}
 SCREEN = {"plotly", "ipywidgets", "papermill", "IPython", "nbformat", "nbconvert", "yaml", "latex2mathml", "jupyterlab"}
 
 
