@@ -5,6 +5,8 @@
 on or off and a torque split, the reward minus the step's CO2 with the SoC priced, and the DP
 optimum's return on the same episode is the reference. ``gymnasium`` is an extra
 (``pip install 'hev-workbench[learn]'``): the core never imports it.
+:class:`~workbench.learn.synthetic.MarkovCycles` draws synthetic training cycles from a Markov
+chain fitted to real ones (numpy only).
 """
 
 from __future__ import annotations
