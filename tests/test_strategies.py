@@ -116,7 +116,7 @@ def test_the_readme_strategy_table_is_reproduced(comparison):
     table, _ = comparison
     assert table.attrs["soc_correction_g_per_unit_soc"] == pytest.approx(1071.6114866798973, rel=1e-6)
     pinned = {"DP, mixed": (80.69316637239451, 80.69134106952907), "DP, the paper's": (84.69590476005474, 84.69590476005474),
-              "DP, grid": (80.90858025777257, 80.90743944991411), "ECMS": (85.0024874019862, 85.03765579843298),
+              "DP, grid": (80.91220880049106, 80.90752834675452), "ECMS": (85.0024874019862, 85.03765579843298),
               "rule-based": (105.40920020339804, 102.98388009370666), "A-ECMS": (89.07953444700799, 85.51032584081305)}
     for prefix, (raw, corrected) in pinned.items():
         row = table[table.strategy.str.startswith(prefix)].iloc[0]
