@@ -15,7 +15,7 @@ import pytest
 from workbench.models.design import variant
 from workbench.models.vehicle import Vehicle
 from workbench.shipped import MAPS_DIR
-from workbench.solvers.grid import GridSolver
+from workbench.solvers.grid import GridSolver, shared_boundary_line
 from workbench.solvers.optimize import optimize, prepare
 
 DEPLETING = dict(soc_min=0.2, soc_initial=0.9, soc_max=0.95, final_soc="free", grid_co2_g_per_kwh=400.0,
@@ -38,9 +38,10 @@ def test_each_slots_line_keeps_the_feasible_region_of_a_free_end(pack):
     settings = {k: v for k, v in DEPLETING.items() if k != "with_reference"}
     problem = prepare(pack, "WLTC_3b", None, method="grid", soc_levels=37, torque_points=4, **settings)
     rec = GridSolver().backward_with_slots(problem, lambda line: None)
+    shared = shared_boundary_line(problem, rec.controls)
     ds = float(problem.settings.delta_soc)
     lowest = np.nanmin(np.where(np.isfinite(rec.lines.soc), rec.lines.soc, np.nan), axis=1)
-    assert np.all(lowest <= rec.boundary.soc_lo + ds + 1e-12), np.max(lowest - rec.boundary.soc_lo)
+    assert np.all(lowest <= shared.soc_lo + ds + 1e-12), np.max(lowest - shared.soc_lo)
     # and every slot's line (every slot the step before allows) stays within a cell and the SoC of
     # its largest pulse of that line: from any slot the engine can start or the gear change
     bat = pack.battery
@@ -48,7 +49,7 @@ def test_each_slots_line_keeps_the_feasible_region_of_a_free_end(pack):
     drop = np.max(rec.slots.pulse_j, axis=2) / (bat.lowest_internal_voltage_v * bat.model.capacity_as)  # (n, S)
     active = np.zeros((n1, rec.values.shape[1]), bool)
     active[1:] = rec.slots.allowed[:-1]
-    line, bound = rec.lines.soc[:-1], rec.boundary.soc_lo[:-1, None] + ds + np.maximum(drop, 0.0) + 1e-9
+    line, bound = rec.lines.soc[:-1], shared.soc_lo[:-1, None] + ds + np.maximum(drop, 0.0) + 1e-9
     assert np.all(line[active] <= np.broadcast_to(bound, line.shape)[active]), np.max((line - bound)[active])
     # the nodes agree with the lines: below a slot's line inf, at its first node above it finite
     n, S, x = rec.values.shape

@@ -86,7 +86,6 @@ def test_refused_requests_are_counted_and_no_limit_breaks(env):
     assert np.isfinite(total)
     sim = env.simulator(0)
     assert sim.settings.soc_min - 1e-5 <= infos[-1]["soc_final"] <= sim.settings.soc_max + 1e-5
-    # a step whose request is refused takes the cheapest feasible command: never worse than that
     assert all(np.isfinite(i["co2_g"]) and i["co2_g"] >= 0 for i in infos)
 
 
@@ -105,6 +104,10 @@ def test_episodes_are_seeded(short):
 def test_bad_input_is_refused_by_name(short, env):
     with pytest.raises(InputError, match="cycles"):
         HybridEnv(cycles=[])
+    from workbench.solvers.settings import Settings
+
+    with pytest.raises(InputError, match="charge-depleting"):
+        HybridEnv(cycles=[short], settings=Settings(final_soc="free", grid_co2_g_per_kwh=400.0))
     for price in (-1.0, float("nan"), float("inf"), "2400", True):
         with pytest.raises(InputError, match="price_g_per_soc"):
             HybridEnv(cycles=[short], price_g_per_soc=price)
@@ -121,3 +124,28 @@ def test_the_core_does_not_import_gymnasium():
     code = "import sys, workbench, workbench.learn; print('gymnasium' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "False"
+
+
+def test_the_split_places_the_motor_torque_across_the_modes_window(env):
+    """-1 the window's lower end (the most charging), +1 its upper (the most assisting), 0 the
+    torque nearest 0, for the hybrid mode and for recuperation; the engine flag picks the mode."""
+    from workbench.models.powertrain import Mode
+
+    sim = env.simulator(0)
+    win = sim.windows
+    seen = set()
+    for t in range(sim.req.n_steps):
+        for c in range(win.n_gears):
+            for mode, on in ((Mode.HYBRID, 1), (Mode.RECUPERATION, 0)):
+                if mode in seen or not win.allowed[t, c, mode] or (mode == Mode.RECUPERATION and win.allowed[t, c, Mode.ELECTRIC]):
+                    continue
+                lo, hi = float(win.motor_lo_nm[t, c, mode]), float(win.motor_hi_nm[t, c, mode])
+                if not hi - lo > 1.0:
+                    continue
+                got = {u: env._command(sim, t, {"gear": c + 1, "engine_on": on, "split": np.array([u], np.float32)})
+                       for u in (-1.0, 0.0, 1.0)}
+                assert all(cmd.mode == mode for cmd in got.values())
+                assert got[-1.0].motor_torque_nm == pytest.approx(lo) and got[1.0].motor_torque_nm == pytest.approx(hi)
+                assert got[0.0].motor_torque_nm == pytest.approx(min(max(0.0, lo), hi))
+                seen.add(mode)
+    assert seen == {Mode.HYBRID, Mode.RECUPERATION}

@@ -62,3 +62,7 @@ def test_bad_input_is_refused(chain):
             chain.sample(bad, seed=1)
     with pytest.raises(InputError, match="seed"):
         chain.sample(600, seed=1.5)
+    for bad in (0, -0.5, 2.0, float("nan")):
+        with pytest.raises(InputError, match="step_s"):
+            chain.sample(600, seed=1, step_s=bad)
+    assert chain.sample(60, seed=1, step_s=0.5).time_s[1] == 0.5

@@ -610,7 +610,10 @@ class Simulator:
         """
         column = np.where(result.gear > 0, result.gear - 1, self.req.n_gears)
         pulse_j = count_transitions(self.transitions, column, np.asarray(result.mode, np.int64)).battery_j
-        return np.array([self.soc_after_transition(s, e) for s, e in zip(result.soc[:-1], pulse_j)])
+        soc = np.ascontiguousarray(result.soc[:-1], dtype=float)
+        out = np.empty(soc.shape[0])
+        bm.socs_after_pulses(self.vehicle.battery.model, soc, np.ascontiguousarray(pulse_j, dtype=float), out)
+        return out
 
     def slot(self, t: int, cmd: Command) -> int:
         """The slot of a command (2 column + 1 where the engine runs; :mod:`workbench.models.transitions`).

@@ -78,7 +78,8 @@ class HybridEnv(gym.Env):
     Raises
     ------
     InputError
-        No cycle, a cycle or vehicle that cannot be loaded, a price that is not a positive number.
+        No cycle, a cycle or vehicle that cannot be loaded, a price that is not a positive number,
+        settings with the grid's electricity or prices counted (not in the reward yet).
     """
 
     metadata = {"render_modes": []}
@@ -94,6 +95,9 @@ class HybridEnv(gym.Env):
             raise InputError("HybridEnv", "cycles", "no cycle: an episode is one drive cycle")
         self.cycles = [load_cycle(c) for c in cycles]
         self.settings = settings or Settings()
+        if self.settings.grid_co2_g_per_kwh is not None or self.settings.fuel_price_eur_per_kg is not None:
+            raise InputError("HybridEnv", "settings", "a charge-depleting objective (grid_co2_g_per_kwh or the prices) is "
+                             "not in the reward yet: it prices charge at the charge-sustaining DP's marginal cost")
         if price_g_per_soc is not None and (isinstance(price_g_per_soc, bool) or not isinstance(price_g_per_soc, (int, float))
                                             or not (0 < price_g_per_soc < float("inf"))):
             raise InputError("HybridEnv", "price_g_per_soc", f"{price_g_per_soc!r} is not a positive finite price [g per "
@@ -237,8 +241,8 @@ class HybridEnv(gym.Env):
         if CONTINUOUS_MODES[m]:  # split 0: the torque of the window nearest 0 (the motor idle where it may be)
             z = min(max(0.0, lo), hi)
             te = z + u * (z - lo) if u < 0 else z + u * (hi - z)
-        else:
-            te = lo if m == Mode.ELECTRIC else 0.0
+        else:  # the mode's one torque (electric driving: the required; the motor without current: 0)
+            te = float(win.sampled_torques(lo, hi, m, 1)[0])
         return Command(gear=g, motor_torque_nm=te, engine_on=bool(ENGINE_FUELLED[m]), mode=Mode(m))
 
     def _judge(self, sim: Simulator, t: int, cmd: Command) -> dict | None:
@@ -253,23 +257,20 @@ class HybridEnv(gym.Env):
         return e if s.soc_min - SOC_TOL <= e["soc_next"] <= s.soc_max + SOC_TOL else None
 
     def _fallback(self, sim: Simulator, t: int, price: float):
-        """The cheapest feasible command of step t at the price of charge (every allowed column and
-        mode, FALLBACK_POINTS torques across a continuous window): what the step does when the
-        policy's request is refused."""
+        """The cheapest feasible command of step t at the price of charge among the step's
+        candidates (``PowertrainWindows.candidates``: every allowed column and mode,
+        FALLBACK_POINTS torques across a continuous window): what the step does when the policy's
+        request is refused."""
         win, soc = sim.windows, self._episode["soc"]
         best = None
-        for c in range(win.n_gears + 1):
-            gear = 0 if c == win.neutral else c + 1
-            for m in np.nonzero(win.allowed[t, c])[0]:
-                lo, hi = float(win.motor_lo_nm[t, c, m]), float(win.motor_hi_nm[t, c, m])
-                torques = np.linspace(lo, hi, FALLBACK_POINTS) if CONTINUOUS_MODES[m] else [lo if m == Mode.ELECTRIC else 0.0]
-                for te in torques:
-                    cmd = Command(gear=gear, motor_torque_nm=float(te), engine_on=bool(ENGINE_FUELLED[m]), mode=Mode(int(m)))
-                    e = self._judge(sim, t, cmd)
-                    if e is not None:
-                        cost = e["co2_g"] + price * (soc - e["soc_next"])
-                        if best is None or cost < best[0]:
-                            best = (cost, cmd, e)
+        for c, m, te in zip(*win.candidates(t, FALLBACK_POINTS)):
+            gear = 0 if c == win.neutral else int(c) + 1
+            cmd = Command(gear=gear, motor_torque_nm=float(te), engine_on=bool(ENGINE_FUELLED[m]), mode=Mode(int(m)))
+            e = self._judge(sim, t, cmd)
+            if e is not None:
+                cost = e["co2_g"] + price * (soc - e["soc_next"])
+                if best is None or cost < best[0]:
+                    best = (cost, cmd, e)
         if best is None:
             raise InfeasibleError(f"{sim.cycle.name}: {sim.where(t)}: no command of the power train can take this step "
                                   f"from SoC {soc:.4f}", step=t)

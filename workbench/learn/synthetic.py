@@ -119,6 +119,8 @@ class MarkovCycles:
             raise InputError("MarkovCycles", "duration_s", f"{duration_s!r} is not a duration in (0, 1e6) s")
         if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)):
             raise InputError("MarkovCycles", "seed", f"{seed!r} is not a whole number")
+        if isinstance(step_s, bool) or not isinstance(step_s, (int, float)) or not (0 < step_s <= 1.0):
+            raise InputError("MarkovCycles", "step_s", f"{step_s!r} is not a sample time in (0, 1] s (the chain runs at 1 s)")
         rng = np.random.default_rng(int(seed))
         v, ab = [0.0], int(self._a_bin(0.0))
         for _ in range(int(round(duration_s))):

@@ -502,6 +502,14 @@ def currents_from_powers_a(model, soc, power_w, out):
 
 
 @kernel
+def socs_after_pulses(model, soc, energy_j, out):
+    """:func:`soc_after_pulse` at ``battery_at(model, soc[k])`` for every k (TR.5): the SoC each
+    step of a path with starts and shifts draws its current from (``soc`` may be one longer)."""
+    for k in range(out.shape[0]):
+        out[k] = soc_after_pulse(battery_at(model, soc[k]), model, soc[k], energy_j[k])
+
+
+@kernel
 def powers_from_currents_w(model, soc, current_a, out):
     """:func:`power_from_current_w` at ``battery_at(model, soc[k])`` for every k."""
     for k in range(out.shape[0]):

@@ -388,17 +388,19 @@ class PowertrainWindows:
         cols, modes, torques = [], [], []
         for c in range(self.n_gears + 1):
             for m in np.nonzero(self.allowed[step, c])[0]:
-                x = self._sampled_torques(self.motor_lo_nm[step, c, m], self.motor_hi_nm[step, c, m], m, points)
+                x = self.sampled_torques(self.motor_lo_nm[step, c, m], self.motor_hi_nm[step, c, m], m, points)
                 cols.extend([c] * x.shape[-1])
                 modes.extend([m] * x.shape[-1])
                 torques.extend(x)
         return np.array(cols, np.int64), np.array(modes, np.int64), np.array(torques, float)
 
     @staticmethod
-    def _sampled_torques(lo, hi, mode: int, points: int) -> np.ndarray:
+    def sampled_torques(lo, hi, mode: int, points: int) -> np.ndarray:
         """The motor torques a candidate set tries in a window [lo, hi] (arrays of rows, or
         scalars): 0 without current, the lower end where the torque is fixed (electric driving, a
-        window of one point), else ``points`` points from lo to hi."""
+        window of one point), else ``points`` points from lo to hi. The one rule of a mode's
+        torque where it is fixed: the candidates, the grid method's controls and the learning
+        environment's actions take it from here."""
         lo, hi = np.asarray(lo, float), np.asarray(hi, float)
         if not MOTOR_ENERGISED[mode]:
             return np.zeros(lo.shape + (1,))
@@ -439,7 +441,7 @@ class PowertrainWindows:
                 wide = np.zeros(rows.size, bool) if one else hi > lo  # rows sampled at `points` torques
                 for sel in (~wide, wide):
                     if sel.any():
-                        x = self._sampled_torques(lo[sel], hi[sel], m, points if sel is wide else 1)
+                        x = self.sampled_torques(lo[sel], hi[sel], m, points if sel is wide else 1)
                         k = x.shape[1]
                         parts.append((np.repeat(rows[sel], k), c, int(m), x.ravel()))
         step = np.concatenate([p[0] for p in parts])

@@ -16,6 +16,7 @@ import numpy as np
 from ..errors import InfeasibleError
 from ..models.powertrain import CONTINUOUS_MODES, Mode
 from . import kernels
+from ..models.battery_model import socs_after_pulses
 from ..models.transitions import count_transitions, slot_of
 from .base import Problem, Solver, Trajectory, backward_chunks, check_table_memory, check_work, final_boundary_value, final_target, final_values
 from .diagnostics import dead_grid_steps, diagnose_grid, raise_dead_step, raise_unreachable_window
@@ -57,7 +58,7 @@ def grid_controls(problem: Problem):
         if k > 1:
             te[:, cols] = lo[:, None] + frac[None, :] * (hi - lo)[:, None]
         else:  # electric driving at the required torque, or the motor without current
-            te[:, base] = lo if m == Mode.ELECTRIC else 0.0
+            te[:, base] = win.sampled_torques(lo, hi, m, 1)[:, 0]
         base += k
     rows, cols = np.nonzero(valid)  # the power train evaluated where a mode is allowed only (a third of the entries)
     at = (rows, column[rows, cols], mode[rows, cols], te[rows, cols])
@@ -74,7 +75,7 @@ class GridSolver(Solver):
     work_rate_per_s = 6e6
     study_settings = ("torque_points",)  # its resolution study halves the torque points too
     compiled_kernels = ("grid_backward", "grid_forward", "grid_backward_slots", "grid_forward_slots", "_grid_value",
-                        "socs_after_pulses", "replay_soc")
+                        "replay_soc")
     colour = "#2ca02c"
     transitions = ("physics", "free")  # the slot of the step before as a state: solve_with_slots
     convergence_levels = (100, 200, 400)
@@ -161,8 +162,7 @@ class GridSolver(Solver):
 
     def backward_with_slots(self, problem: Problem, say) -> "SlotRecursion":
         """The backward recursion of :meth:`solve_with_slots` (kernels.grid_backward_slots), with the
-        controls it was taken over and its boundary lines: one for all slots (the diagnostics') and
-        one for each slot (kernels.SlotBoundary, the recursion's)."""
+        controls it was taken over and its boundary line for each slot (kernels.SlotBoundary)."""
         bat = problem.vehicle.battery
         req = problem.required
         dt = req.step_s
@@ -179,19 +179,16 @@ class GridSolver(Solver):
         target = final_target(problem)
         end = soc_grid[0] if target is None else max(target, soc_grid[0])
         values[n] = final_values(problem, soc_grid)[None, :]
-        boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
-        boundary.soc_lo[n] = end
-        boundary.value_lo[n] = final_boundary_value(problem, end, soc_grid[0])
         lines = kernels.SlotBoundary(np.full((n + 1, S), np.nan), np.full((n + 1, S), np.nan))  # one line per slot
-        lines.soc[n], lines.value[n] = end, boundary.value_lo[n]
+        lines.soc[n], lines.value[n] = end, final_boundary_value(problem, end, soc_grid[0])
         model = bat.model
         t0 = time.perf_counter()
         evaluated = 0
         for t_start, t_end in backward_chunks(problem, say):
-            evaluated += kernels.grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, lines, t_start, t_end)
+            evaluated += kernels.grid_backward_slots(controls, slots, soc_grid, model, dt, values, lines, t_start, t_end)
         say(f"backward recursion (the slot of the step before as a state: {S} slots): {evaluated:,} state x control "
             f"evaluations in {time.perf_counter() - t0:.2f} s")
-        return SlotRecursion(controls, column, mode, te, slots, values, boundary, lines, evaluated)
+        return SlotRecursion(controls, column, mode, te, slots, values, lines, evaluated)
 
     def solve_with_slots(self, problem: Problem, say) -> Trajectory:
         """:meth:`solve` with starts and shifts priced (settings.transitions "physics"): the slot of
@@ -202,7 +199,7 @@ class GridSolver(Solver):
         soc_grid = problem.soc_grid
         model = bat.model
         target = final_target(problem)
-        controls, column, mode, te, slots, values, boundary, lines, evaluated = self.backward_with_slots(problem, say)
+        controls, column, mode, te, slots, values, lines, evaluated = self.backward_with_slots(problem, say)
         n, C = controls.cost_g.shape
         S = slots.allowed.shape[1]
         s_start = float(settings.initial_soc)
@@ -210,7 +207,7 @@ class GridSolver(Solver):
                                                s_start, lines.soc[0, slots.initial], lines.value[0, slots.initial])):
             raise_dead_step(problem, dead_grid_steps(problem, controls))
             raise_unreachable_window(problem, s_start)
-            diagnose_grid(problem, boundary, s_start, target)
+            diagnose_grid(problem, shared_boundary_line(problem, controls), s_start, target)
         choice = np.empty(n, np.int64)
         soc_path = np.empty(n + 1)
         done = kernels.grid_forward_slots(s_start, controls, slots, soc_grid, model, dt, values, lines, choice, soc_path)
@@ -223,7 +220,7 @@ class GridSolver(Solver):
         col, mo = column[rows, choice], mode[rows, choice]
         pulse = count_transitions(problem.transitions, col, mo).battery_j
         soc_from = np.empty(n)
-        kernels.socs_after_pulses(model, soc_path, np.ascontiguousarray(pulse, dtype=float), soc_from)
+        socs_after_pulses(model, soc_path, np.ascontiguousarray(pulse, dtype=float), soc_from)
         return Trajectory(column=col, mode=mo, motor_torque_nm=te[rows, choice],
                           battery_current_a=bat.current_from_power_a(soc_from, p), battery_power_w=p, soc=soc_path,
                           co2_g=co2, objective_g=float(co2.sum()),
@@ -239,9 +236,20 @@ class SlotRecursion(NamedTuple):
     motor_torque_nm: np.ndarray  # (n, C) each control's motor torque
     slots: "kernels.Slots"
     values: np.ndarray           # (n+1, S, X) the cost-to-go by the slot of the step before
-    boundary: "kernels.Boundary"  # one line for all slots, pulses aside (the diagnostics')
-    lines: "kernels.SlotBoundary"  # one line for each slot (the recursion's)
+    lines: "kernels.SlotBoundary"  # one boundary line for each slot
     evaluated: int
+
+
+def shared_boundary_line(problem: Problem, controls) -> "kernels.Boundary":
+    """One boundary line for all slots, pulses aside (kernels.boundary_line: no cost-to-go needed):
+    what :func:`diagnose_grid` reads to say where a grid problem fails."""
+    n, soc_grid = controls.cost_g.shape[0], problem.soc_grid
+    target = final_target(problem)
+    boundary = kernels.Boundary(np.full(n + 1, np.nan), np.full(n + 1, np.nan), np.full(n + 1, -1, np.int64))
+    boundary.soc_lo[n] = soc_grid[0] if target is None else max(target, soc_grid[0])
+    kernels.boundary_line(controls, None, problem.vehicle.battery.model, problem.required.step_s, boundary,
+                          float(soc_grid[0]), float(soc_grid[-1]))
+    return boundary
 
 
 def control_slots(problem: Problem, controls, column, mode) -> "kernels.Slots":

@@ -364,18 +364,20 @@ def _grid_value(v_next, s0, ds, s_next, b_soc, b_value):
 
 
 @kernel(inline=True)
-def _grid_value_fast(v_next, s0, ds, s_next, b_soc, b_value):
-    """:func:`_grid_value`, inlined into the grid method's loops, with the common case first: inside
-    the grid, above the boundary, between two finite nodes (the same formula as
-    :func:`_interp_value`)."""
+def _grid_value_fast(values, row, s0, ds, s_next, b_soc, b_value):
+    """:func:`_grid_value` of ``values[row]`` (a row of a 2-D table), inlined into the grid method's
+    loops, with the common case first: inside the grid, above the boundary, between two finite
+    nodes (the same formula as :func:`_interp_value`). The row is indexed, not sliced: a slice a
+    call made the backward recursion with slots 1.3-1.6 times slower (Vail route, 150 levels x 21
+    points: 5.8-6.5 s against 3.7-4.6 s)."""
     f = (s_next - s0) / ds
     if f >= 0.0 and s_next >= b_soc - 1e-12:
         j = int(f)
-        if j < v_next.shape[0] - 1:
-            lo, hi = v_next[j], v_next[j + 1]
+        if j < values.shape[1] - 1:
+            lo, hi = values[row, j], values[row, j + 1]
             if lo < INF and hi < INF:
                 return lo + (f - j) * (hi - lo)
-    return _grid_value(v_next, s0, ds, s_next, b_soc, b_value)
+    return _grid_value(values[row], s0, ds, s_next, b_soc, b_value)
 
 
 @kernel
@@ -692,15 +694,16 @@ def _soc_before_pulse(model, soc_after_it, energy_j):
 
 
 @kernel
-def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, lines, t_start, t_end):
+def grid_backward_slots(controls, slots, soc_grid, model, dt, values, lines, t_start, t_end):
     """:func:`grid_backward` on (slot of the step before, SoC): V_t(p, i) = min_s Q_t(s, SoC_i
     after the pulse of p -> s) (TR.5 at the node's U_i), Q_t(s, i) the cheapest control of slot s
     from node i against V_{t+1} of slot s, interpolated off the nodes, with a boundary line for each slot
     (``lines``, :class:`SlotBoundary`: the lowest SoC of V_t(p, .) is the least over the slots s
     of the SoC whose pulse p -> s ends on the boundary of Q_t(s, .), :func:`_slot_q_boundary`).
-    ``boundary`` (one line for all slots, pulses aside) is kept for the diagnostics only: it is
-    not a lower bound of the slots' lines where a pulse charges the pack (an upshift's, TR.4), so
-    no node is skipped by it. ``slots.fixed_slot`` is the slot of every control; values (n+1, S, X)."""
+    One line for all slots (pulses aside, :func:`boundary_line`) is not a lower bound of the
+    slots' lines where a pulse charges the pack (an upshift's, TR.4): no node is skipped by it, and
+    it is drawn for the diagnostics only, after a failure. ``slots.fixed_slot`` is the slot of
+    every control; values (n+1, S, X)."""
     ns, x = values.shape[1], values.shape[2]
     axis = SocAxis(soc_grid[0], soc_grid[1] - soc_grid[0])
     s0, s_top = soc_grid[0], soc_grid[x - 1]
@@ -713,7 +716,6 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
     c_cost, c_power, c_slot = np.empty(nc), np.empty(nc), np.empty(nc, np.int64)  # the step's valid controls
     evaluated = 0
     for t in range(t_end - 1, t_start - 1, -1):
-        _boundary_soc(t, controls, None, model, dt, boundary, s0, s_top)
         m = 0
         for c in range(nc):
             if controls.valid[t, c]:
@@ -730,13 +732,8 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
                     continue
                 evaluated += 1
                 sp = c_slot[k]
-                s_next = soc_after(model, soc_grid[i], ib, dt)
-                f = (s_next - s0) / axis.step  # the common case inline (:func:`_grid_value_fast`): between finite nodes
-                j = int(f)
-                if f >= 0.0 and j < x - 1 and s_next >= b_soc[sp] - 1e-12 and v_next[sp, j] < INF and v_next[sp, j + 1] < INF:
-                    vv = v_next[sp, j] + (f - j) * (v_next[sp, j + 1] - v_next[sp, j])
-                else:
-                    vv = _grid_value(v_next[sp], s0, axis.step, s_next, b_soc[sp], b_value[sp])
+                vv = _grid_value_fast(v_next, sp, s0, axis.step, soc_after(model, soc_grid[i], ib, dt), b_soc[sp],
+                                      b_value[sp])
                 if vv < INF and c_cost[k] + vv < q[sp, i]:
                     q[sp, i] = c_cost[k] + vv
         for sp in range(ns):
@@ -773,20 +770,12 @@ def grid_backward_slots(controls, slots, soc_grid, model, dt, values, boundary, 
                         if e == 0.0:
                             v = q[sp, i]
                         else:
-                            v = _grid_value_fast(q[sp], s0, axis.step, soc_after_pulse(at, model, soc_grid[i], e),
+                            v = _grid_value_fast(q, sp, s0, axis.step, soc_after_pulse(at, model, soc_grid[i], e),
                                                  qb_soc[sp], qb_val[sp])
                         if v < best:
                             best = v
                 values[t, p, i] = best
     return evaluated
-
-
-@kernel
-def socs_after_pulses(model, soc, energy_j, out):
-    """out[t]: the SoC after the pulse energy_j[t] from soc[t] (TR.5, :func:`soc_after_pulse` at the
-    pack there): where each step of a path with starts and shifts begins."""
-    for t in range(out.shape[0]):
-        out[t] = soc_after_pulse(battery_at(model, soc[t]), model, soc[t], energy_j[t])
 
 
 @kernel
