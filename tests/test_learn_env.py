@@ -33,7 +33,7 @@ def engine_alone_agent(obs, n_gears: int) -> dict:
     (negative required torque) the engine off with full recuperation; else the engine in the
     highest gear that can drive the step with its input above a fifth of the engine's top speed
     (about 1200 rpm), the motor idle (split 0)."""
-    torque, speed, ok = (obs[8 + k * n_gears: 8 + (k + 1) * n_gears] for k in range(3))
+    torque, speed, ok = (obs[4 + k * n_gears: 4 + (k + 1) * n_gears] for k in range(3))
     if obs[HybridEnv.observation_names(n_gears).index("standstill")] > 0.5:
         return {"gear": 0, "engine_on": 0, "split": np.array([0.0], np.float32)}
     usable = [g for g in range(n_gears) if ok[g] > 0.5] or [0]
@@ -128,7 +128,9 @@ def test_the_core_does_not_import_gymnasium():
 
 def test_the_split_places_the_motor_torque_across_the_modes_window(env):
     """-1 the window's lower end (the most charging), +1 its upper (the most assisting), 0 the
-    torque nearest 0, for the hybrid mode and for recuperation; the engine flag picks the mode."""
+    torque nearest 0, for the hybrid mode and for recuperation; the engine flag picks the mode,
+    and a torque of exactly 0 takes the mode's twin without current (the motor idle draws nothing)."""
+    from workbench.learn.features import MOTOR_OFF_TWIN
     from workbench.models.powertrain import Mode
 
     sim = env.simulator(0)
@@ -144,7 +146,8 @@ def test_the_split_places_the_motor_torque_across_the_modes_window(env):
                     continue
                 got = {u: env._command(sim, t, {"gear": c + 1, "engine_on": on, "split": np.array([u], np.float32)})
                        for u in (-1.0, 0.0, 1.0)}
-                assert all(cmd.mode == mode for cmd in got.values())
+                twin = MOTOR_OFF_TWIN[mode] if win.allowed[t, c, MOTOR_OFF_TWIN[mode]] else mode
+                assert all(cmd.mode == (twin if cmd.motor_torque_nm == 0.0 else mode) for cmd in got.values())
                 assert got[-1.0].motor_torque_nm == pytest.approx(lo) and got[1.0].motor_torque_nm == pytest.approx(hi)
                 assert got[0.0].motor_torque_nm == pytest.approx(min(max(0.0, lo), hi))
                 seen.add(mode)

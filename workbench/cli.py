@@ -206,6 +206,38 @@ def build_parser() -> argparse.ArgumentParser:
     sw.add_argument("--soc-min", type=float, default=0.55, help="lower end of the SoC window (default %(default)s)")
     sw.add_argument("--soc-max", type=float, default=0.65, help="upper end of the SoC window (default %(default)s)")
     sw.add_argument("--quiet", action="store_true", help="no progress lines")
+    ln = sub.add_parser("learn", help="a real-time strategy learned from the optimum: dataset, train, evaluate",
+                        description="Learning from the optimum (issue 24; needs the 'learn' extra for the environment "
+                        "only). 'dataset': the DP optimum of every training cycle and of synthetic cycles drawn from them "
+                        "(a Markov chain), as rows of causal features and the DP's decisions and price of charge, written to "
+                        "--out (.npz; the optima are kept in <out>.optima/ and a second call solves only what is missing). "
+                        "'train': a model (a numpy network, or the linear baseline) on a dataset, written to --out (.npz, "
+                        "with its feature definition, vehicle and split). 'evaluate': the learned strategies against the "
+                        "DP, tuned ECMS, A-ECMS and the predictive controller on held-out cycles, SoC-corrected.",
+                        epilog="example: workbench learn dataset --out learn/data.npz && workbench learn train --data "
+                        "learn/data.npz --out learn/network.npz && workbench learn evaluate --model learn/network.npz")
+    ln.add_argument("action", choices=["dataset", "train", "evaluate"])
+    ln.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
+    ln.add_argument("--cycle", action="append", default=None,
+                    help="dataset: the training cycles (default NEDC, UDDS, WLTC_3a, Artemis_road, Artemis_motorway_130); "
+                         "evaluate: the held-out cycles (default the model's held-out cycles); repeat the option")
+    ln.add_argument("--held-out", action="append", default=None,
+                    help="dataset: the cycles kept out of training (default WLTC_3b, Artemis_urban, HWFET, NREL2VAIL)")
+    ln.add_argument("--synthetic", type=int, default=24, help="dataset: synthetic training cycles (default %(default)s)")
+    ln.add_argument("--synthetic-duration", type=float, default=1800.0, help="dataset: their length [s] (default %(default)s)")
+    ln.add_argument("--seed", type=int, default=0, help="the synthetic cycles' and the training's seed (default %(default)s)")
+    ln.add_argument("--data", help="train: the dataset file")
+    ln.add_argument("--kind", choices=["network", "linear"], default="network", help="train: the model (default %(default)s)")
+    ln.add_argument("--epochs", type=int, default=60, help="train: passes over the data (default %(default)s)")
+    ln.add_argument("--model", action="append", default=None, help="evaluate: a model file (repeat to compare models)")
+    ln.add_argument("--out", help="dataset, train: the file to write (.npz; never overwritten)")
+    ln.add_argument("--csv", help="evaluate: write the table to this CSV file")
+    ln.add_argument("--no-predictive", action="store_true", help="evaluate: without the predictive controller")
+    ln.add_argument("--no-noise", action="store_true", help="evaluate: without the noisy-sensor rows")
+    ln.add_argument("--step", type=float, default=0.5, help="dataset: time step [s] (default %(default)s)")
+    ln.add_argument("--scheduler", default=None, help="dataset: as for sweep ('local', 'synchronous', tcp://HOST:PORT)")
+    ln.add_argument("--workers", type=int, default=None, help="dataset: workers of the local cluster")
+    ln.add_argument("--quiet", action="store_true", help="no progress lines")
     rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)",
                          description="Execute the notebooks headlessly with papermill, one run per parameter combination, "
                          "into <out>/<run>/ with HTML that works offline, and write <out>/index.html.",
@@ -722,6 +754,77 @@ def input_files(a) -> dict:
     return out
 
 
+def cmd_learn(a) -> int:
+    from .solvers import Settings
+
+    needs = {"dataset": ("--out",), "train": ("--data", "--out"), "evaluate": ("--model",)}[a.action]
+    for flag in needs:
+        if getattr(a, flag.lstrip("-").replace("-", "_")) is None:
+            raise InputError(flag, "missing", f"'workbench learn {a.action}' needs {' and '.join(needs)}")
+    foreign = {"dataset": ("--data", "--model", "--csv"), "train": ("--cycle", "--held-out", "--model", "--csv"),
+               "evaluate": ("--data", "--out")}[a.action]
+    for flag in foreign:
+        if getattr(a, flag.lstrip("-").replace("-", "_")) is not None:
+            raise InputError(flag, str(getattr(a, flag.lstrip("-").replace("-", "_"))), f"is not an option of 'learn {a.action}'")
+    for flag, path in (("--out", a.out),):
+        if path is not None and Path(path).exists():
+            raise InputError(flag, path, "exists: a dataset or model file is never overwritten; choose another name")
+    check_outputs(a, (("--out", a.out), ("--csv", a.csv)))
+    if a.action == "dataset":
+        from .learn.dataset import HELD_OUT, TRAINING, dataset
+
+        settings = Settings(step_s=a.step)
+        settings.validate()
+        out = Path(a.out)
+        ds = dataset(a.vehicle, a.cycle or TRAINING, a.held_out or HELD_OUT, settings, synthetic=a.synthetic,
+                     synthetic_duration_s=a.synthetic_duration, seed=a.seed, store=out.with_name(out.stem + ".optima"),
+                     scheduler=a.scheduler, workers=a.workers, progress=not a.quiet)
+        ds.save(out)
+        for name, o in ds.optima.items():
+            said = f"{o['co2_g_per_km']:.2f} g/km, {o['steps']} steps" if o["status"] == "ok" else f"{o['status']}: {o['reason']}"
+            print(f"  {name}: {said}")
+        for name, why in ds.synthetic_dropped.items():
+            print(f"  {name}: not driveable, replaced ({why.split(':')[0]})")
+        print(f"{len(ds)} rows from {sum(o['status'] == 'ok' for o in ds.optima.values())} optima written to {out}; held out: "
+              f"{', '.join(n for n, _ in ds.cycles.held_out)}")
+        return 0
+    if a.action == "train":
+        from .learn.dataset import load_dataset
+        from .learn.model import train
+
+        ds = load_dataset(a.data, a.vehicle)
+        model = train(ds, kind=a.kind, epochs=a.epochs, seed=a.seed, progress=not a.quiet)
+        model.save(a.out)
+        h = model.header
+        print(f"{h['kind']} trained on {h['rows']} rows of {len(h['split']['training'])} cycles: the DP's gear and engine "
+              f"flag on {100 * h['training_accuracy_slot']:.1f} % of the training rows; written to {a.out}")
+        return 0
+    import pandas as pd
+
+    from .learn.evaluate import NOISE, evaluate
+    from .learn.model import load
+
+    models = {Path(m).stem: load(m) for m in a.model}
+    cycles = a.cycle or [n for n, _ in next(iter(models.values())).split.held_out]
+    table = evaluate(models, cycles, a.vehicle, Settings(), predictive=not a.no_predictive,
+                     noise=None if a.no_noise else NOISE, progress=not a.quiet)
+    shown = table.rename(columns={"soc_corrected_co2_g_per_km": "corrected g/km", "gap_to_dp_percent": "gap %",
+                                  "engine_starts": "starts", "infeasible_requests": "refused",
+                                  "decisions_per_s": "decisions/s"})
+    for cycle, part in shown.groupby("cycle", sort=False):
+        print(f"\n{cycle} (the DP's error bar {part['dp_error_bar_percent'].iloc[0]:.2f} %):")
+        print(part[["strategy", "corrected g/km", "gap %", "starts", "refused", "decisions/s"]].to_string(
+            index=False, float_format=lambda x: f"{x:.2f}"))
+    print()
+    for cycle, g in table.attrs["goal"].items():
+        print(f"{cycle}: best learned {g['best']}: {g.get('gap_to_dp_percent', float('nan')):+.2f} % against the DP; within "
+              f"1.5 %: {'yes' if g['within_1_5_percent'] else 'no'}; better than A-ECMS: {'yes' if g['better_than_a_ecms'] else 'no'}")
+    if a.csv:
+        write_atomically(a.csv, lambda tmp: pd.DataFrame(table).to_csv(tmp, index=False))
+        print(f"table written to {a.csv}")
+    return 0
+
+
 def check_outputs(a, outputs) -> None:
     """Every output path checked before the computation (check_output_path), none given twice,
     and none of them a file the command reads: an output never replaces an input."""
@@ -904,7 +1007,7 @@ def main(argv=None) -> int:
     try:
         return {"optimize": cmd_optimize, "torques": cmd_torques, "cycles": cmd_cycles, "vehicles": cmd_vehicles,
                 "report": cmd_report, "compare": cmd_compare, "preview": cmd_preview, "sweep": cmd_sweep,
-                "compare-topologies": cmd_compare_topologies}[a.command](a)
+                "compare-topologies": cmd_compare_topologies, "learn": cmd_learn}[a.command](a)
     except BrokenPipeError:  # the output was piped into a program that stopped reading (| head)
         sys.stderr.close()
         return 0

@@ -111,10 +111,15 @@ class ECMS(Strategy):
             s += self.kp * error + self.ki * self.integral
         return self.decide(view, sim, s, view.soc_target)
 
-    def decide(self, view, sim, s: float, soc_target: float, soc_floor: float | None = None) -> Command:
+    def decide(self, view, sim, s: float, soc_target: float, soc_floor: float | None = None, keep=None,
+               extra_cost_g=None) -> Command:
         """The command of least CO2 + s p(SoC) c_f E_batt, p(SoC) around ``soc_target``; with
         ``soc_floor`` only commands that keep the SoC above it where there are any (a reserve
-        above the window's bottom, for the pulse of a shift or a start the next steps may need)."""
+        above the window's bottom, for the pulse of a shift or a start the next steps may need);
+        with ``keep`` (a mask of the candidates' columns and modes, ``keep(cols, modes)``) only
+        those where any of them is feasible (a learned policy's gear and engine flag); with
+        ``extra_cost_g`` (``extra_cost_g(cols, modes)``, grams per candidate) that cost added (a
+        learned policy's prior over the decisions)."""
         cols, modes, te, co2, p_b = candidates(sim, view.step, self.points)
         pulse, soc_start = transition_pulses(sim, view, cols, modes)
         pack = pack_of(sim, view)
@@ -123,6 +128,11 @@ class ECMS(Strategy):
         ok = battery_within_limits(pack, i_b, p_b, soc_start) & (soc_next >= view.soc_min) & (soc_next <= view.soc_max)
         if soc_floor is not None and (ok & (soc_next >= soc_floor)).any():
             ok &= soc_next >= soc_floor
+        if keep is not None:
+            kept = ok & keep(cols, modes)
+            self.kept = bool(kept.any())
+            if self.kept:
+                ok = kept
         bat = sim.vehicle.battery
         dt = view.step_s
         half = 0.5 * (view.soc_max - view.soc_min)
@@ -132,6 +142,8 @@ class ECMS(Strategy):
         if pulse is not None:  # a start's or a shift's pulse, drawn from U_i (TR.5)
             e_batt = e_batt + pulse
         j = co2 * dt + s * self.c_f_g_per_j * e_batt
+        if extra_cost_g is not None:
+            j = j + extra_cost_g(cols, modes)
         j = np.where(ok, j, np.inf)
         if not np.isfinite(j).any():
             aim = view.soc_target if soc_target is None else soc_target

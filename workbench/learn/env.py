@@ -10,18 +10,20 @@ the windows), so that an episode always reaches the end of its cycle.
 
 * **Episode**: one drive cycle, chosen by the seeded ``np_random`` among ``cycles`` (or named in
   ``reset(options={"cycle": ...})``); one step of the cycle per ``step``.
-* **Observation** (float32, :meth:`HybridEnv.observation_names`): speed, acceleration, grade,
-  standstill, SoC, SoC minus the SoC to sustain, whether the engine ran and the gear of the step
-  before, and per gear the required torque at the gearbox input (eq. 2.4, over the engine's
-  largest full-load torque), the gearbox input speed (eq. 2.5, over the engine's top speed) and
-  whether the gear can drive the step. Causal: nothing of a later step.
-* **Action**: ``{"gear": 0..G (0 neutral), "engine_on": 0 | 1, "split": [-1, 1]}``. The split
-  places the motor torque in the window of the mode the gear and the engine flag select: 0 the
-  torque of the window nearest 0 (the motor idle where the window holds 0), -1 its lower end
-  (the most charging), +1 its upper (the most assisting), linear in between. Engine on: hybrid
-  (the engine alone where the motor cannot share), at standstill charging. Engine off: electric
-  driving, or recuperation where the step brakes (friction braking where the motor cannot
-  take any), at standstill off.
+* **Observation** (float32, :meth:`HybridEnv.observation_names`): the features of
+  :mod:`workbench.learn.features`, the same a learned policy is trained on: the road of the step
+  (speed, acceleration, grade, standstill, per gear the required torque, the input speed and
+  whether the gear can drive it), a short history of the speed, and the state (SoC, SoC minus the
+  SoC to sustain, whether the engine ran and the gear of the step before). Causal: nothing of a
+  later step.
+* **Action**: ``{"gear": 0..G (0 neutral), "engine_on": 0 | 1, "split": [-1, 1]}``
+  (:func:`~workbench.learn.features.command_of_action`). The split places the motor torque in
+  the window of the mode the gear and the engine flag select: 0 the torque of the window nearest
+  0 (the motor idle, without current, where the window holds 0), -1 its lower end (the most
+  charging), +1 its upper (the most assisting), linear in between. Engine on: hybrid (the engine
+  alone where the motor cannot share), at standstill charging. Engine off: electric driving, or
+  recuperation where the step brakes (friction braking where the motor cannot take any), at
+  standstill off.
 * **Reward**: minus the step's CO2 [g] and the charge it spent, priced at ``price_g_per_soc`` [g
   per unit of SoC]: r_t = -(CO2_t + price (SoC_t - SoC_t+1)). The return of an episode is minus
   its SoC-corrected CO2 [g], the figure :func:`workbench.control.compare.compare` ranks
@@ -45,15 +47,12 @@ from ..control.compare import soc_correction_factor
 from ..control.simulator import SOC_TOL, Command, Simulator
 from ..errors import InfeasibleError, InputError
 from ..models.cycle import DriveCycle
-from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED, Mode
+from ..models.powertrain import ENGINE_FUELLED, Mode
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
+from .features import OBS_BOUND, command_of_action, feature_names, road_table, state_row
 
-OBS_BOUND = 50.0           # every observation is clipped to +-OBS_BOUND (a launch's torque is a few full loads)
-SPEED_SCALE_MPS = 40.0     # the observation's speed is v / 40 m/s
-ACCELERATION_SCALE_MPS2 = 3.0
-GRADE_SCALE = 10.0         # grade x 10: 0.1 for 1 %
 FALLBACK_POINTS = 5        # the fallback's torques across each continuous window
 
 
@@ -108,11 +107,8 @@ class HybridEnv(gym.Env):
         self.n_gears = G
         self.action_space = spaces.Dict({"gear": spaces.Discrete(G + 1), "engine_on": spaces.Discrete(2),
                                          "split": spaces.Box(-1.0, 1.0, (1,), np.float32)})
-        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (8 + 3 * G,), np.float32)
-        engine = self.vehicle.engine
-        self._torque_scale = float(np.max(engine.full_load_torque_nm))
-        self._speed_scale = float(engine.max_speed_radps)
-        self._sims, self._prices, self._references = {}, {}, {}
+        self.observation_space = spaces.Box(-OBS_BOUND, OBS_BOUND, (len(feature_names(G)),), np.float32)
+        self._sims, self._prices, self._references, self._roads = {}, {}, {}, {}
         self._episode = None
 
     # ------------------------------------------------------------------ the episodes' cycles
@@ -196,54 +192,34 @@ class HybridEnv(gym.Env):
     # ------------------------------------------------------------------ observation and action
     @classmethod
     def observation_names(cls, n_gears: int) -> list[str]:
-        """What each entry of the observation is (see the module's docstring)."""
-        return (["speed / 40 m/s", "acceleration / 3 m/s^2", "grade x 10", "standstill", "soc", "soc - soc to sustain",
-                 "engine ran the step before", "gear the step before / G"]
-                + [f"required torque, gear {g} / engine's full load" for g in range(1, n_gears + 1)]
-                + [f"input speed, gear {g} / engine's top speed" for g in range(1, n_gears + 1)]
-                + [f"gear {g} can drive the step" for g in range(1, n_gears + 1)])
+        """What each entry of the observation is: the features of :mod:`workbench.learn.features`."""
+        return feature_names(n_gears)
+
+    def road(self, which=0) -> np.ndarray:
+        """The road features of every step of one of the cycles (:func:`~workbench.learn.features.road_table`), made once."""
+        k = self._index(which)
+        if k not in self._roads:
+            sim = self.simulator(k)
+            self._roads[k] = road_table(sim.req, sim.driveable, self.vehicle)
+        return self._roads[k]
 
     def _observation(self) -> np.ndarray:
         ep = self._episode
         sim = self.simulator(ep["cycle"])
-        req, G = sim.req, self.n_gears
-        t = min(ep["t"], req.n_steps - 1)  # after the last step: its features, the SoC reached
-        x = np.concatenate([
-            [req.speed_mps[t] / SPEED_SCALE_MPS, req.acceleration_mps2[t] / ACCELERATION_SCALE_MPS2,
-             req.grade_m_per_m[t] * GRADE_SCALE, float(req.standstill[t]), ep["soc"], ep["soc"] - sim.settings.initial_soc,
-             float(ep["slot"] % 2), ep["gear"] / G],
-            req.torque_nm[t] / self._torque_scale, req.speed_radps[t] / self._speed_scale,
-            sim.driveable[t].astype(float)])
-        return np.clip(np.nan_to_num(x, nan=0.0), -OBS_BOUND, OBS_BOUND).astype(np.float32)
+        t = min(ep["t"], sim.req.n_steps - 1)  # after the last step: its features, the SoC reached
+        x = np.concatenate([self.road(ep["cycle"])[t],
+                            state_row(ep["soc"], sim.settings.initial_soc, ep["slot"], ep["gear"], self.n_gears)])
+        return x.astype(np.float32)
 
     def _command(self, sim: Simulator, t: int, action) -> Command | None:
-        """The command an action asks for at step t; None where its gear or mode is not allowed."""
+        """The command an action asks for at step t (:func:`~workbench.learn.features.command_of_action`);
+        None where its gear or mode is not allowed."""
         try:
-            g, on, u = int(action["gear"]), bool(int(action["engine_on"])), float(np.clip(np.ravel(action["split"])[0], -1, 1))
+            g, on, u = int(action["gear"]), bool(int(action["engine_on"])), float(np.ravel(action["split"])[0])
         except (KeyError, TypeError, ValueError, IndexError) as err:
             raise InputError("HybridEnv", "action", f"{action!r} is not {{'gear': 0..{self.n_gears}, 'engine_on': 0 or 1, "
                              f"'split': [-1..1]}} ({err})") from None
-        if not (0 <= g <= self.n_gears) or not np.isfinite(u):
-            return None
-        win = sim.windows
-        c = win.neutral if g == 0 else g - 1
-        allowed = win.allowed[t, c]
-        if sim.req.standstill[t]:
-            modes = (Mode.STANDSTILL_CHARGING,) if on else (Mode.STANDSTILL_OFF,)
-        elif on:
-            modes = (Mode.HYBRID, Mode.ENGINE_ALONE)
-        else:
-            modes = (Mode.ELECTRIC, Mode.RECUPERATION, Mode.FRICTION_BRAKING)
-        m = next((m for m in modes if allowed[m]), None)
-        if m is None:
-            return None
-        lo, hi = float(win.motor_lo_nm[t, c, m]), float(win.motor_hi_nm[t, c, m])
-        if CONTINUOUS_MODES[m]:  # split 0: the torque of the window nearest 0 (the motor idle where it may be)
-            z = min(max(0.0, lo), hi)
-            te = z + u * (z - lo) if u < 0 else z + u * (hi - z)
-        else:  # the mode's one torque (electric driving: the required; the motor without current: 0)
-            te = float(win.sampled_torques(lo, hi, m, 1)[0])
-        return Command(gear=g, motor_torque_nm=te, engine_on=bool(ENGINE_FUELLED[m]), mode=Mode(m))
+        return command_of_action(sim.windows, t, g, on, u)
 
     def _judge(self, sim: Simulator, t: int, cmd: Command) -> dict | None:
         """The simulator's judgement of a command (its numbers), None where it breaks a rule, a

@@ -1,0 +1,140 @@
+"""Training data from optima (issue 24, item 1): causal features, written once for the dataset
+and the controller in the loop; the DP's decisions as actions that replay to its CO2; its price
+of charge; a split that never lets a held-out cycle into training; bad input."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from workbench.control.compare import soc_correction_factor
+from workbench.control.simulator import Simulator
+from workbench.errors import InputError
+from workbench.learn.dataset import Dataset, Split, dataset, load_dataset, optimum_task, replay_actions
+from workbench.learn.features import RoadHistory, feature_names, road_table
+from workbench.models.cycle import DriveCycle
+from workbench.models.vehicle import Vehicle
+from workbench.solvers.settings import Settings
+
+
+@pytest.fixture(scope="module")
+def wagon():
+    return Vehicle.load("hybrid_wagon_cng")
+
+
+@pytest.fixture(scope="module")
+def parts():
+    nedc = DriveCycle.load("NEDC")
+    a = nedc.part(0, 200)
+    b = dataclasses.replace(DriveCycle.load("UDDS").part(0, 300), name="UDDS 300 s")
+    c = dataclasses.replace(DriveCycle.load("WLTC_3b").part(0, 250), name="WLTC 250 s")
+    return a, b, c
+
+
+def test_the_features_are_causal_and_the_same_in_the_loop(wagon):
+    """Row t of the road table is made of steps 0..t: a cycle whose later half is another cycle
+    has the same rows before it; and the controller's row a step at a time is the table's row."""
+    nedc = DriveCycle.load("NEDC")
+    k = 600
+    other = DriveCycle.load("WLTC_3b")
+    spliced = DriveCycle(nedc.time_s, np.concatenate([nedc.speed_mps[:k], other.speed_mps[k:len(nedc.time_s)]]),
+                         nedc.grade_m_per_m, name="spliced")
+    s = Settings()
+    a, b = Simulator(wagon, nedc, s), Simulator(wagon, spliced, s)
+    ra, rb = road_table(a.req, a.driveable, wagon), road_table(b.req, b.driveable, wagon)
+    n_same = 2 * (k - 1) - 1  # the steps whose both ends lie before the splice (mean kinematics)
+    assert np.array_equal(ra[:n_same], rb[:n_same])
+    assert not np.allclose(ra[n_same + 40], rb[n_same + 40])
+    history = RoadHistory(wagon, s.step_s)
+    rows = np.array([history.row(a.view(t, 0.6, 0)).copy() for t in range(a.req.n_steps)])
+    np.testing.assert_allclose(rows, ra, rtol=0, atol=1e-12)
+    assert ra.shape[1] + 4 == len(feature_names(wagon.n_gears))
+
+
+def test_the_dps_decisions_are_actions_that_replay_to_its_co2(wagon, parts):
+    """Each DP decision becomes a (gear, engine flag, split) action and back to the same command:
+    the replay through the simulator reaches the DP's CO2 and SoC with no request refused."""
+    for cycle in parts[:2]:
+        optimum, replayed, missed = replay_actions(wagon, cycle)
+        assert missed == 0
+        assert replayed.co2_g == pytest.approx(optimum.co2_g, rel=1e-9)
+        assert replayed.soc[-1] == pytest.approx(optimum.soc[-1], abs=1e-9)
+
+
+def test_the_costate_is_the_optimums_price_of_charge(wagon):
+    """The price the DP's interior torques show is, over the NEDC, the optimum's marginal cost of
+    the final SoC within 10 % (1121 against 1072 g per unit of SoC, measured)."""
+    s = Settings(error_estimate=False)
+    rec = optimum_task((wagon, DriveCycle.load("NEDC"), s))
+    lam = np.array([np.nan if x is None else x for x in rec["costate_g_per_soc"]])
+    shown = np.isfinite(lam)
+    assert shown.sum() > 200
+    assert np.all(lam[shown] > 0)   # charge is worth CO2: a sign error makes it negative
+    marginal = soc_correction_factor(wagon, DriveCycle.load("NEDC"), s)
+    assert abs(np.median(lam[shown]) / marginal - 1) < 0.10
+
+
+@pytest.fixture(scope="module")
+def small(wagon, parts, tmp_path_factory):
+    store = tmp_path_factory.mktemp("optima")
+    return dataset(wagon, cycles=parts[:2], held_out=[parts[2]], synthetic=1, synthetic_duration_s=300, seed=5,
+                   store=store, scheduler="synchronous", progress=False), store
+
+
+def test_the_held_out_cycles_never_enter_training(wagon, parts, small):
+    ds, _ = small
+    held = parts[2]
+    assert set(ds.cycle) == {parts[0].name, parts[1].name, "synthetic-5"}
+    assert held.name not in set(ds.cycle)
+    assert ds.cycles.is_trained_on(held) is None and [n for n, _ in ds.cycles.held_out] == [held.name]
+    assert ds.cycles.is_trained_on(parts[0]) == parts[0].name
+    # the rows are those of the training optima, step by step
+    assert len(ds) == sum(Simulator(wagon, c).req.n_steps for c in parts[:2]) + sum(
+        o["steps"] for n, o in ds.optima.items() if n.startswith("synthetic"))
+    assert np.isfinite(ds.features).all() and ds.features.shape[1] == len(ds.feature_names)
+    # a held-out cycle among the training cycles is refused, by its numbers (a renamed copy too)
+    for leak in (held, dataclasses.replace(held, name="a renamed copy")):
+        with pytest.raises(InputError, match="both trained on and held out"):
+            dataset(wagon, cycles=[parts[0], leak], held_out=[held], synthetic=0, progress=False)
+    with pytest.raises(InputError, match="both trained on and held out"):
+        Split.of([parts[0], held], [held])
+
+
+def test_a_second_call_solves_nothing_and_the_file_round_trips(wagon, parts, small, tmp_path):
+    ds, store = small
+    again = dataset(wagon, cycles=parts[:2], held_out=[parts[2]], synthetic=1, synthetic_duration_s=300, seed=5,
+                    store=store, scheduler="synchronous", progress=False)
+    assert all(o["from_store"] for o in again.optima.values())
+    np.testing.assert_array_equal(again.features, ds.features)
+    path = ds.save(tmp_path / "data.npz")
+    back = load_dataset(path, wagon)
+    np.testing.assert_array_equal(back.features, ds.features)
+    np.testing.assert_array_equal(back.slot_class, ds.slot_class)
+    assert back.cycles == ds.cycles
+    with pytest.raises(InputError, match="never overwritten"):
+        ds.save(path)
+    other = Vehicle.load("plugin_wagon_cng")
+    with pytest.raises(InputError, match="made for"):
+        load_dataset(path, other)
+    (tmp_path / "junk.npz").write_bytes(b"not a dataset")
+    with pytest.raises(InputError, match="not a workbench dataset"):
+        load_dataset(tmp_path / "junk.npz", wagon)
+
+
+def test_an_empty_dataset_and_nan_features_are_refused(small):
+    ds, _ = small
+    empty = dataclasses.replace(ds, features=ds.features[:0], slot_class=ds.slot_class[:0], split=ds.split[:0],
+                                costate_g_per_soc=ds.costate_g_per_soc[:0], cycle=ds.cycle[:0])
+    with pytest.raises(InputError, match="empty"):
+        empty.check()
+    bad = ds.features.copy()
+    bad[7, 3] = np.nan
+    with pytest.raises(InputError, match="row 7 .*standstill.*not a finite"):
+        dataclasses.replace(ds, features=bad).check()
+    stray = ds.cycle.copy()
+    stray[0] = "WLTC 250 s"
+    with pytest.raises(InputError, match="does not list as training"):
+        dataclasses.replace(ds, cycle=stray).check()
+    assert isinstance(ds, Dataset)
