@@ -23,6 +23,8 @@ SMALL = {
     "08_design_study": {},  # it reads the shipped sweep table: no solve
     "09_topologies": {"T_END": 120.0},  # the shipped study table, six optima on the NEDC's first 120 s
     "10_plugin": {"TRIP_T_END": 1022.0, "REPEATS": [1, 2], "GRIDS": [50.0, 900.0]},  # WLTC 3b low and medium (to rest), once and twice
+    "11_learning": {"TRAINING_CYCLES": ["NEDC", "UDDS"], "SYNTHETIC": 1, "SYNTHETIC_DURATION_S": 300.0, "SOC_OFFSETS": [0.0],
+                    "EPOCHS": 15, "EVALUATE_CYCLES": ["HWFET"], "SHOW_CYCLE": "HWFET", "PREDICTIVE": False, "NOISY": False},
 }
 
 
@@ -45,7 +47,7 @@ def test_committed_notebooks_have_no_outputs_and_a_parameters_cell(name):
 
 
 # the notebooks' share of the fixture below, longest first (s, one thread): 07 39, 05 28, 06 20, the others 7-9
-LONGEST_FIRST = ("07_preview", "10_plugin", "05_sensitivity", "06_strategies")
+LONGEST_FIRST = ("07_preview", "10_plugin", "11_learning", "05_sensitivity", "06_strategies")
 
 
 @pytest.fixture(scope="module")
@@ -65,6 +67,20 @@ def executed(tmp_path_factory):
     with ProcessPoolExecutor(workers, mp_context=multiprocessing.get_context("spawn")) as pool:
         running = {name: pool.submit(execute, name, SMALL[name], out) for name in order}
         return {name: running[name].result() for name in NOTEBOOKS}, out
+
+
+def test_learning_notebook_records_a_held_out_table_and_the_environments_returns(executed):
+    r = executed[0]["11_learning"]
+    assert r["held_out"] == ["WLTC_3b", "Artemis_urban", "HWFET", "NREL2VAIL"]
+    assert set(r["trained_on"]) == {"NEDC", "UDDS", "synthetic-0"} and not set(r["trained_on"]) & set(r["held_out"])
+    assert list(r["gap_to_dp_percent"]) == ["HWFET"]
+    gaps = r["gap_to_dp_percent"]["HWFET"]
+    assert gaps["DP optimum"] == 0.0 and "A-ECMS" in gaps and any("learned prior" in k for k in gaps)
+    assert min(gaps.values()) >= -0.5  # nothing beats the optimum by more than its error bar (0.2-0.3 % here)
+    assert abs(r["costate_median_g_per_soc"] / r["marginal_cost_g_per_soc"] - 1) < 0.15
+    assert 0.5 < r["held_out_engine_share"] <= 1.0
+    env = r["env_returns"]
+    assert env["dp"] > env["naive"] and env["dp"] >= env["network"] - 1.0
 
 
 def test_plugin_notebook_records_the_plans_against_the_optimum_and_the_grid(executed):

@@ -805,7 +805,8 @@ def cmd_learn(a) -> int:
     from .learn.model import load
 
     models = {Path(m).stem: load(m) for m in a.model}
-    cycles = a.cycle or [n for n, _ in next(iter(models.values())).split.held_out]
+    first = next(iter(models.values())).split
+    cycles = a.cycle or list(first.held_out_sources) or [n for n, _ in first.held_out]
     table = evaluate(models, cycles, a.vehicle, Settings(), predictive=not a.no_predictive,
                      noise=None if a.no_noise else NOISE, progress=not a.quiet)
     shown = table.rename(columns={"soc_corrected_co2_g_per_km": "corrected g/km", "gap_to_dp_percent": "gap %",

@@ -52,6 +52,7 @@ HELD_OUT = ("WLTC_3b", "Artemis_urban", "HWFET", "NREL2VAIL")
 #: the shipped cycles trained on by default (with synthetic cycles from them)
 #: (US06 is not among them: the shipped wagon cannot drive it, its pack's 100 A are too few at 117 km/h)
 TRAINING = ("NEDC", "UDDS", "WLTC_3a", "Artemis_road", "Artemis_motorway_130")
+SOC_OFFSETS = (0.0, -0.03, 0.03)  # the initial SoCs, around the one to sustain, each cycle is solved from
 SYNTHETIC_TRIES = 3      # draws per synthetic cycle asked for, at most: a draw the vehicle cannot drive is replaced
 
 
@@ -62,12 +63,14 @@ class Split:
 
     training: tuple = ()      # ((name, fingerprint), ...)
     held_out: tuple = ()
+    held_out_sources: tuple = ()  # what each held-out cycle was given as (a shipped name, a file), to load it again
 
     @classmethod
-    def of(cls, training, held_out) -> "Split":
+    def of(cls, training, held_out, sources=None) -> "Split":
         tr = tuple((c.name, fingerprint(c, with_name=False)) for c in training)
         ho = tuple((c.name, fingerprint(c, with_name=False)) for c in held_out)
-        split = cls(tr, ho)
+        given = tuple(str(x) if isinstance(x, (str, Path)) else c.name for x, c in zip(sources or held_out, held_out))
+        split = cls(tr, ho, given)
         split.check()
         return split
 
@@ -86,11 +89,13 @@ class Split:
         return next((n for n, g in self.training if g == f), None)
 
     def record(self) -> dict:
-        return {"training": [list(p) for p in self.training], "held_out": [list(p) for p in self.held_out]}
+        return {"training": [list(p) for p in self.training], "held_out": [list(p) for p in self.held_out],
+                "held_out_sources": list(self.held_out_sources)}
 
     @classmethod
     def from_record(cls, rec: dict) -> "Split":
-        return cls(tuple(tuple(p) for p in rec["training"]), tuple(tuple(p) for p in rec["held_out"]))
+        return cls(tuple(tuple(p) for p in rec["training"]), tuple(tuple(p) for p in rec["held_out"]),
+                   tuple(rec.get("held_out_sources", ())))
 
 
 @dataclass
@@ -244,8 +249,9 @@ def task_key(vehicle, cycle, settings) -> str:
     return hashlib.sha256(f"learn-optimum-{DATASET_FORMAT}|{sweep_key(vehicle, cycle, settings)}".encode()).hexdigest()
 
 
-def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict) -> dict:
-    """A cycle's rows from its stored optimum (the features are made again from the cycle: they are cheap)."""
+def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict, soc_target: float | None = None) -> dict:
+    """A cycle's rows from its stored optimum (the features are made again from the cycle: they
+    are cheap); ``soc_target`` the SoC to sustain of the state features (default the initial SoC)."""
     sim = Simulator(vehicle, cycle, settings)
     G = vehicle.n_gears
     gear = np.asarray(record["gear"], int)
@@ -257,7 +263,8 @@ def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict) -> dic
     prev_slot = np.concatenate([[sim.transitions.initial_slot], slot[:-1]])
     prev_gear = np.concatenate([[0], gear[:-1]])
     x = np.hstack([road_table(sim.req, sim.driveable, vehicle),
-                   state_row(soc[:n], sim.settings.initial_soc, prev_slot, prev_gear, G)])
+                   state_row(soc[:n], sim.settings.initial_soc if soc_target is None else soc_target, prev_slot,
+                             prev_gear, G)])
     win = sim.windows
     col = np.where(gear == 0, win.neutral, gear - 1)
     split = np.array([split_of_torque(win, t, col[t], mode[t], te[t]) if CONTINUOUS_MODES[mode[t]] else np.nan
@@ -268,8 +275,8 @@ def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict) -> dic
 
 
 def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings | None = None, synthetic: int = 8,
-            synthetic_duration_s: float = 1800.0, seed: int = 0, store: str | Path | None = None, scheduler=None,
-            workers: int | None = None, progress: bool = True) -> Dataset:
+            synthetic_duration_s: float = 1800.0, seed: int = 0, soc_offsets=SOC_OFFSETS, store: str | Path | None = None,
+            scheduler=None, workers: int | None = None, progress: bool = True) -> Dataset:
     """Rows from the optima of ``cycles`` and of ``synthetic`` cycles drawn from them.
 
     Parameters
@@ -286,6 +293,10 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     synthetic : int
         How many synthetic cycles of ``synthetic_duration_s`` to draw (seeds ``seed``,
         ``seed + 1``, ...) from a Markov chain fitted to ``cycles``.
+    soc_offsets : sequence of float
+        Each training cycle is also solved from the SoC to sustain plus each offset, back to it
+        (``final_soc`` the SoC to sustain, at least): states off the nominal path and how the DP
+        returns from them (0 alone: the nominal optima only).
     store : path, optional
         A folder to keep each optimum in (``<key>.json``): a second call, or one after an
         interruption, solves only what is missing.
@@ -303,7 +314,8 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     vehicle = load_vehicle(vehicle)
     settings = dataclasses.replace(settings or Settings(), error_estimate=False)
     real = [load_cycle(c) for c in ([cycles] if isinstance(cycles, (str, DriveCycle)) else cycles)]
-    out = [load_cycle(c) for c in ([held_out] if isinstance(held_out, (str, DriveCycle)) else held_out)]
+    held_given = [held_out] if isinstance(held_out, (str, DriveCycle)) else list(held_out)
+    out = [load_cycle(c) for c in held_given]
     if not real:
         raise InputError("dataset", "cycles", "no training cycle")
     Split.of(real, out)  # refuse a leak before anything is solved
@@ -313,8 +325,8 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     store_ = ResultStore(store) if store is not None else None
     stats: dict = {}
 
-    def solve(cycles_):
-        tasks = [(task_key(vehicle, c, settings), (vehicle, c, settings)) for c in cycles_]
+    def solve(cycles_, settings_=settings):
+        tasks = [(task_key(vehicle, c, settings_), (vehicle, c, settings_)) for c in cycles_]
         got = run_tasks(optimum_task, tasks, store=store_, scheduler=scheduler, workers=workers,
                         desc="optima for the dataset", keep=lambda r: r.get("status") in ("ok", "infeasible"),
                         progress=progress, stats=stats)
@@ -338,18 +350,33 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     dropped = {c.name: records[c.name]["reason"] for c in made if records[c.name].get("status") != "ok"}
     made = [c for c in made if records[c.name].get("status") == "ok"]
     training = real + made
-    split = Split.of(training, out)
-    parts, optima = [], {}
-    for c in training:
-        rec = records[c.name]
-        if rec.get("status") != "ok":
-            optima[c.name] = {"status": rec.get("status"), "reason": rec.get("reason")}
+    split = Split.of(training, out, held_given)
+    # the optima from other initial SoCs back to the one to sustain: states off the nominal path,
+    # where the DP shows how it returns (a policy's SoC drifts; without them the network never saw it)
+    target = settings.initial_soc
+    runs = [(0.0, settings, records)]
+    for d in soc_offsets:
+        if d == 0.0:
             continue
-        rows = rows_of(vehicle, c, settings, rec)
-        rows["cycle"] = np.full(len(rows["slot_class"]), c.name, dtype=object)
-        parts.append(rows)
-        optima[c.name] = {"status": "ok", "co2_g_per_km": rec["co2_g_per_km"], "soc_final": rec["soc_final"],
-                          "steps": len(rows["slot_class"]), "from_store": bool(rec.get("from_store"))}
+        start = target + d
+        if not settings.soc_min < start < settings.soc_max:
+            raise InputError("dataset", "soc_offsets", f"{d:+g} starts at SoC {start:g}, outside the window "
+                             f"({settings.soc_min:g}, {settings.soc_max:g})")
+        off = dataclasses.replace(settings, soc_initial=start, final_soc=target)
+        runs.append((d, off, solve(training, off)))
+    parts, optima = [], {}
+    for d, settings_, recs in runs:
+        for c in training:
+            rec = recs[c.name]
+            label = c.name if d == 0.0 else f"{c.name} from SoC {target + d:.3f}"
+            if rec.get("status") != "ok":
+                optima[label] = {"status": rec.get("status"), "reason": rec.get("reason")}
+                continue
+            rows = rows_of(vehicle, c, settings_, rec, soc_target=target)
+            rows["cycle"] = np.full(len(rows["slot_class"]), c.name, dtype=object)
+            parts.append(rows)
+            optima[label] = {"status": "ok", "co2_g_per_km": rec["co2_g_per_km"], "soc_final": rec["soc_final"],
+                             "steps": len(rows["slot_class"]), "from_store": bool(rec.get("from_store"))}
     cat = (lambda k: np.concatenate([p[k] for p in parts])) if parts else (lambda k: np.empty((0, len(feature_names(vehicle.n_gears))))
                                                                                if k == "features" else np.empty(0))
     ds = Dataset(features=cat("features"), slot_class=cat("slot_class").astype(np.int64), split=cat("split"),

@@ -27,7 +27,7 @@ from ..files import write_atomically, write_text_atomically
 from ..progress import bar, say as say_line
 from ..shipped import NOTEBOOK_DIR
 NOTEBOOKS = ["01_required_torques", "02_component_maps", "03_dynamic_programming", "04_optimal_operation", "05_sensitivity",
-             "06_strategies", "07_preview", "08_design_study", "09_topologies", "10_plugin"]
+             "06_strategies", "07_preview", "08_design_study", "09_topologies", "10_plugin", "11_learning"]
 RESULTS_PARAMETER = "RESULTS_PATH"
 
 
@@ -184,6 +184,11 @@ VALUE_RULES = {
     "GRID_CO2_G_PER_KWH": (_non_negative, "a grid CO2 intensity >= 0 [g/kWh]"),
     "CHARGING_EFFICIENCY": (lambda x: 0 < x <= 1, "an efficiency in (0, 1]"),
     "LEVEL_CURRENT_A": (_positive, "a level current > 0 [A]"), "SOC_WINDOW_END": (_share, "a SoC in [0, 1]"),
+    "SYNTHETIC": (lambda x: isinstance(x, int) and x >= 0, "a whole number of synthetic cycles >= 0"),
+    "SYNTHETIC_DURATION_S": (lambda x: x >= 60, "a length >= 60 [s]"),
+    "SOC_OFFSET": (lambda x: -0.05 <= x <= 0.05, "a SoC offset in [-0.05, 0.05]"),
+    "EPOCHS": (lambda x: isinstance(x, int) and x >= 1, "a whole number of epochs >= 1"),
+    "PRIOR_G": (_non_negative, "a weight >= 0 [g]"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
 }
 VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in [2, 200000]")
 VALUE_RULES["PARETO_LEVELS"] = VALUE_RULES["LEVELS"]
@@ -191,10 +196,13 @@ LIST_RULES = {"LEVELS": "LEVELS", "STEP_WIDTHS_S": "STEP_S", "CONVERGENCE_LEVELS
               "CONVERGENCE_GRID_LEVELS": "LEVELS", "CONVERGENCE_MIXED_LEVELS": "LEVELS", "BATTERY_FACTORS": "BATTERY_FACTOR",
               "SOC_WINDOWS": "SOC_WINDOW", "RECUPERATION_SHARES": "RECUPERATION", "HORIZONS": "COMPARE_HORIZON_S", "HORIZONS_M": "HORIZON_M",
               "PARETO_PENALTIES": "NOISE_MPS", "REPEATS": "REPEATS", "GRIDS": "GRID_CO2_G_PER_KWH",
-              "PLUGIN_SOC_WINDOW": "SOC_WINDOW_END"}
+              "PLUGIN_SOC_WINDOW": "SOC_WINDOW_END", "SOC_OFFSETS": "SOC_OFFSET"}
 
 
-FILE_PARAMETERS = ("VEHICLE", "CYCLE", "CYCLES", "SWEEP_TABLE", "STUDY_TABLE", "PLUGIN_VEHICLE", "TRIP_CYCLE")
+FILE_PARAMETERS = ("VEHICLE", "CYCLE", "CYCLES", "SWEEP_TABLE", "STUDY_TABLE", "PLUGIN_VEHICLE", "TRIP_CYCLE",
+                   "TRAINING_CYCLES", "HELD_OUT_CYCLES", "EVALUATE_CYCLES", "SHOW_CYCLE")
+#: the cycle lists of the learning notebook, each loaded before the run
+CYCLE_LISTS = ("TRAINING_CYCLES", "HELD_OUT_CYCLES", "EVALUATE_CYCLES")
 EITHER_VEHICLE = {"01_required_torques"}  # the notebooks that take a conventional VEHICLE as well as a hybrid
 
 
@@ -271,6 +279,28 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
                 DriveCycle.load(c)
     except InputError as e:
         raise ValueError(f"parameter CYCLE{'S' if 'CYCLES' in params else ''}: {e}") from None
+    for key in (*CYCLE_LISTS, "SHOW_CYCLE"):
+        value = params.get(key)
+        if value is None:
+            continue
+        if key != "SHOW_CYCLE" and not isinstance(value, list):
+            raise ValueError(f"parameter {key}: {value!r} is not a list of cycles: write [\"{value}\"]")
+        for c in [value] if key == "SHOW_CYCLE" else value:
+            try:
+                DriveCycle.load(c)
+            except InputError as e:
+                raise ValueError(f"parameter {key}: {e}") from None
+    if any(k in params for k in ("EVALUATE_CYCLES", "HELD_OUT_CYCLES", "TRAINING_CYCLES", "SHOW_CYCLE")):
+        train_ = full.get("TRAINING_CYCLES") or []
+        held = full.get("HELD_OUT_CYCLES") or []
+        leak = sorted(set(train_) & set(held))
+        if leak:
+            raise ValueError(f"parameter HELD_OUT_CYCLES: {leak} are training cycles too: the evaluation cycles are never "
+                             "used in training")
+        stray = [c for c in (full.get("EVALUATE_CYCLES") or []) + [full.get("SHOW_CYCLE")] if c is not None and c not in held]
+        if stray:
+            raise ValueError(f"parameter EVALUATE_CYCLES/SHOW_CYCLE: {stray} are not among HELD_OUT_CYCLES {held}: a model is "
+                             "evaluated on held-out cycles only")
     step = full.get("STEP_S")
     if isinstance(step, (int, float)) and not isinstance(step, bool) and step > 1 and isinstance(full.get("CYCLE"), str) \
             and isinstance(full.get("VEHICLE"), str):

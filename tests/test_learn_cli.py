@@ -1,0 +1,73 @@
+"""`workbench learn` (issue 24, item 5): dataset, train and evaluate from the command line on
+small cycle files, the evaluation table against the DP and the shipped strategies, and the
+refusals (a training cycle evaluated, a file overwritten, an option of another action)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from workbench.cli import main
+from workbench.models.cycle import DriveCycle
+
+
+def write_cycle(path, cycle: DriveCycle):
+    pd.DataFrame({"time_s": cycle.time_s, "speed_mps": cycle.speed_mps}).to_csv(path, index=False)
+    return str(path)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("learn")
+    train_a = write_cycle(d / "urban.csv", DriveCycle.load("NEDC").part(0, 200))
+    train_b = write_cycle(d / "udds.csv", DriveCycle.load("UDDS").part(0, 300))
+    held = write_cycle(d / "held.csv", DriveCycle.load("WLTC_3b").part(0, 250))
+    data, model = d / "data.npz", d / "net.npz"
+    assert main(["learn", "dataset", "--cycle", train_a, "--cycle", train_b, "--held-out", held, "--synthetic", "1",
+                 "--synthetic-duration", "300", "--out", str(data), "--scheduler", "synchronous", "--quiet"]) == 0
+    assert main(["learn", "train", "--data", str(data), "--epochs", "40", "--out", str(model), "--quiet"]) == 0
+    return {"dir": d, "train": [train_a, train_b], "held": held, "data": data, "model": model}
+
+
+def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
+    csv = files["dir"] / "table.csv"
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--no-predictive", "--no-noise", "--csv", str(csv),
+                 "--quiet"]) == 0
+    out = capsys.readouterr().out
+    assert "held (the DP's error bar" in out and "better than A-ECMS:" in out
+    table = pd.read_csv(csv)
+    assert set(table.cycle) == {"held"}
+    names = list(table.strategy)
+    assert names[0] == "DP optimum" and "A-ECMS" in names and any(n.startswith("ECMS (tuned") for n in names)
+    assert sum("(net)" in n for n in names) == 4                        # the four learned strategies of the model
+    assert table.loc[0, "gap_to_dp_percent"] == 0.0
+    # no strategy beats the optimum by more than its error bar, and every row keeps the SoC window
+    bar = table.loc[0, "dp_error_bar_percent"]
+    assert (table.gap_to_dp_percent >= -bar - 1e-9).all()
+    assert table.soc_final.between(0.55 - 1e-5, 0.65 + 1e-5).all()
+    assert (table.loc[table.strategy.str.contains("net"), "decisions_per_s"] > 0).all()
+
+
+def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
+    # a training cycle given to evaluate
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--cycle", files["train"][0], "--quiet"]) == 2
+    assert "was trained on it" in capsys.readouterr().err
+    # a held-out cycle among the training cycles
+    assert main(["learn", "dataset", "--cycle", files["held"], "--held-out", files["held"], "--synthetic", "0",
+                 "--out", str(files["dir"] / "leak.npz"), "--quiet"]) == 2
+    assert "both trained on and held out" in capsys.readouterr().err
+    # an existing file is never overwritten
+    before = files["model"].read_bytes()
+    assert main(["learn", "train", "--data", str(files["data"]), "--out", str(files["model"]), "--quiet"]) == 2
+    assert "never overwritten" in capsys.readouterr().err and files["model"].read_bytes() == before
+    # what an action needs, and what is not its option
+    assert main(["learn", "train", "--out", str(files["dir"] / "x.npz")]) == 2
+    assert "needs --data and --out" in capsys.readouterr().err
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--data", str(files["data"])]) == 2
+    assert "not an option of 'learn evaluate'" in capsys.readouterr().err
+    # a model trained for another vehicle
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--vehicle", "plugin_wagon_cng",
+                 "--no-predictive", "--quiet"]) == 2
+    assert "trained for" in capsys.readouterr().err
+    assert np.isfinite(pd.read_csv(files["dir"] / "table.csv").soc_corrected_co2_g_per_km).all()
