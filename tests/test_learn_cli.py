@@ -40,13 +40,22 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
     assert set(table.cycle) == {"held"}
     names = list(table.strategy)
     assert names[0] == "DP optimum" and "A-ECMS" in names and any(n.startswith("ECMS (tuned") for n in names)
-    assert sum("(net)" in n for n in names) == 4                        # the four learned strategies of the model
+    assert sum("(net)" in n for n in names) == 5                        # the five learned strategies of the model
     assert table.loc[0, "gap_to_dp_percent"] == 0.0
     # no strategy beats the optimum by more than its error bar, and every row keeps the SoC window
     bar = table.loc[0, "dp_error_bar_percent"]
     assert (table.gap_to_dp_percent >= -bar - 1e-9).all()
     assert table.soc_final.between(0.55 - 1e-5, 0.65 + 1e-5).all()
     assert (table.loc[table.strategy.str.contains("net"), "decisions_per_s"] > 0).all()
+    # the learned prior's weight was chosen on the validation cycles, which are not trained on
+    from workbench.learn.model import load
+    from workbench.learn.policies import PRIOR_CANDIDATES_G
+
+    h = load(files["model"]).header
+    assert h["validation_cycles"] == ["validation-1", "validation-2"] and h["prior_g"] in PRIOR_CANDIDATES_G
+    assert set(map(float, h["validation_gap_percent"])) == set(PRIOR_CANDIDATES_G)
+    assert h["prior_g"] == min(h["validation_gap_percent"], key=h["validation_gap_percent"].get)
+    assert not {n for n, _ in h["split"]["training"]} & set(h["validation_cycles"])
 
 
 def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):

@@ -90,9 +90,15 @@ def test_the_held_out_cycles_never_enter_training(wagon, parts, small):
     assert held.name not in set(ds.cycle)
     assert ds.cycles.is_trained_on(held) is None and [n for n, _ in ds.cycles.held_out] == [held.name]
     assert ds.cycles.is_trained_on(parts[0]) == parts[0].name
-    # the rows are those of the training optima, step by step
-    assert len(ds) == sum(Simulator(wagon, c).req.n_steps for c in parts[:2]) + sum(
-        o["steps"] for n, o in ds.optima.items() if n.startswith("synthetic"))
+    # the validation cycles (synthetic, the next seeds' draws) are solved but not trained on
+    assert [c.name for c, _ in ds.validation] == ["validation-6", "validation-7"]
+    assert all(ds.cycles.is_trained_on(c) is None and rec["status"] == "ok" for c, rec in ds.validation)
+    # the rows are those of the training optima, step by step: each cycle from SoC 0.6, 0.57 and 0.63
+    assert len(ds.optima) == 9 and all(o["status"] == "ok" for o in ds.optima.values())
+    steps = {c.name: Simulator(wagon, c).req.n_steps for c in parts[:2]}
+    steps["synthetic-5"] = ds.optima["synthetic-5"]["steps"]
+    assert len(ds) == 3 * sum(steps.values())
+    assert ds.optima["NEDC[0-200] from SoC 0.570"]["soc_final"] >= 0.6 - 1e-6   # back to the SoC to sustain
     assert np.isfinite(ds.features).all() and ds.features.shape[1] == len(ds.feature_names)
     # a held-out cycle among the training cycles is refused, by its numbers (a renamed copy too)
     for leak in (held, dataclasses.replace(held, name="a renamed copy")):
@@ -113,6 +119,9 @@ def test_a_second_call_solves_nothing_and_the_file_round_trips(wagon, parts, sma
     np.testing.assert_array_equal(back.features, ds.features)
     np.testing.assert_array_equal(back.slot_class, ds.slot_class)
     assert back.cycles == ds.cycles
+    for (a, ra), (b, rb) in zip(ds.validation, back.validation):
+        np.testing.assert_array_equal(a.speed_mps, b.speed_mps)
+        assert a.name == b.name and ra["co2_g"] == rb["co2_g"]
     with pytest.raises(InputError, match="never overwritten"):
         ds.save(path)
     other = Vehicle.load("plugin_wagon_cng")

@@ -36,7 +36,7 @@ def city():
 @pytest.fixture(scope="module")
 def data(wagon, city):
     held = dataclasses.replace(DriveCycle.load("WLTC_3b").part(0, 250), name="WLTC 250 s")
-    return dataset(wagon, cycles=[city], held_out=[held], synthetic=0, scheduler="synchronous", progress=False)
+    return dataset(wagon, cycles=[city], held_out=[held], synthetic=0, validation=0, scheduler="synchronous", progress=False)
 
 
 @pytest.fixture(scope="module")

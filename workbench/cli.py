@@ -225,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="dataset: the cycles kept out of training (default WLTC_3b, Artemis_urban, HWFET, NREL2VAIL)")
     ln.add_argument("--synthetic", type=int, default=24, help="dataset: synthetic training cycles (default %(default)s)")
     ln.add_argument("--synthetic-duration", type=float, default=1800.0, help="dataset: their length [s] (default %(default)s)")
+    ln.add_argument("--validation", type=int, default=2,
+                    help="dataset: synthetic cycles solved but not trained on; train chooses the learned prior's weight on "
+                         "them (default %(default)s)")
     ln.add_argument("--seed", type=int, default=0, help="the synthetic cycles' and the training's seed (default %(default)s)")
     ln.add_argument("--data", help="train: the dataset file")
     ln.add_argument("--kind", choices=["network", "linear"], default="network", help="train: the model (default %(default)s)")
@@ -777,7 +780,8 @@ def cmd_learn(a) -> int:
         settings.validate()
         out = Path(a.out)
         ds = dataset(a.vehicle, a.cycle or TRAINING, a.held_out or HELD_OUT, settings, synthetic=a.synthetic,
-                     synthetic_duration_s=a.synthetic_duration, seed=a.seed, store=out.with_name(out.stem + ".optima"),
+                     synthetic_duration_s=a.synthetic_duration, seed=a.seed, validation=a.validation,
+                     store=out.with_name(out.stem + ".optima"),
                      scheduler=a.scheduler, workers=a.workers, progress=not a.quiet)
         ds.save(out)
         for name, o in ds.optima.items():
@@ -798,6 +802,10 @@ def cmd_learn(a) -> int:
         h = model.header
         print(f"{h['kind']} trained on {h['rows']} rows of {len(h['split']['training'])} cycles: the DP's gear and engine "
               f"flag on {100 * h['training_accuracy_slot']:.1f} % of the training rows; written to {a.out}")
+        if h.get("validation_gap_percent"):
+            gaps = ", ".join(f"{g:g} g: {v:+.2f} %" for g, v in h["validation_gap_percent"].items())
+            print(f"the learned prior's weight {h['prior_g']:g} g, chosen on {', '.join(h['validation_cycles'])} (not trained "
+                  f"on) by the mean gap to the DP: {gaps}")
         return 0
     import pandas as pd
 

@@ -116,6 +116,7 @@ class Dataset:
     settings: object = None                      # the DP's settings
     synthetic_dropped: dict = field(default_factory=dict)  # synthetic draws the vehicle could not drive -> why
     stats: dict = field(default_factory=dict)    # the sweep engine's figures (stored, computed, wall time)
+    validation: list = field(default_factory=list)  # [(DriveCycle, optimum record)]: synthetic, not trained on
 
     def __len__(self):
         return len(self.slot_class)
@@ -157,10 +158,13 @@ class Dataset:
                   "n_gears": self.n_gears, "step_s": self.step_s, "split": self.cycles.record(), "optima": self.optima,
                   "vehicle": self.vehicle.name, "vehicle_fingerprint": fingerprint(self.vehicle, with_name=False),
                   "settings": settings_record(self.settings)}
+        header["validation"] = [{"name": c.name, "co2_g": r["co2_g"], "soc_final": r["soc_final"],
+                                 "distance_m": r["distance_m"]} for c, r in self.validation]
+        cycles = {f"validation_{k}": np.stack([c.time_s, c.speed_mps, c.grade_m_per_m]) for k, (c, _) in enumerate(self.validation)}
         buf = io.BytesIO()
         np.savez_compressed(buf, header=np.array(json.dumps(header, default=repr)), features=self.features,
                             slot_class=self.slot_class, split=self.split, costate_g_per_soc=self.costate_g_per_soc,
-                            cycle=self.cycle.astype(str))
+                            cycle=self.cycle.astype(str), **cycles)
         write_atomically(path, lambda tmp: tmp.write_bytes(buf.getvalue()))
         return path
 
@@ -178,6 +182,7 @@ def load_dataset(path, vehicle=None) -> Dataset:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in ("features", "slot_class", "split", "costate_g_per_soc", "cycle")}
+            checks = [(DriveCycle(*z[f"validation_{k}"], name=v["name"]), v) for k, v in enumerate(header.get("validation", []))]
     except (OSError, ValueError, KeyError) as e:
         raise InputError(path, "file", f"is not a workbench dataset file ({type(e).__name__}: {e})") from None
     if header.get("format") != DATASET_FORMAT or header.get("feature_version") != FEATURE_VERSION:
@@ -194,7 +199,7 @@ def load_dataset(path, vehicle=None) -> Dataset:
                  costate_g_per_soc=arrays["costate_g_per_soc"], cycle=arrays["cycle"].astype(object),
                  n_gears=int(header["n_gears"]), feature_names=header["feature_names"],
                  cycles=Split.from_record(header["split"]), optima=header["optima"], step_s=float(header["step_s"]),
-                 vehicle=vehicle, settings=settings)
+                 vehicle=vehicle, settings=settings, validation=checks)
     ds.check(str(path))
     return ds
 
@@ -275,8 +280,8 @@ def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict, soc_ta
 
 
 def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings | None = None, synthetic: int = 8,
-            synthetic_duration_s: float = 1800.0, seed: int = 0, soc_offsets=SOC_OFFSETS, store: str | Path | None = None,
-            scheduler=None, workers: int | None = None, progress: bool = True) -> Dataset:
+            synthetic_duration_s: float = 1800.0, seed: int = 0, soc_offsets=SOC_OFFSETS, validation: int = 2,
+            store: str | Path | None = None, scheduler=None, workers: int | None = None, progress: bool = True) -> Dataset:
     """Rows from the optima of ``cycles`` and of ``synthetic`` cycles drawn from them.
 
     Parameters
@@ -293,6 +298,10 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     synthetic : int
         How many synthetic cycles of ``synthetic_duration_s`` to draw (seeds ``seed``,
         ``seed + 1``, ...) from a Markov chain fitted to ``cycles``.
+    validation : int
+        Synthetic cycles drawn after the training ones and solved, but not trained on: the
+        training chooses its strategy's settings on them (:func:`workbench.learn.model.train`), so
+        that the held-out cycles are only ever looked at by the evaluation.
     soc_offsets : sequence of float
         Each training cycle is also solved from the SoC to sustain plus each offset, back to it
         (``final_soc`` the SoC to sustain, at least): states off the nominal path and how the DP
@@ -319,9 +328,10 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     if not real:
         raise InputError("dataset", "cycles", "no training cycle")
     Split.of(real, out)  # refuse a leak before anything is solved
-    if isinstance(synthetic, bool) or not isinstance(synthetic, int) or synthetic < 0:
-        raise InputError("dataset", "synthetic", f"{synthetic!r} is not a count of synthetic cycles (0 or more)")
-    chain = MarkovCycles(real) if synthetic else None
+    for name, count in (("synthetic", synthetic), ("validation", validation)):
+        if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+            raise InputError("dataset", name, f"{count!r} is not a count of synthetic cycles (0 or more)")
+    chain = MarkovCycles(real) if synthetic or validation else None
     store_ = ResultStore(store) if store is not None else None
     stats: dict = {}
 
@@ -347,6 +357,14 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
         drawn += missing
         records.update(solve(more))
         made += more
+    checks = []
+    for k in range(drawn, drawn + SYNTHETIC_TRIES * validation):  # the validation cycles: the next seeds' draws
+        if len(checks) == validation:
+            break
+        c = draw(k)
+        rec = solve([c])[c.name]
+        if rec.get("status") == "ok":
+            checks.append((dataclasses.replace(c, name=f"validation-{seed + k}"), rec))
     dropped = {c.name: records[c.name]["reason"] for c in made if records[c.name].get("status") != "ok"}
     made = [c for c in made if records[c.name].get("status") == "ok"]
     training = real + made
@@ -382,7 +400,7 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     ds = Dataset(features=cat("features"), slot_class=cat("slot_class").astype(np.int64), split=cat("split"),
                  costate_g_per_soc=cat("costate"), cycle=cat("cycle"), n_gears=vehicle.n_gears,
                  feature_names=feature_names(vehicle.n_gears), cycles=split, optima=optima, step_s=settings.step_s,
-                 vehicle=vehicle, settings=settings, synthetic_dropped=dropped, stats=stats)
+                 vehicle=vehicle, settings=settings, synthetic_dropped=dropped, stats=stats, validation=checks)
     ds.check()
     return ds
 

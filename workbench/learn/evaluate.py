@@ -36,7 +36,8 @@ PREDICTIVE_HORIZON_S = 20.0
 def learned_strategies(model: Model, label: str, **noise) -> list:
     """The learned strategies of one model."""
     tag = f" {label}" if label else ""
-    return [Imitation(model, imitate="engine", name=f"imitated engine + learned price{tag}", **noise),
+    return [Imitation(model, imitate="prior", name=f"learned prior, {model.header.get('prior_g', 0.3):g} g{tag}", **noise),
+            Imitation(model, imitate="engine", name=f"imitated engine + learned price{tag}", **noise),
             Imitation(model, imitate="slot", name=f"imitated gear and engine + learned price{tag}", **noise),
             Imitation(model, imitate="all", name=f"imitation{tag}", **noise),
             LearnedPriceECMS(model, name=f"ECMS at the learned price{tag}", **noise)]
@@ -86,7 +87,7 @@ def evaluate(models, cycles=HELD_OUT, vehicle=None, settings: Settings | None = 
         for label, m in models.items():
             m.check_vehicle(vehicle, settings.step_s, source=f"model {label or m.kind!r}")
     rows = []
-    per_cycle = 4 + 4 * len(models) + (4 if noise else 0)
+    per_cycle = 4 + 5 * len(models) + (5 if noise else 0)
     with bar(len(cycles) * per_cycle, "the learned strategies against the optimum", unit="run") as shown:
         for c in cycles:
             rows += _cycle_rows(vehicle, c, settings, models, predictive, noise, shown, progress, Predictive)

@@ -137,10 +137,12 @@ def load(path) -> Model:
 
 
 def train(data: Dataset, kind: str = "network", epochs: int = 60, seed: int = 0, batch: int = 256,
-          learning_rate: float = 3e-3, progress: bool = True, left_out=LEFT_OUT) -> Model:
+          learning_rate: float = 3e-3, progress: bool = True, left_out=LEFT_OUT, choose: bool = True) -> Model:
     """Train a model of ``kind`` (``"network"``: 2 x 64 tanh; ``"linear"``) on a dataset, with
     Adam on minibatches, seeded (the same data and seed give the same weights); the features
-    named in ``left_out`` are not read (:data:`LEFT_OUT`)."""
+    named in ``left_out`` are not read (:data:`LEFT_OUT`). With ``choose`` the learned prior's
+    weight is chosen on the dataset's validation cycles
+    (:func:`~workbench.learn.policies.choose_prior`) and written to the model's header."""
     from ..progress import bar, silenced
 
     if kind not in KINDS:
@@ -202,6 +204,11 @@ def train(data: Dataset, kind: str = "network", epochs: int = 60, seed: int = 0,
     model = Model(weights, mean, scale, header)
     out = model.predict(x_all)
     header["training_accuracy_slot"] = float(np.mean(np.argmax(out["logits"], 1) == y))
+    if choose:  # the learned prior's weight, chosen on the validation cycles (never on the held-out ones)
+        from .policies import choose_prior
+
+        header["prior_g"], header["validation_gap_percent"] = choose_prior(model, data)
+        header["validation_cycles"] = [c.name for c, _ in data.validation]
     return model
 
 

@@ -35,6 +35,8 @@ from .model import Model, load
 
 DEADBAND = 0.02           # a split this close to 0 is 0: the motor idle (the DP's engine alone)
 PRICE_RANGE = (0.25, 4.0)  # the price is kept within this share of the training's median price
+DEFAULT_PRIOR_G = 0.3      # the learned prior's weight [g] where the model's file names none
+PRIOR_CANDIDATES_G = (0.1, 0.2, 0.3, 0.5)  # the weights the training tries on its validation cycles
 
 
 class LearnedStrategy(Strategy):
@@ -106,12 +108,15 @@ class Imitation(LearnedStrategy):
     (the network's confidence weighed against the grams: where it is sure, it is followed; where
     it hesitates, ECMS decides)."""
 
-    def __init__(self, model, imitate: str = "slot", prior_g: float = 1.0, **kw):
+    def __init__(self, model, imitate: str = "prior", prior_g: float | None = None, **kw):
         if imitate not in IMITATE:
             from ..errors import InputError
 
             raise InputError("Imitation", "imitate", f"{imitate!r} is none of {IMITATE}")
-        self.imitate, self.prior_g = imitate, float(prior_g)
+        model = model if isinstance(model, Model) else load(model)
+        # the prior's weight: given, else the one the training chose on its validation cycles
+        self.imitate = imitate
+        self.prior_g = float(model.header.get("prior_g", DEFAULT_PRIOR_G) if prior_g is None else prior_g)
         super().__init__(model, **kw)
 
     def default_name(self) -> str:
@@ -166,3 +171,26 @@ class LearnedPriceECMS(LearnedStrategy):
     def control(self, view, sim):
         _, _, raw = self.infer(view)
         return self.ecms_at(view, sim, self.price(raw))
+
+
+def choose_prior(model: Model, data, candidates=PRIOR_CANDIDATES_G) -> tuple[float, dict]:
+    """The learned prior's weight with the least mean gap to the DP on the dataset's validation
+    cycles (synthetic, never trained on; the held-out cycles are never looked at), SoC-corrected at
+    the training's median price of charge: (weight, {weight: mean gap [%]}); the default weight
+    and {} without validation cycles."""
+    from ..control.simulator import simulate
+
+    if not data.validation:
+        return DEFAULT_PRIOR_G, {}
+    price = model.costate_scale
+    s0 = data.settings.initial_soc
+    gaps = {}
+    for g in candidates:
+        each = []
+        for cycle, rec in data.validation:
+            r = simulate(data.vehicle, cycle, Imitation(model, imitate="prior", prior_g=g), data.settings, with_reference=False)
+            mine = r.co2_g + price * (s0 - float(r.soc[-1]))
+            best = rec["co2_g"] + price * (s0 - rec["soc_final"])
+            each.append(100 * (mine / best - 1))
+        gaps[float(g)] = float(np.mean(each))
+    return min(gaps, key=gaps.get), gaps

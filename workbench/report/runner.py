@@ -188,7 +188,7 @@ VALUE_RULES = {
     "SYNTHETIC_DURATION_S": (lambda x: x >= 60, "a length >= 60 [s]"),
     "SOC_OFFSET": (lambda x: -0.05 <= x <= 0.05, "a SoC offset in [-0.05, 0.05]"),
     "EPOCHS": (lambda x: isinstance(x, int) and x >= 1, "a whole number of epochs >= 1"),
-    "PRIOR_G": (_non_negative, "a weight >= 0 [g]"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
+    "VALIDATION": (lambda x: isinstance(x, int) and x >= 0, "a whole number of validation cycles >= 0"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
 }
 VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in [2, 200000]")
 VALUE_RULES["PARETO_LEVELS"] = VALUE_RULES["LEVELS"]
