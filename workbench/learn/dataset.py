@@ -143,29 +143,19 @@ class Dataset:
         """Write the dataset to ``path`` (``.npz``: the rows, and a JSON header with the format, the
         feature names, the vehicle's fingerprint, the settings and the split), atomically; an
         existing file is refused."""
-        import io
-        import json
-
-        from ..files import write_atomically
         from ..studies.design import settings_record
+        from .npz import save_npz
 
-        path = Path(path)
-        if path.suffix != ".npz":
-            raise InputError(path, "file name", "a dataset file ends in .npz")
-        if path.exists():
-            raise InputError(path, "file", "exists: a dataset file is never overwritten; choose another name")
         header = {"format": DATASET_FORMAT, "feature_version": FEATURE_VERSION, "feature_names": self.feature_names,
                   "n_gears": self.n_gears, "step_s": self.step_s, "split": self.cycles.record(), "optima": self.optima,
                   "vehicle": self.vehicle.name, "vehicle_fingerprint": fingerprint(self.vehicle, with_name=False),
-                  "settings": settings_record(self.settings)}
-        header["validation"] = [{"name": c.name, "co2_g": r["co2_g"], "soc_final": r["soc_final"],
-                                 "distance_m": r["distance_m"]} for c, r in self.validation]
+                  "settings": settings_record(self.settings),
+                  "validation": [{"name": c.name, "co2_g": r["co2_g"], "soc_final": r["soc_final"],
+                                  "distance_m": r["distance_m"]} for c, r in self.validation]}
         cycles = {f"validation_{k}": np.stack([c.time_s, c.speed_mps, c.grade_m_per_m]) for k, (c, _) in enumerate(self.validation)}
-        buf = io.BytesIO()
-        np.savez_compressed(buf, header=np.array(json.dumps(header, default=repr)), features=self.features,
-                            slot_class=self.slot_class, split=self.split, costate_g_per_soc=self.costate_g_per_soc,
-                            cycle=self.cycle.astype(str), **cycles)
-        write_atomically(path, lambda tmp: tmp.write_bytes(buf.getvalue()))
+        save_npz(path, "dataset", header, dict(features=self.features, slot_class=self.slot_class, split=self.split,
+                                               costate_g_per_soc=self.costate_g_per_soc, cycle=self.cycle.astype(str), **cycles),
+                 compressed=True)
         return path
 
 
@@ -173,18 +163,16 @@ def load_dataset(path, vehicle=None) -> Dataset:
     """A dataset from its file (:meth:`Dataset.save`), for ``vehicle`` (default the shipped
     wagon): refused where the file is not a dataset of this format and feature version, or was
     made for another vehicle."""
-    import json
+    from .npz import read_npz
 
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "file", "does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            arrays = {k: z[k] for k in ("features", "slot_class", "split", "costate_g_per_soc", "cycle")}
-            checks = [(DriveCycle(*z[f"validation_{k}"], name=v["name"]), v) for k, v in enumerate(header.get("validation", []))]
-    except (OSError, ValueError, KeyError) as e:
-        raise InputError(path, "file", f"is not a workbench dataset file ({type(e).__name__}: {e})") from None
+
+    def read(header, z):
+        arrays = {k: z[k] for k in ("features", "slot_class", "split", "costate_g_per_soc", "cycle")}
+        checks = [(DriveCycle(*z[f"validation_{k}"], name=v["name"]), v) for k, v in enumerate(header.get("validation", []))]
+        return header, arrays, checks
+
+    header, arrays, checks = read_npz(path, "dataset", read)
     if header.get("format") != DATASET_FORMAT or header.get("feature_version") != FEATURE_VERSION:
         raise InputError(path, "header", f"dataset format {header.get('format')!r}, feature version "
                          f"{header.get('feature_version')!r}; this workbench makes format {DATASET_FORMAT}, features "

@@ -26,13 +26,11 @@ trained for.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import InputError
-from ..files import write_atomically
 from ..models.design import fingerprint
 from .dataset import Dataset, Split
 from .features import FEATURE_VERSION, feature_definition
@@ -99,33 +97,23 @@ class Model:
     # ------------------------------------------------------------------ the file
     def save(self, path) -> Path:
         """Write the model to ``path`` (``.npz``), atomically; an existing file is refused (nothing a user made is overwritten)."""
-        import io
+        from .npz import save_npz
 
-        path = Path(path)
-        if path.suffix != ".npz":
-            raise InputError(path, "file name", "a model file ends in .npz")
-        if path.exists():
-            raise InputError(path, "file", "exists: a model file is never overwritten; choose another name")
-        buf = io.BytesIO()
-        arrays = {f"w{k}": w for k, w in enumerate(self.weights)}
-        np.savez(buf, header=np.array(json.dumps(self.header)), mean=self.mean, scale=self.scale, **arrays)
-        write_atomically(path, lambda tmp: tmp.write_bytes(buf.getvalue()))
-        return path
+        return save_npz(path, "model", self.header, {"mean": self.mean, "scale": self.scale,
+                                                     **{f"w{k}": w for k, w in enumerate(self.weights)}})
 
 
 def load(path) -> Model:
     """A model from its file; refused clearly where the file is not a model of this format."""
+    from .npz import read_npz
+
     path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "file", "does not exist")
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            header = json.loads(str(z["header"]))
-            n = sum(1 for k in z.files if k.startswith("w"))
-            weights = [z[f"w{k}"] for k in range(n)]
-            mean, scale = z["mean"], z["scale"]
-    except (OSError, ValueError, KeyError) as e:
-        raise InputError(path, "file", f"is not a workbench model file ({type(e).__name__}: {e})") from None
+
+    def read(header, z):
+        n = sum(1 for k in z.files if k.startswith("w"))
+        return header, [z[f"w{k}"] for k in range(n)], z["mean"], z["scale"]
+
+    header, weights, mean, scale = read_npz(path, "model", read)
     if header.get("format") != MODEL_FORMAT:
         raise InputError(path, "header 'format'", f"model format {header.get('format')!r}; this workbench reads "
                          f"format {MODEL_FORMAT}: train the model again")
