@@ -81,6 +81,8 @@ def test_learning_notebook_records_a_held_out_table_and_the_environments_returns
     assert 0.5 < r["held_out_engine_share"] <= 1.0
     env = r["env_returns"]
     assert env["dp"] > env["naive"] and env["dp"] >= env["network"] - 1.0
+    cem = r["cem_returns"]  # the cross-entropy agent improves on its first draws and stays below the DP
+    assert cem["agent"] > cem["first_draws_mean"] and cem["dp"] >= cem["agent"] - 1.0
 
 
 def test_plugin_notebook_records_the_plans_against_the_optimum_and_the_grid(executed):
