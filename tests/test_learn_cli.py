@@ -36,6 +36,7 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
                  "--quiet"]) == 0
     out = capsys.readouterr().out
     assert "held (the DP's error bar" in out and "better than A-ECMS:" in out
+    assert "learned prior" in out.split("named in advance")[0].splitlines()[-1]   # the goal's strategy, named before
     table = pd.read_csv(csv)
     assert set(table.cycle) == {"held"}
     names = list(table.strategy)
@@ -75,6 +76,21 @@ def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
     assert "needs --data and --out" in capsys.readouterr().err
     assert main(["learn", "evaluate", "--model", str(files["model"]), "--data", str(files["data"])]) == 2
     assert "not an option of 'learn evaluate'" in capsys.readouterr().err
+    assert main(["learn", "train", "--data", str(files["data"]), "--out", str(files["dir"] / "y.npz"), "--step", "1"]) == 2
+    assert "an option of 'learn dataset'" in capsys.readouterr().err
+    assert main(["learn", "dataset", "--out", str(files["dir"] / "z.np")]) == 2
+    assert "ends in .npz" in capsys.readouterr().err
+    assert main(["learn", "dataset", "--out", str(files["dir"] / "z.npz"), "--seed", "-1"]) == 2
+    assert "--seed" in capsys.readouterr().err
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--model", str(files["model"])]) == 2
+    assert "two model files of one name" in capsys.readouterr().err
+    # the evaluation's settings are the model's: another window is refused
+    from workbench.errors import InputError
+    from workbench.learn.evaluate import evaluate
+    from workbench.solvers.settings import Settings
+
+    with pytest.raises(InputError, match="trained on optima with"):
+        evaluate({"net": files["model"]}, [files["held"]], settings=Settings(soc_min=0.5, soc_max=0.7), progress=False)
     # a model trained for another vehicle
     assert main(["learn", "evaluate", "--model", str(files["model"]), "--vehicle", "plugin_wagon_cng",
                  "--no-predictive", "--quiet"]) == 2

@@ -108,6 +108,22 @@ def test_the_held_out_cycles_never_enter_training(wagon, parts, small):
         Split.of([parts[0], held], [held])
 
 
+def test_a_held_out_cycle_that_shares_a_stretch_with_a_training_cycle_is_refused():
+    """WLTC 3a and 3b share 90 % of their seconds: 3b is not held out if 3a is trained on; a
+    cycle and an unrelated one share nothing; a copy shifted in time is found at its offset."""
+    from workbench.learn.dataset import shared_stretch_s
+
+    a, b = DriveCycle.load("WLTC_3a"), DriveCycle.load("WLTC_3b")
+    assert shared_stretch_s(a, b) > 300
+    assert shared_stretch_s(DriveCycle.load("NEDC"), DriveCycle.load("HWFET")) == 0.0
+    nedc = DriveCycle.load("NEDC")
+    late = DriveCycle(np.concatenate([np.arange(0.0, 100.0), nedc.time_s + 100.0]),
+                      np.concatenate([np.zeros(100), nedc.speed_mps]), name="NEDC, 100 s later")
+    assert shared_stretch_s(nedc, late) >= 100
+    with pytest.raises(InputError, match="shares .* s of its speed trace with the training cycle 'WLTC_3a'"):
+        dataset(cycles=["NEDC", "WLTC_3a"], held_out=["WLTC_3b"], synthetic=0, progress=False)
+
+
 def test_a_second_call_solves_nothing_and_the_file_round_trips(wagon, parts, small, tmp_path):
     ds, store = small
     again = dataset(wagon, cycles=parts[:2], held_out=[parts[2]], synthetic=1, synthetic_duration_s=300, seed=5,

@@ -101,8 +101,13 @@ def test_the_model_file_round_trips_and_refuses_what_it_was_not_made_for(wagon, 
         with pytest.raises(InputError, match=words):
             load(p)
     (tmp_path / "junk.npz").write_text("junk")
-    with pytest.raises(InputError, match="not a workbench model file"):
-        load(tmp_path / "junk.npz")
+    np.save(tmp_path / "array.npy", np.zeros(3))
+    (tmp_path / "cut.npz").write_bytes(path.read_bytes()[:300])
+    for bad in ("junk.npz", "array.npy", "cut.npz"):
+        with pytest.raises(InputError, match="not a workbench model file"):
+            load(tmp_path / bad)
+    with pytest.raises(InputError, match="epochs"):
+        train(data, epochs=0)
     with pytest.raises(InputError, match="trained for"):
         simulate(Vehicle.load("plugin_wagon_cng"), DriveCycle.load("NEDC").part(0, 60), Imitation(m), with_reference=False)
 

@@ -765,13 +765,24 @@ def cmd_learn(a) -> int:
         if getattr(a, flag.lstrip("-").replace("-", "_")) is None:
             raise InputError(flag, "missing", f"'workbench learn {a.action}' needs {' and '.join(needs)}")
     foreign = {"dataset": ("--data", "--model", "--csv"), "train": ("--cycle", "--held-out", "--model", "--csv"),
-               "evaluate": ("--data", "--out")}[a.action]
+               "evaluate": ("--data", "--out", "--held-out")}[a.action]
     for flag in foreign:
         if getattr(a, flag.lstrip("-").replace("-", "_")) is not None:
             raise InputError(flag, str(getattr(a, flag.lstrip("-").replace("-", "_"))), f"is not an option of 'learn {a.action}'")
     for flag, path in (("--out", a.out),):
         if path is not None and Path(path).exists():
             raise InputError(flag, path, "exists: a dataset or model file is never overwritten; choose another name")
+        if path is not None and Path(path).suffix != ".npz":
+            raise InputError(flag, path, "a dataset or model file ends in .npz")
+    for flag, value, least in (("--seed", a.seed, 0), ("--epochs", a.epochs, 1), ("--synthetic", a.synthetic, 0),
+                               ("--validation", a.validation, 0)):
+        if value < least:
+            raise InputError(flag, str(value), f"must be a whole number >= {least}")
+    if a.action != "dataset":
+        for flag, value, default in (("--step", a.step, 0.5), ("--synthetic", a.synthetic, 24), ("--validation", a.validation, 2),
+                                     ("--synthetic-duration", a.synthetic_duration, 1800.0)):
+            if value != default:
+                raise InputError(flag, str(value), f"is an option of 'learn dataset', not of 'learn {a.action}'")
     check_outputs(a, (("--out", a.out), ("--csv", a.csv)))
     if a.action == "dataset":
         from .learn.dataset import HELD_OUT, TRAINING, dataset
@@ -812,10 +823,13 @@ def cmd_learn(a) -> int:
     from .learn.evaluate import NOISE, evaluate
     from .learn.model import load
 
-    models = {Path(m).stem: load(m) for m in a.model}
+    stems = [Path(m).stem for m in a.model]
+    if len(set(stems)) < len(stems):
+        raise InputError("--model", ", ".join(a.model), "two model files of one name: their rows would be mixed; rename one")
+    models = {stem: load(m) for stem, m in zip(stems, a.model)}
     first = next(iter(models.values())).split
     cycles = a.cycle or list(first.held_out_sources) or [n for n, _ in first.held_out]
-    table = evaluate(models, cycles, a.vehicle, Settings(), predictive=not a.no_predictive,
+    table = evaluate(models, cycles, a.vehicle, None, predictive=not a.no_predictive,
                      noise=None if a.no_noise else NOISE, progress=not a.quiet)
     shown = table.rename(columns={"soc_corrected_co2_g_per_km": "corrected g/km", "gap_to_dp_percent": "gap %",
                                   "engine_starts": "starts", "infeasible_requests": "refused",
@@ -826,7 +840,7 @@ def cmd_learn(a) -> int:
             index=False, float_format=lambda x: f"{x:.2f}"))
     print()
     for cycle, g in table.attrs["goal"].items():
-        print(f"{cycle}: best learned {g['best']}: {g.get('gap_to_dp_percent', float('nan')):+.2f} % against the DP; within "
+        print(f"{cycle}: {g['strategy']} (named in advance): {g.get('gap_to_dp_percent', float('nan')):+.2f} % against the DP; within "
               f"1.5 %: {'yes' if g['within_1_5_percent'] else 'no'}; better than A-ECMS: {'yes' if g['better_than_a_ecms'] else 'no'}")
     if a.csv:
         write_atomically(a.csv, lambda tmp: pd.DataFrame(table).to_csv(tmp, index=False))

@@ -50,8 +50,11 @@ COSTATE_DELTA_NM = 1.0   # the torque step of the co-state's central difference
 #: the shipped cycles held out of training by default: never seen by a model, its evaluation
 HELD_OUT = ("WLTC_3b", "Artemis_urban", "HWFET", "NREL2VAIL")
 #: the shipped cycles trained on by default (with synthetic cycles from them)
-#: (US06 is not among them: the shipped wagon cannot drive it, its pack's 100 A are too few at 117 km/h)
-TRAINING = ("NEDC", "UDDS", "WLTC_3a", "Artemis_road", "Artemis_motorway_130")
+#: (US06 is not among them: the shipped wagon cannot drive it, its pack's 100 A are too few at 117
+#: km/h; nor WLTC 3a: 90 % of its seconds are WLTC 3b's, a held-out cycle, and the overlap check refuses it)
+TRAINING = ("NEDC", "UDDS", "Artemis_road", "Artemis_motorway_130")
+SHARED_STRETCH_S = 60.0  # a held-out cycle may share no stretch this long, moving, with a training cycle
+SHARED_MOVING_S = 20.0   # ... of which this long accelerating or braking (two cruises at one speed are no leak)
 SOC_OFFSETS = (0.0, -0.03, 0.03)  # the initial SoCs, around the one to sustain, each cycle is solved from
 SYNTHETIC_TRIES = 3      # draws per synthetic cycle asked for, at most: a draw the vehicle cannot drive is replaced
 
@@ -83,6 +86,19 @@ class Split:
             raise InputError(source, "held-out cycles", f"{said} would be both trained on and held out: the evaluation "
                              "cycles are never used in training")
 
+    @staticmethod
+    def check_overlap(training, held_out, source: str = "dataset split") -> None:
+        """Refuse a held-out cycle that shares a stretch of SHARED_STRETCH_S seconds or more (moving,
+        SHARED_MOVING_S of it accelerating or braking) with a training cycle: a cycle made of
+        another's phases (WLTC 3a and 3b share 90 % of their seconds) is not held out."""
+        for h in held_out:
+            for c in training:
+                shared = shared_stretch_s(c, h)
+                if shared >= SHARED_STRETCH_S:
+                    raise InputError(source, f"held-out cycle '{h.name}'", f"shares {shared:.0f} s of its speed trace with "
+                                     f"the training cycle '{c.name}' (at most {SHARED_STRETCH_S:g} s): a held-out cycle must "
+                                     "not be in training, not even in part")
+
     def is_trained_on(self, cycle: DriveCycle) -> str | None:
         """The training cycle's name if ``cycle`` (by its numbers) was trained on, else None."""
         f = fingerprint(cycle, with_name=False)
@@ -96,6 +112,29 @@ class Split:
     def from_record(cls, rec: dict) -> "Split":
         return cls(tuple(tuple(p) for p in rec["training"]), tuple(tuple(p) for p in rec["held_out"]),
                    tuple(rec.get("held_out_sources", ())))
+
+
+def shared_stretch_s(a: DriveCycle, b: DriveCycle) -> float:
+    """The longest stretch [s] over which two cycles, resampled at 1 s, drive the same speeds
+    second by second (at any offset in time), counting only stretches that move throughout and
+    accelerate or brake for SHARED_MOVING_S of them; 0 where there is none."""
+    def at_1s(c):
+        t = np.arange(0.0, float(c.time_s[-1]) + 1e-9, 1.0)
+        return np.round(np.interp(t, c.time_s, c.speed_mps), 3)
+
+    va, vb = at_1s(a), at_1s(b)
+    best = 0.0
+    for d in range(-len(vb) + 1, len(va)):
+        x = va[max(d, 0):max(d, 0) + len(vb) - max(-d, 0)]
+        y = vb[max(-d, 0):max(-d, 0) + len(x)]
+        same = (x == y) & (x > 0.1)
+        if same.sum() < SHARED_STRETCH_S:
+            continue
+        edges = np.flatnonzero(np.diff(np.concatenate([[0], same.astype(np.int8), [0]])))
+        for i, j in zip(edges[::2], edges[1::2]):
+            if j - i > best and np.count_nonzero(np.abs(np.diff(x[i:j])) > 1e-3) >= SHARED_MOVING_S:
+                best = float(j - i)
+    return best
 
 
 @dataclass
@@ -315,7 +354,10 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     out = [load_cycle(c) for c in held_given]
     if not real:
         raise InputError("dataset", "cycles", "no training cycle")
-    Split.of(real, out)  # refuse a leak before anything is solved
+    Split.of(real, out)  # refuse a leak before anything is solved: the same cycle, or a shared stretch
+    Split.check_overlap(real, out)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError("dataset", "seed", f"{seed!r} is not a seed (a whole number >= 0)")
     for name, count in (("synthetic", synthetic), ("validation", validation)):
         if isinstance(count, bool) or not isinstance(count, int) or count < 0:
             raise InputError("dataset", name, f"{count!r} is not a count of synthetic cycles (0 or more)")

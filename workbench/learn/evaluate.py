@@ -22,6 +22,7 @@ from ..control.compare import soc_correction_factor, soc_corrected_g_per_km
 from ..control.simulator import simulate
 from ..control.strategies import ECMS, tune_ecms
 from ..errors import InputError, WorkbenchError
+from ..models.cycle import DriveCycle
 from ..progress import bar, say
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
@@ -63,8 +64,8 @@ def evaluate(models, cycles=HELD_OUT, vehicle=None, settings: Settings | None = 
     pandas.DataFrame
         ``cycle, strategy, co2_g_per_km, soc_final, soc_corrected_co2_g_per_km, gap_to_dp_percent,
         dp_error_bar_percent, engine_starts, infeasible_requests, decisions_per_s, runtime_s,
-        failure``; ``attrs["goal"]`` whether the best learned strategy came within 1.5 % of the DP
-        and beat A-ECMS on every cycle.
+        failure``; ``attrs["goal"]`` whether the strategy named in advance (the first model's
+        learned prior) came within 1.5 % of the DP and beat A-ECMS on each cycle (:func:`goal`).
     """
     import pandas as pd
 
@@ -76,8 +77,22 @@ def evaluate(models, cycles=HELD_OUT, vehicle=None, settings: Settings | None = 
     if not models:
         raise InputError("evaluate", "models", "no model to evaluate")
     vehicle = load_vehicle(vehicle)
-    settings = settings or Settings()
-    cycles = [load_cycle(c) for c in ([cycles] if isinstance(cycles, str) else cycles)]
+    first = next(iter(models.values()))
+    trained = first.header["settings"]
+    settings = settings or Settings(step_s=trained["step_s"], soc_min=trained["soc_min"], soc_max=trained["soc_max"],
+                                    transitions=trained["transitions"])
+    for label, m in models.items():
+        h = m.header["settings"]
+        asked = {"step_s": settings.step_s, "soc_min": settings.soc_min, "soc_max": settings.soc_max,
+                 "transitions": settings.transitions}
+        differ = {k: (h.get(k), v) for k, v in asked.items() if h.get(k) != v}
+        if differ:
+            raise InputError("evaluate", "settings", f"model {label or m.kind!r} was trained on optima with "
+                             f"{ {k: a for k, (a, _) in differ.items()} }, the evaluation asks for "
+                             f"{ {k: b for k, (_, b) in differ.items()} }: evaluate with the settings it was trained for")
+    cycles = [load_cycle(c) for c in ([cycles] if isinstance(cycles, (str, DriveCycle)) else cycles)]
+    if not cycles:
+        raise InputError("evaluate", "cycles", "no held-out cycle to evaluate on")
     for c in cycles:
         for label, m in models.items():
             trained = m.split.is_trained_on(c)
@@ -150,16 +165,18 @@ def _cycle_rows(vehicle, cycle, settings, models, predictive, noise, shown, prog
 
 
 def goal(table) -> dict:
-    """Issue 24's goal per cycle: the best learned strategy (without noise) within 1.5 % of the DP and below A-ECMS."""
+    """Issue 24's goal per cycle for the strategy named in advance, the first model's learned
+    prior (the first learned row: not the best of the rows on the held-out cycle, which would be a
+    choice made on the test): within 1.5 % of the DP and below A-ECMS."""
     out = {}
     for cycle, part in table.groupby("cycle", sort=False):
-        learned = part[part.strategy.str.contains("learned|imitation") & ~part.strategy.str.contains("noisy")]
+        learned = part[part.strategy.str.startswith("learned prior") & ~part.strategy.str.contains("noisy")]
         a = part[part.strategy == "A-ECMS"]["soc_corrected_co2_g_per_km"]
         if learned.empty or learned.soc_corrected_co2_g_per_km.isna().all():
-            out[cycle] = {"best": None, "within_1_5_percent": False, "better_than_a_ecms": False}
+            out[cycle] = {"strategy": None, "within_1_5_percent": False, "better_than_a_ecms": False}
             continue
-        k = learned.soc_corrected_co2_g_per_km.idxmin()
+        k = learned.index[0]
         gap = float(learned.loc[k, "gap_to_dp_percent"])
-        out[cycle] = {"best": learned.loc[k, "strategy"], "gap_to_dp_percent": gap, "within_1_5_percent": gap <= 1.5,
+        out[cycle] = {"strategy": learned.loc[k, "strategy"], "gap_to_dp_percent": gap, "within_1_5_percent": gap <= 1.5,
                       "better_than_a_ecms": bool(a.size and learned.loc[k, "soc_corrected_co2_g_per_km"] < float(a.iloc[0]))}
     return out

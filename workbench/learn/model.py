@@ -135,6 +135,11 @@ def train(data: Dataset, kind: str = "network", epochs: int = 60, seed: int = 0,
 
     if kind not in KINDS:
         raise InputError("train", "kind", f"{kind!r} is not a model kind; choose one of {sorted(KINDS)}")
+    for name, value in (("epochs", epochs), ("batch", batch)):
+        if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+            raise InputError("train", name, f"{value!r} is not a whole number >= 1")
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError("train", "seed", f"{seed!r} is not a seed (a whole number >= 0)")
     data.check()
     unknown = sorted(set(left_out) - set(data.feature_names))
     if unknown:

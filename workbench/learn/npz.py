@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import io
 import json
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -34,7 +35,10 @@ def read_npz(path, what: str, read):
     if not path.is_file():
         raise InputError(path, "file", "does not exist")
     try:
-        with np.load(path, allow_pickle=False) as z:
+        loaded = np.load(path, allow_pickle=False)
+        if not isinstance(loaded, np.lib.npyio.NpzFile):  # a .npy array: not an archive of arrays
+            raise ValueError("a single array, not an archive with a header")
+        with loaded as z:
             return read(json.loads(str(z["header"])), z)
-    except (OSError, ValueError, KeyError) as e:
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as e:
         raise InputError(path, "file", f"is not a workbench {what} file ({type(e).__name__}: {e})") from None

@@ -186,7 +186,7 @@ VALUE_RULES = {
     "LEVEL_CURRENT_A": (_positive, "a level current > 0 [A]"), "SOC_WINDOW_END": (_share, "a SoC in [0, 1]"),
     "SYNTHETIC": (lambda x: isinstance(x, int) and x >= 0, "a whole number of synthetic cycles >= 0"),
     "SYNTHETIC_DURATION_S": (lambda x: x >= 60, "a length >= 60 [s]"),
-    "SOC_OFFSET": (lambda x: -0.05 <= x <= 0.05, "a SoC offset in [-0.05, 0.05]"),
+    "SOC_OFFSET": (lambda x: -0.05 < x < 0.05, "a SoC offset in (-0.05, 0.05), inside the default window"),
     "EPOCHS": (lambda x: isinstance(x, int) and x >= 1, "a whole number of epochs >= 1"),
     "VALIDATION": (lambda x: isinstance(x, int) and x >= 0, "a whole number of validation cycles >= 0"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
 }
@@ -285,6 +285,8 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
             continue
         if key != "SHOW_CYCLE" and not isinstance(value, list):
             raise ValueError(f"parameter {key}: {value!r} is not a list of cycles: write [\"{value}\"]")
+        if key != "SHOW_CYCLE" and not value:
+            raise ValueError(f"parameter {key}: an empty list: name at least one cycle")
         for c in [value] if key == "SHOW_CYCLE" else value:
             try:
                 DriveCycle.load(c)
@@ -297,6 +299,13 @@ def check_parameter_values(params: dict, defaults: dict | None = None) -> None:
         if leak:
             raise ValueError(f"parameter HELD_OUT_CYCLES: {leak} are training cycles too: the evaluation cycles are never "
                              "used in training")
+        from ..errors import InputError as _Input
+        from ..learn.dataset import Split
+
+        try:
+            Split.check_overlap([DriveCycle.load(c) for c in train_], [DriveCycle.load(c) for c in held], "parameters")
+        except _Input as e:
+            raise ValueError(f"parameter HELD_OUT_CYCLES: {e}") from None
         stray = [c for c in (full.get("EVALUATE_CYCLES") or []) + [full.get("SHOW_CYCLE")] if c is not None and c not in held]
         if stray:
             raise ValueError(f"parameter EVALUATE_CYCLES/SHOW_CYCLE: {stray} are not among HELD_OUT_CYCLES {held}: a model is "
