@@ -70,6 +70,9 @@ def test_training_is_seeded_and_the_network_learns_more_than_the_line(data, mode
     for a, b in zip(again.weights, models["network"].weights):
         np.testing.assert_array_equal(a, b)
     net, line = models["network"].header, models["linear"].header
+    # the city part is flat: its grade never varies, and a feature that never varies is not read
+    assert "grade x 10" in net["constant_in_training"] and "grade x 10" not in net["inputs"]
+    assert "engine ran the step before" not in net["inputs"] and "soc" in net["inputs"]
     assert net["training_accuracy_slot"] > 0.9
     assert net["training_accuracy_slot"] > line["training_accuracy_slot"]
     assert net["loss_history"][-1] < 0.5 * net["loss_history"][0]

@@ -144,9 +144,12 @@ def train(data: Dataset, kind: str = "network", epochs: int = 60, seed: int = 0,
     unknown = sorted(set(left_out) - set(data.feature_names))
     if unknown:
         raise InputError("train", "left_out", f"{unknown} are not features; the features are {data.feature_names}")
-    inputs = [n for n in data.feature_names if n not in left_out]
-    rng = np.random.default_rng(seed)
     x_all = np.asarray(data.features, float)
+    # a feature that never varies in the training rows (the grade of flat cycles) is not read: its
+    # weights would stay at their random start and put noise into every decision where it varies
+    constant = {n for k, n in enumerate(data.feature_names) if np.ptp(x_all[:, k]) == 0.0}
+    inputs = [n for n in data.feature_names if n not in left_out and n not in constant]
+    rng = np.random.default_rng(seed)
     x = x_all[:, [data.feature_names.index(n) for n in inputs]]
     N, F = x.shape
     C = 2 * (data.n_gears + 1)
@@ -188,7 +191,8 @@ def train(data: Dataset, kind: str = "network", epochs: int = 60, seed: int = 0,
             if shown is not None:
                 shown.update()
     header = {"format": MODEL_FORMAT, "kind": kind, "hidden": list(KINDS[kind]), "n_classes": C,
-              "features": feature_definition(data.vehicle, data.step_s), "inputs": inputs, "vehicle": data.vehicle.name,
+              "features": feature_definition(data.vehicle, data.step_s), "inputs": inputs,
+              "constant_in_training": sorted(constant), "vehicle": data.vehicle.name,
               "vehicle_fingerprint": fingerprint(data.vehicle, with_name=False),
               "settings": {"step_s": data.settings.step_s, "soc_min": data.settings.soc_min,
                            "soc_max": data.settings.soc_max, "transitions": data.settings.transitions},
