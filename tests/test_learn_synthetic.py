@@ -66,3 +66,19 @@ def test_bad_input_is_refused(chain):
         with pytest.raises(InputError, match="step_s"):
             chain.sample(600, seed=1, step_s=bad)
     assert chain.sample(60, seed=1, step_s=0.5).time_s[1] == 0.5
+
+
+def test_hills_are_seeded_bounded_and_leave_the_speeds_alone():
+    from workbench.learn.synthetic import GRADE_LIMIT, MarkovCycles
+
+    chain = MarkovCycles(["NEDC", "UDDS"])
+    flat = chain.sample(1200, seed=4)
+    hilly = chain.sample(1200, seed=4, grade_sigma=0.03)
+    again = chain.sample(1200, seed=4, grade_sigma=0.03)
+    np.testing.assert_array_equal(hilly.speed_mps, flat.speed_mps)        # the hills do not change the chain's speeds
+    np.testing.assert_array_equal(hilly.grade_m_per_m, again.grade_m_per_m)
+    assert not flat.grade_m_per_m.any()
+    g = hilly.grade_m_per_m
+    assert np.abs(g).max() <= GRADE_LIMIT and g.std() > 0.005 and g[0] == 0.0
+    with pytest.raises(InputError, match="grade spread"):
+        chain.sample(100, seed=1, grade_sigma=0.5)

@@ -30,6 +30,7 @@ ALLOWED = {
     ("contracts.py", None): "the contract suite's independent brute force: the physics coded a second time on purpose",
     ("viz/plots.py", "battery_figure"): "draws the battery's U_i(SoC) curve from the model (Battery.u_internal)",
     ("control/predictive.py", "_predicted_part"): "the preview's noise grows with the square root of the look-ahead: no physics",
+    ("learn/model.py", "train"): "the network's initial weights (1/sqrt of a layer's width) and Adam's step: no physics",
     ("solvers/diagnostics.py", "boost_reason"): "prints the pack's discharge limit at the top of the window "
                                                 "(Battery.max_discharge_current_at) in the message: no limit computed",
     ("solvers/diagnostics.py", "battery_limit_of_column"): "prints the limit a decision breaks (Battery.max_*_current_at, "

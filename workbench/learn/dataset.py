@@ -308,6 +308,7 @@ def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict, soc_ta
 
 def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings | None = None, synthetic: int = 8,
             synthetic_duration_s: float = 1800.0, seed: int = 0, soc_offsets=SOC_OFFSETS, validation: int = 2,
+            grade_sigma: float = 0.0,
             store: str | Path | None = None, scheduler=None, workers: int | None = None, progress: bool = True) -> Dataset:
     """Rows from the optima of ``cycles`` and of ``synthetic`` cycles drawn from them.
 
@@ -325,6 +326,9 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     synthetic : int
         How many synthetic cycles of ``synthetic_duration_s`` to draw (seeds ``seed``,
         ``seed + 1``, ...) from a Markov chain fitted to ``cycles``.
+    grade_sigma : float
+        The synthetic cycles' hills (:meth:`MarkovCycles.sample`): 0 flat roads, as the shipped
+        training cycles; e.g. 0.03 a road whose grade varies by about 3 %.
     validation : int
         Synthetic cycles drawn after the training ones and solved, but not trained on: the
         training chooses its strategy's settings on them (:func:`workbench.learn.model.train`), so
@@ -373,7 +377,7 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
         return {c.name: got[key] for (key, _), c in zip(tasks, cycles_)}
 
     def draw(k):
-        c = chain.sample(synthetic_duration_s, seed=seed + k, step_s=1.0)
+        c = chain.sample(synthetic_duration_s, seed=seed + k, step_s=1.0, grade_sigma=grade_sigma)
         return dataclasses.replace(c, name=f"synthetic-{seed + k}")
 
     made = [draw(k) for k in range(synthetic)]

@@ -27,6 +27,8 @@ from ..models.cycle import DriveCycle
 SPEED_BIN_MPS = 2.0     # the chain's speed bins (a stop is bin 0: below 0.1 m/s)
 ACCEL_BIN_MPS2 = 0.25   # its acceleration bins
 STOP_MPS = 0.1
+GRADE_SEGMENT_M = (300.0, 3000.0)  # a synthetic road's grade changes linearly between points this far apart
+GRADE_LIMIT = 0.08                 # ... and stays within +-8 %
 
 
 def _at_one_second(cycle: DriveCycle) -> np.ndarray:
@@ -98,7 +100,7 @@ class MarkovCycles:
             near = self._states[np.argmin(np.abs(self._states[:, 0] - vb) + np.abs(self._states[:, 1] - ab))]
         return self.observed[(int(near[0]), int(near[1]))]
 
-    def sample(self, duration_s: float, seed: int, step_s: float = 1.0) -> DriveCycle:
+    def sample(self, duration_s: float, seed: int, step_s: float = 1.0, grade_sigma: float = 0.0) -> DriveCycle:
         """A synthetic cycle of about ``duration_s`` (plus the stop at its end), drawn with ``seed``.
 
         Parameters
@@ -109,6 +111,11 @@ class MarkovCycles:
             The random generator's seed: the same seed, the same cycle.
         step_s : float
             The cycle's sample time [s] (the chain runs at 1 s; finer steps interpolate).
+        grade_sigma : float
+            0: a flat road. Else a road of hills: the grade [m/m] changes linearly with the
+            distance between points GRADE_SEGMENT_M apart (uniform in that range), each drawn
+            from a normal law of this spread, kept within +-GRADE_LIMIT (the speeds are the
+            chain's: a hill does not slow it). Drawn from its own generator, seeded by ``seed``.
 
         Returns
         -------
@@ -139,6 +146,19 @@ class MarkovCycles:
         if step_s != 1.0:
             t_new = np.arange(0.0, t[-1] + 1e-9, float(step_s))
             speed, t = np.interp(t_new, t, speed), t_new
-        return DriveCycle(time_s=t, speed_mps=speed, name=f"synthetic[{int(seed)}]",
+        grade = np.zeros_like(speed)
+        if grade_sigma:
+            if isinstance(grade_sigma, bool) or not isinstance(grade_sigma, (int, float)) or not 0 < grade_sigma <= 0.1:
+                raise InputError("MarkovCycles", "grade_sigma", f"{grade_sigma!r} is not a grade spread in (0, 0.1]")
+            hills = np.random.default_rng([int(seed), 1])
+            distance = np.concatenate([[0.0], np.cumsum(0.5 * (speed[1:] + speed[:-1]) * np.diff(t))])
+            points = [0.0]
+            while points[-1] < distance[-1]:
+                points.append(points[-1] + hills.uniform(*GRADE_SEGMENT_M))
+            values = np.clip(hills.normal(0.0, grade_sigma, len(points)), -GRADE_LIMIT, GRADE_LIMIT)
+            values[0] = 0.0
+            grade = np.interp(distance, points, values)
+        return DriveCycle(time_s=t, speed_mps=speed, grade_m_per_m=grade, name=f"synthetic[{int(seed)}]",
                           source=f"Markov chain over speed and acceleration fitted to {', '.join(self.source_names)} "
-                                 f"(workbench.learn.synthetic), seed {int(seed)}")
+                                 f"(workbench.learn.synthetic), seed {int(seed)}"
+                                 + (f", hills of grade spread {grade_sigma:g}" if grade_sigma else ""))
