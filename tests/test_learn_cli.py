@@ -96,3 +96,18 @@ def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
                  "--no-predictive", "--quiet"]) == 2
     assert "trained for" in capsys.readouterr().err
     assert np.isfinite(pd.read_csv(files["dir"] / "table.csv").soc_corrected_co2_g_per_km).all()
+
+
+def test_the_goal_is_judged_on_the_strategy_named_in_advance():
+    """Not the best row of a held-out cycle: the first model's learned prior; an A-ECMS that
+    cannot drive the cycle is beaten by a strategy that can."""
+    from workbench.learn.evaluate import goal
+
+    rows = [("a", "DP optimum", 100.0, 0.0), ("a", "A-ECMS", 104.0, 4.0), ("a", "learned prior, 0.3 g (net)", 101.2, 1.2),
+            ("a", "imitation (net)", 100.5, 0.5), ("b", "DP optimum", 100.0, 0.0), ("b", "A-ECMS", np.nan, np.nan),
+            ("b", "learned prior, 0.3 g (net)", 102.0, 2.0)]
+    table = pd.DataFrame(rows, columns=["cycle", "strategy", "soc_corrected_co2_g_per_km", "gap_to_dp_percent"])
+    g = goal(table)
+    assert g["a"]["strategy"] == "learned prior, 0.3 g (net)" and g["a"]["gap_to_dp_percent"] == 1.2
+    assert g["a"]["within_1_5_percent"] and g["a"]["better_than_a_ecms"]
+    assert not g["b"]["within_1_5_percent"] and g["b"]["better_than_a_ecms"] and g["b"]["a_ecms_failed"]

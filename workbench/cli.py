@@ -225,9 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help="dataset: the cycles kept out of training (default WLTC_3b, Artemis_urban, HWFET, NREL2VAIL)")
     ln.add_argument("--synthetic", type=int, default=24, help="dataset: synthetic training cycles (default %(default)s)")
     ln.add_argument("--synthetic-duration", type=float, default=1800.0, help="dataset: their length [s] (default %(default)s)")
-    ln.add_argument("--grade-sigma", type=float, default=0.0,
+    ln.add_argument("--grade-sigma", type=float, default=0.03,
                     help="dataset: the synthetic cycles' hills, the spread of their grade (0: flat, as the shipped "
-                         "training cycles; 0.03: about 3 %%) (default %(default)s)")
+                         "training cycles) (default %(default)s: about 3 %%)")
     ln.add_argument("--validation", type=int, default=2,
                     help="dataset: synthetic cycles solved but not trained on; train chooses the learned prior's weight on "
                          "them (default %(default)s)")
@@ -783,7 +783,7 @@ def cmd_learn(a) -> int:
             raise InputError(flag, str(value), f"must be a whole number >= {least}")
     if a.action != "dataset":
         for flag, value, default in (("--step", a.step, 0.5), ("--synthetic", a.synthetic, 24), ("--validation", a.validation, 2),
-                                     ("--synthetic-duration", a.synthetic_duration, 1800.0), ("--grade-sigma", a.grade_sigma, 0.0)):
+                                     ("--synthetic-duration", a.synthetic_duration, 1800.0), ("--grade-sigma", a.grade_sigma, 0.03)):
             if value != default:
                 raise InputError(flag, str(value), f"is an option of 'learn dataset', not of 'learn {a.action}'")
     check_outputs(a, (("--out", a.out), ("--csv", a.csv)))

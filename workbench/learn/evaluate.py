@@ -177,6 +177,10 @@ def goal(table) -> dict:
             continue
         k = learned.index[0]
         gap = float(learned.loc[k, "gap_to_dp_percent"])
-        out[cycle] = {"strategy": learned.loc[k, "strategy"], "gap_to_dp_percent": gap, "within_1_5_percent": gap <= 1.5,
-                      "better_than_a_ecms": bool(a.size and learned.loc[k, "soc_corrected_co2_g_per_km"] < float(a.iloc[0]))}
+        mine = float(learned.loc[k, "soc_corrected_co2_g_per_km"])
+        # an A-ECMS that cannot drive the cycle (it leaves the SoC window) is beaten by one that can
+        beaten = bool(a.size) and np.isfinite(mine) and (not np.isfinite(float(a.iloc[0])) or mine < float(a.iloc[0]))
+        out[cycle] = {"strategy": learned.loc[k, "strategy"], "gap_to_dp_percent": gap,
+                      "within_1_5_percent": bool(np.isfinite(gap) and gap <= 1.5), "better_than_a_ecms": beaten,
+                      "a_ecms_failed": bool(a.size) and not np.isfinite(float(a.iloc[0]))}
     return out

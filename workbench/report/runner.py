@@ -186,6 +186,7 @@ VALUE_RULES = {
     "LEVEL_CURRENT_A": (_positive, "a level current > 0 [A]"), "SOC_WINDOW_END": (_share, "a SoC in [0, 1]"),
     "SYNTHETIC": (lambda x: isinstance(x, int) and x >= 0, "a whole number of synthetic cycles >= 0"),
     "SYNTHETIC_DURATION_S": (lambda x: x >= 60, "a length >= 60 [s]"),
+    "GRADE_SIGMA": (lambda x: 0 <= x <= 0.1, "a grade spread in [0, 0.1]"),
     "SOC_OFFSET": (lambda x: -0.05 < x < 0.05, "a SoC offset in (-0.05, 0.05), inside the default window"),
     "EPOCHS": (lambda x: isinstance(x, int) and x >= 1, "a whole number of epochs >= 1"),
     "VALIDATION": (lambda x: isinstance(x, int) and x >= 0, "a whole number of validation cycles >= 0"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
