@@ -55,7 +55,8 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
     h = load(files["model"]).header
     assert h["validation_cycles"] == ["validation-1", "validation-2"] and h["prior_g"] in PRIOR_CANDIDATES_G
     assert set(map(float, h["validation_gap_percent"])) == set(PRIOR_CANDIDATES_G)
-    assert h["prior_g"] == float(min(h["validation_gap_percent"], key=h["validation_gap_percent"].get))  # JSON keys are text
+    scored = {float(g): v for g, v in h["validation_gap_percent"].items() if v is not None}   # JSON keys are text
+    assert h["prior_g"] == min(scored, key=scored.get)
     assert not {n for n, _ in h["split"]["training"]} & set(h["validation_cycles"])
 
 

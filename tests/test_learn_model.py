@@ -154,3 +154,30 @@ def test_no_learned_strategy_breaks_a_limit_and_refusals_are_counted(wagon, city
     assert refused.infeasible_requests > 0 and r.soc.min() >= s.soc_min - 1e-5
     with pytest.raises(InputError, match="none of"):
         Imitation(m, imitate="everything")
+
+
+def test_the_priors_weight_is_chosen_on_validation_cycles_and_a_weight_that_fails_is_never_chosen(wagon, data, models,
+                                                                                                monkeypatch):
+    """choose_prior drives each weight over the validation cycles against their DP optimum; one
+    that leaves the SoC window there scores inf and is not chosen."""
+    from workbench.errors import InfeasibleError
+    from workbench.learn.policies import choose_prior
+
+    city = DriveCycle.load("NEDC").part(0, 200)
+    with_val = dataset(wagon, cycles=[city], held_out=[DriveCycle.load("HWFET")], synthetic=0, validation=1,
+                       synthetic_duration_s=200, soc_offsets=(0.0,), scheduler="synchronous", progress=False)
+    m = models["network"]
+    best, gaps = choose_prior(m, with_val, candidates=(0.1, 0.5))
+    assert set(gaps) == {0.1, 0.5} and best == min(gaps, key=gaps.get)
+    from workbench.control import simulator
+
+    original = simulator.simulate
+
+    def failing(vehicle, cycle, strategy, *a, **k):
+        if strategy.prior_g == 0.1:
+            raise InfeasibleError("left the window")
+        return original(vehicle, cycle, strategy, *a, **k)
+
+    monkeypatch.setattr(simulator, "simulate", failing)
+    best, gaps = choose_prior(m, with_val, candidates=(0.1, 0.5))
+    assert gaps[0.1] is None and best == 0.5

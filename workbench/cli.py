@@ -818,7 +818,8 @@ def cmd_learn(a) -> int:
         print(f"{h['kind']} trained on {h['rows']} rows of {len(h['split']['training'])} cycles: the DP's gear and engine "
               f"flag on {100 * h['training_accuracy_slot']:.1f} % of the training rows; written to {a.out}")
         if h.get("validation_gap_percent"):
-            gaps = ", ".join(f"{g:g} g: {v:+.2f} %" for g, v in h["validation_gap_percent"].items())
+            gaps = ", ".join(f"{g:g} g: " + (f"{v:+.2f} %" if v is not None else "leaves the SoC window")
+                             for g, v in h["validation_gap_percent"].items())
             print(f"the learned prior's weight {h['prior_g']:g} g, chosen on {', '.join(h['validation_cycles'])} (not trained "
                   f"on) by the mean gap to the DP: {gaps}")
         return 0

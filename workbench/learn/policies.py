@@ -177,7 +177,8 @@ def choose_prior(model: Model, data, candidates=PRIOR_CANDIDATES_G) -> tuple[flo
     """The learned prior's weight with the least mean gap to the DP on the dataset's validation
     cycles (synthetic, never trained on; the held-out cycles are never looked at), SoC-corrected at
     the training's median price of charge: (weight, {weight: mean gap [%]}); the default weight
-    and {} without validation cycles."""
+    and {} without validation cycles. A weight whose drive leaves the SoC window on a validation
+    cycle scores inf (None in the header); where every weight does, the default is kept."""
     from ..control.simulator import simulate
 
     if not data.validation:
@@ -188,9 +189,16 @@ def choose_prior(model: Model, data, candidates=PRIOR_CANDIDATES_G) -> tuple[flo
     for g in candidates:
         each = []
         for cycle, rec in data.validation:
-            r = simulate(data.vehicle, cycle, Imitation(model, imitate="prior", prior_g=g), data.settings, with_reference=False)
+            try:
+                r = simulate(data.vehicle, cycle, Imitation(model, imitate="prior", prior_g=g), data.settings,
+                             with_reference=False)
+            except InfeasibleError:  # it cannot drive this validation cycle within the window
+                each.append(float("inf"))
+                continue
             mine = r.co2_g + price * (s0 - float(r.soc[-1]))
             best = rec["co2_g"] + price * (s0 - rec["soc_final"])
             each.append(100 * (mine / best - 1))
         gaps[float(g)] = float(np.mean(each))
-    return min(gaps, key=gaps.get), gaps
+    best = min(gaps, key=gaps.get)
+    shown = {g: (v if np.isfinite(v) else None) for g, v in gaps.items()}  # JSON has no inf
+    return (best if np.isfinite(gaps[best]) else DEFAULT_PRIOR_G), shown
