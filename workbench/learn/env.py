@@ -44,14 +44,14 @@ except ImportError as e:  # the core stays light: learning is an extra
     raise ImportError("workbench.learn.env needs gymnasium: pip install 'hev-workbench[learn]'") from e
 
 from ..control.compare import soc_correction_factor
-from ..control.simulator import SOC_TOL, Command, Simulator
+from ..control.simulator import Command, Simulator
 from ..errors import InfeasibleError, InputError
 from ..models.cycle import DriveCycle
 from ..models.powertrain import ENGINE_FUELLED, Mode
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
-from .features import OBS_BOUND, command_of_action, feature_names, road_table, state_row
+from .features import OBS_BOUND, command_of_action, feature_names, judged, road_table, state_row
 
 FALLBACK_POINTS = 5        # the fallback's torques across each continuous window
 
@@ -225,12 +225,7 @@ class HybridEnv(gym.Env):
         """The simulator's judgement of a command (its numbers), None where it breaks a rule, a
         limit or the SoC window."""
         ep = self._episode
-        try:
-            e = sim.evaluate(t, cmd, ep["soc"], polarisation_v=ep["u1"], previous_slot=ep["slot"])
-        except InfeasibleError:
-            return None
-        s = sim.settings
-        return e if s.soc_min - SOC_TOL <= e["soc_next"] <= s.soc_max + SOC_TOL else None
+        return judged(sim, t, cmd, ep["soc"], polarisation_v=ep["u1"], previous_slot=ep["slot"])
 
     def _fallback(self, sim: Simulator, t: int, price: float):
         """The cheapest feasible command of step t at the price of charge among the step's

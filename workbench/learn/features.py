@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..control.simulator import Command
+from ..control.simulator import SOC_TOL, Command
+from ..errors import InfeasibleError
 from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED, Mode
 
 #: bumped whenever a feature's definition changes: a model trained on another version is refused
@@ -182,6 +183,19 @@ def command_of_action(windows, t: int, gear: int, engine_on: bool, split: float)
     else:  # the mode's one torque (electric driving: the required; the motor without current: 0)
         te = float(windows.sampled_torques(lo, hi, m, 1)[0])
     return Command(gear=gear, motor_torque_nm=te, engine_on=bool(ENGINE_FUELLED[m]), mode=Mode(m))
+
+
+def judged(sim, t: int, cmd: Command, soc: float, polarisation_v: float | None = None,
+           previous_slot: int | None = None) -> dict | None:
+    """The simulator's judgement of a command at step t from ``soc`` (``Simulator.evaluate``'s
+    numbers), None where it breaks a rule or a limit or leaves the SoC window (by more than
+    SOC_TOL, the simulator's own tolerance): what a learned controller's request is checked by."""
+    try:
+        e = sim.evaluate(t, cmd, soc, polarisation_v, previous_slot)
+    except InfeasibleError:
+        return None
+    s = sim.settings
+    return e if s.soc_min - SOC_TOL <= e["soc_next"] <= s.soc_max + SOC_TOL else None
 
 
 def split_of_torque(windows, t: int, column: int, mode: int, motor_torque_nm: float) -> float:

@@ -26,11 +26,11 @@ import time
 
 import numpy as np
 
-from ..control.simulator import SOC_TOL, Strategy
+from ..control.simulator import Strategy
 from ..control.strategies import ECMS, equivalence_factor_of_price
 from ..errors import InfeasibleError
 from ..models.powertrain import ENGINE_FUELLED
-from .features import RoadHistory, action_mode, command_of_action, state_row
+from .features import RoadHistory, action_mode, command_of_action, judged, state_row
 from .model import Model, load
 
 DEADBAND = 0.02           # a split this close to 0 is 0: the motor idle (the DP's engine alone)
@@ -82,14 +82,6 @@ class LearnedStrategy(Strategy):
     def ecms_at(self, view, sim, price: float, keep=None, extra=None):
         s = equivalence_factor_of_price(sim.vehicle, price, view.soc)
         return self.ecms.decide(view, sim, s, view.soc_target, keep=keep, extra_cost_g=extra)
-
-    @staticmethod
-    def feasible(sim, view, cmd) -> bool:
-        try:
-            e = sim.evaluate(view.step, cmd, view.soc)
-        except InfeasibleError:
-            return False
-        return view.soc_min - SOC_TOL <= e["soc_next"] <= view.soc_max + SOC_TOL
 
     def decisions_per_s(self) -> float:
         """The model's decisions per second of its own time (features and network)."""
@@ -154,7 +146,7 @@ class Imitation(LearnedStrategy):
                 got = self.ecms_at(view, sim, price, keep)
                 if self.ecms.kept:
                     return got
-            elif self.feasible(sim, view, cmd):
+            elif judged(sim, t, cmd, view.soc) is not None:
                 return cmd
             self.infeasible_requests += 1  # the model's request breaks a limit here: ECMS within it, else over all
             return self.ecms_at(view, sim, price, keep)
