@@ -24,7 +24,7 @@ def main():
 
     from workbench.control.simulator import Simulator, simulate
     from workbench.learn.dataset import dataset
-    from workbench.learn.features import RoadHistory, state_row
+    from workbench.learn.features import RoadHistory, route_profile, state_row
     from workbench.learn.model import load, train
     from workbench.learn.policies import Imitation, LearnedPriceECMS
     from workbench.solvers.optimize import load_cycle, load_vehicle
@@ -40,7 +40,7 @@ def main():
     sim = Simulator(vehicle, cycle)
     views = [sim.view(t, 0.6, 0) for t in range(sim.req.n_steps)]
     for name, m in models.items():
-        road = RoadHistory(vehicle, sim.settings.step_s)
+        road = RoadHistory(vehicle, sim.settings.step_s, route_profile(cycle))
         t0 = time.perf_counter()
         for v in views:
             x = np.concatenate((road.row(v), state_row(v.soc, v.soc_target, 4, 2, vehicle.n_gears)))

@@ -58,6 +58,15 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
     scored = {float(g): v for g, v in h["validation_gap_percent"].items() if v is not None}   # JSON keys are text
     assert h["prior_g"] == min(scored, key=scored.get)
     assert not {n for n, _ in h["split"]["training"]} & set(h["validation_cycles"])
+    # the synthetic cycle has hills: the model reads the route's grade ahead; --no-route-ahead, not
+    from workbench.learn.features import PREVIEW_FEATURES
+
+    assert load(files["model"]).reads_route_ahead
+    blind = files["dir"] / "blind.npz"
+    assert main(["learn", "train", "--data", str(files["data"]), "--epochs", "2", "--no-route-ahead", "--out", str(blind),
+                 "--quiet"]) == 0
+    assert "it does not read the route ahead" in capsys.readouterr().out
+    assert not load(blind).reads_route_ahead and not set(load(blind).header["inputs"]) & set(PREVIEW_FEATURES)
 
 
 def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
@@ -79,6 +88,8 @@ def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
     assert "not an option of 'learn evaluate'" in capsys.readouterr().err
     assert main(["learn", "train", "--data", str(files["data"]), "--out", str(files["dir"] / "y.npz"), "--step", "1"]) == 2
     assert "an option of 'learn dataset'" in capsys.readouterr().err
+    assert main(["learn", "evaluate", "--model", str(files["model"]), "--no-route-ahead"]) == 2
+    assert "an option of 'learn train'" in capsys.readouterr().err
     assert main(["learn", "dataset", "--out", str(files["dir"] / "z.np")]) == 2
     assert "ends in .npz" in capsys.readouterr().err
     assert main(["learn", "dataset", "--out", str(files["dir"] / "z.npz"), "--seed", "-1"]) == 2

@@ -13,7 +13,7 @@ from workbench.control.compare import soc_correction_factor
 from workbench.control.simulator import Simulator
 from workbench.errors import InputError
 from workbench.learn.dataset import Dataset, Split, dataset, load_dataset, optimum_task, replay_actions
-from workbench.learn.features import RoadHistory, feature_names, road_table
+from workbench.learn.features import PREVIEW_FEATURES, RoadHistory, feature_names, road_table, route_profile
 from workbench.models.cycle import DriveCycle
 from workbench.models.vehicle import Vehicle
 from workbench.solvers.settings import Settings
@@ -33,23 +33,46 @@ def parts():
     return a, b, c
 
 
+def _hilly(cycle, height_of_m, name):
+    """``cycle`` on a road whose height over distance is ``height_of_m`` (one road for any speeds)."""
+    d = cycle.cumulative_distance_m
+    return DriveCycle(cycle.time_s, cycle.speed_mps, elevation_m=height_of_m(d), name=name)
+
+
 def test_the_features_are_causal_and_the_same_in_the_loop(wagon):
-    """Row t of the road table is made of steps 0..t: a cycle whose later half is another cycle
-    has the same rows before it; and the controller's row a step at a time is the table's row."""
+    """Row t of the road table is made of steps 0..t and of the road's geometry ahead: the same
+    road driven at other speeds after step 600 (the later half another cycle's speeds) has the
+    same rows before it, the route ahead included; the route's grade ahead is the height gained
+    over the next 1 and 5 km; and the controller's row a step at a time is the table's row."""
     nedc = DriveCycle.load("NEDC")
     k = 600
     other = DriveCycle.load("WLTC_3b")
-    spliced = DriveCycle(nedc.time_s, np.concatenate([nedc.speed_mps[:k], other.speed_mps[k:len(nedc.time_s)]]),
-                         nedc.grade_m_per_m, name="spliced")
+    road = lambda d: 40.0 * np.sin(d / 1500.0) + 0.004 * d  # noqa: E731  (hills 1.5 km apart, +0.4 % on average)
+    plain = _hilly(nedc, road, "hilly NEDC")
+    spliced = _hilly(DriveCycle(nedc.time_s, np.concatenate([nedc.speed_mps[:k], other.speed_mps[k:len(nedc.time_s)]]),
+                                name="spliced"), road, "spliced")
     s = Settings()
-    a, b = Simulator(wagon, nedc, s), Simulator(wagon, spliced, s)
-    ra, rb = road_table(a.req, a.driveable, wagon), road_table(b.req, b.driveable, wagon)
+    a, b = Simulator(wagon, plain, s), Simulator(wagon, spliced, s)
+    ra = road_table(a.req, a.driveable, wagon, route_profile(plain))
+    rb = road_table(b.req, b.driveable, wagon, route_profile(spliced))
     n_same = 2 * (k - 1) - 1  # the steps whose both ends lie before the splice (mean kinematics)
-    assert np.array_equal(ra[:n_same], rb[:n_same])
+    names = feature_names(wagon.n_gears)
+    ahead = [names.index(n) for n in PREVIEW_FEATURES]
+    past = [j for j in range(ra.shape[1]) if j not in ahead]
+    # (the grade comes from the height profile by differences: equal to rounding, not bit for bit)
+    np.testing.assert_allclose(ra[:n_same][:, past], rb[:n_same][:, past], rtol=0, atol=1e-6)
+    # the route ahead: the same road, so the same grade ahead (to the height profile's resolution)
+    np.testing.assert_allclose(ra[:n_same][:, ahead], rb[:n_same][:, ahead], rtol=0, atol=2e-3)
+    assert np.ptp(ra[:, ahead[0]]) > 0.3  # it varies: the hills are seen coming
     assert not np.allclose(ra[n_same + 40], rb[n_same + 40])
-    history = RoadHistory(wagon, s.step_s)
+    # the grade ahead is the height gained over the next 1 km (x 10), at the odometer's distance
+    position_m = np.concatenate([[0.0], np.cumsum(a.req.speed_mps * s.step_s)])
+    t = 700
+    expected = (road(position_m[t] + 1000.0) - road(position_m[t])) / 1000.0 * 10
+    assert ra[t, ahead[0]] == pytest.approx(expected, abs=2e-3)
+    history = RoadHistory(wagon, s.step_s, route_profile(plain))
     rows = np.array([history.row(a.view(t, 0.6, 0)).copy() for t in range(a.req.n_steps)])
-    np.testing.assert_allclose(rows, ra, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rows, ra, rtol=0, atol=1e-9)
     assert ra.shape[1] + 4 == len(feature_names(wagon.n_gears))
 
 

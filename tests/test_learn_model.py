@@ -15,6 +15,7 @@ from workbench.control.compare import soc_correction_factor, soc_corrected_g_per
 from workbench.control.simulator import simulate
 from workbench.errors import InputError
 from workbench.learn.dataset import dataset
+from workbench.learn.features import PREVIEW_FEATURES
 from workbench.learn.model import MODEL_FORMAT, Model, _gradients, load, train
 from workbench.learn.policies import Imitation, LearnedPriceECMS
 from workbench.models.cycle import DriveCycle
@@ -78,6 +79,39 @@ def test_training_is_seeded_and_the_network_learns_more_than_the_line(data, mode
     assert net["loss_history"][-1] < 0.5 * net["loss_history"][0]
     with pytest.raises(InputError, match="not a model kind"):
         train(data, kind="forest")
+
+
+def test_one_rows_inference_is_the_batchs(data, models):
+    """The loop's one-row inference (the normalisation folded into the first layer) gives what the
+    batch gives, for the network and the linear model."""
+    x = data.features[::41]
+    for m in models.values():
+        batch = m.predict(x)
+        for k in range(len(x)):
+            logits, split, price = m.predict_row(x[k])
+            np.testing.assert_allclose(logits, batch["logits"][k], rtol=1e-10, atol=1e-10)
+            assert split == pytest.approx(batch["split"][k], abs=1e-10)
+            assert price == pytest.approx(batch["costate_g_per_soc"][k], rel=1e-10)
+
+
+def test_a_model_that_reads_the_route_ahead_declares_a_preview_of_it(wagon, city, models):
+    """Trained on a hilly road, the model reads the route's grade ahead and its strategies declare a
+    preview (the simulator gives them the route); trained on a flat one, it reads neither, and its
+    strategies stay causal (the simulator refuses them the route)."""
+    held = dataclasses.replace(DriveCycle.load("WLTC_3b").part(0, 250), name="WLTC 250 s")
+    d = city.cumulative_distance_m
+    hilly = DriveCycle(city.time_s, city.speed_mps, elevation_m=8.0 * np.sin(d / 300.0), name="hilly city")
+    data = dataset(wagon, cycles=[hilly], held_out=[held], synthetic=0, validation=0, soc_offsets=(0.0,),
+                   scheduler="synchronous", progress=False)
+    m = train(data, kind="linear", epochs=3, progress=False, choose=False)
+    assert m.reads_route_ahead and Imitation(m).sees_route_ahead
+    assert set(m.header["inputs"]) >= set(PREVIEW_FEATURES)
+    got = simulate(wagon, hilly, Imitation(m), with_reference=False)  # raises if it read the route undeclared
+    s = Settings()
+    assert s.soc_min - 1e-6 <= got.soc.min() and got.soc.max() <= s.soc_max + 1e-6
+    flat = models["network"]
+    assert not flat.reads_route_ahead and not Imitation(flat).sees_route_ahead
+    assert not set(flat.header["inputs"]) & set(PREVIEW_FEATURES)
 
 
 def test_the_model_file_round_trips_and_refuses_what_it_was_not_made_for(wagon, data, models, tmp_path):

@@ -219,7 +219,7 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("action", choices=["dataset", "train", "evaluate"])
     ln.add_argument("--vehicle", default=DEFAULT_VEHICLE, help="vehicle name in maps/ or path to a .toml (default %(default)s)")
     ln.add_argument("--cycle", action="append", default=None,
-                    help="dataset: the training cycles (default NEDC, UDDS, WLTC_3a, Artemis_road, Artemis_motorway_130); "
+                    help="dataset: the training cycles (default NEDC, UDDS, Artemis_road, Artemis_motorway_130); "
                          "evaluate: the held-out cycles (default the model's held-out cycles); repeat the option")
     ln.add_argument("--held-out", action="append", default=None,
                     help="dataset: the cycles kept out of training (default WLTC_3b, Artemis_urban, HWFET, NREL2VAIL)")
@@ -235,14 +235,21 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("--data", help="train: the dataset file")
     ln.add_argument("--kind", choices=["network", "linear"], default="network", help="train: the model (default %(default)s)")
     ln.add_argument("--epochs", type=int, default=60, help="train: passes over the data (default %(default)s)")
+    ln.add_argument("--dagger", type=int, default=0,
+                    help="train: DAgger rounds: the learned prior drives the training cycles again, the optimum (the "
+                         "global DP applied step by step) labels every state it reaches, and the model is trained again "
+                         "on all the rows (default %(default)s)")
+    ln.add_argument("--no-route-ahead", action="store_true",
+                    help="train: a model that does not read the route's grade ahead (no navigation map: its strategies "
+                         "see the present step and the past only)")
     ln.add_argument("--model", action="append", default=None, help="evaluate: a model file (repeat to compare models)")
     ln.add_argument("--out", help="dataset, train: the file to write (.npz; never overwritten)")
     ln.add_argument("--csv", help="evaluate: write the table to this CSV file")
     ln.add_argument("--no-predictive", action="store_true", help="evaluate: without the predictive controller")
     ln.add_argument("--no-noise", action="store_true", help="evaluate: without the noisy-sensor rows")
     ln.add_argument("--step", type=float, default=0.5, help="dataset: time step [s] (default %(default)s)")
-    ln.add_argument("--scheduler", default=None, help="dataset: as for sweep ('local', 'synchronous', tcp://HOST:PORT)")
-    ln.add_argument("--workers", type=int, default=None, help="dataset: workers of the local cluster")
+    ln.add_argument("--scheduler", default=None, help="dataset, train --dagger: as for sweep ('local', 'synchronous', tcp://HOST:PORT)")
+    ln.add_argument("--workers", type=int, default=None, help="dataset, train --dagger: workers of the local cluster")
     ln.add_argument("--quiet", action="store_true", help="no progress lines")
     rep = sub.add_parser("report", help="execute the notebooks with papermill into reports/<run>/ (HTML, results, index)",
                          description="Execute the notebooks headlessly with papermill, one run per parameter combination, "
@@ -778,7 +785,7 @@ def cmd_learn(a) -> int:
         if path is not None and Path(path).suffix != ".npz":
             raise InputError(flag, path, "a dataset or model file ends in .npz")
     for flag, value, least in (("--seed", a.seed, 0), ("--epochs", a.epochs, 1), ("--synthetic", a.synthetic, 0),
-                               ("--validation", a.validation, 0)):
+                               ("--validation", a.validation, 0), ("--dagger", a.dagger, 0)):
         if value < least:
             raise InputError(flag, str(value), f"must be a whole number >= {least}")
     if a.action != "dataset":
@@ -786,6 +793,10 @@ def cmd_learn(a) -> int:
                                      ("--synthetic-duration", a.synthetic_duration, 1800.0), ("--grade-sigma", a.grade_sigma, 0.03)):
             if value != default:
                 raise InputError(flag, str(value), f"is an option of 'learn dataset', not of 'learn {a.action}'")
+    if a.no_route_ahead and a.action != "train":
+        raise InputError("--no-route-ahead", "given", f"is an option of 'learn train', not of 'learn {a.action}'")
+    if a.dagger and a.action != "train":
+        raise InputError("--dagger", str(a.dagger), f"is an option of 'learn train', not of 'learn {a.action}'")
     check_outputs(a, (("--out", a.out), ("--csv", a.csv)))
     if a.action == "dataset":
         from .learn.dataset import HELD_OUT, TRAINING, dataset
@@ -809,14 +820,28 @@ def cmd_learn(a) -> int:
         return 0
     if a.action == "train":
         from .learn.dataset import load_dataset
-        from .learn.model import train
+        from .learn.features import PREVIEW_FEATURES
+        from .learn.model import LEFT_OUT, train
 
         ds = load_dataset(a.data, a.vehicle)
-        model = train(ds, kind=a.kind, epochs=a.epochs, seed=a.seed, progress=not a.quiet)
+        left_out = LEFT_OUT + (PREVIEW_FEATURES if a.no_route_ahead else ())
+        if a.dagger:
+            from .learn.dagger import train_with_dagger
+
+            model, ds = train_with_dagger(ds, a.dagger, scheduler=a.scheduler, workers=a.workers, progress=not a.quiet,
+                                          kind=a.kind, epochs=a.epochs, seed=a.seed, left_out=left_out)
+        else:
+            model = train(ds, kind=a.kind, epochs=a.epochs, seed=a.seed, progress=not a.quiet, left_out=left_out)
         model.save(a.out)
         h = model.header
         print(f"{h['kind']} trained on {h['rows']} rows of {len(h['split']['training'])} cycles: the DP's gear and engine "
-              f"flag on {100 * h['training_accuracy_slot']:.1f} % of the training rows; written to {a.out}")
+              f"flag on {100 * h['training_accuracy_slot']:.1f} % of the training rows; "
+              f"{'it reads the route grade ahead' if model.reads_route_ahead else 'it does not read the route ahead'}; "
+              f"written to {a.out}")
+        for r in h.get("dagger", []):
+            print(f"DAgger round {r['round']}: {r['rows']} states of the learner labelled by the optimum (the learner chose "
+                  f"its slot in {100 * (r['learner_agrees'] or 0):.1f} % of them)"
+                  + (f"; the learner left the SoC window on {', '.join(r['stopped'])}" if r["stopped"] else ""))
         if h.get("validation_gap_percent"):
             gaps = ", ".join(f"{g:g} g: " + (f"{v:+.2f} %" if v is not None else "leaves the SoC window")
                              for g, v in h["validation_gap_percent"].items())

@@ -43,9 +43,9 @@ from ..models.design import fingerprint
 from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED, Mode
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
-from .features import FEATURE_VERSION, feature_names, road_table, slot_class, split_of_torque, state_row
+from .features import FEATURE_VERSION, feature_names, road_table, route_profile, slot_class, split_of_torque, state_row
 
-DATASET_FORMAT = 1
+DATASET_FORMAT = 2  # 2: the training cycles and each row's origin (the optimum's path or a DAgger round) kept
 COSTATE_DELTA_NM = 1.0   # the torque step of the co-state's central difference
 #: the shipped cycles held out of training by default: never seen by a model, its evaluation
 HELD_OUT = ("WLTC_3b", "Artemis_urban", "HWFET", "NREL2VAIL")
@@ -160,9 +160,29 @@ class Dataset:
     synthetic_dropped: dict = field(default_factory=dict)  # synthetic draws the vehicle could not drive -> why
     stats: dict = field(default_factory=dict)    # the sweep engine's figures (stored, computed, wall time)
     validation: list = field(default_factory=list)  # [(DriveCycle, optimum record)]: synthetic, not trained on
+    training_cycles: list = field(default_factory=list)  # [DriveCycle]: the cycles the rows are of (DAgger drives them again)
+    origin: np.ndarray | None = None  # (N,) int: 0 a step of an optimum's own path, k a state of DAgger's round k
+
+    def __post_init__(self):
+        if self.origin is None:
+            self.origin = np.zeros(len(self.slot_class), np.int64)
 
     def __len__(self):
         return len(self.slot_class)
+
+    def extended(self, rows: dict, round_: int) -> "Dataset":
+        """The dataset with ``rows`` (``features``, ``slot_class``, ``split``, ``cycle``; no price of
+        charge) added as DAgger's round ``round_``, checked."""
+        n = len(rows["slot_class"])
+        ds = dataclasses.replace(
+            self, features=np.concatenate([self.features, rows["features"]]),
+            slot_class=np.concatenate([self.slot_class, rows["slot_class"]]).astype(np.int64),
+            split=np.concatenate([self.split, rows["split"]]),
+            costate_g_per_soc=np.concatenate([self.costate_g_per_soc, np.full(n, np.nan)]),
+            cycle=np.concatenate([self.cycle, np.asarray(rows["cycle"], dtype=object)]),
+            origin=np.concatenate([self.origin, np.full(n, int(round_), np.int64)]))
+        ds.check()
+        return ds
 
     def check(self, source: str = "dataset") -> None:
         """Refuse an empty dataset, NaN features and a leaking split."""
@@ -175,6 +195,8 @@ class Dataset:
                              f"{self.features[r, c]!r} is not a finite number")
         if self.features.shape[1] != len(self.feature_names):
             raise InputError(source, "features", f"{self.features.shape[1]} columns for {len(self.feature_names)} names")
+        if len(self.origin) != len(self):
+            raise InputError(source, "origin", f"{len(self.origin)} origins for {len(self)} rows")
         self.cycles.check(source)
         trained = {n for n, _ in self.cycles.training}
         stray = sorted(set(self.cycle) - trained)
@@ -194,10 +216,14 @@ class Dataset:
                   "vehicle": self.vehicle.name, "vehicle_fingerprint": fingerprint(self.vehicle, with_name=False),
                   "settings": settings_record(self.settings),
                   "validation": [{"name": c.name, "co2_g": r["co2_g"], "soc_final": r["soc_final"],
-                                  "distance_m": r["distance_m"]} for c, r in self.validation]}
+                                  "distance_m": r["distance_m"]} for c, r in self.validation],
+                  "training_cycles": [c.name for c in self.training_cycles]}
         cycles = {f"validation_{k}": np.stack([c.time_s, c.speed_mps, c.grade_m_per_m]) for k, (c, _) in enumerate(self.validation)}
+        cycles.update({f"training_{k}": np.stack([c.time_s, c.speed_mps, c.grade_m_per_m])
+                       for k, c in enumerate(self.training_cycles)})
         save_npz(path, "dataset", header, dict(features=self.features, slot_class=self.slot_class, split=self.split,
-                                               costate_g_per_soc=self.costate_g_per_soc, cycle=self.cycle.astype(str), **cycles),
+                                               costate_g_per_soc=self.costate_g_per_soc, cycle=self.cycle.astype(str),
+                                               origin=self.origin, **cycles),
                  compressed=True)
         return path
 
@@ -211,11 +237,14 @@ def load_dataset(path, vehicle=None) -> Dataset:
     path = Path(path)
 
     def read(header, z):
-        arrays = {k: z[k] for k in ("features", "slot_class", "split", "costate_g_per_soc", "cycle")}
+        if header.get("format") != DATASET_FORMAT:
+            return header, None, None, None
+        arrays = {k: z[k] for k in ("features", "slot_class", "split", "costate_g_per_soc", "cycle", "origin")}
         checks = [(DriveCycle(*z[f"validation_{k}"], name=v["name"]), v) for k, v in enumerate(header.get("validation", []))]
-        return header, arrays, checks
+        trained = [DriveCycle(*z[f"training_{k}"], name=name) for k, name in enumerate(header.get("training_cycles", []))]
+        return header, arrays, checks, trained
 
-    header, arrays, checks = read_npz(path, "dataset", read)
+    header, arrays, checks, trained = read_npz(path, "dataset", read)
     if header.get("format") != DATASET_FORMAT or header.get("feature_version") != FEATURE_VERSION:
         raise InputError(path, "header", f"dataset format {header.get('format')!r}, feature version "
                          f"{header.get('feature_version')!r}; this workbench makes format {DATASET_FORMAT}, features "
@@ -230,7 +259,8 @@ def load_dataset(path, vehicle=None) -> Dataset:
                  costate_g_per_soc=arrays["costate_g_per_soc"], cycle=arrays["cycle"].astype(object),
                  n_gears=int(header["n_gears"]), feature_names=header["feature_names"],
                  cycles=Split.from_record(header["split"]), optima=header["optima"], step_s=float(header["step_s"]),
-                 vehicle=vehicle, settings=settings, validation=checks)
+                 vehicle=vehicle, settings=settings, validation=checks, training_cycles=trained,
+                 origin=arrays["origin"].astype(np.int64))
     ds.check(str(path))
     return ds
 
@@ -298,7 +328,7 @@ def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict, soc_ta
     n = sim.req.n_steps
     prev_slot = np.concatenate([[sim.transitions.initial_slot], slot[:-1]])
     prev_gear = np.concatenate([[0], gear[:-1]])
-    x = np.hstack([road_table(sim.req, sim.driveable, vehicle),
+    x = np.hstack([road_table(sim.req, sim.driveable, vehicle, route_profile(cycle)),
                    state_row(soc[:n], sim.settings.initial_soc if soc_target is None else soc_target, prev_slot,
                              prev_gear, G)])
     win = sim.windows
@@ -438,7 +468,8 @@ def dataset(vehicle=None, cycles=TRAINING, held_out=HELD_OUT, settings: Settings
     ds = Dataset(features=cat("features"), slot_class=cat("slot_class").astype(np.int64), split=cat("split"),
                  costate_g_per_soc=cat("costate"), cycle=cat("cycle"), n_gears=vehicle.n_gears,
                  feature_names=feature_names(vehicle.n_gears), cycles=split, optima=optima, step_s=settings.step_s,
-                 vehicle=vehicle, settings=settings, synthetic_dropped=dropped, stats=stats, validation=checks)
+                 vehicle=vehicle, settings=settings, synthetic_dropped=dropped, stats=stats, validation=checks,
+                 training_cycles=training)
     ds.check()
     return ds
 

@@ -51,7 +51,7 @@ from ..models.powertrain import ENGINE_FUELLED, Mode
 from ..solvers.optimize import load_cycle, load_vehicle, optimize
 from ..solvers.settings import Settings
 from ..units import KM_PER_M
-from .features import OBS_BOUND, command_of_action, feature_names, judged, road_table, state_row
+from .features import OBS_BOUND, command_of_action, feature_names, judged, road_table, route_profile, state_row
 
 FALLBACK_POINTS = 5        # the fallback's torques across each continuous window
 
@@ -200,7 +200,7 @@ class HybridEnv(gym.Env):
         k = self._index(which)
         if k not in self._roads:
             sim = self.simulator(k)
-            self._roads[k] = road_table(sim.req, sim.driveable, self.vehicle)
+            self._roads[k] = road_table(sim.req, sim.driveable, self.vehicle, route_profile(sim.cycle))
         return self._roads[k]
 
     def _observation(self) -> np.ndarray:

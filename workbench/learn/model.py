@@ -33,7 +33,7 @@ import numpy as np
 from ..errors import InputError
 from ..models.design import fingerprint
 from .dataset import Dataset, Split
-from .features import FEATURE_VERSION, feature_definition
+from .features import FEATURE_VERSION, PREVIEW_FEATURES, feature_definition
 
 MODEL_FORMAT = 1
 KINDS = {"network": (64, 64), "linear": ()}
@@ -59,6 +59,16 @@ class Model:
         self.costate_scale = float(header["costate_scale_g_per_soc"])
         self.split = Split.from_record(header["split"])
         self.kind = header["kind"]
+        # the first layer with the normalisation folded in, for one row: x[inputs] @ W + b
+        w0 = self.weights[0]
+        self._w_row = w0 / self.scale[:, None]
+        self._b_row = self.weights[1] - (self.mean / self.scale) @ w0
+
+    @property
+    def reads_route_ahead(self) -> bool:
+        """Whether the model reads the route's grade ahead (:data:`~workbench.learn.features.PREVIEW_FEATURES`)."""
+        names = self.header["features"]["names"]
+        return any(names[k] in PREVIEW_FEATURES for k in self.inputs)
 
     # ------------------------------------------------------------------ inference
     def _forward(self, x: np.ndarray) -> np.ndarray:
@@ -76,7 +86,15 @@ class Model:
 
     def predict_row(self, x: np.ndarray) -> tuple[np.ndarray, float, float]:
         """One row: (logits, split, price of charge [g per unit of SoC])."""
-        out = self._forward(x)
+        w = self.weights
+        h = x[self.inputs] @ self._w_row + self._b_row
+        if len(w) > 2:
+            h = np.tanh(h)
+            for k in range(2, len(w) - 2, 2):
+                h = np.tanh(h @ w[k] + w[k + 1])
+            out = h @ w[-2] + w[-1]
+        else:
+            out = h
         C = self.n_classes
         return out[:C], float(np.tanh(out[C])), float(out[C + 1]) * self.costate_scale
 

@@ -12,7 +12,9 @@ simulator like ECMS (:class:`~workbench.control.simulator.Strategy`).
   charge (the DP's co-state, predicted from the features), with ECMS's usual SoC penalty.
 
 Each sees the features of :mod:`workbench.learn.features` (a short history of the speed kept as
-it drives). A request the simulator would refuse (a limit, the SoC window) is counted
+it drives). A model that reads the route ahead (its grade by distance: a navigation map, never
+the speeds ahead) makes its strategies declare a preview of the route (``sees_route_ahead``):
+they read the route's height profile once, at the start, and nothing else of it. A request the simulator would refuse (a limit, the SoC window) is counted
 (``infeasible_requests``) and replaced by ECMS at the predicted price within the same gear and
 engine flag, else over every decision: no limit is broken. ``speed_noise_mps`` and
 ``soc_noise`` add seeded Gaussian noise to the speed and the SoC the model sees (sensors), the
@@ -30,7 +32,7 @@ from ..control.simulator import Strategy
 from ..control.strategies import ECMS, equivalence_factor_of_price
 from ..errors import InfeasibleError
 from ..models.powertrain import ENGINE_FUELLED
-from .features import RoadHistory, action_mode, command_of_action, judged, state_row
+from .features import LEVEL_ROUTE, N_STATE, RoadHistory, action_mode, command_of_action, judged, route_profile, state_row
 from .model import Model, load
 
 DEADBAND = 0.02           # a split this close to 0 is 0: the motor idle (the DP's engine alone)
@@ -45,6 +47,7 @@ class LearnedStrategy(Strategy):
     def __init__(self, model, name: str | None = None, speed_noise_mps: float = 0.0, soc_noise: float = 0.0, seed: int = 0,
                  points: int = 25):
         self.model = model if isinstance(model, Model) else load(model)
+        self.sees_route_ahead = self.model.reads_route_ahead  # the simulator gives sim.cycle to such a strategy only
         self.speed_noise_mps, self.soc_noise, self.seed, self.points = float(speed_noise_mps), float(soc_noise), seed, points
         self.name = name or self.default_name()
 
@@ -53,7 +56,9 @@ class LearnedStrategy(Strategy):
 
     def reset(self, sim):
         self.model.check_vehicle(sim.vehicle, sim.settings.step_s, source=f"strategy '{self.name}'")
-        self.road = RoadHistory(sim.vehicle, sim.settings.step_s)
+        route = route_profile(sim.cycle) if self.sees_route_ahead else LEVEL_ROUTE
+        self.x = np.empty(len(self.model.header["features"]["names"]))   # the row, written in place each step
+        self.road = RoadHistory(sim.vehicle, sim.settings.step_s, route, out=self.x[:-N_STATE])
         self.rng = np.random.default_rng(self.seed)
         self.ecms = ECMS(points=self.points)
         self.ecms.reset(sim)
@@ -67,9 +72,9 @@ class LearnedStrategy(Strategy):
         t0 = time.perf_counter()
         speed = view.speed_mps + (self.rng.normal(0, self.speed_noise_mps) if self.speed_noise_mps else 0.0)
         soc = view.soc + (self.rng.normal(0, self.soc_noise) if self.soc_noise else 0.0)
-        x = np.concatenate((self.road.row(view, max(speed, 0.0)),
-                            state_row(soc, view.soc_target, view.previous_slot, view.previous_gear, self.n_gears)))
-        out = self.model.predict_row(x)
+        self.road.row(view, max(speed, 0.0))
+        state_row(soc, view.soc_target, view.previous_slot, view.previous_gear, self.n_gears, out=self.x[-N_STATE:])
+        out = self.model.predict_row(self.x)
         self.inference_s += time.perf_counter() - t0
         self.decisions += 1
         return out

@@ -280,6 +280,14 @@ class DriveCycle:
         return np.concatenate([[0.0], np.cumsum(d)])
 
     @property
+    def height_m(self) -> np.ndarray:
+        """The road's height above the start at each sample [m], shape (n,): the grade integrated
+        along the road as the models read it (rise sin(arctan(grade)) per metre driven, the grade
+        linear between samples); 0 throughout on a flat cycle."""
+        g = self.grade_m_per_m
+        return np.concatenate([[0.0], np.cumsum(np.sin(np.arctan(0.5 * (g[1:] + g[:-1]))) * np.diff(self.cumulative_distance_m))])
+
+    @property
     def acceleration_mps2(self) -> np.ndarray:
         """Acceleration of each interval between samples [m/s^2], shape (n-1,)."""
         return np.diff(self.speed_mps) / np.diff(self.time_s)
@@ -607,8 +615,7 @@ def _join(parts: list[DriveCycle], name: str | None) -> DriveCycle:
         if c.elevation_m is not None:
             up = c.elevation_m - c.elevation_m[0]
         else:  # the grade integrated along the road as the models read it (a flat cycle stays level)
-            g = c.grade_m_per_m
-            up = np.concatenate([[0.0], np.cumsum(np.sin(np.arctan(0.5 * (g[1:] + g[:-1]))) * np.diff(c.cumulative_distance_m))])
+            up = c.height_m
         heights.append(height_m + up)
         height_m += float(up[-1])
         label = f"{i + 1}:{c.name}"
