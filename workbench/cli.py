@@ -235,10 +235,11 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("--data", help="train: the dataset file")
     ln.add_argument("--kind", choices=["network", "linear"], default="network", help="train: the model (default %(default)s)")
     ln.add_argument("--epochs", type=int, default=60, help="train: passes over the data (default %(default)s)")
-    ln.add_argument("--dagger", type=int, default=0,
+    ln.add_argument("--dagger", type=int, default=2,
                     help="train: DAgger rounds: the learned prior drives the training cycles again, the optimum (the "
                          "global DP applied step by step) labels every state it reaches, and the model is trained again "
-                         "on all the rows (default %(default)s)")
+                         "on all the rows; with DAgger the model also reads what the step before did (default "
+                         "%(default)s; 0: trained on the optima's paths only)")
     ln.add_argument("--no-route-ahead", action="store_true",
                     help="train: a model that does not read the route's grade ahead (no navigation map: its strategies "
                          "see the present step and the past only)")
@@ -795,7 +796,7 @@ def cmd_learn(a) -> int:
                 raise InputError(flag, str(value), f"is an option of 'learn dataset', not of 'learn {a.action}'")
     if a.no_route_ahead and a.action != "train":
         raise InputError("--no-route-ahead", "given", f"is an option of 'learn train', not of 'learn {a.action}'")
-    if a.dagger and a.action != "train":
+    if a.dagger != 2 and a.action != "train":
         raise InputError("--dagger", str(a.dagger), f"is an option of 'learn train', not of 'learn {a.action}'")
     check_outputs(a, (("--out", a.out), ("--csv", a.csv)))
     if a.action == "dataset":
@@ -824,13 +825,14 @@ def cmd_learn(a) -> int:
         from .learn.model import LEFT_OUT, train
 
         ds = load_dataset(a.data, a.vehicle)
-        left_out = LEFT_OUT + (PREVIEW_FEATURES if a.no_route_ahead else ())
         if a.dagger:
-            from .learn.dagger import train_with_dagger
+            from .learn.dagger import DAGGER_LEFT_OUT, train_with_dagger
 
+            left_out = DAGGER_LEFT_OUT + (PREVIEW_FEATURES if a.no_route_ahead else ())
             model, ds = train_with_dagger(ds, a.dagger, scheduler=a.scheduler, workers=a.workers, progress=not a.quiet,
                                           kind=a.kind, epochs=a.epochs, seed=a.seed, left_out=left_out)
         else:
+            left_out = LEFT_OUT + (PREVIEW_FEATURES if a.no_route_ahead else ())
             model = train(ds, kind=a.kind, epochs=a.epochs, seed=a.seed, progress=not a.quiet, left_out=left_out)
         model.save(a.out)
         h = model.header

@@ -32,6 +32,13 @@ from .features import slot_class, split_of_torque
 
 #: the expert's horizon [s]: beyond any cycle's end, so that its plan is the whole cycle's DP
 WHOLE_CYCLE_S = 1e9
+#: what a model trained with DAgger leaves unread: nothing. Trained on the optima's paths alone, a
+#: model that reads the step before (the engine flag, the gear) copies it (the DP keeps both in 98 %
+#: of its steps) and holds them in the loop (model.LEFT_OUT); DAgger's rows show it the states its
+#: own holding leads to, labelled with when the optimum changes. Measured on the two validation
+#: cycles (the learned prior's mean gap to the DP): 1.16 % without the step before and without
+#: DAgger, 0.84-0.90 % with both.
+DAGGER_LEFT_OUT = ()
 
 
 def expert():
@@ -111,15 +118,20 @@ def dagger_rows(model, data, scheduler=None, workers=None, progress: bool = True
 
 
 def train_with_dagger(data, rounds: int, scheduler=None, workers=None, progress: bool = True, choose: bool = True,
-                      **train_kw):
+                      left_out=DAGGER_LEFT_OUT, **train_kw):
     """A model trained on ``data`` and then ``rounds`` times on the data with DAgger's rows added
     (:func:`dagger_rows`, the last model's states); the learned prior's weight is chosen at the
-    end only. Returns (model, the aggregated dataset); the model's header says what each round
-    added (``dagger``)."""
+    end only; ``left_out`` the features not read (default :data:`DAGGER_LEFT_OUT`: none).
+    Returns (model, the aggregated dataset); the model's header says what each round added
+    (``dagger``)."""
+    from ..errors import InputError
     from .model import train
 
+    if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
+        raise InputError("train_with_dagger", "rounds", f"{rounds!r} is not a whole number of rounds >= 0")
+    train_kw["left_out"] = left_out
     rounds_done = []
-    model = train(data, choose=False, progress=progress, **train_kw)
+    model = train(data, choose=choose and rounds == 0, progress=progress, **train_kw)
     for r in range(1, rounds + 1):
         agree = None
         rows = dagger_rows(model, data, scheduler=scheduler, workers=workers, progress=progress)
