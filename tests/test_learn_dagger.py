@@ -18,23 +18,17 @@ from workbench.learn.dataset import dataset, decisions_of, load_dataset
 from workbench.learn.features import slot_class
 from workbench.models.cycle import DriveCycle
 from workbench.models.powertrain import ENGINE_FUELLED
-from workbench.models.vehicle import Vehicle
 from workbench.solvers.optimize import optimize
 from workbench.solvers.settings import Settings
 
 
 @pytest.fixture(scope="module")
-def wagon():
-    return Vehicle.load("hybrid_wagon_cng")
+def wagon(hybrid):
+    return hybrid
 
 
 @pytest.fixture(scope="module")
-def city():
-    return DriveCycle.load("NEDC").part(0, 200)
-
-
-@pytest.fixture(scope="module")
-def data(wagon, city):
+def data(wagon, city):  # city: the NEDC's first urban part (conftest)
     held = dataclasses.replace(DriveCycle.load("WLTC_3b").part(0, 250), name="WLTC 250 s")
     return dataset(wagon, cycles=[city], held_out=[held], synthetic=0, validation=0, soc_offsets=(0.0,),
                    scheduler="synchronous", progress=False)
@@ -48,7 +42,7 @@ class _Replay(Recorded):
 
 def test_the_optimum_labels_its_own_path_with_its_own_decisions(wagon, city):
     """Driven along the DP's own decisions, the teacher (the whole cycle's DP applied step by
-    step) asks for the DP's slot in nearly every step (97 % measured on the NEDC's first 200 s:
+    step) asks for the DP's slot in nearly every step (97 % measured on the NEDC's first urban part:
     the rest are near-ties, electric driving in the next gear, between the DP's torques and the
     teacher's 41 a window); driven by another strategy, it answers for that drive's states
     (where the SoC differs, its decisions differ)."""

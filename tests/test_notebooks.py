@@ -24,7 +24,7 @@ SMALL = {
     "09_topologies": {"T_END": 120.0},  # the shipped study table, six optima on the NEDC's first 120 s
     "10_plugin": {"TRIP_T_END": 1022.0, "REPEATS": [1, 2], "GRIDS": [50.0, 900.0]},  # WLTC 3b low and medium (to rest), once and twice
     "11_learning": {"TRAINING_CYCLES": ["NEDC", "UDDS"], "SYNTHETIC": 1, "SYNTHETIC_DURATION_S": 300.0, "SOC_OFFSETS": [0.0],
-                    "EPOCHS": 15, "EVALUATE_CYCLES": ["HWFET"], "SHOW_CYCLE": "HWFET", "PREDICTIVE": False, "NOISY": False},
+                    "EPOCHS": 15, "DAGGER": 1, "EVALUATE_CYCLES": ["HWFET"], "SHOW_CYCLE": "HWFET", "PREDICTIVE": False, "NOISY": False},
 }
 
 
@@ -79,6 +79,11 @@ def test_learning_notebook_records_a_held_out_table_and_the_environments_returns
     assert min(gaps.values()) >= -0.5  # nothing beats the optimum by more than its error bar (0.2-0.3 % here)
     assert abs(r["costate_median_g_per_soc"] / r["marginal_cost_g_per_soc"] - 1) < 0.15
     assert 0.5 < r["held_out_engine_share"] <= 1.0
+    # one DAgger round: the network's own states of every training cycle, labelled by the optimum;
+    # the network reads what the step before did, the linear baseline (no DAgger) does not
+    (round_,) = r["dagger"]
+    assert round_["round"] == 1 and round_["rows"] > 1000 and 0.5 < round_["learner_agrees"] < 1.0
+    assert "engine ran the step before" in r["network_reads"] and "engine ran the step before" not in r["linear_reads"]
     env = r["env_returns"]
     assert env["dp"] > env["naive"] and env["dp"] >= env["network"] - 1.0
     cem = r["cem_returns"]  # the cross-entropy agent improves on its first draws and stays below the DP

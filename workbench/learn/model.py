@@ -3,7 +3,7 @@ proposes ("neural networks, trained to deliver the results the offline optimizat
 have"), and a linear model as the simpler baseline (the same code with no hidden layer).
 
 Why numpy and not scikit-learn or PyTorch: the network is small (two hidden layers of 64 tanh
-units over 27 features: about 6,800 weights), it trains on a few 10,000 rows in seconds on a CPU
+units over the 31 features of the 5-gear wagon: about 7,000 weights), it trains on a few 10,000 rows in seconds on a CPU
 with Adam, and its decision is three matrix products: about 10 us in numpy for one row, inside
 the 50 us the issue allows, with nothing to install beside the core (the ``learn`` extra adds
 gymnasium for the environment only). A library would add a dependency of hundreds of MB and a

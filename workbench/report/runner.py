@@ -189,6 +189,7 @@ VALUE_RULES = {
     "GRADE_SIGMA": (lambda x: 0 <= x <= 0.1, "a grade spread in [0, 0.1]"),
     "SOC_OFFSET": (lambda x: -0.05 < x < 0.05, "a SoC offset in (-0.05, 0.05), inside the default window"),
     "EPOCHS": (lambda x: isinstance(x, int) and x >= 1, "a whole number of epochs >= 1"),
+    "DAGGER": (lambda x: isinstance(x, int) and x >= 0, "a whole number of DAgger rounds >= 0"),
     "VALIDATION": (lambda x: isinstance(x, int) and x >= 0, "a whole number of validation cycles >= 0"), "SEED": (lambda x: isinstance(x, int) and x >= 0, "a seed >= 0"),
 }
 VALUE_RULES["LEVELS"] = (lambda x: 2 <= x <= 200_000, "a number of SoC levels in [2, 200000]")
