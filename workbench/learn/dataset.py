@@ -46,6 +46,9 @@ from ..solvers.settings import Settings
 from .features import FEATURE_VERSION, feature_names, road_table, route_profile, slot_class, split_of_torque, state_row
 
 DATASET_FORMAT = 2  # 2: the training cycles and each row's origin (the optimum's path or a DAgger round) kept
+#: the stored optimum's record (``optimum_task``): its own format, so that a new dataset file
+#: format does not solve the stored optima again
+RECORD_FORMAT = 1
 COSTATE_DELTA_NM = 1.0   # the torque step of the co-state's central difference
 #: the shipped cycles held out of training by default: never seen by a model, its evaluation
 HELD_OUT = ("WLTC_3b", "Artemis_urban", "HWFET", "NREL2VAIL")
@@ -312,7 +315,7 @@ def optimum_task(payload) -> dict:
 def task_key(vehicle, cycle, settings) -> str:
     from ..studies.design import task_key as sweep_key
 
-    return hashlib.sha256(f"learn-optimum-{DATASET_FORMAT}|{sweep_key(vehicle, cycle, settings)}".encode()).hexdigest()
+    return hashlib.sha256(f"learn-optimum-{RECORD_FORMAT}|{sweep_key(vehicle, cycle, settings)}".encode()).hexdigest()
 
 
 def rows_of(vehicle, cycle: DriveCycle, settings: Settings, record: dict, soc_target: float | None = None) -> dict:
