@@ -186,3 +186,19 @@ def test_an_empty_dataset_and_nan_features_are_refused(small):
     with pytest.raises(InputError, match="does not list as training"):
         dataclasses.replace(ds, cycle=stray).check()
     assert isinstance(ds, Dataset)
+
+
+def test_a_controllers_state_row_is_the_tables():
+    """The state features of one step (a controller in the loop, written in place) are the table's
+    row for the same numbers; a NaN is 0 and an infinite value the bound, as in the table."""
+    from workbench.learn.features import OBS_BOUND, state_row
+
+    socs = np.array([0.6, 0.553, np.nan, 0.64])
+    slots, gears = np.array([4, 9, 3, 10]), np.array([2, 5, 0, 1])
+    table = state_row(socs, 0.6, slots, gears, 5)
+    out = np.empty(4)
+    for k in range(len(socs)):
+        np.testing.assert_allclose(state_row(float(socs[k]), 0.6, int(slots[k]), int(gears[k]), 5, out=out), table[k],
+                                   rtol=0, atol=1e-15)
+    assert (table[2, :2] == 0).all()
+    assert state_row(np.inf, 0.6, 0, 0, 5)[0] == OBS_BOUND

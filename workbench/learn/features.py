@@ -193,7 +193,8 @@ class RoadHistory:
 
 def _clean_in_place(x: np.ndarray) -> np.ndarray:
     np.clip(x, -OBS_BOUND, OBS_BOUND, out=x)   # +-inf to the bound
-    x[np.isnan(x)] = 0.0
+    if np.isnan(x.sum()):                      # one sum in the loop's usual case, the mask only where needed
+        x[np.isnan(x)] = 0.0
     return x
 
 
@@ -203,8 +204,10 @@ def state_row(soc, soc_target: float, previous_slot, previous_gear, n_gears: int
     if np.ndim(soc) == 0 and np.ndim(previous_slot) == 0 and np.ndim(previous_gear) == 0:  # a controller's step: fast
         s = float(soc)
         x = np.empty(N_STATE) if out is None else out
-        x[0], x[1], x[2], x[3] = s, (s - soc_target) * SOC_ERROR_SCALE, float(int(previous_slot) % 2), float(previous_gear) / n_gears
-        return _clean_in_place(x)
+        values = (s, (s - soc_target) * SOC_ERROR_SCALE, float(int(previous_slot) % 2), float(previous_gear) / n_gears)
+        for k, value in enumerate(values):  # as _clean, on four numbers (a controller's step: no array calls)
+            x[k] = 0.0 if value != value else min(max(value, -OBS_BOUND), OBS_BOUND)
+        return x
     soc = np.asarray(soc, float)
     x = np.stack(np.broadcast_arrays(soc, (soc - soc_target) * SOC_ERROR_SCALE, np.asarray(previous_slot) % 2,
                                      np.asarray(previous_gear, float) / n_gears), axis=-1)
