@@ -93,3 +93,9 @@ def test_training_with_dagger_records_its_rounds(data):
     (r,) = model.header["dagger"]
     assert r["round"] == 1 and r["rows"] == len(data) and 0.0 <= r["learner_agrees"] <= 1.0
     assert len(grown) == 2 * len(data) and model.header["rows"] == len(grown)
+    # without a round it is the plain training, which does not read the step before
+    plain, same = train_with_dagger(data, 0, progress=False, kind="linear", epochs=5, seed=0)
+    assert same is data and "engine ran the step before" not in plain.header["inputs"]
+    assert "engine ran the step before" in model.header["inputs"]
+    with pytest.raises(InputError, match="rounds"):
+        train_with_dagger(data, -1, progress=False)

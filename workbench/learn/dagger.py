@@ -118,18 +118,19 @@ def dagger_rows(model, data, scheduler=None, workers=None, progress: bool = True
 
 
 def train_with_dagger(data, rounds: int, scheduler=None, workers=None, progress: bool = True, choose: bool = True,
-                      left_out=DAGGER_LEFT_OUT, **train_kw):
+                      left_out=None, **train_kw):
     """A model trained on ``data`` and then ``rounds`` times on the data with DAgger's rows added
     (:func:`dagger_rows`, the last model's states); the learned prior's weight is chosen at the
-    end only; ``left_out`` the features not read (default :data:`DAGGER_LEFT_OUT`: none).
+    end only; ``left_out`` the features not read (default :data:`DAGGER_LEFT_OUT`, none, with
+    DAgger; :data:`~workbench.learn.model.LEFT_OUT` with 0 rounds).
     Returns (model, the aggregated dataset); the model's header says what each round added
     (``dagger``)."""
     from ..errors import InputError
-    from .model import train
+    from .model import LEFT_OUT, train
 
     if isinstance(rounds, bool) or not isinstance(rounds, int) or rounds < 0:
         raise InputError("train_with_dagger", "rounds", f"{rounds!r} is not a whole number of rounds >= 0")
-    train_kw["left_out"] = left_out
+    train_kw["left_out"] = left_out if left_out is not None else (DAGGER_LEFT_OUT if rounds else LEFT_OUT)
     rounds_done = []
     model = train(data, choose=choose and rounds == 0, progress=progress, **train_kw)
     for r in range(1, rounds + 1):
