@@ -43,6 +43,7 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
     assert names[0] == "DP optimum" and "A-ECMS" in names and any(n.startswith("ECMS (tuned") for n in names)
     assert sum("(net)" in n for n in names) == 5                        # the five learned strategies of the model
     assert table.loc[0, "gap_to_dp_percent"] == 0.0
+    assert (table.gear_shifts >= 0).all() and (table.engine_starts >= 1).all()
     # no strategy beats the optimum by more than its error bar, and every row keeps the SoC window
     bar = table.loc[0, "dp_error_bar_percent"]
     assert (table.gap_to_dp_percent >= -bar - 1e-9).all()

@@ -864,11 +864,11 @@ def cmd_learn(a) -> int:
     table = evaluate(models, cycles, a.vehicle, None, predictive=not a.no_predictive,
                      noise=None if a.no_noise else NOISE, progress=not a.quiet)
     shown = table.rename(columns={"soc_corrected_co2_g_per_km": "corrected g/km", "gap_to_dp_percent": "gap %",
-                                  "engine_starts": "starts", "infeasible_requests": "refused",
+                                  "engine_starts": "starts", "gear_shifts": "shifts", "infeasible_requests": "refused",
                                   "decisions_per_s": "decisions/s"})
     for cycle, part in shown.groupby("cycle", sort=False):
         print(f"\n{cycle} (the DP's error bar {part['dp_error_bar_percent'].iloc[0]:.2f} %):")
-        print(part[["strategy", "corrected g/km", "gap %", "starts", "refused", "decisions/s"]].to_string(
+        print(part[["strategy", "corrected g/km", "gap %", "starts", "shifts", "refused", "decisions/s"]].to_string(
             index=False, float_format=lambda x: f"{x:.2f}"))
     print()
     for cycle, g in table.attrs["goal"].items():

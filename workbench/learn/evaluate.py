@@ -63,7 +63,7 @@ def evaluate(models, cycles=HELD_OUT, vehicle=None, settings: Settings | None = 
     -------
     pandas.DataFrame
         ``cycle, strategy, co2_g_per_km, soc_final, soc_corrected_co2_g_per_km, gap_to_dp_percent,
-        dp_error_bar_percent, engine_starts, infeasible_requests, decisions_per_s, runtime_s,
+        dp_error_bar_percent, engine_starts, gear_shifts, infeasible_requests, decisions_per_s, runtime_s,
         failure``; ``attrs["goal"]`` whether the strategy named in advance (the first model's
         learned prior) came within 1.5 % of the DP and beat A-ECMS on each cycle (:func:`goal`).
     """
@@ -124,12 +124,12 @@ def _cycle_rows(vehicle, cycle, settings, models, predictive, noise, shown, prog
         if r is None:
             return {"cycle": cycle.name, "strategy": name, "co2_g_per_km": np.nan, "soc_final": np.nan,
                     "soc_corrected_co2_g_per_km": np.nan, "gap_to_dp_percent": np.nan, "dp_error_bar_percent": bar_pct,
-                    "engine_starts": np.nan, "infeasible_requests": np.nan, "decisions_per_s": np.nan,
+                    "engine_starts": np.nan, "gear_shifts": np.nan, "infeasible_requests": np.nan, "decisions_per_s": np.nan,
                     "runtime_s": runtime_s, "failure": failure}
         corrected = soc_corrected_g_per_km(r, lam)
         return {"cycle": cycle.name, "strategy": name, "co2_g_per_km": r.co2_g_per_km, "soc_final": float(r.soc[-1]),
                 "soc_corrected_co2_g_per_km": corrected, "gap_to_dp_percent": 100 * (corrected / best - 1),
-                "dp_error_bar_percent": bar_pct, "engine_starts": r.summary()["engine_starts"],
+                "dp_error_bar_percent": bar_pct, "engine_starts": r.engine_starts, "gear_shifts": r.gear_shifts,
                 "infeasible_requests": getattr(strategy, "infeasible_requests", np.nan),
                 "decisions_per_s": (strategy.decisions_per_s() if hasattr(strategy, "decisions_per_s")
                                     else r.soc.size / max(runtime_s or r.runtime_s, 1e-9)),
