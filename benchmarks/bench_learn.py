@@ -15,6 +15,8 @@ import time
 
 import numpy as np
 
+REPEATS = 3
+
 
 def main():
     ap = argparse.ArgumentParser()
@@ -40,12 +42,16 @@ def main():
     sim = Simulator(vehicle, cycle)
     views = [sim.view(t, 0.6, 0) for t in range(sim.req.n_steps)]
     for name, m in models.items():
-        road = RoadHistory(vehicle, sim.settings.step_s, route_profile(cycle))
-        t0 = time.perf_counter()
-        for v in views:
-            x = np.concatenate((road.row(v), state_row(v.soc, v.soc_target, 4, 2, vehicle.n_gears)))
-            m.predict_row(x)
-        per = (time.perf_counter() - t0) / len(views)
+        x = np.empty(len(m.header["features"]["names"]))  # the row in place, as the strategies write it
+        per = np.inf
+        for _ in range(REPEATS):  # the best of a few passes: the first warms the caches up
+            road = RoadHistory(vehicle, sim.settings.step_s, route_profile(cycle), out=x[:-4])
+            t0 = time.perf_counter()
+            for v in views:
+                road.row(v)
+                state_row(v.soc, v.soc_target, 4, 2, vehicle.n_gears, out=x[-4:])
+                m.predict_row(x)
+            per = min(per, (time.perf_counter() - t0) / len(views))
         rows = np.tile(x, (100_000, 1))
         t1 = time.perf_counter()
         m.predict(rows)
