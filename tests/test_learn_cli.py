@@ -43,7 +43,7 @@ def test_dataset_train_and_evaluate_from_the_command_line(files, capsys):
     assert names[0] == "DP optimum" and "A-ECMS" in names and any(n.startswith("ECMS (tuned") for n in names)
     assert sum("(net)" in n for n in names) == 5                        # the five learned strategies of the model
     assert table.loc[0, "gap_to_dp_percent"] == 0.0
-    assert (table.gear_shifts >= 0).all() and (table.engine_starts >= 1).all()
+    assert table.loc[0, "gear_shifts"] >= 5 and (table.gear_shifts == table.gear_shifts.round()).all()  # counts
     # no strategy beats the optimum by more than its error bar, and every row keeps the SoC window
     bar = table.loc[0, "dp_error_bar_percent"]
     assert (table.gap_to_dp_percent >= -bar - 1e-9).all()
@@ -91,6 +91,12 @@ def test_learn_refuses_leaks_overwrites_and_stray_options(files, capsys):
     assert "an option of 'learn dataset'" in capsys.readouterr().err
     assert main(["learn", "evaluate", "--model", str(files["model"]), "--no-route-ahead"]) == 2
     assert "an option of 'learn train'" in capsys.readouterr().err
+    for bad in (["learn", "evaluate", "--model", str(files["model"]), "--dagger", "2"],
+                ["learn", "dataset", "--out", str(files["dir"] / "d.npz"), "--dagger", "1"]):
+        assert main(bad) == 2
+        assert "--dagger" in capsys.readouterr().err
+    assert main(["learn", "train", "--data", str(files["data"]), "--out", str(files["dir"] / "n.npz"), "--dagger", "-1"]) == 2
+    assert ">= 0" in capsys.readouterr().err
     assert main(["learn", "dataset", "--out", str(files["dir"] / "z.np")]) == 2
     assert "ends in .npz" in capsys.readouterr().err
     assert main(["learn", "dataset", "--out", str(files["dir"] / "z.npz"), "--seed", "-1"]) == 2

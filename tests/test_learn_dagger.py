@@ -10,12 +10,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from workbench.control.simulator import simulate
+from workbench.control.simulator import Simulator, simulate
 from workbench.control.strategies import Recorded
 from workbench.errors import InputError
 from workbench.learn.dagger import Labelled, dagger_rows, train_with_dagger
 from workbench.learn.dataset import dataset, decisions_of, load_dataset
-from workbench.learn.features import slot_class
+from workbench.learn.features import N_STATE, road_table, route_profile, slot_class, state_row
+from workbench.learn.policies import Imitation
 from workbench.models.cycle import DriveCycle
 from workbench.models.powertrain import ENGINE_FUELLED
 from workbench.solvers.optimize import optimize
@@ -72,6 +73,19 @@ def test_a_round_adds_the_learners_states_of_the_training_cycles_only(wagon, dat
     n = len(rows["slot_class"])
     assert n == len(data) and set(rows["cycle"]) == {c.name for c in data.training_cycles}
     assert rows["features"].shape == (n, len(data.feature_names)) and np.isfinite(rows["features"]).all()
+    # each row is its step's: the road features are the cycle's table (they do not depend on the
+    # drive), the state features those of the learner's own drive (its SoC, what its step before did)
+    cycle = data.training_cycles[0]
+    sim = Simulator(wagon, cycle, data.settings)
+    np.testing.assert_allclose(rows["features"][:, :-N_STATE], road_table(sim.req, sim.driveable, wagon, route_profile(cycle)),
+                               rtol=0, atol=1e-9)
+    drive = simulate(wagon, cycle, Imitation(model, imitate="prior"), data.settings, with_reference=False)
+    slots = np.array([slot_class(g, on, wagon.n_gears) for g, on in zip(drive.gear, drive.engine_on)])
+    state = state_row(drive.soc[:-1], data.settings.initial_soc, np.concatenate([[sim.transitions.initial_slot], slots[:-1]]),
+                      np.concatenate([[0], drive.gear[:-1]]), wagon.n_gears)
+    np.testing.assert_allclose(rows["features"][:, -N_STATE:], state, rtol=0, atol=1e-12)
+    split = rows["split"][np.isfinite(rows["split"])]
+    assert split.size > 0.1 * n and (np.abs(split) <= 1.0).all()
     more = data.extended(rows, 1)
     assert len(more) == 2 * len(data) and (more.origin[len(data):] == 1).all() and (more.origin[:len(data)] == 0).all()
     assert np.isnan(more.costate_g_per_soc[len(data):]).all()   # the optimum shows its price on its own path only

@@ -65,11 +65,17 @@ def test_the_features_are_causal_and_the_same_in_the_loop(wagon):
     np.testing.assert_allclose(ra[:n_same][:, ahead], rb[:n_same][:, ahead], rtol=0, atol=2e-3)
     assert np.ptp(ra[:, ahead[0]]) > 0.3  # it varies: the hills are seen coming
     assert not np.allclose(ra[n_same + 40], rb[n_same + 40])
-    # the grade ahead is the height gained over the next 1 km (x 10), at the odometer's distance
+    # the grade ahead is the height gained over the next 1 and 5 km (x 10) from the distance driven
+    # before the step (the odometer at its start), on the route's own height profile; and, to its
+    # resolution, on the road the cycle was made from
+    distance_m, height_m = route_profile(plain)
     position_m = np.concatenate([[0.0], np.cumsum(a.req.speed_mps * s.step_s)])
-    t = 700
-    expected = (road(position_m[t] + 1000.0) - road(position_m[t])) / 1000.0 * 10
-    assert ra[t, ahead[0]] == pytest.approx(expected, abs=2e-3)
+    for t in (700, 1500):
+        assert position_m[t] == pytest.approx(np.interp(t * s.step_s, plain.time_s, plain.cumulative_distance_m), abs=1e-6)
+        for column, ahead_m in zip(ahead, (1000.0, 5000.0)):
+            gained = np.interp(position_m[t] + ahead_m, distance_m, height_m) - np.interp(position_m[t], distance_m, height_m)
+            assert ra[t, column] == pytest.approx(gained / ahead_m * 10, abs=1e-12)
+            assert ra[t, column] == pytest.approx((road(position_m[t] + ahead_m) - road(position_m[t])) / ahead_m * 10, abs=2e-3)
     history = RoadHistory(wagon, s.step_s, route_profile(plain))
     rows = np.array([history.row(a.view(t, 0.6, 0)).copy() for t in range(a.req.n_steps)])
     np.testing.assert_allclose(rows, ra, rtol=0, atol=1e-9)

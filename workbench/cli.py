@@ -235,11 +235,11 @@ def build_parser() -> argparse.ArgumentParser:
     ln.add_argument("--data", help="train: the dataset file")
     ln.add_argument("--kind", choices=["network", "linear"], default="network", help="train: the model (default %(default)s)")
     ln.add_argument("--epochs", type=int, default=60, help="train: passes over the data (default %(default)s)")
-    ln.add_argument("--dagger", type=int, default=2,
+    ln.add_argument("--dagger", type=int, default=None,
                     help="train: DAgger rounds: the learned prior drives the training cycles again, the optimum (the "
                          "global DP applied step by step) labels every state it reaches, and the model is trained again "
-                         "on all the rows; with DAgger the model also reads what the step before did (default "
-                         "%(default)s; 0: trained on the optima's paths only)")
+                         "on all the rows; with DAgger the model also reads what the step before did (default 2; "
+                         "0: trained on the optima's paths only)")
     ln.add_argument("--no-route-ahead", action="store_true",
                     help="train: a model that does not read the route's grade ahead (no navigation map: its strategies "
                          "see the present step and the past only)")
@@ -786,7 +786,7 @@ def cmd_learn(a) -> int:
         if path is not None and Path(path).suffix != ".npz":
             raise InputError(flag, path, "a dataset or model file ends in .npz")
     for flag, value, least in (("--seed", a.seed, 0), ("--epochs", a.epochs, 1), ("--synthetic", a.synthetic, 0),
-                               ("--validation", a.validation, 0), ("--dagger", a.dagger, 0)):
+                               ("--validation", a.validation, 0), ("--dagger", 0 if a.dagger is None else a.dagger, 0)):
         if value < least:
             raise InputError(flag, str(value), f"must be a whole number >= {least}")
     if a.action != "dataset":
@@ -796,7 +796,7 @@ def cmd_learn(a) -> int:
                 raise InputError(flag, str(value), f"is an option of 'learn dataset', not of 'learn {a.action}'")
     if a.no_route_ahead and a.action != "train":
         raise InputError("--no-route-ahead", "given", f"is an option of 'learn train', not of 'learn {a.action}'")
-    if a.dagger != 2 and a.action != "train":
+    if a.dagger is not None and a.action != "train":
         raise InputError("--dagger", str(a.dagger), f"is an option of 'learn train', not of 'learn {a.action}'")
     check_outputs(a, (("--out", a.out), ("--csv", a.csv)))
     if a.action == "dataset":
@@ -825,6 +825,7 @@ def cmd_learn(a) -> int:
         from .learn.model import LEFT_OUT, train
 
         ds = load_dataset(a.data, a.vehicle)
+        a.dagger = 2 if a.dagger is None else a.dagger
         if a.dagger:
             from .learn.dagger import DAGGER_LEFT_OUT, train_with_dagger
 

@@ -25,10 +25,10 @@ import time
 import numpy as np
 
 from ..control.simulator import Strategy, simulate
-from ..errors import WorkbenchError
+from ..errors import InfeasibleError
 from ..models.powertrain import CONTINUOUS_MODES, ENGINE_FUELLED
 from ..progress import say
-from .features import slot_class, split_of_torque
+from .features import N_STATE, RoadHistory, route_profile, slot_class, split_of_torque
 
 #: the expert's horizon [s]: beyond any cycle's end, so that its plan is the whole cycle's DP
 WHOLE_CYCLE_S = 1e9
@@ -52,7 +52,10 @@ def expert():
 
 class Labelled(Strategy):
     """``learner`` drives; ``teacher`` (default :func:`expert`) is asked at every state the drive
-    reaches and its decision recorded (``features``, ``slot_class``, ``split``, a row a step)."""
+    reaches and its decision recorded (``features``, ``slot_class``, ``split``, a row a step). The
+    row's road features are made here, on the route driven (the route ahead included, whether the
+    learner reads it or not: the rows are the dataset's, as :func:`~workbench.learn.features.road_table`
+    makes them), its state features are the learner's (what the step before did, its SoC)."""
 
     sees_route_ahead = True  # the teacher plans on the whole cycle
 
@@ -63,6 +66,7 @@ class Labelled(Strategy):
     def reset(self, sim):
         self.teacher.reset(sim)
         self.learner.reset(sim)
+        self.road = RoadHistory(sim.vehicle, sim.settings.step_s, route_profile(sim.cycle))
         self.features, self.slot_class, self.split = [], [], []
 
     def control(self, view, sim):
@@ -71,7 +75,7 @@ class Labelled(Strategy):
         t = view.step
         column, mode = sim.decode(t, taught)
         m = int(mode)
-        self.features.append(self.learner.x.copy())   # the row the learner decided on
+        self.features.append(np.concatenate([self.road.row(view), self.learner.x[-N_STATE:]]))
         self.slot_class.append(slot_class(taught.gear, bool(ENGINE_FUELLED[m]), sim.vehicle.n_gears))
         self.split.append(split_of_torque(sim.windows, t, column, m, taught.motor_torque_nm) if CONTINUOUS_MODES[m]
                           else np.nan)
@@ -89,8 +93,8 @@ def dagger_task(payload) -> dict:
     ended = "ok"
     try:
         simulate(vehicle, cycle, run, settings, with_reference=False)
-    except WorkbenchError as e:  # the learner left the SoC window: the states before are rows all the same
-        ended = f"stopped at step {len(run.slot_class)}: {str(e).splitlines()[0]}"
+    except InfeasibleError as e:  # the learner left the SoC window: the states before are rows all the same
+        ended = f"stopped at step {e.step}: {str(e).splitlines()[0]}"
     n = len(run.slot_class)
     return {"features": np.array(run.features).reshape(n, -1), "slot_class": np.array(run.slot_class, np.int64),
             "split": np.array(run.split, float), "cycle": np.full(n, cycle.name, dtype=object), "ended": ended,

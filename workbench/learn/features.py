@@ -12,7 +12,8 @@ one (the test feeds a cycle's later steps garbage and finds the features unchang
   whether the gear can drive the step, and a short history: the speed 1 s, 3 s and 10 s before
   (0 before the cycle's start: it starts at rest), the mean speed of the last 30 s and of the
   last 120 s and the share of the last 120 s spent at rest (the kind of driving: town, road,
-  motorway).
+  motorway; the time before the start counts as neither at rest nor moving, so the share grows
+  over the first 120 s).
 * **The route ahead** (feature version 2): the mean grade of the next 1 km and of the next 5 km
   of the road (x 10), from the route's height over distance (:func:`route_profile`: what a
   navigation map knows) at the distance driven so far (the controller's own odometer). It is
