@@ -35,9 +35,11 @@ WHOLE_CYCLE_S = 1e9
 #: what a model trained with DAgger leaves unread: nothing. Trained on the optima's paths alone, a
 #: model that reads the step before (the engine flag, the gear) copies it (the DP keeps both in 98 %
 #: of its steps) and holds them in the loop (model.LEFT_OUT); DAgger's rows show it the states its
-#: own holding leads to, labelled with when the optimum changes. Measured on the two validation
-#: cycles (the learned prior's mean gap to the DP): 1.16 % without the step before and without
-#: DAgger, 0.84-0.90 % with both.
+#: own holding leads to, labelled with when the optimum changes. Measured with `workbench learn
+#: train` (the learned prior's mean gap to the DP on the two validation cycles): 1.16 % without
+#: the step before and without DAgger, 1.13 % with both and 2 rounds, 0.93 % with 3 rounds. On the
+#: held-out cycles 2 rounds bring the starts and shifts to the DP's and Artemis urban from +2.27 to
+#: +1.39 %, but HWFET from +1.13 to +2.33 % (the gear held on the motorway): see the README.
 DAGGER_LEFT_OUT = ()
 
 
